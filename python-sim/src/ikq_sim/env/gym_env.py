@@ -1,0 +1,56 @@
+"""Gymnasium view of the reach task: a flat low-dimensional observation and the 8-D action."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from ikq_sim.env.reach_env import ReachPegEnv
+from ikq_sim.env.scenario import Scenario
+
+OBS_DIM = 27
+
+
+def observation(env: ReachPegEnv) -> np.ndarray:
+    """Joint positions (7) and velocities (7), eef (3), peg tip (3), goal (3), goal - tip (3),
+    peg grasped (1). Cameras are out of reach of a 2-core CPU; see the README."""
+    tip = env.peg_tip_m()
+    goal = np.asarray(env.scenario.goal_m)
+    return np.concatenate(
+        [env.arm_q(), env.arm_qd(), env.eef_m(), tip, goal, goal - tip, [float(env.peg_grasped())]]
+    ).astype(np.float32)
+
+
+class ReachGymEnv(gym.Env):
+    """`reset(seed=...)` seeds the initial-state noise; `start_spread_rad` widens joint 1's start
+    (training curriculum only; evaluation uses the scenario's own noise)."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, scenario: Scenario, start_spread_rad: float = 0.0):
+        self.sim = ReachPegEnv(scenario)
+        self.start_spread_rad = start_spread_rad
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(8,), dtype=np.float32)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float32)
+        self._rng = np.random.default_rng()
+
+    def reset(self, *, seed: int | None = None, options=None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        self.sim.seed_episode(int(self._rng.integers(2**31)))
+        self.sim.reset()
+        if self.start_spread_rad > 0:
+            d = self.sim.sim.data._data
+            d.qpos[self.sim.arm_qpos_idx[0]] += self._rng.uniform(-1, 1) * self.start_spread_rad
+            self.sim.sim.forward()
+        return observation(self.sim), {}
+
+    def step(self, action):
+        _, reward, done, info = self.sim.step(np.asarray(action, dtype=np.float64))
+        truncated = self.sim.timestep >= self.sim.horizon
+        terminated = bool(done and not truncated)
+        info = dict(info)
+        info["is_success"] = bool(self.sim._check_success())
+        info["collided"] = self.sim.monitor.collided
+        return observation(self.sim), float(reward), terminated, truncated, info

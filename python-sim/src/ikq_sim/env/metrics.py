@@ -1,0 +1,152 @@
+"""Honest metrics from MuJoCo's own geometry: contacts at every substep and geom distances.
+
+Robot geoms are the arm's collision meshes, the gripper's collision geoms and the peg. The
+environment is the table, the mount (pedestal) and the obstacles; the yellow target may be
+touched. Self-collision counts for arm links that are not neighbours in the chain (the gripper
+and the peg count as one rigid link after the bracelet); gripper-internal contacts are ignored.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from ikq_sim import task_model
+
+GRIPPER_LINK = len(task_model.ARM_BODIES)  # link index of the gripper + peg rigid unit
+
+
+@dataclass
+class SceneGeoms:
+    """Geom ids by role, resolved once per compiled model."""
+
+    robot_geoms: np.ndarray  # moving robot geoms (arm links after the base, gripper, peg)
+    robot_link: dict[int, int]  # geom id -> link index (0 = base ... 7 = bracelet, 8 = gripper)
+    env_geoms: np.ndarray  # table + mount
+    obstacle_geoms: dict[int, list[int]]  # obstacle body id -> its geoms
+    target_geoms: set[int]
+    self_pairs: list[tuple[int, int]]
+    names: list[str]
+
+    @staticmethod
+    def from_model(m: mujoco.MjModel, obstacle_bodies: list[str], target_body: str) -> SceneGeoms:
+        def name(obj, i):
+            return mujoco.mj_id2name(m, obj, i) or f"#{i}"
+
+        names = [name(mujoco.mjtObj.mjOBJ_GEOM, g) for g in range(m.ngeom)]
+        body_names = [name(mujoco.mjtObj.mjOBJ_BODY, b) for b in range(m.nbody)]
+        arm_bodies = {task_model.ROBOT_PREFIX + b: i for i, b in enumerate(task_model.ARM_BODIES)}
+        obstacle_ids = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in obstacle_bodies}
+        target_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, target_body)
+        robot_link: dict[int, int] = {}
+        env: list[int] = []
+        obstacles: dict[int, list[int]] = {b: [] for b in obstacle_ids}
+        target: set[int] = set()
+        for g in range(m.ngeom):
+            if m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0:
+                continue  # visual only
+            b = int(m.geom_bodyid[g])
+            bname = body_names[b]
+            if bname in arm_bodies:
+                robot_link[g] = arm_bodies[bname]
+            elif bname.startswith(task_model.GRIPPER_PREFIX):
+                robot_link[g] = GRIPPER_LINK
+            elif b in obstacle_ids:
+                obstacles[b].append(g)
+            elif b == target_id:
+                target.add(g)
+            elif names[g] == "table_collision" or bname.startswith("fixed_mount"):
+                env.append(g)
+        moving = np.array(sorted(g for g, link in robot_link.items() if link > 0))
+        self_pairs = [
+            (a, b)
+            for a in sorted(robot_link)
+            for b in sorted(robot_link)
+            if a < b and abs(robot_link[a] - robot_link[b]) >= 2
+        ]
+        return SceneGeoms(moving, robot_link, np.array(env), obstacles, target, self_pairs, names)
+
+    def visible_obstacle_geoms(self, m: mujoco.MjModel) -> list[int]:
+        out: list[int] = []
+        for b, geoms in self.obstacle_geoms.items():
+            if m.body_pos[b][2] > -1.0:  # parked obstacles sit at z = -5
+                out.extend(geoms)
+        return out
+
+    def classify(self, g1: int, g2: int) -> str | None:
+        """'env', 'obstacle' or 'self' when a contact between g1 and g2 is a collision."""
+        r1, r2 = g1 in self.robot_link, g2 in self.robot_link
+        if r1 and r2:
+            l1, l2 = self.robot_link[g1], self.robot_link[g2]
+            return "self" if abs(l1 - l2) >= 2 else None
+        if not (r1 or r2):
+            return None
+        robot, other = (g1, g2) if r1 else (g2, g1)
+        if self.robot_link[robot] == 0 and other in set(self.env_geoms.tolist()):
+            return None  # the fixed base sits on its mount
+        if other in self.target_geoms:
+            return None  # touching the target is allowed
+        if any(other in gs for gs in self.obstacle_geoms.values()):
+            return "obstacle"
+        if other in set(self.env_geoms.tolist()):
+            return "env"
+        return None
+
+    def min_distance(self, m, d, distmax: float = 0.5) -> tuple[float, str]:
+        """Min signed distance (negative = penetration) robot vs environment, obstacles and
+        non-adjacent self pairs, and the pair's names. Bounding spheres prune far pairs."""
+        best, best_pair = distmax, ""
+        fromto = np.zeros(6)
+        others = np.concatenate([self.env_geoms, np.array(self.visible_obstacle_geoms(m), int)])
+        pairs = [(int(r), int(o)) for r in self.robot_geoms for o in others] + self.self_pairs
+        for a, b in pairs:
+            center_gap = np.linalg.norm(d.geom_xpos[a] - d.geom_xpos[b])
+            if center_gap - m.geom_rbound[a] - m.geom_rbound[b] >= best:
+                continue
+            dist = mujoco.mj_geomDistance(m, d, a, b, best, fromto)
+            if dist < best:
+                best, best_pair = dist, f"{self.names[a]}|{self.names[b]}"
+        return float(best), best_pair
+
+
+@dataclass
+class CollisionMonitor:
+    """Scans MuJoCo contacts at every physics substep; remembers the first collision."""
+
+    geoms: SceneGeoms
+    collided: bool = False
+    first_pair: str = ""
+    first_kind: str = ""
+    first_time_s: float = float("nan")
+    substeps: int = 0
+    contact_substeps: int = 0
+    _t0: float = field(default=0.0, repr=False)
+
+    def reset(self) -> None:
+        self.collided = False
+        self.first_pair = self.first_kind = ""
+        self.first_time_s = float("nan")
+        self.substeps = self.contact_substeps = 0
+        self._t0 = -1.0
+
+    def record_substep(self, m, d, time_s: float) -> None:
+        if self._t0 < 0:
+            self._t0 = time_s
+        self.substeps += 1
+        hit = False
+        for i in range(d.ncon):
+            c = d.contact[i]
+            if c.dist > 0:  # within margin but not touching
+                continue
+            kind = self.geoms.classify(int(c.geom1), int(c.geom2))
+            if kind is None:
+                continue
+            hit = True
+            if not self.collided:
+                self.collided = True
+                self.first_kind = kind
+                self.first_pair = f"{self.geoms.names[c.geom1]}|{self.geoms.names[c.geom2]}"
+                self.first_time_s = time_s - self._t0
+        self.contact_substeps += hit

@@ -1,0 +1,214 @@
+"""The reach task: Kinova3 + Robotiq85 holding a peg carries it above a yellow target block.
+
+A robosuite `ManipulationEnv`. Red box obstacles come from the scenario; they are static bodies,
+preloaded in the model and parked far away until their `appear_at_step` (robosuite cannot add
+bodies after load). Collisions are read from MuJoCo's contacts at every physics substep.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
+from robosuite.models.arenas import TableArena
+from robosuite.models.objects import BoxObject
+from robosuite.models.tasks import ManipulationTask
+
+from ikq_sim import task_model
+from ikq_sim.env.metrics import CollisionMonitor, SceneGeoms
+from ikq_sim.env.scenario import Scenario
+
+PARKED_POS_M = np.array([0.0, 0.0, -5.0])  # where an obstacle waits before it appears
+R_MAX = 1.5  # R_reach + 0.5 R_y_align + R_close_gripper at best (1 + 0.5 + 0)
+TERMINATE_FRACTION = 0.975
+GRIPPER_OPEN_PENALTY = -100.0
+# Success: the peg tip over the target's top face (xy within the face grown by this margin) and
+# no higher than SUCCESS_MAX_HEIGHT_M above it (touching the top counts).
+SUCCESS_XY_MARGIN_M = 0.01
+SUCCESS_MAX_HEIGHT_M = 0.05
+SUCCESS_MIN_DEPTH_M = 0.005
+
+
+class ReachPegEnv(ManipulationEnv):
+    """robosuite environment for one scenario (target, obstacles, initial state)."""
+
+    def __init__(self, scenario: Scenario, seed: int | None = None, **kwargs):
+        self.scenario = scenario
+        self._np_random = np.random.default_rng(seed)
+        self.monitor: CollisionMonitor | None = None
+        self._closed_gripper_qpos: np.ndarray | None = None
+        kwargs.setdefault("has_renderer", False)
+        kwargs.setdefault("has_offscreen_renderer", False)
+        kwargs.setdefault("use_camera_obs", False)
+        super().__init__(
+            robots=task_model.ROBOT,
+            gripper_types=task_model.GRIPPER,
+            controller_configs=task_model.controller_config(),
+            control_freq=task_model.CONTROL_FREQ_HZ,
+            horizon=scenario.horizon_steps,
+            ignore_done=False,
+            hard_reset=False,
+            initialization_noise=None,
+            **kwargs,
+        )
+
+    # ---- model -------------------------------------------------------------------------------
+    def _load_model(self):
+        super()._load_model()
+        robot = self.robots[0]
+        robot.robot_model.set_base_xpos(
+            robot.robot_model.base_xpos_offset["table"](task_model.TABLE_FULL_SIZE_M[0])
+        )
+        task_model.enable_arm_self_collision(robot.robot_model)
+        task_model.attach_peg(robot.gripper["right"])
+        arena = TableArena(
+            table_full_size=task_model.TABLE_FULL_SIZE_M,
+            table_offset=task_model.TABLE_OFFSET_M,
+        )
+        arena.set_origin([0, 0, 0])
+        t = self.scenario.target
+        self.target_obj = BoxObject(
+            name="target", size=t.half_extents_m, rgba=[1.0, 0.85, 0.1, 1.0], joints=None
+        )
+        self.target_obj.get_obj().set("pos", " ".join(map(str, t.center_m)))
+        self.target_obj.get_obj().set("quat", " ".join(map(str, t.quat_wxyz)))
+        self.obstacle_objs = []
+        for o in self.scenario.obstacles:
+            obj = BoxObject(
+                name=f"obstacle_{o.id}", size=o.half_extents_m, rgba=[0.85, 0.1, 0.1, 1.0],
+                joints=None,
+            )
+            obj.get_obj().set("pos", " ".join(map(str, PARKED_POS_M)))
+            obj.get_obj().set("quat", " ".join(map(str, o.quat_wxyz)))
+            self.obstacle_objs.append(obj)
+        self.model = ManipulationTask(
+            mujoco_arena=arena,
+            mujoco_robots=[robot.robot_model],
+            mujoco_objects=[self.target_obj, *self.obstacle_objs],
+        )
+        task_model.add_contact_excludes(self.model)
+
+    def _setup_references(self):
+        super()._setup_references()
+        m = self.sim.model._model
+        self.scene_geoms = SceneGeoms.from_model(
+            m,
+            obstacle_bodies=[o.root_body for o in self.obstacle_objs],
+            target_body=self.target_obj.root_body,
+        )
+        self.obstacle_body_ids = [
+            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, o.root_body) for o in self.obstacle_objs
+        ]
+        self.peg_geom_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, task_model.peg_geom_name())
+        self.eef_body_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, task_model.EEF_BODY)
+        self.arm_qpos_idx = np.array(self.robots[0]._ref_joint_pos_indexes)
+        self.arm_qvel_idx = np.array(self.robots[0]._ref_joint_vel_indexes)
+        self.gripper_qpos_idx = np.array(self.robots[0]._ref_gripper_joint_pos_indexes["right"])
+        self.monitor = CollisionMonitor(self.scene_geoms)
+
+    # ---- episode -----------------------------------------------------------------------------
+    def seed_episode(self, seed: int) -> None:
+        """Re-seed the initial-state noise (call before reset for reproducible episodes)."""
+        self._np_random = np.random.default_rng(seed)
+
+    def _reset_internal(self):
+        super()._reset_internal()
+        q0 = np.asarray(self.scenario.initial_q_rad)
+        noise = self._np_random.uniform(-1, 1, size=7) * self.scenario.noise_rad
+        d = self.sim.data._data
+        m = self.sim.model._model
+        d.qpos[self.arm_qpos_idx] = q0 + noise
+        d.qvel[self.arm_qvel_idx] = 0.0
+        for i, bid in enumerate(self.obstacle_body_ids):
+            self._place_obstacle(i, bid, visible=self.scenario.obstacles[i].appear_at_step == 0)
+        gripper = self.robots[0].gripper["right"]
+        if self._closed_gripper_qpos is None:
+            self._closed_gripper_qpos = self._settle_closed_gripper()
+        d.qpos[self.gripper_qpos_idx] = self._closed_gripper_qpos
+        d.qvel[:] = 0.0
+        gripper.current_action = np.ones(2)
+        mujoco.mj_forward(m, d)
+        self.monitor.reset()
+
+    def _settle_closed_gripper(self) -> np.ndarray:
+        """Close the gripper on the peg once (arm frozen) and remember the finger positions."""
+        m, d = self.sim.model._model, self.sim.data._data
+        arm_q = d.qpos[self.arm_qpos_idx].copy()
+        gripper = self.robots[0].gripper["right"]
+        act = self.robots[0]._ref_actuators_indexes_dict[self.robots[0].get_gripper_name("right")]
+        ctrl_range = m.actuator_ctrlrange[act]
+        for _ in range(600):
+            d.qpos[self.arm_qpos_idx] = arm_q
+            d.qvel[self.arm_qvel_idx] = 0.0
+            d.ctrl[act] = ctrl_range[:, 1]  # fully closed command
+            mujoco.mj_step(m, d)
+        del gripper
+        return d.qpos[self.gripper_qpos_idx].copy()
+
+    def _place_obstacle(self, i: int, body_id: int, visible: bool) -> None:
+        m = self.sim.model._model
+        o = self.scenario.obstacles[i]
+        m.body_pos[body_id] = np.asarray(o.center_m) if visible else PARKED_POS_M
+
+    def _pre_action(self, action, policy_step=False):
+        # Runs once per physics substep, after the collision pass: count contacts here.
+        self.monitor.record_substep(self.sim.model._model, self.sim.data._data, self.sim.data.time)
+        super()._pre_action(action, policy_step)
+
+    def _post_action(self, action):
+        reward, done, info = super()._post_action(action)
+        step = self.timestep
+        for i, bid in enumerate(self.obstacle_body_ids):
+            if self.scenario.obstacles[i].appear_at_step == step:
+                self._place_obstacle(i, bid, visible=True)
+                mujoco.mj_forward(self.sim.model._model, self.sim.data._data)
+        if self._reward_terms()["total"] >= TERMINATE_FRACTION * R_MAX:
+            done = True
+        return reward, done, info
+
+    # ---- task quantities ---------------------------------------------------------------------
+    def arm_q(self) -> np.ndarray:
+        return self.sim.data._data.qpos[self.arm_qpos_idx].copy()
+
+    def arm_qd(self) -> np.ndarray:
+        return self.sim.data._data.qvel[self.arm_qvel_idx].copy()
+
+    def peg_tip_m(self) -> np.ndarray:
+        d = self.sim.data._data
+        rot = d.xmat[self.eef_body_id].reshape(3, 3)
+        return d.xpos[self.eef_body_id] + rot @ task_model.peg_tip_local_m()
+
+    def eef_m(self) -> np.ndarray:
+        return self.sim.data._data.xpos[self.eef_body_id].copy()
+
+    def peg_grasped(self) -> bool:
+        return bool(self._check_grasp(self.robots[0].gripper["right"], [task_model.peg_geom_name()]))
+
+    def _reward_terms(self) -> dict:
+        goal = np.asarray(self.scenario.goal_m)
+        r_reach = 1.0 - np.tanh(10.0 * np.linalg.norm(self.peg_tip_m() - goal))
+        r_y = 1.0 - np.tanh(10.0 * abs(self.eef_m()[1] - goal[1]))
+        r_grip = 0.0 if self.peg_grasped() else GRIPPER_OPEN_PENALTY
+        return {"reach": r_reach, "y_align": r_y, "close_gripper": r_grip,
+                "total": r_reach + 0.5 * r_y + r_grip}
+
+    def reward(self, action=None):
+        """Appendix E: R_reach + 0.5 R_y_align + R_close_gripper, normalised by R_MAX; at >= 97.5 %
+        the step earns the full reward (1.0) and the episode ends."""
+        total = self._reward_terms()["total"]
+        if total >= TERMINATE_FRACTION * R_MAX:
+            return 1.0
+        return total / R_MAX
+
+    def _check_success(self):
+        t = self.scenario.target
+        tip = self.peg_tip_m()
+        top = t.center_m[2] + t.half_extents_m[2]
+        dx = abs(tip[0] - t.center_m[0]) <= t.half_extents_m[0] + SUCCESS_XY_MARGIN_M
+        dy = abs(tip[1] - t.center_m[1]) <= t.half_extents_m[1] + SUCCESS_XY_MARGIN_M
+        dz = top - SUCCESS_MIN_DEPTH_M <= tip[2] <= top + SUCCESS_MAX_HEIGHT_M
+        return bool(dx and dy and dz)
+
+    def min_distance_m(self, distmax: float = 0.5) -> tuple[float, str]:
+        """Closest distance between robot geoms and table/obstacle geoms (MuJoCo's geometry)."""
+        return self.scene_geoms.min_distance(self.sim.model._model, self.sim.data._data, distmax)

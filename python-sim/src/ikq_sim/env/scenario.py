@@ -1,0 +1,160 @@
+"""Scenario files: the target, zero or more box obstacles, the initial state and its noise.
+
+Shipped scenarios are package data, loaded by name (`middle`); any other file loads by path.
+World frame, metres, radians. Errors name the offending field.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+from ikq_sim import task_model
+
+SHIPPED = ("train", "middle", "partial-block", "far-away")
+
+
+class ScenarioError(ValueError):
+    """A scenario file is missing, unreadable or has an invalid field."""
+
+
+@dataclass(frozen=True)
+class Box:
+    id: str
+    center_m: tuple[float, float, float]
+    half_extents_m: tuple[float, float, float]
+    quat_wxyz: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    appear_at_step: int = 0
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    target: Box
+    obstacles: tuple[Box, ...] = ()
+    initial_q_rad: tuple[float, ...] = task_model.INITIAL_Q_RAD
+    noise_rad: float = 0.02
+    horizon_steps: int = 200
+    goal_height_m: float = 0.02
+    source: str = field(default="", compare=False)
+
+    @property
+    def goal_m(self) -> tuple[float, float, float]:
+        """The point the peg tip is sent to: above the centre of the target's top face."""
+        c, h = self.target.center_m, self.target.half_extents_m
+        return (c[0], c[1], c[2] + h[2] + self.goal_height_m)
+
+
+def _vec(table: dict, key: str, n: int, where: str, positive: bool = False) -> tuple[float, ...]:
+    if key not in table:
+        raise ScenarioError(f"{where}.{key}: missing (expected {n} numbers)")
+    v = table[key]
+    if not isinstance(v, list) or len(v) != n:
+        raise ScenarioError(f"{where}.{key}: expected a list of {n} numbers, got {v!r}")
+    out = []
+    for i, x in enumerate(v):
+        if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
+            raise ScenarioError(f"{where}.{key}[{i}]: expected a finite number, got {x!r}")
+        if positive and x <= 0:
+            raise ScenarioError(f"{where}.{key}[{i}]: must be > 0, got {x!r}")
+        out.append(float(x))
+    return tuple(out)
+
+
+def _check_keys(table: dict, allowed: set[str], where: str) -> None:
+    unknown = sorted(set(table) - allowed)
+    if unknown:
+        raise ScenarioError(
+            f"{where}: unknown field(s) {unknown}; valid fields: {sorted(allowed)}"
+        )
+
+
+def _box(table: dict, where: str, default_id: str) -> Box:
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{where}: expected a table")
+    _check_keys(table, {"id", "center_m", "half_extents_m", "quat_wxyz", "appear_at_step"}, where)
+    box_id = table.get("id", default_id)
+    if not isinstance(box_id, str) or not box_id or not box_id.replace("-", "_").isidentifier():
+        raise ScenarioError(f"{where}.id: expected a name of letters, digits, - or _, got {box_id!r}")
+    quat = (1.0, 0.0, 0.0, 0.0)
+    if "quat_wxyz" in table:
+        quat = _vec(table, "quat_wxyz", 4, where)
+        norm = math.sqrt(sum(q * q for q in quat))
+        if abs(norm - 1.0) > 1e-6:
+            raise ScenarioError(f"{where}.quat_wxyz: must be a unit quaternion, norm is {norm:.6g}")
+    step = table.get("appear_at_step", 0)
+    if isinstance(step, bool) or not isinstance(step, int) or step < 0:
+        raise ScenarioError(f"{where}.appear_at_step: expected an integer >= 0, got {step!r}")
+    return Box(
+        id=box_id,
+        center_m=_vec(table, "center_m", 3, where),
+        half_extents_m=_vec(table, "half_extents_m", 3, where, positive=True),
+        quat_wxyz=quat,
+        appear_at_step=step,
+    )
+
+
+def parse(doc: dict, source: str = "<memory>") -> Scenario:
+    """Build a Scenario from a parsed TOML document."""
+    _check_keys(doc, {"name", "target", "obstacles", "initial", "episode"}, "scenario")
+    name = doc.get("name")
+    if not isinstance(name, str) or not name:
+        raise ScenarioError("name: missing or not a string")
+    if "target" not in doc:
+        raise ScenarioError("target: missing table [target]")
+    target = _box(doc["target"], "target", "target")
+    raw_obstacles = doc.get("obstacles", [])
+    if not isinstance(raw_obstacles, list):
+        raise ScenarioError("obstacles: expected an array of tables [[obstacles]]")
+    obstacles = tuple(_box(o, f"obstacles[{i}]", f"obstacle{i}") for i, o in enumerate(raw_obstacles))
+    ids = [o.id for o in obstacles]
+    if len(set(ids)) != len(ids):
+        raise ScenarioError(f"obstacles: ids must be unique, got {ids}")
+    initial = doc.get("initial", {})
+    _check_keys(initial, {"q_rad", "noise_rad"}, "initial")
+    q = _vec(initial, "q_rad", 7, "initial") if "q_rad" in initial else task_model.INITIAL_Q_RAD
+    noise = initial.get("noise_rad", 0.02)
+    if isinstance(noise, bool) or not isinstance(noise, int | float) or not 0 <= noise <= 0.5:
+        raise ScenarioError(f"initial.noise_rad: expected a number in [0, 0.5], got {noise!r}")
+    episode = doc.get("episode", {})
+    _check_keys(episode, {"horizon_steps", "goal_height_m"}, "episode")
+    horizon = episode.get("horizon_steps", 200)
+    if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon <= 0:
+        raise ScenarioError(f"episode.horizon_steps: expected an integer > 0, got {horizon!r}")
+    goal_h = episode.get("goal_height_m", 0.02)
+    if isinstance(goal_h, bool) or not isinstance(goal_h, int | float) or not 0 <= goal_h <= 0.3:
+        raise ScenarioError(f"episode.goal_height_m: expected a number in [0, 0.3], got {goal_h!r}")
+    return Scenario(
+        name=name,
+        target=target,
+        obstacles=obstacles,
+        initial_q_rad=q,
+        noise_rad=float(noise),
+        horizon_steps=horizon,
+        goal_height_m=float(goal_h),
+        source=source,
+    )
+
+
+def load(name_or_path: str | Path) -> Scenario:
+    """Load a shipped scenario by name, or any scenario file by path."""
+    text_source = str(name_or_path)
+    if text_source in SHIPPED:
+        res = resources.files("ikq_sim") / "scenarios" / f"{text_source}.toml"
+        text = res.read_text(encoding="utf-8")
+    else:
+        path = Path(name_or_path)
+        if not path.is_file():
+            raise ScenarioError(
+                f"scenario {text_source!r}: not a shipped name ({', '.join(SHIPPED)}) "
+                "and no such file"
+            )
+        text = path.read_text(encoding="utf-8")
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"scenario {text_source!r}: invalid TOML: {e}") from e
+    return parse(doc, source=text_source)

@@ -1,0 +1,376 @@
+"""`ikq-export-model`: write the corrector's robot model from the MJCF robosuite compiles.
+
+Reads the compiled MuJoCo model of the task (Kinova3 + Robotiq85 holding the peg, mounted where
+the task mounts it, see `ikq_sim.task_model`) and writes, into --out:
+
+- `kinova3_peg.urdf`: link frames, joint axes, position limits, velocity limits, and one
+  collision capsule per link that encloses that link's MuJoCo collision geometry (vertices of
+  the collision meshes, corners of boxes; the gripper in its closed-on-peg and fully closed
+  states; the peg itself), grown by a small margin.
+- `kinova3_peg.scene.json`: the fixed environment (table, mount) as boxes, the self-collision
+  pairs to check (allowed-collision matrix made by sampling, like MoveIt's SRDF), the three
+  failsafe presets, and where they came from.
+
+Regenerating is deterministic (fixed seed); a test fails when the committed files are stale.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from ikq_sim import task_model
+
+MODEL_NAME = "kinova3_peg"
+ENCLOSE_MARGIN_M = 0.002
+ACM_SAMPLES = 4000
+ACM_SEED = 7
+ACM_NEVER_CLOSE_M = 0.01  # a link pair whose MuJoCo geometry never comes this close is skipped
+FAILSAFE_CLEARANCE_M = 0.10  # presets must clear the table and the mount by this much
+DEFAULT_OUT = Path(__file__).resolve().parents[4] / "services" / "ikinqp" / "model"
+
+LINKS = [
+    "base", "shoulder", "half_arm_1", "half_arm_2", "forearm", "wrist_1", "wrist_2", "bracelet",
+    "eef",
+]
+
+
+def fmt(x: float) -> str:
+    return repr(float(x)) if x != 0 else "0"
+
+
+def vec(v) -> str:
+    return " ".join(fmt(x) for x in v)
+
+
+def quat_to_rpy(q: np.ndarray) -> np.ndarray:
+    """MuJoCo quaternion (w, x, y, z) -> URDF roll-pitch-yaw (R = Rz(yaw) Ry(pitch) Rx(roll))."""
+    mat = np.zeros(9)
+    mujoco.mju_quat2Mat(mat, q)
+    r = mat.reshape(3, 3)
+    pitch = math.asin(-max(-1.0, min(1.0, r[2, 0])))
+    if abs(r[2, 0]) < 1 - 1e-12:
+        roll = math.atan2(r[2, 1], r[2, 2])
+        yaw = math.atan2(r[1, 0], r[0, 0])
+    else:  # gimbal lock: put everything in yaw
+        roll = 0.0
+        yaw = math.atan2(-r[0, 1], r[1, 1])
+    return np.array([roll, pitch, yaw])
+
+
+def body_pose(m, d, body: str) -> tuple[np.ndarray, np.ndarray]:
+    b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body)
+    return d.xpos[b].copy(), d.xmat[b].reshape(3, 3).copy()
+
+
+def relative(pa, ra, pb, rb) -> tuple[np.ndarray, np.ndarray]:
+    """Pose of frame b in frame a (position, quaternion wxyz)."""
+    p = ra.T @ (pb - pa)
+    r = ra.T @ rb
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, r.reshape(-1))
+    return p, q
+
+
+def geom_points_world(m, d, g: int) -> np.ndarray:
+    """Points whose convex hull contains the geom (mesh vertices, box corners, capsule ends)."""
+    pos, rot = d.geom_xpos[g], d.geom_xmat[g].reshape(3, 3)
+    t = m.geom_type[g]
+    size = m.geom_size[g]
+    if t == mujoco.mjtGeom.mjGEOM_MESH:
+        mid = m.geom_dataid[g]
+        adr, n = m.mesh_vertadr[mid], m.mesh_vertnum[mid]
+        local = m.mesh_vert[adr : adr + n]
+    elif t == mujoco.mjtGeom.mjGEOM_BOX:
+        local = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * size
+    else:
+        raise ValueError(f"unsupported collision geom type {t} for geom {g}")
+    return pos + local @ rot.T
+
+
+def fit_capsule(points: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """A capsule (segment a-b, radius) that encloses every point: tries the principal direction
+    and the frame's axes, keeps the smallest. The radius is the largest distance from the axis,
+    the segment as short as that radius allows."""
+    _, _, vt = np.linalg.svd(points - points.mean(axis=0))
+    fits = [_fit_along(points, axis, margin) for axis in (vt[0], *np.eye(3))]
+    return min(fits, key=lambda f: capsule_volume(*f))
+
+
+def _fit_along(points: np.ndarray, axis: np.ndarray, margin: float):
+    c = points.mean(axis=0)
+    rel = points - c
+    t = rel @ axis
+    perp = rel - np.outer(t, axis)
+    # centre the axis in the cross-section (move towards the farthest point, shrinking steps)
+    for step in np.geomspace(0.2, 1e-4, 60):
+        rho = np.linalg.norm(perp, axis=1)
+        shift = perp[np.argmax(rho)] * step
+        c = c + shift
+        perp = perp - shift
+    rel = points - c
+    t = rel @ axis
+    perp = rel - np.outer(t, axis)
+    rho = np.linalg.norm(perp, axis=1)
+    r = float(rho.max())
+    slack = np.sqrt(np.maximum(r * r - rho * rho, 0.0))
+    t_hi = float(np.max(t - slack))
+    t_lo = float(np.min(t + slack))
+    if t_lo > t_hi:
+        t_lo = t_hi = 0.5 * (t_lo + t_hi)
+    return c + t_lo * axis, c + t_hi * axis, r + margin
+
+
+def capsule_volume(a, b, r) -> float:
+    return math.pi * r * r * float(np.linalg.norm(b - a)) + 4.0 / 3.0 * math.pi * r**3
+
+
+def fit_two_capsules(points: np.ndarray, axis: int, margin: float):
+    """Split the points across `axis` where two enclosing capsules have the least volume
+    (the gripper: palm and closed fingers)."""
+    best = None
+    for cut in np.quantile(points[:, axis], np.linspace(0.15, 0.85, 29)):
+        parts = points[points[:, axis] <= cut], points[points[:, axis] > cut]
+        if min(len(p) for p in parts) < 8:
+            continue
+        caps = [fit_capsule(p, margin) for p in parts]
+        vol = sum(capsule_volume(*c) for c in caps)
+        if best is None or vol < best[0]:
+            best = (vol, caps, parts)
+    _, caps, parts = best
+    assert all(capsule_encloses(*c, p) for c, p in zip(caps, parts, strict=True))
+    return caps
+
+
+def capsule_encloses(a, b, r, points, tol=1e-9) -> bool:
+    ab = b - a
+    denom = float(ab @ ab)
+    s = np.clip(((points - a) @ ab) / denom, 0, 1) if denom > 0 else np.zeros(len(points))
+    closest = a + np.outer(s, ab)
+    return bool(np.all(np.linalg.norm(points - closest, axis=1) <= r + tol))
+
+
+def build_env():
+    from ikq_sim.env.reach_env import ReachPegEnv
+    from ikq_sim.env.scenario import load
+
+    env = ReachPegEnv(load("train"), seed=0)
+    env.reset()
+    return env
+
+
+def export(out: Path) -> dict:
+    env = build_env()
+    m, d = env.sim.model._model, env.sim.data._data
+    p = task_model.ROBOT_PREFIX
+    arm_bodies = [p + b for b in task_model.ARM_BODIES]
+    q_home = np.asarray(task_model.INITIAL_Q_RAD)
+    d.qpos[env.arm_qpos_idx] = q_home
+    mujoco.mj_forward(m, d)
+
+    # ---- kinematic chain ---------------------------------------------------------------------
+    world_base_p, world_base_r = body_pose(m, d, arm_bodies[0])
+    base_q = np.zeros(4)
+    mujoco.mju_mat2Quat(base_q, world_base_r.reshape(-1))
+    # joint frames are body frames at q = 0: compute them with all arm joints at zero
+    d.qpos[env.arm_qpos_idx] = 0.0
+    mujoco.mj_forward(m, d)
+    frames = [body_pose(m, d, b) for b in arm_bodies] + [body_pose(m, d, task_model.EEF_BODY)]
+    joints = []
+    for i, jname in enumerate(task_model.ARM_JOINTS):
+        jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, p + jname)
+        if np.linalg.norm(m.jnt_pos[jid]) > 1e-12:
+            raise RuntimeError(f"joint {jname} has an offset anchor; the exporter assumes none")
+        origin_p, origin_q = relative(*frames[i], *frames[i + 1])
+        limited = bool(m.jnt_limited[jid])
+        lo, hi = (m.jnt_range[jid] if limited else (-task_model.CONTINUOUS_RANGE_RAD,
+                                                      task_model.CONTINUOUS_RANGE_RAD))
+        joints.append({
+            "name": jname, "parent": LINKS[i], "child": LINKS[i + 1],
+            "xyz": origin_p, "rpy": quat_to_rpy(origin_q), "axis": m.jnt_axis[jid],
+            "lower": float(lo), "upper": float(hi), "limited": limited,
+            "velocity": task_model.VELOCITY_LIMITS_RAD_S[i],
+        })
+    eef_p, eef_q = relative(*frames[7], *frames[8])
+
+    # ---- collision capsules ------------------------------------------------------------------
+    d.qpos[env.arm_qpos_idx] = q_home
+    mujoco.mj_forward(m, d)
+    sg = env.scene_geoms
+    capsules: dict[str, list[tuple[np.ndarray, np.ndarray, float]]] = {}
+    for li, body in enumerate(arm_bodies):
+        bp, br = body_pose(m, d, body)
+        pts = np.concatenate([geom_points_world(m, d, g) for g, link in sg.robot_link.items()
+                              if link == li])
+        local = (pts - bp) @ br
+        a, b, r = fit_capsule(local, ENCLOSE_MARGIN_M)
+        assert capsule_encloses(a, b, r, local)
+        capsules[LINKS[li]] = [(a, b, r)]
+    # gripper: union over the closed-on-peg and the fully closed finger states, eef frame
+    gripper_geoms = [g for g, link in sg.robot_link.items()
+                     if link == len(arm_bodies) and g != env.peg_geom_id]
+    pts = []
+    closed = env._closed_gripper_qpos
+    fully = np.array([m.jnt_range[m.dof_jntid[i]][1] if m.jnt_limited[m.dof_jntid[i]] else 0.0
+                      for i in env.gripper_qpos_idx])
+    for gq in (closed, fully, 0.5 * (closed + fully)):
+        d.qpos[env.gripper_qpos_idx] = gq
+        mujoco.mj_forward(m, d)
+        ep, er = body_pose(m, d, task_model.EEF_BODY)
+        for g in gripper_geoms:
+            pts.append((geom_points_world(m, d, g) - ep) @ er)
+    d.qpos[env.gripper_qpos_idx] = closed
+    mujoco.mj_forward(m, d)
+    pts = np.concatenate(pts)
+    gripper_caps = fit_two_capsules(pts, axis=2, margin=ENCLOSE_MARGIN_M)
+    peg_a, peg_b = np.array(task_model.PEG_FROM_LOCAL_M), np.array(task_model.PEG_TO_LOCAL_M)
+    capsules["eef"] = [*gripper_caps, (peg_a, peg_b, task_model.PEG_RADIUS_M + ENCLOSE_MARGIN_M)]
+
+    # ---- fixed environment boxes -------------------------------------------------------------
+    env_boxes = []
+    for g in sg.env_geoms:
+        name = sg.names[g]
+        t = m.geom_type[g]
+        size = m.geom_size[g].copy()
+        if t == mujoco.mjtGeom.mjGEOM_CYLINDER:
+            size = np.array([size[0], size[0], size[1]])  # enclose the cylinder
+        elif t != mujoco.mjtGeom.mjGEOM_BOX:
+            raise RuntimeError(f"environment geom {name} has unsupported type {t}")
+        q = np.zeros(4)
+        mujoco.mju_mat2Quat(q, d.geom_xmat[g])
+        env_boxes.append({"id": name.replace("_collision", "").replace("_col", ""),
+                          "center_m": d.geom_xpos[g].tolist(),
+                          "half_extents_m": (size + ENCLOSE_MARGIN_M).tolist(),
+                          "quat_wxyz": q.tolist()})
+
+    # ---- allowed-collision matrix by sampling MuJoCo's own geometry --------------------------
+    # A non-adjacent link pair is checked when its collision geometry (meshes, gripper, peg)
+    # comes within ACM_NEVER_CLOSE_M in some sampled configuration; otherwise it never touches.
+    rng = np.random.default_rng(ACM_SEED)
+    limited = np.array([j["limited"] for j in joints])
+    lo_s = np.where(limited, [j["lower"] for j in joints], -math.pi)
+    hi_s = np.where(limited, [j["upper"] for j in joints], math.pi)
+    geoms_of = {li: [g for g, link in sg.robot_link.items() if link == li]
+                for li in range(len(LINKS))}
+    link_pairs = [(i, j) for i in range(len(LINKS)) for j in range(i + 2, len(LINKS))]
+    min_d = dict.fromkeys(link_pairs, np.inf)
+    fromto = np.zeros(6)
+    for _ in range(ACM_SAMPLES):
+        d.qpos[env.arm_qpos_idx] = rng.uniform(lo_s, hi_s)
+        mujoco.mj_kinematics(m, d)
+        for pair in link_pairs:
+            for g1 in geoms_of[pair[0]]:
+                for g2 in geoms_of[pair[1]]:
+                    dist = mujoco.mj_geomDistance(m, d, g1, g2, ACM_NEVER_CLOSE_M, fromto)
+                    min_d[pair] = min(min_d[pair], dist)
+    checked = {(LINKS[i], LINKS[j]) for (i, j), v in min_d.items() if v < ACM_NEVER_CLOSE_M}
+    never = {(LINKS[i], LINKS[j]) for (i, j), v in min_d.items() if v >= ACM_NEVER_CLOSE_M}
+
+    # ---- failsafe presets: high above the left / centre / right third of the table ----------
+    presets = {}
+    for side, q1 in (("left", -0.9), ("center", 0.0), ("right", 0.9)):
+        q = np.array([q1, 0.3, 0.0, 1.6, 0.0, 1.242, -math.pi / 2])
+        presets[side] = q.tolist()
+
+    out.mkdir(parents=True, exist_ok=True)
+    urdf = write_urdf(joints, world_base_p, base_q, eef_p, eef_q, capsules)
+    (out / f"{MODEL_NAME}.urdf").write_text(urdf)
+    table = next(b for b in env_boxes if b["id"] == "table")
+    scene = {
+        "model": MODEL_NAME,
+        "generated_by": "ikq-export-model (python-sim/src/ikq_sim/export/robot_model.py)",
+        "source": {"robosuite": __import__("robosuite").__version__, "mujoco": mujoco.__version__,
+                   "robot": task_model.ROBOT, "gripper": task_model.GRIPPER},
+        "enclose_margin_m": ENCLOSE_MARGIN_M,
+        "environment": env_boxes,
+        "self_collision": {
+            "check": sorted([list(k) for k in checked]),
+            "excluded_never_close": sorted([list(k) for k in never]),
+            "samples": ACM_SAMPLES,
+            "never_close_m": ACM_NEVER_CLOSE_M,
+        },
+        "failsafe": {
+            "presets_rad": presets,
+            "table_center_y_m": table["center_m"][1],
+            "table_width_m": 2 * (table["half_extents_m"][1] - ENCLOSE_MARGIN_M),
+            "side_link": "eef",
+            "clearance_m": FAILSAFE_CLEARANCE_M,
+        },
+    }
+    (out / f"{MODEL_NAME}.scene.json").write_text(json.dumps(scene, indent=2) + "\n")
+    return scene
+
+
+def write_urdf(joints, base_p, base_q, eef_p, eef_q, capsules) -> str:
+    lines = ['<?xml version="1.0"?>',
+             "<!-- Generated by ikq-export-model from robosuite's compiled MJCF; do not edit. -->",
+             f'<robot name="{MODEL_NAME}">', '  <link name="world"/>']
+    for link in LINKS:
+        lines.append(f'  <link name="{link}">')
+        for a, b, r in capsules.get(link, []):
+            lines += capsule_xml(a, b, r)
+        lines.append("  </link>")
+    lines += ['  <joint name="world_to_base" type="fixed">',
+              f'    <parent link="world"/>\n    <child link="base"/>',
+              f'    <origin xyz="{vec(base_p)}" rpy="{vec(quat_to_rpy(base_q))}"/>', "  </joint>"]
+    for j in joints:
+        kind = "revolute" if j["limited"] else "continuous"
+        lines += [f'  <joint name="{j["name"]}" type="{kind}">',
+                  f'    <parent link="{j["parent"]}"/>\n    <child link="{j["child"]}"/>',
+                  f'    <origin xyz="{vec(j["xyz"])}" rpy="{vec(j["rpy"])}"/>',
+                  f'    <axis xyz="{vec(j["axis"])}"/>',
+                  f'    <limit lower="{fmt(j["lower"])}" upper="{fmt(j["upper"])}" '
+                  f'effort="30" velocity="{fmt(j["velocity"])}"/>',
+                  "  </joint>"]
+    lines += ['  <joint name="bracelet_to_eef" type="fixed">',
+              '    <parent link="bracelet"/>\n    <child link="eef"/>',
+              f'    <origin xyz="{vec(eef_p)}" rpy="{vec(quat_to_rpy(eef_q))}"/>', "  </joint>",
+              "</robot>", ""]
+    return "\n".join(lines)
+
+
+def capsule_xml(a, b, r) -> list[str]:
+    """URDF capsule: along the local z axis, centred at the origin; `length` is the segment."""
+    a, b = np.asarray(a), np.asarray(b)
+    length = float(np.linalg.norm(b - a))
+    z = (b - a) / length if length > 1e-12 else np.array([0.0, 0.0, 1.0])
+    # rotation taking +z to the axis
+    v = np.cross([0.0, 0.0, 1.0], z)
+    s, c = np.linalg.norm(v), float(z[2])
+    if s < 1e-12:
+        rot = np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+    else:
+        k = v / s
+        kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+        rot = np.eye(3) + s * kx + (1 - c) * kx @ kx
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, rot.reshape(-1))
+    mid = 0.5 * (a + b)
+    return ["    <collision>",
+            f'      <origin xyz="{vec(mid)}" rpy="{vec(quat_to_rpy(q))}"/>',
+            f'      <geometry><capsule radius="{fmt(r)}" length="{fmt(length)}"/></geometry>',
+            "    </collision>"]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="ikq-export-model", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", type=Path, default=DEFAULT_OUT,
+                    help=f"output directory (default: {DEFAULT_OUT})")
+    args = ap.parse_args(argv)
+    scene = export(args.out)
+    sc = scene["self_collision"]
+    print(f"ikq-export-model: wrote {args.out}/{MODEL_NAME}.urdf and .scene.json; "
+          f"{len(sc['check'])} self pairs checked, "
+          f"{len(sc['excluded_never_close'])} never close")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,119 @@
+"""`ikq-train`: SAC (Stable-Baselines3) on the obstacle-free `train` scenario.
+
+Single-threaded torch (two threads beside the simulator were erratic and up to 10x slower here).
+Checkpoints (model + replay buffer) every --checkpoint-every steps into --out; --resume continues
+from the latest. The deterministic actor is exported to numpy (`policy.npz`) at every checkpoint.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections import deque
+from pathlib import Path
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="ikq-train", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--scenario", default="train", help="shipped name or path (default: train)")
+    p.add_argument("--steps", type=int, default=300_000, help="total environment steps")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, default=Path("runs/train"), help="checkpoint directory")
+    p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint")
+    p.add_argument("--checkpoint-every", type=int, default=10_000)
+    p.add_argument("--start-spread-rad", type=float, default=0.6,
+                   help="training curriculum: uniform spread of joint 1's start (rad)")
+    p.add_argument("--learning-starts", type=int, default=2_000)
+    p.add_argument("--batch-size", type=int, default=256)
+    p.add_argument("--gamma", type=float, default=0.98)
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    try:
+        import torch
+        from stable_baselines3 import SAC
+        from stable_baselines3.common.callbacks import BaseCallback
+    except ImportError:
+        print("ikq-train needs the [train] extra: pip install 'ikq-sim[train]'", file=sys.stderr)
+        return 2
+    from tqdm import tqdm
+
+    from ikq_sim.env.gym_env import ReachGymEnv
+    from ikq_sim.env.scenario import ScenarioError, load
+    from ikq_sim.policy.numpy_policy import from_sb3
+
+    torch.set_num_threads(1)
+    try:
+        scenario = load(args.scenario)
+    except ScenarioError as e:
+        print(f"ikq-train: {e}", file=sys.stderr)
+        return 2
+    args.out.mkdir(parents=True, exist_ok=True)
+    env = ReachGymEnv(scenario, start_spread_rad=args.start_spread_rad)
+    latest = args.out / "latest.zip"
+    if args.resume and latest.exists():
+        model = SAC.load(latest, env=env, device="cpu")
+        buf = args.out / "latest_replay.pkl"
+        if buf.exists():
+            model.load_replay_buffer(buf)
+        reset_timesteps = False
+    else:
+        model = SAC("MlpPolicy", env, seed=args.seed, device="cpu", verbose=0,
+                    learning_starts=args.learning_starts, batch_size=args.batch_size,
+                    gamma=args.gamma, buffer_size=1_000_000)
+        reset_timesteps = True
+    done_steps = 0 if reset_timesteps else model.num_timesteps
+    log_path = args.out / "progress.jsonl"
+
+    class Progress(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.bar = tqdm(total=args.steps, initial=done_steps, disable=args.no_progress,
+                            unit="step", dynamic_ncols=True)
+            self.returns: deque = deque(maxlen=50)
+            self.successes: deque = deque(maxlen=50)
+            self.ep_return = 0.0
+            self.t0 = time.time()
+
+        def _on_step(self) -> bool:
+            self.bar.update(1)
+            self.ep_return += float(self.locals["rewards"][0])
+            if self.locals["dones"][0]:
+                info = self.locals["infos"][0]
+                self.returns.append(self.ep_return)
+                self.successes.append(float(info.get("is_success", False)))
+                self.ep_return = 0.0
+                sr = sum(self.successes) / len(self.successes)
+                ret = sum(self.returns) / len(self.returns)
+                self.bar.set_postfix(success=f"{sr:.2f}", ret=f"{ret:.1f}")
+            if self.num_timesteps % args.checkpoint_every == 0:
+                self.checkpoint()
+            return True
+
+        def checkpoint(self):
+            self.model.save(args.out / "latest.zip")
+            self.model.save_replay_buffer(args.out / "latest_replay.pkl")
+            from_sb3(self.model).save(args.out / "policy.npz")
+            sr = sum(self.successes) / max(len(self.successes), 1)
+            ret = sum(self.returns) / max(len(self.returns), 1)
+            with log_path.open("a") as f:
+                f.write(json.dumps({"steps": self.num_timesteps, "success_rate_50": sr,
+                                    "return_50": ret, "wall_s": time.time() - self.t0}) + "\n")
+
+    cb = Progress()
+    remaining = max(args.steps - done_steps, 0)
+    model.learn(total_timesteps=remaining, callback=cb, reset_num_timesteps=reset_timesteps)
+    cb.checkpoint()
+    cb.bar.close()
+    print(f"ikq-train: {model.num_timesteps} steps; checkpoint and policy.npz in {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,137 @@
+//! The corrector's JSON boundary: requests in, replies out, every field validated.
+//!
+//! Request: `{"scene": {"obstacles": [...]}, "q0_rad": [7], "qd0_rad_s": [7], "q1_rad": [7],
+//! "q_last_safe_rad": [7] (optional), "params": {...} (optional)}`. See the README for the
+//! reply schema and a worked example.
+
+use ikinqp::{Correction, JointVector, Params, Point, Request, Scene};
+use serde::{Deserialize, Serialize};
+
+/// The JSON request as sent by a user or a worker.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolveRequest {
+    #[serde(default)]
+    pub scene: Scene,
+    pub q0_rad: Vec<f64>,
+    pub qd0_rad_s: Vec<f64>,
+    pub q1_rad: Vec<f64>,
+    #[serde(default)]
+    pub q_last_safe_rad: Option<Vec<f64>>,
+    #[serde(default)]
+    pub params: Params,
+}
+
+/// The JSON reply: `status` is ok | truncated | failsafe | rejected.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SolveReply {
+    pub status: String,
+    pub points: Vec<Point>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub min_distance_m: Option<f64>,
+    pub solve_time_us: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub target: Option<ikinqp::Target>,
+    #[serde(skip_serializing_if = "String::is_empty")]
+    pub closest_pair: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub corrected_steps: Option<u32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub solver_steps: Option<u32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shrinks: Option<u32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub held_steps: Option<u32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+}
+
+impl SolveReply {
+    pub fn rejected(error: impl Into<String>) -> Self {
+        Self {
+            status: "rejected".into(),
+            points: Vec::new(),
+            min_distance_m: None,
+            solve_time_us: 0.0,
+            target: None,
+            closest_pair: String::new(),
+            corrected_steps: None,
+            solver_steps: None,
+            shrinks: None,
+            held_steps: None,
+            error: Some(error.into()),
+        }
+    }
+
+    pub fn from_correction(c: Correction, solve_time_us: f64) -> Self {
+        let status = serde_json::to_value(c.status)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_owned))
+            .unwrap_or_default();
+        Self {
+            status,
+            points: c.points,
+            min_distance_m: Some(c.min_distance_m),
+            solve_time_us,
+            target: Some(c.target),
+            closest_pair: c.closest_pair,
+            corrected_steps: Some(c.corrected_steps),
+            solver_steps: Some(c.solver_steps),
+            shrinks: Some(c.shrinks),
+            held_steps: Some(c.held_steps),
+            error: None,
+        }
+    }
+
+    pub fn is_rejected(&self) -> bool {
+        self.status == "rejected"
+    }
+}
+
+fn joints(name: &str, v: &[f64]) -> Result<JointVector, String> {
+    if v.len() != ikinqp::DOF {
+        return Err(format!("invalid {name}: expected {} values, got {}", ikinqp::DOF, v.len()));
+    }
+    Ok(JointVector::from_column_slice(v))
+}
+
+/// Parse and validate a JSON request into the library's request.
+pub fn parse_request(json: &str) -> Result<Request, String> {
+    let raw: SolveRequest = serde_json::from_str(json).map_err(|e| format!("invalid request JSON: {e}"))?;
+    to_request(&raw)
+}
+
+/// Validate a decoded request (lengths, finiteness, obstacles, params).
+pub fn to_request(raw: &SolveRequest) -> Result<Request, String> {
+    let obstacles = raw.scene.to_boxes().map_err(|e| e.to_string())?;
+    let req = Request {
+        q0: joints("q0_rad", &raw.q0_rad)?,
+        qd0: joints("qd0_rad_s", &raw.qd0_rad_s)?,
+        q1: joints("q1_rad", &raw.q1_rad)?,
+        q_last_safe: raw.q_last_safe_rad.as_deref().map(|v| joints("q_last_safe_rad", v)).transpose()?,
+        obstacles,
+        params: raw.params.clone(),
+    };
+    Ok(req)
+}
+
+/// Nearest-rank percentile of sorted samples.
+pub fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let rank = ((p / 100.0) * sorted.len() as f64).ceil().max(1.0) as usize;
+    sorted[rank.min(sorted.len()) - 1]
+}
+
+/// Parse `--q-rad q1,...,q7`.
+pub fn parse_joint_list(s: &str) -> Result<JointVector, String> {
+    let values: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>().map_err(|e| format!("invalid --q-rad value {x:?}: {e}")))
+        .collect::<Result<_, _>>()?;
+    if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+        return Err(format!("invalid --q-rad[{i}]: must be finite"));
+    }
+    joints("--q-rad", &values)
+}

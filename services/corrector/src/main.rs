@@ -1,0 +1,148 @@
+//! `ikq-corrector`: the iKinQP corrector on the command line (the Zenoh service comes later).
+
+use std::io::Read;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::{Parser, Subcommand};
+use ikinqp::kinematics::forward;
+use ikinqp::{Corrector, RobotModel};
+use ikq_corrector::{SolveReply, parse_joint_list, parse_request, percentile};
+use serde_json::json;
+
+#[derive(Parser)]
+#[command(name = "ikq-corrector", version, about = "iKinQP safety corrector: correct a proposed joint target, or print forward kinematics")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Read one JSON request (stdin by default) and write the JSON reply to stdout.
+    ///
+    /// Exit code 0 when solved (ok, truncated or failsafe), 2 when the request is rejected.
+    Solve {
+        /// Request file; `-` or absent reads stdin.
+        #[arg(long)]
+        request: Option<PathBuf>,
+        /// Solve the same request N times and print the latency distribution (µs) on stderr.
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=10_000_000))]
+        repeat: u32,
+    },
+    /// Print the world pose of every link and collision shape at a configuration.
+    Fk {
+        /// Seven joint angles in radians, comma-separated.
+        #[arg(long, allow_hyphen_values = true)]
+        q_rad: String,
+    },
+}
+
+fn reject(error: impl Into<String>) -> ExitCode {
+    print_json(&SolveReply::rejected(error));
+    ExitCode::from(2)
+}
+
+fn print_json(v: &impl serde::Serialize) {
+    match serde_json::to_string(v) {
+        Ok(s) => println!("{s}"),
+        Err(e) => eprintln!("ikq-corrector: cannot encode reply: {e}"),
+    }
+}
+
+fn read_input(path: Option<PathBuf>) -> Result<String, String> {
+    let mut text = String::new();
+    match path {
+        Some(p) if p.as_os_str() != "-" => {
+            text = std::fs::read_to_string(&p).map_err(|e| format!("cannot read {}: {e}", p.display()))?
+        }
+        _ => {
+            std::io::stdin().read_to_string(&mut text).map_err(|e| format!("cannot read stdin: {e}"))?;
+        }
+    }
+    Ok(text)
+}
+
+fn solve(corrector: &Corrector, request: Option<PathBuf>, repeat: u32) -> ExitCode {
+    let text = match read_input(request) {
+        Ok(t) => t,
+        Err(e) => return reject(e),
+    };
+    let req = match parse_request(&text) {
+        Ok(r) => r,
+        Err(e) => return reject(e),
+    };
+    let mut samples_us = Vec::with_capacity(repeat as usize);
+    let mut last = None;
+    for _ in 0..repeat {
+        let t0 = Instant::now();
+        let result = corrector.correct(&req);
+        samples_us.push(t0.elapsed().as_secs_f64() * 1e6);
+        last = Some(result);
+    }
+    let Some(result) = last else { return reject("nothing solved") };
+    let reply = match result {
+        Ok(c) => SolveReply::from_correction(c, samples_us[samples_us.len() - 1]),
+        Err(e) => return reject(e.to_string()),
+    };
+    if repeat > 1 {
+        samples_us.sort_by(f64::total_cmp);
+        eprintln!(
+            "ikq-corrector: {repeat} solves, latency us: p50 {:.1} p90 {:.1} p99 {:.1} max {:.1}",
+            percentile(&samples_us, 50.0),
+            percentile(&samples_us, 90.0),
+            percentile(&samples_us, 99.0),
+            samples_us[samples_us.len() - 1]
+        );
+    }
+    print_json(&reply);
+    ExitCode::SUCCESS
+}
+
+fn fk(corrector: &Corrector, q_rad: &str) -> ExitCode {
+    let q = match parse_joint_list(q_rad) {
+        Ok(q) => q,
+        Err(e) => {
+            eprintln!("ikq-corrector fk: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let model = corrector.model();
+    let frames = forward(model, &q);
+    let links: Vec<_> = model
+        .link_names
+        .iter()
+        .zip(&frames)
+        .map(|(name, f)| {
+            let r = f.rotation.quaternion();
+            json!({"name": name, "position_m": f.translation.vector.as_slice(), "quat_wxyz": [r.w, r.i, r.j, r.k]})
+        })
+        .collect();
+    let shapes: Vec<_> = model
+        .shapes
+        .iter()
+        .zip(corrector.world_shapes(&frames))
+        .map(|(s, c)| {
+            json!({"link": model.link_names[s.link], "kind": "capsule", "a_m": c.a.coords.as_slice(),
+                   "b_m": c.b.coords.as_slice(), "radius_m": c.radius})
+        })
+        .collect();
+    print_json(&json!({"links": links, "shapes": shapes}));
+    ExitCode::SUCCESS
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let corrector = match RobotModel::shipped().and_then(Corrector::new) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("ikq-corrector: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    match cli.command {
+        Command::Solve { request, repeat } => solve(&corrector, request, repeat),
+        Command::Fk { q_rad } => fk(&corrector, &q_rad),
+    }
+}

@@ -1,0 +1,336 @@
+//! One correction: reference, the 10-step QP rollout, exact verification of every point,
+//! shrink-or-truncate, and the failsafe.
+
+use nalgebra::Isometry3;
+use serde::Serialize;
+
+use crate::error::{Error, Result};
+use crate::geometry::{self, BoxShape, Capsule};
+use crate::kinematics::forward;
+use crate::model::RobotModel;
+use crate::params::Params;
+use crate::qp::limits::collision::{self, Pair};
+use crate::qp::limits::{joint_position, joint_velocity};
+use crate::qp::solve::{Method, solve};
+use crate::qp::{Problem, objective};
+use crate::reference::Reference;
+use crate::JointVector;
+
+/// How far the measured start may lie outside a joint's range (MuJoCo limits are soft).
+pub const START_LIMIT_TOLERANCE_RAD: f64 = 0.05;
+
+/// A validated correction request.
+#[derive(Debug, Clone)]
+pub struct Request {
+    pub q0: JointVector,
+    pub qd0: JointVector,
+    /// The policy's proposed joint target (clipped to q0 ± action_clip_rad).
+    pub q1: JointVector,
+    pub q_last_safe: Option<JointVector>,
+    /// Obstacles besides the model's fixed environment.
+    pub obstacles: Vec<BoxShape>,
+    pub params: Params,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Status {
+    /// Every step solved and verified.
+    Ok,
+    /// A step failed its exact check even after shrinking: the trajectory stops early.
+    Truncated,
+    /// The start was inside the buffer: the trajectory heads for a failsafe configuration.
+    Failsafe,
+}
+
+/// What the trajectory heads for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Target {
+    Policy,
+    LastSafe,
+    PresetLeft,
+    PresetCenter,
+    PresetRight,
+}
+
+/// One trajectory point with its certificate: the exact minimum distance at q.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Point {
+    pub t_s: f64,
+    pub q_rad: [f64; 7],
+    pub qd_rad_s: [f64; 7],
+    pub min_distance_m: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Correction {
+    pub status: Status,
+    pub target: Target,
+    pub points: Vec<Point>,
+    /// Minimum over all returned points.
+    pub min_distance_m: f64,
+    /// The pair that set the first point's minimum distance, e.g. `eef|table`.
+    pub closest_pair: String,
+    /// Steps whose solution differs from plain tracking (a limit was active or a step shrank).
+    pub corrected_steps: u32,
+    /// Steps solved by clarabel (the others needed no solver).
+    pub solver_steps: u32,
+    /// Halvings of a step after its exact check failed.
+    pub shrinks: u32,
+    /// Steps where clarabel failed and the step held still.
+    pub held_steps: u32,
+}
+
+/// Robot-vs-world clearance at one configuration.
+#[derive(Debug, Clone)]
+pub struct Clearance {
+    pub frames: Vec<Isometry3<f64>>,
+    /// Exact minimum signed distance over every checked pair.
+    pub min_distance_m: f64,
+    /// (shape index, other) of the minimum; other = Err(box index) for world boxes.
+    pub min_pair: Option<(usize, std::result::Result<usize, usize>)>,
+    /// Pairs closer than the influence distance, for the collision rows.
+    pub close: Vec<Pair>,
+}
+
+/// The corrector: a robot model plus the algorithm.
+#[derive(Debug, Clone)]
+pub struct Corrector {
+    model: RobotModel,
+}
+
+enum Other<'a> {
+    Shape(usize, &'a Capsule),
+    World(usize, &'a BoxShape),
+}
+
+impl Corrector {
+    /// Build a corrector; fails if a failsafe preset is not itself safe.
+    pub fn new(model: RobotModel) -> Result<Self> {
+        let c = Self { model };
+        let buffer = Params::default().buffer_m;
+        for (name, q) in [
+            ("left", c.model.failsafe.left),
+            ("center", c.model.failsafe.center),
+            ("right", c.model.failsafe.right),
+        ] {
+            let clear = c.clearance(&q, &[], buffer);
+            if clear.min_distance_m < buffer {
+                return Err(Error::Model(format!(
+                    "failsafe preset {name} is not safe: min distance {} m ({})",
+                    clear.min_distance_m,
+                    c.pair_name(clear.min_pair, &[])
+                )));
+            }
+        }
+        Ok(c)
+    }
+
+    pub fn model(&self) -> &RobotModel {
+        &self.model
+    }
+
+    /// World-frame collision capsules of every robot shape at `frames`.
+    pub fn world_shapes(&self, frames: &[Isometry3<f64>]) -> Vec<Capsule> {
+        self.model.shapes.iter().map(|s| s.capsule.transformed(&frames[s.link])).collect()
+    }
+
+    /// Exact clearance at q against the fixed environment plus `obstacles`.
+    pub fn clearance(&self, q: &JointVector, obstacles: &[BoxShape], influence_m: f64) -> Clearance {
+        let frames = forward(&self.model, q);
+        let shapes = self.world_shapes(&frames);
+        let spheres: Vec<_> = shapes.iter().map(Capsule::bounding_sphere).collect();
+        let world: Vec<&BoxShape> = self.model.environment.iter().chain(obstacles).collect();
+        let world_spheres: Vec<_> = world.iter().map(|b| b.bounding_sphere()).collect();
+
+        // Candidate pairs with a cheap lower bound on their distance.
+        let mut candidates: Vec<(f64, usize, Other)> = Vec::new();
+        for (i, s) in self.model.shapes.iter().enumerate() {
+            if s.link == 0 {
+                continue; // the fixed base sits on its mount
+            }
+            for (w, b) in world.iter().enumerate() {
+                candidates.push((geometry::sphere_lower_bound(spheres[i], world_spheres[w]), i, Other::World(w, b)));
+            }
+        }
+        for &(i, j) in &self.model.self_pairs {
+            candidates.push((geometry::sphere_lower_bound(spheres[i], spheres[j]), i, Other::Shape(j, &shapes[j])));
+        }
+        candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
+
+        let mut best = f64::INFINITY;
+        let mut min_pair = None;
+        let mut close = Vec::new();
+        for (bound, i, other) in &candidates {
+            if *bound >= influence_m && *bound >= best {
+                break; // sorted: no later pair can be close or closer
+            }
+            let prediction = influence_m.max(best.min(1e3));
+            let (prox, link2, key) = match other {
+                Other::World(w, b) => (geometry::capsule_box(&shapes[*i], b, prediction), None, Err(*w)),
+                Other::Shape(j, c) => {
+                    (geometry::capsule_capsule(&shapes[*i], c, prediction), Some(self.model.shapes[*j].link), Ok(*j))
+                }
+            };
+            let Some(prox) = prox else { continue };
+            if prox.distance_m < best {
+                best = prox.distance_m;
+                min_pair = Some((*i, key));
+            }
+            if prox.distance_m < influence_m {
+                close.push(Pair { link1: self.model.shapes[*i].link, link2, proximity: prox });
+            }
+        }
+        Clearance { frames, min_distance_m: best, min_pair, close }
+    }
+
+    /// Human-readable name of a clearance's closest pair, e.g. `eef|table`.
+    pub fn pair_name(&self, pair: Option<(usize, std::result::Result<usize, usize>)>, obstacles: &[BoxShape]) -> String {
+        let Some((i, other)) = pair else { return String::new() };
+        let link = |s: usize| self.model.link_names[self.model.shapes[s].link].clone();
+        let other = match other {
+            Ok(j) => link(j),
+            Err(w) => self.model.environment.iter().chain(obstacles).nth(w).map(|b| b.id.clone()).unwrap_or_default(),
+        };
+        format!("{}|{}", link(i), other)
+    }
+
+    fn choose_failsafe(&self, req: &Request, frames: &[Isometry3<f64>]) -> (JointVector, Target) {
+        let buffer = req.params.buffer_m;
+        if let Some(q) = req.q_last_safe {
+            if self.within_limits(&q, 0.0) && self.clearance(&q, &req.obstacles, buffer).min_distance_m >= buffer {
+                return (q, Target::LastSafe);
+            }
+        }
+        let f = &self.model.failsafe;
+        let y = frames[self.model.eef_link()].translation.vector.y - f.table_center_y_m;
+        let third = f.table_width_m / 6.0;
+        if y > third {
+            (f.left, Target::PresetLeft)
+        } else if y < -third {
+            (f.right, Target::PresetRight)
+        } else {
+            (f.center, Target::PresetCenter)
+        }
+    }
+
+    fn within_limits(&self, q: &JointVector, tol: f64) -> bool {
+        let (lo, hi) = (self.model.lower_rad(), self.model.upper_rad());
+        (0..q.len()).all(|i| q[i] >= lo[i] - tol && q[i] <= hi[i] + tol)
+    }
+
+    /// Validate a request's joint vectors against the model.
+    pub fn validate(&self, req: &Request) -> Result<()> {
+        req.params.validate()?;
+        for (name, v) in [("q0_rad", Some(&req.q0)), ("qd0_rad_s", Some(&req.qd0)), ("q1_rad", Some(&req.q1)), ("q_last_safe_rad", req.q_last_safe.as_ref())] {
+            if let Some(v) = v {
+                if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                    return Err(Error::invalid(format!("{name}[{i}]"), "must be finite"));
+                }
+            }
+        }
+        let (lo, hi) = (self.model.lower_rad(), self.model.upper_rad());
+        if let Some(i) = (0..7).find(|&i| req.q0[i] < lo[i] - START_LIMIT_TOLERANCE_RAD || req.q0[i] > hi[i] + START_LIMIT_TOLERANCE_RAD) {
+            return Err(Error::invalid(
+                format!("q0_rad[{i}]"),
+                format!("{} is outside joint {} range [{}, {}]", req.q0[i], self.model.joints[i].name, lo[i], hi[i]),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Correct one proposal. The returned points all satisfy the buffer (in failsafe mode: they
+    /// never get closer than the start), the joint position and velocity limits.
+    pub fn correct(&self, req: &Request) -> Result<Correction> {
+        self.validate(req)?;
+        let p = &req.params;
+        let dt = p.dt_s;
+        let influence = p.influence_m;
+        let start = self.clearance(&req.q0, &req.obstacles, influence);
+        let failsafe = start.min_distance_m < p.buffer_m;
+        let (goal, target) = if failsafe {
+            self.choose_failsafe(req, &start.frames)
+        } else {
+            let step = (req.q1 - req.q0).map(|v| v.clamp(-p.action_clip_rad, p.action_clip_rad));
+            (req.q0 + step, Target::Policy)
+        };
+        let qd1 = JointVector::from_column_slice(&p.qd1_rad_s);
+        let reference = Reference::new(req.q0, req.qd0, goal, qd1, p.t1_s, p.interpolate);
+        let vmax = self.model.velocity_limit_rad_s();
+        let velocity = joint_velocity::bounds(&vmax);
+        let (lower, upper) = (self.model.lower_rad(), self.model.upper_rad());
+
+        let mut out = Correction {
+            status: if failsafe { Status::Failsafe } else { Status::Ok },
+            target,
+            points: vec![point(0.0, &req.q0, &req.qd0, start.min_distance_m)],
+            min_distance_m: start.min_distance_m,
+            closest_pair: self.pair_name(start.min_pair, &req.obstacles),
+            corrected_steps: 0,
+            solver_steps: 0,
+            shrinks: 0,
+            held_steps: 0,
+        };
+        let mut q = req.q0;
+        let mut u_prev = req.qd0.zip_zip_map(&velocity.lower, &velocity.upper, |v, lo, hi| v.clamp(lo, hi));
+        let mut here = start;
+        for k in 0..p.steps() {
+            let t_next = (k + 1) as f64 * dt;
+            let (q_ref, qd_ref) = reference.at(t_next);
+            let objective = objective::position_tracking(p.w_position, dt, &q, &q_ref)
+                + objective::velocity_tracking(p.w_velocity, &qd_ref)
+                + objective::velocity_tracking(p.w_smooth, &u_prev);
+            let bounds = joint_position::bounds(&q, &lower, &upper, p.joint_limit_margin_rad, dt).intersect(&velocity);
+            let rows = collision::rows(&self.model, &here.frames, &here.close, p.buffer_m + p.linearization_margin_m, dt);
+            let problem = Problem { objective, bounds, rows };
+            let solution = solve(&problem);
+            match solution.method {
+                Method::Clamped => {}
+                Method::Clarabel => out.solver_steps += 1,
+                Method::Hold => out.held_steps += 1,
+            }
+            let free = -objective.c.component_div(&objective.h_diag);
+            let mut corrected = (solution.u - free).amax() > 1e-9;
+
+            // Exact verification; halve the step until it passes, else truncate.
+            let required = if failsafe { here.min_distance_m.min(p.buffer_m) } else { p.buffer_m };
+            let mut u = solution.u;
+            let mut accepted = None;
+            for attempt in 0..=p.max_shrinks {
+                if attempt > 0 {
+                    u *= 0.5;
+                    out.shrinks += 1;
+                    corrected = true;
+                }
+                let q_next = q + u * dt;
+                let next = self.clearance(&q_next, &req.obstacles, influence);
+                if next.min_distance_m >= required {
+                    accepted = Some((q_next, next));
+                    break;
+                }
+            }
+            out.corrected_steps += u32::from(corrected);
+            let Some((q_next, next)) = accepted else {
+                if !failsafe {
+                    out.status = Status::Truncated;
+                }
+                break;
+            };
+            out.points.push(point(t_next, &q_next, &u, next.min_distance_m));
+            out.min_distance_m = out.min_distance_m.min(next.min_distance_m);
+            q = q_next;
+            u_prev = u;
+            here = next;
+        }
+        Ok(out)
+    }
+}
+
+fn point(t_s: f64, q: &JointVector, qd: &JointVector, min_distance_m: f64) -> Point {
+    let mut q_rad = [0.0; 7];
+    let mut qd_rad_s = [0.0; 7];
+    q_rad.copy_from_slice(q.as_slice());
+    qd_rad_s.copy_from_slice(qd.as_slice());
+    Point { t_s, q_rad, qd_rad_s, min_distance_m }
+}

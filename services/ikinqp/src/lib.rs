@@ -1,0 +1,33 @@
+//! iKinQP: the inverse-kinematics quadratic-program safety corrector, as a pure library.
+//!
+//! Given the arm's state and the joint target a policy proposes, [`Corrector::correct`] returns a
+//! short trajectory (m = t1/Δt + 1 points) that tracks the proposal as closely as possible while
+//! staying a buffer away from the table, the obstacles and the arm itself, inside joint position
+//! and velocity limits. Every returned point is re-checked with exact distances and carries its
+//! minimum distance. No I/O, no clocks: numbers in, numbers out.
+//!
+//! Layout: [`model`] (robot from URDF + scene JSON), [`kinematics`] (FK, point Jacobians),
+//! [`geometry`] (shapes and exact distances), [`scene`] (obstacles), [`reference`] (spline),
+//! [`qp`] (objective + one file per limit + solve), [`correct`] (rollout, verification,
+//! failsafe), [`params`].
+
+pub mod correct;
+pub mod error;
+pub mod geometry;
+pub mod kinematics;
+pub mod model;
+pub mod params;
+pub mod qp;
+pub mod reference;
+pub mod scene;
+
+pub use correct::{Correction, Corrector, Point, Request, Status, Target};
+pub use error::{Error, Result};
+pub use model::RobotModel;
+pub use params::Params;
+pub use scene::{Obstacle, Scene};
+
+/// Number of arm joints.
+pub const DOF: usize = 7;
+/// A joint-space vector (positions in rad, velocities in rad/s).
+pub type JointVector = nalgebra::SVector<f64, DOF>;

@@ -1,0 +1,42 @@
+//! Collision avoidance, linearised at the current configuration:
+//!
+//! d_ij + Δt · n_ijᵀ (J_j(p_j) − J_i(p_i)) u ≥ d_target
+//!
+//! for every robot–obstacle and robot–robot pair closer than the influence distance; n points
+//! from the robot shape i to the other shape j, J of a fixed obstacle is zero. As a row:
+//! Δt nᵀ(J_i − J_j) u ≤ max(d − d_target, 0). The `max` keeps u = 0 feasible for pairs already
+//! inside the target band: they may not get closer.
+
+use nalgebra::Point3;
+
+use crate::geometry::Proximity;
+use crate::kinematics::{PointJacobian, point_jacobian};
+use crate::model::RobotModel;
+use crate::qp::Row;
+
+/// One close pair: shape 1 is on robot link `link1`; shape 2 on `link2` (None = fixed world).
+#[derive(Debug, Clone, Copy)]
+pub struct Pair {
+    pub link1: usize,
+    pub link2: Option<usize>,
+    pub proximity: Proximity,
+}
+
+fn jacobian(model: &RobotModel, frames: &[nalgebra::Isometry3<f64>], link: usize, p: &Point3<f64>) -> PointJacobian {
+    point_jacobian(model, frames, link, p)
+}
+
+pub fn rows(model: &RobotModel, frames: &[nalgebra::Isometry3<f64>], pairs: &[Pair], target_m: f64, dt_s: f64) -> Vec<Row> {
+    pairs
+        .iter()
+        .map(|pair| {
+            let p = &pair.proximity;
+            let mut rel = jacobian(model, frames, pair.link1, &p.point1);
+            if let Some(link2) = pair.link2 {
+                rel -= jacobian(model, frames, link2, &p.point2);
+            }
+            let g = (p.normal.transpose() * rel) * dt_s;
+            Row { g, h: (p.distance_m - target_m).max(0.0) }
+        })
+        .collect()
+}

@@ -1,0 +1,116 @@
+//! Solving one step's QP.
+//!
+//! The objective is diagonal, so under the box bounds alone the optimum is the unconstrained
+//! optimum clamped to the box. When that point also satisfies every collision row it is the
+//! optimum of the whole convex QP, and the interior-point solver (clarabel) is skipped. Otherwise
+//! clarabel solves the full problem. If clarabel fails, u = 0 (always feasible) is returned.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
+
+use super::Problem;
+use crate::{DOF, JointVector};
+
+/// How far a solution may violate a row or bound and still count as feasible.
+pub const FEASIBILITY_TOL: f64 = 1e-9;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    /// The clamped unconstrained optimum satisfied every constraint.
+    Clamped,
+    /// Solved by clarabel.
+    Clarabel,
+    /// clarabel failed; holding (u = 0).
+    Hold,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Solution {
+    pub u: JointVector,
+    pub method: Method,
+}
+
+pub fn solve(problem: &Problem) -> Solution {
+    let o = &problem.objective;
+    let free = -o.c.component_div(&o.h_diag);
+    let clamped = free.zip_zip_map(&problem.bounds.lower, &problem.bounds.upper, |u, lo, hi| u.clamp(lo, hi));
+    if problem.is_feasible(&clamped, FEASIBILITY_TOL) {
+        return Solution { u: clamped, method: Method::Clamped };
+    }
+    match solve_clarabel(problem) {
+        Some(u) => Solution { u, method: Method::Clarabel },
+        None => Solution { u: JointVector::zeros(), method: Method::Hold },
+    }
+}
+
+fn solve_clarabel(problem: &Problem) -> Option<JointVector> {
+    let o = &problem.objective;
+    let p = CscMatrix::new(DOF, DOF, (0..=DOF).collect(), (0..DOF).collect(), o.h_diag.iter().copied().collect());
+    let m = problem.rows.len() + 2 * DOF;
+    let (mut ri, mut ci, mut vals, mut b) = (Vec::new(), Vec::new(), Vec::new(), Vec::with_capacity(m));
+    for (r, row) in problem.rows.iter().enumerate() {
+        for j in 0..DOF {
+            if row.g[j] != 0.0 {
+                ri.push(r);
+                ci.push(j);
+                vals.push(row.g[j]);
+            }
+        }
+        b.push(row.h);
+    }
+    let base = problem.rows.len();
+    for j in 0..DOF {
+        ri.extend([base + j, base + DOF + j]);
+        ci.extend([j, j]);
+        vals.extend([1.0, -1.0]);
+    }
+    b.extend(problem.bounds.upper.iter());
+    b.extend(problem.bounds.lower.iter().map(|v| -v));
+    let a = CscMatrix::new_from_triplets(m, DOF, ri, ci, vals);
+    let settings = DefaultSettingsBuilder::default().verbose(false).max_iter(100).build().ok()?;
+    let cones = [NonnegativeConeT(m)];
+    let mut solver = DefaultSolver::new(&p, o.c.as_slice(), &a, &b, &cones, settings).ok()?;
+    solver.solve();
+    if !matches!(solver.solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+        return None;
+    }
+    let u = JointVector::from_column_slice(&solver.solution.x);
+    let u = u.zip_zip_map(&problem.bounds.lower, &problem.bounds.upper, |u, lo, hi| u.clamp(lo, hi));
+    u.iter().all(|v| v.is_finite()).then_some(u)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::qp::{Bounds, Objective, Row};
+    use approx::assert_relative_eq;
+    use nalgebra::RowSVector;
+
+    fn problem(rows: Vec<Row>) -> Problem {
+        Problem {
+            objective: Objective { h_diag: JointVector::from_element(2.0), c: JointVector::from_element(-2.0) },
+            bounds: Bounds { lower: JointVector::from_element(-0.5), upper: JointVector::from_element(0.8) },
+            rows,
+        }
+    }
+
+    #[test]
+    fn unconstrained_optimum_is_clamped_without_the_solver() {
+        let s = solve(&problem(vec![]));
+        assert_eq!(s.method, Method::Clamped);
+        assert_relative_eq!(s.u, JointVector::from_element(0.8), epsilon = 1e-12);
+    }
+
+    #[test]
+    fn an_active_row_is_solved_by_clarabel_to_the_projection() {
+        // minimise |u - 1|² subject to u_0 + u_1 <= 0.2 (and the box): u_0 = u_1 = 0.1
+        let mut g = RowSVector::<f64, DOF>::zeros();
+        g[0] = 1.0;
+        g[1] = 1.0;
+        let s = solve(&problem(vec![Row { g, h: 0.2 }]));
+        assert_eq!(s.method, Method::Clarabel);
+        assert_relative_eq!(s.u[0], 0.1, epsilon = 1e-6);
+        assert_relative_eq!(s.u[1], 0.1, epsilon = 1e-6);
+        assert_relative_eq!(s.u[2], 0.8, epsilon = 1e-6);
+    }
+}
