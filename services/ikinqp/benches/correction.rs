@@ -1,1 +1,55 @@
-fn main(){}
+//! One full correction (10 QP steps + exact verification of every point), two workloads:
+//! free space (no obstacle near the arm) and contact-rich (a box within a few cm of several
+//! links for most steps, the proposal pushing into it). Targets on the 2-core dev machine:
+//! p50 ≤ 0.1 ms free space, ≤ 1 ms contact-rich. Run: `cargo bench -p ikinqp`.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use ikinqp::geometry::BoxShape;
+use ikinqp::kinematics::forward;
+use ikinqp::model::box_pose;
+use ikinqp::{Corrector, JointVector, Params, Request, RobotModel};
+use nalgebra::Vector3;
+use std::hint::black_box;
+
+const HOME: [f64; 7] = [0.55, 0.3, 0.0, 1.8, 0.0, 1.042, -std::f64::consts::FRAC_PI_2];
+
+pub fn free_space() -> Request {
+    let q0 = JointVector::from_column_slice(&HOME);
+    let mut q1 = q0;
+    q1[0] -= 0.15;
+    q1[3] += 0.05;
+    Request { q0, qd0: JointVector::zeros(), q1, q_last_safe: None, obstacles: vec![], params: Params::default() }
+}
+
+pub fn contact_rich(c: &Corrector) -> Request {
+    let q0 = JointVector::from_column_slice(&HOME);
+    let frames = forward(c.model(), &q0);
+    let eef = frames[c.model().eef_link()].translation.vector;
+    let wrist = frames[5].translation.vector;
+    // a slab beside the gripper, wrist and forearm, on the side joint 1 turns towards
+    let center = [0.5 * (eef.x + wrist.x), eef.y + 0.105, 0.5 * (eef.z + wrist.z)];
+    let slab = BoxShape::new("slab".into(), box_pose(center, [1.0, 0.0, 0.0, 0.0]), Vector3::new(0.2, 0.02, 0.25));
+    let mut q1 = q0;
+    q1[0] -= 0.2;
+    Request { q0, qd0: JointVector::zeros(), q1, q_last_safe: None, obstacles: vec![slab], params: Params::default() }
+}
+
+fn bench(c: &mut Criterion) {
+    let corrector = Corrector::new(RobotModel::shipped().expect("model")).expect("corrector");
+    let free = free_space();
+    let rich = contact_rich(&corrector);
+    let out = corrector.correct(&rich).expect("contact-rich solves");
+    eprintln!(
+        "contact-rich: status {:?}, {} points, corrected steps {}, solver steps {}, min distance {:.4} m",
+        out.status,
+        out.points.len(),
+        out.corrected_steps,
+        out.solver_steps,
+        out.min_distance_m
+    );
+    c.bench_function("correction/free_space", |b| b.iter(|| corrector.correct(black_box(&free))));
+    c.bench_function("correction/contact_rich", |b| b.iter(|| corrector.correct(black_box(&rich))));
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

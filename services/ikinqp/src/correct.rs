@@ -240,6 +240,28 @@ impl Corrector {
         Ok(())
     }
 
+    /// The QP of one step from configuration q (with its clearance `here`) towards the
+    /// reference (q_ref, qd_ref) at the end of the step.
+    pub fn step_problem(
+        &self,
+        p: &Params,
+        q: &JointVector,
+        u_prev: &JointVector,
+        here: &Clearance,
+        q_ref: &JointVector,
+        qd_ref: &JointVector,
+    ) -> Problem {
+        let dt = p.dt_s;
+        let objective = objective::position_tracking(p.w_position, dt, q, q_ref)
+            + objective::velocity_tracking(p.w_velocity, qd_ref)
+            + objective::velocity_tracking(p.w_smooth, u_prev);
+        let (lower, upper) = (self.model.lower_rad(), self.model.upper_rad());
+        let bounds = joint_position::bounds(q, &lower, &upper, p.joint_limit_margin_rad, dt)
+            .intersect(&joint_velocity::bounds(&self.model.velocity_limit_rad_s()));
+        let rows = collision::rows(&self.model, &here.frames, &here.close, p.buffer_m + p.linearization_margin_m, dt);
+        Problem { objective, bounds, rows }
+    }
+
     /// Correct one proposal. The returned points all satisfy the buffer (in failsafe mode: they
     /// never get closer than the start), the joint position and velocity limits.
     pub fn correct(&self, req: &Request) -> Result<Correction> {
@@ -257,9 +279,7 @@ impl Corrector {
         };
         let qd1 = JointVector::from_column_slice(&p.qd1_rad_s);
         let reference = Reference::new(req.q0, req.qd0, goal, qd1, p.t1_s, p.interpolate);
-        let vmax = self.model.velocity_limit_rad_s();
-        let velocity = joint_velocity::bounds(&vmax);
-        let (lower, upper) = (self.model.lower_rad(), self.model.upper_rad());
+        let velocity = joint_velocity::bounds(&self.model.velocity_limit_rad_s());
 
         let mut out = Correction {
             status: if failsafe { Status::Failsafe } else { Status::Ok },
@@ -278,12 +298,8 @@ impl Corrector {
         for k in 0..p.steps() {
             let t_next = (k + 1) as f64 * dt;
             let (q_ref, qd_ref) = reference.at(t_next);
-            let objective = objective::position_tracking(p.w_position, dt, &q, &q_ref)
-                + objective::velocity_tracking(p.w_velocity, &qd_ref)
-                + objective::velocity_tracking(p.w_smooth, &u_prev);
-            let bounds = joint_position::bounds(&q, &lower, &upper, p.joint_limit_margin_rad, dt).intersect(&velocity);
-            let rows = collision::rows(&self.model, &here.frames, &here.close, p.buffer_m + p.linearization_margin_m, dt);
-            let problem = Problem { objective, bounds, rows };
+            let problem = self.step_problem(p, &q, &u_prev, &here, &q_ref, &qd_ref);
+            let objective = problem.objective;
             let solution = solve(&problem);
             match solution.method {
                 Method::Clamped => {}

@@ -209,9 +209,12 @@ def export(out: Path) -> dict:
         pts = np.concatenate([geom_points_world(m, d, g) for g, link in sg.robot_link.items()
                               if link == li])
         local = (pts - bp) @ br
-        a, b, r = fit_capsule(local, ENCLOSE_MARGIN_M)
-        assert capsule_encloses(a, b, r, local)
-        capsules[LINKS[li]] = [(a, b, r)]
+        if li == 0:  # the squat base: two capsules along its axis fit far tighter than one
+            capsules[LINKS[li]] = fit_two_capsules(local, axis=2, margin=ENCLOSE_MARGIN_M)
+        else:
+            a, b, r = fit_capsule(local, ENCLOSE_MARGIN_M)
+            assert capsule_encloses(a, b, r, local)
+            capsules[LINKS[li]] = [(a, b, r)]
     # gripper: union over the closed-on-peg and the fully closed finger states, eef frame
     gripper_geoms = [g for g, link in sg.robot_link.items()
                      if link == len(arm_bodies) and g != env.peg_geom_id]

@@ -1,0 +1,76 @@
+"""Scenario files: shipped ones load; invalid files are rejected naming the field."""
+
+from __future__ import annotations
+
+import pytest
+
+from ikq_sim.env.scenario import SHIPPED, ScenarioError, load, parse
+
+VALID = {
+    "name": "t",
+    "target": {"center_m": [0.0, 0.2, 0.825], "half_extents_m": [0.03, 0.03, 0.025]},
+    "obstacles": [{"id": "red", "center_m": [0, 0, 0.9], "half_extents_m": [0.05, 0.05, 0.1]}],
+}
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_scenarios_load(name):
+    s = load(name)
+    assert s.name == name
+    assert len(s.initial_q_rad) == 7
+    assert s.goal_m[2] > s.target.center_m[2]
+    assert (name == "train") == (len(s.obstacles) == 0)
+
+
+def test_load_by_path_with_several_boxes(tmp_path):
+    p = tmp_path / "two.toml"
+    p.write_text(
+        'name = "two"\n[target]\ncenter_m = [0, 0.2, 0.825]\nhalf_extents_m = [0.03, 0.03, 0.025]\n'
+        '[[obstacles]]\nid = "a"\ncenter_m = [0, 0, 0.9]\nhalf_extents_m = [0.05, 0.05, 0.1]\n'
+        '[[obstacles]]\nid = "b"\ncenter_m = [0, -0.2, 0.9]\nhalf_extents_m = [0.02, 0.05, 0.1]\n'
+        'appear_at_step = 30\n'
+    )
+    s = load(p)
+    assert [o.id for o in s.obstacles] == ["a", "b"]
+    assert s.obstacles[1].appear_at_step == 30
+
+
+def _with(path, value):
+    import copy
+
+    doc = copy.deepcopy(VALID)
+    node = doc
+    for key in path[:-1]:
+        node = node[key]
+    if value is KeyError:
+        del node[path[-1]]
+    else:
+        node[path[-1]] = value
+    return doc
+
+
+@pytest.mark.parametrize(
+    ("path", "value", "field"),
+    [
+        (("target",), KeyError, "target"),
+        (("target", "half_extents_m"), [0.03, 0.0, 0.02], "target.half_extents_m[1]"),
+        (("target", "center_m"), [0.0, 0.2], "target.center_m"),
+        (("target", "center_m"), [0.0, float("nan"), 0.8], "target.center_m[1]"),
+        (("obstacles", 0, "quat_wxyz"), [1, 1, 0, 0], "obstacles[0].quat_wxyz"),
+        (("obstacles", 0, "colour"), "red", "obstacles[0]: unknown field"),
+        (("obstacles", 0, "appear_at_step"), -1, "obstacles[0].appear_at_step"),
+        (("name",), KeyError, "name"),
+    ],
+)
+def test_invalid_fields_are_named(path, value, field):
+    with pytest.raises(ScenarioError, match=field.replace("[", r"\[").replace("]", r"\]")):
+        parse(_with(path, value))
+
+
+def test_unknown_name_and_bad_toml(tmp_path):
+    with pytest.raises(ScenarioError, match="not a shipped name"):
+        load("nowhere")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("name = [")
+    with pytest.raises(ScenarioError, match="invalid TOML"):
+        load(bad)

@@ -1,0 +1,46 @@
+//! SAFE-6 (part): point Jacobians against central finite differences of the forward kinematics.
+
+use ikinqp::JointVector;
+use ikinqp::kinematics::{forward, point_jacobian, point_jacobian_fd};
+use ikinqp::model::RobotModel;
+use nalgebra::Point3;
+use proptest::prelude::*;
+
+fn model() -> RobotModel {
+    RobotModel::shipped().expect("shipped model loads")
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(128))]
+    #[test]
+    fn jacobian_equals_finite_differences(
+        q in proptest::array::uniform7(-2.0f64..2.0),
+        link in 0usize..9,
+        p in proptest::array::uniform3(-0.1f64..0.1),
+    ) {
+        let model = model();
+        let q = JointVector::from_column_slice(&q);
+        let frames = forward(&model, &q);
+        let p_link = Point3::new(p[0], p[1], p[2]);
+        let p_world = frames[link] * p_link;
+        let analytic = point_jacobian(&model, &frames, link, &p_world);
+        let numeric = point_jacobian_fd(&model, &q, link, &p_link, 1e-6);
+        for r in 0..3 {
+            for c in 0..7 {
+                prop_assert!((analytic[(r, c)] - numeric[(r, c)]).abs() < 1e-7,
+                    "link {link} J[{r},{c}] analytic {} numeric {}", analytic[(r, c)], numeric[(r, c)]);
+            }
+        }
+    }
+}
+
+#[test]
+fn chain_has_seven_joints_and_the_end_effector() {
+    let m = model();
+    assert_eq!(m.joints.len(), 7);
+    assert_eq!(m.link_names.first().map(String::as_str), Some("base"));
+    assert_eq!(m.link_names.last().map(String::as_str), Some("eef"));
+    assert!(m.shapes.iter().any(|s| s.link == m.eef_link()), "gripper and peg have shapes");
+    assert!(!m.self_pairs.is_empty());
+    assert!(m.environment.iter().any(|b| b.id == "table"));
+}

@@ -1,0 +1,210 @@
+//! Safety properties of the corrector, tied to the requirements in docs/safety.md.
+
+use ikinqp::correct::Clearance;
+use ikinqp::geometry::{self, BoxShape};
+use ikinqp::kinematics::forward;
+use ikinqp::model::box_pose;
+use ikinqp::{Corrector, Error, JointVector, Params, Request, RobotModel, Status, Target};
+use nalgebra::Vector3;
+use proptest::prelude::*;
+
+const HOME: [f64; 7] = [0.55, 0.3, 0.0, 1.8, 0.0, 1.042, -std::f64::consts::FRAC_PI_2];
+
+fn corrector() -> Corrector {
+    Corrector::new(RobotModel::shipped().expect("model")).expect("corrector")
+}
+
+fn obstacle(id: &str, c: [f64; 3], h: [f64; 3]) -> BoxShape {
+    BoxShape::new(id.into(), box_pose(c, [1.0, 0.0, 0.0, 0.0]), Vector3::from(h))
+}
+
+/// Brute force, independent of the corrector's pruning: min distance over every pair.
+fn brute_force_min_distance(c: &Corrector, q: &JointVector, obstacles: &[BoxShape]) -> f64 {
+    let m = c.model();
+    let shapes = c.world_shapes(&forward(m, q));
+    let mut best = f64::INFINITY;
+    for (i, s) in m.shapes.iter().enumerate() {
+        if s.link == 0 {
+            continue;
+        }
+        for b in m.environment.iter().chain(obstacles) {
+            if let Some(p) = geometry::capsule_box(&shapes[i], b, 10.0) {
+                best = best.min(p.distance_m);
+            }
+        }
+    }
+    for &(i, j) in &m.self_pairs {
+        if let Some(p) = geometry::capsule_capsule(&shapes[i], &shapes[j], 10.0) {
+            best = best.min(p.distance_m);
+        }
+    }
+    best
+}
+
+fn request(q0: JointVector, qd0: JointVector, q1: JointVector, obstacles: Vec<BoxShape>) -> Request {
+    Request { q0, qd0, q1, q_last_safe: None, obstacles, params: Params::default() }
+}
+
+fn arb_obstacle() -> impl Strategy<Value = BoxShape> {
+    (
+        proptest::array::uniform3(0.0f64..1.0),
+        proptest::array::uniform3(0.02f64..0.12),
+    )
+        .prop_map(|(u, h)| {
+            // somewhere over the table, possibly in the arm's path
+            let c = [-0.45 + 0.5 * u[0], -0.45 + 0.9 * u[1], 0.8 + h[2] + 0.3 * u[2]];
+            obstacle("box", c, h)
+        })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(96))]
+
+    /// SAFE-1, SAFE-2: every returned point respects the buffer and the limits.
+    #[test]
+    fn returned_points_are_safe_and_within_limits(
+        dq0 in proptest::array::uniform7(-0.4f64..0.4),
+        qd0 in proptest::array::uniform7(-0.5f64..0.5),
+        step in proptest::array::uniform7(-0.3f64..0.3),
+        obstacles in proptest::collection::vec(arb_obstacle(), 0..3),
+    ) {
+        let c = corrector();
+        let q0 = JointVector::from_column_slice(&HOME) + JointVector::from_column_slice(&dq0);
+        let obstacles: Vec<BoxShape> = obstacles.into_iter().enumerate()
+            .map(|(i, b)| BoxShape::new(format!("o{i}"), b.world_from_box, b.half_extents_m)).collect();
+        let params = Params::default();
+        prop_assume!(brute_force_min_distance(&c, &q0, &obstacles) >= params.buffer_m);
+        let req = request(q0, JointVector::from_column_slice(&qd0), q0 + JointVector::from_column_slice(&step), obstacles.clone());
+        let out = c.correct(&req).expect("valid request");
+        prop_assert_ne!(out.status, Status::Failsafe);
+        prop_assert_eq!(out.points.len() == params.steps() + 1, out.status == Status::Ok);
+        let m = c.model();
+        let (lo, hi, vmax) = (m.lower_rad(), m.upper_rad(), m.velocity_limit_rad_s());
+        for (k, p) in out.points.iter().enumerate() {
+            let q = JointVector::from_column_slice(&p.q_rad);
+            let exact = brute_force_min_distance(&c, &q, &obstacles);
+            prop_assert!(exact >= params.buffer_m, "point {k}: distance {exact} < buffer");
+            prop_assert!((exact - p.min_distance_m).abs() < 1e-9, "point {k}: certificate {} vs {exact}", p.min_distance_m);
+            for i in 0..7 {
+                prop_assert!(q[i] >= lo[i] && q[i] <= hi[i], "point {k} joint {i} outside limits");
+                if k > 0 {
+                    prop_assert!(p.qd_rad_s[i].abs() <= vmax[i] + 1e-9, "point {k} joint {i} too fast");
+                    let prev = out.points[k - 1].q_rad[i];
+                    prop_assert!((prev + p.qd_rad_s[i] * params.dt_s - q[i]).abs() < 1e-12);
+                }
+            }
+        }
+    }
+
+    /// SAFE-3: holding still is feasible for the QP of a safe state.
+    #[test]
+    fn safe_state_keeps_hold_feasible(
+        dq0 in proptest::array::uniform7(-0.4f64..0.4),
+        obstacles in proptest::collection::vec(arb_obstacle(), 0..3),
+    ) {
+        let c = corrector();
+        let p = Params::default();
+        let q = JointVector::from_column_slice(&HOME) + JointVector::from_column_slice(&dq0);
+        let here: Clearance = c.clearance(&q, &obstacles, p.influence_m);
+        prop_assume!(here.min_distance_m >= p.buffer_m);
+        let problem = c.step_problem(&p, &q, &JointVector::zeros(), &here, &(q.add_scalar(0.1)), &JointVector::zeros());
+        prop_assert!(problem.is_feasible(&JointVector::zeros(), 0.0));
+    }
+}
+
+/// SAFE-1: an obstacle right in the path gets the motion corrected, not executed.
+#[test]
+fn obstacle_in_the_path_is_avoided() {
+    let c = corrector();
+    let q0 = JointVector::from_column_slice(&HOME);
+    let eef = forward(c.model(), &q0)[c.model().eef_link()].translation.vector;
+    // a box just beyond the gripper in the direction joint 1 will move it
+    let wall = obstacle("wall", [eef.x + 0.02, eef.y + 0.13, 0.95], [0.1, 0.02, 0.15]);
+    let mut q1 = q0;
+    q1[0] -= 0.2;
+    let out = c.correct(&request(q0, JointVector::zeros(), q1, vec![wall.clone()])).expect("solves");
+    assert!(out.corrected_steps > 0, "the wall must change the trajectory");
+    for p in &out.points {
+        let d = brute_force_min_distance(&c, &JointVector::from_column_slice(&p.q_rad), std::slice::from_ref(&wall));
+        assert!(d >= 0.015, "SAFE-1 violated: {d}");
+    }
+}
+
+/// SAFE-4: a start inside the buffer goes to the failsafe and never gets closer.
+#[test]
+fn start_inside_buffer_goes_to_failsafe() {
+    let c = corrector();
+    let q0 = JointVector::from_column_slice(&HOME);
+    let eef = forward(c.model(), &q0)[c.model().eef_link()].translation.vector;
+    let touching = obstacle("touch", [eef.x, eef.y, eef.z - 0.12], [0.05, 0.05, 0.02]);
+    let start = brute_force_min_distance(&c, &q0, std::slice::from_ref(&touching));
+    assert!(start < 0.015, "test setup: the start must be inside the buffer ({start})");
+    let out = c.correct(&request(q0, JointVector::zeros(), q0, vec![touching])).expect("solves");
+    assert_eq!(out.status, Status::Failsafe);
+    // HOME puts the gripper over the right third of the table (y < -0.2)
+    assert_eq!(out.target, Target::PresetRight);
+    assert!(out.points.len() > 1, "the failsafe trajectory moves");
+    for w in out.points.windows(2) {
+        assert!(w[1].min_distance_m >= w[0].min_distance_m.min(0.015) - 1e-12);
+    }
+    let last = out.points.last().expect("points");
+    assert!(last.min_distance_m > start, "moved away from the obstacle");
+}
+
+/// SAFE-4: a safe q_last_safe is preferred over the presets.
+#[test]
+fn failsafe_prefers_a_safe_last_configuration() {
+    let c = corrector();
+    let q0 = JointVector::from_column_slice(&HOME);
+    let eef = forward(c.model(), &q0)[c.model().eef_link()].translation.vector;
+    let touching = obstacle("touch", [eef.x, eef.y, eef.z - 0.12], [0.05, 0.05, 0.02]);
+    let mut last_safe = q0;
+    last_safe[1] -= 0.3; // lifted
+    let mut req = request(q0, JointVector::zeros(), q0, vec![touching]);
+    req.q_last_safe = Some(last_safe);
+    let out = c.correct(&req).expect("solves");
+    assert_eq!(out.status, Status::Failsafe);
+    assert_eq!(out.target, Target::LastSafe);
+}
+
+/// SAFE-5: the same request gives the same reply, bit for bit.
+#[test]
+fn same_request_same_reply() {
+    let c = corrector();
+    let q0 = JointVector::from_column_slice(&HOME);
+    let mut q1 = q0;
+    q1[0] -= 0.2;
+    let wall = obstacle("wall", [-0.2, -0.1, 0.95], [0.1, 0.02, 0.15]);
+    let req = request(q0, JointVector::from_element(0.1), q1, vec![wall]);
+    let a = serde_json::to_string(&c.correct(&req).expect("a")).expect("json");
+    let b = serde_json::to_string(&c.correct(&req).expect("b")).expect("json");
+    assert_eq!(a, b);
+}
+
+/// SAFE-8: the presets are safe in the empty scene.
+#[test]
+fn presets_are_safe() {
+    let c = corrector();
+    let f = &c.model().failsafe;
+    for q in [f.left, f.center, f.right] {
+        assert!(brute_force_min_distance(&c, &q, &[]) >= 0.015);
+    }
+}
+
+/// SAFE-7: invalid joint vectors and parameters are rejected, naming the field.
+#[test]
+fn rejects_bad_input() {
+    let c = corrector();
+    let q0 = JointVector::from_column_slice(&HOME);
+    let mut bad = request(q0, JointVector::zeros(), q0, vec![]);
+    bad.q1[3] = f64::NAN;
+    assert!(matches!(c.correct(&bad), Err(Error::Invalid { field, .. }) if field == "q1_rad[3]"));
+    let mut far = request(q0, JointVector::zeros(), q0, vec![]);
+    far.q0[1] = 3.0;
+    assert!(matches!(c.correct(&far), Err(Error::Invalid { field, .. }) if field == "q0_rad[1]"));
+    let mut p = request(q0, JointVector::zeros(), q0, vec![]);
+    p.params.dt_s = 0.0;
+    assert!(matches!(c.correct(&p), Err(Error::Invalid { field, .. }) if field == "params.dt_s"));
+    p.params = Params { t1_s: 0.33, ..Params::default() };
+    assert!(matches!(c.correct(&p), Err(Error::Invalid { field, .. }) if field == "params.t1_s"));
+}
