@@ -92,8 +92,9 @@ def write_outputs(out: Path, results: list[EpisodeResult], summary: dict) -> Non
 def parse_args(argv=None):
     p = argparse.ArgumentParser(prog="ikq-rollout", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--scenario", required=True,
-                   help="shipped name (train, middle, partial-block, far-away) or a TOML path")
+    p.add_argument("--scenario", required=True, action="append",
+                   help="shipped name (train, middle, partial-block, far-away) or a TOML path; "
+                        "repeat for several (each gets a sub-directory of --out)")
     p.add_argument("--mode", choices=MODES, default="baseline",
                    help="baseline: the policy alone (the corrected mode runs through the services)")
     p.add_argument("--episodes", type=int, default=100)
@@ -107,6 +108,17 @@ def parse_args(argv=None):
     return args
 
 
+def markdown_table(summaries: list[dict]) -> str:
+    lines = ["| scenario | mode | episodes | collision % | task success % | closest distance (m) |"
+             " mean episode (s) |", "|---|---|---:|---:|---:|---:|---:|"]
+    for s in summaries:
+        lines.append(
+            f"| {s['scenario']} | {s['mode']} | {s['episodes']} | {100 * s['collision_rate']:.0f} |"
+            f" {100 * s['success_rate']:.0f} | {s['min_distance_m']:.4f} | {s['mean_episode_s']:.2f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
     from tqdm import tqdm
@@ -116,7 +128,7 @@ def main(argv=None) -> int:
     from ikq_sim.policy.numpy_policy import NumpyPolicy
 
     try:
-        scenario = load(args.scenario)
+        scenarios = [load(s) for s in args.scenario]
     except ScenarioError as e:
         print(f"ikq-rollout: {e}", file=sys.stderr)
         return 2
@@ -125,17 +137,27 @@ def main(argv=None) -> int:
     except (OSError, KeyError, ValueError) as e:
         print(f"ikq-rollout: cannot load policy: {e}", file=sys.stderr)
         return 2
-    out = args.out or Path("runs") / f"rollout-{scenario.name}-{args.mode}-{time.strftime('%Y%m%d-%H%M%S')}"
-    env = ReachGymEnv(scenario)
-    results = []
-    bar = tqdm(range(args.episodes), disable=args.no_progress, unit="ep", dynamic_ncols=True)
-    for i in bar:
-        results.append(run_episode(env, policy, i, args.seed + i))
-        bar.set_postfix(collisions=sum(r.collided for r in results),
-                        successes=sum(r.success for r in results))
-    summary = summarize(scenario.name, args.mode, results)
-    write_outputs(out, results, summary)
-    print(json.dumps(summary))
+    out = args.out or Path("runs") / f"rollout-{args.mode}-{time.strftime('%Y%m%d-%H%M%S')}"
+    summaries = []
+    for scenario in scenarios:
+        env = ReachGymEnv(scenario)
+        results = []
+        bar = tqdm(range(args.episodes), disable=args.no_progress, unit="ep", dynamic_ncols=True,
+                   desc=f"{scenario.name}/{args.mode}")
+        for i in bar:
+            results.append(run_episode(env, policy, i, args.seed + i))
+            bar.set_postfix(collisions=sum(r.collided for r in results),
+                            successes=sum(r.success for r in results))
+        summary = summarize(scenario.name, args.mode, results)
+        write_outputs(out / scenario.name if len(scenarios) > 1 else out, results, summary)
+        summaries.append(summary)
+    table = markdown_table(summaries)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "table.md").write_text(table)
+    if len(summaries) == 1:
+        print(json.dumps(summaries[0]))
+    print(table, end="")
+    print(f"ikq-rollout: results in {out}", file=sys.stderr)
     return 0
 
 

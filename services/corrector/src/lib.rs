@@ -90,14 +90,19 @@ impl SolveReply {
 
 fn joints(name: &str, v: &[f64]) -> Result<JointVector, String> {
     if v.len() != ikinqp::DOF {
-        return Err(format!("invalid {name}: expected {} values, got {}", ikinqp::DOF, v.len()));
+        return Err(format!(
+            "invalid {name}: expected {} values, got {}",
+            ikinqp::DOF,
+            v.len()
+        ));
     }
     Ok(JointVector::from_column_slice(v))
 }
 
 /// Parse and validate a JSON request into the library's request.
 pub fn parse_request(json: &str) -> Result<Request, String> {
-    let raw: SolveRequest = serde_json::from_str(json).map_err(|e| format!("invalid request JSON: {e}"))?;
+    let raw: SolveRequest =
+        serde_json::from_str(json).map_err(|e| format!("invalid request JSON: {e}"))?;
     to_request(&raw)
 }
 
@@ -108,7 +113,11 @@ pub fn to_request(raw: &SolveRequest) -> Result<Request, String> {
         q0: joints("q0_rad", &raw.q0_rad)?,
         qd0: joints("qd0_rad_s", &raw.qd0_rad_s)?,
         q1: joints("q1_rad", &raw.q1_rad)?,
-        q_last_safe: raw.q_last_safe_rad.as_deref().map(|v| joints("q_last_safe_rad", v)).transpose()?,
+        q_last_safe: raw
+            .q_last_safe_rad
+            .as_deref()
+            .map(|v| joints("q_last_safe_rad", v))
+            .transpose()?,
         obstacles,
         params: raw.params.clone(),
     };
@@ -128,7 +137,11 @@ pub fn percentile(sorted: &[f64], p: f64) -> f64 {
 pub fn parse_joint_list(s: &str) -> Result<JointVector, String> {
     let values: Vec<f64> = s
         .split(',')
-        .map(|x| x.trim().parse::<f64>().map_err(|e| format!("invalid --q-rad value {x:?}: {e}")))
+        .map(|x| {
+            x.trim()
+                .parse::<f64>()
+                .map_err(|e| format!("invalid --q-rad value {x:?}: {e}"))
+        })
         .collect::<Result<_, _>>()?;
     if let Some(i) = values.iter().position(|v| !v.is_finite()) {
         return Err(format!("invalid --q-rad[{i}]: must be finite"));

@@ -12,7 +12,11 @@ use ikq_corrector::{SolveReply, parse_joint_list, parse_request, percentile};
 use serde_json::json;
 
 #[derive(Parser)]
-#[command(name = "ikq-corrector", version, about = "iKinQP safety corrector: correct a proposed joint target, or print forward kinematics")]
+#[command(
+    name = "ikq-corrector",
+    version,
+    about = "iKinQP safety corrector: correct a proposed joint target, or print forward kinematics"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -55,10 +59,13 @@ fn read_input(path: Option<PathBuf>) -> Result<String, String> {
     let mut text = String::new();
     match path {
         Some(p) if p.as_os_str() != "-" => {
-            text = std::fs::read_to_string(&p).map_err(|e| format!("cannot read {}: {e}", p.display()))?
+            text = std::fs::read_to_string(&p)
+                .map_err(|e| format!("cannot read {}: {e}", p.display()))?
         }
         _ => {
-            std::io::stdin().read_to_string(&mut text).map_err(|e| format!("cannot read stdin: {e}"))?;
+            std::io::stdin()
+                .read_to_string(&mut text)
+                .map_err(|e| format!("cannot read stdin: {e}"))?;
         }
     }
     Ok(text)
@@ -81,7 +88,9 @@ fn solve(corrector: &Corrector, request: Option<PathBuf>, repeat: u32) -> ExitCo
         samples_us.push(t0.elapsed().as_secs_f64() * 1e6);
         last = Some(result);
     }
-    let Some(result) = last else { return reject("nothing solved") };
+    let Some(result) = last else {
+        return reject("nothing solved");
+    };
     let reply = match result {
         Ok(c) => SolveReply::from_correction(c, samples_us[samples_us.len() - 1]),
         Err(e) => return reject(e.to_string()),

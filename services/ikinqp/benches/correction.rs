@@ -4,21 +4,36 @@
 //! p50 ≤ 0.1 ms free space, ≤ 1 ms contact-rich. Run: `cargo bench -p ikinqp`.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use ikinqp::geometry::BoxShape;
+use ikinqp::geometry::{self, BoxShape};
 use ikinqp::kinematics::forward;
 use ikinqp::model::box_pose;
 use ikinqp::{Corrector, JointVector, Params, Request, RobotModel};
 use nalgebra::Vector3;
 use std::hint::black_box;
 
-const HOME: [f64; 7] = [0.55, 0.3, 0.0, 1.8, 0.0, 1.042, -std::f64::consts::FRAC_PI_2];
+const HOME: [f64; 7] = [
+    0.55,
+    0.3,
+    0.0,
+    1.8,
+    0.0,
+    1.042,
+    -std::f64::consts::FRAC_PI_2,
+];
 
 pub fn free_space() -> Request {
     let q0 = JointVector::from_column_slice(&HOME);
     let mut q1 = q0;
     q1[0] -= 0.15;
     q1[3] += 0.05;
-    Request { q0, qd0: JointVector::zeros(), q1, q_last_safe: None, obstacles: vec![], params: Params::default() }
+    Request {
+        q0,
+        qd0: JointVector::zeros(),
+        q1,
+        q_last_safe: None,
+        obstacles: vec![],
+        params: Params::default(),
+    }
 }
 
 pub fn contact_rich(c: &Corrector) -> Request {
@@ -26,12 +41,38 @@ pub fn contact_rich(c: &Corrector) -> Request {
     let frames = forward(c.model(), &q0);
     let eef = frames[c.model().eef_link()].translation.vector;
     let wrist = frames[5].translation.vector;
-    // a slab beside the gripper, wrist and forearm, on the side joint 1 turns towards
-    let center = [0.5 * (eef.x + wrist.x), eef.y + 0.105, 0.5 * (eef.z + wrist.z)];
-    let slab = BoxShape::new("slab".into(), box_pose(center, [1.0, 0.0, 0.0, 0.0]), Vector3::new(0.2, 0.02, 0.25));
+    // a slab beside the gripper, wrist and forearm, on the side joint 1 turns towards, moved in
+    // until it is 3 cm from the arm
+    let slab_at = |dy: f64| {
+        let center = [0.5 * (eef.x + wrist.x), eef.y + dy, 0.5 * (eef.z + wrist.z)];
+        BoxShape::new(
+            "slab".into(),
+            box_pose(center, [1.0, 0.0, 0.0, 0.0]),
+            Vector3::new(0.2, 0.02, 0.25),
+        )
+    };
+    let shapes = c.world_shapes(&frames);
+    let gap = |slab: &BoxShape| {
+        shapes
+            .iter()
+            .filter_map(|s| geometry::capsule_box(s, slab, 1.0))
+            .map(|p| p.distance_m)
+            .fold(f64::INFINITY, f64::min)
+    };
+    let dy = (0..100)
+        .map(|i| 0.3 - 0.003 * i as f64)
+        .find(|&dy| gap(&slab_at(dy)) < 0.03)
+        .expect("the slab reaches the arm");
     let mut q1 = q0;
     q1[0] -= 0.2;
-    Request { q0, qd0: JointVector::zeros(), q1, q_last_safe: None, obstacles: vec![slab], params: Params::default() }
+    Request {
+        q0,
+        qd0: JointVector::zeros(),
+        q1,
+        q_last_safe: None,
+        obstacles: vec![slab_at(dy)],
+        params: Params::default(),
+    }
 }
 
 fn bench(c: &mut Criterion) {
@@ -47,8 +88,12 @@ fn bench(c: &mut Criterion) {
         out.solver_steps,
         out.min_distance_m
     );
-    c.bench_function("correction/free_space", |b| b.iter(|| corrector.correct(black_box(&free))));
-    c.bench_function("correction/contact_rich", |b| b.iter(|| corrector.correct(black_box(&rich))));
+    c.bench_function("correction/free_space", |b| {
+        b.iter(|| corrector.correct(black_box(&free)))
+    });
+    c.bench_function("correction/contact_rich", |b| {
+        b.iter(|| corrector.correct(black_box(&rich)))
+    });
 }
 
 criterion_group!(benches, bench);

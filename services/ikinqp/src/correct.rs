@@ -4,6 +4,7 @@
 use nalgebra::Isometry3;
 use serde::Serialize;
 
+use crate::JointVector;
 use crate::error::{Error, Result};
 use crate::geometry::{self, BoxShape, Capsule};
 use crate::kinematics::forward;
@@ -14,7 +15,6 @@ use crate::qp::limits::{joint_position, joint_velocity};
 use crate::qp::solve::{Method, solve};
 use crate::qp::{Problem, objective};
 use crate::reference::Reference;
-use crate::JointVector;
 
 /// How far the measured start may lie outside a joint's range (MuJoCo limits are soft).
 pub const START_LIMIT_TOLERANCE_RAD: f64 = 0.05;
@@ -133,11 +133,20 @@ impl Corrector {
 
     /// World-frame collision capsules of every robot shape at `frames`.
     pub fn world_shapes(&self, frames: &[Isometry3<f64>]) -> Vec<Capsule> {
-        self.model.shapes.iter().map(|s| s.capsule.transformed(&frames[s.link])).collect()
+        self.model
+            .shapes
+            .iter()
+            .map(|s| s.capsule.transformed(&frames[s.link]))
+            .collect()
     }
 
     /// Exact clearance at q against the fixed environment plus `obstacles`.
-    pub fn clearance(&self, q: &JointVector, obstacles: &[BoxShape], influence_m: f64) -> Clearance {
+    pub fn clearance(
+        &self,
+        q: &JointVector,
+        obstacles: &[BoxShape],
+        influence_m: f64,
+    ) -> Clearance {
         let frames = forward(&self.model, q);
         let shapes = self.world_shapes(&frames);
         let spheres: Vec<_> = shapes.iter().map(Capsule::bounding_sphere).collect();
@@ -151,11 +160,17 @@ impl Corrector {
                 continue; // the fixed base sits on its mount
             }
             for (w, b) in world.iter().enumerate() {
-                candidates.push((geometry::sphere_lower_bound(spheres[i], world_spheres[w]), i, Other::World(w, b)));
+                let bound = geometry::sphere_lower_bound(spheres[i], world_spheres[w])
+                    .max(geometry::capsule_box_lower_bound(&shapes[i], b));
+                candidates.push((bound, i, Other::World(w, b)));
             }
         }
         for &(i, j) in &self.model.self_pairs {
-            candidates.push((geometry::sphere_lower_bound(spheres[i], spheres[j]), i, Other::Shape(j, &shapes[j])));
+            candidates.push((
+                geometry::sphere_lower_bound(spheres[i], spheres[j]),
+                i,
+                Other::Shape(j, &shapes[j]),
+            ));
         }
         candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
 
@@ -168,10 +183,16 @@ impl Corrector {
             }
             let prediction = influence_m.max(best.min(1e3));
             let (prox, link2, key) = match other {
-                Other::World(w, b) => (geometry::capsule_box(&shapes[*i], b, prediction), None, Err(*w)),
-                Other::Shape(j, c) => {
-                    (geometry::capsule_capsule(&shapes[*i], c, prediction), Some(self.model.shapes[*j].link), Ok(*j))
-                }
+                Other::World(w, b) => (
+                    geometry::capsule_box(&shapes[*i], b, prediction),
+                    None,
+                    Err(*w),
+                ),
+                Other::Shape(j, c) => (
+                    geometry::capsule_capsule(&shapes[*i], c, prediction),
+                    Some(self.model.shapes[*j].link),
+                    Ok(*j),
+                ),
             };
             let Some(prox) = prox else { continue };
             if prox.distance_m < best {
@@ -179,19 +200,41 @@ impl Corrector {
                 min_pair = Some((*i, key));
             }
             if prox.distance_m < influence_m {
-                close.push(Pair { link1: self.model.shapes[*i].link, link2, proximity: prox });
+                close.push(Pair {
+                    link1: self.model.shapes[*i].link,
+                    link2,
+                    proximity: prox,
+                });
             }
         }
-        Clearance { frames, min_distance_m: best, min_pair, close }
+        Clearance {
+            frames,
+            min_distance_m: best,
+            min_pair,
+            close,
+        }
     }
 
     /// Human-readable name of a clearance's closest pair, e.g. `eef|table`.
-    pub fn pair_name(&self, pair: Option<(usize, std::result::Result<usize, usize>)>, obstacles: &[BoxShape]) -> String {
-        let Some((i, other)) = pair else { return String::new() };
+    pub fn pair_name(
+        &self,
+        pair: Option<(usize, std::result::Result<usize, usize>)>,
+        obstacles: &[BoxShape],
+    ) -> String {
+        let Some((i, other)) = pair else {
+            return String::new();
+        };
         let link = |s: usize| self.model.link_names[self.model.shapes[s].link].clone();
         let other = match other {
             Ok(j) => link(j),
-            Err(w) => self.model.environment.iter().chain(obstacles).nth(w).map(|b| b.id.clone()).unwrap_or_default(),
+            Err(w) => self
+                .model
+                .environment
+                .iter()
+                .chain(obstacles)
+                .nth(w)
+                .map(|b| b.id.clone())
+                .unwrap_or_default(),
         };
         format!("{}|{}", link(i), other)
     }
@@ -199,7 +242,9 @@ impl Corrector {
     fn choose_failsafe(&self, req: &Request, frames: &[Isometry3<f64>]) -> (JointVector, Target) {
         let buffer = req.params.buffer_m;
         if let Some(q) = req.q_last_safe {
-            if self.within_limits(&q, 0.0) && self.clearance(&q, &req.obstacles, buffer).min_distance_m >= buffer {
+            if self.within_limits(&q, 0.0)
+                && self.clearance(&q, &req.obstacles, buffer).min_distance_m >= buffer
+            {
                 return (q, Target::LastSafe);
             }
         }
@@ -223,7 +268,12 @@ impl Corrector {
     /// Validate a request's joint vectors against the model.
     pub fn validate(&self, req: &Request) -> Result<()> {
         req.params.validate()?;
-        for (name, v) in [("q0_rad", Some(&req.q0)), ("qd0_rad_s", Some(&req.qd0)), ("q1_rad", Some(&req.q1)), ("q_last_safe_rad", req.q_last_safe.as_ref())] {
+        for (name, v) in [
+            ("q0_rad", Some(&req.q0)),
+            ("qd0_rad_s", Some(&req.qd0)),
+            ("q1_rad", Some(&req.q1)),
+            ("q_last_safe_rad", req.q_last_safe.as_ref()),
+        ] {
             if let Some(v) = v {
                 if let Some(i) = v.iter().position(|x| !x.is_finite()) {
                     return Err(Error::invalid(format!("{name}[{i}]"), "must be finite"));
@@ -231,10 +281,16 @@ impl Corrector {
             }
         }
         let (lo, hi) = (self.model.lower_rad(), self.model.upper_rad());
-        if let Some(i) = (0..7).find(|&i| req.q0[i] < lo[i] - START_LIMIT_TOLERANCE_RAD || req.q0[i] > hi[i] + START_LIMIT_TOLERANCE_RAD) {
+        if let Some(i) = (0..7).find(|&i| {
+            req.q0[i] < lo[i] - START_LIMIT_TOLERANCE_RAD
+                || req.q0[i] > hi[i] + START_LIMIT_TOLERANCE_RAD
+        }) {
             return Err(Error::invalid(
                 format!("q0_rad[{i}]"),
-                format!("{} is outside joint {} range [{}, {}]", req.q0[i], self.model.joints[i].name, lo[i], hi[i]),
+                format!(
+                    "{} is outside joint {} range [{}, {}]",
+                    req.q0[i], self.model.joints[i].name, lo[i], hi[i]
+                ),
             ));
         }
         Ok(())
@@ -258,8 +314,18 @@ impl Corrector {
         let (lower, upper) = (self.model.lower_rad(), self.model.upper_rad());
         let bounds = joint_position::bounds(q, &lower, &upper, p.joint_limit_margin_rad, dt)
             .intersect(&joint_velocity::bounds(&self.model.velocity_limit_rad_s()));
-        let rows = collision::rows(&self.model, &here.frames, &here.close, p.buffer_m + p.linearization_margin_m, dt);
-        Problem { objective, bounds, rows }
+        let rows = collision::rows(
+            &self.model,
+            &here.frames,
+            &here.close,
+            p.buffer_m + p.linearization_margin_m,
+            dt,
+        );
+        Problem {
+            objective,
+            bounds,
+            rows,
+        }
     }
 
     /// Correct one proposal. The returned points all satisfy the buffer (in failsafe mode: they
@@ -282,7 +348,11 @@ impl Corrector {
         let velocity = joint_velocity::bounds(&self.model.velocity_limit_rad_s());
 
         let mut out = Correction {
-            status: if failsafe { Status::Failsafe } else { Status::Ok },
+            status: if failsafe {
+                Status::Failsafe
+            } else {
+                Status::Ok
+            },
             target,
             points: vec![point(0.0, &req.q0, &req.qd0, start.min_distance_m)],
             min_distance_m: start.min_distance_m,
@@ -293,7 +363,11 @@ impl Corrector {
             held_steps: 0,
         };
         let mut q = req.q0;
-        let mut u_prev = req.qd0.zip_zip_map(&velocity.lower, &velocity.upper, |v, lo, hi| v.clamp(lo, hi));
+        let mut u_prev = req
+            .qd0
+            .zip_zip_map(&velocity.lower, &velocity.upper, |v, lo, hi| {
+                v.clamp(lo, hi)
+            });
         let mut here = start;
         for k in 0..p.steps() {
             let t_next = (k + 1) as f64 * dt;
@@ -310,7 +384,11 @@ impl Corrector {
             let mut corrected = (solution.u - free).amax() > 1e-9;
 
             // Exact verification; halve the step until it passes, else truncate.
-            let required = if failsafe { here.min_distance_m.min(p.buffer_m) } else { p.buffer_m };
+            let required = if failsafe {
+                here.min_distance_m.min(p.buffer_m)
+            } else {
+                p.buffer_m
+            };
             let mut u = solution.u;
             let mut accepted = None;
             for attempt in 0..=p.max_shrinks {
@@ -333,7 +411,8 @@ impl Corrector {
                 }
                 break;
             };
-            out.points.push(point(t_next, &q_next, &u, next.min_distance_m));
+            out.points
+                .push(point(t_next, &q_next, &u, next.min_distance_m));
             out.min_distance_m = out.min_distance_m.min(next.min_distance_m);
             q = q_next;
             u_prev = u;
@@ -348,5 +427,10 @@ fn point(t_s: f64, q: &JointVector, qd: &JointVector, min_distance_m: f64) -> Po
     let mut qd_rad_s = [0.0; 7];
     q_rad.copy_from_slice(q.as_slice());
     qd_rad_s.copy_from_slice(qd.as_slice());
-    Point { t_s, q_rad, qd_rad_s, min_distance_m }
+    Point {
+        t_s,
+        q_rad,
+        qd_rad_s,
+        min_distance_m,
+    }
 }

@@ -18,12 +18,19 @@ pub struct Capsule {
 impl Capsule {
     /// The capsule moved by `pose`.
     pub fn transformed(&self, pose: &Isometry3<f64>) -> Self {
-        Self { a: pose * self.a, b: pose * self.b, radius: self.radius }
+        Self {
+            a: pose * self.a,
+            b: pose * self.b,
+            radius: self.radius,
+        }
     }
 
     /// Smallest sphere around the capsule (centre, radius), for cheap lower bounds.
     pub fn bounding_sphere(&self) -> (Point3<f64>, f64) {
-        (nalgebra::center(&self.a, &self.b), 0.5 * (self.b - self.a).norm() + self.radius)
+        (
+            nalgebra::center(&self.a, &self.b),
+            0.5 * (self.b - self.a).norm() + self.radius,
+        )
     }
 
     fn to_parry(self) -> ParryCapsule {
@@ -48,11 +55,20 @@ impl BoxShape {
             vector(&world_from_box.translation.vector),
             Rotation::from_xyzw(q.i, q.j, q.k, q.w),
         );
-        Self { id, world_from_box, half_extents_m, pose, cuboid: Cuboid::new(vector(&half_extents_m)) }
+        Self {
+            id,
+            world_from_box,
+            half_extents_m,
+            pose,
+            cuboid: Cuboid::new(vector(&half_extents_m)),
+        }
     }
 
     pub fn bounding_sphere(&self) -> (Point3<f64>, f64) {
-        (Point3::from(self.world_from_box.translation.vector), self.half_extents_m.norm())
+        (
+            Point3::from(self.world_from_box.translation.vector),
+            self.half_extents_m.norm(),
+        )
     }
 }
 
@@ -89,20 +105,188 @@ pub fn sphere_lower_bound(s1: (Point3<f64>, f64), s2: (Point3<f64>, f64)) -> f64
     (s1.0 - s2.0).norm() - s1.1 - s2.1
 }
 
+/// Lower bound on the capsule–box distance from the box's face normals (separating slabs):
+/// tight for a capsule above a wide box such as the table, where the sphere bound is useless.
+pub fn capsule_box_lower_bound(c: &Capsule, b: &BoxShape) -> f64 {
+    let a = b.world_from_box.inverse_transform_point(&c.a);
+    let e = b.world_from_box.inverse_transform_point(&c.b);
+    let mut gap = f64::NEG_INFINITY;
+    for k in 0..3 {
+        let (lo, hi) = (a[k].min(e[k]), a[k].max(e[k]));
+        let h = b.half_extents_m[k];
+        gap = gap.max(lo - h).max(-h - hi);
+    }
+    gap - c.radius
+}
+
+/// Closest points of segments p1–q1 and p2–q2 (Ericson, Real-Time Collision Detection 5.1.9).
+pub fn closest_points_segments(
+    p1: &Point3<f64>,
+    q1: &Point3<f64>,
+    p2: &Point3<f64>,
+    q2: &Point3<f64>,
+) -> (Point3<f64>, Point3<f64>) {
+    const EPS: f64 = 1e-14;
+    let (d1, d2, r) = (q1 - p1, q2 - p2, p1 - p2);
+    let (a, e, f) = (d1.norm_squared(), d2.norm_squared(), d2.dot(&r));
+    let (s, t) = if a <= EPS && e <= EPS {
+        (0.0, 0.0)
+    } else if a <= EPS {
+        (0.0, (f / e).clamp(0.0, 1.0))
+    } else {
+        let c = d1.dot(&r);
+        if e <= EPS {
+            ((-c / a).clamp(0.0, 1.0), 0.0)
+        } else {
+            let b = d1.dot(&d2);
+            let denom = a * e - b * b;
+            let mut s = if denom > EPS {
+                ((b * f - c * e) / denom).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let mut t = (b * s + f) / e;
+            if t < 0.0 {
+                t = 0.0;
+                s = (-c / a).clamp(0.0, 1.0);
+            } else if t > 1.0 {
+                t = 1.0;
+                s = ((b - c) / a).clamp(0.0, 1.0);
+            }
+            (s, t)
+        }
+    };
+    (p1 + d1 * s, p2 + d2 * t)
+}
+
 /// Capsule–capsule proximity, or `None` when they are farther apart than `prediction_m`.
+/// Closed form from the segments' closest points; parry only when the segments cross (the
+/// normal is then undefined by the segments alone).
 pub fn capsule_capsule(c1: &Capsule, c2: &Capsule, prediction_m: f64) -> Option<Proximity> {
-    query::contact(&Pose::IDENTITY, &c1.to_parry(), &Pose::IDENTITY, &c2.to_parry(), prediction_m)
+    let (s1, s2) = closest_points_segments(&c1.a, &c1.b, &c2.a, &c2.b);
+    let gap = s2 - s1;
+    let axis_distance = gap.norm();
+    let distance_m = axis_distance - c1.radius - c2.radius;
+    if distance_m > prediction_m {
+        return None;
+    }
+    if axis_distance < 1e-9 {
+        return query::contact(
+            &Pose::IDENTITY,
+            &c1.to_parry(),
+            &Pose::IDENTITY,
+            &c2.to_parry(),
+            prediction_m,
+        )
         .ok()
         .flatten()
-        .map(from_contact)
+        .map(from_contact);
+    }
+    let normal = Unit::new_unchecked(gap / axis_distance);
+    Some(Proximity {
+        distance_m,
+        point1: s1 + normal.into_inner() * c1.radius,
+        point2: s2 - normal.into_inner() * c2.radius,
+        normal,
+    })
+}
+
+/// Closest point of the segment a–b to the axis-aligned box [−h, h] (box frame) and the
+/// squared distance. f(t) = Σ_k max(0, |a_k + t d_k| − h_k)² is convex and piecewise quadratic
+/// in t; it is minimised exactly on each piece between the breakpoints |a_k + t d_k| = h_k.
+fn segment_aabb(a: &Vector3<f64>, d: &Vector3<f64>, h: &Vector3<f64>) -> (f64, f64) {
+    let mut cuts = [0.0; 8];
+    let mut n = 0;
+    cuts[n] = 0.0;
+    n += 1;
+    for k in 0..3 {
+        if d[k].abs() > 1e-15 {
+            for s in [h[k], -h[k]] {
+                let t = (s - a[k]) / d[k];
+                if t > 0.0 && t < 1.0 {
+                    cuts[n] = t;
+                    n += 1;
+                }
+            }
+        }
+    }
+    cuts[n] = 1.0;
+    n += 1;
+    let cuts = &mut cuts[..n];
+    cuts.sort_unstable_by(f64::total_cmp);
+    let f = |t: f64| -> f64 {
+        (0..3)
+            .map(|k| {
+                let excess = (a[k] + t * d[k]).abs() - h[k];
+                if excess > 0.0 { excess * excess } else { 0.0 }
+            })
+            .sum()
+    };
+    let (mut best_t, mut best_f) = (0.0, f(0.0));
+    for w in cuts.windows(2) {
+        let (t0, t1) = (w[0], w[1]);
+        let mid = 0.5 * (t0 + t1);
+        // on this piece each axis is either inside (no term) or beyond one face (a quadratic)
+        let (mut qa, mut qb) = (0.0, 0.0);
+        for k in 0..3 {
+            let p = a[k] + mid * d[k];
+            if p.abs() > h[k] {
+                let face = h[k].copysign(p);
+                qa += d[k] * d[k];
+                qb += d[k] * (a[k] - face);
+            }
+        }
+        let t = if qa > 1e-18 {
+            (-qb / qa).clamp(t0, t1)
+        } else {
+            t0
+        };
+        for cand in [t, t1] {
+            let v = f(cand);
+            if v < best_f {
+                best_f = v;
+                best_t = cand;
+            }
+        }
+    }
+    (best_t, best_f)
 }
 
 /// Capsule–box proximity, or `None` when they are farther apart than `prediction_m`.
+/// Exact closed form while the capsule's segment is outside the box; parry's contact query
+/// (penetration depth, EPA) when the segment touches or enters it.
 pub fn capsule_box(c: &Capsule, b: &BoxShape, prediction_m: f64) -> Option<Proximity> {
-    query::contact(&Pose::IDENTITY, &c.to_parry(), &b.pose, &b.cuboid, prediction_m)
+    let a = b.world_from_box.inverse_transform_point(&c.a).coords;
+    let e = b.world_from_box.inverse_transform_point(&c.b).coords;
+    let d = e - a;
+    let (t, dist2) = segment_aabb(&a, &d, &b.half_extents_m);
+    let axis_distance = dist2.sqrt();
+    if axis_distance - c.radius > prediction_m {
+        return None;
+    }
+    if axis_distance < 1e-9 {
+        return query::contact(
+            &Pose::IDENTITY,
+            &c.to_parry(),
+            &b.pose,
+            &b.cuboid,
+            prediction_m,
+        )
         .ok()
         .flatten()
-        .map(from_contact)
+        .map(from_contact);
+    }
+    let on_segment = a + d * t;
+    let on_box = on_segment.zip_map(&b.half_extents_m, |p, h| p.clamp(-h, h));
+    let to_box = b.world_from_box.rotation * ((on_box - on_segment) / axis_distance);
+    let normal = Unit::new_unchecked(to_box);
+    let point2 = b.world_from_box * Point3::from(on_box);
+    Some(Proximity {
+        distance_m: axis_distance - c.radius,
+        point1: point2 - to_box * (axis_distance - c.radius),
+        point2,
+        normal,
+    })
 }
 
 #[cfg(test)]
@@ -111,32 +295,78 @@ mod tests {
     use approx::assert_relative_eq;
 
     fn cap(a: [f64; 3], b: [f64; 3], r: f64) -> Capsule {
-        Capsule { a: a.into(), b: b.into(), radius: r }
+        Capsule {
+            a: a.into(),
+            b: b.into(),
+            radius: r,
+        }
     }
 
     #[test]
     fn parallel_capsules_distance_is_gap_minus_radii() {
-        let p = capsule_capsule(&cap([0., 0., 0.], [1., 0., 0.], 0.1), &cap([0., 0.5, 0.], [1., 0.5, 0.], 0.05), 1.0)
-            .expect("within prediction");
+        let p = capsule_capsule(
+            &cap([0., 0., 0.], [1., 0., 0.], 0.1),
+            &cap([0., 0.5, 0.], [1., 0.5, 0.], 0.05),
+            1.0,
+        )
+        .expect("within prediction");
         assert_relative_eq!(p.distance_m, 0.35, epsilon = 1e-9);
         assert_relative_eq!(p.normal.y, 1.0, epsilon = 1e-9);
     }
 
     #[test]
     fn capsule_over_box_distance_and_penetration() {
-        let table = BoxShape::new("t".into(), Isometry3::translation(0., 0., -0.5), Vector3::new(1., 1., 0.5));
-        let above = capsule_box(&cap([0., 0., 0.3], [0.2, 0., 0.3], 0.1), &table, 1.0).expect("near");
+        let table = BoxShape::new(
+            "t".into(),
+            Isometry3::translation(0., 0., -0.5),
+            Vector3::new(1., 1., 0.5),
+        );
+        let above =
+            capsule_box(&cap([0., 0., 0.3], [0.2, 0., 0.3], 0.1), &table, 1.0).expect("near");
         assert_relative_eq!(above.distance_m, 0.2, epsilon = 1e-9);
         assert_relative_eq!(above.normal.z, -1.0, epsilon = 1e-9);
         assert_relative_eq!(above.point2.z, 0.0, epsilon = 1e-9);
-        let inside = capsule_box(&cap([0., 0., 0.05], [0.2, 0., 0.05], 0.1), &table, 1.0).expect("overlap");
+        let inside =
+            capsule_box(&cap([0., 0., 0.05], [0.2, 0., 0.05], 0.1), &table, 1.0).expect("overlap");
         assert_relative_eq!(inside.distance_m, -0.05, epsilon = 1e-9);
         assert!(capsule_box(&cap([0., 0., 3.], [0., 0., 4.], 0.1), &table, 1.0).is_none());
     }
 
+    proptest::proptest! {
+        /// The closed forms agree with parry (to its GJK tolerance), witnesses are valid, and
+        /// the slab bound is a lower bound.
+        #[test]
+        fn closed_form_matches_parry(v in proptest::array::uniform12(-0.5f64..0.5), r in 0.01f64..0.1) {
+            let c1 = cap([v[0], v[1], v[2]], [v[3], v[4], v[5]], r);
+            let c2 = cap([v[6], v[7], v[8]], [v[9], v[10], v[11]], 0.05);
+            let ours = capsule_capsule(&c1, &c2, 10.0).expect("within prediction");
+            let parry = query::contact(&Pose::IDENTITY, &c1.to_parry(), &Pose::IDENTITY, &c2.to_parry(), 10.0)
+                .expect("supported").expect("within prediction");
+            proptest::prop_assert!((ours.distance_m - parry.dist).abs() < 1e-5, "{} vs {}", ours.distance_m, parry.dist);
+            let b = BoxShape::new("b".into(), Isometry3::new(Vector3::new(v[0], v[4], v[8]), Vector3::new(v[1], v[5], v[9])), Vector3::new(0.1, 0.2, 0.05));
+            let ours = capsule_box(&c1, &b, 10.0).expect("within prediction");
+            let parry = query::contact(&Pose::IDENTITY, &c1.to_parry(), &b.pose, &b.cuboid, 10.0)
+                .expect("supported").expect("within prediction");
+            proptest::prop_assert!((ours.distance_m - parry.dist).abs() < 1e-5, "box: {} vs {}", ours.distance_m, parry.dist);
+            if ours.distance_m > 1e-6 {
+                // witnesses may differ from parry's where closest points are not unique: check
+                // that ours lie on the box and on the capsule surface, a distance apart
+                let local = b.world_from_box.inverse_transform_point(&ours.point2);
+                proptest::prop_assert!((0..3).all(|k| local[k].abs() <= b.half_extents_m[k] + 1e-9));
+                let (on_axis, _) = closest_points_segments(&c1.a, &c1.b, &ours.point1, &ours.point1);
+                proptest::prop_assert!(((ours.point1 - on_axis).norm() - c1.radius).abs() < 1e-9);
+                proptest::prop_assert!(((ours.point2 - ours.point1).norm() - ours.distance_m).abs() < 1e-9);
+            }
+            proptest::prop_assert!(capsule_box_lower_bound(&c1, &b) <= ours.distance_m + 1e-9);
+        }
+    }
+
     #[test]
     fn rotated_box_uses_its_orientation() {
-        let rot = Isometry3::new(Vector3::zeros(), Vector3::new(0., 0., std::f64::consts::FRAC_PI_4));
+        let rot = Isometry3::new(
+            Vector3::zeros(),
+            Vector3::new(0., 0., std::f64::consts::FRAC_PI_4),
+        );
         let b = BoxShape::new("r".into(), rot, Vector3::new(0.1, 0.1, 0.1));
         // the box's corner points along +x after a 45° yaw: sqrt(2) * 0.1 from the centre
         let p = capsule_box(&cap([1., 0., 0.], [1., 0., 0.], 0.0), &b, 2.0).expect("near");

@@ -118,13 +118,17 @@ impl RobotModel {
 
     /// Build from URDF text and scene JSON text.
     pub fn from_strs(urdf: &str, scene_json: &str) -> Result<Self> {
-        let robot = urdf_rs::read_from_string(urdf).map_err(|e| Error::Model(format!("URDF: {e}")))?;
-        let scene: SceneFile =
-            serde_json::from_str(scene_json).map_err(|e| Error::Model(format!("scene JSON: {e}")))?;
+        let robot =
+            urdf_rs::read_from_string(urdf).map_err(|e| Error::Model(format!("URDF: {e}")))?;
+        let scene: SceneFile = serde_json::from_str(scene_json)
+            .map_err(|e| Error::Model(format!("scene JSON: {e}")))?;
 
         // Walk the chain world -> base -> ... following joints by parent link.
-        let by_parent: HashMap<&str, &urdf_rs::Joint> =
-            robot.joints.iter().map(|j| (j.parent.link.as_str(), j)).collect();
+        let by_parent: HashMap<&str, &urdf_rs::Joint> = robot
+            .joints
+            .iter()
+            .map(|j| (j.parent.link.as_str(), j))
+            .collect();
         let root = by_parent
             .get("world")
             .ok_or_else(|| Error::Model("no joint from link `world`".into()))?;
@@ -144,10 +148,16 @@ impl RobotModel {
                         return Err(Error::Model(format!("joint {} has no axis", j.name)));
                     }
                     if j.limit.velocity <= 0.0 {
-                        return Err(Error::Model(format!("joint {} has no velocity limit", j.name)));
+                        return Err(Error::Model(format!(
+                            "joint {} has no velocity limit",
+                            j.name
+                        )));
                     }
                     if j.limit.lower >= j.limit.upper {
-                        return Err(Error::Model(format!("joint {} has no position range", j.name)));
+                        return Err(Error::Model(format!(
+                            "joint {} has no position range",
+                            j.name
+                        )));
                     }
                     joints.push(Joint {
                         name: j.name.clone(),
@@ -197,19 +207,29 @@ impl RobotModel {
                 let frame = pose(&c.origin);
                 let a = frame * Point3::new(0.0, 0.0, -length / 2.0);
                 let b = frame * Point3::new(0.0, 0.0, length / 2.0);
-                shapes.push(LinkShape { link: index, capsule: Capsule { a, b, radius } });
+                shapes.push(LinkShape {
+                    link: index,
+                    capsule: Capsule { a, b, radius },
+                });
             }
         }
 
         let link_index = |name: &str| {
             link_names.iter().position(|n| n == name).ok_or_else(|| {
-                Error::Model(format!("self-collision pair names unknown link {name}; links: {link_names:?}"))
+                Error::Model(format!(
+                    "self-collision pair names unknown link {name}; links: {link_names:?}"
+                ))
             })
         };
         let mut self_pairs = Vec::new();
         for [l1, l2] in &scene.self_collision.check {
             let (i1, i2) = (link_index(l1)?, link_index(l2)?);
-            let on = |link: usize| shapes.iter().enumerate().filter(move |(_, s)| s.link == link);
+            let on = |link: usize| {
+                shapes
+                    .iter()
+                    .enumerate()
+                    .filter(move |(_, s)| s.link == link)
+            };
             for (s1, _) in on(i1) {
                 for (s2, _) in on(i2) {
                     self_pairs.push((s1.min(s2), s1.max(s2)));
@@ -222,7 +242,13 @@ impl RobotModel {
         let environment = scene
             .environment
             .iter()
-            .map(|b| BoxShape::new(b.id.clone(), box_pose(b.center_m, b.quat_wxyz), b.half_extents_m.into()))
+            .map(|b| {
+                BoxShape::new(
+                    b.id.clone(),
+                    box_pose(b.center_m, b.quat_wxyz),
+                    b.half_extents_m.into(),
+                )
+            })
             .collect();
         let preset = |name: &str| -> Result<JointVector> {
             scene

@@ -72,7 +72,10 @@ impl Params {
         ];
         for (name, v) in positive {
             if !v.is_finite() || v <= 0.0 {
-                return Err(Error::invalid(name, format!("must be finite and > 0, got {v}")));
+                return Err(Error::invalid(
+                    name,
+                    format!("must be finite and > 0, got {v}"),
+                ));
             }
         }
         let non_negative = [
@@ -85,11 +88,17 @@ impl Params {
         ];
         for (name, v) in non_negative {
             if !v.is_finite() || v < 0.0 {
-                return Err(Error::invalid(name, format!("must be finite and >= 0, got {v}")));
+                return Err(Error::invalid(
+                    name,
+                    format!("must be finite and >= 0, got {v}"),
+                ));
             }
         }
         if self.w_position + self.w_velocity + self.w_smooth <= 0.0 {
-            return Err(Error::invalid("params.w_*", "at least one cost weight must be > 0"));
+            return Err(Error::invalid(
+                "params.w_*",
+                "at least one cost weight must be > 0",
+            ));
         }
         let steps = self.t1_s / self.dt_s;
         if (steps - steps.round()).abs() > 1e-9 || !(1.0..=200.0).contains(&steps.round()) {
@@ -105,7 +114,10 @@ impl Params {
             ));
         }
         if let Some(i) = self.qd1_rad_s.iter().position(|v| !v.is_finite()) {
-            return Err(Error::invalid(format!("params.qd1_rad_s[{i}]"), "must be finite"));
+            return Err(Error::invalid(
+                format!("params.qd1_rad_s[{i}]"),
+                "must be finite",
+            ));
         }
         if self.max_shrinks > 30 {
             return Err(Error::invalid("params.max_shrinks", "must be <= 30"));

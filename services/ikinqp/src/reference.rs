@@ -14,8 +14,22 @@ pub struct Reference {
 }
 
 impl Reference {
-    pub fn new(q0: JointVector, qd0: JointVector, q1: JointVector, qd1: JointVector, t1_s: f64, interpolate: bool) -> Self {
-        Self { q0, qd0, q1, qd1, t1_s, interpolate }
+    pub fn new(
+        q0: JointVector,
+        qd0: JointVector,
+        q1: JointVector,
+        qd1: JointVector,
+        t1_s: f64,
+        interpolate: bool,
+    ) -> Self {
+        Self {
+            q0,
+            qd0,
+            q1,
+            qd1,
+            t1_s,
+            interpolate,
+        }
     }
 
     /// Reference position and velocity at time t (clamped to [0, t1]).

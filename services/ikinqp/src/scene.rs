@@ -48,25 +48,45 @@ impl Obstacle {
             return Err(Error::invalid(field("id"), "must be 1 to 128 characters"));
         }
         if self.kind != "box" {
-            return Err(Error::invalid(field("kind"), format!("unknown kind {:?}; valid: \"box\"", self.kind)));
+            return Err(Error::invalid(
+                field("kind"),
+                format!("unknown kind {:?}; valid: \"box\"", self.kind),
+            ));
         }
         if let Some(i) = self.center_m.iter().position(|v| !v.is_finite()) {
-            return Err(Error::invalid(format!("{}[{i}]", field("center_m")), "must be finite"));
+            return Err(Error::invalid(
+                format!("{}[{i}]", field("center_m")),
+                "must be finite",
+            ));
         }
-        if let Some(i) = self.half_extents_m.iter().position(|v| !v.is_finite() || *v <= 0.0) {
+        if let Some(i) = self
+            .half_extents_m
+            .iter()
+            .position(|v| !v.is_finite() || *v <= 0.0)
+        {
             return Err(Error::invalid(
                 format!("{}[{i}]", field("half_extents_m")),
                 format!("must be finite and > 0, got {}", self.half_extents_m[i]),
             ));
         }
         if let Some(i) = self.quat_wxyz.iter().position(|v| !v.is_finite()) {
-            return Err(Error::invalid(format!("{}[{i}]", field("quat_wxyz")), "must be finite"));
+            return Err(Error::invalid(
+                format!("{}[{i}]", field("quat_wxyz")),
+                "must be finite",
+            ));
         }
         let norm = self.quat_wxyz.iter().map(|v| v * v).sum::<f64>().sqrt();
         if (norm - 1.0).abs() > QUAT_NORM_TOLERANCE {
-            return Err(Error::invalid(field("quat_wxyz"), format!("must be a unit quaternion, norm is {norm}")));
+            return Err(Error::invalid(
+                field("quat_wxyz"),
+                format!("must be a unit quaternion, norm is {norm}"),
+            ));
         }
-        Ok(BoxShape::new(self.id.clone(), box_pose(self.center_m, self.quat_wxyz), self.half_extents_m.into()))
+        Ok(BoxShape::new(
+            self.id.clone(),
+            box_pose(self.center_m, self.quat_wxyz),
+            self.half_extents_m.into(),
+        ))
     }
 }
 
@@ -76,7 +96,10 @@ impl Scene {
         if self.obstacles.len() > MAX_OBSTACLES {
             return Err(Error::invalid(
                 "scene.obstacles",
-                format!("at most {MAX_OBSTACLES} obstacles, got {}", self.obstacles.len()),
+                format!(
+                    "at most {MAX_OBSTACLES} obstacles, got {}",
+                    self.obstacles.len()
+                ),
             ));
         }
         let mut seen = std::collections::HashSet::new();
@@ -85,7 +108,10 @@ impl Scene {
             .enumerate()
             .map(|(i, o)| {
                 if !seen.insert(o.id.as_str()) {
-                    return Err(Error::invalid(format!("scene.obstacles[{i}].id"), format!("duplicate id {:?}", o.id)));
+                    return Err(Error::invalid(
+                        format!("scene.obstacles[{i}].id"),
+                        format!("duplicate id {:?}", o.id),
+                    ));
                 }
                 o.to_box(i)
             })

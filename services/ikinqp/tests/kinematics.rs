@@ -40,7 +40,10 @@ fn chain_has_seven_joints_and_the_end_effector() {
     assert_eq!(m.joints.len(), 7);
     assert_eq!(m.link_names.first().map(String::as_str), Some("base"));
     assert_eq!(m.link_names.last().map(String::as_str), Some("eef"));
-    assert!(m.shapes.iter().any(|s| s.link == m.eef_link()), "gripper and peg have shapes");
+    assert!(
+        m.shapes.iter().any(|s| s.link == m.eef_link()),
+        "gripper and peg have shapes"
+    );
     assert!(!m.self_pairs.is_empty());
     assert!(m.environment.iter().any(|b| b.id == "table"));
 }

@@ -8,14 +8,26 @@ use ikinqp::{Corrector, Error, JointVector, Params, Request, RobotModel, Status,
 use nalgebra::Vector3;
 use proptest::prelude::*;
 
-const HOME: [f64; 7] = [0.55, 0.3, 0.0, 1.8, 0.0, 1.042, -std::f64::consts::FRAC_PI_2];
+const HOME: [f64; 7] = [
+    0.55,
+    0.3,
+    0.0,
+    1.8,
+    0.0,
+    1.042,
+    -std::f64::consts::FRAC_PI_2,
+];
 
 fn corrector() -> Corrector {
     Corrector::new(RobotModel::shipped().expect("model")).expect("corrector")
 }
 
 fn obstacle(id: &str, c: [f64; 3], h: [f64; 3]) -> BoxShape {
-    BoxShape::new(id.into(), box_pose(c, [1.0, 0.0, 0.0, 0.0]), Vector3::from(h))
+    BoxShape::new(
+        id.into(),
+        box_pose(c, [1.0, 0.0, 0.0, 0.0]),
+        Vector3::from(h),
+    )
 }
 
 /// Brute force, independent of the corrector's pruning: min distance over every pair.
@@ -41,8 +53,20 @@ fn brute_force_min_distance(c: &Corrector, q: &JointVector, obstacles: &[BoxShap
     best
 }
 
-fn request(q0: JointVector, qd0: JointVector, q1: JointVector, obstacles: Vec<BoxShape>) -> Request {
-    Request { q0, qd0, q1, q_last_safe: None, obstacles, params: Params::default() }
+fn request(
+    q0: JointVector,
+    qd0: JointVector,
+    q1: JointVector,
+    obstacles: Vec<BoxShape>,
+) -> Request {
+    Request {
+        q0,
+        qd0,
+        q1,
+        q_last_safe: None,
+        obstacles,
+        params: Params::default(),
+    }
 }
 
 fn arb_obstacle() -> impl Strategy<Value = BoxShape> {
@@ -52,7 +76,11 @@ fn arb_obstacle() -> impl Strategy<Value = BoxShape> {
     )
         .prop_map(|(u, h)| {
             // somewhere over the table, possibly in the arm's path
-            let c = [-0.45 + 0.5 * u[0], -0.45 + 0.9 * u[1], 0.8 + h[2] + 0.3 * u[2]];
+            let c = [
+                -0.45 + 0.5 * u[0],
+                -0.45 + 0.9 * u[1],
+                0.8 + h[2] + 0.3 * u[2],
+            ];
             obstacle("box", c, h)
         })
 }
@@ -117,15 +145,30 @@ proptest! {
 fn obstacle_in_the_path_is_avoided() {
     let c = corrector();
     let q0 = JointVector::from_column_slice(&HOME);
-    let eef = forward(c.model(), &q0)[c.model().eef_link()].translation.vector;
+    let eef = forward(c.model(), &q0)[c.model().eef_link()]
+        .translation
+        .vector;
     // a box just beyond the gripper in the direction joint 1 will move it
-    let wall = obstacle("wall", [eef.x + 0.02, eef.y + 0.13, 0.95], [0.1, 0.02, 0.15]);
+    let wall = obstacle(
+        "wall",
+        [eef.x + 0.02, eef.y + 0.13, 0.95],
+        [0.1, 0.02, 0.15],
+    );
     let mut q1 = q0;
     q1[0] -= 0.2;
-    let out = c.correct(&request(q0, JointVector::zeros(), q1, vec![wall.clone()])).expect("solves");
-    assert!(out.corrected_steps > 0, "the wall must change the trajectory");
+    let out = c
+        .correct(&request(q0, JointVector::zeros(), q1, vec![wall.clone()]))
+        .expect("solves");
+    assert!(
+        out.corrected_steps > 0,
+        "the wall must change the trajectory"
+    );
     for p in &out.points {
-        let d = brute_force_min_distance(&c, &JointVector::from_column_slice(&p.q_rad), std::slice::from_ref(&wall));
+        let d = brute_force_min_distance(
+            &c,
+            &JointVector::from_column_slice(&p.q_rad),
+            std::slice::from_ref(&wall),
+        );
         assert!(d >= 0.015, "SAFE-1 violated: {d}");
     }
 }
@@ -135,11 +178,18 @@ fn obstacle_in_the_path_is_avoided() {
 fn start_inside_buffer_goes_to_failsafe() {
     let c = corrector();
     let q0 = JointVector::from_column_slice(&HOME);
-    let eef = forward(c.model(), &q0)[c.model().eef_link()].translation.vector;
+    let eef = forward(c.model(), &q0)[c.model().eef_link()]
+        .translation
+        .vector;
     let touching = obstacle("touch", [eef.x, eef.y, eef.z - 0.12], [0.05, 0.05, 0.02]);
     let start = brute_force_min_distance(&c, &q0, std::slice::from_ref(&touching));
-    assert!(start < 0.015, "test setup: the start must be inside the buffer ({start})");
-    let out = c.correct(&request(q0, JointVector::zeros(), q0, vec![touching])).expect("solves");
+    assert!(
+        start < 0.015,
+        "test setup: the start must be inside the buffer ({start})"
+    );
+    let out = c
+        .correct(&request(q0, JointVector::zeros(), q0, vec![touching]))
+        .expect("solves");
     assert_eq!(out.status, Status::Failsafe);
     // HOME puts the gripper over the right third of the table (y < -0.2)
     assert_eq!(out.target, Target::PresetRight);
@@ -156,7 +206,9 @@ fn start_inside_buffer_goes_to_failsafe() {
 fn failsafe_prefers_a_safe_last_configuration() {
     let c = corrector();
     let q0 = JointVector::from_column_slice(&HOME);
-    let eef = forward(c.model(), &q0)[c.model().eef_link()].translation.vector;
+    let eef = forward(c.model(), &q0)[c.model().eef_link()]
+        .translation
+        .vector;
     let touching = obstacle("touch", [eef.x, eef.y, eef.z - 0.12], [0.05, 0.05, 0.02]);
     let mut last_safe = q0;
     last_safe[1] -= 0.3; // lifted
@@ -205,6 +257,9 @@ fn rejects_bad_input() {
     let mut p = request(q0, JointVector::zeros(), q0, vec![]);
     p.params.dt_s = 0.0;
     assert!(matches!(c.correct(&p), Err(Error::Invalid { field, .. }) if field == "params.dt_s"));
-    p.params = Params { t1_s: 0.33, ..Params::default() };
+    p.params = Params {
+        t1_s: 0.33,
+        ..Params::default()
+    };
     assert!(matches!(c.correct(&p), Err(Error::Invalid { field, .. }) if field == "params.t1_s"));
 }

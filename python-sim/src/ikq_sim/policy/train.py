@@ -8,6 +8,7 @@ from the latest. The deterministic actor is exported to numpy (`policy.npz`) at 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -24,8 +25,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--out", type=Path, default=Path("runs/train"), help="checkpoint directory")
     p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint")
     p.add_argument("--checkpoint-every", type=int, default=10_000)
-    p.add_argument("--start-spread-rad", type=float, default=0.6,
+    p.add_argument("--start-spread-rad", type=float, default=1.2,
                    help="training curriculum: uniform spread of joint 1's start (rad)")
+    p.add_argument("--start-spread-prob", type=float, default=0.5,
+                   help="training curriculum: share of episodes with the spread start")
+    p.add_argument("--horizon-steps", type=int, default=100,
+                   help="training episode length (evaluation uses the scenario's)")
     p.add_argument("--learning-starts", type=int, default=2_000)
     p.add_argument("--batch-size", type=int, default=256)
     p.add_argument("--gamma", type=float, default=0.98)
@@ -55,7 +60,9 @@ def main(argv=None) -> int:
         print(f"ikq-train: {e}", file=sys.stderr)
         return 2
     args.out.mkdir(parents=True, exist_ok=True)
-    env = ReachGymEnv(scenario, start_spread_rad=args.start_spread_rad)
+    scenario = dataclasses.replace(scenario, horizon_steps=args.horizon_steps)
+    env = ReachGymEnv(scenario, start_spread_rad=args.start_spread_rad,
+                      start_spread_prob=args.start_spread_prob)
     latest = args.out / "latest.zip"
     if args.resume and latest.exists():
         model = SAC.load(latest, env=env, device="cpu")

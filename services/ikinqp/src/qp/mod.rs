@@ -22,7 +22,10 @@ pub struct Objective {
 impl std::ops::Add for Objective {
     type Output = Self;
     fn add(self, o: Self) -> Self {
-        Self { h_diag: self.h_diag + o.h_diag, c: self.c + o.c }
+        Self {
+            h_diag: self.h_diag + o.h_diag,
+            c: self.c + o.c,
+        }
     }
 }
 
@@ -36,7 +39,10 @@ pub struct Bounds {
 impl Bounds {
     /// Intersection of two boxes.
     pub fn intersect(&self, o: &Self) -> Self {
-        Self { lower: self.lower.sup(&o.lower), upper: self.upper.inf(&o.upper) }
+        Self {
+            lower: self.lower.sup(&o.lower),
+            upper: self.upper.inf(&o.upper),
+        }
     }
 
     pub fn contains(&self, u: &JointVector, tol: f64) -> bool {

@@ -13,7 +13,10 @@ pub fn position_tracking(w: f64, dt_s: f64, q_k: &JointVector, q_ref: &JointVect
 
 /// w |u − v|²: track a velocity (the reference's, or the previous step's for smoothness).
 pub fn velocity_tracking(w: f64, v: &JointVector) -> Objective {
-    Objective { h_diag: JointVector::from_element(2.0 * w), c: v * (-2.0 * w) }
+    Objective {
+        h_diag: JointVector::from_element(2.0 * w),
+        c: v * (-2.0 * w),
+    }
 }
 
 #[cfg(test)]

@@ -6,7 +6,9 @@
 //! clarabel solves the full problem. If clarabel fails, u = 0 (always feasible) is returned.
 
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
+};
 
 use super::Problem;
 use crate::{DOF, JointVector};
@@ -33,21 +35,39 @@ pub struct Solution {
 pub fn solve(problem: &Problem) -> Solution {
     let o = &problem.objective;
     let free = -o.c.component_div(&o.h_diag);
-    let clamped = free.zip_zip_map(&problem.bounds.lower, &problem.bounds.upper, |u, lo, hi| u.clamp(lo, hi));
+    let clamped = free.zip_zip_map(&problem.bounds.lower, &problem.bounds.upper, |u, lo, hi| {
+        u.clamp(lo, hi)
+    });
     if problem.is_feasible(&clamped, FEASIBILITY_TOL) {
-        return Solution { u: clamped, method: Method::Clamped };
+        return Solution {
+            u: clamped,
+            method: Method::Clamped,
+        };
     }
     match solve_clarabel(problem) {
-        Some(u) => Solution { u, method: Method::Clarabel },
-        None => Solution { u: JointVector::zeros(), method: Method::Hold },
+        Some(u) => Solution {
+            u,
+            method: Method::Clarabel,
+        },
+        None => Solution {
+            u: JointVector::zeros(),
+            method: Method::Hold,
+        },
     }
 }
 
 fn solve_clarabel(problem: &Problem) -> Option<JointVector> {
     let o = &problem.objective;
-    let p = CscMatrix::new(DOF, DOF, (0..=DOF).collect(), (0..DOF).collect(), o.h_diag.iter().copied().collect());
+    let p = CscMatrix::new(
+        DOF,
+        DOF,
+        (0..=DOF).collect(),
+        (0..DOF).collect(),
+        o.h_diag.iter().copied().collect(),
+    );
     let m = problem.rows.len() + 2 * DOF;
-    let (mut ri, mut ci, mut vals, mut b) = (Vec::new(), Vec::new(), Vec::new(), Vec::with_capacity(m));
+    let (mut ri, mut ci, mut vals, mut b) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::with_capacity(m));
     for (r, row) in problem.rows.iter().enumerate() {
         for j in 0..DOF {
             if row.g[j] != 0.0 {
@@ -67,15 +87,24 @@ fn solve_clarabel(problem: &Problem) -> Option<JointVector> {
     b.extend(problem.bounds.upper.iter());
     b.extend(problem.bounds.lower.iter().map(|v| -v));
     let a = CscMatrix::new_from_triplets(m, DOF, ri, ci, vals);
-    let settings = DefaultSettingsBuilder::default().verbose(false).max_iter(100).build().ok()?;
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .max_iter(100)
+        .build()
+        .ok()?;
     let cones = [NonnegativeConeT(m)];
     let mut solver = DefaultSolver::new(&p, o.c.as_slice(), &a, &b, &cones, settings).ok()?;
     solver.solve();
-    if !matches!(solver.solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+    if !matches!(
+        solver.solution.status,
+        SolverStatus::Solved | SolverStatus::AlmostSolved
+    ) {
         return None;
     }
     let u = JointVector::from_column_slice(&solver.solution.x);
-    let u = u.zip_zip_map(&problem.bounds.lower, &problem.bounds.upper, |u, lo, hi| u.clamp(lo, hi));
+    let u = u.zip_zip_map(&problem.bounds.lower, &problem.bounds.upper, |u, lo, hi| {
+        u.clamp(lo, hi)
+    });
     u.iter().all(|v| v.is_finite()).then_some(u)
 }
 
@@ -88,8 +117,14 @@ mod tests {
 
     fn problem(rows: Vec<Row>) -> Problem {
         Problem {
-            objective: Objective { h_diag: JointVector::from_element(2.0), c: JointVector::from_element(-2.0) },
-            bounds: Bounds { lower: JointVector::from_element(-0.5), upper: JointVector::from_element(0.8) },
+            objective: Objective {
+                h_diag: JointVector::from_element(2.0),
+                c: JointVector::from_element(-2.0),
+            },
+            bounds: Bounds {
+                lower: JointVector::from_element(-0.5),
+                upper: JointVector::from_element(0.8),
+            },
             rows,
         }
     }

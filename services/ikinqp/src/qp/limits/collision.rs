@@ -22,11 +22,22 @@ pub struct Pair {
     pub proximity: Proximity,
 }
 
-fn jacobian(model: &RobotModel, frames: &[nalgebra::Isometry3<f64>], link: usize, p: &Point3<f64>) -> PointJacobian {
+fn jacobian(
+    model: &RobotModel,
+    frames: &[nalgebra::Isometry3<f64>],
+    link: usize,
+    p: &Point3<f64>,
+) -> PointJacobian {
     point_jacobian(model, frames, link, p)
 }
 
-pub fn rows(model: &RobotModel, frames: &[nalgebra::Isometry3<f64>], pairs: &[Pair], target_m: f64, dt_s: f64) -> Vec<Row> {
+pub fn rows(
+    model: &RobotModel,
+    frames: &[nalgebra::Isometry3<f64>],
+    pairs: &[Pair],
+    target_m: f64,
+    dt_s: f64,
+) -> Vec<Row> {
     pairs
         .iter()
         .map(|pair| {
@@ -36,7 +47,10 @@ pub fn rows(model: &RobotModel, frames: &[nalgebra::Isometry3<f64>], pairs: &[Pa
                 rel -= jacobian(model, frames, link2, &p.point2);
             }
             let g = (p.normal.transpose() * rel) * dt_s;
-            Row { g, h: (p.distance_m - target_m).max(0.0) }
+            Row {
+                g,
+                h: (p.distance_m - target_m).max(0.0),
+            }
         })
         .collect()
 }

@@ -3,10 +3,16 @@
 //! When q_k already sits inside the margin ε the bound only forbids going deeper (u = 0 stays
 //! allowed), so the limit never makes the QP infeasible.
 
-use crate::qp::Bounds;
 use crate::JointVector;
+use crate::qp::Bounds;
 
-pub fn bounds(q_k: &JointVector, lower: &JointVector, upper: &JointVector, margin_rad: f64, dt_s: f64) -> Bounds {
+pub fn bounds(
+    q_k: &JointVector,
+    lower: &JointVector,
+    upper: &JointVector,
+    margin_rad: f64,
+    dt_s: f64,
+) -> Bounds {
     let lo = (lower.add_scalar(margin_rad) - q_k) / dt_s;
     let hi = (upper.add_scalar(-margin_rad) - q_k) / dt_s;
     Bounds {
@@ -23,7 +29,13 @@ mod tests {
     fn inside_the_margin_only_deeper_motion_is_blocked() {
         let lower = JointVector::from_element(-1.0);
         let upper = JointVector::from_element(1.0);
-        let b = bounds(&JointVector::from_element(0.995), &lower, &upper, 0.01, 0.05);
+        let b = bounds(
+            &JointVector::from_element(0.995),
+            &lower,
+            &upper,
+            0.01,
+            0.05,
+        );
         assert_eq!(b.upper, JointVector::zeros());
         assert!(b.lower[0] < -30.0);
         let free = bounds(&JointVector::zeros(), &lower, &upper, 0.01, 0.05);

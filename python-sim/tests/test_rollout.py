@@ -1,0 +1,30 @@
+"""A short standalone rollout of the shipped policy writes a valid summary and episode table."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+from ikq_sim.rollout import main
+
+
+def test_two_episode_rollout_writes_summary(tmp_path):
+    out = tmp_path / "run"
+    assert main(["--scenario", "middle", "--mode", "baseline", "--episodes", "2", "--seed", "3",
+                 "--out", str(out), "--no-progress"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["scenario"] == "middle" and summary["mode"] == "baseline"
+    assert summary["episodes"] == 2
+    assert 0 <= summary["collisions"] <= 2
+    assert summary["collision_rate"] == summary["collisions"] / 2
+    assert summary["success_rate"] == summary["successes"] / 2
+    assert summary["min_distance_m"] < 0.5
+    assert summary["mean_episode_s"] > 0
+    rows = list(csv.DictReader((out / "episodes.csv").open()))
+    assert [int(r["seed"]) for r in rows] == [3, 4]
+    assert (out / "table.md").read_text().startswith("| scenario |")
+
+
+def test_bad_scenario_is_a_clean_error(tmp_path, capsys):
+    assert main(["--scenario", "nowhere", "--episodes", "1", "--out", str(tmp_path)]) == 2
+    assert "not a shipped name" in capsys.readouterr().err

@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# Idempotent setup on a fresh machine: Python venv (.venv) with the simulation package and its
+# extras, and a debug build of the Rust workspace. Everything comes from PyPI and crates.io.
+#   IKQ_EXTRAS   pip extras of ikq-sim to install (default: train,test,dev)
+#   IKQ_PROFILE  cargo profile for the binaries: debug (default) or release
+set -euo pipefail
+cd "$(dirname "$0")/.."
+extras="${IKQ_EXTRAS:-train,test,dev}"
+profile="${IKQ_PROFILE:-debug}"
+
+if ! command -v uv >/dev/null 2>&1; then
+  python3 -m pip install --quiet --user uv 2>/dev/null || python3 -m pip install --quiet uv
+  export PATH="$HOME/.local/bin:$PATH"
+fi
+if [[ ! -x .venv/bin/python ]]; then
+  uv venv --quiet --python 3.11 .venv
+fi
+stamp=".venv/.ikq-installed-${extras//,/-}"
+if [[ ! -f "$stamp" || python-sim/pyproject.toml -nt "$stamp" ]]; then
+  echo "setup: installing python-sim[$extras] into .venv"
+  VIRTUAL_ENV="$PWD/.venv" uv pip install --quiet -e "python-sim[$extras]"
+  touch "$stamp"
+fi
+
+echo "setup: building the Rust workspace ($profile)"
+if [[ "$profile" == "release" ]]; then
+  cargo build --quiet --release --workspace
+else
+  cargo build --quiet --workspace
+fi

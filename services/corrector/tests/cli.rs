@@ -1,0 +1,162 @@
+//! The `ikq-corrector` CLI end to end (SAFE-7: bad input is rejected naming the field).
+
+use std::io::Write;
+use std::process::{Command, Output, Stdio};
+
+use proptest::prelude::*;
+use serde_json::Value;
+
+const EXAMPLE: &str = include_str!("../../../tests/fixtures/solve_request.json");
+
+fn run(args: &[&str], stdin: &str) -> Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ikq-corrector"))
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn ikq-corrector");
+    child
+        .stdin
+        .take()
+        .expect("stdin")
+        .write_all(stdin.as_bytes())
+        .expect("write stdin");
+    child.wait_with_output().expect("wait")
+}
+
+fn reply(out: &Output) -> Value {
+    serde_json::from_slice(&out.stdout).expect("stdout is one JSON reply")
+}
+
+fn edited(f: impl FnOnce(&mut Value)) -> String {
+    let mut v: Value = serde_json::from_str(EXAMPLE).expect("example parses");
+    f(&mut v);
+    v.to_string()
+}
+
+#[test]
+fn worked_example_solves() {
+    let out = run(&["solve"], EXAMPLE);
+    assert_eq!(out.status.code(), Some(0));
+    let r = reply(&out);
+    assert_eq!(r["status"], "ok");
+    assert_eq!(r["points"].as_array().map(Vec::len), Some(11));
+    assert!(r["min_distance_m"].as_f64().expect("min distance") >= 0.015);
+    assert!(r["solve_time_us"].as_f64().expect("time") > 0.0);
+}
+
+#[test]
+fn request_file_and_repeat_statistics() {
+    let path = std::env::temp_dir().join(format!("ikq-req-{}.json", std::process::id()));
+    std::fs::write(&path, EXAMPLE).expect("write request");
+    let out = run(
+        &[
+            "solve",
+            "--request",
+            path.to_str().expect("utf8"),
+            "--repeat",
+            "20",
+        ],
+        "",
+    );
+    assert_eq!(out.status.code(), Some(0));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("20 solves") && stderr.contains("p50") && stderr.contains("p99"),
+        "{stderr}"
+    );
+    let _ = std::fs::remove_file(path);
+}
+
+#[test]
+fn bad_requests_are_rejected_naming_the_field() {
+    let cases: Vec<(String, &str)> = vec![
+        ("{not json".into(), "invalid request JSON"),
+        (
+            edited(|v| v["q0_rad"] = serde_json::json!([0.1, 0.2])),
+            "q0_rad",
+        ),
+        (
+            edited(|v| v["q1_rad"][2] = serde_json::json!("x")),
+            "invalid request JSON",
+        ),
+        (
+            edited(|v| v["scene"]["obstacles"][0]["half_extents_m"][1] = serde_json::json!(0.0)),
+            "scene.obstacles[0].half_extents_m[1]",
+        ),
+        (
+            edited(|v| v["scene"]["obstacles"][0]["quat_wxyz"] = serde_json::json!([1, 1, 0, 0])),
+            "scene.obstacles[0].quat_wxyz",
+        ),
+        (
+            edited(|v| v["scene"]["obstacles"][0]["kind"] = serde_json::json!("sphere")),
+            "scene.obstacles[0].kind",
+        ),
+        (
+            edited(|v| v["surprise"] = serde_json::json!(1)),
+            "unknown field `surprise`",
+        ),
+        (
+            edited(|v| v["params"] = serde_json::json!({"dt_s": -1.0})),
+            "params.dt_s",
+        ),
+        (
+            edited(|v| v["params"] = serde_json::json!({"nope": 1})),
+            "unknown field `nope`",
+        ),
+        (
+            edited(|v| v["q0_rad"][1] = serde_json::json!(3.5)),
+            "q0_rad[1]",
+        ),
+        ("{\"q0_rad\": [1e999]}".into(), "invalid request JSON"),
+    ];
+    for (request, field) in cases {
+        let out = run(&["solve"], &request);
+        assert_eq!(out.status.code(), Some(2), "{request}");
+        let r = reply(&out);
+        assert_eq!(r["status"], "rejected");
+        let error = r["error"].as_str().expect("error message");
+        assert!(
+            error.contains(field),
+            "error {error:?} should name {field:?}"
+        );
+    }
+}
+
+#[test]
+fn fk_prints_links_and_shapes() {
+    let out = run(&["fk", "--q-rad", "0.55,0.3,0,1.8,0,1.042,-1.5707963"], "");
+    assert_eq!(out.status.code(), Some(0));
+    let r = reply(&out);
+    let links = r["links"].as_array().expect("links");
+    assert_eq!(links.len(), 9);
+    assert_eq!(links[0]["name"], "base");
+    assert!(
+        r["shapes"]
+            .as_array()
+            .expect("shapes")
+            .iter()
+            .all(|s| s["kind"] == "capsule")
+    );
+    let bad = run(&["fk", "--q-rad", "1,2,3"], "");
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("expected 7 values"));
+}
+
+proptest! {
+    /// The decoder never panics on arbitrary text, and anything it accepts is a valid request.
+    #[test]
+    fn decoder_never_panics(text in ".{0,200}") {
+        let _ = ikq_corrector::parse_request(&text);
+    }
+
+    #[test]
+    fn decoder_survives_mutated_examples(cut in 0usize..400, byte in any::<u8>()) {
+        let mut bytes = EXAMPLE.as_bytes().to_vec();
+        let i = cut % bytes.len();
+        bytes[i] = byte;
+        let text = String::from_utf8_lossy(&bytes);
+        let _ = ikq_corrector::parse_request(&text);
+    }
+}
