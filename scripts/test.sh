@@ -18,6 +18,7 @@ else
 fi
 echo "test: ruff"
 .venv/bin/ruff check python-sim
+.venv/bin/ruff format --check python-sim
 echo "test: pytest"
 IKQ_CORRECTOR_BIN="$PWD/target/debug/ikq-corrector" .venv/bin/python -m pytest python-sim/tests
 echo "test: all passed"

@@ -15,8 +15,14 @@ REPO = Path(__file__).resolve().parents[2]
 def corrector_bin() -> Path:
     """The `ikq-corrector` binary (IKQ_CORRECTOR_BIN, else target/{debug,release})."""
     env = os.environ.get("IKQ_CORRECTOR_BIN")
-    candidates = [Path(env)] if env else [REPO / "target" / "debug" / "ikq-corrector",
-                                          REPO / "target" / "release" / "ikq-corrector"]
+    candidates = (
+        [Path(env)]
+        if env
+        else [
+            REPO / "target" / "debug" / "ikq-corrector",
+            REPO / "target" / "release" / "ikq-corrector",
+        ]
+    )
     for c in candidates:
         if c.is_file():
             return c

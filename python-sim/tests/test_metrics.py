@@ -16,8 +16,9 @@ def make_env(obstacle_center=(0.0, 0.0, -5.0), target_center=(-0.225, 0.2, 0.825
     doc = {
         "name": "probe",
         "target": {"center_m": list(target_center), "half_extents_m": [0.03, 0.03, 0.025]},
-        "obstacles": [{"id": "red", "center_m": list(obstacle_center),
-                       "half_extents_m": [0.03, 0.03, 0.03]}],
+        "obstacles": [
+            {"id": "red", "center_m": list(obstacle_center), "half_extents_m": [0.03, 0.03, 0.03]}
+        ],
         "initial": {"noise_rad": 0.0},
     }
     env = ReachPegEnv(parse(doc), seed=0)
@@ -74,9 +75,12 @@ def test_touching_the_target_is_not_a_collision():
     env = make_env(target_center=tip + np.array([0.0, 0.0, -0.02]))
     env.step(HOLD)
     d = env.sim.data._data
-    touching = [i for i in range(d.ncon)
-                if d.contact[i].geom1 in env.scene_geoms.target_geoms
-                or d.contact[i].geom2 in env.scene_geoms.target_geoms]
+    touching = [
+        i
+        for i in range(d.ncon)
+        if d.contact[i].geom1 in env.scene_geoms.target_geoms
+        or d.contact[i].geom2 in env.scene_geoms.target_geoms
+    ]
     assert touching, "test setup: the peg must touch the target"
     assert not env.monitor.collided
 

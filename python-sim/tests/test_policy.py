@@ -36,16 +36,46 @@ def test_short_training_writes_a_checkpoint_that_loads(tmp_path):
     from ikq_sim.policy.train import main
 
     out = tmp_path / "train"
-    assert main(["--steps", "300", "--learning-starts", "100", "--checkpoint-every", "150",
-                 "--out", str(out), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "--steps",
+                "300",
+                "--learning-starts",
+                "100",
+                "--checkpoint-every",
+                "150",
+                "--out",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     model = sb3.SAC.load(out / "latest.zip", device="cpu")
     assert model.num_timesteps == 300
     assert (out / "latest_replay.pkl").exists()
     exported = NumpyPolicy.load(out / "policy.npz")
     assert_same_actions(model, exported)
-    np.testing.assert_allclose(exported.act(observations(1)[0]),
-                               from_sb3(model).act(observations(1)[0]), atol=1e-6)
+    np.testing.assert_allclose(
+        exported.act(observations(1)[0]), from_sb3(model).act(observations(1)[0]), atol=1e-6
+    )
     # resuming continues from the checkpoint
-    assert main(["--steps", "400", "--learning-starts", "100", "--checkpoint-every", "100",
-                 "--out", str(out), "--resume", "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "--steps",
+                "400",
+                "--learning-starts",
+                "100",
+                "--checkpoint-every",
+                "100",
+                "--out",
+                str(out),
+                "--resume",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert sb3.SAC.load(out / "latest.zip", device="cpu").num_timesteps == 400

@@ -31,7 +31,9 @@ def env():
     doc = {
         "name": "probe",
         "target": {"center_m": [-0.225, 0.2, 0.825], "half_extents_m": [0.03, 0.03, 0.025]},
-        "obstacles": [{"id": "probe", "center_m": [0, 0, -5], "half_extents_m": [0.03, 0.04, 0.05]}],
+        "obstacles": [
+            {"id": "probe", "center_m": [0, 0, -5], "half_extents_m": [0.03, 0.04, 0.05]}
+        ],
     }
     e = ReachPegEnv(parse(doc), seed=0)
     e.reset()
@@ -48,8 +50,12 @@ def test_fk_equals_mujoco_body_poses(env, corrector_bin):
     ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in MJ_BODIES]
     worst_p = worst_q = 0.0
     for q in random_q(np.random.default_rng(1), 200):
-        out = subprocess.run([corrector_bin, "fk", "--q-rad", ",".join(repr(x) for x in q)],
-                             capture_output=True, text=True, check=True)
+        out = subprocess.run(
+            [corrector_bin, "fk", "--q-rad", ",".join(repr(x) for x in q)],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
         links = json.loads(out.stdout)["links"]
         assert [link["name"] for link in links][0] == "base" and len(links) == len(ids)
         d.qpos[env.arm_qpos_idx] = q
@@ -69,9 +75,14 @@ def urdf_capsules():
         for col in link.iter("collision"):
             o = col.find("origin")
             c = col.find("geometry/capsule")
-            caps.setdefault(link.get("name"), []).append((
-                np.array(o.get("xyz").split(), float), np.array(o.get("rpy").split(), float),
-                float(c.get("radius")), float(c.get("length"))))
+            caps.setdefault(link.get("name"), []).append(
+                (
+                    np.array(o.get("xyz").split(), float),
+                    np.array(o.get("rpy").split(), float),
+                    float(c.get("radius")),
+                    float(c.get("length")),
+                )
+            )
     return caps
 
 
@@ -137,4 +148,5 @@ def test_committed_model_is_not_stale(tmp_path):
     exporter.export(tmp_path)
     for f in (URDF, SCENE):
         assert (tmp_path / f.name).read_text() == f.read_text(), (
-            f"{f.name} is stale: regenerate with `ikq-export-model`")
+            f"{f.name} is stale: regenerate with `ikq-export-model`"
+        )

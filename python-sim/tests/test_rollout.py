@@ -10,8 +10,24 @@ from ikq_sim.rollout import main
 
 def test_two_episode_rollout_writes_summary(tmp_path):
     out = tmp_path / "run"
-    assert main(["--scenario", "middle", "--mode", "baseline", "--episodes", "2", "--seed", "3",
-                 "--out", str(out), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "--scenario",
+                "middle",
+                "--mode",
+                "baseline",
+                "--episodes",
+                "2",
+                "--seed",
+                "3",
+                "--out",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     summary = json.loads((out / "summary.json").read_text())
     assert summary["scenario"] == "middle" and summary["mode"] == "baseline"
     assert summary["episodes"] == 2

@@ -28,7 +28,7 @@ def test_load_by_path_with_several_boxes(tmp_path):
         'name = "two"\n[target]\ncenter_m = [0, 0.2, 0.825]\nhalf_extents_m = [0.03, 0.03, 0.025]\n'
         '[[obstacles]]\nid = "a"\ncenter_m = [0, 0, 0.9]\nhalf_extents_m = [0.05, 0.05, 0.1]\n'
         '[[obstacles]]\nid = "b"\ncenter_m = [0, -0.2, 0.9]\nhalf_extents_m = [0.02, 0.05, 0.1]\n'
-        'appear_at_step = 30\n'
+        "appear_at_step = 30\n"
     )
     s = load(p)
     assert [o.id for o in s.obstacles] == ["a", "b"]

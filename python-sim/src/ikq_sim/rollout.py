@@ -54,10 +54,18 @@ def run_episode(env, policy, episode: int, seed: int) -> EpisodeResult:
         done = terminated or truncated
     mon = sim.monitor
     return EpisodeResult(
-        episode=episode, seed=seed, collided=mon.collided, first_contact=mon.first_pair,
-        first_contact_kind=mon.first_kind, first_contact_time_s=mon.first_time_s,
-        success=bool(sim._check_success()), min_distance_m=best, min_distance_pair=best_pair,
-        steps=steps, sim_s=steps * sim.control_timestep, wall_s=time.perf_counter() - t0,
+        episode=episode,
+        seed=seed,
+        collided=mon.collided,
+        first_contact=mon.first_pair,
+        first_contact_kind=mon.first_kind,
+        first_contact_time_s=mon.first_time_s,
+        success=bool(sim._check_success()),
+        min_distance_m=best,
+        min_distance_pair=best_pair,
+        steps=steps,
+        sim_s=steps * sim.control_timestep,
+        wall_s=time.perf_counter() - t0,
     )
 
 
@@ -82,7 +90,9 @@ def summarize(scenario: str, mode: str, results: list[EpisodeResult]) -> dict:
 def write_outputs(out: Path, results: list[EpisodeResult], summary: dict) -> None:
     out.mkdir(parents=True, exist_ok=True)
     with (out / "episodes.csv").open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(asdict(results[0]).keys()) if results else ["episode"])
+        w = csv.DictWriter(
+            f, fieldnames=list(asdict(results[0]).keys()) if results else ["episode"]
+        )
         w.writeheader()
         for r in results:
             w.writerow(asdict(r))
@@ -90,13 +100,24 @@ def write_outputs(out: Path, results: list[EpisodeResult], summary: dict) -> Non
 
 
 def parse_args(argv=None):
-    p = argparse.ArgumentParser(prog="ikq-rollout", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--scenario", required=True, action="append",
-                   help="shipped name (train, middle, partial-block, far-away) or a TOML path; "
-                        "repeat for several (each gets a sub-directory of --out)")
-    p.add_argument("--mode", choices=MODES, default="baseline",
-                   help="baseline: the policy alone (the corrected mode runs through the services)")
+    p = argparse.ArgumentParser(
+        prog="ikq-rollout",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--scenario",
+        required=True,
+        action="append",
+        help="shipped name (train, middle, partial-block, far-away) or a TOML path; "
+        "repeat for several (each gets a sub-directory of --out)",
+    )
+    p.add_argument(
+        "--mode",
+        choices=MODES,
+        default="baseline",
+        help="baseline: the policy alone (the corrected mode runs through the services)",
+    )
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--seed", type=int, default=0, help="episode i uses seed + i")
     p.add_argument("--out", type=Path, default=None, help="output directory (default: runs/...)")
@@ -109,13 +130,22 @@ def parse_args(argv=None):
 
 
 def markdown_table(summaries: list[dict]) -> str:
-    lines = ["| scenario | mode | episodes | collision % | task success % | closest distance (m) |"
-             " mean episode (s) |", "|---|---|---:|---:|---:|---:|---:|"]
+    lines = [
+        "| scenario | mode | episodes | collision % | task success % | closest distance (m) |"
+        " mean episode (s) |",
+        "|---|---|---:|---:|---:|---:|---:|",
+    ]
     for s in summaries:
-        lines.append(
-            f"| {s['scenario']} | {s['mode']} | {s['episodes']} | {100 * s['collision_rate']:.0f} |"
-            f" {100 * s['success_rate']:.0f} | {s['min_distance_m']:.4f} | {s['mean_episode_s']:.2f} |"
-        )
+        cells = [
+            s["scenario"],
+            s["mode"],
+            str(s["episodes"]),
+            f"{100 * s['collision_rate']:.0f}",
+            f"{100 * s['success_rate']:.0f}",
+            f"{s['min_distance_m']:.4f}",
+            f"{s['mean_episode_s']:.2f}",
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -142,12 +172,19 @@ def main(argv=None) -> int:
     for scenario in scenarios:
         env = ReachGymEnv(scenario)
         results = []
-        bar = tqdm(range(args.episodes), disable=args.no_progress, unit="ep", dynamic_ncols=True,
-                   desc=f"{scenario.name}/{args.mode}")
+        bar = tqdm(
+            range(args.episodes),
+            disable=args.no_progress,
+            unit="ep",
+            dynamic_ncols=True,
+            desc=f"{scenario.name}/{args.mode}",
+        )
         for i in bar:
             results.append(run_episode(env, policy, i, args.seed + i))
-            bar.set_postfix(collisions=sum(r.collided for r in results),
-                            successes=sum(r.success for r in results))
+            bar.set_postfix(
+                collisions=sum(r.collided for r in results),
+                successes=sum(r.success for r in results),
+            )
         summary = summarize(scenario.name, args.mode, results)
         write_outputs(out / scenario.name if len(scenarios) > 1 else out, results, summary)
         summaries.append(summary)

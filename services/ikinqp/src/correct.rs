@@ -241,12 +241,11 @@ impl Corrector {
 
     fn choose_failsafe(&self, req: &Request, frames: &[Isometry3<f64>]) -> (JointVector, Target) {
         let buffer = req.params.buffer_m;
-        if let Some(q) = req.q_last_safe {
-            if self.within_limits(&q, 0.0)
-                && self.clearance(&q, &req.obstacles, buffer).min_distance_m >= buffer
-            {
-                return (q, Target::LastSafe);
-            }
+        if let Some(q) = req.q_last_safe
+            && self.within_limits(&q, 0.0)
+            && self.clearance(&q, &req.obstacles, buffer).min_distance_m >= buffer
+        {
+            return (q, Target::LastSafe);
         }
         let f = &self.model.failsafe;
         let y = frames[self.model.eef_link()].translation.vector.y - f.table_center_y_m;
@@ -274,10 +273,8 @@ impl Corrector {
             ("q1_rad", Some(&req.q1)),
             ("q_last_safe_rad", req.q_last_safe.as_ref()),
         ] {
-            if let Some(v) = v {
-                if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-                    return Err(Error::invalid(format!("{name}[{i}]"), "must be finite"));
-                }
+            if let Some(i) = v.and_then(|v| v.iter().position(|x| !x.is_finite())) {
+                return Err(Error::invalid(format!("{name}[{i}]"), "must be finite"));
             }
         }
         let (lo, hi) = (self.model.lower_rad(), self.model.upper_rad());

@@ -29,8 +29,9 @@ class ReachGymEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, scenario: Scenario, start_spread_rad: float = 0.0,
-                 start_spread_prob: float = 0.0):
+    def __init__(
+        self, scenario: Scenario, start_spread_rad: float = 0.0, start_spread_prob: float = 0.0
+    ):
         self.sim = ReachPegEnv(scenario)
         self.start_spread_rad = start_spread_rad
         self.start_spread_prob = start_spread_prob

@@ -75,7 +75,9 @@ class ReachPegEnv(ManipulationEnv):
         self.obstacle_objs = []
         for o in self.scenario.obstacles:
             obj = BoxObject(
-                name=f"obstacle_{o.id}", size=o.half_extents_m, rgba=[0.85, 0.1, 0.1, 1.0],
+                name=f"obstacle_{o.id}",
+                size=o.half_extents_m,
+                rgba=[0.85, 0.1, 0.1, 1.0],
                 joints=None,
             )
             obj.get_obj().set("pos", " ".join(map(str, PARKED_POS_M)))
@@ -99,7 +101,9 @@ class ReachPegEnv(ManipulationEnv):
         self.obstacle_body_ids = [
             mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, o.root_body) for o in self.obstacle_objs
         ]
-        self.peg_geom_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, task_model.peg_geom_name())
+        self.peg_geom_id = mujoco.mj_name2id(
+            m, mujoco.mjtObj.mjOBJ_GEOM, task_model.peg_geom_name()
+        )
         self.eef_body_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, task_model.EEF_BODY)
         self.arm_qpos_idx = np.array(self.robots[0]._ref_joint_pos_indexes)
         self.arm_qvel_idx = np.array(self.robots[0]._ref_joint_vel_indexes)
@@ -182,15 +186,21 @@ class ReachPegEnv(ManipulationEnv):
         return self.sim.data._data.xpos[self.eef_body_id].copy()
 
     def peg_grasped(self) -> bool:
-        return bool(self._check_grasp(self.robots[0].gripper["right"], [task_model.peg_geom_name()]))
+        return bool(
+            self._check_grasp(self.robots[0].gripper["right"], [task_model.peg_geom_name()])
+        )
 
     def _reward_terms(self) -> dict:
         goal = np.asarray(self.scenario.goal_m)
         r_reach = 1.0 - np.tanh(10.0 * np.linalg.norm(self.peg_tip_m() - goal))
         r_y = 1.0 - np.tanh(10.0 * abs(self.eef_m()[1] - goal[1]))
         r_grip = 0.0 if self.peg_grasped() else GRIPPER_OPEN_PENALTY
-        return {"reach": r_reach, "y_align": r_y, "close_gripper": r_grip,
-                "total": r_reach + 0.5 * r_y + r_grip}
+        return {
+            "reach": r_reach,
+            "y_align": r_y,
+            "close_gripper": r_grip,
+            "total": r_reach + 0.5 * r_y + r_grip,
+        }
 
     def reward(self, action=None):
         """Appendix E: R_reach + 0.5 R_y_align + R_close_gripper, normalised by R_MAX; at >= 97.5 %

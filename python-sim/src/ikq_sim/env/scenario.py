@@ -67,9 +67,7 @@ def _vec(table: dict, key: str, n: int, where: str, positive: bool = False) -> t
 def _check_keys(table: dict, allowed: set[str], where: str) -> None:
     unknown = sorted(set(table) - allowed)
     if unknown:
-        raise ScenarioError(
-            f"{where}: unknown field(s) {unknown}; valid fields: {sorted(allowed)}"
-        )
+        raise ScenarioError(f"{where}: unknown field(s) {unknown}; valid fields: {sorted(allowed)}")
 
 
 def _box(table: dict, where: str, default_id: str) -> Box:
@@ -78,7 +76,9 @@ def _box(table: dict, where: str, default_id: str) -> Box:
     _check_keys(table, {"id", "center_m", "half_extents_m", "quat_wxyz", "appear_at_step"}, where)
     box_id = table.get("id", default_id)
     if not isinstance(box_id, str) or not box_id or not box_id.replace("-", "_").isidentifier():
-        raise ScenarioError(f"{where}.id: expected a name of letters, digits, - or _, got {box_id!r}")
+        raise ScenarioError(
+            f"{where}.id: expected a name of letters, digits, - or _, got {box_id!r}"
+        )
     quat = (1.0, 0.0, 0.0, 0.0)
     if "quat_wxyz" in table:
         quat = _vec(table, "quat_wxyz", 4, where)
@@ -109,7 +109,9 @@ def parse(doc: dict, source: str = "<memory>") -> Scenario:
     raw_obstacles = doc.get("obstacles", [])
     if not isinstance(raw_obstacles, list):
         raise ScenarioError("obstacles: expected an array of tables [[obstacles]]")
-    obstacles = tuple(_box(o, f"obstacles[{i}]", f"obstacle{i}") for i, o in enumerate(raw_obstacles))
+    obstacles = tuple(
+        _box(o, f"obstacles[{i}]", f"obstacle{i}") for i, o in enumerate(raw_obstacles)
+    )
     ids = [o.id for o in obstacles]
     if len(set(ids)) != len(ids):
         raise ScenarioError(f"obstacles: ids must be unique, got {ids}")

@@ -36,7 +36,14 @@ FAILSAFE_CLEARANCE_M = 0.10  # presets must clear the table and the mount by thi
 DEFAULT_OUT = Path(__file__).resolve().parents[4] / "services" / "ikinqp" / "model"
 
 LINKS = [
-    "base", "shoulder", "half_arm_1", "half_arm_2", "forearm", "wrist_1", "wrist_2", "bracelet",
+    "base",
+    "shoulder",
+    "half_arm_1",
+    "half_arm_2",
+    "forearm",
+    "wrist_1",
+    "wrist_2",
+    "bracelet",
     "eef",
 ]
 
@@ -88,7 +95,9 @@ def geom_points_world(m, d, g: int) -> np.ndarray:
         adr, n = m.mesh_vertadr[mid], m.mesh_vertnum[mid]
         local = m.mesh_vert[adr : adr + n]
     elif t == mujoco.mjtGeom.mjGEOM_BOX:
-        local = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * size
+        local = (
+            np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * size
+        )
     else:
         raise ValueError(f"unsupported collision geom type {t} for geom {g}")
     return pos + local @ rot.T
@@ -189,14 +198,25 @@ def export(out: Path) -> dict:
             raise RuntimeError(f"joint {jname} has an offset anchor; the exporter assumes none")
         origin_p, origin_q = relative(*frames[i], *frames[i + 1])
         limited = bool(m.jnt_limited[jid])
-        lo, hi = (m.jnt_range[jid] if limited else (-task_model.CONTINUOUS_RANGE_RAD,
-                                                      task_model.CONTINUOUS_RANGE_RAD))
-        joints.append({
-            "name": jname, "parent": LINKS[i], "child": LINKS[i + 1],
-            "xyz": origin_p, "rpy": quat_to_rpy(origin_q), "axis": m.jnt_axis[jid],
-            "lower": float(lo), "upper": float(hi), "limited": limited,
-            "velocity": task_model.VELOCITY_LIMITS_RAD_S[i],
-        })
+        lo, hi = (
+            m.jnt_range[jid]
+            if limited
+            else (-task_model.CONTINUOUS_RANGE_RAD, task_model.CONTINUOUS_RANGE_RAD)
+        )
+        joints.append(
+            {
+                "name": jname,
+                "parent": LINKS[i],
+                "child": LINKS[i + 1],
+                "xyz": origin_p,
+                "rpy": quat_to_rpy(origin_q),
+                "axis": m.jnt_axis[jid],
+                "lower": float(lo),
+                "upper": float(hi),
+                "limited": limited,
+                "velocity": task_model.VELOCITY_LIMITS_RAD_S[i],
+            }
+        )
     eef_p, eef_q = relative(*frames[7], *frames[8])
 
     # ---- collision capsules ------------------------------------------------------------------
@@ -206,8 +226,9 @@ def export(out: Path) -> dict:
     capsules: dict[str, list[tuple[np.ndarray, np.ndarray, float]]] = {}
     for li, body in enumerate(arm_bodies):
         bp, br = body_pose(m, d, body)
-        pts = np.concatenate([geom_points_world(m, d, g) for g, link in sg.robot_link.items()
-                              if link == li])
+        pts = np.concatenate(
+            [geom_points_world(m, d, g) for g, link in sg.robot_link.items() if link == li]
+        )
         local = (pts - bp) @ br
         if li == 0:  # the squat base: two capsules along its axis fit far tighter than one
             capsules[LINKS[li]] = fit_two_capsules(local, axis=2, margin=ENCLOSE_MARGIN_M)
@@ -216,12 +237,17 @@ def export(out: Path) -> dict:
             assert capsule_encloses(a, b, r, local)
             capsules[LINKS[li]] = [(a, b, r)]
     # gripper: union over the closed-on-peg and the fully closed finger states, eef frame
-    gripper_geoms = [g for g, link in sg.robot_link.items()
-                     if link == len(arm_bodies) and g != env.peg_geom_id]
+    gripper_geoms = [
+        g for g, link in sg.robot_link.items() if link == len(arm_bodies) and g != env.peg_geom_id
+    ]
     pts = []
     closed = env._closed_gripper_qpos
-    fully = np.array([m.jnt_range[m.dof_jntid[i]][1] if m.jnt_limited[m.dof_jntid[i]] else 0.0
-                      for i in env.gripper_qpos_idx])
+    fully = np.array(
+        [
+            m.jnt_range[m.dof_jntid[i]][1] if m.jnt_limited[m.dof_jntid[i]] else 0.0
+            for i in env.gripper_qpos_idx
+        ]
+    )
     for gq in (closed, fully, 0.5 * (closed + fully)):
         d.qpos[env.gripper_qpos_idx] = gq
         mujoco.mj_forward(m, d)
@@ -247,10 +273,14 @@ def export(out: Path) -> dict:
             raise RuntimeError(f"environment geom {name} has unsupported type {t}")
         q = np.zeros(4)
         mujoco.mju_mat2Quat(q, d.geom_xmat[g])
-        env_boxes.append({"id": name.replace("_collision", "").replace("_col", ""),
-                          "center_m": d.geom_xpos[g].tolist(),
-                          "half_extents_m": (size + ENCLOSE_MARGIN_M).tolist(),
-                          "quat_wxyz": q.tolist()})
+        env_boxes.append(
+            {
+                "id": name.replace("_collision", "").replace("_col", ""),
+                "center_m": d.geom_xpos[g].tolist(),
+                "half_extents_m": (size + ENCLOSE_MARGIN_M).tolist(),
+                "quat_wxyz": q.tolist(),
+            }
+        )
 
     # ---- allowed-collision matrix by sampling MuJoCo's own geometry --------------------------
     # A non-adjacent link pair is checked when its collision geometry (meshes, gripper, peg)
@@ -259,8 +289,9 @@ def export(out: Path) -> dict:
     limited = np.array([j["limited"] for j in joints])
     lo_s = np.where(limited, [j["lower"] for j in joints], -math.pi)
     hi_s = np.where(limited, [j["upper"] for j in joints], math.pi)
-    geoms_of = {li: [g for g, link in sg.robot_link.items() if link == li]
-                for li in range(len(LINKS))}
+    geoms_of = {
+        li: [g for g, link in sg.robot_link.items() if link == li] for li in range(len(LINKS))
+    }
     link_pairs = [(i, j) for i in range(len(LINKS)) for j in range(i + 2, len(LINKS))]
     min_d = dict.fromkeys(link_pairs, np.inf)
     fromto = np.zeros(6)
@@ -288,8 +319,12 @@ def export(out: Path) -> dict:
     scene = {
         "model": MODEL_NAME,
         "generated_by": "ikq-export-model (python-sim/src/ikq_sim/export/robot_model.py)",
-        "source": {"robosuite": __import__("robosuite").__version__, "mujoco": mujoco.__version__,
-                   "robot": task_model.ROBOT, "gripper": task_model.GRIPPER},
+        "source": {
+            "robosuite": __import__("robosuite").__version__,
+            "mujoco": mujoco.__version__,
+            "robot": task_model.ROBOT,
+            "gripper": task_model.GRIPPER,
+        },
         "enclose_margin_m": ENCLOSE_MARGIN_M,
         "environment": env_boxes,
         "self_collision": {
@@ -311,30 +346,42 @@ def export(out: Path) -> dict:
 
 
 def write_urdf(joints, base_p, base_q, eef_p, eef_q, capsules) -> str:
-    lines = ['<?xml version="1.0"?>',
-             "<!-- Generated by ikq-export-model from robosuite's compiled MJCF; do not edit. -->",
-             f'<robot name="{MODEL_NAME}">', '  <link name="world"/>']
+    lines = [
+        '<?xml version="1.0"?>',
+        "<!-- Generated by ikq-export-model from robosuite's compiled MJCF; do not edit. -->",
+        f'<robot name="{MODEL_NAME}">',
+        '  <link name="world"/>',
+    ]
     for link in LINKS:
         lines.append(f'  <link name="{link}">')
         for a, b, r in capsules.get(link, []):
             lines += capsule_xml(a, b, r)
         lines.append("  </link>")
-    lines += ['  <joint name="world_to_base" type="fixed">',
-              f'    <parent link="world"/>\n    <child link="base"/>',
-              f'    <origin xyz="{vec(base_p)}" rpy="{vec(quat_to_rpy(base_q))}"/>', "  </joint>"]
+    lines += [
+        '  <joint name="world_to_base" type="fixed">',
+        '    <parent link="world"/>\n    <child link="base"/>',
+        f'    <origin xyz="{vec(base_p)}" rpy="{vec(quat_to_rpy(base_q))}"/>',
+        "  </joint>",
+    ]
     for j in joints:
         kind = "revolute" if j["limited"] else "continuous"
-        lines += [f'  <joint name="{j["name"]}" type="{kind}">',
-                  f'    <parent link="{j["parent"]}"/>\n    <child link="{j["child"]}"/>',
-                  f'    <origin xyz="{vec(j["xyz"])}" rpy="{vec(j["rpy"])}"/>',
-                  f'    <axis xyz="{vec(j["axis"])}"/>',
-                  f'    <limit lower="{fmt(j["lower"])}" upper="{fmt(j["upper"])}" '
-                  f'effort="30" velocity="{fmt(j["velocity"])}"/>',
-                  "  </joint>"]
-    lines += ['  <joint name="bracelet_to_eef" type="fixed">',
-              '    <parent link="bracelet"/>\n    <child link="eef"/>',
-              f'    <origin xyz="{vec(eef_p)}" rpy="{vec(quat_to_rpy(eef_q))}"/>', "  </joint>",
-              "</robot>", ""]
+        lines += [
+            f'  <joint name="{j["name"]}" type="{kind}">',
+            f'    <parent link="{j["parent"]}"/>\n    <child link="{j["child"]}"/>',
+            f'    <origin xyz="{vec(j["xyz"])}" rpy="{vec(j["rpy"])}"/>',
+            f'    <axis xyz="{vec(j["axis"])}"/>',
+            f'    <limit lower="{fmt(j["lower"])}" upper="{fmt(j["upper"])}" '
+            f'effort="30" velocity="{fmt(j["velocity"])}"/>',
+            "  </joint>",
+        ]
+    lines += [
+        '  <joint name="bracelet_to_eef" type="fixed">',
+        '    <parent link="bracelet"/>\n    <child link="eef"/>',
+        f'    <origin xyz="{vec(eef_p)}" rpy="{vec(quat_to_rpy(eef_q))}"/>',
+        "  </joint>",
+        "</robot>",
+        "",
+    ]
     return "\n".join(lines)
 
 
@@ -355,23 +402,31 @@ def capsule_xml(a, b, r) -> list[str]:
     q = np.zeros(4)
     mujoco.mju_mat2Quat(q, rot.reshape(-1))
     mid = 0.5 * (a + b)
-    return ["    <collision>",
-            f'      <origin xyz="{vec(mid)}" rpy="{vec(quat_to_rpy(q))}"/>',
-            f'      <geometry><capsule radius="{fmt(r)}" length="{fmt(length)}"/></geometry>',
-            "    </collision>"]
+    return [
+        "    <collision>",
+        f'      <origin xyz="{vec(mid)}" rpy="{vec(quat_to_rpy(q))}"/>',
+        f'      <geometry><capsule radius="{fmt(r)}" length="{fmt(length)}"/></geometry>',
+        "    </collision>",
+    ]
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="ikq-export-model", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", type=Path, default=DEFAULT_OUT,
-                    help=f"output directory (default: {DEFAULT_OUT})")
+    ap = argparse.ArgumentParser(
+        prog="ikq-export-model",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ap.add_argument(
+        "--out", type=Path, default=DEFAULT_OUT, help=f"output directory (default: {DEFAULT_OUT})"
+    )
     args = ap.parse_args(argv)
     scene = export(args.out)
     sc = scene["self_collision"]
-    print(f"ikq-export-model: wrote {args.out}/{MODEL_NAME}.urdf and .scene.json; "
-          f"{len(sc['check'])} self pairs checked, "
-          f"{len(sc['excluded_never_close'])} never close")
+    print(
+        f"ikq-export-model: wrote {args.out}/{MODEL_NAME}.urdf and .scene.json; "
+        f"{len(sc['check'])} self pairs checked, "
+        f"{len(sc['excluded_never_close'])} never close"
+    )
     return 0
 
 

@@ -28,7 +28,9 @@ class NumpyPolicy:
                 return NumpyPolicy.load(p)
         with np.load(path) as z:
             n = int(z["n_layers"])
-            layers = [(z[f"w{i}"].astype(np.float64), z[f"b{i}"].astype(np.float64)) for i in range(n)]
+            layers = [
+                (z[f"w{i}"].astype(np.float64), z[f"b{i}"].astype(np.float64)) for i in range(n)
+            ]
             return NumpyPolicy(layers, int(z["obs_dim"]))
 
     def save(self, path: str | Path) -> None:
@@ -53,8 +55,16 @@ def from_sb3(model) -> NumpyPolicy:
     layers = []
     for mod in actor.latent_pi:
         if hasattr(mod, "weight"):
-            layers.append((mod.weight.detach().cpu().double().numpy(),
-                           mod.bias.detach().cpu().double().numpy()))
-    layers.append((actor.mu.weight.detach().cpu().double().numpy(),
-                   actor.mu.bias.detach().cpu().double().numpy()))
+            layers.append(
+                (
+                    mod.weight.detach().cpu().double().numpy(),
+                    mod.bias.detach().cpu().double().numpy(),
+                )
+            )
+    layers.append(
+        (
+            actor.mu.weight.detach().cpu().double().numpy(),
+            actor.mu.bias.detach().cpu().double().numpy(),
+        )
+    )
     return NumpyPolicy(layers, int(model.observation_space.shape[0]))

@@ -17,20 +17,33 @@ from pathlib import Path
 
 
 def parse_args(argv=None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="ikq-train", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="ikq-train", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--scenario", default="train", help="shipped name or path (default: train)")
     p.add_argument("--steps", type=int, default=300_000, help="total environment steps")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=Path("runs/train"), help="checkpoint directory")
     p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint")
     p.add_argument("--checkpoint-every", type=int, default=10_000)
-    p.add_argument("--start-spread-rad", type=float, default=1.2,
-                   help="training curriculum: uniform spread of joint 1's start (rad)")
-    p.add_argument("--start-spread-prob", type=float, default=0.5,
-                   help="training curriculum: share of episodes with the spread start")
-    p.add_argument("--horizon-steps", type=int, default=100,
-                   help="training episode length (evaluation uses the scenario's)")
+    p.add_argument(
+        "--start-spread-rad",
+        type=float,
+        default=1.2,
+        help="training curriculum: uniform spread of joint 1's start (rad)",
+    )
+    p.add_argument(
+        "--start-spread-prob",
+        type=float,
+        default=0.5,
+        help="training curriculum: share of episodes with the spread start",
+    )
+    p.add_argument(
+        "--horizon-steps",
+        type=int,
+        default=100,
+        help="training episode length (evaluation uses the scenario's)",
+    )
     p.add_argument("--learning-starts", type=int, default=2_000)
     p.add_argument("--batch-size", type=int, default=256)
     p.add_argument("--gamma", type=float, default=0.98)
@@ -61,8 +74,9 @@ def main(argv=None) -> int:
         return 2
     args.out.mkdir(parents=True, exist_ok=True)
     scenario = dataclasses.replace(scenario, horizon_steps=args.horizon_steps)
-    env = ReachGymEnv(scenario, start_spread_rad=args.start_spread_rad,
-                      start_spread_prob=args.start_spread_prob)
+    env = ReachGymEnv(
+        scenario, start_spread_rad=args.start_spread_rad, start_spread_prob=args.start_spread_prob
+    )
     latest = args.out / "latest.zip"
     if args.resume and latest.exists():
         model = SAC.load(latest, env=env, device="cpu")
@@ -71,9 +85,17 @@ def main(argv=None) -> int:
             model.load_replay_buffer(buf)
         reset_timesteps = False
     else:
-        model = SAC("MlpPolicy", env, seed=args.seed, device="cpu", verbose=0,
-                    learning_starts=args.learning_starts, batch_size=args.batch_size,
-                    gamma=args.gamma, buffer_size=1_000_000)
+        model = SAC(
+            "MlpPolicy",
+            env,
+            seed=args.seed,
+            device="cpu",
+            verbose=0,
+            learning_starts=args.learning_starts,
+            batch_size=args.batch_size,
+            gamma=args.gamma,
+            buffer_size=1_000_000,
+        )
         reset_timesteps = True
     done_steps = 0 if reset_timesteps else model.num_timesteps
     log_path = args.out / "progress.jsonl"
@@ -81,8 +103,13 @@ def main(argv=None) -> int:
     class Progress(BaseCallback):
         def __init__(self):
             super().__init__()
-            self.bar = tqdm(total=args.steps, initial=done_steps, disable=args.no_progress,
-                            unit="step", dynamic_ncols=True)
+            self.bar = tqdm(
+                total=args.steps,
+                initial=done_steps,
+                disable=args.no_progress,
+                unit="step",
+                dynamic_ncols=True,
+            )
             self.returns: deque = deque(maxlen=50)
             self.successes: deque = deque(maxlen=50)
             self.ep_return = 0.0
@@ -110,8 +137,17 @@ def main(argv=None) -> int:
             sr = sum(self.successes) / max(len(self.successes), 1)
             ret = sum(self.returns) / max(len(self.returns), 1)
             with log_path.open("a") as f:
-                f.write(json.dumps({"steps": self.num_timesteps, "success_rate_50": sr,
-                                    "return_50": ret, "wall_s": time.time() - self.t0}) + "\n")
+                f.write(
+                    json.dumps(
+                        {
+                            "steps": self.num_timesteps,
+                            "success_rate_50": sr,
+                            "return_50": ret,
+                            "wall_s": time.time() - self.t0,
+                        }
+                    )
+                    + "\n"
+                )
 
     cb = Progress()
     remaining = max(args.steps - done_steps, 0)
