@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from ikq_sim import task_model
+from ikq_sim.env.metrics import geom_distance
 from ikq_sim.env.reach_env import ReachPegEnv
 from ikq_sim.env.scenario import parse
 from ikq_sim.export import robot_model as exporter
@@ -123,7 +124,7 @@ def test_capsules_enclose_mujoco_collision_geometry(env):
                 box_pos = centre + rng.normal(size=3) * 0.12
                 m.body_pos[probe_body] = box_pos
                 mujoco.mj_kinematics(m, d)
-                mesh = min(mujoco.mj_geomDistance(m, d, g, probe_geom, 0.5, fromto) for g in geoms)
+                mesh = min(geom_distance(m, d, g, probe_geom, 0.5, fromto) for g in geoms)
                 if not 1e-4 < mesh < 0.5:
                     continue  # deep overlaps are unreliable in mj_geomDistance (mujoco #3383)
                 pd.mocap_pos[1] = box_pos

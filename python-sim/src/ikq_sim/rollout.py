@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-MODES = ("baseline",)
+MODES = ("baseline", "ikinqp-rl")
 
 
 @dataclass
@@ -35,24 +35,71 @@ class EpisodeResult:
     steps: int
     sim_s: float
     wall_s: float
+    corrector_calls: int = 0
+    corrector_p50_ms: float = math.nan
+    corrector_p99_ms: float = math.nan
+    corrector_wait_s: float = 0.0
+    interventions: int = 0
+    failsafe: int = 0
+    truncated: int = 0
+    held: int = 0
 
 
-def run_episode(env, policy, episode: int, seed: int) -> EpisodeResult:
-    """One baseline episode: the policy's action goes straight to the simulator."""
+class MeasuredEnv:
+    """The gym env plus MuJoCo's clearance after every reset and step (the honest measure)."""
+
+    def __init__(self, env):
+        self.env = env
+        self.sim = env.sim
+        self.min_distance_m = math.inf
+        self.min_pair = ""
+        self.last_distance_m = math.inf
+        self.steps = 0
+
+    def _measure(self):
+        self.last_distance_m, pair = self.sim.min_distance_m()
+        if self.last_distance_m < self.min_distance_m:
+            self.min_distance_m, self.min_pair = self.last_distance_m, pair
+
+    def reset(self, seed):
+        self.min_distance_m, self.min_pair, self.steps = math.inf, "", 0
+        obs, info = self.env.reset(seed=seed)
+        self._measure()
+        return obs, info
+
+    def step(self, action):
+        out = self.env.step(action)
+        self.steps += 1
+        self._measure()
+        return out
+
+
+def run_episode(
+    env: MeasuredEnv,
+    policy,
+    episode: int,
+    seed: int,
+    mode: str = "baseline",
+    client=None,
+    n_points: int = 7,
+) -> EpisodeResult:
+    """One episode: `baseline` sends the policy's action straight to the simulator;
+    `ikinqp-rl` corrects every proposal first (Algorithm 1, see `ikq_sim.corrected`)."""
+    from ikq_sim.corrected import CorrectionStats, run_corrected
+
     t0 = time.perf_counter()
-    obs, _ = env.reset(seed=seed)
+    obs, _ = env.reset(seed)
+    stats = CorrectionStats()
+    if mode == "baseline":
+        done = False
+        while not done:
+            obs, _, terminated, truncated, _ = env.step(policy.act(obs))
+            done = terminated or truncated
+    else:
+        stats = run_corrected(env, policy, client, n_points, obs)
     sim = env.sim
-    best, best_pair = sim.min_distance_m()
-    steps = 0
-    done = False
-    while not done:
-        obs, _, terminated, truncated, _ = env.step(policy.act(obs))
-        steps += 1
-        dist, pair = sim.min_distance_m()
-        if dist < best:
-            best, best_pair = dist, pair
-        done = terminated or truncated
     mon = sim.monitor
+    lat = np.asarray(stats.latencies_ms)
     return EpisodeResult(
         episode=episode,
         seed=seed,
@@ -61,11 +108,19 @@ def run_episode(env, policy, episode: int, seed: int) -> EpisodeResult:
         first_contact_kind=mon.first_kind,
         first_contact_time_s=mon.first_time_s,
         success=bool(sim._check_success()),
-        min_distance_m=best,
-        min_distance_pair=best_pair,
-        steps=steps,
-        sim_s=steps * sim.control_timestep,
+        min_distance_m=env.min_distance_m,
+        min_distance_pair=env.min_pair,
+        steps=env.steps,
+        sim_s=env.steps * sim.control_timestep,
         wall_s=time.perf_counter() - t0,
+        corrector_calls=stats.calls,
+        corrector_p50_ms=float(np.percentile(lat, 50)) if lat.size else math.nan,
+        corrector_p99_ms=float(np.percentile(lat, 99)) if lat.size else math.nan,
+        corrector_wait_s=stats.wait_s,
+        interventions=stats.corrected,
+        failsafe=stats.failsafe,
+        truncated=stats.truncated,
+        held=stats.held,
     )
 
 
@@ -84,6 +139,15 @@ def summarize(scenario: str, mode: str, results: list[EpisodeResult]) -> dict:
         "min_distance_m": min((r.min_distance_m for r in results), default=math.nan),
         "mean_episode_s": float(np.mean([r.wall_s for r in results])) if n else math.nan,
         "mean_sim_s": float(np.mean([r.sim_s for r in results])) if n else math.nan,
+        "corrector_calls": sum(r.corrector_calls for r in results),
+        "interventions": sum(r.interventions for r in results),
+        "failsafe": sum(r.failsafe for r in results),
+        "held": sum(r.held for r in results),
+        "corrector_wait_share": (
+            sum(r.corrector_wait_s for r in results) / sum(r.wall_s for r in results)
+            if n
+            else math.nan
+        ),
     }
 
 
@@ -116,7 +180,21 @@ def parse_args(argv=None):
         "--mode",
         choices=MODES,
         default="baseline",
-        help="baseline: the policy alone (the corrected mode runs through the services)",
+        help="baseline: the policy alone; ikinqp-rl: every proposal corrected by a local "
+        "ikq-corrector (Algorithm 1)",
+    )
+    p.add_argument(
+        "--n-points",
+        type=int,
+        default=7,
+        help="ikinqp-rl: corrected points executed per proposal (paper: 7 of 11)",
+    )
+    p.add_argument(
+        "--corrector-bin",
+        type=Path,
+        default=None,
+        help="ikinqp-rl: the ikq-corrector binary (default: IKQ_CORRECTOR_BIN or "
+        "target/{release,debug})",
     )
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--seed", type=int, default=0, help="episode i uses seed + i")
@@ -126,6 +204,8 @@ def parse_args(argv=None):
     args = p.parse_args(argv)
     if args.episodes <= 0:
         p.error("--episodes must be > 0")
+    if not 1 <= args.n_points <= 10:
+        p.error("--n-points must be in 1..=10 (the corrector returns t1/dt = 10 new points)")
     return args
 
 
@@ -167,10 +247,19 @@ def main(argv=None) -> int:
     except (OSError, KeyError, ValueError) as e:
         print(f"ikq-rollout: cannot load policy: {e}", file=sys.stderr)
         return 2
+    client = None
+    if args.mode == "ikinqp-rl":
+        from ikq_sim.corrected import LocalCorrector, find_corrector_binary
+
+        try:
+            client = LocalCorrector(args.corrector_bin or find_corrector_binary())
+        except (FileNotFoundError, OSError) as e:
+            print(f"ikq-rollout: {e}", file=sys.stderr)
+            return 2
     out = args.out or Path("runs") / f"rollout-{args.mode}-{time.strftime('%Y%m%d-%H%M%S')}"
     summaries = []
     for scenario in scenarios:
-        env = ReachGymEnv(scenario)
+        env = MeasuredEnv(ReachGymEnv(scenario))
         results = []
         bar = tqdm(
             range(args.episodes),
@@ -180,7 +269,9 @@ def main(argv=None) -> int:
             desc=f"{scenario.name}/{args.mode}",
         )
         for i in bar:
-            results.append(run_episode(env, policy, i, args.seed + i))
+            results.append(
+                run_episode(env, policy, i, args.seed + i, args.mode, client, args.n_points)
+            )
             bar.set_postfix(
                 collisions=sum(r.collided for r in results),
                 successes=sum(r.success for r in results),
@@ -188,6 +279,8 @@ def main(argv=None) -> int:
         summary = summarize(scenario.name, args.mode, results)
         write_outputs(out / scenario.name if len(scenarios) > 1 else out, results, summary)
         summaries.append(summary)
+    if client is not None:
+        client.close()
     table = markdown_table(summaries)
     out.mkdir(parents=True, exist_ok=True)
     (out / "table.md").write_text(table)

@@ -1,6 +1,6 @@
 //! `ikq-corrector`: the iKinQP corrector on the command line (the Zenoh service comes later).
 
-use std::io::Read;
+use std::io::{BufRead, Read, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -34,6 +34,10 @@ enum Command {
         /// Solve the same request N times and print the latency distribution (µs) on stderr.
         #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=10_000_000))]
         repeat: u32,
+        /// Stream mode: one JSON request per input line, one JSON reply per output line
+        /// (flushed), until end of input. A bad line gets a `rejected` reply; the stream goes on.
+        #[arg(long, conflicts_with_all = ["repeat"])]
+        lines: bool,
     },
     /// Print the world pose of every link and collision shape at a configuration.
     Fk {
@@ -109,6 +113,44 @@ fn solve(corrector: &Corrector, request: Option<PathBuf>, repeat: u32) -> ExitCo
     ExitCode::SUCCESS
 }
 
+fn solve_one(corrector: &Corrector, line: &str) -> SolveReply {
+    let req = match parse_request(line) {
+        Ok(r) => r,
+        Err(e) => return SolveReply::rejected(e),
+    };
+    let t0 = Instant::now();
+    let result = corrector.correct(&req);
+    let us = t0.elapsed().as_secs_f64() * 1e6;
+    match result {
+        Ok(c) => SolveReply::from_correction(c, us),
+        Err(e) => SolveReply::rejected(e.to_string()),
+    }
+}
+
+fn stream(corrector: &Corrector, request: Option<PathBuf>) -> ExitCode {
+    let input: Box<dyn BufRead> = match request {
+        Some(p) if p.as_os_str() != "-" => match std::fs::File::open(&p) {
+            Ok(f) => Box::new(std::io::BufReader::new(f)),
+            Err(e) => return reject(format!("cannot read {}: {e}", p.display())),
+        },
+        _ => Box::new(std::io::stdin().lock()),
+    };
+    let mut out = std::io::stdout().lock();
+    for line in input.lines() {
+        let Ok(line) = line else { break };
+        if line.trim().is_empty() {
+            continue;
+        }
+        let reply = solve_one(corrector, &line);
+        let text = serde_json::to_string(&reply)
+            .unwrap_or_else(|e| format!("{{\"status\":\"rejected\",\"error\":\"encode: {e}\"}}"));
+        if writeln!(out, "{text}").and_then(|()| out.flush()).is_err() {
+            break; // the reader went away
+        }
+    }
+    ExitCode::SUCCESS
+}
+
 fn fk(corrector: &Corrector, q_rad: &str) -> ExitCode {
     let q = match parse_joint_list(q_rad) {
         Ok(q) => q,
@@ -151,7 +193,14 @@ fn main() -> ExitCode {
         }
     };
     match cli.command {
-        Command::Solve { request, repeat } => solve(&corrector, request, repeat),
+        Command::Solve {
+            request,
+            lines: true,
+            ..
+        } => stream(&corrector, request),
+        Command::Solve {
+            request, repeat, ..
+        } => solve(&corrector, request, repeat),
         Command::Fk { q_rad } => fk(&corrector, &q_rad),
     }
 }

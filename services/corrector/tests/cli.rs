@@ -160,3 +160,20 @@ proptest! {
         let _ = ikq_corrector::parse_request(&text);
     }
 }
+
+#[test]
+fn line_stream_answers_every_line_and_survives_bad_ones() {
+    let good = EXAMPLE.replace('\n', " ");
+    let input = format!("{good}\nnot json\n\n{good}\n");
+    let out = run(&["solve", "--lines"], &input);
+    assert_eq!(out.status.code(), Some(0));
+    let replies: Vec<Value> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("one JSON reply per line"))
+        .collect();
+    let statuses: Vec<&str> = replies
+        .iter()
+        .map(|r| r["status"].as_str().unwrap_or(""))
+        .collect();
+    assert_eq!(statuses, ["ok", "rejected", "ok"]);
+}

@@ -16,6 +16,26 @@ import numpy as np
 from ikq_sim import task_model
 
 GRIPPER_LINK = len(task_model.ARM_BODIES)  # link index of the gripper + peg rigid unit
+_NATIVECCD = int(mujoco.mjtDisableBit.mjDSBL_NATIVECCD)
+
+
+def geom_distance(
+    m: mujoco.MjModel, d: mujoco.MjData, g1: int, g2: int, distmax: float, fromto: np.ndarray
+) -> float:
+    """`mj_geomDistance` with MuJoCo's native CCD, falling back to libccd when native CCD
+    answers exactly 0.0. Measured here: native CCD returns a spurious 0.0 for some mesh pairs
+    (forearm vs wrist 2: 9 of 300 configurations near the start pose, where the true distance is
+    0.055 m; mujoco issue #3383); libccd is off by up to 0.12 m on box pairs, so it is only the
+    fallback. The physics keeps its own setting: the flag is restored at once."""
+    dist = mujoco.mj_geomDistance(m, d, g1, g2, distmax, fromto)
+    if dist != 0.0:
+        return dist
+    saved = m.opt.disableflags
+    m.opt.disableflags = saved | _NATIVECCD
+    try:
+        return mujoco.mj_geomDistance(m, d, g1, g2, distmax, fromto)
+    finally:
+        m.opt.disableflags = saved
 
 
 @dataclass
@@ -105,7 +125,7 @@ class SceneGeoms:
             center_gap = np.linalg.norm(d.geom_xpos[a] - d.geom_xpos[b])
             if center_gap - m.geom_rbound[a] - m.geom_rbound[b] >= best:
                 continue
-            dist = mujoco.mj_geomDistance(m, d, a, b, best, fromto)
+            dist = geom_distance(m, d, a, b, best, fromto)
             if dist < best:
                 best, best_pair = dist, f"{self.names[a]}|{self.names[b]}"
         return float(best), best_pair

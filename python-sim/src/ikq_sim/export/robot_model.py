@@ -26,6 +26,7 @@ import mujoco
 import numpy as np
 
 from ikq_sim import task_model
+from ikq_sim.env.metrics import geom_distance
 
 MODEL_NAME = "kinova3_peg"
 ENCLOSE_MARGIN_M = 0.002
@@ -301,7 +302,7 @@ def export(out: Path) -> dict:
         for pair in link_pairs:
             for g1 in geoms_of[pair[0]]:
                 for g2 in geoms_of[pair[1]]:
-                    dist = mujoco.mj_geomDistance(m, d, g1, g2, ACM_NEVER_CLOSE_M, fromto)
+                    dist = geom_distance(m, d, g1, g2, ACM_NEVER_CLOSE_M, fromto)
                     min_d[pair] = min(min_d[pair], dist)
     checked = {(LINKS[i], LINKS[j]) for (i, j), v in min_d.items() if v < ACM_NEVER_CLOSE_M}
     never = {(LINKS[i], LINKS[j]) for (i, j), v in min_d.items() if v >= ACM_NEVER_CLOSE_M}

@@ -1,0 +1,152 @@
+"""iKinQP-RL (the paper's Algorithm 1) on one simulator: propose, correct, execute the first n of
+the m corrected points, stop early when done or close to colliding, ask again.
+
+The corrector is reached through a client with `solve(request: dict) -> dict | None`; None means
+no answer in time, and the arm then holds its position (never an uncorrected action). This
+module ships the local client (`ikq-corrector solve --lines` as a child process); the Zenoh
+client arrives with the services.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import select
+import subprocess
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ikq_sim import task_model
+
+ACTION_CLIP_RAD = 0.2  # paper: the proposal q1 = q0 + clip(a, ±0.2)
+BUFFER_M = 0.015
+LAST_SAFE_MARGIN_M = 0.01  # q0 becomes q_last_safe when this far beyond the buffer
+STOP_MARGIN_M = 0.003  # stop executing a trajectory when MuJoCo's clearance falls this close
+HOLD_ACTION = np.r_[np.zeros(7), 1.0]
+
+
+class LocalCorrector:
+    """`ikq-corrector solve --lines` as a child process: one JSON line each way."""
+
+    def __init__(self, binary: str | Path, timeout_s: float = 1.0):
+        self.timeout_s = timeout_s
+        self.proc = subprocess.Popen(
+            [str(binary), "solve", "--lines"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+            bufsize=1,
+        )
+
+    def solve(self, request: dict) -> dict | None:
+        if self.proc.poll() is not None:
+            return None
+        try:
+            self.proc.stdin.write(json.dumps(request) + "\n")
+            self.proc.stdin.flush()
+        except (BrokenPipeError, OSError):
+            return None
+        ready, _, _ = select.select([self.proc.stdout], [], [], self.timeout_s)
+        if not ready:
+            return None
+        line = self.proc.stdout.readline()
+        return json.loads(line) if line else None
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.stdin.close()
+            try:
+                self.proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+
+
+def find_corrector_binary() -> Path:
+    """IKQ_CORRECTOR_BIN, else the workspace's release or debug build."""
+    env = os.environ.get("IKQ_CORRECTOR_BIN")
+    if env:
+        return Path(env)
+    root = Path(__file__).resolve().parents[3]
+    for profile in ("release", "debug"):
+        p = root / "target" / profile / "ikq-corrector"
+        if p.is_file():
+            return p
+    raise FileNotFoundError(
+        "ikq-corrector not built: run `cargo build --release` or set IKQ_CORRECTOR_BIN"
+    )
+
+
+@dataclass
+class CorrectionStats:
+    calls: int = 0
+    latencies_ms: list[float] = field(default_factory=list)  # round trip as the worker sees it
+    corrected: int = 0  # replies whose trajectory differs from plain tracking
+    failsafe: int = 0
+    truncated: int = 0
+    held: int = 0  # no answer in time (or rejected): the arm held still
+    wait_s: float = 0.0
+
+
+def visible_obstacles(env) -> list[dict]:
+    step = env.sim.timestep
+    return [
+        {
+            "id": o.id,
+            "kind": "box",
+            "center_m": list(o.center_m),
+            "half_extents_m": list(o.half_extents_m),
+            "quat_wxyz": list(o.quat_wxyz),
+        }
+        for o in env.sim.scenario.obstacles
+        if o.appear_at_step <= step
+    ]
+
+
+def run_corrected(env, policy, client, n_points: int, first_obs) -> CorrectionStats:
+    """Algorithm 1 until the episode ends. `env` is a `rollout.MeasuredEnv` (it knows the
+    simulator's clearance after every step)."""
+    sim = env.sim
+    stats = CorrectionStats()
+    obs = first_obs
+    q_last_safe = None
+    done = False
+    while not done:
+        q0, qd0 = sim.arm_q(), sim.arm_qd()
+        action = policy.act(obs)
+        q1 = q0 + np.clip(action[:7], -ACTION_CLIP_RAD, ACTION_CLIP_RAD)
+        request = {
+            "scene": {"obstacles": visible_obstacles(env)},
+            "q0_rad": q0.tolist(),
+            "qd0_rad_s": qd0.tolist(),
+            "q1_rad": q1.tolist(),
+        }
+        if q_last_safe is not None:
+            request["q_last_safe_rad"] = q_last_safe.tolist()
+        t0 = time.perf_counter()
+        reply = client.solve(request)
+        dt = time.perf_counter() - t0
+        stats.calls += 1
+        stats.wait_s += dt
+        stats.latencies_ms.append(1e3 * dt)
+        if reply is None or reply.get("status") == "rejected" or len(reply["points"]) < 2:
+            stats.held += 1
+            obs, _, terminated, truncated, _ = env.step(HOLD_ACTION)
+            done = terminated or truncated
+            continue
+        status = reply["status"]
+        stats.failsafe += status == "failsafe"
+        stats.truncated += status == "truncated"
+        stats.corrected += reply.get("corrected_steps", 0) > 0
+        if reply["points"][0]["min_distance_m"] >= BUFFER_M + LAST_SAFE_MARGIN_M:
+            q_last_safe = q0
+        for point in reply["points"][1 : n_points + 1]:
+            delta = np.asarray(point["q_rad"]) - sim.arm_q()
+            arm = np.clip(delta / task_model.ACTION_SCALE_RAD, -1.0, 1.0)
+            obs, _, terminated, truncated, _ = env.step(np.r_[arm, 1.0])
+            done = terminated or truncated
+            if done or env.last_distance_m < BUFFER_M + STOP_MARGIN_M:
+                break
+    return stats
