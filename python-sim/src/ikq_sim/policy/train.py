@@ -47,6 +47,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--learning-starts", type=int, default=2_000)
     p.add_argument("--batch-size", type=int, default=256)
     p.add_argument("--gamma", type=float, default=0.98)
+    p.add_argument(
+        "--ent-coef",
+        default="auto_0.05",
+        help="SAC entropy coefficient; auto_X tunes it starting from X (SB3's default "
+        "start of 1.0 outweighs the reach reward for tens of thousands of steps)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p.parse_args(argv)
 
@@ -95,6 +101,7 @@ def main(argv=None) -> int:
             batch_size=args.batch_size,
             gamma=args.gamma,
             buffer_size=1_000_000,
+            ent_coef=args.ent_coef,
         )
         reset_timesteps = True
     done_steps = 0 if reset_timesteps else model.num_timesteps
