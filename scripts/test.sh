@@ -20,5 +20,5 @@ echo "test: ruff"
 .venv/bin/ruff check python-sim
 .venv/bin/ruff format --check python-sim
 echo "test: pytest"
-IKQ_CORRECTOR_BIN="$PWD/target/debug/ikq-corrector" .venv/bin/python -m pytest python-sim/tests
+IKQ_CORRECTOR_BIN="${CARGO_TARGET_DIR:-$PWD/target}/debug/ikq-corrector" .venv/bin/python -m pytest python-sim/tests
 echo "test: all passed"
