@@ -16,26 +16,34 @@ import numpy as np
 from ikq_sim import task_model
 
 GRIPPER_LINK = len(task_model.ARM_BODIES)  # link index of the gripper + peg rigid unit
-_NATIVECCD = int(mujoco.mjtDisableBit.mjDSBL_NATIVECCD)
+
+
+_NUDGES_M = ((1e-9, -1e-9, 1e-9), (-1e-9, 1e-9, 1e-9), (1e-8, 1e-8, -1e-8))
 
 
 def geom_distance(
     m: mujoco.MjModel, d: mujoco.MjData, g1: int, g2: int, distmax: float, fromto: np.ndarray
 ) -> float:
-    """`mj_geomDistance` with MuJoCo's native CCD, falling back to libccd when native CCD
-    answers exactly 0.0. Measured here: native CCD returns a spurious 0.0 for some mesh pairs
-    (forearm vs wrist 2: 9 of 300 configurations near the start pose, where the true distance is
-    0.055 m; mujoco issue #3383); libccd is off by up to 0.12 m on box pairs, so it is only the
-    fallback. The physics keeps its own setting: the flag is restored at once."""
+    """`mj_geomDistance`, guarded against its spurious exact 0.0.
+
+    Measured here: MuJoCo's native CCD returns exactly 0.0 for some mesh pairs that are apart
+    (forearm vs wrist 2: 9 of 300 configurations near the start pose, true distance 0.0585 m;
+    mujoco issue #3383), deterministically for that pose. Moving the first geom by 1e-9 m gives
+    the right answer, so a 0.0 is retried with such nudges; libccd is no fallback (3.7 mm low on
+    those meshes, 0.12 m low on box pairs). A 0.0 that survives the nudges is reported."""
     dist = mujoco.mj_geomDistance(m, d, g1, g2, distmax, fromto)
     if dist != 0.0:
         return dist
-    saved = m.opt.disableflags
-    m.opt.disableflags = saved | _NATIVECCD
+    saved = d.geom_xpos[g1].copy()
     try:
-        return mujoco.mj_geomDistance(m, d, g1, g2, distmax, fromto)
+        for nudge in _NUDGES_M:
+            d.geom_xpos[g1] = saved + np.asarray(nudge)
+            dist = mujoco.mj_geomDistance(m, d, g1, g2, distmax, fromto)
+            if dist != 0.0:
+                return dist
+        return 0.0
     finally:
-        m.opt.disableflags = saved
+        d.geom_xpos[g1] = saved
 
 
 @dataclass
