@@ -44,3 +44,25 @@ def test_two_episode_rollout_writes_summary(tmp_path):
 def test_bad_scenario_is_a_clean_error(tmp_path, capsys):
     assert main(["--scenario", "nowhere", "--episodes", "1", "--out", str(tmp_path)]) == 2
     assert "not a shipped name" in capsys.readouterr().err
+
+
+def test_corrected_rollout_executes_only_corrected_points(tmp_path, corrector_bin):
+    """ikinqp-rl (Algorithm 1 through a local ikq-corrector): every simulator step is either a
+    corrected point or a braking hold, never the policy's own action."""
+    from ikq_sim.corrected import LocalCorrector, run_corrected
+    from ikq_sim.env.gym_env import ReachGymEnv
+    from ikq_sim.env.scenario import load
+    from ikq_sim.policy.numpy_policy import NumpyPolicy
+    from ikq_sim.rollout import MeasuredEnv
+
+    env = MeasuredEnv(ReachGymEnv(load("middle")))
+    client = LocalCorrector(corrector_bin)
+    policy = NumpyPolicy.load()
+    try:
+        obs, _ = env.reset(0)
+        stats = run_corrected(env, policy, client, 7, obs)
+    finally:
+        client.close()
+    assert stats.calls > 0
+    assert env.steps == stats.executed_points + stats.held
+    assert not env.sim.monitor.collided, env.sim.monitor.first_pair

@@ -24,8 +24,14 @@ from ikq_sim import task_model
 ACTION_CLIP_RAD = 0.2  # paper: the proposal q1 = q0 + clip(a, ±0.2)
 BUFFER_M = 0.015
 LAST_SAFE_MARGIN_M = 0.01  # q0 becomes q_last_safe when this far beyond the buffer
-STOP_MARGIN_M = 0.003  # stop executing a trajectory when MuJoCo's clearance falls this close
-HOLD_ACTION = np.r_[np.zeros(7), 1.0]
+STOP_MARGIN_M = 0.005  # stop executing a trajectory when MuJoCo's clearance falls this close
+
+
+def hold_action(q_hold: np.ndarray, q_now: np.ndarray) -> np.ndarray:
+    """Hold = the set-point stays where the hold began, so the position controller brakes the
+    arm's momentum (a zero delta would move the set-point with the arm and only damp it)."""
+    arm = np.clip((q_hold - q_now) / task_model.ACTION_SCALE_RAD, -1.0, 1.0)
+    return np.r_[arm, 1.0]
 
 
 class LocalCorrector:
@@ -87,6 +93,7 @@ class CorrectionStats:
     failsafe: int = 0
     truncated: int = 0
     held: int = 0  # no answer in time (or rejected): the arm held still
+    executed_points: int = 0  # simulator steps driven by a corrected point
     wait_s: float = 0.0
 
 
@@ -112,6 +119,7 @@ def run_corrected(env, policy, client, n_points: int, first_obs) -> CorrectionSt
     stats = CorrectionStats()
     obs = first_obs
     q_last_safe = None
+    q_hold = None
     done = False
     while not done:
         q0, qd0 = sim.arm_q(), sim.arm_qd()
@@ -133,9 +141,11 @@ def run_corrected(env, policy, client, n_points: int, first_obs) -> CorrectionSt
         stats.latencies_ms.append(1e3 * dt)
         if reply is None or reply.get("status") == "rejected" or len(reply["points"]) < 2:
             stats.held += 1
-            obs, _, terminated, truncated, _ = env.step(HOLD_ACTION)
+            q_hold = q0 if q_hold is None else q_hold
+            obs, _, terminated, truncated, _ = env.step(hold_action(q_hold, sim.arm_q()))
             done = terminated or truncated
             continue
+        q_hold = None
         status = reply["status"]
         stats.failsafe += status == "failsafe"
         stats.truncated += status == "truncated"
@@ -146,6 +156,7 @@ def run_corrected(env, policy, client, n_points: int, first_obs) -> CorrectionSt
             delta = np.asarray(point["q_rad"]) - sim.arm_q()
             arm = np.clip(delta / task_model.ACTION_SCALE_RAD, -1.0, 1.0)
             obs, _, terminated, truncated, _ = env.step(np.r_[arm, 1.0])
+            stats.executed_points += 1
             done = terminated or truncated
             if done or env.last_distance_m < BUFFER_M + STOP_MARGIN_M:
                 break

@@ -298,6 +298,7 @@ impl Corrector {
     pub fn step_problem(
         &self,
         p: &Params,
+        failsafe: bool,
         q: &JointVector,
         u_prev: &JointVector,
         here: &Clearance,
@@ -311,13 +312,12 @@ impl Corrector {
         let (lower, upper) = (self.model.lower_rad(), self.model.upper_rad());
         let bounds = joint_position::bounds(q, &lower, &upper, p.joint_limit_margin_rad, dt)
             .intersect(&joint_velocity::bounds(&self.model.velocity_limit_rad_s()));
-        let rows = collision::rows(
-            &self.model,
-            &here.frames,
-            &here.close,
-            p.buffer_m + p.linearization_margin_m,
-            dt,
-        );
+        let shaping = collision::Shaping {
+            target_m: p.buffer_m + p.linearization_margin_m,
+            gain: p.collision_gain,
+            retreat_m: if failsafe { p.failsafe_retreat_m } else { 0.0 },
+        };
+        let rows = collision::rows(&self.model, &here.frames, &here.close, shaping, dt);
         Problem {
             objective,
             bounds,
@@ -369,7 +369,7 @@ impl Corrector {
         for k in 0..p.steps() {
             let t_next = (k + 1) as f64 * dt;
             let (q_ref, qd_ref) = reference.at(t_next);
-            let problem = self.step_problem(p, &q, &u_prev, &here, &q_ref, &qd_ref);
+            let problem = self.step_problem(p, failsafe, &q, &u_prev, &here, &q_ref, &qd_ref);
             let objective = problem.objective;
             let solution = solve(&problem);
             match solution.method {

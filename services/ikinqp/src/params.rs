@@ -24,6 +24,11 @@ pub struct Params {
     pub influence_m: f64,
     /// Extra distance the linearised constraint keeps, absorbing linearisation error.
     pub linearization_margin_m: f64,
+    /// Share of the gap above buffer + margin that one step may close (1 = the plain
+    /// linearised constraint; smaller = a velocity damper that slows the arm near obstacles).
+    pub collision_gain: f64,
+    /// In failsafe, pairs inside the buffer must move apart by this much per step.
+    pub failsafe_retreat_m: f64,
     /// Joint position limits are tightened by this margin ε.
     pub joint_limit_margin_rad: f64,
     /// Weight of the position tracking term |q_k + uΔt − q_ref|².
@@ -47,6 +52,8 @@ impl Default for Params {
             action_clip_rad: 0.2,
             influence_m: 0.10,
             linearization_margin_m: 0.003,
+            collision_gain: 0.15,
+            failsafe_retreat_m: 0.0005,
             joint_limit_margin_rad: 0.01,
             w_position: 1000.0,
             w_velocity: 0.1,
@@ -81,6 +88,7 @@ impl Params {
         let non_negative = [
             ("params.buffer_m", self.buffer_m),
             ("params.linearization_margin_m", self.linearization_margin_m),
+            ("params.failsafe_retreat_m", self.failsafe_retreat_m),
             ("params.joint_limit_margin_rad", self.joint_limit_margin_rad),
             ("params.w_position", self.w_position),
             ("params.w_velocity", self.w_velocity),
@@ -93,6 +101,12 @@ impl Params {
                     format!("must be finite and >= 0, got {v}"),
                 ));
             }
+        }
+        if !(self.collision_gain > 0.0 && self.collision_gain <= 1.0) {
+            return Err(Error::invalid(
+                "params.collision_gain",
+                format!("must be in (0, 1], got {}", self.collision_gain),
+            ));
         }
         if self.w_position + self.w_velocity + self.w_smooth <= 0.0 {
             return Err(Error::invalid(

@@ -135,7 +135,7 @@ proptest! {
         let q = JointVector::from_column_slice(&HOME) + JointVector::from_column_slice(&dq0);
         let here: Clearance = c.clearance(&q, &obstacles, p.influence_m);
         prop_assume!(here.min_distance_m >= p.buffer_m);
-        let problem = c.step_problem(&p, &q, &JointVector::zeros(), &here, &(q.add_scalar(0.1)), &JointVector::zeros());
+        let problem = c.step_problem(&p, false, &q, &JointVector::zeros(), &here, &(q.add_scalar(0.1)), &JointVector::zeros());
         prop_assert!(problem.is_feasible(&JointVector::zeros(), 0.0));
     }
 }

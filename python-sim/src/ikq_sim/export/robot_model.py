@@ -32,7 +32,7 @@ MODEL_NAME = "kinova3_peg"
 ENCLOSE_MARGIN_M = 0.002
 ACM_SAMPLES = 4000
 ACM_SEED = 7
-ACM_NEVER_CLOSE_M = 0.01  # a link pair whose MuJoCo geometry never comes this close is skipped
+ACM_NEVER_CLOSE_M = 0.03  # a link pair whose MuJoCo geometry never comes this close is skipped
 FAILSAFE_CLEARANCE_M = 0.10  # presets must clear the table and the mount by this much
 DEFAULT_OUT = Path(__file__).resolve().parents[4] / "services" / "ikinqp" / "model"
 

@@ -4,8 +4,14 @@
 //!
 //! for every robot–obstacle and robot–robot pair closer than the influence distance; n points
 //! from the robot shape i to the other shape j, J of a fixed obstacle is zero. As a row:
-//! Δt nᵀ(J_i − J_j) u ≤ max(d − d_target, 0). The `max` keeps u = 0 feasible for pairs already
-//! inside the target band: they may not get closer.
+//! Δt nᵀ(J_i − J_j) u ≤ gain · max(d − d_target, 0).
+//!
+//! `gain` = 1 is the plain linearised constraint (one step may close the whole gap); a smaller
+//! gain is a velocity damper: each step closes at most that share of the remaining gap, so the
+//! arm slows down as it nears an obstacle instead of stopping dead at the buffer, which a
+//! position-controlled arm with momentum cannot do. The `max` keeps u = 0 feasible for pairs
+//! already inside the target band: they may not get closer. With `retreat_m` > 0 (failsafe)
+//! such pairs must instead move apart by that much per step, so curvature cannot eat the step.
 
 use nalgebra::Point3;
 
@@ -31,11 +37,19 @@ fn jacobian(
     point_jacobian(model, frames, link, p)
 }
 
+/// How the collision rows are shaped (see the module docs).
+#[derive(Debug, Clone, Copy)]
+pub struct Shaping {
+    pub target_m: f64,
+    pub gain: f64,
+    pub retreat_m: f64,
+}
+
 pub fn rows(
     model: &RobotModel,
     frames: &[nalgebra::Isometry3<f64>],
     pairs: &[Pair],
-    target_m: f64,
+    shaping: Shaping,
     dt_s: f64,
 ) -> Vec<Row> {
     pairs
@@ -47,10 +61,13 @@ pub fn rows(
                 rel -= jacobian(model, frames, link2, &p.point2);
             }
             let g = (p.normal.transpose() * rel) * dt_s;
-            Row {
-                g,
-                h: (p.distance_m - target_m).max(0.0),
-            }
+            let gap = p.distance_m - shaping.target_m;
+            let h = if gap > 0.0 {
+                shaping.gain * gap
+            } else {
+                -shaping.retreat_m
+            };
+            Row { g, h }
         })
         .collect()
 }
