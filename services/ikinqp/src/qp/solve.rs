@@ -87,9 +87,11 @@ fn solve_clarabel(problem: &Problem) -> Option<JointVector> {
     b.extend(problem.bounds.upper.iter());
     b.extend(problem.bounds.lower.iter().map(|v| -v));
     let a = CscMatrix::new_from_triplets(m, DOF, ri, ci, vals);
+    // One thread: the machine's other core is the simulator's.
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
         .max_iter(100)
+        .max_threads(1)
         .build()
         .ok()?;
     let cones = [NonnegativeConeT(m)];
