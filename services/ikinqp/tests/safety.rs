@@ -173,15 +173,23 @@ fn obstacle_in_the_path_is_avoided() {
     }
 }
 
-/// SAFE-4: a start inside the buffer goes to the failsafe and never gets closer.
-#[test]
-fn start_inside_buffer_goes_to_failsafe() {
-    let c = corrector();
+/// HOME and a box just under the gripper, touching the peg: a start inside the buffer.
+fn home_with_box_at_the_peg(c: &Corrector) -> (JointVector, BoxShape) {
     let q0 = JointVector::from_column_slice(&HOME);
     let eef = forward(c.model(), &q0)[c.model().eef_link()]
         .translation
         .vector;
-    let touching = obstacle("touch", [eef.x, eef.y, eef.z - 0.12], [0.05, 0.05, 0.02]);
+    (
+        q0,
+        obstacle("touch", [eef.x, eef.y, eef.z - 0.12], [0.05, 0.05, 0.02]),
+    )
+}
+
+/// SAFE-4: a start inside the buffer goes to the failsafe and never gets closer.
+#[test]
+fn start_inside_buffer_goes_to_failsafe() {
+    let c = corrector();
+    let (q0, touching) = home_with_box_at_the_peg(&c);
     let start = brute_force_min_distance(&c, &q0, std::slice::from_ref(&touching));
     assert!(
         start < 0.015,
@@ -205,11 +213,7 @@ fn start_inside_buffer_goes_to_failsafe() {
 #[test]
 fn failsafe_prefers_a_safe_last_configuration() {
     let c = corrector();
-    let q0 = JointVector::from_column_slice(&HOME);
-    let eef = forward(c.model(), &q0)[c.model().eef_link()]
-        .translation
-        .vector;
-    let touching = obstacle("touch", [eef.x, eef.y, eef.z - 0.12], [0.05, 0.05, 0.02]);
+    let (q0, touching) = home_with_box_at_the_peg(&c);
     let mut last_safe = q0;
     last_safe[1] -= 0.3; // lifted
     let mut req = request(q0, JointVector::zeros(), q0, vec![touching]);
