@@ -94,6 +94,18 @@ pub struct Clearance {
     pub close: Vec<Pair>,
 }
 
+/// One step's inputs: the configuration q with its clearance, the previous step's velocity, the
+/// reference (q_ref, qd_ref) at the end of the step, and whether the correction is a failsafe.
+#[derive(Debug, Clone, Copy)]
+pub struct Step<'a> {
+    pub q: &'a JointVector,
+    pub u_prev: &'a JointVector,
+    pub here: &'a Clearance,
+    pub q_ref: &'a JointVector,
+    pub qd_ref: &'a JointVector,
+    pub failsafe: bool,
+}
+
 /// The corrector: a robot model plus the algorithm.
 #[derive(Debug, Clone)]
 pub struct Corrector {
@@ -293,18 +305,16 @@ impl Corrector {
         Ok(())
     }
 
-    /// The QP of one step from configuration q (with its clearance `here`) towards the
-    /// reference (q_ref, qd_ref) at the end of the step.
-    pub fn step_problem(
-        &self,
-        p: &Params,
-        failsafe: bool,
-        q: &JointVector,
-        u_prev: &JointVector,
-        here: &Clearance,
-        q_ref: &JointVector,
-        qd_ref: &JointVector,
-    ) -> Problem {
+    /// The QP of one step (see [`Step`]).
+    pub fn step_problem(&self, p: &Params, step: &Step) -> Problem {
+        let Step {
+            q,
+            u_prev,
+            here,
+            q_ref,
+            qd_ref,
+            failsafe,
+        } = *step;
         let dt = p.dt_s;
         let objective = objective::position_tracking(p.w_position, dt, q, q_ref)
             + objective::velocity_tracking(p.w_velocity, qd_ref)
@@ -369,7 +379,15 @@ impl Corrector {
         for k in 0..p.steps() {
             let t_next = (k + 1) as f64 * dt;
             let (q_ref, qd_ref) = reference.at(t_next);
-            let problem = self.step_problem(p, failsafe, &q, &u_prev, &here, &q_ref, &qd_ref);
+            let step = Step {
+                q: &q,
+                u_prev: &u_prev,
+                here: &here,
+                q_ref: &q_ref,
+                qd_ref: &qd_ref,
+                failsafe,
+            };
+            let problem = self.step_problem(p, &step);
             let objective = problem.objective;
             let solution = solve(&problem);
             match solution.method {

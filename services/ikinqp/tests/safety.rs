@@ -1,6 +1,6 @@
 //! Safety properties of the corrector, tied to the requirements in docs/safety.md.
 
-use ikinqp::correct::Clearance;
+use ikinqp::correct::{Clearance, Step};
 use ikinqp::geometry::{self, BoxShape};
 use ikinqp::kinematics::forward;
 use ikinqp::model::box_pose;
@@ -135,7 +135,10 @@ proptest! {
         let q = JointVector::from_column_slice(&HOME) + JointVector::from_column_slice(&dq0);
         let here: Clearance = c.clearance(&q, &obstacles, p.influence_m);
         prop_assume!(here.min_distance_m >= p.buffer_m);
-        let problem = c.step_problem(&p, false, &q, &JointVector::zeros(), &here, &(q.add_scalar(0.1)), &JointVector::zeros());
+        let q_ref = q.add_scalar(0.1);
+        let zero = JointVector::zeros();
+        let step = Step { q: &q, u_prev: &zero, here: &here, q_ref: &q_ref, qd_ref: &zero, failsafe: false };
+        let problem = c.step_problem(&p, &step);
         prop_assert!(problem.is_feasible(&JointVector::zeros(), 0.0));
     }
 }
