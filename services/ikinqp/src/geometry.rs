@@ -333,8 +333,9 @@ mod tests {
     }
 
     proptest::proptest! {
-        /// The closed forms agree with parry (to its GJK tolerance), witnesses are valid, and
-        /// the slab bound is a lower bound.
+        /// The closed forms agree with parry: never farther than parry's answer (GJK converges
+        /// from above, our witnesses are real points so ours is not below the true distance)
+        /// and within its tolerance; witnesses are valid; the slab bound is a lower bound.
         #[test]
         fn closed_form_matches_parry(v in proptest::array::uniform12(-0.5f64..0.5), r in 0.01f64..0.1) {
             let c1 = cap([v[0], v[1], v[2]], [v[3], v[4], v[5]], r);
@@ -342,12 +343,14 @@ mod tests {
             let ours = capsule_capsule(&c1, &c2, 10.0).expect("within prediction");
             let parry = query::contact(&Pose::IDENTITY, &c1.to_parry(), &Pose::IDENTITY, &c2.to_parry(), 10.0)
                 .expect("supported").expect("within prediction");
-            proptest::prop_assert!((ours.distance_m - parry.dist).abs() < 1e-5, "{} vs {}", ours.distance_m, parry.dist);
+            let gap = ours.distance_m - parry.dist;
+            proptest::prop_assert!((-1e-4..=1e-9).contains(&gap), "{} vs {}", ours.distance_m, parry.dist);
             let b = BoxShape::new("b".into(), Isometry3::new(Vector3::new(v[0], v[4], v[8]), Vector3::new(v[1], v[5], v[9])), Vector3::new(0.1, 0.2, 0.05));
             let ours = capsule_box(&c1, &b, 10.0).expect("within prediction");
             let parry = query::contact(&Pose::IDENTITY, &c1.to_parry(), &b.pose, &b.cuboid, 10.0)
                 .expect("supported").expect("within prediction");
-            proptest::prop_assert!((ours.distance_m - parry.dist).abs() < 1e-5, "box: {} vs {}", ours.distance_m, parry.dist);
+            let gap = ours.distance_m - parry.dist;
+            proptest::prop_assert!((-1e-4..=1e-9).contains(&gap), "box: {} vs {}", ours.distance_m, parry.dist);
             if ours.distance_m > 1e-6 {
                 // witnesses may differ from parry's where closest points are not unique: check
                 // that ours lie on the box and on the capsule surface, a distance apart
