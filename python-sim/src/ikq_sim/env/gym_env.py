@@ -24,16 +24,19 @@ def observation(env: ReachPegEnv) -> np.ndarray:
 class ReachGymEnv(gym.Env):
     """`reset(seed=...)` seeds the initial-state noise. Training curriculum only (evaluation uses
     the scenario's own noise): with probability `start_spread_prob` an episode starts with joint 1
-    moved uniformly by up to ±`start_spread_rad`, so some starts lie near the goal and the
-    saturating reach reward has a gradient to follow."""
+    moved by a uniform offset in `start_offset_rad` = (lo, hi), so starts spread along the way to
+    the goal and the saturating reach reward has a gradient to follow."""
 
     metadata = {"render_modes": []}
 
     def __init__(
-        self, scenario: Scenario, start_spread_rad: float = 0.0, start_spread_prob: float = 0.0
+        self,
+        scenario: Scenario,
+        start_offset_rad: tuple[float, float] = (0.0, 0.0),
+        start_spread_prob: float = 0.0,
     ):
         self.sim = ReachPegEnv(scenario)
-        self.start_spread_rad = start_spread_rad
+        self.start_offset_rad = start_offset_rad
         self.start_spread_prob = start_spread_prob
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(8,), dtype=np.float32)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float32)
@@ -45,9 +48,9 @@ class ReachGymEnv(gym.Env):
             self._rng = np.random.default_rng(seed)
         self.sim.seed_episode(int(self._rng.integers(2**31)))
         self.sim.reset()
-        if self.start_spread_rad > 0 and self._rng.uniform() < self.start_spread_prob:
+        if self.start_spread_prob > 0 and self._rng.uniform() < self.start_spread_prob:
             d = self.sim.sim.data._data
-            d.qpos[self.sim.arm_qpos_idx[0]] += self._rng.uniform(-1, 1) * self.start_spread_rad
+            d.qpos[self.sim.arm_qpos_idx[0]] += self._rng.uniform(*self.start_offset_rad)
             self.sim.sim.forward()
         return observation(self.sim), {}
 

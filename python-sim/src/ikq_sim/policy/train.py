@@ -27,16 +27,19 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint")
     p.add_argument("--checkpoint-every", type=int, default=10_000)
     p.add_argument(
-        "--start-spread-rad",
+        "--start-offset-rad",
         type=float,
-        default=1.2,
-        help="training curriculum: uniform spread of joint 1's start (rad)",
+        nargs=2,
+        default=(-1.2, 0.0),
+        metavar=("LO", "HI"),
+        help="training curriculum: joint 1 starts offset by U(LO, HI) rad (default: anywhere "
+        "between the start and just past the goal)",
     )
     p.add_argument(
         "--start-spread-prob",
         type=float,
-        default=0.5,
-        help="training curriculum: share of episodes with the spread start",
+        default=0.7,
+        help="training curriculum: share of episodes with the offset start",
     )
     p.add_argument(
         "--horizon-steps",
@@ -81,7 +84,9 @@ def main(argv=None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     scenario = dataclasses.replace(scenario, horizon_steps=args.horizon_steps)
     env = ReachGymEnv(
-        scenario, start_spread_rad=args.start_spread_rad, start_spread_prob=args.start_spread_prob
+        scenario,
+        start_offset_rad=tuple(args.start_offset_rad),
+        start_spread_prob=args.start_spread_prob,
     )
     latest = args.out / "latest.zip"
     if args.resume and latest.exists():
