@@ -41,6 +41,26 @@ def test_two_episode_rollout_writes_summary(tmp_path):
     assert (out / "table.md").read_text().startswith("| scenario |")
 
 
+def test_report_reads_run_directories(tmp_path, capsys):
+    from ikq_sim.report import main as report
+
+    run = tmp_path / "run" / "middle"
+    run.mkdir(parents=True)
+    summary = {
+        "scenario": "middle",
+        "mode": "baseline",
+        "episodes": 10,
+        "collision_rate": 0.9,
+        "success_rate": 1.0,
+        "min_distance_m": -0.01,
+    }
+    (run / "summary.json").write_text(json.dumps(summary))
+    assert report([str(tmp_path / "run")]) == 0
+    row = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| middle")]
+    assert row and "| 90 | 100 |" in row[0], row
+    assert report([str(tmp_path / "empty")]) == 2
+
+
 def test_bad_scenario_is_a_clean_error(tmp_path, capsys):
     assert main(["--scenario", "nowhere", "--episodes", "1", "--out", str(tmp_path)]) == 2
     assert "not a shipped name" in capsys.readouterr().err
