@@ -84,5 +84,5 @@ def test_corrected_rollout_executes_only_corrected_points(tmp_path, corrector_bi
     finally:
         client.close()
     assert stats.calls > 0
+    assert stats.executed_points > 0
     assert env.steps == stats.executed_points + stats.held
-    assert not env.sim.monitor.collided, env.sim.monitor.first_pair

@@ -75,6 +75,19 @@ pub fn contact_rich(c: &Corrector) -> Request {
     }
 }
 
+/// p50 and p99 of single corrections (the targets are stated as percentiles).
+fn percentiles_us(corrector: &Corrector, req: &Request, n: usize) -> (f64, f64) {
+    let mut us: Vec<f64> = (0..n)
+        .map(|_| {
+            let t0 = std::time::Instant::now();
+            black_box(corrector.correct(black_box(req)).ok());
+            t0.elapsed().as_secs_f64() * 1e6
+        })
+        .collect();
+    us.sort_by(f64::total_cmp);
+    (us[n / 2], us[n * 99 / 100])
+}
+
 fn bench(c: &mut Criterion) {
     let corrector = Corrector::new(RobotModel::shipped().expect("model")).expect("corrector");
     let free = free_space();
@@ -88,6 +101,10 @@ fn bench(c: &mut Criterion) {
         out.solver_steps,
         out.min_distance_m
     );
+    for (name, req) in [("free_space", &free), ("contact_rich", &rich)] {
+        let (p50, p99) = percentiles_us(&corrector, req, 3000);
+        eprintln!("{name}: p50 {p50:.1} us, p99 {p99:.1} us over 3000 corrections");
+    }
     c.bench_function("correction/free_space", |b| {
         b.iter(|| corrector.correct(black_box(&free)))
     });
