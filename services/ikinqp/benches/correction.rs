@@ -11,18 +11,8 @@ use ikinqp::{Corrector, JointVector, Params, Request, RobotModel};
 use nalgebra::Vector3;
 use std::hint::black_box;
 
-const HOME: [f64; 7] = [
-    0.55,
-    0.3,
-    0.0,
-    1.8,
-    0.0,
-    1.042,
-    -std::f64::consts::FRAC_PI_2,
-];
-
-pub fn free_space() -> Request {
-    let q0 = JointVector::from_column_slice(&HOME);
+pub fn free_space(c: &Corrector) -> Request {
+    let q0 = c.model().home;
     let mut q1 = q0;
     q1[0] -= 0.15;
     q1[3] += 0.05;
@@ -37,7 +27,7 @@ pub fn free_space() -> Request {
 }
 
 pub fn contact_rich(c: &Corrector) -> Request {
-    let q0 = JointVector::from_column_slice(&HOME);
+    let q0 = c.model().home;
     let frames = forward(c.model(), &q0);
     let eef = frames[c.model().eef_link()].translation.vector;
     let wrist = frames[5].translation.vector;
@@ -90,7 +80,7 @@ fn percentiles_us(corrector: &Corrector, req: &Request, n: usize) -> (f64, f64) 
 
 fn bench(c: &mut Criterion) {
     let corrector = Corrector::new(RobotModel::shipped().expect("model")).expect("corrector");
-    let free = free_space();
+    let free = free_space(&corrector);
     let rich = contact_rich(&corrector);
     let out = corrector.correct(&rich).expect("contact-rich solves");
     eprintln!(

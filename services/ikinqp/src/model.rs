@@ -63,10 +63,13 @@ pub struct RobotModel {
     /// Fixed environment (table, mount): always part of the scene.
     pub environment: Vec<BoxShape>,
     pub failsafe: Failsafe,
+    /// The task's start pose (the scenarios' `initial.q_rad`).
+    pub home: JointVector,
 }
 
 #[derive(Deserialize)]
 struct SceneFile {
+    home_rad: [f64; DOF],
     environment: Vec<EnvBox>,
     self_collision: SelfCollision,
     failsafe: FailsafeFile,
@@ -266,6 +269,7 @@ impl RobotModel {
             table_width_m: scene.failsafe.table_width_m,
         };
         Ok(Self {
+            home: JointVector::from_row_slice(&scene.home_rad),
             link_names,
             world_from_base,
             joints,

@@ -8,15 +8,10 @@ use ikinqp::{Corrector, Error, JointVector, Params, Request, RobotModel, Status,
 use nalgebra::Vector3;
 use proptest::prelude::*;
 
-const HOME: [f64; 7] = [
-    0.55,
-    0.3,
-    0.0,
-    1.8,
-    0.0,
-    1.042,
-    -std::f64::consts::FRAC_PI_2,
-];
+/// The task's start pose, from the shipped model.
+fn home() -> JointVector {
+    RobotModel::shipped().expect("model").home
+}
 
 fn corrector() -> Corrector {
     Corrector::new(RobotModel::shipped().expect("model")).expect("corrector")
@@ -97,7 +92,7 @@ proptest! {
         obstacles in proptest::collection::vec(arb_obstacle(), 0..3),
     ) {
         let c = corrector();
-        let q0 = JointVector::from_column_slice(&HOME) + JointVector::from_column_slice(&dq0);
+        let q0 = home() + JointVector::from_column_slice(&dq0);
         let obstacles: Vec<BoxShape> = obstacles.into_iter().enumerate()
             .map(|(i, b)| BoxShape::new(format!("o{i}"), b.world_from_box, b.half_extents_m)).collect();
         let params = Params::default();
@@ -132,7 +127,7 @@ proptest! {
     ) {
         let c = corrector();
         let p = Params::default();
-        let q = JointVector::from_column_slice(&HOME) + JointVector::from_column_slice(&dq0);
+        let q = home() + JointVector::from_column_slice(&dq0);
         let here: Clearance = c.clearance(&q, &obstacles, p.influence_m);
         prop_assume!(here.min_distance_m >= p.buffer_m);
         let q_ref = q.add_scalar(0.1);
@@ -147,7 +142,7 @@ proptest! {
 #[test]
 fn obstacle_in_the_path_is_avoided() {
     let c = corrector();
-    let q0 = JointVector::from_column_slice(&HOME);
+    let q0 = home();
     let eef = forward(c.model(), &q0)[c.model().eef_link()]
         .translation
         .vector;
@@ -176,9 +171,9 @@ fn obstacle_in_the_path_is_avoided() {
     }
 }
 
-/// HOME and a box just under the gripper, touching the peg: a start inside the buffer.
+/// The start pose and a box just under the gripper, touching the peg: a start inside the buffer.
 fn home_with_box_at_the_peg(c: &Corrector) -> (JointVector, BoxShape) {
-    let q0 = JointVector::from_column_slice(&HOME);
+    let q0 = home();
     let eef = forward(c.model(), &q0)[c.model().eef_link()]
         .translation
         .vector;
@@ -202,7 +197,7 @@ fn start_inside_buffer_goes_to_failsafe() {
         .correct(&request(q0, JointVector::zeros(), q0, vec![touching]))
         .expect("solves");
     assert_eq!(out.status, Status::Failsafe);
-    // HOME puts the gripper over the right third of the table (y < -0.2)
+    // The start pose puts the gripper over the right third of the table (y < -0.2)
     assert_eq!(out.target, Target::PresetRight);
     assert!(out.points.len() > 1, "the failsafe trajectory moves");
     for w in out.points.windows(2) {
@@ -230,7 +225,7 @@ fn failsafe_prefers_a_safe_last_configuration() {
 #[test]
 fn same_request_same_reply() {
     let c = corrector();
-    let q0 = JointVector::from_column_slice(&HOME);
+    let q0 = home();
     let mut q1 = q0;
     q1[0] -= 0.2;
     let wall = obstacle("wall", [-0.2, -0.1, 0.95], [0.1, 0.02, 0.15]);
@@ -254,7 +249,7 @@ fn presets_are_safe() {
 #[test]
 fn rejects_bad_input() {
     let c = corrector();
-    let q0 = JointVector::from_column_slice(&HOME);
+    let q0 = home();
     let mut bad = request(q0, JointVector::zeros(), q0, vec![]);
     bad.q1[3] = f64::NAN;
     assert!(matches!(c.correct(&bad), Err(Error::Invalid { field, .. }) if field == "q1_rad[3]"));

@@ -327,6 +327,7 @@ def export(out: Path) -> dict:
             "gripper": task_model.GRIPPER,
         },
         "enclose_margin_m": ENCLOSE_MARGIN_M,
+        "home_rad": list(task_model.INITIAL_Q_RAD),
         "environment": env_boxes,
         "self_collision": {
             "check": sorted([list(k) for k in checked]),

@@ -13,10 +13,8 @@
 //! already inside the target band: they may not get closer. With `retreat_m` > 0 (failsafe)
 //! such pairs must instead move apart by that much per step, so curvature cannot eat the step.
 
-use nalgebra::Point3;
-
 use crate::geometry::Proximity;
-use crate::kinematics::{PointJacobian, point_jacobian};
+use crate::kinematics::point_jacobian;
 use crate::model::RobotModel;
 use crate::qp::Row;
 
@@ -26,15 +24,6 @@ pub struct Pair {
     pub link1: usize,
     pub link2: Option<usize>,
     pub proximity: Proximity,
-}
-
-fn jacobian(
-    model: &RobotModel,
-    frames: &[nalgebra::Isometry3<f64>],
-    link: usize,
-    p: &Point3<f64>,
-) -> PointJacobian {
-    point_jacobian(model, frames, link, p)
 }
 
 /// How the collision rows are shaped (see the module docs).
@@ -56,9 +45,9 @@ pub fn rows(
         .iter()
         .map(|pair| {
             let p = &pair.proximity;
-            let mut rel = jacobian(model, frames, pair.link1, &p.point1);
+            let mut rel = point_jacobian(model, frames, pair.link1, &p.point1);
             if let Some(link2) = pair.link2 {
-                rel -= jacobian(model, frames, link2, &p.point2);
+                rel -= point_jacobian(model, frames, link2, &p.point2);
             }
             let g = (p.normal.transpose() * rel) * dt_s;
             let gap = p.distance_m - shaping.target_m;
