@@ -28,7 +28,8 @@ def load_summaries(dirs: list[Path]) -> list[dict]:
             s = json.loads(f.read_text())
             s["_source"] = str(f)
             out.append(s)
-    return out
+    order = {name: i for i, name in enumerate(PAPER)}
+    return sorted(out, key=lambda s: (s["mode"] != "baseline", order.get(s["scenario"], 99)))
 
 
 def fmt_pct(x) -> str:
