@@ -138,7 +138,6 @@ class ReachPegEnv(ManipulationEnv):
         """Close the gripper on the peg once (arm frozen) and remember the finger positions."""
         m, d = self.sim.model._model, self.sim.data._data
         arm_q = d.qpos[self.arm_qpos_idx].copy()
-        gripper = self.robots[0].gripper["right"]
         act = self.robots[0]._ref_actuators_indexes_dict[self.robots[0].get_gripper_name("right")]
         ctrl_range = m.actuator_ctrlrange[act]
         for _ in range(600):
@@ -146,7 +145,6 @@ class ReachPegEnv(ManipulationEnv):
             d.qvel[self.arm_qvel_idx] = 0.0
             d.ctrl[act] = ctrl_range[:, 1]  # fully closed command
             mujoco.mj_step(m, d)
-        del gripper
         return d.qpos[self.gripper_qpos_idx].copy()
 
     def _place_obstacle(self, i: int, body_id: int, visible: bool) -> None:
