@@ -56,6 +56,14 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="SAC entropy coefficient; auto_X tunes it starting from X (SB3's default "
         "start of 1.0 outweighs the reach reward for tens of thousands of steps)",
     )
+    p.add_argument(
+        "--learner-reward-floor",
+        type=float,
+        default=None,
+        help="experiment: the learner sees max(reward, FLOOR) (e.g. -1: the -100 open-gripper "
+        "penalty stops dominating the critic, but opening the gripper gets cheap). The "
+        "environment's reward is unchanged; off by default",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p.parse_args(argv)
 
@@ -69,6 +77,7 @@ def main(argv=None) -> int:
     except ImportError:
         print("ikq-train needs the [train] extra: pip install 'ikq-sim[train]'", file=sys.stderr)
         return 2
+    import gymnasium as gym
     from tqdm import tqdm
 
     from ikq_sim.env.gym_env import ReachGymEnv
@@ -88,6 +97,9 @@ def main(argv=None) -> int:
         start_offset_rad=tuple(args.start_offset_rad),
         start_spread_prob=args.start_spread_prob,
     )
+    if args.learner_reward_floor is not None:
+        floor = args.learner_reward_floor
+        env = gym.wrappers.TransformReward(env, lambda r: max(r, floor))
     latest = args.out / "latest.zip"
     if args.resume and latest.exists():
         model = SAC.load(latest, env=env, device="cpu")
