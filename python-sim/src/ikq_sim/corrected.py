@@ -112,9 +112,11 @@ def visible_obstacles(env) -> list[dict]:
     ]
 
 
-def run_corrected(env, policy, client, n_points: int, first_obs) -> CorrectionStats:
+def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> CorrectionStats:
     """Algorithm 1 until the episode ends. `env` is a `rollout.MeasuredEnv` (it knows the
-    simulator's clearance after every step)."""
+    simulator's clearance after every step). n_points counts the points executed after the
+    start point; 11 (the paper's "all") is capped at the 10 that follow it. `trace`, if given,
+    is called after every simulator step with a dict (see `ikq_sim.worker.TraceSink`)."""
     sim = env.sim
     stats = CorrectionStats()
     obs = first_obs
@@ -144,6 +146,16 @@ def run_corrected(env, policy, client, n_points: int, first_obs) -> CorrectionSt
             q_hold = q0 if q_hold is None else q_hold
             obs, _, terminated, truncated, _ = env.step(hold_action(q_hold, sim.arm_q()))
             done = terminated or truncated
+            if trace is not None:
+                trace(
+                    source="hold",
+                    proposed_q_rad=q1,
+                    executed_q_rad=q_hold,
+                    status=(reply or {}).get("status", "timeout"),
+                    latency_ms=1e3 * dt,
+                    certificate_m=float("nan"),
+                    scene_version=(reply or {}).get("scene_version", 0),
+                )
             continue
         q_hold = None
         status = reply["status"]
@@ -158,6 +170,16 @@ def run_corrected(env, policy, client, n_points: int, first_obs) -> CorrectionSt
             obs, _, terminated, truncated, _ = env.step(np.r_[arm, 1.0])
             stats.executed_points += 1
             done = terminated or truncated
+            if trace is not None:
+                trace(
+                    source="corrected",
+                    proposed_q_rad=q1,
+                    executed_q_rad=np.asarray(point["q_rad"]),
+                    status=status,
+                    latency_ms=1e3 * dt,
+                    certificate_m=point["min_distance_m"],
+                    scene_version=reply.get("scene_version", 0),
+                )
             if done or env.last_distance_m < BUFFER_M + STOP_MARGIN_M:
                 break
     return stats

@@ -13,10 +13,12 @@ import json
 import math
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from ikq_sim import task_model
 
 MODES = ("baseline", "ikinqp-rl")
 
@@ -43,6 +45,8 @@ class EpisodeResult:
     failsafe: int = 0
     truncated: int = 0
     held: int = 0
+    uncorrected_steps: int = 0  # simulator steps driven by the policy's own action
+    latencies_ms: list = field(default_factory=list, repr=False)  # every correction round trip
 
 
 class MeasuredEnv:
@@ -54,10 +58,12 @@ class MeasuredEnv:
         self.min_distance_m = math.inf
         self.min_pair = ""
         self.last_distance_m = math.inf
+        self.last_pair = ""
         self.steps = 0
 
     def _measure(self):
         self.last_distance_m, pair = self.sim.min_distance_m()
+        self.last_pair = pair
         if self.last_distance_m < self.min_distance_m:
             self.min_distance_m, self.min_pair = self.last_distance_m, pair
 
@@ -82,21 +88,38 @@ def run_episode(
     mode: str = "baseline",
     client=None,
     n_points: int = 7,
+    trace=None,
 ) -> EpisodeResult:
     """One episode: `baseline` sends the policy's action straight to the simulator;
-    `ikinqp-rl` corrects every proposal first (Algorithm 1, see `ikq_sim.corrected`)."""
+    `ikinqp-rl` corrects every proposal first (Algorithm 1, see `ikq_sim.corrected`).
+    `trace(**fields)`, if given, is called after every simulator step."""
     from ikq_sim.corrected import CorrectionStats, run_corrected
 
     t0 = time.perf_counter()
     obs, _ = env.reset(seed)
     stats = CorrectionStats()
+    uncorrected = 0
     if mode == "baseline":
         done = False
         while not done:
-            obs, _, terminated, truncated, _ = env.step(policy.act(obs))
+            action = policy.act(obs)
+            q0 = env.sim.arm_q()
+            obs, _, terminated, truncated, _ = env.step(action)
+            uncorrected += 1
             done = terminated or truncated
+            if trace is not None:
+                target = q0 + np.clip(action[:7], -1.0, 1.0) * task_model.ACTION_SCALE_RAD
+                trace(
+                    source="policy",
+                    proposed_q_rad=target,
+                    executed_q_rad=target,
+                    status="",
+                    latency_ms=0.0,
+                    certificate_m=float("nan"),
+                    scene_version=0,
+                )
     else:
-        stats = run_corrected(env, policy, client, n_points, obs)
+        stats = run_corrected(env, policy, client, n_points, obs, trace)
     sim = env.sim
     mon = sim.monitor
     lat = np.asarray(stats.latencies_ms)
@@ -121,6 +144,8 @@ def run_episode(
         failsafe=stats.failsafe,
         truncated=stats.truncated,
         held=stats.held,
+        uncorrected_steps=uncorrected,
+        latencies_ms=list(stats.latencies_ms),
     )
 
 
@@ -155,11 +180,16 @@ def write_outputs(out: Path, results: list[EpisodeResult], summary: dict) -> Non
     out.mkdir(parents=True, exist_ok=True)
     with (out / "episodes.csv").open("w", newline="") as f:
         w = csv.DictWriter(
-            f, fieldnames=list(asdict(results[0]).keys()) if results else ["episode"]
+            f,
+            fieldnames=[k for k in asdict(results[0]) if k != "latencies_ms"]
+            if results
+            else ["episode"],
         )
         w.writeheader()
         for r in results:
-            w.writerow(asdict(r))
+            row = asdict(r)
+            row.pop("latencies_ms")
+            w.writerow(row)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
 
 
@@ -187,7 +217,8 @@ def parse_args(argv=None):
         "--n-points",
         type=int,
         default=7,
-        help="ikinqp-rl: corrected points executed per proposal (paper: 7 of 11)",
+        help="ikinqp-rl: corrected points executed per proposal after the start point "
+        "(paper: 7 of 11; 11 = all, capped at the 10 new points)",
     )
     p.add_argument(
         "--corrector-bin",
@@ -204,8 +235,8 @@ def parse_args(argv=None):
     args = p.parse_args(argv)
     if args.episodes <= 0:
         p.error("--episodes must be > 0")
-    if not 1 <= args.n_points <= 10:
-        p.error("--n-points must be in 1..=10 (the corrector returns t1/dt = 10 new points)")
+    if not 1 <= args.n_points <= 11:
+        p.error("--n-points must be in 1..=11 (the corrector returns t1/dt = 10 new points)")
     return args
 
 

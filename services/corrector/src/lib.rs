@@ -4,6 +4,8 @@
 //! "q_last_safe_rad": [7] (optional), "params": {...} (optional)}`. See the README for the
 //! reply schema and a worked example.
 
+pub mod serve;
+
 use ikinqp::{Correction, JointVector, Params, Point, Request, Scene};
 use serde::{Deserialize, Serialize};
 

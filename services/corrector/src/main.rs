@@ -1,4 +1,4 @@
-//! `ikq-corrector`: the iKinQP corrector on the command line (the Zenoh service comes later).
+//! `ikq-corrector`: the iKinQP corrector on the command line, and as the Zenoh service.
 
 use std::io::{BufRead, Read, Write};
 use std::path::PathBuf;
@@ -8,6 +8,7 @@ use std::time::Instant;
 use clap::{Parser, Subcommand};
 use ikinqp::kinematics::forward;
 use ikinqp::{Corrector, RobotModel};
+use ikq_corrector::serve::ServeConfig;
 use ikq_corrector::{SolveReply, parse_joint_list, parse_request, percentile};
 use serde_json::json;
 
@@ -38,6 +39,18 @@ enum Command {
         /// (flushed), until end of input. A bad line gets a `rejected` reply; the stream goes on.
         #[arg(long, conflicts_with_all = ["repeat"])]
         lines: bool,
+    },
+    /// Serve corrections over Zenoh on ikq/v1/corrector/correct (CorrectionRequest ->
+    /// CorrectionReply), reading each world's obstacles from the registry.
+    Serve {
+        /// Config file (TOML): `registry_timeout_s`, `metrics_interval_s`.
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
+        /// How long to wait for the registry on a scene-cache miss (overrides the config).
+        #[arg(long)]
+        registry_timeout_s: Option<f64>,
+        #[command(flatten)]
+        zenoh: ikq_common::ZenohArgs,
     },
     /// Print the world pose of every link and collision shape at a configuration.
     Fk {
@@ -202,5 +215,46 @@ fn main() -> ExitCode {
             request, repeat, ..
         } => solve(&corrector, request, repeat),
         Command::Fk { q_rad } => fk(&corrector, &q_rad),
+        Command::Serve {
+            config,
+            registry_timeout_s,
+            zenoh,
+        } => match serve(corrector, config, registry_timeout_s, zenoh) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                tracing::error!("{e:#}");
+                eprintln!("ikq-corrector serve: {e:#}");
+                ExitCode::FAILURE
+            }
+        },
     }
+}
+
+fn serve(
+    corrector: Corrector,
+    config: Option<PathBuf>,
+    registry_timeout_s: Option<f64>,
+    zenoh: ikq_common::ZenohArgs,
+) -> anyhow::Result<()> {
+    ikq_common::init_logging();
+    let mut config: ServeConfig = ikq_common::load_config(config.as_deref())?;
+    if let Some(t) = registry_timeout_s {
+        config.registry_timeout_s = t;
+    }
+    if !(config.registry_timeout_s.is_finite() && config.registry_timeout_s > 0.0) {
+        anyhow::bail!(
+            "registry_timeout_s must be > 0, got {}",
+            config.registry_timeout_s
+        );
+    }
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    runtime.block_on(async {
+        let session = zenoh.open().await?;
+        let _alive =
+            ikq_common::announce(&session, "corrector", &ikq_common::instance_id()).await?;
+        ikq_corrector::serve::serve(session, corrector, config, ikq_common::shutdown_signal()).await
+    })
 }

@@ -1,0 +1,200 @@
+//! The Zenoh key-expression catalogue: every key any service or worker uses is built here (and
+//! in its Python twin, `ikq_sim.keys`; both are tested against `proto/keys.golden.json`).
+//! See `proto/KEYS.md` for who talks to whom on each key.
+//!
+//! Request/reply, pub/sub, trace and liveliness traffic live in sibling branches under
+//! `ikq/v1/`, so a wildcard subscriber never mixes them.
+
+/// The version chunk every key starts with.
+pub const ROOT: &str = "ikq/v1";
+
+/// A name that cannot be one chunk of a key expression.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("invalid {what} {name:?}: use 1 to 128 of A-Z a-z 0-9 _ - . (no '/', '*', '$', '?', '#')")]
+pub struct InvalidName {
+    pub what: &'static str,
+    pub name: String,
+}
+
+/// Check that `name` is a plain key chunk (worlds, runs, job ids, service ids).
+pub fn check_chunk(what: &'static str, name: &str) -> Result<(), InvalidName> {
+    let ok = !name.is_empty()
+        && name.len() <= 128
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.'));
+    if ok {
+        Ok(())
+    } else {
+        Err(InvalidName {
+            what,
+            name: name.to_owned(),
+        })
+    }
+}
+
+fn key(
+    what: &'static str,
+    name: &str,
+    f: impl FnOnce(&str) -> String,
+) -> Result<String, InvalidName> {
+    check_chunk(what, name)?;
+    Ok(f(name))
+}
+
+/// Registry queryable: apply a `SceneUpdate` to `world`, reply the new `Scene`.
+pub fn scene_update(world: &str) -> Result<String, InvalidName> {
+    key("world", world, |w| format!("{ROOT}/registry/{w}/update"))
+}
+
+/// Registry queryable: reply `world`'s current `Scene`.
+pub fn scene_snapshot(world: &str) -> Result<String, InvalidName> {
+    key("world", world, |w| format!("{ROOT}/registry/{w}/snapshot"))
+}
+
+/// The registry's declaration covering every world's `scene_update`.
+pub fn scene_update_all() -> String {
+    format!("{ROOT}/registry/*/update")
+}
+
+/// The registry's declaration covering every world's `scene_snapshot`.
+pub fn scene_snapshot_all() -> String {
+    format!("{ROOT}/registry/*/snapshot")
+}
+
+/// The world named by a `scene_update`, `scene_snapshot` or `scene_changes` key.
+pub fn world_of(key: &str) -> Option<&str> {
+    let rest = key.strip_prefix(ROOT)?.strip_prefix('/')?;
+    let world = match rest.split('/').collect::<Vec<_>>()[..] {
+        ["registry", w, "update" | "snapshot"] | ["scene", w] => w,
+        _ => return None,
+    };
+    check_chunk("world", world).ok().map(|_| world)
+}
+
+/// Registry publication: every new `Scene` of `world`.
+pub fn scene_changes(world: &str) -> Result<String, InvalidName> {
+    key("world", world, |w| format!("{ROOT}/scene/{w}"))
+}
+
+/// Subscription to every world's scene changes.
+pub fn scene_changes_all() -> String {
+    format!("{ROOT}/scene/*")
+}
+
+/// Corrector queryable: `CorrectionRequest` in, `CorrectionReply` out.
+pub fn correct() -> String {
+    format!("{ROOT}/corrector/correct")
+}
+
+/// Orchestrator queryable: `LeaseRequest` in, `LeaseReply` out.
+pub fn job_lease(run: &str) -> Result<String, InvalidName> {
+    key("run", run, |r| format!("{ROOT}/jobs/{r}/lease"))
+}
+
+/// A worker that serves whichever run is going on.
+pub fn job_lease_any() -> String {
+    format!("{ROOT}/jobs/*/lease")
+}
+
+/// Orchestrator queryable: `RenewRequest` in, `RenewReply` out.
+pub fn job_renew(run: &str) -> Result<String, InvalidName> {
+    key("run", run, |r| format!("{ROOT}/jobs/{r}/renew"))
+}
+
+/// Orchestrator queryable: `JobResult` in, `ResultAck` out.
+pub fn job_result(run: &str) -> Result<String, InvalidName> {
+    key("run", run, |r| format!("{ROOT}/jobs/{r}/result"))
+}
+
+/// Worker publication: the `TraceSample`s of one episode.
+pub fn trace(run: &str, job_id: &str) -> Result<String, InvalidName> {
+    check_chunk("run", run)?;
+    key("job id", job_id, |j| format!("{ROOT}/trace/{run}/{j}"))
+}
+
+/// Subscription to every trace.
+pub fn trace_all() -> String {
+    format!("{ROOT}/trace/**")
+}
+
+/// Liveliness token of a running service (`registry`, `corrector`, `orchestrator`, `worker`).
+pub fn alive(service: &str, id: &str) -> Result<String, InvalidName> {
+    check_chunk("service", service)?;
+    key("service id", id, |i| format!("{ROOT}/alive/{service}/{i}"))
+}
+
+/// Every live instance of a service.
+pub fn alive_all(service: &str) -> Result<String, InvalidName> {
+    key("service", service, |s| format!("{ROOT}/alive/{s}/*"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The catalogue against the golden file that the Python twin is tested against too.
+    #[test]
+    #[allow(clippy::unwrap_used)]
+    fn keys_match_the_golden_file() {
+        let golden: serde_json::Value =
+            serde_json::from_str(include_str!("../keys.golden.json")).unwrap();
+        let keys = golden["keys"].as_object().unwrap();
+        let ours = [
+            ("scene_update(w3)", scene_update("w3").unwrap()),
+            ("scene_snapshot(w3)", scene_snapshot("w3").unwrap()),
+            ("scene_changes(w3)", scene_changes("w3").unwrap()),
+            ("scene_changes_all()", scene_changes_all()),
+            ("scene_update_all()", scene_update_all()),
+            ("scene_snapshot_all()", scene_snapshot_all()),
+            ("correct()", correct()),
+            ("job_lease(table1)", job_lease("table1").unwrap()),
+            ("job_lease_any()", job_lease_any()),
+            ("job_renew(table1)", job_renew("table1").unwrap()),
+            ("job_result(table1)", job_result("table1").unwrap()),
+            (
+                "trace(table1,middle--ikinqp-rl--n7--e3)",
+                trace("table1", "middle--ikinqp-rl--n7--e3").unwrap(),
+            ),
+            ("trace_all()", trace_all()),
+            (
+                "alive(corrector,host-1)",
+                alive("corrector", "host-1").unwrap(),
+            ),
+            ("alive_all(corrector)", alive_all("corrector").unwrap()),
+        ];
+        assert_eq!(ours.len(), keys.len(), "the golden file lists other keys");
+        for (call, key) in ours {
+            assert_eq!(keys[call].as_str(), Some(key.as_str()), "{call}");
+        }
+    }
+
+    #[test]
+    fn names_that_are_not_one_chunk_are_refused() {
+        for bad in ["", "a/b", "*", "w$1", "a?", "x#", "é", &"x".repeat(129)] {
+            assert!(scene_update(bad).is_err(), "{bad:?}");
+            assert!(trace("run", bad).is_err(), "{bad:?}");
+        }
+        assert!(check_chunk("world", "worker-3_a.b").is_ok());
+    }
+
+    #[test]
+    fn the_world_is_read_back_from_its_keys() {
+        for key in [
+            scene_update("w-1"),
+            scene_snapshot("w-1"),
+            scene_changes("w-1"),
+        ] {
+            let key = key.unwrap_or_default();
+            assert_eq!(world_of(&key), Some("w-1"));
+        }
+        for key in [
+            "ikq/v1/registry/*/update",
+            "ikq/v1/jobs/x/lease",
+            "ikq/v2/scene/w",
+            "",
+        ] {
+            assert_eq!(world_of(key), None, "{key}");
+        }
+    }
+}

@@ -1,0 +1,86 @@
+"""The Zenoh key-expression catalogue, Python twin of the Rust `ikq_proto::keys` (both are tested
+against `proto/keys.golden.json`; see `proto/KEYS.md`). No other module writes a key string."""
+
+from __future__ import annotations
+
+import re
+
+ROOT = "ikq/v1"
+_CHUNK = re.compile(r"^[A-Za-z0-9_.\-]{1,128}$")
+
+
+def check_chunk(what: str, name: str) -> str:
+    if not isinstance(name, str) or not _CHUNK.match(name):
+        raise ValueError(
+            f"invalid {what} {name!r}: use 1 to 128 of A-Z a-z 0-9 _ - . "
+            "(no '/', '*', '$', '?', '#')"
+        )
+    return name
+
+
+def scene_update(world: str) -> str:
+    return f"{ROOT}/registry/{check_chunk('world', world)}/update"
+
+
+def scene_snapshot(world: str) -> str:
+    return f"{ROOT}/registry/{check_chunk('world', world)}/snapshot"
+
+
+def scene_update_all() -> str:
+    return f"{ROOT}/registry/*/update"
+
+
+def scene_snapshot_all() -> str:
+    return f"{ROOT}/registry/*/snapshot"
+
+
+def scene_changes(world: str) -> str:
+    return f"{ROOT}/scene/{check_chunk('world', world)}"
+
+
+def scene_changes_all() -> str:
+    return f"{ROOT}/scene/*"
+
+
+def correct() -> str:
+    return f"{ROOT}/corrector/correct"
+
+
+def job_lease(run: str) -> str:
+    return f"{ROOT}/jobs/{check_chunk('run', run)}/lease"
+
+
+def job_lease_any() -> str:
+    return f"{ROOT}/jobs/*/lease"
+
+
+def job_renew(run: str) -> str:
+    return f"{ROOT}/jobs/{check_chunk('run', run)}/renew"
+
+
+def job_result(run: str) -> str:
+    return f"{ROOT}/jobs/{check_chunk('run', run)}/result"
+
+
+def trace(run: str, job_id: str) -> str:
+    return f"{ROOT}/trace/{check_chunk('run', run)}/{check_chunk('job id', job_id)}"
+
+
+def trace_all() -> str:
+    return f"{ROOT}/trace/**"
+
+
+def alive(service: str, instance: str) -> str:
+    return f"{ROOT}/alive/{check_chunk('service', service)}/{check_chunk('service id', instance)}"
+
+
+def alive_all(service: str) -> str:
+    return f"{ROOT}/alive/{check_chunk('service', service)}/*"
+
+
+def run_of(key: str) -> str | None:
+    """The run named by a `job_*` key (e.g. the key a lease reply came on)."""
+    parts = str(key).split("/")
+    if len(parts) == 5 and "/".join(parts[:3]) == f"{ROOT}/jobs" and _CHUNK.match(parts[3]):
+        return parts[3]
+    return None

@@ -1,0 +1,173 @@
+"""The worker's side of the services: its world in the obstacle registry, and the corrector
+reached over Zenoh with the same `solve(request: dict) -> dict | None` interface as the local
+child-process client (`ikq_sim.corrected.LocalCorrector`), so Algorithm 1 runs unchanged.
+
+Consistency: every correction names the scene version the registry stamped on this world's
+latest obstacles; the obstacles are re-published before the request whenever they change (an
+obstacle appearing mid-episode) and whenever the corrector says the registry lost them or has
+another version. No answer in time, or any error, returns None or `rejected`: the arm holds."""
+
+from __future__ import annotations
+
+import logging
+
+from ikq_sim import keys
+from ikq_sim.proto import correction_pb2, error_pb2, scene_pb2
+
+log = logging.getLogger("ikq_sim.remote")
+
+STATUS_NAMES = {
+    correction_pb2.CORRECTION_STATUS_OK: "ok",
+    correction_pb2.CORRECTION_STATUS_TRUNCATED: "truncated",
+    correction_pb2.CORRECTION_STATUS_FAILSAFE: "failsafe",
+}
+REPUBLISH_CODES = (error_pb2.ERROR_CODE_UNKNOWN_WORLD, error_pb2.ERROR_CODE_SCENE_VERSION_MISMATCH)
+
+
+class ServiceError(RuntimeError):
+    """A typed error reply (`ikq.v1.Error`) or no reply at all (`code` None)."""
+
+    def __init__(self, message: str, code: int | None = None, field: str = ""):
+        super().__init__(message)
+        self.code = code
+        self.field = field
+
+
+def query(session, key: str, payload: bytes, reply_type, timeout_s: float):
+    """One request/reply: the decoded first reply, or ServiceError (typed, or timeout)."""
+    for reply in session.get(key, payload=payload, timeout=timeout_s):
+        if reply.ok is not None:
+            return reply_type.FromString(reply.ok.payload.to_bytes())
+        err = error_pb2.Error()
+        try:
+            err.ParseFromString(reply.err.payload.to_bytes())
+        except Exception as e:  # noqa: BLE001 - a non-ikq error reply
+            raise ServiceError(f"{key}: undecodable error reply: {e}") from e
+        code = (
+            error_pb2.ErrorCode.Name(err.code)
+            if err.code in error_pb2.ErrorCode.values()
+            else err.code
+        )
+        raise ServiceError(f"{key}: {code}: {err.field} {err.message}".strip(), err.code, err.field)
+    raise ServiceError(f"{key}: no reply within {timeout_s} s")
+
+
+def obstacle_message(o: dict) -> scene_pb2.Obstacle:
+    return scene_pb2.Obstacle(
+        id=o["id"],
+        center_m=list(o["center_m"]),
+        half_extents_m=list(o["half_extents_m"]),
+        quat_wxyz=list(o.get("quat_wxyz", (1.0, 0.0, 0.0, 0.0))),
+    )
+
+
+class World:
+    """This worker's world in the registry: publishes the obstacles when they change and
+    remembers the version the registry stamped."""
+
+    def __init__(self, session, name: str, timeout_s: float = 1.0):
+        self.session = session
+        self.name = keys.check_chunk("world", name)
+        self.timeout_s = timeout_s
+        self.version: int | None = None
+        self._published: list | None = None
+
+    def invalidate(self) -> None:
+        self.version, self._published = None, None
+
+    def sync(self, obstacles: list[dict]) -> int:
+        """Publish `obstacles` (the whole set) unless the registry already holds exactly them;
+        returns the version to name in corrections. Raises ServiceError."""
+        canon = sorted(
+            (
+                o["id"],
+                tuple(o["center_m"]),
+                tuple(o["half_extents_m"]),
+                tuple(o.get("quat_wxyz", ())),
+            )
+            for o in obstacles
+        )
+        if self.version is not None and canon == self._published:
+            return self.version
+        update = scene_pb2.SceneUpdate(
+            replace=True, upsert=[obstacle_message(o) for o in obstacles]
+        )
+        scene = query(
+            self.session,
+            keys.scene_update(self.name),
+            update.SerializeToString(),
+            scene_pb2.Scene,
+            self.timeout_s,
+        )
+        self.version, self._published = scene.version, canon
+        log.debug("world %s: %d obstacles at version %d", self.name, len(obstacles), scene.version)
+        return scene.version
+
+
+def reply_dict(rep: correction_pb2.CorrectionReply) -> dict:
+    return {
+        "status": STATUS_NAMES.get(rep.status, "rejected"),
+        "points": [
+            {
+                "t_s": p.t_s,
+                "q_rad": list(p.q_rad),
+                "qd_rad_s": list(p.qd_rad_s),
+                "min_distance_m": p.min_distance_m,
+            }
+            for p in rep.points
+        ],
+        "min_distance_m": rep.min_distance_m,
+        "solve_time_us": rep.solve_time_us,
+        "closest_pair": rep.closest_pair,
+        "corrected_steps": rep.corrected_steps,
+        "solver_steps": rep.solver_steps,
+        "shrinks": rep.shrinks,
+        "held_steps": rep.held_steps,
+        "scene_version": rep.scene_version,
+    }
+
+
+class ZenohCorrector:
+    """`ikq-corrector serve` over Zenoh, for `ikq_sim.corrected.run_corrected`."""
+
+    def __init__(self, session, world: World, params=None, timeout_s: float = 0.5):
+        self.session = session
+        self.world = world
+        self.params = params if params is not None else correction_pb2.CorrectorParams()
+        self.timeout_s = timeout_s
+        self.errors: list[str] = []
+
+    def solve(self, request: dict) -> dict | None:
+        obstacles = request.get("scene", {}).get("obstacles", [])
+        for _attempt in range(2):
+            try:
+                version = self.world.sync(obstacles)
+                msg = correction_pb2.CorrectionRequest(
+                    world=self.world.name,
+                    scene_version=version,
+                    q0_rad=request["q0_rad"],
+                    qd0_rad_s=request["qd0_rad_s"],
+                    q1_rad=request["q1_rad"],
+                    q_last_safe_rad=request.get("q_last_safe_rad") or [],
+                    params=self.params,
+                )
+                rep = query(
+                    self.session,
+                    keys.correct(),
+                    msg.SerializeToString(),
+                    correction_pb2.CorrectionReply,
+                    self.timeout_s,
+                )
+                return reply_dict(rep)
+            except ServiceError as e:
+                self.errors.append(str(e))
+                if e.code in REPUBLISH_CODES:
+                    self.world.invalidate()  # the registry lost or changed it: publish again
+                    continue
+                if e.code is None:
+                    return None  # no answer in time: hold
+                return {"status": "rejected", "error": str(e), "points": []}
+        return None
+
+    def close(self) -> None:
+        pass

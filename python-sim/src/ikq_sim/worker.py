@@ -1,0 +1,334 @@
+"""`ikq-worker`: an evaluation worker. Leases episode jobs from `ikq-orchestrator`, builds the
+scenario (sent as TOML in the job), keeps its world's obstacles in `ikq-registry`, runs the
+episode (`baseline`: the policy alone; `ikinqp-rl`: Algorithm 1 against `ikq-corrector serve`),
+publishes a trace sample after every simulator step and reports the result.
+
+In corrected mode the simulator only ever gets corrected points or holds: when the corrector
+does not answer in time (or answers with an error) the arm holds and the episode counts it.
+The worker exits when the orchestrator says the run is finished, or after --idle-exit-s without
+an orchestrator.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import os
+import socket
+import sys
+import threading
+import time
+import tomllib
+
+import numpy as np
+
+from ikq_sim import keys
+from ikq_sim.net import add_zenoh_args, open_session
+from ikq_sim.proto import correction_pb2, jobs_pb2, trace_pb2
+from ikq_sim.remote import ServiceError, World, ZenohCorrector, query
+
+log = logging.getLogger("ikq-worker")
+
+SOURCES = {
+    "policy": trace_pb2.ACTION_SOURCE_POLICY,
+    "corrected": trace_pb2.ACTION_SOURCE_CORRECTED,
+    "hold": trace_pb2.ACTION_SOURCE_HOLD,
+}
+STATUSES = {
+    "ok": correction_pb2.CORRECTION_STATUS_OK,
+    "truncated": correction_pb2.CORRECTION_STATUS_TRUNCATED,
+    "failsafe": correction_pb2.CORRECTION_STATUS_FAILSAFE,
+}
+MODES = {jobs_pb2.MODE_BASELINE: "baseline", jobs_pb2.MODE_IKINQP_RL: "ikinqp-rl"}
+
+
+def default_worker_id() -> str:
+    host = "".join(c if c.isalnum() or c in "-_." else "-" for c in socket.gethostname())[:60]
+    return f"{host or 'host'}-{os.getpid()}"
+
+
+class TraceSink:
+    """Publishes one `TraceSample` per simulator step on `trace(run, job_id)`."""
+
+    def __init__(self, session, env, run: str, job_id: str):
+        self.env = env
+        self.run, self.job_id = run, job_id
+        self.publisher = session.declare_publisher(keys.trace(run, job_id))
+        self.samples = 0
+
+    def __call__(self, **f) -> None:
+        env = self.env
+        sample = trace_pb2.TraceSample(
+            run=self.run,
+            job_id=self.job_id,
+            step=env.steps,
+            t_s=env.steps * env.sim.control_timestep,
+            distance_m=env.last_distance_m,
+            distance_pair=env.last_pair,
+            q_rad=env.sim.arm_q().tolist(),
+            proposed_q_rad=np.asarray(f["proposed_q_rad"]).tolist(),
+            executed_q_rad=np.asarray(f["executed_q_rad"]).tolist(),
+            source=SOURCES[f["source"]],
+            status=STATUSES.get(f["status"], correction_pb2.CORRECTION_STATUS_UNSPECIFIED),
+            latency_ms=f["latency_ms"],
+            certificate_m=f["certificate_m"],
+            scene_version=f["scene_version"],
+        )
+        self.publisher.put(sample.SerializeToString())
+        self.samples += 1
+
+    def close(self) -> None:
+        self.publisher.undeclare()
+
+
+class LeaseKeeper(threading.Thread):
+    """Renews a lease every third of its duration until stopped."""
+
+    def __init__(self, session, run: str, lease: jobs_pb2.Lease, worker_id: str):
+        super().__init__(daemon=True)
+        self.session, self.run, self.lease, self.worker_id = session, run, lease, worker_id
+        self.stopped = threading.Event()
+
+    def run(self) -> None:
+        period = max(0.2, self.lease.lease_s / 3)
+        req = jobs_pb2.RenewRequest(lease_id=self.lease.lease_id, worker_id=self.worker_id)
+        while not self.stopped.wait(period):
+            try:
+                query(
+                    self.session,
+                    keys.job_renew(self.run),
+                    req.SerializeToString(),
+                    jobs_pb2.RenewReply,
+                    2.0,
+                )
+            except ServiceError as e:
+                log.warning("cannot renew lease %s: %s", self.lease.lease_id, e)
+
+    def stop(self) -> None:
+        self.stopped.set()
+
+
+def episode_message(r) -> jobs_pb2.EpisodeResult:
+    return jobs_pb2.EpisodeResult(
+        episode=r.episode,
+        seed=r.seed,
+        collided=r.collided,
+        first_contact=r.first_contact,
+        first_contact_kind=r.first_contact_kind,
+        first_contact_time_s=r.first_contact_time_s,
+        success=r.success,
+        min_distance_m=r.min_distance_m,
+        min_distance_pair=r.min_distance_pair,
+        steps=r.steps,
+        sim_s=r.sim_s,
+        wall_s=r.wall_s,
+        corrector_calls=r.corrector_calls,
+        corrector_wait_s=r.corrector_wait_s,
+        interventions=r.interventions,
+        failsafe=r.failsafe,
+        truncated=r.truncated,
+        held=r.held,
+        corrector_latency_ms=r.latencies_ms,
+        uncorrected_steps=r.uncorrected_steps,
+    )
+
+
+class Worker:
+    def __init__(self, session, args):
+        from ikq_sim.policy.numpy_policy import NumpyPolicy
+
+        self.session = session
+        self.args = args
+        self.policy = NumpyPolicy.load(args.policy)
+        self.world = World(session, args.world or args.worker_id, timeout_s=args.registry_timeout_s)
+        self._envs: dict[str, object] = {}
+
+    def env_for(self, spec: jobs_pb2.JobSpec):
+        """A measured env for the job's scenario (kept for the next job of the same one)."""
+        from ikq_sim.env.gym_env import ReachGymEnv
+        from ikq_sim.env.scenario import parse
+        from ikq_sim.rollout import MeasuredEnv
+
+        env = self._envs.get(spec.scenario_toml)
+        if env is None:
+            doc = tomllib.loads(spec.scenario_toml)
+            scenario = parse(doc, source=f"job {spec.job_id}")
+            if len(self._envs) >= 4:
+                self._envs.clear()
+            env = self._envs[spec.scenario_toml] = MeasuredEnv(ReachGymEnv(scenario))
+        return env
+
+    def run_job(self, spec: jobs_pb2.JobSpec) -> jobs_pb2.EpisodeResult:
+        from ikq_sim.rollout import run_episode
+
+        mode = MODES[spec.mode]
+        env = self.env_for(spec)
+        client = None
+        if mode == "ikinqp-rl":
+            client = ZenohCorrector(
+                self.session,
+                self.world,
+                params=spec.params,
+                timeout_s=spec.corrector_timeout_s or self.args.corrector_timeout_s,
+            )
+        sink = TraceSink(self.session, env, spec.run, spec.job_id) if self.args.trace else None
+        try:
+            result = run_episode(
+                env, self.policy, spec.episode, spec.seed, mode, client, spec.n_points, sink
+            )
+        finally:
+            if sink is not None:
+                sink.close()
+        if client is not None and client.errors:
+            log.info(
+                "%s: %d correction errors, first: %s",
+                spec.job_id,
+                len(client.errors),
+                client.errors[0],
+            )
+        return episode_message(result)
+
+    def report(self, run: str, result: jobs_pb2.JobResult) -> None:
+        for attempt in range(6):
+            try:
+                ack = query(
+                    self.session,
+                    keys.job_result(run),
+                    result.SerializeToString(),
+                    jobs_pb2.ResultAck,
+                    2.0,
+                )
+                if ack.duplicate:
+                    log.info("%s: already counted (a re-run); ignored", result.job_id)
+                return
+            except ServiceError as e:
+                log.warning("cannot report %s (attempt %d): %s", result.job_id, attempt + 1, e)
+                time.sleep(0.5 * (attempt + 1))
+        log.error("gave up reporting %s; its lease will expire and it runs again", result.job_id)
+
+    def lease(self):
+        key = keys.job_lease(self.args.run) if self.args.run else keys.job_lease_any()
+        req = jobs_pb2.LeaseRequest(worker_id=self.args.worker_id).SerializeToString()
+        for reply in self.session.get(key, payload=req, timeout=2.0):
+            if reply.ok is None:
+                continue
+            out = jobs_pb2.LeaseReply.FromString(reply.ok.payload.to_bytes())
+            return out
+        return None
+
+    def loop(self) -> int:
+        args = self.args
+        done_jobs = 0
+        idle_since = time.monotonic()
+        while args.max_jobs == 0 or done_jobs < args.max_jobs:
+            reply = self.lease()
+            if reply is None or reply.WhichOneof("outcome") != "lease":
+                if reply is not None and reply.no_job.finished and not args.keep_running:
+                    log.info("run finished after %d jobs here", done_jobs)
+                    return 0
+                if reply is not None:
+                    idle_since = time.monotonic()
+                elif args.idle_exit_s and time.monotonic() - idle_since > args.idle_exit_s:
+                    log.info("no orchestrator for %.0f s: exiting", args.idle_exit_s)
+                    return 0
+                wait = reply.no_job.retry_after_s if reply is not None else 0.5
+                time.sleep(min(max(wait, 0.05), 2.0))
+                continue
+            idle_since = time.monotonic()
+            lease = reply.lease
+            spec = lease.job
+            keeper = LeaseKeeper(self.session, spec.run, lease, args.worker_id)
+            keeper.start()
+            result = jobs_pb2.JobResult(
+                lease_id=lease.lease_id, job_id=spec.job_id, worker_id=args.worker_id
+            )
+            try:
+                t0 = time.perf_counter()
+                result.episode.CopyFrom(self.run_job(spec))
+                log.info(
+                    "%s: %s, collided=%s success=%s closest=%.4f m (%.1f s)",
+                    spec.job_id,
+                    MODES[spec.mode],
+                    result.episode.collided,
+                    result.episode.success,
+                    result.episode.min_distance_m,
+                    time.perf_counter() - t0,
+                )
+            except Exception as e:  # noqa: BLE001 - reported to the orchestrator, which stops
+                log.exception("%s failed", spec.job_id)
+                result.error = f"{type(e).__name__}: {e}"
+            finally:
+                keeper.stop()
+            self.report(spec.run, result)
+            done_jobs += 1
+        return 0
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(
+        prog="ikq-worker", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument("--run", default=None, help="serve only this run (default: any run)")
+    p.add_argument("--worker-id", default=None, help="unique id (default: <host>-<pid>)")
+    p.add_argument("--world", default=None, help="registry world name (default: the worker id)")
+    p.add_argument("--policy", default=None, help="policy .npz (default: the shipped one)")
+    p.add_argument("--max-jobs", type=int, default=0, help="exit after N jobs (0 = no limit)")
+    p.add_argument(
+        "--idle-exit-s",
+        type=float,
+        default=60.0,
+        help="exit after this long without an orchestrator (0 = never)",
+    )
+    p.add_argument("--keep-running", action="store_true", help="stay when a run finishes")
+    p.add_argument("--no-trace", dest="trace", action="store_false", help="publish no traces")
+    p.add_argument(
+        "--corrector-timeout-s",
+        type=float,
+        default=0.5,
+        help="hold when a correction takes longer (a job may set its own)",
+    )
+    p.add_argument("--registry-timeout-s", type=float, default=1.0)
+    p.add_argument("--log-level", default="INFO")
+    add_zenoh_args(p)
+    args = p.parse_args(argv)
+    args.worker_id = args.worker_id or default_worker_id()
+    try:
+        keys.check_chunk("worker id", args.worker_id)
+        if args.run:
+            keys.check_chunk("run", args.run)
+        if args.world:
+            keys.check_chunk("world", args.world)
+    except ValueError as e:
+        p.error(str(e))
+    for name in ("corrector_timeout_s", "registry_timeout_s"):
+        v = getattr(args, name)
+        if not (math.isfinite(v) and v > 0):
+            p.error(f"--{name.replace('_', '-')} must be > 0")
+    return args
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    logging.basicConfig(
+        level=args.log_level.upper(),
+        format=f"%(asctime)s %(levelname)s {args.worker_id}: %(message)s",
+        stream=sys.stderr,
+    )
+    try:
+        session = open_session(args)
+    except Exception as e:  # noqa: BLE001 - zenoh raises plain exceptions
+        print(f"ikq-worker: cannot open the zenoh session: {e}", file=sys.stderr)
+        return 2
+    token = session.liveliness().declare_token(keys.alive("worker", args.worker_id))
+    try:
+        return Worker(session, args).loop()
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        token.undeclare()
+        session.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

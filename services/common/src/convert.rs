@@ -1,0 +1,187 @@
+//! Between the `ikq.v1` messages and the corrector library's types; every check names the
+//! offending field and ends in a typed `INVALID_ARGUMENT` error.
+
+use ikinqp::scene::Obstacle;
+use ikinqp::{Correction, JointVector, Params};
+use ikq_proto::{CorrectionReply, CorrectionStatus, CorrectorParams, ErrorCode, Target};
+
+/// A typed `INVALID_ARGUMENT` error.
+pub fn invalid(field: impl Into<String>, message: impl Into<String>) -> ikq_proto::Error {
+    ikq_proto::Error::new(ErrorCode::InvalidArgument, field, message)
+}
+
+fn from_lib(e: ikinqp::Error) -> ikq_proto::Error {
+    match e {
+        ikinqp::Error::Invalid { field, reason } => invalid(field, reason),
+        other => ikq_proto::Error::new(ErrorCode::Internal, "", other.to_string()),
+    }
+}
+
+fn fixed<const N: usize>(field: &str, v: &[f64]) -> Result<[f64; N], ikq_proto::Error> {
+    let arr: [f64; N] = v
+        .try_into()
+        .map_err(|_| invalid(field, format!("expected {N} values, got {}", v.len())))?;
+    if let Some(i) = arr.iter().position(|x| !x.is_finite()) {
+        return Err(invalid(format!("{field}[{i}]"), "must be finite"));
+    }
+    Ok(arr)
+}
+
+/// Seven finite joint values.
+pub fn joints(field: &str, v: &[f64]) -> Result<JointVector, ikq_proto::Error> {
+    fixed::<{ ikinqp::DOF }>(field, v).map(|a| JointVector::from_column_slice(&a))
+}
+
+/// A message obstacle as the library's, shapes checked (values are checked by [`validate`]).
+pub fn obstacle_from_proto(
+    field: &str,
+    o: &ikq_proto::Obstacle,
+) -> Result<Obstacle, ikq_proto::Error> {
+    Ok(Obstacle {
+        id: o.id.clone(),
+        kind: "box".to_owned(),
+        center_m: fixed(&format!("{field}.center_m"), &o.center_m)?,
+        half_extents_m: fixed(&format!("{field}.half_extents_m"), &o.half_extents_m)?,
+        quat_wxyz: if o.quat_wxyz.is_empty() {
+            [1.0, 0.0, 0.0, 0.0]
+        } else {
+            fixed(&format!("{field}.quat_wxyz"), &o.quat_wxyz)?
+        },
+    })
+}
+
+pub fn obstacle_to_proto(o: &Obstacle) -> ikq_proto::Obstacle {
+    ikq_proto::Obstacle {
+        id: o.id.clone(),
+        center_m: o.center_m.to_vec(),
+        half_extents_m: o.half_extents_m.to_vec(),
+        quat_wxyz: o.quat_wxyz.to_vec(),
+    }
+}
+
+/// Validate a whole obstacle set (unique ids, positive sizes, unit quaternions, at most
+/// `MAX_OBSTACLES`) and return the collision boxes.
+pub fn validate(
+    obstacles: &[Obstacle],
+) -> Result<Vec<ikinqp::geometry::BoxShape>, ikq_proto::Error> {
+    ikinqp::Scene {
+        obstacles: obstacles.to_vec(),
+    }
+    .to_boxes()
+    .map_err(from_lib)
+}
+
+/// The defaults with the message's overrides applied, validated.
+pub fn params_from_proto(p: Option<&CorrectorParams>) -> Result<Params, ikq_proto::Error> {
+    let mut params = Params::default();
+    if let Some(p) = p {
+        macro_rules! take {
+            ($($f:ident),*) => { $( if let Some(v) = p.$f { params.$f = v; } )* };
+        }
+        take!(
+            t1_s,
+            dt_s,
+            buffer_m,
+            interpolate,
+            action_clip_rad,
+            influence_m,
+            linearization_margin_m,
+            collision_gain,
+            failsafe_retreat_m,
+            joint_limit_margin_rad,
+            w_position,
+            w_velocity,
+            w_smooth,
+            max_shrinks
+        );
+        if !p.qd1_rad_s.is_empty() {
+            params.qd1_rad_s = fixed("params.qd1_rad_s", &p.qd1_rad_s)?;
+        }
+    }
+    params.validate().map_err(from_lib)?;
+    Ok(params)
+}
+
+/// The library's correction as the reply message.
+pub fn reply_from_correction(
+    c: Correction,
+    solve_time_us: f64,
+    world: &str,
+    scene_version: u64,
+) -> CorrectionReply {
+    let status = match c.status {
+        ikinqp::Status::Ok => CorrectionStatus::Ok,
+        ikinqp::Status::Truncated => CorrectionStatus::Truncated,
+        ikinqp::Status::Failsafe => CorrectionStatus::Failsafe,
+    };
+    let target = match c.target {
+        ikinqp::Target::Policy => Target::Policy,
+        ikinqp::Target::LastSafe => Target::LastSafe,
+        ikinqp::Target::PresetLeft => Target::PresetLeft,
+        ikinqp::Target::PresetCenter => Target::PresetCenter,
+        ikinqp::Target::PresetRight => Target::PresetRight,
+    };
+    CorrectionReply {
+        status: status as i32,
+        points: c
+            .points
+            .iter()
+            .map(|p| ikq_proto::TrajectoryPoint {
+                t_s: p.t_s,
+                q_rad: p.q_rad.to_vec(),
+                qd_rad_s: p.qd_rad_s.to_vec(),
+                min_distance_m: p.min_distance_m,
+            })
+            .collect(),
+        min_distance_m: c.min_distance_m,
+        solve_time_us,
+        target: target as i32,
+        closest_pair: c.closest_pair,
+        corrected_steps: c.corrected_steps,
+        solver_steps: c.solver_steps,
+        shrinks: c.shrinks,
+        held_steps: c.held_steps,
+        world: world.to_owned(),
+        scene_version,
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wrong_lengths_and_nan_name_the_field() {
+        let e = joints("q0_rad", &[0.0; 6]).unwrap_err();
+        assert_eq!(e.field, "q0_rad");
+        let mut q = [0.0; 7];
+        q[3] = f64::NAN;
+        assert_eq!(joints("q0_rad", &q).unwrap_err().field, "q0_rad[3]");
+        let o = ikq_proto::Obstacle {
+            id: "red".into(),
+            center_m: vec![0.0; 3],
+            half_extents_m: vec![0.1, 0.0, 0.1],
+            quat_wxyz: vec![],
+        };
+        let lib = obstacle_from_proto("upsert[0]", &o).unwrap();
+        let e = validate(&[lib]).unwrap_err();
+        assert_eq!(e.code, ErrorCode::InvalidArgument as i32);
+        assert!(e.field.contains("half_extents_m[1]"), "{e}");
+    }
+
+    #[test]
+    fn params_overrides_apply_and_are_validated() {
+        let p = CorrectorParams {
+            buffer_m: Some(0.02),
+            ..Default::default()
+        };
+        assert_eq!(params_from_proto(Some(&p)).unwrap().buffer_m, 0.02);
+        let bad = CorrectorParams {
+            dt_s: Some(-1.0),
+            ..Default::default()
+        };
+        assert!(params_from_proto(Some(&bad)).is_err());
+        assert_eq!(params_from_proto(None).unwrap(), Params::default());
+    }
+}

@@ -1,0 +1,185 @@
+//! What every ikq service shares: the Zenoh command-line flags and session, TOML config files,
+//! `tracing` logs, liveliness tokens and the typed-error reply helpers.
+
+pub mod convert;
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use ikq_proto::Message;
+use zenoh::Session;
+use zenoh::query::Query;
+
+/// The Zenoh flags flattened into every service's command line.
+///
+/// The default is a peer on loopback with multicast scouting off: processes find each other
+/// only through the endpoints given here (the local launcher wires them), never by accident.
+/// Across machines, give every process `--mode client --connect tcp/<router>:7447`.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct ZenohArgs {
+    /// Zenoh session mode.
+    #[arg(long, value_enum, default_value_t = Mode::Peer)]
+    pub mode: Mode,
+    /// Endpoint to connect to, e.g. `tcp/127.0.0.1:7447` (repeatable).
+    #[arg(long)]
+    pub connect: Vec<String>,
+    /// Endpoint to listen on, e.g. `tcp/127.0.0.1:0` (repeatable; default: zenoh's for the mode).
+    #[arg(long)]
+    pub listen: Vec<String>,
+    /// A zenoh JSON5 config file, applied before the flags above (TLS, access control, ...).
+    #[arg(long = "zenoh-config", value_name = "FILE")]
+    pub zenoh_config: Option<std::path::PathBuf>,
+    /// Find peers by UDP multicast (off by default).
+    #[arg(long)]
+    pub multicast_scouting: bool,
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum Mode {
+    #[default]
+    Peer,
+    Client,
+    Router,
+}
+
+impl Mode {
+    fn as_str(self) -> &'static str {
+        match self {
+            Mode::Peer => "peer",
+            Mode::Client => "client",
+            Mode::Router => "router",
+        }
+    }
+}
+
+impl ZenohArgs {
+    /// The zenoh configuration these flags describe.
+    pub fn config(&self) -> Result<zenoh::Config> {
+        let mut config = match &self.zenoh_config {
+            Some(path) => zenoh::Config::from_file(path)
+                .map_err(|e| anyhow::anyhow!("cannot load zenoh config {}: {e}", path.display()))?,
+            None => zenoh::Config::default(),
+        };
+        let set = |config: &mut zenoh::Config, key: &str, value: String| {
+            config
+                .insert_json5(key, &value)
+                .map_err(|e| anyhow::anyhow!("zenoh config {key} = {value}: {e}"))
+        };
+        set(&mut config, "mode", format!("{:?}", self.mode.as_str()))?;
+        if !self.connect.is_empty() {
+            set(
+                &mut config,
+                "connect/endpoints",
+                serde_json::to_string(&self.connect)?,
+            )?;
+        }
+        if !self.listen.is_empty() {
+            set(
+                &mut config,
+                "listen/endpoints",
+                serde_json::to_string(&self.listen)?,
+            )?;
+        }
+        if self.zenoh_config.is_none() || self.multicast_scouting {
+            set(
+                &mut config,
+                "scouting/multicast/enabled",
+                self.multicast_scouting.to_string(),
+            )?;
+        }
+        Ok(config)
+    }
+
+    /// Open the session.
+    pub async fn open(&self) -> Result<Session> {
+        let config = self.config()?;
+        zenoh::open(config)
+            .await
+            .map_err(|e| anyhow::anyhow!("cannot open the zenoh session: {e}"))
+    }
+}
+
+/// Log through `tracing`, filtered by `RUST_LOG` (default `info`), to stderr.
+pub fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+/// Load a TOML config file into a serde struct (which should `deny_unknown_fields`); `None`
+/// gives the defaults.
+pub fn load_config<T: serde::de::DeserializeOwned + Default>(path: Option<&Path>) -> Result<T> {
+    let Some(path) = path else {
+        return Ok(T::default());
+    };
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    toml::from_str(&text).with_context(|| format!("invalid config {}", path.display()))
+}
+
+/// Announce this process on `alive(service, id)` for as long as the token lives.
+pub async fn announce(
+    session: &Session,
+    service: &str,
+    id: &str,
+) -> Result<zenoh::liveliness::LivelinessToken> {
+    let key = ikq_proto::keys::alive(service, id)?;
+    session
+        .liveliness()
+        .declare_token(key)
+        .await
+        .map_err(|e| anyhow::anyhow!("cannot declare liveliness token: {e}"))
+}
+
+/// A process id unique enough for liveliness keys: `<host>-<pid>`.
+pub fn instance_id() -> String {
+    let host = std::fs::read_to_string("/etc/hostname")
+        .ok()
+        .map(|h| h.trim().to_owned())
+        .filter(|h| ikq_proto::keys::check_chunk("host", h).is_ok())
+        .unwrap_or_else(|| "host".to_owned());
+    format!("{host}-{}", std::process::id())
+}
+
+/// Reply a message to a query on the query's own key.
+pub async fn reply_ok(query: &Query, message: &impl Message) {
+    let key = query.key_expr().clone();
+    if let Err(e) = query.reply(key, message.encode_to_vec()).await {
+        tracing::warn!("cannot send reply: {e}");
+    }
+}
+
+/// Reply a typed error.
+pub async fn reply_err(query: &Query, error: &ikq_proto::Error) {
+    tracing::debug!(key = %query.key_expr(), %error, "error reply");
+    if let Err(e) = query.reply_err(error.encode_to_vec()).await {
+        tracing::warn!("cannot send error reply: {e}");
+    }
+}
+
+/// The query's payload bytes (empty when it has none).
+pub fn payload(query: &Query) -> Vec<u8> {
+    query
+        .payload()
+        .map(|p| p.to_bytes().into_owned())
+        .unwrap_or_default()
+}
+
+/// Wait for Ctrl-C or SIGTERM.
+pub async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        if let Ok(mut term) = signal(SignalKind::terminate()) {
+            tokio::select! {
+                _ = tokio::signal::ctrl_c() => {}
+                _ = term.recv() => {}
+            }
+            return;
+        }
+    }
+    let _ = tokio::signal::ctrl_c().await;
+}

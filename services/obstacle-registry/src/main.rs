@@ -1,0 +1,44 @@
+//! `ikq-registry`: holds each world's obstacles, validates them, stamps versions, publishes
+//! changes and answers snapshot queries over Zenoh.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::Parser;
+use ikq_common::{ZenohArgs, announce, init_logging, instance_id, load_config, shutdown_signal};
+use ikq_obstacle_registry::{Config, Registry, serve};
+
+/// The obstacle registry: every world's obstacles, validated and versioned, over Zenoh.
+///
+/// Queryables: ikq/v1/registry/<world>/update (SceneUpdate -> Scene) and
+/// ikq/v1/registry/<world>/snapshot (-> Scene); publishes ikq/v1/scene/<world>.
+#[derive(Parser)]
+#[command(name = "ikq-registry", version)]
+struct Cli {
+    /// Config file (TOML): `state_file = "path"`.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Persist every world in this JSON file (overrides the config); without one a restarted
+    /// registry knows no world until workers publish theirs again.
+    #[arg(long, value_name = "FILE")]
+    state_file: Option<PathBuf>,
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+}
+
+#[tokio::main(flavor = "multi_thread", worker_threads = 1)]
+async fn main() -> Result<()> {
+    init_logging();
+    let cli = Cli::parse();
+    let mut config: Config = load_config(cli.config.as_deref())?;
+    if cli.state_file.is_some() {
+        config.state_file = cli.state_file;
+    }
+    let registry = match &config.state_file {
+        Some(path) => Registry::open(path)?,
+        None => Registry::in_memory(),
+    };
+    let session = cli.zenoh.open().await?;
+    let _alive = announce(&session, "registry", &instance_id()).await?;
+    serve(&session, registry, shutdown_signal()).await
+}

@@ -1,0 +1,440 @@
+//! Experiment files (TOML): which scenarios, modes and n to run, how many episodes, and the
+//! corrector parameter overrides; expanded into episode jobs.
+
+use std::path::{Path, PathBuf};
+
+use ikq_proto::{CorrectorParams, JobSpec, Mode, keys};
+use serde::Deserialize;
+
+/// Scenarios that ship with the package, by name (the files live in `python-sim`).
+pub const SHIPPED_SCENARIOS: &[(&str, &str)] = &[
+    (
+        "train",
+        include_str!("../../../python-sim/src/ikq_sim/scenarios/train.toml"),
+    ),
+    (
+        "middle",
+        include_str!("../../../python-sim/src/ikq_sim/scenarios/middle.toml"),
+    ),
+    (
+        "partial-block",
+        include_str!("../../../python-sim/src/ikq_sim/scenarios/partial-block.toml"),
+    ),
+    (
+        "far-away",
+        include_str!("../../../python-sim/src/ikq_sim/scenarios/far-away.toml"),
+    ),
+];
+
+#[derive(Debug, thiserror::Error)]
+pub enum ExperimentError {
+    #[error("cannot read {path}: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("invalid experiment {path}: {message}")]
+    Invalid { path: PathBuf, message: String },
+}
+
+/// `n_points = 7` or, for a sweep, `n_points = [4, 5, 6]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub enum NPoints {
+    One(u32),
+    Sweep(Vec<u32>),
+}
+
+/// The corrector parameters an experiment may override (absent = the corrector's default).
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CorrectorOverrides {
+    pub t1_s: Option<f64>,
+    pub dt_s: Option<f64>,
+    pub buffer_m: Option<f64>,
+    pub qd1_rad_s: Option<Vec<f64>>,
+    pub interpolate: Option<bool>,
+    pub action_clip_rad: Option<f64>,
+    pub influence_m: Option<f64>,
+    pub linearization_margin_m: Option<f64>,
+    pub collision_gain: Option<f64>,
+    pub failsafe_retreat_m: Option<f64>,
+    pub joint_limit_margin_rad: Option<f64>,
+    pub w_position: Option<f64>,
+    pub w_velocity: Option<f64>,
+    pub w_smooth: Option<f64>,
+    pub max_shrinks: Option<u32>,
+}
+
+impl CorrectorOverrides {
+    pub fn to_proto(&self) -> CorrectorParams {
+        CorrectorParams {
+            t1_s: self.t1_s,
+            dt_s: self.dt_s,
+            buffer_m: self.buffer_m,
+            qd1_rad_s: self.qd1_rad_s.clone().unwrap_or_default(),
+            interpolate: self.interpolate,
+            action_clip_rad: self.action_clip_rad,
+            influence_m: self.influence_m,
+            linearization_margin_m: self.linearization_margin_m,
+            collision_gain: self.collision_gain,
+            failsafe_retreat_m: self.failsafe_retreat_m,
+            joint_limit_margin_rad: self.joint_limit_margin_rad,
+            w_position: self.w_position,
+            w_velocity: self.w_velocity,
+            w_smooth: self.w_smooth,
+            max_shrinks: self.max_shrinks,
+        }
+    }
+}
+
+fn default_n_points() -> NPoints {
+    NPoints::One(7)
+}
+fn default_modes() -> Vec<String> {
+    vec!["baseline".into(), "ikinqp-rl".into()]
+}
+fn default_lease_s() -> f64 {
+    60.0
+}
+fn default_corrector_timeout_s() -> f64 {
+    0.5
+}
+
+/// The file as written.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ExperimentFile {
+    name: String,
+    episodes: u32,
+    #[serde(default)]
+    seed: u64,
+    #[serde(default = "default_modes")]
+    modes: Vec<String>,
+    scenarios: Vec<String>,
+    #[serde(default = "default_n_points")]
+    n_points: NPoints,
+    /// A lease not renewed for this long is handed to another worker.
+    #[serde(default = "default_lease_s")]
+    lease_s: f64,
+    /// A correction not answered in this time makes the arm hold.
+    #[serde(default = "default_corrector_timeout_s")]
+    corrector_timeout_s: f64,
+    #[serde(default)]
+    corrector: CorrectorOverrides,
+}
+
+/// A scenario of the experiment: its name (from the file's `name`) and TOML text.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    pub name: String,
+    pub toml: String,
+}
+
+/// A validated experiment.
+#[derive(Debug, Clone)]
+pub struct Experiment {
+    pub name: String,
+    pub episodes: u32,
+    pub seed: u64,
+    pub modes: Vec<Mode>,
+    pub scenarios: Vec<Scenario>,
+    pub n_points: Vec<u32>,
+    pub lease_s: f64,
+    pub corrector_timeout_s: f64,
+    pub corrector: CorrectorParams,
+}
+
+pub fn mode_name(mode: Mode) -> &'static str {
+    match mode {
+        Mode::Baseline => "baseline",
+        Mode::IkinqpRl => "ikinqp-rl",
+        Mode::Unspecified => "unspecified",
+    }
+}
+
+/// A cell of the results: scenario × mode (× n for the corrected mode).
+#[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct CellKey {
+    pub scenario: String,
+    pub mode: String,
+    /// None for the baseline (the policy alone executes every action).
+    pub n_points: Option<u32>,
+}
+
+impl Experiment {
+    /// Read and validate an experiment file; scenario paths are relative to its directory.
+    pub fn load(path: &Path) -> Result<Self, ExperimentError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ExperimentError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::parse(&text, path.parent().unwrap_or(Path::new(".")), path)
+    }
+
+    pub fn parse(text: &str, base: &Path, path: &Path) -> Result<Self, ExperimentError> {
+        let invalid = |message: String| ExperimentError::Invalid {
+            path: path.to_owned(),
+            message,
+        };
+        let file: ExperimentFile = toml::from_str(text).map_err(|e| invalid(e.to_string()))?;
+        keys::check_chunk("name", &file.name).map_err(|e| invalid(e.to_string()))?;
+        if !(1..=1_000_000).contains(&file.episodes) {
+            return Err(invalid(format!(
+                "episodes must be 1..=1000000, got {}",
+                file.episodes
+            )));
+        }
+        if file.modes.is_empty() {
+            return Err(invalid(
+                "modes: give at least one of \"baseline\", \"ikinqp-rl\"".into(),
+            ));
+        }
+        let mut modes = Vec::new();
+        for m in &file.modes {
+            let mode = match m.as_str() {
+                "baseline" => Mode::Baseline,
+                "ikinqp-rl" => Mode::IkinqpRl,
+                other => {
+                    return Err(invalid(format!(
+                        "modes: unknown mode {other:?}; valid: \"baseline\", \"ikinqp-rl\""
+                    )));
+                }
+            };
+            if modes.contains(&mode) {
+                return Err(invalid(format!("modes: {m:?} listed twice")));
+            }
+            modes.push(mode);
+        }
+        let n_points = match file.n_points {
+            NPoints::One(n) => vec![n],
+            NPoints::Sweep(v) => v,
+        };
+        if n_points.is_empty() {
+            return Err(invalid("n_points: give at least one value".into()));
+        }
+        for (i, n) in n_points.iter().enumerate() {
+            if !(1..=11).contains(n) {
+                return Err(invalid(format!("n_points[{i}] must be 1..=11, got {n}")));
+            }
+            if n_points[..i].contains(n) {
+                return Err(invalid(format!("n_points: {n} listed twice")));
+            }
+        }
+        if !(file.lease_s.is_finite() && file.lease_s >= 1.0) {
+            return Err(invalid(format!(
+                "lease_s must be >= 1, got {}",
+                file.lease_s
+            )));
+        }
+        if !(file.corrector_timeout_s.is_finite() && file.corrector_timeout_s > 0.0) {
+            return Err(invalid(format!(
+                "corrector_timeout_s must be > 0, got {}",
+                file.corrector_timeout_s
+            )));
+        }
+        let corrector = file.corrector.to_proto();
+        ikq_common::convert::params_from_proto(Some(&corrector))
+            .map_err(|e| invalid(format!("corrector: {e}")))?;
+        if file.scenarios.is_empty() {
+            return Err(invalid("scenarios: give at least one".into()));
+        }
+        let mut scenarios: Vec<Scenario> = Vec::new();
+        for entry in &file.scenarios {
+            let s = resolve_scenario(entry, base).map_err(invalid)?;
+            if scenarios.iter().any(|o| o.name == s.name) {
+                return Err(invalid(format!(
+                    "scenarios: two scenarios are named {:?}",
+                    s.name
+                )));
+            }
+            scenarios.push(s);
+        }
+        Ok(Self {
+            name: file.name,
+            episodes: file.episodes,
+            seed: file.seed,
+            modes,
+            scenarios,
+            n_points,
+            lease_s: file.lease_s,
+            corrector_timeout_s: file.corrector_timeout_s,
+            corrector,
+        })
+    }
+
+    /// The results' cells, in the file's order.
+    pub fn cells(&self) -> Vec<CellKey> {
+        let mut cells = Vec::new();
+        for s in &self.scenarios {
+            for &mode in &self.modes {
+                let ns: Vec<Option<u32>> = match mode {
+                    Mode::IkinqpRl => self.n_points.iter().copied().map(Some).collect(),
+                    _ => vec![None],
+                };
+                for n in ns {
+                    cells.push(CellKey {
+                        scenario: s.name.clone(),
+                        mode: mode_name(mode).to_owned(),
+                        n_points: n,
+                    });
+                }
+            }
+        }
+        cells
+    }
+
+    /// Every episode job, cell by cell. Episode i of every cell uses seed `seed + i`, so the
+    /// conditions see the same start states, and the results match `ikq-rollout --seed`.
+    pub fn jobs(&self, run: &str) -> Vec<(CellKey, JobSpec)> {
+        let mut jobs = Vec::new();
+        for cell in self.cells() {
+            let Some(scenario) = self.scenarios.iter().find(|s| s.name == cell.scenario) else {
+                continue;
+            };
+            let mode = if cell.mode == "baseline" {
+                Mode::Baseline
+            } else {
+                Mode::IkinqpRl
+            };
+            for episode in 0..self.episodes {
+                let job_id = match cell.n_points {
+                    Some(n) => format!("{}--{}--n{n}--e{episode}", cell.scenario, cell.mode),
+                    None => format!("{}--{}--e{episode}", cell.scenario, cell.mode),
+                };
+                let spec = JobSpec {
+                    run: run.to_owned(),
+                    job_id,
+                    scenario_name: scenario.name.clone(),
+                    scenario_toml: scenario.toml.clone(),
+                    mode: mode as i32,
+                    n_points: cell.n_points.unwrap_or(0),
+                    episode,
+                    seed: self.seed + u64::from(episode),
+                    params: Some(self.corrector.clone()),
+                    corrector_timeout_s: self.corrector_timeout_s,
+                };
+                jobs.push((cell.clone(), spec));
+            }
+        }
+        jobs
+    }
+}
+
+/// A shipped name, or a path (relative to the experiment file) to a scenario TOML.
+fn resolve_scenario(entry: &str, base: &Path) -> Result<Scenario, String> {
+    let toml_text = match SHIPPED_SCENARIOS.iter().find(|(n, _)| *n == entry) {
+        Some((_, text)) => (*text).to_owned(),
+        None if entry.ends_with(".toml") || entry.contains('/') => {
+            let path = base.join(entry);
+            std::fs::read_to_string(&path)
+                .map_err(|e| format!("scenario {entry:?}: cannot read {}: {e}", path.display()))?
+        }
+        None => {
+            let names: Vec<&str> = SHIPPED_SCENARIOS.iter().map(|(n, _)| *n).collect();
+            return Err(format!(
+                "scenario {entry:?}: not a shipped name ({}) nor a .toml path",
+                names.join(", ")
+            ));
+        }
+    };
+    let doc: toml::Table =
+        toml::from_str(&toml_text).map_err(|e| format!("scenario {entry:?}: {e}"))?;
+    let name = doc
+        .get("name")
+        .and_then(toml::Value::as_str)
+        .ok_or_else(|| format!("scenario {entry:?}: no `name`"))?;
+    keys::check_chunk("scenario name", name).map_err(|e| format!("scenario {entry:?}: {e}"))?;
+    Ok(Scenario {
+        name: name.to_owned(),
+        toml: toml_text,
+    })
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<Experiment, ExperimentError> {
+        Experiment::parse(text, Path::new("."), Path::new("test.toml"))
+    }
+
+    #[test]
+    fn the_issue_example_expands_to_every_cell() {
+        let e = parse(
+            r#"name = "table1"
+episodes = 3
+seed = 10
+modes = ["baseline", "ikinqp-rl"]
+scenarios = ["middle", "partial-block", "far-away"]
+n_points = 7
+"#,
+        )
+        .unwrap();
+        assert_eq!(e.cells().len(), 6);
+        let jobs = e.jobs("r");
+        assert_eq!(jobs.len(), 18);
+        let ids: std::collections::HashSet<_> = jobs.iter().map(|(_, j)| &j.job_id).collect();
+        assert_eq!(ids.len(), 18, "job ids are unique");
+        assert_eq!(jobs[2].1.seed, 12);
+        assert!(
+            jobs.iter()
+                .all(|(_, j)| keys::trace("r", &j.job_id).is_ok())
+        );
+    }
+
+    #[test]
+    fn a_sweep_gives_one_cell_per_n_and_one_baseline() {
+        let e = parse(
+            "name = \"sweep\"\nepisodes = 2\nscenarios = [\"middle\"]\nn_points = [4, 5, 11]\n",
+        )
+        .unwrap();
+        let cells = e.cells();
+        assert_eq!(cells.len(), 4);
+        assert_eq!(cells[0].n_points, None);
+        assert_eq!(cells[3].n_points, Some(11));
+    }
+
+    #[test]
+    fn bad_files_name_the_problem() {
+        let cases = [
+            (
+                "name = \"a/b\"\nepisodes = 1\nscenarios = [\"middle\"]",
+                "name",
+            ),
+            (
+                "name = \"x\"\nepisodes = 0\nscenarios = [\"middle\"]",
+                "episodes",
+            ),
+            (
+                "name = \"x\"\nepisodes = 1\nscenarios = [\"nowhere\"]",
+                "not a shipped name",
+            ),
+            (
+                "name = \"x\"\nepisodes = 1\nscenarios = [\"middle\"]\nmodes = [\"x\"]",
+                "unknown mode",
+            ),
+            (
+                "name = \"x\"\nepisodes = 1\nscenarios = [\"middle\"]\nn_points = 12",
+                "n_points",
+            ),
+            (
+                "name = \"x\"\nepisodes = 1\nscenarios = [\"middle\"]\nfoo = 1",
+                "unknown field",
+            ),
+            (
+                "name = \"x\"\nepisodes = 1\nscenarios = [\"middle\"]\n[corrector]\ndt_s = -1",
+                "corrector",
+            ),
+            (
+                "name = \"x\"\nepisodes = 1\nscenarios = [\"middle\", \"middle\"]",
+                "two scenarios",
+            ),
+        ];
+        for (text, needle) in cases {
+            let e = parse(text).unwrap_err().to_string();
+            assert!(e.contains(needle), "{text:?}: {e}");
+        }
+    }
+}

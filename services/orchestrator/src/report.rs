@@ -1,0 +1,300 @@
+//! Results: `summary.json` (`{"cells": [...]}`, one per scenario × mode (× n)), `episodes.csv`
+//! (one row per counted episode) and `table.md` (shaped like the paper's Table I).
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use serde::Serialize;
+
+use crate::experiment::{CellKey, Experiment};
+use crate::jobs::Finished;
+
+/// One cell: the fields of `ikq-rollout`'s summary, plus n and the corrector's latency.
+#[derive(Debug, Clone, Serialize)]
+pub struct Cell {
+    pub scenario: String,
+    pub mode: String,
+    /// Corrected points executed per proposal; null for the baseline.
+    pub n_points: Option<u32>,
+    pub episodes: usize,
+    pub collisions: usize,
+    pub collision_rate: f64,
+    pub successes: usize,
+    pub success_rate: f64,
+    /// Closest distance to collision over all episodes, from MuJoCo's geometry.
+    pub min_distance_m: f64,
+    pub mean_episode_s: f64,
+    pub mean_sim_s: f64,
+    pub corrector_calls: u64,
+    /// Worker -> corrector -> worker round trip over every call of the cell.
+    pub corrector_p50_ms: f64,
+    pub corrector_p99_ms: f64,
+    pub corrector_wait_share: f64,
+    pub interventions: u64,
+    pub failsafe: u64,
+    pub truncated: u64,
+    pub held: u64,
+    /// Simulator steps driven by the policy's own action (must be 0 in corrected mode).
+    pub uncorrected_steps: u64,
+}
+
+/// Linear-interpolation percentile (numpy's default), NaN when empty.
+pub fn percentile(sorted: &[f64], p: f64) -> f64 {
+    match sorted.len() {
+        0 => f64::NAN,
+        1 => sorted[0],
+        n => {
+            let rank = (p / 100.0).clamp(0.0, 1.0) * (n - 1) as f64;
+            let lo = rank.floor() as usize;
+            let hi = rank.ceil() as usize;
+            sorted[lo] + (sorted[hi] - sorted[lo]) * (rank - lo as f64)
+        }
+    }
+}
+
+fn mean(v: impl Iterator<Item = f64>) -> f64 {
+    let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    if n == 0 { f64::NAN } else { s / n as f64 }
+}
+
+fn ratio(a: usize, b: usize) -> f64 {
+    if b == 0 {
+        f64::NAN
+    } else {
+        a as f64 / b as f64
+    }
+}
+
+pub fn cell(key: &CellKey, results: &[&Finished]) -> Cell {
+    let eps: Vec<_> = results.iter().map(|r| &r.episode).collect();
+    let n = eps.len();
+    let collisions = eps.iter().filter(|e| e.collided).count();
+    let successes = eps.iter().filter(|e| e.success).count();
+    let mut lat: Vec<f64> = eps
+        .iter()
+        .flat_map(|e| e.corrector_latency_ms.iter().map(|&x| f64::from(x)))
+        .collect();
+    lat.sort_by(f64::total_cmp);
+    let wall: f64 = eps.iter().map(|e| e.wall_s).sum();
+    let sum = |f: fn(&ikq_proto::EpisodeResult) -> u32| eps.iter().map(|e| u64::from(f(e))).sum();
+    Cell {
+        scenario: key.scenario.clone(),
+        mode: key.mode.clone(),
+        n_points: key.n_points,
+        episodes: n,
+        collisions,
+        collision_rate: ratio(collisions, n),
+        successes,
+        success_rate: ratio(successes, n),
+        min_distance_m: eps
+            .iter()
+            .map(|e| e.min_distance_m)
+            .fold(f64::NAN, f64::min),
+        mean_episode_s: mean(eps.iter().map(|e| e.wall_s)),
+        mean_sim_s: mean(eps.iter().map(|e| e.sim_s)),
+        corrector_calls: sum(|e| e.corrector_calls),
+        corrector_p50_ms: percentile(&lat, 50.0),
+        corrector_p99_ms: percentile(&lat, 99.0),
+        corrector_wait_share: if wall > 0.0 {
+            eps.iter().map(|e| e.corrector_wait_s).sum::<f64>() / wall
+        } else {
+            f64::NAN
+        },
+        interventions: sum(|e| e.interventions),
+        failsafe: sum(|e| e.failsafe),
+        truncated: sum(|e| e.truncated),
+        held: sum(|e| e.held),
+        uncorrected_steps: sum(|e| e.uncorrected_steps),
+    }
+}
+
+/// Every cell of the experiment, in its order (cells without results have 0 episodes).
+pub fn cells(experiment: &Experiment, results: &[Finished]) -> Vec<Cell> {
+    experiment
+        .cells()
+        .iter()
+        .map(|key| {
+            let mine: Vec<&Finished> = results.iter().filter(|r| &r.cell == key).collect();
+            cell(key, &mine)
+        })
+        .collect()
+}
+
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_owned()
+    }
+}
+
+/// One row per counted episode, sorted by job id.
+pub fn episodes_csv(results: &[Finished]) -> String {
+    let mut rows: Vec<&Finished> = results.iter().collect();
+    rows.sort_by(|a, b| (&a.cell, a.episode.episode).cmp(&(&b.cell, b.episode.episode)));
+    let mut out = String::from(
+        "job_id,scenario,mode,n_points,episode,seed,worker,collided,first_contact,first_contact_kind,\
+first_contact_time_s,success,min_distance_m,min_distance_pair,steps,sim_s,wall_s,corrector_calls,\
+corrector_wait_s,interventions,failsafe,truncated,held,uncorrected_steps\n",
+    );
+    for r in rows {
+        let e = &r.episode;
+        let n = r.cell.n_points.map(|n| n.to_string()).unwrap_or_default();
+        let _ = writeln!(
+            out,
+            "{},{},{},{n},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            csv_field(&r.job_id),
+            csv_field(&r.cell.scenario),
+            r.cell.mode,
+            e.episode,
+            e.seed,
+            csv_field(&r.worker),
+            e.collided,
+            csv_field(&e.first_contact),
+            csv_field(&e.first_contact_kind),
+            e.first_contact_time_s,
+            e.success,
+            e.min_distance_m,
+            csv_field(&e.min_distance_pair),
+            e.steps,
+            e.sim_s,
+            e.wall_s,
+            e.corrector_calls,
+            e.corrector_wait_s,
+            e.interventions,
+            e.failsafe,
+            e.truncated,
+            e.held,
+            e.uncorrected_steps,
+        );
+    }
+    out
+}
+
+fn pct(x: f64) -> String {
+    if x.is_finite() {
+        format!("{:.0}", 100.0 * x)
+    } else {
+        "—".into()
+    }
+}
+
+fn num(x: f64, digits: usize) -> String {
+    if x.is_finite() {
+        format!("{x:.digits$}")
+    } else {
+        "—".into()
+    }
+}
+
+/// The paper's Table I: a row per condition (and n), baseline beside iKinQP-RL.
+pub fn table_md(experiment: &Experiment, cells: &[Cell]) -> String {
+    let mut out = String::from(
+        "| condition | n | baseline collision % | iKinQP-RL collision % | iKinQP-RL task success % \
+| closest distance (m) | corrector p50 / p99 (ms) | episodes |\n|---|---:|---:|---:|---:|---:|---:|---:|\n",
+    );
+    for s in &experiment.scenarios {
+        let base = cells
+            .iter()
+            .find(|c| c.scenario == s.name && c.mode == "baseline");
+        let corrected: Vec<&Cell> = cells
+            .iter()
+            .filter(|c| c.scenario == s.name && c.mode == "ikinqp-rl")
+            .collect();
+        let rows: Vec<Option<&Cell>> = if corrected.is_empty() {
+            vec![None]
+        } else {
+            corrected.into_iter().map(Some).collect()
+        };
+        for c in rows {
+            let episodes = [base.map(|b| b.episodes), c.map(|c| c.episodes)]
+                .iter()
+                .flatten()
+                .map(ToString::to_string)
+                .collect::<Vec<_>>()
+                .join(" / ");
+            let _ = writeln!(
+                out,
+                "| {} | {} | {} | {} | {} | {} | {} | {} |",
+                s.name,
+                c.and_then(|c| c.n_points)
+                    .map(|n| n.to_string())
+                    .unwrap_or("—".into()),
+                base.map_or("—".into(), |b| pct(b.collision_rate)),
+                c.map_or("—".into(), |c| pct(c.collision_rate)),
+                c.map_or("—".into(), |c| pct(c.success_rate)),
+                c.or(base).map_or("—".into(), |c| num(c.min_distance_m, 4)),
+                c.map_or("—".into(), |c| format!(
+                    "{} / {}",
+                    num(c.corrector_p50_ms, 2),
+                    num(c.corrector_p99_ms, 2)
+                )),
+                episodes,
+            );
+        }
+    }
+    out
+}
+
+/// Write `summary.json`, `episodes.csv` and `table.md` into `out`.
+pub fn write(out: &Path, experiment: &Experiment, results: &[Finished]) -> anyhow::Result<String> {
+    std::fs::create_dir_all(out)?;
+    let cells = cells(experiment, results);
+    let summary = serde_json::json!({
+        "experiment": experiment.name,
+        "episodes_per_cell": experiment.episodes,
+        "seed": experiment.seed,
+        "cells": cells,
+    });
+    std::fs::write(
+        out.join("summary.json"),
+        serde_json::to_string_pretty(&summary)? + "\n",
+    )?;
+    std::fs::write(out.join("episodes.csv"), episodes_csv(results))?;
+    let table = table_md(experiment, &cells);
+    std::fs::write(out.join("table.md"), &table)?;
+    Ok(table)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentile_matches_numpy() {
+        let v = [1.0, 2.0, 3.0, 4.0];
+        assert_eq!(percentile(&v, 50.0), 2.5);
+        assert!((percentile(&v, 99.0) - 3.97).abs() < 1e-12);
+        assert!(percentile(&[], 50.0).is_nan());
+    }
+
+    #[test]
+    fn a_cell_aggregates_its_episodes() {
+        let key = CellKey {
+            scenario: "middle".into(),
+            mode: "ikinqp-rl".into(),
+            n_points: Some(7),
+        };
+        let f = |collided, success, d, lat: Vec<f32>| Finished {
+            cell: key.clone(),
+            job_id: "j".into(),
+            worker: "w".into(),
+            episode: ikq_proto::EpisodeResult {
+                collided,
+                success,
+                min_distance_m: d,
+                wall_s: 2.0,
+                corrector_wait_s: 0.1,
+                corrector_latency_ms: lat,
+                ..Default::default()
+            },
+        };
+        let a = f(false, true, 0.03, vec![1.0, 3.0]);
+        let b = f(true, false, 0.01, vec![2.0]);
+        let c = cell(&key, &[&a, &b]);
+        assert_eq!((c.episodes, c.collisions, c.successes), (2, 1, 1));
+        assert_eq!(c.min_distance_m, 0.01);
+        assert_eq!(c.corrector_p50_ms, 2.0);
+        assert!((c.corrector_wait_share - 0.05).abs() < 1e-12);
+    }
+}
