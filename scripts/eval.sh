@@ -1,17 +1,15 @@
 #!/usr/bin/env bash
-# The main job: set everything up, then evaluate the shipped policy on the paper's three
-# conditions, alone (baseline) and corrected by iKinQP (ikinqp-rl, Algorithm 1 against a local
-# ikq-corrector), and print the table beside the paper's. EPISODES per cell (default 10; the
-# paper uses 100). Extra arguments go to both ikq-rollout calls.
+# The main job: set everything up, then run the paper's Table I on this machine with
+# ikq-orchestrator (registry, corrector and WORKERS workers over Zenoh on loopback), the shipped
+# policy, 3 conditions x {baseline, ikinqp-rl}, EPISODES per cell (default 10; the paper and
+# experiments/table1.toml use 100: EPISODES=100). Prints the table, and beside it the paper's.
+# Extra arguments go to `ikq-orchestrator run` (e.g. --out DIR).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 IKQ_EXTRAS="${IKQ_EXTRAS:-test}" IKQ_PROFILE=release bash scripts/setup.sh
-episodes="${EPISODES:-10}"
-out="runs/eval-$(date +%Y%m%d-%H%M%S)"
-for mode in baseline ikinqp-rl; do
-  IKQ_CORRECTOR_BIN="${CARGO_TARGET_DIR:-$PWD/target}/release/ikq-corrector" \
-    .venv/bin/ikq-rollout --mode "$mode" --episodes "$episodes" --seed 0 --out "$out/$mode" \
-    --scenario middle --scenario partial-block --scenario far-away "$@" > /dev/null
-done
-.venv/bin/ikq-report "$out" | tee "$out/table.md"
-echo "eval: results in $out"
+target="${CARGO_TARGET_DIR:-$PWD/target}"
+out="runs/table1-$(date -u +%Y%m%d-%H%M%S)"
+"$target/release/ikq-orchestrator" run --experiment experiments/table1.toml \
+  --episodes "${EPISODES:-10}" --workers "${WORKERS:-2}" --out "$out" "$@"
+echo
+.venv/bin/ikq-report "$out" | tee "$out/paper-comparison.md"

@@ -22,6 +22,9 @@ if [[ ! -f "$stamp" || python-sim/pyproject.toml -nt "$stamp" ]]; then
   touch "$stamp"
 fi
 
+echo "setup: generating the Python ikq.v1 messages from proto/"
+.venv/bin/python -c "from ikq_sim.proto.generate import main; main()" > /dev/null
+
 echo "setup: building the Rust workspace ($profile)"
 if [[ "$profile" == "release" ]]; then
   cargo build --quiet --release --workspace

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The whole test suite, exactly what CI runs (.ci/run calls this): setup, formatting, lints,
-# Rust tests (nextest), Python lint and tests.
+# Rust tests (nextest), Python lint and tests, end-to-end tests across processes (tests/).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
@@ -17,8 +17,10 @@ else
   cargo test --workspace --no-fail-fast
 fi
 echo "test: ruff"
-.venv/bin/ruff check python-sim
-.venv/bin/ruff format --check python-sim
-echo "test: pytest"
+.venv/bin/ruff check python-sim tests
+.venv/bin/ruff format --check python-sim tests
+echo "test: pytest (python-sim)"
 IKQ_CORRECTOR_BIN="${CARGO_TARGET_DIR:-$PWD/target}/debug/ikq-corrector" .venv/bin/python -m pytest python-sim/tests
+echo "test: pytest (end to end, across processes)"
+.venv/bin/python -m pytest tests -q
 echo "test: all passed"

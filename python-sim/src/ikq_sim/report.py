@@ -1,7 +1,8 @@
 """`ikq-report`: a Markdown results table from run directories, beside the paper's numbers.
 
-Reads every `summary.json` below the given directories (as written by `ikq-rollout`), so the
-README's results are regenerated from runs, never copied by hand.
+Reads every `summary.json` below the given directories (one cell as written by `ikq-rollout`,
+or `{"cells": [...]}` as written by `ikq-orchestrator`), so the README's results are regenerated
+from runs, never copied by hand.
 """
 
 from __future__ import annotations
@@ -25,11 +26,19 @@ def load_summaries(dirs: list[Path]) -> list[dict]:
     for d in dirs:
         files = [d] if d.is_file() else sorted(d.rglob("summary.json"))
         for f in files:
-            s = json.loads(f.read_text())
-            s["_source"] = str(f)
-            out.append(s)
+            doc = json.loads(f.read_text())
+            for s in doc.get("cells", [doc]):
+                s["_source"] = str(f)
+                out.append(s)
     order = {name: i for i, name in enumerate(PAPER)}
-    return sorted(out, key=lambda s: (s["mode"] != "baseline", order.get(s["scenario"], 99)))
+    return sorted(
+        out,
+        key=lambda s: (
+            s["mode"] != "baseline",
+            order.get(s["scenario"], 99),
+            s.get("n_points") or 0,
+        ),
+    )
 
 
 def fmt_pct(x) -> str:
@@ -38,9 +47,9 @@ def fmt_pct(x) -> str:
 
 def table(summaries: list[dict]) -> str:
     lines = [
-        "| condition | mode | episodes | collision % (ours) | collision % (paper) |"
+        "| condition | mode | n | episodes | collision % (ours) | collision % (paper) |"
         " task success % (ours) | task success % (paper) | closest distance (m) | source |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---|",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
     for s in summaries:
         paper = PAPER.get(s["scenario"], {})
@@ -52,6 +61,7 @@ def table(summaries: list[dict]) -> str:
         cells = [
             s["scenario"],
             s["mode"],
+            str(s.get("n_points") or "—"),
             str(s["episodes"]),
             f"{100 * s['collision_rate']:.0f}",
             fmt_pct(paper_coll),

@@ -108,8 +108,18 @@ fn prepare(c: &Common) -> Result<Prepared> {
     })
 }
 
+fn stats(p: &Prepared, table: &JobTable) -> report::RunStats {
+    report::RunStats {
+        run: p.run.clone(),
+        jobs: table.total(),
+        counted: table.done(),
+        expired_leases: table.expired,
+        duplicate_results: table.duplicates,
+    }
+}
+
 fn finish(p: &Prepared, table: &JobTable, end: End) -> Result<ExitCode> {
-    let text = report::write(&p.out, &p.experiment, table.results())?;
+    let text = report::write(&p.out, &p.experiment, table.results(), &stats(p, table))?;
     tracing::info!(
         counted = table.done(),
         total = table.total(),
@@ -247,7 +257,7 @@ async fn run_local(c: Common, workers: u32, worker_cmd: Option<PathBuf>) -> Resu
     match served {
         Ok(end) => finish(&p, &table, end),
         Err(e) => {
-            let _ = report::write(&p.out, &p.experiment, table.results());
+            let _ = report::write(&p.out, &p.experiment, table.results(), &stats(&p, &table));
             Err(e)
         }
     }

@@ -236,14 +236,32 @@ pub fn table_md(experiment: &Experiment, cells: &[Cell]) -> String {
     out
 }
 
+/// How the run went, besides its results.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunStats {
+    pub run: String,
+    pub jobs: usize,
+    pub counted: usize,
+    /// Leases that expired (a worker died or hung) and whose job was handed out again.
+    pub expired_leases: u32,
+    /// Results ignored because their job was already counted.
+    pub duplicate_results: u32,
+}
+
 /// Write `summary.json`, `episodes.csv` and `table.md` into `out`.
-pub fn write(out: &Path, experiment: &Experiment, results: &[Finished]) -> anyhow::Result<String> {
+pub fn write(
+    out: &Path,
+    experiment: &Experiment,
+    results: &[Finished],
+    stats: &RunStats,
+) -> anyhow::Result<String> {
     std::fs::create_dir_all(out)?;
     let cells = cells(experiment, results);
     let summary = serde_json::json!({
         "experiment": experiment.name,
         "episodes_per_cell": experiment.episodes,
         "seed": experiment.seed,
+        "run": stats,
         "cells": cells,
     });
     std::fs::write(

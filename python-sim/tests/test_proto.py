@@ -1,0 +1,54 @@
+"""The Python side of the one schema: the key catalogue and the wire format agree with Rust."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from ikq_sim import keys
+from ikq_sim.proto import correction_pb2
+
+PROTO = Path(__file__).resolve().parents[2] / "proto"
+
+
+def call(expr: str) -> str:
+    name, args = expr.rstrip(")").split("(")
+    return getattr(keys, name)(*[a for a in args.split(",") if a])
+
+
+def test_keys_match_the_golden_file_shared_with_rust():
+    golden = json.loads((PROTO / "keys.golden.json").read_text())["keys"]
+    for expr, key in golden.items():
+        assert call(expr) == key, expr
+    public = {n for n in dir(keys) if not n.startswith("_") and callable(getattr(keys, n))}
+    builders = public - {"check_chunk", "run_of"}
+    assert builders == {e.split("(")[0] for e in golden}, "a key builder is missing from the file"
+
+
+@pytest.mark.parametrize("bad", ["", "a/b", "*", "w$1", "a?", "x#", "é", "x" * 129])
+def test_names_that_are_not_one_chunk_are_refused(bad):
+    with pytest.raises(ValueError):
+        keys.scene_update(bad)
+    with pytest.raises(ValueError):
+        keys.trace("run", bad)
+
+
+def test_run_is_read_back_from_job_keys():
+    assert keys.run_of(keys.job_lease("table1")) == "table1"
+    assert keys.run_of(keys.correct()) is None
+
+
+def test_rust_encoded_request_decodes_and_reencodes_identically():
+    data = (PROTO / "testdata" / "correction_request.binpb").read_bytes()
+    msg = correction_pb2.CorrectionRequest.FromString(data)
+    assert msg.world == "golden-world"
+    assert msg.scene_version == 1_765_756_800_000_001
+    assert list(msg.q0_rad) == [0.55, 0.3, 0.0, 1.8, 0.0, 1.042, -1.25]
+    assert msg.qd0_rad_s[6] == 1e-3
+    assert not msg.q_last_safe_rad
+    assert msg.params.HasField("buffer_m") and msg.params.buffer_m == 0.015
+    assert msg.params.interpolate and msg.params.max_shrinks == 4
+    assert not msg.params.HasField("dt_s")
+    assert msg.SerializeToString(deterministic=True) == data

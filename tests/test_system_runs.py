@@ -1,0 +1,162 @@
+"""Whole runs across real processes: every cell, every episode exactly once, through worker
+crashes and corrector restarts, with obstacles that appear mid-episode."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import time
+
+from conftest import BIN_DIR, FIXTURES, REPO, Traces, write_experiment
+from ikq_sim.proto import trace_pb2
+
+CORRECTED_SOURCES = {trace_pb2.ACTION_SOURCE_CORRECTED, trace_pb2.ACTION_SOURCE_HOLD}
+
+
+def read_summary(out):
+    summary = json.loads((out / "summary.json").read_text())
+    with (out / "episodes.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    return summary, rows
+
+
+def test_run_with_two_workers_counts_every_cell_exactly_once(tmp_path):
+    exp = write_experiment(
+        tmp_path / "exp.toml",
+        name="e2e",
+        episodes=2,
+        seed=5,
+        modes=["baseline", "ikinqp-rl"],
+        scenarios=["far-away", str(FIXTURES / "appear-mid-episode.toml")],
+        n_points=7,
+    )
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [
+            str(BIN_DIR / "ikq-orchestrator"),
+            "run",
+            "--experiment",
+            str(exp),
+            "--workers",
+            "2",
+            "--out",
+            str(out),
+            "--no-progress",
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary, rows = read_summary(out)
+    cells = {(c["scenario"], c["mode"]): c for c in summary["cells"]}
+    assert set(cells) == {
+        (s, m) for s in ("far-away", "appear-mid-episode") for m in ("baseline", "ikinqp-rl")
+    }
+    assert all(c["episodes"] == 2 for c in cells.values())
+    assert len(rows) == 8 and len({r["job_id"] for r in rows}) == 8
+    assert {int(r["seed"]) for r in rows} == {5, 6}
+    assert summary["run"]["counted"] == 8
+    for (_, mode), c in cells.items():
+        if mode == "ikinqp-rl":
+            assert c["n_points"] == 7
+            assert c["collisions"] == 0
+            assert c["uncorrected_steps"] == 0
+            assert c["corrector_calls"] > 0 and c["corrector_p50_ms"] > 0
+        else:
+            assert c["n_points"] is None and c["uncorrected_steps"] > 0
+    table = (out / "table.md").read_text()
+    assert "| far-away | 7 |" in table and "| appear-mid-episode | 7 |" in table
+    assert {r["worker"] for r in rows} <= {
+        f"{summary['run']['run']}-w1",
+        f"{summary['run']['run']}-w2",
+    }
+    assert "finished" in (out / "logs" / "worker-1.log").read_text()
+
+
+def test_a_killed_worker_loses_no_episode(system, tmp_path):
+    exp = write_experiment(
+        tmp_path / "exp.toml",
+        name="kill",
+        episodes=3,
+        modes=["baseline"],
+        scenarios=["far-away"],
+        lease_s=2,
+    )
+    traces = Traces(system.session)
+    system.registry()
+    system.corrector()
+    out = tmp_path / "out"
+    system.orchestrator(exp, "kill", out)
+    system.worker("doomed", "kill")
+    traces.wait_for(lambda s: len(s) >= 20, 120, "the first worker to be mid-episode")
+    system.kill("doomed")  # SIGKILL mid-episode: its lease must expire and the job run again
+    system.worker("survivor", "kill")
+    assert system.wait("orchestrator", 300) == 0, system.log("orchestrator")
+    summary, rows = read_summary(out)
+    assert summary["cells"][0]["episodes"] == 3
+    assert sorted(int(r["episode"]) for r in rows) == [0, 1, 2]
+    assert summary["run"]["expired_leases"] >= 1
+    assert {r["worker"] for r in rows} == {"survivor"}
+
+
+def test_a_corrector_restart_loses_no_episode_and_executes_no_uncorrected_action(system, tmp_path):
+    exp = write_experiment(
+        tmp_path / "exp.toml",
+        name="restart",
+        episodes=3,
+        modes=["ikinqp-rl"],
+        scenarios=["middle"],
+        corrector_timeout_s=0.2,
+    )
+    traces = Traces(system.session)
+    system.registry()
+    system.corrector()
+    out = tmp_path / "out"
+    system.orchestrator(exp, "restart", out)
+    system.worker("w", "restart")
+    traces.wait_for(lambda s: len(s) >= 15, 120, "corrected steps")
+    system.kill("corrector")
+    n_before = len(traces.snapshot())
+    traces.wait_for(
+        lambda s: any(x.source == trace_pb2.ACTION_SOURCE_HOLD for x in s[n_before:]),
+        60,
+        "the worker to hold while the corrector is down",
+    )
+    time.sleep(1.0)
+    system.corrector()
+    assert system.wait("orchestrator", 300) == 0, system.log("orchestrator")
+    summary, rows = read_summary(out)
+    cell = summary["cells"][0]
+    assert cell["episodes"] == 3 and len(rows) == 3
+    assert cell["uncorrected_steps"] == 0
+    assert cell["held"] > 0
+    samples = traces.snapshot()
+    assert samples and all(s.source in CORRECTED_SOURCES for s in samples)
+
+
+def test_an_obstacle_appearing_mid_episode_reaches_the_next_correction(system, tmp_path):
+    exp = write_experiment(
+        tmp_path / "exp.toml",
+        name="appear",
+        episodes=1,
+        modes=["ikinqp-rl"],
+        scenarios=[str(FIXTURES / "appear-mid-episode.toml")],
+    )
+    traces = Traces(system.session)
+    system.registry()
+    system.corrector()
+    out = tmp_path / "out"
+    system.orchestrator(exp, "appear", out)
+    system.worker("w", "appear")
+    assert system.wait("orchestrator", 300) == 0, system.log("orchestrator")
+    corrected = [s for s in traces.snapshot() if s.source == trace_pb2.ACTION_SOURCE_CORRECTED]
+    assert corrected
+    # A correction proposed at control step k drives steps k+1..: the block appears at step 30,
+    # so every step driven by a correction asked at or after step 30 names a newer scene.
+    before = {s.scene_version for s in corrected if s.step <= 30}
+    after = [s for s in corrected if s.step > 38]
+    assert len(before) == 1 and after
+    assert all(s.scene_version > max(before) for s in after)
