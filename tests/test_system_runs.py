@@ -76,6 +76,42 @@ def test_run_with_two_workers_counts_every_cell_exactly_once(tmp_path):
     assert "finished" in (out / "logs" / "worker-1.log").read_text()
 
 
+def test_the_same_run_through_a_router(tmp_path):
+    """The orchestrator as the Zenoh router, every other process a client of it: the wiring a
+    cluster uses with zenohd (deploy/zenoh/router.json5)."""
+    from conftest import free_port
+
+    exp = write_experiment(
+        tmp_path / "exp.toml", name="router", episodes=1, scenarios=["far-away"], n_points=7
+    )
+    out = tmp_path / "out"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    proc = subprocess.run(
+        [
+            str(BIN_DIR / "ikq-orchestrator"),
+            "run",
+            "--experiment",
+            str(exp),
+            "--workers",
+            "1",
+            "--out",
+            str(out),
+            "--no-progress",
+            "--mode",
+            "router",
+            "--listen",
+            endpoint,
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary, rows = read_summary(out)
+    assert [c["episodes"] for c in summary["cells"]] == [1, 1] and len(rows) == 2
+
+
 def test_a_killed_worker_loses_no_episode(system, tmp_path):
     exp = write_experiment(
         tmp_path / "exp.toml",

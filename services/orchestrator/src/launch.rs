@@ -57,31 +57,39 @@ impl Programs {
     }
 }
 
-/// The Zenoh flags children get: the user's, or loopback wiring to `hub`.
+/// The Zenoh flags children get: loopback wiring to `hub` (this process) by default; with the
+/// user's flags, the same connections (and, when this process is the router, its listen
+/// endpoints), joining as clients of a router, or as peers.
 pub fn child_zenoh_flags(user: &ZenohArgs, hub: Option<&str>) -> Vec<String> {
     let mut flags = Vec::new();
-    match hub {
-        Some(endpoint) => {
-            flags.extend(["--mode".into(), "peer".into()]);
-            flags.extend(["--connect".into(), endpoint.to_owned()]);
+    let mut connect: Vec<String> = user.connect.clone();
+    let mode = match (hub, user.mode) {
+        (Some(endpoint), _) => {
+            connect = vec![endpoint.to_owned()];
             flags.extend(["--listen".into(), "tcp/127.0.0.1:0".into()]);
+            "peer"
         }
-        None => {
-            let mode = match user.mode {
-                ikq_common::Mode::Peer => "peer",
-                // Workers and services join a router as clients.
-                ikq_common::Mode::Client | ikq_common::Mode::Router => "client",
-            };
-            flags.extend(["--mode".into(), mode.into()]);
-            for c in &user.connect {
-                flags.extend(["--connect".into(), c.clone()]);
-            }
-            if let Some(cfg) = &user.zenoh_config {
-                flags.extend(["--zenoh-config".into(), cfg.display().to_string()]);
-            }
-            if user.multicast_scouting {
-                flags.push("--multicast-scouting".into());
-            }
+        (None, ikq_common::Mode::Peer) => "peer",
+        (None, ikq_common::Mode::Client) => "client",
+        (None, ikq_common::Mode::Router) => {
+            // Reach this router where it listens (0.0.0.0 / [::] mean "here").
+            connect.extend(user.listen.iter().map(|l| {
+                l.replace("0.0.0.0", "127.0.0.1")
+                    .replace("[::]", "127.0.0.1")
+            }));
+            "client"
+        }
+    };
+    flags.extend(["--mode".into(), mode.into()]);
+    for c in connect {
+        flags.extend(["--connect".into(), c]);
+    }
+    if hub.is_none() {
+        if let Some(cfg) = &user.zenoh_config {
+            flags.extend(["--zenoh-config".into(), cfg.display().to_string()]);
+        }
+        if user.multicast_scouting {
+            flags.push("--multicast-scouting".into());
         }
     }
     flags
