@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import xml.etree.ElementTree as ET
 
@@ -145,9 +146,17 @@ def test_capsules_enclose_mujoco_collision_geometry(env):
     assert compared > 300, compared
 
 
+NUMBER = re.compile(r"-?\d+\.?\d*(?:[eE][-+]?\d+)?")
+
+
 def test_committed_model_is_not_stale(tmp_path):
+    """Same text and numbers as a fresh export; numbers may differ in the last digits (numpy and
+    BLAS builds round differently), not by more than 1e-12."""
     exporter.export(tmp_path)
     for f in (URDF, SCENE):
-        assert (tmp_path / f.name).read_text() == f.read_text(), (
-            f"{f.name} is stale: regenerate with `ikq-export-model`"
-        )
+        fresh, committed = (tmp_path / f.name).read_text(), f.read_text()
+        stale = f"{f.name} is stale: regenerate with `ikq-export-model`"
+        assert NUMBER.sub("#", fresh) == NUMBER.sub("#", committed), stale
+        a = np.array([float(x) for x in NUMBER.findall(fresh)])
+        b = np.array([float(x) for x in NUMBER.findall(committed)])
+        assert a.shape == b.shape and np.allclose(a, b, rtol=1e-12, atol=1e-12), stale

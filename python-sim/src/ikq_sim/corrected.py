@@ -22,6 +22,7 @@ import numpy as np
 from ikq_sim import task_model
 
 ACTION_CLIP_RAD = 0.2  # paper: the proposal q1 = q0 + clip(a, ±0.2)
+PROPOSAL_GAIN = 1.0  # q1 = q0 + clip(gain · a, ±0.2); the paper: 1
 BUFFER_M = 0.015
 LAST_SAFE_MARGIN_M = 0.01  # q0 becomes q_last_safe when this far beyond the buffer
 STOP_MARGIN_M = 0.005  # stop executing a trajectory when MuJoCo's clearance falls this close
@@ -126,7 +127,7 @@ def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> 
     while not done:
         q0, qd0 = sim.arm_q(), sim.arm_qd()
         action = policy.act(obs)
-        q1 = q0 + np.clip(action[:7], -ACTION_CLIP_RAD, ACTION_CLIP_RAD)
+        q1 = q0 + np.clip(action[:7] * PROPOSAL_GAIN, -ACTION_CLIP_RAD, ACTION_CLIP_RAD)
         request = {
             "scene": {"obstacles": visible_obstacles(env)},
             "q0_rad": q0.tolist(),
@@ -165,7 +166,10 @@ def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> 
         if reply["points"][0]["min_distance_m"] >= BUFFER_M + LAST_SAFE_MARGIN_M:
             q_last_safe = q0
         for point in reply["points"][1 : n_points + 1]:
-            delta = np.asarray(point["q_rad"]) - sim.arm_q()
+            # The set-point that makes the controller arrive at the point (= the point itself
+            # under the corrector's velocity model).
+            setpoint = np.asarray(point.get("setpoint_rad", point["q_rad"]))
+            delta = setpoint - sim.arm_q()
             arm = np.clip(delta / task_model.ACTION_SCALE_RAD, -1.0, 1.0)
             obs, _, terminated, truncated, _ = env.step(np.r_[arm, 1.0])
             stats.executed_points += 1
@@ -174,7 +178,7 @@ def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> 
                 trace(
                     source="corrected",
                     proposed_q_rad=q1,
-                    executed_q_rad=np.asarray(point["q_rad"]),
+                    executed_q_rad=setpoint,
                     status=status,
                     latency_ms=1e3 * dt,
                     certificate_m=point["min_distance_m"],

@@ -92,8 +92,15 @@ pub fn params_from_proto(p: Option<&CorrectorParams>) -> Result<Params, ikq_prot
             w_position,
             w_velocity,
             w_smooth,
-            max_shrinks
+            max_shrinks,
+            controller_kp,
+            controller_damping_ratio,
+            setpoint_limit_rad,
+            tracking_margin_m
         );
+        if let Some(m) = &p.tracking_model {
+            params.tracking_model = m.parse().map_err(from_lib)?;
+        }
         if !p.qd1_rad_s.is_empty() {
             params.qd1_rad_s = fixed("params.qd1_rad_s", &p.qd1_rad_s)?;
         }
@@ -131,6 +138,7 @@ pub fn reply_from_correction(
                 q_rad: p.q_rad.to_vec(),
                 qd_rad_s: p.qd_rad_s.to_vec(),
                 min_distance_m: p.min_distance_m,
+                setpoint_rad: p.setpoint_rad.to_vec(),
             })
             .collect(),
         min_distance_m: c.min_distance_m,
@@ -183,5 +191,19 @@ mod tests {
         };
         assert!(params_from_proto(Some(&bad)).is_err());
         assert_eq!(params_from_proto(None).unwrap(), Params::default());
+        let pd = CorrectorParams {
+            tracking_model: Some("pd".into()),
+            ..Default::default()
+        };
+        assert_eq!(
+            params_from_proto(Some(&pd)).unwrap().tracking_model,
+            ikinqp::params::TrackingModel::Pd
+        );
+        let unknown = CorrectorParams {
+            tracking_model: Some("magic".into()),
+            ..Default::default()
+        };
+        let e = params_from_proto(Some(&unknown)).unwrap_err();
+        assert!(e.message.contains("valid"), "{e}");
     }
 }

@@ -10,7 +10,9 @@ use crate::geometry::{self, BoxShape, Capsule};
 use crate::kinematics::forward;
 use crate::model::RobotModel;
 use crate::params::Params;
+use crate::params::TrackingModel;
 use crate::qp::limits::collision::{self, Pair};
+use crate::qp::limits::controller_reach::ControllerReach;
 use crate::qp::limits::{joint_position, joint_velocity};
 use crate::qp::solve::{Method, solve};
 use crate::qp::{Problem, objective};
@@ -59,7 +61,12 @@ pub enum Target {
 pub struct Point {
     pub t_s: f64,
     pub q_rad: [f64; 7],
+    /// The velocity at the point (the step's u for `velocity`; the predicted joint velocity for
+    /// `pd`).
     pub qd_rad_s: [f64; 7],
+    /// The set-point to command for the step that ends at this point (= q_rad for `velocity`;
+    /// for `pd` the controller input that makes the arm arrive at q_rad).
+    pub setpoint_rad: [f64; 7],
     pub min_distance_m: f64,
 }
 
@@ -99,6 +106,8 @@ pub struct Clearance {
 #[derive(Debug, Clone, Copy)]
 pub struct Step<'a> {
     pub q: &'a JointVector,
+    /// The joint velocity at q (the controller's momentum, for `pd`).
+    pub qd: &'a JointVector,
     pub u_prev: &'a JointVector,
     pub here: &'a Clearance,
     pub q_ref: &'a JointVector,
@@ -309,6 +318,7 @@ impl Corrector {
     pub fn step_problem(&self, p: &Params, step: &Step) -> Problem {
         let Step {
             q,
+            qd,
             u_prev,
             here,
             q_ref,
@@ -320,10 +330,13 @@ impl Corrector {
             + objective::velocity_tracking(p.w_velocity, qd_ref)
             + objective::velocity_tracking(p.w_smooth, u_prev);
         let (lower, upper) = (self.model.lower_rad(), self.model.upper_rad());
-        let bounds = joint_position::bounds(q, &lower, &upper, p.joint_limit_margin_rad, dt)
+        let mut bounds = joint_position::bounds(q, &lower, &upper, p.joint_limit_margin_rad, dt)
             .intersect(&joint_velocity::bounds(&self.model.velocity_limit_rad_s()));
+        if let Some(reach) = controller(p) {
+            bounds = bounds.intersect_reach(&reach.bounds(qd));
+        }
         let shaping = collision::Shaping {
-            target_m: p.buffer_m + p.linearization_margin_m,
+            target_m: p.buffer_m + p.linearization_margin_m + p.tracking_margin_m,
             gain: p.collision_gain,
             retreat_m: if failsafe { p.failsafe_retreat_m } else { 0.0 },
         };
@@ -361,7 +374,7 @@ impl Corrector {
                 Status::Ok
             },
             target,
-            points: vec![point(0.0, &req.q0, &req.qd0, start.min_distance_m)],
+            points: vec![point(0.0, &req.q0, &req.qd0, &req.q0, start.min_distance_m)],
             min_distance_m: start.min_distance_m,
             closest_pair: self.pair_name(start.min_pair, &req.obstacles),
             corrected_steps: 0,
@@ -369,7 +382,9 @@ impl Corrector {
             shrinks: 0,
             held_steps: 0,
         };
+        let reach = controller(p);
         let mut q = req.q0;
+        let mut qd = req.qd0;
         let mut u_prev = req
             .qd0
             .zip_zip_map(&velocity.lower, &velocity.upper, |v, lo, hi| {
@@ -381,6 +396,7 @@ impl Corrector {
             let (q_ref, qd_ref) = reference.at(t_next);
             let step = Step {
                 q: &q,
+                qd: &qd,
                 u_prev: &u_prev,
                 here: &here,
                 q_ref: &q_ref,
@@ -402,13 +418,16 @@ impl Corrector {
             let required = if failsafe {
                 here.min_distance_m.min(p.buffer_m)
             } else {
-                p.buffer_m
+                (p.buffer_m + p.tracking_margin_m)
+                    .min(here.min_distance_m)
+                    .max(p.buffer_m)
             };
             let mut u = solution.u;
+            let brake = problem.bounds.nearest_to_zero();
             let mut accepted = None;
             for attempt in 0..=p.max_shrinks {
                 if attempt > 0 {
-                    u *= 0.5;
+                    u = brake + (u - brake) * 0.5;
                     out.shrinks += 1;
                     corrected = true;
                 }
@@ -426,10 +445,23 @@ impl Corrector {
                 }
                 break;
             };
-            out.points
-                .push(point(t_next, &q_next, &u, next.min_distance_m));
+            let (qd_next, setpoint) = match &reach {
+                Some(r) => {
+                    let delta = r.setpoint_offset(&u, &qd);
+                    (r.next_velocity(&qd, &delta), q + delta)
+                }
+                None => (u, q_next),
+            };
+            out.points.push(point(
+                t_next,
+                &q_next,
+                &qd_next,
+                &setpoint,
+                next.min_distance_m,
+            ));
             out.min_distance_m = out.min_distance_m.min(next.min_distance_m);
             q = q_next;
+            qd = qd_next;
             u_prev = u;
             here = next;
         }
@@ -437,15 +469,37 @@ impl Corrector {
     }
 }
 
-fn point(t_s: f64, q: &JointVector, qd: &JointVector, min_distance_m: f64) -> Point {
-    let mut q_rad = [0.0; 7];
-    let mut qd_rad_s = [0.0; 7];
-    q_rad.copy_from_slice(q.as_slice());
-    qd_rad_s.copy_from_slice(qd.as_slice());
+/// The controller model of `tracking_model = "pd"`.
+fn controller(p: &Params) -> Option<ControllerReach> {
+    match p.tracking_model {
+        TrackingModel::Velocity => None,
+        TrackingModel::Pd => Some(ControllerReach::new(
+            p.controller_kp,
+            p.controller_damping_ratio,
+            p.setpoint_limit_rad,
+            p.dt_s,
+        )),
+    }
+}
+
+fn array(v: &JointVector) -> [f64; 7] {
+    let mut a = [0.0; 7];
+    a.copy_from_slice(v.as_slice());
+    a
+}
+
+fn point(
+    t_s: f64,
+    q: &JointVector,
+    qd: &JointVector,
+    setpoint: &JointVector,
+    min_distance_m: f64,
+) -> Point {
     Point {
         t_s,
-        q_rad,
-        qd_rad_s,
+        q_rad: array(q),
+        qd_rad_s: array(qd),
+        setpoint_rad: array(setpoint),
         min_distance_m,
     }
 }

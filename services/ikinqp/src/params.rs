@@ -39,6 +39,42 @@ pub struct Params {
     pub w_smooth: f64,
     /// A step whose exact check fails is halved at most this many times before truncating.
     pub max_shrinks: u32,
+    /// How a returned point turns into motion: `velocity` (DESIGN's first-order model,
+    /// q_{k+1} = q_k + u Δt, the point is the set-point) or `pd` (the arm's joint position
+    /// controller with momentum; each point carries the set-point that makes the arm reach it).
+    pub tracking_model: TrackingModel,
+    /// `pd`: the controller's stiffness kp (robosuite's `kp`; the task uses 50).
+    pub controller_kp: f64,
+    /// `pd`: the controller's damping ratio (kd = 2 √kp · ratio; the task uses 0.25).
+    pub controller_damping_ratio: f64,
+    /// `pd`: the most a set-point may lead the measured position per step (the task's 0.05).
+    pub setpoint_limit_rad: f64,
+    /// Points keep this much beyond the buffer (unless already closer, then they may not get
+    /// closer): room for the arm's tracking error between the planned and the executed motion.
+    pub tracking_margin_m: f64,
+}
+
+/// See [`Params::tracking_model`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TrackingModel {
+    #[default]
+    Velocity,
+    Pd,
+}
+
+impl std::str::FromStr for TrackingModel {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "velocity" => Ok(Self::Velocity),
+            "pd" => Ok(Self::Pd),
+            other => Err(Error::invalid(
+                "params.tracking_model",
+                format!("unknown model {other:?}; valid: \"velocity\", \"pd\""),
+            )),
+        }
+    }
 }
 
 impl Default for Params {
@@ -59,6 +95,11 @@ impl Default for Params {
             w_velocity: 0.1,
             w_smooth: 0.05,
             max_shrinks: 4,
+            tracking_model: TrackingModel::Velocity,
+            controller_kp: 50.0,
+            controller_damping_ratio: 0.25,
+            setpoint_limit_rad: 0.05,
+            tracking_margin_m: 0.0,
         }
     }
 }
@@ -76,6 +117,12 @@ impl Params {
             ("params.dt_s", self.dt_s),
             ("params.influence_m", self.influence_m),
             ("params.action_clip_rad", self.action_clip_rad),
+            ("params.controller_kp", self.controller_kp),
+            (
+                "params.controller_damping_ratio",
+                self.controller_damping_ratio,
+            ),
+            ("params.setpoint_limit_rad", self.setpoint_limit_rad),
         ];
         for (name, v) in positive {
             if !v.is_finite() || v <= 0.0 {
@@ -88,6 +135,7 @@ impl Params {
         let non_negative = [
             ("params.buffer_m", self.buffer_m),
             ("params.linearization_margin_m", self.linearization_margin_m),
+            ("params.tracking_margin_m", self.tracking_margin_m),
             ("params.failsafe_retreat_m", self.failsafe_retreat_m),
             ("params.joint_limit_margin_rad", self.joint_limit_margin_rad),
             ("params.w_position", self.w_position),
@@ -121,10 +169,11 @@ impl Params {
                 format!("t1_s / dt_s must be a whole number of steps in 1..=200, got {steps}"),
             ));
         }
-        if self.influence_m <= self.buffer_m + self.linearization_margin_m {
+        if self.influence_m <= self.buffer_m + self.linearization_margin_m + self.tracking_margin_m
+        {
             return Err(Error::invalid(
                 "params.influence_m",
-                "must exceed buffer_m + linearization_margin_m",
+                "must exceed buffer_m + linearization_margin_m + tracking_margin_m",
             ));
         }
         if let Some(i) = self.qd1_rad_s.iter().position(|v| !v.is_finite()) {

@@ -4,6 +4,8 @@ use ikinqp::correct::{Clearance, Step};
 use ikinqp::geometry::{self, BoxShape};
 use ikinqp::kinematics::forward;
 use ikinqp::model::box_pose;
+use ikinqp::params::TrackingModel;
+use ikinqp::qp::limits::controller_reach::ControllerReach;
 use ikinqp::{Corrector, Error, JointVector, Params, Request, RobotModel, Status, Target};
 use nalgebra::Vector3;
 use proptest::prelude::*;
@@ -119,6 +121,46 @@ proptest! {
         }
     }
 
+    /// SAFE-1, SAFE-9: with the controller model every point is safe, is where the controller
+    /// takes the arm from the previous point with the point's set-point, and the set-point
+    /// leads the arm by at most the controller's limit.
+    #[test]
+    fn pd_points_are_safe_and_reachable_by_the_controller(
+        dq0 in proptest::array::uniform7(-0.4f64..0.4),
+        qd0 in proptest::array::uniform7(-0.6f64..0.6),
+        step in proptest::array::uniform7(-0.3f64..0.3),
+        obstacles in proptest::collection::vec(arb_obstacle(), 0..3),
+    ) {
+        let c = corrector();
+        let q0 = home() + JointVector::from_column_slice(&dq0);
+        let obstacles: Vec<BoxShape> = obstacles.into_iter().enumerate()
+            .map(|(i, b)| BoxShape::new(format!("o{i}"), b.world_from_box, b.half_extents_m)).collect();
+        let params = Params { tracking_model: TrackingModel::Pd, ..Params::default() };
+        prop_assume!(brute_force_min_distance(&c, &q0, &obstacles) >= params.buffer_m);
+        let mut req = request(q0, JointVector::from_column_slice(&qd0), q0 + JointVector::from_column_slice(&step), obstacles.clone());
+        req.params = params.clone();
+        let out = c.correct(&req).expect("valid request");
+        let r = ControllerReach::new(params.controller_kp, params.controller_damping_ratio, params.setpoint_limit_rad, params.dt_s);
+        let m = c.model();
+        let (lo, hi) = (m.lower_rad(), m.upper_rad());
+        for (k, p) in out.points.iter().enumerate().skip(1) {
+            let q = JointVector::from_column_slice(&p.q_rad);
+            let exact = brute_force_min_distance(&c, &q, &obstacles);
+            prop_assert!(exact >= params.buffer_m, "point {k}: distance {exact} < buffer");
+            prop_assert!((exact - p.min_distance_m).abs() < 1e-9);
+            let prev = &out.points[k - 1];
+            for i in 0..7 {
+                prop_assert!(q[i] >= lo[i] - 1e-9 && q[i] <= hi[i] + 1e-9, "point {k} joint {i} outside limits");
+                let delta = p.setpoint_rad[i] - prev.q_rad[i];
+                prop_assert!(delta.abs() <= params.setpoint_limit_rad + 1e-9, "point {k} joint {i}: set-point leads by {delta}");
+                let q_model = prev.q_rad[i] + r.c * prev.qd_rad_s[i] + r.b * delta;
+                let qd_model = r.e * prev.qd_rad_s[i] + r.f * delta;
+                prop_assert!((q_model - q[i]).abs() < 1e-9, "point {k} joint {i}: {q_model} vs {}", q[i]);
+                prop_assert!((qd_model - p.qd_rad_s[i]).abs() < 1e-9);
+            }
+        }
+    }
+
     /// SAFE-3: holding still is feasible for the QP of a safe state.
     #[test]
     fn safe_state_keeps_hold_feasible(
@@ -132,7 +174,7 @@ proptest! {
         prop_assume!(here.min_distance_m >= p.buffer_m);
         let q_ref = q.add_scalar(0.1);
         let zero = JointVector::zeros();
-        let step = Step { q: &q, u_prev: &zero, here: &here, q_ref: &q_ref, qd_ref: &zero, failsafe: false };
+        let step = Step { q: &q, qd: &zero, u_prev: &zero, here: &here, q_ref: &q_ref, qd_ref: &zero, failsafe: false };
         let problem = c.step_problem(&p, &step);
         prop_assert!(problem.is_feasible(&JointVector::zeros(), 0.0));
     }

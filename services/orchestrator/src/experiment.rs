@@ -64,6 +64,11 @@ pub struct CorrectorOverrides {
     pub w_velocity: Option<f64>,
     pub w_smooth: Option<f64>,
     pub max_shrinks: Option<u32>,
+    pub tracking_model: Option<String>,
+    pub controller_kp: Option<f64>,
+    pub controller_damping_ratio: Option<f64>,
+    pub setpoint_limit_rad: Option<f64>,
+    pub tracking_margin_m: Option<f64>,
 }
 
 impl CorrectorOverrides {
@@ -84,6 +89,11 @@ impl CorrectorOverrides {
             w_velocity: self.w_velocity,
             w_smooth: self.w_smooth,
             max_shrinks: self.max_shrinks,
+            tracking_model: self.tracking_model.clone(),
+            controller_kp: self.controller_kp,
+            controller_damping_ratio: self.controller_damping_ratio,
+            setpoint_limit_rad: self.setpoint_limit_rad,
+            tracking_margin_m: self.tracking_margin_m,
         }
     }
 }

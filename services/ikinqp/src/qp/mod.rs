@@ -45,6 +45,30 @@ impl Bounds {
         }
     }
 
+    /// Intersection with what the arm can physically do in the step (`reach`); a joint whose
+    /// two ranges do not overlap takes the reachable value nearest to the other range.
+    pub fn intersect_reach(&self, reach: &Self) -> Self {
+        let mut out = self.intersect(reach);
+        for i in 0..DOF {
+            if out.lower[i] > out.upper[i] {
+                let v = if reach.upper[i] < self.lower[i] {
+                    reach.upper[i]
+                } else {
+                    reach.lower[i]
+                };
+                out.lower[i] = v;
+                out.upper[i] = v;
+            }
+        }
+        out
+    }
+
+    /// The point of the box nearest to u = 0: holding still, or braking as hard as possible.
+    pub fn nearest_to_zero(&self) -> JointVector {
+        self.lower
+            .zip_map(&self.upper, |lo, hi| 0.0f64.clamp(lo, hi.max(lo)))
+    }
+
     pub fn contains(&self, u: &JointVector, tol: f64) -> bool {
         (0..DOF).all(|i| u[i] >= self.lower[i] - tol && u[i] <= self.upper[i] + tol)
     }

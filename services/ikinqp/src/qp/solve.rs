@@ -3,7 +3,8 @@
 //! The objective is diagonal, so under the box bounds alone the optimum is the unconstrained
 //! optimum clamped to the box. When that point also satisfies every collision row it is the
 //! optimum of the whole convex QP, and the interior-point solver (clarabel) is skipped. Otherwise
-//! clarabel solves the full problem. If clarabel fails, u = 0 (always feasible) is returned.
+//! clarabel solves the full problem. If clarabel fails, the bounded u nearest 0 is returned (u = 0,
+//! always feasible, unless momentum puts it out of the controller's reach: then hardest braking).
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -22,7 +23,7 @@ pub enum Method {
     Clamped,
     /// Solved by clarabel.
     Clarabel,
-    /// clarabel failed; holding (u = 0).
+    /// clarabel failed; holding (u = 0, or the hardest braking the controller allows).
     Hold,
 }
 
@@ -50,7 +51,7 @@ pub fn solve(problem: &Problem) -> Solution {
             method: Method::Clarabel,
         },
         None => Solution {
-            u: JointVector::zeros(),
+            u: problem.bounds.nearest_to_zero(),
             method: Method::Hold,
         },
     }
