@@ -18,7 +18,11 @@ from ikq_sim import task_model
 GRIPPER_LINK = len(task_model.ARM_BODIES)  # link index of the gripper + peg rigid unit
 
 
-_NUDGES_M = ((1e-9, -1e-9, 1e-9), (-1e-9, 1e-9, 1e-9), (1e-8, 1e-8, -1e-8))
+_NUDGES_M = tuple(
+    tuple(scale * np.asarray(direction))
+    for scale in (1e-9, 1e-8, 1e-7, 1e-6, 1e-5)
+    for direction in ((1, -1, 1), (-1, 1, 1), (1, 1, -1))
+)
 
 
 def geom_distance(
@@ -29,8 +33,10 @@ def geom_distance(
     Measured here: MuJoCo's native CCD returns exactly 0.0 for some mesh pairs that are apart
     (forearm vs wrist 2: 9 of 300 configurations near the start pose, true distance 0.0585 m;
     mujoco issue #3383), deterministically for that pose. Moving the first geom by 1e-9 m gives
-    the right answer, so a 0.0 is retried with such nudges; libccd is no fallback (3.7 mm low on
-    those meshes, 0.12 m low on box pairs). A 0.0 that survives the nudges is reported."""
+    the right answer, so a 0.0 is retried with such nudges, growing up to 1e-5 m (seen in a
+    20-episode run: a 0.0 that survived 1e-8 m); the nudge's length is subtracted, so the answer
+    stays a lower bound of the true distance. libccd is no fallback (3.7 mm low on those meshes,
+    0.12 m low on box pairs). A 0.0 that survives every nudge is reported."""
     dist = mujoco.mj_geomDistance(m, d, g1, g2, distmax, fromto)
     if dist != 0.0:
         return dist
@@ -40,7 +46,7 @@ def geom_distance(
             d.geom_xpos[g1] = saved + np.asarray(nudge)
             dist = mujoco.mj_geomDistance(m, d, g1, g2, distmax, fromto)
             if dist != 0.0:
-                return dist
+                return dist - float(np.linalg.norm(nudge))
         return 0.0
     finally:
         d.geom_xpos[g1] = saved
