@@ -21,6 +21,19 @@ def read_summary(out):
     return summary, rows
 
 
+def start_run(system, tmp_path, run: str, worker: str, **experiment):
+    """Registry, corrector, `ikq-orchestrator serve` for an experiment, and one worker; returns
+    the trace collector and the output directory."""
+    exp = write_experiment(tmp_path / "exp.toml", name=run, **experiment)
+    traces = Traces(system.session)
+    system.registry()
+    system.corrector()
+    out = tmp_path / "out"
+    system.orchestrator(exp, run, out)
+    system.worker(worker, run)
+    return traces, out
+
+
 def test_run_with_two_workers_counts_every_cell_exactly_once(tmp_path):
     exp = write_experiment(
         tmp_path / "exp.toml",
@@ -113,20 +126,16 @@ def test_the_same_run_through_a_router(tmp_path):
 
 
 def test_a_killed_worker_loses_no_episode(system, tmp_path):
-    exp = write_experiment(
-        tmp_path / "exp.toml",
-        name="kill",
+    traces, out = start_run(
+        system,
+        tmp_path,
+        "kill",
+        "doomed",
         episodes=3,
         modes=["baseline"],
         scenarios=["far-away"],
         lease_s=2,
     )
-    traces = Traces(system.session)
-    system.registry()
-    system.corrector()
-    out = tmp_path / "out"
-    system.orchestrator(exp, "kill", out)
-    system.worker("doomed", "kill")
     traces.wait_for(lambda s: len(s) >= 20, 120, "the first worker to be mid-episode")
     system.kill("doomed")  # SIGKILL mid-episode: its lease must expire and the job run again
     system.worker("survivor", "kill")
@@ -139,20 +148,16 @@ def test_a_killed_worker_loses_no_episode(system, tmp_path):
 
 
 def test_a_corrector_restart_loses_no_episode_and_executes_no_uncorrected_action(system, tmp_path):
-    exp = write_experiment(
-        tmp_path / "exp.toml",
-        name="restart",
+    traces, out = start_run(
+        system,
+        tmp_path,
+        "restart",
+        "w",
         episodes=3,
         modes=["ikinqp-rl"],
         scenarios=["middle"],
         corrector_timeout_s=0.2,
     )
-    traces = Traces(system.session)
-    system.registry()
-    system.corrector()
-    out = tmp_path / "out"
-    system.orchestrator(exp, "restart", out)
-    system.worker("w", "restart")
     traces.wait_for(lambda s: len(s) >= 15, 120, "corrected steps")
     system.kill("corrector")
     n_before = len(traces.snapshot())
@@ -174,19 +179,15 @@ def test_a_corrector_restart_loses_no_episode_and_executes_no_uncorrected_action
 
 
 def test_an_obstacle_appearing_mid_episode_reaches_the_next_correction(system, tmp_path):
-    exp = write_experiment(
-        tmp_path / "exp.toml",
-        name="appear",
+    traces, _ = start_run(
+        system,
+        tmp_path,
+        "appear",
+        "w",
         episodes=1,
         modes=["ikinqp-rl"],
         scenarios=[str(FIXTURES / "appear-mid-episode.toml")],
     )
-    traces = Traces(system.session)
-    system.registry()
-    system.corrector()
-    out = tmp_path / "out"
-    system.orchestrator(exp, "appear", out)
-    system.worker("w", "appear")
     assert system.wait("orchestrator", 300) == 0, system.log("orchestrator")
     corrected = [s for s in traces.snapshot() if s.source == trace_pb2.ACTION_SOURCE_CORRECTED]
     assert corrected

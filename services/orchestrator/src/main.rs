@@ -76,6 +76,15 @@ struct Prepared {
     config: Config,
 }
 
+impl Prepared {
+    fn table(&self) -> JobTable {
+        JobTable::new(
+            self.experiment.jobs(&self.run),
+            Duration::from_secs_f64(self.experiment.lease_s),
+        )
+    }
+}
+
 fn prepare(c: &Common) -> Result<Prepared> {
     let config: Config = load_config(c.config.as_deref())?;
     let mut experiment = Experiment::load(&c.experiment)?;
@@ -150,10 +159,7 @@ async fn run_serve(c: Common) -> Result<ExitCode> {
     let p = prepare(&c)?;
     let session = c.zenoh.open().await?;
     let _alive = announce(&session, "orchestrator", &instance_id()).await?;
-    let mut table = JobTable::new(
-        p.experiment.jobs(&p.run),
-        Duration::from_secs_f64(p.experiment.lease_s),
-    );
+    let mut table = p.table();
     eprintln!(
         "ikq-orchestrator: serving run {} ({} episodes)",
         p.run,
@@ -216,10 +222,7 @@ async fn run_local(c: Common, workers: u32, worker_cmd: Option<PathBuf>) -> Resu
         args.extend(flags.iter().cloned());
         launch.start_worker(&format!("worker-{i}"), &programs.worker, args)?;
     }
-    let mut table = JobTable::new(
-        p.experiment.jobs(&p.run),
-        Duration::from_secs_f64(p.experiment.lease_s),
-    );
+    let mut table = p.table();
     eprintln!(
         "ikq-orchestrator: run {} — {} episodes on {workers} workers; logs in {}",
         p.run,
