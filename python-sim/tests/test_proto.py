@@ -23,7 +23,7 @@ def test_keys_match_the_golden_file_shared_with_rust():
     for expr, key in golden.items():
         assert call(expr) == key, expr
     public = {n for n in dir(keys) if not n.startswith("_") and callable(getattr(keys, n))}
-    builders = public - {"check_chunk", "run_of"}
+    builders = public - {"check_chunk"}
     assert builders == {e.split("(")[0] for e in golden}, "a key builder is missing from the file"
 
 
@@ -33,11 +33,6 @@ def test_names_that_are_not_one_chunk_are_refused(bad):
         keys.scene_update(bad)
     with pytest.raises(ValueError):
         keys.trace("run", bad)
-
-
-def test_run_is_read_back_from_job_keys():
-    assert keys.run_of(keys.job_lease("table1")) == "table1"
-    assert keys.run_of(keys.correct()) is None
 
 
 def test_rust_encoded_request_decodes_and_reencodes_identically():

@@ -4,7 +4,7 @@ the m corrected points, stop early when done or close to colliding, ask again.
 The corrector is reached through a client with `solve(request: dict) -> dict | None`; None means
 no answer in time, and the arm then holds its position (never an uncorrected action). This
 module ships the local client (`ikq-corrector solve --lines` as a child process); the Zenoh
-client arrives with the services.
+client is `ikq_sim.remote.ZenohCorrector`.
 """
 
 from __future__ import annotations
@@ -22,7 +22,6 @@ import numpy as np
 from ikq_sim import task_model
 
 ACTION_CLIP_RAD = 0.2  # paper: the proposal q1 = q0 + clip(a, ±0.2)
-PROPOSAL_GAIN = 1.0  # q1 = q0 + clip(gain · a, ±0.2); the paper: 1
 BUFFER_M = 0.015
 LAST_SAFE_MARGIN_M = 0.01  # q0 becomes q_last_safe when this far beyond the buffer
 STOP_MARGIN_M = 0.005  # stop executing a trajectory when MuJoCo's clearance falls this close
@@ -127,7 +126,7 @@ def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> 
     while not done:
         q0, qd0 = sim.arm_q(), sim.arm_qd()
         action = policy.act(obs)
-        q1 = q0 + np.clip(action[:7] * PROPOSAL_GAIN, -ACTION_CLIP_RAD, ACTION_CLIP_RAD)
+        q1 = q0 + np.clip(action[:7], -ACTION_CLIP_RAD, ACTION_CLIP_RAD)
         request = {
             "scene": {"obstacles": visible_obstacles(env)},
             "q0_rad": q0.tolist(),

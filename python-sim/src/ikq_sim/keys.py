@@ -76,11 +76,3 @@ def alive(service: str, instance: str) -> str:
 
 def alive_all(service: str) -> str:
     return f"{ROOT}/alive/{check_chunk('service', service)}/*"
-
-
-def run_of(key: str) -> str | None:
-    """The run named by a `job_*` key (e.g. the key a lease reply came on)."""
-    parts = str(key).split("/")
-    if len(parts) == 5 and "/".join(parts[:3]) == f"{ROOT}/jobs" and _CHUNK.match(parts[3]):
-        return parts[3]
-    return None

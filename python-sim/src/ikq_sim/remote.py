@@ -169,6 +169,3 @@ class ZenohCorrector:
                     return None  # no answer in time: hold
                 return {"status": "rejected", "error": str(e), "points": []}
         return None
-
-    def close(self) -> None:
-        pass
