@@ -2,7 +2,8 @@
 # The main job: set everything up, then run the paper's Table I on this machine with
 # ikq-orchestrator (registry, corrector and WORKERS workers over Zenoh on loopback), the shipped
 # policy, 3 conditions x {baseline, ikinqp-rl}, EPISODES per cell (default 10; the paper and
-# experiments/table1.toml use 100: EPISODES=100). Prints the table, and beside it the paper's.
+# experiments/table1.toml use 100: EPISODES=100). Prints the table, and beside it the paper's;
+# writes the appendix-style plots (ikq-plot) into the run directory.
 # Extra arguments go to `ikq-orchestrator run` (e.g. --out DIR).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -13,3 +14,4 @@ out="runs/table1-$(date -u +%Y%m%d-%H%M%S)"
   --episodes "${EPISODES:-10}" --workers "${WORKERS:-2}" --out "$out" "$@"
 echo
 .venv/bin/ikq-report "$out" | tee "$out/paper-comparison.md"
+.venv/bin/ikq-plot "$out" > /dev/null && echo "eval: plots in $out/closest_distance.png, $out/rates.png"

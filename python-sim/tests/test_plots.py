@@ -1,0 +1,39 @@
+"""`ikq-plot` turns a run directory into the appendix figures."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+from ikq_sim.plots import main
+
+
+def test_plots_are_written_for_every_cell(tmp_path):
+    cells = [
+        {"scenario": s, "mode": m, "n_points": n, "collision_rate": c, "success_rate": 0.5}
+        for s in ("middle", "far-away")
+        for m, n, c in (("baseline", None, 1.0), ("ikinqp-rl", 3, 0.0), ("ikinqp-rl", 7, 0.0))
+    ]
+    (tmp_path / "summary.json").write_text(json.dumps({"cells": cells}))
+    with (tmp_path / "episodes.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, ["scenario", "mode", "n_points", "episode", "min_distance_m"])
+        w.writeheader()
+        for c in cells:
+            for e in range(5):
+                w.writerow(
+                    {
+                        **{k: c[k] for k in ("scenario", "mode")},
+                        "n_points": c["n_points"] or "",
+                        "episode": e,
+                        "min_distance_m": 0.02 + 0.001 * e,
+                    }
+                )
+    assert main([str(tmp_path)]) == 0
+    for name in ("closest_distance.png", "rates.png"):
+        data = (tmp_path / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+
+
+def test_a_directory_without_results_is_a_clean_error(tmp_path, capsys):
+    assert main([str(tmp_path)]) == 2
+    assert "summary.json" in capsys.readouterr().err
