@@ -105,14 +105,17 @@ class System:
     def wait_alive(self, service: str, name: str, timeout_s: float = 60.0) -> None:
         from ikq_sim import keys
 
+        # The token of this very process (ids end in -<pid>): a killed predecessor's token may
+        # linger until the hub notices the closed connection.
+        proc = self.procs[name]
+        suffix = f"-{proc.pid}"
         t0 = time.monotonic()
         while time.monotonic() - t0 < timeout_s:
             if any(
-                r.ok is not None
+                r.ok is not None and str(r.ok.key_expr).endswith(suffix)
                 for r in self.session.liveliness().get(keys.alive_all(service), timeout=0.5)
             ):
                 return
-            proc = self.procs[name]
             if proc.poll() is not None:
                 pytest.fail(f"{name} exited ({proc.returncode}): {self.log(name)}")
             time.sleep(0.05)

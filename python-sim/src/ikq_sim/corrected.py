@@ -116,7 +116,7 @@ def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> 
     """Algorithm 1 until the episode ends. `env` is a `rollout.MeasuredEnv` (it knows the
     simulator's clearance after every step). n_points counts the points executed after the
     start point; 11 (the paper's "all") is capped at the 10 that follow it. `trace`, if given,
-    is called after every simulator step with a dict (see `ikq_sim.worker.TraceSink`)."""
+    is called after every simulator step with keyword fields (see `ikq_sim.worker.TraceSink`)."""
     sim = env.sim
     stats = CorrectionStats()
     obs = first_obs

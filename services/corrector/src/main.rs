@@ -253,8 +253,6 @@ fn serve(
         .build()?;
     runtime.block_on(async {
         let session = zenoh.open().await?;
-        let _alive =
-            ikq_common::announce(&session, "corrector", &ikq_common::instance_id()).await?;
         ikq_corrector::serve::serve(session, corrector, config, ikq_common::shutdown_signal()).await
     })
 }

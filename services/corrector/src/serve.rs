@@ -244,6 +244,8 @@ pub async fn serve(
         .declare_queryable(keys::correct())
         .await
         .map_err(err)?;
+    // Announced only once the queryable exists, so "alive" means "answering".
+    let _alive = ikq_common::announce(&session, "corrector", &ikq_common::instance_id()).await?;
     let mut tick = tokio::time::interval(Duration::from_secs_f64(
         if config.metrics_interval_s > 0.0 {
             config.metrics_interval_s

@@ -190,6 +190,8 @@ pub async fn serve(
         .declare_queryable(keys::scene_snapshot_all())
         .await
         .map_err(err)?;
+    // Announced only once the queryables exist, so "alive" means "answering".
+    let _alive = ikq_common::announce(session, "registry", &ikq_common::instance_id()).await?;
     tracing::info!(worlds = registry.worlds(), "registry serving");
     tokio::pin!(stop);
     loop {

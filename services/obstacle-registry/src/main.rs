@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::Parser;
-use ikq_common::{ZenohArgs, announce, init_logging, instance_id, load_config, shutdown_signal};
+use ikq_common::{ZenohArgs, init_logging, load_config, shutdown_signal};
 use ikq_obstacle_registry::{Config, Registry, serve};
 
 /// The obstacle registry: every world's obstacles, validated and versioned, over Zenoh.
@@ -39,6 +39,5 @@ async fn main() -> Result<()> {
         None => Registry::in_memory(),
     };
     let session = cli.zenoh.open().await?;
-    let _alive = announce(&session, "registry", &instance_id()).await?;
     serve(&session, registry, shutdown_signal()).await
 }

@@ -6,7 +6,7 @@ use std::time::{Duration, SystemTime};
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
-use ikq_common::{ZenohArgs, announce, init_logging, instance_id, load_config, shutdown_signal};
+use ikq_common::{ZenohArgs, init_logging, load_config, shutdown_signal};
 use ikq_orchestrator::experiment::Experiment;
 use ikq_orchestrator::jobs::JobTable;
 use ikq_orchestrator::launch::{Launch, Programs, child_zenoh_flags, free_port, wait_alive};
@@ -158,7 +158,6 @@ fn finish(p: &Prepared, table: &JobTable, end: End) -> Result<ExitCode> {
 async fn run_serve(c: Common) -> Result<ExitCode> {
     let p = prepare(&c)?;
     let session = c.zenoh.open().await?;
-    let _alive = announce(&session, "orchestrator", &instance_id()).await?;
     let mut table = p.table();
     eprintln!(
         "ikq-orchestrator: serving run {} ({} episodes)",
@@ -195,7 +194,6 @@ async fn run_local(c: Common, workers: u32, worker_cmd: Option<PathBuf>) -> Resu
     };
     let flags = child_zenoh_flags(&c.zenoh, hub.as_deref());
     let session = zenoh.open().await?;
-    let _alive = announce(&session, "orchestrator", &instance_id()).await?;
     let mut launch = Launch::new(p.out.join("logs"))?;
     let mut args = vec![
         "--state-file".to_owned(),

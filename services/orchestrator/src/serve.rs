@@ -59,6 +59,8 @@ pub async fn serve(
         .declare_queryable(keys::job_result(run)?)
         .await
         .map_err(err)?;
+    // Announced only once the queryables exist, so "alive" means "answering".
+    let _alive = ikq_common::announce(session, "orchestrator", &ikq_common::instance_id()).await?;
     let bar = progress(table.total(), show_progress);
     bar.set_prefix(run.to_owned());
     bar.set_position(table.done() as u64);
