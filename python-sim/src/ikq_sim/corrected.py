@@ -167,7 +167,7 @@ def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> 
         for point in reply["points"][1 : n_points + 1]:
             # The set-point that makes the controller arrive at the point (= the point itself
             # under the corrector's velocity model).
-            setpoint = np.asarray(point.get("setpoint_rad", point["q_rad"]))
+            setpoint = np.asarray(point["setpoint_rad"])
             delta = setpoint - sim.arm_q()
             arm = np.clip(delta / task_model.ACTION_SCALE_RAD, -1.0, 1.0)
             obs, _, terminated, truncated, _ = env.step(np.r_[arm, 1.0])

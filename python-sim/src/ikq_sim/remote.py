@@ -112,7 +112,7 @@ def reply_dict(rep: correction_pb2.CorrectionReply) -> dict:
                 "t_s": p.t_s,
                 "q_rad": list(p.q_rad),
                 "qd_rad_s": list(p.qd_rad_s),
-                "setpoint_rad": list(p.setpoint_rad) or list(p.q_rad),
+                "setpoint_rad": list(p.setpoint_rad),
                 "min_distance_m": p.min_distance_m,
             }
             for p in rep.points

@@ -108,6 +108,9 @@ pub struct Step<'a> {
     pub q: &'a JointVector,
     /// The joint velocity at q (the controller's momentum, for `pd`).
     pub qd: &'a JointVector,
+    /// The controller's one-step response (`pd`; None for the velocity model), computed once
+    /// per correction.
+    pub reach: Option<&'a ControllerReach>,
     pub u_prev: &'a JointVector,
     pub here: &'a Clearance,
     pub q_ref: &'a JointVector,
@@ -319,6 +322,7 @@ impl Corrector {
         let Step {
             q,
             qd,
+            reach,
             u_prev,
             here,
             q_ref,
@@ -332,7 +336,7 @@ impl Corrector {
         let (lower, upper) = (self.model.lower_rad(), self.model.upper_rad());
         let mut bounds = joint_position::bounds(q, &lower, &upper, p.joint_limit_margin_rad, dt)
             .intersect(&joint_velocity::bounds(&self.model.velocity_limit_rad_s()));
-        if let Some(reach) = controller(p) {
+        if let Some(reach) = reach {
             bounds = bounds.intersect_reach(&reach.bounds(qd));
         }
         let shaping = collision::Shaping {
@@ -397,6 +401,7 @@ impl Corrector {
             let step = Step {
                 q: &q,
                 qd: &qd,
+                reach: reach.as_ref(),
                 u_prev: &u_prev,
                 here: &here,
                 q_ref: &q_ref,

@@ -82,6 +82,35 @@ fn arb_obstacle() -> impl Strategy<Value = BoxShape> {
         })
 }
 
+/// A request from the start pose offset by `dq0`, with named obstacles; None when that start is
+/// inside the buffer (the property tests assume a safe start).
+fn safe_request(
+    c: &Corrector,
+    dq0: [f64; 7],
+    qd0: [f64; 7],
+    step: [f64; 7],
+    obstacles: Vec<BoxShape>,
+    params: Params,
+) -> Option<Request> {
+    let q0 = home() + JointVector::from_column_slice(&dq0);
+    let obstacles: Vec<BoxShape> = obstacles
+        .into_iter()
+        .enumerate()
+        .map(|(i, b)| BoxShape::new(format!("o{i}"), b.world_from_box, b.half_extents_m))
+        .collect();
+    if brute_force_min_distance(c, &q0, &obstacles) < params.buffer_m {
+        return None;
+    }
+    let mut req = request(
+        q0,
+        JointVector::from_column_slice(&qd0),
+        q0 + JointVector::from_column_slice(&step),
+        obstacles,
+    );
+    req.params = params;
+    Some(req)
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(96))]
 
@@ -94,12 +123,11 @@ proptest! {
         obstacles in proptest::collection::vec(arb_obstacle(), 0..3),
     ) {
         let c = corrector();
-        let q0 = home() + JointVector::from_column_slice(&dq0);
-        let obstacles: Vec<BoxShape> = obstacles.into_iter().enumerate()
-            .map(|(i, b)| BoxShape::new(format!("o{i}"), b.world_from_box, b.half_extents_m)).collect();
         let params = Params::default();
-        prop_assume!(brute_force_min_distance(&c, &q0, &obstacles) >= params.buffer_m);
-        let req = request(q0, JointVector::from_column_slice(&qd0), q0 + JointVector::from_column_slice(&step), obstacles.clone());
+        let req = safe_request(&c, dq0, qd0, step, obstacles, params.clone());
+        prop_assume!(req.is_some(), "start inside the buffer");
+        let req = req.expect("assumed");
+        let obstacles = &req.obstacles;
         let out = c.correct(&req).expect("valid request");
         prop_assert_ne!(out.status, Status::Failsafe);
         prop_assert_eq!(out.points.len() == params.steps() + 1, out.status == Status::Ok);
@@ -107,7 +135,7 @@ proptest! {
         let (lo, hi, vmax) = (m.lower_rad(), m.upper_rad(), m.velocity_limit_rad_s());
         for (k, p) in out.points.iter().enumerate() {
             let q = JointVector::from_column_slice(&p.q_rad);
-            let exact = brute_force_min_distance(&c, &q, &obstacles);
+            let exact = brute_force_min_distance(&c, &q, obstacles);
             prop_assert!(exact >= params.buffer_m, "point {k}: distance {exact} < buffer");
             prop_assert!((exact - p.min_distance_m).abs() < 1e-9, "point {k}: certificate {} vs {exact}", p.min_distance_m);
             for i in 0..7 {
@@ -132,20 +160,18 @@ proptest! {
         obstacles in proptest::collection::vec(arb_obstacle(), 0..3),
     ) {
         let c = corrector();
-        let q0 = home() + JointVector::from_column_slice(&dq0);
-        let obstacles: Vec<BoxShape> = obstacles.into_iter().enumerate()
-            .map(|(i, b)| BoxShape::new(format!("o{i}"), b.world_from_box, b.half_extents_m)).collect();
         let params = Params { tracking_model: TrackingModel::Pd, ..Params::default() };
-        prop_assume!(brute_force_min_distance(&c, &q0, &obstacles) >= params.buffer_m);
-        let mut req = request(q0, JointVector::from_column_slice(&qd0), q0 + JointVector::from_column_slice(&step), obstacles.clone());
-        req.params = params.clone();
+        let req = safe_request(&c, dq0, qd0, step, obstacles, params.clone());
+        prop_assume!(req.is_some(), "start inside the buffer");
+        let req = req.expect("assumed");
+        let obstacles = &req.obstacles;
         let out = c.correct(&req).expect("valid request");
         let r = ControllerReach::new(params.controller_kp, params.controller_damping_ratio, params.setpoint_limit_rad, params.dt_s);
         let m = c.model();
         let (lo, hi) = (m.lower_rad(), m.upper_rad());
         for (k, p) in out.points.iter().enumerate().skip(1) {
             let q = JointVector::from_column_slice(&p.q_rad);
-            let exact = brute_force_min_distance(&c, &q, &obstacles);
+            let exact = brute_force_min_distance(&c, &q, obstacles);
             prop_assert!(exact >= params.buffer_m, "point {k}: distance {exact} < buffer");
             prop_assert!((exact - p.min_distance_m).abs() < 1e-9);
             let prev = &out.points[k - 1];
@@ -174,7 +200,7 @@ proptest! {
         prop_assume!(here.min_distance_m >= p.buffer_m);
         let q_ref = q.add_scalar(0.1);
         let zero = JointVector::zeros();
-        let step = Step { q: &q, qd: &zero, u_prev: &zero, here: &here, q_ref: &q_ref, qd_ref: &zero, failsafe: false };
+        let step = Step { q: &q, qd: &zero, reach: None, u_prev: &zero, here: &here, q_ref: &q_ref, qd_ref: &zero, failsafe: false };
         let problem = c.step_problem(&p, &step);
         prop_assert!(problem.is_feasible(&JointVector::zeros(), 0.0));
     }
