@@ -20,7 +20,10 @@ echo "test: ruff"
 .venv/bin/ruff check python-sim tests
 .venv/bin/ruff format --check python-sim tests
 echo "test: pytest (python-sim)"
-IKQ_CORRECTOR_BIN="${CARGO_TARGET_DIR:-$PWD/target}/debug/ikq-corrector" .venv/bin/python -m pytest python-sim/tests
+IKQ_CORRECTOR_BIN="${CARGO_TARGET_DIR:-$PWD/target}/debug/ikq-corrector" .venv/bin/python -m pytest \
+  python-sim/tests --ignore=python-sim/tests/test_rerun_bridge.py
+echo "test: pytest (the rerun bridge, in .venv-viz)"
+.venv-viz/bin/python -m pytest python-sim/tests/test_rerun_bridge.py
 echo "test: pytest (end to end, across processes)"
 .venv/bin/python -m pytest tests -q
 echo "test: all passed"

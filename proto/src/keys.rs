@@ -118,6 +118,27 @@ pub fn trace_all() -> String {
     format!("{ROOT}/trace/**")
 }
 
+/// Subscription to the traces of one run.
+pub fn trace_run(run: &str) -> Result<String, InvalidName> {
+    key("run", run, |r| format!("{ROOT}/trace/{r}/*"))
+}
+
+/// Worker publication: an episode's `EpisodeEvent`s (its start, then its end).
+pub fn episode_events(run: &str, job_id: &str) -> Result<String, InvalidName> {
+    check_chunk("run", run)?;
+    key("job id", job_id, |j| format!("{ROOT}/episode/{run}/{j}"))
+}
+
+/// Subscription to every episode's events.
+pub fn episode_events_all() -> String {
+    format!("{ROOT}/episode/**")
+}
+
+/// Subscription to the episode events of one run.
+pub fn episode_events_run(run: &str) -> Result<String, InvalidName> {
+    key("run", run, |r| format!("{ROOT}/episode/{r}/*"))
+}
+
 /// Liveliness token of a running service (`registry`, `corrector`, `orchestrator`, `worker`).
 pub fn alive(service: &str, id: &str) -> Result<String, InvalidName> {
     check_chunk("service", service)?;
@@ -157,6 +178,16 @@ mod tests {
                 trace("table1", "middle--ikinqp-rl--n7--e3").unwrap(),
             ),
             ("trace_all()", trace_all()),
+            ("trace_run(table1)", trace_run("table1").unwrap()),
+            (
+                "episode_events(table1,middle--ikinqp-rl--n7--e3)",
+                episode_events("table1", "middle--ikinqp-rl--n7--e3").unwrap(),
+            ),
+            ("episode_events_all()", episode_events_all()),
+            (
+                "episode_events_run(table1)",
+                episode_events_run("table1").unwrap(),
+            ),
             (
                 "alive(corrector,host-1)",
                 alive("corrector", "host-1").unwrap(),

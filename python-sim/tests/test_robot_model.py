@@ -1,6 +1,8 @@
 """SAFE-6: the corrector's robot model matches the simulator it was exported from.
 
 - Rust forward kinematics (`ikq-corrector fk`) equals MuJoCo's body poses to 1e-6.
+- The Python twin of that model (`ikq_sim.robot_geometry`, which the rerun bridge draws with)
+  equals them too, and so does its peg tip.
 - Every exported capsule encloses its link's MuJoCo collision geometry: against random probe
   boxes, the capsule distance never exceeds MuJoCo's mesh distance (both via mj_geomDistance).
 - The committed model files are what the exporter writes today.
@@ -11,7 +13,6 @@ from __future__ import annotations
 import json
 import re
 import subprocess
-import xml.etree.ElementTree as ET
 
 import mujoco
 import numpy as np
@@ -22,6 +23,7 @@ from ikq_sim.env.metrics import geom_distance
 from ikq_sim.env.reach_env import ReachPegEnv
 from ikq_sim.env.scenario import parse
 from ikq_sim.export import robot_model as exporter
+from ikq_sim.robot_geometry import RobotGeometry
 
 URDF = exporter.DEFAULT_OUT / f"{exporter.MODEL_NAME}.urdf"
 SCENE = exporter.DEFAULT_OUT / f"{exporter.MODEL_NAME}.scene.json"
@@ -70,43 +72,50 @@ def test_fk_equals_mujoco_body_poses(env, corrector_bin):
     assert worst_q < 1e-6, worst_q
 
 
-def urdf_capsules():
-    """{link name: [(origin xyz, rpy, radius, length)]} from the committed URDF."""
-    caps = {}
-    for link in ET.parse(URDF).getroot().iter("link"):
-        for col in link.iter("collision"):
-            o = col.find("origin")
-            c = col.find("geometry/capsule")
-            caps.setdefault(link.get("name"), []).append(
-                (
-                    np.array(o.get("xyz").split(), float),
-                    np.array(o.get("rpy").split(), float),
-                    float(c.get("radius")),
-                    float(c.get("length")),
-                )
-            )
-    return caps
-
-
-def rpy_matrix(rpy):
-    r, p, y = rpy
-    rx = np.array([[1, 0, 0], [0, np.cos(r), -np.sin(r)], [0, np.sin(r), np.cos(r)]])
-    ry = np.array([[np.cos(p), 0, np.sin(p)], [0, 1, 0], [-np.sin(p), 0, np.cos(p)]])
-    rz = np.array([[np.cos(y), -np.sin(y), 0], [np.sin(y), np.cos(y), 0], [0, 0, 1]])
-    return rz @ ry @ rx
-
-
 PROBE_XML = """<mujoco><worldbody>
 <body name="cap" mocap="true"><geom name="cap" type="capsule" size="0.05 0.1"/></body>
 <body name="box" mocap="true"><geom name="box" type="box" size="0.03 0.04 0.05"/></body>
 </worldbody></mujoco>"""
 
 
+def test_python_geometry_equals_mujoco_body_poses(env):
+    m, d = env.sim.model._model, env.sim.data._data
+    ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in MJ_BODIES]
+    geo = RobotGeometry.load(URDF)
+    worst = 0.0
+    for q in random_q(np.random.default_rng(3), 100):
+        d.qpos[env.arm_qpos_idx] = q
+        mujoco.mj_kinematics(m, d)
+        poses = geo.link_poses(q)
+        for name, bid in zip(exporter.LINKS, ids, strict=True):
+            p, r = poses[name]
+            worst = max(worst, np.abs(p - d.xpos[bid]).max())
+            worst = max(worst, np.abs(r - d.xmat[bid].reshape(3, 3)).max())
+        worst = max(worst, np.abs(geo.peg_tip_m(q) - env.peg_tip_m()).max())
+        caps = geo.world_capsules(q)
+        for i, c in enumerate(geo.capsules):
+            p, r = poses[c.link]
+            end = p + r @ (c.center_p + c.rot[:, 2] * c.length_m / 2)
+            z = mujoco_rotate_z(caps.quat_xyzw[i])
+            worst = max(worst, np.abs(caps.start_m[i] + z * caps.length_m[i] - end).max())
+    assert worst < 1e-6, worst
+
+
+def mujoco_rotate_z(quat_xyzw):
+    """The z axis of a rotation given as (x, y, z, w), rotated by MuJoCo (an independent check)."""
+    out = np.zeros(3)
+    x, y, z, w = quat_xyzw
+    mujoco.mju_rotVecQuat(out, np.array([0.0, 0.0, 1.0]), np.array([w, x, y, z]))
+    return out
+
+
 def test_capsules_enclose_mujoco_collision_geometry(env):
     m, d = env.sim.model._model, env.sim.data._data
     pm = mujoco.MjModel.from_xml_string(PROBE_XML)
     pd = mujoco.MjData(pm)
-    caps = urdf_capsules()
+    caps = {}
+    for c in RobotGeometry.load(URDF).capsules:
+        caps.setdefault(c.link, []).append(c)
     links = exporter.LINKS
     sg = env.scene_geoms
     probe_body = env.obstacle_body_ids[0]
@@ -130,9 +139,10 @@ def test_capsules_enclose_mujoco_collision_geometry(env):
                     continue  # deep overlaps are unreliable in mj_geomDistance (mujoco #3383)
                 pd.mocap_pos[1] = box_pos
                 capsule = np.inf
-                for xyz, rpy, radius, length in caps[name]:
-                    rot = d.xmat[bid].reshape(3, 3) @ rpy_matrix(rpy)
-                    pd.mocap_pos[0] = d.xpos[bid] + d.xmat[bid].reshape(3, 3) @ xyz
+                for c in caps[name]:
+                    radius, length = c.radius_m, c.length_m
+                    rot = d.xmat[bid].reshape(3, 3) @ c.rot
+                    pd.mocap_pos[0] = d.xpos[bid] + d.xmat[bid].reshape(3, 3) @ c.center_p
                     quat = np.zeros(4)
                     mujoco.mju_mat2Quat(quat, rot.reshape(-1))
                     pd.mocap_quat[0] = quat

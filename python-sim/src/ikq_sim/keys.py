@@ -70,6 +70,22 @@ def trace_all() -> str:
     return f"{ROOT}/trace/**"
 
 
+def trace_run(run: str) -> str:
+    return f"{ROOT}/trace/{check_chunk('run', run)}/*"
+
+
+def episode_events(run: str, job_id: str) -> str:
+    return f"{ROOT}/episode/{check_chunk('run', run)}/{check_chunk('job id', job_id)}"
+
+
+def episode_events_all() -> str:
+    return f"{ROOT}/episode/**"
+
+
+def episode_events_run(run: str) -> str:
+    return f"{ROOT}/episode/{check_chunk('run', run)}/*"
+
+
 def alive(service: str, instance: str) -> str:
     return f"{ROOT}/alive/{check_chunk('service', service)}/{check_chunk('service id', instance)}"
 

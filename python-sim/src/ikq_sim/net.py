@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import socket
 
 
 def add_zenoh_args(p: argparse.ArgumentParser) -> None:
@@ -32,3 +34,9 @@ def open_session(args: argparse.Namespace):
     if not args.zenoh_config or args.multicast_scouting:
         config.insert_json5("scouting/multicast/enabled", json.dumps(bool(args.multicast_scouting)))
     return zenoh.open(config)
+
+
+def instance_id() -> str:
+    """`<host>-<pid>`, usable as a key chunk: the default id of a worker or bridge."""
+    host = "".join(c if c.isalnum() or c in "-_." else "-" for c in socket.gethostname())[:60]
+    return f"{host or 'host'}-{os.getpid()}"

@@ -1,7 +1,8 @@
 """`ikq-worker`: an evaluation worker. Leases episode jobs from `ikq-orchestrator`, builds the
 scenario (sent as TOML in the job), keeps its world's obstacles in `ikq-registry`, runs the
 episode (`baseline`: the policy alone; `ikinqp-rl`: Algorithm 1 against `ikq-corrector serve`),
-publishes a trace sample after every simulator step and reports the result.
+publishes the episode's start and end events and a trace sample after every simulator step,
+and reports the result.
 
 In corrected mode the simulator only ever gets corrected points or holds: when the corrector
 does not answer in time (or answers with an error) the arm holds and the episode counts it.
@@ -14,18 +15,17 @@ from __future__ import annotations
 import argparse
 import logging
 import math
-import os
-import socket
 import sys
 import threading
 import time
 import tomllib
 
 import numpy as np
+import zenoh
 
 from ikq_sim import keys
-from ikq_sim.net import add_zenoh_args, open_session
-from ikq_sim.proto import correction_pb2, jobs_pb2, trace_pb2
+from ikq_sim.net import add_zenoh_args, instance_id, open_session
+from ikq_sim.proto import correction_pb2, jobs_pb2, scene_pb2, trace_pb2
 from ikq_sim.remote import ServiceError, World, ZenohCorrector, query
 
 log = logging.getLogger("ikq-worker")
@@ -41,11 +41,6 @@ STATUSES = {
     "failsafe": correction_pb2.CORRECTION_STATUS_FAILSAFE,
 }
 MODES = {jobs_pb2.MODE_BASELINE: "baseline", jobs_pb2.MODE_IKINQP_RL: "ikinqp-rl"}
-
-
-def default_worker_id() -> str:
-    host = "".join(c if c.isalnum() or c in "-_." else "-" for c in socket.gethostname())[:60]
-    return f"{host or 'host'}-{os.getpid()}"
 
 
 class TraceSink:
@@ -77,6 +72,55 @@ class TraceSink:
         )
         self.publisher.put(sample.SerializeToString())
         self.samples += 1
+
+    def close(self) -> None:
+        self.publisher.undeclare()
+
+
+def obstacle_message(box) -> scene_pb2.Obstacle:
+    return scene_pb2.Obstacle(
+        id=box.id,
+        center_m=list(box.center_m),
+        half_extents_m=list(box.half_extents_m),
+        quat_wxyz=list(box.quat_wxyz),
+    )
+
+
+def episode_start(spec: jobs_pb2.JobSpec, env) -> trace_pb2.EpisodeStart:
+    """What a viewer needs to draw the episode: its scene, goal and buffer."""
+    from ikq_sim.corrected import BUFFER_M
+
+    scenario = env.sim.scenario
+    return trace_pb2.EpisodeStart(
+        scenario=spec.scenario_name,
+        mode=spec.mode,
+        n_points=spec.n_points,
+        episode=spec.episode,
+        seed=spec.seed,
+        obstacles=[
+            trace_pb2.EpisodeObstacle(box=obstacle_message(o), appear_at_step=o.appear_at_step)
+            for o in scenario.obstacles
+        ],
+        target=obstacle_message(scenario.target),
+        goal_m=list(scenario.goal_m),
+        buffer_m=spec.params.buffer_m if spec.params.HasField("buffer_m") else BUFFER_M,
+        control_dt_s=env.sim.control_timestep,
+    )
+
+
+class EpisodeEvents:
+    """Publishes an episode's start and end on `episode_events(run, job_id)`; blocking, so a
+    viewer never misses them (unlike trace samples, which may be dropped under congestion)."""
+
+    def __init__(self, session, run: str, job_id: str):
+        self.run, self.job_id = run, job_id
+        self.publisher = session.declare_publisher(
+            keys.episode_events(run, job_id), congestion_control=zenoh.CongestionControl.BLOCK
+        )
+
+    def put(self, **event) -> None:
+        msg = trace_pb2.EpisodeEvent(run=self.run, job_id=self.job_id, **event)
+        self.publisher.put(msg.SerializeToString())
 
     def close(self) -> None:
         self.publisher.undeclare()
@@ -172,14 +216,21 @@ class Worker:
                 params=spec.params,
                 timeout_s=spec.corrector_timeout_s or self.args.corrector_timeout_s,
             )
-        sink = TraceSink(self.session, env, spec.run, spec.job_id) if self.args.trace else None
+        sink = events = None
+        if self.args.trace:
+            sink = TraceSink(self.session, env, spec.run, spec.job_id)
+            events = EpisodeEvents(self.session, spec.run, spec.job_id)
+            events.put(start=episode_start(spec, env))
         try:
             result = run_episode(
                 env, self.policy, spec.episode, spec.seed, mode, client, spec.n_points, sink
             )
+            if events is not None:
+                events.put(end=episode_message(result))
         finally:
             if sink is not None:
                 sink.close()
+                events.close()
         if client is not None and client.errors:
             log.info(
                 "%s: %d correction errors, first: %s",
@@ -281,7 +332,9 @@ def parse_args(argv=None):
         help="exit after this long without an orchestrator (0 = never)",
     )
     p.add_argument("--keep-running", action="store_true", help="stay when a run finishes")
-    p.add_argument("--no-trace", dest="trace", action="store_false", help="publish no traces")
+    p.add_argument(
+        "--no-trace", dest="trace", action="store_false", help="publish no traces or episode events"
+    )
     p.add_argument(
         "--corrector-timeout-s",
         type=float,
@@ -292,7 +345,7 @@ def parse_args(argv=None):
     p.add_argument("--log-level", default="INFO")
     add_zenoh_args(p)
     args = p.parse_args(argv)
-    args.worker_id = args.worker_id or default_worker_id()
+    args.worker_id = args.worker_id or instance_id()
     try:
         keys.check_chunk("worker id", args.worker_id)
         if args.run:

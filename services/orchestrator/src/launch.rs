@@ -18,11 +18,28 @@ pub struct Programs {
     pub registry: PathBuf,
     pub corrector: PathBuf,
     pub worker: PathBuf,
+    /// The rerun bridge (`ikq-rerun`), started only when a run is watched or recorded.
+    pub rerun: PathBuf,
+}
+
+/// `env`'s value if set, else `rel` in the current directory or above `exe`, else `name` on
+/// `PATH`.
+fn python_program(env: &str, rel: &str, name: &str, exe: &Path) -> PathBuf {
+    if let Some(p) = std::env::var_os(env) {
+        return PathBuf::from(p);
+    }
+    let mut candidates = vec![PathBuf::from(rel)];
+    candidates.extend(exe.ancestors().map(|a| a.join(rel)));
+    candidates
+        .into_iter()
+        .find(|p| p.is_file())
+        .unwrap_or_else(|| PathBuf::from(name))
 }
 
 impl Programs {
     /// The registry and corrector beside this binary; the worker from `IKQ_WORKER_BIN`, else
-    /// `.venv/bin/ikq-worker` in the current directory or above this binary, else `PATH`.
+    /// `.venv/bin/ikq-worker` in the current directory or above this binary, else `PATH`; the
+    /// rerun bridge likewise from `IKQ_RERUN_BIN` or `.venv-viz/bin/ikq-rerun`.
     pub fn find(worker: Option<PathBuf>) -> Result<Self> {
         let exe = std::env::current_exe().context("cannot locate this binary")?;
         let dir = exe.parent().unwrap_or(Path::new("."));
@@ -37,22 +54,19 @@ impl Programs {
                 )
             }
         };
-        let worker = match worker.or_else(|| std::env::var_os("IKQ_WORKER_BIN").map(PathBuf::from))
-        {
-            Some(w) => w,
-            None => {
-                let mut candidates = vec![PathBuf::from(".venv/bin/ikq-worker")];
-                candidates.extend(exe.ancestors().map(|a| a.join(".venv/bin/ikq-worker")));
-                candidates
-                    .into_iter()
-                    .find(|p| p.is_file())
-                    .unwrap_or_else(|| PathBuf::from("ikq-worker"))
-            }
-        };
+        let worker = worker.unwrap_or_else(|| {
+            python_program("IKQ_WORKER_BIN", ".venv/bin/ikq-worker", "ikq-worker", &exe)
+        });
         Ok(Self {
             registry: sibling("ikq-registry")?,
             corrector: sibling("ikq-corrector")?,
             worker,
+            rerun: python_program(
+                "IKQ_RERUN_BIN",
+                ".venv-viz/bin/ikq-rerun",
+                "ikq-rerun",
+                &exe,
+            ),
         })
     }
 }
@@ -245,13 +259,26 @@ pub async fn wait_alive(
     services: &[&str],
     timeout: Duration,
 ) -> Result<()> {
+    let keys = services
+        .iter()
+        .map(|s| Ok((*s, ikq_proto::keys::alive_all(s)?)))
+        .collect::<Result<Vec<_>>>()?;
+    wait_tokens(session, launch, &keys, timeout).await
+}
+
+/// Wait until each `(service, liveliness key expression)` has a token.
+pub async fn wait_tokens(
+    session: &zenoh::Session,
+    launch: &mut Launch,
+    tokens: &[(&str, String)],
+    timeout: Duration,
+) -> Result<()> {
     let t0 = Instant::now();
-    for service in services {
-        let key = ikq_proto::keys::alive_all(service)?;
+    for (service, key) in tokens {
         loop {
             let replies = session
                 .liveliness()
-                .get(&key)
+                .get(key)
                 .timeout(Duration::from_millis(500))
                 .await
                 .map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;

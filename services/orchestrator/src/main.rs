@@ -2,14 +2,16 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::{Duration, SystemTime};
+use std::time::{Duration, Instant, SystemTime};
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use ikq_common::{ZenohArgs, init_logging, load_config, shutdown_signal};
 use ikq_orchestrator::experiment::Experiment;
 use ikq_orchestrator::jobs::JobTable;
-use ikq_orchestrator::launch::{Launch, Programs, child_zenoh_flags, free_port, wait_alive};
+use ikq_orchestrator::launch::{
+    Launch, Programs, child_zenoh_flags, free_port, wait_alive, wait_tokens,
+};
 use ikq_orchestrator::serve::{End, serve};
 use ikq_orchestrator::{Config, report, utc_stamp};
 
@@ -36,6 +38,8 @@ enum Command {
         /// The worker program (default: IKQ_WORKER_BIN, else .venv/bin/ikq-worker).
         #[arg(long, value_name = "PATH")]
         worker_cmd: Option<PathBuf>,
+        #[command(flatten)]
+        rerun: RerunArgs,
     },
     /// Serve an experiment's jobs only; registry, corrector and workers run elsewhere (e.g.
     /// on other machines through a zenohd router).
@@ -69,7 +73,40 @@ struct Common {
     zenoh: ZenohArgs,
 }
 
+/// Watching and recording a run with the rerun bridge (`ikq-rerun`, from IKQ_RERUN_BIN, else
+/// .venv-viz/bin/ikq-rerun). Without these flags nothing rerun-related starts.
+#[derive(Args, Clone, Default)]
+struct RerunArgs {
+    /// Watch the run live: start the rerun bridge and spawn a rerun viewer.
+    #[arg(long)]
+    rerun: bool,
+    /// Stream the run to a rerun viewer already running at this URL (e.g.
+    /// rerun+http://127.0.0.1:9876/proxy) instead of spawning one.
+    #[arg(long, value_name = "URL")]
+    rerun_connect: Option<String>,
+    /// Record the whole run to this .rrd file, headless (with or without a viewer).
+    #[arg(long, value_name = "FILE")]
+    rerun_save: Option<PathBuf>,
+}
+
+impl RerunArgs {
+    /// The bridge's viewer flags, or `None` when no bridge is wanted.
+    fn bridge_flags(&self) -> Option<Vec<String>> {
+        let mut flags = Vec::new();
+        if let Some(url) = &self.rerun_connect {
+            flags.extend(["--rerun-connect".to_owned(), url.clone()]);
+        } else if self.rerun {
+            flags.push("--spawn".to_owned());
+        }
+        if let Some(file) = &self.rerun_save {
+            flags.extend(["--save".to_owned(), file.display().to_string()]);
+        }
+        (!flags.is_empty()).then_some(flags)
+    }
+}
+
 struct Prepared {
+    started: Instant,
     experiment: Experiment,
     run: String,
     out: PathBuf,
@@ -86,6 +123,7 @@ impl Prepared {
 }
 
 fn prepare(c: &Common) -> Result<Prepared> {
+    let started = Instant::now();
     let config: Config = load_config(c.config.as_deref())?;
     let mut experiment = Experiment::load(&c.experiment)?;
     if let Some(n) = c.episodes {
@@ -110,6 +148,7 @@ fn prepare(c: &Common) -> Result<Prepared> {
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     std::fs::copy(&c.experiment, out.join("experiment.toml"))?;
     Ok(Prepared {
+        started,
         experiment,
         run,
         out,
@@ -124,6 +163,13 @@ fn stats(p: &Prepared, table: &JobTable) -> report::RunStats {
         counted: table.done(),
         expired_leases: table.expired,
         duplicate_results: table.duplicates,
+        workers: table
+            .results()
+            .iter()
+            .map(|r| r.worker.as_str())
+            .collect::<std::collections::HashSet<_>>()
+            .len(),
+        wall_s: p.started.elapsed().as_secs_f64(),
     }
 }
 
@@ -177,7 +223,12 @@ async fn run_serve(c: Common) -> Result<ExitCode> {
     finish(&p, &table, end)
 }
 
-async fn run_local(c: Common, workers: u32, worker_cmd: Option<PathBuf>) -> Result<ExitCode> {
+async fn run_local(
+    c: Common,
+    workers: u32,
+    worker_cmd: Option<PathBuf>,
+    rerun: RerunArgs,
+) -> Result<ExitCode> {
     let p = prepare(&c)?;
     let programs = Programs::find(worker_cmd)?;
     let user_flags = c.zenoh.mode != ikq_common::Mode::Peer
@@ -208,6 +259,24 @@ async fn run_local(c: Common, workers: u32, worker_cmd: Option<PathBuf>) -> Resu
     if let Err(e) = wait_alive(&session, &mut launch, &["registry", "corrector"], startup).await {
         launch.stop(Duration::ZERO).await;
         return Err(e);
+    }
+    if let Some(viewer) = rerun.bridge_flags() {
+        // Started (and subscribed) before any worker, so it sees every episode from its start.
+        let id = format!("{}-rerun", p.run);
+        let mut args = vec![
+            "--run".to_owned(),
+            p.run.clone(),
+            "--id".to_owned(),
+            id.clone(),
+        ];
+        args.extend(viewer);
+        args.extend(flags.iter().cloned());
+        launch.start_service("rerun", &programs.rerun, args)?;
+        let token = [("rerun", ikq_proto::keys::alive("rerun", &id)?)];
+        if let Err(e) = wait_tokens(&session, &mut launch, &token, startup).await {
+            launch.stop(Duration::ZERO).await;
+            return Err(e);
+        }
     }
     for i in 1..=workers {
         let id = format!("{}-w{i}", p.run);
@@ -273,7 +342,8 @@ async fn main() -> ExitCode {
             common,
             workers,
             worker_cmd,
-        } => run_local(common, workers, worker_cmd).await,
+            rerun,
+        } => run_local(common, workers, worker_cmd, rerun).await,
         Command::Serve { common } => run_serve(common).await,
     };
     match result {

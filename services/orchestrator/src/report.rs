@@ -246,6 +246,10 @@ pub struct RunStats {
     pub expired_leases: u32,
     /// Results ignored because their job was already counted.
     pub duplicate_results: u32,
+    /// Workers whose results were counted (distinct worker ids).
+    pub workers: usize,
+    /// From loading the experiment to writing the results, seconds.
+    pub wall_s: f64,
 }
 
 /// Write `summary.json`, `episodes.csv` and `table.md` into `out`.

@@ -1,0 +1,482 @@
+"""`ikq-rerun`: watch an evaluation in rerun. Subscribes to the workers' trace samples and
+episode events on Zenoh (every run, one run, or one episode) and streams them to rerun: a
+viewer it spawns (default), a running viewer (--rerun-connect), the web viewer it serves
+(--serve), and/or an .rrd file (--save, headless). One rerun recording per run (its recording
+id is the run name); every episode under its own entity path:
+
+    episodes/<job_id>/distance/measured_m      MuJoCo's clearance after each step (the honest one)
+    episodes/<job_id>/distance/buffer_m        the collision buffer, as a reference line
+    episodes/<job_id>/distance/certificate_m   the corrector's exact distance at the executed point
+    episodes/<job_id>/corrector/latency_ms     round trip of the correction behind the step
+    episodes/<job_id>/corrector/status         0 policy (baseline), 1 ok, 2 truncated, 3 failsafe,
+                                               4 hold (no usable correction)
+    episodes/<job_id>/corrector/events         text: every truncated, failsafe or held step
+    episodes/<job_id>/world/arm                the corrector's collision capsules at the measured q
+    episodes/<job_id>/world/fixed              table and pedestal boxes
+    episodes/<job_id>/world/target, /goal      the yellow block and the point the peg is sent to
+    episodes/<job_id>/world/obstacles          red boxes, from the step each appears
+    episodes/<job_id>/world/proposed           peg tip at the policy's proposed target
+    episodes/<job_id>/world/executed           peg tip at the set-point the simulator was given
+    episodes/<job_id>/world/peg_path           the peg tip's path so far
+    episodes/<job_id>/outcome                  text at the last step: collided, success, closest
+
+Timelines: `step` (control steps) and `sim_time` (simulated seconds). Workers do not depend on
+rerun; this bridge does, and runs from its own venv (`.venv-viz/bin/ikq-rerun`, made by
+scripts/setup.sh: rerun-sdk needs numpy >= 2, robosuite numpy < 2). Stop it with Ctrl-C or
+SIGTERM: it keeps receiving for --drain-s, then flushes and exits.
+
+    ikq-rerun                                   # spawn a viewer, show every run
+    ikq-rerun --run table1-20261214 --save run.rrd
+    ikq-rerun --serve --web-port 9090 --bind 0.0.0.0
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import queue
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from google.protobuf.message import DecodeError
+
+from ikq_sim import keys
+from ikq_sim.net import add_zenoh_args, instance_id, open_session
+from ikq_sim.proto import correction_pb2, jobs_pb2, trace_pb2
+from ikq_sim.robot_geometry import RobotGeometry, fixed_environment
+
+log = logging.getLogger("ikq-rerun")
+
+APP_ID = "ikq-rerun"
+DEFAULT_CONNECT = "rerun+http://127.0.0.1:9876/proxy"
+STATUS_POLICY, STATUS_OK, STATUS_TRUNCATED, STATUS_FAILSAFE, STATUS_HOLD = range(5)
+STATUS_NAMES = ("policy", "ok", "truncated", "failsafe", "hold")
+RED, YELLOW, GREY, BLUE, ORANGE, GREEN = (
+    (220, 40, 40),
+    (235, 200, 40),
+    (150, 150, 150),
+    (70, 130, 220),
+    (245, 150, 40),
+    (40, 170, 80),
+)
+
+
+def status_code(sample: trace_pb2.TraceSample) -> int:
+    if sample.source == trace_pb2.ACTION_SOURCE_HOLD:
+        return STATUS_HOLD
+    if sample.source == trace_pb2.ACTION_SOURCE_POLICY:
+        return STATUS_POLICY
+    return {
+        correction_pb2.CORRECTION_STATUS_TRUNCATED: STATUS_TRUNCATED,
+        correction_pb2.CORRECTION_STATUS_FAILSAFE: STATUS_FAILSAFE,
+    }.get(sample.status, STATUS_OK)
+
+
+def outcome_text(job_id: str, r: jobs_pb2.EpisodeResult) -> str:
+    lines = [
+        f"# {job_id}",
+        f"- collided: {'yes' if r.collided else 'no'}"
+        + (f" ({r.first_contact}, {r.first_contact_time_s:.2f} s)" if r.collided else ""),
+        f"- success: {'yes' if r.success else 'no'}",
+        f"- closest distance: {r.min_distance_m:.4f} m ({r.min_distance_pair})",
+        f"- steps: {r.steps} ({r.sim_s:.2f} s simulated, {r.wall_s:.2f} s wall)",
+    ]
+    if r.corrector_calls:
+        lines.append(
+            f"- corrections: {r.corrector_calls} (truncated {r.truncated}, failsafe "
+            f"{r.failsafe}, held {r.held}), waiting {r.corrector_wait_s:.2f} s"
+        )
+    return "\n".join(lines)
+
+
+def box_arrays(boxes) -> dict:
+    """rerun Boxes3D fields for `ikq.v1.Obstacle`-shaped boxes (messages or dicts)."""
+
+    def get(b, name):
+        return list(b[name]) if isinstance(b, dict) else list(getattr(b, name))
+
+    quats = []
+    for b in boxes:
+        q = get(b, "quat_wxyz") or [1.0, 0.0, 0.0, 0.0]
+        quats.append([q[1], q[2], q[3], q[0]])
+    return {
+        "centers": [get(b, "center_m") for b in boxes],
+        "half_sizes": [get(b, "half_extents_m") for b in boxes],
+        "quaternions": quats,
+    }
+
+
+@dataclass
+class EpisodeView:
+    """What the bridge remembers of one episode."""
+
+    path: str
+    start: trace_pb2.EpisodeStart | None = None
+    samples: int = 0
+    last_step: int = 0
+    shown_obstacles: tuple[str, ...] = ()
+    peg_path: list = field(default_factory=list)
+    ended: bool = False
+
+
+class Bridge:
+    """Turns decoded messages into rerun logs. `make_recording(run)` returns the rerun
+    `RecordingStream` for a run, with its sinks set."""
+
+    def __init__(self, geometry: RobotGeometry, make_recording, fixed_boxes: list[dict]):
+        self.geometry = geometry
+        self.make_recording = make_recording
+        self.fixed_boxes = fixed_boxes
+        self.recordings: dict[str, object] = {}
+        self.episodes: dict[tuple[str, str], EpisodeView] = {}
+        self.rejected = 0
+
+    def recording(self, run: str):
+        rec = self.recordings.get(run)
+        if rec is None:
+            rec = self.recordings[run] = self.make_recording(run)
+            log.info("recording run %s", run)
+        return rec
+
+    def episode(self, run: str, job_id: str) -> EpisodeView:
+        key = (run, job_id)
+        ep = self.episodes.get(key)
+        if ep is None:
+            keys.check_chunk("run", run)
+            keys.check_chunk("job id", job_id)
+            ep = self.episodes[key] = EpisodeView(path=f"episodes/{job_id}")
+        return ep
+
+    def handle(self, kind: str, payload: bytes) -> None:
+        """One message from Zenoh; bad ones are counted and logged, never raised."""
+        try:
+            if kind == "trace":
+                self.on_sample(trace_pb2.TraceSample.FromString(payload))
+            else:
+                self.on_event(trace_pb2.EpisodeEvent.FromString(payload))
+        except (DecodeError, ValueError) as e:
+            self.rejected += 1
+            log.warning("ignored a malformed %s message: %s", kind, e)
+
+    def on_event(self, ev: trace_pb2.EpisodeEvent) -> None:
+        import rerun as rr
+
+        ep = self.episode(ev.run, ev.job_id)
+        rec = self.recording(ev.run)
+        which = ev.WhichOneof("event")
+        if which == "start":
+            ep.start = ev.start
+            s = ev.start
+            rec.log(
+                f"{ep.path}/world/fixed",
+                rr.Boxes3D(**box_arrays(self.fixed_boxes), colors=GREY, fill_mode="solid"),
+                static=True,
+            )
+            rec.log(
+                f"{ep.path}/world/target",
+                rr.Boxes3D(**box_arrays([s.target]), colors=YELLOW, fill_mode="solid"),
+                static=True,
+            )
+            rec.log(
+                f"{ep.path}/world/goal", rr.Points3D([list(s.goal_m)], radii=0.008), static=True
+            )
+            mode = "baseline" if s.mode == jobs_pb2.MODE_BASELINE else f"ikinqp-rl n={s.n_points}"
+            rec.log(
+                f"{ep.path}/distance/buffer_m",
+                rr.SeriesLines(colors=RED, names="buffer", widths=1.0),
+                static=True,
+            )
+            rec.log(
+                f"{ep.path}/distance/measured_m",
+                rr.SeriesLines(colors=BLUE, names=f"MuJoCo clearance ({mode})"),
+                static=True,
+            )
+            rec.log(
+                f"{ep.path}/distance/certificate_m",
+                rr.SeriesLines(colors=GREEN, names="corrector certificate"),
+                static=True,
+            )
+        elif which == "end":
+            ep.ended = True
+            rec.set_time("step", sequence=ep.last_step)
+            rec.log(f"{ep.path}/outcome", rr.TextDocument(outcome_text(ev.job_id, ev.end)))
+
+    def on_sample(self, s: trace_pb2.TraceSample) -> None:
+        import rerun as rr
+
+        ep = self.episode(s.run, s.job_id)
+        rec = self.recording(s.run)
+        if len(s.q_rad) != len(self.geometry.arm_joints):
+            raise ValueError(f"q_rad has {len(s.q_rad)} values, expected 7")
+        ep.samples += 1
+        ep.last_step = max(ep.last_step, s.step)
+        rec.set_time("step", sequence=s.step)
+        rec.set_time("sim_time", duration=s.t_s)
+        p = ep.path
+        if math.isfinite(s.distance_m):
+            rec.log(f"{p}/distance/measured_m", rr.Scalars(s.distance_m))
+        if ep.start is not None:
+            rec.log(f"{p}/distance/buffer_m", rr.Scalars(ep.start.buffer_m))
+            self.show_obstacles(rec, ep, s.step)
+        if math.isfinite(s.certificate_m) and s.source == trace_pb2.ACTION_SOURCE_CORRECTED:
+            rec.log(f"{p}/distance/certificate_m", rr.Scalars(s.certificate_m))
+        code = status_code(s)
+        rec.log(f"{p}/corrector/status", rr.Scalars(code))
+        if s.source != trace_pb2.ACTION_SOURCE_POLICY:
+            rec.log(f"{p}/corrector/latency_ms", rr.Scalars(s.latency_ms))
+        if code in (STATUS_TRUNCATED, STATUS_FAILSAFE, STATUS_HOLD):
+            rec.log(
+                f"{p}/corrector/events",
+                rr.TextLog(f"step {s.step}: {STATUS_NAMES[code]}", level="WARN"),
+            )
+        caps = self.geometry.world_capsules(s.q_rad)
+        rec.log(
+            f"{p}/world/arm",
+            rr.Capsules3D(
+                lengths=caps.length_m,
+                radii=caps.radius_m,
+                translations=caps.start_m,
+                quaternions=caps.quat_xyzw,
+                colors=ORANGE if code == STATUS_HOLD else BLUE,
+            ),
+        )
+        tip = self.geometry.peg_tip_m(s.q_rad)
+        ep.peg_path.append(tip)
+        rec.log(f"{p}/world/peg_path", rr.LineStrips3D([np.asarray(ep.peg_path)], colors=BLUE))
+        for name, q, color in (
+            ("proposed", s.proposed_q_rad, RED),
+            ("executed", s.executed_q_rad, GREEN),
+        ):
+            if len(q) == len(self.geometry.arm_joints):
+                rec.log(
+                    f"{p}/world/{name}",
+                    rr.Points3D([self.geometry.peg_tip_m(q)], radii=0.006, colors=color),
+                )
+
+    def show_obstacles(self, rec, ep: EpisodeView, step: int) -> None:
+        import rerun as rr
+
+        present = [o.box for o in ep.start.obstacles if o.appear_at_step <= step]
+        ids = tuple(o.id for o in present)
+        if ids != ep.shown_obstacles and present:
+            rec.log(
+                f"{ep.path}/world/obstacles",
+                rr.Boxes3D(**box_arrays(present), colors=RED, labels=list(ids), fill_mode="solid"),
+            )
+            ep.shown_obstacles = ids
+
+
+def rrd_path(save: Path, run: str, first: bool) -> Path:
+    """The first run goes to `save`; any later one beside it, named after the run."""
+    return save if first else save.with_name(f"{save.stem}-{run}{save.suffix or '.rrd'}")
+
+
+class Viewers:
+    """The rerun sinks the flags ask for, shared by every run's recording."""
+
+    def __init__(self, args):
+        self.args = args
+        self.urls: list[str] = []
+        self.children: list[subprocess.Popen] = []
+        self.saved: list[Path] = []
+
+    def start(self) -> None:
+        import rerun as rr
+
+        a = self.args
+        if a.spawn:
+            rr.spawn(port=a.viewer_port, connect=False)
+            self.urls.append(f"rerun+http://127.0.0.1:{a.viewer_port}/proxy")
+        if a.serve:
+            exe = Path(sys.executable).with_name("rerun")
+            cmd = [
+                str(exe if exe.is_file() else "rerun"),
+                "--serve-web",
+                "--port",
+                str(a.grpc_port),
+                "--web-viewer-port",
+                str(a.web_port),
+                "--bind",
+                a.bind,
+            ]
+            self.children.append(subprocess.Popen(cmd, stdin=subprocess.DEVNULL))
+            self.urls.append(f"rerun+http://127.0.0.1:{a.grpc_port}/proxy")
+            host = "localhost" if a.bind in ("0.0.0.0", "::", "127.0.0.1") else a.bind
+            print(
+                f"ikq-rerun: web viewer at http://{host}:{a.web_port}/"
+                f"?url=rerun%2Bhttp://{host}:{a.grpc_port}/proxy",
+                file=sys.stderr,
+            )
+        self.urls.extend(a.rerun_connect)
+
+    def recording(self, run: str):
+        import rerun as rr
+
+        rec = rr.RecordingStream(APP_ID, recording_id=run)
+        sinks = [rr.GrpcSink(u) for u in self.urls]
+        if self.args.save:
+            path = rrd_path(self.args.save, run, first=not self.saved)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            self.saved.append(path)
+            sinks.append(rr.FileSink(str(path)))
+        rec.set_sinks(*sinks)
+        rec.send_recording_name(run)
+        return rec
+
+    def close(self, recordings) -> None:
+        for rec in recordings:
+            rec.flush()
+            rec.disconnect()
+        for p in self.saved:
+            log.info("saved %s", p)
+        for c in self.children:
+            c.terminate()
+            try:
+                c.wait(5)
+            except subprocess.TimeoutExpired:
+                c.kill()
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(
+        prog="ikq-rerun", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument("--run", default=None, help="show only this run (default: every run)")
+    p.add_argument("--episode", default=None, help="show only this job id (needs --run)")
+    v = p.add_argument_group("rerun (default, without any of these: --spawn)")
+    v.add_argument("--spawn", action="store_true", help="spawn a native viewer")
+    v.add_argument("--viewer-port", type=int, default=9876, help="the spawned viewer's port")
+    v.add_argument(
+        "--rerun-connect",
+        nargs="?",
+        const=DEFAULT_CONNECT,
+        action="append",
+        default=[],
+        metavar="URL",
+        help=f"stream to a running viewer or proxy (default URL {DEFAULT_CONNECT}; repeatable)",
+    )
+    v.add_argument("--serve", action="store_true", help="serve the web viewer (rerun --serve-web)")
+    v.add_argument("--web-port", type=int, default=9090, help="the web viewer's HTTP port")
+    v.add_argument("--grpc-port", type=int, default=9877, help="the served gRPC proxy's port")
+    v.add_argument("--bind", default="127.0.0.1", help="address the web viewer listens on")
+    v.add_argument("--save", type=Path, default=None, help="record to this .rrd file (headless)")
+    p.add_argument("--urdf", type=Path, default=None, help="robot model (default: the shipped one)")
+    p.add_argument(
+        "--drain-s", type=float, default=1.0, help="keep receiving this long after a stop signal"
+    )
+    p.add_argument("--id", default=None, help="liveliness id (default: <host>-<pid>)")
+    p.add_argument("--log-level", default="INFO")
+    add_zenoh_args(p)
+    args = p.parse_args(argv)
+    try:
+        if args.run:
+            keys.check_chunk("run", args.run)
+        if args.episode:
+            if not args.run:
+                p.error("--episode needs --run")
+            keys.check_chunk("job id", args.episode)
+    except ValueError as e:
+        p.error(str(e))
+    if not (args.spawn or args.serve or args.rerun_connect or args.save):
+        args.spawn = True
+    if not (math.isfinite(args.drain_s) and args.drain_s >= 0):
+        p.error("--drain-s must be >= 0")
+    if args.save and args.save.is_dir():
+        p.error(f"--save {args.save} is a directory; give a file name (e.g. run.rrd)")
+    args.id = args.id or instance_id()
+    return args
+
+
+def subscriptions(args) -> tuple[str, str]:
+    if args.episode:
+        return keys.trace(args.run, args.episode), keys.episode_events(args.run, args.episode)
+    if args.run:
+        return keys.trace_run(args.run), keys.episode_events_run(args.run)
+    return keys.trace_all(), keys.episode_events_all()
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    logging.basicConfig(
+        level=args.log_level.upper(),
+        format="%(asctime)s %(levelname)s ikq-rerun: %(message)s",
+        stream=sys.stderr,
+    )
+    try:
+        import rerun  # noqa: F401
+    except ImportError:
+        print(
+            "ikq-rerun: rerun-sdk is not installed here; run .venv-viz/bin/ikq-rerun "
+            "(scripts/setup.sh makes it) or install python-sim/viz-requirements.txt",
+            file=sys.stderr,
+        )
+        return 2
+    try:
+        geometry = RobotGeometry.load(args.urdf)
+        fixed = fixed_environment()
+    except (OSError, ValueError) as e:
+        print(f"ikq-rerun: cannot load the robot model: {e}", file=sys.stderr)
+        return 2
+    viewers = Viewers(args)
+    try:
+        viewers.start()
+    except Exception as e:  # noqa: BLE001 - rerun raises plain exceptions (no display, ...)
+        print(f"ikq-rerun: cannot start the viewer: {e}", file=sys.stderr)
+        return 2
+    try:
+        session = open_session(args)
+    except Exception as e:  # noqa: BLE001 - zenoh raises plain exceptions
+        print(f"ikq-rerun: cannot open the zenoh session: {e}", file=sys.stderr)
+        return 2
+
+    inbox: queue.Queue = queue.Queue()
+    trace_key, events_key = subscriptions(args)
+    subs = [
+        session.declare_subscriber(trace_key, lambda s: inbox.put(("trace", s.payload.to_bytes()))),
+        session.declare_subscriber(
+            events_key, lambda s: inbox.put(("event", s.payload.to_bytes()))
+        ),
+    ]
+    token = session.liveliness().declare_token(keys.alive("rerun", args.id))
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    log.info("listening on %s and %s", trace_key, events_key)
+
+    bridge = Bridge(geometry, viewers.recording, fixed)
+    deadline = math.inf
+    while time.monotonic() < deadline:
+        if stop.is_set() and deadline == math.inf:
+            deadline = time.monotonic() + args.drain_s
+        try:
+            kind, payload = inbox.get(timeout=0.1)
+        except queue.Empty:
+            continue
+        bridge.handle(kind, payload)
+    token.undeclare()
+    for s in subs:
+        s.undeclare()
+    session.close()
+    while not inbox.empty():
+        bridge.handle(*inbox.get_nowait())
+    viewers.close(bridge.recordings.values())
+    samples = sum(e.samples for e in bridge.episodes.values())
+    log.info(
+        "%d runs, %d episodes, %d samples, %d malformed messages",
+        len(bridge.recordings),
+        len(bridge.episodes),
+        samples,
+        bridge.rejected,
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

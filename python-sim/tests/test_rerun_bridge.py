@@ -1,0 +1,126 @@
+"""The rerun bridge turns trace samples and episode events into the documented entities; read
+back with rerun's own reader. Runs in .venv-viz (scripts/test.sh), where rerun-sdk lives."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+from rerun.chunk import RrdReader
+
+from ikq_sim import task_model
+from ikq_sim.proto import correction_pb2, jobs_pb2, scene_pb2, trace_pb2
+from ikq_sim.rerun_bridge import Bridge, Viewers, rrd_path
+from ikq_sim.robot_geometry import RobotGeometry, fixed_environment
+
+RUN, JOB = "unit-run", "middle--ikinqp-rl--n7--e0"
+
+
+def viewers(save):
+    args = argparse.Namespace(spawn=False, serve=False, rerun_connect=[], save=save, viewer_port=0)
+    v = Viewers(args)
+    v.start()
+    return v
+
+
+def start_event() -> bytes:
+    box = scene_pb2.Obstacle(id="red", center_m=[0.0, 0.0, 0.9], half_extents_m=[0.04, 0.04, 0.06])
+    ev = trace_pb2.EpisodeEvent(run=RUN, job_id=JOB)
+    ev.start.CopyFrom(
+        trace_pb2.EpisodeStart(
+            scenario="middle",
+            mode=jobs_pb2.MODE_IKINQP_RL,
+            n_points=7,
+            obstacles=[trace_pb2.EpisodeObstacle(box=box, appear_at_step=5)],
+            target=scene_pb2.Obstacle(
+                id="target", center_m=[-0.2, 0.2, 0.83], half_extents_m=[0.03, 0.03, 0.025]
+            ),
+            goal_m=[-0.2, 0.2, 0.87],
+            buffer_m=0.015,
+            control_dt_s=0.05,
+        )
+    )
+    return ev.SerializeToString()
+
+
+def sample(step: int, hold: bool) -> bytes:
+    q = np.asarray(task_model.INITIAL_Q_RAD) + 0.01 * step
+    return trace_pb2.TraceSample(
+        run=RUN,
+        job_id=JOB,
+        step=step,
+        t_s=0.05 * step,
+        distance_m=0.1 - 0.001 * step,
+        q_rad=q.tolist(),
+        proposed_q_rad=(q + 0.05).tolist(),
+        executed_q_rad=q.tolist(),
+        source=trace_pb2.ACTION_SOURCE_HOLD if hold else trace_pb2.ACTION_SOURCE_CORRECTED,
+        status=correction_pb2.CORRECTION_STATUS_OK,
+        latency_ms=1.5,
+        certificate_m=math.nan if hold else 0.05,
+    ).SerializeToString()
+
+
+def read(path):
+    """Recording ids, {entity: rows on the timelines}, {entity: texts}; static rows (styles,
+    fixed boxes) count as entity "<path>#static"."""
+    rows, texts = {}, {}
+    reader = RrdReader(path)
+    for chunk in reader.store().stream():
+        p = str(chunk.entity_path)
+        k = f"{p}#static" if chunk.is_static else p
+        rows[k] = rows.get(k, 0) + chunk.num_rows
+        batch = chunk.to_record_batch()
+        if "TextDocument:text" in batch.schema.names:
+            col = batch.column(batch.schema.names.index("TextDocument:text")).to_pylist()
+            texts.setdefault(p, []).extend(t[0] for t in col)
+    ids = [e.recording_id for e in reader.recordings() if e.kind == "recording"]
+    return ids, rows, texts
+
+
+def test_an_episode_becomes_series_shapes_and_an_outcome(tmp_path):
+    v = viewers(tmp_path / "run.rrd")
+    bridge = Bridge(RobotGeometry.load(), v.recording, fixed_environment())
+    bridge.handle("event", start_event())
+    for step in range(1, 13):
+        bridge.handle("trace", sample(step, hold=step == 8))
+    end = trace_pb2.EpisodeEvent(run=RUN, job_id=JOB)
+    end.end.CopyFrom(
+        jobs_pb2.EpisodeResult(
+            steps=12, success=True, min_distance_m=0.088, min_distance_pair="peg|table"
+        )
+    )
+    bridge.handle("event", end.SerializeToString())
+    v.close(bridge.recordings.values())
+
+    ids, rows, texts = read(tmp_path / "run.rrd")
+    assert ids == [RUN]
+    e = f"/episodes/{JOB}"
+    for series in ("distance/measured_m", "distance/buffer_m", "corrector/status", "world/arm"):
+        assert rows[f"{e}/{series}"] == 12, series
+    assert rows[f"{e}/distance/certificate_m"] == 11  # not at the held step
+    assert rows[f"{e}/corrector/events"] == 1  # the hold
+    assert rows[f"{e}/world/obstacles"] == 1  # once, when it appears at step 5
+    assert rows[f"{e}/world/fixed#static"] == 1 and rows[f"{e}/world/target#static"] == 1
+    (outcome,) = texts[f"{e}/outcome"]
+    assert "collided: no" in outcome and "success: yes" in outcome and "0.0880 m" in outcome
+    assert bridge.rejected == 0
+
+
+def test_malformed_messages_are_counted_and_dropped(tmp_path):
+    v = viewers(tmp_path / "bad.rrd")
+    bridge = Bridge(RobotGeometry.load(), v.recording, fixed_environment())
+    bridge.handle("trace", b"\xff\x00garbage")
+    short = trace_pb2.TraceSample(run=RUN, job_id=JOB, step=1, q_rad=[0.1, 0.2])
+    bridge.handle("trace", short.SerializeToString())
+    bad_name = trace_pb2.TraceSample(run="a/b", job_id=JOB, step=1, q_rad=[0.0] * 7)
+    bridge.handle("trace", bad_name.SerializeToString())
+    assert bridge.rejected == 3
+    v.close(bridge.recordings.values())
+
+
+def test_later_runs_are_saved_beside_the_first(tmp_path):
+    first = tmp_path / "run.rrd"
+    assert rrd_path(first, "a", first=True) == first
+    assert rrd_path(first, "b", first=False) == tmp_path / "run-b.rrd"
