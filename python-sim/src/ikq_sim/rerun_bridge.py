@@ -130,12 +130,16 @@ class Bridge:
     """Turns decoded messages into rerun logs. `make_recording(run)` returns the rerun
     `RecordingStream` for a run, with its sinks set."""
 
-    def __init__(self, geometry: RobotGeometry, make_recording, fixed_boxes: list[dict]):
+    def __init__(
+        self, geometry: RobotGeometry, make_recording, fixed_boxes: list[dict], follow=True
+    ):
         self.geometry = geometry
+        self.follow = follow  # lay the views out for every new episode, not just the first
         self.make_recording = make_recording
         self.fixed_boxes = fixed_boxes
         self.recordings: dict[str, object] = {}
         self.episodes: dict[tuple[str, str], EpisodeView] = {}
+        self.laid_out: set[str] = set()  # runs whose recording got its blueprint
         self.rejected = 0
 
     def recording(self, run: str):
@@ -172,6 +176,9 @@ class Bridge:
         rec = self.recording(ev.run)
         which = ev.WhichOneof("event")
         if which == "start":
+            if self.follow or ev.run not in self.laid_out:
+                rec.send_blueprint(blueprint(ep.path))
+                self.laid_out.add(ev.run)
             ep.start = ev.start
             s = ev.start
             rec.log(
@@ -273,6 +280,38 @@ class Bridge:
             ep.shown_obstacles = ids
 
 
+def blueprint(episode_path: str):
+    """The layout: one episode's arm and scene in 3D, its distance to collision against the
+    buffer and the corrector's certificate, the correction round trip and status, and its
+    outcome; the time cursor follows the newest data. Every other episode is in the streams
+    panel."""
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.TimeSeriesView(
+                    origin=f"{episode_path}/distance", name="distance to collision (m)"
+                ),
+                rrb.TimeSeriesView(origin=f"{episode_path}/corrector", name="corrector"),
+                rrb.TextDocumentView(origin=f"{episode_path}/outcome", name="outcome"),
+                row_shares=[3, 2, 2],
+            ),
+            rrb.Spatial3DView(
+                origin="/",
+                contents=f"{episode_path}/world/**",
+                name="arm, scene, peg tip",
+                eye_controls=rrb.EyeControls3D(
+                    position=[0.9, -1.1, 1.5], look_target=[-0.15, 0.05, 0.95], eye_up=[0, 0, 1]
+                ),
+            ),
+            column_shares=[2, 3],
+        ),
+        rrb.TimePanel(timeline="step", play_state="following", state="collapsed"),
+        collapse_panels=True,
+    )
+
+
 def rrd_path(save: Path, run: str, first: bool) -> Path:
     """The first run goes to `save`; any later one beside it, named after the run."""
     return save if first else save.with_name(f"{save.stem}-{run}{save.suffix or '.rrd'}")
@@ -367,6 +406,12 @@ def parse_args(argv=None):
     v.add_argument("--grpc-port", type=int, default=9877, help="the served gRPC proxy's port")
     v.add_argument("--bind", default="127.0.0.1", help="address the web viewer listens on")
     v.add_argument("--save", type=Path, default=None, help="record to this .rrd file (headless)")
+    p.add_argument(
+        "--no-follow",
+        dest="follow",
+        action="store_false",
+        help="keep the views on a run's first episode (default: each new episode)",
+    )
     p.add_argument("--urdf", type=Path, default=None, help="robot model (default: the shipped one)")
     p.add_argument(
         "--drain-s", type=float, default=1.0, help="keep receiving this long after a stop signal"
@@ -450,7 +495,7 @@ def main(argv=None) -> int:
         signal.signal(sig, lambda *_: stop.set())
     log.info("listening on %s and %s", trace_key, events_key)
 
-    bridge = Bridge(geometry, viewers.recording, fixed)
+    bridge = Bridge(geometry, viewers.recording, fixed, follow=args.follow)
     deadline = math.inf
     while time.monotonic() < deadline:
         if stop.is_set() and deadline == math.inf:
