@@ -185,7 +185,7 @@ class Worker:
         self.session = session
         self.args = args
         self.policy = NumpyPolicy.load(args.policy)
-        self.world = World(session, args.world or args.worker_id, timeout_s=args.registry_timeout_s)
+        self.world = World(session, args.world, timeout_s=args.registry_timeout_s)
         self._envs: dict[str, object] = {}
 
     def env_for(self, spec: jobs_pb2.JobSpec):
@@ -323,6 +323,12 @@ def parse_args(argv=None):
     p.add_argument("--run", default=None, help="serve only this run (default: any run)")
     p.add_argument("--worker-id", default=None, help="unique id (default: <host>-<pid>)")
     p.add_argument("--world", default=None, help="registry world name (default: the worker id)")
+    p.add_argument(
+        "--world-prefix",
+        default="",
+        help="prepended to the world name (a router's access control may confine a worker "
+        "identity to the worlds '<prefix>*'; see deploy/zenoh/)",
+    )
     p.add_argument("--policy", default=None, help="policy .npz (default: the shipped one)")
     p.add_argument("--max-jobs", type=int, default=0, help="exit after N jobs (0 = no limit)")
     p.add_argument(
@@ -350,8 +356,8 @@ def parse_args(argv=None):
         keys.check_chunk("worker id", args.worker_id)
         if args.run:
             keys.check_chunk("run", args.run)
-        if args.world:
-            keys.check_chunk("world", args.world)
+        args.world = args.world_prefix + (args.world or args.worker_id)
+        keys.check_chunk("world", args.world)
     except ValueError as e:
         p.error(str(e))
     for name in ("corrector_timeout_s", "registry_timeout_s"):

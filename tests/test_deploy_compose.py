@@ -1,0 +1,134 @@
+"""The compose deployment on this machine's Docker engine (deploy/compose.yaml, images from
+deploy/images/build.sh, nothing pulled): the stack with 2 workers runs a 2-episode-per-cell
+experiment to completion; then with 3 workers, one killed (`docker kill`) and one cut off the
+network (`docker network disconnect`) mid-run, the experiment still completes with every
+episode counted exactly once; `docker-compose down` leaves nothing running.
+
+Set IKQ_SKIP_DOCKER=1 to skip on a machine without Docker (CI has it)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from conftest import REPO
+
+pytestmark = pytest.mark.skipif(
+    os.environ.get("IKQ_SKIP_DOCKER") == "1", reason="IKQ_SKIP_DOCKER=1"
+)
+
+PROJECT = "ikqtest"
+COMPOSE = ["docker-compose", "-f", str(REPO / "deploy" / "compose.yaml"), "-p", PROJECT]
+
+
+def sh(cmd, env=None, timeout=600, check=True) -> subprocess.CompletedProcess:
+    out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
+    if check and out.returncode != 0:
+        pytest.fail(f"{' '.join(cmd)} failed ({out.returncode}):\n{out.stderr[-3000:]}")
+    return out
+
+
+def container(service: str, index: int = 1) -> str:
+    return f"{PROJECT}_{service}_{index}"
+
+
+@pytest.fixture(scope="module")
+def stack(tmp_path_factory):
+    sh(["bash", str(REPO / "deploy" / "images" / "build.sh")], timeout=3600)
+    secrets = tmp_path_factory.mktemp("secrets")
+    sh(
+        [
+            sys.executable,
+            str(REPO / "deploy" / "zenoh" / "make_secrets.py"),
+            str(secrets),
+            "--path",
+            "/etc/ikq/zenoh/secrets",
+        ]
+    )
+    results = tmp_path_factory.mktemp("results")
+    env = dict(
+        os.environ,
+        IKQ_SECRETS=str(secrets),
+        IKQ_RESULTS=str(results),
+        IKQ_EXPERIMENTS=str(REPO / "tests" / "fixtures" / "compose"),
+        IKQ_EXPERIMENT="small.toml",
+        IKQ_EPISODES="2",
+        IKQ_ROUTER_PORT="0",
+    )
+    yield env, results
+    sh([*COMPOSE, "down", "-v", "--timeout", "5"], env=env, check=False)
+
+
+def run(env, name: str, workers: int, during=None) -> dict:
+    """One experiment through the stack; `during()` runs once it is under way."""
+    env = dict(env, IKQ_RUN=name)
+    sh([*COMPOSE, "up", "-d", "--scale", f"worker={workers}"], env=env, timeout=900)
+    if during is not None:
+        during()
+    waited = sh(["docker", "wait", container("orchestrator")], timeout=900)
+    code = int(waited.stdout.strip())
+    logs = sh(["docker", "logs", container("orchestrator")], check=False)
+    assert code == 0, logs.stderr[-3000:]
+    return json.loads((Path(env["IKQ_RESULTS"]) / name / "summary.json").read_text())
+
+
+def finished_jobs(name: str) -> int:
+    logs = sh(["docker", "logs", name], check=False)
+    return (logs.stdout + logs.stderr).count("collided=")
+
+
+def wait_until(pred, what: str, timeout_s: float = 300) -> None:
+    t0 = time.monotonic()
+    while not pred():
+        if time.monotonic() - t0 > timeout_s:
+            pytest.fail(f"timed out waiting for {what}")
+        time.sleep(0.5)
+
+
+def check_counts(summary: dict) -> None:
+    cells = summary["cells"]
+    assert len(cells) == 4  # 2 scenarios x (baseline, ikinqp-rl n=3)
+    assert all(c["episodes"] == 2 for c in cells)
+    assert summary["run"]["counted"] == summary["run"]["jobs"] == 8
+    for c in cells:
+        if c["mode"] == "ikinqp-rl":
+            assert c["collisions"] == 0 and c["uncorrected_steps"] == 0
+
+
+def test_compose_runs_scales_and_survives_a_killed_and_a_cut_off_worker(stack):
+    env, results = stack
+    first = run(env, "c1", workers=2)
+    check_counts(first)
+    assert first["run"]["workers"] == 2
+    assert (results / "c1" / "episodes.csv").read_text().count("\n") == 9
+
+    before = {i: finished_jobs(container("worker", i)) for i in (1, 2)}
+
+    def break_two_workers():
+        # both are busy with the new run's episodes when they go
+        wait_until(
+            lambda: all(finished_jobs(container("worker", i)) > before[i] for i in (1, 2)),
+            "workers 1 and 2 to finish an episode of the second run",
+        )
+        sh(["docker", "kill", container("worker", 1)])
+        sh(["docker", "network", "disconnect", f"{PROJECT}_default", container("worker", 2)])
+
+    second = run(env, "c2", workers=3, during=break_two_workers)
+    check_counts(second)
+    with (results / "c2" / "episodes.csv").open() as f:
+        rows = f.read().splitlines()[1:]
+    job_ids = [r.split(",")[0] for r in rows]
+    assert len(job_ids) == 8 and len(set(job_ids)) == 8
+    assert second["run"]["expired_leases"] >= 1, second["run"]
+
+    sh([*COMPOSE, "down", "-v", "--timeout", "5"], env=env)
+    left = sh(["docker", "ps", "-aq", "--filter", f"label=com.docker.compose.project={PROJECT}"])
+    assert left.stdout.strip() == ""
+    # the rerun bridge recorded both runs into the results directory
+    for name in ("c1", "c2"):
+        assert (results / name / "run.rrd").stat().st_size > 10_000
