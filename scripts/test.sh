@@ -17,13 +17,19 @@ else
   cargo test --workspace --no-fail-fast
 fi
 echo "test: ruff"
-.venv/bin/ruff check python-sim tests
-.venv/bin/ruff format --check python-sim tests
+.venv/bin/ruff check python-sim tests deploy scripts
+.venv/bin/ruff format --check python-sim tests deploy scripts
+echo "test: the README's results are what results/ says"
+.venv/bin/python scripts/results.py --check
 echo "test: pytest (python-sim)"
 IKQ_CORRECTOR_BIN="${CARGO_TARGET_DIR:-$PWD/target}/debug/ikq-corrector" .venv/bin/python -m pytest \
   python-sim/tests --ignore=python-sim/tests/test_rerun_bridge.py
 echo "test: pytest (the rerun bridge, in .venv-viz)"
 .venv-viz/bin/python -m pytest python-sim/tests/test_rerun_bridge.py
-echo "test: pytest (end to end, across processes)"
+echo "test: pytest (end to end, across processes; zenohd and the compose stack on Docker)"
+if [[ "${IKQ_SKIP_DOCKER:-0}" != "1" ]] && ! command -v debootstrap >/dev/null 2>&1; then
+  # the images' base (deploy/images/build.sh)
+  apt-get install -y -q debootstrap > /dev/null || { apt-get update -q > /dev/null && apt-get install -y -q debootstrap > /dev/null; }
+fi
 .venv/bin/python -m pytest tests -q
 echo "test: all passed"

@@ -23,6 +23,7 @@ pytestmark = pytest.mark.skipif(
 )
 
 PROJECT = "ikqtest"
+TAG = "e2e-test"
 COMPOSE = ["docker-compose", "-f", str(REPO / "deploy" / "compose.yaml"), "-p", PROJECT]
 
 
@@ -39,7 +40,14 @@ def container(service: str, index: int = 1) -> str:
 
 @pytest.fixture(scope="module")
 def stack(tmp_path_factory):
-    sh(["bash", str(REPO / "deploy" / "images" / "build.sh")], timeout=3600)
+    # debug binaries: the same code without a second cold build; a tag of its own, so the
+    # user's `latest` images stay what they were
+    build_env = dict(
+        os.environ,
+        IKQ_IMAGE_PROFILE=os.environ.get("IKQ_IMAGE_PROFILE", "debug"),
+        IKQ_TAG=TAG,
+    )
+    sh(["bash", str(REPO / "deploy" / "images" / "build.sh")], env=build_env, timeout=3600)
     secrets = tmp_path_factory.mktemp("secrets")
     sh(
         [
@@ -59,6 +67,7 @@ def stack(tmp_path_factory):
         IKQ_EXPERIMENT="small.toml",
         IKQ_EPISODES="2",
         IKQ_ROUTER_PORT="0",
+        IKQ_TAG=TAG,
     )
     yield env, results
     sh([*COMPOSE, "down", "-v", "--timeout", "5"], env=env, check=False)

@@ -142,18 +142,18 @@ def test_a_worker_updates_only_its_own_worlds(router):
 def test_a_worker_cannot_serve_jobs_or_publish_scenes(router):
     cfg, endpoint = router
     worker, orch = session(cfg("worker"), endpoint), session(cfg("orchestrator"), endpoint)
-    corrector = session(cfg("corrector"), endpoint)
+    other, corrector = session(cfg("guest"), endpoint), session(cfg("corrector"), endpoint)
     try:
-        # a worker impersonating the orchestrator: its queryable never sees the results
+        # a worker impersonating the orchestrator: another worker's results never reach it
         key = "ikq/v1/jobs/run1/result"
-        fake = worker.declare_queryable(key, lambda q: q.reply(q.key_expr, b"x"))
-        replies = list(worker.get(key, payload=b"r", timeout=1.0))
-        assert not [r for r in replies if r.ok is not None]
+        fake = worker.declare_queryable(key, lambda q: q.reply(q.key_expr, b"forged"))
+        time.sleep(0.3)
+        assert not [r for r in other.get(key, payload=b"r", timeout=1.0) if r.ok is not None]
         fake.undeclare()
         # the real orchestrator's queryable is reached by the same worker
         real = orch.declare_queryable(key, lambda q: q.reply(q.key_expr, b"ack"))
         time.sleep(0.3)
-        got = [r.ok.payload.to_bytes() for r in worker.get(key, payload=b"r", timeout=2.0) if r.ok]
+        got = [r.ok.payload.to_bytes() for r in other.get(key, payload=b"r", timeout=2.0) if r.ok]
         assert got == [b"ack"]
         real.undeclare()
         # a worker publishing a scene never reaches the corrector's subscription
@@ -165,7 +165,7 @@ def test_a_worker_cannot_serve_jobs_or_publish_scenes(router):
         assert seen == []
         sub.undeclare()
     finally:
-        for s in (worker, orch, corrector):
+        for s in (worker, orch, other, corrector):
             s.close()
 
 

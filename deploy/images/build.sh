@@ -8,13 +8,15 @@
 #   ikq-worker:<tag>       robosuite + mujoco + eclipse-zenoh + the shipped policy (no torch)
 #   ikq-rerun:<tag>        the rerun bridge
 #
-# <tag> is the git revision (`git rev-parse --short HEAD`, "-dirty" with uncommitted changes);
-# each image is also tagged `latest`, which deploy/compose.yaml uses unless IKQ_TAG says
-# otherwise. Rebuilding is incremental: the base is made once, Rust builds are cargo's, and
+# <tag> is the git revision (`git rev-parse --short HEAD`, "-dirty" with uncommitted changes),
+# and each image is also tagged `latest`, which deploy/compose.yaml uses unless IKQ_TAG says
+# otherwise; with IKQ_TAG set, only that tag. Rebuilding is incremental: the base is made once, Rust builds are cargo's, and
 # each image's dependency layer is reused until its requirements change.
 #   IKQ_TAG        override the tag
 #   IKQ_MIRROR     Debian mirror for debootstrap (default http://deb.debian.org/debian)
 #   IKQ_ZENOHD     a zenohd binary to use instead of building one (its version must match)
+#   IKQ_IMAGE_PROFILE  cargo profile of the service binaries: release (default) or debug
+#                  (the CI test uses debug: the same code, without a second cold build)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 export PATH="$HOME/.cargo/bin:$HOME/.local/bin:$PATH"
@@ -43,9 +45,14 @@ if ! docker image inspect "$base" >/dev/null 2>&1; then
   echo "build.sh: imported $base"
 fi
 
-# 2. Binaries: the workspace (release) and zenohd at the same zenoh version.
-echo "build.sh: cargo build --release (workspace)"
-cargo build --quiet --release --workspace
+# 2. Binaries: the workspace and zenohd at the same zenoh version.
+profile="${IKQ_IMAGE_PROFILE:-release}"
+echo "build.sh: cargo build ($profile, workspace)"
+case "$profile" in
+  release) cargo build --quiet --release --workspace ;;
+  debug) cargo build --quiet --workspace ;;
+  *) echo "build.sh: IKQ_IMAGE_PROFILE must be release or debug" >&2; exit 2 ;;
+esac
 zenohd="$(bash deploy/zenoh/zenohd.sh)"
 
 # 3. Python: the messages generated from proto/ (they travel with the package).
@@ -59,10 +66,10 @@ protobuf="$(.venv/bin/python -c 'import google.protobuf as p; print(p.__version_
 stage="deploy/.build"
 rm -rf "$stage"
 mkdir -p "$stage/services/bin" "$stage/python/bin" "$stage/python/ikq/services/ikinqp"
-cp "$target"/release/{ikq-registry,ikq-corrector,ikq-orchestrator,ikq-alive} "$zenohd" \
+cp "$target/$profile"/{ikq-registry,ikq-corrector,ikq-orchestrator,ikq-alive} "$zenohd" \
   "$stage/services/bin/"
 cp -r experiments "$stage/services/experiments"
-cp "$target/release/ikq-alive" "$stage/python/bin/"
+cp "$target/$profile/ikq-alive" "$stage/python/bin/"
 mkdir -p "$stage/python/ca"
 cp /usr/local/share/ca-certificates/*.crt "$stage/python/ca/" 2>/dev/null || true
 tar -c --exclude '__pycache__' --exclude '*.egg-info' --exclude tests python-sim | tar -x -C "$stage/python/ikq/"
@@ -84,10 +91,12 @@ python3 -m pip wheel --quiet --no-deps "evdev==$evdev" -w "$stage/python/wheels"
 
 build() {  # name dockerfile context
   echo "build.sh: $1:$tag"
-  docker build --build-arg "BASE=$base" -t "$1:$tag" -t "$1:latest" \
+  local tags=(-t "$1:$tag")
+  [[ -n "${IKQ_TAG:-}" ]] || tags+=(-t "$1:latest")
+  docker build --build-arg "BASE=$base" "${tags[@]}" \
     -f "deploy/images/$2" "$3" > "$stage/$1.log" 2>&1 || { tail -30 "$stage/$1.log" >&2; exit 1; }
 }
 build ikq-services services.Dockerfile "$stage/services"
 build ikq-worker worker.Dockerfile "$stage/python"
 build ikq-rerun rerun.Dockerfile "$stage/python"
-echo "build.sh: images ikq-services, ikq-worker, ikq-rerun tagged $tag and latest"
+echo "build.sh: images ikq-services, ikq-worker, ikq-rerun tagged $tag${IKQ_TAG:+ only}"

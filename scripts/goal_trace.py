@@ -1,0 +1,98 @@
+"""One episode step by step: where the peg tip is relative to the goal (distance, offset, in
+the success window or not), MuJoCo's clearance and closest pair, and what drove the step (policy,
+corrected point with the corrector's certificate, or hold), every --every steps (--around-min:
+the steps around the closest approach instead). Runs the episode locally (the
+policy, the simulator and `ikq-corrector solve --lines`) with an experiment file's corrector
+parameters, so a cell's failures can be looked at one by one.
+
+    .venv/bin/python scripts/goal_trace.py --scenario far-away --seed 0 --n 7
+    .venv/bin/python scripts/goal_trace.py --scenario far-away --seed 0 --baseline
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+from ikq_sim.corrected import LocalCorrector, find_corrector_binary
+from ikq_sim.env.gym_env import ReachGymEnv
+from ikq_sim.env.scenario import load
+from ikq_sim.policy.numpy_policy import NumpyPolicy
+from ikq_sim.rollout import MeasuredEnv, run_episode
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+class WithParams(LocalCorrector):
+    """The local corrector, every request carrying the experiment's parameter overrides."""
+
+    def __init__(self, binary, params: dict):
+        super().__init__(binary)
+        self.params = params
+
+    def solve(self, request: dict):
+        return super().solve({**request, "params": self.params})
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--scenario", default="far-away")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--n", type=int, default=7, help="points executed per correction")
+    ap.add_argument("--baseline", action="store_true", help="the policy alone")
+    ap.add_argument("--experiment", type=Path, default=REPO / "experiments" / "table1.toml")
+    ap.add_argument("--every", type=int, default=10, help="print every this many steps")
+    ap.add_argument(
+        "--around-min", action="store_true", help="print the 15 steps up to the closest approach"
+    )
+    args = ap.parse_args(argv)
+    params = tomllib.loads(args.experiment.read_text()).get("corrector", {})
+    env = MeasuredEnv(ReachGymEnv(load(args.scenario)))
+    goal = np.asarray(env.sim.scenario.goal_m)
+    rows = []
+
+    def trace(**f):
+        offset = env.sim.peg_tip_m() - goal
+        rows.append(
+            (
+                env.steps,
+                np.linalg.norm(offset),
+                offset,
+                env.sim._check_success(),
+                env.last_distance_m,
+                env.last_pair.split("|")[0].removeprefix("gripper0_right_"),
+                f["source"],
+                f["certificate_m"],
+            )
+        )
+
+    client = None if args.baseline else WithParams(find_corrector_binary(), params)
+    mode = "baseline" if args.baseline else "ikinqp-rl"
+    try:
+        r = run_episode(env, NumpyPolicy.load(None), 0, args.seed, mode, client, args.n, trace)
+    finally:
+        if client is not None:
+            client.close()
+    if args.around_min:
+        i = min(range(len(rows)), key=lambda k: rows[k][4])
+        shown = rows[max(0, i - 14) : i + 1]
+    else:
+        shown = rows[:: args.every] + rows[-1:]
+    print(
+        "step |peg-goal| m  offset x y z (m)        window  clearance m  pair          "
+        "source     certificate m"
+    )
+    for step, d, off, ok, clear, pair, source, cert in shown:
+        print(
+            f"{step:4d} {d:.4f}       {np.array2string(off, precision=3):22s}  {ok!s:6s}  "
+            f"{clear:.4f}       {pair[:12]:12s}  {source:9s}  {cert:.4f}"
+        )
+    print(f"success: {r.success}, collided: {r.collided}, closest: {r.min_distance_m:.4f} m")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
