@@ -204,3 +204,25 @@ def write_experiment(path: Path, **fields) -> Path:
             lines.append(f"{k} = {v}")
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+def orchestrator_run(exp: Path, out: Path, *flags: str, workers: int = 2):
+    """`ikq-orchestrator run` on an experiment file (no progress bar); returns the process."""
+    return subprocess.run(
+        [
+            str(BIN_DIR / "ikq-orchestrator"),
+            "run",
+            "--experiment",
+            str(exp),
+            "--workers",
+            str(workers),
+            "--out",
+            str(out),
+            "--no-progress",
+            *flags,
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )

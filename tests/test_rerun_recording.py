@@ -7,7 +7,7 @@ import csv
 import json
 import subprocess
 
-from conftest import BIN_DIR, FIXTURES, REPO, write_experiment
+from conftest import FIXTURES, REPO, orchestrator_run, write_experiment
 
 VIZ_PYTHON = REPO / ".venv-viz" / "bin" / "python"
 
@@ -23,27 +23,7 @@ def test_a_recorded_run_holds_every_step_the_scene_and_each_outcome(tmp_path):
         n_points=7,
     )
     out, rrd = tmp_path / "out", tmp_path / "run.rrd"
-    proc = subprocess.run(
-        [
-            str(BIN_DIR / "ikq-orchestrator"),
-            "run",
-            "--experiment",
-            str(exp),
-            "--workers",
-            "1",
-            "--run",
-            "rrd-e2e",
-            "--out",
-            str(out),
-            "--rerun-save",
-            str(rrd),
-            "--no-progress",
-        ],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    proc = orchestrator_run(exp, out, "--run", "rrd-e2e", "--rerun-save", str(rrd), workers=1)
     assert proc.returncode == 0, proc.stderr[-3000:]
     with (out / "episodes.csv").open() as f:
         episodes = list(csv.DictReader(f))

@@ -5,10 +5,9 @@ from __future__ import annotations
 
 import csv
 import json
-import subprocess
 import time
 
-from conftest import BIN_DIR, FIXTURES, REPO, Traces, write_experiment
+from conftest import FIXTURES, Traces, orchestrator_run, write_experiment
 from ikq_sim.proto import trace_pb2
 
 CORRECTED_SOURCES = {trace_pb2.ACTION_SOURCE_CORRECTED, trace_pb2.ACTION_SOURCE_HOLD}
@@ -45,23 +44,7 @@ def test_run_with_two_workers_counts_every_cell_exactly_once(tmp_path):
         n_points=7,
     )
     out = tmp_path / "out"
-    proc = subprocess.run(
-        [
-            str(BIN_DIR / "ikq-orchestrator"),
-            "run",
-            "--experiment",
-            str(exp),
-            "--workers",
-            "2",
-            "--out",
-            str(out),
-            "--no-progress",
-        ],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    proc = orchestrator_run(exp, out, workers=2)
     assert proc.returncode == 0, proc.stderr[-3000:]
     summary, rows = read_summary(out)
     cells = {(c["scenario"], c["mode"]): c for c in summary["cells"]}
@@ -99,27 +82,7 @@ def test_the_same_run_through_a_router(tmp_path):
     )
     out = tmp_path / "out"
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    proc = subprocess.run(
-        [
-            str(BIN_DIR / "ikq-orchestrator"),
-            "run",
-            "--experiment",
-            str(exp),
-            "--workers",
-            "1",
-            "--out",
-            str(out),
-            "--no-progress",
-            "--mode",
-            "router",
-            "--listen",
-            endpoint,
-        ],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    proc = orchestrator_run(exp, out, "--mode", "router", "--listen", endpoint, workers=1)
     assert proc.returncode == 0, proc.stderr[-3000:]
     summary, rows = read_summary(out)
     assert [c["episodes"] for c in summary["cells"]] == [1, 1] and len(rows) == 2
