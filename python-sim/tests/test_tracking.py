@@ -60,3 +60,60 @@ def test_pd_points_are_where_mujoco_takes_the_arm(errors):
 
 def test_the_velocity_model_does_not_describe_the_arm(errors):
     assert np.median(errors["velocity"]) > 10 * np.median(errors["pd"]), errors
+
+
+def overshoot_after_hold(brake: bool) -> float:
+    """Drive joints 1, 2 and 4 hard for 6 steps, then hold for 12: how far (rad, max over
+    joints) the arm travels past where the hold began."""
+    env = ReachGymEnv(load("train"))
+    env.reset(seed=3)
+    sim = env.sim
+    push = np.zeros(8)
+    push[[0, 1, 3]] = 1.0
+    push[7] = 1.0
+    for _ in range(6):
+        env.step(push)
+    q_hold = sim.arm_q()
+    worst = 0.0
+    for _ in range(12):
+        env.step(hold_action(q_hold, sim.arm_q(), sim.arm_qd() if brake else None))
+        worst = max(worst, float(np.abs(sim.arm_q() - q_hold).max()))
+    return worst
+
+
+def test_the_hold_brakes_the_arm_harder_than_a_fixed_setpoint():
+    """SAFE-11: a hold takes the momentum out (the set-point leads against the velocity), so the
+    arm stops closer to where the hold began than with a set-point fixed there."""
+    braked, fixed = overshoot_after_hold(True), overshoot_after_hold(False)
+    assert braked < 0.8 * fixed, (braked, fixed)  # measured 0.035 against 0.054 rad
+
+
+class CertifyingClient:
+    """A corrector stand-in: every point stays where the arm is, with a fixed certificate."""
+
+    def __init__(self, env, certificate_m: float):
+        self.env, self.certificate_m, self.calls = env, certificate_m, 0
+
+    def solve(self, request: dict) -> dict:
+        self.calls += 1
+        q = request["q0_rad"]
+        point = {"q_rad": q, "setpoint_rad": q, "min_distance_m": self.certificate_m}
+        return {"status": "ok", "points": [point] * 11, "corrected_steps": 0}
+
+
+@pytest.mark.parametrize("certificate_m, steps_per_call", [(0.0, 7), (10.0, 1)])
+def test_a_segment_stops_when_the_arm_is_closer_than_certified(certificate_m, steps_per_call):
+    """SAFE-12: the corrector's capsules enclose the simulator's geometry, so a measured
+    clearance below a point's certificate means the arm is off its plan: the loop stops the
+    segment there and asks again from the measured state."""
+    from ikq_sim.corrected import run_corrected
+    from ikq_sim.policy.numpy_policy import NumpyPolicy
+    from ikq_sim.rollout import MeasuredEnv
+
+    env = MeasuredEnv(ReachGymEnv(load("train")))
+    obs, _ = env.reset(3)
+    client = CertifyingClient(env, certificate_m)
+    stats = run_corrected(env, NumpyPolicy.load(None), client, 7, obs)
+    assert env.steps == 200
+    assert stats.executed_points == env.steps
+    assert client.calls == -(-env.steps // steps_per_call)

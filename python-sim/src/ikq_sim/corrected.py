@@ -1,8 +1,9 @@
 """iKinQP-RL (the paper's Algorithm 1) on one simulator: propose, correct, execute the first n of
-the m corrected points, stop early when done or close to colliding, ask again.
+the m corrected points, stop early when done, close to colliding, or off the plan (closer than a
+point's certificate), ask again.
 
 The corrector is reached through a client with `solve(request: dict) -> dict | None`; None means
-no answer in time, and the arm then holds its position (never an uncorrected action). This
+no answer in time, and the arm then holds (braking; never an uncorrected action). This
 module ships the local client (`ikq-corrector solve --lines` as a child process); the Zenoh
 client is `ikq_sim.remote.ZenohCorrector`.
 """
@@ -27,10 +28,15 @@ LAST_SAFE_MARGIN_M = 0.01  # q0 becomes q_last_safe when this far beyond the buf
 STOP_MARGIN_M = 0.005  # stop executing a trajectory when MuJoCo's clearance falls this close
 
 
-def hold_action(q_hold: np.ndarray, q_now: np.ndarray) -> np.ndarray:
-    """Hold = the set-point stays where the hold began, so the position controller brakes the
-    arm's momentum (a zero delta would move the set-point with the arm and only damp it)."""
-    arm = np.clip((q_hold - q_now) / task_model.ACTION_SCALE_RAD, -1.0, 1.0)
+HOLD_BRAKE_S = 0.2  # a holding arm's set-point leads against its velocity by this much time
+
+
+def hold_action(q_hold: np.ndarray, q_now: np.ndarray, qd_now: np.ndarray | None = None):
+    """Hold = brake, then stay: the set-point goes back to where the hold began and, while the
+    arm still moves, further against its velocity (up to the controller's per-step reach), so
+    the position controller takes the momentum out instead of letting it carry the arm on."""
+    target = q_hold if qd_now is None else q_hold - HOLD_BRAKE_S * np.asarray(qd_now)
+    arm = np.clip((target - q_now) / task_model.ACTION_SCALE_RAD, -1.0, 1.0)
     return np.r_[arm, 1.0]
 
 
@@ -144,7 +150,9 @@ def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> 
         if reply is None or reply.get("status") == "rejected" or len(reply["points"]) < 2:
             stats.held += 1
             q_hold = q0 if q_hold is None else q_hold
-            obs, _, terminated, truncated, _ = env.step(hold_action(q_hold, sim.arm_q()))
+            obs, _, terminated, truncated, _ = env.step(
+                hold_action(q_hold, sim.arm_q(), sim.arm_qd())
+            )
             done = terminated or truncated
             if trace is not None:
                 trace(
@@ -183,6 +191,13 @@ def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> 
                     certificate_m=point["min_distance_m"],
                     scene_version=reply.get("scene_version", 0),
                 )
-            if done or env.last_distance_m < BUFFER_M + STOP_MARGIN_M:
+            # Stop and re-plan from the measured state when close to colliding, or when the arm
+            # is closer than the point's certificate: the corrector's capsules enclose the
+            # simulator's geometry, so that only happens when the arm is off its plan.
+            if (
+                done
+                or env.last_distance_m < BUFFER_M + STOP_MARGIN_M
+                or env.last_distance_m < point["min_distance_m"]
+            ):
                 break
     return stats
