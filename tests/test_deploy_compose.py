@@ -138,6 +138,24 @@ def test_compose_runs_scales_and_survives_a_killed_and_a_cut_off_worker(stack):
     sh([*COMPOSE, "down", "-v", "--timeout", "5"], env=env)
     left = sh(["docker", "ps", "-aq", "--filter", f"label=com.docker.compose.project={PROJECT}"])
     assert left.stdout.strip() == ""
-    # the rerun bridge recorded both runs into the results directory
-    for name in ("c1", "c2"):
-        assert (results / name / "run.rrd").stat().st_size > 10_000
+    # the rerun bridge recorded both runs into the results directory: every step of every
+    # episode (more in the second run, where the lost workers' episodes ran twice)
+    for name, exact in (("c1", True), ("c2", False)):
+        got = json.loads(
+            sh(
+                [
+                    str(REPO / ".venv-viz" / "bin" / "python"),
+                    str(REPO / "tests" / "tools" / "rrd_contents.py"),
+                    str(results / name / "run.rrd"),
+                ]
+            ).stdout
+        )
+        assert got["recordings"] == [name]
+        with (results / name / "episodes.csv").open() as f:
+            header, *lines = f.read().splitlines()
+        cols = header.split(",")
+        for line in lines:
+            row = dict(zip(cols, line.split(","), strict=False))
+            rows = got["rows"].get(f"/episodes/{row['job_id']}/distance/measured_m", 0)
+            steps = int(row["steps"])
+            assert rows == steps if exact else rows >= steps, (name, row["job_id"], rows, steps)

@@ -139,6 +139,36 @@ def test_a_worker_updates_only_its_own_worlds(router):
         guest.close()
 
 
+def test_publications_reach_their_readers(router):
+    """What each service publishes reaches the service that reads it through the router (the
+    access control lets a publisher learn of its subscribers): a worker's traces and episode
+    events reach the rerun bridge, the registry's scenes reach the corrector."""
+    cfg, endpoint = router
+    worker, rerun = session(cfg("worker"), endpoint), session(cfg("rerun"), endpoint)
+    corrector = session(cfg("corrector"), endpoint)
+    try:
+        traces, scenes = [], []
+        subs = [
+            rerun.declare_subscriber("ikq/v1/trace/**", lambda s: traces.append(s)),
+            rerun.declare_subscriber("ikq/v1/episode/**", lambda s: traces.append(s)),
+            corrector.declare_subscriber("ikq/v1/scene/*", lambda s: scenes.append(s)),
+        ]
+        time.sleep(0.5)
+        pub = worker.declare_publisher("ikq/v1/trace/run1/job1")
+        for _ in range(20):
+            pub.put(b"sample")
+        worker.put("ikq/v1/episode/run1/job1", b"end")
+        assert update_ok(worker, "worker-host1-7")  # the registry publishes the new scene
+        wait_for(lambda: len(traces) == 21, "21 trace messages at the bridge")
+        wait_for(lambda: len(scenes) >= 1, "the scene publication at the corrector")
+        assert str(scenes[0].key_expr) == "ikq/v1/scene/worker-host1-7"
+        for sub in subs:
+            sub.undeclare()
+    finally:
+        for s in (worker, rerun, corrector):
+            s.close()
+
+
 def test_a_worker_cannot_serve_jobs_or_publish_scenes(router):
     cfg, endpoint = router
     worker, orch = session(cfg("worker"), endpoint), session(cfg("orchestrator"), endpoint)

@@ -160,3 +160,24 @@ def test_an_obstacle_appearing_mid_episode_reaches_the_next_correction(system, t
     after = [s for s in corrected if s.step > 38]
     assert len(before) == 1 and after
     assert all(s.scene_version > max(before) for s in after)
+
+
+def test_leases_shorter_than_an_episode_are_kept_alive_by_renewals(tmp_path):
+    """A worker renews its lease every third of lease_s while it runs the episode: with 1 s
+    leases and episodes of several seconds, no lease expires and nothing runs twice."""
+    exp = write_experiment(
+        tmp_path / "exp.toml",
+        name="renew",
+        episodes=4,
+        lease_s=1,
+        modes=["ikinqp-rl"],
+        scenarios=["far-away"],
+        n_points=3,
+    )
+    out = tmp_path / "out"
+    # two workers: an idle one would be handed the other's job if its lease expired
+    proc = orchestrator_run(exp, out, workers=2)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary, rows = read_summary(out)
+    assert all(float(r["wall_s"]) > 1.5 for r in rows), [r["wall_s"] for r in rows]
+    assert summary["run"]["expired_leases"] == 0 and summary["run"]["duplicate_results"] == 0

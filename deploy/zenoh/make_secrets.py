@@ -65,10 +65,13 @@ def rules_for(identity: str, worker: bool) -> list[dict]:
         world = f"{R}/registry/{identity}-$*/update"
         queries = [f"{R}/jobs/*/lease", f"{R}/jobs/*/renew", f"{R}/jobs/*/result"]
         queries += [f"{R}/corrector/correct", world]
+        traces = [f"{R}/trace/**", f"{R}/episode/**"]
         return [
             rule(f"{identity}-asks", ["query"], "ingress", queries),
-            rule(f"{identity}-answers", ["reply"], "egress", queries),
-            rule(f"{identity}-traces", ["put"], "ingress", [f"{R}/trace/**", f"{R}/episode/**"]),
+            rule(f"{identity}-answers", ["reply", "declare_queryable"], "egress", queries),
+            rule(f"{identity}-traces", ["put"], "ingress", traces),
+            # a publisher sends only once it knows a subscriber exists
+            rule(f"{identity}-trace-readers", ["declare_subscriber"], "egress", traces),
             rule(f"{identity}-alive", ["liveliness_token"], "ingress", [f"{R}/alive/worker/*"]),
         ]
     served = {
@@ -83,13 +86,21 @@ def rules_for(identity: str, worker: bool) -> list[dict]:
             rule(f"{identity}-asked", ["query"], "egress", served),
         ]
     if identity == "registry":
-        out.append(rule("registry-publishes", ["put"], "ingress", [f"{R}/scene/*"]))
+        out += [
+            rule("registry-publishes", ["put"], "ingress", [f"{R}/scene/*"]),
+            rule("registry-scene-readers", ["declare_subscriber"], "egress", [f"{R}/scene/*"]),
+        ]
     if identity == "corrector":
         out += [
             rule("corrector-reads", ["declare_subscriber"], "ingress", [f"{R}/scene/*"]),
             rule("corrector-receives", ["put"], "egress", [f"{R}/scene/*"]),
             rule("corrector-snapshots", ["query"], "ingress", [f"{R}/registry/*/snapshot"]),
-            rule("corrector-snapshot-replies", ["reply"], "egress", [f"{R}/registry/*/snapshot"]),
+            rule(
+                "corrector-snapshot-replies",
+                ["reply", "declare_queryable"],
+                "egress",
+                [f"{R}/registry/*/snapshot"],
+            ),
         ]
     if identity == "rerun":
         traces = [f"{R}/trace/**", f"{R}/episode/**"]

@@ -131,7 +131,7 @@ class LeaseKeeper(threading.Thread):
 
     def __init__(self, session, run: str, lease: jobs_pb2.Lease, worker_id: str):
         super().__init__(daemon=True)
-        self.session, self.run, self.lease, self.worker_id = session, run, lease, worker_id
+        self.session, self.run_name, self.lease, self.worker_id = session, run, lease, worker_id
         self.stopped = threading.Event()
 
     def run(self) -> None:
@@ -141,7 +141,7 @@ class LeaseKeeper(threading.Thread):
             try:
                 query(
                     self.session,
-                    keys.job_renew(self.run),
+                    keys.job_renew(self.run_name),
                     req.SerializeToString(),
                     jobs_pb2.RenewReply,
                     2.0,
