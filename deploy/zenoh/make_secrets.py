@@ -140,6 +140,16 @@ def write(path: Path, doc: dict, comment: str) -> None:
     )
 
 
+def tls_link(seen: Path, name: str, side: str) -> dict:
+    """zenoh's `transport/link/tls` for `name`'s certificate on the `listen` or `connect` side."""
+    return {
+        "root_ca_certificate": str(seen / "ca.pem"),
+        "enable_mtls": True,
+        f"{side}_private_key": str(seen / f"{name}-key.pem"),
+        f"{side}_certificate": str(seen / f"{name}.pem"),
+    }
+
+
 def openssl(*args: str) -> None:
     subprocess.run(["openssl", *args], check=True, capture_output=True)
 
@@ -240,28 +250,13 @@ def main(argv=None) -> int:
     )
     if not args.no_tls:
         certificates(out, identities)
-        tls = lambda name, listen: {  # noqa: E731
-            "root_ca_certificate": str(seen / "ca.pem"),
-            "enable_mtls": True,
-            **(
-                {
-                    "listen_private_key": str(seen / f"{name}-key.pem"),
-                    "listen_certificate": str(seen / f"{name}.pem"),
-                }
-                if listen
-                else {
-                    "connect_private_key": str(seen / f"{name}-key.pem"),
-                    "connect_certificate": str(seen / f"{name}.pem"),
-                }
-            ),
-        }
         write(
             out / "router-tls.json5",
             {
                 "mode": "router",
                 "listen": {"endpoints": [args.tls_listen]},
                 "scouting": scouting,
-                "transport": {"link": {"tls": tls("router", True)}},
+                "transport": {"link": {"tls": tls_link(seen, "router", "listen")}},
                 "access_control": access_control(
                     identities, set(args.workers), "cert_common_names"
                 ),
@@ -271,7 +266,7 @@ def main(argv=None) -> int:
         for i in identities:
             write(
                 out / f"client-{i}-tls.json5",
-                {"transport": {"link": {"tls": tls(i, False)}}},
+                {"transport": {"link": {"tls": tls_link(seen, i, "connect")}}},
                 f"zenoh client identity '{i}' (mutual TLS) for the ikq router",
             )
     print(f"make_secrets.py: {len(identities)} identities in {out}")

@@ -7,11 +7,10 @@ import argparse
 import math
 
 import numpy as np
-from rerun.chunk import RrdReader
 
 from ikq_sim import task_model
 from ikq_sim.proto import correction_pb2, jobs_pb2, scene_pb2, trace_pb2
-from ikq_sim.rerun_bridge import Bridge, Viewers, rrd_path
+from ikq_sim.rerun_bridge import Bridge, Viewers, rrd_contents, rrd_path
 from ikq_sim.robot_geometry import RobotGeometry, fixed_environment
 
 RUN, JOB = "unit-run", "middle--ikinqp-rl--n7--e0"
@@ -62,23 +61,6 @@ def sample(step: int, hold: bool) -> bytes:
     ).SerializeToString()
 
 
-def read(path):
-    """Recording ids, {entity: rows on the timelines}, {entity: texts}; static rows (styles,
-    fixed boxes) count as entity "<path>#static"."""
-    rows, texts = {}, {}
-    reader = RrdReader(path)
-    for chunk in reader.store().stream():
-        p = str(chunk.entity_path)
-        k = f"{p}#static" if chunk.is_static else p
-        rows[k] = rows.get(k, 0) + chunk.num_rows
-        batch = chunk.to_record_batch()
-        if "TextDocument:text" in batch.schema.names:
-            col = batch.column(batch.schema.names.index("TextDocument:text")).to_pylist()
-            texts.setdefault(p, []).extend(t[0] for t in col)
-    ids = [e.recording_id for e in reader.recordings() if e.kind == "recording"]
-    return ids, rows, texts
-
-
 def test_an_episode_becomes_series_shapes_and_an_outcome(tmp_path):
     v = viewers(tmp_path / "run.rrd")
     bridge = Bridge(RobotGeometry.load(), v.recording, fixed_environment())
@@ -94,8 +76,9 @@ def test_an_episode_becomes_series_shapes_and_an_outcome(tmp_path):
     bridge.handle("event", end.SerializeToString())
     v.close(bridge.recordings.values())
 
-    ids, rows, texts = read(tmp_path / "run.rrd")
-    assert ids == [RUN]
+    got = rrd_contents(tmp_path / "run.rrd")
+    rows, texts = got["rows"], got["texts"]
+    assert got["recordings"] == [RUN]
     e = f"/episodes/{JOB}"
     for series in ("distance/measured_m", "distance/buffer_m", "corrector/status", "world/arm"):
         assert rows[f"{e}/{series}"] == 12, series

@@ -52,6 +52,12 @@ from ikq_sim.net import add_zenoh_args, instance_id, open_session
 from ikq_sim.proto import correction_pb2, jobs_pb2, trace_pb2
 from ikq_sim.robot_geometry import RobotGeometry, fixed_environment
 
+try:
+    import rerun as rr
+    import rerun.blueprint as rrb
+except ImportError:  # the workers' venv: main() says where the bridge runs
+    rr = rrb = None
+
 log = logging.getLogger("ikq-rerun")
 
 APP_ID = "ikq-rerun"
@@ -170,8 +176,6 @@ class Bridge:
             log.warning("ignored a malformed %s message: %s", kind, e)
 
     def on_event(self, ev: trace_pb2.EpisodeEvent) -> None:
-        import rerun as rr
-
         ep = self.episode(ev.run, ev.job_id)
         rec = self.recording(ev.run)
         which = ev.WhichOneof("event")
@@ -216,8 +220,6 @@ class Bridge:
             rec.log(f"{ep.path}/outcome", rr.TextDocument(outcome_text(ev.job_id, ev.end)))
 
     def on_sample(self, s: trace_pb2.TraceSample) -> None:
-        import rerun as rr
-
         ep = self.episode(s.run, s.job_id)
         rec = self.recording(s.run)
         if len(s.q_rad) != len(self.geometry.arm_joints):
@@ -243,7 +245,8 @@ class Bridge:
                 f"{p}/corrector/events",
                 rr.TextLog(f"step {s.step}: {STATUS_NAMES[code]}", level="WARN"),
             )
-        caps = self.geometry.world_capsules(s.q_rad)
+        poses = self.geometry.link_poses(s.q_rad)
+        caps = self.geometry.world_capsules(poses=poses)
         rec.log(
             f"{p}/world/arm",
             rr.Capsules3D(
@@ -254,7 +257,7 @@ class Bridge:
                 colors=ORANGE if code == STATUS_HOLD else BLUE,
             ),
         )
-        tip = self.geometry.peg_tip_m(s.q_rad)
+        tip = self.geometry.peg_tip_m(poses=poses)
         ep.peg_path.append(tip)
         rec.log(f"{p}/world/peg_path", rr.LineStrips3D([np.asarray(ep.peg_path)], colors=BLUE))
         for name, q, color in (
@@ -268,8 +271,6 @@ class Bridge:
                 )
 
     def show_obstacles(self, rec, ep: EpisodeView, step: int) -> None:
-        import rerun as rr
-
         present = [o.box for o in ep.start.obstacles if o.appear_at_step <= step]
         ids = tuple(o.id for o in present)
         if ids != ep.shown_obstacles and present:
@@ -285,8 +286,6 @@ def blueprint(episode_path: str):
     buffer and the corrector's certificate, the correction round trip and status, and its
     outcome; the time cursor follows the newest data. Every other episode is in the streams
     panel."""
-    import rerun.blueprint as rrb
-
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
@@ -312,6 +311,32 @@ def blueprint(episode_path: str):
     )
 
 
+def rrd_contents(path: str | Path) -> dict:
+    """What an .rrd file holds, read with rerun's own reader: its recording ids, rows per entity
+    on the timelines (static rows, such as styles and fixed boxes, under "<path>#static"), each
+    entity's timelines, and the text of every TextDocument."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(str(path))
+    out = {
+        "recordings": [e.recording_id for e in reader.recordings() if e.kind == "recording"],
+        "rows": {},
+        "texts": {},
+        "timelines": {},
+    }
+    for chunk in reader.store().stream():
+        entity = str(chunk.entity_path)
+        key = f"{entity}#static" if chunk.is_static else entity
+        out["rows"][key] = out["rows"].get(key, 0) + chunk.num_rows
+        seen = set(out["timelines"].get(entity, [])) | set(chunk.timeline_names)
+        out["timelines"][entity] = sorted(seen)
+        batch = chunk.to_record_batch()
+        if "TextDocument:text" in batch.schema.names:
+            texts = batch.column(batch.schema.names.index("TextDocument:text")).to_pylist()
+            out["texts"].setdefault(entity, []).extend(t[0] for t in texts if t)
+    return out
+
+
 def rrd_path(save: Path, run: str, first: bool) -> Path:
     """The first run goes to `save`; any later one beside it, named after the run."""
     return save if first else save.with_name(f"{save.stem}-{run}{save.suffix or '.rrd'}")
@@ -327,8 +352,6 @@ class Viewers:
         self.saved: list[Path] = []
 
     def start(self) -> None:
-        import rerun as rr
-
         a = self.args
         if a.spawn:
             rr.spawn(port=a.viewer_port, connect=False)
@@ -356,8 +379,6 @@ class Viewers:
         self.urls.extend(a.rerun_connect)
 
     def recording(self, run: str):
-        import rerun as rr
-
         rec = rr.RecordingStream(APP_ID, recording_id=run)
         sinks = [rr.GrpcSink(u) for u in self.urls]
         if self.args.save:
@@ -454,9 +475,7 @@ def main(argv=None) -> int:
         format="%(asctime)s %(levelname)s ikq-rerun: %(message)s",
         stream=sys.stderr,
     )
-    try:
-        import rerun  # noqa: F401
-    except ImportError:
+    if rr is None:
         print(
             "ikq-rerun: rerun-sdk is not installed here; run .venv-viz/bin/ikq-rerun "
             "(scripts/setup.sh makes it) or install python-sim/viz-requirements.txt",

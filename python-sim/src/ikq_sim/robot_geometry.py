@@ -164,8 +164,9 @@ class RobotGeometry:
             poses[j.child] = (p, r)
         return poses
 
-    def world_capsules(self, q_rad) -> WorldCapsules:
-        poses = self.link_poses(q_rad)
+    def world_capsules(self, q_rad=None, poses=None) -> WorldCapsules:
+        """At joint positions `q_rad`, or from `link_poses` already computed."""
+        poses = poses if poses is not None else self.link_poses(q_rad)
         starts, quats = [], []
         for c in self.capsules:
             p, r = poses[c.link]
@@ -180,9 +181,9 @@ class RobotGeometry:
             radius_m=np.asarray([c.radius_m for c in self.capsules]),
         )
 
-    def peg_tip_m(self, q_rad) -> np.ndarray:
-        """The held peg's far tip in the world frame."""
-        p, r = self.link_poses(q_rad)["eef"]
+    def peg_tip_m(self, q_rad=None, poses=None) -> np.ndarray:
+        """The held peg's far tip in the world frame (at `q_rad`, or from `link_poses`)."""
+        p, r = (poses if poses is not None else self.link_poses(q_rad))["eef"]
         return p + r @ task_model.peg_tip_local_m()
 
 

@@ -19,14 +19,15 @@ import sys
 import threading
 import time
 import tomllib
+from dataclasses import asdict
 
 import numpy as np
 import zenoh
 
 from ikq_sim import keys
 from ikq_sim.net import add_zenoh_args, instance_id, open_session
-from ikq_sim.proto import correction_pb2, jobs_pb2, scene_pb2, trace_pb2
-from ikq_sim.remote import ServiceError, World, ZenohCorrector, query
+from ikq_sim.proto import correction_pb2, jobs_pb2, trace_pb2
+from ikq_sim.remote import ServiceError, World, ZenohCorrector, obstacle_message, query
 
 log = logging.getLogger("ikq-worker")
 
@@ -77,15 +78,6 @@ class TraceSink:
         self.publisher.undeclare()
 
 
-def obstacle_message(box) -> scene_pb2.Obstacle:
-    return scene_pb2.Obstacle(
-        id=box.id,
-        center_m=list(box.center_m),
-        half_extents_m=list(box.half_extents_m),
-        quat_wxyz=list(box.quat_wxyz),
-    )
-
-
 def episode_start(spec: jobs_pb2.JobSpec, env) -> trace_pb2.EpisodeStart:
     """What a viewer needs to draw the episode: its scene, goal and buffer."""
     from ikq_sim.corrected import BUFFER_M
@@ -98,10 +90,12 @@ def episode_start(spec: jobs_pb2.JobSpec, env) -> trace_pb2.EpisodeStart:
         episode=spec.episode,
         seed=spec.seed,
         obstacles=[
-            trace_pb2.EpisodeObstacle(box=obstacle_message(o), appear_at_step=o.appear_at_step)
+            trace_pb2.EpisodeObstacle(
+                box=obstacle_message(asdict(o)), appear_at_step=o.appear_at_step
+            )
             for o in scenario.obstacles
         ],
-        target=obstacle_message(scenario.target),
+        target=obstacle_message(asdict(scenario.target)),
         goal_m=list(scenario.goal_m),
         buffer_m=spec.params.buffer_m if spec.params.HasField("buffer_m") else BUFFER_M,
         control_dt_s=env.sim.control_timestep,
