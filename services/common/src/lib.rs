@@ -168,6 +168,19 @@ pub fn payload(query: &Query) -> Vec<u8> {
         .unwrap_or_default()
 }
 
+/// The query's payload bytes, refused (`INVALID_ARGUMENT`, field `payload`) above `max_bytes`.
+pub fn bounded_payload(query: &Query, max_bytes: usize) -> Result<Vec<u8>, ikq_proto::Error> {
+    let len = query.payload().map_or(0, zenoh::bytes::ZBytes::len);
+    if len > max_bytes {
+        return Err(ikq_proto::Error::new(
+            ikq_proto::ErrorCode::InvalidArgument,
+            "payload",
+            format!("{len} bytes is more than the {max_bytes} this query takes"),
+        ));
+    }
+    Ok(payload(query))
+}
+
 /// Wait for Ctrl-C or SIGTERM.
 pub async fn shutdown_signal() {
     #[cfg(unix)]

@@ -4,9 +4,11 @@
 //! "q_last_safe_rad": [7] (optional), "params": {...} (optional)}`. See the README for the
 //! reply schema and a worked example.
 
+pub mod cache;
+pub mod pool;
 pub mod serve;
 
-use ikinqp::{Correction, JointVector, Params, Point, Request, Scene};
+use ikinqp::{Correction, Corrector, JointVector, Params, Point, Request, Scene};
 use serde::{Deserialize, Serialize};
 
 /// The JSON request as sent by a user or a worker.
@@ -124,6 +126,68 @@ pub fn to_request(raw: &SolveRequest) -> Result<Request, String> {
         params: raw.params.clone(),
     };
     Ok(req)
+}
+
+/// The default bound on one request's work (`Corrector::work_units`): 256 obstacles at the
+/// default 10 steps and 4 halvings are about 170 000 units; a 200-step request with many
+/// obstacles and 10 halvings is refused.
+pub const MAX_WORK_UNITS: u64 = 1_000_000;
+
+/// Refuse a request whose work exceeds `max_units` (SEC-3), naming what to lower.
+pub fn check_work(
+    corrector: &Corrector,
+    req: &Request,
+    max_units: u64,
+) -> Result<(), (&'static str, String)> {
+    let units = corrector.work_units(req);
+    if units <= max_units {
+        return Ok(());
+    }
+    Err((
+        "params",
+        format!(
+            "the request needs {units} work units (steps {} x attempts {} x pairs for {} obstacles), more than the {max_units} allowed; lower t1_s/dt_s, max_shrinks or the obstacle count",
+            req.params.steps(),
+            req.params.max_shrinks + 1,
+            req.obstacles.len()
+        ),
+    ))
+}
+
+/// Lock a mutex, also if a panicking thread poisoned it (the data are plain values).
+pub fn lock<T>(m: &std::sync::Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// The defaults and the allowed range of every parameter, as `ikq-corrector params` prints
+/// them.
+pub fn params_document() -> serde_json::Value {
+    let ranges: Vec<_> = ikinqp::params::RANGES
+        .iter()
+        .chain([&ikinqp::params::QD1_RANGE])
+        .map(|r| {
+            serde_json::json!({
+                "field": r.field,
+                "min": r.min,
+                "min_exclusive": r.min_open,
+                "max": r.max,
+                "unit": r.unit,
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "defaults": Params::default(),
+        "ranges": ranges,
+        "also": {
+            "steps": format!("t1_s / dt_s is a whole number in 1..={}", ikinqp::params::MAX_STEPS),
+            "influence_m": "> buffer_m + linearization_margin_m + tracking_margin_m",
+            "tracking_model": ["velocity", "pd"],
+            "obstacles": format!("at most {}; half-extents in (0, {}] m, centres in [-{}, {}] m", ikinqp::scene::MAX_OBSTACLES, ikinqp::scene::MAX_HALF_EXTENT_M, ikinqp::scene::MAX_ABS_CENTER_M, ikinqp::scene::MAX_ABS_CENTER_M),
+            "q_rad": format!("|q| <= {} rad; q0 within the joint range +- {} rad", ikinqp::correct::MAX_ABS_JOINT_RAD, ikinqp::correct::START_LIMIT_TOLERANCE_RAD),
+            "qd0_rad_s": format!("|qd0| <= {} x the joint's velocity limit", ikinqp::correct::START_VELOCITY_FACTOR),
+            "work_units": format!("steps x attempts x pairs <= {MAX_WORK_UNITS} (serve: max_work_units)"),
+        },
+    })
 }
 
 /// Nearest-rank percentile of sorted samples.

@@ -9,7 +9,10 @@ use clap::{Parser, Subcommand};
 use ikinqp::kinematics::forward;
 use ikinqp::{Corrector, RobotModel};
 use ikq_corrector::serve::ServeConfig;
-use ikq_corrector::{SolveReply, parse_joint_list, parse_request, percentile};
+use ikq_corrector::{
+    MAX_WORK_UNITS, SolveReply, check_work, params_document, parse_joint_list, parse_request,
+    percentile,
+};
 use serde_json::json;
 
 #[derive(Parser)]
@@ -43,7 +46,9 @@ enum Command {
     /// Serve corrections over Zenoh on ikq/v1/corrector/correct (CorrectionRequest ->
     /// CorrectionReply), reading each world's obstacles from the registry.
     Serve {
-        /// Config file (TOML): `registry_timeout_s`, `metrics_interval_s`.
+        /// Config file (TOML): `registry_timeout_s`, `metrics_interval_s`, `solve_threads`,
+        /// `queue_capacity`, `max_in_flight`, `deadline_s`, `max_work_units`, `watchdog_s`,
+        /// `cache_max_worlds`, `cache_idle_s` (see the README's corrector section).
         #[arg(long, value_name = "FILE")]
         config: Option<PathBuf>,
         /// How long to wait for the registry on a scene-cache miss (overrides the config).
@@ -52,6 +57,8 @@ enum Command {
         #[command(flatten)]
         zenoh: ikq_common::ZenohArgs,
     },
+    /// Print the parameters' defaults and allowed ranges (JSON): what a request may set.
+    Params,
     /// Print the world pose of every link and collision shape at a configuration.
     Fk {
         /// Seven joint angles in radians, comma-separated.
@@ -93,7 +100,7 @@ fn solve(corrector: &Corrector, request: Option<PathBuf>, repeat: u32) -> ExitCo
         Ok(t) => t,
         Err(e) => return reject(e),
     };
-    let req = match parse_request(&text) {
+    let req = match parse_request(&text).and_then(|r| checked(corrector, r)) {
         Ok(r) => r,
         Err(e) => return reject(e),
     };
@@ -101,7 +108,7 @@ fn solve(corrector: &Corrector, request: Option<PathBuf>, repeat: u32) -> ExitCo
     let mut last = None;
     for _ in 0..repeat {
         let t0 = Instant::now();
-        let result = corrector.correct(&req);
+        let result = guarded_correct(corrector, &req);
         samples_us.push(t0.elapsed().as_secs_f64() * 1e6);
         last = Some(result);
     }
@@ -110,7 +117,7 @@ fn solve(corrector: &Corrector, request: Option<PathBuf>, repeat: u32) -> ExitCo
     };
     let reply = match result {
         Ok(c) => SolveReply::from_correction(c, samples_us[samples_us.len() - 1]),
-        Err(e) => return reject(e.to_string()),
+        Err(e) => return reject(e),
     };
     if repeat > 1 {
         samples_us.sort_by(f64::total_cmp);
@@ -126,17 +133,30 @@ fn solve(corrector: &Corrector, request: Option<PathBuf>, repeat: u32) -> ExitCo
     ExitCode::SUCCESS
 }
 
+/// The work budget (SEC-3), as for the service.
+fn checked(corrector: &Corrector, req: ikinqp::Request) -> Result<ikinqp::Request, String> {
+    check_work(corrector, &req, MAX_WORK_UNITS)
+        .map(|()| req)
+        .map_err(|(field, why)| format!("invalid {field}: {why}"))
+}
+
+/// A correction; a panic becomes a rejection (SAFE-7).
+fn guarded_correct(corrector: &Corrector, req: &ikinqp::Request) -> Result<ikinqp::Correction, String> {
+    ikq_corrector::pool::guarded(|| corrector.correct(req).map_err(ikq_corrector::pool::from_lib))
+        .map_err(|e| e.to_string())
+}
+
 fn solve_one(corrector: &Corrector, line: &str) -> SolveReply {
-    let req = match parse_request(line) {
+    let req = match parse_request(line).and_then(|r| checked(corrector, r)) {
         Ok(r) => r,
         Err(e) => return SolveReply::rejected(e),
     };
     let t0 = Instant::now();
-    let result = corrector.correct(&req);
+    let result = guarded_correct(corrector, &req);
     let us = t0.elapsed().as_secs_f64() * 1e6;
     match result {
         Ok(c) => SolveReply::from_correction(c, us),
-        Err(e) => SolveReply::rejected(e.to_string()),
+        Err(e) => SolveReply::rejected(e),
     }
 }
 
@@ -215,6 +235,10 @@ fn main() -> ExitCode {
             request, repeat, ..
         } => solve(&corrector, request, repeat),
         Command::Fk { q_rad } => fk(&corrector, &q_rad),
+        Command::Params => {
+            print_json(&params_document());
+            ExitCode::SUCCESS
+        }
         Command::Serve {
             config,
             registry_timeout_s,
@@ -241,18 +265,17 @@ fn serve(
     if let Some(t) = registry_timeout_s {
         config.registry_timeout_s = t;
     }
-    if !(config.registry_timeout_s.is_finite() && config.registry_timeout_s > 0.0) {
-        anyhow::bail!(
-            "registry_timeout_s must be > 0, got {}",
-            config.registry_timeout_s
-        );
-    }
+    config.validate()?;
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
         .build()?;
-    runtime.block_on(async {
+    let served = runtime.block_on(async {
         let session = zenoh.open().await?;
         ikq_corrector::serve::serve(session, corrector, config, ikq_common::shutdown_signal()).await
-    })
+    });
+    // SIGTERM stops the process within a second whatever a solver thread is doing: the solver
+    // threads are not the runtime's and end with the process.
+    runtime.shutdown_timeout(std::time::Duration::from_millis(500));
+    served
 }

@@ -4,10 +4,13 @@
 //! corrector answers from exactly that version: from its cache (kept fresh by the registry's
 //! publications) or, on a miss, from a snapshot it asks the registry for. If the registry has
 //! another version, or none, or does not answer, the request gets a typed error and no
-//! trajectory; the worker holds and publishes again. Requests are handled concurrently; a bad
-//! one gets a typed error and nothing else changes.
+//! trajectory; the worker holds and publishes again.
+//!
+//! Hostile or mistaken requests cannot take the service down (SEC-1..SEC-5): payloads are
+//! bounded, parameters and geometry range-checked, each request's work is bounded before it is
+//! solved, solves run on their own threads behind a bounded queue with a deadline, panics are
+//! answered `INTERNAL`, and the liveliness token is withdrawn while solves stop finishing.
 
-use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -16,11 +19,21 @@ use ikinqp::{Corrector, Request};
 use ikq_common::convert::{
     invalid, joints, obstacle_from_proto, params_from_proto, reply_from_correction, validate,
 };
-use ikq_common::{payload, reply_err, reply_ok};
+use ikq_common::{bounded_payload, reply_err, reply_ok};
 use ikq_proto::{CorrectionReply, CorrectionRequest, ErrorCode, Scene, keys};
 use serde::Deserialize;
 
-/// The service's config file (TOML); flags override it.
+use crate::cache::SceneCache;
+use crate::lock;
+use crate::pool::Pool;
+
+/// Largest request payload (bytes); a correction request is a few hundred.
+pub const MAX_REQUEST_BYTES: usize = 64 * 1024;
+/// Largest scene payload (bytes) taken from a publication or a snapshot.
+pub const MAX_SCENE_BYTES: usize = 1024 * 1024;
+
+/// The service's config file (TOML); flags override it. Every value has a range
+/// ([`ServeConfig::validate`]).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ServeConfig {
@@ -28,6 +41,22 @@ pub struct ServeConfig {
     pub registry_timeout_s: f64,
     /// Log latency percentiles this often (0 = only at shutdown).
     pub metrics_interval_s: f64,
+    /// Solver threads.
+    pub solve_threads: usize,
+    /// Requests that may wait for a solver thread; more are answered `UNAVAILABLE`.
+    pub queue_capacity: usize,
+    /// Requests being handled at once (decoding, scene lookup, queued, solving).
+    pub max_in_flight: usize,
+    /// A request not solved this long after it arrived is answered `UNAVAILABLE`.
+    pub deadline_s: f64,
+    /// Largest `Corrector::work_units` of a request; heavier ones are `INVALID_ARGUMENT`.
+    pub max_work_units: u64,
+    /// Drop the liveliness token when requests wait and no solve finished for this long.
+    pub watchdog_s: f64,
+    /// Worlds the scene cache keeps (least recently used ones are forgotten first).
+    pub cache_max_worlds: usize,
+    /// Forget a cached world not used for this long.
+    pub cache_idle_s: f64,
 }
 
 impl Default for ServeConfig {
@@ -35,14 +64,53 @@ impl Default for ServeConfig {
         Self {
             registry_timeout_s: 0.5,
             metrics_interval_s: 10.0,
+            solve_threads: 2,
+            queue_capacity: 32,
+            max_in_flight: 256,
+            deadline_s: 0.5,
+            max_work_units: crate::MAX_WORK_UNITS,
+            watchdog_s: 2.0,
+            cache_max_worlds: 4096,
+            cache_idle_s: 600.0,
         }
     }
 }
 
-#[derive(Clone)]
-struct CachedScene {
-    version: u64,
-    boxes: Arc<Vec<BoxShape>>,
+impl ServeConfig {
+    /// Every value inside its range; the error names the key.
+    pub fn validate(&self) -> anyhow::Result<()> {
+        let seconds = [
+            ("registry_timeout_s", self.registry_timeout_s, 0.001, 60.0),
+            ("metrics_interval_s", self.metrics_interval_s, 0.0, 86_400.0),
+            ("deadline_s", self.deadline_s, 0.001, 60.0),
+            ("watchdog_s", self.watchdog_s, 0.1, 3600.0),
+            ("cache_idle_s", self.cache_idle_s, 1.0, 1e7),
+        ];
+        for (key, v, lo, hi) in seconds {
+            if !(v >= lo && v <= hi) {
+                anyhow::bail!("{key} must be in [{lo}, {hi}] s, got {v}");
+            }
+        }
+        let counts = [
+            ("solve_threads", self.solve_threads, 1, 256),
+            ("queue_capacity", self.queue_capacity, 1, 1 << 16),
+            ("max_in_flight", self.max_in_flight, 1, 1 << 16),
+            ("cache_max_worlds", self.cache_max_worlds, 1, 1 << 24),
+        ];
+        for (key, v, lo, hi) in counts {
+            if !(lo..=hi).contains(&v) {
+                anyhow::bail!("{key} must be in [{lo}, {hi}], got {v}");
+            }
+        }
+        if !(1..=100 * crate::MAX_WORK_UNITS).contains(&self.max_work_units) {
+            anyhow::bail!(
+                "max_work_units must be in [1, {}], got {}",
+                100 * crate::MAX_WORK_UNITS,
+                self.max_work_units
+            );
+        }
+        Ok(())
+    }
 }
 
 /// Solve and handling latencies, logged as percentiles.
@@ -54,8 +122,17 @@ struct Metrics {
     fetches: u64,
 }
 
+/// Samples kept between two logs (the rest are counted, not kept).
+const MAX_SAMPLES: usize = 100_000;
+
 impl Metrics {
-    fn log(&mut self, window: &str) {
+    fn record(v: &mut Vec<f64>, x: f64) {
+        if v.len() < MAX_SAMPLES {
+            v.push(x);
+        }
+    }
+
+    fn log(&mut self, window: &str, cached_worlds: usize) {
         let mut solve = std::mem::take(&mut self.solve_us);
         let mut handle = std::mem::take(&mut self.handle_us);
         solve.sort_by(f64::total_cmp);
@@ -66,6 +143,7 @@ impl Metrics {
             requests = handle.len(),
             errors = self.errors,
             registry_fetches = self.fetches,
+            cached_worlds,
             solve_p50_us = p(&solve, 50.0),
             solve_p99_us = p(&solve, 99.0),
             handle_p50_us = p(&handle, 50.0),
@@ -79,14 +157,12 @@ impl Metrics {
 
 struct Service {
     session: zenoh::Session,
-    corrector: Corrector,
+    corrector: Arc<Corrector>,
+    pool: Pool,
     config: ServeConfig,
-    cache: Mutex<HashMap<String, CachedScene>>,
+    cache: Mutex<SceneCache>,
     metrics: Mutex<Metrics>,
-}
-
-fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+    in_flight: Arc<tokio::sync::Semaphore>,
 }
 
 /// A scene message as validated collision boxes.
@@ -101,24 +177,22 @@ fn scene_boxes(scene: &Scene) -> Result<Vec<BoxShape>, ikq_proto::Error> {
 }
 
 impl Service {
-    fn remember(&self, scene: &Scene) {
+    /// Offer a scene received for `key_world` to the cache (SEC-6).
+    fn remember(&self, key_world: &str, scene: &Scene) {
         match scene_boxes(scene) {
             Ok(boxes) => {
-                let mut cache = lock(&self.cache);
-                let newer = cache
-                    .get(&scene.world)
-                    .is_none_or(|c| c.version != scene.version);
-                if newer {
-                    cache.insert(
-                        scene.world.clone(),
-                        CachedScene {
-                            version: scene.version,
-                            boxes: Arc::new(boxes),
-                        },
-                    );
+                let offered = lock(&self.cache).offer(
+                    key_world,
+                    &scene.world,
+                    scene.version,
+                    Arc::new(boxes),
+                    Instant::now(),
+                );
+                if let Err(why) = offered {
+                    tracing::debug!(world = key_world, ?why, "scene not cached");
                 }
             }
-            Err(e) => tracing::warn!(world = scene.world, error = %e, "ignoring an invalid scene"),
+            Err(e) => tracing::warn!(world = key_world, error = %e, "ignoring an invalid scene"),
         }
     }
 
@@ -128,7 +202,7 @@ impl Service {
         let unavailable = |why: String| ikq_proto::Error::new(ErrorCode::Unavailable, "", why);
         let replies = self
             .session
-            .get(key)
+            .get(&key)
             .timeout(Duration::from_secs_f64(self.config.registry_timeout_s))
             .await
             .map_err(|e| unavailable(format!("cannot ask the registry: {e}")))?;
@@ -138,10 +212,31 @@ impl Service {
                 self.config.registry_timeout_s
             )));
         };
+        let bytes = |p: &zenoh::bytes::ZBytes| {
+            let b = p.to_bytes();
+            if b.len() > MAX_SCENE_BYTES {
+                Err(unavailable(format!("the registry's reply is {} bytes", b.len())))
+            } else {
+                Ok(b.into_owned())
+            }
+        };
         match reply.result() {
-            Ok(sample) => ikq_proto::decode::<Scene>("Scene", &sample.payload().to_bytes()),
+            Ok(sample) if sample.key_expr().as_str() == key => {
+                let scene = ikq_proto::decode::<Scene>("Scene", &bytes(sample.payload())?)?;
+                if scene.world != world {
+                    return Err(unavailable(format!(
+                        "the snapshot of {world:?} names world {:?}",
+                        scene.world
+                    )));
+                }
+                Ok(scene)
+            }
+            Ok(sample) => Err(unavailable(format!(
+                "a snapshot reply came on {}, not {key}",
+                sample.key_expr()
+            ))),
             Err(e) => Err(
-                ikq_proto::decode::<ikq_proto::Error>("Error", &e.payload().to_bytes())
+                ikq_proto::decode::<ikq_proto::Error>("Error", &bytes(e.payload())?)
                     .unwrap_or_else(|e| e),
             ),
         }
@@ -153,13 +248,11 @@ impl Service {
         world: &str,
         version: u64,
     ) -> Result<Arc<Vec<BoxShape>>, ikq_proto::Error> {
-        if let Some(c) = lock(&self.cache).get(world)
-            && c.version == version
-        {
-            return Ok(c.boxes.clone());
+        if let Some(boxes) = lock(&self.cache).get(world, version, Instant::now()) {
+            return Ok(boxes);
         }
         let scene = self.fetch(world).await?;
-        self.remember(&scene);
+        self.remember(world, &scene);
         if scene.version != version {
             let which = if scene.version > version {
                 "newer"
@@ -178,7 +271,8 @@ impl Service {
         Ok(Arc::new(scene_boxes(&scene)?))
     }
 
-    async fn handle(&self, bytes: &[u8]) -> Result<CorrectionReply, ikq_proto::Error> {
+    async fn handle(&self, bytes: &[u8], arrived: Instant) -> Result<CorrectionReply, ikq_proto::Error> {
+        let deadline = arrived + Duration::from_secs_f64(self.config.deadline_s);
         let req: CorrectionRequest = ikq_proto::decode("CorrectionRequest", bytes)?;
         keys::check_chunk("world", &req.world).map_err(|e| invalid("world", e.to_string()))?;
         if req.scene_version == 0 {
@@ -205,19 +299,45 @@ impl Service {
             obstacles: boxes.as_ref().clone(),
             params,
         };
-        let t0 = Instant::now();
-        let correction = self.corrector.correct(&request).map_err(|e| match e {
-            ikinqp::Error::Invalid { field, reason } => invalid(field, reason),
-            other => ikq_proto::Error::new(ErrorCode::Internal, "", other.to_string()),
-        })?;
-        let solve_us = t0.elapsed().as_secs_f64() * 1e6;
-        lock(&self.metrics).solve_us.push(solve_us);
+        self.corrector
+            .validate(&request)
+            .map_err(crate::pool::from_lib)?;
+        crate::check_work(&self.corrector, &request, self.config.max_work_units)
+            .map_err(|(field, message)| invalid(field, message))?;
+        let (correction, solve_us) = self.pool.solve(request, deadline).await?;
+        Metrics::record(&mut lock(&self.metrics).solve_us, solve_us);
         Ok(reply_from_correction(
             correction,
             solve_us,
             &req.world,
             req.scene_version,
         ))
+    }
+
+    /// Answer one query (bounded payload, bounded concurrency).
+    async fn answer(&self, query: &zenoh::query::Query) {
+        let arrived = Instant::now();
+        let result = match self.in_flight.clone().try_acquire_owned() {
+            Ok(_permit) => match bounded_payload(query, MAX_REQUEST_BYTES) {
+                Ok(bytes) => self.handle(&bytes, arrived).await,
+                Err(e) => Err(e),
+            },
+            Err(_) => Err(ikq_proto::Error::new(
+                ErrorCode::Unavailable,
+                "",
+                format!(
+                    "the corrector is handling {} requests; hold and ask again",
+                    self.config.max_in_flight
+                ),
+            )),
+        };
+        match &result {
+            Ok(reply) => reply_ok(query, reply).await,
+            Err(e) => reply_err(query, e).await,
+        }
+        let mut m = lock(&self.metrics);
+        Metrics::record(&mut m.handle_us, arrived.elapsed().as_secs_f64() * 1e6);
+        m.errors += u64::from(result.is_err());
     }
 }
 
@@ -228,13 +348,22 @@ pub async fn serve(
     config: ServeConfig,
     stop: impl std::future::Future<Output = ()>,
 ) -> anyhow::Result<()> {
+    config.validate()?;
     let err = |e: zenoh::Error| anyhow::anyhow!("zenoh: {e}");
+    let corrector = Arc::new(corrector);
+    let pool = Pool::start(corrector.clone(), config.solve_threads, config.queue_capacity)?;
+    let health = pool.health().clone();
     let service = Arc::new(Service {
         session: session.clone(),
         corrector,
+        pool,
         config: config.clone(),
-        cache: Mutex::default(),
+        cache: Mutex::new(SceneCache::new(
+            config.cache_max_worlds,
+            Duration::from_secs_f64(config.cache_idle_s),
+        )),
         metrics: Mutex::default(),
+        in_flight: Arc::new(tokio::sync::Semaphore::new(config.max_in_flight)),
     });
     let changes = session
         .declare_subscriber(keys::scene_changes_all())
@@ -245,45 +374,62 @@ pub async fn serve(
         .await
         .map_err(err)?;
     // Announced only once the queryable exists, so "alive" means "answering".
-    let _alive = ikq_common::announce(&session, "corrector", &ikq_common::instance_id()).await?;
-    let mut tick = tokio::time::interval(Duration::from_secs_f64(
+    let id = ikq_common::instance_id();
+    let mut alive = Some(ikq_common::announce(&session, "corrector", &id).await?);
+    let watchdog = Duration::from_secs_f64(config.watchdog_s);
+    let mut metrics_tick = tokio::time::interval(Duration::from_secs_f64(
         if config.metrics_interval_s > 0.0 {
             config.metrics_interval_s
         } else {
             1e9
         },
     ));
-    tick.tick().await;
-    tracing::info!(key = keys::correct(), "corrector serving");
+    metrics_tick.tick().await;
+    let mut health_tick = tokio::time::interval(Duration::from_millis(200));
+    tracing::info!(key = keys::correct(), threads = config.solve_threads, "corrector serving");
     tokio::pin!(stop);
     loop {
         tokio::select! {
             q = queries.recv_async() => {
                 let Ok(query) = q else { break };
                 let service = service.clone();
-                tokio::spawn(async move {
-                    let t0 = Instant::now();
-                    let result = service.handle(&payload(&query)).await;
-                    match &result {
-                        Ok(reply) => reply_ok(&query, reply).await,
-                        Err(e) => reply_err(&query, e).await,
-                    }
-                    let mut m = lock(&service.metrics);
-                    m.handle_us.push(t0.elapsed().as_secs_f64() * 1e6);
-                    m.errors += u64::from(result.is_err());
-                });
+                tokio::spawn(async move { service.answer(&query).await });
             }
             s = changes.recv_async() => {
                 let Ok(sample) = s else { break };
-                match ikq_proto::decode::<Scene>("Scene", &sample.payload().to_bytes()) {
-                    Ok(scene) => service.remember(&scene),
+                let Some(world) = keys::world_of(sample.key_expr().as_str()) else { continue };
+                let payload = sample.payload().to_bytes();
+                if payload.len() > MAX_SCENE_BYTES {
+                    tracing::warn!(world, bytes = payload.len(), "ignoring an oversized scene publication");
+                    continue;
+                }
+                match ikq_proto::decode::<Scene>("Scene", &payload) {
+                    Ok(scene) => service.remember(world, &scene),
                     Err(e) => tracing::warn!(error = %e, "ignoring a scene publication"),
                 }
             }
-            _ = tick.tick() => lock(&service.metrics).log("interval"),
+            _ = health_tick.tick() => {
+                let now = Instant::now();
+                let stalled = health.stalled(now, watchdog);
+                if stalled && alive.is_some() {
+                    tracing::error!(pending = health.pending(), "no solve finished for {} s: withdrawing the liveliness token", config.watchdog_s);
+                    if let Some(token) = alive.take() {
+                        let _ = token.undeclare().await;
+                    }
+                } else if !stalled && alive.is_none() {
+                    tracing::warn!("solves finish again: announcing the corrector");
+                    alive = Some(ikq_common::announce(&session, "corrector", &id).await?);
+                }
+                lock(&service.cache).sweep(now);
+            }
+            _ = metrics_tick.tick() => {
+                let worlds = lock(&service.cache).len();
+                lock(&service.metrics).log("interval", worlds);
+            }
             () = &mut stop => break,
         }
     }
-    lock(&service.metrics).log("final");
+    let worlds = lock(&service.cache).len();
+    lock(&service.metrics).log("final", worlds);
     Ok(())
 }

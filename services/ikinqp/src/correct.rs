@@ -20,6 +20,12 @@ use crate::reference::Reference;
 
 /// How far the measured start may lie outside a joint's range (MuJoCo limits are soft).
 pub const START_LIMIT_TOLERANCE_RAD: f64 = 0.05;
+/// A measured start velocity beyond this multiple of a joint's velocity limit is not a
+/// measurement of this arm: refused. Between 1 and this multiple the plan brakes as hard as the
+/// controller allows, and its first points may still exceed the limit.
+pub const START_VELOCITY_FACTOR: f64 = 2.0;
+/// Largest |joint position| a request may carry (rad), also on unlimited joints.
+pub const MAX_ABS_JOINT_RAD: f64 = 100.0;
 
 /// A validated correction request.
 #[derive(Debug, Clone)]
@@ -300,6 +306,24 @@ impl Corrector {
             if let Some(i) = v.and_then(|v| v.iter().position(|x| !x.is_finite())) {
                 return Err(Error::invalid(format!("{name}[{i}]"), "must be finite"));
             }
+            if name != "qd0_rad_s"
+                && let Some(i) = v.and_then(|v| v.iter().position(|x| x.abs() > MAX_ABS_JOINT_RAD))
+            {
+                return Err(Error::invalid(
+                    format!("{name}[{i}]"),
+                    format!("must be in [-{MAX_ABS_JOINT_RAD}, {MAX_ABS_JOINT_RAD}] rad"),
+                ));
+            }
+        }
+        let vmax = self.model.velocity_limit_rad_s();
+        if let Some(i) = (0..req.qd0.len()).find(|&i| req.qd0[i].abs() > START_VELOCITY_FACTOR * vmax[i]) {
+            return Err(Error::invalid(
+                format!("qd0_rad_s[{i}]"),
+                format!(
+                    "{} rad/s is beyond {START_VELOCITY_FACTOR} x joint {}'s velocity limit {} rad/s",
+                    req.qd0[i], self.model.joints[i].name, vmax[i]
+                ),
+            ));
         }
         let (lo, hi) = (self.model.lower_rad(), self.model.upper_rad());
         if let Some(i) = (0..7).find(|&i| {
@@ -355,6 +379,23 @@ impl Corrector {
     /// Correct one proposal. The returned points all satisfy the buffer (in failsafe mode: they
     /// never get closer than the start), the joint position and velocity limits.
     pub fn correct(&self, req: &Request) -> Result<Correction> {
+        self.correct_until(req, &|| true)
+    }
+
+    /// A bound on the exact distance queries one correction may make: steps × attempts per
+    /// step × (robot shapes × world boxes + self pairs). Services refuse requests above their
+    /// budget before solving.
+    pub fn work_units(&self, req: &Request) -> u64 {
+        let p = &req.params;
+        let world = (self.model.environment.len() + req.obstacles.len()) as u64;
+        let pairs = self.model.shapes.len() as u64 * world + self.model.self_pairs.len() as u64;
+        (p.steps() as u64 + 1) * (u64::from(p.max_shrinks) + 1) * pairs
+    }
+
+    /// [`Corrector::correct`], asking `keep_going` before every step and every exact check;
+    /// when it says no, the correction ends with [`Error::Deadline`] (the library has no clock:
+    /// the caller's closure has).
+    pub fn correct_until(&self, req: &Request, keep_going: &dyn Fn() -> bool) -> Result<Correction> {
         self.validate(req)?;
         let p = &req.params;
         let dt = p.dt_s;
@@ -386,9 +427,10 @@ impl Corrector {
             shrinks: 0,
             held_steps: 0,
         };
-        let reach = controller(p);
+        let reach = controller(p)?;
         let mut q = req.q0;
         let mut qd = req.qd0;
+        // qd0 is finite and the limits positive (validated), so the clamp cannot panic.
         let mut u_prev = req
             .qd0
             .zip_zip_map(&velocity.lower, &velocity.upper, |v, lo, hi| {
@@ -408,9 +450,20 @@ impl Corrector {
                 qd_ref: &qd_ref,
                 failsafe,
             };
+            if !keep_going() {
+                return Err(Error::Deadline {
+                    steps_done: k,
+                    steps: p.steps(),
+                });
+            }
             let problem = self.step_problem(p, &step);
             let objective = problem.objective;
-            let solution = solve(&problem);
+            let Some(solution) = solve(&problem) else {
+                return Err(Error::Numeric {
+                    step: k,
+                    reason: "the step's QP has a non-finite number or an empty box".into(),
+                });
+            };
             match solution.method {
                 Method::Clamped => {}
                 Method::Clarabel => out.solver_steps += 1,
@@ -437,6 +490,18 @@ impl Corrector {
                     corrected = true;
                 }
                 let q_next = q + u * dt;
+                if !q_next.iter().all(|v| v.is_finite()) {
+                    return Err(Error::Numeric {
+                        step: k,
+                        reason: "a step's configuration is not finite".into(),
+                    });
+                }
+                if attempt > 0 && !keep_going() {
+                    return Err(Error::Deadline {
+                        steps_done: k,
+                        steps: p.steps(),
+                    });
+                }
                 let next = self.clearance(&q_next, &req.obstacles, influence);
                 if next.min_distance_m >= required {
                     accepted = Some((q_next, next));
@@ -475,15 +540,16 @@ impl Corrector {
 }
 
 /// The controller model of `tracking_model = "pd"`.
-fn controller(p: &Params) -> Option<ControllerReach> {
+fn controller(p: &Params) -> Result<Option<ControllerReach>> {
     match p.tracking_model {
-        TrackingModel::Velocity => None,
-        TrackingModel::Pd => Some(ControllerReach::new(
+        TrackingModel::Velocity => Ok(None),
+        TrackingModel::Pd => ControllerReach::new(
             p.controller_kp,
             p.controller_damping_ratio,
             p.setpoint_limit_rad,
             p.dt_s,
-        )),
+        )
+        .map(Some),
     }
 }
 

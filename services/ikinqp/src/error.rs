@@ -9,6 +9,12 @@ pub enum Error {
     /// The shipped or given robot model cannot be used.
     #[error("robot model: {0}")]
     Model(String),
+    /// The caller's deadline passed before the correction finished (`Corrector::correct_until`).
+    #[error("deadline exceeded after {steps_done} of {steps} steps")]
+    Deadline { steps_done: usize, steps: usize },
+    /// A step's numbers were not finite; nothing is returned rather than a wrong point.
+    #[error("numerical failure at step {step}: {reason}")]
+    Numeric { step: usize, reason: String },
 }
 
 impl Error {

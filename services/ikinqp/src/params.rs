@@ -110,51 +110,41 @@ impl Params {
         (self.t1_s / self.dt_s).round() as usize
     }
 
-    /// Check ranges and consistency; the error names the field.
+    /// Every real-valued parameter with its value, in the order of [`RANGES`].
+    fn values(&self) -> [f64; 17] {
+        [
+            self.t1_s,
+            self.dt_s,
+            self.buffer_m,
+            self.action_clip_rad,
+            self.influence_m,
+            self.linearization_margin_m,
+            self.collision_gain,
+            self.failsafe_retreat_m,
+            self.joint_limit_margin_rad,
+            self.w_position,
+            self.w_velocity,
+            self.w_smooth,
+            self.controller_kp,
+            self.controller_damping_ratio,
+            self.setpoint_limit_rad,
+            self.tracking_margin_m,
+            f64::from(self.max_shrinks),
+        ]
+    }
+
+    /// Check ranges and consistency; the error names the field and its allowed range.
     pub fn validate(&self) -> Result<()> {
-        let positive = [
-            ("params.t1_s", self.t1_s),
-            ("params.dt_s", self.dt_s),
-            ("params.influence_m", self.influence_m),
-            ("params.action_clip_rad", self.action_clip_rad),
-            ("params.controller_kp", self.controller_kp),
-            (
-                "params.controller_damping_ratio",
-                self.controller_damping_ratio,
-            ),
-            ("params.setpoint_limit_rad", self.setpoint_limit_rad),
-        ];
-        for (name, v) in positive {
-            if !v.is_finite() || v <= 0.0 {
-                return Err(Error::invalid(
-                    name,
-                    format!("must be finite and > 0, got {v}"),
-                ));
-            }
+        for (range, v) in RANGES.iter().zip(self.values()) {
+            range.check(v)?;
         }
-        let non_negative = [
-            ("params.buffer_m", self.buffer_m),
-            ("params.linearization_margin_m", self.linearization_margin_m),
-            ("params.tracking_margin_m", self.tracking_margin_m),
-            ("params.failsafe_retreat_m", self.failsafe_retreat_m),
-            ("params.joint_limit_margin_rad", self.joint_limit_margin_rad),
-            ("params.w_position", self.w_position),
-            ("params.w_velocity", self.w_velocity),
-            ("params.w_smooth", self.w_smooth),
-        ];
-        for (name, v) in non_negative {
-            if !v.is_finite() || v < 0.0 {
-                return Err(Error::invalid(
-                    name,
-                    format!("must be finite and >= 0, got {v}"),
-                ));
-            }
-        }
-        if !(self.collision_gain > 0.0 && self.collision_gain <= 1.0) {
-            return Err(Error::invalid(
-                "params.collision_gain",
-                format!("must be in (0, 1], got {}", self.collision_gain),
-            ));
+        for (i, v) in self.qd1_rad_s.iter().enumerate() {
+            QD1_RANGE.check(*v).map_err(|e| match e {
+                Error::Invalid { reason, .. } => {
+                    Error::invalid(format!("params.qd1_rad_s[{i}]"), reason)
+                }
+                other => other,
+            })?;
         }
         if self.w_position + self.w_velocity + self.w_smooth <= 0.0 {
             return Err(Error::invalid(
@@ -163,10 +153,13 @@ impl Params {
             ));
         }
         let steps = self.t1_s / self.dt_s;
-        if (steps - steps.round()).abs() > 1e-9 || !(1.0..=200.0).contains(&steps.round()) {
+        if (steps - steps.round()).abs() > 1e-9 || !(1.0..=MAX_STEPS as f64).contains(&steps.round())
+        {
             return Err(Error::invalid(
                 "params.t1_s",
-                format!("t1_s / dt_s must be a whole number of steps in 1..=200, got {steps}"),
+                format!(
+                    "t1_s / dt_s must be a whole number of steps in 1..={MAX_STEPS}, got {steps}"
+                ),
             ));
         }
         if self.influence_m <= self.buffer_m + self.linearization_margin_m + self.tracking_margin_m
@@ -176,15 +169,73 @@ impl Params {
                 "must exceed buffer_m + linearization_margin_m + tracking_margin_m",
             ));
         }
-        if let Some(i) = self.qd1_rad_s.iter().position(|v| !v.is_finite()) {
-            return Err(Error::invalid(
-                format!("params.qd1_rad_s[{i}]"),
-                "must be finite",
-            ));
-        }
-        if self.max_shrinks > 30 {
-            return Err(Error::invalid("params.max_shrinks", "must be <= 30"));
-        }
         Ok(())
     }
 }
+
+/// Most QP steps one correction may take (t1_s / dt_s).
+pub const MAX_STEPS: usize = 200;
+
+/// The allowed range of one parameter: `min` (exclusive if `min_open`) to `max` (inclusive).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Range {
+    pub field: &'static str,
+    pub min: f64,
+    pub min_open: bool,
+    pub max: f64,
+    pub unit: &'static str,
+}
+
+impl Range {
+    const fn new(field: &'static str, min: f64, min_open: bool, max: f64, unit: &'static str) -> Self {
+        Self {
+            field,
+            min,
+            min_open,
+            max,
+            unit,
+        }
+    }
+
+    /// `v` inside the range (NaN and infinities never are); the error names the field.
+    pub fn check(&self, v: f64) -> Result<()> {
+        let above_min = if self.min_open { v > self.min } else { v >= self.min };
+        if above_min && v <= self.max {
+            return Ok(());
+        }
+        let open = if self.min_open { "(" } else { "[" };
+        Err(Error::invalid(
+            format!("params.{}", self.field),
+            format!(
+                "must be in {open}{}, {}] {}, got {v}",
+                self.min, self.max, self.unit
+            ),
+        ))
+    }
+}
+
+/// The physical range of every parameter (in the order of `Params::values`). Chosen so that
+/// every numeric step of a correction stays finite and one request's work stays bounded; wide
+/// enough for any arm this corrector is meant for.
+pub const RANGES: [Range; 17] = [
+    Range::new("t1_s", 0.0, true, 5.0, "s"),
+    Range::new("dt_s", 0.001, false, 1.0, "s"),
+    Range::new("buffer_m", 0.0, false, 0.5, "m"),
+    Range::new("action_clip_rad", 0.0, true, std::f64::consts::PI, "rad"),
+    Range::new("influence_m", 0.0, true, 1.0, "m"),
+    Range::new("linearization_margin_m", 0.0, false, 0.1, "m"),
+    Range::new("collision_gain", 0.0, true, 1.0, ""),
+    Range::new("failsafe_retreat_m", 0.0, false, 0.05, "m"),
+    Range::new("joint_limit_margin_rad", 0.0, false, 0.5, "rad"),
+    Range::new("w_position", 0.0, false, 1e6, ""),
+    Range::new("w_velocity", 0.0, false, 1e6, ""),
+    Range::new("w_smooth", 0.0, false, 1e6, ""),
+    Range::new("controller_kp", 0.1, false, 1e4, "1/s^2"),
+    Range::new("controller_damping_ratio", 0.01, false, 10.0, ""),
+    Range::new("setpoint_limit_rad", 0.0, true, 1.0, "rad"),
+    Range::new("tracking_margin_m", 0.0, false, 0.1, "m"),
+    Range::new("max_shrinks", 0.0, false, 10.0, "halvings"),
+];
+
+/// The range of each `qd1_rad_s` entry.
+pub const QD1_RANGE: Range = Range::new("qd1_rad_s", -20.0, false, 20.0, "rad/s");

@@ -10,6 +10,10 @@ use crate::model::box_pose;
 pub const MAX_OBSTACLES: usize = 256;
 /// How far a quaternion's norm may be from 1.
 pub const QUAT_NORM_TOLERANCE: f64 = 1e-6;
+/// Largest half-extent of a box (m): bigger boxes make the exact distance queries fail.
+pub const MAX_HALF_EXTENT_M: f64 = 100.0;
+/// Largest |coordinate| of a box centre (m).
+pub const MAX_ABS_CENTER_M: f64 = 1000.0;
 
 /// A box obstacle in the world frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -53,20 +57,31 @@ impl Obstacle {
                 format!("unknown kind {:?}; valid: \"box\"", self.kind),
             ));
         }
-        if let Some(i) = self.center_m.iter().position(|v| !v.is_finite()) {
+        // `!(a <= x)` also catches NaN.
+        if let Some(i) = self
+            .center_m
+            .iter()
+            .position(|v| !(v.abs() <= MAX_ABS_CENTER_M))
+        {
             return Err(Error::invalid(
                 format!("{}[{i}]", field("center_m")),
-                "must be finite",
+                format!(
+                    "must be in [-{MAX_ABS_CENTER_M}, {MAX_ABS_CENTER_M}] m, got {}",
+                    self.center_m[i]
+                ),
             ));
         }
         if let Some(i) = self
             .half_extents_m
             .iter()
-            .position(|v| !v.is_finite() || *v <= 0.0)
+            .position(|v| !(*v > 0.0 && *v <= MAX_HALF_EXTENT_M))
         {
             return Err(Error::invalid(
                 format!("{}[{i}]", field("half_extents_m")),
-                format!("must be finite and > 0, got {}", self.half_extents_m[i]),
+                format!(
+                    "must be in (0, {MAX_HALF_EXTENT_M}] m, got {}",
+                    self.half_extents_m[i]
+                ),
             ));
         }
         if let Some(i) = self.quat_wxyz.iter().position(|v| !v.is_finite()) {

@@ -166,7 +166,7 @@ proptest! {
         let req = req.expect("assumed");
         let obstacles = &req.obstacles;
         let out = c.correct(&req).expect("valid request");
-        let r = ControllerReach::new(params.controller_kp, params.controller_damping_ratio, params.setpoint_limit_rad, params.dt_s);
+        let r = ControllerReach::new(params.controller_kp, params.controller_damping_ratio, params.setpoint_limit_rad, params.dt_s).expect("valid controller");
         let m = c.model();
         let (lo, hi) = (m.lower_rad(), m.upper_rad());
         for (k, p) in out.points.iter().enumerate().skip(1) {

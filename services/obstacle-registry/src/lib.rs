@@ -3,123 +3,147 @@
 //! Versions: a world's version strictly increases with every accepted update, and never
 //! repeats, also across restarts: the next version is `max(previous + 1, now in µs since the
 //! Unix epoch)`. So a registry restarted without its state file cannot hand out a version a
-//! corrector has cached for other obstacles. With a state file (written atomically after every
-//! change) a restarted registry serves exactly the scenes it had; without one, a world it has
-//! lost answers `UNKNOWN_WORLD` (never an empty scene) and its worker publishes it again.
+//! corrector has cached for other obstacles. With a state file (a journal fsync'd before every
+//! answer, [`journal`]) a restarted registry serves exactly the scenes it had; without one, a
+//! world it has lost answers `UNKNOWN_WORLD` (never an empty scene) and its worker publishes it
+//! again.
+//!
+//! Bounded (SEC-8): at most `max_worlds` worlds, `max_worlds_per_identity` per identity (the
+//! part of a world's name before its first '.', the same scoping as the router's access
+//! control), `MAX_OBSTACLES` obstacles each; an error never lists other worlds.
 
-use std::collections::BTreeMap;
+pub mod journal;
+pub mod serve;
+
+use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
-use ikinqp::Obstacle;
 use ikq_common::convert::{invalid, obstacle_from_proto, obstacle_to_proto, validate};
 use ikq_proto::{ErrorCode, Scene, SceneUpdate};
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
+
+use crate::journal::{Journal, World};
 
 /// The service's config file (TOML); flags override it.
-#[derive(Debug, Clone, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct Config {
-    /// Persist every world here (JSON, atomically replaced); absent = in memory only.
+    /// Persist every world here (an append-only journal); absent = in memory only.
     pub state_file: Option<PathBuf>,
+    /// Most worlds the registry holds.
+    pub max_worlds: usize,
+    /// Most worlds one identity (a world name's part before its first '.') may hold.
+    pub max_worlds_per_identity: usize,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-struct World {
-    version: u64,
-    obstacles: Vec<Obstacle>,
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            state_file: None,
+            max_worlds: 100_000,
+            max_worlds_per_identity: 10_000,
+        }
+    }
 }
 
-#[derive(Debug, Default, Serialize, Deserialize)]
-struct State {
-    worlds: BTreeMap<String, World>,
+/// A version beyond this in a state file is not one this registry stamped (µs clocks reach it
+/// in the year 294 000): refused, so versions can never wrap and repeat.
+pub const MAX_VERSION: u64 = u64::MAX / 2;
+
+/// The identity a world belongs to: its name up to the first '.'.
+pub fn identity_of(world: &str) -> &str {
+    world.split_once('.').map_or(world, |(id, _)| id)
 }
 
 /// Every world's obstacles.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct Registry {
-    state: State,
-    state_file: Option<PathBuf>,
+    worlds: BTreeMap<String, World>,
+    per_identity: HashMap<String, usize>,
+    journal: Option<Journal>,
+    config: Config,
 }
 
-fn now_us() -> u64 {
+/// Microseconds since the Unix epoch: the clock the service passes to [`Registry::apply`].
+pub fn now_us() -> u64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_micros() as u64)
         .unwrap_or(0)
 }
 
-fn unknown_world(world: &str, known: &BTreeMap<String, World>) -> ikq_proto::Error {
-    let mut names: Vec<&str> = known.keys().map(String::as_str).take(20).collect();
-    if known.len() > names.len() {
-        names.push("...");
-    }
+fn unknown_world(world: &str) -> ikq_proto::Error {
     ikq_proto::Error::new(
         ErrorCode::UnknownWorld,
         "world",
-        format!(
-            "no scene for world {world:?}; known: [{}]",
-            names.join(", ")
-        ),
+        format!("no scene for world {world:?}; publish it (replace) first"),
     )
 }
 
 impl Registry {
     /// An in-memory registry.
-    pub fn in_memory() -> Self {
-        Self::default()
+    pub fn in_memory(config: Config) -> Self {
+        Self {
+            worlds: BTreeMap::new(),
+            per_identity: HashMap::new(),
+            journal: None,
+            config,
+        }
     }
 
-    /// A registry persisted in `path`, loading what it holds. A file that exists but cannot be
-    /// read is an error: better refuse to start than serve empty scenes.
-    pub fn open(path: &Path) -> anyhow::Result<Self> {
-        let state = if path.exists() {
-            let text = std::fs::read_to_string(path)?;
-            let state: State = serde_json::from_str(&text)
-                .map_err(|e| anyhow::anyhow!("corrupt state file {}: {e}", path.display()))?;
-            for (name, world) in &state.worlds {
-                validate(&world.obstacles).map_err(|e| {
-                    anyhow::anyhow!("state file {}: world {name}: {e}", path.display())
-                })?;
-            }
-            state
-        } else {
-            State::default()
+    /// A registry persisted in `config.state_file` (if any), loading what it holds. A file that
+    /// exists but cannot be read is an error: better refuse to start than serve empty scenes.
+    pub fn open(config: Config) -> anyhow::Result<Self> {
+        let Some(path) = config.state_file.clone() else {
+            return Ok(Self::in_memory(config));
         };
+        let (journal, worlds) = Journal::open(&path)?;
+        check_state(&path, &worlds)?;
+        let mut per_identity = HashMap::new();
+        for name in worlds.keys() {
+            *per_identity.entry(identity_of(name).to_owned()).or_insert(0) += 1;
+        }
         Ok(Self {
-            state,
-            state_file: Some(path.to_owned()),
+            worlds,
+            per_identity,
+            journal: Some(journal),
+            config,
         })
     }
 
     pub fn worlds(&self) -> usize {
-        self.state.worlds.len()
+        self.worlds.len()
     }
 
     /// The current scene of `world`, or `UNKNOWN_WORLD`.
     pub fn snapshot(&self, world: &str) -> Result<Scene, ikq_proto::Error> {
-        let w = self
-            .state
-            .worlds
-            .get(world)
-            .ok_or_else(|| unknown_world(world, &self.state.worlds))?;
+        let w = self.worlds.get(world).ok_or_else(|| unknown_world(world))?;
         Ok(to_scene(world, w))
     }
 
-    /// Validate and apply an update atomically (all or nothing), stamping a new version.
-    pub fn apply(&mut self, world: &str, update: &SceneUpdate) -> Result<Scene, ikq_proto::Error> {
+    /// Validate and apply an update atomically (all or nothing), stamping a new version from
+    /// the clock reading `now_us` (µs since the Unix epoch).
+    pub fn apply(
+        &mut self,
+        world: &str,
+        update: &SceneUpdate,
+        now_us: u64,
+    ) -> Result<Scene, ikq_proto::Error> {
         ikq_proto::keys::check_chunk("world", world)
             .map_err(|e| invalid("world", e.to_string()))?;
-        let current = self.state.worlds.get(world);
+        let current = self.worlds.get(world);
+        if current.is_none() {
+            self.check_room(world)?;
+        }
         let mut obstacles = match (update.replace, current) {
             (false, Some(w)) => w.obstacles.clone(),
             _ => Vec::new(),
         };
         for (i, id) in update.remove_ids.iter().enumerate() {
             let Some(at) = obstacles.iter().position(|o| &o.id == id) else {
-                let ids: Vec<&str> = obstacles.iter().map(|o| o.id.as_str()).collect();
                 return Err(invalid(
                     format!("remove_ids[{i}]"),
-                    format!("no obstacle {id:?} in world {world:?}; present: {ids:?}"),
+                    format!("no obstacle {id:?} in world {world:?}"),
                 ));
             };
             obstacles.remove(at);
@@ -132,36 +156,82 @@ impl Registry {
             }
         }
         validate(&obstacles)?;
-        let version = current
-            .map_or(0, |w| w.version)
-            .saturating_add(1)
-            .max(now_us());
+        let previous = current.map_or(0, |w| w.version);
+        let version = previous
+            .checked_add(1)
+            .filter(|v| *v <= MAX_VERSION)
+            .ok_or_else(|| {
+                ikq_proto::Error::new(
+                    ErrorCode::Internal,
+                    "",
+                    format!("world {world:?}: the version space is exhausted"),
+                )
+            })?
+            .max(now_us.min(MAX_VERSION));
         let new = World { version, obstacles };
-        let previous = self.state.worlds.insert(world.to_owned(), new);
-        if let Err(e) = self.persist() {
-            // Keep memory and disk in agreement: undo, and say why.
-            match previous {
-                Some(p) => self.state.worlds.insert(world.to_owned(), p),
-                None => self.state.worlds.remove(world),
-            };
-            return Err(ikq_proto::Error::new(
-                ErrorCode::Internal,
-                "",
-                format!("cannot persist the registry: {e}"),
-            ));
+        if let Some(j) = &mut self.journal {
+            j.append(world, &new).map_err(|e| {
+                ikq_proto::Error::new(
+                    ErrorCode::Internal,
+                    "",
+                    format!("cannot persist the registry: {e}"),
+                )
+            })?;
         }
+        if self.worlds.insert(world.to_owned(), new).is_none() {
+            *self
+                .per_identity
+                .entry(identity_of(world).to_owned())
+                .or_insert(0) += 1;
+        }
+        self.maybe_compact();
         self.snapshot(world)
     }
 
-    fn persist(&self) -> std::io::Result<()> {
-        let Some(path) = &self.state_file else {
-            return Ok(());
-        };
-        let tmp = path.with_extension("tmp");
-        let text = serde_json::to_string(&self.state).map_err(std::io::Error::other)?;
-        std::fs::write(&tmp, text)?;
-        std::fs::rename(&tmp, path)
+    fn check_room(&self, world: &str) -> Result<(), ikq_proto::Error> {
+        let full = |what: String| ikq_proto::Error::new(ErrorCode::Unavailable, "world", what);
+        if self.worlds.len() >= self.config.max_worlds {
+            return Err(full(format!(
+                "the registry holds its maximum of {} worlds",
+                self.config.max_worlds
+            )));
+        }
+        let id = identity_of(world);
+        if self.per_identity.get(id).copied().unwrap_or(0) >= self.config.max_worlds_per_identity {
+            return Err(full(format!(
+                "identity {id:?} holds its maximum of {} worlds",
+                self.config.max_worlds_per_identity
+            )));
+        }
+        Ok(())
     }
+
+    fn maybe_compact(&mut self) {
+        let Some(j) = &mut self.journal else { return };
+        if j.wants_compaction(self.worlds.len())
+            && let Err(e) = j.compact(&self.worlds)
+        {
+            // The journal is still complete (appends went through); compaction retries later.
+            tracing::warn!("cannot compact the state file: {e}");
+        }
+    }
+}
+
+fn check_state(path: &Path, worlds: &BTreeMap<String, World>) -> anyhow::Result<()> {
+    for (name, world) in worlds {
+        ikq_proto::keys::check_chunk("world", name)
+            .map_err(|e| anyhow::anyhow!("state file {}: {e}", path.display()))?;
+        validate(&world.obstacles)
+            .map_err(|e| anyhow::anyhow!("state file {}: world {name}: {e}", path.display()))?;
+        if world.version == 0 || world.version > MAX_VERSION {
+            anyhow::bail!(
+                "state file {}: world {name}: version {} is not one this registry stamps (1..={MAX_VERSION})",
+                path.display(),
+                world.version
+            );
+        }
+    }
+    Ok(())
 }
 
 fn to_scene(world: &str, w: &World) -> Scene {
@@ -169,82 +239,6 @@ fn to_scene(world: &str, w: &World) -> Scene {
         world: world.to_owned(),
         version: w.version,
         obstacles: w.obstacles.iter().map(obstacle_to_proto).collect(),
-    }
-}
-
-/// Serve `scene_update` and `scene_snapshot` for every world until `stop` resolves; publish
-/// every accepted update on `scene_changes(world)`.
-pub async fn serve(
-    session: &zenoh::Session,
-    mut registry: Registry,
-    stop: impl std::future::Future<Output = ()>,
-) -> anyhow::Result<()> {
-    use ikq_common::{payload, reply_err, reply_ok};
-    use ikq_proto::keys;
-    let err = |e: zenoh::Error| anyhow::anyhow!("zenoh: {e}");
-    let updates = session
-        .declare_queryable(keys::scene_update_all())
-        .await
-        .map_err(err)?;
-    let snapshots = session
-        .declare_queryable(keys::scene_snapshot_all())
-        .await
-        .map_err(err)?;
-    // Announced only once the queryables exist, so "alive" means "answering".
-    let _alive = ikq_common::announce(session, "registry", &ikq_common::instance_id()).await?;
-    tracing::info!(worlds = registry.worlds(), "registry serving");
-    tokio::pin!(stop);
-    loop {
-        tokio::select! {
-            q = updates.recv_async() => {
-                let Ok(query) = q else { break };
-                let Some(world) = keys::world_of(query.key_expr().as_str()) else {
-                    reply_err(&query, &invalid("world", "not a plain key chunk")).await;
-                    continue;
-                };
-                let result = ikq_proto::decode::<SceneUpdate>("SceneUpdate", &payload(&query))
-                    .and_then(|u| registry.apply(world, &u));
-                match result {
-                    Ok(scene) => {
-                        tracing::debug!(world, version = scene.version, n = scene.obstacles.len(), "scene updated");
-                        reply_ok(&query, &scene).await;
-                        publish(session, &scene).await;
-                    }
-                    Err(e) => {
-                        tracing::warn!(world, error = %e, "update refused");
-                        reply_err(&query, &e).await;
-                    }
-                }
-            }
-            q = snapshots.recv_async() => {
-                let Ok(query) = q else { break };
-                let result = match keys::world_of(query.key_expr().as_str()) {
-                    Some(world) => registry.snapshot(world),
-                    None => Err(invalid("world", "not a plain key chunk")),
-                };
-                match result {
-                    Ok(scene) => reply_ok(&query, &scene).await,
-                    Err(e) => reply_err(&query, &e).await,
-                }
-            }
-            () = &mut stop => break,
-        }
-    }
-    tracing::info!("registry stopped");
-    Ok(())
-}
-
-async fn publish(session: &zenoh::Session, scene: &Scene) {
-    use ikq_proto::Message;
-    let Ok(key) = ikq_proto::keys::scene_changes(&scene.world) else {
-        return;
-    };
-    let put = session
-        .put(key, scene.encode_to_vec())
-        .congestion_control(zenoh::qos::CongestionControl::Block)
-        .await;
-    if let Err(e) = put {
-        tracing::warn!("cannot publish scene change: {e}");
     }
 }
 
@@ -271,11 +265,11 @@ mod tests {
 
     #[test]
     fn versions_strictly_increase_and_unknown_worlds_are_errors() {
-        let mut r = Registry::in_memory();
+        let mut r = Registry::in_memory(Config::default());
         let e = r.snapshot("w1").unwrap_err();
         assert_eq!(e.code, ErrorCode::UnknownWorld as i32);
-        let v1 = r.apply("w1", &upsert(red(0.0))).unwrap().version;
-        let v2 = r.apply("w1", &upsert(red(0.1))).unwrap().version;
+        let v1 = r.apply("w1", &upsert(red(0.0)), now_us()).unwrap().version;
+        let v2 = r.apply("w1", &upsert(red(0.1)), now_us()).unwrap().version;
         assert!(v2 > v1);
         let s = r.snapshot("w1").unwrap();
         assert_eq!(
@@ -289,6 +283,7 @@ mod tests {
                     remove_ids: vec!["red".into()],
                     ..Default::default()
                 },
+                now_us(),
             )
             .unwrap();
         assert!(removed.version > v2 && removed.obstacles.is_empty());
@@ -296,29 +291,67 @@ mod tests {
 
     #[test]
     fn a_bad_update_changes_nothing() {
-        let mut r = Registry::in_memory();
-        let good = r.apply("w", &upsert(red(0.0))).unwrap();
+        let mut r = Registry::in_memory(Config::default());
+        let good = r.apply("w", &upsert(red(0.0)), now_us()).unwrap();
         let mut bad = red(0.0);
         bad.id = "blue".into();
         bad.half_extents_m[2] = -1.0;
-        let e = r.apply("w", &upsert(bad)).unwrap_err();
+        let e = r.apply("w", &upsert(bad), now_us()).unwrap_err();
         assert_eq!(e.code, ErrorCode::InvalidArgument as i32);
         let mut nan = red(0.0);
         nan.center_m[1] = f64::NAN;
-        assert!(r.apply("w", &upsert(nan)).is_err());
+        assert!(r.apply("w", &upsert(nan), now_us()).is_err());
         let mut short = red(0.0);
         short.center_m.pop();
         assert_eq!(
-            r.apply("w", &upsert(short)).unwrap_err().field,
+            r.apply("w", &upsert(short), now_us()).unwrap_err().field,
             "upsert[0].center_m"
         );
         let missing = SceneUpdate {
             remove_ids: vec!["nope".into()],
             ..Default::default()
         };
-        assert!(r.apply("w", &missing).is_err());
-        assert!(r.apply("a/b", &upsert(red(0.0))).is_err());
+        assert!(r.apply("w", &missing, now_us()).is_err());
+        assert!(r.apply("a/b", &upsert(red(0.0)), now_us()).is_err());
         assert_eq!(r.snapshot("w").unwrap(), good);
+    }
+
+    fn persisted(path: &Path) -> Config {
+        Config {
+            state_file: Some(path.to_owned()),
+            ..Config::default()
+        }
+    }
+
+    /// SEC-8: caps on worlds, total and per identity; an unknown world's error names no other.
+    #[test]
+    fn worlds_are_capped_and_errors_do_not_list_other_worlds() {
+        let mut r = Registry::in_memory(Config {
+            max_worlds: 3,
+            max_worlds_per_identity: 2,
+            ..Config::default()
+        });
+        r.apply("alice.1", &upsert(red(0.0)), 1).unwrap();
+        r.apply("alice.2", &upsert(red(0.0)), 2).unwrap();
+        let e = r.apply("alice.3", &upsert(red(0.0)), 3).unwrap_err();
+        assert_eq!(e.code, ErrorCode::Unavailable as i32, "{e}");
+        r.apply("alice.1", &upsert(red(0.1)), 4).unwrap(); // updating an existing one is fine
+        r.apply("bob.1", &upsert(red(0.0)), 5).unwrap();
+        assert!(r.apply("carol.1", &upsert(red(0.0)), 6).is_err(), "total cap");
+        let e = r.snapshot("nobody").unwrap_err();
+        assert!(!e.message.contains("alice") && !e.message.contains("bob"), "{e}");
+    }
+
+    /// A clock far ahead, or a state file at the end of the version space, never makes a
+    /// version repeat: the update is refused instead.
+    #[test]
+    fn versions_never_wrap() {
+        let mut r = Registry::in_memory(Config::default());
+        let v = r.apply("w", &upsert(red(0.0)), u64::MAX).unwrap().version;
+        assert_eq!(v, MAX_VERSION);
+        let e = r.apply("w", &upsert(red(0.1)), u64::MAX).unwrap_err();
+        assert_eq!(e.code, ErrorCode::Internal as i32);
+        assert_eq!(r.snapshot("w").unwrap().version, v);
     }
 
     #[test]
@@ -328,14 +361,20 @@ mod tests {
         let path = dir.join("state.json");
         let _ = std::fs::remove_file(&path);
         let before = {
-            let mut r = Registry::open(&path).unwrap();
-            r.apply("w", &upsert(red(0.2))).unwrap()
+            let mut r = Registry::open(persisted(&path)).unwrap();
+            r.apply("w", &upsert(red(0.2)), now_us()).unwrap()
         };
-        let mut r = Registry::open(&path).unwrap();
+        let mut r = Registry::open(persisted(&path)).unwrap();
         assert_eq!(r.snapshot("w").unwrap(), before);
-        assert!(r.apply("w", &upsert(red(0.3))).unwrap().version > before.version);
-        std::fs::write(&path, "{not json").unwrap();
-        assert!(Registry::open(&path).is_err());
+        assert!(r.apply("w", &upsert(red(0.3)), now_us()).unwrap().version > before.version);
+        std::fs::write(&path, "{not json\n\n").unwrap();
+        assert!(Registry::open(persisted(&path)).is_err());
+        let max = format!(
+            "{{\"world\":\"w\",\"version\":{},\"obstacles\":[]}}\n\n",
+            u64::MAX
+        );
+        std::fs::write(&path, max).unwrap();
+        assert!(Registry::open(persisted(&path)).is_err(), "u64::MAX is refused");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -6,7 +6,8 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Parser;
 use ikq_common::{ZenohArgs, init_logging, load_config, shutdown_signal};
-use ikq_obstacle_registry::{Config, Registry, serve};
+use ikq_obstacle_registry::serve::serve;
+use ikq_obstacle_registry::{Config, Registry};
 
 /// The obstacle registry: every world's obstacles, validated and versioned, over Zenoh.
 ///
@@ -15,11 +16,11 @@ use ikq_obstacle_registry::{Config, Registry, serve};
 #[derive(Parser)]
 #[command(name = "ikq-registry", version)]
 struct Cli {
-    /// Config file (TOML): `state_file = "path"`.
+    /// Config file (TOML): `state_file = "path"`, `max_worlds`, `max_worlds_per_identity`.
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
-    /// Persist every world in this JSON file (overrides the config); without one a restarted
-    /// registry knows no world until workers publish theirs again.
+    /// Persist every world in this journal file (JSON lines, fsync'd per update; overrides the
+    /// config); without one a restarted registry knows no world until workers publish again.
     #[arg(long, value_name = "FILE")]
     state_file: Option<PathBuf>,
     #[command(flatten)]
@@ -34,10 +35,10 @@ async fn main() -> Result<()> {
     if cli.state_file.is_some() {
         config.state_file = cli.state_file;
     }
-    let registry = match &config.state_file {
-        Some(path) => Registry::open(path)?,
-        None => Registry::in_memory(),
-    };
+    if config.max_worlds == 0 || config.max_worlds_per_identity == 0 {
+        anyhow::bail!("max_worlds and max_worlds_per_identity must be >= 1");
+    }
+    let registry = Registry::open(config)?;
     let session = cli.zenoh.open().await?;
     serve(&session, registry, shutdown_signal()).await
 }

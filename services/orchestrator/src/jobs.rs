@@ -1,10 +1,15 @@
-//! The job table: episode jobs handed out as leases with deadlines, results taken exactly once.
+//! The job table: episode jobs handed out as leases with deadlines, results taken exactly once,
+//! and only from the holder of the job's lease (SEC-9).
 //!
-//! - A pending job, or one whose lease expired, is leased to the next worker that asks.
-//! - A renewal extends a live lease; a lease that was re-granted to another worker cannot be
-//!   renewed (`UNKNOWN_LEASE`).
-//! - The first result for a job counts, whoever sends it (a late result from an expired lease
-//!   is as valid as the re-run's: same seed, same episode); every later one is a duplicate.
+//! - A pending job, or one whose lease expired, is leased to the next worker that asks; a
+//!   worker holds at most `max_leases_per_worker` live leases. Lease ids are 128 random bits.
+//! - A renewal, a result or an error counts only with the job's current `lease_id` *and* the
+//!   `worker_id` it was granted to; anything else is `UNKNOWN_LEASE`. A lease that expired but
+//!   was not yet handed to someone else still counts (same seed, same episode).
+//! - A result is range-checked against its job before it counts; a second result for a counted
+//!   job from the same lease is acknowledged as a duplicate, from anyone else refused.
+//! - An error from the holder fails that job's attempt: it runs again, up to `max_attempts`,
+//!   then it is recorded as failed. The run goes on.
 //!
 //! Time is passed in, so the table is tested without clocks.
 
@@ -23,7 +28,10 @@ enum State {
         worker: String,
         until: Instant,
     },
-    Done,
+    Done {
+        lease_id: String,
+    },
+    Failed,
 }
 
 #[derive(Debug, Clone)]
@@ -33,6 +41,8 @@ pub struct Job {
     state: State,
     /// How many times it was leased.
     pub leases: u32,
+    /// Errors reported by its lease holders, in order.
+    pub errors: Vec<String>,
 }
 
 /// A counted result.
@@ -44,35 +54,175 @@ pub struct Finished {
     pub episode: EpisodeResult,
 }
 
+/// A job given up after `max_attempts` errors.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Failure {
+    pub job_id: String,
+    pub errors: Vec<String>,
+}
+
 /// What a lease request gets.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Grant {
     Lease(Box<Lease>),
-    /// Every remaining job is leased; ask again after this long.
+    /// Every remaining job is leased (or this worker holds its maximum); ask again after this
+    /// long.
     Wait(Duration),
     Finished,
+}
+
+/// What happened to a job's error report.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Attempt {
+    /// The job runs again (attempt number, of at most `max_attempts`).
+    Retry(u32),
+    /// The job is given up and recorded as failed.
+    GivenUp,
+}
+
+/// The table's limits.
+#[derive(Debug, Clone, Copy)]
+pub struct Limits {
+    pub lease: Duration,
+    pub max_leases_per_worker: usize,
+    pub max_attempts: u32,
+    /// Longest episode a result may report (simulator steps).
+    pub max_steps: u32,
+}
+
+impl Limits {
+    pub fn new(lease: Duration) -> Self {
+        Self {
+            lease,
+            max_leases_per_worker: 2,
+            max_attempts: 3,
+            max_steps: 100_000,
+        }
+    }
 }
 
 #[derive(Debug)]
 pub struct JobTable {
     jobs: Vec<Job>,
     index: HashMap<String, usize>,
-    lease: Duration,
-    next_lease: u64,
+    limits: Limits,
     done: usize,
     /// Leases that expired and were handed out again.
     pub expired: u32,
     /// Results ignored because the job already had one.
     pub duplicates: u32,
+    /// Renewals, results or errors refused because they did not come from the lease holder.
+    pub refused: u32,
     results: Vec<Finished>,
+    failures: Vec<Failure>,
 }
 
 fn unknown_lease(message: String) -> ikq_proto::Error {
     ikq_proto::Error::new(ErrorCode::UnknownLease, "lease_id", message)
 }
 
+fn invalid(field: &str, message: String) -> ikq_proto::Error {
+    ikq_proto::Error::new(ErrorCode::InvalidArgument, field, message)
+}
+
+/// 128 random bits as hex: a lease id nobody can guess.
+fn random_lease_id() -> String {
+    let mut bytes = [0u8; 16];
+    if let Err(e) = getrandom::fill(&mut bytes) {
+        // No entropy source is no way to run a service that hands out capabilities.
+        panic!("no random source for lease ids: {e}");
+    }
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Check a result against its job: the same episode and seed, and every number in range.
+pub fn check_result(spec: &JobSpec, e: &EpisodeResult, max_steps: u32) -> Result<(), ikq_proto::Error> {
+    if e.episode != spec.episode || e.seed != spec.seed {
+        return Err(invalid(
+            "episode",
+            format!(
+                "job {:?} is episode {} seed {}, the result says episode {} seed {}",
+                spec.job_id, spec.episode, spec.seed, e.episode, e.seed
+            ),
+        ));
+    }
+    let within = |field: &str, v: f64, lo: f64, hi: f64| {
+        if v >= lo && v <= hi {
+            Ok(())
+        } else {
+            Err(invalid(
+                &format!("episode.{field}"),
+                format!("must be in [{lo}, {hi}], got {v}"),
+            ))
+        }
+    };
+    let at_most = |field: &str, v: u32, hi: u32| {
+        if v <= hi {
+            Ok(())
+        } else {
+            Err(invalid(
+                &format!("episode.{field}"),
+                format!("must be at most {hi}, got {v}"),
+            ))
+        }
+    };
+    if e.steps == 0 {
+        return Err(invalid("episode.steps", "an episode has at least one step".into()));
+    }
+    at_most("steps", e.steps, max_steps)?;
+    for (f, v) in [
+        ("uncorrected_steps", e.uncorrected_steps),
+        ("corrector_calls", e.corrector_calls),
+    ] {
+        at_most(f, v, e.steps)?;
+    }
+    for (f, v) in [
+        ("interventions", e.interventions),
+        ("failsafe", e.failsafe),
+        ("truncated", e.truncated),
+        ("held", e.held),
+    ] {
+        at_most(f, v, e.corrector_calls)?;
+    }
+    if e.corrector_latency_ms.len() > e.corrector_calls as usize {
+        return Err(invalid(
+            "episode.corrector_latency_ms",
+            format!(
+                "{} latencies for {} calls",
+                e.corrector_latency_ms.len(),
+                e.corrector_calls
+            ),
+        ));
+    }
+    if let Some(i) = e
+        .corrector_latency_ms
+        .iter()
+        .position(|v| !(v.is_finite() && *v >= 0.0 && *v <= 1e6))
+    {
+        return Err(invalid(
+            &format!("episode.corrector_latency_ms[{i}]"),
+            "must be a finite, non-negative time".into(),
+        ));
+    }
+    within("min_distance_m", e.min_distance_m, -10.0, 1000.0)?;
+    within("sim_s", e.sim_s, 0.0, 1e6)?;
+    within("wall_s", e.wall_s, 0.0, 1e6)?;
+    within("corrector_wait_s", e.corrector_wait_s, 0.0, 1e6)?;
+    within("first_contact_time_s", e.first_contact_time_s, -1.0, 1e6)?;
+    for (f, v) in [
+        ("first_contact", &e.first_contact),
+        ("first_contact_kind", &e.first_contact_kind),
+        ("min_distance_pair", &e.min_distance_pair),
+    ] {
+        if v.len() > 256 {
+            return Err(invalid(&format!("episode.{f}"), format!("{} characters is too long", v.len())));
+        }
+    }
+    Ok(())
+}
+
 impl JobTable {
-    pub fn new(jobs: Vec<(CellKey, JobSpec)>, lease: Duration) -> Self {
+    pub fn new(jobs: Vec<(CellKey, JobSpec)>, limits: Limits) -> Self {
         let index = jobs
             .iter()
             .enumerate()
@@ -86,15 +236,17 @@ impl JobTable {
                     spec,
                     state: State::Pending,
                     leases: 0,
+                    errors: Vec::new(),
                 })
                 .collect(),
             index,
-            lease,
-            next_lease: 0,
+            limits,
             done: 0,
             expired: 0,
             duplicates: 0,
+            refused: 0,
             results: Vec::new(),
+            failures: Vec::new(),
         }
     }
 
@@ -102,6 +254,7 @@ impl JobTable {
         self.jobs.len()
     }
 
+    /// Jobs with a result or given up.
     pub fn done(&self) -> usize {
         self.done
     }
@@ -115,10 +268,25 @@ impl JobTable {
         &self.results
     }
 
+    /// Jobs given up after their errors.
+    pub fn failures(&self) -> &[Failure] {
+        &self.failures
+    }
+
+    fn live_leases(&self, worker: &str, now: Instant) -> usize {
+        self.jobs
+            .iter()
+            .filter(|j| matches!(&j.state, State::Leased { worker: w, until, .. } if w == worker && *until > now))
+            .count()
+    }
+
     /// Lease the first job that is pending or whose lease expired.
     pub fn lease(&mut self, worker: &str, now: Instant) -> Grant {
         if self.is_finished() {
             return Grant::Finished;
+        }
+        if self.live_leases(worker, now) >= self.limits.max_leases_per_worker {
+            return Grant::Wait(Duration::from_secs(1));
         }
         let mut soonest: Option<Instant> = None;
         let pick = self.jobs.iter().position(|j| match &j.state {
@@ -127,7 +295,7 @@ impl JobTable {
                 soonest = Some(soonest.map_or(*until, |s| s.min(*until)));
                 *until <= now
             }
-            State::Done => false,
+            State::Done { .. } | State::Failed => false,
         });
         let Some(i) = pick else {
             let wait = soonest
@@ -148,80 +316,93 @@ impl JobTable {
             );
             self.expired += 1;
         }
-        self.next_lease += 1;
-        let lease_id = format!("{}-{}", job.spec.run, self.next_lease);
+        let lease_id = random_lease_id();
         job.state = State::Leased {
             lease_id: lease_id.clone(),
             worker: worker.to_owned(),
-            until: now + self.lease,
+            until: now + self.limits.lease,
         };
         job.leases += 1;
         Grant::Lease(Box::new(Lease {
             lease_id,
             job: Some(job.spec.clone()),
-            lease_s: self.lease.as_secs_f64(),
+            lease_s: self.limits.lease.as_secs_f64(),
         }))
     }
 
-    fn find_lease(&self, lease_id: &str) -> Option<usize> {
-        self.jobs
-            .iter()
-            .position(|j| matches!(&j.state, State::Leased { lease_id: l, .. } if l == lease_id))
+    /// The job `job_id` if `lease_id` and `worker` are its current lease holder's.
+    fn held(&mut self, job_id: &str, lease_id: &str, worker: &str) -> Result<usize, ikq_proto::Error> {
+        let i = *self
+            .index
+            .get(job_id)
+            .ok_or_else(|| invalid("job_id", format!("no job {job_id:?} in this run")))?;
+        match &self.jobs[i].state {
+            State::Leased {
+                lease_id: l,
+                worker: w,
+                ..
+            } if l == lease_id && w == worker => Ok(i),
+            _ => {
+                self.refused += 1;
+                Err(unknown_lease(format!(
+                    "job {job_id:?} is not leased to {worker:?} under this lease id (finished, expired and handed out again, or never granted)"
+                )))
+            }
+        }
     }
 
     /// Extend a lease that is still this worker's.
-    pub fn renew(&mut self, lease_id: &str, now: Instant) -> Result<Duration, ikq_proto::Error> {
-        let Some(i) = self.find_lease(lease_id) else {
+    pub fn renew(
+        &mut self,
+        lease_id: &str,
+        worker: &str,
+        now: Instant,
+    ) -> Result<Duration, ikq_proto::Error> {
+        let found = self.jobs.iter().position(|j| {
+            matches!(&j.state, State::Leased { lease_id: l, worker: w, .. } if l == lease_id && w == worker)
+        });
+        let Some(i) = found else {
+            self.refused += 1;
             return Err(unknown_lease(format!(
-                "lease {lease_id:?} is not held (finished, or expired and handed to another worker)"
+                "lease {lease_id:?} is not held by {worker:?} (finished, expired and handed to another worker, or never granted)"
             )));
         };
         if let State::Leased { until, .. } = &mut self.jobs[i].state {
-            *until = now + self.lease;
+            *until = now + self.limits.lease;
         }
-        Ok(self.lease)
+        Ok(self.limits.lease)
     }
 
-    /// Take a result: counted if the job has none yet, else a duplicate.
+    /// Take a result from the job's lease holder: counted if the job has none yet.
     pub fn complete(
         &mut self,
+        lease_id: &str,
         job_id: &str,
         worker: &str,
         episode: Option<EpisodeResult>,
     ) -> Result<ResultAck, ikq_proto::Error> {
-        let Some(&i) = self.index.get(job_id) else {
-            return Err(ikq_proto::Error::new(
-                ErrorCode::InvalidArgument,
-                "job_id",
-                format!("no job {job_id:?} in this run"),
-            ));
+        if let Some(&i) = self.index.get(job_id)
+            && let State::Done { lease_id: l } = &self.jobs[i].state
+        {
+            if l == lease_id {
+                self.duplicates += 1;
+                return Ok(ResultAck {
+                    accepted: false,
+                    duplicate: true,
+                });
+            }
+            self.refused += 1;
+            return Err(unknown_lease(format!("job {job_id:?} was counted from another lease")));
+        }
+        let i = self.held(job_id, lease_id, worker)?;
+        let Some(episode) = episode else {
+            return Err(invalid("episode", "a result needs its episode".into()));
         };
         let job = &mut self.jobs[i];
-        if matches!(job.state, State::Done) {
-            self.duplicates += 1;
-            return Ok(ResultAck {
-                accepted: false,
-                duplicate: true,
-            });
-        }
-        let Some(episode) = episode else {
-            return Err(ikq_proto::Error::new(
-                ErrorCode::InvalidArgument,
-                "episode",
-                "a result needs its episode",
-            ));
+        check_result(&job.spec, &episode, self.limits.max_steps)?;
+        job.state = State::Done {
+            lease_id: lease_id.to_owned(),
         };
-        if episode.episode != job.spec.episode || episode.seed != job.spec.seed {
-            return Err(ikq_proto::Error::new(
-                ErrorCode::InvalidArgument,
-                "episode",
-                format!(
-                    "job {job_id:?} is episode {} seed {}, the result says episode {} seed {}",
-                    job.spec.episode, job.spec.seed, episode.episode, episode.seed
-                ),
-            ));
-        }
-        job.state = State::Done;
         self.done += 1;
         self.results.push(Finished {
             cell: job.cell.clone(),
@@ -233,6 +414,55 @@ impl JobTable {
             accepted: true,
             duplicate: false,
         })
+    }
+
+    /// The lease holder could not run the job: it runs again, or is given up.
+    pub fn fail(
+        &mut self,
+        lease_id: &str,
+        job_id: &str,
+        worker: &str,
+        error: &str,
+    ) -> Result<Attempt, ikq_proto::Error> {
+        let i = self.held(job_id, lease_id, worker)?;
+        let max = self.limits.max_attempts;
+        let job = &mut self.jobs[i];
+        job.errors.push(error.chars().take(2000).collect());
+        let attempts = job.errors.len() as u32;
+        if attempts >= max {
+            job.state = State::Failed;
+            self.done += 1;
+            self.failures.push(Failure {
+                job_id: job_id.to_owned(),
+                errors: job.errors.clone(),
+            });
+            Ok(Attempt::GivenUp)
+        } else {
+            job.state = State::Pending;
+            Ok(Attempt::Retry(attempts + 1))
+        }
+    }
+
+    /// Replay a journaled result or error (`--resume`): the job's lease is taken as held by
+    /// the recorded worker under the recorded lease id.
+    pub fn replay(&mut self, r: &ikq_proto::JobResult) -> Result<(), ikq_proto::Error> {
+        let Some(&i) = self.index.get(&r.job_id) else {
+            return Err(invalid("job_id", format!("no job {:?} in this run", r.job_id)));
+        };
+        if matches!(self.jobs[i].state, State::Done { .. } | State::Failed) {
+            return Ok(());
+        }
+        self.jobs[i].state = State::Leased {
+            lease_id: r.lease_id.clone(),
+            worker: r.worker_id.clone(),
+            until: Instant::now(),
+        };
+        if r.error.is_empty() {
+            self.complete(&r.lease_id, &r.job_id, &r.worker_id, r.episode.clone())
+                .map(|_| ())
+        } else {
+            self.fail(&r.lease_id, &r.job_id, &r.worker_id, &r.error).map(|_| ())
+        }
     }
 }
 
@@ -262,7 +492,7 @@ mod tests {
                 )
             })
             .collect();
-        JobTable::new(jobs, Duration::from_secs(lease_s))
+        JobTable::new(jobs, Limits::new(Duration::from_secs(lease_s)))
     }
 
     fn result_for(l: &Lease) -> EpisodeResult {
@@ -270,6 +500,8 @@ mod tests {
         EpisodeResult {
             episode: spec.episode,
             seed: spec.seed,
+            steps: 10,
+            min_distance_m: 0.05,
             ..Default::default()
         }
     }
@@ -281,53 +513,117 @@ mod tests {
         }
     }
 
+    fn job_of(l: &Lease) -> String {
+        l.job.as_ref().unwrap().job_id.clone()
+    }
+
     #[test]
-    fn an_expired_lease_is_re_run_and_the_late_result_counts_once() {
+    fn an_expired_lease_is_re_run_and_only_the_current_holder_counts() {
         let t0 = Instant::now();
         let mut t = table(1, 10);
         let a = leased(t.lease("a", t0));
         assert!(matches!(t.lease("b", t0), Grant::Wait(_)));
         let b = leased(t.lease("b", t0 + Duration::from_secs(11)));
         assert_eq!(t.expired, 1);
-        assert!(t.renew(&a.lease_id, t0 + Duration::from_secs(11)).is_err());
-        let job = &a.job.as_ref().unwrap().job_id;
-        assert!(t.complete(job, "a", Some(result_for(&a))).unwrap().accepted);
-        assert!(
-            t.complete(job, "b", Some(result_for(&b)))
-                .unwrap()
-                .duplicate
-        );
+        assert!(t.renew(&a.lease_id, "a", t0 + Duration::from_secs(11)).is_err());
+        let job = job_of(&a);
+        let late = t.complete(&a.lease_id, &job, "a", Some(result_for(&a)));
+        assert_eq!(late.unwrap_err().code, ErrorCode::UnknownLease as i32);
+        assert!(t.complete(&b.lease_id, &job, "b", Some(result_for(&b))).unwrap().accepted);
+        let again = t.complete(&b.lease_id, &job, "b", Some(result_for(&b))).unwrap();
+        assert!(again.duplicate, "the holder's retry is a duplicate");
+        assert!(t.complete(&a.lease_id, &job, "a", Some(result_for(&a))).is_err());
         assert_eq!((t.done(), t.results().len(), t.duplicates), (1, 1, 1));
         assert_eq!(t.lease("c", t0), Grant::Finished);
     }
 
     #[test]
-    fn renewing_keeps_the_lease() {
+    fn renewing_keeps_the_lease_only_for_its_worker() {
         let t0 = Instant::now();
         let mut t = table(1, 10);
         let a = leased(t.lease("a", t0));
-        t.renew(&a.lease_id, t0 + Duration::from_secs(8)).unwrap();
+        assert!(t.renew(&a.lease_id, "mallory", t0).is_err());
+        t.renew(&a.lease_id, "a", t0 + Duration::from_secs(8)).unwrap();
         assert!(matches!(
             t.lease("b", t0 + Duration::from_secs(15)),
             Grant::Wait(_)
         ));
     }
 
+    /// SEC-9: results for jobs never leased, under guessed or foreign lease ids, or from
+    /// another worker are refused; so are results out of range.
     #[test]
-    fn results_for_unknown_jobs_or_other_episodes_are_refused() {
+    fn forged_foreign_and_out_of_range_results_are_refused() {
+        let t0 = Instant::now();
         let mut t = table(2, 10);
-        assert!(
-            t.complete("nope", "a", Some(EpisodeResult::default()))
-                .is_err()
-        );
-        let wrong = EpisodeResult {
+        let forged = EpisodeResult {
             episode: 1,
             seed: 1,
+            steps: 5,
             ..Default::default()
         };
-        assert!(t.complete("j0", "a", Some(wrong)).is_err());
-        assert!(t.complete("j0", "a", None).is_err());
-        assert_eq!(t.done(), 0);
+        assert!(t.complete("r-1", "j1", "mallory", Some(forged.clone())).is_err(), "never leased");
+        let a = leased(t.lease("a", t0));
+        assert_eq!(a.lease_id.len(), 32, "128 random bits");
+        let b = leased(t.lease("b", t0));
+        assert_ne!(a.lease_id, b.lease_id);
+        let ja = job_of(&a);
+        assert!(t.complete(&a.lease_id, &ja, "mallory", Some(result_for(&a))).is_err(), "other worker");
+        assert!(t.complete(&b.lease_id, &ja, "b", Some(result_for(&a))).is_err(), "other lease");
+        assert!(t.complete(&a.lease_id, "nope", "a", Some(result_for(&a))).is_err());
+        assert!(t.complete(&a.lease_id, &ja, "a", None).is_err());
+        let mut wrong = result_for(&b);
+        assert!(t.complete(&a.lease_id, &ja, "a", Some(wrong.clone())).is_err(), "other episode");
+        for bad in [
+            EpisodeResult { min_distance_m: f64::NAN, ..result_for(&a) },
+            EpisodeResult { uncorrected_steps: 999, ..result_for(&a) },
+            EpisodeResult { steps: 0, ..result_for(&a) },
+            EpisodeResult { corrector_latency_ms: vec![1.0; 3], corrector_calls: 2, ..result_for(&a) },
+            EpisodeResult { wall_s: f64::INFINITY, ..result_for(&a) },
+            EpisodeResult { first_contact: "x".repeat(300), ..result_for(&a) },
+        ] {
+            let e = t.complete(&a.lease_id, &ja, "a", Some(bad)).unwrap_err();
+            assert_eq!(e.code, ErrorCode::InvalidArgument as i32, "{e}");
+        }
+        wrong = result_for(&a);
+        assert!(t.complete(&a.lease_id, &ja, "a", Some(wrong)).unwrap().accepted);
+        assert_eq!(t.done(), 1);
+        assert!(t.refused >= 3);
+    }
+
+    #[test]
+    fn a_worker_holds_at_most_its_share_of_leases() {
+        let t0 = Instant::now();
+        let mut t = table(5, 10);
+        leased(t.lease("greedy", t0));
+        leased(t.lease("greedy", t0));
+        assert!(matches!(t.lease("greedy", t0), Grant::Wait(_)));
+        leased(t.lease("other", t0));
+    }
+
+    /// An error fails that job's attempt, never the run; the job is given up after its
+    /// attempts, and errors from anyone but the holder are refused.
+    #[test]
+    fn errors_retry_the_job_then_record_it_failed() {
+        let t0 = Instant::now();
+        let mut t = table(2, 10);
+        assert!(t.fail("x", "j0", "mallory", "boom").is_err(), "not the holder");
+        for attempt in 1..=3 {
+            let l = leased(t.lease("a", t0));
+            assert_eq!(job_of(&l), "j0");
+            let got = t.fail(&l.lease_id, "j0", "a", "the scenario is invalid").unwrap();
+            if attempt < 3 {
+                assert_eq!(got, Attempt::Retry(attempt + 1));
+            } else {
+                assert_eq!(got, Attempt::GivenUp);
+            }
+        }
+        assert_eq!(t.failures().len(), 1);
+        let l = leased(t.lease("a", t0));
+        assert_eq!(job_of(&l), "j1", "the run goes on");
+        t.complete(&l.lease_id, "j1", "a", Some(result_for(&l))).unwrap();
+        assert!(t.is_finished());
+        assert_eq!(t.results().len(), 1);
     }
 
     proptest! {
@@ -339,23 +635,24 @@ mod tests {
         ) {
             let mut t = table(5, 10);
             let mut now = Instant::now();
-            let mut held: Vec<Lease> = Vec::new();
+            let mut held: Vec<(String, Lease)> = Vec::new();
             for (op, worker, dt) in ops {
                 now += Duration::from_secs(dt);
+                let w = format!("w{worker}");
                 match op {
-                    0 => if let Grant::Lease(l) = t.lease(&format!("w{worker}"), now) { held.push(*l) },
-                    1 => if let Some(l) = held.pop() {
-                        let _ = t.complete(&l.job.as_ref().unwrap().job_id, "w", Some(result_for(&l)));
+                    0 => if let Grant::Lease(l) = t.lease(&w, now) { held.push((w, *l)) },
+                    1 => if let Some((w, l)) = held.pop() {
+                        let _ = t.complete(&l.lease_id, &job_of(&l), &w, Some(result_for(&l)));
                     },
                     2 => { held.pop(); } // a worker dies
-                    _ => if let Some(l) = held.last() { let _ = t.renew(&l.lease_id, now); },
+                    _ => if let Some((w, l)) = held.last() { let _ = t.renew(&l.lease_id, w, now); },
                 }
             }
             // Drain: workers that never die finish everything.
             for _ in 0..100 {
                 now += Duration::from_secs(11);
                 match t.lease("final", now) {
-                    Grant::Lease(l) => { t.complete(&l.job.as_ref().unwrap().job_id, "final", Some(result_for(&l))).unwrap(); }
+                    Grant::Lease(l) => { t.complete(&l.lease_id, &job_of(&l), "final", Some(result_for(&l))).unwrap(); }
                     Grant::Finished => break,
                     Grant::Wait(_) => {}
                 }

@@ -1,9 +1,11 @@
 //! The episode orchestrator: experiment files expanded into episode jobs ([`experiment`]),
-//! leased to workers and counted exactly once ([`jobs`]), served over Zenoh ([`serve`]),
+//! leased to workers and counted exactly once ([`jobs`]), journaled so a run survives the
+//! orchestrator's death ([`journal`]), served over Zenoh ([`serve`]),
 //! summarised like the paper's Table I ([`report`]); [`launch`] runs the whole system locally.
 
 pub mod experiment;
 pub mod jobs;
+pub mod journal;
 pub mod launch;
 pub mod report;
 pub mod serve;
@@ -20,6 +22,10 @@ pub struct Config {
     pub startup_timeout_s: f64,
     /// `run`: restarts of crashed workers allowed in all (default: twice the worker count).
     pub worker_restarts: Option<u32>,
+    /// Live leases one worker may hold at once.
+    pub max_leases_per_worker: usize,
+    /// A job whose lease holders report an error this many times is recorded as failed.
+    pub max_attempts: u32,
 }
 
 impl Default for Config {
@@ -28,8 +34,75 @@ impl Default for Config {
             grace_s: 1.5,
             startup_timeout_s: 60.0,
             worker_restarts: None,
+            max_leases_per_worker: 2,
+            max_attempts: 3,
         }
     }
+}
+
+impl Config {
+    /// Every value inside its range; the error names the key.
+    pub fn validate(&self) -> anyhow::Result<()> {
+        if !(self.grace_s >= 0.0 && self.grace_s <= 600.0) {
+            anyhow::bail!("grace_s must be in [0, 600] s, got {}", self.grace_s);
+        }
+        if !(self.startup_timeout_s >= 1.0 && self.startup_timeout_s <= 3600.0) {
+            anyhow::bail!(
+                "startup_timeout_s must be in [1, 3600] s, got {}",
+                self.startup_timeout_s
+            );
+        }
+        if !(1..=64).contains(&self.max_leases_per_worker) {
+            anyhow::bail!(
+                "max_leases_per_worker must be in [1, 64], got {}",
+                self.max_leases_per_worker
+            );
+        }
+        if !(1..=100).contains(&self.max_attempts) {
+            anyhow::bail!("max_attempts must be in [1, 100], got {}", self.max_attempts);
+        }
+        Ok(())
+    }
+}
+
+/// `run.json` in a run directory: what `--resume` needs to rebuild the same jobs.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunManifest {
+    pub run: String,
+    /// The experiment file, absolute (its scenario paths are relative to it).
+    pub experiment: std::path::PathBuf,
+    pub episodes: u32,
+    /// [`jobs_digest`] of the run's jobs.
+    pub jobs_digest: String,
+}
+
+impl RunManifest {
+    pub const FILE: &str = "run.json";
+
+    pub fn write(&self, dir: &std::path::Path) -> anyhow::Result<()> {
+        report::write_atomic(&dir.join(Self::FILE), &(serde_json::to_string_pretty(self)? + "\n"))
+    }
+
+    pub fn read(dir: &std::path::Path) -> anyhow::Result<Self> {
+        let path = dir.join(Self::FILE);
+        let text = std::fs::read_to_string(&path)
+            .map_err(|e| anyhow::anyhow!("cannot read {}: {e} (is it a run directory?)", path.display()))?;
+        serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("invalid {}: {e}", path.display()))
+    }
+}
+
+/// A digest of every job of a run (FNV-1a over the encoded job specs): a resumed run must
+/// hand out exactly the jobs the journal's results belong to.
+pub fn jobs_digest(experiment: &experiment::Experiment, run: &str) -> String {
+    use ikq_proto::Message;
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for (_, spec) in experiment.jobs(run) {
+        for b in spec.encode_to_vec() {
+            h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    format!("{h:016x}")
 }
 
 /// `YYYYmmdd-HHMMSS` in UTC, for run names and directories.

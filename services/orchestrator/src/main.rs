@@ -8,7 +8,9 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use ikq_common::{ZenohArgs, init_logging, load_config, shutdown_signal};
 use ikq_orchestrator::experiment::Experiment;
-use ikq_orchestrator::jobs::JobTable;
+use ikq_orchestrator::jobs::{JobTable, Limits};
+use ikq_orchestrator::journal::{self, Journal, check_same_experiment};
+use ikq_orchestrator::{RunManifest, jobs_digest};
 use ikq_orchestrator::launch::{
     Launch, Programs, child_zenoh_flags, free_port, wait_alive, wait_tokens,
 };
@@ -52,8 +54,12 @@ enum Command {
 #[derive(Args)]
 struct Common {
     /// The experiment file (TOML; see experiments/).
-    #[arg(long, value_name = "FILE")]
-    experiment: PathBuf,
+    #[arg(long, value_name = "FILE", required_unless_present = "resume")]
+    experiment: Option<PathBuf>,
+    /// Continue the run in DIR from its journal: same run name, experiment and episodes; only
+    /// the jobs without a result are handed out.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["experiment", "out", "episodes", "run"])]
+    resume: Option<PathBuf>,
     /// Output directory (default: a fresh runs/<name>-<UTC time>).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
@@ -63,7 +69,8 @@ struct Common {
     /// Run name, the key chunk workers lease under (default: <name>-<UTC time>).
     #[arg(long)]
     run: Option<String>,
-    /// Orchestrator config file (TOML): grace_s, startup_timeout_s, worker_restarts.
+    /// Orchestrator config file (TOML): grace_s, startup_timeout_s, worker_restarts,
+    /// max_leases_per_worker, max_attempts.
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
     /// No progress bar.
@@ -111,21 +118,63 @@ struct Prepared {
     run: String,
     out: PathBuf,
     config: Config,
+    table: JobTable,
+    journal: Journal,
 }
 
-impl Prepared {
-    fn table(&self) -> JobTable {
-        JobTable::new(
-            self.experiment.jobs(&self.run),
-            Duration::from_secs_f64(self.experiment.lease_s),
-        )
-    }
+fn new_table(experiment: &Experiment, run: &str, config: &Config) -> JobTable {
+    let mut limits = Limits::new(Duration::from_secs_f64(experiment.lease_s));
+    limits.max_leases_per_worker = config.max_leases_per_worker;
+    limits.max_attempts = config.max_attempts;
+    JobTable::new(experiment.jobs(run), limits)
 }
 
+/// A fresh run directory, or the one `--resume` names, with its journal replayed.
 fn prepare(c: &Common) -> Result<Prepared> {
     let started = Instant::now();
     let config: Config = load_config(c.config.as_deref())?;
-    let mut experiment = Experiment::load(&c.experiment)?;
+    config.validate()?;
+    if let Some(dir) = &c.resume {
+        let manifest = RunManifest::read(dir)?;
+        let mut experiment = Experiment::load(&manifest.experiment)?;
+        experiment.episodes = manifest.episodes;
+        check_same_experiment(dir, &manifest.experiment)?;
+        if manifest.jobs_digest != jobs_digest(&experiment, &manifest.run) {
+            bail!(
+                "{} no longer describes the jobs of run {} (the experiment or a scenario changed)",
+                manifest.experiment.display(),
+                manifest.run
+            );
+        }
+        let mut table = new_table(&experiment, &manifest.run, &config);
+        let (journal, records) = Journal::open(dir)?;
+        for r in &records {
+            table
+                .replay(r)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", journal.path().display()))?;
+        }
+        eprintln!(
+            "ikq-orchestrator: resuming run {} in {}: {} of {} jobs already have their result",
+            manifest.run,
+            dir.display(),
+            table.done(),
+            table.total()
+        );
+        return Ok(Prepared {
+            started,
+            experiment,
+            run: manifest.run,
+            out: dir.clone(),
+            config,
+            table,
+            journal,
+        });
+    }
+    let path = c
+        .experiment
+        .clone()
+        .context("give --experiment FILE or --resume DIR")?;
+    let mut experiment = Experiment::load(&path)?;
     if let Some(n) = c.episodes {
         experiment.episodes = n;
     }
@@ -139,20 +188,32 @@ fn prepare(c: &Common) -> Result<Prepared> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(&run));
-    if out.join("summary.json").exists() {
+    if out.join("summary.json").exists() || out.join(journal::FILE).exists() {
         bail!(
-            "{} already holds results; give another --out",
+            "{} already holds a run; give another --out, or --resume {} to continue it",
+            out.display(),
             out.display()
         );
     }
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
-    std::fs::copy(&c.experiment, out.join("experiment.toml"))?;
+    std::fs::copy(&path, out.join("experiment.toml"))?;
+    RunManifest {
+        run: run.clone(),
+        experiment: std::fs::canonicalize(&path)?,
+        episodes: experiment.episodes,
+        jobs_digest: jobs_digest(&experiment, &run),
+    }
+    .write(&out)?;
+    let table = new_table(&experiment, &run, &config);
+    let (journal, _) = Journal::open(&out)?;
     Ok(Prepared {
         started,
         experiment,
         run,
         out,
         config,
+        table,
+        journal,
     })
 }
 
@@ -169,12 +230,19 @@ fn stats(p: &Prepared, table: &JobTable) -> report::RunStats {
             .map(|r| r.worker.as_str())
             .collect::<std::collections::HashSet<_>>()
             .len(),
+        refused_messages: table.refused,
         wall_s: p.started.elapsed().as_secs_f64(),
     }
 }
 
 fn finish(p: &Prepared, table: &JobTable, end: End) -> Result<ExitCode> {
-    let text = report::write(&p.out, &p.experiment, table.results(), &stats(p, table))?;
+    let text = report::write(
+        &p.out,
+        &p.experiment,
+        table.results(),
+        table.failures(),
+        &stats(p, table),
+    )?;
     tracing::info!(
         counted = table.done(),
         total = table.total(),
@@ -185,16 +253,29 @@ fn finish(p: &Prepared, table: &JobTable, end: End) -> Result<ExitCode> {
     print!("{text}");
     eprintln!("ikq-orchestrator: results in {}", p.out.display());
     match end {
-        End::Finished => Ok(ExitCode::SUCCESS),
-        End::Failed(why) => {
-            eprintln!("ikq-orchestrator: the run stopped: {why}");
+        End::Finished if table.failures().is_empty() => Ok(ExitCode::SUCCESS),
+        End::Finished => {
+            for f in table.failures() {
+                eprintln!(
+                    "ikq-orchestrator: job {} failed {} times, first: {}",
+                    f.job_id,
+                    f.errors.len(),
+                    f.errors.first().map_or("", String::as_str)
+                );
+            }
+            eprintln!(
+                "ikq-orchestrator: {} of {} jobs failed (recorded in summary.json)",
+                table.failures().len(),
+                table.total()
+            );
             Ok(ExitCode::FAILURE)
         }
         End::Interrupted => {
             eprintln!(
-                "ikq-orchestrator: interrupted with {} of {} episodes",
+                "ikq-orchestrator: interrupted with {} of {} episodes; continue with --resume {}",
                 table.done(),
-                table.total()
+                table.total(),
+                p.out.display()
             );
             Ok(ExitCode::from(130))
         }
@@ -202,25 +283,26 @@ fn finish(p: &Prepared, table: &JobTable, end: End) -> Result<ExitCode> {
 }
 
 async fn run_serve(c: Common) -> Result<ExitCode> {
-    let p = prepare(&c)?;
+    let mut p = prepare(&c)?;
     let session = c.zenoh.open().await?;
-    let mut table = p.table();
     eprintln!(
         "ikq-orchestrator: serving run {} ({} episodes)",
         p.run,
-        table.total()
+        p.table.total()
     );
     let grace = Duration::from_secs_f64(p.config.grace_s);
+    let run = p.run.clone();
     let end = serve(
         &session,
-        &p.run,
-        &mut table,
+        &run,
+        &mut p.table,
+        &mut p.journal,
         !c.no_progress,
         grace,
         shutdown_signal(),
     )
     .await?;
-    finish(&p, &table, end)
+    finish(&p, &p.table, end)
 }
 
 async fn run_local(
@@ -229,7 +311,7 @@ async fn run_local(
     worker_cmd: Option<PathBuf>,
     rerun: RerunArgs,
 ) -> Result<ExitCode> {
-    let p = prepare(&c)?;
+    let mut p = prepare(&c)?;
     let programs = Programs::find(worker_cmd)?;
     let user_flags = c.zenoh.mode != ikq_common::Mode::Peer
         || !c.zenoh.connect.is_empty()
@@ -289,20 +371,21 @@ async fn run_local(
         args.extend(flags.iter().cloned());
         launch.start_worker(&format!("worker-{i}"), &programs.worker, args)?;
     }
-    let mut table = p.table();
     eprintln!(
         "ikq-orchestrator: run {} — {} episodes on {workers} workers; logs in {}",
         p.run,
-        table.total(),
+        p.table.total(),
         p.out.join("logs").display()
     );
     let max_restarts = p.config.worker_restarts.unwrap_or(2 * workers);
     let grace = Duration::from_secs_f64(p.config.grace_s);
+    let run = p.run.clone();
     let served = {
         let serving = serve(
             &session,
-            &p.run,
-            &mut table,
+            &run,
+            &mut p.table,
+            &mut p.journal,
             !c.no_progress,
             grace,
             shutdown_signal(),
@@ -325,9 +408,15 @@ async fn run_local(
     };
     launch.stop(Duration::from_secs(10)).await;
     match served {
-        Ok(end) => finish(&p, &table, end),
+        Ok(end) => finish(&p, &p.table, end),
         Err(e) => {
-            let _ = report::write(&p.out, &p.experiment, table.results(), &stats(&p, &table));
+            let _ = report::write(
+                &p.out,
+                &p.experiment,
+                p.table.results(),
+                p.table.failures(),
+                &stats(&p, &p.table),
+            );
             Err(e)
         }
     }

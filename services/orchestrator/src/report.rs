@@ -7,7 +7,7 @@ use std::path::Path;
 use serde::Serialize;
 
 use crate::experiment::{CellKey, Experiment};
-use crate::jobs::Finished;
+use crate::jobs::{Failure, Finished};
 
 /// One cell: the fields of `ikq-rollout`'s summary, plus n and the corrector's latency.
 #[derive(Debug, Clone, Serialize)]
@@ -248,33 +248,57 @@ pub struct RunStats {
     pub duplicate_results: u32,
     /// Workers whose results were counted (distinct worker ids).
     pub workers: usize,
+    /// Renewals, results and errors refused because they did not come from the lease holder.
+    pub refused_messages: u32,
     /// From loading the experiment to writing the results, seconds.
     pub wall_s: f64,
 }
 
-/// Write `summary.json`, `episodes.csv` and `table.md` into `out`.
+/// Write `text` to `path` durably: a temporary file, fsync'd, renamed over `path`.
+pub fn write_atomic(path: &Path, text: &str) -> anyhow::Result<()> {
+    use std::io::Write;
+    let tmp = path.with_extension("tmp");
+    {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(text.as_bytes())?;
+        f.sync_all()?;
+    }
+    std::fs::rename(&tmp, path)?;
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::File::open(dir)?.sync_all()?;
+    }
+    Ok(())
+}
+
+/// Write `episodes.csv`, `table.md` and, last, `summary.json` into `out`, each atomically.
 pub fn write(
     out: &Path,
     experiment: &Experiment,
     results: &[Finished],
+    failures: &[Failure],
     stats: &RunStats,
 ) -> anyhow::Result<String> {
     std::fs::create_dir_all(out)?;
     let cells = cells(experiment, results);
+    let failed: Vec<_> = failures
+        .iter()
+        .map(|f| serde_json::json!({"job_id": f.job_id, "errors": f.errors}))
+        .collect();
     let summary = serde_json::json!({
         "experiment": experiment.name,
         "episodes_per_cell": experiment.episodes,
         "seed": experiment.seed,
         "run": stats,
+        "failed_jobs": failed,
         "cells": cells,
     });
-    std::fs::write(
-        out.join("summary.json"),
-        serde_json::to_string_pretty(&summary)? + "\n",
-    )?;
-    std::fs::write(out.join("episodes.csv"), episodes_csv(results))?;
+    write_atomic(&out.join("episodes.csv"), &episodes_csv(results))?;
     let table = table_md(experiment, &cells);
-    std::fs::write(out.join("table.md"), &table)?;
+    write_atomic(&out.join("table.md"), &table)?;
+    write_atomic(
+        &out.join("summary.json"),
+        &(serde_json::to_string_pretty(&summary)? + "\n"),
+    )?;
     Ok(table)
 }
 

@@ -1,22 +1,31 @@
 //! The orchestrator's Zenoh side: lease, renew and result queryables for one run, a progress
-//! bar, and the run's end (every job counted, or a job the workers could not run).
+//! bar, and the run's end (every job counted or given up).
+//!
+//! Each handler is a plain function over the job table ([`on_lease`], [`on_renew`],
+//! [`on_result`]); the loop only moves bytes. A result or error is journaled (fsync'd) before
+//! it is acknowledged (REL-1). Payloads are bounded (SEC-10).
 
 use std::time::{Duration, Instant};
 
-use ikq_common::{payload, reply_err, reply_ok};
+use ikq_common::{bounded_payload, reply_err, reply_ok};
 use ikq_proto::{
-    JobResult, LeaseReply, LeaseRequest, NoJob, RenewReply, RenewRequest, keys, lease_reply,
+    JobResult, LeaseReply, LeaseRequest, NoJob, RenewReply, RenewRequest, ResultAck, keys,
+    lease_reply,
 };
 
-use crate::jobs::{Grant, JobTable};
+use crate::jobs::{Attempt, Grant, JobTable};
+use crate::journal::Journal;
+
+/// Largest lease or renewal request (bytes).
+pub const MAX_SMALL_BYTES: usize = 4 * 1024;
+/// Largest result (bytes): an episode's latencies for every step fit many times over.
+pub const MAX_RESULT_BYTES: usize = 256 * 1024;
 
 /// How a run ended.
 #[derive(Debug)]
 pub enum End {
-    /// Every job has its result.
+    /// Every job has its result or was given up.
     Finished,
-    /// A worker could not run a job (the message says why); the run stops.
-    Failed(String),
     /// Stopped from outside (Ctrl-C) before the end.
     Interrupted,
 }
@@ -36,12 +45,89 @@ fn progress(total: usize, show: bool) -> indicatif::ProgressBar {
     bar
 }
 
+/// A lease request.
+pub fn on_lease(table: &mut JobTable, bytes: &[u8], now: Instant) -> Result<LeaseReply, ikq_proto::Error> {
+    let req = ikq_proto::decode::<LeaseRequest>("LeaseRequest", bytes)?;
+    keys::check_chunk("worker id", &req.worker_id)
+        .map_err(|e| ikq_common::convert::invalid("worker_id", e.to_string()))?;
+    let outcome = match table.lease(&req.worker_id, now) {
+        Grant::Lease(l) => {
+            tracing::debug!(worker = req.worker_id, job = l.job.as_ref().map(|j| j.job_id.as_str()), "leased");
+            lease_reply::Outcome::Lease(*l)
+        }
+        Grant::Wait(d) => lease_reply::Outcome::NoJob(NoJob {
+            finished: false,
+            retry_after_s: d.as_secs_f64(),
+        }),
+        Grant::Finished => lease_reply::Outcome::NoJob(NoJob {
+            finished: true,
+            retry_after_s: 0.0,
+        }),
+    };
+    Ok(LeaseReply {
+        outcome: Some(outcome),
+    })
+}
+
+/// A renewal.
+pub fn on_renew(table: &mut JobTable, bytes: &[u8], now: Instant) -> Result<RenewReply, ikq_proto::Error> {
+    let req = ikq_proto::decode::<RenewRequest>("RenewRequest", bytes)?;
+    let d = table.renew(&req.lease_id, &req.worker_id, now)?;
+    Ok(RenewReply {
+        lease_s: d.as_secs_f64(),
+    })
+}
+
+/// A result or an error from a lease holder: checked by the table, journaled, then answered.
+pub fn on_result(
+    table: &mut JobTable,
+    journal: &mut Journal,
+    bytes: &[u8],
+) -> Result<ResultAck, ikq_proto::Error> {
+    let res = ikq_proto::decode::<JobResult>("JobResult", bytes)?;
+    let persist = |journal: &mut Journal, res: &JobResult| {
+        journal.append(res).map_err(|e| {
+            tracing::error!("cannot write the journal: {e}");
+            ikq_proto::Error::new(
+                ikq_proto::ErrorCode::Unavailable,
+                "",
+                format!("the orchestrator cannot record results: {e}"),
+            )
+        })
+    };
+    if !res.error.is_empty() {
+        let attempt = table.fail(&res.lease_id, &res.job_id, &res.worker_id, &res.error)?;
+        persist(journal, &res)?;
+        match attempt {
+            Attempt::Retry(n) => tracing::warn!(job = res.job_id, worker = res.worker_id, error = res.error, attempt = n, "a job failed; it runs again"),
+            Attempt::GivenUp => tracing::error!(job = res.job_id, worker = res.worker_id, error = res.error, "a job failed on every attempt; recorded as failed"),
+        }
+        return Ok(ResultAck {
+            accepted: true,
+            duplicate: false,
+        });
+    }
+    let ack = table.complete(&res.lease_id, &res.job_id, &res.worker_id, res.episode.clone())?;
+    if ack.accepted {
+        if let Err(e) = persist(journal, &res) {
+            // Not durable, so not counted: a later retry of the worker counts it.
+            tracing::error!(job = res.job_id, "result not journaled: {e}");
+            return Err(e);
+        }
+        tracing::debug!(job = res.job_id, worker = res.worker_id, "result counted");
+    } else {
+        tracing::info!(job = res.job_id, worker = res.worker_id, "duplicate result ignored");
+    }
+    Ok(ack)
+}
+
 /// Serve the run until it ends; keep answering `finished` to late lease requests for
 /// `grace` after the last result so workers exit cleanly.
 pub async fn serve(
     session: &zenoh::Session,
     run: &str,
     table: &mut JobTable,
+    journal: &mut Journal,
     show_progress: bool,
     grace: Duration,
     stop: impl std::future::Future<Output = ()>,
@@ -64,14 +150,8 @@ pub async fn serve(
     let bar = progress(table.total(), show_progress);
     bar.set_prefix(run.to_owned());
     bar.set_position(table.done() as u64);
-    tracing::info!(run, jobs = table.total(), "orchestrator serving");
-    let (mut collisions, mut successes) = (0usize, 0usize);
+    tracing::info!(run, jobs = table.total(), done = table.done(), "orchestrator serving");
     let mut finished_at: Option<Instant> = table.is_finished().then(Instant::now);
-    let mut end = if table.is_finished() {
-        Some(End::Finished)
-    } else {
-        None
-    };
     tokio::pin!(stop);
     let mut tick = tokio::time::interval(Duration::from_millis(200));
     loop {
@@ -81,77 +161,124 @@ pub async fn serve(
         tokio::select! {
             q = leases.recv_async() => {
                 let Ok(query) = q else { break };
-                let req = match ikq_proto::decode::<LeaseRequest>("LeaseRequest", &payload(&query)) {
-                    Ok(r) => r,
-                    Err(e) => { reply_err(&query, &e).await; continue; }
-                };
-                let outcome = if end.as_ref().is_some_and(|e| !matches!(e, End::Finished)) {
-                    lease_reply::Outcome::NoJob(NoJob { finished: true, retry_after_s: 0.0 })
-                } else {
-                    match table.lease(&req.worker_id, Instant::now()) {
-                        Grant::Lease(l) => {
-                            tracing::debug!(worker = req.worker_id, lease = l.lease_id, "leased");
-                            lease_reply::Outcome::Lease(*l)
-                        }
-                        Grant::Wait(d) => lease_reply::Outcome::NoJob(NoJob { finished: false, retry_after_s: d.as_secs_f64() }),
-                        Grant::Finished => lease_reply::Outcome::NoJob(NoJob { finished: true, retry_after_s: 0.0 }),
-                    }
-                };
-                reply_ok(&query, &LeaseReply { outcome: Some(outcome) }).await;
+                let result = bounded_payload(&query, MAX_SMALL_BYTES)
+                    .and_then(|b| on_lease(table, &b, Instant::now()));
+                match result {
+                    Ok(reply) => reply_ok(&query, &reply).await,
+                    Err(e) => reply_err(&query, &e).await,
+                }
             }
             q = renewals.recv_async() => {
                 let Ok(query) = q else { break };
-                let result = ikq_proto::decode::<RenewRequest>("RenewRequest", &payload(&query))
-                    .and_then(|r| table.renew(&r.lease_id, Instant::now()));
+                let result = bounded_payload(&query, MAX_SMALL_BYTES)
+                    .and_then(|b| on_renew(table, &b, Instant::now()));
                 match result {
-                    Ok(d) => reply_ok(&query, &RenewReply { lease_s: d.as_secs_f64() }).await,
+                    Ok(reply) => reply_ok(&query, &reply).await,
                     Err(e) => reply_err(&query, &e).await,
                 }
             }
             q = results.recv_async() => {
                 let Ok(query) = q else { break };
-                let res = match ikq_proto::decode::<JobResult>("JobResult", &payload(&query)) {
-                    Ok(r) => r,
-                    Err(e) => { reply_err(&query, &e).await; continue; }
-                };
-                if !res.error.is_empty() {
-                    tracing::error!(job = res.job_id, worker = res.worker_id, error = res.error, "a job failed");
-                    reply_err(&query, &ikq_proto::Error::new(ikq_proto::ErrorCode::InvalidArgument, "error", "the run stops")).await;
-                    if end.is_none() {
-                        end = Some(End::Failed(format!("job {} on {}: {}", res.job_id, res.worker_id, res.error)));
-                        finished_at = Some(Instant::now());
+                let result = bounded_payload(&query, MAX_RESULT_BYTES)
+                    .and_then(|b| on_result(table, journal, &b));
+                match result {
+                    Ok(ack) => reply_ok(&query, &ack).await,
+                    Err(e) => {
+                        tracing::warn!(error = %e, "result refused");
+                        reply_err(&query, &e).await;
                     }
-                    continue;
                 }
-                let collided = res.episode.as_ref().is_some_and(|e| e.collided);
-                let success = res.episode.as_ref().is_some_and(|e| e.success);
-                match table.complete(&res.job_id, &res.worker_id, res.episode) {
-                    Ok(ack) => {
-                        if ack.accepted {
-                            collisions += usize::from(collided);
-                            successes += usize::from(success);
-                            bar.set_position(table.done() as u64);
-                            bar.set_message(format!("collisions {collisions} successes {successes}"));
-                            tracing::debug!(job = res.job_id, worker = res.worker_id, "result counted");
-                        } else {
-                            tracing::info!(job = res.job_id, worker = res.worker_id, "duplicate result ignored");
-                        }
-                        reply_ok(&query, &ack).await;
-                        if table.is_finished() && end.is_none() {
-                            end = Some(End::Finished);
-                            finished_at = Some(Instant::now());
-                        }
-                    }
-                    Err(e) => reply_err(&query, &e).await,
+                let (collisions, successes) = table.results().iter().fold((0, 0), |(c, s), r| {
+                    (c + usize::from(r.episode.collided), s + usize::from(r.episode.success))
+                });
+                bar.set_position(table.done() as u64);
+                bar.set_message(format!(
+                    "collisions {collisions} successes {successes} failed {}",
+                    table.failures().len()
+                ));
+                if table.is_finished() && finished_at.is_none() {
+                    finished_at = Some(Instant::now());
                 }
             }
             _ = tick.tick() => {}
             () = &mut stop => {
-                end.get_or_insert(End::Interrupted);
-                break;
+                bar.finish_and_clear();
+                return Ok(End::Interrupted);
             }
         }
     }
     bar.finish_and_clear();
-    Ok(end.unwrap_or(End::Interrupted))
+    Ok(if table.is_finished() {
+        End::Finished
+    } else {
+        End::Interrupted
+    })
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::experiment::CellKey;
+    use crate::jobs::Limits;
+    use ikq_proto::{EpisodeResult, JobSpec, Message};
+
+    fn table() -> JobTable {
+        let cell = CellKey {
+            scenario: "s".into(),
+            mode: "baseline".into(),
+            n_points: None,
+        };
+        let spec = JobSpec {
+            run: "r".into(),
+            job_id: "j0".into(),
+            ..Default::default()
+        };
+        JobTable::new(vec![(cell, spec)], Limits::new(Duration::from_secs(10)))
+    }
+
+    /// REL-1: an accepted result is in the journal before it is acknowledged; a refused one
+    /// is not.
+    #[test]
+    fn results_are_journaled_before_they_are_acknowledged() {
+        let dir = std::env::temp_dir().join(format!("ikq-serve-test-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let (mut journal, _) = Journal::open(&dir).unwrap();
+        let mut t = table();
+        let lease = LeaseRequest {
+            worker_id: "w".into(),
+        };
+        let reply = on_lease(&mut t, &lease.encode_to_vec(), Instant::now()).unwrap();
+        let Some(lease_reply::Outcome::Lease(l)) = reply.outcome else {
+            panic!("no lease")
+        };
+        let forged = JobResult {
+            lease_id: "guess".into(),
+            job_id: "j0".into(),
+            worker_id: "w".into(),
+            error: "stop everything".into(),
+            ..Default::default()
+        };
+        assert!(on_result(&mut t, &mut journal, &forged.encode_to_vec()).is_err());
+        assert!(on_result(&mut t, &mut journal, b"\xff\xff").is_err());
+        let good = JobResult {
+            lease_id: l.lease_id.clone(),
+            job_id: "j0".into(),
+            worker_id: "w".into(),
+            episode: Some(EpisodeResult {
+                steps: 3,
+                ..Default::default()
+            }),
+            error: String::new(),
+        };
+        assert!(on_result(&mut t, &mut journal, &good.encode_to_vec()).unwrap().accepted);
+        drop(journal);
+        let (_, kept) = Journal::open(&dir).unwrap();
+        assert_eq!(kept, vec![good]);
+        let mut resumed = table();
+        resumed.replay(&kept[0]).unwrap();
+        assert!(resumed.is_finished());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -90,6 +90,18 @@ pub struct Problem {
 }
 
 impl Problem {
+    /// Every number finite and every box non-empty: the only problems `solve` is given.
+    pub fn is_well_formed(&self) -> bool {
+        let o = &self.objective;
+        let b = &self.bounds;
+        o.h_diag.iter().chain(o.c.iter()).all(|v| v.is_finite())
+            && (0..DOF).all(|i| b.lower[i].is_finite() && b.upper[i].is_finite() && b.lower[i] <= b.upper[i])
+            && self
+                .rows
+                .iter()
+                .all(|r| r.h.is_finite() && r.g.iter().all(|v| v.is_finite()))
+    }
+
     /// Does u satisfy every bound and row (within `tol`)?
     pub fn is_feasible(&self, u: &JointVector, tol: f64) -> bool {
         self.bounds.contains(u, tol) && self.rows.iter().all(|r| (r.g * u)[0] <= r.h + tol)

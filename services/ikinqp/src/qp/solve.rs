@@ -33,7 +33,16 @@ pub struct Solution {
     pub method: Method,
 }
 
-pub fn solve(problem: &Problem) -> Solution {
+/// Solve one step; `None` when the problem is not well formed (a NaN or an empty box): the
+/// caller must not move on it. Nothing here can panic on such input.
+pub fn solve(problem: &Problem) -> Option<Solution> {
+    if !problem.is_well_formed() {
+        return None;
+    }
+    Some(solve_well_formed(problem))
+}
+
+fn solve_well_formed(problem: &Problem) -> Solution {
     let o = &problem.objective;
     let free = -o.c.component_div(&o.h_diag);
     let clamped = free.zip_zip_map(&problem.bounds.lower, &problem.bounds.upper, |u, lo, hi| {
@@ -134,7 +143,7 @@ mod tests {
 
     #[test]
     fn unconstrained_optimum_is_clamped_without_the_solver() {
-        let s = solve(&problem(vec![]));
+        let s = solve(&problem(vec![])).expect("well formed");
         assert_eq!(s.method, Method::Clamped);
         assert_relative_eq!(s.u, JointVector::from_element(0.8), epsilon = 1e-12);
     }
@@ -145,10 +154,20 @@ mod tests {
         let mut g = RowSVector::<f64, DOF>::zeros();
         g[0] = 1.0;
         g[1] = 1.0;
-        let s = solve(&problem(vec![Row { g, h: 0.2 }]));
+        let s = solve(&problem(vec![Row { g, h: 0.2 }])).expect("well formed");
         assert_eq!(s.method, Method::Clarabel);
         assert_relative_eq!(s.u[0], 0.1, epsilon = 1e-6);
         assert_relative_eq!(s.u[1], 0.1, epsilon = 1e-6);
         assert_relative_eq!(s.u[2], 0.8, epsilon = 1e-6);
+    }
+
+    #[test]
+    fn nan_or_an_empty_box_is_refused_not_clamped() {
+        let mut p = problem(vec![]);
+        p.objective.c[3] = f64::NAN;
+        assert!(solve(&p).is_none());
+        let mut p = problem(vec![]);
+        p.bounds.lower[1] = 1.0;
+        assert!(solve(&p).is_none());
     }
 }

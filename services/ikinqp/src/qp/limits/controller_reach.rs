@@ -15,7 +15,12 @@
 use nalgebra::Matrix2;
 
 use crate::JointVector;
+use crate::error::{Error, Result};
 use crate::qp::Bounds;
+
+/// Largest entry of Δt·A the matrix exponential is asked for (kp ≤ 1e4, damping ratio ≤ 10,
+/// Δt ≤ 1 s stay well below it).
+const MAX_EXPONENT_ENTRY: f64 = 1e7;
 
 /// The controller's one-step response.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -29,17 +34,39 @@ pub struct ControllerReach {
 }
 
 impl ControllerReach {
-    pub fn new(kp: f64, damping_ratio: f64, setpoint_limit_rad: f64, dt_s: f64) -> Self {
+    /// The one-step response of a controller with stiffness `kp` and `damping_ratio`. The
+    /// inputs must be finite and inside their `Params` ranges (the matrix exponential of huge
+    /// entries does not terminate); a response that is not finite, or in which a set-point
+    /// barely moves the arm (b ≤ 1e-12), is refused.
+    pub fn new(kp: f64, damping_ratio: f64, setpoint_limit_rad: f64, dt_s: f64) -> Result<Self> {
         let kd = 2.0 * kp.sqrt() * damping_ratio;
-        let m = (Matrix2::new(0.0, 1.0, -kp, -kd) * dt_s).exp();
-        Self {
+        let step = Matrix2::new(0.0, 1.0, -kp, -kd) * dt_s;
+        if !(step.iter().all(|v| v.is_finite()) && step.amax() <= MAX_EXPONENT_ENTRY) {
+            return Err(Error::invalid(
+                "params.controller_kp",
+                format!(
+                    "the controller model kp·dt² = {}, kd·dt = {} is outside what it can represent",
+                    kp * dt_s * dt_s,
+                    kd * dt_s
+                ),
+            ));
+        }
+        let m = step.exp();
+        let r = Self {
             b: 1.0 - m[(0, 0)],
             c: m[(0, 1)],
             e: m[(1, 1)],
             f: -m[(1, 0)],
             setpoint_limit_rad,
             dt_s,
+        };
+        if ![r.b, r.c, r.e, r.f].iter().all(|v| v.is_finite()) || r.b <= 1e-12 {
+            return Err(Error::invalid(
+                "params.controller_kp",
+                format!("the controller's one-step response is degenerate: {r:?}"),
+            ));
         }
+        Ok(r)
     }
 
     /// The velocities u reachable in one step from joint velocity `qd`.
@@ -70,7 +97,7 @@ mod tests {
     /// The closed form against a fine explicit integration of the same ODE.
     #[test]
     fn one_step_matches_integrating_the_controller() {
-        let r = ControllerReach::new(50.0, 0.25, 0.05, 0.05);
+        let r = ControllerReach::new(50.0, 0.25, 0.05, 0.05).expect("valid");
         let kd = 2.0 * 50f64.sqrt() * 0.25;
         let (q0, v0, delta) = (0.3, -0.4, 0.05);
         let (mut q, mut v) = (q0, v0);
@@ -86,5 +113,15 @@ mod tests {
         let u = JointVector::repeat((q - q0) / 0.05);
         let d = r.setpoint_offset(&u, &JointVector::repeat(v0));
         assert!((d[0] - delta).abs() < 1e-4);
+    }
+
+    /// What used to hang (kp = 1e80: the exponential's squaring never ends) or put NaN into a
+    /// clamp (kp = 1e-300) is refused, naming the field.
+    #[test]
+    fn absurd_controllers_are_refused_not_computed() {
+        for (kp, ratio) in [(1e80, 0.25), (f64::INFINITY, 0.25), (50.0, 1e300), (1e-300, 0.25)] {
+            let e = ControllerReach::new(kp, ratio, 0.05, 0.05).expect_err("refused");
+            assert!(matches!(&e, Error::Invalid { field, .. } if field == "params.controller_kp"), "{e}");
+        }
     }
 }

@@ -1,0 +1,207 @@
+//! Solves off the async runtime: a fixed set of solver threads behind a bounded queue.
+//!
+//! - A request waits at most until its deadline: one still queued then is answered
+//!   `UNAVAILABLE` without being solved, one being solved is stopped between steps.
+//! - A full queue answers `UNAVAILABLE` at once (the worker holds and asks again).
+//! - A panic inside a solve is caught and answered `INTERNAL`; the thread goes on.
+//! - [`Health`] says whether solves still finish: the service drops its liveliness token when
+//!   requests wait and none finished for the watchdog's time.
+
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use ikinqp::{Correction, Corrector, Request};
+use ikq_proto::ErrorCode;
+
+use crate::lock;
+
+/// A finished solve: the correction and how long it took (µs).
+pub type Solved = Result<(Correction, f64), ikq_proto::Error>;
+
+struct Job {
+    request: Request,
+    deadline: Instant,
+    reply: tokio::sync::oneshot::Sender<Solved>,
+}
+
+/// Whether solves still finish.
+#[derive(Debug)]
+pub struct Health {
+    /// Requests queued or being solved.
+    pending: AtomicUsize,
+    /// When a solve last finished, or the queue last went from empty to busy.
+    last_progress: Mutex<Instant>,
+}
+
+impl Health {
+    fn new(now: Instant) -> Self {
+        Self {
+            pending: AtomicUsize::new(0),
+            last_progress: Mutex::new(now),
+        }
+    }
+
+    /// Requests are waiting and nothing finished for `watchdog`.
+    pub fn stalled(&self, now: Instant, watchdog: Duration) -> bool {
+        self.pending.load(Ordering::SeqCst) > 0
+            && now.saturating_duration_since(*lock(&self.last_progress)) > watchdog
+    }
+
+    pub fn pending(&self) -> usize {
+        self.pending.load(Ordering::SeqCst)
+    }
+
+    fn started(&self, now: Instant) {
+        if self.pending.fetch_add(1, Ordering::SeqCst) == 0 {
+            *lock(&self.last_progress) = now;
+        }
+    }
+
+    fn finished(&self, now: Instant) {
+        *lock(&self.last_progress) = now;
+        self.pending.fetch_sub(1, Ordering::SeqCst);
+    }
+}
+
+/// The solver threads and their queue.
+pub struct Pool {
+    queue: SyncSender<Job>,
+    health: Arc<Health>,
+}
+
+fn unavailable(message: impl Into<String>) -> ikq_proto::Error {
+    ikq_proto::Error::new(ErrorCode::Unavailable, "", message)
+}
+
+/// A library error as the typed reply error.
+pub fn from_lib(e: ikinqp::Error) -> ikq_proto::Error {
+    match e {
+        ikinqp::Error::Invalid { field, reason } => {
+            ikq_proto::Error::new(ErrorCode::InvalidArgument, field, reason)
+        }
+        e @ ikinqp::Error::Deadline { .. } => unavailable(e.to_string()),
+        other => ikq_proto::Error::new(ErrorCode::Internal, "", other.to_string()),
+    }
+}
+
+/// Run `f`, turning a panic into an `INTERNAL` error (SAFE-7: nothing takes the service down).
+pub fn guarded<T>(f: impl FnOnce() -> Result<T, ikq_proto::Error>) -> Result<T, ikq_proto::Error> {
+    catch_unwind(AssertUnwindSafe(f)).unwrap_or_else(|panic| {
+        let what = panic
+            .downcast_ref::<&str>()
+            .map(|s| (*s).to_owned())
+            .or_else(|| panic.downcast_ref::<String>().cloned())
+            .unwrap_or_default();
+        tracing::error!(panic = what, "a solve panicked");
+        Err(ikq_proto::Error::new(
+            ErrorCode::Internal,
+            "",
+            format!("the corrector failed on this request: {what}"),
+        ))
+    })
+}
+
+/// Solve one request before `deadline` (the plain function behind every solver thread).
+pub fn solve_before(corrector: &Corrector, request: &Request, deadline: Instant) -> Solved {
+    if Instant::now() >= deadline {
+        return Err(unavailable(
+            "the request's deadline passed while it was queued; the corrector is busy",
+        ));
+    }
+    guarded(|| {
+        let t0 = Instant::now();
+        let c = corrector
+            .correct_until(request, &|| Instant::now() < deadline)
+            .map_err(from_lib)?;
+        Ok((c, t0.elapsed().as_secs_f64() * 1e6))
+    })
+}
+
+fn work(corrector: &Corrector, jobs: &Mutex<Receiver<Job>>, health: &Health) {
+    loop {
+        let next = lock(jobs).recv();
+        let Ok(job) = next else { return };
+        let outcome = solve_before(corrector, &job.request, job.deadline);
+        health.finished(Instant::now());
+        let _ = job.reply.send(outcome); // the asker may have given up
+    }
+}
+
+impl Pool {
+    /// Start `threads` solver threads behind a queue of `capacity` requests.
+    pub fn start(corrector: Arc<Corrector>, threads: usize, capacity: usize) -> std::io::Result<Self> {
+        let (queue, jobs) = sync_channel(capacity);
+        let jobs = Arc::new(Mutex::new(jobs));
+        let health = Arc::new(Health::new(Instant::now()));
+        for i in 0..threads {
+            let (corrector, jobs, health) = (corrector.clone(), jobs.clone(), health.clone());
+            std::thread::Builder::new()
+                .name(format!("ikq-solve-{i}"))
+                .spawn(move || work(&corrector, &jobs, &health))?;
+        }
+        Ok(Self { queue, health })
+    }
+
+    pub fn health(&self) -> &Arc<Health> {
+        &self.health
+    }
+
+    /// Queue a request and wait for its answer, at most until shortly after its deadline.
+    pub async fn solve(&self, request: Request, deadline: Instant) -> Solved {
+        let (reply, answer) = tokio::sync::oneshot::channel();
+        self.health.started(Instant::now());
+        let job = Job {
+            request,
+            deadline,
+            reply,
+        };
+        if let Err(e) = self.queue.try_send(job) {
+            self.health.finished(Instant::now());
+            return Err(match e {
+                TrySendError::Full(_) => unavailable(format!(
+                    "the corrector is busy ({} requests waiting); hold and ask again",
+                    self.health.pending()
+                )),
+                TrySendError::Disconnected(_) => unavailable("the solver threads have stopped"),
+            });
+        }
+        // A solve checks its deadline between steps; one step is short, so a little grace
+        // suffices. A thread stuck beyond it is the watchdog's business.
+        let grace = deadline + Duration::from_millis(250);
+        match tokio::time::timeout_at(grace.into(), answer).await {
+            Ok(Ok(solved)) => solved,
+            Ok(Err(_)) => Err(unavailable("the solver dropped the request")),
+            Err(_) => Err(unavailable("no solve finished before the deadline")),
+        }
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_panic_becomes_an_internal_error() {
+        let e = guarded::<()>(|| panic!("boom")).unwrap_err();
+        assert_eq!(e.code, ErrorCode::Internal as i32);
+        assert!(e.message.contains("boom"), "{e}");
+        assert_eq!(guarded(|| Ok(3)).unwrap(), 3);
+    }
+
+    #[test]
+    fn the_watchdog_sees_waiting_requests_with_no_progress() {
+        let t0 = Instant::now();
+        let h = Health::new(t0);
+        let w = Duration::from_secs(2);
+        assert!(!h.stalled(t0 + Duration::from_secs(10), w), "idle is healthy");
+        h.started(t0 + Duration::from_secs(10));
+        assert!(!h.stalled(t0 + Duration::from_secs(11), w));
+        assert!(h.stalled(t0 + Duration::from_secs(13), w));
+        h.finished(t0 + Duration::from_secs(13));
+        assert!(!h.stalled(t0 + Duration::from_secs(20), w));
+    }
+}

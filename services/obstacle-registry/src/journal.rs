@@ -1,0 +1,169 @@
+//! The registry's state file as an append-only journal: one JSON line per accepted update
+//! (the world's whole new state), fsync'd before the update is answered. An update costs the
+//! size of that world, not of the registry (REL-3). Replaying the journal gives every world's
+//! last line; when the journal holds many more lines than worlds it is compacted (written
+//! whole to a temporary file, fsync'd, renamed over the journal, directory fsync'd).
+//!
+//! A crash can leave the last line half written: that line is ignored (its update was never
+//! answered). Any other unreadable line is an error: better refuse to start than serve a wrong
+//! scene.
+
+use std::collections::BTreeMap;
+use std::fs::{File, OpenOptions};
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+
+use ikinqp::Obstacle;
+use serde::{Deserialize, Serialize};
+
+/// One world's state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct World {
+    pub version: u64,
+    pub obstacles: Vec<Obstacle>,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+struct Line {
+    world: String,
+    #[serde(flatten)]
+    state: World,
+}
+
+/// Compact when the journal has this many lines more than twice the worlds.
+const COMPACT_SLACK_LINES: usize = 1024;
+
+#[derive(Debug)]
+pub struct Journal {
+    path: PathBuf,
+    file: File,
+    lines: usize,
+}
+
+fn sync_dir(path: &Path) -> std::io::Result<()> {
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    File::open(dir)?.sync_all()
+}
+
+impl Journal {
+    /// Open (or create) the journal at `path` and replay it.
+    pub fn open(path: &Path) -> anyhow::Result<(Self, BTreeMap<String, World>)> {
+        let mut worlds = BTreeMap::new();
+        let mut lines = 0;
+        if path.exists() {
+            let reader = BufReader::new(File::open(path)?);
+            let all: Vec<String> = reader.lines().collect::<Result<_, _>>()?;
+            let n = all.len();
+            for (i, text) in all.into_iter().enumerate() {
+                if text.trim().is_empty() {
+                    continue;
+                }
+                match serde_json::from_str::<Line>(&text) {
+                    Ok(line) => {
+                        worlds.insert(line.world, line.state);
+                        lines += 1;
+                    }
+                    Err(e) if i + 1 == n => {
+                        tracing::warn!(path = %path.display(), error = %e, "ignoring a half-written last journal line");
+                    }
+                    Err(e) => anyhow::bail!(
+                        "corrupt state file {} line {}: {e}",
+                        path.display(),
+                        i + 1
+                    ),
+                }
+            }
+        }
+        let file = OpenOptions::new().create(true).append(true).open(path)?;
+        let mut journal = Self {
+            path: path.to_owned(),
+            file,
+            lines,
+        };
+        // Start from a clean file (drops a torn last line and old history).
+        journal.compact(&worlds)?;
+        Ok((journal, worlds))
+    }
+
+    /// Append one world's new state, durably.
+    pub fn append(&mut self, world: &str, state: &World) -> std::io::Result<()> {
+        let line = serde_json::to_string(&Line {
+            world: world.to_owned(),
+            state: state.clone(),
+        })
+        .map_err(std::io::Error::other)?;
+        self.file.write_all(format!("{line}\n").as_bytes())?;
+        self.file.sync_data()?;
+        self.lines += 1;
+        Ok(())
+    }
+
+    /// Whether the journal has grown enough beyond the live state to be rewritten.
+    pub fn wants_compaction(&self, worlds: usize) -> bool {
+        self.lines > 2 * worlds + COMPACT_SLACK_LINES
+    }
+
+    /// Rewrite the journal as one line per world.
+    pub fn compact(&mut self, worlds: &BTreeMap<String, World>) -> std::io::Result<()> {
+        let tmp = self.path.with_extension("compact.tmp");
+        {
+            let mut out = std::io::BufWriter::new(File::create(&tmp)?);
+            for (world, state) in worlds {
+                let line = serde_json::to_string(&Line {
+                    world: world.clone(),
+                    state: state.clone(),
+                })
+                .map_err(std::io::Error::other)?;
+                writeln!(out, "{line}")?;
+            }
+            out.into_inner().map_err(|e| e.into_error())?.sync_all()?;
+        }
+        std::fs::rename(&tmp, &self.path)?;
+        sync_dir(&self.path)?;
+        self.file = OpenOptions::new().append(true).open(&self.path)?;
+        self.lines = worlds.len();
+        Ok(())
+    }
+
+    pub fn lines(&self) -> usize {
+        self.lines
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    fn world(v: u64) -> World {
+        World {
+            version: v,
+            obstacles: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn replay_keeps_each_worlds_last_line_and_ignores_a_torn_tail() {
+        let dir = std::env::temp_dir().join(format!("ikq-journal-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("state.jsonl");
+        let _ = std::fs::remove_file(&path);
+        {
+            let (mut j, worlds) = Journal::open(&path).unwrap();
+            assert!(worlds.is_empty());
+            j.append("a", &world(1)).unwrap();
+            j.append("b", &world(2)).unwrap();
+            j.append("a", &world(3)).unwrap();
+        }
+        let mut f = OpenOptions::new().append(true).open(&path).unwrap();
+        f.write_all(b"{\"world\":\"b\",\"vers").unwrap(); // a crash mid-write
+        drop(f);
+        let (j, worlds) = Journal::open(&path).unwrap();
+        assert_eq!(worlds["a"], world(3));
+        assert_eq!(worlds["b"], world(2));
+        assert_eq!(j.lines(), 2, "compacted on open");
+        std::fs::write(&path, "garbage\n{\"world\":\"a\",\"version\":1,\"obstacles\":[]}\n").unwrap();
+        assert!(Journal::open(&path).is_err(), "a corrupt middle line is an error");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
