@@ -32,12 +32,12 @@ pub fn joints(field: &str, v: &[f64]) -> Result<JointVector, ikq_proto::Error> {
     fixed::<{ ikinqp::DOF }>(field, v).map(|a| JointVector::from_column_slice(&a))
 }
 
-/// A message obstacle as the library's, shapes checked (values are checked by [`validate`]).
+/// A message obstacle as the library's, every field checked (errors name `<field>.<name>`).
 pub fn obstacle_from_proto(
     field: &str,
     o: &ikq_proto::Obstacle,
 ) -> Result<Obstacle, ikq_proto::Error> {
-    Ok(Obstacle {
+    let obstacle = Obstacle {
         id: o.id.clone(),
         kind: "box".to_owned(),
         center_m: fixed(&format!("{field}.center_m"), &o.center_m)?,
@@ -47,7 +47,9 @@ pub fn obstacle_from_proto(
         } else {
             fixed(&format!("{field}.quat_wxyz"), &o.quat_wxyz)?
         },
-    })
+    };
+    obstacle.check(field).map_err(from_lib)?;
+    Ok(obstacle)
 }
 
 pub fn obstacle_to_proto(o: &Obstacle) -> ikq_proto::Obstacle {
@@ -172,10 +174,15 @@ mod tests {
             half_extents_m: vec![0.1, 0.0, 0.1],
             quat_wxyz: vec![],
         };
-        let lib = obstacle_from_proto("upsert[0]", &o).unwrap();
-        let e = validate(&[lib]).unwrap_err();
+        let e = obstacle_from_proto("upsert[0]", &o).unwrap_err();
         assert_eq!(e.code, ErrorCode::InvalidArgument as i32);
-        assert!(e.field.contains("half_extents_m[1]"), "{e}");
+        assert_eq!(e.field, "upsert[0].half_extents_m[1]", "{e}");
+        let huge = ikq_proto::Obstacle {
+            half_extents_m: vec![1e154, 0.1, 0.1],
+            ..o
+        };
+        let e = obstacle_from_proto("upsert[0]", &huge).unwrap_err();
+        assert_eq!(e.field, "upsert[0].half_extents_m[0]", "{e}");
     }
 
     #[test]

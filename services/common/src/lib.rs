@@ -2,6 +2,7 @@
 //! `tracing` logs, liveliness tokens and the typed-error reply helpers.
 
 pub mod convert;
+pub mod scene_auth;
 
 use std::path::Path;
 
@@ -99,12 +100,16 @@ impl ZenohArgs {
     }
 }
 
-/// Log through `tracing`, filtered by `RUST_LOG` (default `info`), to stderr.
+/// Log through `tracing`, filtered by `RUST_LOG` (default `info`), to stderr (no ANSI codes
+/// unless stderr is a terminal).
 pub fn init_logging() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
+    // Colours only for a person at a terminal; log files get plain text.
+    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
+        .with_ansi(ansi)
         .with_writer(std::io::stderr)
         .try_init();
 }

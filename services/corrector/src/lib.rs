@@ -133,15 +133,16 @@ pub fn to_request(raw: &SolveRequest) -> Result<Request, String> {
 /// obstacles and 10 halvings is refused.
 pub const MAX_WORK_UNITS: u64 = 1_000_000;
 
-/// Refuse a request whose work exceeds `max_units` (SEC-3), naming what to lower.
+/// Refuse a request whose work exceeds `max_units` (SEC-3), naming what to lower; else its
+/// work units.
 pub fn check_work(
     corrector: &Corrector,
     req: &Request,
     max_units: u64,
-) -> Result<(), (&'static str, String)> {
+) -> Result<u64, (&'static str, String)> {
     let units = corrector.work_units(req);
     if units <= max_units {
-        return Ok(());
+        return Ok(units);
     }
     Err((
         "params",

@@ -54,6 +54,9 @@ enum Command {
         /// How long to wait for the registry on a scene-cache miss (overrides the config).
         #[arg(long)]
         registry_timeout_s: Option<f64>,
+        /// Use only scenes signed with the key in this file (the registry's `--scene-key`).
+        #[arg(long, value_name = "FILE")]
+        scene_key: Option<PathBuf>,
         #[command(flatten)]
         zenoh: ikq_common::ZenohArgs,
     },
@@ -136,7 +139,7 @@ fn solve(corrector: &Corrector, request: Option<PathBuf>, repeat: u32) -> ExitCo
 /// The work budget (SEC-3), as for the service.
 fn checked(corrector: &Corrector, req: ikinqp::Request) -> Result<ikinqp::Request, String> {
     check_work(corrector, &req, MAX_WORK_UNITS)
-        .map(|()| req)
+        .map(|_| req)
         .map_err(|(field, why)| format!("invalid {field}: {why}"))
 }
 
@@ -242,8 +245,9 @@ fn main() -> ExitCode {
         Command::Serve {
             config,
             registry_timeout_s,
+            scene_key,
             zenoh,
-        } => match serve(corrector, config, registry_timeout_s, zenoh) {
+        } => match serve(corrector, config, registry_timeout_s, scene_key, zenoh) {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {
                 tracing::error!("{e:#}");
@@ -258,6 +262,7 @@ fn serve(
     corrector: Corrector,
     config: Option<PathBuf>,
     registry_timeout_s: Option<f64>,
+    scene_key: Option<PathBuf>,
     zenoh: ikq_common::ZenohArgs,
 ) -> anyhow::Result<()> {
     ikq_common::init_logging();
@@ -266,13 +271,18 @@ fn serve(
         config.registry_timeout_s = t;
     }
     config.validate()?;
+    let key = scene_key
+        .as_deref()
+        .map(ikq_common::scene_auth::SceneKey::load)
+        .transpose()?;
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
         .build()?;
     let served = runtime.block_on(async {
         let session = zenoh.open().await?;
-        ikq_corrector::serve::serve(session, corrector, config, ikq_common::shutdown_signal()).await
+        ikq_corrector::serve::serve(session, corrector, config, key, ikq_common::shutdown_signal())
+            .await
     });
     // SIGTERM stops the process within a second whatever a solver thread is doing: the solver
     // threads are not the runtime's and end with the process.

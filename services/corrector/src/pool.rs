@@ -3,14 +3,16 @@
 //! - A request waits at most until its deadline: one still queued then is answered
 //!   `UNAVAILABLE` without being solved, one being solved is stopped between steps.
 //! - A full queue answers `UNAVAILABLE` at once (the worker holds and asks again).
+//! - Heavy requests (more work units than `heavy_units`) never take the first thread: it
+//!   solves only light ones, so a few expensive requests cannot starve ordinary corrections.
 //! - A panic inside a solve is caught and answered `INTERNAL`; the thread goes on.
 //! - [`Health`] says whether solves still finish: the service drops its liveliness token when
 //!   requests wait and none finished for the watchdog's time.
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::collections::VecDeque;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
 use ikinqp::{Correction, Corrector, Request};
@@ -66,12 +68,6 @@ impl Health {
     }
 }
 
-/// The solver threads and their queue.
-pub struct Pool {
-    queue: SyncSender<Job>,
-    health: Arc<Health>,
-}
-
 fn unavailable(message: impl Into<String>) -> ikq_proto::Error {
     ikq_proto::Error::new(ErrorCode::Unavailable, "", message)
 }
@@ -120,54 +116,124 @@ pub fn solve_before(corrector: &Corrector, request: &Request, deadline: Instant)
     })
 }
 
-fn work(corrector: &Corrector, jobs: &Mutex<Receiver<Job>>, health: &Health) {
-    loop {
-        let next = lock(jobs).recv();
-        let Ok(job) = next else { return };
+/// Light and heavy jobs waiting for a thread.
+#[derive(Default)]
+struct Queues {
+    light: VecDeque<Job>,
+    heavy: VecDeque<Job>,
+    stopped: bool,
+}
+
+struct Shared {
+    queues: Mutex<Queues>,
+    ready: Condvar,
+    capacity: usize,
+}
+
+impl Shared {
+    /// The next job this thread may take: light first; heavy ones only if `any`.
+    fn next(&self, any: bool) -> Option<Job> {
+        let mut q = lock(&self.queues);
+        loop {
+            if q.stopped {
+                return None;
+            }
+            if let Some(job) = q.light.pop_front() {
+                return Some(job);
+            }
+            if any && let Some(job) = q.heavy.pop_front() {
+                return Some(job);
+            }
+            q = self
+                .ready
+                .wait(q)
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
+        }
+    }
+}
+
+fn work(corrector: &Corrector, shared: &Shared, health: &Health, any: bool) {
+    while let Some(job) = shared.next(any) {
         let outcome = solve_before(corrector, &job.request, job.deadline);
         health.finished(Instant::now());
         let _ = job.reply.send(outcome); // the asker may have given up
     }
 }
 
+/// The solver threads and their queues.
+pub struct Pool {
+    shared: Arc<Shared>,
+    health: Arc<Health>,
+    heavy_units: u64,
+}
+
+impl Drop for Pool {
+    fn drop(&mut self) {
+        lock(&self.shared.queues).stopped = true;
+        self.shared.ready.notify_all();
+    }
+}
+
 impl Pool {
-    /// Start `threads` solver threads behind a queue of `capacity` requests.
-    pub fn start(corrector: Arc<Corrector>, threads: usize, capacity: usize) -> std::io::Result<Self> {
-        let (queue, jobs) = sync_channel(capacity);
-        let jobs = Arc::new(Mutex::new(jobs));
+    /// Start `threads` solver threads (the first for light requests only) behind queues of
+    /// `capacity` requests; a request of more than `heavy_units` work units is heavy.
+    pub fn start(
+        corrector: Arc<Corrector>,
+        threads: usize,
+        capacity: usize,
+        heavy_units: u64,
+    ) -> std::io::Result<Self> {
+        let shared = Arc::new(Shared {
+            queues: Mutex::new(Queues::default()),
+            ready: Condvar::new(),
+            capacity,
+        });
         let health = Arc::new(Health::new(Instant::now()));
-        for i in 0..threads {
-            let (corrector, jobs, health) = (corrector.clone(), jobs.clone(), health.clone());
+        for i in 0..threads.max(1) {
+            let (corrector, shared, health) = (corrector.clone(), shared.clone(), health.clone());
+            // With one thread it takes everything; with more, thread 0 is kept for light work.
+            let any = i > 0 || threads <= 1;
             std::thread::Builder::new()
                 .name(format!("ikq-solve-{i}"))
-                .spawn(move || work(&corrector, &jobs, &health))?;
+                .spawn(move || work(&corrector, &shared, &health, any))?;
         }
-        Ok(Self { queue, health })
+        Ok(Self {
+            shared,
+            health,
+            heavy_units,
+        })
     }
 
     pub fn health(&self) -> &Arc<Health> {
         &self.health
     }
 
-    /// Queue a request and wait for its answer, at most until shortly after its deadline.
-    pub async fn solve(&self, request: Request, deadline: Instant) -> Solved {
+    /// Queue a request of `work_units` and wait for its answer, at most until shortly after
+    /// its deadline.
+    pub async fn solve(&self, request: Request, work_units: u64, deadline: Instant) -> Solved {
         let (reply, answer) = tokio::sync::oneshot::channel();
-        self.health.started(Instant::now());
         let job = Job {
             request,
             deadline,
             reply,
         };
-        if let Err(e) = self.queue.try_send(job) {
-            self.health.finished(Instant::now());
-            return Err(match e {
-                TrySendError::Full(_) => unavailable(format!(
+        {
+            let mut q = lock(&self.shared.queues);
+            let queue = if work_units > self.heavy_units {
+                &mut q.heavy
+            } else {
+                &mut q.light
+            };
+            if queue.len() >= self.shared.capacity {
+                return Err(unavailable(format!(
                     "the corrector is busy ({} requests waiting); hold and ask again",
-                    self.health.pending()
-                )),
-                TrySendError::Disconnected(_) => unavailable("the solver threads have stopped"),
-            });
+                    queue.len()
+                )));
+            }
+            self.health.started(Instant::now());
+            queue.push_back(job);
         }
+        self.shared.ready.notify_all();
         // A solve checks its deadline between steps; one step is short, so a little grace
         // suffices. A thread stuck beyond it is the watchdog's business.
         let grace = deadline + Duration::from_millis(250);

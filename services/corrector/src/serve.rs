@@ -19,6 +19,7 @@ use ikinqp::{Corrector, Request};
 use ikq_common::convert::{
     invalid, joints, obstacle_from_proto, params_from_proto, reply_from_correction, validate,
 };
+use ikq_common::scene_auth::SceneKey;
 use ikq_common::{bounded_payload, reply_err, reply_ok};
 use ikq_proto::{CorrectionReply, CorrectionRequest, ErrorCode, Scene, keys};
 use serde::Deserialize;
@@ -51,6 +52,9 @@ pub struct ServeConfig {
     pub deadline_s: f64,
     /// Largest `Corrector::work_units` of a request; heavier ones are `INVALID_ARGUMENT`.
     pub max_work_units: u64,
+    /// Requests above this many work units are heavy: they never take the first solver
+    /// thread, which stays free for ordinary corrections.
+    pub heavy_work_units: u64,
     /// Drop the liveliness token when requests wait and no solve finished for this long.
     pub watchdog_s: f64,
     /// Worlds the scene cache keeps (least recently used ones are forgotten first).
@@ -69,6 +73,7 @@ impl Default for ServeConfig {
             max_in_flight: 256,
             deadline_s: 0.5,
             max_work_units: crate::MAX_WORK_UNITS,
+            heavy_work_units: 20_000,
             watchdog_s: 2.0,
             cache_max_worlds: 4096,
             cache_idle_s: 600.0,
@@ -101,6 +106,9 @@ impl ServeConfig {
             if !(lo..=hi).contains(&v) {
                 anyhow::bail!("{key} must be in [{lo}, {hi}], got {v}");
             }
+        }
+        if self.heavy_work_units == 0 {
+            anyhow::bail!("heavy_work_units must be >= 1");
         }
         if !(1..=100 * crate::MAX_WORK_UNITS).contains(&self.max_work_units) {
             anyhow::bail!(
@@ -163,6 +171,8 @@ struct Service {
     cache: Mutex<SceneCache>,
     metrics: Mutex<Metrics>,
     in_flight: Arc<tokio::sync::Semaphore>,
+    /// With a key, only scenes the registry signed are used (SEC-6).
+    scene_key: Option<SceneKey>,
 }
 
 /// A scene message as validated collision boxes.
@@ -177,8 +187,16 @@ fn scene_boxes(scene: &Scene) -> Result<Vec<BoxShape>, ikq_proto::Error> {
 }
 
 impl Service {
+    fn signed(&self, scene: &Scene) -> bool {
+        self.scene_key.as_ref().is_none_or(|k| k.verify(scene))
+    }
+
     /// Offer a scene received for `key_world` to the cache (SEC-6).
     fn remember(&self, key_world: &str, scene: &Scene) {
+        if !self.signed(scene) {
+            tracing::warn!(world = key_world, version = scene.version, "ignoring a scene the registry did not sign");
+            return;
+        }
         match scene_boxes(scene) {
             Ok(boxes) => {
                 let offered = lock(&self.cache).offer(
@@ -206,23 +224,47 @@ impl Service {
             .timeout(Duration::from_secs_f64(self.config.registry_timeout_s))
             .await
             .map_err(|e| unavailable(format!("cannot ask the registry: {e}")))?;
-        let Ok(reply) = replies.recv_async().await else {
-            return Err(unavailable(format!(
-                "the registry did not answer within {} s",
-                self.config.registry_timeout_s
-            )));
-        };
+        // In peer mode anyone may answer on the snapshot key: take the first reply that is a
+        // valid scene of this world (signed, with a key), else report the last problem.
+        let mut problem = format!(
+            "the registry did not answer within {} s",
+            self.config.registry_timeout_s
+        );
+        while let Ok(reply) = replies.recv_async().await {
+            match self.snapshot_of(world, &key, &reply) {
+                Ok(scene) => return Ok(scene),
+                Err(e) if e.code == ErrorCode::Unavailable as i32 => problem = e.message,
+                Err(e) => return Err(e),
+            }
+        }
+        Err(unavailable(problem))
+    }
+
+    /// One snapshot reply as the scene of `world`, checked (size, key, world, signature).
+    fn snapshot_of(
+        &self,
+        world: &str,
+        key: &str,
+        reply: &zenoh::query::Reply,
+    ) -> Result<Scene, ikq_proto::Error> {
+        let unavailable = |why: String| ikq_proto::Error::new(ErrorCode::Unavailable, "", why);
         let bytes = |p: &zenoh::bytes::ZBytes| {
             let b = p.to_bytes();
             if b.len() > MAX_SCENE_BYTES {
-                Err(unavailable(format!("the registry's reply is {} bytes", b.len())))
+                Err(unavailable(format!("a snapshot reply is {} bytes", b.len())))
             } else {
                 Ok(b.into_owned())
             }
         };
         match reply.result() {
             Ok(sample) if sample.key_expr().as_str() == key => {
-                let scene = ikq_proto::decode::<Scene>("Scene", &bytes(sample.payload())?)?;
+                let scene = ikq_proto::decode::<Scene>("Scene", &bytes(sample.payload())?)
+                    .map_err(|e| unavailable(e.to_string()))?;
+                if !self.signed(&scene) {
+                    return Err(unavailable(format!(
+                        "the snapshot of {world:?} is not signed by the registry"
+                    )));
+                }
                 if scene.world != world {
                     return Err(unavailable(format!(
                         "the snapshot of {world:?} names world {:?}",
@@ -302,9 +344,9 @@ impl Service {
         self.corrector
             .validate(&request)
             .map_err(crate::pool::from_lib)?;
-        crate::check_work(&self.corrector, &request, self.config.max_work_units)
+        let units = crate::check_work(&self.corrector, &request, self.config.max_work_units)
             .map_err(|(field, message)| invalid(field, message))?;
-        let (correction, solve_us) = self.pool.solve(request, deadline).await?;
+        let (correction, solve_us) = self.pool.solve(request, units, deadline).await?;
         Metrics::record(&mut lock(&self.metrics).solve_us, solve_us);
         Ok(reply_from_correction(
             correction,
@@ -341,17 +383,23 @@ impl Service {
     }
 }
 
-/// Serve corrections until `stop` resolves.
+/// Serve corrections until `stop` resolves; with a `scene_key`, only signed scenes are used.
 pub async fn serve(
     session: zenoh::Session,
     corrector: Corrector,
     config: ServeConfig,
+    scene_key: Option<SceneKey>,
     stop: impl std::future::Future<Output = ()>,
 ) -> anyhow::Result<()> {
     config.validate()?;
     let err = |e: zenoh::Error| anyhow::anyhow!("zenoh: {e}");
     let corrector = Arc::new(corrector);
-    let pool = Pool::start(corrector.clone(), config.solve_threads, config.queue_capacity)?;
+    let pool = Pool::start(
+        corrector.clone(),
+        config.solve_threads,
+        config.queue_capacity,
+        config.heavy_work_units,
+    )?;
     let health = pool.health().clone();
     let service = Arc::new(Service {
         session: session.clone(),
@@ -364,6 +412,7 @@ pub async fn serve(
         )),
         metrics: Mutex::default(),
         in_flight: Arc::new(tokio::sync::Semaphore::new(config.max_in_flight)),
+        scene_key,
     });
     let changes = session
         .declare_subscriber(keys::scene_changes_all())

@@ -47,7 +47,17 @@ pub struct Scene {
 impl Obstacle {
     /// Validate and turn into a collision box; errors name `scene.obstacles[i].field`.
     pub fn to_box(&self, index: usize) -> Result<BoxShape> {
-        let field = |f: &str| format!("scene.obstacles[{index}].{f}");
+        self.check(&format!("scene.obstacles[{index}]"))?;
+        Ok(BoxShape::new(
+            self.id.clone(),
+            box_pose(self.center_m, self.quat_wxyz),
+            self.half_extents_m.into(),
+        ))
+    }
+
+    /// Every field inside its range; errors name `<prefix>.field`.
+    pub fn check(&self, prefix: &str) -> Result<()> {
+        let field = |f: &str| format!("{prefix}.{f}");
         if self.id.is_empty() || self.id.len() > 128 {
             return Err(Error::invalid(field("id"), "must be 1 to 128 characters"));
         }
@@ -97,11 +107,7 @@ impl Obstacle {
                 format!("must be a unit quaternion, norm is {norm}"),
             ));
         }
-        Ok(BoxShape::new(
-            self.id.clone(),
-            box_pose(self.center_m, self.quat_wxyz),
-            self.half_extents_m.into(),
-        ))
+        Ok(())
     }
 }
 

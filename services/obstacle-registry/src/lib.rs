@@ -239,6 +239,7 @@ fn to_scene(world: &str, w: &World) -> Scene {
         world: world.to_owned(),
         version: w.version,
         obstacles: w.obstacles.iter().map(obstacle_to_proto).collect(),
+        signature: Vec::new(),
     }
 }
 

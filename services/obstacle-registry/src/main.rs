@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::Parser;
+use ikq_common::scene_auth::SceneKey;
 use ikq_common::{ZenohArgs, init_logging, load_config, shutdown_signal};
 use ikq_obstacle_registry::serve::serve;
 use ikq_obstacle_registry::{Config, Registry};
@@ -23,6 +24,10 @@ struct Cli {
     /// config); without one a restarted registry knows no world until workers publish again.
     #[arg(long, value_name = "FILE")]
     state_file: Option<PathBuf>,
+    /// Sign every scene with the key in this file (64 hex digits, shared with the corrector's
+    /// `--scene-key`), so a corrector accepts scenes only from this registry.
+    #[arg(long, value_name = "FILE")]
+    scene_key: Option<PathBuf>,
     #[command(flatten)]
     zenoh: ZenohArgs,
 }
@@ -38,7 +43,8 @@ async fn main() -> Result<()> {
     if config.max_worlds == 0 || config.max_worlds_per_identity == 0 {
         anyhow::bail!("max_worlds and max_worlds_per_identity must be >= 1");
     }
+    let key = cli.scene_key.as_deref().map(SceneKey::load).transpose()?;
     let registry = Registry::open(config)?;
     let session = cli.zenoh.open().await?;
-    serve(&session, registry, shutdown_signal()).await
+    serve(&session, registry, key, shutdown_signal()).await
 }

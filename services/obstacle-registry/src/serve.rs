@@ -6,6 +6,7 @@
 //! missed one asks for the snapshot of the version a request names.
 
 use ikq_common::convert::invalid;
+use ikq_common::scene_auth::SceneKey;
 use ikq_common::{bounded_payload, reply_err, reply_ok};
 use ikq_proto::{Scene, SceneUpdate, keys};
 
@@ -14,12 +15,19 @@ use crate::{Registry, now_us};
 /// Largest `SceneUpdate` payload (bytes): 256 obstacles fit in a fraction of it.
 pub const MAX_UPDATE_BYTES: usize = 1024 * 1024;
 
-/// Serve every world until `stop` resolves.
+/// Serve every world until `stop` resolves; with a `key`, every scene sent is signed.
 pub async fn serve(
     session: &zenoh::Session,
     mut registry: Registry,
+    key: Option<SceneKey>,
     stop: impl std::future::Future<Output = ()>,
 ) -> anyhow::Result<()> {
+    let sign = |mut scene: Scene| {
+        if let Some(k) = &key {
+            k.sign(&mut scene);
+        }
+        scene
+    };
     let err = |e: zenoh::Error| anyhow::anyhow!("zenoh: {e}");
     let updates = session
         .declare_queryable(keys::scene_update_all())
@@ -43,7 +51,8 @@ pub async fn serve(
                 };
                 let result = bounded_payload(&query, MAX_UPDATE_BYTES)
                     .and_then(|bytes| ikq_proto::decode::<SceneUpdate>("SceneUpdate", &bytes))
-                    .and_then(|u| registry.apply(world, &u, now_us()));
+                    .and_then(|u| registry.apply(world, &u, now_us()))
+                    .map(sign);
                 match result {
                     Ok(scene) => {
                         tracing::debug!(world, version = scene.version, n = scene.obstacles.len(), "scene updated");
@@ -59,7 +68,7 @@ pub async fn serve(
             q = snapshots.recv_async() => {
                 let Ok(query) = q else { break };
                 let result = match keys::world_of(query.key_expr().as_str()) {
-                    Some(world) => registry.snapshot(world),
+                    Some(world) => registry.snapshot(world).map(sign),
                     None => Err(invalid("world", "not a plain key chunk")),
                 };
                 match result {

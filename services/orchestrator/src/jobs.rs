@@ -208,7 +208,10 @@ pub fn check_result(spec: &JobSpec, e: &EpisodeResult, max_steps: u32) -> Result
     within("sim_s", e.sim_s, 0.0, 1e6)?;
     within("wall_s", e.wall_s, 0.0, 1e6)?;
     within("corrector_wait_s", e.corrector_wait_s, 0.0, 1e6)?;
-    within("first_contact_time_s", e.first_contact_time_s, -1.0, 1e6)?;
+    // NaN is the workers' "no contact".
+    if e.collided || !e.first_contact_time_s.is_nan() {
+        within("first_contact_time_s", e.first_contact_time_s, 0.0, 1e6)?;
+    }
     for (f, v) in [
         ("first_contact", &e.first_contact),
         ("first_contact_kind", &e.first_contact_kind),
@@ -416,6 +419,24 @@ impl JobTable {
         })
     }
 
+    /// Why the current holder's result for its job cannot count (a missing episode, another
+    /// episode, a number out of range); `Ok` when it can, or when `res` is not from the job's
+    /// holder at all (then [`JobTable::complete`] refuses it).
+    pub fn holder_result_problem(&self, res: &ikq_proto::JobResult) -> Result<(), ikq_proto::Error> {
+        let Some(&i) = self.index.get(&res.job_id) else {
+            return Ok(());
+        };
+        let job = &self.jobs[i];
+        let holder = matches!(&job.state, State::Leased { lease_id, worker, .. } if *lease_id == res.lease_id && *worker == res.worker_id);
+        if !holder {
+            return Ok(());
+        }
+        match &res.episode {
+            Some(e) => check_result(&job.spec, e, self.limits.max_steps),
+            None => Err(invalid("episode", "a result needs its episode".into())),
+        }
+    }
+
     /// The lease holder could not run the job: it runs again, or is given up.
     pub fn fail(
         &mut self,
@@ -581,11 +602,13 @@ mod tests {
             EpisodeResult { corrector_latency_ms: vec![1.0; 3], corrector_calls: 2, ..result_for(&a) },
             EpisodeResult { wall_s: f64::INFINITY, ..result_for(&a) },
             EpisodeResult { first_contact: "x".repeat(300), ..result_for(&a) },
+            EpisodeResult { collided: true, first_contact_time_s: f64::NAN, ..result_for(&a) },
         ] {
             let e = t.complete(&a.lease_id, &ja, "a", Some(bad)).unwrap_err();
             assert_eq!(e.code, ErrorCode::InvalidArgument as i32, "{e}");
         }
-        wrong = result_for(&a);
+        // NaN is "no contact" for an episode without one.
+        wrong = EpisodeResult { first_contact_time_s: f64::NAN, ..result_for(&a) };
         assert!(t.complete(&a.lease_id, &ja, "a", Some(wrong)).unwrap().accepted);
         assert_eq!(t.done(), 1);
         assert!(t.refused >= 3);

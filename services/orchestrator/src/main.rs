@@ -328,13 +328,22 @@ async fn run_local(
     let flags = child_zenoh_flags(&c.zenoh, hub.as_deref());
     let session = zenoh.open().await?;
     let mut launch = Launch::new(p.out.join("logs"))?;
+    // A fresh scene key per run (kept on --resume): the corrector takes scenes only from this
+    // run's registry, whoever else is on the network (SEC-6).
+    let key_file = p.out.join("scene.key");
+    if !key_file.exists() {
+        ikq_common::scene_auth::SceneKey::write_new(&key_file)?;
+    }
+    let key_flag = ["--scene-key".to_owned(), key_file.display().to_string()];
     let mut args = vec![
         "--state-file".to_owned(),
-        p.out.join("registry-state.json").display().to_string(),
+        p.out.join("registry-state.jsonl").display().to_string(),
     ];
+    args.extend(key_flag.iter().cloned());
     args.extend(flags.iter().cloned());
     launch.start_service("registry", &programs.registry, args)?;
     let mut args = vec!["serve".to_owned()];
+    args.extend(key_flag.iter().cloned());
     args.extend(flags.iter().cloned());
     launch.start_service("corrector", &programs.corrector, args)?;
     let startup = Duration::from_secs_f64(p.config.startup_timeout_s);

@@ -95,6 +95,21 @@ pub fn on_result(
             )
         })
     };
+    if res.error.is_empty()
+        && let Err(problem) = table.holder_result_problem(&res)
+    {
+        // The holder's result cannot count: that is a failed attempt (the job runs again, up
+        // to max_attempts), never an endless re-run.
+        let failed = JobResult {
+            error: format!("invalid result: {problem}"),
+            episode: None,
+            ..res
+        };
+        table.fail(&failed.lease_id, &failed.job_id, &failed.worker_id, &failed.error)?;
+        persist(journal, &failed)?;
+        tracing::warn!(job = failed.job_id, worker = failed.worker_id, error = %problem, "an invalid result counts as a failed attempt");
+        return Err(problem);
+    }
     if !res.error.is_empty() {
         let attempt = table.fail(&res.lease_id, &res.job_id, &res.worker_id, &res.error)?;
         persist(journal, &res)?;
@@ -272,13 +287,33 @@ mod tests {
             }),
             error: String::new(),
         };
+        // Out of range from the holder: a failed attempt, journaled, and the job runs again.
+        let mut bad = good.clone();
+        if let Some(e) = bad.episode.as_mut() {
+            e.min_distance_m = f64::NAN;
+        }
+        let e = on_result(&mut t, &mut journal, &bad.encode_to_vec()).unwrap_err();
+        assert_eq!(e.field, "episode.min_distance_m");
+        let reply = on_lease(&mut t, &lease.encode_to_vec(), Instant::now()).unwrap();
+        let Some(lease_reply::Outcome::Lease(l)) = reply.outcome else {
+            panic!("the job is leased again")
+        };
+        let good = JobResult {
+            lease_id: l.lease_id.clone(),
+            ..good
+        };
         assert!(on_result(&mut t, &mut journal, &good.encode_to_vec()).unwrap().accepted);
         drop(journal);
         let (_, kept) = Journal::open(&dir).unwrap();
-        assert_eq!(kept, vec![good]);
+        assert_eq!(kept.len(), 2);
+        assert!(kept[0].error.starts_with("invalid result"));
+        assert_eq!(kept[1], good);
         let mut resumed = table();
-        resumed.replay(&kept[0]).unwrap();
+        for r in &kept {
+            resumed.replay(r).unwrap();
+        }
         assert!(resumed.is_finished());
+        assert_eq!(resumed.results().len(), 1);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
