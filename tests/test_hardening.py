@@ -461,3 +461,27 @@ def test_rel1_a_killed_orchestrator_resumes_its_run_with_nothing_lost(system, tm
         env=dict(os.environ),
     )
     assert again.returncode != 0 and "--resume" in again.stderr
+
+
+def test_the_limits_document_matches_the_corrector():
+    """docs/limits.md's parameter table is what `ikq-corrector params` says."""
+    from conftest import REPO
+
+    doc = json.loads(
+        subprocess.run(
+            [str(BIN_DIR / "ikq-corrector"), "params"], capture_output=True, text=True, check=True
+        ).stdout
+    )
+    table = {}
+    for line in (REPO / "docs" / "limits.md").read_text().splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 4 and cells[0].startswith("`") and cells[2][:1] in "([":
+            table[cells[0].split("`")[1]] = cells
+    for r in doc["ranges"]:
+        _, default, rng, unit = table[r["field"]]
+        lo = "(" if r["min_exclusive"] else "["
+        assert rng == f"{lo}{r['min']:g}, {r['max']:g}]", r
+        assert unit == r["unit"], r
+        if r["field"] in doc["defaults"] and r["field"] != "qd1_rad_s":
+            assert float(default) == doc["defaults"][r["field"]], r
+    assert set(table) == {r["field"] for r in doc["ranges"]}

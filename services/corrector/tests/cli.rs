@@ -177,3 +177,24 @@ fn line_stream_answers_every_line_and_survives_bad_ones() {
         .collect();
     assert_eq!(statuses, ["ok", "rejected", "ok"]);
 }
+
+/// `params` prints every default and range; a request outside a range is rejected naming it.
+#[test]
+fn params_lists_defaults_and_ranges_that_solve_enforces() {
+    let out = run(&["params"], "");
+    assert_eq!(out.status.code(), Some(0));
+    let doc = reply(&out);
+    let ranges = doc["ranges"].as_array().expect("ranges");
+    assert_eq!(ranges.len(), 18);
+    assert_eq!(doc["defaults"]["buffer_m"], 0.015);
+    let kp = ranges
+        .iter()
+        .find(|r| r["field"] == "controller_kp")
+        .expect("kp");
+    let over = kp["max"].as_f64().expect("max") * 10.0;
+    let bad = edited(|v| v["params"] = serde_json::json!({"controller_kp": over}));
+    let out = run(&["solve"], &bad);
+    assert_eq!(out.status.code(), Some(2));
+    let error = reply(&out)["error"].as_str().expect("error").to_owned();
+    assert!(error.contains("params.controller_kp") && error.contains("10000"), "{error}");
+}

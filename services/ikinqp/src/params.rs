@@ -239,3 +239,31 @@ pub const RANGES: [Range; 17] = [
 
 /// The range of each `qd1_rad_s` entry.
 pub const QD1_RANGE: Range = Range::new("qd1_rad_s", -20.0, false, 20.0, "rad/s");
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// SEC-1: every range refuses NaN, infinities and values just outside it, and the
+    /// defaults are inside every range.
+    #[test]
+    fn ranges_refuse_what_is_outside_and_the_defaults_are_inside() {
+        for r in RANGES.iter().chain([&QD1_RANGE]) {
+            assert!(r.check(r.max).is_ok(), "{r:?}");
+            for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, r.max * 1.001 + 1e-9] {
+                let e = r.check(bad).expect_err("refused");
+                assert!(e.to_string().contains(r.field), "{e}");
+            }
+            assert_eq!(r.check(r.min).is_ok(), !r.min_open, "{r:?}");
+        }
+        Params::default().validate().expect("defaults are valid");
+        for (r, v) in RANGES.iter().zip(Params::default().values()) {
+            assert!(r.check(v).is_ok(), "default {v} of {}", r.field);
+        }
+        let p = Params {
+            max_shrinks: 11,
+            ..Params::default()
+        };
+        assert!(matches!(p.validate(), Err(Error::Invalid { field, .. }) if field == "params.max_shrinks"));
+    }
+}
