@@ -3,6 +3,9 @@
 # every run into the results directory) and the orchestrator, which serves one experiment and
 # exits. Every service is a client of the router (no multicast); each authenticates with its
 # own identity (deploy/zenoh/make_secrets.py) and is healthy when its liveliness token is up.
+# Each container mounts only its own identity's directory of the secrets (and the health
+# probe's, where a health check runs): never another service's password or key, nor the CA's
+# key (make_secrets.py never keeps it).
 #
 #   bash deploy/images/build.sh                                  # images, nothing pulled
 #   python3 deploy/zenoh/make_secrets.py --path /etc/ikq/zenoh/secrets
@@ -13,13 +16,16 @@
 # Settings (environment): IKQ_TAG (image tag, default latest), IKQ_RUN (run name and results
 # sub-directory), IKQ_EXPERIMENT (a file in IKQ_EXPERIMENTS, default table1.toml),
 # IKQ_EPISODES (per cell, default 10), IKQ_EXPERIMENTS (default ../experiments),
-# IKQ_RESULTS (default ../runs/compose), IKQ_SECRETS (default ./zenoh/secrets),
+# IKQ_RESULTS (default ../runs/compose), IKQ_SECRETS (default ./zenoh/secrets: the directory
+# make_secrets.py wrote, with --path /etc/ikq/zenoh/secrets), IKQ_WORKER_IDENTITY (the
+# workers' identity, one of make_secrets.py --workers, default worker),
 # IKQ_ROUTER_PORT (published router port for workers on other machines, default 7447),
 # IKQ_ROUTER (the router every service connects to, default tcp/router:7447; on a second host:
 # IKQ_ROUTER=tcp/<first host>:7447 docker-compose ... up -d --no-deps --scale worker=8 worker).
 version: "2.4"
 
-x-secrets: &secrets "${IKQ_SECRETS:-./zenoh/secrets}:/etc/ikq/zenoh/secrets:ro"
+# /etc/ikq/zenoh/secrets/<identity> in a container is <IKQ_SECRETS>/<identity> on the host.
+x-probe: &probe "${IKQ_SECRETS:-./zenoh/secrets}/probe:/etc/ikq/zenoh/secrets/probe:ro"
 x-healthy: &healthy
   interval: 3s
   timeout: 6s
@@ -28,8 +34,8 @@ x-healthy: &healthy
 services:
   router:
     image: ikq-services:${IKQ_TAG:-latest}
-    command: [zenohd, --config, /etc/ikq/zenoh/secrets/router.json5]
-    volumes: [*secrets]
+    command: [zenohd, --config, /etc/ikq/zenoh/secrets/router/router.json5]
+    volumes: ["${IKQ_SECRETS:-./zenoh/secrets}/router:/etc/ikq/zenoh/secrets/router:ro"]
     ports: ["${IKQ_ROUTER_PORT:-7447}:7447"]
     restart: unless-stopped
     healthcheck:
@@ -38,54 +44,61 @@ services:
 
   registry:
     image: ikq-services:${IKQ_TAG:-latest}
-    command: [ikq-registry, --state-file, /state/registry.json, --mode, client,
+    command: [ikq-registry, --state-file, /state/registry.json,
+              --scene-key, /etc/ikq/zenoh/secrets/registry/scene.key, --mode, client,
               --connect, "${IKQ_ROUTER:-tcp/router:7447}",
-              --zenoh-config, /etc/ikq/zenoh/secrets/client-registry.json5]
-    volumes: [*secrets, "registry-state:/state"]
+              --zenoh-config, /etc/ikq/zenoh/secrets/registry/client.json5]
+    volumes: ["${IKQ_SECRETS:-./zenoh/secrets}/registry:/etc/ikq/zenoh/secrets/registry:ro",
+              *probe, "registry-state:/state"]
     restart: unless-stopped
     depends_on: {router: {condition: service_healthy}}
     healthcheck:
       <<: *healthy
-      test: [CMD-SHELL, "ikq-alive registry --id-prefix \"$$(cat /etc/hostname)-\" --mode client --connect ${IKQ_ROUTER:-tcp/router:7447} --zenoh-config /etc/ikq/zenoh/secrets/client-probe.json5"]
+      test: [CMD-SHELL, "ikq-alive registry --id-prefix \"$$(cat /etc/hostname)-\" --mode client --connect ${IKQ_ROUTER:-tcp/router:7447} --zenoh-config /etc/ikq/zenoh/secrets/probe/client.json5"]
 
   corrector:
     image: ikq-services:${IKQ_TAG:-latest}
-    command: [ikq-corrector, serve, --mode, client, --connect, "${IKQ_ROUTER:-tcp/router:7447}",
-              --zenoh-config, /etc/ikq/zenoh/secrets/client-corrector.json5]
-    volumes: [*secrets]
+    command: [ikq-corrector, serve, --scene-key, /etc/ikq/zenoh/secrets/corrector/scene.key,
+              --mode, client, --connect, "${IKQ_ROUTER:-tcp/router:7447}",
+              --zenoh-config, /etc/ikq/zenoh/secrets/corrector/client.json5]
+    volumes: ["${IKQ_SECRETS:-./zenoh/secrets}/corrector:/etc/ikq/zenoh/secrets/corrector:ro",
+              *probe]
     restart: unless-stopped
     depends_on: {router: {condition: service_healthy}}
     healthcheck:
       <<: *healthy
-      test: [CMD-SHELL, "ikq-alive corrector --id-prefix \"$$(cat /etc/hostname)-\" --mode client --connect ${IKQ_ROUTER:-tcp/router:7447} --zenoh-config /etc/ikq/zenoh/secrets/client-probe.json5"]
+      test: [CMD-SHELL, "ikq-alive corrector --id-prefix \"$$(cat /etc/hostname)-\" --mode client --connect ${IKQ_ROUTER:-tcp/router:7447} --zenoh-config /etc/ikq/zenoh/secrets/probe/client.json5"]
 
   worker:
     image: ikq-worker:${IKQ_TAG:-latest}
-    # Each replica's world is "worker-<container>-<pid>": the router lets the identity "worker"
-    # update only worlds named "worker-*".
-    command: [ikq-worker, --keep-running, --idle-exit-s, "0", --world-prefix, "worker-",
+    # Each replica's id and world are "<identity>.<container>-<pid>": the router lets the
+    # identity only use names that start with "<identity>." (worlds, traces, its token).
+    command: [ikq-worker, --keep-running, --idle-exit-s, "0",
+              --identity, "${IKQ_WORKER_IDENTITY:-worker}",
               --mode, client, --connect, "${IKQ_ROUTER:-tcp/router:7447}",
-              --zenoh-config, /etc/ikq/zenoh/secrets/client-worker.json5]
-    volumes: [*secrets]
+              --zenoh-config, "/etc/ikq/zenoh/secrets/${IKQ_WORKER_IDENTITY:-worker}/client.json5"]
+    volumes: ["${IKQ_SECRETS:-./zenoh/secrets}/${IKQ_WORKER_IDENTITY:-worker}:/etc/ikq/zenoh/secrets/${IKQ_WORKER_IDENTITY:-worker}:ro",
+              *probe]
     restart: unless-stopped
     depends_on:
       registry: {condition: service_healthy}
       corrector: {condition: service_healthy}
     healthcheck:
       <<: *healthy
-      test: [CMD-SHELL, "ikq-alive worker --id-prefix \"$$(cat /etc/hostname)-\" --mode client --connect ${IKQ_ROUTER:-tcp/router:7447} --zenoh-config /etc/ikq/zenoh/secrets/client-probe.json5"]
+      test: [CMD-SHELL, "ikq-alive worker --id-prefix \"${IKQ_WORKER_IDENTITY:-worker}.$$(cat /etc/hostname)-\" --mode client --connect ${IKQ_ROUTER:-tcp/router:7447} --zenoh-config /etc/ikq/zenoh/secrets/probe/client.json5"]
 
   rerun:
     image: ikq-rerun:${IKQ_TAG:-latest}
     command: [ikq-rerun, --run, "${IKQ_RUN:-compose}", --save, "/results/${IKQ_RUN:-compose}/run.rrd",
               --mode, client, --connect, "${IKQ_ROUTER:-tcp/router:7447}",
-              --zenoh-config, /etc/ikq/zenoh/secrets/client-rerun.json5]
-    volumes: [*secrets, "${IKQ_RESULTS:-../runs/compose}:/results"]
+              --zenoh-config, /etc/ikq/zenoh/secrets/rerun/client.json5]
+    volumes: ["${IKQ_SECRETS:-./zenoh/secrets}/rerun:/etc/ikq/zenoh/secrets/rerun:ro", *probe,
+              "${IKQ_RESULTS:-../runs/compose}:/results"]
     restart: unless-stopped
     depends_on: {router: {condition: service_healthy}}
     healthcheck:
       <<: *healthy
-      test: [CMD-SHELL, "ikq-alive rerun --id-prefix \"$$(cat /etc/hostname)-\" --mode client --connect ${IKQ_ROUTER:-tcp/router:7447} --zenoh-config /etc/ikq/zenoh/secrets/client-probe.json5"]
+      test: [CMD-SHELL, "ikq-alive rerun --id-prefix \"$$(cat /etc/hostname)-\" --mode client --connect ${IKQ_ROUTER:-tcp/router:7447} --zenoh-config /etc/ikq/zenoh/secrets/probe/client.json5"]
 
   orchestrator:
     image: ikq-services:${IKQ_TAG:-latest}
@@ -94,8 +107,10 @@ services:
               --episodes, "${IKQ_EPISODES:-10}", --run, "${IKQ_RUN:-compose}",
               --out, "/results/${IKQ_RUN:-compose}", --no-progress,
               --mode, client, --connect, "${IKQ_ROUTER:-tcp/router:7447}",
-              --zenoh-config, /etc/ikq/zenoh/secrets/client-orchestrator.json5]
-    volumes: [*secrets, "${IKQ_RESULTS:-../runs/compose}:/results",
+              --zenoh-config, /etc/ikq/zenoh/secrets/orchestrator/client.json5]
+    # no health check, so no probe identity
+    volumes: ["${IKQ_SECRETS:-./zenoh/secrets}/orchestrator:/etc/ikq/zenoh/secrets/orchestrator:ro",
+              "${IKQ_RESULTS:-../runs/compose}:/results",
               "${IKQ_EXPERIMENTS:-../experiments}:/opt/ikq/experiments:ro"]
     restart: "no"
     depends_on:

@@ -2,7 +2,9 @@
 deploy/images/build.sh, nothing pulled): the stack with 2 workers runs a 2-episode-per-cell
 experiment to completion; then with 3 workers, one killed (`docker kill`) and one cut off the
 network (`docker network disconnect`) mid-run, the experiment still completes with every
-episode counted exactly once; `docker-compose down` leaves nothing running.
+episode counted exactly once; `docker-compose down` leaves nothing running. Each service's
+container holds only its own identity's secrets (and the health probe's), 0600 files in 0700
+directories, and the CA's key is in none.
 
 Set IKQ_SKIP_DOCKER=1 to skip on a machine without Docker (CI has it)."""
 
@@ -107,6 +109,48 @@ def check_counts(summary: dict) -> None:
     for c in cells:
         if c["mode"] == "ikinqp-rl":
             assert c["collisions"] == 0 and c["uncorrected_steps"] == 0
+
+
+# What each service's container may see under /etc/ikq: its own identity's directory, and the
+# health probe's where compose runs a health check (ikq-alive).
+MOUNTS = {
+    "router": ["router"],
+    "registry": ["registry", "probe"],
+    "corrector": ["corrector", "probe"],
+    "worker": ["worker", "probe"],
+    "rerun": ["rerun", "probe"],
+    "orchestrator": ["orchestrator"],
+}
+
+
+def test_each_container_holds_only_its_own_secrets(stack):
+    env, _ = stack
+    secrets = Path(env["IKQ_SECRETS"])
+    for service, identities in MOUNTS.items():
+        # the service's own container (its volumes, its image), without its dependencies
+        listing = sh(
+            [
+                *COMPOSE,
+                "run",
+                "--rm",
+                "--no-deps",
+                "-T",
+                service,
+                "bash",
+                "-c",
+                "find /etc/ikq/zenoh/secrets -mindepth 1 -printf '%m %P\\n';"
+                " find / -xdev -name ca-key.pem",
+            ],
+            env=env,
+            timeout=120,
+        ).stdout.split("\n")
+        want = []
+        for ident in identities:
+            want.append(f"700 {ident}")
+            want += [f"600 {ident}/{f.name}" for f in (secrets / ident).iterdir()]
+        # nothing else: no other identity's directory (a worker sees neither the registry's nor
+        # the guest's), no users.txt outside the router's, no ca-key.pem anywhere
+        assert sorted(x for x in listing if x) == sorted(want), service
 
 
 def test_compose_runs_scales_and_survives_a_killed_and_a_cut_off_worker(stack):

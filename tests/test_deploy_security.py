@@ -1,21 +1,30 @@
 """The router's security profiles (deploy/zenoh/make_secrets.py) on the real zenohd: per-service
 access control with user/password identities, and mutual TLS with the same access control by
-certificate name. A worker may update only its own identity's worlds, may not serve jobs, and
-an unknown password or an unknown certificate authority cannot join."""
+certificate name. A worker identity X may update only its own worlds "X.*", publish traces and
+episode events and announce itself only as "X.*" (also against an identity "X-b" whose name
+starts with X), may not serve jobs, and an unknown password or an unknown certificate authority
+cannot join. The secrets come as one directory per identity, 0600 files in 0700 directories,
+without the CA's key."""
 
 from __future__ import annotations
 
 import json
+import stat
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 import zenoh
 from conftest import BIN_DIR, REPO, free_port
+from ikq_sim import keys
 from ikq_sim.proto import scene_pb2
 
 SECRETS = REPO / "deploy" / "zenoh" / "make_secrets.py"
+# "worker-b" starts with "worker": the identity "worker" must still not reach its names
+WORKERS = ("worker", "guest", "worker-b")
+SERVICES = ("registry", "corrector", "orchestrator", "rerun", "probe")
 
 
 @pytest.fixture(scope="module")
@@ -43,6 +52,8 @@ def secrets(tmp_path_factory):
             f"tcp/127.0.0.1:{port}",
             "--tls-listen",
             f"tls/127.0.0.1:{tls_port}",
+            "--workers",
+            *WORKERS,
         ],
         check=True,
         capture_output=True,
@@ -78,12 +89,17 @@ UPDATE = scene_pb2.SceneUpdate(
 
 
 def update_ok(s, world) -> bool:
-    replies = list(s.get(f"ikq/v1/registry/{world}/update", payload=UPDATE, timeout=2.0))
+    replies = list(s.get(keys.scene_update(world), payload=UPDATE, timeout=2.0))
     return any(r.ok is not None for r in replies)
 
 
 def registry_up(s) -> bool:
-    return any(r.ok for r in s.liveliness().get("ikq/v1/alive/registry/*", timeout=1.0))
+    return any(r.ok for r in s.liveliness().get(keys.alive_all("registry"), timeout=1.0))
+
+
+def workers_alive(s) -> set[str]:
+    replies = s.liveliness().get(keys.alive_all("worker"), timeout=1.0)
+    return {str(r.ok.key_expr).rsplit("/", 1)[-1] for r in replies if r.ok is not None}
 
 
 @pytest.fixture(params=["usrpwd", "tls"])
@@ -92,12 +108,11 @@ def router(request, zenohd_bin, secrets, tmp_path):
     (config for identity, endpoint)."""
     d, tcp, tls = secrets
     profile = request.param
-    router_cfg = d / ("router.json5" if profile == "usrpwd" else "router-tls.json5")
+    router_cfg = d / "router" / ("router.json5" if profile == "usrpwd" else "router-tls.json5")
     endpoint = tcp if profile == "usrpwd" else tls
 
     def cfg(identity):
-        suffix = "" if profile == "usrpwd" else "-tls"
-        return d / f"client-{identity}{suffix}.json5"
+        return d / identity / ("client.json5" if profile == "usrpwd" else "client-tls.json5")
 
     procs = [start([zenohd_bin, "--config", str(router_cfg)], tmp_path / "zenohd.log")]
     time.sleep(0.5)
@@ -127,16 +142,70 @@ def router(request, zenohd_bin, secrets, tmp_path):
 def test_a_worker_updates_only_its_own_worlds(router):
     cfg, endpoint = router
     worker, guest = session(cfg("worker"), endpoint), session(cfg("guest"), endpoint)
+    other = session(cfg("worker-b"), endpoint)
     try:
-        assert update_ok(worker, "worker-host1-7")
-        assert update_ok(guest, "guest-host2-9")
-        # another identity's world, and a world with no identity's prefix: refused at the router
-        assert not update_ok(guest, "worker-host1-7")
-        assert not update_ok(worker, "guest-host2-9")
+        # another identity's world, also of one whose name starts with "worker", and worlds
+        # with no identity's scope: refused at the router
+        assert not update_ok(worker, "worker-b-host3-1")
+        assert not update_ok(worker, "worker-b.host3-1")
+        assert not update_ok(worker, "worker-host1-7")
+        assert not update_ok(worker, "guest.host2-9")
+        assert not update_ok(guest, "worker.host1-7")
         assert not update_ok(worker, "host1-7")
+        # each identity's own
+        assert update_ok(worker, "worker.host1-7")
+        assert update_ok(guest, "guest.host2-9")
+        assert update_ok(other, "worker-b.host3-1")
+    finally:
+        for s in (worker, guest, other):
+            s.close()
+
+
+def test_a_worker_announces_itself_only_as_its_own_identity(router):
+    cfg, endpoint = router
+    worker, guest = session(cfg("worker"), endpoint), session(cfg("guest"), endpoint)
+    probe = session(cfg("probe"), endpoint)
+    try:
+        forged = ["guest.host2-9", "worker-b.host3-1", "worker-b-host3-1", "host1-7"]
+        tokens = [worker.liveliness().declare_token(keys.alive("worker", i)) for i in forged]
+        tokens.append(worker.liveliness().declare_token(keys.alive("worker", "worker.host1-7")))
+        tokens.append(guest.liveliness().declare_token(keys.alive("worker", "guest.host2-1")))
+        wait_for(lambda: {"worker.host1-7", "guest.host2-1"} <= workers_alive(probe), "tokens")
+        assert workers_alive(probe) == {"worker.host1-7", "guest.host2-1"}
+        for t in tokens:
+            t.undeclare()
+    finally:
+        for s in (worker, guest, probe):
+            s.close()
+
+
+def test_a_worker_publishes_traces_only_as_its_own_identity(router):
+    """The publisher chunk of `trace/<run>/<job>/<publisher>` and `episode/...` is the worker's
+    id: the router forwards only the identity's own (`X.*`) to the bridge."""
+    cfg, endpoint = router
+    worker, rerun = session(cfg("worker"), endpoint), session(cfg("rerun"), endpoint)
+    try:
+        got = []
+        subs = [
+            rerun.declare_subscriber(k, lambda s: got.append(str(s.key_expr)))
+            for k in (keys.trace_all(), keys.episode_events_all())
+        ]
+        time.sleep(0.5)
+        for publisher in ("guest.host2-9", "worker-b.host3-1", "host1-7", "worker.host1-7"):
+            worker.put(keys.trace_from("run1", "job1", publisher), b"sample")
+            worker.put(keys.episode_events_from("run1", "job1", publisher), b"end")
+        # a wildcard that covers other identities' keys is not the identity's own either
+        worker.put(keys.trace("run1", "job2"), b"sample")
+        mine = [keys.trace_from("run1", "job1", "worker.host1-7")]
+        mine.append(keys.episode_events_from("run1", "job1", "worker.host1-7"))
+        wait_for(lambda: len(got) >= 2, "the worker's own trace and episode event")
+        time.sleep(0.5)
+        assert sorted(got) == sorted(mine)
+        for sub in subs:
+            sub.undeclare()
     finally:
         worker.close()
-        guest.close()
+        rerun.close()
 
 
 def test_publications_reach_their_readers(router):
@@ -149,19 +218,19 @@ def test_publications_reach_their_readers(router):
     try:
         traces, scenes = [], []
         subs = [
-            rerun.declare_subscriber("ikq/v1/trace/**", lambda s: traces.append(s)),
-            rerun.declare_subscriber("ikq/v1/episode/**", lambda s: traces.append(s)),
-            corrector.declare_subscriber("ikq/v1/scene/*", lambda s: scenes.append(s)),
+            rerun.declare_subscriber(keys.trace_all(), lambda s: traces.append(s)),
+            rerun.declare_subscriber(keys.episode_events_all(), lambda s: traces.append(s)),
+            corrector.declare_subscriber(keys.scene_changes_all(), lambda s: scenes.append(s)),
         ]
         time.sleep(0.5)
-        pub = worker.declare_publisher("ikq/v1/trace/run1/job1")
+        pub = worker.declare_publisher(keys.trace_from("run1", "job1", "worker.host1-7"))
         for _ in range(20):
             pub.put(b"sample")
-        worker.put("ikq/v1/episode/run1/job1", b"end")
-        assert update_ok(worker, "worker-host1-7")  # the registry publishes the new scene
+        worker.put(keys.episode_events_from("run1", "job1", "worker.host1-7"), b"end")
+        assert update_ok(worker, "worker.host1-7")  # the registry publishes the new scene
         wait_for(lambda: len(traces) == 21, "21 trace messages at the bridge")
         wait_for(lambda: len(scenes) >= 1, "the scene publication at the corrector")
-        assert str(scenes[0].key_expr) == "ikq/v1/scene/worker-host1-7"
+        assert str(scenes[0].key_expr) == keys.scene_changes("worker.host1-7")
         for sub in subs:
             sub.undeclare()
     finally:
@@ -175,7 +244,7 @@ def test_a_worker_cannot_serve_jobs_or_publish_scenes(router):
     other, corrector = session(cfg("guest"), endpoint), session(cfg("corrector"), endpoint)
     try:
         # a worker impersonating the orchestrator: another worker's results never reach it
-        key = "ikq/v1/jobs/run1/result"
+        key = keys.job_result("run1")
         fake = worker.declare_queryable(key, lambda q: q.reply(q.key_expr, b"forged"))
         time.sleep(0.3)
         assert not [r for r in other.get(key, payload=b"r", timeout=1.0) if r.ok is not None]
@@ -188,9 +257,9 @@ def test_a_worker_cannot_serve_jobs_or_publish_scenes(router):
         real.undeclare()
         # a worker publishing a scene never reaches the corrector's subscription
         seen = []
-        sub = corrector.declare_subscriber("ikq/v1/scene/*", lambda s: seen.append(s))
+        sub = corrector.declare_subscriber(keys.scene_changes_all(), lambda s: seen.append(s))
         time.sleep(0.3)
-        worker.put("ikq/v1/scene/worker-host1-7", b"forged")
+        worker.put(keys.scene_changes("worker.host1-7"), b"forged")
         time.sleep(0.5)
         assert seen == []
         sub.undeclare()
@@ -215,12 +284,80 @@ def test_unknown_credentials_cannot_join(router, tmp_path):
             check=True,
             capture_output=True,
         )
-        bad = other / "client-worker-tls.json5"
+        bad = other / "worker" / "client-tls.json5"
     try:
         s = session(bad, endpoint)
     except Exception:  # noqa: BLE001 - zenoh raises a plain ZError: refused when opening
         return
     try:  # some versions open the session and refuse at the first exchange instead
-        assert not update_ok(s, "worker-host1-7"), "joined with unknown credentials"
+        assert not update_ok(s, "worker.host1-7"), "joined with unknown credentials"
     finally:
         s.close()
+
+
+def public_key(kind: str, path: Path) -> str:
+    """The public key of a certificate (kind "x509") or of a private key (kind "pkey")."""
+    args = ["x509", "-pubkey", "-noout"] if kind == "x509" else ["pkey", "-pubout"]
+    out = subprocess.run(["openssl", *args, "-in", str(path)], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    return out.stdout
+
+
+def test_each_identity_gets_only_its_own_files(secrets):
+    """What compose mounts into each container is one of these directories: it holds that
+    identity's configs, key and certificate and the CA's certificate, nothing of any other
+    identity, never the CA's key; files 0600, directories 0700."""
+    d, _, _ = secrets
+    ident = [*SERVICES, *WORKERS]
+    assert sorted(p.name for p in d.iterdir()) == sorted(["router", *ident])
+    assert stat.S_IMODE(d.stat().st_mode) == 0o700
+    expected = {
+        i: {"client.json5", "client-tls.json5", f"{i}.pem", f"{i}-key.pem", "ca.pem"} for i in ident
+    }
+    expected["router"] = {
+        "router.json5",
+        "router-tls.json5",
+        "users.txt",
+        "router.pem",
+        "router-key.pem",
+        "ca.pem",
+    }
+    for i in ("registry", "corrector"):  # their shared scene key, nobody else's
+        expected[i].add("scene.key")
+    key = (d / "registry" / "scene.key").read_text()
+    assert key == (d / "corrector" / "scene.key").read_text() and len(key.strip()) == 64
+    ca = public_key("x509", d / "router" / "ca.pem")
+    for name, files in expected.items():
+        sub = d / name
+        assert stat.S_IMODE(sub.stat().st_mode) == 0o700, name
+        assert {p.name for p in sub.iterdir()} == files, name
+        for f in sub.iterdir():
+            assert f.is_file() and stat.S_IMODE(f.stat().st_mode) == 0o600, f
+            # configs name only files of their own directory
+            if f.suffix == ".json5":
+                paths = [w.strip('",') for w in f.read_text().split() if w.startswith('"/')]
+                assert all(Path(p).parent == d.resolve() / name for p in paths), (f, paths)
+        # its one private key is its own certificate's, not the CA's
+        own = public_key("pkey", sub / f"{name}-key.pem")
+        assert own == public_key("x509", sub / f"{name}.pem") != ca, name
+        assert (sub / "ca.pem").read_text() == (d / "router" / "ca.pem").read_text()
+        for f in sub.iterdir():
+            if "PRIVATE KEY" in f.read_text() and f.name != f"{name}-key.pem":
+                pytest.fail(f"{f} holds a private key that is not {name}'s")
+    users = (d / "router" / "users.txt").read_text().split()
+    assert sorted(u.split(":")[0] for u in users) == sorted(ident)
+    for i in ident:  # each client config holds its own password and no other
+        doc = (d / i / "client.json5").read_text()
+        assert [u for u in users if u.split(":")[1] in doc] == [
+            u for u in users if u.startswith(f"{i}:")
+        ]
+
+
+def test_worker_identities_that_could_collide_are_refused(tmp_path):
+    for bad in ("worker.b", "Worker", "probe", "router", "_w", "w/x", "w*"):
+        out = subprocess.run(
+            [sys.executable, str(SECRETS), str(tmp_path / "s"), "--no-tls", "--workers", bad],
+            capture_output=True,
+            text=True,
+        )
+        assert out.returncode == 2 and "invalid worker identities" in out.stderr, bad

@@ -9,24 +9,41 @@ key space (`proto/KEYS.md`):
   orchestrator  serves jobs/**
   rerun         reads trace/** and episode/**
   probe         liveliness queries on alive/** (health checks, ikq-alive)
-  <worker id>   leases/renews/reports jobs, asks corrector/correct, publishes trace/** and
-                episode/**, and updates only the worlds named "<worker id>-*"
+  <worker X>    leases/renews/reports jobs, asks corrector/correct, and only in its own names
+                "X.<anything>": updates the worlds registry/X.*/update, publishes
+                trace/<run>/<job>/X.* and episode/<run>/<job>/X.*, announces alive/worker/X.*
+                (run its workers with `ikq-worker --identity X`)
 
-so a worker cannot serve or answer jobs (the orchestrator's results), publish scenes, or update
-another identity's worlds. Replicas that share a worker identity (compose's `--scale`) share its
-worlds; give each machine or team its own identity (--workers).
+so a worker cannot serve or answer jobs (the orchestrator's results), publish scenes, update
+another identity's worlds, publish traces or episode events as another identity, or announce
+itself as another identity's worker. Worker identities are 1-40 of a-z 0-9 - (no '.': the '.'
+ends the identity, so "worker." never starts a name of "worker-b"). Replicas that share a worker
+identity (compose's `--scale`) share its names; give each machine or team its own identity
+(--workers).
 
-Writes into DIR (default deploy/zenoh/secrets, git-ignored):
-  users.txt                          user:password dictionary for the router
-  client-<identity>.json5            usrpwd config for that identity (tcp)
-  router.json5                       router: tcp/7447 (--listen), usrpwd + access control
-  ca.pem, router.pem, <identity>.pem (+ -key.pem)   a CA and certificates (CN = identity)
-  client-<identity>-tls.json5        mutual-TLS config for that identity
-  router-tls.json5                   router: tls/7448 (--tls-listen), mutual TLS + the same
-                                     access control by certificate common name
+Writes into DIR (default deploy/zenoh/secrets, git-ignored) one directory per identity, which is
+all that identity's processes need (compose mounts each service's own, and the probe's where a
+health check runs):
 
-Paths inside the configs are `--path PATH` (default: DIR itself; compose mounts DIR at
-/etc/ikq/zenoh/secrets and passes that). Needs openssl for the certificates.
+  router/       router.json5      tcp/7447 (--listen), user/password + access control
+                router-tls.json5  tls/7448 (--tls-listen), mutual TLS + the same access control
+                                  by certificate common name
+                users.txt         every identity's user:password
+                router.pem, router-key.pem, ca.pem
+  <identity>/   client.json5      user/password config for that identity (tcp)
+                client-tls.json5  mutual-TLS config for that identity
+                <identity>.pem, <identity>-key.pem (certificate, CN = identity), ca.pem
+  registry/, corrector/  also scene.key, their shared key for signed scenes (--scene-key)
+
+Every file is 0600 and every directory 0700, owned by whoever runs this (the containers run as
+root, which reads them). The CA's private key is never written to DIR: it lives in a temporary
+directory while the certificates are signed and is deleted then (run the script again to add an
+identity: it makes all of them anew). Running it again replaces what it wrote before, also the
+flat layout of earlier versions (whose ca-key.pem every container could read).
+
+Paths inside the configs are `--path PATH` (default: DIR itself; compose mounts DIR's
+sub-directories at /etc/ikq/zenoh/secrets/<identity> and passes that). Needs openssl for the
+certificates.
 
     python3 deploy/zenoh/make_secrets.py
     python3 deploy/zenoh/make_secrets.py --path /etc/ikq/zenoh/secrets --workers worker guest
@@ -36,13 +53,18 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import secrets
+import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 R = "ikq/v1"
 SERVICES = ("registry", "corrector", "orchestrator", "rerun", "probe")
+# A worker identity: no '.', so "<identity>." starts only that identity's names.
+IDENTITY = re.compile(r"[a-z0-9][a-z0-9-]{0,39}")
 
 
 def rule(rid: str, messages: list[str], flow: str, key_exprs: list[str]) -> dict:
@@ -62,17 +84,23 @@ def token(service: str) -> list[dict]:
 
 def rules_for(identity: str, worker: bool) -> list[dict]:
     if worker:
-        world = f"{R}/registry/{identity}-$*/update"
+        # Everything the identity names itself is "<identity>.<anything>": identities have no
+        # '.', so no other identity's names start that way (a prefix "worker-" would also
+        # match the identity "worker-b").
+        own = f"{identity}.$*"
+        world = f"{R}/registry/{own}/update"
         queries = [f"{R}/jobs/*/lease", f"{R}/jobs/*/renew", f"{R}/jobs/*/result"]
         queries += [f"{R}/corrector/correct", world]
-        traces = [f"{R}/trace/**", f"{R}/episode/**"]
+        # trace/<run>/<job>/<publisher> with the publisher's id (ikq_proto::keys::trace_from)
+        published = [f"{R}/trace/*/*/{own}", f"{R}/episode/*/*/{own}"]
+        readers = [f"{R}/trace/**", f"{R}/episode/**"]
         return [
             rule(f"{identity}-asks", ["query"], "ingress", queries),
             rule(f"{identity}-answers", ["reply", "declare_queryable"], "egress", queries),
-            rule(f"{identity}-traces", ["put"], "ingress", traces),
+            rule(f"{identity}-traces", ["put"], "ingress", published),
             # a publisher sends only once it knows a subscriber exists
-            rule(f"{identity}-trace-readers", ["declare_subscriber"], "egress", traces),
-            rule(f"{identity}-alive", ["liveliness_token"], "ingress", [f"{R}/alive/worker/*"]),
+            rule(f"{identity}-trace-readers", ["declare_subscriber"], "egress", readers),
+            rule(f"{identity}-alive", ["liveliness_token"], "ingress", [f"{R}/alive/worker/{own}"]),
         ]
     served = {
         "registry": [f"{R}/registry/*/update", f"{R}/registry/*/snapshot"],
@@ -132,83 +160,76 @@ def access_control(identities: list[str], workers: set[str], by: str) -> dict:
     }
 
 
-def write(path: Path, doc: dict, comment: str) -> None:
-    path.write_text(
+def write(path: Path, text: str) -> None:
+    """A secret file: readable by its owner only (root in the containers, which runs them)."""
+    path.touch(mode=0o600, exist_ok=True)
+    path.chmod(0o600)
+    path.write_text(text)
+
+
+def write_config(path: Path, doc: dict, comment: str) -> None:
+    write(
+        path,
         f"// {comment}\n// Generated by deploy/zenoh/make_secrets.py.\n"
         + json.dumps(doc, indent=2)
-        + "\n"
+        + "\n",
     )
 
 
 def tls_link(seen: Path, name: str, side: str) -> dict:
-    """zenoh's `transport/link/tls` for `name`'s certificate on the `listen` or `connect` side."""
+    """zenoh's `transport/link/tls` for `name`'s certificate on the `listen` or `connect` side
+    (its files in its own directory `seen/<name>/`)."""
     return {
-        "root_ca_certificate": str(seen / "ca.pem"),
+        "root_ca_certificate": str(seen / name / "ca.pem"),
         "enable_mtls": True,
-        f"{side}_private_key": str(seen / f"{name}-key.pem"),
-        f"{side}_certificate": str(seen / f"{name}.pem"),
+        f"{side}_private_key": str(seen / name / f"{name}-key.pem"),
+        f"{side}_certificate": str(seen / name / f"{name}.pem"),
     }
 
 
-def openssl(*args: str) -> None:
-    subprocess.run(["openssl", *args], check=True, capture_output=True)
+def openssl(*args: str | Path) -> None:
+    subprocess.run(["openssl", *map(str, args)], check=True, capture_output=True)
 
 
-def certificates(out: Path, identities: list[str]) -> None:
-    ca, ca_key = out / "ca.pem", out / "ca-key.pem"
-    openssl(
-        "req",
-        "-x509",
-        "-newkey",
-        "rsa:2048",
-        "-nodes",
-        "-days",
-        "365",
-        "-subj",
-        "/CN=ikq-ca",
-        "-keyout",
-        str(ca_key),
-        "-out",
-        str(ca),
-    )
-    for name in ["router", *identities]:
-        key, csr, crt = out / f"{name}-key.pem", out / f"{name}.csr", out / f"{name}.pem"
-        openssl(
-            "req",
-            "-newkey",
-            "rsa:2048",
-            "-nodes",
-            "-subj",
-            f"/CN={name}",
-            "-keyout",
-            str(key),
-            "-out",
-            str(csr),
-        )
-        ext = out / f"{name}.ext"
-        ext.write_text(
-            "subjectAltName=DNS:router,DNS:localhost,IP:127.0.0.1\n"
-            "extendedKeyUsage=serverAuth,clientAuth\n"
-        )
-        openssl(
-            "x509",
-            "-req",
-            "-in",
-            str(csr),
-            "-CA",
-            str(ca),
-            "-CAkey",
-            str(ca_key),
-            "-CAcreateserial",
-            "-days",
-            "365",
-            "-extfile",
-            str(ext),
-            "-out",
-            str(crt),
-        )
-        csr.unlink()
-        ext.unlink()
+def certificates(out: Path, names: list[str]) -> None:
+    """A CA, and for each name a key and a certificate (CN = name) in `out/<name>/` with a copy
+    of the CA's certificate. The CA's key lives in a temporary directory and is deleted when
+    every certificate is signed: nothing ever needs it again (this script makes every identity
+    and the CA together; to add one, run it again), and a key that no longer exists cannot be
+    mounted into a container or leak."""
+    with tempfile.TemporaryDirectory(prefix="ikq-ca-") as tmp:
+        ca, ca_key = Path(tmp) / "ca.pem", Path(tmp) / "ca-key.pem"
+        openssl("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "365",
+                "-subj", "/CN=ikq-ca", "-keyout", ca_key, "-out", ca)  # fmt: skip
+        for name in names:
+            d = out / name
+            key, crt = d / f"{name}-key.pem", d / f"{name}.pem"
+            csr, ext = Path(tmp) / f"{name}.csr", Path(tmp) / f"{name}.ext"
+            write(key, "")  # 0600 before openssl writes the key into it
+            openssl("req", "-newkey", "rsa:2048", "-nodes", "-subj", f"/CN={name}",
+                    "-keyout", key, "-out", csr)  # fmt: skip
+            ext.write_text(
+                "subjectAltName=DNS:router,DNS:localhost,IP:127.0.0.1\n"
+                "extendedKeyUsage=serverAuth,clientAuth\n"
+            )
+            write(crt, "")
+            openssl("x509", "-req", "-in", csr, "-CA", ca, "-CAkey", ca_key,
+                    "-CAcreateserial", "-days", "365", "-extfile", ext, "-out", crt)  # fmt: skip
+            write(d / "ca.pem", ca.read_text())
+
+
+# What earlier versions of this script wrote at the top of DIR (one flat directory that every
+# container mounted, the CA's key included): removed, so no stale secret stays behind.
+OLD_LAYOUT = ("users.txt", "router*.json5", "client-*.json5", "*.pem", "ca.srl")
+
+
+def clear(out: Path, names: list[str]) -> None:
+    for pattern in OLD_LAYOUT:
+        for f in out.glob(pattern):
+            f.unlink()
+    for d in out.iterdir():
+        if d.is_dir() and (d.name in names or (d / "client.json5").exists()):
+            shutil.rmtree(d)
 
 
 def main(argv=None) -> int:
@@ -220,52 +241,66 @@ def main(argv=None) -> int:
     ap.add_argument("--listen", default="tcp/0.0.0.0:7447", help="the router's tcp endpoint")
     ap.add_argument("--tls-listen", default="tls/0.0.0.0:7448", help="its mutual-TLS endpoint")
     args = ap.parse_args(argv)
-    out = args.dir.resolve()
-    out.mkdir(parents=True, exist_ok=True)
-    seen = Path(args.path) if args.path else out
-    identities = [*SERVICES, *args.workers]
-    bad = [w for w in args.workers if w in SERVICES or not w.replace("-", "").isalnum()]
+    workers = list(dict.fromkeys(args.workers))
+    bad = [w for w in workers if w in (*SERVICES, "router") or not IDENTITY.fullmatch(w)]
     if bad:
-        print(f"make_secrets.py: invalid worker identities {bad}", file=sys.stderr)
+        print(
+            f"make_secrets.py: invalid worker identities {bad}: use 1 to 40 of a-z 0-9 - "
+            f"(starting with a letter or digit; no '.', which separates an identity from its "
+            f"names), none of {', '.join((*SERVICES, 'router'))}",
+            file=sys.stderr,
+        )
         return 2
+    out = args.dir.resolve()
+    out.mkdir(mode=0o700, parents=True, exist_ok=True)
+    out.chmod(0o700)
+    seen = Path(args.path) if args.path else out
+    identities = [*SERVICES, *workers]
+    clear(out, ["router", *identities])
+    for name in ["router", *identities]:
+        (out / name).mkdir(mode=0o700)
     passwords = {i: secrets.token_hex(16) for i in identities}
-    (out / "users.txt").write_text("".join(f"{i}:{p}\n" for i, p in passwords.items()))
+    # the registry's and the corrector's shared scene key (`--scene-key`): signed scenes only
+    scene_key = secrets.token_hex(32) + "\n"
+    for i in ("registry", "corrector"):
+        write(out / i / "scene.key", scene_key)
+    write(out / "router" / "users.txt", "".join(f"{i}:{p}\n" for i, p in passwords.items()))
     for i, p in passwords.items():
-        write(
-            out / f"client-{i}.json5",
+        write_config(
+            out / i / "client.json5",
             {"transport": {"auth": {"usrpwd": {"user": i, "password": p}}}},
             f"zenoh client identity '{i}' (user/password) for the ikq router",
         )
     scouting = {"multicast": {"enabled": False}}
-    write(
-        out / "router.json5",
+    write_config(
+        out / "router" / "router.json5",
         {
             "mode": "router",
             "listen": {"endpoints": [args.listen]},
             "scouting": scouting,
-            "transport": {"auth": {"usrpwd": {"dictionary_file": str(seen / "users.txt")}}},
-            "access_control": access_control(identities, set(args.workers), "usernames"),
+            "transport": {
+                "auth": {"usrpwd": {"dictionary_file": str(seen / "router" / "users.txt")}}
+            },
+            "access_control": access_control(identities, set(workers), "usernames"),
         },
         "zenohd with user/password authentication and per-service access control",
     )
     if not args.no_tls:
-        certificates(out, identities)
-        write(
-            out / "router-tls.json5",
+        certificates(out, ["router", *identities])
+        write_config(
+            out / "router" / "router-tls.json5",
             {
                 "mode": "router",
                 "listen": {"endpoints": [args.tls_listen]},
                 "scouting": scouting,
                 "transport": {"link": {"tls": tls_link(seen, "router", "listen")}},
-                "access_control": access_control(
-                    identities, set(args.workers), "cert_common_names"
-                ),
+                "access_control": access_control(identities, set(workers), "cert_common_names"),
             },
             "zenohd with mutual TLS and per-service access control by certificate name",
         )
         for i in identities:
-            write(
-                out / f"client-{i}-tls.json5",
+            write_config(
+                out / i / "client-tls.json5",
                 {"transport": {"link": {"tls": tls_link(seen, i, "connect")}}},
                 f"zenoh client identity '{i}' (mutual TLS) for the ikq router",
             )

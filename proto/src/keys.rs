@@ -107,10 +107,22 @@ pub fn job_result(run: &str) -> Result<String, InvalidName> {
     key("run", run, |r| format!("{ROOT}/jobs/{r}/result"))
 }
 
-/// Worker publication: the `TraceSample`s of one episode.
+/// Worker publication: the `TraceSample`s of one episode, published by the worker `publisher`
+/// (its id). The publisher is a chunk of its own so that a router's access control can confine
+/// each worker identity `X` to the publishers `X.*` (`deploy/zenoh/make_secrets.py`).
+pub fn trace_from(run: &str, job_id: &str, publisher: &str) -> Result<String, InvalidName> {
+    check_chunk("run", run)?;
+    check_chunk("job id", job_id)?;
+    key("publisher", publisher, |p| {
+        format!("{ROOT}/trace/{run}/{job_id}/{p}")
+    })
+}
+
+/// Subscription to one episode's trace, whichever worker publishes it (a job re-run after an
+/// expired lease has another publisher).
 pub fn trace(run: &str, job_id: &str) -> Result<String, InvalidName> {
     check_chunk("run", run)?;
-    key("job id", job_id, |j| format!("{ROOT}/trace/{run}/{j}"))
+    key("job id", job_id, |j| format!("{ROOT}/trace/{run}/{j}/*"))
 }
 
 /// Subscription to every trace.
@@ -120,13 +132,27 @@ pub fn trace_all() -> String {
 
 /// Subscription to the traces of one run.
 pub fn trace_run(run: &str) -> Result<String, InvalidName> {
-    key("run", run, |r| format!("{ROOT}/trace/{r}/*"))
+    key("run", run, |r| format!("{ROOT}/trace/{r}/*/*"))
 }
 
-/// Worker publication: an episode's `EpisodeEvent`s (its start, then its end).
+/// Worker publication: an episode's `EpisodeEvent`s (its start, then its end), published by the
+/// worker `publisher` (as in [`trace_from`]).
+pub fn episode_events_from(
+    run: &str,
+    job_id: &str,
+    publisher: &str,
+) -> Result<String, InvalidName> {
+    check_chunk("run", run)?;
+    check_chunk("job id", job_id)?;
+    key("publisher", publisher, |p| {
+        format!("{ROOT}/episode/{run}/{job_id}/{p}")
+    })
+}
+
+/// Subscription to one episode's events, whichever worker publishes them.
 pub fn episode_events(run: &str, job_id: &str) -> Result<String, InvalidName> {
     check_chunk("run", run)?;
-    key("job id", job_id, |j| format!("{ROOT}/episode/{run}/{j}"))
+    key("job id", job_id, |j| format!("{ROOT}/episode/{run}/{j}/*"))
 }
 
 /// Subscription to every episode's events.
@@ -136,7 +162,7 @@ pub fn episode_events_all() -> String {
 
 /// Subscription to the episode events of one run.
 pub fn episode_events_run(run: &str) -> Result<String, InvalidName> {
-    key("run", run, |r| format!("{ROOT}/episode/{r}/*"))
+    key("run", run, |r| format!("{ROOT}/episode/{r}/*/*"))
 }
 
 /// Liveliness token of a running service (`registry`, `corrector`, `orchestrator`, `worker`).
@@ -174,11 +200,20 @@ mod tests {
             ("job_renew(table1)", job_renew("table1").unwrap()),
             ("job_result(table1)", job_result("table1").unwrap()),
             (
+                "trace_from(table1,middle--ikinqp-rl--n7--e3,worker.host-1-42)",
+                trace_from("table1", "middle--ikinqp-rl--n7--e3", "worker.host-1-42").unwrap(),
+            ),
+            (
                 "trace(table1,middle--ikinqp-rl--n7--e3)",
                 trace("table1", "middle--ikinqp-rl--n7--e3").unwrap(),
             ),
             ("trace_all()", trace_all()),
             ("trace_run(table1)", trace_run("table1").unwrap()),
+            (
+                "episode_events_from(table1,middle--ikinqp-rl--n7--e3,worker.host-1-42)",
+                episode_events_from("table1", "middle--ikinqp-rl--n7--e3", "worker.host-1-42")
+                    .unwrap(),
+            ),
             (
                 "episode_events(table1,middle--ikinqp-rl--n7--e3)",
                 episode_events("table1", "middle--ikinqp-rl--n7--e3").unwrap(),
@@ -205,6 +240,8 @@ mod tests {
         for bad in ["", "a/b", "*", "w$1", "a?", "x#", "é", &"x".repeat(129)] {
             assert!(scene_update(bad).is_err(), "{bad:?}");
             assert!(trace("run", bad).is_err(), "{bad:?}");
+            assert!(trace_from("run", "job", bad).is_err(), "{bad:?}");
+            assert!(episode_events_from("run", bad, "w.1").is_err(), "{bad:?}");
         }
         assert!(check_chunk("world", "worker-3_a.b").is_ok());
     }

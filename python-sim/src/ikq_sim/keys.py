@@ -62,8 +62,16 @@ def job_result(run: str) -> str:
     return f"{ROOT}/jobs/{check_chunk('run', run)}/result"
 
 
+def trace_from(run: str, job_id: str, publisher: str) -> str:
+    """A worker's publication: one episode's `TraceSample`s, published by the worker `publisher`
+    (its id; a router may confine each worker identity X to the publishers `X.*`)."""
+    run, job_id = check_chunk("run", run), check_chunk("job id", job_id)
+    return f"{ROOT}/trace/{run}/{job_id}/{check_chunk('publisher', publisher)}"
+
+
 def trace(run: str, job_id: str) -> str:
-    return f"{ROOT}/trace/{check_chunk('run', run)}/{check_chunk('job id', job_id)}"
+    """Subscription to one episode's trace, whichever worker publishes it."""
+    return f"{ROOT}/trace/{check_chunk('run', run)}/{check_chunk('job id', job_id)}/*"
 
 
 def trace_all() -> str:
@@ -71,11 +79,18 @@ def trace_all() -> str:
 
 
 def trace_run(run: str) -> str:
-    return f"{ROOT}/trace/{check_chunk('run', run)}/*"
+    return f"{ROOT}/trace/{check_chunk('run', run)}/*/*"
+
+
+def episode_events_from(run: str, job_id: str, publisher: str) -> str:
+    """A worker's publication: one episode's `EpisodeEvent`s (as `trace_from`)."""
+    run, job_id = check_chunk("run", run), check_chunk("job id", job_id)
+    return f"{ROOT}/episode/{run}/{job_id}/{check_chunk('publisher', publisher)}"
 
 
 def episode_events(run: str, job_id: str) -> str:
-    return f"{ROOT}/episode/{check_chunk('run', run)}/{check_chunk('job id', job_id)}"
+    """Subscription to one episode's events, whichever worker publishes them."""
+    return f"{ROOT}/episode/{check_chunk('run', run)}/{check_chunk('job id', job_id)}/*"
 
 
 def episode_events_all() -> str:
@@ -83,7 +98,7 @@ def episode_events_all() -> str:
 
 
 def episode_events_run(run: str) -> str:
-    return f"{ROOT}/episode/{check_chunk('run', run)}/*"
+    return f"{ROOT}/episode/{check_chunk('run', run)}/*/*"
 
 
 def alive(service: str, instance: str) -> str:

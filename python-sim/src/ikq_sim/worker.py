@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import re
 import sys
 import threading
 import time
@@ -42,15 +43,17 @@ STATUSES = {
     "failsafe": correction_pb2.CORRECTION_STATUS_FAILSAFE,
 }
 MODES = {jobs_pb2.MODE_BASELINE: "baseline", jobs_pb2.MODE_IKINQP_RL: "ikinqp-rl"}
+# A router identity (deploy/zenoh/make_secrets.py): no '.', which ends it in the names it scopes.
+IDENTITY = re.compile(r"[a-z0-9][a-z0-9-]{0,39}")
 
 
 class TraceSink:
-    """Publishes one `TraceSample` per simulator step on `trace(run, job_id)`."""
+    """Publishes one `TraceSample` per simulator step on `trace_from(run, job_id, publisher)`."""
 
-    def __init__(self, session, env, run: str, job_id: str):
+    def __init__(self, session, env, run: str, job_id: str, publisher: str):
         self.env = env
         self.run, self.job_id = run, job_id
-        self.publisher = session.declare_publisher(keys.trace(run, job_id))
+        self.publisher = session.declare_publisher(keys.trace_from(run, job_id, publisher))
         self.samples = 0
 
     def __call__(self, **f) -> None:
@@ -103,13 +106,15 @@ def episode_start(spec: jobs_pb2.JobSpec, env) -> trace_pb2.EpisodeStart:
 
 
 class EpisodeEvents:
-    """Publishes an episode's start and end on `episode_events(run, job_id)`; blocking, so a
-    viewer never misses them (unlike trace samples, which may be dropped under congestion)."""
+    """Publishes an episode's start and end on `episode_events_from(run, job_id, publisher)`;
+    blocking, so a viewer never misses them (unlike trace samples, which may be dropped under
+    congestion)."""
 
-    def __init__(self, session, run: str, job_id: str):
+    def __init__(self, session, run: str, job_id: str, publisher: str):
         self.run, self.job_id = run, job_id
         self.publisher = session.declare_publisher(
-            keys.episode_events(run, job_id), congestion_control=zenoh.CongestionControl.BLOCK
+            keys.episode_events_from(run, job_id, publisher),
+            congestion_control=zenoh.CongestionControl.BLOCK,
         )
 
     def put(self, **event) -> None:
@@ -212,8 +217,8 @@ class Worker:
             )
         sink = events = None
         if self.args.trace:
-            sink = TraceSink(self.session, env, spec.run, spec.job_id)
-            events = EpisodeEvents(self.session, spec.run, spec.job_id)
+            sink = TraceSink(self.session, env, spec.run, spec.job_id, self.args.worker_id)
+            events = EpisodeEvents(self.session, spec.run, spec.job_id, self.args.worker_id)
             events.put(start=episode_start(spec, env))
         try:
             result = run_episode(
@@ -320,8 +325,14 @@ def parse_args(argv=None):
     p.add_argument(
         "--world-prefix",
         default="",
-        help="prepended to the world name (a router's access control may confine a worker "
-        "identity to the worlds '<prefix>*'; see deploy/zenoh/)",
+        help="prepended to the world name (before --identity's scope)",
+    )
+    p.add_argument(
+        "--identity",
+        default=None,
+        help="the router identity this worker joins as (deploy/zenoh/make_secrets.py): its id "
+        "and world then start with '<identity>.', the only names that identity's access control "
+        "lets it use (its liveliness token, trace keys and worlds)",
     )
     p.add_argument("--policy", default=None, help="policy .npz (default: the shipped one)")
     p.add_argument("--max-jobs", type=int, default=0, help="exit after N jobs (0 = no limit)")
@@ -345,12 +356,17 @@ def parse_args(argv=None):
     p.add_argument("--log-level", default="INFO")
     add_zenoh_args(p)
     args = p.parse_args(argv)
-    args.worker_id = args.worker_id or instance_id()
+    if args.identity is not None and not IDENTITY.fullmatch(args.identity):
+        p.error(f"--identity {args.identity!r}: use 1 to 40 of a-z 0-9 - (no '.')")
+    scope = f"{args.identity}." if args.identity else ""
+    bare_id = args.worker_id or instance_id()
+    args.worker_id = bare_id if bare_id.startswith(scope) else scope + bare_id
+    world = args.world_prefix + (args.world or bare_id)
+    args.world = world if world.startswith(scope) else scope + world
     try:
         keys.check_chunk("worker id", args.worker_id)
         if args.run:
             keys.check_chunk("run", args.run)
-        args.world = args.world_prefix + (args.world or args.worker_id)
         keys.check_chunk("world", args.world)
     except ValueError as e:
         p.error(str(e))
