@@ -4,6 +4,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let files = [
         "ikq/v1/error.proto",
         "ikq/v1/scene.proto",
+        "ikq/v1/params.proto",
         "ikq/v1/correction.proto",
         "ikq/v1/jobs.proto",
         "ikq/v1/trace.proto",
@@ -12,6 +13,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         println!("cargo:rerun-if-changed={f}");
     }
     let descriptors = protox::compile(files, ["."])?;
-    prost_build::Config::new().compile_fds(descriptors)?;
+    // The parameters convert to and from the corrector library's `Params` through serde, so
+    // no list of their names is written in Rust besides the library's own.
+    prost_build::Config::new()
+        .type_attribute(
+            "ikq.v1.CorrectorParams",
+            "#[derive(serde::Serialize, serde::Deserialize)] #[serde(default, deny_unknown_fields)]",
+        )
+        .compile_fds(descriptors)?;
     Ok(())
 }

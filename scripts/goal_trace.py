@@ -26,17 +26,6 @@ from ikq_sim.rollout import MeasuredEnv, run_episode
 REPO = Path(__file__).resolve().parents[1]
 
 
-class WithParams(LocalCorrector):
-    """The local corrector, every request carrying the experiment's parameter overrides."""
-
-    def __init__(self, binary, params: dict):
-        super().__init__(binary)
-        self.params = params
-
-    def solve(self, request: dict):
-        return super().solve({**request, "params": self.params})
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--scenario", default="far-away")
@@ -69,7 +58,7 @@ def main(argv=None) -> int:
             )
         )
 
-    client = None if args.baseline else WithParams(find_corrector_binary(), params)
+    client = None if args.baseline else LocalCorrector(find_corrector_binary(), overrides=params)
     mode = "baseline" if args.baseline else "ikinqp-rl"
     try:
         r = run_episode(env, NumpyPolicy.load(None), 0, args.seed, mode, client, args.n, trace)

@@ -16,7 +16,7 @@ import time
 import pytest
 from conftest import BIN_DIR, write_experiment
 from ikq_sim import keys
-from ikq_sim.proto import correction_pb2, error_pb2, jobs_pb2, scene_pb2
+from ikq_sim.proto import correction_pb2, error_pb2, jobs_pb2, params_pb2, scene_pb2
 from ikq_sim.remote import ServiceError, World, query
 from test_system_services import Q0, eef_position, raw_correct
 
@@ -31,7 +31,7 @@ def correction(world: str, version: int, **params) -> bytes:
         q0_rad=Q0,
         qd0_rad_s=[0.0] * 7,
         q1_rad=[q + 0.05 for q in Q0],
-        params=correction_pb2.CorrectorParams(**params),
+        params=params_pb2.CorrectorParams(**params),
     ).SerializeToString()
 
 
@@ -112,8 +112,8 @@ def test_sec1_absurd_controllers_get_a_typed_error_at_once_and_others_are_served
             [str(BIN_DIR / "ikq-corrector"), "params"], capture_output=True, text=True, check=True
         ).stdout
     )
-    kp = next(r for r in doc["ranges"] if r["field"] == "controller_kp")
-    assert kp["max"] == 1e4 and doc["defaults"]["controller_kp"] == 50.0
+    kp = next(r for r in doc["ranges"] if r["name"] == "controller_kp")
+    assert kp["range"]["max"] == 1e4 and doc["defaults"]["controller_kp"] == 50.0
 
 
 def test_sec2_boxes_outside_their_range_never_reach_a_scene(system):
@@ -284,9 +284,7 @@ def test_sec8_ten_thousand_worlds_stay_bounded(system, tmp_path):
     corrector = system.corrector("--config", str(cfg))
     update = scene_pb2.SceneUpdate(
         replace=True,
-        upsert=[
-            scene_pb2.Obstacle(id="b", center_m=[0.3, 0.3, 0.9], half_extents_m=[0.05] * 3)
-        ],
+        upsert=[scene_pb2.Obstacle(id="b", center_m=[0.3, 0.3, 0.9], half_extents_m=[0.05] * 3)],
     ).SerializeToString()
     for i in range(10_000):
         query(s, keys.scene_update(f"many.{i}"), update, scene_pb2.Scene, 5.0)
@@ -309,9 +307,7 @@ def test_sec2_the_watchdog_withdraws_the_token_and_sigterm_always_stops(system, 
     system.registry()
     proc = system.corrector("--config", str(cfg))
     crowded = World(s, "w-busy").sync(boxes(256))
-    slow = correction(
-        "w-busy", crowded, influence_m=1.0, max_shrinks=10, t1_s=5.0, dt_s=0.025
-    )
+    slow = correction("w-busy", crowded, influence_m=1.0, max_shrinks=10, t1_s=5.0, dt_s=0.025)
     for _ in range(2):
         s.get(keys.correct(), payload=slow, timeout=60.0)
     t0 = time.monotonic()
@@ -477,11 +473,13 @@ def test_the_limits_document_matches_the_corrector():
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
         if len(cells) == 4 and cells[0].startswith("`") and cells[2][:1] in "([":
             table[cells[0].split("`")[1]] = cells
-    for r in doc["ranges"]:
-        _, default, rng, unit = table[r["field"]]
-        lo = "(" if r["min_exclusive"] else "["
-        assert rng == f"{lo}{r['min']:g}, {r['max']:g}]", r
-        assert unit == r["unit"], r
-        if r["field"] in doc["defaults"] and r["field"] != "qd1_rad_s":
-            assert float(default) == doc["defaults"][r["field"]], r
-    assert set(table) == {r["field"] for r in doc["ranges"]}
+    numbers = [f for f in doc["ranges"] if f["range"] is not None]
+    for f in numbers:
+        _, default, rng, unit = table[f["name"]]
+        r = f["range"]
+        lo = "(" if r["min_open"] else "["
+        assert rng == f"{lo}{r['min']:g}, {r['max']:g}]", f
+        assert unit == f["unit"], f
+        if f["name"] != "qd1_rad_s":
+            assert float(default) == doc["defaults"][f["name"]], f
+    assert set(table) == {f["name"] for f in numbers}

@@ -6,7 +6,7 @@ import math
 
 import pytest
 from ikq_sim import keys
-from ikq_sim.proto import correction_pb2, error_pb2, jobs_pb2, scene_pb2
+from ikq_sim.proto import correction_pb2, error_pb2, jobs_pb2, params_pb2, scene_pb2
 from ikq_sim.remote import ServiceError, World, ZenohCorrector, query
 
 Q0 = [0.55, 0.3, 0.0, 1.8, 0.0, 1.042, -1.5707963]  # the shipped scenarios' start
@@ -175,7 +175,7 @@ def test_bad_input_gets_typed_errors_and_the_services_keep_serving(system, tmp_p
         E.ERROR_CODE_INVALID_ARGUMENT,
         "scene_version",
     )
-    bad_params = correction_pb2.CorrectorParams(dt_s=-1.0)
+    bad_params = params_pb2.CorrectorParams(dt_s=-1.0)
     expect_error(
         s,
         keys.correct(),

@@ -93,6 +93,7 @@ class CertifyingClient:
 
     def __init__(self, env, certificate_m: float):
         self.env, self.certificate_m, self.calls = env, certificate_m, 0
+        self.params = {"buffer_m": 0.015, "action_clip_rad": 0.2}
 
     def solve(self, request: dict) -> dict:
         self.calls += 1

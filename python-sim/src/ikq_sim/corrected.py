@@ -2,10 +2,13 @@
 the m corrected points, stop early when done, close to colliding, or off the plan (closer than a
 point's certificate), ask again.
 
-The corrector is reached through a client with `solve(request: dict) -> dict | None`; None means
-no answer in time, and the arm then holds (braking; never an uncorrected action). This
-module ships the local client (`ikq-corrector solve --lines` as a child process); the Zenoh
-client is `ikq_sim.remote.ZenohCorrector`.
+The corrector is reached through a client with `solve(request: dict) -> dict | None` and
+`params: dict`, the fully resolved corrector parameters it sends with every request (the
+robot's defaults with any overrides): the loop reads the buffer and the proposal clip from
+them, so the loop and the corrector never disagree. None from `solve` means no answer in time,
+and the arm then holds (braking; never an uncorrected action). This module ships the local
+client (`ikq-corrector solve --lines` as a child process); the Zenoh client is
+`ikq_sim.remote.ZenohCorrector`.
 """
 
 from __future__ import annotations
@@ -22,8 +25,6 @@ import numpy as np
 
 from ikq_sim import task_model
 
-ACTION_CLIP_RAD = 0.2  # paper: the proposal q1 = q0 + clip(a, ±0.2)
-BUFFER_M = 0.015
 LAST_SAFE_MARGIN_M = 0.01  # q0 becomes q_last_safe when this far beyond the buffer
 STOP_MARGIN_M = 0.005  # stop executing a trajectory when MuJoCo's clearance falls this close
 
@@ -40,11 +41,27 @@ def hold_action(q_hold: np.ndarray, q_now: np.ndarray, qd_now: np.ndarray | None
     return np.r_[arm, 1.0]
 
 
-class LocalCorrector:
-    """`ikq-corrector solve --lines` as a child process: one JSON line each way."""
+def resolved_params(binary: str | Path, overrides: dict | None = None) -> dict:
+    """The robot's default parameters (`ikq-corrector params`) with `overrides` applied; the
+    corrector validates them with every request."""
+    out = subprocess.run(
+        [str(binary), "params"], capture_output=True, text=True, check=True, timeout=30
+    )
+    params = json.loads(out.stdout)["defaults"]
+    for key, value in (overrides or {}).items():
+        if key not in params:
+            raise ValueError(f"unknown corrector parameter {key!r}; valid: {sorted(params)}")
+        params[key] = value
+    return params
 
-    def __init__(self, binary: str | Path, timeout_s: float = 1.0):
+
+class LocalCorrector:
+    """`ikq-corrector solve --lines` as a child process: one JSON line each way, every request
+    with the same fully resolved `params`."""
+
+    def __init__(self, binary: str | Path, timeout_s: float = 1.0, overrides: dict | None = None):
         self.timeout_s = timeout_s
+        self.params = resolved_params(binary, overrides)
         self.proc = subprocess.Popen(
             [str(binary), "solve", "--lines"],
             stdin=subprocess.PIPE,
@@ -57,7 +74,8 @@ class LocalCorrector:
         if self.proc.poll() is not None:
             return None
         try:
-            self.proc.stdin.write(json.dumps(request) + "\n")
+            params = {**self.params, **request.get("params", {})}
+            self.proc.stdin.write(json.dumps({**request, "params": params}) + "\n")
             self.proc.stdin.flush()
         except (BrokenPipeError, OSError):
             return None
@@ -124,6 +142,8 @@ def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> 
     start point; 11 (the paper's "all") is capped at the 10 that follow it. `trace`, if given,
     is called after every simulator step with keyword fields (see `ikq_sim.worker.TraceSink`)."""
     sim = env.sim
+    buffer_m = float(client.params["buffer_m"])
+    clip_rad = float(client.params["action_clip_rad"])
     stats = CorrectionStats()
     obs = first_obs
     q_last_safe = None
@@ -132,7 +152,7 @@ def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> 
     while not done:
         q0, qd0 = sim.arm_q(), sim.arm_qd()
         action = policy.act(obs)
-        q1 = q0 + np.clip(action[:7], -ACTION_CLIP_RAD, ACTION_CLIP_RAD)
+        q1 = q0 + np.clip(action[:7], -clip_rad, clip_rad)
         request = {
             "scene": {"obstacles": visible_obstacles(env)},
             "q0_rad": q0.tolist(),
@@ -170,7 +190,7 @@ def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> 
         stats.failsafe += status == "failsafe"
         stats.truncated += status == "truncated"
         stats.corrected += reply.get("corrected_steps", 0) > 0
-        if reply["points"][0]["min_distance_m"] >= BUFFER_M + LAST_SAFE_MARGIN_M:
+        if reply["points"][0]["min_distance_m"] >= buffer_m + LAST_SAFE_MARGIN_M:
             q_last_safe = q0
         for point in reply["points"][1 : n_points + 1]:
             # The set-point that makes the controller arrive at the point (= the point itself
@@ -196,7 +216,7 @@ def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> 
             # simulator's geometry, so that only happens when the arm is off its plan.
             if (
                 done
-                or env.last_distance_m < BUFFER_M + STOP_MARGIN_M
+                or env.last_distance_m < buffer_m + STOP_MARGIN_M
                 or env.last_distance_m < point["min_distance_m"]
             ):
                 break

@@ -12,7 +12,7 @@ from __future__ import annotations
 import logging
 
 from ikq_sim import keys
-from ikq_sim.proto import correction_pb2, error_pb2, scene_pb2
+from ikq_sim.proto import correction_pb2, error_pb2, params_pb2, scene_pb2
 
 log = logging.getLogger("ikq_sim.remote")
 
@@ -132,9 +132,14 @@ class ZenohCorrector:
     """`ikq-corrector serve` over Zenoh, for `ikq_sim.corrected.run_corrected`."""
 
     def __init__(self, session, world: World, params=None, timeout_s: float = 0.5):
+        from google.protobuf.json_format import MessageToDict
+
         self.session = session
         self.world = world
-        self.params = params if params is not None else correction_pb2.CorrectorParams()
+        # Sent with every request; absent fields are the robot's defaults on the corrector.
+        self.params_msg = params if params is not None else params_pb2.CorrectorParams()
+        # What the loop reads (buffer, clip): a job's parameters are fully resolved.
+        self.params = MessageToDict(self.params_msg, preserving_proto_field_name=True)
         self.timeout_s = timeout_s
         self.errors: list[str] = []
 
@@ -150,7 +155,7 @@ class ZenohCorrector:
                     qd0_rad_s=request["qd0_rad_s"],
                     q1_rad=request["q1_rad"],
                     q_last_safe_rad=request.get("q_last_safe_rad") or [],
-                    params=self.params,
+                    params=self.params_msg,
                 )
                 rep = query(
                     self.session,

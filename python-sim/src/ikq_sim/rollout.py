@@ -11,6 +11,7 @@ import argparse
 import csv
 import json
 import math
+import subprocess
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -227,6 +228,15 @@ def parse_args(argv=None):
         help="ikinqp-rl: the ikq-corrector binary (default: IKQ_CORRECTOR_BIN or "
         "target/{release,debug})",
     )
+    p.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="ikinqp-rl: override a corrector parameter (JSON value, e.g. buffer_m=0.03 or "
+        "tracking_model='\"velocity\"'); unset ones are the robot's defaults "
+        "(`ikq-corrector params`)",
+    )
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--seed", type=int, default=0, help="episode i uses seed + i")
     p.add_argument("--out", type=Path, default=None, help="output directory (default: runs/...)")
@@ -237,6 +247,15 @@ def parse_args(argv=None):
         p.error("--episodes must be > 0")
     if not 1 <= args.n_points <= 11:
         p.error("--n-points must be in 1..=11 (the corrector returns t1/dt = 10 new points)")
+    args.overrides = {}
+    for item in args.param:
+        key, sep, value = item.partition("=")
+        if not sep:
+            p.error(f"--param {item!r}: expected KEY=VALUE")
+        try:
+            args.overrides[key] = json.loads(value)
+        except json.JSONDecodeError:
+            args.overrides[key] = value  # a bare string, e.g. tracking_model=pd
     return args
 
 
@@ -283,8 +302,10 @@ def main(argv=None) -> int:
         from ikq_sim.corrected import LocalCorrector, find_corrector_binary
 
         try:
-            client = LocalCorrector(args.corrector_bin or find_corrector_binary())
-        except (FileNotFoundError, OSError) as e:
+            client = LocalCorrector(
+                args.corrector_bin or find_corrector_binary(), overrides=args.overrides
+            )
+        except (FileNotFoundError, OSError, ValueError, subprocess.CalledProcessError) as e:
             print(f"ikq-rollout: {e}", file=sys.stderr)
             return 2
     out = args.out or Path("runs") / f"rollout-{args.mode}-{time.strftime('%Y%m%d-%H%M%S')}"

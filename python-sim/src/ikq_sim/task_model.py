@@ -62,6 +62,24 @@ KP = 50.0
 DAMPING_RATIO = 0.25
 # One action unit moves the joint set-point by this much per control step.
 ACTION_SCALE_RAD = 0.05
+# How the corrector plans for this controller by default (the robot model's `controller`
+# block): with its exact one-step response ("pd"), keeping this much room for the arm's
+# tracking error (python-sim/tests/test_tracking.py measures the error against MuJoCo).
+TRACKING_MODEL = "pd"
+TRACKING_MARGIN_M = 0.003
+
+
+def controller_block() -> dict:
+    """The controller facts the exported robot model carries (`ControllerSpec` in Rust)."""
+    return {
+        "control_dt_s": CONTROL_DT_S,
+        "kp": KP,
+        "damping_ratio": DAMPING_RATIO,
+        "setpoint_limit_rad": ACTION_SCALE_RAD,
+        "tracking_model": TRACKING_MODEL,
+        "tracking_margin_m": TRACKING_MARGIN_M,
+    }
+
 
 # Kinova Gen3 published maximum joint speeds (User Guide: 1.39 rad/s joints 1-4, 1.22 rad/s
 # joints 5-7), capped by what the delta joint-position controller can command per step.

@@ -27,7 +27,7 @@ import zenoh
 
 from ikq_sim import keys
 from ikq_sim.net import add_zenoh_args, instance_id, open_session
-from ikq_sim.proto import correction_pb2, jobs_pb2, trace_pb2
+from ikq_sim.proto import correction_pb2, error_pb2, jobs_pb2, trace_pb2
 from ikq_sim.remote import ServiceError, World, ZenohCorrector, obstacle_message, query
 
 log = logging.getLogger("ikq-worker")
@@ -83,8 +83,6 @@ class TraceSink:
 
 def episode_start(spec: jobs_pb2.JobSpec, env) -> trace_pb2.EpisodeStart:
     """What a viewer needs to draw the episode: its scene, goal and buffer."""
-    from ikq_sim.corrected import BUFFER_M
-
     scenario = env.sim.scenario
     return trace_pb2.EpisodeStart(
         scenario=spec.scenario_name,
@@ -100,7 +98,7 @@ def episode_start(spec: jobs_pb2.JobSpec, env) -> trace_pb2.EpisodeStart:
         ],
         target=obstacle_message(asdict(scenario.target)),
         goal_m=list(scenario.goal_m),
-        buffer_m=spec.params.buffer_m if spec.params.HasField("buffer_m") else BUFFER_M,
+        buffer_m=spec.params.buffer_m,  # a job's parameters are fully resolved
         control_dt_s=env.sim.control_timestep,
     )
 
@@ -123,6 +121,14 @@ class EpisodeEvents:
 
     def close(self) -> None:
         self.publisher.undeclare()
+
+
+# Result replies that a retry cannot change.
+REFUSED = (
+    error_pb2.ERROR_CODE_UNKNOWN_LEASE,
+    error_pb2.ERROR_CODE_INVALID_ARGUMENT,
+    error_pb2.ERROR_CODE_MALFORMED,
+)
 
 
 class LeaseKeeper(threading.Thread):
@@ -253,6 +259,11 @@ class Worker:
                     log.info("%s: already counted (a re-run); ignored", result.job_id)
                 return
             except ServiceError as e:
+                if e.code in REFUSED:
+                    # Not ours any more (the lease expired and went to another worker) or not
+                    # a valid result: retrying cannot change the answer.
+                    log.error("%s: result refused: %s", result.job_id, e)
+                    return
                 log.warning("cannot report %s (attempt %d): %s", result.job_id, attempt + 1, e)
                 time.sleep(0.5 * (attempt + 1))
         log.error("gave up reporting %s; its lease will expire and it runs again", result.job_id)
@@ -305,7 +316,7 @@ class Worker:
                     result.episode.min_distance_m,
                     time.perf_counter() - t0,
                 )
-            except Exception as e:  # noqa: BLE001 - reported to the orchestrator, which stops
+            except Exception as e:  # noqa: BLE001 - reported: the orchestrator retries the job
                 log.exception("%s failed", spec.job_id)
                 result.error = f"{type(e).__name__}: {e}"
             finally:

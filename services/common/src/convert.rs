@@ -73,42 +73,32 @@ pub fn validate(
     .map_err(from_lib)
 }
 
-/// The defaults with the message's overrides applied, validated.
-pub fn params_from_proto(p: Option<&CorrectorParams>) -> Result<Params, ikq_proto::Error> {
-    let mut params = Params::default();
-    if let Some(p) = p {
-        macro_rules! take {
-            ($($f:ident),*) => { $( if let Some(v) = p.$f { params.$f = v; } )* };
-        }
-        take!(
-            t1_s,
-            dt_s,
-            buffer_m,
-            interpolate,
-            action_clip_rad,
-            influence_m,
-            linearization_margin_m,
-            collision_gain,
-            failsafe_retreat_m,
-            joint_limit_margin_rad,
-            w_position,
-            w_velocity,
-            w_smooth,
-            max_shrinks,
-            controller_kp,
-            controller_damping_ratio,
-            setpoint_limit_rad,
-            tracking_margin_m
-        );
-        if let Some(m) = &p.tracking_model {
-            params.tracking_model = m.parse().map_err(from_lib)?;
-        }
-        if !p.qd1_rad_s.is_empty() {
-            params.qd1_rad_s = fixed("params.qd1_rad_s", &p.qd1_rad_s)?;
-        }
+/// `base` (the robot's defaults) with the message's overrides applied, validated. The message
+/// and `Params` share their field names (both come from the library's one list), so the
+/// conversion goes through their serde forms and names no field itself.
+pub fn params_from_proto(
+    p: Option<&CorrectorParams>,
+    base: &Params,
+) -> Result<Params, ikq_proto::Error> {
+    let Some(p) = p else {
+        base.validate().map_err(from_lib)?;
+        return Ok(base.clone());
+    };
+    let mut overrides = serde_json::to_value(p)
+        .map_err(|e| invalid("params", format!("cannot read the parameters: {e}")))?;
+    if let serde_json::Value::Object(m) = &mut overrides {
+        // Absent optional fields and empty repeated ones keep the default.
+        m.retain(|_, v| !(v.is_null() || v.as_array().is_some_and(Vec::is_empty)));
     }
-    params.validate().map_err(from_lib)?;
-    Ok(params)
+    Params::with_overrides(base, &overrides).map_err(from_lib)
+}
+
+/// Every parameter of `params` as the message (all fields set): what a job carries, so the
+/// worker and the corrector use the very same values.
+pub fn params_to_proto(params: &Params) -> Result<CorrectorParams, ikq_proto::Error> {
+    serde_json::to_value(params)
+        .and_then(serde_json::from_value)
+        .map_err(|e| invalid("params", format!("cannot write the parameters: {e}")))
 }
 
 /// The library's correction as the reply message.
@@ -191,26 +181,38 @@ mod tests {
             buffer_m: Some(0.02),
             ..Default::default()
         };
-        assert_eq!(params_from_proto(Some(&p)).unwrap().buffer_m, 0.02);
+        let base = Params::default();
+        assert_eq!(params_from_proto(Some(&p), &base).unwrap().buffer_m, 0.02);
         let bad = CorrectorParams {
             dt_s: Some(-1.0),
             ..Default::default()
         };
-        assert!(params_from_proto(Some(&bad)).is_err());
-        assert_eq!(params_from_proto(None).unwrap(), Params::default());
+        assert!(params_from_proto(Some(&bad), &base).is_err());
+        assert_eq!(params_from_proto(None, &base).unwrap(), Params::default());
         let pd = CorrectorParams {
             tracking_model: Some("pd".into()),
             ..Default::default()
         };
         assert_eq!(
-            params_from_proto(Some(&pd)).unwrap().tracking_model,
+            params_from_proto(Some(&pd), &base).unwrap().tracking_model,
             ikinqp::params::TrackingModel::Pd
         );
         let unknown = CorrectorParams {
             tracking_model: Some("magic".into()),
             ..Default::default()
         };
-        let e = params_from_proto(Some(&unknown)).unwrap_err();
+        let e = params_from_proto(Some(&unknown), &base).unwrap_err();
         assert!(e.message.contains("valid"), "{e}");
+        // Every parameter survives the trip through the message.
+        let all = Params {
+            buffer_m: 0.021,
+            qd1_rad_s: [0.1; 7],
+            interpolate: false,
+            max_shrinks: 7,
+            tracking_model: ikinqp::params::TrackingModel::Pd,
+            ..Params::default()
+        };
+        let msg = params_to_proto(&all).unwrap();
+        assert_eq!(params_from_proto(Some(&msg), &base).unwrap(), all);
     }
 }

@@ -22,8 +22,10 @@ pub struct SolveRequest {
     pub q1_rad: Vec<f64>,
     #[serde(default)]
     pub q_last_safe_rad: Option<Vec<f64>>,
+    /// Overrides of the robot's default parameters (`ikq-corrector params`); absent keys keep
+    /// the default.
     #[serde(default)]
-    pub params: Params,
+    pub params: Option<serde_json::Value>,
 }
 
 /// The JSON reply: `status` is ok | truncated | failsafe | rejected.
@@ -103,15 +105,21 @@ fn joints(name: &str, v: &[f64]) -> Result<JointVector, String> {
     Ok(JointVector::from_column_slice(v))
 }
 
-/// Parse and validate a JSON request into the library's request.
-pub fn parse_request(json: &str) -> Result<Request, String> {
+/// Parse and validate a JSON request into the library's request; parameters not given are the
+/// robot's defaults (`corrector.default_params()`).
+pub fn parse_request(corrector: &Corrector, json: &str) -> Result<Request, String> {
     let raw: SolveRequest =
         serde_json::from_str(json).map_err(|e| format!("invalid request JSON: {e}"))?;
-    to_request(&raw)
+    to_request(corrector, &raw)
 }
 
 /// Validate a decoded request (lengths, finiteness, obstacles, params).
-pub fn to_request(raw: &SolveRequest) -> Result<Request, String> {
+pub fn to_request(corrector: &Corrector, raw: &SolveRequest) -> Result<Request, String> {
+    let base = corrector.default_params();
+    let params = match &raw.params {
+        None => base,
+        Some(overrides) => Params::with_overrides(&base, overrides).map_err(|e| e.to_string())?,
+    };
     let obstacles = raw.scene.to_boxes().map_err(|e| e.to_string())?;
     let req = Request {
         q0: joints("q0_rad", &raw.q0_rad)?,
@@ -123,7 +131,7 @@ pub fn to_request(raw: &SolveRequest) -> Result<Request, String> {
             .map(|v| joints("q_last_safe_rad", v))
             .transpose()?,
         obstacles,
-        params: raw.params.clone(),
+        params,
     };
     Ok(req)
 }
@@ -160,25 +168,12 @@ pub fn lock<T>(m: &std::sync::Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
-/// The defaults and the allowed range of every parameter, as `ikq-corrector params` prints
-/// them.
-pub fn params_document() -> serde_json::Value {
-    let ranges: Vec<_> = ikinqp::params::RANGES
-        .iter()
-        .chain([&ikinqp::params::QD1_RANGE])
-        .map(|r| {
-            serde_json::json!({
-                "field": r.field,
-                "min": r.min,
-                "min_exclusive": r.min_open,
-                "max": r.max,
-                "unit": r.unit,
-            })
-        })
-        .collect();
+/// This robot's defaults and the allowed range of every parameter, as `ikq-corrector params`
+/// prints them.
+pub fn params_document(corrector: &Corrector) -> serde_json::Value {
     serde_json::json!({
-        "defaults": Params::default(),
-        "ranges": ranges,
+        "defaults": corrector.default_params(),
+        "ranges": ikinqp::params::FIELDS,
         "also": {
             "steps": format!("t1_s / dt_s is a whole number in 1..={}", ikinqp::params::MAX_STEPS),
             "influence_m": "> buffer_m + linearization_margin_m + tracking_margin_m",
@@ -186,7 +181,7 @@ pub fn params_document() -> serde_json::Value {
             "obstacles": format!("at most {}; half-extents in (0, {}] m, centres in [-{}, {}] m", ikinqp::scene::MAX_OBSTACLES, ikinqp::scene::MAX_HALF_EXTENT_M, ikinqp::scene::MAX_ABS_CENTER_M, ikinqp::scene::MAX_ABS_CENTER_M),
             "q_rad": format!("|q| <= {} rad; q0 within the joint range +- {} rad", ikinqp::correct::MAX_ABS_JOINT_RAD, ikinqp::correct::START_LIMIT_TOLERANCE_RAD),
             "qd0_rad_s": format!("|qd0| <= {} x the joint's velocity limit", ikinqp::correct::START_VELOCITY_FACTOR),
-            "work_units": format!("steps x attempts x pairs <= {MAX_WORK_UNITS} (serve: max_work_units)"),
+            "work_units": format!("(steps + 1) x (max_shrinks + 1) x pairs <= {MAX_WORK_UNITS} (serve: max_work_units)"),
         },
     })
 }

@@ -60,8 +60,14 @@ enum Command {
         #[command(flatten)]
         zenoh: ikq_common::ZenohArgs,
     },
-    /// Print the parameters' defaults and allowed ranges (JSON): what a request may set.
-    Params,
+    /// Print this robot's parameter defaults and every parameter's allowed range (JSON): what a
+    /// request may set and what it gets when it sets nothing.
+    Params {
+        /// Print the `ikq.v1.CorrectorParams` message generated from the same list instead
+        /// (proto/ikq/v1/params.proto is this output).
+        #[arg(long)]
+        proto: bool,
+    },
     /// Print the world pose of every link and collision shape at a configuration.
     Fk {
         /// Seven joint angles in radians, comma-separated.
@@ -103,7 +109,7 @@ fn solve(corrector: &Corrector, request: Option<PathBuf>, repeat: u32) -> ExitCo
         Ok(t) => t,
         Err(e) => return reject(e),
     };
-    let req = match parse_request(&text).and_then(|r| checked(corrector, r)) {
+    let req = match parse_request(corrector, &text).and_then(|r| checked(corrector, r)) {
         Ok(r) => r,
         Err(e) => return reject(e),
     };
@@ -150,7 +156,7 @@ fn guarded_correct(corrector: &Corrector, req: &ikinqp::Request) -> Result<ikinq
 }
 
 fn solve_one(corrector: &Corrector, line: &str) -> SolveReply {
-    let req = match parse_request(line).and_then(|r| checked(corrector, r)) {
+    let req = match parse_request(corrector, line).and_then(|r| checked(corrector, r)) {
         Ok(r) => r,
         Err(e) => return SolveReply::rejected(e),
     };
@@ -238,8 +244,12 @@ fn main() -> ExitCode {
             request, repeat, ..
         } => solve(&corrector, request, repeat),
         Command::Fk { q_rad } => fk(&corrector, &q_rad),
-        Command::Params => {
-            print_json(&params_document());
+        Command::Params { proto: true } => {
+            print!("{}", ikinqp::params::proto_message());
+            ExitCode::SUCCESS
+        }
+        Command::Params { proto: false } => {
+            print_json(&params_document(&corrector));
             ExitCode::SUCCESS
         }
         Command::Serve {

@@ -331,7 +331,7 @@ impl Service {
         } else {
             Some(joints("q_last_safe_rad", &req.q_last_safe_rad)?)
         };
-        let params = params_from_proto(req.params.as_ref())?;
+        let params = params_from_proto(req.params.as_ref(), &self.corrector.default_params())?;
         let boxes = self.scene(&req.world, req.scene_version).await?;
         let request = Request {
             q0,

@@ -103,7 +103,7 @@ fn bad_requests_are_rejected_naming_the_field() {
         ),
         (
             edited(|v| v["params"] = serde_json::json!({"nope": 1})),
-            "unknown field `nope`",
+            "params.nope: unknown parameter",
         ),
         (
             edited(|v| v["q0_rad"][1] = serde_json::json!(3.5)),
@@ -144,11 +144,17 @@ fn fk_prints_links_and_shapes() {
     assert!(String::from_utf8_lossy(&bad.stderr).contains("expected 7 values"));
 }
 
+fn corrector() -> ikinqp::Corrector {
+    ikinqp::RobotModel::shipped()
+        .and_then(ikinqp::Corrector::new)
+        .expect("the shipped model")
+}
+
 proptest! {
     /// The decoder never panics on arbitrary text, and anything it accepts is a valid request.
     #[test]
     fn decoder_never_panics(text in ".{0,200}") {
-        let _ = ikq_corrector::parse_request(&text);
+        let _ = ikq_corrector::parse_request(&corrector(), &text);
     }
 
     #[test]
@@ -157,7 +163,7 @@ proptest! {
         let i = cut % bytes.len();
         bytes[i] = byte;
         let text = String::from_utf8_lossy(&bytes);
-        let _ = ikq_corrector::parse_request(&text);
+        let _ = ikq_corrector::parse_request(&corrector(), &text);
     }
 }
 
@@ -185,13 +191,15 @@ fn params_lists_defaults_and_ranges_that_solve_enforces() {
     assert_eq!(out.status.code(), Some(0));
     let doc = reply(&out);
     let ranges = doc["ranges"].as_array().expect("ranges");
-    assert_eq!(ranges.len(), 18);
+    assert_eq!(ranges.len(), 20);
     assert_eq!(doc["defaults"]["buffer_m"], 0.015);
     let kp = ranges
         .iter()
-        .find(|r| r["field"] == "controller_kp")
+        .find(|r| r["name"] == "controller_kp")
         .expect("kp");
-    let over = kp["max"].as_f64().expect("max") * 10.0;
+    let over = kp["range"]["max"].as_f64().expect("max") * 10.0;
+    // A request that sets nothing gets the robot's safe configuration (its controller model).
+    assert_eq!(doc["defaults"]["tracking_model"], "pd");
     let bad = edited(|v| v["params"] = serde_json::json!({"controller_kp": over}));
     let out = run(&["solve"], &bad);
     assert_eq!(out.status.code(), Some(2));

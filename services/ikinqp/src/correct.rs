@@ -139,7 +139,7 @@ impl Corrector {
     /// Build a corrector; fails if a failsafe preset is not itself safe.
     pub fn new(model: RobotModel) -> Result<Self> {
         let c = Self { model };
-        let buffer = Params::default().buffer_m;
+        let buffer = c.default_params().buffer_m;
         for (name, q) in [
             ("left", c.model.failsafe.left),
             ("center", c.model.failsafe.center),
@@ -159,6 +159,12 @@ impl Corrector {
 
     pub fn model(&self) -> &RobotModel {
         &self.model
+    }
+
+    /// What a request that sets nothing gets: the safe configuration for this robot (its
+    /// controller's model, `tracking_model = "pd"` for a position-controlled arm).
+    pub fn default_params(&self) -> Params {
+        Params::for_controller(&self.model.controller)
     }
 
     /// World-frame collision capsules of every robot shape at `frames`.

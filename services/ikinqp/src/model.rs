@@ -11,6 +11,7 @@ use serde::Deserialize;
 
 use crate::error::{Error, Result};
 use crate::geometry::{BoxShape, Capsule};
+use crate::params::{ControllerSpec, Params};
 use crate::{DOF, JointVector};
 
 const SHIPPED_URDF: &str = include_str!("../model/kinova3_peg.urdf");
@@ -65,11 +66,14 @@ pub struct RobotModel {
     pub failsafe: Failsafe,
     /// The task's start pose (the scenarios' `initial.q_rad`).
     pub home: JointVector,
+    /// The arm's joint position controller: what the corrector plans with by default.
+    pub controller: ControllerSpec,
 }
 
 #[derive(Deserialize)]
 struct SceneFile {
     home_rad: [f64; DOF],
+    controller: ControllerSpec,
     environment: Vec<EnvBox>,
     self_collision: SelfCollision,
     failsafe: FailsafeFile,
@@ -268,8 +272,12 @@ impl RobotModel {
             table_center_y_m: scene.failsafe.table_center_y_m,
             table_width_m: scene.failsafe.table_width_m,
         };
+        Params::for_controller(&scene.controller)
+            .validate()
+            .map_err(|e| Error::Model(format!("controller block: {e}")))?;
         Ok(Self {
             home: JointVector::from_row_slice(&scene.home_rad),
+            controller: scene.controller.clone(),
             link_names,
             world_from_base,
             joints,

@@ -1,60 +1,15 @@
-//! Corrector parameters. Defaults are the paper's (Appendix A) where it gives them.
+//! Corrector parameters, defined once: the [`define_params!`] list below generates the struct
+//! (with its JSON/TOML form through serde), the defaults, the physical ranges
+//! ([`FIELDS`]), and the `ikq.v1.CorrectorParams` message (`proto/ikq/v1/params.proto` is
+//! written from [`FIELDS`] by `ikq-corrector params --proto`, and a test keeps it current).
+//! Defaults are the paper's (Appendix A) where it gives them; a robot model's controller
+//! block overrides the controller's facts ([`Params::for_model`]).
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 
-/// Every parameter is overridable per request (JSON `params`); unknown keys are an error.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Params {
-    /// Time given to reach the proposed target q1 (paper: 0.5 s).
-    pub t1_s: f64,
-    /// Time between trajectory points, one control step (paper: 0.05 s).
-    pub dt_s: f64,
-    /// Collision buffer: no returned point is closer than this (paper: 0.015 m).
-    pub buffer_m: f64,
-    /// Joint velocity at t1 (paper: 0).
-    pub qd1_rad_s: [f64; 7],
-    /// Follow a cubic Hermite spline from (q0, q̇0) to (q1, q̇1); otherwise aim at q1 directly.
-    pub interpolate: bool,
-    /// The proposed step q1 - q0 is clipped per joint to ±this (paper: ±0.2).
-    pub action_clip_rad: f64,
-    /// Pairs closer than this get a linearised collision constraint.
-    pub influence_m: f64,
-    /// Extra distance the linearised constraint keeps, absorbing linearisation error.
-    pub linearization_margin_m: f64,
-    /// Share of the gap above buffer + margin that one step may close (1 = the plain
-    /// linearised constraint; smaller = a velocity damper that slows the arm near obstacles).
-    pub collision_gain: f64,
-    /// In failsafe, pairs inside the buffer must move apart by this much per step.
-    pub failsafe_retreat_m: f64,
-    /// Joint position limits are tightened by this margin ε.
-    pub joint_limit_margin_rad: f64,
-    /// Weight of the position tracking term |q_k + uΔt − q_ref|².
-    pub w_position: f64,
-    /// Weight of the velocity tracking term |u − q̇_ref|².
-    pub w_velocity: f64,
-    /// Weight of the smoothness term |u − u_{k−1}|².
-    pub w_smooth: f64,
-    /// A step whose exact check fails is halved at most this many times before truncating.
-    pub max_shrinks: u32,
-    /// How a returned point turns into motion: `velocity` (DESIGN's first-order model,
-    /// q_{k+1} = q_k + u Δt, the point is the set-point) or `pd` (the arm's joint position
-    /// controller with momentum; each point carries the set-point that makes the arm reach it).
-    pub tracking_model: TrackingModel,
-    /// `pd`: the controller's stiffness kp (robosuite's `kp`; the task uses 50).
-    pub controller_kp: f64,
-    /// `pd`: the controller's damping ratio (kd = 2 √kp · ratio; the task uses 0.25).
-    pub controller_damping_ratio: f64,
-    /// `pd`: the most a set-point may lead the measured position per step (the task's 0.05).
-    pub setpoint_limit_rad: f64,
-    /// Points keep this much beyond the buffer (unless already closer, then they may not get
-    /// closer): room for the arm's tracking error between the planned and the executed motion.
-    pub tracking_margin_m: f64,
-}
-
-/// See [`Params::tracking_model`].
+/// How a returned point turns into motion. See [`Params::tracking_model`].
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum TrackingModel {
@@ -77,31 +32,210 @@ impl std::str::FromStr for TrackingModel {
     }
 }
 
-impl Default for Params {
-    fn default() -> Self {
-        Self {
-            t1_s: 0.5,
-            dt_s: 0.05,
-            buffer_m: 0.015,
-            qd1_rad_s: [0.0; 7],
-            interpolate: true,
-            action_clip_rad: 0.2,
-            influence_m: 0.10,
-            linearization_margin_m: 0.003,
-            collision_gain: 0.15,
-            failsafe_retreat_m: 0.0005,
-            joint_limit_margin_rad: 0.01,
-            w_position: 1000.0,
-            w_velocity: 0.1,
-            w_smooth: 0.05,
-            max_shrinks: 4,
-            tracking_model: TrackingModel::Velocity,
-            controller_kp: 50.0,
-            controller_damping_ratio: 0.25,
-            setpoint_limit_rad: 0.05,
-            tracking_margin_m: 0.0,
+/// Most QP steps one correction may take (t1_s / dt_s).
+pub const MAX_STEPS: usize = 200;
+
+/// The allowed range of one number: `min` (exclusive if `min_open`) to `max` (inclusive).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Range {
+    pub min: f64,
+    pub min_open: bool,
+    pub max: f64,
+}
+
+const fn closed(min: f64, max: f64) -> Option<Range> {
+    Some(Range {
+        min,
+        min_open: false,
+        max,
+    })
+}
+
+const fn open(min: f64, max: f64) -> Option<Range> {
+    Some(Range {
+        min,
+        min_open: true,
+        max,
+    })
+}
+
+/// One parameter as the schema describes it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Field {
+    pub name: &'static str,
+    /// Its type in `ikq.v1.CorrectorParams` (`double`, `bool`, `uint32`, `string`,
+    /// `repeated double`).
+    pub proto: &'static str,
+    pub unit: &'static str,
+    pub doc: &'static str,
+    /// For numbers (each element of a vector): the allowed range.
+    pub range: Option<Range>,
+}
+
+impl Field {
+    fn refuse(&self, what: String, v: f64) -> Error {
+        let r = self.range.unwrap_or(Range {
+            min: f64::NAN,
+            min_open: false,
+            max: f64::NAN,
+        });
+        Error::invalid(what, format!("must be in {}, got {v}", self.range_text(&r)))
+    }
+
+    /// `[min, max] unit` or `(min, max] unit`.
+    fn range_text(&self, r: &Range) -> String {
+        let lo = if r.min_open { "(" } else { "[" };
+        let unit = if self.unit.is_empty() {
+            String::new()
+        } else {
+            format!(" {}", self.unit)
+        };
+        format!("{lo}{}, {}]{unit}", r.min, r.max)
+    }
+
+    /// `v` inside the range (NaN and infinities never are); the error names the field.
+    pub fn check_number(&self, field: String, v: f64) -> Result<()> {
+        let Some(r) = self.range else { return Ok(()) };
+        let above_min = if r.min_open { v > r.min } else { v >= r.min };
+        if above_min && v <= r.max {
+            Ok(())
+        } else {
+            Err(self.refuse(field, v))
         }
     }
+}
+
+/// A parameter value that knows how to check itself against its [`Field`].
+trait Checked {
+    fn check(&self, f: &Field) -> Result<()>;
+}
+
+impl Checked for f64 {
+    fn check(&self, f: &Field) -> Result<()> {
+        f.check_number(format!("params.{}", f.name), *self)
+    }
+}
+
+impl Checked for u32 {
+    fn check(&self, f: &Field) -> Result<()> {
+        f.check_number(format!("params.{}", f.name), f64::from(*self))
+    }
+}
+
+impl Checked for [f64; 7] {
+    fn check(&self, f: &Field) -> Result<()> {
+        for (i, v) in self.iter().enumerate() {
+            f.check_number(format!("params.{}[{i}]", f.name), *v)?;
+        }
+        Ok(())
+    }
+}
+
+impl Checked for bool {
+    fn check(&self, _: &Field) -> Result<()> {
+        Ok(())
+    }
+}
+
+impl Checked for TrackingModel {
+    fn check(&self, _: &Field) -> Result<()> {
+        Ok(())
+    }
+}
+
+/// The one list of parameters: doc, name, type, default, proto type, unit, range.
+macro_rules! define_params {
+    ($( #[doc = $doc:literal] $name:ident : $ty:ty = $default:expr, $proto:literal, $unit:literal, $range:expr; )*) => {
+        /// Every parameter is overridable per request (JSON `params`, the `[corrector]` table of
+        /// an experiment, `ikq.v1.CorrectorParams`); unknown keys are an error.
+        #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        #[serde(deny_unknown_fields, default)]
+        pub struct Params {
+            $( #[doc = $doc] pub $name: $ty, )*
+        }
+
+        impl Default for Params {
+            fn default() -> Self {
+                Self { $( $name: $default, )* }
+            }
+        }
+
+        /// Every parameter, in the order of the list (and of the proto message's field numbers).
+        pub const FIELDS: &[Field] = &[
+            $( Field { name: stringify!($name), proto: $proto, unit: $unit, doc: $doc.trim_ascii(), range: $range }, )*
+        ];
+
+        impl Params {
+            fn check_ranges(&self) -> Result<()> {
+                let mut fields = FIELDS.iter();
+                $(
+                    if let Some(f) = fields.next() {
+                        Checked::check(&self.$name, f)?;
+                    }
+                )*
+                Ok(())
+            }
+        }
+    };
+}
+
+define_params! {
+    /// Time given to reach the proposed target q1 (paper: 0.5 s).
+    t1_s: f64 = 0.5, "double", "s", open(0.0, 5.0);
+    /// Time between trajectory points, one control step (paper: 0.05 s).
+    dt_s: f64 = 0.05, "double", "s", closed(0.001, 1.0);
+    /// Collision buffer: no returned point is closer than this (paper: 0.015 m).
+    buffer_m: f64 = 0.015, "double", "m", closed(0.0, 0.5);
+    /// Joint velocity at t1 (paper: 0).
+    qd1_rad_s: [f64; 7] = [0.0; 7], "repeated double", "rad/s", closed(-20.0, 20.0);
+    /// Follow a cubic Hermite spline from (q0, q̇0) to (q1, q̇1); otherwise aim at q1 directly.
+    interpolate: bool = true, "bool", "", None;
+    /// The proposed step q1 - q0 is clipped per joint to ±this (paper: ±0.2).
+    action_clip_rad: f64 = 0.2, "double", "rad", open(0.0, std::f64::consts::PI);
+    /// Pairs closer than this get a linearised collision constraint.
+    influence_m: f64 = 0.10, "double", "m", open(0.0, 1.0);
+    /// Extra distance the linearised constraint keeps, absorbing linearisation error.
+    linearization_margin_m: f64 = 0.003, "double", "m", closed(0.0, 0.1);
+    /// Share of the gap above buffer + margin that one step may close (1 = the plain linearised constraint; smaller = a velocity damper that slows the arm near obstacles).
+    collision_gain: f64 = 0.15, "double", "", open(0.0, 1.0);
+    /// In failsafe, pairs inside the buffer must move apart by this much per step.
+    failsafe_retreat_m: f64 = 0.0005, "double", "m", closed(0.0, 0.05);
+    /// Joint position limits are tightened by this margin ε.
+    joint_limit_margin_rad: f64 = 0.01, "double", "rad", closed(0.0, 0.5);
+    /// Weight of the position tracking term |q_k + uΔt − q_ref|².
+    w_position: f64 = 1000.0, "double", "", closed(0.0, 1e6);
+    /// Weight of the velocity tracking term |u − q̇_ref|².
+    w_velocity: f64 = 0.1, "double", "", closed(0.0, 1e6);
+    /// Weight of the smoothness term |u − u_{k−1}|².
+    w_smooth: f64 = 0.05, "double", "", closed(0.0, 1e6);
+    /// A step whose exact check fails is halved at most this many times before truncating.
+    max_shrinks: u32 = 4, "uint32", "halvings", closed(0.0, 10.0);
+    /// How a returned point turns into motion: "velocity" (the first-order model q_{k+1} = q_k + u Δt, the point is the set-point) or "pd" (the arm's joint position controller with momentum; each point carries the set-point that makes the arm reach it). A robot model's controller block sets it.
+    tracking_model: TrackingModel = TrackingModel::Velocity, "string", "", None;
+    /// pd: the controller's stiffness kp (robosuite's kp).
+    controller_kp: f64 = 50.0, "double", "1/s^2", closed(0.1, 1e4);
+    /// pd: the controller's damping ratio (kd = 2 √kp · ratio).
+    controller_damping_ratio: f64 = 0.25, "double", "", closed(0.01, 10.0);
+    /// pd: the most a set-point may lead the measured position per step.
+    setpoint_limit_rad: f64 = 0.05, "double", "rad", open(0.0, 1.0);
+    /// Points keep this much beyond the buffer (unless already closer, then they may not get closer): room for the arm's tracking error between the planned and the executed motion.
+    tracking_margin_m: f64 = 0.0, "double", "m", closed(0.0, 0.1);
+}
+
+/// The facts of a robot's joint position controller, as its model ships them: what the
+/// corrector plans with unless a request says otherwise.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerSpec {
+    /// One control step (s): the time between trajectory points.
+    pub control_dt_s: f64,
+    pub kp: f64,
+    pub damping_ratio: f64,
+    /// The most one step's set-point may lead the measured position (rad).
+    pub setpoint_limit_rad: f64,
+    pub tracking_model: TrackingModel,
+    /// Room kept for the arm's tracking error (m).
+    pub tracking_margin_m: f64,
 }
 
 impl Params {
@@ -110,42 +244,58 @@ impl Params {
         (self.t1_s / self.dt_s).round() as usize
     }
 
-    /// Every real-valued parameter with its value, in the order of [`RANGES`].
-    fn values(&self) -> [f64; 17] {
-        [
-            self.t1_s,
-            self.dt_s,
-            self.buffer_m,
-            self.action_clip_rad,
-            self.influence_m,
-            self.linearization_margin_m,
-            self.collision_gain,
-            self.failsafe_retreat_m,
-            self.joint_limit_margin_rad,
-            self.w_position,
-            self.w_velocity,
-            self.w_smooth,
-            self.controller_kp,
-            self.controller_damping_ratio,
-            self.setpoint_limit_rad,
-            self.tracking_margin_m,
-            f64::from(self.max_shrinks),
-        ]
+    /// The defaults for a robot whose controller is `c`: the paper's defaults with the
+    /// controller's facts (control step, gains, set-point limit, tracking model and margin).
+    pub fn for_controller(c: &ControllerSpec) -> Self {
+        Self {
+            dt_s: c.control_dt_s,
+            controller_kp: c.kp,
+            controller_damping_ratio: c.damping_ratio,
+            setpoint_limit_rad: c.setpoint_limit_rad,
+            tracking_model: c.tracking_model,
+            tracking_margin_m: c.tracking_margin_m,
+            ..Self::default()
+        }
+    }
+
+    /// `base` with the keys of `overrides` (a JSON object of parameter names) replaced, then
+    /// validated. An unknown key, a wrong type or a value out of range is an error naming it.
+    pub fn with_overrides(base: &Params, overrides: &serde_json::Value) -> Result<Self> {
+        let serde_json::Value::Object(changes) = overrides else {
+            return Err(Error::invalid("params", "must be an object of parameter names"));
+        };
+        let mut merged = match serde_json::to_value(base) {
+            Ok(serde_json::Value::Object(m)) => m,
+            _ => return Err(Error::invalid("params", "cannot represent the defaults")),
+        };
+        for (k, v) in changes {
+            if !FIELDS.iter().any(|f| f.name == k) {
+                let names: Vec<&str> = FIELDS.iter().map(|f| f.name).collect();
+                return Err(Error::invalid(
+                    format!("params.{k}"),
+                    format!("unknown parameter; valid: {}", names.join(", ")),
+                ));
+            }
+            // Each value on its own first, so a wrong type names its field.
+            let mut one = merged.clone();
+            one.insert(k.clone(), v.clone());
+            if let Err(e) = serde_json::from_value::<Params>(serde_json::Value::Object(one)) {
+                return Err(Error::invalid(
+                    format!("params.{k}"),
+                    format!("{e}; valid: see `ikq-corrector params`"),
+                ));
+            }
+            merged.insert(k.clone(), v.clone());
+        }
+        let p: Params = serde_json::from_value(serde_json::Value::Object(merged))
+            .map_err(|e| Error::invalid("params", e.to_string()))?;
+        p.validate()?;
+        Ok(p)
     }
 
     /// Check ranges and consistency; the error names the field and its allowed range.
     pub fn validate(&self) -> Result<()> {
-        for (range, v) in RANGES.iter().zip(self.values()) {
-            range.check(v)?;
-        }
-        for (i, v) in self.qd1_rad_s.iter().enumerate() {
-            QD1_RANGE.check(*v).map_err(|e| match e {
-                Error::Invalid { reason, .. } => {
-                    Error::invalid(format!("params.qd1_rad_s[{i}]"), reason)
-                }
-                other => other,
-            })?;
-        }
+        self.check_ranges()?;
         if self.w_position + self.w_velocity + self.w_smooth <= 0.0 {
             return Err(Error::invalid(
                 "params.w_*",
@@ -153,7 +303,8 @@ impl Params {
             ));
         }
         let steps = self.t1_s / self.dt_s;
-        if (steps - steps.round()).abs() > 1e-9 || !(1.0..=MAX_STEPS as f64).contains(&steps.round())
+        if (steps - steps.round()).abs() > 1e-9
+            || !(1.0..=MAX_STEPS as f64).contains(&steps.round())
         {
             return Err(Error::invalid(
                 "params.t1_s",
@@ -173,72 +324,55 @@ impl Params {
     }
 }
 
-/// Most QP steps one correction may take (t1_s / dt_s).
-pub const MAX_STEPS: usize = 200;
-
-/// The allowed range of one parameter: `min` (exclusive if `min_open`) to `max` (inclusive).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Range {
-    pub field: &'static str,
-    pub min: f64,
-    pub min_open: bool,
-    pub max: f64,
-    pub unit: &'static str,
+/// `ikq.v1.CorrectorParams` as proto3 text, generated from [`FIELDS`]: every field optional
+/// (absent = the robot's default), field numbers in list order.
+pub fn proto_message() -> String {
+    let mut out = String::from(
+        "// Generated from services/ikinqp/src/params.rs by `ikq-corrector params --proto`; do not edit.\n\
+         // Overrides of the corrector's parameters: an absent field keeps the robot's default\n\
+         // (`ikq-corrector params` prints the defaults and ranges).\n\
+         syntax = \"proto3\";\npackage ikq.v1;\n\nmessage CorrectorParams {\n",
+    );
+    for (i, f) in FIELDS.iter().enumerate() {
+        let mut doc = f.doc.to_owned();
+        if let Some(r) = f.range {
+            doc.push_str(&format!(" Range {}.", f.range_text(&r)));
+        }
+        for line in wrap(&doc, 94) {
+            out.push_str(&format!("  // {line}\n"));
+        }
+        let label = if f.proto.starts_with("repeated") {
+            ""
+        } else {
+            "optional "
+        };
+        let empty = if f.proto.starts_with("repeated") {
+            "  // empty = the default"
+        } else {
+            ""
+        };
+        out.push_str(&format!("  {label}{} {} = {};{empty}\n", f.proto, f.name, i + 1));
+    }
+    out.push_str("}\n");
+    out
 }
 
-impl Range {
-    const fn new(field: &'static str, min: f64, min_open: bool, max: f64, unit: &'static str) -> Self {
-        Self {
-            field,
-            min,
-            min_open,
-            max,
-            unit,
+fn wrap(text: &str, width: usize) -> Vec<String> {
+    let mut lines = vec![String::new()];
+    for word in text.split_whitespace() {
+        let last = lines.last_mut().map(|l| l.len()).unwrap_or(0);
+        if last > 0 && last + 1 + word.len() > width {
+            lines.push(String::new());
+        }
+        if let Some(l) = lines.last_mut() {
+            if !l.is_empty() {
+                l.push(' ');
+            }
+            l.push_str(word);
         }
     }
-
-    /// `v` inside the range (NaN and infinities never are); the error names the field.
-    pub fn check(&self, v: f64) -> Result<()> {
-        let above_min = if self.min_open { v > self.min } else { v >= self.min };
-        if above_min && v <= self.max {
-            return Ok(());
-        }
-        let open = if self.min_open { "(" } else { "[" };
-        Err(Error::invalid(
-            format!("params.{}", self.field),
-            format!(
-                "must be in {open}{}, {}] {}, got {v}",
-                self.min, self.max, self.unit
-            ),
-        ))
-    }
+    lines
 }
-
-/// The physical range of every parameter (in the order of `Params::values`). Chosen so that
-/// every numeric step of a correction stays finite and one request's work stays bounded; wide
-/// enough for any arm this corrector is meant for.
-pub const RANGES: [Range; 17] = [
-    Range::new("t1_s", 0.0, true, 5.0, "s"),
-    Range::new("dt_s", 0.001, false, 1.0, "s"),
-    Range::new("buffer_m", 0.0, false, 0.5, "m"),
-    Range::new("action_clip_rad", 0.0, true, std::f64::consts::PI, "rad"),
-    Range::new("influence_m", 0.0, true, 1.0, "m"),
-    Range::new("linearization_margin_m", 0.0, false, 0.1, "m"),
-    Range::new("collision_gain", 0.0, true, 1.0, ""),
-    Range::new("failsafe_retreat_m", 0.0, false, 0.05, "m"),
-    Range::new("joint_limit_margin_rad", 0.0, false, 0.5, "rad"),
-    Range::new("w_position", 0.0, false, 1e6, ""),
-    Range::new("w_velocity", 0.0, false, 1e6, ""),
-    Range::new("w_smooth", 0.0, false, 1e6, ""),
-    Range::new("controller_kp", 0.1, false, 1e4, "1/s^2"),
-    Range::new("controller_damping_ratio", 0.01, false, 10.0, ""),
-    Range::new("setpoint_limit_rad", 0.0, true, 1.0, "rad"),
-    Range::new("tracking_margin_m", 0.0, false, 0.1, "m"),
-    Range::new("max_shrinks", 0.0, false, 10.0, "halvings"),
-];
-
-/// The range of each `qd1_rad_s` entry.
-pub const QD1_RANGE: Range = Range::new("qd1_rad_s", -20.0, false, 20.0, "rad/s");
 
 #[cfg(test)]
 mod tests {
@@ -248,22 +382,75 @@ mod tests {
     /// defaults are inside every range.
     #[test]
     fn ranges_refuse_what_is_outside_and_the_defaults_are_inside() {
-        for r in RANGES.iter().chain([&QD1_RANGE]) {
-            assert!(r.check(r.max).is_ok(), "{r:?}");
+        for f in FIELDS {
+            let Some(r) = f.range else { continue };
+            assert!(f.check_number(f.name.into(), r.max).is_ok(), "{f:?}");
             for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, r.max * 1.001 + 1e-9] {
-                let e = r.check(bad).expect_err("refused");
-                assert!(e.to_string().contains(r.field), "{e}");
+                let e = f.check_number(f.name.into(), bad).expect_err("refused");
+                assert!(e.to_string().contains(f.name), "{e}");
             }
-            assert_eq!(r.check(r.min).is_ok(), !r.min_open, "{r:?}");
+            assert_eq!(
+                f.check_number(f.name.into(), r.min).is_ok(),
+                !r.min_open,
+                "{f:?}"
+            );
         }
         Params::default().validate().expect("defaults are valid");
-        for (r, v) in RANGES.iter().zip(Params::default().values()) {
-            assert!(r.check(v).is_ok(), "default {v} of {}", r.field);
-        }
         let p = Params {
             max_shrinks: 11,
             ..Params::default()
         };
-        assert!(matches!(p.validate(), Err(Error::Invalid { field, .. }) if field == "params.max_shrinks"));
+        assert!(
+            matches!(p.validate(), Err(Error::Invalid { field, .. }) if field == "params.max_shrinks")
+        );
+        let p = Params {
+            qd1_rad_s: [0.0, 0.0, 30.0, 0.0, 0.0, 0.0, 0.0],
+            ..Params::default()
+        };
+        assert!(
+            matches!(p.validate(), Err(Error::Invalid { field, .. }) if field == "params.qd1_rad_s[2]")
+        );
+    }
+
+    /// proto/ikq/v1/params.proto is what the list generates (`IKQ_BLESS=1 cargo test -p ikinqp
+    /// params_proto` rewrites it after a deliberate change; field numbers follow the list, so
+    /// append new parameters at its end).
+    #[test]
+    fn params_proto_is_generated_from_the_list() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../proto/ikq/v1/params.proto");
+        let fresh = proto_message();
+        if std::env::var_os("IKQ_BLESS").is_some() {
+            std::fs::write(&path, &fresh).expect("write params.proto");
+        }
+        let committed = std::fs::read_to_string(&path).expect("read params.proto");
+        assert_eq!(
+            committed, fresh,
+            "proto/ikq/v1/params.proto is stale: IKQ_BLESS=1 cargo test -p ikinqp params_proto"
+        );
+    }
+
+    #[test]
+    fn overrides_apply_on_a_base_and_unknown_or_bad_ones_are_refused() {
+        let c = ControllerSpec {
+            control_dt_s: 0.05,
+            kp: 50.0,
+            damping_ratio: 0.25,
+            setpoint_limit_rad: 0.05,
+            tracking_model: TrackingModel::Pd,
+            tracking_margin_m: 0.003,
+        };
+        let base = Params::for_controller(&c);
+        assert_eq!(base.tracking_model, TrackingModel::Pd);
+        let p = Params::with_overrides(&base, &serde_json::json!({"buffer_m": 0.03})).expect("ok");
+        assert_eq!((p.buffer_m, p.tracking_model), (0.03, TrackingModel::Pd));
+        let e = Params::with_overrides(&base, &serde_json::json!({"bufer_m": 0.03}))
+            .expect_err("unknown");
+        assert!(e.to_string().contains("params.bufer_m"), "{e}");
+        let e = Params::with_overrides(&base, &serde_json::json!({"controller_kp": 1e80}))
+            .expect_err("range");
+        assert!(e.to_string().contains("params.controller_kp"), "{e}");
+        assert!(Params::with_overrides(&base, &serde_json::json!({"buffer_m": "x"})).is_err());
+        assert_eq!(FIELDS.len(), 20);
     }
 }

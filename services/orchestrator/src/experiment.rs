@@ -3,8 +3,17 @@
 
 use std::path::{Path, PathBuf};
 
+use ikinqp::Params;
 use ikq_proto::{CorrectorParams, JobSpec, Mode, keys};
 use serde::Deserialize;
+
+/// The corrector parameters the shipped robot gets when an experiment sets none.
+pub fn robot_defaults() -> Result<Params, String> {
+    ikinqp::RobotModel::shipped()
+        .and_then(ikinqp::Corrector::new)
+        .map(|c| c.default_params())
+        .map_err(|e| format!("the shipped robot model: {e}"))
+}
 
 /// Scenarios that ship with the package, by name (the files live in `python-sim`).
 pub const SHIPPED_SCENARIOS: &[(&str, &str)] = &[
@@ -45,59 +54,6 @@ pub enum NPoints {
     Sweep(Vec<u32>),
 }
 
-/// The corrector parameters an experiment may override (absent = the corrector's default).
-#[derive(Debug, Clone, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct CorrectorOverrides {
-    pub t1_s: Option<f64>,
-    pub dt_s: Option<f64>,
-    pub buffer_m: Option<f64>,
-    pub qd1_rad_s: Option<Vec<f64>>,
-    pub interpolate: Option<bool>,
-    pub action_clip_rad: Option<f64>,
-    pub influence_m: Option<f64>,
-    pub linearization_margin_m: Option<f64>,
-    pub collision_gain: Option<f64>,
-    pub failsafe_retreat_m: Option<f64>,
-    pub joint_limit_margin_rad: Option<f64>,
-    pub w_position: Option<f64>,
-    pub w_velocity: Option<f64>,
-    pub w_smooth: Option<f64>,
-    pub max_shrinks: Option<u32>,
-    pub tracking_model: Option<String>,
-    pub controller_kp: Option<f64>,
-    pub controller_damping_ratio: Option<f64>,
-    pub setpoint_limit_rad: Option<f64>,
-    pub tracking_margin_m: Option<f64>,
-}
-
-impl CorrectorOverrides {
-    pub fn to_proto(&self) -> CorrectorParams {
-        CorrectorParams {
-            t1_s: self.t1_s,
-            dt_s: self.dt_s,
-            buffer_m: self.buffer_m,
-            qd1_rad_s: self.qd1_rad_s.clone().unwrap_or_default(),
-            interpolate: self.interpolate,
-            action_clip_rad: self.action_clip_rad,
-            influence_m: self.influence_m,
-            linearization_margin_m: self.linearization_margin_m,
-            collision_gain: self.collision_gain,
-            failsafe_retreat_m: self.failsafe_retreat_m,
-            joint_limit_margin_rad: self.joint_limit_margin_rad,
-            w_position: self.w_position,
-            w_velocity: self.w_velocity,
-            w_smooth: self.w_smooth,
-            max_shrinks: self.max_shrinks,
-            tracking_model: self.tracking_model.clone(),
-            controller_kp: self.controller_kp,
-            controller_damping_ratio: self.controller_damping_ratio,
-            setpoint_limit_rad: self.setpoint_limit_rad,
-            tracking_margin_m: self.tracking_margin_m,
-        }
-    }
-}
-
 fn default_n_points() -> NPoints {
     NPoints::One(7)
 }
@@ -130,8 +86,9 @@ struct ExperimentFile {
     /// A correction not answered in this time makes the arm hold.
     #[serde(default = "default_corrector_timeout_s")]
     corrector_timeout_s: f64,
+    /// Overrides of the robot's default corrector parameters (`ikq-corrector params`).
     #[serde(default)]
-    corrector: CorrectorOverrides,
+    corrector: toml::Table,
 }
 
 /// A scenario of the experiment: its name (from the file's `name`) and TOML text.
@@ -152,6 +109,9 @@ pub struct Experiment {
     pub n_points: Vec<u32>,
     pub lease_s: f64,
     pub corrector_timeout_s: f64,
+    /// The corrector's parameters, fully resolved: the robot's defaults with the file's
+    /// `[corrector]` overrides. Every job carries all of them.
+    pub params: Params,
     pub corrector: CorrectorParams,
 }
 
@@ -243,9 +203,12 @@ impl Experiment {
                 file.corrector_timeout_s
             )));
         }
-        let corrector = file.corrector.to_proto();
-        ikq_common::convert::params_from_proto(Some(&corrector))
+        let overrides = serde_json::to_value(&file.corrector)
             .map_err(|e| invalid(format!("corrector: {e}")))?;
+        let params = Params::with_overrides(&robot_defaults().map_err(invalid)?, &overrides)
+            .map_err(|e| invalid(format!("[corrector]: {e}")))?;
+        let corrector = ikq_common::convert::params_to_proto(&params)
+            .map_err(|e| invalid(format!("[corrector]: {e}")))?;
         if file.scenarios.is_empty() {
             return Err(invalid("scenarios: give at least one".into()));
         }
@@ -269,6 +232,7 @@ impl Experiment {
             n_points,
             lease_s: file.lease_s,
             corrector_timeout_s: file.corrector_timeout_s,
+            params,
             corrector,
         })
     }

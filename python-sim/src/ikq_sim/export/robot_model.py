@@ -328,6 +328,7 @@ def export(out: Path) -> dict:
         },
         "enclose_margin_m": ENCLOSE_MARGIN_M,
         "home_rad": list(task_model.INITIAL_Q_RAD),
+        "controller": task_model.controller_block(),
         "environment": env_boxes,
         "self_collision": {
             "check": sorted([list(k) for k in checked]),

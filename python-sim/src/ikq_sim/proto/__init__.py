@@ -8,6 +8,7 @@ try:
         correction_pb2,
         error_pb2,
         jobs_pb2,
+        params_pb2,
         scene_pb2,
         trace_pb2,
     )
@@ -19,8 +20,9 @@ except ImportError:  # not generated yet (a fresh checkout without scripts/setup
         correction_pb2,
         error_pb2,
         jobs_pb2,
+        params_pb2,
         scene_pb2,
         trace_pb2,
     )
 
-__all__ = ["correction_pb2", "error_pb2", "jobs_pb2", "scene_pb2", "trace_pb2"]
+__all__ = ["correction_pb2", "error_pb2", "jobs_pb2", "params_pb2", "scene_pb2", "trace_pb2"]
