@@ -124,6 +124,7 @@ MOUNTS = {
 
 
 def test_each_container_holds_only_its_own_secrets(stack):
+    # SEC-24
     env, _ = stack
     secrets = Path(env["IKQ_SECRETS"])
     for service, identities in MOUNTS.items():

@@ -140,6 +140,7 @@ def router(request, zenohd_bin, secrets, tmp_path):
 
 
 def test_a_worker_updates_only_its_own_worlds(router):
+    # SEC-20
     cfg, endpoint = router
     worker, guest = session(cfg("worker"), endpoint), session(cfg("guest"), endpoint)
     other = session(cfg("worker-b"), endpoint)
@@ -162,6 +163,7 @@ def test_a_worker_updates_only_its_own_worlds(router):
 
 
 def test_a_worker_announces_itself_only_as_its_own_identity(router):
+    # SEC-21
     cfg, endpoint = router
     worker, guest = session(cfg("worker"), endpoint), session(cfg("guest"), endpoint)
     probe = session(cfg("probe"), endpoint)
@@ -180,8 +182,8 @@ def test_a_worker_announces_itself_only_as_its_own_identity(router):
 
 
 def test_a_worker_publishes_traces_only_as_its_own_identity(router):
-    """The publisher chunk of `trace/<run>/<job>/<publisher>` and `episode/...` is the worker's
-    id: the router forwards only the identity's own (`X.*`) to the bridge."""
+    """SEC-22: the publisher chunk of `trace/<run>/<job>/<publisher>` and `episode/...` is the
+    worker's id: the router forwards only the identity's own (`X.*`) to the bridge."""
     cfg, endpoint = router
     worker, rerun = session(cfg("worker"), endpoint), session(cfg("rerun"), endpoint)
     try:
@@ -304,6 +306,7 @@ def public_key(kind: str, path: Path) -> str:
 
 
 def test_each_identity_gets_only_its_own_files(secrets):
+    # SEC-23
     """What compose mounts into each container is one of these directories: it holds that
     identity's configs, key and certificate and the CA's certificate, nothing of any other
     identity, never the CA's key; files 0600, directories 0700."""
@@ -354,6 +357,7 @@ def test_each_identity_gets_only_its_own_files(secrets):
 
 
 def test_worker_identities_that_could_collide_are_refused(tmp_path):
+    # SEC-20
     for bad in ("worker.b", "Worker", "probe", "router", "_w", "w/x", "w*"):
         out = subprocess.run(
             [sys.executable, str(SECRETS), str(tmp_path / "s"), "--no-tls", "--workers", bad],
