@@ -104,6 +104,9 @@ def test_sec1_absurd_controllers_get_a_typed_error_at_once_and_others_are_served
         assert err.field.startswith("params.controller_"), err
         assert took < 1.0, (params, took)
     err, took = results[-1]
+    print(
+        f"SEC-1: hostile answered in {max(t for _, t in results[:-1]):.3f} s, normal in {took:.3f} s"
+    )
     assert err is None and took < 0.5, (err, took)
     # Still up, still healthy, and the ranges are what `ikq-corrector params` says.
     assert corrector_alive(s)
@@ -171,6 +174,12 @@ def test_sec3_heavy_requests_are_bounded_and_do_not_starve_ordinary_ones(system)
         # Solved, or cut at the deadline (0.5 s) and answered UNAVAILABLE; never much later.
         assert err is None or err.code == E.ERROR_CODE_UNAVAILABLE, err
         assert took < 1.5, took
+    print(
+        "SEC-3: heavy answered in at most "
+        f"{max(t for _, t in results[:4]):.3f} s "
+        f"({sum(e is None for e, _ in results[:4])} solved), "
+        f"ordinary in at most {max(t for _, t in results[4:]):.3f} s"
+    )
     for err, took in results[4:]:
         assert err is None, err
         assert took < 0.5, took
@@ -260,6 +269,9 @@ def test_sec8_a_stalled_subscriber_does_not_stall_the_registry(system, tmp_path)
             world.sync(many)
             times.append(time.monotonic() - t0)
         times.sort()
+        print(
+            f"SEC-8: 300 updates behind a stalled subscriber: p50 {times[150]:.4f} s, max {times[-1]:.4f} s"
+        )
         assert times[len(times) // 2] < 0.05 and times[-1] < 1.0, (times[150], times[-1])
     finally:
         reader.send_signal(signal.SIGCONT)
