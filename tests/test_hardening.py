@@ -105,7 +105,8 @@ def test_sec1_absurd_controllers_get_a_typed_error_at_once_and_others_are_served
         assert took < 1.0, (params, took)
     err, took = results[-1]
     print(
-        f"SEC-1: hostile answered in {max(t for _, t in results[:-1]):.3f} s, normal in {took:.3f} s"
+        f"SEC-1: hostile answered in {max(t for _, t in results[:-1]):.3f} s, "
+        f"normal in {took:.3f} s"
     )
     assert err is None and took < 0.5, (err, took)
     # Still up, still healthy, and the ranges are what `ikq-corrector params` says.
@@ -270,7 +271,8 @@ def test_sec8_a_stalled_subscriber_does_not_stall_the_registry(system, tmp_path)
             times.append(time.monotonic() - t0)
         times.sort()
         print(
-            f"SEC-8: 300 updates behind a stalled subscriber: p50 {times[150]:.4f} s, max {times[-1]:.4f} s"
+            f"SEC-8: 300 updates behind a stalled subscriber: p50 {times[150]:.4f} s, "
+            f"max {times[-1]:.4f} s"
         )
         assert times[len(times) // 2] < 0.05 and times[-1] < 1.0, (times[150], times[-1])
     finally:

@@ -1,6 +1,7 @@
 """The corrector's robot model in Python: forward kinematics and world-frame collision capsules
 from the very URDF `ikq-corrector` plans with (`services/ikinqp/model/kinova3_peg.urdf`), for
-drawing. numpy only; tested against MuJoCo's body poses (`tests/test_robot_geometry.py`).
+drawing. numpy only; tested against MuJoCo's body poses
+(`python-sim/tests/test_robot_model.py::test_python_geometry_equals_mujoco_body_poses`).
 """
 
 from __future__ import annotations

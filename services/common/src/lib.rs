@@ -186,6 +186,26 @@ pub fn bounded_payload(query: &Query, max_bytes: usize) -> Result<Vec<u8>, ikq_p
     Ok(payload(query))
 }
 
+/// Reply a handler's result: the message, or the typed error.
+pub async fn respond<M: Message>(query: &Query, result: &Result<M, ikq_proto::Error>) {
+    match result {
+        Ok(message) => reply_ok(query, message).await,
+        Err(e) => reply_err(query, e).await,
+    }
+}
+
+/// Answer a query with a plain handler: the payload (refused above `max_bytes`) goes to
+/// `handle`, its result back as the reply. Returns the handler's error, for logging.
+pub async fn answer<M: Message>(
+    query: &Query,
+    max_bytes: usize,
+    handle: impl FnOnce(&[u8]) -> Result<M, ikq_proto::Error>,
+) -> Option<ikq_proto::Error> {
+    let result = bounded_payload(query, max_bytes).and_then(|bytes| handle(&bytes));
+    respond(query, &result).await;
+    result.err()
+}
+
 /// Wait for Ctrl-C or SIGTERM.
 pub async fn shutdown_signal() {
     #[cfg(unix)]

@@ -29,7 +29,7 @@ impl std::fmt::Debug for SceneKey {
 
 fn unhex(text: &str) -> Option<Vec<u8>> {
     let t = text.trim();
-    if t.len() % 2 != 0 {
+    if !t.len().is_multiple_of(2) {
         return None;
     }
     (0..t.len())
@@ -114,7 +114,10 @@ mod tests {
         assert!(!other.verify(&scene));
         let mut forged = scene.clone();
         forged.version = 6;
-        assert!(!key.verify(&forged), "a replayed signature on another version");
+        assert!(
+            !key.verify(&forged),
+            "a replayed signature on another version"
+        );
         forged = scene.clone();
         forged.world = "x".into();
         assert!(!key.verify(&forged), "on another world");

@@ -139,9 +139,15 @@ mod tests {
         assert!(c.get("w", 5, t).is_some());
         assert_eq!(
             c.offer("w", "w", 4, boxes(), t),
-            Err(Refused::NotNewer { cached: 5, offered: 4 })
+            Err(Refused::NotNewer {
+                cached: 5,
+                offered: 4
+            })
         );
-        assert!(matches!(c.offer("w", "w", 5, boxes(), t), Err(Refused::NotNewer { .. })));
+        assert!(matches!(
+            c.offer("w", "w", 5, boxes(), t),
+            Err(Refused::NotNewer { .. })
+        ));
         assert!(matches!(
             c.offer("w", "other", 9, boxes(), t),
             Err(Refused::WorldMismatch { .. })
@@ -156,11 +162,18 @@ mod tests {
         let t = Instant::now();
         let mut c = SceneCache::new(3, Duration::from_secs(60));
         for i in 0..3 {
-            c.offer(&format!("w{i}"), &format!("w{i}"), 1, boxes(), t + Duration::from_secs(i))
-                .unwrap();
+            c.offer(
+                &format!("w{i}"),
+                &format!("w{i}"),
+                1,
+                boxes(),
+                t + Duration::from_secs(i),
+            )
+            .unwrap();
         }
         c.get("w0", 1, t + Duration::from_secs(5)).unwrap(); // w1 is now the least recent
-        c.offer("w3", "w3", 1, boxes(), t + Duration::from_secs(6)).unwrap();
+        c.offer("w3", "w3", 1, boxes(), t + Duration::from_secs(6))
+            .unwrap();
         assert_eq!(c.len(), 3);
         assert!(c.get("w1", 1, t).is_none() && c.get("w0", 1, t).is_some());
         // last used: w0 at t (the get above), w2 at t+2, w3 at t+6

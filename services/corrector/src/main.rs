@@ -150,9 +150,16 @@ fn checked(corrector: &Corrector, req: ikinqp::Request) -> Result<ikinqp::Reques
 }
 
 /// A correction; a panic becomes a rejection (SAFE-7).
-fn guarded_correct(corrector: &Corrector, req: &ikinqp::Request) -> Result<ikinqp::Correction, String> {
-    ikq_corrector::pool::guarded(|| corrector.correct(req).map_err(ikq_corrector::pool::from_lib))
-        .map_err(|e| e.to_string())
+fn guarded_correct(
+    corrector: &Corrector,
+    req: &ikinqp::Request,
+) -> Result<ikinqp::Correction, String> {
+    ikq_corrector::pool::guarded(|| {
+        corrector
+            .correct(req)
+            .map_err(ikq_corrector::pool::from_lib)
+    })
+    .map_err(|e| e.to_string())
 }
 
 fn solve_one(corrector: &Corrector, line: &str) -> SolveReply {
@@ -291,8 +298,14 @@ fn serve(
         .build()?;
     let served = runtime.block_on(async {
         let session = zenoh.open().await?;
-        ikq_corrector::serve::serve(session, corrector, config, key, ikq_common::shutdown_signal())
-            .await
+        ikq_corrector::serve::serve(
+            session,
+            corrector,
+            config,
+            key,
+            ikq_common::shutdown_signal(),
+        )
+        .await
     });
     // SIGTERM stops the process within a second whatever a solver thread is doing: the solver
     // threads are not the runtime's and end with the process.

@@ -9,8 +9,8 @@
 //! - [`Health`] says whether solves still finish: the service drops its liveliness token when
 //!   requests wait and none finished for the watchdog's time.
 
-use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::collections::VecDeque;
+use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
@@ -263,7 +263,10 @@ mod tests {
         let t0 = Instant::now();
         let h = Health::new(t0);
         let w = Duration::from_secs(2);
-        assert!(!h.stalled(t0 + Duration::from_secs(10), w), "idle is healthy");
+        assert!(
+            !h.stalled(t0 + Duration::from_secs(10), w),
+            "idle is healthy"
+        );
         h.started(t0 + Duration::from_secs(10));
         assert!(!h.stalled(t0 + Duration::from_secs(11), w));
         assert!(h.stalled(t0 + Duration::from_secs(13), w));

@@ -20,7 +20,7 @@ use ikq_common::convert::{
     invalid, joints, obstacle_from_proto, params_from_proto, reply_from_correction, validate,
 };
 use ikq_common::scene_auth::SceneKey;
-use ikq_common::{bounded_payload, reply_err, reply_ok};
+use ikq_common::{bounded_payload, respond};
 use ikq_proto::{CorrectionReply, CorrectionRequest, ErrorCode, Scene, keys};
 use serde::Deserialize;
 
@@ -194,7 +194,11 @@ impl Service {
     /// Offer a scene received for `key_world` to the cache (SEC-6).
     fn remember(&self, key_world: &str, scene: &Scene) {
         if !self.signed(scene) {
-            tracing::warn!(world = key_world, version = scene.version, "ignoring a scene the registry did not sign");
+            tracing::warn!(
+                world = key_world,
+                version = scene.version,
+                "ignoring a scene the registry did not sign"
+            );
             return;
         }
         match scene_boxes(scene) {
@@ -251,7 +255,10 @@ impl Service {
         let bytes = |p: &zenoh::bytes::ZBytes| {
             let b = p.to_bytes();
             if b.len() > MAX_SCENE_BYTES {
-                Err(unavailable(format!("a snapshot reply is {} bytes", b.len())))
+                Err(unavailable(format!(
+                    "a snapshot reply is {} bytes",
+                    b.len()
+                )))
             } else {
                 Ok(b.into_owned())
             }
@@ -313,7 +320,11 @@ impl Service {
         Ok(Arc::new(scene_boxes(&scene)?))
     }
 
-    async fn handle(&self, bytes: &[u8], arrived: Instant) -> Result<CorrectionReply, ikq_proto::Error> {
+    async fn handle(
+        &self,
+        bytes: &[u8],
+        arrived: Instant,
+    ) -> Result<CorrectionReply, ikq_proto::Error> {
         let deadline = arrived + Duration::from_secs_f64(self.config.deadline_s);
         let req: CorrectionRequest = ikq_proto::decode("CorrectionRequest", bytes)?;
         keys::check_chunk("world", &req.world).map_err(|e| invalid("world", e.to_string()))?;
@@ -373,10 +384,7 @@ impl Service {
                 ),
             )),
         };
-        match &result {
-            Ok(reply) => reply_ok(query, reply).await,
-            Err(e) => reply_err(query, e).await,
-        }
+        respond(query, &result).await;
         let mut m = lock(&self.metrics);
         Metrics::record(&mut m.handle_us, arrived.elapsed().as_secs_f64() * 1e6);
         m.errors += u64::from(result.is_err());
@@ -435,7 +443,11 @@ pub async fn serve(
     ));
     metrics_tick.tick().await;
     let mut health_tick = tokio::time::interval(Duration::from_millis(200));
-    tracing::info!(key = keys::correct(), threads = config.solve_threads, "corrector serving");
+    tracing::info!(
+        key = keys::correct(),
+        threads = config.solve_threads,
+        "corrector serving"
+    );
     tokio::pin!(stop);
     loop {
         tokio::select! {

@@ -204,5 +204,8 @@ fn params_lists_defaults_and_ranges_that_solve_enforces() {
     let out = run(&["solve"], &bad);
     assert_eq!(out.status.code(), Some(2));
     let error = reply(&out)["error"].as_str().expect("error").to_owned();
-    assert!(error.contains("params.controller_kp") && error.contains("10000"), "{error}");
+    assert!(
+        error.contains("params.controller_kp") && error.contains("10000"),
+        "{error}"
+    );
 }

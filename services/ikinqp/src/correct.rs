@@ -322,7 +322,9 @@ impl Corrector {
             }
         }
         let vmax = self.model.velocity_limit_rad_s();
-        if let Some(i) = (0..req.qd0.len()).find(|&i| req.qd0[i].abs() > START_VELOCITY_FACTOR * vmax[i]) {
+        if let Some(i) =
+            (0..req.qd0.len()).find(|&i| req.qd0[i].abs() > START_VELOCITY_FACTOR * vmax[i])
+        {
             return Err(Error::invalid(
                 format!("qd0_rad_s[{i}]"),
                 format!(
@@ -401,7 +403,11 @@ impl Corrector {
     /// [`Corrector::correct`], asking `keep_going` before every step and every exact check;
     /// when it says no, the correction ends with [`Error::Deadline`] (the library has no clock:
     /// the caller's closure has).
-    pub fn correct_until(&self, req: &Request, keep_going: &dyn Fn() -> bool) -> Result<Correction> {
+    pub fn correct_until(
+        &self,
+        req: &Request,
+        keep_going: &dyn Fn() -> bool,
+    ) -> Result<Correction> {
         self.validate(req)?;
         let p = &req.params;
         let dt = p.dt_s;

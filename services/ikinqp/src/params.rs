@@ -262,7 +262,10 @@ impl Params {
     /// validated. An unknown key, a wrong type or a value out of range is an error naming it.
     pub fn with_overrides(base: &Params, overrides: &serde_json::Value) -> Result<Self> {
         let serde_json::Value::Object(changes) = overrides else {
-            return Err(Error::invalid("params", "must be an object of parameter names"));
+            return Err(Error::invalid(
+                "params",
+                "must be an object of parameter names",
+            ));
         };
         let mut merged = match serde_json::to_value(base) {
             Ok(serde_json::Value::Object(m)) => m,
@@ -351,7 +354,12 @@ pub fn proto_message() -> String {
         } else {
             ""
         };
-        out.push_str(&format!("  {label}{} {} = {};{empty}\n", f.proto, f.name, i + 1));
+        out.push_str(&format!(
+            "  {label}{} {} = {};{empty}\n",
+            f.proto,
+            f.name,
+            i + 1
+        ));
     }
     out.push_str("}\n");
     out
@@ -385,7 +393,12 @@ mod tests {
         for f in FIELDS {
             let Some(r) = f.range else { continue };
             assert!(f.check_number(f.name.into(), r.max).is_ok(), "{f:?}");
-            for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, r.max * 1.001 + 1e-9] {
+            for bad in [
+                f64::NAN,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                r.max * 1.001 + 1e-9,
+            ] {
                 let e = f.check_number(f.name.into(), bad).expect_err("refused");
                 assert!(e.to_string().contains(f.name), "{e}");
             }

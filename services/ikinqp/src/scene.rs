@@ -67,11 +67,10 @@ impl Obstacle {
                 format!("unknown kind {:?}; valid: \"box\"", self.kind),
             ));
         }
-        // `!(a <= x)` also catches NaN.
         if let Some(i) = self
             .center_m
             .iter()
-            .position(|v| !(v.abs() <= MAX_ABS_CENTER_M))
+            .position(|v| !v.is_finite() || v.abs() > MAX_ABS_CENTER_M)
         {
             return Err(Error::invalid(
                 format!("{}[{i}]", field("center_m")),
@@ -84,7 +83,7 @@ impl Obstacle {
         if let Some(i) = self
             .half_extents_m
             .iter()
-            .position(|v| !(*v > 0.0 && *v <= MAX_HALF_EXTENT_M))
+            .position(|v| !v.is_finite() || *v <= 0.0 || *v > MAX_HALF_EXTENT_M)
         {
             return Err(Error::invalid(
                 format!("{}[{i}]", field("half_extents_m")),

@@ -41,7 +41,10 @@ pub struct Journal {
 }
 
 fn sync_dir(path: &Path) -> std::io::Result<()> {
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     File::open(dir)?.sync_all()
 }
 
@@ -66,11 +69,9 @@ impl Journal {
                     Err(e) if i + 1 == n => {
                         tracing::warn!(path = %path.display(), error = %e, "ignoring a half-written last journal line");
                     }
-                    Err(e) => anyhow::bail!(
-                        "corrupt state file {} line {}: {e}",
-                        path.display(),
-                        i + 1
-                    ),
+                    Err(e) => {
+                        anyhow::bail!("corrupt state file {} line {}: {e}", path.display(), i + 1)
+                    }
                 }
             }
         }
@@ -162,8 +163,15 @@ mod tests {
         assert_eq!(worlds["a"], world(3));
         assert_eq!(worlds["b"], world(2));
         assert_eq!(j.lines(), 2, "compacted on open");
-        std::fs::write(&path, "garbage\n{\"world\":\"a\",\"version\":1,\"obstacles\":[]}\n").unwrap();
-        assert!(Journal::open(&path).is_err(), "a corrupt middle line is an error");
+        std::fs::write(
+            &path,
+            "garbage\n{\"world\":\"a\",\"version\":1,\"obstacles\":[]}\n",
+        )
+        .unwrap();
+        assert!(
+            Journal::open(&path).is_err(),
+            "a corrupt middle line is an error"
+        );
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -101,7 +101,9 @@ impl Registry {
         check_state(&path, &worlds)?;
         let mut per_identity = HashMap::new();
         for name in worlds.keys() {
-            *per_identity.entry(identity_of(name).to_owned()).or_insert(0) += 1;
+            *per_identity
+                .entry(identity_of(name).to_owned())
+                .or_insert(0) += 1;
         }
         Ok(Self {
             worlds,
@@ -338,9 +340,15 @@ mod tests {
         assert_eq!(e.code, ErrorCode::Unavailable as i32, "{e}");
         r.apply("alice.1", &upsert(red(0.1)), 4).unwrap(); // updating an existing one is fine
         r.apply("bob.1", &upsert(red(0.0)), 5).unwrap();
-        assert!(r.apply("carol.1", &upsert(red(0.0)), 6).is_err(), "total cap");
+        assert!(
+            r.apply("carol.1", &upsert(red(0.0)), 6).is_err(),
+            "total cap"
+        );
         let e = r.snapshot("nobody").unwrap_err();
-        assert!(!e.message.contains("alice") && !e.message.contains("bob"), "{e}");
+        assert!(
+            !e.message.contains("alice") && !e.message.contains("bob"),
+            "{e}"
+        );
     }
 
     /// A clock far ahead, or a state file at the end of the version space, never makes a
@@ -375,7 +383,10 @@ mod tests {
             u64::MAX
         );
         std::fs::write(&path, max).unwrap();
-        assert!(Registry::open(persisted(&path)).is_err(), "u64::MAX is refused");
+        assert!(
+            Registry::open(persisted(&path)).is_err(),
+            "u64::MAX is refused"
+        );
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -5,15 +5,17 @@
 //! never stall the registry. Nothing depends on a publication arriving: a corrector that
 //! missed one asks for the snapshot of the version a request names.
 
+use ikq_common::answer;
 use ikq_common::convert::invalid;
 use ikq_common::scene_auth::SceneKey;
-use ikq_common::{bounded_payload, reply_err, reply_ok};
 use ikq_proto::{Scene, SceneUpdate, keys};
 
 use crate::{Registry, now_us};
 
 /// Largest `SceneUpdate` payload (bytes): 256 obstacles fit in a fraction of it.
 pub const MAX_UPDATE_BYTES: usize = 1024 * 1024;
+/// Largest snapshot request (bytes): the message is empty.
+pub const MAX_SNAPSHOT_REQUEST_BYTES: usize = 1024;
 
 /// Serve every world until `stop` resolves; with a `key`, every scene sent is signed.
 pub async fn serve(
@@ -45,36 +47,32 @@ pub async fn serve(
         tokio::select! {
             q = updates.recv_async() => {
                 let Ok(query) = q else { break };
-                let Some(world) = keys::world_of(query.key_expr().as_str()) else {
-                    reply_err(&query, &invalid("world", "not a plain key chunk")).await;
-                    continue;
-                };
-                let result = bounded_payload(&query, MAX_UPDATE_BYTES)
-                    .and_then(|bytes| ikq_proto::decode::<SceneUpdate>("SceneUpdate", &bytes))
-                    .and_then(|u| registry.apply(world, &u, now_us()))
-                    .map(sign);
-                match result {
-                    Ok(scene) => {
-                        tracing::debug!(world, version = scene.version, n = scene.obstacles.len(), "scene updated");
-                        reply_ok(&query, &scene).await;
-                        publish(session, &scene).await;
-                    }
-                    Err(e) => {
-                        tracing::warn!(world, error = %e, "update refused");
-                        reply_err(&query, &e).await;
-                    }
+                let world = keys::world_of(query.key_expr().as_str());
+                let mut accepted = None;
+                let refused = answer(&query, MAX_UPDATE_BYTES, |bytes| {
+                    let world = world.ok_or_else(|| invalid("world", "not a plain key chunk"))?;
+                    let update = ikq_proto::decode::<SceneUpdate>("SceneUpdate", bytes)?;
+                    let scene = sign(registry.apply(world, &update, now_us())?);
+                    accepted = Some(scene.clone());
+                    Ok(scene)
+                })
+                .await;
+                if let Some(scene) = accepted {
+                    tracing::debug!(world = scene.world, version = scene.version, n = scene.obstacles.len(), "scene updated");
+                    publish(session, &scene).await;
+                }
+                if let Some(e) = refused {
+                    tracing::warn!(world, error = %e, "update refused");
                 }
             }
             q = snapshots.recv_async() => {
                 let Ok(query) = q else { break };
-                let result = match keys::world_of(query.key_expr().as_str()) {
+                let world = keys::world_of(query.key_expr().as_str());
+                answer(&query, MAX_SNAPSHOT_REQUEST_BYTES, |_| match world {
                     Some(world) => registry.snapshot(world).map(sign),
                     None => Err(invalid("world", "not a plain key chunk")),
-                };
-                match result {
-                    Ok(scene) => reply_ok(&query, &scene).await,
-                    Err(e) => reply_err(&query, &e).await,
-                }
+                })
+                .await;
             }
             () = &mut stop => break,
         }

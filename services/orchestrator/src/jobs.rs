@@ -136,7 +136,11 @@ fn random_lease_id() -> String {
 }
 
 /// Check a result against its job: the same episode and seed, and every number in range.
-pub fn check_result(spec: &JobSpec, e: &EpisodeResult, max_steps: u32) -> Result<(), ikq_proto::Error> {
+pub fn check_result(
+    spec: &JobSpec,
+    e: &EpisodeResult,
+    max_steps: u32,
+) -> Result<(), ikq_proto::Error> {
     if e.episode != spec.episode || e.seed != spec.seed {
         return Err(invalid(
             "episode",
@@ -167,7 +171,10 @@ pub fn check_result(spec: &JobSpec, e: &EpisodeResult, max_steps: u32) -> Result
         }
     };
     if e.steps == 0 {
-        return Err(invalid("episode.steps", "an episode has at least one step".into()));
+        return Err(invalid(
+            "episode.steps",
+            "an episode has at least one step".into(),
+        ));
     }
     at_most("steps", e.steps, max_steps)?;
     for (f, v) in [
@@ -218,7 +225,10 @@ pub fn check_result(spec: &JobSpec, e: &EpisodeResult, max_steps: u32) -> Result
         ("min_distance_pair", &e.min_distance_pair),
     ] {
         if v.len() > 256 {
-            return Err(invalid(&format!("episode.{f}"), format!("{} characters is too long", v.len())));
+            return Err(invalid(
+                &format!("episode.{f}"),
+                format!("{} characters is too long", v.len()),
+            ));
         }
     }
     Ok(())
@@ -334,7 +344,12 @@ impl JobTable {
     }
 
     /// The job `job_id` if `lease_id` and `worker` are its current lease holder's.
-    fn held(&mut self, job_id: &str, lease_id: &str, worker: &str) -> Result<usize, ikq_proto::Error> {
+    fn held(
+        &mut self,
+        job_id: &str,
+        lease_id: &str,
+        worker: &str,
+    ) -> Result<usize, ikq_proto::Error> {
         let i = *self
             .index
             .get(job_id)
@@ -395,7 +410,9 @@ impl JobTable {
                 });
             }
             self.refused += 1;
-            return Err(unknown_lease(format!("job {job_id:?} was counted from another lease")));
+            return Err(unknown_lease(format!(
+                "job {job_id:?} was counted from another lease"
+            )));
         }
         let i = self.held(job_id, lease_id, worker)?;
         let Some(episode) = episode else {
@@ -422,7 +439,10 @@ impl JobTable {
     /// Why the current holder's result for its job cannot count (a missing episode, another
     /// episode, a number out of range); `Ok` when it can, or when `res` is not from the job's
     /// holder at all (then [`JobTable::complete`] refuses it).
-    pub fn holder_result_problem(&self, res: &ikq_proto::JobResult) -> Result<(), ikq_proto::Error> {
+    pub fn holder_result_problem(
+        &self,
+        res: &ikq_proto::JobResult,
+    ) -> Result<(), ikq_proto::Error> {
         let Some(&i) = self.index.get(&res.job_id) else {
             return Ok(());
         };
@@ -468,7 +488,10 @@ impl JobTable {
     /// the recorded worker under the recorded lease id.
     pub fn replay(&mut self, r: &ikq_proto::JobResult) -> Result<(), ikq_proto::Error> {
         let Some(&i) = self.index.get(&r.job_id) else {
-            return Err(invalid("job_id", format!("no job {:?} in this run", r.job_id)));
+            return Err(invalid(
+                "job_id",
+                format!("no job {:?} in this run", r.job_id),
+            ));
         };
         if matches!(self.jobs[i].state, State::Done { .. } | State::Failed) {
             return Ok(());
@@ -482,7 +505,8 @@ impl JobTable {
             self.complete(&r.lease_id, &r.job_id, &r.worker_id, r.episode.clone())
                 .map(|_| ())
         } else {
-            self.fail(&r.lease_id, &r.job_id, &r.worker_id, &r.error).map(|_| ())
+            self.fail(&r.lease_id, &r.job_id, &r.worker_id, &r.error)
+                .map(|_| ())
         }
     }
 }
@@ -546,14 +570,26 @@ mod tests {
         assert!(matches!(t.lease("b", t0), Grant::Wait(_)));
         let b = leased(t.lease("b", t0 + Duration::from_secs(11)));
         assert_eq!(t.expired, 1);
-        assert!(t.renew(&a.lease_id, "a", t0 + Duration::from_secs(11)).is_err());
+        assert!(
+            t.renew(&a.lease_id, "a", t0 + Duration::from_secs(11))
+                .is_err()
+        );
         let job = job_of(&a);
         let late = t.complete(&a.lease_id, &job, "a", Some(result_for(&a)));
         assert_eq!(late.unwrap_err().code, ErrorCode::UnknownLease as i32);
-        assert!(t.complete(&b.lease_id, &job, "b", Some(result_for(&b))).unwrap().accepted);
-        let again = t.complete(&b.lease_id, &job, "b", Some(result_for(&b))).unwrap();
+        assert!(
+            t.complete(&b.lease_id, &job, "b", Some(result_for(&b)))
+                .unwrap()
+                .accepted
+        );
+        let again = t
+            .complete(&b.lease_id, &job, "b", Some(result_for(&b)))
+            .unwrap();
         assert!(again.duplicate, "the holder's retry is a duplicate");
-        assert!(t.complete(&a.lease_id, &job, "a", Some(result_for(&a))).is_err());
+        assert!(
+            t.complete(&a.lease_id, &job, "a", Some(result_for(&a)))
+                .is_err()
+        );
         assert_eq!((t.done(), t.results().len(), t.duplicates), (1, 1, 1));
         assert_eq!(t.lease("c", t0), Grant::Finished);
     }
@@ -564,7 +600,8 @@ mod tests {
         let mut t = table(1, 10);
         let a = leased(t.lease("a", t0));
         assert!(t.renew(&a.lease_id, "mallory", t0).is_err());
-        t.renew(&a.lease_id, "a", t0 + Duration::from_secs(8)).unwrap();
+        t.renew(&a.lease_id, "a", t0 + Duration::from_secs(8))
+            .unwrap();
         assert!(matches!(
             t.lease("b", t0 + Duration::from_secs(15)),
             Grant::Wait(_)
@@ -583,33 +620,82 @@ mod tests {
             steps: 5,
             ..Default::default()
         };
-        assert!(t.complete("r-1", "j1", "mallory", Some(forged.clone())).is_err(), "never leased");
+        assert!(
+            t.complete("r-1", "j1", "mallory", Some(forged.clone()))
+                .is_err(),
+            "never leased"
+        );
         let a = leased(t.lease("a", t0));
         assert_eq!(a.lease_id.len(), 32, "128 random bits");
         let b = leased(t.lease("b", t0));
         assert_ne!(a.lease_id, b.lease_id);
         let ja = job_of(&a);
-        assert!(t.complete(&a.lease_id, &ja, "mallory", Some(result_for(&a))).is_err(), "other worker");
-        assert!(t.complete(&b.lease_id, &ja, "b", Some(result_for(&a))).is_err(), "other lease");
-        assert!(t.complete(&a.lease_id, "nope", "a", Some(result_for(&a))).is_err());
+        assert!(
+            t.complete(&a.lease_id, &ja, "mallory", Some(result_for(&a)))
+                .is_err(),
+            "other worker"
+        );
+        assert!(
+            t.complete(&b.lease_id, &ja, "b", Some(result_for(&a)))
+                .is_err(),
+            "other lease"
+        );
+        assert!(
+            t.complete(&a.lease_id, "nope", "a", Some(result_for(&a)))
+                .is_err()
+        );
         assert!(t.complete(&a.lease_id, &ja, "a", None).is_err());
         let mut wrong = result_for(&b);
-        assert!(t.complete(&a.lease_id, &ja, "a", Some(wrong.clone())).is_err(), "other episode");
+        assert!(
+            t.complete(&a.lease_id, &ja, "a", Some(wrong.clone()))
+                .is_err(),
+            "other episode"
+        );
         for bad in [
-            EpisodeResult { min_distance_m: f64::NAN, ..result_for(&a) },
-            EpisodeResult { uncorrected_steps: 999, ..result_for(&a) },
-            EpisodeResult { steps: 0, ..result_for(&a) },
-            EpisodeResult { corrector_latency_ms: vec![1.0; 3], corrector_calls: 2, ..result_for(&a) },
-            EpisodeResult { wall_s: f64::INFINITY, ..result_for(&a) },
-            EpisodeResult { first_contact: "x".repeat(300), ..result_for(&a) },
-            EpisodeResult { collided: true, first_contact_time_s: f64::NAN, ..result_for(&a) },
+            EpisodeResult {
+                min_distance_m: f64::NAN,
+                ..result_for(&a)
+            },
+            EpisodeResult {
+                uncorrected_steps: 999,
+                ..result_for(&a)
+            },
+            EpisodeResult {
+                steps: 0,
+                ..result_for(&a)
+            },
+            EpisodeResult {
+                corrector_latency_ms: vec![1.0; 3],
+                corrector_calls: 2,
+                ..result_for(&a)
+            },
+            EpisodeResult {
+                wall_s: f64::INFINITY,
+                ..result_for(&a)
+            },
+            EpisodeResult {
+                first_contact: "x".repeat(300),
+                ..result_for(&a)
+            },
+            EpisodeResult {
+                collided: true,
+                first_contact_time_s: f64::NAN,
+                ..result_for(&a)
+            },
         ] {
             let e = t.complete(&a.lease_id, &ja, "a", Some(bad)).unwrap_err();
             assert_eq!(e.code, ErrorCode::InvalidArgument as i32, "{e}");
         }
         // NaN is "no contact" for an episode without one.
-        wrong = EpisodeResult { first_contact_time_s: f64::NAN, ..result_for(&a) };
-        assert!(t.complete(&a.lease_id, &ja, "a", Some(wrong)).unwrap().accepted);
+        wrong = EpisodeResult {
+            first_contact_time_s: f64::NAN,
+            ..result_for(&a)
+        };
+        assert!(
+            t.complete(&a.lease_id, &ja, "a", Some(wrong))
+                .unwrap()
+                .accepted
+        );
         assert_eq!(t.done(), 1);
         assert!(t.refused >= 3);
     }
@@ -630,11 +716,16 @@ mod tests {
     fn errors_retry_the_job_then_record_it_failed() {
         let t0 = Instant::now();
         let mut t = table(2, 10);
-        assert!(t.fail("x", "j0", "mallory", "boom").is_err(), "not the holder");
+        assert!(
+            t.fail("x", "j0", "mallory", "boom").is_err(),
+            "not the holder"
+        );
         for attempt in 1..=3 {
             let l = leased(t.lease("a", t0));
             assert_eq!(job_of(&l), "j0");
-            let got = t.fail(&l.lease_id, "j0", "a", "the scenario is invalid").unwrap();
+            let got = t
+                .fail(&l.lease_id, "j0", "a", "the scenario is invalid")
+                .unwrap();
             if attempt < 3 {
                 assert_eq!(got, Attempt::Retry(attempt + 1));
             } else {
@@ -644,7 +735,8 @@ mod tests {
         assert_eq!(t.failures().len(), 1);
         let l = leased(t.lease("a", t0));
         assert_eq!(job_of(&l), "j1", "the run goes on");
-        t.complete(&l.lease_id, "j1", "a", Some(result_for(&l))).unwrap();
+        t.complete(&l.lease_id, "j1", "a", Some(result_for(&l)))
+            .unwrap();
         assert!(t.is_finished());
         assert_eq!(t.results().len(), 1);
     }

@@ -49,8 +49,8 @@ impl Journal {
     pub fn open(dir: &Path) -> Result<(Self, Vec<JobResult>)> {
         let path = dir.join(FILE);
         let existing = if path.exists() {
-            let bytes = std::fs::read(&path)
-                .with_context(|| format!("cannot read {}", path.display()))?;
+            let bytes =
+                std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
             let (records, complete) = records(&bytes)?;
             if complete < bytes.len() {
                 tracing::warn!(
@@ -80,7 +80,8 @@ impl Journal {
 
     /// Append one record and make it durable.
     pub fn append(&mut self, record: &JobResult) -> std::io::Result<()> {
-        self.file.write_all(&record.encode_length_delimited_to_vec())?;
+        self.file
+            .write_all(&record.encode_length_delimited_to_vec())?;
         self.file.sync_data()
     }
 
@@ -130,7 +131,10 @@ mod tests {
         }
         // A crash in the middle of the third append.
         let third = record("c").encode_length_delimited_to_vec();
-        let mut f = OpenOptions::new().append(true).open(dir.join(FILE)).unwrap();
+        let mut f = OpenOptions::new()
+            .append(true)
+            .open(dir.join(FILE))
+            .unwrap();
         f.write_all(&third[..third.len() - 2]).unwrap();
         drop(f);
         let (mut j, old) = Journal::open(&dir).unwrap();

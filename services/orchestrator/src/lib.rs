@@ -59,7 +59,10 @@ impl Config {
             );
         }
         if !(1..=100).contains(&self.max_attempts) {
-            anyhow::bail!("max_attempts must be in [1, 100], got {}", self.max_attempts);
+            anyhow::bail!(
+                "max_attempts must be in [1, 100], got {}",
+                self.max_attempts
+            );
         }
         Ok(())
     }
@@ -81,13 +84,20 @@ impl RunManifest {
     pub const FILE: &str = "run.json";
 
     pub fn write(&self, dir: &std::path::Path) -> anyhow::Result<()> {
-        report::write_atomic(&dir.join(Self::FILE), &(serde_json::to_string_pretty(self)? + "\n"))
+        report::write_atomic(
+            &dir.join(Self::FILE),
+            &(serde_json::to_string_pretty(self)? + "\n"),
+        )
     }
 
     pub fn read(dir: &std::path::Path) -> anyhow::Result<Self> {
         let path = dir.join(Self::FILE);
-        let text = std::fs::read_to_string(&path)
-            .map_err(|e| anyhow::anyhow!("cannot read {}: {e} (is it a run directory?)", path.display()))?;
+        let text = std::fs::read_to_string(&path).map_err(|e| {
+            anyhow::anyhow!(
+                "cannot read {}: {e} (is it a run directory?)",
+                path.display()
+            )
+        })?;
         serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("invalid {}: {e}", path.display()))
     }
 }

@@ -10,12 +10,12 @@ use ikq_common::{ZenohArgs, init_logging, load_config, shutdown_signal};
 use ikq_orchestrator::experiment::Experiment;
 use ikq_orchestrator::jobs::{JobTable, Limits};
 use ikq_orchestrator::journal::{self, Journal, check_same_experiment};
-use ikq_orchestrator::{RunManifest, jobs_digest};
 use ikq_orchestrator::launch::{
     Launch, Programs, child_zenoh_flags, free_port, wait_alive, wait_tokens,
 };
 use ikq_orchestrator::serve::{End, serve};
 use ikq_orchestrator::{Config, report, utc_stamp};
+use ikq_orchestrator::{RunManifest, jobs_digest};
 
 /// Runs experiments: hands episode jobs to workers as leases, counts each result exactly
 /// once, and writes summary.json, episodes.csv and a Table I-shaped table.md.

@@ -7,7 +7,7 @@
 
 use std::time::{Duration, Instant};
 
-use ikq_common::{bounded_payload, reply_err, reply_ok};
+use ikq_common::answer;
 use ikq_proto::{
     JobResult, LeaseReply, LeaseRequest, NoJob, RenewReply, RenewRequest, ResultAck, keys,
     lease_reply,
@@ -46,13 +46,21 @@ fn progress(total: usize, show: bool) -> indicatif::ProgressBar {
 }
 
 /// A lease request.
-pub fn on_lease(table: &mut JobTable, bytes: &[u8], now: Instant) -> Result<LeaseReply, ikq_proto::Error> {
+pub fn on_lease(
+    table: &mut JobTable,
+    bytes: &[u8],
+    now: Instant,
+) -> Result<LeaseReply, ikq_proto::Error> {
     let req = ikq_proto::decode::<LeaseRequest>("LeaseRequest", bytes)?;
     keys::check_chunk("worker id", &req.worker_id)
         .map_err(|e| ikq_common::convert::invalid("worker_id", e.to_string()))?;
     let outcome = match table.lease(&req.worker_id, now) {
         Grant::Lease(l) => {
-            tracing::debug!(worker = req.worker_id, job = l.job.as_ref().map(|j| j.job_id.as_str()), "leased");
+            tracing::debug!(
+                worker = req.worker_id,
+                job = l.job.as_ref().map(|j| j.job_id.as_str()),
+                "leased"
+            );
             lease_reply::Outcome::Lease(*l)
         }
         Grant::Wait(d) => lease_reply::Outcome::NoJob(NoJob {
@@ -70,7 +78,11 @@ pub fn on_lease(table: &mut JobTable, bytes: &[u8], now: Instant) -> Result<Leas
 }
 
 /// A renewal.
-pub fn on_renew(table: &mut JobTable, bytes: &[u8], now: Instant) -> Result<RenewReply, ikq_proto::Error> {
+pub fn on_renew(
+    table: &mut JobTable,
+    bytes: &[u8],
+    now: Instant,
+) -> Result<RenewReply, ikq_proto::Error> {
     let req = ikq_proto::decode::<RenewRequest>("RenewRequest", bytes)?;
     let d = table.renew(&req.lease_id, &req.worker_id, now)?;
     Ok(RenewReply {
@@ -105,7 +117,12 @@ pub fn on_result(
             episode: None,
             ..res
         };
-        table.fail(&failed.lease_id, &failed.job_id, &failed.worker_id, &failed.error)?;
+        table.fail(
+            &failed.lease_id,
+            &failed.job_id,
+            &failed.worker_id,
+            &failed.error,
+        )?;
         persist(journal, &failed)?;
         tracing::warn!(job = failed.job_id, worker = failed.worker_id, error = %problem, "an invalid result counts as a failed attempt");
         return Err(problem);
@@ -114,15 +131,31 @@ pub fn on_result(
         let attempt = table.fail(&res.lease_id, &res.job_id, &res.worker_id, &res.error)?;
         persist(journal, &res)?;
         match attempt {
-            Attempt::Retry(n) => tracing::warn!(job = res.job_id, worker = res.worker_id, error = res.error, attempt = n, "a job failed; it runs again"),
-            Attempt::GivenUp => tracing::error!(job = res.job_id, worker = res.worker_id, error = res.error, "a job failed on every attempt; recorded as failed"),
+            Attempt::Retry(n) => tracing::warn!(
+                job = res.job_id,
+                worker = res.worker_id,
+                error = res.error,
+                attempt = n,
+                "a job failed; it runs again"
+            ),
+            Attempt::GivenUp => tracing::error!(
+                job = res.job_id,
+                worker = res.worker_id,
+                error = res.error,
+                "a job failed on every attempt; recorded as failed"
+            ),
         }
         return Ok(ResultAck {
             accepted: true,
             duplicate: false,
         });
     }
-    let ack = table.complete(&res.lease_id, &res.job_id, &res.worker_id, res.episode.clone())?;
+    let ack = table.complete(
+        &res.lease_id,
+        &res.job_id,
+        &res.worker_id,
+        res.episode.clone(),
+    )?;
     if ack.accepted {
         if let Err(e) = persist(journal, &res) {
             // Not durable, so not counted: a later retry of the worker counts it.
@@ -131,7 +164,11 @@ pub fn on_result(
         }
         tracing::debug!(job = res.job_id, worker = res.worker_id, "result counted");
     } else {
-        tracing::info!(job = res.job_id, worker = res.worker_id, "duplicate result ignored");
+        tracing::info!(
+            job = res.job_id,
+            worker = res.worker_id,
+            "duplicate result ignored"
+        );
     }
     Ok(ack)
 }
@@ -165,7 +202,12 @@ pub async fn serve(
     let bar = progress(table.total(), show_progress);
     bar.set_prefix(run.to_owned());
     bar.set_position(table.done() as u64);
-    tracing::info!(run, jobs = table.total(), done = table.done(), "orchestrator serving");
+    tracing::info!(
+        run,
+        jobs = table.total(),
+        done = table.done(),
+        "orchestrator serving"
+    );
     let mut finished_at: Option<Instant> = table.is_finished().then(Instant::now);
     tokio::pin!(stop);
     let mut tick = tokio::time::interval(Duration::from_millis(200));
@@ -176,32 +218,16 @@ pub async fn serve(
         tokio::select! {
             q = leases.recv_async() => {
                 let Ok(query) = q else { break };
-                let result = bounded_payload(&query, MAX_SMALL_BYTES)
-                    .and_then(|b| on_lease(table, &b, Instant::now()));
-                match result {
-                    Ok(reply) => reply_ok(&query, &reply).await,
-                    Err(e) => reply_err(&query, &e).await,
-                }
+                answer(&query, MAX_SMALL_BYTES, |b| on_lease(table, b, Instant::now())).await;
             }
             q = renewals.recv_async() => {
                 let Ok(query) = q else { break };
-                let result = bounded_payload(&query, MAX_SMALL_BYTES)
-                    .and_then(|b| on_renew(table, &b, Instant::now()));
-                match result {
-                    Ok(reply) => reply_ok(&query, &reply).await,
-                    Err(e) => reply_err(&query, &e).await,
-                }
+                answer(&query, MAX_SMALL_BYTES, |b| on_renew(table, b, Instant::now())).await;
             }
             q = results.recv_async() => {
                 let Ok(query) = q else { break };
-                let result = bounded_payload(&query, MAX_RESULT_BYTES)
-                    .and_then(|b| on_result(table, journal, &b));
-                match result {
-                    Ok(ack) => reply_ok(&query, &ack).await,
-                    Err(e) => {
-                        tracing::warn!(error = %e, "result refused");
-                        reply_err(&query, &e).await;
-                    }
+                if let Some(e) = answer(&query, MAX_RESULT_BYTES, |b| on_result(table, journal, b)).await {
+                    tracing::warn!(error = %e, "result refused");
                 }
                 let (collisions, successes) = table.results().iter().fold((0, 0), |(c, s), r| {
                     (c + usize::from(r.episode.collided), s + usize::from(r.episode.success))
@@ -302,7 +328,11 @@ mod tests {
             lease_id: l.lease_id.clone(),
             ..good
         };
-        assert!(on_result(&mut t, &mut journal, &good.encode_to_vec()).unwrap().accepted);
+        assert!(
+            on_result(&mut t, &mut journal, &good.encode_to_vec())
+                .unwrap()
+                .accepted
+        );
         drop(journal);
         let (_, kept) = Journal::open(&dir).unwrap();
         assert_eq!(kept.len(), 2);

@@ -95,7 +95,9 @@ impl Problem {
         let o = &self.objective;
         let b = &self.bounds;
         o.h_diag.iter().chain(o.c.iter()).all(|v| v.is_finite())
-            && (0..DOF).all(|i| b.lower[i].is_finite() && b.upper[i].is_finite() && b.lower[i] <= b.upper[i])
+            && (0..DOF).all(|i| {
+                b.lower[i].is_finite() && b.upper[i].is_finite() && b.lower[i] <= b.upper[i]
+            })
             && self
                 .rows
                 .iter()

@@ -119,9 +119,17 @@ mod tests {
     /// clamp (kp = 1e-300) is refused, naming the field.
     #[test]
     fn absurd_controllers_are_refused_not_computed() {
-        for (kp, ratio) in [(1e80, 0.25), (f64::INFINITY, 0.25), (50.0, 1e300), (1e-300, 0.25)] {
+        for (kp, ratio) in [
+            (1e80, 0.25),
+            (f64::INFINITY, 0.25),
+            (50.0, 1e300),
+            (1e-300, 0.25),
+        ] {
             let e = ControllerReach::new(kp, ratio, 0.05, 0.05).expect_err("refused");
-            assert!(matches!(&e, Error::Invalid { field, .. } if field == "params.controller_kp"), "{e}");
+            assert!(
+                matches!(&e, Error::Invalid { field, .. } if field == "params.controller_kp"),
+                "{e}"
+            );
         }
     }
 }
