@@ -336,6 +336,19 @@ def test_sec2_the_watchdog_withdraws_the_token_and_sigterm_always_stops(system, 
     system.procs.pop("corrector")
 
 
+def baseline_run(system, tmp_path, run: str, episodes: int):
+    """Registry, corrector and `ikq-orchestrator serve` for a short far-away baseline run;
+    returns the experiment file and the output directory (no worker yet)."""
+    exp = write_experiment(
+        tmp_path / "e.toml", name=run, episodes=episodes, modes=["baseline"], scenarios=["far-away"]
+    )
+    system.registry()
+    system.corrector()
+    out = tmp_path / "out"
+    system.orchestrator(exp, run, out)
+    return exp, out
+
+
 def read_rows(out):
     with (out / "episodes.csv").open() as f:
         return list(csv.DictReader(f))
@@ -345,13 +358,7 @@ def test_sec9_only_lease_holders_count_and_an_error_fails_one_job_not_the_run(sy
     """Results for jobs never leased used to be counted, one forged error ended the whole run,
     and renewals ignored the worker."""
     s = system.session
-    exp = write_experiment(
-        tmp_path / "e.toml", name="sec9", episodes=2, modes=["baseline"], scenarios=["far-away"]
-    )
-    system.registry()
-    system.corrector()
-    out = tmp_path / "out"
-    system.orchestrator(exp, "sec9", out)
+    _, out = baseline_run(system, tmp_path, "sec9", episodes=2)
 
     def ask(key, msg, reply_type):
         return query(s, key, msg.SerializeToString(), reply_type, 5.0)
@@ -433,13 +440,7 @@ def journal_records(path) -> int:
 def test_rel1_a_killed_orchestrator_resumes_its_run_with_nothing_lost(system, tmp_path):
     """Results lived in memory only: kill -9 lost everything counted so far and the output
     directory then refused reuse."""
-    exp = write_experiment(
-        tmp_path / "e.toml", name="rel1", episodes=4, modes=["baseline"], scenarios=["far-away"]
-    )
-    system.registry()
-    system.corrector()
-    out = tmp_path / "out"
-    system.orchestrator(exp, "rel1", out)
+    exp, out = baseline_run(system, tmp_path, "rel1", episodes=4)
     system.worker("w1", "rel1")
     system.worker("w2", "rel1")
     journal = out / "journal.binpb"
