@@ -1,17 +1,16 @@
 //! One correction: reference, the 10-step QP rollout, exact verification of every point,
 //! shrink-or-truncate, and the failsafe.
 
-use nalgebra::Isometry3;
 use serde::Serialize;
 
 use crate::JointVector;
+use crate::clearance::Clearance;
 use crate::error::{Error, Result};
-use crate::geometry::{self, BoxShape, Capsule};
-use crate::kinematics::forward;
+use crate::geometry::BoxShape;
 use crate::model::RobotModel;
 use crate::params::Params;
 use crate::params::TrackingModel;
-use crate::qp::limits::collision::{self, Pair};
+use crate::qp::limits::collision;
 use crate::qp::limits::controller_reach::ControllerReach;
 use crate::qp::limits::{joint_position, joint_velocity};
 use crate::qp::solve::{Method, solve};
@@ -95,18 +94,6 @@ pub struct Correction {
     pub held_steps: u32,
 }
 
-/// Robot-vs-world clearance at one configuration.
-#[derive(Debug, Clone)]
-pub struct Clearance {
-    pub frames: Vec<Isometry3<f64>>,
-    /// Exact minimum signed distance over every checked pair.
-    pub min_distance_m: f64,
-    /// (shape index, other) of the minimum; other = Err(box index) for world boxes.
-    pub min_pair: Option<(usize, std::result::Result<usize, usize>)>,
-    /// Pairs closer than the influence distance, for the collision rows.
-    pub close: Vec<Pair>,
-}
-
 /// One step's inputs: the configuration q with its clearance, the previous step's velocity, the
 /// reference (q_ref, qd_ref) at the end of the step, and whether the correction is a failsafe.
 #[derive(Debug, Clone, Copy)]
@@ -127,12 +114,7 @@ pub struct Step<'a> {
 /// The corrector: a robot model plus the algorithm.
 #[derive(Debug, Clone)]
 pub struct Corrector {
-    model: RobotModel,
-}
-
-enum Other<'a> {
-    Shape(usize, &'a Capsule),
-    World(usize, &'a BoxShape),
+    pub(crate) model: RobotModel,
 }
 
 impl Corrector {
@@ -167,135 +149,7 @@ impl Corrector {
         Params::for_controller(&self.model.controller)
     }
 
-    /// World-frame collision capsules of every robot shape at `frames`.
-    pub fn world_shapes(&self, frames: &[Isometry3<f64>]) -> Vec<Capsule> {
-        self.model
-            .shapes
-            .iter()
-            .map(|s| s.capsule.transformed(&frames[s.link]))
-            .collect()
-    }
-
-    /// Exact clearance at q against the fixed environment plus `obstacles`.
-    pub fn clearance(
-        &self,
-        q: &JointVector,
-        obstacles: &[BoxShape],
-        influence_m: f64,
-    ) -> Clearance {
-        let frames = forward(&self.model, q);
-        let shapes = self.world_shapes(&frames);
-        let spheres: Vec<_> = shapes.iter().map(Capsule::bounding_sphere).collect();
-        let world: Vec<&BoxShape> = self.model.environment.iter().chain(obstacles).collect();
-        let world_spheres: Vec<_> = world.iter().map(|b| b.bounding_sphere()).collect();
-
-        // Candidate pairs with a cheap lower bound on their distance.
-        let mut candidates: Vec<(f64, usize, Other)> = Vec::new();
-        for (i, s) in self.model.shapes.iter().enumerate() {
-            if s.link == 0 {
-                continue; // the fixed base sits on its mount
-            }
-            for (w, b) in world.iter().enumerate() {
-                let bound = geometry::sphere_lower_bound(spheres[i], world_spheres[w])
-                    .max(geometry::capsule_box_lower_bound(&shapes[i], b));
-                candidates.push((bound, i, Other::World(w, b)));
-            }
-        }
-        for &(i, j) in &self.model.self_pairs {
-            candidates.push((
-                geometry::sphere_lower_bound(spheres[i], spheres[j]),
-                i,
-                Other::Shape(j, &shapes[j]),
-            ));
-        }
-        candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
-
-        let mut best = f64::INFINITY;
-        let mut min_pair = None;
-        let mut close = Vec::new();
-        for (bound, i, other) in &candidates {
-            if *bound >= influence_m && *bound >= best {
-                break; // sorted: no later pair can be close or closer
-            }
-            let prediction = influence_m.max(best.min(1e3));
-            let (prox, link2, key) = match other {
-                Other::World(w, b) => (
-                    geometry::capsule_box(&shapes[*i], b, prediction),
-                    None,
-                    Err(*w),
-                ),
-                Other::Shape(j, c) => (
-                    geometry::capsule_capsule(&shapes[*i], c, prediction),
-                    Some(self.model.shapes[*j].link),
-                    Ok(*j),
-                ),
-            };
-            let Some(prox) = prox else { continue };
-            if prox.distance_m < best {
-                best = prox.distance_m;
-                min_pair = Some((*i, key));
-            }
-            if prox.distance_m < influence_m {
-                close.push(Pair {
-                    link1: self.model.shapes[*i].link,
-                    link2,
-                    proximity: prox,
-                });
-            }
-        }
-        Clearance {
-            frames,
-            min_distance_m: best,
-            min_pair,
-            close,
-        }
-    }
-
-    /// Human-readable name of a clearance's closest pair, e.g. `eef|table`.
-    pub fn pair_name(
-        &self,
-        pair: Option<(usize, std::result::Result<usize, usize>)>,
-        obstacles: &[BoxShape],
-    ) -> String {
-        let Some((i, other)) = pair else {
-            return String::new();
-        };
-        let link = |s: usize| self.model.link_names[self.model.shapes[s].link].clone();
-        let other = match other {
-            Ok(j) => link(j),
-            Err(w) => self
-                .model
-                .environment
-                .iter()
-                .chain(obstacles)
-                .nth(w)
-                .map(|b| b.id.clone())
-                .unwrap_or_default(),
-        };
-        format!("{}|{}", link(i), other)
-    }
-
-    fn choose_failsafe(&self, req: &Request, frames: &[Isometry3<f64>]) -> (JointVector, Target) {
-        let buffer = req.params.buffer_m;
-        if let Some(q) = req.q_last_safe
-            && self.within_limits(&q, 0.0)
-            && self.clearance(&q, &req.obstacles, buffer).min_distance_m >= buffer
-        {
-            return (q, Target::LastSafe);
-        }
-        let f = &self.model.failsafe;
-        let y = frames[self.model.eef_link()].translation.vector.y - f.table_center_y_m;
-        let third = f.table_width_m / 6.0;
-        if y > third {
-            (f.left, Target::PresetLeft)
-        } else if y < -third {
-            (f.right, Target::PresetRight)
-        } else {
-            (f.center, Target::PresetCenter)
-        }
-    }
-
-    fn within_limits(&self, q: &JointVector, tol: f64) -> bool {
+    pub(crate) fn within_limits(&self, q: &JointVector, tol: f64) -> bool {
         let (lo, hi) = (self.model.lower_rad(), self.model.upper_rad());
         (0..q.len()).all(|i| q[i] >= lo[i] - tol && q[i] <= hi[i] + tol)
     }

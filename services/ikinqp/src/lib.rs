@@ -7,12 +7,15 @@
 //! minimum distance. No I/O, no clocks: numbers in, numbers out.
 //!
 //! Layout: [`model`] (robot from URDF + scene JSON), [`kinematics`] (FK, point Jacobians),
-//! [`geometry`] (shapes and exact distances), [`scene`] (obstacles), [`reference`] (spline),
-//! [`qp`] (objective + one file per limit + solve), [`correct`] (rollout, verification,
-//! failsafe), [`params`].
+//! [`geometry`] (shapes and exact distances), [`clearance`] (the robot's exact clearance at a
+//! configuration), [`scene`] (obstacles), [`reference`] (spline), [`qp`] (objective + one file
+//! per limit + solve), [`correct`] (rollout and exact verification), [`failsafe`] (its target),
+//! [`params`] (the one parameter list).
 
+pub mod clearance;
 pub mod correct;
 pub mod error;
+pub mod failsafe;
 pub mod geometry;
 pub mod kinematics;
 pub mod model;

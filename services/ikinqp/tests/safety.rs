@@ -1,6 +1,7 @@
 //! Safety properties of the corrector, tied to the requirements in docs/safety.md.
 
-use ikinqp::correct::{Clearance, Step};
+use ikinqp::clearance::Clearance;
+use ikinqp::correct::Step;
 use ikinqp::geometry::{self, BoxShape};
 use ikinqp::kinematics::forward;
 use ikinqp::model::box_pose;

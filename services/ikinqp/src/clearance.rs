@@ -1,0 +1,145 @@
+//! Exact clearance of the robot at one configuration: every moving capsule against the fixed
+//! environment and the request's boxes, and the checked self pairs. Pairs are sorted by a cheap
+//! lower bound (bounding spheres; face slabs for boxes), and exact distances are computed only
+//! for pairs that may be within the influence distance or closer than the best so far.
+
+use nalgebra::Isometry3;
+
+use crate::JointVector;
+use crate::correct::Corrector;
+use crate::geometry::{self, BoxShape, Capsule};
+use crate::kinematics::forward;
+use crate::qp::limits::collision::Pair;
+
+/// What a robot shape's closest pair is against.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PairOther {
+    /// Another robot shape (a self-collision pair), by shape index.
+    Shape(usize),
+    /// A world box: the model's environment first, then the request's obstacles.
+    World(usize),
+}
+
+/// Robot-vs-world clearance at one configuration.
+#[derive(Debug, Clone)]
+pub struct Clearance {
+    pub frames: Vec<Isometry3<f64>>,
+    /// Exact minimum signed distance over every checked pair.
+    pub min_distance_m: f64,
+    /// The pair that set the minimum: a robot shape's index and what it is closest to.
+    pub min_pair: Option<(usize, PairOther)>,
+    /// Pairs closer than the influence distance, for the collision rows.
+    pub close: Vec<Pair>,
+}
+
+/// A candidate pair's other side, with its shape.
+enum Other<'a> {
+    Shape(usize, &'a Capsule),
+    World(usize, &'a BoxShape),
+}
+
+impl Corrector {
+    /// World-frame collision capsules of every robot shape at `frames`.
+    pub fn world_shapes(&self, frames: &[Isometry3<f64>]) -> Vec<Capsule> {
+        self.model
+            .shapes
+            .iter()
+            .map(|s| s.capsule.transformed(&frames[s.link]))
+            .collect()
+    }
+
+    /// Exact clearance at q against the fixed environment plus `obstacles`.
+    pub fn clearance(
+        &self,
+        q: &JointVector,
+        obstacles: &[BoxShape],
+        influence_m: f64,
+    ) -> Clearance {
+        let frames = forward(&self.model, q);
+        let shapes = self.world_shapes(&frames);
+        let spheres: Vec<_> = shapes.iter().map(Capsule::bounding_sphere).collect();
+        let world: Vec<&BoxShape> = self.model.environment.iter().chain(obstacles).collect();
+        let world_spheres: Vec<_> = world.iter().map(|b| b.bounding_sphere()).collect();
+
+        // Candidate pairs with a cheap lower bound on their distance.
+        let mut candidates: Vec<(f64, usize, Other)> = Vec::new();
+        for (i, s) in self.model.shapes.iter().enumerate() {
+            if s.link == 0 {
+                continue; // the fixed base sits on its mount
+            }
+            for (w, b) in world.iter().enumerate() {
+                let bound = geometry::sphere_lower_bound(spheres[i], world_spheres[w])
+                    .max(geometry::capsule_box_lower_bound(&shapes[i], b));
+                candidates.push((bound, i, Other::World(w, b)));
+            }
+        }
+        for &(i, j) in &self.model.self_pairs {
+            candidates.push((
+                geometry::sphere_lower_bound(spheres[i], spheres[j]),
+                i,
+                Other::Shape(j, &shapes[j]),
+            ));
+        }
+        candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
+
+        let mut best = f64::INFINITY;
+        let mut min_pair = None;
+        let mut close = Vec::new();
+        for (bound, i, other) in &candidates {
+            if *bound >= influence_m && *bound >= best {
+                break; // sorted: no later pair can be close or closer
+            }
+            let prediction = influence_m.max(best.min(1e3));
+            let (prox, link2, key) = match other {
+                Other::World(w, b) => (
+                    geometry::capsule_box(&shapes[*i], b, prediction),
+                    None,
+                    PairOther::World(*w),
+                ),
+                Other::Shape(j, c) => (
+                    geometry::capsule_capsule(&shapes[*i], c, prediction),
+                    Some(self.model.shapes[*j].link),
+                    PairOther::Shape(*j),
+                ),
+            };
+            let Some(prox) = prox else { continue };
+            if prox.distance_m < best {
+                best = prox.distance_m;
+                min_pair = Some((*i, key));
+            }
+            if prox.distance_m < influence_m {
+                close.push(Pair {
+                    link1: self.model.shapes[*i].link,
+                    link2,
+                    proximity: prox,
+                });
+            }
+        }
+        Clearance {
+            frames,
+            min_distance_m: best,
+            min_pair,
+            close,
+        }
+    }
+
+    /// Human-readable name of a clearance's closest pair, e.g. `eef|table`.
+    pub fn pair_name(&self, pair: Option<(usize, PairOther)>, obstacles: &[BoxShape]) -> String {
+        let Some((i, other)) = pair else {
+            return String::new();
+        };
+        let link = |s: usize| self.model.link_names[self.model.shapes[s].link].clone();
+        let other = match other {
+            PairOther::Shape(j) => link(j),
+            PairOther::World(w) => self
+                .model
+                .environment
+                .iter()
+                .chain(obstacles)
+                .nth(w)
+                .map(|b| b.id.clone())
+                .unwrap_or_default(),
+        };
+        format!("{}|{}", link(i), other)
+    }
+}
