@@ -1,4 +1,4 @@
-//! Corrector parameters, defined once: the [`define_params!`] list below generates the struct
+//! Corrector parameters, defined once: the `define_params!` list below generates the struct
 //! (with its JSON/TOML form through serde), the defaults, the physical ranges
 //! ([`FIELDS`]), and the `ikq.v1.CorrectorParams` message (`proto/ikq/v1/params.proto` is
 //! written from [`FIELDS`] by `ikq-corrector params --proto`, and a test keeps it current).
