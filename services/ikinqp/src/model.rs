@@ -117,6 +117,170 @@ pub fn box_pose(center: [f64; 3], quat_wxyz: [f64; 4]) -> Isometry3<f64> {
     )
 }
 
+/// The kinematic chain read from the URDF.
+struct Chain {
+    world_from_base: Isometry3<f64>,
+    link_names: Vec<String>,
+    joints: Vec<Joint>,
+    last_from_eef: Isometry3<f64>,
+}
+
+/// Walk the chain world -> base -> ... following joints by parent link.
+fn chain(robot: &urdf_rs::Robot) -> Result<Chain> {
+    let by_parent: HashMap<&str, &urdf_rs::Joint> = robot
+        .joints
+        .iter()
+        .map(|j| (j.parent.link.as_str(), j))
+        .collect();
+    let root = by_parent
+        .get("world")
+        .ok_or_else(|| Error::Model("no joint from link `world`".into()))?;
+    if !matches!(root.joint_type, urdf_rs::JointType::Fixed) {
+        return Err(Error::Model("the joint from `world` must be fixed".into()));
+    }
+    let world_from_base = pose(&root.origin);
+    let mut link_names = vec![root.child.link.clone()];
+    let mut joints = Vec::new();
+    let mut last_from_eef = None;
+    let mut current = root.child.link.as_str();
+    while let Some(j) = by_parent.get(current) {
+        match j.joint_type {
+            urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
+                let axis = Vector3::new(j.axis.xyz[0], j.axis.xyz[1], j.axis.xyz[2]);
+                if axis.norm() < 1e-9 {
+                    return Err(Error::Model(format!("joint {} has no axis", j.name)));
+                }
+                if j.limit.velocity <= 0.0 {
+                    return Err(Error::Model(format!(
+                        "joint {} has no velocity limit",
+                        j.name
+                    )));
+                }
+                if j.limit.lower >= j.limit.upper {
+                    return Err(Error::Model(format!(
+                        "joint {} has no position range",
+                        j.name
+                    )));
+                }
+                joints.push(Joint {
+                    name: j.name.clone(),
+                    parent_from_joint: pose(&j.origin),
+                    axis: Unit::new_normalize(axis),
+                    lower_rad: j.limit.lower,
+                    upper_rad: j.limit.upper,
+                    velocity_rad_s: j.limit.velocity,
+                    continuous: matches!(j.joint_type, urdf_rs::JointType::Continuous),
+                });
+            }
+            urdf_rs::JointType::Fixed if joints.len() == DOF => {
+                last_from_eef = Some(pose(&j.origin));
+            }
+            _ => {
+                return Err(Error::Model(format!(
+                    "joint {}: expected {DOF} revolute joints then one fixed end-effector joint",
+                    j.name
+                )));
+            }
+        }
+        link_names.push(j.child.link.clone());
+        current = j.child.link.as_str();
+    }
+    if joints.len() != DOF || link_names.len() != DOF + 2 {
+        return Err(Error::Model(format!(
+            "expected {DOF} arm joints and an end-effector link, found {} joints and links {:?}",
+            joints.len(),
+            link_names
+        )));
+    }
+    let last_from_eef =
+        last_from_eef.ok_or_else(|| Error::Model("no fixed end-effector joint".into()))?;
+
+    Ok(Chain {
+        world_from_base,
+        link_names,
+        joints,
+        last_from_eef,
+    })
+}
+
+/// The capsules of every link in the chain.
+fn link_shapes(robot: &urdf_rs::Robot, link_names: &[String]) -> Result<Vec<LinkShape>> {
+    let mut shapes = Vec::new();
+    for link in &robot.links {
+        let Some(index) = link_names.iter().position(|n| n == &link.name) else {
+            continue;
+        };
+        for c in &link.collision {
+            let urdf_rs::Geometry::Capsule { radius, length } = c.geometry else {
+                return Err(Error::Model(format!(
+                    "link {}: only capsule collision shapes are supported",
+                    link.name
+                )));
+            };
+            let frame = pose(&c.origin);
+            let a = frame * Point3::new(0.0, 0.0, -length / 2.0);
+            let b = frame * Point3::new(0.0, 0.0, length / 2.0);
+            shapes.push(LinkShape {
+                link: index,
+                capsule: Capsule { a, b, radius },
+            });
+        }
+    }
+
+    Ok(shapes)
+}
+
+/// Shape index pairs of the link pairs the scene file checks for self-collision.
+fn self_pairs(
+    sc: &SelfCollision,
+    link_names: &[String],
+    shapes: &[LinkShape],
+) -> Result<Vec<(usize, usize)>> {
+    let link_index = |name: &str| {
+        link_names.iter().position(|n| n == name).ok_or_else(|| {
+            Error::Model(format!(
+                "self-collision pair names unknown link {name}; links: {link_names:?}"
+            ))
+        })
+    };
+    let mut self_pairs = Vec::new();
+    for [l1, l2] in &sc.check {
+        let (i1, i2) = (link_index(l1)?, link_index(l2)?);
+        let on = |link: usize| {
+            shapes
+                .iter()
+                .enumerate()
+                .filter(move |(_, s)| s.link == link)
+        };
+        for (s1, _) in on(i1) {
+            for (s2, _) in on(i2) {
+                self_pairs.push((s1.min(s2), s1.max(s2)));
+            }
+        }
+    }
+    self_pairs.sort_unstable();
+    self_pairs.dedup();
+
+    Ok(self_pairs)
+}
+
+/// The three failsafe presets and the table geometry that picks one.
+fn presets(f: &FailsafeFile) -> Result<Failsafe> {
+    let preset = |name: &str| -> Result<JointVector> {
+        f.presets_rad
+            .get(name)
+            .map(|q| JointVector::from_row_slice(q))
+            .ok_or_else(|| Error::Model(format!("failsafe preset `{name}` missing")))
+    };
+    Ok(Failsafe {
+        left: preset("left")?,
+        center: preset("center")?,
+        right: preset("right")?,
+        table_center_y_m: f.table_center_y_m,
+        table_width_m: f.table_width_m,
+    })
+}
+
 impl RobotModel {
     /// The model exported from the task's MJCF and shipped with the library.
     pub fn shipped() -> Result<Self> {
@@ -129,123 +293,14 @@ impl RobotModel {
             urdf_rs::read_from_string(urdf).map_err(|e| Error::Model(format!("URDF: {e}")))?;
         let scene: SceneFile = serde_json::from_str(scene_json)
             .map_err(|e| Error::Model(format!("scene JSON: {e}")))?;
-
-        // Walk the chain world -> base -> ... following joints by parent link.
-        let by_parent: HashMap<&str, &urdf_rs::Joint> = robot
-            .joints
-            .iter()
-            .map(|j| (j.parent.link.as_str(), j))
-            .collect();
-        let root = by_parent
-            .get("world")
-            .ok_or_else(|| Error::Model("no joint from link `world`".into()))?;
-        if !matches!(root.joint_type, urdf_rs::JointType::Fixed) {
-            return Err(Error::Model("the joint from `world` must be fixed".into()));
-        }
-        let world_from_base = pose(&root.origin);
-        let mut link_names = vec![root.child.link.clone()];
-        let mut joints = Vec::new();
-        let mut last_from_eef = None;
-        let mut current = root.child.link.as_str();
-        while let Some(j) = by_parent.get(current) {
-            match j.joint_type {
-                urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
-                    let axis = Vector3::new(j.axis.xyz[0], j.axis.xyz[1], j.axis.xyz[2]);
-                    if axis.norm() < 1e-9 {
-                        return Err(Error::Model(format!("joint {} has no axis", j.name)));
-                    }
-                    if j.limit.velocity <= 0.0 {
-                        return Err(Error::Model(format!(
-                            "joint {} has no velocity limit",
-                            j.name
-                        )));
-                    }
-                    if j.limit.lower >= j.limit.upper {
-                        return Err(Error::Model(format!(
-                            "joint {} has no position range",
-                            j.name
-                        )));
-                    }
-                    joints.push(Joint {
-                        name: j.name.clone(),
-                        parent_from_joint: pose(&j.origin),
-                        axis: Unit::new_normalize(axis),
-                        lower_rad: j.limit.lower,
-                        upper_rad: j.limit.upper,
-                        velocity_rad_s: j.limit.velocity,
-                        continuous: matches!(j.joint_type, urdf_rs::JointType::Continuous),
-                    });
-                }
-                urdf_rs::JointType::Fixed if joints.len() == DOF => {
-                    last_from_eef = Some(pose(&j.origin));
-                }
-                _ => {
-                    return Err(Error::Model(format!(
-                        "joint {}: expected {DOF} revolute joints then one fixed end-effector joint",
-                        j.name
-                    )));
-                }
-            }
-            link_names.push(j.child.link.clone());
-            current = j.child.link.as_str();
-        }
-        if joints.len() != DOF || link_names.len() != DOF + 2 {
-            return Err(Error::Model(format!(
-                "expected {DOF} arm joints and an end-effector link, found {} joints and links {:?}",
-                joints.len(),
-                link_names
-            )));
-        }
-        let last_from_eef =
-            last_from_eef.ok_or_else(|| Error::Model("no fixed end-effector joint".into()))?;
-
-        let mut shapes = Vec::new();
-        for link in &robot.links {
-            let Some(index) = link_names.iter().position(|n| n == &link.name) else {
-                continue;
-            };
-            for c in &link.collision {
-                let urdf_rs::Geometry::Capsule { radius, length } = c.geometry else {
-                    return Err(Error::Model(format!(
-                        "link {}: only capsule collision shapes are supported",
-                        link.name
-                    )));
-                };
-                let frame = pose(&c.origin);
-                let a = frame * Point3::new(0.0, 0.0, -length / 2.0);
-                let b = frame * Point3::new(0.0, 0.0, length / 2.0);
-                shapes.push(LinkShape {
-                    link: index,
-                    capsule: Capsule { a, b, radius },
-                });
-            }
-        }
-
-        let link_index = |name: &str| {
-            link_names.iter().position(|n| n == name).ok_or_else(|| {
-                Error::Model(format!(
-                    "self-collision pair names unknown link {name}; links: {link_names:?}"
-                ))
-            })
-        };
-        let mut self_pairs = Vec::new();
-        for [l1, l2] in &scene.self_collision.check {
-            let (i1, i2) = (link_index(l1)?, link_index(l2)?);
-            let on = |link: usize| {
-                shapes
-                    .iter()
-                    .enumerate()
-                    .filter(move |(_, s)| s.link == link)
-            };
-            for (s1, _) in on(i1) {
-                for (s2, _) in on(i2) {
-                    self_pairs.push((s1.min(s2), s1.max(s2)));
-                }
-            }
-        }
-        self_pairs.sort_unstable();
-        self_pairs.dedup();
-
+        let Chain {
+            world_from_base,
+            link_names,
+            joints,
+            last_from_eef,
+        } = chain(&robot)?;
+        let shapes = link_shapes(&robot, &link_names)?;
+        let self_pairs = self_pairs(&scene.self_collision, &link_names, &shapes)?;
         let environment = scene
             .environment
             .iter()
@@ -257,21 +312,7 @@ impl RobotModel {
                 )
             })
             .collect();
-        let preset = |name: &str| -> Result<JointVector> {
-            scene
-                .failsafe
-                .presets_rad
-                .get(name)
-                .map(|q| JointVector::from_row_slice(q))
-                .ok_or_else(|| Error::Model(format!("failsafe preset `{name}` missing")))
-        };
-        let failsafe = Failsafe {
-            left: preset("left")?,
-            center: preset("center")?,
-            right: preset("right")?,
-            table_center_y_m: scene.failsafe.table_center_y_m,
-            table_width_m: scene.failsafe.table_width_m,
-        };
+        let failsafe = presets(&scene.failsafe)?;
         Params::for_controller(&scene.controller)
             .validate()
             .map_err(|e| Error::Model(format!("controller block: {e}")))?;
