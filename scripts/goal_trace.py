@@ -20,8 +20,8 @@ import numpy as np
 from ikq_sim.corrected import LocalCorrector, find_corrector_binary
 from ikq_sim.env.gym_env import ReachGymEnv
 from ikq_sim.env.scenario import load
+from ikq_sim.episode import MeasuredEnv, run_episode
 from ikq_sim.policy.numpy_policy import NumpyPolicy
-from ikq_sim.rollout import MeasuredEnv, run_episode
 
 REPO = Path(__file__).resolve().parents[1]
 

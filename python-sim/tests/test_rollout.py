@@ -72,8 +72,8 @@ def test_corrected_rollout_executes_only_corrected_points(tmp_path, corrector_bi
     from ikq_sim.corrected import LocalCorrector, run_corrected
     from ikq_sim.env.gym_env import ReachGymEnv
     from ikq_sim.env.scenario import load
+    from ikq_sim.episode import MeasuredEnv
     from ikq_sim.policy.numpy_policy import NumpyPolicy
-    from ikq_sim.rollout import MeasuredEnv
 
     env = MeasuredEnv(ReachGymEnv(load("middle")))
     client = LocalCorrector(corrector_bin)

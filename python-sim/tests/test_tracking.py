@@ -108,8 +108,8 @@ def test_a_segment_stops_when_the_arm_is_closer_than_certified(certificate_m, st
     clearance below a point's certificate means the arm is off its plan: the loop stops the
     segment there and asks again from the measured state."""
     from ikq_sim.corrected import run_corrected
+    from ikq_sim.episode import MeasuredEnv
     from ikq_sim.policy.numpy_policy import NumpyPolicy
-    from ikq_sim.rollout import MeasuredEnv
 
     env = MeasuredEnv(ReachGymEnv(load("train")))
     obs, _ = env.reset(3)

@@ -14,140 +14,14 @@ import math
 import subprocess
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 
-from ikq_sim import task_model
+from ikq_sim.episode import EpisodeResult, MeasuredEnv, run_episode
 
 MODES = ("baseline", "ikinqp-rl")
-
-
-@dataclass
-class EpisodeResult:
-    episode: int
-    seed: int
-    collided: bool
-    first_contact: str
-    first_contact_kind: str
-    first_contact_time_s: float
-    success: bool
-    min_distance_m: float
-    min_distance_pair: str
-    steps: int
-    sim_s: float
-    wall_s: float
-    corrector_calls: int = 0
-    corrector_p50_ms: float = math.nan
-    corrector_p99_ms: float = math.nan
-    corrector_wait_s: float = 0.0
-    interventions: int = 0
-    failsafe: int = 0
-    truncated: int = 0
-    held: int = 0
-    uncorrected_steps: int = 0  # simulator steps driven by the policy's own action
-    latencies_ms: list = field(default_factory=list, repr=False)  # every correction round trip
-
-
-class MeasuredEnv:
-    """The gym env plus MuJoCo's clearance after every reset and step (the honest measure)."""
-
-    def __init__(self, env):
-        self.env = env
-        self.sim = env.sim
-        self.min_distance_m = math.inf
-        self.min_pair = ""
-        self.last_distance_m = math.inf
-        self.last_pair = ""
-        self.steps = 0
-
-    def _measure(self):
-        self.last_distance_m, pair = self.sim.min_distance_m()
-        self.last_pair = pair
-        if self.last_distance_m < self.min_distance_m:
-            self.min_distance_m, self.min_pair = self.last_distance_m, pair
-
-    def reset(self, seed):
-        self.min_distance_m, self.min_pair, self.steps = math.inf, "", 0
-        obs, info = self.env.reset(seed=seed)
-        self._measure()
-        return obs, info
-
-    def step(self, action):
-        out = self.env.step(action)
-        self.steps += 1
-        self._measure()
-        return out
-
-
-def run_episode(
-    env: MeasuredEnv,
-    policy,
-    episode: int,
-    seed: int,
-    mode: str = "baseline",
-    client=None,
-    n_points: int = 7,
-    trace=None,
-) -> EpisodeResult:
-    """One episode: `baseline` sends the policy's action straight to the simulator;
-    `ikinqp-rl` corrects every proposal first (Algorithm 1, see `ikq_sim.corrected`).
-    `trace(**fields)`, if given, is called after every simulator step."""
-    from ikq_sim.corrected import CorrectionStats, run_corrected
-
-    t0 = time.perf_counter()
-    obs, _ = env.reset(seed)
-    stats = CorrectionStats()
-    uncorrected = 0
-    if mode == "baseline":
-        done = False
-        while not done:
-            action = policy.act(obs)
-            q0 = env.sim.arm_q()
-            obs, _, terminated, truncated, _ = env.step(action)
-            uncorrected += 1
-            done = terminated or truncated
-            if trace is not None:
-                target = q0 + np.clip(action[:7], -1.0, 1.0) * task_model.ACTION_SCALE_RAD
-                trace(
-                    source="policy",
-                    proposed_q_rad=target,
-                    executed_q_rad=target,
-                    status="",
-                    latency_ms=0.0,
-                    certificate_m=float("nan"),
-                    scene_version=0,
-                )
-    else:
-        stats = run_corrected(env, policy, client, n_points, obs, trace)
-    sim = env.sim
-    mon = sim.monitor
-    lat = np.asarray(stats.latencies_ms)
-    return EpisodeResult(
-        episode=episode,
-        seed=seed,
-        collided=mon.collided,
-        first_contact=mon.first_pair,
-        first_contact_kind=mon.first_kind,
-        first_contact_time_s=mon.first_time_s,
-        success=bool(sim._check_success()),
-        min_distance_m=env.min_distance_m,
-        min_distance_pair=env.min_pair,
-        steps=env.steps,
-        sim_s=env.steps * sim.control_timestep,
-        wall_s=time.perf_counter() - t0,
-        corrector_calls=stats.calls,
-        corrector_p50_ms=float(np.percentile(lat, 50)) if lat.size else math.nan,
-        corrector_p99_ms=float(np.percentile(lat, 99)) if lat.size else math.nan,
-        corrector_wait_s=stats.wait_s,
-        interventions=stats.corrected,
-        failsafe=stats.failsafe,
-        truncated=stats.truncated,
-        held=stats.held,
-        uncorrected_steps=uncorrected,
-        latencies_ms=list(stats.latencies_ms),
-    )
 
 
 def summarize(scenario: str, mode: str, results: list[EpisodeResult]) -> dict:

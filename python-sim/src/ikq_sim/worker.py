@@ -197,7 +197,7 @@ class Worker:
         """A measured env for the job's scenario (kept for the next job of the same one)."""
         from ikq_sim.env.gym_env import ReachGymEnv
         from ikq_sim.env.scenario import parse
-        from ikq_sim.rollout import MeasuredEnv
+        from ikq_sim.episode import MeasuredEnv
 
         env = self._envs.get(spec.scenario_toml)
         if env is None:
@@ -209,7 +209,7 @@ class Worker:
         return env
 
     def run_job(self, spec: jobs_pb2.JobSpec) -> jobs_pb2.EpisodeResult:
-        from ikq_sim.rollout import run_episode
+        from ikq_sim.episode import run_episode
 
         mode = MODES[spec.mode]
         env = self.env_for(spec)
