@@ -234,10 +234,11 @@ impl Pool {
             queue.push_back(job);
         }
         self.shared.ready.notify_all();
-        // A solve checks its deadline between steps; one step is short, so a little grace
-        // suffices. A thread stuck beyond it is the watchdog's business.
-        let grace = deadline + Duration::from_millis(250);
-        match tokio::time::timeout_at(grace.into(), answer).await {
+        // The answer is due at the deadline: a solve still running then stops at its next
+        // step on its own (it checks the same deadline), and a thread stuck beyond that is the
+        // watchdog's business; the asker hears UNAVAILABLE now.
+        let due = deadline + Duration::from_millis(5);
+        match tokio::time::timeout_at(due.into(), answer).await {
             Ok(Ok(solved)) => solved,
             Ok(Err(_)) => Err(unavailable("the solver dropped the request")),
             Err(_) => Err(unavailable("no solve finished before the deadline")),

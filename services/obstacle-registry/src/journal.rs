@@ -10,7 +10,7 @@
 
 use std::collections::BTreeMap;
 use std::fs::{File, OpenOptions};
-use std::io::{BufRead, BufReader, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use ikinqp::Obstacle;
@@ -51,22 +51,37 @@ fn sync_dir(path: &Path) -> std::io::Result<()> {
 impl Journal {
     /// Open (or create) the journal at `path` and replay it.
     pub fn open(path: &Path) -> anyhow::Result<(Self, BTreeMap<String, World>)> {
-        let mut worlds = BTreeMap::new();
+        let mut worlds: BTreeMap<String, World> = BTreeMap::new();
         let mut lines = 0;
         if path.exists() {
-            let reader = BufReader::new(File::open(path)?);
-            let all: Vec<String> = reader.lines().collect::<Result<_, _>>()?;
+            let text = std::fs::read_to_string(path)?;
+            // Only a last line without its newline can be half written; every complete line
+            // must read back.
+            let torn = !text.is_empty() && !text.ends_with('\n');
+            let all: Vec<&str> = text.lines().collect();
             let n = all.len();
             for (i, text) in all.into_iter().enumerate() {
                 if text.trim().is_empty() {
                     continue;
                 }
-                match serde_json::from_str::<Line>(&text) {
+                match serde_json::from_str::<Line>(text) {
                     Ok(line) => {
+                        if let Some(old) = worlds.get(&line.world)
+                            && old.version >= line.state.version
+                        {
+                            anyhow::bail!(
+                                "corrupt state file {} line {}: world {:?} goes from version {} back to {}",
+                                path.display(),
+                                i + 1,
+                                line.world,
+                                old.version,
+                                line.state.version
+                            );
+                        }
                         worlds.insert(line.world, line.state);
                         lines += 1;
                     }
-                    Err(e) if i + 1 == n => {
+                    Err(e) if torn && i + 1 == n => {
                         tracing::warn!(path = %path.display(), error = %e, "ignoring a half-written last journal line");
                     }
                     Err(e) => {
@@ -172,6 +187,14 @@ mod tests {
             Journal::open(&path).is_err(),
             "a corrupt middle line is an error"
         );
+        let line = |v: i64| format!("{{\"world\":\"a\",\"version\":{v},\"obstacles\":[]}}\n");
+        std::fs::write(&path, line(1) + &line(-1)).unwrap();
+        assert!(
+            Journal::open(&path).is_err(),
+            "a complete bad last line is no torn write"
+        );
+        std::fs::write(&path, line(9) + &line(3)).unwrap();
+        assert!(Journal::open(&path).is_err(), "versions never go back");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -219,6 +219,30 @@ pub fn check_result(
     if e.collided || !e.first_contact_time_s.is_nan() {
         within("first_contact_time_s", e.first_contact_time_s, 0.0, 1e6)?;
     }
+    // A result must agree with itself and with its job.
+    let contradiction =
+        |field: &str, why: &str| Err(invalid(&format!("episode.{field}"), why.into()));
+    if e.min_distance_m < 0.0 && !e.collided {
+        return contradiction(
+            "min_distance_m",
+            "a penetration (distance < 0) is a contact, but collided is false",
+        );
+    }
+    if e.collided && e.first_contact.is_empty() {
+        return contradiction(
+            "first_contact",
+            "a collided episode names its first contact",
+        );
+    }
+    if spec.mode == ikq_proto::Mode::Baseline as i32 && e.corrector_calls > 0 {
+        return contradiction("corrector_calls", "a baseline episode makes no corrections");
+    }
+    if spec.mode == ikq_proto::Mode::IkinqpRl as i32 && e.corrector_calls == 0 {
+        return contradiction(
+            "corrector_calls",
+            "a corrected episode asks the corrector at least once",
+        );
+    }
     for (f, v) in [
         ("first_contact", &e.first_contact),
         ("first_contact_kind", &e.first_contact_kind),
@@ -530,6 +554,7 @@ mod tests {
                     JobSpec {
                         run: "r".into(),
                         job_id: format!("j{i}"),
+                        mode: ikq_proto::Mode::Baseline as i32,
                         episode: i,
                         seed: u64::from(i),
                         ..Default::default()
@@ -680,6 +705,21 @@ mod tests {
             EpisodeResult {
                 collided: true,
                 first_contact_time_s: f64::NAN,
+                ..result_for(&a)
+            },
+            // Contradictions: a penetration without a contact, a contact without a name, a
+            // baseline episode that asked the corrector.
+            EpisodeResult {
+                min_distance_m: -0.01,
+                ..result_for(&a)
+            },
+            EpisodeResult {
+                collided: true,
+                first_contact_time_s: 1.0,
+                ..result_for(&a)
+            },
+            EpisodeResult {
+                corrector_calls: 3,
                 ..result_for(&a)
             },
         ] {
