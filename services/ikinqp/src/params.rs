@@ -279,19 +279,13 @@ impl Params {
                     format!("unknown parameter; valid: {}", names.join(", ")),
                 ));
             }
-            // Each value on its own first, so a wrong type names its field.
-            let mut one = merged.clone();
-            one.insert(k.clone(), v.clone());
-            if let Err(e) = serde_json::from_value::<Params>(serde_json::Value::Object(one)) {
-                return Err(Error::invalid(
-                    format!("params.{k}"),
-                    format!("{e}; valid: see `ikq-corrector params`"),
-                ));
-            }
             merged.insert(k.clone(), v.clone());
         }
-        let p: Params = serde_json::from_value(serde_json::Value::Object(merged))
-            .map_err(|e| Error::invalid("params", e.to_string()))?;
+        let p: Params = match serde_json::from_value(serde_json::Value::Object(merged)) {
+            Ok(p) => p,
+            // A wrong type: find the key that has it, so the error names the field.
+            Err(e) => return Err(wrong_type(base, changes, e)),
+        };
         p.validate()?;
         Ok(p)
     }
@@ -325,6 +319,29 @@ impl Params {
         }
         Ok(())
     }
+}
+
+/// The error for overrides that do not deserialize: the first key whose value alone breaks
+/// `base`, named.
+fn wrong_type(
+    base: &Params,
+    changes: &serde_json::Map<String, serde_json::Value>,
+    all: serde_json::Error,
+) -> Error {
+    let Ok(serde_json::Value::Object(start)) = serde_json::to_value(base) else {
+        return Error::invalid("params", all.to_string());
+    };
+    for (k, v) in changes {
+        let mut one = start.clone();
+        one.insert(k.clone(), v.clone());
+        if let Err(e) = serde_json::from_value::<Params>(serde_json::Value::Object(one)) {
+            return Error::invalid(
+                format!("params.{k}"),
+                format!("{e}; valid: see `ikq-corrector params`"),
+            );
+        }
+    }
+    Error::invalid("params", all.to_string())
 }
 
 /// `ikq.v1.CorrectorParams` as proto3 text, generated from [`FIELDS`]: every field optional
