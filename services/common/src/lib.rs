@@ -2,6 +2,7 @@
 //! `tracing` logs, liveliness tokens and the typed-error reply helpers.
 
 pub mod convert;
+pub mod durable;
 pub mod scene_auth;
 
 use std::path::Path;

@@ -352,9 +352,6 @@ impl Service {
             obstacles: boxes.as_ref().clone(),
             params,
         };
-        self.corrector
-            .validate(&request)
-            .map_err(crate::pool::from_lib)?;
         let units = crate::check_work(&self.corrector, &request, self.config.max_work_units)
             .map_err(|(field, message)| invalid(field, message))?;
         let (correction, solve_us) = self.pool.solve(request, units, deadline).await?;

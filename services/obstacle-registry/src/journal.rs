@@ -40,12 +40,14 @@ pub struct Journal {
     lines: usize,
 }
 
-fn sync_dir(path: &Path) -> std::io::Result<()> {
-    let dir = path
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    File::open(dir)?.sync_all()
+/// One journal line (with its newline) for `world`'s state.
+fn line(world: &str, state: &World) -> std::io::Result<String> {
+    let text = serde_json::to_string(&Line {
+        world: world.to_owned(),
+        state: state.clone(),
+    })
+    .map_err(std::io::Error::other)?;
+    Ok(text + "\n")
 }
 
 impl Journal {
@@ -103,12 +105,7 @@ impl Journal {
 
     /// Append one world's new state, durably.
     pub fn append(&mut self, world: &str, state: &World) -> std::io::Result<()> {
-        let line = serde_json::to_string(&Line {
-            world: world.to_owned(),
-            state: state.clone(),
-        })
-        .map_err(std::io::Error::other)?;
-        self.file.write_all(format!("{line}\n").as_bytes())?;
+        self.file.write_all(line(world, state)?.as_bytes())?;
         self.file.sync_data()?;
         self.lines += 1;
         Ok(())
@@ -121,21 +118,11 @@ impl Journal {
 
     /// Rewrite the journal as one line per world.
     pub fn compact(&mut self, worlds: &BTreeMap<String, World>) -> std::io::Result<()> {
-        let tmp = self.path.with_extension("compact.tmp");
-        {
-            let mut out = std::io::BufWriter::new(File::create(&tmp)?);
-            for (world, state) in worlds {
-                let line = serde_json::to_string(&Line {
-                    world: world.clone(),
-                    state: state.clone(),
-                })
-                .map_err(std::io::Error::other)?;
-                writeln!(out, "{line}")?;
-            }
-            out.into_inner().map_err(|e| e.into_error())?.sync_all()?;
+        let mut text = String::new();
+        for (world, state) in worlds {
+            text.push_str(&line(world, state)?);
         }
-        std::fs::rename(&tmp, &self.path)?;
-        sync_dir(&self.path)?;
+        ikq_common::durable::write_atomic(&self.path, text.as_bytes())?;
         self.file = OpenOptions::new().append(true).open(&self.path)?;
         self.lines = worlds.len();
         Ok(())

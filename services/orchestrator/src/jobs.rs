@@ -91,12 +91,18 @@ pub struct Limits {
 }
 
 impl Limits {
+    /// The defaults (the orchestrator config's too), with a 60 s lease.
+    pub const DEFAULT: Self = Self {
+        lease: Duration::from_secs(60),
+        max_leases_per_worker: 2,
+        max_attempts: 3,
+        max_steps: 100_000,
+    };
+
     pub fn new(lease: Duration) -> Self {
         Self {
             lease,
-            max_leases_per_worker: 2,
-            max_attempts: 3,
-            max_steps: 100_000,
+            ..Self::DEFAULT
         }
     }
 }

@@ -73,7 +73,7 @@ impl Journal {
             .with_context(|| format!("cannot open {}", path.display()))?;
         if existing.is_empty() {
             // The file's directory entry must survive a crash too.
-            File::open(dir)?.sync_all()?;
+            ikq_common::durable::sync_dir(&path)?;
         }
         Ok((Self { path, file }, existing))
     }

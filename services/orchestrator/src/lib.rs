@@ -34,8 +34,8 @@ impl Default for Config {
             grace_s: 1.5,
             startup_timeout_s: 60.0,
             worker_restarts: None,
-            max_leases_per_worker: 2,
-            max_attempts: 3,
+            max_leases_per_worker: jobs::Limits::DEFAULT.max_leases_per_worker,
+            max_attempts: jobs::Limits::DEFAULT.max_attempts,
         }
     }
 }

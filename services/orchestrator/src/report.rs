@@ -254,20 +254,10 @@ pub struct RunStats {
     pub wall_s: f64,
 }
 
-/// Write `text` to `path` durably: a temporary file, fsync'd, renamed over `path`.
+/// Write `text` to `path` atomically and durably (`ikq_common::durable::write_atomic`).
 pub fn write_atomic(path: &Path, text: &str) -> anyhow::Result<()> {
-    use std::io::Write;
-    let tmp = path.with_extension("tmp");
-    {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(text.as_bytes())?;
-        f.sync_all()?;
-    }
-    std::fs::rename(&tmp, path)?;
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::File::open(dir)?.sync_all()?;
-    }
-    Ok(())
+    ikq_common::durable::write_atomic(path, text.as_bytes())
+        .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))
 }
 
 /// Write `episodes.csv`, `table.md` and, last, `summary.json` into `out`, each atomically.
