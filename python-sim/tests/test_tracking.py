@@ -62,6 +62,22 @@ def test_the_velocity_model_does_not_describe_the_arm(errors):
     assert np.median(errors["velocity"]) > 10 * np.median(errors["pd"]), errors
 
 
+def test_the_first_step_after_a_reset_starts_from_the_measured_state():
+    """SAFE-9 at t = 0: the reset moves the arm to the scenario's start, and the position
+    controller's first set-point is taken from there, not from a cached earlier pose (which made
+    the first step of every episode lurch 2 cm off its plan against the motors' torque limits)."""
+    env = ReachGymEnv(load("middle"))
+    for seed in (3, 4):
+        env.reset(seed=seed)
+        arm = env.sim.robots[0]  # the reset may rebuild the robot and its controller
+        controller = arm.part_controllers["right"]
+        limits = env.sim.sim.model.actuator_ctrlrange[arm._ref_arm_joint_actuator_indexes, 1]
+        q0 = env.sim.arm_q()
+        env.step(np.r_[np.zeros(7), 1.0])  # hold where the arm is
+        assert np.abs(env.sim.arm_q() - q0).max() < 1e-3, env.sim.arm_q() - q0
+        assert np.all(np.abs(controller.torques) <= limits), controller.torques / limits
+
+
 def overshoot_after_hold(brake: bool) -> float:
     """Drive joints 1, 2 and 4 hard for 6 steps, then hold for 12: how far (rad, max over
     joints) the arm travels past where the hold began."""

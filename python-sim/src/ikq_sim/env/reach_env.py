@@ -132,7 +132,18 @@ class ReachPegEnv(ManipulationEnv):
         d.qvel[:] = 0.0
         gripper.current_action = np.ones(2)
         mujoco.mj_forward(m, d)
+        self._sync_arm_controller()
         self.monitor.reset()
+
+    def _sync_arm_controller(self) -> None:
+        """robosuite's arm controller caches the joint state it last read: after the reset moved
+        the arm, it would take the first step's delta from robosuite's own initial pose (up to
+        0.56 rad away here), and the arm lurched against its torque limits for that step (4.7x
+        the motors' range, 2 cm off every plan). Re-read the state and hold where the arm is."""
+        for controller in self.robots[0].part_controllers.values():
+            controller.update(force=True)
+            controller.update_initial_joints(controller.joint_pos)
+            controller.reset_goal()
 
     def _settle_closed_gripper(self) -> np.ndarray:
         """Close the gripper on the peg once (arm frozen) and remember the finger positions."""
