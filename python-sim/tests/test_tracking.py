@@ -105,32 +105,76 @@ def test_the_hold_brakes_the_arm_harder_than_a_fixed_setpoint():
 
 
 class CertifyingClient:
-    """A corrector stand-in: every point stays where the arm is, with a fixed certificate."""
+    """A corrector stand-in: every point stays where the arm is, with a fixed certificate and
+    the shipped model's tube."""
 
-    def __init__(self, env, certificate_m: float):
-        self.env, self.certificate_m, self.calls = env, certificate_m, 0
-        self.params = {"buffer_m": 0.015, "action_clip_rad": 0.2}
+    def __init__(self, certificate_m: float, drift_m_per_rad):
+        self.certificate_m, self.drift, self.calls = certificate_m, list(drift_m_per_rad), 0
+        self.params = {"buffer_m": 0.015, "action_clip_rad": 0.2, "tracking_margin_m": 0.003}
 
     def solve(self, request: dict) -> dict:
         self.calls += 1
         q = request["q0_rad"]
         point = {"q_rad": q, "setpoint_rad": q, "min_distance_m": self.certificate_m}
-        return {"status": "ok", "points": [point] * 11, "corrected_steps": 0}
+        return {
+            "status": "ok",
+            "points": [point] * 11,
+            "corrected_steps": 0,
+            "drift_m_per_rad": self.drift,
+        }
 
 
-@pytest.mark.parametrize("certificate_m, steps_per_call", [(0.0, 7), (10.0, 1)])
-def test_a_segment_stops_when_the_arm_is_closer_than_certified(certificate_m, steps_per_call):
-    """SAFE-12: the corrector's capsules enclose the simulator's geometry, so a measured
-    clearance below a point's certificate means the arm is off its plan: the loop stops the
-    segment there and asks again from the measured state."""
+def shipped_drift(corrector_bin) -> list[float]:
+    client = LocalCorrector(corrector_bin)
+    try:
+        q = list(task_model.INITIAL_Q_RAD)
+        return client.solve({"q0_rad": q, "qd0_rad_s": [0.0] * 7, "q1_rad": q})["drift_m_per_rad"]
+    finally:
+        client.close()
+
+
+@pytest.mark.parametrize("certificate_m, steps_per_call", [(0.0, 1), (10.0, 7)])
+def test_a_segment_stops_when_the_arm_leaves_the_plans_tube(
+    corrector_bin, certificate_m, steps_per_call
+):
+    """SAFE-12: the loop goes on to a segment's next point only while the measured arm's drift
+    from the plan, bounded with the corrector's own model (`drift_m_per_rad`), leaves that point
+    its tracking margin; no simulator geometry. A plan certified at 0 m (no room) stops after
+    every point; one certified at 10 m runs its n points."""
     from ikq_sim.corrected import run_corrected
     from ikq_sim.episode import MeasuredEnv
     from ikq_sim.policy.numpy_policy import NumpyPolicy
 
     env = MeasuredEnv(ReachGymEnv(load("train")))
     obs, _ = env.reset(3)
-    client = CertifyingClient(env, certificate_m)
+    client = CertifyingClient(certificate_m, shipped_drift(corrector_bin))
     stats = run_corrected(env, NumpyPolicy.load(None), client, 7, obs)
     assert env.steps == 200
     assert stats.executed_points == env.steps
     assert client.calls == -(-env.steps // steps_per_call)
+    assert stats.off_plan == (env.steps - 1 if steps_per_call == 1 else 0)  # the last: done
+
+
+def test_the_stop_rule_fires_from_the_model_when_the_arm_is_pushed_off_its_plan(corrector_bin):
+    """SAFE-12 against a perturbed arm: with the simulator's controller 40 % softer than the one
+    the corrector plans with, the arm lags its plan and the tube stops segments far more often
+    than with the true controller, and the episode stays outside the buffer."""
+    from ikq_sim.corrected import run_corrected
+    from ikq_sim.episode import MeasuredEnv
+    from ikq_sim.policy.numpy_policy import NumpyPolicy
+
+    stops = {}
+    for kp_scale in (1.0, 0.6):
+        env = MeasuredEnv(ReachGymEnv(load("middle")))
+        obs, _ = env.reset(7)
+        controller = env.sim.robots[0].part_controllers["right"]
+        controller.kp = controller.kp * kp_scale
+        controller.kd = 2 * np.sqrt(controller.kp) * task_model.DAMPING_RATIO
+        client = LocalCorrector(corrector_bin, timeout_s=10.0)
+        try:
+            stats = run_corrected(env, NumpyPolicy.load(None), client, 7, obs)
+        finally:
+            client.close()
+        stops[kp_scale] = stats.off_plan / stats.calls
+        assert env.min_distance_m >= client.params["buffer_m"], (kp_scale, env.min_distance_m)
+    assert stops[0.6] > 1.5 * stops[1.0], stops

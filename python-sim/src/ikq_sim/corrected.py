@@ -1,6 +1,8 @@
 """iKinQP-RL (the paper's Algorithm 1) on one simulator: propose, correct, execute the first n of
-the m corrected points, stop early when done, close to colliding, or off the plan (closer than a
-point's certificate), ask again.
+the m corrected points, stop early when done or when the measured arm leaves the plan's tube (the
+corrector's own bound on what its certificates still cover), ask again. The loop decides with
+what a real robot has: the measured joint state and the corrector's replies; the simulator's
+geometry only measures the outcome (`ikq_sim.episode.MeasuredEnv`).
 
 The corrector is reached through a client with `solve(request: dict) -> dict | None` and
 `params: dict`, the fully resolved corrector parameters it sends with every request (the
@@ -26,8 +28,6 @@ import numpy as np
 from ikq_sim import task_model
 
 LAST_SAFE_MARGIN_M = 0.01  # q0 becomes q_last_safe when this far beyond the buffer
-STOP_MARGIN_M = 0.005  # stop executing a trajectory when MuJoCo's clearance falls this close
-
 
 HOLD_BRAKE_S = 0.2  # a holding arm's set-point leads against its velocity by this much time
 
@@ -39,6 +39,25 @@ def hold_action(q_hold: np.ndarray, q_now: np.ndarray, qd_now: np.ndarray | None
     target = q_hold if qd_now is None else q_hold - HOLD_BRAKE_S * np.asarray(qd_now)
     arm = np.clip((target - q_now) / task_model.ACTION_SCALE_RAD, -1.0, 1.0)
     return np.r_[arm, 1.0]
+
+
+def drift_m(reply: dict, q_measured: np.ndarray, point: dict) -> float:
+    """How far (m) any point of the corrector's collision shapes can be from where the plan put
+    it, the arm being measured at `q_measured` instead of at `point` (the reply's tube,
+    `drift_m_per_rad`): the point's certificate minus this is a clearance bound."""
+    lever = np.asarray(reply["drift_m_per_rad"])
+    return float(lever @ np.abs(np.asarray(q_measured) - np.asarray(point["q_rad"])))
+
+
+def stays_on_plan(reply: dict, k: int, q_measured: np.ndarray, params: dict) -> bool:
+    """SAFE-12: after executing points[k], go on to points[k + 1] only while the arm's drift
+    from the plan leaves the next step its whole tracking margin: drift <= min(certificate of
+    k, certificate of k + 1) - buffer - tracking margin. Otherwise stop and re-plan from the
+    measured state (the corrector then checks it exactly)."""
+    points = reply["points"]
+    certified = min(points[k]["min_distance_m"], points[k + 1]["min_distance_m"])
+    room = certified - float(params["buffer_m"]) - float(params["tracking_margin_m"])
+    return drift_m(reply, q_measured, points[k]) <= room
 
 
 def resolved_params(binary: str | Path, overrides: dict | None = None) -> dict:
@@ -117,6 +136,7 @@ class CorrectionStats:
     failsafe: int = 0
     truncated: int = 0
     held: int = 0  # no answer in time (or rejected): the arm held still
+    off_plan: int = 0  # segments stopped early: the measured arm left the plan's tube
     executed_points: int = 0  # simulator steps driven by a corrected point
     wait_s: float = 0.0
 
@@ -137,10 +157,9 @@ def visible_obstacles(env) -> list[dict]:
 
 
 def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> CorrectionStats:
-    """Algorithm 1 until the episode ends. `env` is a `rollout.MeasuredEnv` (it knows the
-    simulator's clearance after every step). n_points counts the points executed after the
-    start point; 11 (the paper's "all") is capped at the 10 that follow it. `trace`, if given,
-    is called after every simulator step with keyword fields (see `ikq_sim.worker.TraceSink`)."""
+    """Algorithm 1 until the episode ends. n_points counts the points executed after the start
+    point; 11 (the paper's "all") is capped at the 10 that follow it. `trace`, if given, is
+    called after every simulator step with keyword fields (see `ikq_sim.worker.TraceSink`)."""
     sim = env.sim
     buffer_m = float(client.params["buffer_m"])
     clip_rad = float(client.params["action_clip_rad"])
@@ -192,7 +211,10 @@ def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> 
         stats.corrected += reply.get("corrected_steps", 0) > 0
         if reply["points"][0]["min_distance_m"] >= buffer_m + LAST_SAFE_MARGIN_M:
             q_last_safe = q0
-        for point in reply["points"][1 : n_points + 1]:
+        points = reply["points"]
+        last = min(n_points, len(points) - 1)
+        for k in range(1, last + 1):
+            point = points[k]
             # The set-point that makes the controller arrive at the point (= the point itself
             # under the corrector's velocity model).
             setpoint = np.asarray(point["setpoint_rad"])
@@ -211,13 +233,9 @@ def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> 
                     certificate_m=point["min_distance_m"],
                     scene_version=reply.get("scene_version", 0),
                 )
-            # Stop and re-plan from the measured state when close to colliding, or when the arm
-            # is closer than the point's certificate: the corrector's capsules enclose the
-            # simulator's geometry, so that only happens when the arm is off its plan.
-            if (
-                done
-                or env.last_distance_m < buffer_m + STOP_MARGIN_M
-                or env.last_distance_m < point["min_distance_m"]
-            ):
+            if done or k == last:
+                break
+            if not stays_on_plan(reply, k, sim.arm_q(), client.params):
+                stats.off_plan += 1
                 break
     return stats

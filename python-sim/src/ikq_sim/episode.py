@@ -35,6 +35,7 @@ class EpisodeResult:
     failsafe: int = 0
     truncated: int = 0
     held: int = 0
+    off_plan_stops: int = 0  # segments stopped because the measured arm left the plan's tube
     uncorrected_steps: int = 0  # simulator steps driven by the policy's own action
     latencies_ms: list = field(default_factory=list, repr=False)  # every correction round trip
 
@@ -134,6 +135,7 @@ def run_episode(
         failsafe=stats.failsafe,
         truncated=stats.truncated,
         held=stats.held,
+        off_plan_stops=stats.off_plan,
         uncorrected_steps=uncorrected,
         latencies_ms=list(stats.latencies_ms),
     )

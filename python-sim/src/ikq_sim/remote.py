@@ -124,6 +124,7 @@ def reply_dict(rep: correction_pb2.CorrectionReply) -> dict:
         "solver_steps": rep.solver_steps,
         "shrinks": rep.shrinks,
         "held_steps": rep.held_steps,
+        "drift_m_per_rad": list(rep.drift_m_per_rad),
         "scene_version": rep.scene_version,
     }
 

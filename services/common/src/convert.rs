@@ -141,6 +141,7 @@ pub fn reply_from_correction(
         solver_steps: c.solver_steps,
         shrinks: c.shrinks,
         held_steps: c.held_steps,
+        drift_m_per_rad: c.drift_m_per_rad.to_vec(),
         world: world.to_owned(),
         scene_version,
     }

@@ -49,6 +49,8 @@ pub struct SolveReply {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub held_steps: Option<u32>,
     #[serde(skip_serializing_if = "Option::is_none")]
+    pub drift_m_per_rad: Option<[f64; 7]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
 }
 
@@ -65,6 +67,7 @@ impl SolveReply {
             solver_steps: None,
             shrinks: None,
             held_steps: None,
+            drift_m_per_rad: None,
             error: Some(error.into()),
         }
     }
@@ -85,6 +88,7 @@ impl SolveReply {
             solver_steps: Some(c.solver_steps),
             shrinks: Some(c.shrinks),
             held_steps: Some(c.held_steps),
+            drift_m_per_rad: Some(c.drift_m_per_rad),
             error: None,
         }
     }

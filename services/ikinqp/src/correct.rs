@@ -92,6 +92,12 @@ pub struct Correction {
     pub shrinks: u32,
     /// Steps where clarabel failed and the step held still.
     pub held_steps: u32,
+    /// The tube around the points ([`crate::kinematics::drift_bound_m_per_rad`]): a measured
+    /// configuration q with Σ_j drift_m_per_rad[j] |q_j − point.q_rad[j]| = D has a clearance of
+    /// at least point.min_distance_m − D in the corrector's model (against the world, shapes
+    /// move at most D; within a self pair, seen from the nearer link, the farther one moves at
+    /// most D). What a worker checks the measured state against, with no other geometry.
+    pub drift_m_per_rad: [f64; 7],
 }
 
 /// One step's inputs: the configuration q with its clearance, the previous step's velocity, the
@@ -115,12 +121,18 @@ pub struct Step<'a> {
 #[derive(Debug, Clone)]
 pub struct Corrector {
     pub(crate) model: RobotModel,
+    /// `drift_bound_m_per_rad` of the model, computed once.
+    drift_m_per_rad: [f64; 7],
 }
 
 impl Corrector {
     /// Build a corrector; fails if a failsafe preset is not itself safe.
     pub fn new(model: RobotModel) -> Result<Self> {
-        let c = Self { model };
+        let drift_m_per_rad = array(&crate::kinematics::drift_bound_m_per_rad(&model));
+        let c = Self {
+            model,
+            drift_m_per_rad,
+        };
         let buffer = c.default_params().buffer_m;
         for (name, q) in [
             ("left", c.model.failsafe.left),
@@ -292,6 +304,7 @@ impl Corrector {
             solver_steps: 0,
             shrinks: 0,
             held_steps: 0,
+            drift_m_per_rad: self.drift_m_per_rad,
         };
         let reach = controller(p)?;
         let mut q = req.q0;

@@ -62,3 +62,46 @@ pub fn point_jacobian_fd(
     }
     jac
 }
+
+/// How far any point of the robot's collision shapes can move per radian of each joint, in any
+/// configuration: joint j turns every shape beyond it about an axis through its origin, so a
+/// point moves at most |p − o_j| per radian, and |p − o_j| is bounded by the link offsets out
+/// to the shape's link plus the shape's farthest point from that link's origin (triangle
+/// inequality, independent of q). Along any joint-space path from q to q', every point of the
+/// shapes therefore moves at most D = Σ_j bound_j |q'_j − q_j|, and so does any shape of a
+/// self pair seen from the other one's link (only the joints between them move it there):
+/// every clearance at q' is at least the clearance at q minus D. The tube a measured
+/// configuration must stay in for a certificate computed at q to still hold.
+pub fn drift_bound_m_per_rad(model: &RobotModel) -> JointVector {
+    // offsets[i] = |origin of link i+1 − origin of link i|, for the links after the base.
+    let mut offsets: Vec<f64> = model
+        .joints
+        .iter()
+        .skip(1)
+        .map(|j| j.parent_from_joint.translation.vector.norm())
+        .collect();
+    offsets.push(model.last_from_eef.translation.vector.norm());
+    let reach_on_link = |link: usize| {
+        model
+            .shapes
+            .iter()
+            .filter(|s| s.link == link)
+            .map(|s| {
+                let c = &s.capsule;
+                c.a.coords.norm().max(c.b.coords.norm()) + c.radius
+            })
+            .fold(0.0, f64::max)
+    };
+    JointVector::from_fn(|j, _| {
+        // joint j turns links j+1..=eef; link j+1's origin is on its axis.
+        let mut along = 0.0;
+        let mut bound = 0.0f64;
+        for link in j + 1..=model.eef_link() {
+            bound = bound.max(along + reach_on_link(link));
+            if link - 1 < offsets.len() {
+                along += offsets[link - 1];
+            }
+        }
+        bound
+    })
+}

@@ -1,7 +1,7 @@
 //! SAFE-6 (part): point Jacobians against central finite differences of the forward kinematics.
 
 use ikinqp::JointVector;
-use ikinqp::kinematics::{forward, point_jacobian, point_jacobian_fd};
+use ikinqp::kinematics::{drift_bound_m_per_rad, forward, point_jacobian, point_jacobian_fd};
 use ikinqp::model::RobotModel;
 use nalgebra::Point3;
 use proptest::prelude::*;
@@ -32,6 +32,42 @@ proptest! {
             }
         }
     }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+    /// The tube's premise: no point of any collision shape moves farther than
+    /// Σ_j bound_j |Δq_j| between two configurations (capsule end points, pushed out by the
+    /// radius in every direction, are the shape's extreme points).
+    #[test]
+    fn shapes_move_no_farther_than_the_drift_bound(
+        q in proptest::array::uniform7(-3.0f64..3.0),
+        dq in proptest::array::uniform7(-0.3f64..0.3),
+    ) {
+        let model = model();
+        let bound = drift_bound_m_per_rad(&model);
+        let q = JointVector::from_column_slice(&q);
+        let dq = JointVector::from_column_slice(&dq);
+        let allowed = bound.dot(&dq.abs());
+        let (before, after) = (forward(&model, &q), forward(&model, &(q + dq)));
+        for s in &model.shapes {
+            for p in [s.capsule.a, s.capsule.b] {
+                let moved = (after[s.link] * p - before[s.link] * p).norm();
+                prop_assert!(moved <= allowed + 1e-12, "link {} moved {moved} > {allowed}", s.link);
+            }
+        }
+    }
+}
+
+#[test]
+fn the_drift_bound_is_the_arm_s_reach_and_shrinks_along_the_chain() {
+    let b = drift_bound_m_per_rad(&model());
+    // Joint 1 turns the whole arm, gripper and peg: about a metre of lever, not 10 m or 10 cm.
+    assert!(b[0] > 0.8 && b[0] < 2.0, "{b}");
+    for j in 1..7 {
+        assert!(b[j] <= b[j - 1] + 1e-12, "{b}");
+    }
+    assert!(b[6] > 0.1, "{b}"); // the last joint still swings the gripper and the peg
 }
 
 #[test]

@@ -334,3 +334,32 @@ fn rejects_bad_input() {
     };
     assert!(matches!(c.correct(&p), Err(Error::Invalid { field, .. }) if field == "params.t1_s"));
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+    /// SAFE-12 (the tube): a configuration D = Σ_j drift_j |Δq_j| away from a certified one is
+    /// at least certificate − D clear, for every pair (brute force, world and self).
+    #[test]
+    fn the_drift_tube_bounds_the_clearance_of_a_nearby_configuration(
+        q in proptest::array::uniform7(-2.0f64..2.0),
+        dq in proptest::array::uniform7(-0.05f64..0.05),
+        y in -0.3f64..0.3,
+    ) {
+        let c = corrector();
+        let q = home() + JointVector::from_column_slice(&q) * 0.3;
+        let dq = JointVector::from_column_slice(&dq);
+        let obstacles = [obstacle("wall", [-0.2, y, 0.95], [0.05, 0.1, 0.1])];
+        let drift = JointVector::from(c.correct(&Request {
+            q0: q,
+            qd0: JointVector::zeros(),
+            q1: q,
+            q_last_safe: None,
+            obstacles: obstacles.to_vec(),
+            params: c.default_params(),
+        }).expect("corrects").drift_m_per_rad);
+        let allowed = drift.dot(&dq.abs());
+        let before = brute_force_min_distance(&c, &q, &obstacles);
+        let after = brute_force_min_distance(&c, &(q + dq), &obstacles);
+        prop_assert!(after >= before - allowed - 1e-9, "{before} - {allowed} > {after}");
+    }
+}
