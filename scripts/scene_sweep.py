@@ -49,13 +49,13 @@ def run_scene(job: tuple[str, int, list[tuple[int, int]]]) -> list[dict]:
     appear = {o.appear_at_step for o in scenario.obstacles if o.appear_at_step > 0}
     rows = []
     for seed, n in episodes:
-        seen = {"start": math.nan, "appear": math.inf}
         env.reset(seed)  # measure the start as the episode will have it (same seed)
-        seen["start"] = env.last_distance_m
+        start_m = env.last_distance_m
+        at_appearance = [math.inf]
 
-        def trace(**_):
+        def trace(at_appearance=at_appearance, **_):
             if env.steps in appear:  # obstacles placed at the end of this step
-                seen["appear"] = min(seen["appear"], env.sim.min_distance_m()[0])
+                at_appearance[0] = min(at_appearance[0], env.sim.min_distance_m()[0])
 
         r = run_episode(env, policy, 0, seed, "ikinqp-rl", client, n, trace)
         rows.append(
@@ -68,8 +68,8 @@ def run_scene(job: tuple[str, int, list[tuple[int, int]]]) -> list[dict]:
                 "first_contact": r.first_contact,
                 "min_distance_m": r.min_distance_m,
                 "min_distance_pair": r.min_distance_pair,
-                "start_clearance_m": seen["start"],
-                "appear_clearance_m": seen["appear"],
+                "start_clearance_m": start_m,
+                "appear_clearance_m": at_appearance[0],
                 "success": r.success,
                 "steps": r.steps,
                 "corrector_calls": r.corrector_calls,
@@ -90,8 +90,16 @@ def summarize(rows: list[dict], buffer_m: float) -> dict:
     for r in rows:
         cell = cells.setdefault(
             f"{r['kind']} n={r['n']}",
-            {"episodes": 0, "excluded": 0, "collisions": 0, "below_buffer": 0, "successes": 0,
-             "min_distance_m": math.inf, "off_plan_stops": 0, "corrector_calls": 0},
+            {
+                "episodes": 0,
+                "excluded": 0,
+                "collisions": 0,
+                "below_buffer": 0,
+                "successes": 0,
+                "min_distance_m": math.inf,
+                "off_plan_stops": 0,
+                "corrector_calls": 0,
+            },
         )
         cell["episodes"] += 1
         if excluded(r):
@@ -124,8 +132,13 @@ def main(argv=None) -> int:
     ap.add_argument("--n", default="7,9,11", help="points executed per correction, cycled")
     ap.add_argument("--kinds", default=None, help="comma-separated subset of the kinds")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
-                    help="corrector parameter override (JSON value); default: none")
+    ap.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="corrector parameter override (JSON value); default: none",
+    )
     ap.add_argument("--out", type=Path, default=REPO / "results" / "scene-sweep")
     args = ap.parse_args(argv)
 
@@ -142,20 +155,33 @@ def main(argv=None) -> int:
     jobs = []
     for kind in kinds:
         for s in range(args.first_scene, args.first_scene + args.scenes_per_kind):
-            eps = [(1000 * s + e, ns[(s * args.episodes + e) % len(ns)]) for e in range(args.episodes)]
+            eps = [
+                (1000 * s + e, ns[(s * args.episodes + e) % len(ns)]) for e in range(args.episodes)
+            ]
             jobs.append((kind, s, eps))
     total = sum(len(j[2]) for j in jobs)
-    print(f"scene sweep: {len(jobs)} scenes, {total} episodes, n in {ns}, "
-          f"overrides {overrides or 'none'}", flush=True)
+    print(
+        f"scene sweep: {len(jobs)} scenes, {total} episodes, n in {ns}, "
+        f"overrides {overrides or 'none'}",
+        flush=True,
+    )
     t0 = time.perf_counter()
     rows: list[dict] = []
-    with mp.get_context("spawn").Pool(args.workers, initializer=_init, initargs=(overrides,)) as pool:
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(args.workers, initializer=_init, initargs=(overrides,)) as pool:
         for scene_rows in pool.imap_unordered(run_scene, jobs):
             rows.extend(scene_rows)
             bad = [r for r in scene_rows if r["min_distance_m"] < params["buffer_m"]]
-            print(f"  {len(rows)}/{total} episodes ({time.perf_counter() - t0:.0f} s)"
-                  + (f"; {scene_rows[0]['kind']}-{scene_rows[0]['scene_seed']}: "
-                     f"{len(bad)} below the buffer" if bad else ""), flush=True)
+            print(
+                f"  {len(rows)}/{total} episodes ({time.perf_counter() - t0:.0f} s)"
+                + (
+                    f"; {scene_rows[0]['kind']}-{scene_rows[0]['scene_seed']}: "
+                    f"{len(bad)} below the buffer"
+                    if bad
+                    else ""
+                ),
+                flush=True,
+            )
     rows.sort(key=lambda r: (r["kind"], r["scene_seed"], r["seed"]))
     summary = summarize(rows, float(params["buffer_m"]))
     summary["params"] = params
@@ -166,15 +192,21 @@ def main(argv=None) -> int:
         w.writeheader()
         w.writerows(rows)
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print(f"{'cell':18s} {'eps':>4s} {'excl':>4s} {'coll':>4s} {'<buf':>4s} {'succ':>4s} "
-          f"{'closest m':>9s} {'off-plan/call':>13s}")
+    print(
+        f"{'cell':18s} {'eps':>4s} {'excl':>4s} {'coll':>4s} {'<buf':>4s} {'succ':>4s} "
+        f"{'closest m':>9s} {'off-plan/call':>13s}"
+    )
     for name, c in summary["cells"].items():
         rate = c["off_plan_stops"] / c["corrector_calls"] if c["corrector_calls"] else math.nan
-        print(f"{name:18s} {c['episodes']:4d} {c['excluded']:4d} {c['collisions']:4d} "
-              f"{c['below_buffer']:4d} {c['successes']:4d} {c['min_distance_m']:9.4f} {rate:13.2f}")
-    print(f"all: {summary['episodes']} episodes, {summary['excluded']} excluded, "
-          f"{summary['collisions']} collisions, {summary['below_buffer']} below the buffer, "
-          f"closest {summary['min_distance_m']:.4f} m, {summary['wall_s']} s")
+        print(
+            f"{name:18s} {c['episodes']:4d} {c['excluded']:4d} {c['collisions']:4d} "
+            f"{c['below_buffer']:4d} {c['successes']:4d} {c['min_distance_m']:9.4f} {rate:13.2f}"
+        )
+    print(
+        f"all: {summary['episodes']} episodes, {summary['excluded']} excluded, "
+        f"{summary['collisions']} collisions, {summary['below_buffer']} below the buffer, "
+        f"closest {summary['min_distance_m']:.4f} m, {summary['wall_s']} s"
+    )
     return 1 if summary["collisions"] or summary["below_buffer"] else 0
 
 

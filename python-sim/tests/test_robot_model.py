@@ -156,6 +156,51 @@ def test_capsules_enclose_mujoco_collision_geometry(env):
     assert compared > 300, compared
 
 
+def test_gripper_capsules_hold_the_fingers_while_the_arm_swings_them():
+    """SAFE-6 for the under-actuated fingers: in every state MuJoCo's dynamics put them in while
+    the arm is driven hard back and forth (the fingers swing on their linkage), every vertex of
+    the gripper's collision geometry lies inside one of the eef link's capsules. These states
+    are not the ones the exporter fitted to (it moves the fingers with the arm frozen)."""
+    from ikq_sim.env.gym_env import ReachGymEnv
+    from ikq_sim.env.scenario import load
+
+    gym_env = ReachGymEnv(load("train"))
+    gym_env.reset(seed=5)
+    sim = gym_env.sim
+    m, d = sim.sim.model._model, sim.sim.data._data
+    eef = [c for c in RobotGeometry.load(URDF).capsules if c.link == "eef"]
+    segments = [
+        (
+            c.center_p - c.rot[:, 2] * c.length_m / 2,
+            c.center_p + c.rot[:, 2] * c.length_m / 2,
+            c.radius_m,
+        )
+        for c in eef
+    ]
+    sg = sim.scene_geoms
+    geoms = [g for g, link in sg.robot_link.items() if link == len(MJ_BODIES) - 1]
+    geoms = [g for g in geoms if g != sim.peg_geom_id]
+    bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, task_model.EEF_BODY)
+    rng = np.random.default_rng(4)
+    worst, spread = -np.inf, []
+    for step in range(80):
+        push = np.r_[np.sign(np.sin(step / 4 + np.arange(7))) * rng.uniform(0.5, 1, 7), 1.0]
+        gym_env.step(push)
+        spread.append(d.qpos[sim.gripper_qpos_idx].copy())
+        rot, pos = d.xmat[bid].reshape(3, 3), d.xpos[bid]
+        pts = np.concatenate([(exporter.geom_points_world(m, d, g) - pos) @ rot for g in geoms])
+        inside = np.full(len(pts), np.inf)
+        for a, b, r in segments:
+            ab = b - a
+            t = np.clip(((pts - a) @ ab) / (ab @ ab), 0, 1)
+            inside = np.minimum(inside, np.linalg.norm(pts - a - np.outer(t, ab), axis=1) - r)
+        worst = max(worst, float(inside.max()))
+    assert np.ptp(np.asarray(spread), axis=0).max() > 0.01  # the fingers did move
+    # Measured: the outermost vertex 1.3 mm inside, finger joints spread over 0.031 rad (the
+    # capsules fitted without the open fingers held these states as well).
+    assert worst <= 1e-9, worst
+
+
 NUMBER = re.compile(r"-?\d+\.?\d*(?:[eE][-+]?\d+)?")
 
 

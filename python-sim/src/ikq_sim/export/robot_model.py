@@ -108,7 +108,7 @@ def fit_capsule(points: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarr
     """A capsule (segment a-b, radius) that encloses every point: tries the principal direction
     and the frame's axes, keeps the smallest. The radius is the largest distance from the axis,
     the segment as short as that radius allows."""
-    _, _, vt = np.linalg.svd(points - points.mean(axis=0))
+    _, _, vt = np.linalg.svd(points - points.mean(axis=0), full_matrices=False)
     fits = [_fit_along(points, axis, margin) for axis in (vt[0], *np.eye(3))]
     return min(fits, key=lambda f: capsule_volume(*f))
 
@@ -164,6 +164,25 @@ def capsule_encloses(a, b, r, points, tol=1e-9) -> bool:
     s = np.clip(((points - a) @ ab) / denom, 0, 1) if denom > 0 else np.zeros(len(points))
     closest = a + np.outer(s, ab)
     return bool(np.all(np.linalg.norm(points - closest, axis=1) <= r + tol))
+
+
+def finger_path(env, steps: int = 600, every: int = 30) -> list[np.ndarray]:
+    """Finger joint states along the gripper's own motion, arm frozen: fully open from closed,
+    then closed again (MuJoCo's linkage and contacts; every `every` physics steps)."""
+    m, d = env.sim.model._model, env.sim.data._data
+    robot = env.robots[0]
+    act = robot._ref_actuators_indexes_dict[robot.get_gripper_name("right")]
+    arm_q = d.qpos[env.arm_qpos_idx].copy()
+    states = []
+    for end in (0, 1):  # the actuators' open end, then their closed end
+        for i in range(steps):
+            d.qpos[env.arm_qpos_idx] = arm_q
+            d.qvel[env.arm_qvel_idx] = 0.0
+            d.ctrl[act] = m.actuator_ctrlrange[act][:, end]
+            mujoco.mj_step(m, d)
+            if i % every == 0:
+                states.append(d.qpos[env.gripper_qpos_idx].copy())
+    return states
 
 
 def build_env():
@@ -237,7 +256,9 @@ def export(out: Path) -> dict:
             a, b, r = fit_capsule(local, ENCLOSE_MARGIN_M)
             assert capsule_encloses(a, b, r, local)
             capsules[LINKS[li]] = [(a, b, r)]
-    # gripper: union over the closed-on-peg and the fully closed finger states, eef frame
+    # gripper: union over every finger state the fingers reach (eef frame): closed on the peg,
+    # fully closed, and the whole way open and closed again as MuJoCo moves the linkage (the
+    # under-actuated fingers swing along it), so the capsules hold whatever the fingers do.
     gripper_geoms = [
         g for g, link in sg.robot_link.items() if link == len(arm_bodies) and g != env.peg_geom_id
     ]
@@ -249,7 +270,7 @@ def export(out: Path) -> dict:
             for i in env.gripper_qpos_idx
         ]
     )
-    for gq in (closed, fully, 0.5 * (closed + fully)):
+    for gq in (closed, fully, 0.5 * (closed + fully), *finger_path(env)):
         d.qpos[env.gripper_qpos_idx] = gq
         mujoco.mj_forward(m, d)
         ep, er = body_pose(m, d, task_model.EEF_BODY)
