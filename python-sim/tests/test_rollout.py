@@ -8,37 +8,27 @@ import json
 from ikq_sim.rollout import main
 
 
-def test_two_episode_rollout_writes_summary(tmp_path):
+def test_two_episode_rollout_is_an_experiment_run(tmp_path, corrector_bin):
+    """ikq-rollout writes the experiment its flags describe and runs it through
+    ikq-orchestrator: one summary shape (cells), the resolved parameters recorded."""
     out = tmp_path / "run"
-    assert (
-        main(
-            [
-                "--scenario",
-                "middle",
-                "--mode",
-                "baseline",
-                "--episodes",
-                "2",
-                "--seed",
-                "3",
-                "--out",
-                str(out),
-                "--no-progress",
-            ]
-        )
-        == 0
-    )
+    args = ["--scenario", "middle", "--mode", "baseline", "--mode", "ikinqp-rl"]
+    args += ["--episodes", "2", "--seed", "3", "--n-points", "3", "--param", "buffer_m=0.02"]
+    args += ["--out", str(out), "--no-progress"]
+    args += ["--orchestrator-bin", str(corrector_bin.parent / "ikq-orchestrator")]
+    assert main(args) == 0
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["scenario"] == "middle" and summary["mode"] == "baseline"
-    assert summary["episodes"] == 2
-    assert 0 <= summary["collisions"] <= 2
-    assert summary["collision_rate"] == summary["collisions"] / 2
-    assert summary["success_rate"] == summary["successes"] / 2
-    assert summary["min_distance_m"] < 0.5
-    assert summary["mean_episode_s"] > 0
+    cells = {c["mode"]: c for c in summary["cells"]}
+    assert set(cells) == {"baseline", "ikinqp-rl"}
+    assert cells["ikinqp-rl"]["n_points"] == 3 and cells["baseline"]["n_points"] is None
+    for c in cells.values():
+        assert c["scenario"] == "middle" and c["episodes"] == 2
+        assert c["collision_rate"] == c["collisions"] / 2
+    assert cells["ikinqp-rl"]["uncorrected_steps"] == 0
+    assert "buffer_m = 0.02" in (out / "experiment.toml").read_text()
     rows = list(csv.DictReader((out / "episodes.csv").open()))
-    assert [int(r["seed"]) for r in rows] == [3, 4]
-    assert (out / "table.md").read_text().startswith("| scenario |")
+    assert sorted(int(r["seed"]) for r in rows) == [3, 3, 4, 4]
+    assert (out / "table.md").read_text().startswith("|")
 
 
 def test_report_reads_run_directories(tmp_path, capsys):
@@ -46,14 +36,16 @@ def test_report_reads_run_directories(tmp_path, capsys):
 
     run = tmp_path / "run" / "middle"
     run.mkdir(parents=True)
-    summary = {
+    cell = {
         "scenario": "middle",
         "mode": "baseline",
+        "n_points": None,
         "episodes": 10,
         "collision_rate": 0.9,
         "success_rate": 1.0,
         "min_distance_m": -0.01,
     }
+    summary = {"cells": [cell]}
     (run / "summary.json").write_text(json.dumps(summary))
     assert report([str(tmp_path / "run")]) == 0
     row = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| middle")]
@@ -62,8 +54,9 @@ def test_report_reads_run_directories(tmp_path, capsys):
 
 
 def test_bad_scenario_is_a_clean_error(tmp_path, capsys):
-    assert main(["--scenario", "nowhere", "--episodes", "1", "--out", str(tmp_path)]) == 2
+    assert main(["--scenario", "nowhere", "--episodes", "1", "--out", str(tmp_path / "r")]) == 2
     assert "not a shipped name" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
 
 
 def test_corrected_rollout_executes_only_corrected_points(tmp_path, corrector_bin):

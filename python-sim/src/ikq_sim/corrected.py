@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import os
 import select
+import shutil
 import subprocess
 import time
 from dataclasses import dataclass, field
@@ -113,19 +114,26 @@ class LocalCorrector:
                 self.proc.kill()
 
 
-def find_corrector_binary() -> Path:
-    """IKQ_CORRECTOR_BIN, else the workspace's release or debug build."""
-    env = os.environ.get("IKQ_CORRECTOR_BIN")
+def find_binary(name: str, env_var: str) -> Path:
+    """A workspace binary: `env_var` if set, else the source tree's target/{release,debug} (a
+    development checkout), else `name` on PATH (an installed one)."""
+    env = os.environ.get(env_var)
     if env:
         return Path(env)
     root = Path(__file__).resolve().parents[3]
     for profile in ("release", "debug"):
-        p = root / "target" / profile / "ikq-corrector"
+        p = root / "target" / profile / name
         if p.is_file():
             return p
-    raise FileNotFoundError(
-        "ikq-corrector not built: run `cargo build --release` or set IKQ_CORRECTOR_BIN"
-    )
+    on_path = shutil.which(name)
+    if on_path:
+        return Path(on_path)
+    raise FileNotFoundError(f"{name} not built: run `cargo build --release` or set {env_var}")
+
+
+def find_corrector_binary() -> Path:
+    """IKQ_CORRECTOR_BIN, else the workspace's release or debug build, else PATH."""
+    return find_binary("ikq-corrector", "IKQ_CORRECTOR_BIN")
 
 
 @dataclass

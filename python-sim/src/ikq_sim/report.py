@@ -1,8 +1,8 @@
 """`ikq-report`: a Markdown results table from run directories, beside the paper's numbers.
 
-Reads every `summary.json` below the given directories (one cell as written by `ikq-rollout`,
-or `{"cells": [...]}` as written by `ikq-orchestrator`), so the README's results are regenerated
-from runs, never copied by hand.
+Reads every `summary.json` below the given directories (`{"cells": [...]}`, as
+`ikq-orchestrator run` and `ikq-rollout`, its front, write them), so the README's results are
+regenerated from runs, never copied by hand.
 """
 
 from __future__ import annotations
@@ -27,7 +27,9 @@ def load_summaries(dirs: list[Path]) -> list[dict]:
         files = [d] if d.is_file() else sorted(d.rglob("summary.json"))
         for f in files:
             doc = json.loads(f.read_text())
-            for s in doc.get("cells", [doc]):
+            if not isinstance(doc.get("cells"), list):
+                raise ValueError(f"{f}: no `cells` list (not an ikq-orchestrator summary)")
+            for s in doc["cells"]:
                 s["_source"] = str(f)
                 out.append(s)
     order = {name: i for i, name in enumerate(PAPER)}
@@ -80,7 +82,11 @@ def main(argv=None) -> int:
     )
     ap.add_argument("runs", nargs="+", type=Path, help="run directories or summary.json files")
     args = ap.parse_args(argv)
-    summaries = load_summaries(args.runs)
+    try:
+        summaries = load_summaries(args.runs)
+    except (ValueError, OSError) as e:  # json.JSONDecodeError is a ValueError
+        print(f"ikq-report: {e}", file=sys.stderr)
+        return 2
     if not summaries:
         print("ikq-report: no summary.json found", file=sys.stderr)
         return 2

@@ -1,71 +1,20 @@
-"""`ikq-rollout`: run the shipped policy on a scenario and measure it with MuJoCo's own geometry.
-
-Writes `episodes.csv` (one row per episode) and `summary.json` into --out. Collisions are read
-from MuJoCo contacts at every physics substep; the closest distance comes from
-`mj_geomDistance` on the simulator's collision geometry at every control step.
+"""`ikq-rollout`: evaluate the policy on one or more scenarios from the command line, without
+writing an experiment file. A thin front of `ikq-orchestrator run`: it writes the experiment
+its flags describe and runs it (registry, corrector and --workers workers on loopback), so a
+rollout is the same episodes, the same resolved corrector parameters and the same outputs
+(`summary.json`, `episodes.csv`, `table.md`, `experiment.toml`) as any experiment run.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
 import json
-import math
 import subprocess
 import sys
 import time
-from dataclasses import asdict
 from pathlib import Path
 
-import numpy as np
-
-from ikq_sim.episode import EpisodeResult, MeasuredEnv, run_episode
-
 MODES = ("baseline", "ikinqp-rl")
-
-
-def summarize(scenario: str, mode: str, results: list[EpisodeResult]) -> dict:
-    n = len(results)
-    collisions = sum(r.collided for r in results)
-    successes = sum(r.success for r in results)
-    return {
-        "scenario": scenario,
-        "mode": mode,
-        "episodes": n,
-        "collisions": collisions,
-        "collision_rate": collisions / n if n else math.nan,
-        "successes": successes,
-        "success_rate": successes / n if n else math.nan,
-        "min_distance_m": min((r.min_distance_m for r in results), default=math.nan),
-        "mean_episode_s": float(np.mean([r.wall_s for r in results])) if n else math.nan,
-        "mean_sim_s": float(np.mean([r.sim_s for r in results])) if n else math.nan,
-        "corrector_calls": sum(r.corrector_calls for r in results),
-        "interventions": sum(r.interventions for r in results),
-        "failsafe": sum(r.failsafe for r in results),
-        "held": sum(r.held for r in results),
-        "corrector_wait_share": (
-            sum(r.corrector_wait_s for r in results) / sum(r.wall_s for r in results)
-            if n
-            else math.nan
-        ),
-    }
-
-
-def write_outputs(out: Path, results: list[EpisodeResult], summary: dict) -> None:
-    out.mkdir(parents=True, exist_ok=True)
-    with (out / "episodes.csv").open("w", newline="") as f:
-        w = csv.DictWriter(
-            f,
-            fieldnames=[k for k in asdict(results[0]) if k != "latencies_ms"]
-            if results
-            else ["episode"],
-        )
-        w.writeheader()
-        for r in results:
-            row = asdict(r)
-            row.pop("latencies_ms")
-            w.writerow(row)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
 
 
 def parse_args(argv=None):
@@ -78,15 +27,15 @@ def parse_args(argv=None):
         "--scenario",
         required=True,
         action="append",
-        help="shipped name (train, middle, partial-block, far-away) or a TOML path; "
-        "repeat for several (each gets a sub-directory of --out)",
+        help="shipped name (train, middle, partial-block, far-away) or a TOML path; repeat for "
+        "several (a cell each)",
     )
     p.add_argument(
         "--mode",
         choices=MODES,
-        default="baseline",
-        help="baseline: the policy alone; ikinqp-rl: every proposal corrected by a local "
-        "ikq-corrector (Algorithm 1)",
+        action="append",
+        help="baseline: the policy alone; ikinqp-rl: every proposal corrected (Algorithm 1); "
+        "repeat for both (default: baseline)",
     )
     p.add_argument(
         "--n-points",
@@ -96,27 +45,28 @@ def parse_args(argv=None):
         "(paper: 7 of 11; 11 = all, capped at the 10 new points)",
     )
     p.add_argument(
-        "--corrector-bin",
-        type=Path,
-        default=None,
-        help="ikinqp-rl: the ikq-corrector binary (default: IKQ_CORRECTOR_BIN or "
-        "target/{release,debug})",
-    )
-    p.add_argument(
         "--param",
         action="append",
         default=[],
         metavar="KEY=VALUE",
         help="ikinqp-rl: override a corrector parameter (JSON value, e.g. buffer_m=0.03 or "
-        "tracking_model='\"velocity\"'); unset ones are the robot's defaults "
-        "(`ikq-corrector params`)",
+        "tracking_model=velocity); unset ones are the robot's defaults (`ikq-corrector params`)",
     )
-    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--episodes", type=int, default=100, help="episodes per cell")
     p.add_argument("--seed", type=int, default=0, help="episode i uses seed + i")
+    p.add_argument("--workers", type=int, default=1, help="local workers (default 1)")
     p.add_argument("--out", type=Path, default=None, help="output directory (default: runs/...)")
     p.add_argument("--policy", type=Path, default=None, help="policy .npz (default: shipped)")
+    p.add_argument(
+        "--orchestrator-bin",
+        type=Path,
+        default=None,
+        help="the ikq-orchestrator binary (default: IKQ_ORCHESTRATOR_BIN, PATH, or the "
+        "workspace's target/{release,debug})",
+    )
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
+    args.mode = args.mode or ["baseline"]
     if args.episodes <= 0:
         p.error("--episodes must be > 0")
     if not 1 <= args.n_points <= 11:
@@ -133,88 +83,74 @@ def parse_args(argv=None):
     return args
 
 
-def markdown_table(summaries: list[dict]) -> str:
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | float):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise ValueError(f"cannot write {v!r} into an experiment file")
+
+
+def experiment_toml(args, scenarios: list[str]) -> str:
+    """The experiment the flags describe (scenario paths made absolute: the orchestrator reads
+    them relative to the experiment file)."""
     lines = [
-        "| scenario | mode | episodes | collision % | task success % | closest distance (m) |"
-        " mean episode (s) |",
-        "|---|---|---:|---:|---:|---:|---:|",
+        "# written by ikq-rollout",
+        'name = "rollout"',
+        f"episodes = {args.episodes}",
+        f"seed = {args.seed}",
+        f"modes = {_toml_value(args.mode)}",
+        f"scenarios = {_toml_value(scenarios)}",
+        f"n_points = [{args.n_points}]",
+        "",
+        "[corrector]",
     ]
-    for s in summaries:
-        cells = [
-            s["scenario"],
-            s["mode"],
-            str(s["episodes"]),
-            f"{100 * s['collision_rate']:.0f}",
-            f"{100 * s['success_rate']:.0f}",
-            f"{s['min_distance_m']:.4f}",
-            f"{s['mean_episode_s']:.2f}",
-        ]
-        lines.append("| " + " | ".join(cells) + " |")
+    lines += [f"{k} = {_toml_value(v)}" for k, v in args.overrides.items()]
     return "\n".join(lines) + "\n"
+
+
+def find_orchestrator(explicit: Path | None) -> Path:
+    from ikq_sim.corrected import find_binary
+
+    return explicit or find_binary("ikq-orchestrator", "IKQ_ORCHESTRATOR_BIN")
 
 
 def main(argv=None) -> int:
     args = parse_args(argv)
-    from tqdm import tqdm
+    from ikq_sim.env.scenario import SHIPPED, ScenarioError, load
 
-    from ikq_sim.env.gym_env import ReachGymEnv
-    from ikq_sim.env.scenario import ScenarioError, load
-    from ikq_sim.policy.numpy_policy import NumpyPolicy
-
+    scenarios = []
     try:
-        scenarios = [load(s) for s in args.scenario]
-    except ScenarioError as e:
+        for s in args.scenario:
+            load(s)  # a clean error naming the field, before anything starts
+            scenarios.append(s if s in SHIPPED else str(Path(s).resolve()))
+        orchestrator = find_orchestrator(args.orchestrator_bin)
+        text = experiment_toml(args, scenarios)
+    except (ScenarioError, FileNotFoundError, ValueError) as e:
         print(f"ikq-rollout: {e}", file=sys.stderr)
         return 2
+    out = args.out or Path("runs") / f"rollout-{time.strftime('%Y%m%d-%H%M%S')}"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    experiment = out.parent / f".{out.name}.rollout.toml"
+    experiment.write_text(text)
+    cmd = [str(orchestrator), "run", "--experiment", str(experiment), "--out", str(out)]
+    cmd += ["--workers", str(args.workers)]
+    if args.policy is not None:
+        cmd += ["--policy", str(args.policy.resolve())]
+    if args.no_progress:
+        cmd.append("--no-progress")
     try:
-        policy = NumpyPolicy.load(args.policy)
-    except (OSError, KeyError, ValueError) as e:
-        print(f"ikq-rollout: cannot load policy: {e}", file=sys.stderr)
-        return 2
-    client = None
-    if args.mode == "ikinqp-rl":
-        from ikq_sim.corrected import LocalCorrector, find_corrector_binary
-
-        try:
-            client = LocalCorrector(
-                args.corrector_bin or find_corrector_binary(), overrides=args.overrides
-            )
-        except (FileNotFoundError, OSError, ValueError, subprocess.CalledProcessError) as e:
-            print(f"ikq-rollout: {e}", file=sys.stderr)
-            return 2
-    out = args.out or Path("runs") / f"rollout-{args.mode}-{time.strftime('%Y%m%d-%H%M%S')}"
-    summaries = []
-    for scenario in scenarios:
-        env = MeasuredEnv(ReachGymEnv(scenario))
-        results = []
-        bar = tqdm(
-            range(args.episodes),
-            disable=args.no_progress,
-            unit="ep",
-            dynamic_ncols=True,
-            desc=f"{scenario.name}/{args.mode}",
-        )
-        for i in bar:
-            results.append(
-                run_episode(env, policy, i, args.seed + i, args.mode, client, args.n_points)
-            )
-            bar.set_postfix(
-                collisions=sum(r.collided for r in results),
-                successes=sum(r.success for r in results),
-            )
-        summary = summarize(scenario.name, args.mode, results)
-        write_outputs(out / scenario.name if len(scenarios) > 1 else out, results, summary)
-        summaries.append(summary)
-    if client is not None:
-        client.close()
-    table = markdown_table(summaries)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "table.md").write_text(table)
-    if len(summaries) == 1:
-        print(json.dumps(summaries[0]))
-    print(table, end="")
-    print(f"ikq-rollout: results in {out}", file=sys.stderr)
-    return 0
+        code = subprocess.call(cmd)
+    finally:
+        experiment.unlink(missing_ok=True)
+    if code == 0:
+        print((out / "table.md").read_text(), end="")
+        print(f"ikq-rollout: results in {out}", file=sys.stderr)
+    return code
 
 
 if __name__ == "__main__":

@@ -40,6 +40,9 @@ enum Command {
         /// The worker program (default: IKQ_WORKER_BIN, else .venv/bin/ikq-worker).
         #[arg(long, value_name = "PATH")]
         worker_cmd: Option<PathBuf>,
+        /// The policy the workers run (a .npz actor; default: the shipped one).
+        #[arg(long, value_name = "FILE")]
+        policy: Option<PathBuf>,
         #[command(flatten)]
         rerun: RerunArgs,
     },
@@ -309,8 +312,14 @@ async fn run_local(
     c: Common,
     workers: u32,
     worker_cmd: Option<PathBuf>,
+    policy: Option<PathBuf>,
     rerun: RerunArgs,
 ) -> Result<ExitCode> {
+    if let Some(policy) = &policy
+        && !policy.is_file()
+    {
+        anyhow::bail!("--policy {}: no such file", policy.display());
+    }
     let mut p = prepare(&c)?;
     let programs = Programs::find(worker_cmd)?;
     let user_flags = c.zenoh.mode != ikq_common::Mode::Peer
@@ -377,6 +386,9 @@ async fn run_local(
             "--worker-id".to_owned(),
             id,
         ];
+        if let Some(policy) = &policy {
+            args.extend(["--policy".to_owned(), policy.display().to_string()]);
+        }
         args.extend(flags.iter().cloned());
         launch.start_worker(&format!("worker-{i}"), &programs.worker, args)?;
     }
@@ -440,8 +452,9 @@ async fn main() -> ExitCode {
             common,
             workers,
             worker_cmd,
+            policy,
             rerun,
-        } => run_local(common, workers, worker_cmd, rerun).await,
+        } => run_local(common, workers, worker_cmd, policy, rerun).await,
         Command::Serve { common } => run_serve(common).await,
     };
     match result {
