@@ -70,9 +70,9 @@ def main() -> int:
             t0 = time.perf_counter()
             reply = client.solve(request)
             rtt.append(1e3 * (time.perf_counter() - t0))
-            if reply is None or reply["status"] == "rejected":
+            if reply is None or not reply.usable:
                 raise SystemExit(f"correction failed: {reply}")
-            solve.append(reply["solve_time_us"] / 1e3)
+            solve.append(reply.solve_time_us / 1e3)
         rtt, solve = np.asarray(rtt), np.asarray(solve)
         out = {
             "requests": args.requests,

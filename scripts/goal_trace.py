@@ -40,17 +40,17 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     params = tomllib.loads(args.experiment.read_text()).get("corrector", {})
     env = MeasuredEnv(ReachGymEnv(load(args.scenario)))
-    goal = np.asarray(env.sim.scenario.goal_m)
+    goal = np.asarray(env.task.scenario.goal_m)
     rows = []
 
     def trace(**f):
-        offset = env.sim.peg_tip_m() - goal
+        offset = env.task.peg_tip_m() - goal
         rows.append(
             (
                 env.steps,
                 np.linalg.norm(offset),
                 offset,
-                env.sim._check_success(),
+                env.task._check_success(),
                 env.last_distance_m,
                 env.last_pair.split("|")[0].removeprefix("gripper0_right_"),
                 f["source"],

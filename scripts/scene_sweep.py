@@ -55,7 +55,7 @@ def run_scene(job: tuple[str, int, list[tuple[int, int]]]) -> list[dict]:
 
         def trace(at_appearance=at_appearance, **_):
             if env.steps in appear:  # obstacles placed at the end of this step
-                at_appearance[0] = min(at_appearance[0], env.sim.min_distance_m()[0])
+                at_appearance[0] = min(at_appearance[0], env.task.min_distance_m()[0])
 
         r = run_episode(env, policy, 0, seed, "ikinqp-rl", client, n, trace)
         rows.append(

@@ -6,6 +6,7 @@ import math
 
 import pytest
 from ikq_sim import keys
+from ikq_sim.correction import Status
 from ikq_sim.proto import correction_pb2, error_pb2, jobs_pb2, params_pb2, scene_pb2
 from ikq_sim.remote import ServiceError, World, ZenohCorrector, query
 
@@ -51,16 +52,16 @@ def test_a_registry_update_between_two_corrections_is_honoured_by_the_next(syste
     client = ZenohCorrector(s, world, timeout_s=5.0)
     far = [box("far", (0.6, 0.5, 0.85))]
     first = client.solve(request(scene={"obstacles": far}))
-    assert first["status"] == "ok" and "far" not in first["closest_pair"]
-    v1 = first["scene_version"]
+    assert first.status is Status.OK and "far" not in first.closest_pair
+    v1 = first.scene_version
     x, y, z = eef_position(s)
     # 1.8 cm below the peg tip (the peg reaches 0.09 m + its 0.012 m radius below the eef).
     near = far + [box("probe", (x, y, z - 0.102 - 0.018 - 0.03), (0.06, 0.06, 0.03))]
     second = client.solve(request(scene={"obstacles": near}))
-    v2 = second["scene_version"]
+    v2 = second.scene_version
     assert v2 > v1
-    assert "probe" in second["closest_pair"], second["closest_pair"]
-    assert second["min_distance_m"] < first["min_distance_m"]
+    assert "probe" in second.closest_pair, second.closest_pair
+    assert second.min_distance_m < first.min_distance_m
     # Asking with the old version now is refused: never answered from an older scene.
     stale = correction_pb2.CorrectionRequest(
         world="w-update", scene_version=v1, q0_rad=Q0, qd0_rad_s=[0.0] * 7, q1_rad=Q0
@@ -81,7 +82,7 @@ def test_a_restarted_registry_never_serves_an_empty_scene(system, tmp_path):
     world = World(s, "w-restart")
     client = ZenohCorrector(s, world, timeout_s=5.0)
     obstacles = [box("red", (-0.225, 0.0, 0.9), (0.05, 0.06, 0.1))]
-    v1 = client.solve(request(scene={"obstacles": obstacles}))["scene_version"]
+    v1 = client.solve(request(scene={"obstacles": obstacles})).scene_version
     # In memory: a restarted registry does not know the world; it says so, typed.
     system.kill("registry")
     system.registry()
@@ -93,7 +94,7 @@ def test_a_restarted_registry_never_serves_an_empty_scene(system, tmp_path):
     system.kill("corrector")
     system.corrector()
     reply = client.solve(request(scene={"obstacles": obstacles}))
-    assert reply["status"] == "ok" and reply["scene_version"] > v1
+    assert reply.status is Status.OK and reply.scene_version > v1
     assert [o.id for o in snapshot(s, "w-restart").obstacles] == ["red"]
     # With a state file, a restarted registry serves exactly what it had.
     system.kill("registry")

@@ -46,7 +46,7 @@ def test_contact_between_control_steps_is_detected(env):
     is gone again before the step ends: a per-control-step check would miss it."""
     env.reset()
     bid = env.obstacle_body_ids[0]
-    m = env.sim.model._model
+    m = env.mj_model
     tip = env.peg_tip_m()
     original = env._pre_action
     substep = {"n": 0}
@@ -73,8 +73,7 @@ def test_touching_the_target_is_not_a_collision():
     probe = make_env()
     tip = probe.peg_tip_m()
     env = make_env(target_center=tip + np.array([0.0, 0.0, -0.02]))
-    env.step(HOLD)
-    d = env.sim.data._data
+    d = env.mj_data  # the reset's mj_forward found the contacts of the start state
     touching = [
         i
         for i in range(d.ncon)
@@ -82,6 +81,7 @@ def test_touching_the_target_is_not_a_collision():
         or d.contact[i].geom2 in env.scene_geoms.target_geoms
     ]
     assert touching, "test setup: the peg must touch the target"
+    env.step(HOLD)  # the target pushes the peg back out during the step
     assert not env.monitor.collided
 
 
@@ -91,8 +91,8 @@ def test_geom_distance_sign(env):
     assert apart > 0
     tip = env.peg_tip_m()
     bid = env.obstacle_body_ids[0]
-    env.sim.model._model.body_pos[bid] = tip + np.array([0.0, 0.0, -0.02])
-    mujoco.mj_forward(env.sim.model._model, env.sim.data._data)
+    env.mj_model.body_pos[bid] = tip + np.array([0.0, 0.0, -0.02])
+    mujoco.mj_forward(env.mj_model, env.mj_data)
     inside, pair = env.min_distance_m()
     assert inside <= 0
     assert "obstacle" in pair

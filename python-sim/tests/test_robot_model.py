@@ -50,7 +50,7 @@ def random_q(rng, n):
 
 
 def test_fk_equals_mujoco_body_poses(env, corrector_bin):
-    m, d = env.sim.model._model, env.sim.data._data
+    m, d = env.mj_model, env.mj_data
     ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in MJ_BODIES]
     worst_p = worst_q = 0.0
     for q in random_q(np.random.default_rng(1), 200):
@@ -79,7 +79,7 @@ PROBE_XML = """<mujoco><worldbody>
 
 
 def test_python_geometry_equals_mujoco_body_poses(env):
-    m, d = env.sim.model._model, env.sim.data._data
+    m, d = env.mj_model, env.mj_data
     ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in MJ_BODIES]
     geo = RobotGeometry.load(URDF)
     worst = 0.0
@@ -110,7 +110,7 @@ def mujoco_rotate_z(quat_xyzw):
 
 
 def test_capsules_enclose_mujoco_collision_geometry(env):
-    m, d = env.sim.model._model, env.sim.data._data
+    m, d = env.mj_model, env.mj_data
     pm = mujoco.MjModel.from_xml_string(PROBE_XML)
     pd = mujoco.MjData(pm)
     caps = {}
@@ -166,8 +166,8 @@ def test_gripper_capsules_hold_the_fingers_while_the_arm_swings_them():
 
     gym_env = ReachGymEnv(load("train"))
     gym_env.reset(seed=5)
-    sim = gym_env.sim
-    m, d = sim.sim.model._model, sim.sim.data._data
+    task = gym_env.task
+    m, d = task.mj_model, task.mj_data
     eef = [c for c in RobotGeometry.load(URDF).capsules if c.link == "eef"]
     segments = [
         (
@@ -177,16 +177,16 @@ def test_gripper_capsules_hold_the_fingers_while_the_arm_swings_them():
         )
         for c in eef
     ]
-    sg = sim.scene_geoms
+    sg = task.scene_geoms
     geoms = [g for g, link in sg.robot_link.items() if link == len(MJ_BODIES) - 1]
-    geoms = [g for g in geoms if g != sim.peg_geom_id]
+    geoms = [g for g in geoms if g != task.peg_geom_id]
     bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, task_model.EEF_BODY)
     rng = np.random.default_rng(4)
     worst, spread = -np.inf, []
     for step in range(80):
         push = np.r_[np.sign(np.sin(step / 4 + np.arange(7))) * rng.uniform(0.5, 1, 7), 1.0]
         gym_env.step(push)
-        spread.append(d.qpos[sim.gripper_qpos_idx].copy())
+        spread.append(d.qpos[task.gripper_qpos_idx].copy())
         rot, pos = d.xmat[bid].reshape(3, 3), d.xpos[bid]
         pts = np.concatenate([(exporter.geom_points_world(m, d, g) - pos) @ rot for g in geoms])
         inside = np.full(len(pts), np.inf)

@@ -4,7 +4,7 @@ corrector's own bound on what its certificates still cover), ask again. The loop
 what a real robot has: the measured joint state and the corrector's replies; the simulator's
 geometry only measures the outcome (`ikq_sim.episode.MeasuredEnv`).
 
-The corrector is reached through a client with `solve(request: dict) -> dict | None` and
+The corrector is reached through a client with `solve(request: dict) -> Correction | None` and
 `params: dict`, the fully resolved corrector parameters it sends with every request (the
 robot's defaults with any overrides): the loop reads the buffer and the proposal clip from
 them, so the loop and the corrector never disagree. None from `solve` means no answer in time,
@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ikq_sim import task_model
+from ikq_sim.correction import Correction, Point, Status
 
 LAST_SAFE_MARGIN_M = 0.01  # q0 becomes q_last_safe when this far beyond the buffer
 
@@ -42,21 +43,20 @@ def hold_action(q_hold: np.ndarray, q_now: np.ndarray, qd_now: np.ndarray | None
     return np.r_[arm, 1.0]
 
 
-def drift_m(reply: dict, q_measured: np.ndarray, point: dict) -> float:
+def drift_m(reply: Correction, q_measured: np.ndarray, point: Point) -> float:
     """How far (m) any point of the corrector's collision shapes can be from where the plan put
     it, the arm being measured at `q_measured` instead of at `point` (the reply's tube,
     `drift_m_per_rad`): the point's certificate minus this is a clearance bound."""
-    lever = np.asarray(reply["drift_m_per_rad"])
-    return float(lever @ np.abs(np.asarray(q_measured) - np.asarray(point["q_rad"])))
+    return float(reply.drift_m_per_rad @ np.abs(np.asarray(q_measured) - point.q_rad))
 
 
-def stays_on_plan(reply: dict, k: int, q_measured: np.ndarray, params: dict) -> bool:
+def stays_on_plan(reply: Correction, k: int, q_measured: np.ndarray, params: dict) -> bool:
     """SAFE-12: after executing points[k], go on to points[k + 1] only while the arm's drift
     from the plan leaves the next step its whole tracking margin: drift <= min(certificate of
     k, certificate of k + 1) - buffer - tracking margin. Otherwise stop and re-plan from the
     measured state (the corrector then checks it exactly)."""
-    points = reply["points"]
-    certified = min(points[k]["min_distance_m"], points[k + 1]["min_distance_m"])
+    points = reply.points
+    certified = min(points[k].min_distance_m, points[k + 1].min_distance_m)
     room = certified - float(params["buffer_m"]) - float(params["tracking_margin_m"])
     return drift_m(reply, q_measured, points[k]) <= room
 
@@ -90,7 +90,7 @@ class LocalCorrector:
             bufsize=1,
         )
 
-    def solve(self, request: dict) -> dict | None:
+    def solve(self, request: dict) -> Correction | None:
         if self.proc.poll() is not None:
             return None
         try:
@@ -103,7 +103,7 @@ class LocalCorrector:
         if not ready:
             return None
         line = self.proc.stdout.readline()
-        return json.loads(line) if line else None
+        return Correction.from_json(json.loads(line)) if line else None
 
     def close(self) -> None:
         if self.proc.poll() is None:
@@ -150,7 +150,7 @@ class CorrectionStats:
 
 
 def visible_obstacles(env) -> list[dict]:
-    step = env.sim.timestep
+    step = env.task.timestep
     return [
         {
             "id": o.id,
@@ -159,7 +159,7 @@ def visible_obstacles(env) -> list[dict]:
             "half_extents_m": list(o.half_extents_m),
             "quat_wxyz": list(o.quat_wxyz),
         }
-        for o in env.sim.scenario.obstacles
+        for o in env.task.scenario.obstacles
         if o.appear_at_step <= step
     ]
 
@@ -168,7 +168,7 @@ def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> 
     """Algorithm 1 until the episode ends. n_points counts the points executed after the start
     point; 11 (the paper's "all") is capped at the 10 that follow it. `trace`, if given, is
     called after every simulator step with keyword fields (see `ikq_sim.worker.TraceSink`)."""
-    sim = env.sim
+    sim = env.task
     buffer_m = float(client.params["buffer_m"])
     clip_rad = float(client.params["action_clip_rad"])
     stats = CorrectionStats()
@@ -194,7 +194,7 @@ def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> 
         stats.calls += 1
         stats.wait_s += dt
         stats.latencies_ms.append(1e3 * dt)
-        if reply is None or reply.get("status") == "rejected" or len(reply["points"]) < 2:
+        if reply is None or not reply.usable:
             stats.held += 1
             q_hold = q0 if q_hold is None else q_hold
             obs, _, terminated, truncated, _ = env.step(
@@ -206,27 +206,25 @@ def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> 
                     source="hold",
                     proposed_q_rad=q1,
                     executed_q_rad=q_hold,
-                    status=(reply or {}).get("status", "timeout"),
+                    status="timeout" if reply is None else reply.status.value,
                     latency_ms=1e3 * dt,
                     certificate_m=float("nan"),
-                    scene_version=(reply or {}).get("scene_version", 0),
+                    scene_version=0 if reply is None else reply.scene_version,
                 )
             continue
         q_hold = None
-        status = reply["status"]
-        stats.failsafe += status == "failsafe"
-        stats.truncated += status == "truncated"
-        stats.corrected += reply.get("corrected_steps", 0) > 0
-        if reply["points"][0]["min_distance_m"] >= buffer_m + LAST_SAFE_MARGIN_M:
+        stats.failsafe += reply.status is Status.FAILSAFE
+        stats.truncated += reply.status is Status.TRUNCATED
+        stats.corrected += reply.corrected_steps > 0
+        points = reply.points
+        if points[0].min_distance_m >= buffer_m + LAST_SAFE_MARGIN_M:
             q_last_safe = q0
-        points = reply["points"]
         last = min(n_points, len(points) - 1)
         for k in range(1, last + 1):
             point = points[k]
             # The set-point that makes the controller arrive at the point (= the point itself
             # under the corrector's velocity model).
-            setpoint = np.asarray(point["setpoint_rad"])
-            delta = setpoint - sim.arm_q()
+            delta = point.setpoint_rad - sim.arm_q()
             arm = np.clip(delta / task_model.ACTION_SCALE_RAD, -1.0, 1.0)
             obs, _, terminated, truncated, _ = env.step(np.r_[arm, 1.0])
             stats.executed_points += 1
@@ -235,11 +233,11 @@ def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> 
                 trace(
                     source="corrected",
                     proposed_q_rad=q1,
-                    executed_q_rad=setpoint,
-                    status=status,
+                    executed_q_rad=point.setpoint_rad,
+                    status=reply.status.value,
                     latency_ms=1e3 * dt,
-                    certificate_m=point["min_distance_m"],
-                    scene_version=reply.get("scene_version", 0),
+                    certificate_m=point.min_distance_m,
+                    scene_version=reply.scene_version,
                 )
             if done or k == last:
                 break

@@ -45,7 +45,7 @@ class MeasuredEnv:
 
     def __init__(self, env):
         self.env = env
-        self.sim = env.sim
+        self.task = env.task
         self.min_distance_m = math.inf
         self.min_pair = ""
         self.last_distance_m = math.inf
@@ -53,7 +53,7 @@ class MeasuredEnv:
         self.steps = 0
 
     def _measure(self):
-        self.last_distance_m, pair = self.sim.min_distance_m()
+        self.last_distance_m, pair = self.task.min_distance_m()
         self.last_pair = pair
         if self.last_distance_m < self.min_distance_m:
             self.min_distance_m, self.min_pair = self.last_distance_m, pair
@@ -94,7 +94,7 @@ def run_episode(
         done = False
         while not done:
             action = policy.act(obs)
-            q0 = env.sim.arm_q()
+            q0 = env.task.arm_q()
             obs, _, terminated, truncated, _ = env.step(action)
             uncorrected += 1
             done = terminated or truncated
@@ -111,7 +111,7 @@ def run_episode(
                 )
     else:
         stats = run_corrected(env, policy, client, n_points, obs, trace)
-    sim = env.sim
+    sim = env.task
     mon = sim.monitor
     lat = np.asarray(stats.latencies_ms)
     return EpisodeResult(

@@ -1,5 +1,5 @@
 """The worker's side of the services: its world in the obstacle registry, and the corrector
-reached over Zenoh with the same `solve(request: dict) -> dict | None` interface as the local
+reached over Zenoh with the same `solve(request: dict) -> Correction | None` interface as the local
 child-process client (`ikq_sim.corrected.LocalCorrector`), so Algorithm 1 runs unchanged.
 
 Consistency: every correction names the scene version the registry stamped on this world's
@@ -12,15 +12,11 @@ from __future__ import annotations
 import logging
 
 from ikq_sim import keys
+from ikq_sim.correction import Correction
 from ikq_sim.proto import correction_pb2, error_pb2, params_pb2, scene_pb2
 
 log = logging.getLogger("ikq_sim.remote")
 
-STATUS_NAMES = {
-    correction_pb2.CORRECTION_STATUS_OK: "ok",
-    correction_pb2.CORRECTION_STATUS_TRUNCATED: "truncated",
-    correction_pb2.CORRECTION_STATUS_FAILSAFE: "failsafe",
-}
 REPUBLISH_CODES = (error_pb2.ERROR_CODE_UNKNOWN_WORLD, error_pb2.ERROR_CODE_SCENE_VERSION_MISMATCH)
 
 
@@ -104,31 +100,6 @@ class World:
         return scene.version
 
 
-def reply_dict(rep: correction_pb2.CorrectionReply) -> dict:
-    return {
-        "status": STATUS_NAMES.get(rep.status, "rejected"),
-        "points": [
-            {
-                "t_s": p.t_s,
-                "q_rad": list(p.q_rad),
-                "qd_rad_s": list(p.qd_rad_s),
-                "setpoint_rad": list(p.setpoint_rad),
-                "min_distance_m": p.min_distance_m,
-            }
-            for p in rep.points
-        ],
-        "min_distance_m": rep.min_distance_m,
-        "solve_time_us": rep.solve_time_us,
-        "closest_pair": rep.closest_pair,
-        "corrected_steps": rep.corrected_steps,
-        "solver_steps": rep.solver_steps,
-        "shrinks": rep.shrinks,
-        "held_steps": rep.held_steps,
-        "drift_m_per_rad": list(rep.drift_m_per_rad),
-        "scene_version": rep.scene_version,
-    }
-
-
 class ZenohCorrector:
     """`ikq-corrector serve` over Zenoh, for `ikq_sim.corrected.run_corrected`."""
 
@@ -144,7 +115,7 @@ class ZenohCorrector:
         self.timeout_s = timeout_s
         self.errors: list[str] = []
 
-    def solve(self, request: dict) -> dict | None:
+    def solve(self, request: dict) -> Correction | None:
         obstacles = request.get("scene", {}).get("obstacles", [])
         for _attempt in range(2):
             try:
@@ -165,7 +136,7 @@ class ZenohCorrector:
                     correction_pb2.CorrectionReply,
                     self.timeout_s,
                 )
-                return reply_dict(rep)
+                return Correction.from_message(rep)
             except ServiceError as e:
                 self.errors.append(str(e))
                 if e.code in REPUBLISH_CODES:
@@ -173,5 +144,5 @@ class ZenohCorrector:
                     continue
                 if e.code is None:
                     return None  # no answer in time: hold
-                return {"status": "rejected", "error": str(e), "points": []}
+                return Correction.rejected(str(e))
         return None

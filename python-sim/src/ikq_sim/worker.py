@@ -62,10 +62,10 @@ class TraceSink:
             run=self.run,
             job_id=self.job_id,
             step=env.steps,
-            t_s=env.steps * env.sim.control_timestep,
+            t_s=env.steps * env.task.control_timestep,
             distance_m=env.last_distance_m,
             distance_pair=env.last_pair,
-            q_rad=env.sim.arm_q().tolist(),
+            q_rad=env.task.arm_q().tolist(),
             proposed_q_rad=np.asarray(f["proposed_q_rad"]).tolist(),
             executed_q_rad=np.asarray(f["executed_q_rad"]).tolist(),
             source=SOURCES[f["source"]],
@@ -83,7 +83,7 @@ class TraceSink:
 
 def episode_start(spec: jobs_pb2.JobSpec, env) -> trace_pb2.EpisodeStart:
     """What a viewer needs to draw the episode: its scene, goal and buffer."""
-    scenario = env.sim.scenario
+    scenario = env.task.scenario
     return trace_pb2.EpisodeStart(
         scenario=spec.scenario_name,
         mode=spec.mode,
@@ -99,7 +99,7 @@ def episode_start(spec: jobs_pb2.JobSpec, env) -> trace_pb2.EpisodeStart:
         target=obstacle_message(asdict(scenario.target)),
         goal_m=list(scenario.goal_m),
         buffer_m=spec.params.buffer_m,  # a job's parameters are fully resolved
-        control_dt_s=env.sim.control_timestep,
+        control_dt_s=env.task.control_timestep,
     )
 
 

@@ -14,7 +14,7 @@ use crate::qp::limits::collision;
 use crate::qp::limits::controller_reach::ControllerReach;
 use crate::qp::limits::{joint_position, joint_velocity};
 use crate::qp::solve::{Method, solve};
-use crate::qp::{Problem, objective};
+use crate::qp::{Constraint, Problem, objective};
 use crate::reference::Reference;
 
 /// How far the measured start may lie outside a joint's range (MuJoCo limits are soft).
@@ -232,22 +232,32 @@ impl Corrector {
             + objective::velocity_tracking(p.w_velocity, qd_ref)
             + objective::velocity_tracking(p.w_smooth, u_prev);
         let (lower, upper) = (self.model.lower_rad(), self.model.upper_rad());
-        let mut bounds = joint_position::bounds(q, &lower, &upper, p.joint_limit_margin_rad, dt)
-            .intersect(&joint_velocity::bounds(&self.model.velocity_limit_rad_s()));
-        if let Some(reach) = reach {
-            bounds = bounds.intersect_reach(&reach.bounds(qd));
-        }
         let shaping = collision::Shaping {
             target_m: p.buffer_m + p.linearization_margin_m + p.tracking_margin_m,
             gain: p.collision_gain,
             retreat_m: if failsafe { p.failsafe_retreat_m } else { 0.0 },
         };
-        let rows = collision::rows(&self.model, &here.frames, &here.close, shaping, dt);
-        Problem {
-            objective,
-            bounds,
-            rows,
-        }
+        let limits = [
+            Some(Constraint::Bounds(joint_position::bounds(
+                q,
+                &lower,
+                &upper,
+                p.joint_limit_margin_rad,
+                dt,
+            ))),
+            Some(Constraint::Bounds(joint_velocity::bounds(
+                &self.model.velocity_limit_rad_s(),
+            ))),
+            reach.map(|r| Constraint::Reach(r.bounds(qd))),
+            Some(Constraint::Rows(collision::rows(
+                &self.model,
+                &here.frames,
+                &here.close,
+                shaping,
+                dt,
+            ))),
+        ];
+        Problem::new(objective, limits.into_iter().flatten())
     }
 
     /// Correct one proposal. The returned points all satisfy the buffer (in failsafe mode: they

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 
 from ikq_sim.env.reach_env import ReachPegEnv
@@ -35,7 +36,7 @@ class ReachGymEnv(gym.Env):
         start_offset_rad: tuple[float, float] = (0.0, 0.0),
         start_spread_prob: float = 0.0,
     ):
-        self.sim = ReachPegEnv(scenario)
+        self.task = ReachPegEnv(scenario)
         self.start_offset_rad = start_offset_rad
         self.start_spread_prob = start_spread_prob
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(8,), dtype=np.float32)
@@ -46,19 +47,19 @@ class ReachGymEnv(gym.Env):
         super().reset(seed=seed)
         if seed is not None:
             self._rng = np.random.default_rng(seed)
-        self.sim.seed_episode(int(self._rng.integers(2**31)))
-        self.sim.reset()
+        self.task.seed_episode(int(self._rng.integers(2**31)))
+        self.task.reset()
         if self.start_spread_prob > 0 and self._rng.uniform() < self.start_spread_prob:
-            d = self.sim.sim.data._data
-            d.qpos[self.sim.arm_qpos_idx[0]] += self._rng.uniform(*self.start_offset_rad)
-            self.sim.sim.forward()
-        return observation(self.sim), {}
+            d = self.task.mj_data
+            d.qpos[self.task.arm_qpos_idx[0]] += self._rng.uniform(*self.start_offset_rad)
+            mujoco.mj_forward(self.task.mj_model, self.task.mj_data)
+        return observation(self.task), {}
 
     def step(self, action):
-        _, reward, done, info = self.sim.step(np.asarray(action, dtype=np.float64))
-        truncated = self.sim.timestep >= self.sim.horizon
+        _, reward, done, info = self.task.step(np.asarray(action, dtype=np.float64))
+        truncated = self.task.timestep >= self.task.horizon
         terminated = bool(done and not truncated)
         info = dict(info)
-        info["is_success"] = bool(self.sim._check_success())
-        info["collided"] = self.sim.monitor.collided
-        return observation(self.sim), float(reward), terminated, truncated, info
+        info["is_success"] = bool(self.task._check_success())
+        info["collided"] = self.task.monitor.collided
+        return observation(self.task), float(reward), terminated, truncated, info

@@ -92,7 +92,7 @@ class ReachPegEnv(ManipulationEnv):
 
     def _setup_references(self):
         super()._setup_references()
-        m = self.sim.model._model
+        m = self.mj_model
         self.scene_geoms = SceneGeoms.from_model(
             m,
             obstacle_bodies=[o.root_body for o in self.obstacle_objs],
@@ -119,8 +119,8 @@ class ReachPegEnv(ManipulationEnv):
         super()._reset_internal()
         q0 = np.asarray(self.scenario.initial_q_rad)
         noise = self._np_random.uniform(-1, 1, size=7) * self.scenario.noise_rad
-        d = self.sim.data._data
-        m = self.sim.model._model
+        d = self.mj_data
+        m = self.mj_model
         d.qpos[self.arm_qpos_idx] = q0 + noise
         d.qvel[self.arm_qvel_idx] = 0.0
         for i, bid in enumerate(self.obstacle_body_ids):
@@ -147,7 +147,7 @@ class ReachPegEnv(ManipulationEnv):
 
     def _settle_closed_gripper(self) -> np.ndarray:
         """Close the gripper on the peg once (arm frozen) and remember the finger positions."""
-        m, d = self.sim.model._model, self.sim.data._data
+        m, d = self.mj_model, self.mj_data
         arm_q = d.qpos[self.arm_qpos_idx].copy()
         act = self.robots[0]._ref_actuators_indexes_dict[self.robots[0].get_gripper_name("right")]
         ctrl_range = m.actuator_ctrlrange[act]
@@ -159,13 +159,13 @@ class ReachPegEnv(ManipulationEnv):
         return d.qpos[self.gripper_qpos_idx].copy()
 
     def _place_obstacle(self, i: int, body_id: int, visible: bool) -> None:
-        m = self.sim.model._model
+        m = self.mj_model
         o = self.scenario.obstacles[i]
         m.body_pos[body_id] = np.asarray(o.center_m) if visible else PARKED_POS_M
 
     def _pre_action(self, action, policy_step=False):
         # Runs once per physics substep, after the collision pass: count contacts here.
-        self.monitor.record_substep(self.sim.model._model, self.sim.data._data, self.sim.data.time)
+        self.monitor.record_substep(self.mj_model, self.mj_data, self.sim.data.time)
         super()._pre_action(action, policy_step)
 
     def _post_action(self, action):
@@ -174,25 +174,41 @@ class ReachPegEnv(ManipulationEnv):
         for i, bid in enumerate(self.obstacle_body_ids):
             if self.scenario.obstacles[i].appear_at_step == step:
                 self._place_obstacle(i, bid, visible=True)
-                mujoco.mj_forward(self.sim.model._model, self.sim.data._data)
+                mujoco.mj_forward(self.mj_model, self.mj_data)
         if self._reward_terms()["total"] >= TERMINATE_FRACTION * R_MAX:
             done = True
         return reward, done, info
 
     # ---- task quantities ---------------------------------------------------------------------
+    @property
+    def mj_model(self) -> mujoco.MjModel:
+        """The compiled MuJoCo model (rebuilt by a hard reset: read it again after one)."""
+        return self.sim.model._model
+
+    @property
+    def mj_data(self) -> mujoco.MjData:
+        return self.sim.data._data
+
+    @property
+    def closed_gripper_qpos(self) -> np.ndarray:
+        """The finger joint positions closed on the peg (settled once, at the first reset)."""
+        if self._closed_gripper_qpos is None:
+            raise RuntimeError("reset the env first: the closed finger state is settled there")
+        return self._closed_gripper_qpos.copy()
+
     def arm_q(self) -> np.ndarray:
-        return self.sim.data._data.qpos[self.arm_qpos_idx].copy()
+        return self.mj_data.qpos[self.arm_qpos_idx].copy()
 
     def arm_qd(self) -> np.ndarray:
-        return self.sim.data._data.qvel[self.arm_qvel_idx].copy()
+        return self.mj_data.qvel[self.arm_qvel_idx].copy()
 
     def peg_tip_m(self) -> np.ndarray:
-        d = self.sim.data._data
+        d = self.mj_data
         rot = d.xmat[self.eef_body_id].reshape(3, 3)
         return d.xpos[self.eef_body_id] + rot @ task_model.peg_tip_local_m()
 
     def eef_m(self) -> np.ndarray:
-        return self.sim.data._data.xpos[self.eef_body_id].copy()
+        return self.mj_data.xpos[self.eef_body_id].copy()
 
     def peg_grasped(self) -> bool:
         return bool(
@@ -230,4 +246,4 @@ class ReachPegEnv(ManipulationEnv):
 
     def min_distance_m(self, distmax: float = 0.5) -> tuple[float, str]:
         """Closest distance between robot geoms and table/obstacle geoms (MuJoCo's geometry)."""
-        return self.scene_geoms.min_distance(self.sim.model._model, self.sim.data._data, distmax)
+        return self.scene_geoms.min_distance(self.mj_model, self.mj_data, distmax)

@@ -169,7 +169,7 @@ def capsule_encloses(a, b, r, points, tol=1e-9) -> bool:
 def finger_path(env, steps: int = 600, every: int = 30) -> list[np.ndarray]:
     """Finger joint states along the gripper's own motion, arm frozen: fully open from closed,
     then closed again (MuJoCo's linkage and contacts; every `every` physics steps)."""
-    m, d = env.sim.model._model, env.sim.data._data
+    m, d = env.mj_model, env.mj_data
     robot = env.robots[0]
     act = robot._ref_actuators_indexes_dict[robot.get_gripper_name("right")]
     arm_q = d.qpos[env.arm_qpos_idx].copy()
@@ -195,144 +195,16 @@ def build_env():
 
 
 def export(out: Path) -> dict:
+    """Write the URDF and the scene JSON into `out`, each section from MuJoCo's compiled model
+    of the task (`build_env`), and return the scene document."""
     env = build_env()
-    m, d = env.sim.model._model, env.sim.data._data
-    p = task_model.ROBOT_PREFIX
-    arm_bodies = [p + b for b in task_model.ARM_BODIES]
-    q_home = np.asarray(task_model.INITIAL_Q_RAD)
-    d.qpos[env.arm_qpos_idx] = q_home
-    mujoco.mj_forward(m, d)
-
-    # ---- kinematic chain ---------------------------------------------------------------------
-    world_base_p, world_base_r = body_pose(m, d, arm_bodies[0])
-    base_q = np.zeros(4)
-    mujoco.mju_mat2Quat(base_q, world_base_r.reshape(-1))
-    # joint frames are body frames at q = 0: compute them with all arm joints at zero
-    d.qpos[env.arm_qpos_idx] = 0.0
-    mujoco.mj_forward(m, d)
-    frames = [body_pose(m, d, b) for b in arm_bodies] + [body_pose(m, d, task_model.EEF_BODY)]
-    joints = []
-    for i, jname in enumerate(task_model.ARM_JOINTS):
-        jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, p + jname)
-        if np.linalg.norm(m.jnt_pos[jid]) > 1e-12:
-            raise RuntimeError(f"joint {jname} has an offset anchor; the exporter assumes none")
-        origin_p, origin_q = relative(*frames[i], *frames[i + 1])
-        limited = bool(m.jnt_limited[jid])
-        lo, hi = (
-            m.jnt_range[jid]
-            if limited
-            else (-task_model.CONTINUOUS_RANGE_RAD, task_model.CONTINUOUS_RANGE_RAD)
-        )
-        joints.append(
-            {
-                "name": jname,
-                "parent": LINKS[i],
-                "child": LINKS[i + 1],
-                "xyz": origin_p,
-                "rpy": quat_to_rpy(origin_q),
-                "axis": m.jnt_axis[jid],
-                "lower": float(lo),
-                "upper": float(hi),
-                "limited": limited,
-                "velocity": task_model.VELOCITY_LIMITS_RAD_S[i],
-            }
-        )
-    eef_p, eef_q = relative(*frames[7], *frames[8])
-
-    # ---- collision capsules ------------------------------------------------------------------
-    d.qpos[env.arm_qpos_idx] = q_home
-    mujoco.mj_forward(m, d)
-    sg = env.scene_geoms
-    capsules: dict[str, list[tuple[np.ndarray, np.ndarray, float]]] = {}
-    for li, body in enumerate(arm_bodies):
-        bp, br = body_pose(m, d, body)
-        pts = np.concatenate(
-            [geom_points_world(m, d, g) for g, link in sg.robot_link.items() if link == li]
-        )
-        local = (pts - bp) @ br
-        if li == 0:  # the squat base: two capsules along its axis fit far tighter than one
-            capsules[LINKS[li]] = fit_two_capsules(local, axis=2, margin=ENCLOSE_MARGIN_M)
-        else:
-            a, b, r = fit_capsule(local, ENCLOSE_MARGIN_M)
-            assert capsule_encloses(a, b, r, local)
-            capsules[LINKS[li]] = [(a, b, r)]
-    # gripper: union over every finger state the fingers reach (eef frame): closed on the peg,
-    # fully closed, and the whole way open and closed again as MuJoCo moves the linkage (the
-    # under-actuated fingers swing along it), so the capsules hold whatever the fingers do.
-    gripper_geoms = [
-        g for g, link in sg.robot_link.items() if link == len(arm_bodies) and g != env.peg_geom_id
-    ]
-    pts = []
-    closed = env._closed_gripper_qpos
-    fully = np.array(
-        [
-            m.jnt_range[m.dof_jntid[i]][1] if m.jnt_limited[m.dof_jntid[i]] else 0.0
-            for i in env.gripper_qpos_idx
-        ]
-    )
-    for gq in (closed, fully, 0.5 * (closed + fully), *finger_path(env)):
-        d.qpos[env.gripper_qpos_idx] = gq
-        mujoco.mj_forward(m, d)
-        ep, er = body_pose(m, d, task_model.EEF_BODY)
-        for g in gripper_geoms:
-            pts.append((geom_points_world(m, d, g) - ep) @ er)
-    d.qpos[env.gripper_qpos_idx] = closed
-    mujoco.mj_forward(m, d)
-    pts = np.concatenate(pts)
-    gripper_caps = fit_two_capsules(pts, axis=2, margin=ENCLOSE_MARGIN_M)
-    peg_a, peg_b = np.array(task_model.PEG_FROM_LOCAL_M), np.array(task_model.PEG_TO_LOCAL_M)
-    capsules["eef"] = [*gripper_caps, (peg_a, peg_b, task_model.PEG_RADIUS_M + ENCLOSE_MARGIN_M)]
-
-    # ---- fixed environment boxes -------------------------------------------------------------
-    env_boxes = []
-    for g in sg.env_geoms:
-        name = sg.names[g]
-        t = m.geom_type[g]
-        size = m.geom_size[g].copy()
-        if t == mujoco.mjtGeom.mjGEOM_CYLINDER:
-            size = np.array([size[0], size[0], size[1]])  # enclose the cylinder
-        elif t != mujoco.mjtGeom.mjGEOM_BOX:
-            raise RuntimeError(f"environment geom {name} has unsupported type {t}")
-        q = np.zeros(4)
-        mujoco.mju_mat2Quat(q, d.geom_xmat[g])
-        env_boxes.append(
-            {
-                "id": name.replace("_collision", "").replace("_col", ""),
-                "center_m": d.geom_xpos[g].tolist(),
-                "half_extents_m": (size + ENCLOSE_MARGIN_M).tolist(),
-                "quat_wxyz": q.tolist(),
-            }
-        )
-
-    # ---- allowed-collision matrix by sampling MuJoCo's own geometry --------------------------
-    # A non-adjacent link pair is checked when its collision geometry (meshes, gripper, peg)
-    # comes within ACM_NEVER_CLOSE_M in some sampled configuration; otherwise it never touches.
-    rng = np.random.default_rng(ACM_SEED)
-    limited = np.array([j["limited"] for j in joints])
-    lo_s = np.where(limited, [j["lower"] for j in joints], -math.pi)
-    hi_s = np.where(limited, [j["upper"] for j in joints], math.pi)
-    geoms_of = {
-        li: [g for g, link in sg.robot_link.items() if link == li] for li in range(len(LINKS))
-    }
-    link_pairs = [(i, j) for i in range(len(LINKS)) for j in range(i + 2, len(LINKS))]
-    min_d = dict.fromkeys(link_pairs, np.inf)
-    fromto = np.zeros(6)
-    for _ in range(ACM_SAMPLES):
-        d.qpos[env.arm_qpos_idx] = rng.uniform(lo_s, hi_s)
-        mujoco.mj_kinematics(m, d)
-        for pair in link_pairs:
-            for g1 in geoms_of[pair[0]]:
-                for g2 in geoms_of[pair[1]]:
-                    dist = geom_distance(m, d, g1, g2, ACM_NEVER_CLOSE_M, fromto)
-                    min_d[pair] = min(min_d[pair], dist)
-    checked = {(LINKS[i], LINKS[j]) for (i, j), v in min_d.items() if v < ACM_NEVER_CLOSE_M}
-    never = {(LINKS[i], LINKS[j]) for (i, j), v in min_d.items() if v >= ACM_NEVER_CLOSE_M}
-
-    # ---- failsafe presets: high above the left / centre / right third of the table ----------
-    presets = {}
-    for side, q1 in (("left", -0.9), ("center", 0.0), ("right", 0.9)):
-        q = np.array([q1, 0.3, 0.0, 1.6, 0.0, 1.242, -math.pi / 2])
-        presets[side] = q.tolist()
+    m, d = env.mj_model, env.mj_data
+    arm_bodies = [task_model.ROBOT_PREFIX + b for b in task_model.ARM_BODIES]
+    world_base_p, base_q, joints, eef_p, eef_q = kinematic_chain(env, m, d, arm_bodies)
+    capsules = link_capsules(env, m, d, arm_bodies)
+    env_boxes = environment_boxes(env, m, d)
+    checked, never = allowed_collisions(env, m, d, joints)
+    presets = failsafe_presets()
 
     out.mkdir(parents=True, exist_ok=True)
     urdf = write_urdf(joints, world_base_p, base_q, eef_p, eef_q, capsules)
@@ -367,6 +239,158 @@ def export(out: Path) -> dict:
     }
     (out / f"{MODEL_NAME}.scene.json").write_text(json.dumps(scene, indent=2) + "\n")
     return scene
+
+
+def kinematic_chain(env, m, d, arm_bodies):
+    """The base pose, the 7 joints (origins, axes, limits) and the eef offset, from MuJoCo's
+    body frames with every arm joint at zero."""
+    p = task_model.ROBOT_PREFIX
+    world_base_p, world_base_r = body_pose(m, d, arm_bodies[0])
+    base_q = np.zeros(4)
+    mujoco.mju_mat2Quat(base_q, world_base_r.reshape(-1))
+    # joint frames are body frames at q = 0: compute them with all arm joints at zero
+    d.qpos[env.arm_qpos_idx] = 0.0
+    mujoco.mj_forward(m, d)
+    frames = [body_pose(m, d, b) for b in arm_bodies] + [body_pose(m, d, task_model.EEF_BODY)]
+    joints = []
+    for i, jname in enumerate(task_model.ARM_JOINTS):
+        jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, p + jname)
+        if np.linalg.norm(m.jnt_pos[jid]) > 1e-12:
+            raise RuntimeError(f"joint {jname} has an offset anchor; the exporter assumes none")
+        origin_p, origin_q = relative(*frames[i], *frames[i + 1])
+        limited = bool(m.jnt_limited[jid])
+        lo, hi = (
+            m.jnt_range[jid]
+            if limited
+            else (-task_model.CONTINUOUS_RANGE_RAD, task_model.CONTINUOUS_RANGE_RAD)
+        )
+        joints.append(
+            {
+                "name": jname,
+                "parent": LINKS[i],
+                "child": LINKS[i + 1],
+                "xyz": origin_p,
+                "rpy": quat_to_rpy(origin_q),
+                "axis": m.jnt_axis[jid],
+                "lower": float(lo),
+                "upper": float(hi),
+                "limited": limited,
+                "velocity": task_model.VELOCITY_LIMITS_RAD_S[i],
+            }
+        )
+    eef_p, eef_q = relative(*frames[7], *frames[8])
+    return world_base_p, base_q, joints, eef_p, eef_q
+
+
+def link_capsules(env, m, d, arm_bodies) -> dict:
+    """Per link, capsules that enclose its MuJoCo collision geometry (the gripper in every
+    finger state, plus the peg), in the link frame."""
+    q_home = np.asarray(task_model.INITIAL_Q_RAD)
+    d.qpos[env.arm_qpos_idx] = q_home
+    mujoco.mj_forward(m, d)
+    sg = env.scene_geoms
+    capsules: dict[str, list[tuple[np.ndarray, np.ndarray, float]]] = {}
+    for li, body in enumerate(arm_bodies):
+        bp, br = body_pose(m, d, body)
+        pts = np.concatenate(
+            [geom_points_world(m, d, g) for g, link in sg.robot_link.items() if link == li]
+        )
+        local = (pts - bp) @ br
+        if li == 0:  # the squat base: two capsules along its axis fit far tighter than one
+            capsules[LINKS[li]] = fit_two_capsules(local, axis=2, margin=ENCLOSE_MARGIN_M)
+        else:
+            a, b, r = fit_capsule(local, ENCLOSE_MARGIN_M)
+            assert capsule_encloses(a, b, r, local)
+            capsules[LINKS[li]] = [(a, b, r)]
+    # gripper: union over every finger state the fingers reach (eef frame): closed on the peg,
+    # fully closed, and the whole way open and closed again as MuJoCo moves the linkage (the
+    # under-actuated fingers swing along it), so the capsules hold whatever the fingers do.
+    gripper_geoms = [
+        g for g, link in sg.robot_link.items() if link == len(arm_bodies) and g != env.peg_geom_id
+    ]
+    pts = []
+    closed = env.closed_gripper_qpos
+    fully = np.array(
+        [
+            m.jnt_range[m.dof_jntid[i]][1] if m.jnt_limited[m.dof_jntid[i]] else 0.0
+            for i in env.gripper_qpos_idx
+        ]
+    )
+    for gq in (closed, fully, 0.5 * (closed + fully), *finger_path(env)):
+        d.qpos[env.gripper_qpos_idx] = gq
+        mujoco.mj_forward(m, d)
+        ep, er = body_pose(m, d, task_model.EEF_BODY)
+        for g in gripper_geoms:
+            pts.append((geom_points_world(m, d, g) - ep) @ er)
+    d.qpos[env.gripper_qpos_idx] = closed
+    mujoco.mj_forward(m, d)
+    pts = np.concatenate(pts)
+    gripper_caps = fit_two_capsules(pts, axis=2, margin=ENCLOSE_MARGIN_M)
+    peg_a, peg_b = np.array(task_model.PEG_FROM_LOCAL_M), np.array(task_model.PEG_TO_LOCAL_M)
+    capsules["eef"] = [*gripper_caps, (peg_a, peg_b, task_model.PEG_RADIUS_M + ENCLOSE_MARGIN_M)]
+    return capsules
+
+
+def environment_boxes(env, m, d) -> list[dict]:
+    """The fixed environment (table, mount) as boxes grown by the enclosing margin."""
+    sg = env.scene_geoms
+    env_boxes = []
+    for g in sg.env_geoms:
+        name = sg.names[g]
+        t = m.geom_type[g]
+        size = m.geom_size[g].copy()
+        if t == mujoco.mjtGeom.mjGEOM_CYLINDER:
+            size = np.array([size[0], size[0], size[1]])  # enclose the cylinder
+        elif t != mujoco.mjtGeom.mjGEOM_BOX:
+            raise RuntimeError(f"environment geom {name} has unsupported type {t}")
+        q = np.zeros(4)
+        mujoco.mju_mat2Quat(q, d.geom_xmat[g])
+        env_boxes.append(
+            {
+                "id": name.replace("_collision", "").replace("_col", ""),
+                "center_m": d.geom_xpos[g].tolist(),
+                "half_extents_m": (size + ENCLOSE_MARGIN_M).tolist(),
+                "quat_wxyz": q.tolist(),
+            }
+        )
+    return env_boxes
+
+
+def allowed_collisions(env, m, d, joints):
+    """The link pairs to check for self-collision, sampled on MuJoCo's own geometry."""
+    sg = env.scene_geoms
+    # A non-adjacent link pair is checked when its collision geometry (meshes, gripper, peg)
+    # comes within ACM_NEVER_CLOSE_M in some sampled configuration; otherwise it never touches.
+    rng = np.random.default_rng(ACM_SEED)
+    limited = np.array([j["limited"] for j in joints])
+    lo_s = np.where(limited, [j["lower"] for j in joints], -math.pi)
+    hi_s = np.where(limited, [j["upper"] for j in joints], math.pi)
+    geoms_of = {
+        li: [g for g, link in sg.robot_link.items() if link == li] for li in range(len(LINKS))
+    }
+    link_pairs = [(i, j) for i in range(len(LINKS)) for j in range(i + 2, len(LINKS))]
+    min_d = dict.fromkeys(link_pairs, np.inf)
+    fromto = np.zeros(6)
+    for _ in range(ACM_SAMPLES):
+        d.qpos[env.arm_qpos_idx] = rng.uniform(lo_s, hi_s)
+        mujoco.mj_kinematics(m, d)
+        for pair in link_pairs:
+            for g1 in geoms_of[pair[0]]:
+                for g2 in geoms_of[pair[1]]:
+                    dist = geom_distance(m, d, g1, g2, ACM_NEVER_CLOSE_M, fromto)
+                    min_d[pair] = min(min_d[pair], dist)
+    checked = {(LINKS[i], LINKS[j]) for (i, j), v in min_d.items() if v < ACM_NEVER_CLOSE_M}
+    never = {(LINKS[i], LINKS[j]) for (i, j), v in min_d.items() if v >= ACM_NEVER_CLOSE_M}
+    return checked, never
+
+
+def failsafe_presets() -> dict:
+    """Failsafe poses high above the left / centre / right third of the table."""
+    presets = {}
+    for side, q1 in (("left", -0.9), ("center", 0.0), ("right", 0.9)):
+        q = np.array([q1, 0.3, 0.0, 1.6, 0.0, 1.242, -math.pi / 2])
+        presets[side] = q.tolist()
+    return presets
 
 
 def write_urdf(joints, base_p, base_q, eef_p, eef_q, capsules) -> str:

@@ -81,6 +81,19 @@ pub struct Row {
     pub h: f64,
 }
 
+/// What one limit contributes to a step's QP (mink's `compute_qp_inequalities`, in the two
+/// shapes this QP has).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Constraint {
+    /// A box on u, intersected with the others.
+    Bounds(Bounds),
+    /// What the arm can physically do in the step: intersected last, and where it does not
+    /// overlap the other boxes it wins (see [`Bounds::intersect_reach`]).
+    Reach(Bounds),
+    /// Linear inequalities g·u ≤ h.
+    Rows(Vec<Row>),
+}
+
 /// The assembled QP of one step.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Problem {
@@ -90,6 +103,31 @@ pub struct Problem {
 }
 
 impl Problem {
+    /// The QP of an objective and its limits, stacked in one pass.
+    pub fn new(objective: Objective, limits: impl IntoIterator<Item = Constraint>) -> Self {
+        let mut bounds = Bounds {
+            lower: JointVector::repeat(f64::NEG_INFINITY),
+            upper: JointVector::repeat(f64::INFINITY),
+        };
+        let mut reach = Vec::new();
+        let mut rows = Vec::new();
+        for limit in limits {
+            match limit {
+                Constraint::Bounds(b) => bounds = bounds.intersect(&b),
+                Constraint::Reach(b) => reach.push(b),
+                Constraint::Rows(r) => rows.extend(r),
+            }
+        }
+        for r in &reach {
+            bounds = bounds.intersect_reach(r);
+        }
+        Self {
+            objective,
+            bounds,
+            rows,
+        }
+    }
+
     /// Every number finite and every box non-empty: the only problems `solve` is given.
     pub fn is_well_formed(&self) -> bool {
         let o = &self.objective;
@@ -107,5 +145,52 @@ impl Problem {
     /// Does u satisfy every bound and row (within `tol`)?
     pub fn is_feasible(&self, u: &JointVector, tol: f64) -> bool {
         self.bounds.contains(u, tol) && self.rows.iter().all(|r| (r.g * u)[0] <= r.h + tol)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn boxed(lo: f64, hi: f64) -> Bounds {
+        Bounds {
+            lower: JointVector::repeat(lo),
+            upper: JointVector::repeat(hi),
+        }
+    }
+
+    /// Boxes intersect in any order, the reach is applied last and wins where it does not
+    /// overlap them, rows from every limit are kept.
+    #[test]
+    fn limits_stack_into_one_problem() {
+        let row = Row {
+            g: RowSVector::<f64, DOF>::repeat(1.0),
+            h: 0.5,
+        };
+        let objective = Objective {
+            h_diag: JointVector::repeat(1.0),
+            c: JointVector::zeros(),
+        };
+        let p = Problem::new(
+            objective,
+            [
+                Constraint::Reach(boxed(2.0, 3.0)),
+                Constraint::Bounds(boxed(-1.0, 1.0)),
+                Constraint::Rows(vec![row]),
+                Constraint::Bounds(boxed(-0.5, 2.0)),
+                Constraint::Rows(vec![row, row]),
+            ],
+        );
+        assert_eq!(p.rows.len(), 3);
+        // [-0.5, 1] and the reach [2, 3] do not overlap: the reachable value nearest to them.
+        assert_eq!(p.bounds, boxed(2.0, 2.0));
+        let q = Problem::new(
+            objective,
+            [
+                Constraint::Bounds(boxed(-1.0, 1.0)),
+                Constraint::Reach(boxed(0.5, 3.0)),
+            ],
+        );
+        assert_eq!(q.bounds, boxed(0.5, 1.0));
     }
 }

@@ -1,0 +1,107 @@
+"""A correction as the loop reads it, whichever client fetched it: `Correction.from_json` (the
+local `ikq-corrector solve --lines` child) and `Correction.from_message` (an
+`ikq.v1.CorrectionReply` over Zenoh) give the same typed value."""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+from ikq_sim.proto import correction_pb2
+
+
+class Status(enum.Enum):
+    OK = "ok"  # every step solved and verified
+    TRUNCATED = "truncated"  # a step failed its exact check: the trajectory stops early
+    FAILSAFE = "failsafe"  # the start was inside the buffer: heading for a failsafe
+    REJECTED = "rejected"  # the request was refused (the error says why)
+
+
+_FROM_MESSAGE = {
+    correction_pb2.CORRECTION_STATUS_OK: Status.OK,
+    correction_pb2.CORRECTION_STATUS_TRUNCATED: Status.TRUNCATED,
+    correction_pb2.CORRECTION_STATUS_FAILSAFE: Status.FAILSAFE,
+}
+
+
+@dataclass(frozen=True)
+class Point:
+    t_s: float
+    q_rad: np.ndarray
+    qd_rad_s: np.ndarray
+    setpoint_rad: np.ndarray  # the controller input for the step that ends here
+    min_distance_m: float  # the certificate: the exact clearance at q_rad
+
+
+@dataclass(frozen=True)
+class Correction:
+    status: Status
+    points: tuple[Point, ...]  # points[0] is the start
+    drift_m_per_rad: np.ndarray  # the tube (SAFE-12): shapes move at most this per radian
+    min_distance_m: float = float("nan")  # over all points
+    closest_pair: str = ""  # the pair that set the start point's clearance
+    corrected_steps: int = 0
+    solve_time_us: float = 0.0
+    scene_version: int = 0
+    error: str = ""
+
+    @property
+    def usable(self) -> bool:
+        """Something to execute: answered, and more than the start point."""
+        return self.status is not Status.REJECTED and len(self.points) >= 2
+
+    @classmethod
+    def rejected(cls, error: str) -> Correction:
+        return cls(Status.REJECTED, (), np.zeros(7), error=error)
+
+    @classmethod
+    def from_json(cls, d: dict) -> Correction:
+        status = Status(d["status"])
+        if status is Status.REJECTED:
+            return cls.rejected(d.get("error", ""))
+        return cls(
+            status=status,
+            points=tuple(
+                Point(
+                    t_s=p["t_s"],
+                    q_rad=np.asarray(p["q_rad"]),
+                    qd_rad_s=np.asarray(p["qd_rad_s"]),
+                    setpoint_rad=np.asarray(p["setpoint_rad"]),
+                    min_distance_m=p["min_distance_m"],
+                )
+                for p in d["points"]
+            ),
+            drift_m_per_rad=np.asarray(d["drift_m_per_rad"]),
+            min_distance_m=d["min_distance_m"],
+            closest_pair=d.get("closest_pair", ""),
+            corrected_steps=d.get("corrected_steps", 0),
+            solve_time_us=d.get("solve_time_us", 0.0),
+            scene_version=d.get("scene_version", 0),
+        )
+
+    @classmethod
+    def from_message(cls, rep: correction_pb2.CorrectionReply) -> Correction:
+        status = _FROM_MESSAGE.get(rep.status)
+        if status is None:
+            return cls.rejected(f"unknown status {rep.status}")
+        return cls(
+            status=status,
+            points=tuple(
+                Point(
+                    t_s=p.t_s,
+                    q_rad=np.asarray(p.q_rad),
+                    qd_rad_s=np.asarray(p.qd_rad_s),
+                    setpoint_rad=np.asarray(p.setpoint_rad),
+                    min_distance_m=p.min_distance_m,
+                )
+                for p in rep.points
+            ),
+            drift_m_per_rad=np.asarray(rep.drift_m_per_rad),
+            min_distance_m=rep.min_distance_m,
+            closest_pair=rep.closest_pair,
+            corrected_steps=rep.corrected_steps,
+            solve_time_us=rep.solve_time_us,
+            scene_version=rep.scene_version,
+        )
