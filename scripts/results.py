@@ -130,6 +130,52 @@ def sweep(s: dict) -> list[str]:
     return lines
 
 
+def scene_sweep() -> list[str]:
+    f = RESULTS / "scene-sweep" / "summary.json"
+    if not f.is_file():
+        return []
+    s = json.loads(f.read_text())
+    kinds: dict[str, dict] = {}
+    for name, c in s["cells"].items():
+        k = kinds.setdefault(
+            name.split(" ")[0],
+            {
+                "episodes": 0,
+                "excluded": 0,
+                "collisions": 0,
+                "below_buffer": 0,
+                "successes": 0,
+                "min_distance_m": float("inf"),
+            },
+        )
+        for key in ("episodes", "excluded", "collisions", "below_buffer", "successes"):
+            k[key] += c[key]
+        k["min_distance_m"] = min(k["min_distance_m"], c["min_distance_m"])
+    out = [
+        "### Unseen scenes (the certificate in execution)",
+        "",
+        "| kind | episodes | excluded (start or late obstacle inside the buffer) | collisions |"
+        " below the buffer | success | closest (m) |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for name, k in kinds.items():
+        out.append(
+            f"| {name} | {k['episodes']} | {k['excluded']} | {k['collisions']} | "
+            f"{k['below_buffer']} | {k['successes']} | {k['min_distance_m']:.4f} |"
+        )
+    ns = sorted({int(name.split("n=")[1]) for name in s["cells"]})
+    out += [
+        "",
+        f"`results/scene-sweep`: `.venv/bin/python scripts/scene_sweep.py`, {s['episodes']} "
+        f"corrected episodes on seeded scenes of `ikq_sim.env.scene_gen`, n in {ns}, the robot's "
+        f"default corrector configuration (buffer {s['buffer_m']} m, no overrides), in "
+        f"{s['wall_s'] / 60:.0f} min on 2 processes; {s['uncorrected_steps']} uncorrected steps. "
+        "Collisions and closest distances count the episodes not excluded.",
+        "",
+    ]
+    return out
+
+
 def scaling() -> list[str]:
     runs = sorted(RESULTS.glob("compose-scale-*/summary.json"))
     if not runs:
@@ -176,6 +222,7 @@ def section() -> str:
     ]
     out += sweep(sw)
     out += ["", run_line(sw, "experiments/n-sweep.toml"), ""]
+    out += scene_sweep()
     out += scaling()
     out += [END]
     return "\n".join(out)

@@ -181,3 +181,38 @@ def test_leases_shorter_than_an_episode_are_kept_alive_by_renewals(tmp_path):
     summary, rows = read_summary(out)
     assert all(float(r["wall_s"]) > 1.5 for r in rows), [r["wall_s"] for r in rows]
     assert summary["run"]["expired_leases"] == 0 and summary["run"]["duplicate_results"] == 0
+
+
+def test_an_experiment_without_a_corrector_section_keeps_the_buffer_on_unseen_scenes(tmp_path):
+    """Safe by default through the whole system (issue 13): an experiment file with no
+    `[corrector]` section, on generated scenes of three kinds (a wall, several boxes, a late
+    obstacle), n = 7, 9, 11: the workers run the robot's default configuration, nothing
+    collides and MuJoCo's clearance never falls below the default buffer."""
+    from ikq_sim.env.scenario import dumps
+    from ikq_sim.env.scene_gen import generate
+
+    scenes = []
+    for kind, seed in (("wall", 1), ("boxes", 0), ("late", 1)):
+        path = tmp_path / f"{kind}-{seed}.toml"
+        path.write_text(dumps(generate(kind, seed)))
+        scenes.append(str(path))
+    exp = write_experiment(
+        tmp_path / "exp.toml",
+        name="unseen",
+        episodes=1,
+        seed=1000,
+        modes=["ikinqp-rl"],
+        scenarios=scenes,
+        n_points=[7, 9, 11],
+    )
+    assert "[corrector]" not in exp.read_text()
+    out = tmp_path / "out"
+    proc = orchestrator_run(exp, out, workers=2)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary, rows = read_summary(out)
+    assert len(summary["cells"]) == 9 and len(rows) == 9
+    assert summary["corrector_params"]["buffer_m"] == 0.015  # the robot's default
+    assert summary["corrector_params"]["tracking_model"] == "pd"
+    for c in summary["cells"]:
+        assert c["collisions"] == 0 and c["uncorrected_steps"] == 0, c
+        assert c["min_distance_m"] >= 0.015, c

@@ -23,6 +23,17 @@ def test_scenes_are_a_function_of_kind_and_seed():
         generate("maze", 0)
 
 
+def test_a_generated_scene_round_trips_through_its_toml():
+    import tomllib
+
+    from ikq_sim.env.scenario import dumps, parse
+
+    for kind in KINDS:
+        for seed in range(3):
+            scene = generate(kind, seed)
+            assert parse(tomllib.loads(dumps(scene))) == scene
+
+
 def corrected_episode(scenario, seed: int, n: int, corrector_bin, overrides=None):
     env = MeasuredEnv(ReachGymEnv(scenario))
     client = LocalCorrector(corrector_bin, timeout_s=10.0, overrides=overrides)

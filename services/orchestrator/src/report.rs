@@ -278,6 +278,9 @@ pub fn write(
         "experiment": experiment.name,
         "episodes_per_cell": experiment.episodes,
         "seed": experiment.seed,
+        // The resolved corrector parameters every job ran with (the robot's defaults with the
+        // file's `[corrector]` overrides).
+        "corrector_params": experiment.params,
         "run": stats,
         "failed_jobs": failed,
         "cells": cells,

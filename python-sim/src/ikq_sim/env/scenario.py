@@ -141,6 +141,38 @@ def parse(doc: dict, source: str = "<memory>") -> Scenario:
     )
 
 
+def dumps(scenario: Scenario) -> str:
+    """The scenario as a TOML file `parse` reads back to an equal Scenario (for experiment files
+    of generated scenes)."""
+
+    def vec(v) -> str:
+        return "[" + ", ".join(repr(float(x)) for x in v) + "]"
+
+    def box(b: Box) -> list[str]:
+        return [
+            f'id = "{b.id}"',
+            f"center_m = {vec(b.center_m)}",
+            f"half_extents_m = {vec(b.half_extents_m)}",
+            f"quat_wxyz = {vec(b.quat_wxyz)}",
+            f"appear_at_step = {b.appear_at_step}",
+        ]
+
+    lines = [f'name = "{scenario.name}"', "", "[target]", *box(scenario.target)]
+    for o in scenario.obstacles:
+        lines += ["", "[[obstacles]]", *box(o)]
+    lines += [
+        "",
+        "[initial]",
+        f"q_rad = {vec(scenario.initial_q_rad)}",
+        f"noise_rad = {scenario.noise_rad!r}",
+        "",
+        "[episode]",
+        f"horizon_steps = {scenario.horizon_steps}",
+        f"goal_height_m = {scenario.goal_height_m!r}",
+    ]
+    return "\n".join(lines) + "\n"
+
+
 def load(name_or_path: str | Path) -> Scenario:
     """Load a shipped scenario by name, or any scenario file by path."""
     text_source = str(name_or_path)
