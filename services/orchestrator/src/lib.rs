@@ -1,13 +1,15 @@
 //! The episode orchestrator: experiment files expanded into episode jobs ([`experiment`]),
 //! leased to workers and counted exactly once ([`jobs`]), journaled so a run survives the
 //! orchestrator's death ([`journal`]), served over Zenoh ([`serve`]),
-//! summarised like the paper's Table I ([`report`]); [`launch`] runs the whole system locally.
+//! summarised like the paper's Table I ([`report`]); [`run`] is one run of an experiment and
+//! [`launch`] the processes a local run starts.
 
 pub mod experiment;
 pub mod jobs;
 pub mod journal;
 pub mod launch;
 pub mod report;
+pub mod run;
 pub mod serve;
 
 use serde::Deserialize;
