@@ -177,3 +177,23 @@ def test_the_stop_rule_fires_from_the_model_when_the_arm_is_pushed_off_its_plan(
     # Measured: stops after 75-82 % of the corrections and 3.6 points per correction with the
     # true controller; 99 % and 1.3 points with the softened one.
     assert stops[0.6][0] > stops[1.0][0] and stops[1.0][1] > 2 * stops[0.6][1], stops
+
+
+def test_a_reply_without_its_tube_is_not_executed():
+    """A reply the loop cannot check the measured arm against (no drift_m_per_rad, as from an
+    older corrector) counts as rejected: the arm holds."""
+    from ikq_sim.correction import NO_TUBE
+    from ikq_sim.proto import correction_pb2
+
+    point = {
+        "t_s": 0.0,
+        "q_rad": [0.0] * 7,
+        "qd_rad_s": [0.0] * 7,
+        "setpoint_rad": [0.0] * 7,
+        "min_distance_m": 0.05,
+    }
+    reply = {"status": "ok", "points": [point] * 3, "min_distance_m": 0.05}
+    assert Correction.from_json(reply).error == NO_TUBE
+    assert Correction.from_json({**reply, "drift_m_per_rad": [1.0] * 7}).usable
+    msg = correction_pb2.CorrectionReply(status=correction_pb2.CORRECTION_STATUS_OK)
+    assert not Correction.from_message(msg).usable

@@ -19,6 +19,9 @@ class Status(enum.Enum):
     REJECTED = "rejected"  # the request was refused (the error says why)
 
 
+# A reply the loop cannot check the measured arm against (an older corrector): not executed.
+NO_TUBE = "the reply carries no drift_m_per_rad (7 values): the arm holds"
+
 _FROM_MESSAGE = {
     correction_pb2.CORRECTION_STATUS_OK: Status.OK,
     correction_pb2.CORRECTION_STATUS_TRUNCATED: Status.TRUNCATED,
@@ -61,6 +64,8 @@ class Correction:
         status = Status(d["status"])
         if status is Status.REJECTED:
             return cls.rejected(d.get("error", ""))
+        if len(d.get("drift_m_per_rad", ())) != 7:
+            return cls.rejected(NO_TUBE)
         return cls(
             status=status,
             points=tuple(
@@ -86,6 +91,8 @@ class Correction:
         status = _FROM_MESSAGE.get(rep.status)
         if status is None:
             return cls.rejected(f"unknown status {rep.status}")
+        if len(rep.drift_m_per_rad) != 7:
+            return cls.rejected(NO_TUBE)
         return cls(
             status=status,
             points=tuple(
