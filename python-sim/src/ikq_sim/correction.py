@@ -29,6 +29,11 @@ _FROM_MESSAGE = {
 }
 
 
+def _vector(repeated) -> np.ndarray:
+    """A repeated double field as an array (np.asarray on it is 6x slower)."""
+    return np.fromiter(repeated, float, len(repeated))
+
+
 @dataclass(frozen=True)
 class Point:
     t_s: float
@@ -98,14 +103,14 @@ class Correction:
             points=tuple(
                 Point(
                     t_s=p.t_s,
-                    q_rad=np.asarray(p.q_rad),
-                    qd_rad_s=np.asarray(p.qd_rad_s),
-                    setpoint_rad=np.asarray(p.setpoint_rad),
+                    q_rad=_vector(p.q_rad),
+                    qd_rad_s=_vector(p.qd_rad_s),
+                    setpoint_rad=_vector(p.setpoint_rad),
                     min_distance_m=p.min_distance_m,
                 )
                 for p in rep.points
             ),
-            drift_m_per_rad=np.asarray(rep.drift_m_per_rad),
+            drift_m_per_rad=_vector(rep.drift_m_per_rad),
             min_distance_m=rep.min_distance_m,
             closest_pair=rep.closest_pair,
             corrected_steps=rep.corrected_steps,
