@@ -181,7 +181,8 @@ def test_the_stop_rule_fires_from_the_model_when_the_arm_is_pushed_off_its_plan(
 
 def test_a_reply_without_its_tube_is_not_executed():
     """A reply the loop cannot check the measured arm against (no drift_m_per_rad, as from an
-    older corrector) counts as rejected: the arm holds."""
+    older corrector, or one too short, NaN or negative, which would let any drift pass) counts
+    as rejected: the arm holds."""
     from ikq_sim.correction import NO_TUBE
     from ikq_sim.proto import correction_pb2
 
@@ -195,5 +196,7 @@ def test_a_reply_without_its_tube_is_not_executed():
     reply = {"status": "ok", "points": [point] * 3, "min_distance_m": 0.05}
     assert Correction.from_json(reply).error == NO_TUBE
     assert Correction.from_json({**reply, "drift_m_per_rad": [1.0] * 7}).usable
+    for forged in ([1.0] * 6, [1.0] * 6 + [float("nan")], [1.0] * 6 + [-1.0]):
+        assert Correction.from_json({**reply, "drift_m_per_rad": forged}).error == NO_TUBE
     msg = correction_pb2.CorrectionReply(status=correction_pb2.CORRECTION_STATUS_OK)
     assert not Correction.from_message(msg).usable

@@ -5,6 +5,7 @@ local `ikq-corrector solve --lines` child) and `Correction.from_message` (an
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,8 +20,14 @@ class Status(enum.Enum):
     REJECTED = "rejected"  # the request was refused (the error says why)
 
 
-# A reply the loop cannot check the measured arm against (an older corrector): not executed.
-NO_TUBE = "the reply carries no drift_m_per_rad (7 values): the arm holds"
+# A reply the loop cannot check the measured arm against (an older corrector, or a tube that is
+# not 7 finite values >= 0): not executed.
+NO_TUBE = "the reply carries no valid drift_m_per_rad (7 finite values >= 0): the arm holds"
+
+
+def _is_tube(values) -> bool:
+    return len(values) == 7 and all(math.isfinite(v) and v >= 0 for v in values)
+
 
 _FROM_MESSAGE = {
     correction_pb2.CORRECTION_STATUS_OK: Status.OK,
@@ -69,7 +76,7 @@ class Correction:
         status = Status(d["status"])
         if status is Status.REJECTED:
             return cls.rejected(d.get("error", ""))
-        if len(d.get("drift_m_per_rad", ())) != 7:
+        if not _is_tube(d.get("drift_m_per_rad", ())):
             return cls.rejected(NO_TUBE)
         return cls(
             status=status,
@@ -96,7 +103,7 @@ class Correction:
         status = _FROM_MESSAGE.get(rep.status)
         if status is None:
             return cls.rejected(f"unknown status {rep.status}")
-        if len(rep.drift_m_per_rad) != 7:
+        if not _is_tube(rep.drift_m_per_rad):
             return cls.rejected(NO_TUBE)
         return cls(
             status=status,
