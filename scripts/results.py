@@ -51,6 +51,12 @@ def pct(x) -> str:
     return "—" if x is None else f"{x:.0f}"
 
 
+def rate(c: dict, key: str) -> str:
+    """A cell's rate in %, with the Wilson 95 % interval the orchestrator computed."""
+    lo, hi = c[f"{key}_ci95"]
+    return f"{100 * c[key]:.0f} [{100 * lo:.0f}–{100 * hi:.0f}]"
+
+
 def cell(summary: dict, scenario: str, mode: str, n: int | None = None) -> dict | None:
     for c in summary["cells"]:
         if c["scenario"] == scenario and c["mode"] == mode and (n is None or c["n_points"] == n):
@@ -70,7 +76,7 @@ def run_line(s: dict, experiment: str) -> str:
 
 def table1(s: dict) -> list[str]:
     ns = sorted({c["n_points"] for c in s["cells"] if c["mode"] == "ikinqp-rl"})
-    head = ["condition", "baseline collision % (paper)"]
+    head = ["condition", "baseline collision % [95 % CI] (paper)"]
     for n in ns:
         head += [f"corrected n={n}: collision %", "success %", "closest (m)"]
     head += ["paper corrected: collision % / success % / closest (m)"]
@@ -78,15 +84,11 @@ def table1(s: dict) -> list[str]:
     for sc in SCENARIOS:
         b = cell(s, sc, "baseline")
         p = PAPER_TABLE1[sc]
-        row = [sc, f"{100 * b['collision_rate']:.0f} ({p['baseline']})" if b else "—"]
+        row = [sc, f"{rate(b, 'collision_rate')} ({p['baseline']})" if b else "—"]
         for n in ns:
             c = cell(s, sc, "ikinqp-rl", n)
             row += (
-                [
-                    f"{100 * c['collision_rate']:.0f}",
-                    f"{100 * c['success_rate']:.0f}",
-                    f"{c['min_distance_m']:.4f}",
-                ]
+                [rate(c, "collision_rate"), rate(c, "success_rate"), f"{c['min_distance_m']:.4f}"]
                 if c
                 else ["—"] * 3
             )
@@ -111,7 +113,8 @@ def latency(s: dict) -> list[str]:
 
 def sweep(s: dict) -> list[str]:
     lines = [
-        "| n | collision % | success % | closest (m) | mean episode (s, wall) | paper 20 eps: "
+        "| n | collision % [95 % CI] | success % [95 % CI] | closest (m) | mean episode (s, wall) "
+        "| paper 20 eps: "
         "collision % / success % | paper 100 eps: collision % / success % / closest (m) |",
         "|---:|---:|---:|---:|---:|---|---|",
     ]
@@ -120,7 +123,7 @@ def sweep(s: dict) -> list[str]:
         p20 = PAPER_N_20.get(n)
         p100 = PAPER_N_100.get(n)
         lines.append(
-            f"| {n} | {100 * c['collision_rate']:.0f} | {100 * c['success_rate']:.0f} | "
+            f"| {n} | {rate(c, 'collision_rate')} | {rate(c, 'success_rate')} | "
             f"{c['min_distance_m']:.4f} | {c['mean_episode_s']:.2f} | "
             + (f"{pct(p20[0])} / {pct(p20[1])}" if p20 else "—")
             + " | "

@@ -74,6 +74,7 @@ def run_scene(job: tuple[str, int, list[tuple[int, int]]]) -> list[dict]:
                 "steps": r.steps,
                 "corrector_calls": r.corrector_calls,
                 "off_plan_stops": r.off_plan_stops,
+                "scene_change_stops": r.scene_change_stops,
                 "failsafe": r.failsafe,
                 "held": r.held,
                 "uncorrected_steps": r.uncorrected_steps,

@@ -72,6 +72,38 @@ def test_run_with_two_workers_counts_every_cell_exactly_once(tmp_path):
     assert "finished" in (out / "logs" / "worker-1.log").read_text()
 
 
+WALL_CLOCK_FIELDS = {"worker", "wall_s", "corrector_wait_s"}
+
+
+def test_episodes_are_bit_identical_whichever_worker_ran_them_in_whatever_order(tmp_path):
+    """An episode is a function of (scenario, mode, n, seed, parameters, code) alone: the same
+    jobs with 1 worker (one env instance runs them all, one after another) and with 2 (other
+    instances, other orders) give the same episodes.csv, field for field, but the wall clock."""
+    results = {}
+    for workers in (1, 2):
+        exp = write_experiment(
+            tmp_path / f"exp{workers}.toml",
+            name="det",
+            episodes=2,
+            seed=5,
+            modes=["baseline", "ikinqp-rl"],
+            scenarios=["middle", str(FIXTURES / "appear-mid-episode.toml")],
+            n_points=7,
+            corrector_timeout_s=2.0,  # no hold from a busy machine (2 workers on 2 cores)
+        )
+        out = tmp_path / f"out{workers}"
+        proc = orchestrator_run(exp, out, workers=workers)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        _, rows = read_summary(out)
+        assert all(r["held"] == "0" for r in rows), "a timeout makes an episode depend on load"
+        results[workers] = {
+            r["job_id"]: {k: v for k, v in r.items() if k not in WALL_CLOCK_FIELDS} for r in rows
+        }
+    assert len(results[1]) == 8 and results[1].keys() == results[2].keys()
+    for job, row in results[1].items():
+        assert row == results[2][job], job
+
+
 def test_the_same_run_through_a_router(tmp_path):
     """The orchestrator as the Zenoh router, every other process a client of it: the wiring a
     cluster uses with zenohd (deploy/zenoh/router.json5)."""

@@ -65,15 +65,16 @@ protobuf="$(.venv/bin/python -c 'import google.protobuf as p; print(p.__version_
 # 4. Staging directories (the build contexts), then the images.
 stage="deploy/.build"
 rm -rf "$stage"
-mkdir -p "$stage/services/bin" "$stage/python/bin" "$stage/python/ikq/services/ikinqp"
+mkdir -p "$stage/services/bin" "$stage/python/bin" "$stage/python/ikq"
 cp "$target/$profile"/{ikq-registry,ikq-corrector,ikq-orchestrator,ikq-alive} "$zenohd" \
   "$stage/services/bin/"
 cp -r experiments "$stage/services/experiments"
 cp "$target/$profile/ikq-alive" "$stage/python/bin/"
 mkdir -p "$stage/python/ca"
 cp /usr/local/share/ca-certificates/*.crt "$stage/python/ca/" 2>/dev/null || true
-tar -c --exclude '__pycache__' --exclude '*.egg-info' --exclude tests python-sim | tar -x -C "$stage/python/ikq/"
-cp -r services/ikinqp/model "$stage/python/ikq/services/ikinqp/model"
+# -h: the package's links to scenarios/, the model and proto/ travel as the files they name.
+tar -c -h --exclude '__pycache__' --exclude '*.egg-info' --exclude tests python-sim \
+  | tar -x -C "$stage/python/ikq/"
 cp -r experiments "$stage/python/ikq/experiments"
 .venv/bin/python - "$protobuf" > "$stage/python/requirements.txt" <<'EOF'
 import sys, tomllib

@@ -20,6 +20,11 @@ impl v1::Error {
             field: field.into(),
         }
     }
+
+    /// A typed `INVALID_ARGUMENT` error naming the offending field.
+    pub fn invalid(field: impl Into<String>, message: impl Into<String>) -> Self {
+        Self::new(v1::ErrorCode::InvalidArgument, field, message)
+    }
 }
 
 impl std::fmt::Display for v1::Error {

@@ -10,7 +10,15 @@ from ikq_sim.plots import main
 
 def test_plots_are_written_for_every_cell(tmp_path):
     cells = [
-        {"scenario": s, "mode": m, "n_points": n, "collision_rate": c, "success_rate": 0.5}
+        {
+            "scenario": s,
+            "mode": m,
+            "n_points": n,
+            "collision_rate": c,
+            "collision_rate_ci95": [max(c - 0.1, 0.0), min(c + 0.1, 1.0)],
+            "success_rate": 0.5,
+            "success_rate_ci95": [0.4, 0.6],
+        }
         for s in ("middle", "far-away")
         for m, n, c in (("baseline", None, 1.0), ("ikinqp-rl", 3, 0.0), ("ikinqp-rl", 7, 0.0))
     ]

@@ -111,10 +111,14 @@ class CertifyingClient:
 
     def __init__(self, certificate_m: float, drift_m_per_rad):
         self.certificate_m, self.drift, self.calls = certificate_m, drift_m_per_rad, 0
+        self.env = None  # set it to record the step each request is made at
+        self.scenes: list[tuple] = []  # (step, the obstacle ids the request carried)
         self.params = {"buffer_m": 0.015, "action_clip_rad": 0.2, "tracking_margin_m": 0.003}
 
     def solve(self, request: dict) -> Correction:
         self.calls += 1
+        ids = {o["id"] for o in request.get("scene", {}).get("obstacles", [])}
+        self.scenes.append((None if self.env is None else self.env.task.timestep, ids))
         q = np.asarray(request["q0_rad"])
         point = Point(0.0, q, np.zeros(7), q, self.certificate_m)
         return Correction(Status.OK, (point,) * 11, self.drift)
@@ -149,6 +153,29 @@ def test_a_segment_stops_when_the_arm_leaves_the_plans_tube(
     assert stats.executed_points == env.steps
     assert client.calls == -(-env.steps // steps_per_call)
     assert stats.off_plan == (env.steps - 1 if steps_per_call == 1 else 0)  # the last: done
+
+
+def test_a_segment_stops_when_an_obstacle_appears_that_the_plan_did_not_know(corrector_bin):
+    """SAFE-12: a plan is certified only for the scene it was asked with. When perception
+    reports a new obstacle mid-segment, the loop stops and asks again with it, even though the
+    plan's own tube still has room (here a stand-in certifying 10 m: segments of 7 points)."""
+    from ikq_sim.corrected import run_corrected
+    from ikq_sim.env.scene_gen import generate
+    from ikq_sim.episode import MeasuredEnv
+    from ikq_sim.policy.numpy_policy import NumpyPolicy
+
+    scenario = generate("late", 3)
+    appear = sorted({o.appear_at_step for o in scenario.obstacles})
+    assert all(s % 7 for s in appear), appear  # each appears inside a 7-point segment
+    env = MeasuredEnv(ReachGymEnv(scenario))
+    obs, _ = env.reset(3)
+    client = CertifyingClient(10.0, shipped_drift(corrector_bin))
+    client.env = env
+    stats = run_corrected(env, NumpyPolicy.load(None), client, 7, obs)
+    assert stats.scene_changes == len(appear)
+    for step in appear:  # a request is made at the very step each obstacle appears, with it
+        seen = {o.id for o in scenario.obstacles if o.appear_at_step <= step}
+        assert (step, seen) in client.scenes, (step, client.scenes)
 
 
 def test_the_stop_rule_fires_from_the_model_when_the_arm_is_pushed_off_its_plan(corrector_bin):

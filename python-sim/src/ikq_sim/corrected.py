@@ -1,6 +1,7 @@
 """iKinQP-RL (the paper's Algorithm 1) on one simulator: propose, correct, execute the first n of
-the m corrected points, stop early when done or when the measured arm leaves the plan's tube (the
-corrector's own bound on what its certificates still cover), ask again. The loop decides with
+the m corrected points, stop early when done, when an obstacle appeared that the plan did not
+know, or when the measured arm leaves the plan's tube (the corrector's own bound on what its
+certificates still cover), ask again. The loop decides with
 what a real robot has: the measured joint state and the corrector's replies; the simulator's
 geometry only measures the outcome (`ikq_sim.episode.MeasuredEnv`).
 
@@ -114,17 +115,30 @@ class LocalCorrector:
                 self.proc.kill()
 
 
+def workspace_target_dirs() -> list[Path]:
+    """Where a development checkout builds its binaries: $CARGO_TARGET_DIR, else the `target/`
+    of the nearest directory at or above the working directory that holds a `Cargo.lock`."""
+    env = os.environ.get("CARGO_TARGET_DIR")
+    if env:
+        return [Path(env)]
+    here = Path.cwd().resolve()
+    for d in (here, *here.parents):
+        if (d / "Cargo.lock").is_file():
+            return [d / "target"]
+    return []
+
+
 def find_binary(name: str, env_var: str) -> Path:
-    """A workspace binary: `env_var` if set, else the source tree's target/{release,debug} (a
-    development checkout), else `name` on PATH (an installed one)."""
+    """A workspace binary: `env_var` if set, else the release or debug build of the checkout
+    the command runs in (`workspace_target_dirs`), else `name` on PATH (an installed one)."""
     env = os.environ.get(env_var)
     if env:
         return Path(env)
-    root = Path(__file__).resolve().parents[3]
-    for profile in ("release", "debug"):
-        p = root / "target" / profile / name
-        if p.is_file():
-            return p
+    for target in workspace_target_dirs():
+        for profile in ("release", "debug"):
+            p = target / profile / name
+            if p.is_file():
+                return p
     on_path = shutil.which(name)
     if on_path:
         return Path(on_path)
@@ -145,11 +159,13 @@ class CorrectionStats:
     truncated: int = 0
     held: int = 0  # no answer in time (or rejected): the arm held still
     off_plan: int = 0  # segments stopped early: the measured arm left the plan's tube
+    scene_changes: int = 0  # segments stopped early: an obstacle appeared after the request
     executed_points: int = 0  # simulator steps driven by a corrected point
     wait_s: float = 0.0
 
 
 def visible_obstacles(env) -> list[dict]:
+    """The obstacles the robot's perception reports now (the scenario's, once they appeared)."""
     step = env.task.timestep
     return [
         {
@@ -180,8 +196,9 @@ def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> 
         q0, qd0 = sim.arm_q(), sim.arm_qd()
         action = policy.act(obs)
         q1 = q0 + np.clip(action[:7], -clip_rad, clip_rad)
+        scene = visible_obstacles(env)
         request = {
-            "scene": {"obstacles": visible_obstacles(env)},
+            "scene": {"obstacles": scene},
             "q0_rad": q0.tolist(),
             "qd0_rad_s": qd0.tolist(),
             "q1_rad": q1.tolist(),
@@ -240,6 +257,9 @@ def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> 
                     scene_version=reply.scene_version,
                 )
             if done or k == last:
+                break
+            if visible_obstacles(env) != scene:  # the plan never saw what appeared
+                stats.scene_changes += 1
                 break
             if not stays_on_plan(reply, k, sim.arm_q(), client.params):
                 stats.off_plan += 1

@@ -36,6 +36,7 @@ class EpisodeResult:
     truncated: int = 0
     held: int = 0
     off_plan_stops: int = 0  # segments stopped because the measured arm left the plan's tube
+    scene_change_stops: int = 0  # segments stopped because an obstacle appeared
     uncorrected_steps: int = 0  # simulator steps driven by the policy's own action
     latencies_ms: list = field(default_factory=list, repr=False)  # every correction round trip
 
@@ -136,6 +137,7 @@ def run_episode(
         truncated=stats.truncated,
         held=stats.held,
         off_plan_stops=stats.off_plan,
+        scene_change_stops=stats.scene_changes,
         uncorrected_steps=uncorrected,
         latencies_ms=list(stats.latencies_ms),
     )

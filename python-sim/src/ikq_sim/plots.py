@@ -77,7 +77,7 @@ def plot(run: Path) -> list[Path]:
         axes, (("collision_rate", "collision %"), ("success_rate", "task success %")), strict=True
     ):
         for i, s in enumerate(series):
-            values = []
+            values, low, high = [], [], []
             for scenario in scenarios:
                 cell = next(
                     (
@@ -87,15 +87,20 @@ def plot(run: Path) -> list[Path]:
                     ),
                     None,
                 )
-                values.append(100 * cell[key] if cell and cell[key] is not None else 0.0)
+                value = 100 * cell[key] if cell and cell[key] is not None else 0.0
+                ci = [100 * x for x in cell[f"{key}_ci95"]] if cell else [value, value]
+                values.append(value)
+                low.append(value - ci[0])
+                high.append(ci[1] - value)
             xs = [j + (i - (len(series) - 1) / 2) * width for j in range(len(scenarios))]
             ax.bar(xs, values, width, color=colors[s], label=s)
+            ax.errorbar(xs, values, yerr=[low, high], fmt="none", ecolor="k", lw=0.8, capsize=2)
         ax.set_xticks(range(len(scenarios)), scenarios)
         ax.set_ylim(0, 105)
         ax.set_title(title)
         ax.grid(axis="y", alpha=0.3)
     axes[0].legend(fontsize=8)
-    fig.suptitle(f"{run.name}: rates per condition and mode")
+    fig.suptitle(f"{run.name}: rates per condition and mode (bars: Wilson 95 % intervals)")
     fig.tight_layout()
     rates = run / "rates.png"
     fig.savefig(rates, dpi=110)

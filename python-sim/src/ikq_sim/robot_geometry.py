@@ -15,7 +15,9 @@ import numpy as np
 
 from ikq_sim import task_model
 
-MODEL_DIR = Path(__file__).resolve().parents[3] / "services" / "ikinqp" / "model"
+# Package data: the corrector crate's model directory (`services/ikinqp/model`, which
+# `ikq-corrector` embeds), linked into the package and copied into its wheel.
+MODEL_DIR = Path(__file__).resolve().parent / "model"
 MODEL_NAME = "kinova3_peg"
 
 

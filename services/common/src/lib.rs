@@ -1,7 +1,8 @@
-//! What every ikq service shares: the Zenoh command-line flags and session, TOML config files,
-//! `tracing` logs, liveliness tokens and the typed-error reply helpers.
+//! What every ikq service shares, transport only: the Zenoh command-line flags and session,
+//! TOML config files, `tracing` logs, liveliness tokens, the typed-error reply helpers, scene
+//! signatures and durable files. The messages' meaning (their conversion to the corrector
+//! library's types) is `ikq-wire`'s.
 
-pub mod convert;
 pub mod durable;
 pub mod scene_auth;
 
@@ -178,8 +179,7 @@ pub fn payload(query: &Query) -> Vec<u8> {
 pub fn bounded_payload(query: &Query, max_bytes: usize) -> Result<Vec<u8>, ikq_proto::Error> {
     let len = query.payload().map_or(0, zenoh::bytes::ZBytes::len);
     if len > max_bytes {
-        return Err(ikq_proto::Error::new(
-            ikq_proto::ErrorCode::InvalidArgument,
+        return Err(ikq_proto::Error::invalid(
             "payload",
             format!("{len} bytes is more than the {max_bytes} this query takes"),
         ));

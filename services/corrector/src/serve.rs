@@ -16,12 +16,10 @@ use std::time::{Duration, Instant};
 
 use ikinqp::geometry::BoxShape;
 use ikinqp::{Corrector, Request};
-use ikq_common::convert::{
-    invalid, joints, obstacle_from_proto, params_from_proto, reply_from_correction, validate,
-};
 use ikq_common::scene_auth::SceneKey;
 use ikq_common::{bounded_payload, respond};
 use ikq_proto::{CorrectionReply, CorrectionRequest, ErrorCode, Scene, keys};
+use ikq_wire::{joints, obstacle_from_proto, params_from_proto, reply_from_correction, validate};
 use serde::Deserialize;
 
 use crate::cache::SceneCache;
@@ -220,7 +218,8 @@ impl Service {
 
     async fn fetch(&self, world: &str) -> Result<Scene, ikq_proto::Error> {
         lock(&self.metrics).fetches += 1;
-        let key = keys::scene_snapshot(world).map_err(|e| invalid("world", e.to_string()))?;
+        let key = keys::scene_snapshot(world)
+            .map_err(|e| ikq_proto::Error::invalid("world", e.to_string()))?;
         let unavailable = |why: String| ikq_proto::Error::new(ErrorCode::Unavailable, "", why);
         let replies = self
             .session
@@ -327,9 +326,10 @@ impl Service {
     ) -> Result<CorrectionReply, ikq_proto::Error> {
         let deadline = arrived + Duration::from_secs_f64(self.config.deadline_s);
         let req: CorrectionRequest = ikq_proto::decode("CorrectionRequest", bytes)?;
-        keys::check_chunk("world", &req.world).map_err(|e| invalid("world", e.to_string()))?;
+        keys::check_chunk("world", &req.world)
+            .map_err(|e| ikq_proto::Error::invalid("world", e.to_string()))?;
         if req.scene_version == 0 {
-            return Err(invalid(
+            return Err(ikq_proto::Error::invalid(
                 "scene_version",
                 "must name a version the registry stamped (> 0)",
             ));
@@ -353,7 +353,7 @@ impl Service {
             params,
         };
         let units = crate::check_work(&self.corrector, &request, self.config.max_work_units)
-            .map_err(|(field, message)| invalid(field, message))?;
+            .map_err(|(field, message)| ikq_proto::Error::invalid(field, message))?;
         let (correction, solve_us) = self.pool.solve(request, units, deadline).await?;
         Metrics::record(&mut lock(&self.metrics).solve_us, solve_us);
         Ok(reply_from_correction(

@@ -18,8 +18,8 @@ pub mod serve;
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
-use ikq_common::convert::{invalid, obstacle_from_proto, obstacle_to_proto, validate};
 use ikq_proto::{ErrorCode, Scene, SceneUpdate};
+use ikq_wire::{obstacle_from_proto, obstacle_to_proto, validate};
 use serde::Deserialize;
 
 use crate::journal::{Journal, World};
@@ -132,7 +132,7 @@ impl Registry {
         now_us: u64,
     ) -> Result<Scene, ikq_proto::Error> {
         ikq_proto::keys::check_chunk("world", world)
-            .map_err(|e| invalid("world", e.to_string()))?;
+            .map_err(|e| ikq_proto::Error::invalid("world", e.to_string()))?;
         let current = self.worlds.get(world);
         if current.is_none() {
             self.check_room(world)?;
@@ -143,7 +143,7 @@ impl Registry {
         };
         for (i, id) in update.remove_ids.iter().enumerate() {
             let Some(at) = obstacles.iter().position(|o| &o.id == id) else {
-                return Err(invalid(
+                return Err(ikq_proto::Error::invalid(
                     format!("remove_ids[{i}]"),
                     format!("no obstacle {id:?} in world {world:?}"),
                 ));

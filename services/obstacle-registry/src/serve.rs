@@ -6,7 +6,6 @@
 //! missed one asks for the snapshot of the version a request names.
 
 use ikq_common::answer;
-use ikq_common::convert::invalid;
 use ikq_common::scene_auth::SceneKey;
 use ikq_proto::{Scene, SceneUpdate, keys};
 
@@ -50,7 +49,7 @@ pub async fn serve(
                 let world = keys::world_of(query.key_expr().as_str());
                 let mut accepted = None;
                 let refused = answer(&query, MAX_UPDATE_BYTES, |bytes| {
-                    let world = world.ok_or_else(|| invalid("world", "not a plain key chunk"))?;
+                    let world = world.ok_or_else(|| ikq_proto::Error::invalid("world", "not a plain key chunk"))?;
                     let update = ikq_proto::decode::<SceneUpdate>("SceneUpdate", bytes)?;
                     let scene = sign(registry.apply(world, &update, now_us())?);
                     accepted = Some(scene.clone());
@@ -70,7 +69,7 @@ pub async fn serve(
                 let world = keys::world_of(query.key_expr().as_str());
                 answer(&query, MAX_SNAPSHOT_REQUEST_BYTES, |_| match world {
                     Some(world) => registry.snapshot(world).map(sign),
-                    None => Err(invalid("world", "not a plain key chunk")),
+                    None => Err(ikq_proto::Error::invalid("world", "not a plain key chunk")),
                 })
                 .await;
             }

@@ -15,24 +15,16 @@ pub fn robot_defaults() -> Result<Params, String> {
         .map_err(|e| format!("the shipped robot model: {e}"))
 }
 
-/// Scenarios that ship with the package, by name (the files live in `python-sim`).
+/// Scenarios that ship with the package, by name (the top-level `scenarios/`, which the Python
+/// package reads as its own data).
 pub const SHIPPED_SCENARIOS: &[(&str, &str)] = &[
-    (
-        "train",
-        include_str!("../../../python-sim/src/ikq_sim/scenarios/train.toml"),
-    ),
-    (
-        "middle",
-        include_str!("../../../python-sim/src/ikq_sim/scenarios/middle.toml"),
-    ),
+    ("train", include_str!("../../../scenarios/train.toml")),
+    ("middle", include_str!("../../../scenarios/middle.toml")),
     (
         "partial-block",
-        include_str!("../../../python-sim/src/ikq_sim/scenarios/partial-block.toml"),
+        include_str!("../../../scenarios/partial-block.toml"),
     ),
-    (
-        "far-away",
-        include_str!("../../../python-sim/src/ikq_sim/scenarios/far-away.toml"),
-    ),
+    ("far-away", include_str!("../../../scenarios/far-away.toml")),
 ];
 
 #[derive(Debug, thiserror::Error)]
@@ -207,8 +199,8 @@ impl Experiment {
             .map_err(|e| invalid(format!("corrector: {e}")))?;
         let params = Params::with_overrides(&robot_defaults().map_err(invalid)?, &overrides)
             .map_err(|e| invalid(format!("[corrector]: {e}")))?;
-        let corrector = ikq_common::convert::params_to_proto(&params)
-            .map_err(|e| invalid(format!("[corrector]: {e}")))?;
+        let corrector =
+            ikq_wire::params_to_proto(&params).map_err(|e| invalid(format!("[corrector]: {e}")))?;
         if file.scenarios.is_empty() {
             return Err(invalid("scenarios: give at least one".into()));
         }

@@ -19,8 +19,11 @@ pub struct Cell {
     pub episodes: usize,
     pub collisions: usize,
     pub collision_rate: f64,
+    /// Wilson score interval, 95 %: [low, high] (NaN without episodes).
+    pub collision_rate_ci95: [f64; 2],
     pub successes: usize,
     pub success_rate: f64,
+    pub success_rate_ci95: [f64; 2],
     /// Closest distance to collision over all episodes, from MuJoCo's geometry.
     pub min_distance_m: f64,
     pub mean_episode_s: f64,
@@ -57,6 +60,24 @@ fn mean(v: impl Iterator<Item = f64>) -> f64 {
     if n == 0 { f64::NAN } else { s / n as f64 }
 }
 
+/// z for a two-sided 95 % interval.
+const Z95: f64 = 1.959_963_984_540_054;
+
+/// The Wilson score interval (95 %) of `k` successes in `n` trials: unlike the normal
+/// approximation it stays inside [0, 1] and is not empty at k = 0 or k = n.
+pub fn wilson95(k: usize, n: usize) -> [f64; 2] {
+    if n == 0 {
+        return [f64::NAN; 2];
+    }
+    let (k, n) = (k as f64, n as f64);
+    let p = k / n;
+    let z2 = Z95 * Z95;
+    let denom = 1.0 + z2 / n;
+    let centre = (p + z2 / (2.0 * n)) / denom;
+    let half = Z95 / denom * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt();
+    [(centre - half).max(0.0), (centre + half).min(1.0)]
+}
+
 fn ratio(a: usize, b: usize) -> f64 {
     if b == 0 {
         f64::NAN
@@ -84,8 +105,10 @@ pub fn cell(key: &CellKey, results: &[&Finished]) -> Cell {
         episodes: n,
         collisions,
         collision_rate: ratio(collisions, n),
+        collision_rate_ci95: wilson95(collisions, n),
         successes,
         success_rate: ratio(successes, n),
+        success_rate_ci95: wilson95(successes, n),
         min_distance_m: eps
             .iter()
             .map(|e| e.min_distance_m)
@@ -179,6 +202,15 @@ fn pct(x: f64) -> String {
     }
 }
 
+/// A rate with its 95 % interval: `34 [25–44]`.
+fn pct_ci(x: f64, ci: [f64; 2]) -> String {
+    if x.is_finite() {
+        format!("{} [{}–{}]", pct(x), pct(ci[0]), pct(ci[1]))
+    } else {
+        "—".into()
+    }
+}
+
 fn num(x: f64, digits: usize) -> String {
     if x.is_finite() {
         format!("{x:.digits$}")
@@ -190,8 +222,9 @@ fn num(x: f64, digits: usize) -> String {
 /// The paper's Table I: a row per condition (and n), baseline beside iKinQP-RL.
 pub fn table_md(experiment: &Experiment, cells: &[Cell]) -> String {
     let mut out = String::from(
-        "| condition | n | baseline collision % | iKinQP-RL collision % | iKinQP-RL task success % \
-| closest distance (m) | corrector p50 / p99 (ms) | episodes |\n|---|---:|---:|---:|---:|---:|---:|---:|\n",
+        "| condition | n | baseline collision % [95 % CI] | iKinQP-RL collision % [95 % CI] \
+| iKinQP-RL task success % [95 % CI] | closest distance (m) | corrector p50 / p99 (ms) | episodes |\n\
+|---|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for s in &experiment.scenarios {
         let base = cells
@@ -220,9 +253,18 @@ pub fn table_md(experiment: &Experiment, cells: &[Cell]) -> String {
                 c.and_then(|c| c.n_points)
                     .map(|n| n.to_string())
                     .unwrap_or("—".into()),
-                base.map_or("—".into(), |b| pct(b.collision_rate)),
-                c.map_or("—".into(), |c| pct(c.collision_rate)),
-                c.map_or("—".into(), |c| pct(c.success_rate)),
+                base.map_or("—".into(), |b| pct_ci(
+                    b.collision_rate,
+                    b.collision_rate_ci95
+                )),
+                c.map_or("—".into(), |c| pct_ci(
+                    c.collision_rate,
+                    c.collision_rate_ci95
+                )),
+                c.map_or("—".into(), |c| pct_ci(
+                    c.success_rate,
+                    c.success_rate_ci95
+                )),
                 c.or(base).map_or("—".into(), |c| num(c.min_distance_m, 4)),
                 c.map_or("—".into(), |c| format!(
                     "{} / {}",
@@ -305,6 +347,25 @@ mod tests {
         assert_eq!(percentile(&v, 50.0), 2.5);
         assert!((percentile(&v, 99.0) - 3.97).abs() < 1e-12);
         assert!(percentile(&[], 50.0).is_nan());
+    }
+
+    #[test]
+    fn wilson_intervals_match_published_values() {
+        // Newcombe (1998), Statistics in Medicine 17:857, Table II, method 3 (Wilson score).
+        let close =
+            |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).abs() < 5e-5 && (a[1] - b[1]).abs() < 5e-5;
+        for (k, n, want) in [
+            (81, 263, [0.2553, 0.3662]),
+            (15, 148, [0.0624, 0.1605]),
+            (0, 20, [0.0, 0.1611]),
+            (1, 29, [0.0061, 0.1718]),
+        ] {
+            assert!(close(wilson95(k, n), want), "{k}/{n}: {:?}", wilson95(k, n));
+        }
+        let all = wilson95(100, 100);
+        assert_eq!(all[1], 1.0);
+        assert!(all[0] > 0.96 && all[0] < 0.97, "{all:?}");
+        assert!(wilson95(0, 0)[0].is_nan());
     }
 
     #[test]

@@ -53,7 +53,7 @@ pub fn on_lease(
 ) -> Result<LeaseReply, ikq_proto::Error> {
     let req = ikq_proto::decode::<LeaseRequest>("LeaseRequest", bytes)?;
     keys::check_chunk("worker id", &req.worker_id)
-        .map_err(|e| ikq_common::convert::invalid("worker_id", e.to_string()))?;
+        .map_err(|e| ikq_proto::Error::invalid("worker_id", e.to_string()))?;
     let outcome = match table.lease(&req.worker_id, now) {
         Grant::Lease(l) => {
             tracing::debug!(

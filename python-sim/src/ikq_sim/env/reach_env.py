@@ -121,13 +121,13 @@ class ReachPegEnv(ManipulationEnv):
         noise = self._np_random.uniform(-1, 1, size=7) * self.scenario.noise_rad
         d = self.mj_data
         m = self.mj_model
+        if self._closed_gripper_qpos is None:  # once, before any obstacle leaves its park
+            self._closed_gripper_qpos = self._settle_closed_gripper()
         d.qpos[self.arm_qpos_idx] = q0 + noise
         d.qvel[self.arm_qvel_idx] = 0.0
         for i, bid in enumerate(self.obstacle_body_ids):
             self._place_obstacle(i, bid, visible=self.scenario.obstacles[i].appear_at_step == 0)
         gripper = self.robots[0].gripper["right"]
-        if self._closed_gripper_qpos is None:
-            self._closed_gripper_qpos = self._settle_closed_gripper()
         d.qpos[self.gripper_qpos_idx] = self._closed_gripper_qpos
         d.qvel[:] = 0.0
         gripper.current_action = np.ones(2)
@@ -146,9 +146,17 @@ class ReachPegEnv(ManipulationEnv):
             controller.reset_goal()
 
     def _settle_closed_gripper(self) -> np.ndarray:
-        """Close the gripper on the peg once (arm frozen) and remember the finger positions."""
-        m, d = self.mj_model, self.mj_data
-        arm_q = d.qpos[self.arm_qpos_idx].copy()
+        """Close the gripper on the peg once (arm frozen at the scenario's start, without noise)
+        and remember the finger positions. It runs on scratch `MjData`, from the model's own
+        state: the result is a function of the scenario alone, the same in every process and
+        env instance, and the env's data (time, warm start) is left as the reset made it. (It
+        used to run on the env's data at its first reset, inside robosuite's constructor, from
+        that reset's unseeded start noise: fingers 1e-5 rad apart across processes, and every
+        episode after them.)"""
+        m = self.mj_model
+        d = mujoco.MjData(m)
+        arm_q = np.asarray(self.scenario.initial_q_rad, dtype=float)
+        d.qpos[self.gripper_qpos_idx] = self.robots[0].gripper["right"].init_qpos
         act = self.robots[0]._ref_actuators_indexes_dict[self.robots[0].get_gripper_name("right")]
         ctrl_range = m.actuator_ctrlrange[act]
         for _ in range(600):

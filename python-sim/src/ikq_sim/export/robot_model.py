@@ -27,14 +27,16 @@ import numpy as np
 
 from ikq_sim import task_model
 from ikq_sim.env.metrics import geom_distance
+from ikq_sim.robot_geometry import MODEL_DIR, MODEL_NAME
 
-MODEL_NAME = "kinova3_peg"
 ENCLOSE_MARGIN_M = 0.002
 ACM_SAMPLES = 4000
 ACM_SEED = 7
 ACM_NEVER_CLOSE_M = 0.03  # a link pair whose MuJoCo geometry never comes this close is skipped
 FAILSAFE_CLEARANCE_M = 0.10  # presets must clear the table and the mount by this much
-DEFAULT_OUT = Path(__file__).resolve().parents[4] / "services" / "ikinqp" / "model"
+# The package's model (in a source checkout, the corrector crate's `services/ikinqp/model`,
+# which it embeds).
+DEFAULT_OUT = MODEL_DIR
 
 LINKS = [
     "base",

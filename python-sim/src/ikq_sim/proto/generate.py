@@ -16,8 +16,8 @@ OUT_DIR = PACKAGE_DIR / "ikq"
 
 
 def proto_root() -> Path:
-    """The repository's `proto/` directory."""
-    root = PACKAGE_DIR.parents[3] / "proto"
+    """The schemas: `proto/`, linked into the package as `ikq_sim/proto/schemas`."""
+    root = PACKAGE_DIR / "schemas"
     if not (root / "ikq" / "v1").is_dir():
         raise FileNotFoundError(f"no ikq/v1 schemas under {root}")
     return root

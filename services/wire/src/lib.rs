@@ -1,13 +1,13 @@
 //! Between the `ikq.v1` messages and the corrector library's types; every check names the
-//! offending field and ends in a typed `INVALID_ARGUMENT` error.
+//! offending field and ends in a typed `INVALID_ARGUMENT` error. The corrector, the registry
+//! and the orchestrator all convert here, so a message means the same thing to each of them.
 
 use ikinqp::scene::Obstacle;
 use ikinqp::{Correction, JointVector, Params};
 use ikq_proto::{CorrectionReply, CorrectionStatus, CorrectorParams, ErrorCode, Target};
 
-/// A typed `INVALID_ARGUMENT` error.
-pub fn invalid(field: impl Into<String>, message: impl Into<String>) -> ikq_proto::Error {
-    ikq_proto::Error::new(ErrorCode::InvalidArgument, field, message)
+fn invalid(field: impl Into<String>, message: impl Into<String>) -> ikq_proto::Error {
+    ikq_proto::Error::invalid(field, message)
 }
 
 fn from_lib(e: ikinqp::Error) -> ikq_proto::Error {
