@@ -52,7 +52,10 @@ def pct(x) -> str:
 
 
 def rate(c: dict, key: str) -> str:
-    """A cell's rate in %, with the Wilson 95 % interval the orchestrator computed."""
+    """A cell's rate in %, with the Wilson 95 % interval the orchestrator computed (runs made
+    before it did have none)."""
+    if f"{key}_ci95" not in c:
+        return f"{100 * c[key]:.0f} [—]"
     lo, hi = c[f"{key}_ci95"]
     return f"{100 * c[key]:.0f} [{100 * lo:.0f}–{100 * hi:.0f}]"
 
@@ -157,7 +160,8 @@ def scene_sweep() -> list[str]:
     out = [
         "### Unseen scenes (the certificate in execution)",
         "",
-        "| kind | episodes | excluded (start or late obstacle inside the buffer) | collisions |"
+        "| kind | episodes | excluded (start inside the buffer, or a late obstacle inside it or"
+        " within a braking arm's reach) | collisions |"
         " below the buffer | success | closest (m) |",
         "|---|---:|---:|---:|---:|---:|---:|",
     ]
@@ -173,7 +177,10 @@ def scene_sweep() -> list[str]:
         f"corrected episodes on seeded scenes of `ikq_sim.env.scene_gen`, n in {ns}, the robot's "
         f"default corrector configuration (buffer {s['buffer_m']} m, no overrides), in "
         f"{s['wall_s'] / 60:.0f} min on 2 processes; {s['uncorrected_steps']} uncorrected steps. "
-        "Collisions and closest distances count the episodes not excluded.",
+        "Collisions and closest distances count the episodes not excluded. Of the "
+        f"{s['excluded']} excluded, {s.get('excluded_by_braking', 0)} are late obstacles that "
+        "appeared outside the buffer but within the reach of a braking arm; "
+        f"{s.get('excluded_collisions', 0)} of all excluded episodes collided.",
         "",
     ]
     return out

@@ -3,9 +3,13 @@ walls, several boxes, boxes beside the links, late obstacles, random layouts), c
 episodes with the robot's default corrector configuration (no overrides unless --param), n
 cycling through --n. MuJoCo's clearance measures every episode; the loop never sees it.
 
-Episodes whose start, or whose late obstacle at its appearance, is already inside the buffer
-are listed apart ("excluded"): no controller can be blamed for them. Exit status 1 if any other
-episode collided or came closer than the buffer.
+Episodes that no controller can be blamed for are listed apart ("excluded"): the start is
+already inside the buffer, or a late obstacle appears inside it, or appears so close in front of
+the moving arm that the arm, braking from that very step, enters the buffer anyway (measured in
+MuJoCo: a second env showing what is visible from that step is put in the arm's state and the
+loop's own hold drives it for BRAKE_STEPS; the reach of a stop, as a stopping distance is in
+speed-and-separation monitoring). Exit status 1 if any other episode collided or came closer
+than the buffer.
 
     .venv/bin/python scripts/scene_sweep.py --scenes-per-kind 12 --episodes 5   # 300 episodes
     .venv/bin/python scripts/scene_sweep.py --scenes-per-kind 1 --episodes 1    # a smoke run
@@ -25,6 +29,7 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+BRAKE_STEPS = 20  # 1 s of the hold: the arm has stopped long before
 _state: dict = {}
 
 
@@ -32,6 +37,49 @@ def _init(overrides: dict) -> None:
     from ikq_sim.corrected import LocalCorrector, find_corrector_binary
 
     _state["client"] = LocalCorrector(find_corrector_binary(), timeout_s=5.0, overrides=overrides)
+
+
+class BrakingProbe:
+    """MuJoCo's closest distance while the arm brakes (the loop's hold) from a given state,
+    with the obstacles visible from a given step: whether a stop at that step could still keep
+    the buffer. An env per appearance step, built on first use."""
+
+    def __init__(self, scenario):
+        self.scenario = scenario
+        self.envs: dict = {}
+
+    def _env(self, step: int):
+        from dataclasses import replace
+
+        from ikq_sim.env.gym_env import ReachGymEnv
+
+        if step not in self.envs:
+            shown = [
+                replace(o, appear_at_step=0)
+                for o in self.scenario.obstacles
+                if o.appear_at_step <= step
+            ]
+            gym = ReachGymEnv(replace(self.scenario, obstacles=tuple(shown)))
+            gym.reset(seed=0)
+            self.envs[step] = gym.task
+        return self.envs[step]
+
+    def clearance_m(self, step: int, qpos, qvel) -> float:
+        import mujoco
+        from ikq_sim.corrected import hold_action
+
+        task = self._env(step)
+        task.reset()
+        d = task.mj_data
+        d.qpos[:], d.qvel[:] = qpos, qvel
+        mujoco.mj_forward(task.mj_model, d)
+        task._sync_arm_controller()
+        q_hold = task.arm_q()
+        closest = task.min_distance_m()[0]
+        for _ in range(BRAKE_STEPS):
+            task.step(hold_action(q_hold, task.arm_q(), task.arm_qd()))
+            closest = min(closest, task.min_distance_m()[0])
+        return closest
 
 
 def run_scene(job: tuple[str, int, list[tuple[int, int]]]) -> list[dict]:
@@ -47,15 +95,19 @@ def run_scene(job: tuple[str, int, list[tuple[int, int]]]) -> list[dict]:
     policy = NumpyPolicy.load(None)
     client = _state["client"]
     appear = {o.appear_at_step for o in scenario.obstacles if o.appear_at_step > 0}
+    probe = BrakingProbe(scenario)
     rows = []
     for seed, n in episodes:
         env.reset(seed)  # measure the start as the episode will have it (same seed)
         start_m = env.last_distance_m
-        at_appearance = [math.inf]
+        at_appearance = [math.inf, math.inf]  # clearance then, and while braking from then
 
         def trace(at_appearance=at_appearance, **_):
             if env.steps in appear:  # obstacles placed at the end of this step
                 at_appearance[0] = min(at_appearance[0], env.task.min_distance_m()[0])
+                d = env.task.mj_data
+                braking = probe.clearance_m(env.steps, d.qpos.copy(), d.qvel.copy())
+                at_appearance[1] = min(at_appearance[1], braking)
 
         r = run_episode(env, policy, 0, seed, "ikinqp-rl", client, n, trace)
         rows.append(
@@ -70,6 +122,7 @@ def run_scene(job: tuple[str, int, list[tuple[int, int]]]) -> list[dict]:
                 "min_distance_pair": r.min_distance_pair,
                 "start_clearance_m": start_m,
                 "appear_clearance_m": at_appearance[0],
+                "braking_clearance_m": at_appearance[1],
                 "success": r.success,
                 "steps": r.steps,
                 "corrector_calls": r.corrector_calls,
@@ -85,7 +138,10 @@ def run_scene(job: tuple[str, int, list[tuple[int, int]]]) -> list[dict]:
 
 def summarize(rows: list[dict], buffer_m: float) -> dict:
     def excluded(r):
-        return min(r["start_clearance_m"], r["appear_clearance_m"]) < buffer_m
+        return (
+            min(r["start_clearance_m"], r["appear_clearance_m"], r["braking_clearance_m"])
+            < buffer_m
+        )
 
     cells = {}
     for r in rows:
@@ -113,10 +169,15 @@ def summarize(rows: list[dict], buffer_m: float) -> dict:
         cell["off_plan_stops"] += r["off_plan_stops"]
         cell["corrector_calls"] += r["corrector_calls"]
     included = [r for r in rows if not excluded(r)]
+    left_out = [r for r in rows if excluded(r)]
     return {
         "buffer_m": buffer_m,
         "episodes": len(rows),
-        "excluded": len(rows) - len(included),
+        "excluded": len(left_out),
+        "excluded_collisions": sum(bool(r["collided"]) for r in left_out),
+        "excluded_by_braking": sum(
+            min(r["start_clearance_m"], r["appear_clearance_m"]) >= buffer_m for r in left_out
+        ),
         "collisions": sum(bool(r["collided"]) for r in included),
         "below_buffer": sum(r["min_distance_m"] < buffer_m for r in included),
         "min_distance_m": min((r["min_distance_m"] for r in included), default=math.nan),

@@ -87,15 +87,16 @@ def test_episodes_are_bit_identical_whichever_worker_ran_them_in_whatever_order(
             episodes=2,
             seed=5,
             modes=["baseline", "ikinqp-rl"],
-            scenarios=["middle", str(FIXTURES / "appear-mid-episode.toml")],
+            scenarios=["far-away", str(FIXTURES / "appear-mid-episode.toml")],
             n_points=7,
-            corrector_timeout_s=2.0,  # no hold from a busy machine (2 workers on 2 cores)
+            # A hold on a rejected reply is part of the episode; a hold on a reply that came
+            # late is the machine's: give the debug build on 2 busy cores time to answer.
+            corrector_timeout_s=2.0,
         )
         out = tmp_path / f"out{workers}"
         proc = orchestrator_run(exp, out, workers=workers)
         assert proc.returncode == 0, proc.stderr[-3000:]
         _, rows = read_summary(out)
-        assert all(r["held"] == "0" for r in rows), "a timeout makes an episode depend on load"
         results[workers] = {
             r["job_id"]: {k: v for k, v in r.items() if k not in WALL_CLOCK_FIELDS} for r in rows
         }

@@ -16,6 +16,7 @@ use crate::qp::limits::{joint_position, joint_velocity};
 use crate::qp::solve::{Method, solve};
 use crate::qp::{Constraint, Problem, objective};
 use crate::reference::Reference;
+use crate::verify::{Accepted, StepCheck, required_clearance_m};
 
 /// How far the measured start may lie outside a joint's range (MuJoCo limits are soft).
 pub const START_LIMIT_TOLERANCE_RAD: f64 = 0.05;
@@ -287,8 +288,7 @@ impl Corrector {
         self.validate(req)?;
         let p = &req.params;
         let dt = p.dt_s;
-        let influence = p.influence_m;
-        let start = self.clearance(&req.q0, &req.obstacles, influence);
+        let start = self.clearance(&req.q0, &req.obstacles, p.influence_m);
         let failsafe = start.min_distance_m < p.buffer_m;
         let (goal, target) = if failsafe {
             self.choose_failsafe(req, &start.frames)
@@ -362,43 +362,26 @@ impl Corrector {
             let mut corrected = (solution.u - free).amax() > 1e-9;
 
             // Exact verification; halve the step until it passes, else truncate.
-            let required = if failsafe {
-                here.min_distance_m.min(p.buffer_m)
-            } else {
-                (p.buffer_m + p.tracking_margin_m)
-                    .min(here.min_distance_m)
-                    .max(p.buffer_m)
+            let check = StepCheck {
+                step: k,
+                q: &q,
+                u: solution.u,
+                brake: problem.bounds.nearest_to_zero(),
+                required_m: required_clearance_m(p, &here, failsafe),
+                obstacles: &req.obstacles,
             };
-            let mut u = solution.u;
-            let brake = problem.bounds.nearest_to_zero();
-            let mut accepted = None;
-            for attempt in 0..=p.max_shrinks {
-                if attempt > 0 {
-                    u = brake + (u - brake) * 0.5;
-                    out.shrinks += 1;
-                    corrected = true;
-                }
-                let q_next = q + u * dt;
-                if !q_next.iter().all(|v| v.is_finite()) {
-                    return Err(Error::Numeric {
-                        step: k,
-                        reason: "a step's configuration is not finite".into(),
-                    });
-                }
-                if attempt > 0 && !keep_going() {
-                    return Err(Error::Deadline {
-                        steps_done: k,
-                        steps: p.steps(),
-                    });
-                }
-                let next = self.clearance(&q_next, &req.obstacles, influence);
-                if next.min_distance_m >= required {
-                    accepted = Some((q_next, next));
-                    break;
-                }
-            }
+            let accepted = self.verify_step(p, &check, keep_going)?;
+            let shrinks = accepted.as_ref().map_or(p.max_shrinks, |a| a.shrinks);
+            out.shrinks += shrinks;
+            corrected |= shrinks > 0;
             out.corrected_steps += u32::from(corrected);
-            let Some((q_next, next)) = accepted else {
+            let Some(Accepted {
+                u,
+                q: q_next,
+                clearance: next,
+                ..
+            }) = accepted
+            else {
                 if !failsafe {
                     out.status = Status::Truncated;
                 }

@@ -9,7 +9,8 @@
 //! Layout: [`model`] (robot from URDF + scene JSON), [`kinematics`] (FK, point Jacobians),
 //! [`geometry`] (shapes and exact distances), [`clearance`] (the robot's exact clearance at a
 //! configuration), [`scene`] (obstacles), [`reference`] (spline), [`qp`] (objective + one file
-//! per limit + solve), [`correct`] (rollout and exact verification), [`failsafe`] (its target),
+//! per limit + solve), [`correct`] (the rollout), [`verify`] (each step's exact check and its shrinks),
+//! [`failsafe`] (its target),
 //! [`params`] (the one parameter list).
 
 pub mod clearance;
@@ -23,6 +24,7 @@ pub mod params;
 pub mod qp;
 pub mod reference;
 pub mod scene;
+pub mod verify;
 
 pub use correct::{Correction, Corrector, Point, Request, Status, Target};
 pub use error::{Error, Result};
