@@ -88,7 +88,8 @@ def plot(run: Path) -> list[Path]:
                     None,
                 )
                 value = 100 * cell[key] if cell and cell[key] is not None else 0.0
-                ci = [100 * x for x in cell[f"{key}_ci95"]] if cell else [value, value]
+                # runs made before the orchestrator wrote intervals have none: no error bar
+                ci = [100 * x for x in (cell or {}).get(f"{key}_ci95", [value / 100] * 2)]
                 values.append(value)
                 low.append(value - ci[0])
                 high.append(ci[1] - value)
