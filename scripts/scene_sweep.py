@@ -73,7 +73,7 @@ class BrakingProbe:
         d = task.mj_data
         d.qpos[:], d.qvel[:] = qpos, qvel
         mujoco.mj_forward(task.mj_model, d)
-        task._sync_arm_controller()
+        task.sync_arm_controller()
         q_hold = task.arm_q()
         closest = task.min_distance_m()[0]
         for _ in range(BRAKE_STEPS):

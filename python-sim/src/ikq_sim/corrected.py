@@ -115,30 +115,27 @@ class LocalCorrector:
                 self.proc.kill()
 
 
-def workspace_target_dirs() -> list[Path]:
+def workspace_target_dir() -> Path | None:
     """Where a development checkout builds its binaries: $CARGO_TARGET_DIR, else the `target/`
     of the nearest directory at or above the working directory that holds a `Cargo.lock`."""
     env = os.environ.get("CARGO_TARGET_DIR")
     if env:
-        return [Path(env)]
+        return Path(env)
     here = Path.cwd().resolve()
-    for d in (here, *here.parents):
-        if (d / "Cargo.lock").is_file():
-            return [d / "target"]
-    return []
+    return next((d / "target" for d in (here, *here.parents) if (d / "Cargo.lock").is_file()), None)
 
 
 def find_binary(name: str, env_var: str) -> Path:
     """A workspace binary: `env_var` if set, else the release or debug build of the checkout
-    the command runs in (`workspace_target_dirs`), else `name` on PATH (an installed one)."""
+    the command runs in (`workspace_target_dir`), else `name` on PATH (an installed one)."""
     env = os.environ.get(env_var)
     if env:
         return Path(env)
-    for target in workspace_target_dirs():
-        for profile in ("release", "debug"):
-            p = target / profile / name
-            if p.is_file():
-                return p
+    target = workspace_target_dir()
+    for profile in ("release", "debug") if target else ():
+        p = target / profile / name
+        if p.is_file():
+            return p
     on_path = shutil.which(name)
     if on_path:
         return Path(on_path)

@@ -132,10 +132,10 @@ class ReachPegEnv(ManipulationEnv):
         d.qvel[:] = 0.0
         gripper.current_action = np.ones(2)
         mujoco.mj_forward(m, d)
-        self._sync_arm_controller()
+        self.sync_arm_controller()
         self.monitor.reset()
 
-    def _sync_arm_controller(self) -> None:
+    def sync_arm_controller(self) -> None:
         """robosuite's arm controller caches the joint state it last read: after the reset moved
         the arm, it would take the first step's delta from robosuite's own initial pose (up to
         0.56 rad away here), and the arm lurched against its torque limits for that step (4.7x
