@@ -54,6 +54,8 @@ def pct(x) -> str:
 def rate(c: dict, key: str) -> str:
     """A cell's rate in %, with the Wilson 95 % interval the orchestrator computed (runs made
     before it did have none)."""
+    if key not in c:
+        return "—"
     if f"{key}_ci95" not in c:
         return f"{100 * c[key]:.0f} [—]"
     lo, hi = c[f"{key}_ci95"]
@@ -81,7 +83,12 @@ def table1(s: dict) -> list[str]:
     ns = sorted({c["n_points"] for c in s["cells"] if c["mode"] == "ikinqp-rl"})
     head = ["condition", "baseline collision % [95 % CI] (paper)"]
     for n in ns:
-        head += [f"corrected n={n}: collision %", "success %", "closest (m)"]
+        head += [
+            f"corrected n={n}: collision %",
+            "success % at the end",
+            "at any step",
+            "closest (m)",
+        ]
     head += ["paper corrected: collision % / success % / closest (m)"]
     lines = ["| " + " | ".join(head) + " |", "|---" + "|---:" * (len(head) - 1) + "|"]
     for sc in SCENARIOS:
@@ -91,9 +98,14 @@ def table1(s: dict) -> list[str]:
         for n in ns:
             c = cell(s, sc, "ikinqp-rl", n)
             row += (
-                [rate(c, "collision_rate"), rate(c, "success_rate"), f"{c['min_distance_m']:.4f}"]
+                [
+                    rate(c, "collision_rate"),
+                    rate(c, "success_rate"),
+                    rate(c, "success_any_step_rate"),
+                    f"{c['min_distance_m']:.4f}",
+                ]
                 if c
-                else ["—"] * 3
+                else ["—"] * 4
             )
         row.append(f"{p['collision']} / {p['success']} / {p['closest_m']:.4f}")
         lines.append("| " + " | ".join(row) + " |")

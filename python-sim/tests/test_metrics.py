@@ -96,3 +96,34 @@ def test_geom_distance_sign(env):
     inside, pair = env.min_distance_m()
     assert inside <= 0
     assert "obstacle" in pair
+
+
+def test_jitter_places_each_seeded_episode_and_perception_reports_where():
+    from ikq_sim.corrected import visible_obstacles
+    from ikq_sim.env.gym_env import ReachGymEnv
+    from ikq_sim.env.scenario import load
+
+    base = load("partial-block")
+    jittered = base.obstacles[0].__class__(
+        **{**base.obstacles[0].__dict__, "xy_jitter_m": (0.03, 0.02)}
+    )
+    import dataclasses
+
+    gym = ReachGymEnv(dataclasses.replace(base, obstacles=(jittered,)))
+    body = gym.task.obstacle_body_ids[0]
+    seen = {}
+    for seed in (1, 2, 1):
+        gym.reset(seed=seed)
+        placed = gym.task.mj_model.body_pos[body].copy()
+        reported = visible_obstacles(gym)[0]["center_m"]
+        np.testing.assert_array_equal(placed, reported)
+        offset = placed - np.asarray(base.obstacles[0].center_m)
+        assert abs(offset[0]) <= 0.03 and abs(offset[1]) <= 0.02 and offset[2] == 0.0
+        if seed in seen:
+            np.testing.assert_array_equal(seen[seed], placed)  # same seed, same place
+        seen[seed] = placed
+    assert not np.array_equal(seen[1], seen[2])
+    # the start noise is drawn first: a jitter leaves each seed's start where it was
+    plain = ReachGymEnv(base)
+    plain.reset(seed=1)  # the jittered env's last episode
+    np.testing.assert_array_equal(plain.task.arm_q(), gym.task.arm_q())

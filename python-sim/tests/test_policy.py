@@ -32,6 +32,16 @@ def test_shipped_numpy_policy_equals_sb3():
     assert_same_actions(model, NumpyPolicy.load())
 
 
+def test_the_learner_is_paid_the_absorbing_goal_value_only_at_the_reward_termination():
+    from ikq_sim.policy.train import learner_reward
+
+    assert learner_reward(1.0, True, None, 50.0) == 50.0
+    assert learner_reward(0.9, False, None, 50.0) == 0.9  # near the goal, still going
+    assert learner_reward(-66.0, False, -1.0, 50.0) == -1.0  # the floor clips the penalty
+    assert learner_reward(-66.0, False, None, None) == -66.0  # the environment's own reward
+    assert learner_reward(1.0, True, -1.0, None) == 1.0  # goal value off: Appendix E's 1.0
+
+
 def test_short_training_writes_a_checkpoint_that_loads(tmp_path):
     from ikq_sim.policy.train import main
 
@@ -55,6 +65,15 @@ def test_short_training_writes_a_checkpoint_that_loads(tmp_path):
     model = sb3.SAC.load(out / "latest.zip", device="cpu")
     assert model.num_timesteps == 300
     assert (out / "latest_replay.pkl").exists()
+    rows = (out / "progress.csv").read_text().splitlines()
+    assert rows[0].split(",") == [
+        "steps",
+        "success_rate_50",
+        "goal_termination_rate_50",
+        "return_50",
+        "wall_s",
+    ]
+    assert [r.split(",")[0] for r in rows[1:]] == ["150", "300"]
     exported = NumpyPolicy.load(out / "policy.npz")
     assert_same_actions(model, exported)
     np.testing.assert_allclose(

@@ -59,6 +59,9 @@ def _with(path, value):
         (("obstacles", 0, "quat_wxyz"), [1, 1, 0, 0], "obstacles[0].quat_wxyz"),
         (("obstacles", 0, "colour"), "red", "obstacles[0]: unknown field"),
         (("obstacles", 0, "appear_at_step"), -1, "obstacles[0].appear_at_step"),
+        (("obstacles", 0, "xy_jitter_m"), [0.01, 0.5], "obstacles[0].xy_jitter_m[1]"),
+        (("obstacles", 0, "xy_jitter_m"), [0.01], "obstacles[0].xy_jitter_m"),
+        (("target", "xy_jitter_m"), [0.01, 0.01], "target: unknown field"),
         (("name",), KeyError, "name"),
     ],
 )
@@ -74,3 +77,15 @@ def test_unknown_name_and_bad_toml(tmp_path):
     bad.write_text("name = [")
     with pytest.raises(ScenarioError, match="invalid TOML"):
         load(bad)
+
+
+def test_jitter_reads_back_and_defaults_to_none():
+    from ikq_sim.env.scenario import dumps
+
+    assert parse(VALID).obstacles[0].xy_jitter_m == (0.0, 0.0)
+    doc = _with(("obstacles", 0, "xy_jitter_m"), [0.02, 0.03])
+    s = parse(doc)
+    assert s.obstacles[0].xy_jitter_m == (0.02, 0.03)
+    import tomllib
+
+    assert parse(tomllib.loads(dumps(s))) == s

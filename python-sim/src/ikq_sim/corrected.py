@@ -162,18 +162,19 @@ class CorrectionStats:
 
 
 def visible_obstacles(env) -> list[dict]:
-    """The obstacles the robot's perception reports now (the scenario's, once they appeared)."""
-    step = env.task.timestep
+    """The obstacles the robot's perception reports now: the scenario's, once they appeared,
+    where this episode placed them."""
+    task = env.task
     return [
         {
             "id": o.id,
             "kind": "box",
-            "center_m": list(o.center_m),
+            "center_m": [float(x) for x in c],
             "half_extents_m": list(o.half_extents_m),
             "quat_wxyz": list(o.quat_wxyz),
         }
-        for o in env.task.scenario.obstacles
-        if o.appear_at_step <= step
+        for o, c in zip(task.scenario.obstacles, task.obstacle_centers_m, strict=True)
+        if o.appear_at_step <= task.timestep
     ]
 
 

@@ -38,11 +38,14 @@ class EpisodeResult:
     off_plan_stops: int = 0  # segments stopped because the measured arm left the plan's tube
     scene_change_stops: int = 0  # segments stopped because an obstacle appeared
     uncorrected_steps: int = 0  # simulator steps driven by the policy's own action
+    success_any_step: bool = False  # the peg in the success window at some step
+    goal_terminated: bool = False  # ended at the reward termination, not at the horizon
     latencies_ms: list = field(default_factory=list, repr=False)  # every correction round trip
 
 
 class MeasuredEnv:
-    """The gym env plus MuJoCo's clearance after every reset and step (the honest measure)."""
+    """The gym env plus MuJoCo's clearance after every reset and step (the honest measure), and
+    whether the peg was in the success window at some step and the episode ended at the goal."""
 
     def __init__(self, env):
         self.env = env
@@ -52,6 +55,8 @@ class MeasuredEnv:
         self.last_distance_m = math.inf
         self.last_pair = ""
         self.steps = 0
+        self.success_any_step = False
+        self.goal_terminated = False
 
     def _measure(self):
         self.last_distance_m, pair = self.task.min_distance_m()
@@ -61,6 +66,7 @@ class MeasuredEnv:
 
     def reset(self, seed):
         self.min_distance_m, self.min_pair, self.steps = math.inf, "", 0
+        self.success_any_step = self.goal_terminated = False
         obs, info = self.env.reset(seed=seed)
         self._measure()
         return obs, info
@@ -69,6 +75,8 @@ class MeasuredEnv:
         out = self.env.step(action)
         self.steps += 1
         self._measure()
+        self.success_any_step |= bool(out[4]["is_success"])
+        self.goal_terminated = bool(out[2])
         return out
 
 
@@ -138,6 +146,8 @@ def run_episode(
         held=stats.held,
         off_plan_stops=stats.off_plan,
         scene_change_stops=stats.scene_changes,
+        success_any_step=env.success_any_step,
+        goal_terminated=env.goal_terminated,
         uncorrected_steps=uncorrected,
         latencies_ms=list(stats.latencies_ms),
     )

@@ -180,6 +180,8 @@ def episode_message(r) -> jobs_pb2.EpisodeResult:
         held=r.held,
         corrector_latency_ms=r.latencies_ms,
         uncorrected_steps=r.uncorrected_steps,
+        success_any_step=r.success_any_step,
+        goal_terminated=r.goal_terminated,
     )
 
 

@@ -197,6 +197,12 @@ pub fn check_result(
     ] {
         at_most(f, v, e.corrector_calls)?;
     }
+    if e.success && !e.success_any_step {
+        return Err(invalid(
+            "episode.success_any_step",
+            "false for an episode that succeeded at its end".into(),
+        ));
+    }
     if e.corrector_latency_ms.len() > e.corrector_calls as usize {
         return Err(invalid(
             "episode.corrector_latency_ms",
@@ -714,7 +720,12 @@ mod tests {
                 ..result_for(&a)
             },
             // Contradictions: a penetration without a contact, a contact without a name, a
-            // baseline episode that asked the corrector.
+            // baseline episode that asked the corrector, success at the end but at no step.
+            EpisodeResult {
+                success: true,
+                success_any_step: false,
+                ..result_for(&a)
+            },
             EpisodeResult {
                 min_distance_m: -0.01,
                 ..result_for(&a)

@@ -24,6 +24,14 @@ pub struct Cell {
     pub successes: usize,
     pub success_rate: f64,
     pub success_rate_ci95: [f64; 2],
+    /// The peg in the success window at some step (`success` is read at the episode's end).
+    pub successes_any_step: usize,
+    pub success_any_step_rate: f64,
+    pub success_any_step_rate_ci95: [f64; 2],
+    /// Episodes that ended at the reward termination rather than the horizon.
+    pub goal_terminations: usize,
+    pub goal_termination_rate: f64,
+    pub goal_termination_rate_ci95: [f64; 2],
     /// Closest distance to collision over all episodes, from MuJoCo's geometry.
     pub min_distance_m: f64,
     pub mean_episode_s: f64,
@@ -91,6 +99,8 @@ pub fn cell(key: &CellKey, results: &[&Finished]) -> Cell {
     let n = eps.len();
     let collisions = eps.iter().filter(|e| e.collided).count();
     let successes = eps.iter().filter(|e| e.success).count();
+    let successes_any_step = eps.iter().filter(|e| e.success_any_step).count();
+    let goal_terminations = eps.iter().filter(|e| e.goal_terminated).count();
     let mut lat: Vec<f64> = eps
         .iter()
         .flat_map(|e| e.corrector_latency_ms.iter().map(|&x| f64::from(x)))
@@ -109,6 +119,12 @@ pub fn cell(key: &CellKey, results: &[&Finished]) -> Cell {
         successes,
         success_rate: ratio(successes, n),
         success_rate_ci95: wilson95(successes, n),
+        successes_any_step,
+        success_any_step_rate: ratio(successes_any_step, n),
+        success_any_step_rate_ci95: wilson95(successes_any_step, n),
+        goal_terminations,
+        goal_termination_rate: ratio(goal_terminations, n),
+        goal_termination_rate_ci95: wilson95(goal_terminations, n),
         min_distance_m: eps
             .iter()
             .map(|e| e.min_distance_m)
@@ -158,14 +174,15 @@ pub fn episodes_csv(results: &[Finished]) -> String {
     let mut out = String::from(
         "job_id,scenario,mode,n_points,episode,seed,worker,collided,first_contact,first_contact_kind,\
 first_contact_time_s,success,min_distance_m,min_distance_pair,steps,sim_s,wall_s,corrector_calls,\
-corrector_wait_s,interventions,failsafe,truncated,held,uncorrected_steps\n",
+corrector_wait_s,interventions,failsafe,truncated,held,uncorrected_steps,success_any_step,\
+goal_terminated\n",
     );
     for r in rows {
         let e = &r.episode;
         let n = r.cell.n_points.map(|n| n.to_string()).unwrap_or_default();
         let _ = writeln!(
             out,
-            "{},{},{},{n},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{n},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             csv_field(&r.job_id),
             csv_field(&r.cell.scenario),
             r.cell.mode,
@@ -189,6 +206,8 @@ corrector_wait_s,interventions,failsafe,truncated,held,uncorrected_steps\n",
             e.truncated,
             e.held,
             e.uncorrected_steps,
+            e.success_any_step,
+            e.goal_terminated,
         );
     }
     out
@@ -223,8 +242,9 @@ fn num(x: f64, digits: usize) -> String {
 pub fn table_md(experiment: &Experiment, cells: &[Cell]) -> String {
     let mut out = String::from(
         "| condition | n | baseline collision % [95 % CI] | iKinQP-RL collision % [95 % CI] \
-| iKinQP-RL task success % [95 % CI] | closest distance (m) | corrector p50 / p99 (ms) | episodes |\n\
-|---|---:|---:|---:|---:|---:|---:|---:|\n",
+| iKinQP-RL task success % [95 % CI] | success at any step % | ended at the goal % \
+| closest distance (m) | corrector p50 / p99 (ms) | episodes |\n\
+|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for s in &experiment.scenarios {
         let base = cells
@@ -248,7 +268,7 @@ pub fn table_md(experiment: &Experiment, cells: &[Cell]) -> String {
                 .join(" / ");
             let _ = writeln!(
                 out,
-                "| {} | {} | {} | {} | {} | {} | {} | {} |",
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 s.name,
                 c.and_then(|c| c.n_points)
                     .map(|n| n.to_string())
@@ -264,6 +284,14 @@ pub fn table_md(experiment: &Experiment, cells: &[Cell]) -> String {
                 c.map_or("—".into(), |c| pct_ci(
                     c.success_rate,
                     c.success_rate_ci95
+                )),
+                c.map_or("—".into(), |c| pct_ci(
+                    c.success_any_step_rate,
+                    c.success_any_step_rate_ci95
+                )),
+                c.map_or("—".into(), |c| pct_ci(
+                    c.goal_termination_rate,
+                    c.goal_termination_rate_ci95
                 )),
                 c.or(base).map_or("—".into(), |c| num(c.min_distance_m, 4)),
                 c.map_or("—".into(), |c| format!(
@@ -389,10 +417,15 @@ mod tests {
                 ..Default::default()
             },
         };
-        let a = f(false, true, 0.03, vec![1.0, 3.0]);
-        let b = f(true, false, 0.01, vec![2.0]);
+        let mut a = f(false, true, 0.03, vec![1.0, 3.0]);
+        a.episode.success_any_step = true;
+        a.episode.goal_terminated = true;
+        let mut b = f(true, false, 0.01, vec![2.0]);
+        b.episode.success_any_step = true; // reached, then lost again by the end
         let c = cell(&key, &[&a, &b]);
         assert_eq!((c.episodes, c.collisions, c.successes), (2, 1, 1));
+        assert_eq!((c.successes_any_step, c.goal_terminations), (2, 1));
+        assert_eq!(c.success_any_step_rate, 1.0);
         assert_eq!(c.min_distance_m, 0.01);
         assert_eq!(c.corrector_p50_ms, 2.0);
         assert!((c.corrector_wait_share - 0.05).abs() < 1e-12);

@@ -119,6 +119,7 @@ class ReachPegEnv(ManipulationEnv):
         super()._reset_internal()
         q0 = np.asarray(self.scenario.initial_q_rad)
         noise = self._np_random.uniform(-1, 1, size=7) * self.scenario.noise_rad
+        self.obstacle_centers_m = [self._draw_center(o) for o in self.scenario.obstacles]
         d = self.mj_data
         m = self.mj_model
         if self._closed_gripper_qpos is None:  # once, before any obstacle leaves its park
@@ -166,10 +167,16 @@ class ReachPegEnv(ManipulationEnv):
             mujoco.mj_step(m, d)
         return d.qpos[self.gripper_qpos_idx].copy()
 
+    def _draw_center(self, o) -> np.ndarray:
+        """This episode's centre of obstacle `o`: the file's, moved on the table by its jitter
+        (two draws per obstacle after the start noise, also when the jitter is 0)."""
+        c = np.asarray(o.center_m, dtype=float).copy()
+        c[:2] += self._np_random.uniform(-1, 1, size=2) * np.asarray(o.xy_jitter_m)
+        return c
+
     def _place_obstacle(self, i: int, body_id: int, visible: bool) -> None:
         m = self.mj_model
-        o = self.scenario.obstacles[i]
-        m.body_pos[body_id] = np.asarray(o.center_m) if visible else PARKED_POS_M
+        m.body_pos[body_id] = self.obstacle_centers_m[i] if visible else PARKED_POS_M
 
     def _pre_action(self, action, policy_step=False):
         # Runs once per physics substep, after the collision pass: count contacts here.

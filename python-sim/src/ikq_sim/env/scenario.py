@@ -1,5 +1,9 @@
 """Scenario files: the target, zero or more box obstacles, the initial state and its noise.
 
+Two seeded sources of variation per episode: the arm's start (`initial.noise_rad`, uniform per
+joint) and where each obstacle stands (`obstacles[].xy_jitter_m = [jx, jy]`: its centre moves by
+U(-jx, jx), U(-jy, jy) on the table, as a block put down by hand would; default 0).
+
 Shipped scenarios are package data, loaded by name (`middle`); any other file loads by path.
 World frame, metres, radians. Errors name the offending field.
 """
@@ -28,6 +32,10 @@ class Box:
     half_extents_m: tuple[float, float, float]
     quat_wxyz: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
     appear_at_step: int = 0
+    xy_jitter_m: tuple[float, float] = (0.0, 0.0)  # obstacles only: placement spread per episode
+
+
+MAX_XY_JITTER_M = 0.2
 
 
 @dataclass(frozen=True)
@@ -70,10 +78,13 @@ def _check_keys(table: dict, allowed: set[str], where: str) -> None:
         raise ScenarioError(f"{where}: unknown field(s) {unknown}; valid fields: {sorted(allowed)}")
 
 
-def _box(table: dict, where: str, default_id: str) -> Box:
+def _box(table: dict, where: str, default_id: str, obstacle: bool = True) -> Box:
     if not isinstance(table, dict):
         raise ScenarioError(f"{where}: expected a table")
-    _check_keys(table, {"id", "center_m", "half_extents_m", "quat_wxyz", "appear_at_step"}, where)
+    allowed = {"id", "center_m", "half_extents_m", "quat_wxyz", "appear_at_step"}
+    if obstacle:
+        allowed.add("xy_jitter_m")
+    _check_keys(table, allowed, where)
     box_id = table.get("id", default_id)
     if not isinstance(box_id, str) or not box_id or not box_id.replace("-", "_").isidentifier():
         raise ScenarioError(
@@ -88,12 +99,22 @@ def _box(table: dict, where: str, default_id: str) -> Box:
     step = table.get("appear_at_step", 0)
     if isinstance(step, bool) or not isinstance(step, int) or step < 0:
         raise ScenarioError(f"{where}.appear_at_step: expected an integer >= 0, got {step!r}")
+    jitter = (0.0, 0.0)
+    if "xy_jitter_m" in table:
+        jitter = _vec(table, "xy_jitter_m", 2, where)
+        for i, j in enumerate(jitter):
+            if not 0 <= j <= MAX_XY_JITTER_M:
+                raise ScenarioError(
+                    f"{where}.xy_jitter_m[{i}]: expected a number in [0, {MAX_XY_JITTER_M}], "
+                    f"got {j!r}"
+                )
     return Box(
         id=box_id,
         center_m=_vec(table, "center_m", 3, where),
         half_extents_m=_vec(table, "half_extents_m", 3, where, positive=True),
         quat_wxyz=quat,
         appear_at_step=step,
+        xy_jitter_m=jitter,
     )
 
 
@@ -105,7 +126,7 @@ def parse(doc: dict, source: str = "<memory>") -> Scenario:
         raise ScenarioError("name: missing or not a string")
     if "target" not in doc:
         raise ScenarioError("target: missing table [target]")
-    target = _box(doc["target"], "target", "target")
+    target = _box(doc["target"], "target", "target", obstacle=False)
     raw_obstacles = doc.get("obstacles", [])
     if not isinstance(raw_obstacles, list):
         raise ScenarioError("obstacles: expected an array of tables [[obstacles]]")
@@ -159,7 +180,7 @@ def dumps(scenario: Scenario) -> str:
 
     lines = [f'name = "{scenario.name}"', "", "[target]", *box(scenario.target)]
     for o in scenario.obstacles:
-        lines += ["", "[[obstacles]]", *box(o)]
+        lines += ["", "[[obstacles]]", *box(o), f"xy_jitter_m = {vec(o.xy_jitter_m)}"]
     lines += [
         "",
         "[initial]",

@@ -2,14 +2,24 @@
 
 Single-threaded torch (two threads beside the simulator were erratic and up to 10x slower here).
 Checkpoints (model + replay buffer) every --checkpoint-every steps into --out; --resume continues
-from the latest. The deterministic actor is exported to numpy (`policy.npz`) at every checkpoint.
+from the latest. The deterministic actor is exported to numpy (`policy.npz`) at every checkpoint,
+and a row goes to `progress.csv` (steps, success and return of the last 50 episodes, the share that
+ended at the reward termination, wall time).
+
+What the learner sees can differ from the environment's reward (Appendix E), each on a flag:
+`--learner-reward-floor` clips it from below; `--learner-goal-value` (on by default) pays the step
+that ends the episode at the reward termination what staying at the full reward forever would be
+worth, 1 / (1 - gamma). Without it, every step near the goal earns about 0.9 and the termination
+step earns 1.0 once and nothing after, so arriving costs the learner the rest of the episode's
+reward: a policy learns to hover just outside the termination (measured: none of 300 episodes of
+the earlier policy ended there).
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import dataclasses
-import json
 import sys
 import time
 from collections import deque
@@ -64,8 +74,29 @@ def parse_args(argv=None) -> argparse.Namespace:
         "penalty stops dominating the critic, but opening the gripper gets cheap). The "
         "environment's reward is unchanged; off by default",
     )
+    p.add_argument(
+        "--learner-goal-value",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="the learner's reward for the step that ends the episode at the reward termination "
+        "is 1 / (1 - gamma), the value of the full reward kept forever (default: on)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p.parse_args(argv)
+
+
+PROGRESS_FIELDS = ("steps", "success_rate_50", "goal_termination_rate_50", "return_50", "wall_s")
+
+
+def learner_reward(
+    reward: float, terminated: bool, floor: float | None, goal_value: float | None
+) -> float:
+    """What the learner is trained on for one step of environment reward `reward`: the value of an
+    absorbing goal (`goal_value`) when the step ended the episode at the reward termination,
+    otherwise the reward clipped at `floor` (None: unclipped)."""
+    if terminated and goal_value is not None:
+        return goal_value
+    return reward if floor is None else max(reward, floor)
 
 
 def main(argv=None) -> int:
@@ -97,9 +128,16 @@ def main(argv=None) -> int:
         start_offset_rad=tuple(args.start_offset_rad),
         start_spread_prob=args.start_spread_prob,
     )
-    if args.learner_reward_floor is not None:
-        floor = args.learner_reward_floor
-        env = gym.wrappers.TransformReward(env, lambda r: max(r, floor))
+    goal_value = 1.0 / (1.0 - args.gamma) if args.learner_goal_value else None
+
+    class LearnerReward(gym.Wrapper):
+        def step(self, action):
+            obs, reward, terminated, truncated, info = self.env.step(action)
+            info["env_reward"] = reward
+            r = learner_reward(reward, terminated, args.learner_reward_floor, goal_value)
+            return obs, r, terminated, truncated, info
+
+    env = LearnerReward(env)
     latest = args.out / "latest.zip"
     if args.resume and latest.exists():
         model = SAC.load(latest, env=env, device="cpu")
@@ -122,7 +160,7 @@ def main(argv=None) -> int:
         )
         reset_timesteps = True
     done_steps = 0 if reset_timesteps else model.num_timesteps
-    log_path = args.out / "progress.jsonl"
+    log_path = args.out / "progress.csv"
 
     class Progress(BaseCallback):
         def __init__(self):
@@ -136,16 +174,19 @@ def main(argv=None) -> int:
             )
             self.returns: deque = deque(maxlen=50)
             self.successes: deque = deque(maxlen=50)
+            self.goal_ends: deque = deque(maxlen=50)
+            self.saved_at = -1
             self.ep_return = 0.0
             self.t0 = time.time()
 
         def _on_step(self) -> bool:
             self.bar.update(1)
-            self.ep_return += float(self.locals["rewards"][0])
+            info = self.locals["infos"][0]
+            self.ep_return += float(info["env_reward"])
             if self.locals["dones"][0]:
-                info = self.locals["infos"][0]
                 self.returns.append(self.ep_return)
                 self.successes.append(float(info.get("is_success", False)))
+                self.goal_ends.append(float(not info.get("TimeLimit.truncated", False)))
                 self.ep_return = 0.0
                 sr = sum(self.successes) / len(self.successes)
                 ret = sum(self.returns) / len(self.returns)
@@ -155,22 +196,25 @@ def main(argv=None) -> int:
             return True
 
         def checkpoint(self):
+            if self.model.num_timesteps == self.saved_at:
+                return
+            self.saved_at = self.model.num_timesteps
             self.model.save(args.out / "latest.zip")
             self.model.save_replay_buffer(args.out / "latest_replay.pkl")
             from_sb3(self.model).save(args.out / "policy.npz")
-            sr = sum(self.successes) / max(len(self.successes), 1)
-            ret = sum(self.returns) / max(len(self.returns), 1)
-            with log_path.open("a") as f:
-                f.write(
-                    json.dumps(
-                        {
-                            "steps": self.num_timesteps,
-                            "success_rate_50": sr,
-                            "return_50": ret,
-                            "wall_s": time.time() - self.t0,
-                        }
-                    )
-                    + "\n"
+            new = not log_path.exists()
+            with log_path.open("a", newline="") as f:
+                w = csv.writer(f)
+                if new:
+                    w.writerow(PROGRESS_FIELDS)
+                w.writerow(
+                    [
+                        self.model.num_timesteps,
+                        f"{mean(self.successes):.4f}",
+                        f"{mean(self.goal_ends):.4f}",
+                        f"{mean(self.returns):.3f}",
+                        f"{time.time() - self.t0:.1f}",
+                    ]
                 )
 
     cb = Progress()
@@ -180,6 +224,10 @@ def main(argv=None) -> int:
     cb.bar.close()
     print(f"ikq-train: {model.num_timesteps} steps; checkpoint and policy.npz in {args.out}")
     return 0
+
+
+def mean(values) -> float:
+    return sum(values) / len(values) if values else 0.0
 
 
 if __name__ == "__main__":
