@@ -227,10 +227,58 @@ def scaling() -> list[str]:
     return out
 
 
+def calibration() -> list[str]:
+    f = RESULTS / "calibration" / "summary.json"
+    if not f.is_file():
+        return []
+    s = json.loads(f.read_text())
+    check = RESULTS / "calibration-baseline"
+    real = load("calibration-baseline") if (check / "summary.json").is_file() else None
+    out = [
+        "### The conditions, calibrated on the baseline",
+        "",
+        "| condition | paper's baseline collision % | block centre (m) | jitter (m) | "
+        "on recorded paths % | baseline run % [95 % CI] |",
+        "|---|---:|---|---|---:|---:|",
+    ]
+    for c in s["conditions"]:
+        b = cell(real, c["scenario"], "baseline") if real else None
+        goal = c["goal_collision_rate"]
+        out.append(
+            f"| {c['scenario']} | {PAPER_TABLE1[c['scenario']]['baseline']}"
+            f"{'' if goal is not None else ' (not moved)'} | {c['center_m']} | "
+            f"±{c['xy_jitter_m'][0]}, ±{c['xy_jitter_m'][1]} | "
+            f"{100 * c['collision_rate']:.0f} | {rate(b, 'collision_rate') if b else '—'} |"
+        )
+    lo, hi = s["seeds"]
+    out += [
+        "",
+        f"`results/calibration`: `.venv/bin/python scripts/calibrate.py`, calibration seeds "
+        f"{lo}–{hi - 1} (never used for evaluation), {s['wall_s'] / 60:.0f} min: the block slides "
+        "along the table toward the target until the baseline's rate on the recorded "
+        f"obstacle-free paths is the paper's ± {100 * s['tolerance'] / 2:.1f} points."
+        + (
+            " `results/calibration-baseline`: the same seeds run as episodes, "
+            + run_line(real, "experiments/calibration-baseline.toml").split(": ", 1)[1]
+            if real
+            else ""
+        ),
+        "",
+    ]
+    return out
+
+
 def section() -> str:
     t1 = load("table1")
     sw = load("n-sweep")
-    out = [BEGIN, "", "### Table I (100 episodes per cell)", ""]
+    out = [BEGIN, ""]
+    out += calibration()
+    if (RESULTS / "table1-paper" / "summary.json").is_file():
+        paper = load("table1-paper")
+        out += ["### Table I, the paper's configuration (evaluation seeds 0–99)", ""]
+        out += table1(paper)
+        out += ["", run_line(paper, "experiments/table1-paper.toml"), ""]
+    out += ["### Table I (100 episodes per cell)", ""]
     out += table1(t1)
     out += ["", run_line(t1, "experiments/table1.toml"), ""]
     out += latency(t1)

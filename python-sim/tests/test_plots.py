@@ -45,3 +45,13 @@ def test_plots_are_written_for_every_cell(tmp_path):
 def test_a_directory_without_results_is_a_clean_error(tmp_path, capsys):
     assert main([str(tmp_path)]) == 2
     assert "summary.json" in capsys.readouterr().err
+
+
+def test_a_training_directory_gets_its_learning_curve(tmp_path):
+    (tmp_path / "progress.csv").write_text(
+        "steps,success_rate_50,goal_termination_rate_50,return_50,wall_s\n"
+        "10000,0.08,0.0,-23.7,409.1\n20000,0.4,0.1,-10.2,800.0\n"
+    )
+    assert main([str(tmp_path)]) == 0
+    png = tmp_path / "learning_curve.png"
+    assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"

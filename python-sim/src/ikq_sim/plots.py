@@ -1,9 +1,12 @@
 """`ikq-plot`: the paper's appendix figures from a run directory (as `ikq-orchestrator` writes
 it): the closest distance to collision per episode for each condition, with the buffer line
 (`closest_distance.png`), and collision and task-success rates per condition and mode
-(`rates.png`). Both are written into the run directory.
+(`rates.png`). Both are written into the run directory. Given a training directory (as
+`ikq-train --out` writes it, with `progress.csv`), it draws the learning curve instead
+(`learning_curve.png`).
 
     ikq-plot runs/table1-100
+    ikq-plot runs/train
 """
 
 from __future__ import annotations
@@ -109,13 +112,56 @@ def plot(run: Path) -> list[Path]:
     return [closest, rates]
 
 
+def learning_curve(train_dir: Path) -> Path:
+    """Success, goal termination and return over the last 50 training episodes, per checkpoint."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with (train_dir / "progress.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        raise ValueError("progress.csv has no checkpoints yet")
+    steps = [int(r["steps"]) for r in rows]
+    fig, (rates, ret) = plt.subplots(1, 2, figsize=(10, 3.6), constrained_layout=True)
+    rates.plot(steps, [float(r["success_rate_50"]) for r in rows], "o-", label="task success")
+    rates.plot(
+        steps,
+        [float(r["goal_termination_rate_50"]) for r in rows],
+        "s-",
+        label="ended at the reward termination",
+    )
+    rates.set(
+        xlabel="environment steps", ylabel="share of the last 50 episodes", ylim=(-0.03, 1.03)
+    )
+    rates.legend(loc="upper left", fontsize=8)
+    ret.plot(steps, [float(r["return_50"]) for r in rows], "o-", color="black")
+    ret.set(xlabel="environment steps", ylabel="return, last 50 episodes")
+    for ax in (rates, ret):
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"SAC on train: {train_dir}", fontsize=9)
+    out = train_dir / "learning_curve.png"
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(
         prog="ikq-plot", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    ap.add_argument("run", type=Path, help="a run directory with summary.json and episodes.csv")
+    ap.add_argument(
+        "run",
+        type=Path,
+        help="a run directory with summary.json and episodes.csv, or a training directory "
+        "with progress.csv",
+    )
     args = ap.parse_args(argv)
     try:
+        if (args.run / "progress.csv").is_file():
+            print(learning_curve(args.run))
+            return 0
         for p in plot(args.run):
             print(p)
     except (OSError, KeyError, ValueError) as e:
