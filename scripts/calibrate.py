@@ -32,8 +32,8 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 OUT = REPO / "results" / "calibration"
-# The paper's baseline collision rates (Table I); Middle stands across the path (not moved).
-GOALS = {"middle": None, "partial-block": 0.86, "far-away": 0.32}
+# The paper's baseline collision rates (Table I).
+GOALS = {"middle": 1.0, "partial-block": 0.86, "far-away": 0.32}
 TOLERANCE = 0.05
 CALIBRATION_SEEDS = (20000, 20100)  # [first, end): never evaluation (0-99) nor tuning (10000+)
 STRIDE = 5  # check every 5th physics substep (100 Hz; the real runs then count every one)
@@ -126,7 +126,7 @@ class HitTest:
         return sum(self.hits(i, center_m) for i in range(len(self.paths))) / len(self.paths)
 
 
-def calibrate(name: str, goal, paths, log) -> dict:
+def calibrate(name: str, goal: float, paths, log) -> dict:
     from ikq_sim.env.scenario import load
 
     scenario = load(name)
@@ -144,15 +144,20 @@ def calibrate(name: str, goal, paths, log) -> dict:
         log(f"{name}: shift {shift_m:+.4f} m -> baseline collision rate {r:.3f}")
         return r
 
+    half = TOLERANCE / 2
     shift = 0.0
     r = at(0.0)
-    if goal is not None and abs(r - goal) > TOLERANCE / 2:
+    if abs(r - goal) > half:
         # bracket, then bisect: the rate grows as the block slides toward the target
         step = 0.02 if r < goal else -0.02
         s, lo, hi = 0.0, None, None
         for _ in range(15):
             s = round(s + step, 4)
-            if (at(s) >= goal) == (step > 0):
+            rs = at(s)
+            if abs(rs - goal) <= half:
+                lo = hi = s
+                break
+            if (rs > goal) == (step > 0):
                 lo, hi = sorted((s - step, s))
                 break
         if lo is None:
@@ -160,7 +165,7 @@ def calibrate(name: str, goal, paths, log) -> dict:
         while hi - lo > 0.001:
             mid = round((lo + hi) / 2, 4)
             rm = at(mid)
-            if abs(rm - goal) <= TOLERANCE / 2:
+            if abs(rm - goal) <= half:
                 break
             lo, hi = (mid, hi) if rm < goal else (lo, mid)
         shift = min(tried, key=lambda t: abs(t["collision_rate"] - goal))["shift_m"]
@@ -192,7 +197,7 @@ def check(summary: dict) -> list[str]:
         if list(block.xy_jitter_m) != c["xy_jitter_m"]:
             problems.append(f"{c['scenario']}: xy_jitter_m changed since the calibration")
         goal = c["goal_collision_rate"]
-        if goal is not None and abs(c["collision_rate"] - goal) > TOLERANCE:
+        if abs(c["collision_rate"] - goal) > TOLERANCE:
             problems.append(
                 f"{c['scenario']}: rate {c['collision_rate']} is not {goal} ± {TOLERANCE}"
             )

@@ -243,10 +243,8 @@ def calibration() -> list[str]:
     ]
     for c in s["conditions"]:
         b = cell(real, c["scenario"], "baseline") if real else None
-        goal = c["goal_collision_rate"]
         out.append(
-            f"| {c['scenario']} | {PAPER_TABLE1[c['scenario']]['baseline']}"
-            f"{'' if goal is not None else ' (not moved)'} | {c['center_m']} | "
+            f"| {c['scenario']} | {PAPER_TABLE1[c['scenario']]['baseline']} | {c['center_m']} | "
             f"±{c['xy_jitter_m'][0]}, ±{c['xy_jitter_m'][1]} | "
             f"{100 * c['collision_rate']:.0f} | {rate(b, 'collision_rate') if b else '—'} |"
         )

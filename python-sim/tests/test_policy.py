@@ -42,6 +42,23 @@ def test_the_learner_is_paid_the_absorbing_goal_value_only_at_the_reward_termina
     assert learner_reward(1.0, True, -1.0, None) == 1.0  # goal value off: Appendix E's 1.0
 
 
+def test_the_goal_configuration_ends_an_episode_at_the_reward_termination():
+    from ikq_sim.env.gym_env import ReachGymEnv
+    from ikq_sim.env.scenario import load
+    from ikq_sim.policy.train import goal_configuration
+
+    q = goal_configuration(ReachGymEnv(load("train")).task)
+    env = ReachGymEnv(load("train"), goal_start_q_rad=q, goal_start_prob=1.0)
+    env.reset(seed=1)
+    np.testing.assert_allclose(env.task.arm_q(), q, atol=1e-12)
+    _, reward, terminated, truncated, _ = env.step(np.r_[np.zeros(7), 1.0])  # hold there
+    assert (reward, terminated, truncated) == (1.0, True, False)
+    # the scenario's own start is far from it: the plain env does not terminate there
+    plain = ReachGymEnv(load("train"))
+    plain.reset(seed=1)
+    assert not plain.step(np.r_[np.zeros(7), 1.0])[2]
+
+
 def test_short_training_writes_a_checkpoint_that_loads(tmp_path):
     from ikq_sim.policy.train import main
 

@@ -24,9 +24,12 @@ def observation(env: ReachPegEnv) -> np.ndarray:
 
 class ReachGymEnv(gym.Env):
     """`reset(seed=...)` seeds the initial-state noise. Training curriculum only (evaluation uses
-    the scenario's own noise): with probability `start_spread_prob` an episode starts with joint 1
+    the scenario's own start): with probability `start_spread_prob` an episode starts with joint 1
     moved by a uniform offset in `start_offset_rad` = (lo, hi), so starts spread along the way to
-    the goal and the saturating reach reward has a gradient to follow."""
+    the goal and the saturating reach reward has a gradient to follow; with probability
+    `goal_start_prob` it starts near `goal_start_q_rad` (a configuration inside the reward
+    termination), each joint moved by U(-goal_start_noise_rad, goal_start_noise_rad), so the
+    learner meets the termination early (a reverse curriculum)."""
 
     metadata = {"render_modes": []}
 
@@ -35,10 +38,16 @@ class ReachGymEnv(gym.Env):
         scenario: Scenario,
         start_offset_rad: tuple[float, float] = (0.0, 0.0),
         start_spread_prob: float = 0.0,
+        goal_start_q_rad: np.ndarray | None = None,
+        goal_start_prob: float = 0.0,
+        goal_start_noise_rad: float = 0.0,
     ):
         self.task = ReachPegEnv(scenario)
         self.start_offset_rad = start_offset_rad
         self.start_spread_prob = start_spread_prob
+        self.goal_start_q_rad = goal_start_q_rad
+        self.goal_start_prob = goal_start_prob if goal_start_q_rad is not None else 0.0
+        self.goal_start_noise_rad = goal_start_noise_rad
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(8,), dtype=np.float32)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float32)
         self._rng = np.random.default_rng()
@@ -49,10 +58,18 @@ class ReachGymEnv(gym.Env):
             self._rng = np.random.default_rng(seed)
         self.task.seed_episode(int(self._rng.integers(2**31)))
         self.task.reset()
-        if self.start_spread_prob > 0 and self._rng.uniform() < self.start_spread_prob:
-            d = self.task.mj_data
+        d = self.task.mj_data
+        moved = False
+        if self.goal_start_prob > 0 and self._rng.uniform() < self.goal_start_prob:
+            noise = self._rng.uniform(-1, 1, size=7) * self.goal_start_noise_rad
+            d.qpos[self.task.arm_qpos_idx] = np.asarray(self.goal_start_q_rad) + noise
+            moved = True
+        elif self.start_spread_prob > 0 and self._rng.uniform() < self.start_spread_prob:
             d.qpos[self.task.arm_qpos_idx[0]] += self._rng.uniform(*self.start_offset_rad)
-            mujoco.mj_forward(self.task.mj_model, self.task.mj_data)
+            moved = True
+        if moved:
+            mujoco.mj_forward(self.task.mj_model, d)
+            self.task.sync_arm_controller()  # else the first step pulls it back to the reset pose
         return observation(self.task), {}
 
     def step(self, action):

@@ -25,6 +25,8 @@ import time
 from collections import deque
 from pathlib import Path
 
+import numpy as np
+
 
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(
@@ -50,6 +52,19 @@ def parse_args(argv=None) -> argparse.Namespace:
         type=float,
         default=0.7,
         help="training curriculum: share of episodes with the offset start",
+    )
+    p.add_argument(
+        "--goal-start-prob",
+        type=float,
+        default=0.0,
+        help="training curriculum: share of episodes that start near a configuration inside the "
+        "reward termination (found at start-up by goal_configuration)",
+    )
+    p.add_argument(
+        "--goal-start-noise-rad",
+        type=float,
+        default=0.15,
+        help="training curriculum: those starts move each joint by U(-X, X) rad",
     )
     p.add_argument(
         "--horizon-steps",
@@ -88,6 +103,39 @@ def parse_args(argv=None) -> argparse.Namespace:
 PROGRESS_FIELDS = ("steps", "success_rate_50", "goal_termination_rate_50", "return_50", "wall_s")
 
 
+def goal_configuration(task) -> np.ndarray:
+    """Arm joints near the scenario's start at which the reward reaches its termination (peg tip
+    on the goal and the hand above it in y): least squares on MuJoCo's kinematics over the tip's
+    offset from the goal and the hand's in y, pulled weakly (0.05 per rad) toward the start, then
+    again without the pull. Deterministic for a scenario."""
+    import mujoco
+    from scipy.optimize import least_squares
+
+    from ikq_sim import task_model
+    from ikq_sim.env.reach_env import R_MAX, TERMINATE_FRACTION
+
+    m = task.mj_model
+    d = mujoco.MjData(m)
+    goal = np.asarray(task.scenario.goal_m)
+    q_start = np.asarray(task.scenario.initial_q_rad)
+    tip_local = task_model.peg_tip_local_m()
+
+    def offsets(q):
+        d.qpos[task.arm_qpos_idx] = q
+        mujoco.mj_kinematics(m, d)
+        eef = d.xpos[task.eef_body_id]
+        tip = eef + d.xmat[task.eef_body_id].reshape(3, 3) @ tip_local
+        return np.r_[tip - goal, eef[1] - goal[1]]
+
+    near = least_squares(lambda q: np.r_[offsets(q), 0.05 * (q - q_start)], q_start).x
+    q = least_squares(offsets, near, xtol=1e-12, ftol=1e-12).x
+    e = offsets(q)
+    total = 1.5 - np.tanh(10.0 * np.linalg.norm(e[:3])) - 0.5 * np.tanh(10.0 * abs(e[3]))
+    if total < TERMINATE_FRACTION * R_MAX:
+        raise RuntimeError(f"no configuration inside the reward termination found ({total:.4f})")
+    return q
+
+
 def learner_reward(
     reward: float, terminated: bool, floor: float | None, goal_value: float | None
 ) -> float:
@@ -123,10 +171,17 @@ def main(argv=None) -> int:
         return 2
     args.out.mkdir(parents=True, exist_ok=True)
     scenario = dataclasses.replace(scenario, horizon_steps=args.horizon_steps)
+    goal_q = None
+    if args.goal_start_prob > 0:
+        goal_q = goal_configuration(ReachGymEnv(scenario).task)
+        print(f"ikq-train: goal configuration {np.round(goal_q, 4).tolist()}", flush=True)
     env = ReachGymEnv(
         scenario,
         start_offset_rad=tuple(args.start_offset_rad),
         start_spread_prob=args.start_spread_prob,
+        goal_start_q_rad=goal_q,
+        goal_start_prob=args.goal_start_prob,
+        goal_start_noise_rad=args.goal_start_noise_rad,
     )
     goal_value = 1.0 / (1.0 - args.gamma) if args.learner_goal_value else None
 
