@@ -42,19 +42,34 @@ def test_the_learner_is_paid_the_absorbing_goal_value_only_at_the_reward_termina
     assert learner_reward(1.0, True, -1.0, None) == 1.0  # goal value off: Appendix E's 1.0
 
 
-def test_the_goal_configuration_ends_an_episode_at_the_reward_termination():
+def test_the_goal_configuration_ends_an_episode_and_curriculum_starts_lead_there():
+    import mujoco
+
     from ikq_sim.env.gym_env import ReachGymEnv
     from ikq_sim.env.scenario import load
     from ikq_sim.policy.train import goal_configuration
 
-    q = goal_configuration(ReachGymEnv(load("train")).task)
-    env = ReachGymEnv(load("train"), goal_start_q_rad=q, goal_start_prob=1.0)
-    env.reset(seed=1)
-    np.testing.assert_allclose(env.task.arm_q(), q, atol=1e-12)
-    _, reward, terminated, truncated, _ = env.step(np.r_[np.zeros(7), 1.0])  # hold there
+    scenario = load("train")
+    start = np.asarray(scenario.initial_q_rad)
+    q = goal_configuration(ReachGymEnv(scenario).task)
+    env = ReachGymEnv(scenario, goal_start_q_rad=q, goal_start_prob=1.0)
+    ways = []
+    for seed in (1, 2, 3):
+        env.reset(seed=seed)
+        way = env.task.arm_q() - start
+        u = way @ (q - start) / np.sum((q - start) ** 2)
+        np.testing.assert_allclose(way, u * (q - start), atol=1e-12)  # on the segment
+        ways.append(u)
+    assert all(0 <= u <= 1 for u in ways) and len(set(ways)) == 3
+    # at the goal configuration itself, holding still ends the episode at the termination
+    d = env.task.mj_data
+    d.qpos[env.task.arm_qpos_idx] = q
+    mujoco.mj_forward(env.task.mj_model, d)
+    env.task.sync_arm_controller()
+    _, reward, terminated, truncated, _ = env.step(np.r_[np.zeros(7), 1.0])
     assert (reward, terminated, truncated) == (1.0, True, False)
     # the scenario's own start is far from it: the plain env does not terminate there
-    plain = ReachGymEnv(load("train"))
+    plain = ReachGymEnv(scenario)
     plain.reset(seed=1)
     assert not plain.step(np.r_[np.zeros(7), 1.0])[2]
 

@@ -27,9 +27,10 @@ class ReachGymEnv(gym.Env):
     the scenario's own start): with probability `start_spread_prob` an episode starts with joint 1
     moved by a uniform offset in `start_offset_rad` = (lo, hi), so starts spread along the way to
     the goal and the saturating reach reward has a gradient to follow; with probability
-    `goal_start_prob` it starts near `goal_start_q_rad` (a configuration inside the reward
-    termination), each joint moved by U(-goal_start_noise_rad, goal_start_noise_rad), so the
-    learner meets the termination early (a reverse curriculum)."""
+    `goal_start_prob` it starts on the way from the scenario's start to `goal_start_q_rad` (a
+    configuration inside the reward termination): at start + u (goal - start), u ~ U(0, 1), each
+    joint then moved by U(-goal_start_noise_rad, goal_start_noise_rad), so the learner meets the
+    termination, and the configurations that lead there, early (a reverse curriculum)."""
 
     metadata = {"render_modes": []}
 
@@ -61,8 +62,10 @@ class ReachGymEnv(gym.Env):
         d = self.task.mj_data
         moved = False
         if self.goal_start_prob > 0 and self._rng.uniform() < self.goal_start_prob:
+            start = np.asarray(self.task.scenario.initial_q_rad)
+            way = self._rng.uniform() * (np.asarray(self.goal_start_q_rad) - start)
             noise = self._rng.uniform(-1, 1, size=7) * self.goal_start_noise_rad
-            d.qpos[self.task.arm_qpos_idx] = np.asarray(self.goal_start_q_rad) + noise
+            d.qpos[self.task.arm_qpos_idx] = start + way + noise
             moved = True
         elif self.start_spread_prob > 0 and self._rng.uniform() < self.start_spread_prob:
             d.qpos[self.task.arm_qpos_idx[0]] += self._rng.uniform(*self.start_offset_rad)

@@ -57,8 +57,9 @@ def parse_args(argv=None) -> argparse.Namespace:
         "--goal-start-prob",
         type=float,
         default=0.0,
-        help="training curriculum: share of episodes that start near a configuration inside the "
-        "reward termination (found at start-up by goal_configuration)",
+        help="training curriculum: share of episodes that start on the way from the scenario's "
+        "start to a configuration inside the reward termination (found at start-up by "
+        "goal_configuration)",
     )
     p.add_argument(
         "--goal-start-noise-rad",
