@@ -185,7 +185,8 @@ def scene_sweep() -> list[str]:
     ns = sorted({int(name.split("n=")[1]) for name in s["cells"]})
     out += [
         "",
-        f"`results/scene-sweep`: `.venv/bin/python scripts/scene_sweep.py`, {s['episodes']} "
+        f"`results/scene-sweep` (made with the previous policy): "
+        f"`.venv/bin/python scripts/scene_sweep.py`, {s['episodes']} "
         f"corrected episodes on seeded scenes of `ikq_sim.env.scene_gen`, n in {ns}, the robot's "
         f"default corrector configuration (buffer {s['buffer_m']} m, no overrides), in "
         f"{s['wall_s'] / 60:.0f} min on 2 processes; {s['uncorrected_steps']} uncorrected steps. "
@@ -267,30 +268,38 @@ def calibration() -> list[str]:
 
 
 def section() -> str:
-    t1 = load("table1")
-    sw = load("n-sweep")
     out = [BEGIN, ""]
     out += calibration()
-    if (RESULTS / "table1-paper" / "summary.json").is_file():
-        paper = load("table1-paper")
-        out += ["### Table I, the paper's configuration (evaluation seeds 0–99)", ""]
-        out += table1(paper)
-        out += ["", run_line(paper, "experiments/table1-paper.toml"), ""]
-    out += ["### Table I (100 episodes per cell)", ""]
-    out += table1(t1)
-    out += ["", run_line(t1, "experiments/table1.toml"), ""]
-    out += latency(t1)
+    paper = load("table1-paper")
+    out += ["### Table I, the paper's configuration (evaluation seeds 0–99)", ""]
+    out += table1(paper)
+    out += ["", run_line(paper, "experiments/table1-paper.toml"), ""]
+    out += latency(paper)
     out += [
         "",
-        f"![closest distance per episode]({t1['_dir']}/closest_distance.png)",
-        f"![collision and success rates]({t1['_dir']}/rates.png)",
-        "",
-        "### The n-sweep (Middle, corrected)",
+        f"![closest distance per episode]({paper['_dir']}/closest_distance.png)",
+        f"![collision and success rates]({paper['_dir']}/rates.png)",
         "",
     ]
+    out += scene_sweep()
+    t1 = load("earlier/table1")
+    sw = load("earlier/n-sweep")
+    out += [
+        "### Earlier runs: the previous policy, the conditions before calibration",
+        "",
+        "Made with the code of f0a499f: the previous policy (no goal termination), blocks where "
+        "the paper's figure has them and no placement jitter, episodes not yet reproducible "
+        "across processes. They are not comparable with the tables above; the next runs of "
+        "`experiments/table1.toml` and `experiments/n-sweep.toml` replace them.",
+        "",
+        "Table I, our configuration (n = 3 and 7, proposals clipped to ±0.1 rad):",
+        "",
+    ]
+    out += table1(t1)
+    out += ["", run_line(t1, "experiments/table1.toml"), ""]
+    out += ["The n-sweep (Middle, corrected):", ""]
     out += sweep(sw)
     out += ["", run_line(sw, "experiments/n-sweep.toml"), ""]
-    out += scene_sweep()
     out += scaling()
     out += [END]
     return "\n".join(out)

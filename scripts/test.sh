@@ -21,6 +21,8 @@ echo "test: ruff"
 .venv/bin/ruff format --check python-sim tests deploy scripts
 echo "test: the README's results are what results/ says"
 .venv/bin/python scripts/results.py --check
+echo "test: the shipped conditions stand where results/calibration put them"
+.venv/bin/python scripts/calibrate.py --check
 echo "test: pytest (python-sim)"
 IKQ_CORRECTOR_BIN="${CARGO_TARGET_DIR:-$PWD/target}/debug/ikq-corrector" .venv/bin/python -m pytest \
   python-sim/tests --ignore=python-sim/tests/test_rerun_bridge.py

@@ -15,7 +15,8 @@ def test_plots_are_written_for_every_cell(tmp_path):
             "mode": m,
             "n_points": n,
             "collision_rate": c,
-            "collision_rate_ci95": [max(c - 0.1, 0.0), min(c + 0.1, 1.0)],
+            # at 100 % Wilson's upper bound comes back a hair below 1 (as the orchestrator's)
+            "collision_rate_ci95": [max(c - 0.1, 0.0), min(c + 0.1, 1.0 - 1e-16)],
             "success_rate": 0.5,
             "success_rate_ci95": [0.4, 0.6],
         }

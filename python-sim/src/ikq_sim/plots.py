@@ -94,8 +94,9 @@ def plot(run: Path) -> list[Path]:
                 # runs made before the orchestrator wrote intervals have none: no error bar
                 ci = [100 * x for x in (cell or {}).get(f"{key}_ci95", [value / 100] * 2)]
                 values.append(value)
-                low.append(value - ci[0])
-                high.append(ci[1] - value)
+                # (Wilson's bound at 0 or n episodes can round to a hair inside the value)
+                low.append(max(value - ci[0], 0.0))
+                high.append(max(ci[1] - value, 0.0))
             xs = [j + (i - (len(series) - 1) / 2) * width for j in range(len(scenarios))]
             ax.bar(xs, values, width, color=colors[s], label=s)
             ax.errorbar(xs, values, yerr=[low, high], fmt="none", ecolor="k", lw=0.8, capsize=2)

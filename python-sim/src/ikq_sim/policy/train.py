@@ -4,7 +4,7 @@ Single-threaded torch (two threads beside the simulator were erratic and up to 1
 Checkpoints (model + replay buffer) every --checkpoint-every steps into --out; --resume continues
 from the latest. The deterministic actor is exported to numpy (`policy.npz`) at every checkpoint,
 and a row goes to `progress.csv` (steps, success and return of the last 50 episodes, the share that
-ended at the reward termination, wall time).
+ended at the reward termination, wall time since this process started: a --resume starts it at 0).
 
 What the learner sees can differ from the environment's reward (Appendix E), each on a flag:
 `--learner-reward-floor` clips it from below; `--learner-goal-value` (on by default) pays the step
