@@ -197,15 +197,23 @@ def test_an_obstacle_appearing_mid_episode_reaches_the_next_correction(system, t
 
 def test_leases_shorter_than_an_episode_are_kept_alive_by_renewals(tmp_path):
     """A worker renews its lease every third of lease_s while it runs the episode: with 1 s
-    leases and episodes of several seconds, no lease expires and nothing runs twice."""
+    leases and episodes of several seconds, no lease expires and nothing runs twice. (Middle at
+    n = 7 with a 400-step horizon: the corrected arm does not end at the goal there, so every
+    episode runs its horizon; at n = 3 the shipped policy ends some in under a second.)"""
+    import dataclasses
+
+    from ikq_sim.env.scenario import dumps, load
+
+    long_middle = tmp_path / "long-middle.toml"
+    long_middle.write_text(dumps(dataclasses.replace(load("middle"), horizon_steps=400)))
     exp = write_experiment(
         tmp_path / "exp.toml",
         name="renew",
         episodes=4,
         lease_s=1,
         modes=["ikinqp-rl"],
-        scenarios=["far-away"],
-        n_points=3,
+        scenarios=[str(long_middle)],
+        n_points=7,
     )
     out = tmp_path / "out"
     # two workers: an idle one would be handed the other's job if its lease expired
@@ -225,7 +233,9 @@ def test_an_experiment_without_a_corrector_section_keeps_the_buffer_on_unseen_sc
     from ikq_sim.env.scene_gen import generate
 
     scenes = []
-    for kind, seed in (("wall", 1), ("boxes", 0), ("late", 1)):
+    # late scene 1 drops its obstacle onto the shipped policy's peg (an episode no controller
+    # can be blamed for); scene 3's appears outside the buffer (python-sim/tests/test_scene_gen.py)
+    for kind, seed in (("wall", 1), ("boxes", 0), ("late", 3)):
         path = tmp_path / f"{kind}-{seed}.toml"
         path.write_text(dumps(generate(kind, seed)))
         scenes.append(str(path))
