@@ -72,7 +72,16 @@ def test_run_with_two_workers_counts_every_cell_exactly_once(tmp_path):
     assert "finished" in (out / "logs" / "worker-1.log").read_text()
 
 
-WALL_CLOCK_FIELDS = {"worker", "wall_s", "corrector_wait_s"}
+def compare_runs():
+    """scripts/compare_runs.py, the comparison a reviewer runs on two runs of one experiment."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "compare_runs.py"
+    spec = importlib.util.spec_from_file_location("compare_runs", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def test_episodes_are_bit_identical_whichever_worker_ran_them_in_whatever_order(tmp_path):
@@ -96,13 +105,12 @@ def test_episodes_are_bit_identical_whichever_worker_ran_them_in_whatever_order(
         out = tmp_path / f"out{workers}"
         proc = orchestrator_run(exp, out, workers=workers)
         assert proc.returncode == 0, proc.stderr[-3000:]
-        _, rows = read_summary(out)
-        results[workers] = {
-            r["job_id"]: {k: v for k, v in r.items() if k not in WALL_CLOCK_FIELDS} for r in rows
-        }
-    assert len(results[1]) == 8 and results[1].keys() == results[2].keys()
-    for job, row in results[1].items():
-        assert row == results[2][job], job
+        results[workers] = out
+    compare = compare_runs()
+    one, two = compare.episodes(results[1]), compare.episodes(results[2])
+    assert len(one) == 8
+    assert compare.differences(one, two) == []
+    assert compare.main([str(results[1]), str(results[2])]) == 0
 
 
 def test_the_same_run_through_a_router(tmp_path):
