@@ -29,6 +29,14 @@ SUCCESS_MAX_HEIGHT_M = 0.05
 SUCCESS_MIN_DEPTH_M = 0.005
 
 
+def reach_terms(tip_m, eef_m, goal_m) -> tuple[float, float]:
+    """Appendix E's R_reach (peg tip to goal) and R_y_align (hand to goal in y), each in [0, 1]."""
+    goal = np.asarray(goal_m)
+    r_reach = 1.0 - np.tanh(10.0 * np.linalg.norm(np.asarray(tip_m) - goal))
+    r_y = 1.0 - np.tanh(10.0 * abs(eef_m[1] - goal[1]))
+    return float(r_reach), float(r_y)
+
+
 class ReachPegEnv(ManipulationEnv):
     """robosuite environment for one scenario (target, obstacles, initial state)."""
 
@@ -231,9 +239,7 @@ class ReachPegEnv(ManipulationEnv):
         )
 
     def _reward_terms(self) -> dict:
-        goal = np.asarray(self.scenario.goal_m)
-        r_reach = 1.0 - np.tanh(10.0 * np.linalg.norm(self.peg_tip_m() - goal))
-        r_y = 1.0 - np.tanh(10.0 * abs(self.eef_m()[1] - goal[1]))
+        r_reach, r_y = reach_terms(self.peg_tip_m(), self.eef_m(), self.scenario.goal_m)
         r_grip = 0.0 if self.peg_grasped() else GRIPPER_OPEN_PENALTY
         return {
             "reach": r_reach,

@@ -113,7 +113,7 @@ def goal_configuration(task) -> np.ndarray:
     from scipy.optimize import least_squares
 
     from ikq_sim import task_model
-    from ikq_sim.env.reach_env import R_MAX, TERMINATE_FRACTION
+    from ikq_sim.env.reach_env import R_MAX, TERMINATE_FRACTION, reach_terms
 
     m = task.mj_model
     d = mujoco.MjData(m)
@@ -130,8 +130,9 @@ def goal_configuration(task) -> np.ndarray:
 
     near = least_squares(lambda q: np.r_[offsets(q), 0.05 * (q - q_start)], q_start).x
     q = least_squares(offsets, near, xtol=1e-12, ftol=1e-12).x
-    e = offsets(q)
-    total = 1.5 - np.tanh(10.0 * np.linalg.norm(e[:3])) - 0.5 * np.tanh(10.0 * abs(e[3]))
+    e = offsets(q)  # tip - goal, then the hand's y - the goal's
+    r_reach, r_y = reach_terms(goal + e[:3], [0.0, goal[1] + e[3]], goal)
+    total = r_reach + 0.5 * r_y
     if total < TERMINATE_FRACTION * R_MAX:
         raise RuntimeError(f"no configuration inside the reward termination found ({total:.4f})")
     return q
