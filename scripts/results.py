@@ -128,10 +128,10 @@ def latency(s: dict) -> list[str]:
 
 def sweep(s: dict) -> list[str]:
     lines = [
-        "| n | collision % [95 % CI] | success % [95 % CI] | closest (m) | mean episode (s, wall) "
-        "| paper 20 eps: "
+        "| n | collision % [95 % CI] | success % at the end [95 % CI] | at any step | ended at "
+        "the goal | closest (m) | mean episode (s, wall) | paper 20 eps: "
         "collision % / success % | paper 100 eps: collision % / success % / closest (m) |",
-        "|---:|---:|---:|---:|---:|---|---|",
+        "|---:|---:|---:|---:|---:|---:|---:|---|---|",
     ]
     for c in sorted(s["cells"], key=lambda c: c["n_points"]):
         n = c["n_points"]
@@ -139,6 +139,7 @@ def sweep(s: dict) -> list[str]:
         p100 = PAPER_N_100.get(n)
         lines.append(
             f"| {n} | {rate(c, 'collision_rate')} | {rate(c, 'success_rate')} | "
+            f"{rate(c, 'success_any_step_rate')} | {rate(c, 'goal_termination_rate')} | "
             f"{c['min_distance_m']:.4f} | {c['mean_episode_s']:.2f} | "
             + (f"{pct(p20[0])} / {pct(p20[1])}" if p20 else "—")
             + " | "
@@ -267,6 +268,84 @@ def calibration() -> list[str]:
     return out
 
 
+def tuning() -> list[str]:
+    """The tuning runs behind experiments/table1.toml's n (and its clip), on tuning seeds."""
+    runs = [load("tuning-n")] + [
+        load(f.parent.name) for f in sorted(RESULTS.glob("tuning-clip-*/summary.json"))
+    ]
+    rows = []
+    for s in runs:
+        clip = s["corrector_params"]["action_clip_rad"]
+        for n in sorted({c["n_points"] for c in s["cells"]}):
+            rows.append((clip, n, s))
+    rows.sort(key=lambda r: (r[0] != 0.2, r[0], r[1]))
+    head = ["clip (rad)", "n"] + [
+        f"{sc}: success at the end % [95 % CI] / any step / ended at the goal" for sc in SCENARIOS
+    ]
+    out = [
+        "### Tuning our configuration (tuning seeds, not evaluation)",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|---:|---:" + "|---:" * len(SCENARIOS) + "|",
+    ]
+    for clip, n, s in rows:
+        row = [f"{clip:g}", str(n)]
+        for sc in SCENARIOS:
+            c = cell(s, sc, "ikinqp-rl", n)
+            row.append(
+                f"{rate(c, 'success_rate')} / {100 * c['success_any_step_rate']:.0f} / "
+                f"{100 * c['goal_termination_rate']:.0f}"
+            )
+        out.append("| " + " | ".join(row) + " |")
+    first = runs[0]
+    lo = first["seed"]
+    out += [
+        "",
+        f"`bash scripts/tune.sh`: seeds {lo}–{lo + first['episodes_per_cell'] - 1} of each "
+        f"condition, corrected only, {first['episodes_per_cell']} episodes per cell, no "
+        "collisions in any ("
+        + ", ".join(f"`{s['_dir']}`" for s in runs)
+        + "). Chosen: n = 2 at the paper's clip (the highest success at the end summed over the "
+        "conditions); `experiments/table1.toml` runs it.",
+        "",
+    ]
+    assert all(c["collisions"] == 0 for s in runs for c in s["cells"]), "a tuning cell collided"
+    return out
+
+
+def causes() -> list[str]:
+    """scripts/causes.py: one change at a time against the paper's loop, no obstacle."""
+    f = RESULTS / "causes" / "summary.json"
+    s = json.loads(f.read_text())
+    out = [
+        "### Why the paper's configuration ends away from the goal",
+        "",
+        "| variant (against the paper's loop; no obstacle) | success at the end % [95 % CI] "
+        "| at any step | ended at the goal | final peg-to-goal distance, median (mm) |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for c in s["cells"]:
+        out.append(
+            f"| {c['variant']} | {rate_of(c['success'])} | {rate_of(c['success_any_step'])} "
+            f"| {rate_of(c['goal_terminated'])} | {1e3 * c['final_distance_m_p50']:.1f} |"
+        )
+    lo, hi = s["seeds"]
+    out += [
+        "",
+        f"`results/causes`: `.venv/bin/python scripts/causes.py`, `{s['scenario']}` seeds "
+        f"{lo}–{hi - 1} (tuning seeds), {s['cells'][0]['episodes']} episodes per variant, "
+        "episodes run locally (the policy, the simulator and `ikq-corrector solve --lines`).",
+        "",
+    ]
+    return out
+
+
+def rate_of(r: dict) -> str:
+    """A {count, rate, ci95} rate of scripts/causes.py in %, with its interval."""
+    lo, hi = r["ci95"]
+    return f"{100 * r['rate']:.0f} [{100 * lo:.0f}–{100 * hi:.0f}]"
+
+
 def section() -> str:
     out = [BEGIN, ""]
     out += calibration()
@@ -281,25 +360,37 @@ def section() -> str:
         f"![collision and success rates]({paper['_dir']}/rates.png)",
         "",
     ]
+    out += causes()
+    out += tuning()
+    ours = load("table1")
+    out += ["### Table I, our configuration: n = 2 (evaluation seeds 0–99)", ""]
+    out += table1(ours)
+    out += ["", run_line(ours, "experiments/table1.toml"), ""]
+    out += latency(ours)
+    out += ["", f"![collision and success rates]({ours['_dir']}/rates.png)", ""]
+    sw = load("n-sweep")
+    out += ["### The n-sweep (Middle, corrected, evaluation seeds 0–99)", ""]
+    out += sweep(sw)
+    out += ["", run_line(sw, "experiments/n-sweep.toml"), ""]
     out += scene_sweep()
     t1 = load("earlier/table1")
-    sw = load("earlier/n-sweep")
+    esw = load("earlier/n-sweep")
     out += [
         "### Earlier runs: the previous policy, the conditions before calibration",
         "",
         "Made with the code of f0a499f: the previous policy (no goal termination), blocks where "
         "the paper's figure has them and no placement jitter, episodes not yet reproducible "
-        "across processes. They are not comparable with the tables above; the next runs of "
-        "`experiments/table1.toml` and `experiments/n-sweep.toml` replace them.",
+        "across processes, proposals clipped to ±0.1 rad (chosen on evaluation seeds 0–9). Not "
+        "comparable with the tables above, which replace them.",
         "",
-        "Table I, our configuration (n = 3 and 7, proposals clipped to ±0.1 rad):",
+        "Table I, the configuration of then (n = 3 and 7):",
         "",
     ]
     out += table1(t1)
-    out += ["", run_line(t1, "experiments/table1.toml"), ""]
+    out += ["", run_line(t1, "experiments/table1.toml").replace("`: `", "` (then): `", 1), ""]
     out += ["The n-sweep (Middle, corrected):", ""]
-    out += sweep(sw)
-    out += ["", run_line(sw, "experiments/n-sweep.toml"), ""]
+    out += sweep(esw)
+    out += ["", run_line(esw, "experiments/n-sweep.toml").replace("`: `", "` (then): `", 1), ""]
     out += scaling()
     out += [END]
     return "\n".join(out)

@@ -54,8 +54,9 @@ def peg_tip_local_m() -> np.ndarray:
     return b + PEG_RADIUS_M * axis
 
 
-# Joint-position controller (paper, Appendix A: Kp = 50, "Kd = 0.25"). robosuite has no kd key:
-# kd = 2 sqrt(kp) damping_ratio, and the paper's 0.25 is read as the damping ratio.
+# Joint-position controller (paper, Appendix A: Kp = 50, "Kd = 0.25"), read as robosuite's
+# damping ratio: kd = 2 sqrt(kp) 0.25 = 3.5 (robosuite also takes an absolute kd, but kd = 0.25
+# would be a ratio of 0.018, an arm that barely damps at all; the README says more).
 CONTROL_FREQ_HZ = 20
 CONTROL_DT_S = 1.0 / CONTROL_FREQ_HZ
 KP = 50.0
@@ -94,8 +95,9 @@ CONTINUOUS_RANGE_RAD = 2.0 * math.pi
 INITIAL_Q_RAD = (0.55, 0.3, 0.0, 1.8, 0.0, 1.042, -math.pi / 2)
 
 
-def controller_config() -> dict:
-    """The composite controller config for the arm: delta joint positions, kp 50."""
+def controller_config(damping_ratio: float = DAMPING_RATIO) -> dict:
+    """The composite controller config for the arm: delta joint positions, kp 50, the paper's
+    damping ratio unless `damping_ratio` says otherwise (scripts/causes.py measures that)."""
     from robosuite.controllers import load_composite_controller_config
 
     cfg = load_composite_controller_config(controller="BASIC", robot=ROBOT)
@@ -107,7 +109,7 @@ def controller_config() -> dict:
             "output_max": ACTION_SCALE_RAD,
             "output_min": -ACTION_SCALE_RAD,
             "kp": KP,
-            "damping_ratio": DAMPING_RATIO,
+            "damping_ratio": damping_ratio,
             "impedance_mode": "fixed",
             "kp_limits": [0, 300],
             "damping_ratio_limits": [0, 10],

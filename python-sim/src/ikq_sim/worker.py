@@ -28,6 +28,7 @@ import zenoh
 from ikq_sim import keys
 from ikq_sim.net import add_zenoh_args, instance_id, open_session
 from ikq_sim.proto import correction_pb2, error_pb2, jobs_pb2, trace_pb2
+from ikq_sim.provenance import software
 from ikq_sim.remote import ServiceError, World, ZenohCorrector, obstacle_message, query
 
 log = logging.getLogger("ikq-worker")
@@ -192,6 +193,7 @@ class Worker:
         self.session = session
         self.args = args
         self.policy = NumpyPolicy.load(args.policy)
+        self.software = software(self.policy)
         self.world = World(session, args.world, timeout_s=args.registry_timeout_s)
         self._envs: dict[str, object] = {}
 
@@ -304,7 +306,10 @@ class Worker:
             keeper = LeaseKeeper(self.session, spec.run, lease, args.worker_id)
             keeper.start()
             result = jobs_pb2.JobResult(
-                lease_id=lease.lease_id, job_id=spec.job_id, worker_id=args.worker_id
+                lease_id=lease.lease_id,
+                job_id=spec.job_id,
+                worker_id=args.worker_id,
+                software=self.software,
             )
             try:
                 t0 = time.perf_counter()

@@ -366,11 +366,13 @@ n_points = 7
     fn the_shipped_experiment_files_are_valid() {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../experiments");
         let table1 = Experiment::load(&dir.join("table1.toml")).unwrap();
-        assert_eq!((table1.episodes, table1.cells().len()), (100, 9));
+        assert_eq!((table1.episodes, table1.cells().len()), (100, 6));
+        assert_eq!(table1.corrector.tracking_model.as_deref(), Some("pd"));
         let sweep = Experiment::load(&dir.join("n-sweep.toml")).unwrap();
         assert_eq!(sweep.n_points, (1..=11).collect::<Vec<_>>());
-        for e in [&table1, &sweep] {
-            assert_eq!(e.corrector.tracking_model.as_deref(), Some("pd"));
+        for f in std::fs::read_dir(&dir).unwrap() {
+            let path = f.unwrap().path();
+            Experiment::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         }
     }
 

@@ -13,7 +13,7 @@
 //!
 //! Time is passed in, so the table is tested without clocks.
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::time::{Duration, Instant};
 
 use ikq_proto::{EpisodeResult, ErrorCode, JobSpec, Lease, ResultAck};
@@ -121,6 +121,43 @@ pub struct JobTable {
     pub refused: u32,
     results: Vec<Finished>,
     failures: Vec<Failure>,
+    /// What each worker whose results were counted runs (`JobResult.software`), latest report.
+    software: BTreeMap<String, BTreeMap<String, String>>,
+}
+
+/// Bounds on a result's `software` map (names and values in bytes).
+pub const MAX_SOFTWARE_ENTRIES: usize = 32;
+pub const MAX_SOFTWARE_NAME_BYTES: usize = 64;
+pub const MAX_SOFTWARE_VALUE_BYTES: usize = 128;
+
+/// A result's `software` map within its bounds, or the reason it is not.
+pub fn check_software(software: &HashMap<String, String>) -> Result<(), ikq_proto::Error> {
+    if software.len() > MAX_SOFTWARE_ENTRIES {
+        return Err(invalid(
+            "software",
+            format!(
+                "at most {MAX_SOFTWARE_ENTRIES} entries, got {}",
+                software.len()
+            ),
+        ));
+    }
+    for (name, version) in software {
+        if name.is_empty()
+            || name.len() > MAX_SOFTWARE_NAME_BYTES
+            || version.len() > MAX_SOFTWARE_VALUE_BYTES
+        {
+            return Err(invalid(
+                "software",
+                format!(
+                    "names take 1-{MAX_SOFTWARE_NAME_BYTES} bytes and versions at most \
+                     {MAX_SOFTWARE_VALUE_BYTES}; got {} and {}",
+                    name.len(),
+                    version.len()
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 fn unknown_lease(message: String) -> ikq_proto::Error {
@@ -296,6 +333,7 @@ impl JobTable {
             refused: 0,
             results: Vec::new(),
             failures: Vec::new(),
+            software: BTreeMap::new(),
         }
     }
 
@@ -487,10 +525,37 @@ impl JobTable {
         if !holder {
             return Ok(());
         }
+        check_software(&res.software)?;
         match &res.episode {
             Some(e) => check_result(&job.spec, e, self.limits.max_steps),
             None => Err(invalid("episode", "a result needs its episode".into())),
         }
+    }
+
+    /// Count `res` ([`JobTable::complete`]) and, when it is counted, remember what its worker
+    /// runs for the run's provenance.
+    pub fn complete_result(
+        &mut self,
+        res: &ikq_proto::JobResult,
+    ) -> Result<ResultAck, ikq_proto::Error> {
+        check_software(&res.software)?;
+        let ack = self.complete(
+            &res.lease_id,
+            &res.job_id,
+            &res.worker_id,
+            res.episode.clone(),
+        )?;
+        if ack.accepted {
+            let software = res.software.iter().map(|(k, v)| (k.clone(), v.clone()));
+            self.software
+                .insert(res.worker_id.clone(), software.collect());
+        }
+        Ok(ack)
+    }
+
+    /// What each worker whose results were counted reported it runs.
+    pub fn software(&self) -> &BTreeMap<String, BTreeMap<String, String>> {
+        &self.software
     }
 
     /// The lease holder could not run the job: it runs again, or is given up.
@@ -538,8 +603,7 @@ impl JobTable {
             until: Instant::now(),
         };
         if r.error.is_empty() {
-            self.complete(&r.lease_id, &r.job_id, &r.worker_id, r.episode.clone())
-                .map(|_| ())
+            self.complete_result(r).map(|_| ())
         } else {
             self.fail(&r.lease_id, &r.job_id, &r.worker_id, &r.error)
                 .map(|_| ())

@@ -8,6 +8,7 @@ pub mod experiment;
 pub mod jobs;
 pub mod journal;
 pub mod launch;
+pub mod provenance;
 pub mod report;
 pub mod run;
 pub mod serve;
@@ -119,13 +120,25 @@ pub fn jobs_digest(experiment: &experiment::Experiment, run: &str) -> String {
 
 /// `YYYYmmdd-HHMMSS` in UTC, for run names and directories.
 pub fn utc_stamp(t: std::time::SystemTime) -> String {
+    let [year, month, day, h, m, s] = utc_civil(t);
+    format!("{year:04}{month:02}{day:02}-{h:02}{m:02}{s:02}")
+}
+
+/// `t` in UTC as RFC 3339 to the second (`2026-12-16T19:08:28Z`).
+pub fn utc_rfc3339(t: std::time::SystemTime) -> String {
+    let [year, month, day, h, m, s] = utc_civil(t);
+    format!("{year:04}-{month:02}-{day:02}T{h:02}:{m:02}:{s:02}Z")
+}
+
+/// Year, month, day, hour, minute, second of `t` in UTC.
+fn utc_civil(t: std::time::SystemTime) -> [i64; 6] {
     let secs = t
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_secs())
         .unwrap_or(0);
-    let (days, rem) = (secs / 86_400, secs % 86_400);
+    let (days, rem) = ((secs / 86_400) as i64, (secs % 86_400) as i64);
     // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
-    let z = days as i64 + 719_468;
+    let z = days + 719_468;
     let era = z.div_euclid(146_097);
     let doe = z - era * 146_097;
     let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
@@ -134,12 +147,7 @@ pub fn utc_stamp(t: std::time::SystemTime) -> String {
     let day = doy - (153 * mp + 2) / 5 + 1;
     let month = if mp < 10 { mp + 3 } else { mp - 9 };
     let year = yoe + era * 400 + i64::from(month <= 2);
-    format!(
-        "{year:04}{month:02}{day:02}-{:02}{:02}{:02}",
-        rem / 3600,
-        rem % 3600 / 60,
-        rem % 60
-    )
+    [year, month, day, rem / 3600, rem % 3600 / 60, rem % 60]
 }
 
 #[cfg(test)]
@@ -150,5 +158,9 @@ mod tests {
         assert_eq!(super::utc_stamp(at(0)), "19700101-000000");
         assert_eq!(super::utc_stamp(at(951_782_400 + 3661)), "20000229-010101");
         assert_eq!(super::utc_stamp(at(1_765_756_800)), "20251215-000000");
+        assert_eq!(
+            super::utc_rfc3339(at(951_782_400 + 3661)),
+            "2000-02-29T01:01:01Z"
+        );
     }
 }

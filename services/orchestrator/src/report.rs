@@ -8,6 +8,7 @@ use serde::Serialize;
 
 use crate::experiment::{CellKey, Experiment};
 use crate::jobs::{Failure, Finished};
+use crate::provenance::{Provenance, SCHEMA_VERSION};
 
 /// One cell: the fields of `ikq-rollout`'s summary, plus n and the corrector's latency.
 #[derive(Debug, Clone, Serialize)]
@@ -337,6 +338,7 @@ pub fn write(
     results: &[Finished],
     failures: &[Failure],
     stats: &RunStats,
+    provenance: &Provenance,
 ) -> anyhow::Result<String> {
     std::fs::create_dir_all(out)?;
     let cells = cells(experiment, results);
@@ -345,6 +347,7 @@ pub fn write(
         .map(|f| serde_json::json!({"job_id": f.job_id, "errors": f.errors}))
         .collect();
     let summary = serde_json::json!({
+        "schema_version": SCHEMA_VERSION,
         "experiment": experiment.name,
         "episodes_per_cell": experiment.episodes,
         "seed": experiment.seed,
@@ -352,6 +355,7 @@ pub fn write(
         // file's `[corrector]` overrides).
         "corrector_params": experiment.params,
         "run": stats,
+        "provenance": provenance,
         "failed_jobs": failed,
         "cells": cells,
     });

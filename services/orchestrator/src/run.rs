@@ -14,6 +14,7 @@ use crate::experiment::Experiment;
 use crate::jobs::{JobTable, Limits};
 use crate::journal::{self, Journal, check_same_experiment};
 use crate::launch::{Launch, Programs, child_zenoh_flags, free_port, wait_alive, wait_tokens};
+use crate::provenance::Provenance;
 use crate::serve::{End, serve};
 use crate::{Config, report, utc_stamp};
 use crate::{RunManifest, jobs_digest};
@@ -81,6 +82,8 @@ impl RerunArgs {
 
 struct Prepared {
     started: Instant,
+    started_at: SystemTime,
+    experiment_path: PathBuf,
     experiment: Experiment,
     run: String,
     out: PathBuf,
@@ -98,7 +101,7 @@ fn new_table(experiment: &Experiment, run: &str, config: &Config) -> JobTable {
 
 /// A fresh run directory, or the one `--resume` names, with its journal replayed.
 fn prepare(c: &Common) -> Result<Prepared> {
-    let started = Instant::now();
+    let (started, started_at) = (Instant::now(), SystemTime::now());
     let config: Config = load_config(c.config.as_deref())?;
     config.validate()?;
     if let Some(dir) = &c.resume {
@@ -129,6 +132,8 @@ fn prepare(c: &Common) -> Result<Prepared> {
         );
         return Ok(Prepared {
             started,
+            started_at,
+            experiment_path: manifest.experiment.clone(),
             experiment,
             run: manifest.run,
             out: dir.clone(),
@@ -145,7 +150,7 @@ fn prepare(c: &Common) -> Result<Prepared> {
     if let Some(n) = c.episodes {
         experiment.episodes = n;
     }
-    let stamp = utc_stamp(SystemTime::now());
+    let stamp = utc_stamp(started_at);
     let run = c
         .run
         .clone()
@@ -175,6 +180,8 @@ fn prepare(c: &Common) -> Result<Prepared> {
     let (journal, _) = Journal::open(&out)?;
     Ok(Prepared {
         started,
+        started_at,
+        experiment_path: std::fs::canonicalize(&path)?,
         experiment,
         run,
         out,
@@ -202,6 +209,10 @@ fn stats(p: &Prepared, table: &JobTable) -> report::RunStats {
     }
 }
 
+fn provenance(p: &Prepared, table: &JobTable) -> Provenance {
+    Provenance::collect(&p.out, &p.experiment_path, p.started_at, table.software())
+}
+
 fn finish(p: &Prepared, table: &JobTable, end: End) -> Result<ExitCode> {
     let text = report::write(
         &p.out,
@@ -209,6 +220,7 @@ fn finish(p: &Prepared, table: &JobTable, end: End) -> Result<ExitCode> {
         table.results(),
         table.failures(),
         &stats(p, table),
+        &provenance(p, table),
     )?;
     tracing::info!(
         counted = table.done(),
@@ -401,6 +413,7 @@ pub async fn run_local(
                 p.table.results(),
                 p.table.failures(),
                 &stats(&p, &p.table),
+                &provenance(&p, &p.table),
             );
             Err(e)
         }

@@ -45,6 +45,23 @@ fn progress(total: usize, show: bool) -> indicatif::ProgressBar {
     bar
 }
 
+/// How often a run whose stderr is not a terminal (a log file, CI) logs one progress line; a
+/// terminal gets the live bar instead.
+const PROGRESS_LOG_EVERY: Duration = Duration::from_secs(15);
+
+/// One progress line for a log: counted of total, the rate since serving began (episodes per
+/// minute, from `done_at_start` counted `elapsed` ago) and the time left at that rate.
+pub fn progress_line(done: usize, total: usize, done_at_start: usize, elapsed: Duration) -> String {
+    let new = done.saturating_sub(done_at_start);
+    let minutes = elapsed.as_secs_f64() / 60.0;
+    if new == 0 || minutes <= 0.0 {
+        return format!("{done}/{total} episodes, rate not yet known");
+    }
+    let per_min = new as f64 / minutes;
+    let left_s = total.saturating_sub(done) as f64 / per_min * 60.0;
+    format!("{done}/{total} episodes, {per_min:.1}/min, about {left_s:.0} s left")
+}
+
 /// A lease request.
 pub fn on_lease(
     table: &mut JobTable,
@@ -150,12 +167,7 @@ pub fn on_result(
             duplicate: false,
         });
     }
-    let ack = table.complete(
-        &res.lease_id,
-        &res.job_id,
-        &res.worker_id,
-        res.episode.clone(),
-    )?;
+    let ack = table.complete_result(&res)?;
     if ack.accepted {
         if let Err(e) = persist(journal, &res) {
             // Not durable, so not counted: a later retry of the worker counts it.
@@ -209,6 +221,9 @@ pub async fn serve(
         "orchestrator serving"
     );
     let mut finished_at: Option<Instant> = table.is_finished().then(Instant::now);
+    let log_progress = show_progress && !std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let (serving_since, done_at_start) = (Instant::now(), table.done());
+    let mut logged_at = serving_since;
     tokio::pin!(stop);
     let mut tick = tokio::time::interval(Duration::from_millis(200));
     loop {
@@ -241,7 +256,13 @@ pub async fn serve(
                     finished_at = Some(Instant::now());
                 }
             }
-            _ = tick.tick() => {}
+            _ = tick.tick() => {
+                if log_progress && finished_at.is_none() && logged_at.elapsed() >= PROGRESS_LOG_EVERY {
+                    logged_at = Instant::now();
+                    let line = progress_line(table.done(), table.total(), done_at_start, serving_since.elapsed());
+                    tracing::info!(run, "{line}");
+                }
+            }
             () = &mut stop => {
                 bar.finish_and_clear();
                 return Ok(End::Interrupted);
@@ -278,6 +299,14 @@ mod tests {
         JobTable::new(vec![(cell, spec)], Limits::new(Duration::from_secs(10)))
     }
 
+    #[test]
+    fn progress_line_says_counted_rate_and_time_left() {
+        let line = progress_line(30, 130, 10, Duration::from_secs(60));
+        assert_eq!(line, "30/130 episodes, 20.0/min, about 300 s left");
+        // A resumed run counts its rate from what it found done, not from zero.
+        assert!(progress_line(10, 130, 10, Duration::from_secs(60)).contains("not yet known"));
+    }
+
     /// REL-1: an accepted result is in the journal before it is acknowledged; a refused one
     /// is not.
     #[test]
@@ -312,18 +341,27 @@ mod tests {
                 ..Default::default()
             }),
             error: String::new(),
+            software: [("mujoco".to_owned(), "3.3.7".to_owned())].into(),
         };
-        // Out of range from the holder: a failed attempt, journaled, and the job runs again.
+        // Out of range from the holder: a failed attempt, journaled, and the job runs again;
+        // so is a software list beyond its bounds.
         let mut bad = good.clone();
         if let Some(e) = bad.episode.as_mut() {
             e.min_distance_m = f64::NAN;
         }
-        let e = on_result(&mut t, &mut journal, &bad.encode_to_vec()).unwrap_err();
-        assert_eq!(e.field, "episode.min_distance_m");
-        let reply = on_lease(&mut t, &lease.encode_to_vec(), Instant::now()).unwrap();
-        let Some(lease_reply::Outcome::Lease(l)) = reply.outcome else {
-            panic!("the job is leased again")
-        };
+        let mut bloated = good.clone();
+        bloated.software = (0..33).map(|i| (format!("p{i}"), String::new())).collect();
+        let mut l = l;
+        for (mut bad, field) in [(bad, "episode.min_distance_m"), (bloated, "software")] {
+            bad.lease_id = l.lease_id.clone();
+            let e = on_result(&mut t, &mut journal, &bad.encode_to_vec()).unwrap_err();
+            assert_eq!(e.field, field);
+            let reply = on_lease(&mut t, &lease.encode_to_vec(), Instant::now()).unwrap();
+            let Some(lease_reply::Outcome::Lease(again)) = reply.outcome else {
+                panic!("the job is leased again")
+            };
+            l = again;
+        }
         let good = JobResult {
             lease_id: l.lease_id.clone(),
             ..good
@@ -333,17 +371,21 @@ mod tests {
                 .unwrap()
                 .accepted
         );
+        // The counted worker's software is the run's provenance, also after a resume.
+        assert_eq!(t.software()["w"]["mujoco"], "3.3.7");
         drop(journal);
         let (_, kept) = Journal::open(&dir).unwrap();
-        assert_eq!(kept.len(), 2);
+        assert_eq!(kept.len(), 3);
         assert!(kept[0].error.starts_with("invalid result"));
-        assert_eq!(kept[1], good);
+        assert!(kept[1].error.contains("software"));
+        assert_eq!(kept[2], good);
         let mut resumed = table();
         for r in &kept {
             resumed.replay(r).unwrap();
         }
         assert!(resumed.is_finished());
         assert_eq!(resumed.results().len(), 1);
+        assert_eq!(resumed.software(), t.software());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

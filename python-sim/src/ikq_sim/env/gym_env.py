@@ -6,6 +6,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
+from ikq_sim import task_model
 from ikq_sim.env.reach_env import ReachPegEnv
 from ikq_sim.env.scenario import Scenario
 
@@ -30,7 +31,8 @@ class ReachGymEnv(gym.Env):
     `goal_start_prob` it starts on the way from the scenario's start to `goal_start_q_rad` (a
     configuration inside the reward termination): at start + u (goal - start), u ~ U(0, 1), each
     joint then moved by U(-goal_start_noise_rad, goal_start_noise_rad), so the learner meets the
-    termination, and the configurations that lead there, early (a reverse curriculum)."""
+    termination, and the configurations that lead there, early (a reverse curriculum).
+    `damping_ratio`: the arm controller's (default the paper's; scripts/causes.py varies it)."""
 
     metadata = {"render_modes": []}
 
@@ -42,8 +44,9 @@ class ReachGymEnv(gym.Env):
         goal_start_q_rad: np.ndarray | None = None,
         goal_start_prob: float = 0.0,
         goal_start_noise_rad: float = 0.0,
+        damping_ratio: float = task_model.DAMPING_RATIO,
     ):
-        self.task = ReachPegEnv(scenario)
+        self.task = ReachPegEnv(scenario, damping_ratio=damping_ratio)
         self.start_offset_rad = start_offset_rad
         self.start_spread_prob = start_spread_prob
         self.goal_start_q_rad = goal_start_q_rad

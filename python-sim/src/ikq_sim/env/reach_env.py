@@ -40,7 +40,13 @@ def reach_terms(tip_m, eef_m, goal_m) -> tuple[float, float]:
 class ReachPegEnv(ManipulationEnv):
     """robosuite environment for one scenario (target, obstacles, initial state)."""
 
-    def __init__(self, scenario: Scenario, seed: int | None = None, **kwargs):
+    def __init__(
+        self,
+        scenario: Scenario,
+        seed: int | None = None,
+        damping_ratio: float = task_model.DAMPING_RATIO,
+        **kwargs,
+    ):
         self.scenario = scenario
         self._np_random = np.random.default_rng(seed)
         self.monitor: CollisionMonitor | None = None
@@ -51,7 +57,7 @@ class ReachPegEnv(ManipulationEnv):
         super().__init__(
             robots=task_model.ROBOT,
             gripper_types=task_model.GRIPPER,
-            controller_configs=task_model.controller_config(),
+            controller_configs=task_model.controller_config(damping_ratio),
             control_freq=task_model.CONTROL_FREQ_HZ,
             horizon=scenario.horizon_steps,
             ignore_done=False,

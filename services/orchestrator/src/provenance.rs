@@ -1,0 +1,118 @@
+//! Where a run's numbers come from: `summary.json`'s `provenance` block. The orchestrator's
+//! build (git revision and dirty flag at build time, its version, zenoh's), the machine it ran
+//! on, start and end times, the experiment file (path and text), the resolved corrector
+//! parameters (beside it in `summary.json`), and what every counted worker reported it runs
+//! (`JobResult.software`: Python, robosuite, MuJoCo, the policy's digest, ...).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::time::SystemTime;
+
+use serde::Serialize;
+
+/// `summary.json`'s layout version: 2 added `schema_version` and `provenance`.
+pub const SCHEMA_VERSION: u32 = 2;
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Build {
+    pub ikq_version: String,
+    /// Empty when the binary was built outside a git checkout.
+    pub git_revision: String,
+    /// Tracked files differed from the revision when the binary was built (null: unknown).
+    pub git_dirty: Option<bool>,
+    pub zenoh_version: String,
+}
+
+impl Build {
+    /// This binary's build facts (`build.rs`).
+    pub fn this() -> Self {
+        Self {
+            ikq_version: env!("CARGO_PKG_VERSION").to_owned(),
+            git_revision: env!("IKQ_GIT_REVISION").to_owned(),
+            git_dirty: match env!("IKQ_GIT_DIRTY") {
+                "true" => Some(true),
+                "false" => Some(false),
+                _ => None,
+            },
+            zenoh_version: env!("IKQ_ZENOH_VERSION").to_owned(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Machine {
+    pub hostname: String,
+    pub os: String,
+    pub arch: String,
+    pub cpus: usize,
+}
+
+impl Machine {
+    pub fn this() -> Self {
+        let hostname = std::fs::read_to_string("/proc/sys/kernel/hostname")
+            .map(|s| s.trim().to_owned())
+            .or_else(|_| std::env::var("HOSTNAME"))
+            .unwrap_or_default();
+        Self {
+            hostname,
+            os: std::env::consts::OS.to_owned(),
+            arch: std::env::consts::ARCH.to_owned(),
+            cpus: std::thread::available_parallelism().map_or(0, usize::from),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Provenance {
+    pub orchestrator: Build,
+    pub machine: Machine,
+    pub started_at: String,
+    pub ended_at: String,
+    pub experiment_file: String,
+    /// The experiment file's text as the run copied it (`<out>/experiment.toml`).
+    pub experiment_toml: String,
+    /// Worker id -> what it reported it runs.
+    pub workers: BTreeMap<String, BTreeMap<String, String>>,
+}
+
+impl Provenance {
+    /// The provenance of the run in `out`, started at `started_at`, ending now.
+    pub fn collect(
+        out: &Path,
+        experiment_file: &Path,
+        started_at: SystemTime,
+        workers: &BTreeMap<String, BTreeMap<String, String>>,
+    ) -> Self {
+        Self {
+            orchestrator: Build::this(),
+            machine: Machine::this(),
+            started_at: crate::utc_rfc3339(started_at),
+            ended_at: crate::utc_rfc3339(SystemTime::now()),
+            experiment_file: experiment_file.display().to_string(),
+            experiment_toml: std::fs::read_to_string(out.join("experiment.toml"))
+                .unwrap_or_default(),
+            workers: workers.clone(),
+        }
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn build_facts_come_from_this_checkout() {
+        let b = Build::this();
+        assert_eq!(b.ikq_version, env!("CARGO_PKG_VERSION"));
+        // Built in CI and here from a git checkout: a full revision, and a zenoh version that
+        // is the one Cargo.lock pins.
+        assert_eq!(b.git_revision.len(), 40, "{b:?}");
+        assert!(b.git_dirty.is_some());
+        let lock =
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../Cargo.lock"))
+                .unwrap();
+        let pinned = format!("name = \"zenoh\"\nversion = \"{}\"", b.zenoh_version);
+        assert!(lock.contains(&pinned), "{pinned}");
+    }
+}
