@@ -10,7 +10,7 @@
 #   bash deploy/images/build.sh                                  # images, nothing pulled
 #   python3 deploy/zenoh/make_secrets.py --path /etc/ikq/zenoh/secrets
 #   IKQ_RUN=table1-a docker-compose -f deploy/compose.yaml up -d --scale worker=3
-#   docker wait deploy_orchestrator_1                            # results in runs/compose/table1-a
+#   docker wait "$(docker-compose -f deploy/compose.yaml ps -q orchestrator)"   # runs/compose/table1-a
 #   docker-compose -f deploy/compose.yaml down -v
 #
 # Settings (environment): IKQ_TAG (image tag, default latest), IKQ_RUN (run name and results
@@ -22,7 +22,8 @@
 # IKQ_ROUTER_PORT (published router port for workers on other machines, default 7447),
 # IKQ_ROUTER (the router every service connects to, default tcp/router:7447; on a second host:
 # IKQ_ROUTER=tcp/<first host>:7447 docker-compose ... up -d --no-deps --scale worker=8 worker).
-version: "2.4"
+# The file follows the Compose Specification (no `version:` key): `docker-compose` 1.29 and
+# `docker compose` (v2) both read it; either spelling works in the commands above.
 
 # /etc/ikq/zenoh/secrets/<identity> in a container is <IKQ_SECRETS>/<identity> on the host.
 x-probe: &probe "${IKQ_SECRETS:-./zenoh/secrets}/probe:/etc/ikq/zenoh/secrets/probe:ro"

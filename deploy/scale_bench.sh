@@ -18,8 +18,9 @@ for k in ${WORKERS_LIST:-1 2 3}; do
   "${compose[@]}" down -v --timeout 5 > /dev/null 2>&1 || true
   echo "scale_bench: $k worker(s)"
   IKQ_RUN="scale-$k" "${compose[@]}" up -d --scale "worker=$k" > /dev/null 2>&1
-  code="$(docker wait ikqscale_orchestrator_1)"
-  [[ "$code" == 0 ]] || { docker logs ikqscale_orchestrator_1 | tail -20; exit 1; }
+  orchestrator="$("${compose[@]}" ps -q orchestrator)"
+  code="$(docker wait "$orchestrator")"
+  [[ "$code" == 0 ]] || { docker logs "$orchestrator" | tail -20; exit 1; }
   mkdir -p "results/compose-scale-$k"
   cp "$IKQ_RESULTS/scale-$k/"{summary.json,episodes.csv,table.md,experiment.toml} \
     "results/compose-scale-$k/"

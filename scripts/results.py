@@ -81,7 +81,7 @@ def run_line(s: dict, experiment: str) -> str:
 
 def table1(s: dict) -> list[str]:
     ns = sorted({c["n_points"] for c in s["cells"] if c["mode"] == "ikinqp-rl"})
-    head = ["condition", "baseline collision % [95 % CI] (paper)"]
+    head = ["condition", "baseline collision % [95 % CI] (paper)", "baseline success % at the end"]
     for n in ns:
         head += [
             f"corrected n={n}: collision %",
@@ -95,6 +95,7 @@ def table1(s: dict) -> list[str]:
         b = cell(s, sc, "baseline")
         p = PAPER_TABLE1[sc]
         row = [sc, f"{rate(b, 'collision_rate')} ({p['baseline']})" if b else "—"]
+        row.append(rate(b, "success_rate") if b else "—")
         for n in ns:
             c = cell(s, sc, "ikinqp-rl", n)
             row += (

@@ -70,6 +70,14 @@ def test_run_with_two_workers_counts_every_cell_exactly_once(tmp_path):
         f"{summary['run']['run']}-w2",
     }
     assert "finished" in (out / "logs" / "worker-1.log").read_text()
+    # Provenance: the build, the experiment as run, and what each counted worker runs.
+    assert summary["schema_version"] == 2
+    prov = summary["provenance"]
+    assert len(prov["orchestrator"]["git_revision"]) == 40
+    assert prov["experiment_toml"] == exp.read_text()
+    assert prov["started_at"] <= prov["ended_at"]
+    assert set(prov["workers"]) == {r["worker"] for r in rows}
+    assert all(w["mujoco"] and len(w["policy_sha256"]) == 64 for w in prov["workers"].values())
 
 
 def compare_runs():

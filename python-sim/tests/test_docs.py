@@ -1,8 +1,11 @@
-"""The README shows the real experiment file, not a reduced copy that can drift."""
+"""What a user reads matches the code: the README shows the real experiment file, not a
+reduced copy that can drift, and every Python tool answers `--version`."""
 
 from __future__ import annotations
 
 from pathlib import Path
+
+import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -35,3 +38,26 @@ def test_every_test_docs_safety_names_exists():
         assert re.search(pattern, body), (str(path), name)
         checked += 1
     assert checked >= 20, checked
+
+
+def _console_scripts() -> dict[str, str]:
+    import tomllib
+
+    project = tomllib.loads((REPO / "python-sim" / "pyproject.toml").read_text())["project"]
+    return project["scripts"]
+
+
+@pytest.mark.parametrize("tool", sorted(_console_scripts()))
+def test_every_python_tool_says_its_version_with_the_git_revision(tool, capsys):
+    import importlib
+
+    module, func = _console_scripts()[tool].split(":")
+    try:
+        main = getattr(importlib.import_module(module), func)
+    except ImportError as e:  # the rerun bridge lives in .venv-viz
+        pytest.skip(f"{tool}: {e}")
+    with pytest.raises(SystemExit) as done:
+        main(["--version"])
+    assert done.value.code == 0
+    out = capsys.readouterr().out
+    assert " (git " in out and "unknown" not in out, out

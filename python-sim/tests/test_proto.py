@@ -47,3 +47,21 @@ def test_rust_encoded_request_decodes_and_reencodes_identically():
     assert msg.params.interpolate and msg.params.max_shrinks == 4
     assert not msg.params.HasField("dt_s")
     assert msg.SerializeToString(deterministic=True) == data
+
+
+def test_worker_software_fits_the_orchestrators_bounds_and_names_the_policy(tmp_path):
+    from ikq_sim.policy.numpy_policy import NumpyPolicy
+    from ikq_sim.provenance import policy_sha256, software
+
+    policy = NumpyPolicy.load()
+    sw = software(policy)
+    # services/orchestrator/src/jobs.rs: MAX_SOFTWARE_ENTRIES / _NAME_BYTES / _VALUE_BYTES.
+    assert len(sw) <= 32
+    assert all(0 < len(k.encode()) <= 64 and len(v.encode()) <= 128 for k, v in sw.items())
+    assert sw["robosuite"] and sw["mujoco"] and sw["python"]
+    # The digest is of the weights, not the file: a copy elsewhere has the same one, a changed
+    # weight another.
+    policy.save(tmp_path / "copy.npz")
+    assert policy_sha256(NumpyPolicy.load(tmp_path / "copy.npz")) == sw["policy_sha256"]
+    policy.layers[0][1][0] += 1.0
+    assert policy_sha256(policy) != sw["policy_sha256"]

@@ -17,6 +17,8 @@ import json
 import sys
 from pathlib import Path
 
+from ikq_sim.provenance import add_version_flag
+
 BUFFER_M = 0.015
 
 
@@ -152,6 +154,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(
         prog="ikq-plot", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
+    add_version_flag(ap)
     ap.add_argument(
         "run",
         type=Path,

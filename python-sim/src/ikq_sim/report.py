@@ -12,6 +12,8 @@ import json
 import sys
 from pathlib import Path
 
+from ikq_sim.provenance import add_version_flag
+
 # Paper, Table I (100 episodes per cell): baseline collisions; iKinQP-RL collisions and success.
 PAPER = {
     "middle": {"baseline_collision": 100, "corrected_collision": 0, "corrected_success": 83},
@@ -80,6 +82,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(
         prog="ikq-report", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
+    add_version_flag(ap)
     ap.add_argument("runs", nargs="+", type=Path, help="run directories or summary.json files")
     args = ap.parse_args(argv)
     try:

@@ -50,6 +50,7 @@ from google.protobuf.message import DecodeError
 from ikq_sim import keys
 from ikq_sim.net import add_zenoh_args, instance_id, open_session
 from ikq_sim.proto import correction_pb2, jobs_pb2, trace_pb2
+from ikq_sim.provenance import add_version_flag
 from ikq_sim.robot_geometry import RobotGeometry, fixed_environment
 
 try:
@@ -408,6 +409,7 @@ def parse_args(argv=None):
     p = argparse.ArgumentParser(
         prog="ikq-rerun", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
+    add_version_flag(p)
     p.add_argument("--run", default=None, help="show only this run (default: every run)")
     p.add_argument("--episode", default=None, help="show only this job id (needs --run)")
     v = p.add_argument_group("rerun (default, without any of these: --spawn)")

@@ -14,6 +14,8 @@ import sys
 import time
 from pathlib import Path
 
+from ikq_sim.provenance import add_version_flag
+
 MODES = ("baseline", "ikinqp-rl")
 
 
@@ -23,6 +25,7 @@ def parse_args(argv=None):
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    add_version_flag(p)
     p.add_argument(
         "--scenario",
         required=True,

@@ -28,7 +28,7 @@ import zenoh
 from ikq_sim import keys
 from ikq_sim.net import add_zenoh_args, instance_id, open_session
 from ikq_sim.proto import correction_pb2, error_pb2, jobs_pb2, trace_pb2
-from ikq_sim.provenance import software
+from ikq_sim.provenance import add_version_flag, software
 from ikq_sim.remote import ServiceError, World, ZenohCorrector, obstacle_message, query
 
 log = logging.getLogger("ikq-worker")
@@ -337,6 +337,7 @@ def parse_args(argv=None):
     p = argparse.ArgumentParser(
         prog="ikq-worker", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
+    add_version_flag(p)
     p.add_argument("--run", default=None, help="serve only this run (default: any run)")
     p.add_argument("--worker-id", default=None, help="unique id (default: <host>-<pid>)")
     p.add_argument("--world", default=None, help="registry world name (default: the worker id)")

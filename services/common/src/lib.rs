@@ -6,6 +6,26 @@
 pub mod durable;
 pub mod scene_auth;
 
+/// The build these binaries come from (`build.rs`).
+pub mod build {
+    /// The git revision built from; empty outside a git checkout.
+    pub const GIT_REVISION: &str = env!("IKQ_GIT_REVISION");
+    /// "true" / "false": tracked files differed from the revision at build time; empty when
+    /// unknown.
+    pub const GIT_DIRTY: &str = env!("IKQ_GIT_DIRTY");
+    /// The zenoh crate's version (Cargo.lock).
+    pub const ZENOH_VERSION: &str = env!("IKQ_ZENOH_VERSION");
+    /// What `--version` prints after the program's name: `0.1.0 (git 1a2b3c4d5e6f, zenoh 1.10.0)`.
+    pub const LONG_VERSION: &str = concat!(
+        env!("CARGO_PKG_VERSION"),
+        " (git ",
+        env!("IKQ_GIT_REVISION_SHORT"),
+        ", zenoh ",
+        env!("IKQ_ZENOH_VERSION"),
+        ")"
+    );
+}
+
 use std::path::Path;
 
 use anyhow::{Context, Result};

@@ -18,7 +18,7 @@ use serde_json::json;
 #[derive(Parser)]
 #[command(
     name = "ikq-corrector",
-    version,
+    version = ikq_common::build::LONG_VERSION,
     about = "iKinQP safety corrector: correct a proposed joint target, or print forward kinematics"
 )]
 struct Cli {

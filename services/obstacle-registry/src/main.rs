@@ -15,7 +15,7 @@ use ikq_obstacle_registry::{Config, Registry};
 /// Queryables: ikq/v1/registry/<world>/update (SceneUpdate -> Scene) and
 /// ikq/v1/registry/<world>/snapshot (-> Scene); publishes ikq/v1/scene/<world>.
 #[derive(Parser)]
-#[command(name = "ikq-registry", version)]
+#[command(name = "ikq-registry", version = ikq_common::build::LONG_VERSION)]
 struct Cli {
     /// Config file (TOML): `state_file = "path"`, `max_worlds`, `max_worlds_per_identity`.
     #[arg(long, value_name = "FILE")]

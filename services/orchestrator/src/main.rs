@@ -11,7 +11,7 @@ use ikq_orchestrator::run::{Common, RerunArgs, run_local, run_serve};
 /// Runs experiments: hands episode jobs to workers as leases, counts each result exactly
 /// once, and writes summary.json, episodes.csv and a Table I-shaped table.md.
 #[derive(Parser)]
-#[command(name = "ikq-orchestrator", version)]
+#[command(name = "ikq-orchestrator", version = ikq_common::build::LONG_VERSION)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

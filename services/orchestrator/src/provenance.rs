@@ -24,17 +24,17 @@ pub struct Build {
 }
 
 impl Build {
-    /// This binary's build facts (`build.rs`).
+    /// This binary's build facts (`ikq_common::build`).
     pub fn this() -> Self {
         Self {
             ikq_version: env!("CARGO_PKG_VERSION").to_owned(),
-            git_revision: env!("IKQ_GIT_REVISION").to_owned(),
-            git_dirty: match env!("IKQ_GIT_DIRTY") {
+            git_revision: ikq_common::build::GIT_REVISION.to_owned(),
+            git_dirty: match ikq_common::build::GIT_DIRTY {
                 "true" => Some(true),
                 "false" => Some(false),
                 _ => None,
             },
-            zenoh_version: env!("IKQ_ZENOH_VERSION").to_owned(),
+            zenoh_version: ikq_common::build::ZENOH_VERSION.to_owned(),
         }
     }
 }

@@ -27,6 +27,7 @@ import numpy as np
 
 from ikq_sim import task_model
 from ikq_sim.env.metrics import geom_distance
+from ikq_sim.provenance import add_version_flag
 from ikq_sim.robot_geometry import MODEL_DIR, MODEL_NAME
 
 ENCLOSE_MARGIN_M = 0.002
@@ -466,6 +467,7 @@ def main(argv=None) -> int:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    add_version_flag(ap)
     ap.add_argument(
         "--out", type=Path, default=DEFAULT_OUT, help=f"output directory (default: {DEFAULT_OUT})"
     )

@@ -27,11 +27,14 @@ from pathlib import Path
 
 import numpy as np
 
+from ikq_sim.provenance import add_version_flag
+
 
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(
         prog="ikq-train", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
+    add_version_flag(p)
     p.add_argument("--scenario", default="train", help="shipped name or path (default: train)")
     p.add_argument("--steps", type=int, default=300_000, help="total environment steps")
     p.add_argument("--seed", type=int, default=0)

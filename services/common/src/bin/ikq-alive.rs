@@ -10,7 +10,7 @@ use ikq_common::ZenohArgs;
 
 /// Exit 0 when a live instance of SERVICE is announced (on ikq/v1/alive/SERVICE/*), else 1.
 #[derive(Parser)]
-#[command(name = "ikq-alive", version)]
+#[command(name = "ikq-alive", version = ikq_common::build::LONG_VERSION)]
 struct Cli {
     /// The service: registry, corrector, orchestrator, worker, rerun.
     service: String,

@@ -1,6 +1,8 @@
-//! Build facts for a run's provenance: the git revision this binary was built from (and
-//! whether the tree had uncommitted changes to tracked files), and the zenoh version in
-//! Cargo.lock. Outside a git checkout (a container build without `.git`) both are empty.
+//! Build facts for `--version` and a run's provenance: the git revision these crates were built
+//! from (and whether tracked files differed from it then), and the zenoh version in
+//! Cargo.lock. Outside a git checkout (a container build without `.git`) the revision is empty.
+//! Rebuilt when HEAD moves (a commit, a checkout), not on every edit: the dirty flag is the
+//! one of the last build after the revision changed.
 
 use std::path::Path;
 use std::process::Command;
@@ -22,9 +24,16 @@ fn main() {
             .unwrap_or_default()
     };
     println!("cargo:rustc-env=IKQ_GIT_REVISION={rev}");
+    let short = if rev.is_empty() {
+        "unknown"
+    } else {
+        &rev[..12.min(rev.len())]
+    };
+    let mark = if dirty == "true" { "+dirty" } else { "" };
+    println!("cargo:rustc-env=IKQ_GIT_REVISION_SHORT={short}{mark}");
     println!("cargo:rustc-env=IKQ_GIT_DIRTY={dirty}");
     if let Some(top) = git(&["rev-parse", "--absolute-git-dir"]) {
-        for f in ["HEAD", "index"] {
+        for f in ["HEAD", "refs/heads", "packed-refs"] {
             let p = Path::new(&top).join(f);
             if p.exists() {
                 println!("cargo:rerun-if-changed={}", p.display());
