@@ -16,4 +16,4 @@ out="runs/$(basename "$experiment" .toml)-$(date -u +%Y%m%d-%H%M%S)"
   --episodes "${EPISODES:-10}" --workers "${WORKERS:-2}" --out "$out" "$@"
 echo
 .venv/bin/ikq-report "$out" | tee "$out/paper-comparison.md"
-.venv/bin/ikq-plot "$out" > /dev/null && echo "eval: plots in $out/closest_distance.png, $out/rates.png"
+.venv/bin/ikq-plot "$out" > /dev/null && echo "eval: figures in $out (closest_distance.png, rates.png)"

@@ -1,9 +1,12 @@
-"""`ikq-plot` turns a run directory into the appendix figures."""
+"""`ikq-plot` turns run directories into paper figures (and a training directory into its
+learning curve)."""
 
 from __future__ import annotations
 
 import csv
 import json
+
+import pytest
 
 from ikq_sim.plots import main
 
@@ -41,6 +44,39 @@ def test_plots_are_written_for_every_cell(tmp_path):
     for name in ("closest_distance.png", "rates.png"):
         data = (tmp_path / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+    # Elsewhere, as vectors too, named after the run.
+    out = tmp_path / "figures"
+    assert main([str(tmp_path), "--out", str(out), "--format", "png,pdf"]) == 0
+    for name in ("closest_distance", "rates"):
+        assert (out / f"{tmp_path.name}-{name}.pdf").read_bytes()[:5] == b"%PDF-"
+        assert (out / f"{tmp_path.name}-{name}.png").is_file()
+
+
+def test_a_sweep_over_n_gets_its_own_figure(tmp_path):
+    cells = [
+        {
+            "scenario": "middle",
+            "mode": "ikinqp-rl",
+            "n_points": n,
+            "success_rate": 0.1 * n,
+            "success_rate_ci95": [0.1 * n - 0.05, 0.1 * n + 0.05],
+            "success_any_step_rate": 0.5,
+            "success_any_step_rate_ci95": [0.4, 0.6],
+            "min_distance_m": 0.02,
+        }
+        for n in (1, 2, 3, 7)
+    ]
+    (tmp_path / "summary.json").write_text(json.dumps({"cells": cells}))
+    (tmp_path / "episodes.csv").write_text("scenario,mode,n_points,episode,min_distance_m\n")
+    assert main([str(tmp_path), "--format", "svg"]) == 0
+    assert b"<svg" in (tmp_path / "n_sweep.svg").read_bytes()[:500]
+    assert not (tmp_path / "rates.svg").exists()
+
+
+def test_an_unknown_format_is_refused_naming_the_flag(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main([str(tmp_path), "--format", "png,jpeg"])
+    assert "--format: jpeg" in capsys.readouterr().err
 
 
 def test_a_directory_without_results_is_a_clean_error(tmp_path, capsys):

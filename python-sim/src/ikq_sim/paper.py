@@ -1,0 +1,27 @@
+"""The paper's numbers, defined once: Table I (with the "original" version's closest distances)
+and Appendix B's n tables on Middle. `scripts/results.py` prints them beside ours and
+`ikq-plot` draws them as markers."""
+
+from __future__ import annotations
+
+# Per condition: baseline collision %, corrected collision %, corrected task success %,
+# corrected closest distance (m).
+TABLE1 = {
+    "middle": {"baseline": 100, "collision": 0, "success": 83, "closest_m": 0.0167},
+    "partial-block": {"baseline": 86, "collision": 0, "success": 100, "closest_m": 0.0173},
+    "far-away": {"baseline": 32, "collision": 0, "success": 100, "closest_m": 0.0184},
+}
+# Seconds per iKinQP call in the paper.
+CALL_S = 0.10
+# Appendix B on Middle, 20 episodes per n: (collision %, success % or None where not given).
+N_SWEEP_20 = {
+    4: (0, 0),
+    5: (0, 70),
+    6: (0, 95),
+    7: (0, 90),
+    8: (0, 95),
+    9: (20, None),
+    11: (15, None),
+}
+# ... and 100 episodes per n: (collision %, success %, closest distance m).
+N_SWEEP_100 = {6: (0, 84, 0.0183), 7: (0, 88, 0.0167), 8: (0, 93, 0.0152)}
