@@ -7,6 +7,7 @@ parameters, so a cell's failures can be looked at one by one.
 
     .venv/bin/python scripts/goal_trace.py --scenario far-away --seed 0 --n 7
     .venv/bin/python scripts/goal_trace.py --scenario far-away --seed 0 --baseline
+    .venv/bin/python scripts/goal_trace.py --scenario beside-link-8 --seed 8000 --n 9 --around-min
 """
 
 from __future__ import annotations
@@ -20,15 +21,27 @@ import numpy as np
 from ikq_sim.corrected import LocalCorrector, find_corrector_binary
 from ikq_sim.env.gym_env import ReachGymEnv
 from ikq_sim.env.scenario import load
+from ikq_sim.env.scene_gen import KINDS, generate
 from ikq_sim.episode import MeasuredEnv, run_episode
 from ikq_sim.policy.numpy_policy import NumpyPolicy
 
 REPO = Path(__file__).resolve().parents[1]
 
 
+def scenario(name: str):
+    """A shipped name, a TOML path, or a scene of the scene sweep as `<kind>-<scene seed>`
+    (`ikq_sim.env.scene_gen`, e.g. `beside-link-8`)."""
+    kind, _, seed = name.rpartition("-")
+    if kind in KINDS and seed.isdigit():
+        return generate(kind, int(seed))
+    return load(name)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--scenario", default="far-away")
+    ap.add_argument(
+        "--scenario", default="far-away", help="shipped name, TOML path, or <kind>-<scene seed>"
+    )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--n", type=int, default=7, help="points executed per correction")
     ap.add_argument("--baseline", action="store_true", help="the policy alone")
@@ -39,7 +52,7 @@ def main(argv=None) -> int:
     )
     args = ap.parse_args(argv)
     params = tomllib.loads(args.experiment.read_text()).get("corrector", {})
-    env = MeasuredEnv(ReachGymEnv(load(args.scenario)))
+    env = MeasuredEnv(ReachGymEnv(scenario(args.scenario)))
     goal = np.asarray(env.task.scenario.goal_m)
     rows = []
 

@@ -176,7 +176,7 @@ def scene_sweep() -> list[str]:
     ns = sorted({int(name.split("n=")[1]) for name in s["cells"]})
     out += [
         "",
-        f"`results/scene-sweep` (made with the previous policy): "
+        f"`results/scene-sweep`: "
         f"`.venv/bin/python scripts/scene_sweep.py`, {s['episodes']} "
         f"corrected episodes on seeded scenes of `ikq_sim.env.scene_gen`, n in {ns}, the robot's "
         f"default corrector configuration (buffer {s['buffer_m']} m, no overrides), in "
@@ -187,6 +187,14 @@ def scene_sweep() -> list[str]:
         f"{s.get('excluded_collisions', 0)} of all excluded episodes collided.",
         "",
     ]
+    for e in s.get("below_buffer_episodes", []):
+        out += [
+            f"**Below the buffer, not excluded:** {e['kind']}-{e['scene_seed']}, seed {e['seed']}, "
+            f"n = {e['n']}: closest {e['min_distance_m']:.4f} m (`{e['min_distance_pair']}`), "
+            f"{e['failsafe']} failsafe replies, {e['held']} holds; no collision. A failure of "
+            "SAFE-13, see docs/safety.md.",
+            "",
+        ]
     return out
 
 

@@ -180,6 +180,24 @@ def summarize(rows: list[dict], buffer_m: float) -> dict:
         ),
         "collisions": sum(bool(r["collided"]) for r in included),
         "below_buffer": sum(r["min_distance_m"] < buffer_m for r in included),
+        # Each one is a failure of the certificate in execution: named, to be looked at.
+        "below_buffer_episodes": [
+            {
+                k: r[k]
+                for k in (
+                    "kind",
+                    "scene_seed",
+                    "seed",
+                    "n",
+                    "min_distance_m",
+                    "min_distance_pair",
+                    "failsafe",
+                    "held",
+                )
+            }
+            for r in included
+            if r["min_distance_m"] < buffer_m
+        ],
         "min_distance_m": min((r["min_distance_m"] for r in included), default=math.nan),
         "uncorrected_steps": sum(r["uncorrected_steps"] for r in rows),
         "cells": cells,
