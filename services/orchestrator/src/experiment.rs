@@ -83,11 +83,13 @@ struct ExperimentFile {
     corrector: toml::Table,
 }
 
-/// A scenario of the experiment: its name (from the file's `name`) and TOML text.
+/// A scenario of the experiment: its name (from the file's `name`), TOML text, and where it
+/// came from (`shipped <name>` or the file's path), for messages.
 #[derive(Debug, Clone)]
 pub struct Scenario {
     pub name: String,
     pub toml: String,
+    pub source: String,
 }
 
 /// A validated experiment.
@@ -289,12 +291,13 @@ impl Experiment {
 
 /// A shipped name, or a path (relative to the experiment file) to a scenario TOML.
 fn resolve_scenario(entry: &str, base: &Path) -> Result<Scenario, String> {
-    let toml_text = match SHIPPED_SCENARIOS.iter().find(|(n, _)| *n == entry) {
-        Some((_, text)) => (*text).to_owned(),
+    let (toml_text, source) = match SHIPPED_SCENARIOS.iter().find(|(n, _)| *n == entry) {
+        Some((_, text)) => ((*text).to_owned(), format!("shipped {entry}")),
         None if entry.ends_with(".toml") || entry.contains('/') => {
             let path = base.join(entry);
-            std::fs::read_to_string(&path)
-                .map_err(|e| format!("scenario {entry:?}: cannot read {}: {e}", path.display()))?
+            let text = std::fs::read_to_string(&path)
+                .map_err(|e| format!("scenario {entry:?}: cannot read {}: {e}", path.display()))?;
+            (text, path.display().to_string())
         }
         None => {
             let names: Vec<&str> = SHIPPED_SCENARIOS.iter().map(|(n, _)| *n).collect();
@@ -314,6 +317,7 @@ fn resolve_scenario(entry: &str, base: &Path) -> Result<Scenario, String> {
     Ok(Scenario {
         name: name.to_owned(),
         toml: toml_text,
+        source,
     })
 }
 

@@ -58,6 +58,8 @@ pub struct Finished {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Failure {
     pub job_id: String,
+    /// The job's scenario (its name).
+    pub scenario: String,
     pub errors: Vec<String>,
 }
 
@@ -576,6 +578,7 @@ impl JobTable {
             self.done += 1;
             self.failures.push(Failure {
                 job_id: job_id.to_owned(),
+                scenario: job.cell.scenario.clone(),
                 errors: job.errors.clone(),
             });
             Ok(Attempt::GivenUp)

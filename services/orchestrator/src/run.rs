@@ -213,6 +213,38 @@ fn provenance(p: &Prepared, table: &JobTable) -> Provenance {
     Provenance::collect(&p.out, &p.experiment_path, p.started_at, table.software())
 }
 
+/// The failed jobs for a person: one line per scenario and first error (the same broken file
+/// fails every job of it the same way), naming the scenario's file.
+pub fn failure_lines(experiment: &Experiment, failures: &[crate::jobs::Failure]) -> Vec<String> {
+    let mut groups: Vec<(&str, &str, Vec<&str>)> = Vec::new();
+    for f in failures {
+        let first = f.errors.first().map_or("", String::as_str);
+        match groups
+            .iter_mut()
+            .find(|(s, e, _)| *s == f.scenario && *e == first)
+        {
+            Some((_, _, jobs)) => jobs.push(&f.job_id),
+            None => groups.push((&f.scenario, first, vec![&f.job_id])),
+        }
+    }
+    groups
+        .into_iter()
+        .map(|(scenario, first, jobs)| {
+            let source = experiment
+                .scenarios
+                .iter()
+                .find(|s| s.name == scenario)
+                .map_or(scenario, |s| s.source.as_str());
+            format!(
+                "{} job(s) of scenario {scenario} ({source}) failed on every attempt (e.g. {}); \
+                 first error: {first}",
+                jobs.len(),
+                jobs[0]
+            )
+        })
+        .collect()
+}
+
 fn finish(p: &Prepared, table: &JobTable, end: End) -> Result<ExitCode> {
     let text = report::write(
         &p.out,
@@ -234,13 +266,8 @@ fn finish(p: &Prepared, table: &JobTable, end: End) -> Result<ExitCode> {
     match end {
         End::Finished if table.failures().is_empty() => Ok(ExitCode::SUCCESS),
         End::Finished => {
-            for f in table.failures() {
-                eprintln!(
-                    "ikq-orchestrator: job {} failed {} times, first: {}",
-                    f.job_id,
-                    f.errors.len(),
-                    f.errors.first().map_or("", String::as_str)
-                );
+            for line in failure_lines(&p.experiment, table.failures()) {
+                eprintln!("ikq-orchestrator: {line}");
             }
             eprintln!(
                 "ikq-orchestrator: {} of {} jobs failed (recorded in summary.json)",
@@ -417,5 +444,56 @@ pub async fn run_local(
             );
             Err(e)
         }
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::jobs::Failure;
+
+    #[test]
+    fn failures_are_told_once_per_scenario_and_error_naming_the_file() {
+        let dir = std::env::temp_dir().join(format!("ikq-run-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("mine.toml"), "name = \"mine\"\n").unwrap();
+        let e = Experiment::parse(
+            "name = \"x\"\nepisodes = 3\nmodes = [\"baseline\"]\nscenarios = [\"middle\", \"mine.toml\"]\n",
+            &dir,
+            &dir.join("x.toml"),
+        )
+        .unwrap();
+        let fail = |job: &str, scenario: &str, error: &str| Failure {
+            job_id: job.into(),
+            scenario: scenario.into(),
+            errors: vec![error.into(); 3],
+        };
+        let lines = failure_lines(
+            &e,
+            &[
+                fail(
+                    "mine--baseline--e0",
+                    "mine",
+                    "ScenarioError: episode: bogus",
+                ),
+                fail(
+                    "mine--baseline--e1",
+                    "mine",
+                    "ScenarioError: episode: bogus",
+                ),
+                fail("middle--baseline--e2", "middle", "worker died"),
+            ],
+        );
+        assert_eq!(lines.len(), 2, "{lines:?}");
+        let mine = dir.join("mine.toml").display().to_string();
+        assert!(
+            lines[0].starts_with(&format!("2 job(s) of scenario mine ({mine})")),
+            "{}",
+            lines[0]
+        );
+        assert!(lines[0].ends_with("first error: ScenarioError: episode: bogus"));
+        assert!(lines[1].contains("(shipped middle)"), "{}", lines[1]);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
