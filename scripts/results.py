@@ -344,36 +344,36 @@ def rate_of(r: dict) -> str:
     return f"{100 * r['rate']:.0f} [{100 * lo:.0f}–{100 * hi:.0f}]"
 
 
+def table1_section(name: str, title: str) -> list[str]:
+    """A Table I run (results/<name>, experiments/<name>.toml): table, run, latency, figures."""
+    s = load(name)
+    return [
+        f"### Table I, {title} (evaluation seeds 0–99)",
+        "",
+        *table1(s),
+        "",
+        run_line(s, f"experiments/{name}.toml"),
+        "",
+        *latency(s),
+        "",
+        f"![collision and success rates]({s['_dir']}/rates.png)",
+        f"![closest distance per episode]({s['_dir']}/closest_distance.png)",
+        "",
+    ]
+
+
 def section() -> str:
     out = [BEGIN, ""]
     out += calibration()
-    paper = load("table1-paper")
-    out += ["### Table I, the paper's configuration (evaluation seeds 0–99)", ""]
-    out += table1(paper)
-    out += ["", run_line(paper, "experiments/table1-paper.toml"), ""]
-    out += latency(paper)
+    out += table1_section("table1-paper", "the paper's configuration")
     out += [
-        "",
-        f"![collision and success rates]({paper['_dir']}/rates.png)",
-        f"![closest distance per episode]({paper['_dir']}/closest_distance.png)",
-        "",
         "Figures: `.venv/bin/ikq-plot RUN --format png,pdf` (vector PDFs beside the PNGs); the "
         "paper's values are the black markers.",
         "",
     ]
     out += causes()
     out += tuning()
-    ours = load("table1")
-    out += ["### Table I, our configuration: n = 2 (evaluation seeds 0–99)", ""]
-    out += table1(ours)
-    out += ["", run_line(ours, "experiments/table1.toml"), ""]
-    out += latency(ours)
-    out += [
-        "",
-        f"![collision and success rates]({ours['_dir']}/rates.png)",
-        f"![closest distance per episode]({ours['_dir']}/closest_distance.png)",
-        "",
-    ]
+    out += table1_section("table1", "our configuration: n = 2")
     sw = load("n-sweep")
     out += ["### The n-sweep (Middle, corrected, evaluation seeds 0–99)", ""]
     out += sweep(sw)
