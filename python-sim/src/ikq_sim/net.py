@@ -11,12 +11,17 @@ import socket
 
 def add_zenoh_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("zenoh")
-    g.add_argument("--mode", choices=("peer", "client"), default="peer", help="session mode")
+    # zenoh's own short flags as aliases: -m, -e, -l, -c
     g.add_argument(
-        "--connect", action="append", default=[], help="endpoint to connect to (repeatable)"
+        "-m", "--mode", choices=("peer", "client"), default="peer", help="session mode"
     )
-    g.add_argument("--listen", action="append", default=[], help="endpoint to listen on")
-    g.add_argument("--zenoh-config", default=None, help="a zenoh JSON5 config file (TLS, ...)")
+    g.add_argument(
+        "-e", "--connect", action="append", default=[], help="endpoint to connect to (repeatable)"
+    )
+    g.add_argument("-l", "--listen", action="append", default=[], help="endpoint to listen on")
+    g.add_argument(
+        "-c", "--zenoh-config", default=None, help="a zenoh JSON5 config file (TLS, ...)"
+    )
     g.add_argument(
         "--multicast-scouting", action="store_true", help="find peers by UDP multicast (off)"
     )

@@ -40,21 +40,68 @@ use zenoh::query::Query;
 /// Across machines, give every process `--mode client --connect tcp/<router>:7447`.
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct ZenohArgs {
-    /// Zenoh session mode.
-    #[arg(long, value_enum, default_value_t = Mode::Peer)]
+    /// Zenoh session mode (`-m`, as zenoh's own tools spell it).
+    #[arg(short = 'm', long, value_enum, default_value_t = Mode::Peer)]
     pub mode: Mode,
-    /// Endpoint to connect to, e.g. `tcp/127.0.0.1:7447` (repeatable).
-    #[arg(long)]
+    /// Endpoint to connect to, e.g. `tcp/127.0.0.1:7447` (repeatable; `-e`).
+    #[arg(short = 'e', long)]
     pub connect: Vec<String>,
-    /// Endpoint to listen on, e.g. `tcp/127.0.0.1:0` (repeatable; default: zenoh's for the mode).
-    #[arg(long)]
+    /// Endpoint to listen on, e.g. `tcp/127.0.0.1:0` (repeatable, `-l`; default: zenoh's for
+    /// the mode).
+    #[arg(short = 'l', long)]
     pub listen: Vec<String>,
-    /// A zenoh JSON5 config file, applied before the flags above (TLS, access control, ...).
-    #[arg(long = "zenoh-config", value_name = "FILE")]
+    /// A zenoh JSON5 config file, applied before the flags above (TLS, access control, ...;
+    /// `-c`, zenoh's short flag for its config; `--config` is this service's own TOML).
+    #[arg(short = 'c', long = "zenoh-config", value_name = "FILE")]
     pub zenoh_config: Option<std::path::PathBuf>,
     /// Find peers by UDP multicast (off by default).
     #[arg(long)]
     pub multicast_scouting: bool,
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod zenoh_args_tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        zenoh: ZenohArgs,
+    }
+
+    #[test]
+    fn zenohs_short_flags_are_aliases_of_the_long_ones() {
+        let short = Cli::try_parse_from([
+            "x",
+            "-m",
+            "client",
+            "-e",
+            "tcp/h:7447",
+            "-l",
+            "tcp/0.0.0.0:0",
+            "-c",
+            "z.json5",
+        ])
+        .unwrap()
+        .zenoh;
+        let long = Cli::try_parse_from([
+            "x",
+            "--mode",
+            "client",
+            "--connect",
+            "tcp/h:7447",
+            "--listen",
+            "tcp/0.0.0.0:0",
+            "--zenoh-config",
+            "z.json5",
+        ])
+        .unwrap()
+        .zenoh;
+        assert_eq!(format!("{short:?}"), format!("{long:?}"));
+        assert_eq!(short.mode, Mode::Client);
+    }
 }
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]
