@@ -12,9 +12,7 @@ import socket
 def add_zenoh_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("zenoh")
     # zenoh's own short flags as aliases: -m, -e, -l, -c
-    g.add_argument(
-        "-m", "--mode", choices=("peer", "client"), default="peer", help="session mode"
-    )
+    g.add_argument("-m", "--mode", choices=("peer", "client"), default="peer", help="session mode")
     g.add_argument(
         "-e", "--connect", action="append", default=[], help="endpoint to connect to (repeatable)"
     )
