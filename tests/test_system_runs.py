@@ -275,3 +275,30 @@ def test_an_experiment_without_a_corrector_section_keeps_the_buffer_on_unseen_sc
     for c in summary["cells"]:
         assert c["collisions"] == 0 and c["uncorrected_steps"] == 0, c
         assert c["min_distance_m"] >= 0.015, c
+
+
+def test_a_broken_scenario_is_named_by_file_and_field_before_anything_starts(tmp_path):
+    import subprocess
+
+    from conftest import BIN_DIR, REPO
+
+    text = (REPO / "scenarios" / "far-away.toml").read_text()
+    bad = tmp_path / "mine.toml"
+    bad.write_text(text.replace("horizon_steps = 200", "horizon_steps = 200\nbogus_key = 1"))
+    exp = write_experiment(
+        tmp_path / "exp.toml", name="bad", episodes=1, modes=["baseline"], scenarios=[str(bad)]
+    )
+    out = tmp_path / "out"
+    t0 = time.monotonic()
+    proc = orchestrator_run(exp, out, workers=1)
+    assert proc.returncode != 0
+    assert f"scenario {bad}: episode: unknown field(s) ['bogus_key']" in proc.stderr, proc.stderr
+    assert time.monotonic() - t0 < 5.0
+    assert not out.exists()  # nothing was started, no run directory made
+    check = [str(BIN_DIR / "ikq-orchestrator"), "check", "--experiment"]
+    proc = subprocess.run([*check, str(exp)], cwd=REPO, capture_output=True, text=True)
+    assert proc.returncode != 0 and "bogus_key" in proc.stderr
+    for shipped in sorted((REPO / "experiments").glob("*.toml")):
+        proc = subprocess.run([*check, str(shipped)], cwd=REPO, capture_output=True, text=True)
+        assert proc.returncode == 0, proc.stderr
+        assert "is valid" in proc.stderr

@@ -13,6 +13,7 @@ an orchestrator.
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import math
 import re
@@ -373,6 +374,12 @@ def parse_args(argv=None):
     )
     p.add_argument("--registry-timeout-s", type=float, default=1.0)
     p.add_argument("--log-level", default="INFO")
+    p.add_argument(
+        "--check-scenarios",
+        action="store_true",
+        help="only check scenarios: read [{source, toml}, ...] as JSON on stdin, name each "
+        "broken one by source and field on stderr, exit 2 if any (ikq-orchestrator check)",
+    )
     add_zenoh_args(p)
     args = p.parse_args(argv)
     if args.identity is not None and not IDENTITY.fullmatch(args.identity):
@@ -396,8 +403,28 @@ def parse_args(argv=None):
     return args
 
 
+def check_scenarios(text: str) -> list[str]:
+    """What is wrong with each scenario of `[{"source": ..., "toml": ...}, ...]`: one message
+    per broken scenario, naming its source and the field (the parser the episodes use)."""
+    from ikq_sim.env.scenario import ScenarioError, parse
+
+    problems = []
+    for entry in json.loads(text):
+        source = entry.get("source", "<unnamed>")
+        try:
+            parse(tomllib.loads(entry["toml"]), source)
+        except (ScenarioError, tomllib.TOMLDecodeError, KeyError, TypeError) as e:
+            problems.append(f"scenario {source}: {e}")
+    return problems
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
+    if args.check_scenarios:
+        problems = check_scenarios(sys.stdin.read())
+        for line in problems:
+            print(line, file=sys.stderr)
+        return 2 if problems else 0
     logging.basicConfig(
         level=args.log_level.upper(),
         format=f"%(asctime)s %(levelname)s {args.worker_id}: %(message)s",

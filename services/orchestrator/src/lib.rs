@@ -4,6 +4,7 @@
 //! summarised like the paper's Table I ([`report`]); [`run`] is one run of an experiment and
 //! [`launch`] the processes a local run starts.
 
+pub mod check;
 pub mod experiment;
 pub mod jobs;
 pub mod journal;

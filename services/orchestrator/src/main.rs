@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use ikq_common::init_logging;
-use ikq_orchestrator::run::{Common, RerunArgs, run_local, run_serve};
+use ikq_orchestrator::run::{Common, RerunArgs, run_check, run_local, run_serve};
 
 /// Runs experiments: hands episode jobs to workers as leases, counts each result exactly
 /// once, and writes summary.json, episodes.csv and a Table I-shaped table.md.
@@ -37,6 +37,17 @@ enum Command {
         #[command(flatten)]
         rerun: RerunArgs,
     },
+    /// Check an experiment without starting anything: the file, and every scenario with the
+    /// workers' own parser (each broken one named by file and field). `run` does the same
+    /// before it starts anything.
+    Check {
+        /// The experiment file (TOML; see experiments/).
+        #[arg(long, value_name = "FILE")]
+        experiment: PathBuf,
+        /// The worker program whose parser checks the scenarios (default: as for `run`).
+        #[arg(long, value_name = "PATH")]
+        worker_cmd: Option<PathBuf>,
+    },
     /// Serve an experiment's jobs only; registry, corrector and workers run elsewhere (e.g.
     /// on other machines through a zenohd router).
     Serve {
@@ -57,6 +68,10 @@ async fn main() -> ExitCode {
             policy,
             rerun,
         } => run_local(common, workers, worker_cmd, policy, rerun).await,
+        Command::Check {
+            experiment,
+            worker_cmd,
+        } => run_check(&experiment, worker_cmd),
         Command::Serve { common } => run_serve(common).await,
     };
     match result {

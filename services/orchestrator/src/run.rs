@@ -311,6 +311,23 @@ pub async fn run_serve(c: Common) -> Result<ExitCode> {
     finish(&p, &p.table, end)
 }
 
+/// `ikq-orchestrator check`: the experiment file and every scenario, nothing started.
+pub fn run_check(experiment: &std::path::Path, worker_cmd: Option<PathBuf>) -> Result<ExitCode> {
+    let started = Instant::now();
+    let e = Experiment::load(experiment)?;
+    let programs = Programs::find(worker_cmd)?;
+    crate::check::check_scenarios(&programs.worker, &e)?;
+    eprintln!(
+        "ikq-orchestrator: {} is valid: {} scenarios, {} cells, {} jobs (checked in {:.2} s)",
+        experiment.display(),
+        e.scenarios.len(),
+        e.cells().len(),
+        e.jobs("check").len(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
 pub async fn run_local(
     c: Common,
     workers: u32,
@@ -323,8 +340,12 @@ pub async fn run_local(
     {
         anyhow::bail!("--policy {}: no such file", policy.display());
     }
-    let mut p = prepare(&c)?;
     let programs = Programs::find(worker_cmd)?;
+    if let Some(path) = &c.experiment {
+        // Before anything starts or any directory is made: a broken scenario is named now.
+        crate::check::check_scenarios(&programs.worker, &Experiment::load(path)?)?;
+    }
+    let mut p = prepare(&c)?;
     let user_flags = c.zenoh.mode != ikq_common::Mode::Peer
         || !c.zenoh.connect.is_empty()
         || !c.zenoh.listen.is_empty()

@@ -1,0 +1,90 @@
+//! An experiment checked before anything starts: the file itself ([`Experiment::load`]) and
+//! every scenario by the workers' own parser (`ikq-worker --check-scenarios`: the scenarios'
+//! sources and TOML texts as JSON on stdin; it names each broken one by file and field). One
+//! parser for scenarios, the Python one that builds the simulation, so the check and the
+//! episodes never disagree.
+
+use std::io::Write as _;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+
+use crate::experiment::Experiment;
+
+/// How long the worker's parser may take before the check gives up.
+const CHECK_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// The JSON the worker's `--check-scenarios` reads.
+pub fn scenarios_json(experiment: &Experiment) -> String {
+    let list: Vec<_> = experiment
+        .scenarios
+        .iter()
+        .map(|s| serde_json::json!({"source": s.source, "toml": s.toml}))
+        .collect();
+    serde_json::Value::Array(list).to_string()
+}
+
+/// Every scenario of `experiment` through `worker --check-scenarios`; the error is the
+/// worker's message (one line per broken scenario, naming its file and field).
+pub fn check_scenarios(worker: &Path, experiment: &Experiment) -> Result<()> {
+    let mut child = Command::new(worker)
+        .arg("--check-scenarios")
+        .stdin(Stdio::piped())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .with_context(|| format!("cannot start {} to check the scenarios", worker.display()))?;
+    if let Some(mut stdin) = child.stdin.take() {
+        stdin.write_all(scenarios_json(experiment).as_bytes())?;
+    }
+    let started = Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait()? {
+            break status;
+        }
+        if started.elapsed() > CHECK_TIMEOUT {
+            let _ = child.kill();
+            bail!(
+                "{} took over {CHECK_TIMEOUT:?} to check the scenarios",
+                worker.display()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let mut err = String::new();
+    if let Some(mut stderr) = child.stderr.take() {
+        std::io::Read::read_to_string(&mut stderr, &mut err)?;
+    }
+    if status.success() {
+        Ok(())
+    } else {
+        bail!("{}", err.trim())
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_workers_input_names_every_scenario_by_its_source() {
+        let e = Experiment::parse(
+            "name = \"x\"\nepisodes = 1\nscenarios = [\"middle\", \"far-away\"]\n",
+            Path::new("."),
+            Path::new("x.toml"),
+        )
+        .unwrap();
+        let v: serde_json::Value = serde_json::from_str(&scenarios_json(&e)).unwrap();
+        let sources: Vec<_> = v
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s["source"].clone())
+            .collect();
+        assert_eq!(sources, ["shipped middle", "shipped far-away"]);
+        assert!(v[0]["toml"].as_str().unwrap().contains("name = \"middle\""));
+    }
+}
