@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from ikq_sim.env.scenario import SHIPPED, ScenarioError, load, parse
+
+REPO_SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
 VALID = {
     "name": "t",
@@ -89,3 +93,19 @@ def test_jitter_reads_back_and_defaults_to_none():
     import tomllib
 
     assert parse(tomllib.loads(dumps(s))) == s
+
+
+def test_the_workers_scenario_check_names_source_and_field_and_refuses_absurd_input():
+    import json
+
+    from ikq_sim.worker import check_scenarios
+
+    good = (REPO_SCENARIOS / "far-away.toml").read_text()
+    bad = good.replace("horizon_steps = 200", "horizon_steps = 200\nbogus_key = 1")
+    assert check_scenarios(json.dumps([{"source": "ok.toml", "toml": good}])) == []
+    (msg,) = check_scenarios(json.dumps([{"source": "mine.toml", "toml": bad}]))
+    assert msg.startswith("scenario mine.toml: episode: unknown field(s) ['bogus_key']")
+    assert "not JSON" in check_scenarios("not json")[0]
+    assert "JSON list" in check_scenarios('{"a": 1}')[0]
+    broken_toml = json.dumps([{"source": "x", "toml": "x = ["}])
+    assert check_scenarios(broken_toml)[0].startswith("scenario x")

@@ -408,8 +408,14 @@ def check_scenarios(text: str) -> list[str]:
     per broken scenario, naming its source and the field (the parser the episodes use)."""
     from ikq_sim.env.scenario import ScenarioError, parse
 
+    try:
+        entries = json.loads(text)
+    except json.JSONDecodeError as e:
+        return [f"--check-scenarios: stdin is not JSON: {e}"]
+    if not isinstance(entries, list) or not all(isinstance(x, dict) for x in entries):
+        return ["--check-scenarios: stdin must be a JSON list of {source, toml} objects"]
     problems = []
-    for entry in json.loads(text):
+    for entry in entries:
         source = entry.get("source", "<unnamed>")
         try:
             parse(tomllib.loads(entry["toml"]), source)

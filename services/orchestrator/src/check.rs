@@ -39,6 +39,14 @@ pub fn check_scenarios(worker: &Path, experiment: &Experiment) -> Result<()> {
     if let Some(mut stdin) = child.stdin.take() {
         stdin.write_all(scenarios_json(experiment).as_bytes())?;
     }
+    // Read stderr while waiting, so a chatty parser cannot fill the pipe and stall.
+    let reader = child.stderr.take().map(|mut stderr| {
+        std::thread::spawn(move || {
+            let mut err = String::new();
+            let _ = std::io::Read::read_to_string(&mut stderr, &mut err);
+            err
+        })
+    });
     let started = Instant::now();
     let status = loop {
         if let Some(status) = child.try_wait()? {
@@ -53,14 +61,14 @@ pub fn check_scenarios(worker: &Path, experiment: &Experiment) -> Result<()> {
         }
         std::thread::sleep(Duration::from_millis(10));
     };
-    let mut err = String::new();
-    if let Some(mut stderr) = child.stderr.take() {
-        std::io::Read::read_to_string(&mut stderr, &mut err)?;
-    }
-    if status.success() {
-        Ok(())
-    } else {
-        bail!("{}", err.trim())
+    let err = reader.and_then(|r| r.join().ok()).unwrap_or_default();
+    match (status.success(), err.trim()) {
+        (true, _) => Ok(()),
+        (false, "") => bail!(
+            "{} --check-scenarios failed ({status}) without saying why",
+            worker.display()
+        ),
+        (false, message) => bail!("{message}"),
     }
 }
 

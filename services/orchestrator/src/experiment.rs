@@ -29,10 +29,11 @@ pub const SHIPPED_SCENARIOS: &[(&str, &str)] = &[
 
 #[derive(Debug, thiserror::Error)]
 pub enum ExperimentError {
-    #[error("cannot read {path}: {source}")]
+    // The OS error is in the message, not a `source`: `{:#}` would print it twice.
+    #[error("cannot read {path}: {error}")]
     Read {
         path: PathBuf,
-        source: std::io::Error,
+        error: std::io::Error,
     },
     #[error("invalid experiment {path}: {message}")]
     Invalid { path: PathBuf, message: String },
@@ -129,9 +130,9 @@ pub struct CellKey {
 impl Experiment {
     /// Read and validate an experiment file; scenario paths are relative to its directory.
     pub fn load(path: &Path) -> Result<Self, ExperimentError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ExperimentError::Read {
+        let text = std::fs::read_to_string(path).map_err(|error| ExperimentError::Read {
             path: path.to_owned(),
-            source,
+            error,
         })?;
         Self::parse(&text, path.parent().unwrap_or(Path::new(".")), path)
     }
