@@ -87,11 +87,11 @@ pub struct Correction {
     pub closest_pair: String,
     /// Steps whose solution differs from plain tracking (a limit was active or a step shrank).
     pub corrected_steps: u32,
-    /// Steps solved by clarabel (the others needed no solver).
+    /// Steps that needed a QP solver (the others: the clamped optimum satisfied every row).
     pub solver_steps: u32,
     /// Halvings of a step after its exact check failed.
     pub shrinks: u32,
-    /// Steps where clarabel failed and the step held still.
+    /// Steps where both solvers failed and the step held still.
     pub held_steps: u32,
     /// The tube around the points ([`crate::kinematics::drift_bound_m_per_rad`]): a measured
     /// configuration q with Σ_j drift_m_per_rad[j] |q_j − point.q_rad[j]| = D has a clearance of
@@ -355,7 +355,7 @@ impl Corrector {
             };
             match solution.method {
                 Method::Clamped => {}
-                Method::Clarabel => out.solver_steps += 1,
+                Method::ActiveSet | Method::Clarabel => out.solver_steps += 1,
                 Method::Hold => out.held_steps += 1,
             }
             let free = -objective.c.component_div(&objective.h_diag);

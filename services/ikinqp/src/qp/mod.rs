@@ -4,6 +4,7 @@
 //! Decision variable: u, the joint velocity held over one step Δt (q_{k+1} = q_k + u Δt).
 //! Problem: minimise ½ uᵀHu + cᵀu subject to lower ≤ u ≤ upper and G u ≤ h.
 
+pub mod active_set;
 pub mod limits;
 pub mod objective;
 pub mod solve;

@@ -2,8 +2,9 @@
 //!
 //! The objective is diagonal, so under the box bounds alone the optimum is the unconstrained
 //! optimum clamped to the box. When that point also satisfies every collision row it is the
-//! optimum of the whole convex QP, and the interior-point solver (clarabel) is skipped. Otherwise
-//! clarabel solves the full problem. If clarabel fails, the bounded u nearest 0 is returned (u = 0,
+//! optimum of the whole convex QP, and no solver runs. Otherwise the dual active-set solver
+//! ([`super::active_set`]) solves it; where that cannot certify an optimum, clarabel (the
+//! reference interior-point solver) does. If both fail, the bounded u nearest 0 is returned (u = 0,
 //! always feasible, unless momentum puts it out of the controller's reach: then hardest braking).
 
 use clarabel::algebra::CscMatrix;
@@ -12,6 +13,7 @@ use clarabel::solver::{
 };
 
 use super::Problem;
+use super::active_set::solve_active_set;
 use crate::{DOF, JointVector};
 
 /// How far a solution may violate a row or bound and still count as feasible.
@@ -21,9 +23,11 @@ pub const FEASIBILITY_TOL: f64 = 1e-9;
 pub enum Method {
     /// The clamped unconstrained optimum satisfied every constraint.
     Clamped,
-    /// Solved by clarabel.
+    /// Solved by the active-set solver.
+    ActiveSet,
+    /// Solved by clarabel (the active set could not certify an optimum).
     Clarabel,
-    /// clarabel failed; holding (u = 0, or the hardest braking the controller allows).
+    /// Both solvers failed; holding (u = 0, or the hardest braking the controller allows).
     Hold,
 }
 
@@ -54,6 +58,12 @@ fn solve_well_formed(problem: &Problem) -> Solution {
             method: Method::Clamped,
         };
     }
+    if let Some(u) = solve_active_set(problem) {
+        return Solution {
+            u,
+            method: Method::ActiveSet,
+        };
+    }
     match solve_clarabel(problem) {
         Some(u) => Solution {
             u,
@@ -66,7 +76,8 @@ fn solve_well_formed(problem: &Problem) -> Solution {
     }
 }
 
-fn solve_clarabel(problem: &Problem) -> Option<JointVector> {
+/// The reference solver: clarabel's interior point method on the whole problem.
+pub fn solve_clarabel(problem: &Problem) -> Option<JointVector> {
     let o = &problem.objective;
     let p = CscMatrix::new(
         DOF,
@@ -149,16 +160,20 @@ mod tests {
     }
 
     #[test]
-    fn an_active_row_is_solved_by_clarabel_to_the_projection() {
+    fn an_active_row_is_solved_to_the_projection() {
         // minimise |u - 1|² subject to u_0 + u_1 <= 0.2 (and the box): u_0 = u_1 = 0.1
         let mut g = RowSVector::<f64, DOF>::zeros();
         g[0] = 1.0;
         g[1] = 1.0;
-        let s = solve(&problem(vec![Row { g, h: 0.2 }])).expect("well formed");
-        assert_eq!(s.method, Method::Clarabel);
-        assert_relative_eq!(s.u[0], 0.1, epsilon = 1e-6);
-        assert_relative_eq!(s.u[1], 0.1, epsilon = 1e-6);
-        assert_relative_eq!(s.u[2], 0.8, epsilon = 1e-6);
+        let p = problem(vec![Row { g, h: 0.2 }]);
+        let s = solve(&p).expect("well formed");
+        assert_eq!(s.method, Method::ActiveSet);
+        let reference = solve_clarabel(&p).expect("clarabel solves it");
+        for u in [s.u, reference] {
+            assert_relative_eq!(u[0], 0.1, epsilon = 1e-6);
+            assert_relative_eq!(u[1], 0.1, epsilon = 1e-6);
+            assert_relative_eq!(u[2], 0.8, epsilon = 1e-6);
+        }
     }
 
     #[test]

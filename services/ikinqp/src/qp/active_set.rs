@@ -1,0 +1,262 @@
+//! A dual active-set solver (Goldfarb and Idnani, 1983) for the shape of this QP: diagonal H,
+//! a box and a few rows, seven variables.
+//!
+//! With s = √h and v = s ∘ u the objective is ½|v − v₀|² (v₀ = −c / s), so a step's QP is the
+//! projection of v₀ onto a polyhedron. The method starts at v₀ (the unconstrained optimum, dual
+//! feasible), adds the most violated constraint, moves along its normal projected onto the
+//! null space of the active normals, and drops an active constraint whose multiplier would turn
+//! negative. Every iterate stays dual feasible, so the first primal-feasible one is the optimum.
+//! At most seven constraints are active; their span is recomputed each iteration (Gram–Schmidt on
+//! at most 7 × 7), which is cheaper here than updating factors. No allocation.
+//!
+//! It answers `None` when it cannot certify an optimum (infeasible, degenerate beyond its
+//! tolerances, or the iteration cap): the caller then asks clarabel, the reference solver.
+
+use super::{Problem, Row};
+use crate::{DOF, JointVector};
+
+/// Largest violation (in the row's own units) an answer may keep.
+const VIOLATION_TOL: f64 = 1e-11;
+/// A constraint whose normal keeps less than this share of its length outside the active span
+/// counts as linearly dependent on the active set.
+const DEPENDENCE_TOL: f64 = 1e-9;
+/// Iterations before giving up (each adds or drops one constraint).
+const MAX_ITERATIONS: usize = 200;
+
+/// Constraint `index` of the problem, scaled into v-space: rows first, then the upper bounds,
+/// then the lower bounds.
+fn constraint(problem: &Problem, inv_s: &JointVector, index: usize) -> (JointVector, f64) {
+    let rows = problem.rows.len();
+    if index < rows {
+        let Row { g, h } = &problem.rows[index];
+        (g.transpose().component_mul(inv_s), *h)
+    } else {
+        let j = (index - rows) % DOF;
+        let mut a = JointVector::zeros();
+        if index - rows < DOF {
+            a[j] = inv_s[j];
+            (a, problem.bounds.upper[j])
+        } else {
+            a[j] = -inv_s[j];
+            (a, -problem.bounds.lower[j])
+        }
+    }
+}
+
+/// The active set: constraint indices, their normals and multipliers.
+struct Active {
+    len: usize,
+    index: [usize; DOF],
+    normal: [JointVector; DOF],
+    lambda: [f64; DOF],
+}
+
+impl Active {
+    fn remove(&mut self, k: usize) {
+        for i in k..self.len - 1 {
+            self.index[i] = self.index[i + 1];
+            self.normal[i] = self.normal[i + 1];
+            self.lambda[i] = self.lambda[i + 1];
+        }
+        self.len -= 1;
+    }
+
+    /// For a normal a: z, its part outside the span of the active normals, and r, the
+    /// coefficients of its part inside (a = z + Σ rᵢ nᵢ). Modified Gram–Schmidt: Q R = N.
+    fn split(&self, a: &JointVector) -> (JointVector, [f64; DOF]) {
+        let mut q = [JointVector::zeros(); DOF];
+        let mut r = [[0.0; DOF]; DOF];
+        for i in 0..self.len {
+            let mut w = self.normal[i];
+            for (k, qk) in q.iter().enumerate().take(i) {
+                r[k][i] = qk.dot(&w);
+                w -= qk * r[k][i];
+            }
+            r[i][i] = w.norm();
+            q[i] = w / r[i][i];
+        }
+        let mut z = *a;
+        let mut y = [0.0; DOF];
+        for i in 0..self.len {
+            y[i] = q[i].dot(&z);
+            z -= q[i] * y[i];
+        }
+        // back substitution R x = y
+        let mut x = [0.0; DOF];
+        for i in (0..self.len).rev() {
+            let tail: f64 = (i + 1..self.len).map(|k| r[i][k] * x[k]).sum();
+            x[i] = (y[i] - tail) / r[i][i];
+        }
+        (z, x)
+    }
+}
+
+/// The optimum of a well-formed problem, or `None` (see the module docs).
+pub fn solve_active_set(problem: &Problem) -> Option<JointVector> {
+    let o = &problem.objective;
+    if o.h_diag.iter().any(|&h| h <= 0.0) {
+        return None;
+    }
+    let s = o.h_diag.map(f64::sqrt);
+    let inv_s = s.map(|v| 1.0 / v);
+    let mut v = -o.c.component_mul(&inv_s);
+    let total = problem.rows.len() + 2 * DOF;
+    let mut active = Active {
+        len: 0,
+        index: [0; DOF],
+        normal: [JointVector::zeros(); DOF],
+        lambda: [0.0; DOF],
+    };
+    let mut iterations = 0;
+    loop {
+        // the most violated constraint, relative to its normal's length
+        let mut worst: Option<(usize, f64)> = None;
+        for i in (0..total).filter(|i| !active.index[..active.len].contains(i)) {
+            let (a, b) = constraint(problem, &inv_s, i);
+            let violation = a.dot(&v) - b;
+            if violation > VIOLATION_TOL {
+                let scaled = violation / a.norm();
+                if worst.is_none_or(|(_, w)| scaled > w) {
+                    worst = Some((i, scaled));
+                }
+            }
+        }
+        let Some((p, _)) = worst else {
+            let u = v.component_mul(&inv_s);
+            return u.iter().all(|x| x.is_finite()).then_some(u);
+        };
+        let (a, b) = constraint(problem, &inv_s, p);
+        let mut lambda_p = 0.0;
+        // add p, dropping active constraints as their multipliers reach zero
+        loop {
+            iterations += 1;
+            if iterations > MAX_ITERATIONS {
+                return None;
+            }
+            let (z, r) = active.split(&a);
+            let independent = z.norm() > DEPENDENCE_TOL * a.norm();
+            let violation = a.dot(&v) - b;
+            let full = if independent {
+                violation / z.norm_squared()
+            } else {
+                f64::INFINITY
+            };
+            let (partial, drop) = (0..active.len)
+                .filter(|&i| r[i] > 0.0)
+                .map(|i| (active.lambda[i] / r[i], i))
+                .fold((f64::INFINITY, None), |best, (t, i)| {
+                    if t < best.0 { (t, Some(i)) } else { best }
+                });
+            let t = full.min(partial);
+            if !t.is_finite() {
+                return None; // infeasible: no step reduces the violation
+            }
+            if independent {
+                v -= z * t;
+            }
+            for i in 0..active.len {
+                active.lambda[i] -= t * r[i];
+            }
+            lambda_p += t;
+            if full <= partial {
+                let k = active.len;
+                if k == DOF {
+                    return None;
+                }
+                active.index[k] = p;
+                active.normal[k] = a;
+                active.lambda[k] = lambda_p;
+                active.len += 1;
+                break;
+            }
+            active.remove(drop?);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::qp::solve::solve_clarabel;
+    use crate::qp::{Bounds, Objective};
+    use nalgebra::RowSVector;
+    use proptest::prelude::*;
+
+    fn objective_value(p: &Problem, u: &JointVector) -> f64 {
+        0.5 * u.dot(&p.objective.h_diag.component_mul(u)) + p.objective.c.dot(u)
+    }
+
+    fn vector() -> impl Strategy<Value = [f64; DOF]> {
+        prop::array::uniform7(-1.0..1.0f64)
+    }
+
+    /// Problems of this QP's shape: positive diagonal, a box around a random point, rows
+    /// through random normals that may or may not cut the unconstrained optimum away.
+    fn problems() -> impl Strategy<Value = Problem> {
+        (
+            prop::array::uniform7(0.01..10.0f64),
+            vector(),
+            vector(),
+            prop::array::uniform7(0.05..2.0f64),
+            prop::collection::vec((vector(), -0.5..0.5f64), 0..12),
+        )
+            .prop_map(|(h, c, mid, half, rows)| Problem {
+                objective: Objective {
+                    h_diag: JointVector::from(h),
+                    c: JointVector::from(c) * 3.0,
+                },
+                bounds: Bounds {
+                    lower: JointVector::from(mid) - JointVector::from(half),
+                    upper: JointVector::from(mid) + JointVector::from(half),
+                },
+                rows: rows
+                    .into_iter()
+                    .map(|(g, h)| Row {
+                        g: RowSVector::from(g),
+                        h,
+                    })
+                    .collect(),
+            })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(2000))]
+
+        /// Where clarabel solves the problem, the active set finds the same optimum (the QP is
+        /// strictly convex: the optimum is unique), feasible, with an objective no worse.
+        #[test]
+        fn agrees_with_clarabel(p in problems()) {
+            let reference = solve_clarabel(&p);
+            let ours = solve_active_set(&p);
+            if let Some(u) = ours {
+                prop_assert!(p.is_feasible(&u, 1e-9), "infeasible answer {u}");
+            }
+            if let (Some(r), Some(u)) = (reference, ours) {
+                prop_assert!(objective_value(&p, &u) <= objective_value(&p, &r) + 1e-7);
+                prop_assert!((u - r).amax() < 1e-4, "ours {u} clarabel {r}");
+            }
+            if reference.is_some() && p.is_feasible(&reference.unwrap(), 1e-9) {
+                prop_assert!(ours.is_some(), "clarabel found a feasible optimum, we did not");
+            }
+        }
+    }
+
+    #[test]
+    fn infeasible_rows_get_no_answer() {
+        let mut g = RowSVector::<f64, DOF>::zeros();
+        g[0] = 1.0;
+        let p = Problem {
+            objective: Objective {
+                h_diag: JointVector::from_element(1.0),
+                c: JointVector::zeros(),
+            },
+            bounds: Bounds {
+                lower: JointVector::from_element(-1.0),
+                upper: JointVector::from_element(1.0),
+            },
+            // u_0 <= -0.5 and -u_0 <= -0.5 cannot both hold
+            rows: vec![Row { g, h: -0.5 }, Row { g: -g, h: -0.5 }],
+        };
+        assert_eq!(solve_active_set(&p), None);
+    }
+}
