@@ -154,8 +154,8 @@ pub fn solve_active_set(problem: &Problem) -> Option<JointVector> {
             if independent {
                 v -= z * t;
             }
-            for i in 0..active.len {
-                active.lambda[i] -= t * r[i];
+            for (lambda, ri) in active.lambda[..active.len].iter_mut().zip(r) {
+                *lambda -= t * ri;
             }
             lambda_p += t;
             if full <= partial {
@@ -235,7 +235,7 @@ mod tests {
                 prop_assert!(objective_value(&p, &u) <= objective_value(&p, &r) + 1e-7);
                 prop_assert!((u - r).amax() < 1e-4, "ours {u} clarabel {r}");
             }
-            if reference.is_some() && p.is_feasible(&reference.unwrap(), 1e-9) {
+            if reference.is_some_and(|r| p.is_feasible(&r, 1e-9)) {
                 prop_assert!(ours.is_some(), "clarabel found a feasible optimum, we did not");
             }
         }
