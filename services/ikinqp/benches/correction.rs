@@ -89,8 +89,8 @@ pub fn contact_rich_scenes(c: &Corrector) -> Vec<Request> {
     let frames = forward(c.model(), &q0);
     let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
     let mut out = Vec::new();
-    for link in 2..8 {
-        let origin = frames[link].translation.vector;
+    for (link, frame) in frames.iter().enumerate().take(8).skip(2) {
+        let origin = frame.translation.vector;
         for k in 0..10 {
             let z = 1.0 - 2.0 * (k as f64 + 0.5) / 10.0;
             let r = (1.0 - z * z).sqrt();
