@@ -198,8 +198,8 @@ define_params! {
     linearization_margin_m: f64 = 0.003, "double", "m", closed(0.0, 0.1);
     /// Share of the gap above buffer + margin that one step may close (1 = the plain linearised constraint; smaller = a velocity damper that slows the arm near obstacles).
     collision_gain: f64 = 0.15, "double", "", open(0.0, 1.0);
-    /// In failsafe, pairs inside the buffer must move apart by this much per step.
-    failsafe_retreat_m: f64 = 0.0005, "double", "m", closed(0.0, 0.05);
+    /// In failsafe, pairs inside the buffer must move apart by this much per step (more than the arm's per-step tracking error, so executed steps still gain clearance; docs/safety.md).
+    failsafe_retreat_m: f64 = 0.002, "double", "m", closed(0.0, 0.05);
     /// Joint position limits are tightened by this margin ε.
     joint_limit_margin_rad: f64 = 0.01, "double", "rad", closed(0.0, 0.5);
     /// Weight of the position tracking term |q_k + uΔt − q_ref|².
