@@ -3,7 +3,7 @@
 # (tests/fixtures/compose/small.toml, EPISODES per cell, default 6) through the compose stack
 # with 1, 2 and 3 workers. Each run's results are copied to results/compose-scale-<k>/
 # (summary.json with the orchestrator's wall time), which scripts/results.py turns into the
-# README's scaling table.
+# scaling table in docs/results.md.
 #   bash deploy/scale_bench.sh            (needs the images: bash deploy/images/build.sh)
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -19,7 +19,7 @@ fi
 echo "test: ruff"
 .venv/bin/ruff check python-sim tests deploy scripts
 .venv/bin/ruff format --check python-sim tests deploy scripts
-echo "test: the README's results are what results/ says"
+echo "test: the README's and docs/results.md's results are what results/ says"
 .venv/bin/python scripts/results.py --check
 echo "test: the shipped conditions stand where results/calibration put them"
 .venv/bin/python scripts/calibrate.py --check

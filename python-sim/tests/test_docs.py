@@ -1,5 +1,6 @@
-"""What a user reads matches the code: the README shows the real experiment file, not a
-reduced copy that can drift, and every Python tool answers `--version`."""
+"""What a user reads matches the code: the docs show the real experiment file, not a reduced
+copy that can drift, every relative link in the README and docs/ leads to a file, and every
+Python tool answers `--version`."""
 
 from __future__ import annotations
 
@@ -10,11 +11,26 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 
 
-def test_the_readme_shows_the_shipped_table1_experiment():
-    readme = (REPO / "README.md").read_text()
-    start = readme.index("```toml\n", readme.index("**Experiment files**")) + len("```toml\n")
-    block = readme[start : readme.index("```\n", start)]
+def test_the_docs_show_the_shipped_table1_experiment():
+    doc = (REPO / "docs" / "system.md").read_text()
+    start = doc.index("```toml\n", doc.index("**Experiment files**")) + len("```toml\n")
+    block = doc[start : doc.index("```\n", start)]
     assert block == (REPO / "experiments" / "table1.toml").read_text()
+
+
+def test_every_relative_link_in_the_readme_and_docs_leads_to_a_file():
+    import re
+
+    pages = [REPO / "README.md", REPO / "ARCHITECTURE.md", *sorted((REPO / "docs").glob("*.md"))]
+    checked = 0
+    for page in pages:
+        for target in re.findall(r"\]\(([^)\s]+)\)", page.read_text()):
+            if re.match(r"[a-z]+:", target) or target.startswith("#"):
+                continue  # a URL or an anchor
+            path = (page.parent / target.split("#")[0]).resolve()
+            assert path.exists(), f"{page.relative_to(REPO)} links to {target}, which is missing"
+            checked += 1
+    assert checked >= 20, checked
 
 
 def test_every_test_docs_safety_names_exists():

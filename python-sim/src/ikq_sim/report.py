@@ -1,7 +1,7 @@
 """`ikq-report`: a Markdown results table from run directories, beside the paper's numbers.
 
 Reads every `summary.json` below the given directories (`{"cells": [...]}`, as
-`ikq-orchestrator run` and `ikq-rollout`, its front, write them), so the README's results are
+`ikq-orchestrator run` and `ikq-rollout`, its front, write them), so the published results are
 regenerated from runs, never copied by hand.
 """
 

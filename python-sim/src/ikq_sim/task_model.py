@@ -56,7 +56,7 @@ def peg_tip_local_m() -> np.ndarray:
 
 # Joint-position controller (paper, Appendix A: Kp = 50, "Kd = 0.25"), read as robosuite's
 # damping ratio: kd = 2 sqrt(kp) 0.25 = 3.5 (robosuite also takes an absolute kd, but kd = 0.25
-# would be a ratio of 0.018, an arm that barely damps at all; the README says more).
+# would be a ratio of 0.018, an arm that barely damps at all; docs/simulation.md says more).
 CONTROL_FREQ_HZ = 20
 CONTROL_DT_S = 1.0 / CONTROL_FREQ_HZ
 KP = 50.0

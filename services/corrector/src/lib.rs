@@ -1,7 +1,7 @@
 //! The corrector's JSON boundary: requests in, replies out, every field validated.
 //!
 //! Request: `{"scene": {"obstacles": [...]}, "q0_rad": [7], "qd0_rad_s": [7], "q1_rad": [7],
-//! "q_last_safe_rad": [7] (optional), "params": {...} (optional)}`. See the README for the
+//! "q_last_safe_rad": [7] (optional), "params": {...} (optional)}`. See docs/corrector.md for the
 //! reply schema and a worked example.
 
 pub mod cache;

@@ -48,7 +48,7 @@ enum Command {
     Serve {
         /// Config file (TOML): `registry_timeout_s`, `metrics_interval_s`, `solve_threads`,
         /// `queue_capacity`, `max_in_flight`, `deadline_s`, `max_work_units`, `watchdog_s`,
-        /// `cache_max_worlds`, `cache_idle_s` (see the README's corrector section).
+        /// `cache_max_worlds`, `cache_idle_s` (see docs/limits.md).
         #[arg(long, value_name = "FILE")]
         config: Option<PathBuf>,
         /// How long to wait for the registry on a scene-cache miss (overrides the config).

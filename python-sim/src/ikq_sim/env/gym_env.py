@@ -15,7 +15,7 @@ OBS_DIM = 27
 
 def observation(env: ReachPegEnv) -> np.ndarray:
     """Joint positions (7) and velocities (7), eef (3), peg tip (3), goal (3), goal - tip (3),
-    peg grasped (1). Cameras are out of reach of a 2-core CPU; see the README."""
+    peg grasped (1). Cameras are out of reach of a 2-core CPU; see docs/simulation.md."""
     tip = env.peg_tip_m()
     goal = np.asarray(env.scenario.goal_m)
     return np.concatenate(
