@@ -42,9 +42,11 @@ def test_a_recorded_run_holds_every_step_the_scene_and_each_outcome(tmp_path):
         e = f"/episodes/{ep['job_id']}"
         steps = int(ep["steps"])
         assert steps > 30
-        for series in ("distance/measured_m", "distance/buffer_m", "corrector/status"):
+        for series in ("distance/measured_m", "distance/buffer_m", "status/code"):
             assert rows[f"{e}/{series}"] == steps, (e, series)
         assert rows[f"{e}/world/arm"] == steps
+        assert rows[f"{e}/world/robot/forearm"] == steps
+        assert rows[f"{e}/world/robot/forearm#static"] == 1
         assert rows[f"{e}/world/executed"] == steps
         assert got["timelines"][f"{e}/world/arm"] == ["log_time", "sim_time", "step"]
         assert rows[f"{e}/world/fixed#static"] == 1 and rows[f"{e}/world/target#static"] == 1

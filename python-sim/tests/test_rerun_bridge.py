@@ -10,8 +10,8 @@ import numpy as np
 
 from ikq_sim import task_model
 from ikq_sim.proto import correction_pb2, jobs_pb2, scene_pb2, trace_pb2
-from ikq_sim.rerun_bridge import Bridge, Viewers, rrd_contents, rrd_path
-from ikq_sim.robot_geometry import RobotGeometry, fixed_environment
+from ikq_sim.rerun_bridge import Bridge, Viewers, mesh_archetypes, rrd_contents, rrd_path
+from ikq_sim.robot_geometry import RobotGeometry, fixed_environment, load_visual_meshes
 
 RUN, JOB = "unit-run", "middle--ikinqp-rl--n7--e0"
 
@@ -63,7 +63,8 @@ def sample(step: int, hold: bool) -> bytes:
 
 def test_an_episode_becomes_series_shapes_and_an_outcome(tmp_path):
     v = viewers(tmp_path / "run.rrd")
-    bridge = Bridge(RobotGeometry.load(), v.recording, fixed_environment())
+    meshes = mesh_archetypes(load_visual_meshes())
+    bridge = Bridge(RobotGeometry.load(), v.recording, fixed_environment(), meshes=meshes)
     bridge.handle("event", start_event())
     for step in range(1, 13):
         bridge.handle("trace", sample(step, hold=step == 8))
@@ -80,10 +81,16 @@ def test_an_episode_becomes_series_shapes_and_an_outcome(tmp_path):
     rows, texts = got["rows"], got["texts"]
     assert got["recordings"] == [RUN]
     e = f"/episodes/{JOB}"
-    for series in ("distance/measured_m", "distance/buffer_m", "corrector/status", "world/arm"):
+    for series in ("distance/measured_m", "distance/buffer_m", "status/code", "world/arm"):
         assert rows[f"{e}/{series}"] == 12, series
+    assert rows[f"{e}/corrector/latency_ms"] == 12
     assert rows[f"{e}/distance/certificate_m"] == 11  # not at the held step
-    assert rows[f"{e}/corrector/events"] == 1  # the hold
+    assert rows[f"{e}/status/events"] == 1  # the hold
+    # the robot's meshes: each link's mesh once, its pose at every step
+    assert len(meshes) == 9
+    for link in meshes:
+        assert rows[f"{e}/world/robot/{link}#static"] == 1, link
+        assert rows[f"{e}/world/robot/{link}"] == 12, link
     assert rows[f"{e}/world/obstacles"] == 1  # once, when it appears at step 5
     assert rows[f"{e}/world/fixed#static"] == 1 and rows[f"{e}/world/target#static"] == 1
     (outcome,) = texts[f"{e}/outcome"]

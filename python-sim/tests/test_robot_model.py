@@ -215,3 +215,40 @@ def test_committed_model_is_not_stale(tmp_path):
         a = np.array([float(x) for x in NUMBER.findall(fresh)])
         b = np.array([float(x) for x in NUMBER.findall(committed)])
         assert a.shape == b.shape and np.allclose(a, b, rtol=1e-12, atol=1e-12), stale
+
+
+def test_visual_meshes_lie_on_mujoco_s_visual_geometry(env):
+    """The drawing meshes (`kinova3_peg.visual.npz`), put where the Python FK says each link is,
+    match MuJoCo's own visual meshes at random configurations: every drawn vertex is within a
+    clustering cell's diagonal of a MuJoCo vertex and every MuJoCo vertex within one of a drawn
+    vertex (a mesh in the wrong link's frame would be off by centimetres)."""
+    from scipy.spatial import cKDTree
+
+    from ikq_sim.export.visual_meshes import CELL_M, link_of_geoms
+    from ikq_sim.robot_geometry import load_visual_meshes
+
+    m, d = env.mj_model, env.mj_data
+    geo = RobotGeometry.load(URDF)
+    meshes = load_visual_meshes()
+    arm = [task_model.ROBOT_PREFIX + b for b in task_model.ARM_BODIES]
+    owner = link_of_geoms(m, arm, exporter.LINKS)
+    assert set(meshes) == set(owner.values()) and len(meshes) == 9
+    d.qpos[env.gripper_qpos_idx] = env.closed_gripper_qpos
+    worst = 0.0
+    for q in random_q(np.random.default_rng(5), 5):
+        d.qpos[env.arm_qpos_idx] = q
+        mujoco.mj_kinematics(m, d)
+        poses = geo.link_poses(q)
+        for link, mesh in meshes.items():
+            p, r = poses[link]
+            drawn = p + mesh["vertices_m"].astype(float) @ r.T
+            assert mesh["triangles"].max() < len(drawn) and len(mesh["colors"]) == len(drawn)
+            truth = []
+            for g in (g for g, ln in owner.items() if ln == link):
+                mid = m.geom_dataid[g]
+                v = m.mesh_vert[m.mesh_vertadr[mid] : m.mesh_vertadr[mid] + m.mesh_vertnum[mid]]
+                truth.append(d.geom_xpos[g] + v @ d.geom_xmat[g].reshape(3, 3).T)
+            truth = np.concatenate(truth)
+            worst = max(worst, cKDTree(truth).query(drawn)[0].max())
+            worst = max(worst, cKDTree(drawn).query(truth)[0].max())
+    assert worst <= CELL_M * 3**0.5 + 1e-6, worst

@@ -8,10 +8,12 @@ id is the run name); every episode under its own entity path:
     episodes/<job_id>/distance/buffer_m        the collision buffer, as a reference line
     episodes/<job_id>/distance/certificate_m   the corrector's exact distance at the executed point
     episodes/<job_id>/corrector/latency_ms     round trip of the correction behind the step
-    episodes/<job_id>/corrector/status         0 policy (baseline), 1 ok, 2 truncated, 3 failsafe,
+    episodes/<job_id>/status/code              0 policy (baseline), 1 ok, 2 truncated, 3 failsafe,
                                                4 hold (no usable correction)
-    episodes/<job_id>/corrector/events         text: every truncated, failsafe or held step
+    episodes/<job_id>/status/events            text: every truncated, failsafe or held step
+    episodes/<job_id>/world/robot/<link>       the robot's visual meshes at the measured q
     episodes/<job_id>/world/arm                the corrector's collision capsules at the measured q
+                                               (hidden in the layout: tick it to see them)
     episodes/<job_id>/world/fixed              table and pedestal boxes
     episodes/<job_id>/world/target, /goal      the yellow block and the point the peg is sent to
     episodes/<job_id>/world/obstacles          red boxes, from the step each appears
@@ -51,7 +53,7 @@ from ikq_sim import keys
 from ikq_sim.net import add_zenoh_args, instance_id, open_session
 from ikq_sim.proto import correction_pb2, jobs_pb2, trace_pb2
 from ikq_sim.provenance import add_version_flag
-from ikq_sim.robot_geometry import RobotGeometry, fixed_environment
+from ikq_sim.robot_geometry import RobotGeometry, fixed_environment, load_visual_meshes
 
 try:
     import rerun as rr
@@ -103,6 +105,31 @@ def outcome_text(job_id: str, r: jobs_pb2.EpisodeResult) -> str:
     return "\n".join(lines)
 
 
+def vertex_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Area-weighted vertex normals, for shading (rerun draws a mesh without them flat)."""
+    v = vertices.astype(np.float64)
+    a, b, c = (v[triangles[:, k]] for k in range(3))
+    n = np.cross(b - a, c - a)
+    out = np.zeros_like(v)
+    for k in range(3):
+        np.add.at(out, triangles[:, k], n)
+    length = np.linalg.norm(out, axis=1, keepdims=True)
+    return (out / np.where(length > 0, length, 1.0)).astype(np.float32)
+
+
+def mesh_archetypes(meshes: dict[str, dict]) -> dict:
+    """One rerun Mesh3D per link from `load_visual_meshes`."""
+    return {
+        link: rr.Mesh3D(
+            vertex_positions=m["vertices_m"],
+            triangle_indices=m["triangles"],
+            vertex_normals=vertex_normals(m["vertices_m"], m["triangles"]),
+            vertex_colors=m["colors"],
+        )
+        for link, m in meshes.items()
+    }
+
+
 def box_arrays(boxes) -> dict:
     """rerun Boxes3D fields for `ikq.v1.Obstacle`-shaped boxes (messages or dicts)."""
 
@@ -138,9 +165,16 @@ class Bridge:
     `RecordingStream` for a run, with its sinks set."""
 
     def __init__(
-        self, geometry: RobotGeometry, make_recording, fixed_boxes: list[dict], follow=True
+        self,
+        geometry: RobotGeometry,
+        make_recording,
+        fixed_boxes: list[dict],
+        follow=True,
+        meshes: dict | None = None,
     ):
         self.geometry = geometry
+        # rerun Mesh3D per link (`mesh_archetypes`), logged once per episode; None: capsules only
+        self.meshes = meshes
         self.follow = follow  # lay the views out for every new episode, not just the first
         self.make_recording = make_recording
         self.fixed_boxes = fixed_boxes
@@ -182,7 +216,7 @@ class Bridge:
         which = ev.WhichOneof("event")
         if which == "start":
             if self.follow or ev.run not in self.laid_out:
-                rec.send_blueprint(blueprint(ep.path))
+                rec.send_blueprint(blueprint(ep.path, meshes=self.meshes is not None))
                 self.laid_out.add(ev.run)
             ep.start = ev.start
             s = ev.start
@@ -199,6 +233,8 @@ class Bridge:
             rec.log(
                 f"{ep.path}/world/goal", rr.Points3D([list(s.goal_m)], radii=0.008), static=True
             )
+            for link, mesh in (self.meshes or {}).items():
+                rec.log(f"{ep.path}/world/robot/{link}", mesh, static=True)
             mode = "baseline" if s.mode == jobs_pb2.MODE_BASELINE else f"ikinqp-rl n={s.n_points}"
             rec.log(
                 f"{ep.path}/distance/buffer_m",
@@ -238,15 +274,18 @@ class Bridge:
         if math.isfinite(s.certificate_m) and s.source == trace_pb2.ACTION_SOURCE_CORRECTED:
             rec.log(f"{p}/distance/certificate_m", rr.Scalars(s.certificate_m))
         code = status_code(s)
-        rec.log(f"{p}/corrector/status", rr.Scalars(code))
+        rec.log(f"{p}/status/code", rr.Scalars(code))
         if s.source != trace_pb2.ACTION_SOURCE_POLICY:
             rec.log(f"{p}/corrector/latency_ms", rr.Scalars(s.latency_ms))
         if code in (STATUS_TRUNCATED, STATUS_FAILSAFE, STATUS_HOLD):
             rec.log(
-                f"{p}/corrector/events",
+                f"{p}/status/events",
                 rr.TextLog(f"step {s.step}: {STATUS_NAMES[code]}", level="WARN"),
             )
         poses = self.geometry.link_poses(s.q_rad)
+        for link in self.meshes or {}:
+            pos, rot = poses[link]
+            rec.log(f"{p}/world/robot/{link}", rr.Transform3D(translation=pos, mat3x3=rot))
         caps = self.geometry.world_capsules(poses=poses)
         rec.log(
             f"{p}/world/arm",
@@ -282,25 +321,34 @@ class Bridge:
             ep.shown_obstacles = ids
 
 
-def blueprint(episode_path: str):
-    """The layout: one episode's arm and scene in 3D, its distance to collision against the
-    buffer and the corrector's certificate, the correction round trip and status, and its
-    outcome; the time cursor follows the newest data. Every other episode is in the streams
-    panel."""
+def blueprint(episode_path: str, meshes: bool = True):
+    """The layout: one episode's robot and scene in 3D (its visual meshes; the corrector's
+    capsules hidden, a tick away in the view's entity list), its distance to collision against
+    the buffer and the corrector's certificate, the correction round trip and the corrector's
+    status in views of their own, and its outcome; the time cursor follows the newest data.
+    Every other episode is in the streams panel."""
+    hidden = {f"{episode_path}/world/arm": rrb.EntityBehavior(visible=False)} if meshes else {}
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
                 rrb.TimeSeriesView(
                     origin=f"{episode_path}/distance", name="distance to collision (m)"
                 ),
-                rrb.TimeSeriesView(origin=f"{episode_path}/corrector", name="corrector"),
+                rrb.TimeSeriesView(
+                    origin=f"{episode_path}/corrector", name="correction round trip (ms)"
+                ),
+                rrb.TimeSeriesView(
+                    origin=f"{episode_path}/status",
+                    name="status: 0 policy, 1 ok, 2 truncated, 3 failsafe, 4 hold",
+                ),
                 rrb.TextDocumentView(origin=f"{episode_path}/outcome", name="outcome"),
-                row_shares=[3, 2, 2],
+                row_shares=[3, 2, 2, 2],
             ),
             rrb.Spatial3DView(
                 origin="/",
                 contents=f"{episode_path}/world/**",
-                name="arm, scene, peg tip",
+                overrides=hidden,
+                name="robot, scene, peg tip",
                 eye_controls=rrb.EyeControls3D(
                     position=[0.9, -1.1, 1.5], look_target=[-0.15, 0.05, 0.95], eye_up=[0, 0, 1]
                 ),
@@ -437,6 +485,13 @@ def parse_args(argv=None):
     )
     p.add_argument("--urdf", type=Path, default=None, help="robot model (default: the shipped one)")
     p.add_argument(
+        "--no-meshes",
+        dest="meshes",
+        action="store_false",
+        help="draw the robot as the corrector's capsules only, not its visual meshes "
+        "(≈ 0.6 MB less per episode in a recording)",
+    )
+    p.add_argument(
         "--drain-s", type=float, default=1.0, help="keep receiving this long after a stop signal"
     )
     p.add_argument("--id", default=None, help="liveliness id (default: <host>-<pid>)")
@@ -487,6 +542,7 @@ def main(argv=None) -> int:
     try:
         geometry = RobotGeometry.load(args.urdf)
         fixed = fixed_environment()
+        meshes = mesh_archetypes(load_visual_meshes()) if args.meshes else None
     except (OSError, ValueError) as e:
         print(f"ikq-rerun: cannot load the robot model: {e}", file=sys.stderr)
         return 2
@@ -516,7 +572,7 @@ def main(argv=None) -> int:
         signal.signal(sig, lambda *_: stop.set())
     log.info("listening on %s and %s", trace_key, events_key)
 
-    bridge = Bridge(geometry, viewers.recording, fixed, follow=args.follow)
+    bridge = Bridge(geometry, viewers.recording, fixed, follow=args.follow, meshes=meshes)
     deadline = math.inf
     while time.monotonic() < deadline:
         if stop.is_set() and deadline == math.inf:

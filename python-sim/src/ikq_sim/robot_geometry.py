@@ -190,6 +190,18 @@ class RobotGeometry:
         return p + r @ task_model.peg_tip_local_m()
 
 
+def load_visual_meshes(path: Path | None = None) -> dict[str, dict]:
+    """The robot's decimated visual meshes per link (`ikq_sim.export.visual_meshes`):
+    {link: {"vertices_m" (N × 3, link frame), "triangles" (M × 3), "colors" (N × 3 uint8)}}."""
+    path = path or MODEL_DIR / f"{MODEL_NAME}.visual.npz"
+    out: dict[str, dict] = {}
+    with np.load(path) as f:
+        for name in f.files:
+            link, key = name.split("/")
+            out.setdefault(link, {})[key] = f[name]
+    return out
+
+
 def fixed_environment(scene_json: Path | None = None) -> list[dict]:
     """The fixed boxes (table, pedestal) of the corrector's scene file."""
     scene_json = scene_json or MODEL_DIR / f"{MODEL_NAME}.scene.json"

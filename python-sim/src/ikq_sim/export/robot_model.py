@@ -7,6 +7,8 @@ the task mounts it, see `ikq_sim.task_model`) and writes, into --out:
   collision capsule per link that encloses that link's MuJoCo collision geometry (vertices of
   the collision meshes, corners of boxes; the gripper in its closed-on-peg and fully closed
   states; the peg itself), grown by a small margin.
+- `kinova3_peg.visual.npz`: the robot's visual meshes per link, decimated, for drawing only
+  (`ikq_sim.export.visual_meshes`).
 - `kinova3_peg.scene.json`: the fixed environment (table, mount) as boxes, the self-collision
   pairs to check (allowed-collision matrix made by sampling, like MoveIt's SRDF), the three
   failsafe presets, and where they came from.
@@ -27,6 +29,7 @@ import numpy as np
 
 from ikq_sim import task_model
 from ikq_sim.env.metrics import geom_distance
+from ikq_sim.export import visual_meshes
 from ikq_sim.provenance import add_version_flag
 from ikq_sim.robot_geometry import MODEL_DIR, MODEL_NAME
 
@@ -241,6 +244,8 @@ def export(out: Path) -> dict:
         },
     }
     (out / f"{MODEL_NAME}.scene.json").write_text(json.dumps(scene, indent=2) + "\n")
+    meshes = visual_meshes.visual_meshes(env, arm_bodies, LINKS)
+    visual_meshes.write(out / f"{MODEL_NAME}.visual.npz", meshes)
     return scene
 
 
@@ -475,7 +480,7 @@ def main(argv=None) -> int:
     scene = export(args.out)
     sc = scene["self_collision"]
     print(
-        f"ikq-export-model: wrote {args.out}/{MODEL_NAME}.urdf and .scene.json; "
+        f"ikq-export-model: wrote {args.out}/{MODEL_NAME}.urdf, .scene.json and .visual.npz; "
         f"{len(sc['check'])} self pairs checked, "
         f"{len(sc['excluded_never_close'])} never close"
     )
