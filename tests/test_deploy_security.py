@@ -181,6 +181,23 @@ def test_a_worker_announces_itself_only_as_its_own_identity(router):
             s.close()
 
 
+def test_a_worker_sees_whether_the_registry_is_alive_and_no_other_worker(router):
+    """A worker leases jobs only once registry and corrector are alive (their liveliness
+    tokens); the router answers it about those two and nothing else of alive/**."""
+    cfg, endpoint = router
+    worker, guest = session(cfg("worker"), endpoint), session(cfg("guest"), endpoint)
+    probe = session(cfg("probe"), endpoint)
+    try:
+        token = guest.liveliness().declare_token(keys.alive("worker", "guest.host2-1"))
+        wait_for(lambda: "guest.host2-1" in workers_alive(probe), "the guest's token")
+        assert registry_up(worker)
+        assert workers_alive(worker) == set()
+        token.undeclare()
+    finally:
+        for s in (worker, guest, probe):
+            s.close()
+
+
 def test_a_worker_publishes_traces_only_as_its_own_identity(router):
     """SEC-22: the publisher chunk of `trace/<run>/<job>/<publisher>` and `episode/...` is the
     worker's id: the router forwards only the identity's own (`X.*`) to the bridge."""

@@ -11,8 +11,10 @@ key space (`proto/KEYS.md`):
   probe         liveliness queries on alive/** (health checks, ikq-alive)
   <worker X>    leases/renews/reports jobs, asks corrector/correct, and only in its own names
                 "X.<anything>": updates the worlds registry/X.*/update, publishes
-                trace/<run>/<job>/X.* and episode/<run>/<job>/X.*, announces alive/worker/X.*
-                (run its workers with `ikq-worker --identity X`)
+                trace/<run>/<job>/X.* and episode/<run>/<job>/X.*, announces alive/worker/X.*,
+                and may ask whether registry and corrector are alive (liveliness queries on
+                alive/registry/* and alive/corrector/*); run its workers with
+                `ikq-worker --identity X`
 
 so a worker cannot serve or answer jobs (the orchestrator's results), publish scenes, update
 another identity's worlds, publish traces or episode events as another identity, or announce
@@ -94,6 +96,7 @@ def rules_for(identity: str, worker: bool) -> list[dict]:
         # trace/<run>/<job>/<publisher> with the publisher's id (ikq_proto::keys::trace_from)
         published = [f"{R}/trace/*/*/{own}", f"{R}/episode/*/*/{own}"]
         readers = [f"{R}/trace/**", f"{R}/episode/**"]
+        needed = [f"{R}/alive/registry/*", f"{R}/alive/corrector/*"]
         return [
             rule(f"{identity}-asks", ["query"], "ingress", queries),
             rule(f"{identity}-answers", ["reply", "declare_queryable"], "egress", queries),
@@ -101,6 +104,9 @@ def rules_for(identity: str, worker: bool) -> list[dict]:
             # a publisher sends only once it knows a subscriber exists
             rule(f"{identity}-trace-readers", ["declare_subscriber"], "egress", readers),
             rule(f"{identity}-alive", ["liveliness_token"], "ingress", [f"{R}/alive/worker/{own}"]),
+            # before leasing a job it checks that the registry and the corrector are alive
+            rule(f"{identity}-looks", ["liveliness_query"], "ingress", needed),
+            rule(f"{identity}-sees", ["liveliness_token", "reply"], "egress", needed),
         ]
     served = {
         "registry": [f"{R}/registry/*/update", f"{R}/registry/*/snapshot"],

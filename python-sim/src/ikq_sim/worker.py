@@ -187,6 +187,11 @@ def episode_message(r) -> jobs_pb2.EpisodeResult:
     )
 
 
+# What a worker needs alive before it leases a job: without them a corrected episode would hold
+# where the corrector does not answer, and the scene could not be published.
+NEEDED_SERVICES = ("registry", "corrector")
+
+
 class Worker:
     def __init__(self, session, args):
         from ikq_sim.policy.numpy_policy import NumpyPolicy
@@ -273,6 +278,16 @@ class Worker:
                 time.sleep(0.5 * (attempt + 1))
         log.error("gave up reporting %s; its lease will expire and it runs again", result.job_id)
 
+    def missing_services(self) -> list[str]:
+        """Which of NEEDED_SERVICES has no liveliness token (a corrector withdraws its own
+        while no solve finishes)."""
+        missing = []
+        for service in NEEDED_SERVICES:
+            replies = self.session.liveliness().get(keys.alive_all(service), timeout=1.0)
+            if not any(r.ok is not None for r in replies):
+                missing.append(service)
+        return missing
+
     def lease(self):
         key = keys.job_lease(self.args.run) if self.args.run else keys.job_lease_any()
         req = jobs_pb2.LeaseRequest(worker_id=self.args.worker_id).SerializeToString()
@@ -287,7 +302,21 @@ class Worker:
         args = self.args
         done_jobs = 0
         idle_since = time.monotonic()
+        waiting_for: list[str] = []
         while args.max_jobs == 0 or done_jobs < args.max_jobs:
+            missing = self.missing_services()
+            if missing:
+                if missing != waiting_for:
+                    log.info("waiting for %s before leasing a job", " and ".join(missing))
+                waiting_for = missing
+                if args.idle_exit_s and time.monotonic() - idle_since > args.idle_exit_s:
+                    log.info("no %s for %.0f s: exiting", " and ".join(missing), args.idle_exit_s)
+                    return 0
+                time.sleep(0.5)
+                continue
+            if waiting_for:
+                log.info("%s alive: leasing", " and ".join(waiting_for))
+                waiting_for = []
             reply = self.lease()
             if reply is None or reply.WhichOneof("outcome") != "lease":
                 if reply is not None and reply.no_job.finished and not args.keep_running:

@@ -1,0 +1,148 @@
+"""The same images and services on Docker Swarm: `deploy/stack.py` turns deploy/compose.yaml into a
+stack file, `docker stack deploy` runs it on a single-node swarm (made for the test when the
+engine is not in one), a 2-episode-per-cell experiment completes with every episode counted
+exactly once, and `docker stack rm` (and removing the stack's volume) leaves nothing: no service,
+container, network or volume of the stack, and an engine that was not a swarm before is not one
+after.
+
+Set IKQ_SKIP_DOCKER=1 to skip on a machine without Docker (CI has it)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from conftest import REPO, free_port
+from test_deploy_compose import TAG, check_counts, sh, wait_until
+
+pytestmark = pytest.mark.skipif(
+    os.environ.get("IKQ_SKIP_DOCKER") == "1", reason="IKQ_SKIP_DOCKER=1"
+)
+
+STACK = "ikqswarm"
+LABEL = f"label=com.docker.stack.namespace={STACK}"
+
+
+def swarm_state() -> str:
+    return sh(["docker", "info", "--format", "{{.Swarm.LocalNodeState}}"]).stdout.strip()
+
+
+def leftovers() -> dict[str, str]:
+    """What of the stack is still there, by kind (empty strings: nothing)."""
+    return {
+        "services": sh(["docker", "service", "ls", "-q", "--filter", LABEL]).stdout.strip(),
+        "containers": sh(["docker", "ps", "-aq", "--filter", LABEL]).stdout.strip(),
+        "networks": sh(["docker", "network", "ls", "-q", "--filter", LABEL]).stdout.strip(),
+    }
+
+
+def test_swarm_runs_the_stack_and_leaves_nothing(tmp_path):
+    build_env = dict(
+        os.environ,
+        IKQ_IMAGE_PROFILE=os.environ.get("IKQ_IMAGE_PROFILE", "debug"),
+        IKQ_TAG=TAG,
+    )
+    sh(["bash", str(REPO / "deploy" / "images" / "build.sh")], env=build_env, timeout=3600)
+    secrets, results = tmp_path / "secrets", tmp_path / "results"
+    results.mkdir()
+    sh(
+        [
+            sys.executable,
+            str(REPO / "deploy" / "zenoh" / "make_secrets.py"),
+            str(secrets),
+            "--path",
+            "/etc/ikq/zenoh/secrets",
+        ]
+    )
+    env = dict(
+        os.environ,
+        IKQ_TAG=TAG,
+        IKQ_RUN="s1",
+        IKQ_SECRETS=str(secrets),
+        IKQ_RESULTS=str(results),
+        IKQ_EXPERIMENTS=str(REPO / "tests" / "fixtures" / "compose"),
+        IKQ_EXPERIMENT="small.toml",
+        IKQ_EPISODES="2",
+        IKQ_ROUTER_PORT=str(free_port()),
+        IKQ_WORKERS="2",
+    )
+    stack_file = tmp_path / "stack.yaml"
+    stack_file.write_text(sh([sys.executable, str(REPO / "deploy" / "stack.py")], env=env).stdout)
+    before = swarm_state()
+    made_swarm = before != "active"
+    if made_swarm:
+        sh(["docker", "swarm", "init", "--advertise-addr", "127.0.0.1"])
+    try:
+        t0 = time.monotonic()
+        sh(
+            ["docker", "stack", "deploy", "--resolve-image", "never", "-c", str(stack_file), STACK],
+            env=env,
+        )
+        summary_path = results / "s1" / "summary.json"
+        wait_until(summary_path.exists, "the swarm run's summary.json", timeout_s=900)
+        wall_s = time.monotonic() - t0
+        summary = json.loads(summary_path.read_text())
+        check_counts(summary)
+        assert summary["run"]["workers"] == 2
+        assert summary["run"]["duplicate_results"] == 0
+        with (results / "s1" / "episodes.csv").open() as f:
+            job_ids = [r.split(",")[0] for r in f.read().splitlines()[1:]]
+        assert len(job_ids) == 8 and len(set(job_ids)) == 8
+        # the orchestrator served its one experiment and exited, and swarm left it so
+        tasks = ["docker", "service", "ps", f"{STACK}_orchestrator"]
+        tasks += ["--format", "{{.CurrentState}}"]
+        wait_until(
+            lambda: "Complete" in sh(tasks).stdout,
+            "the orchestrator's task to complete",
+            timeout_s=60,
+        )
+        print(f"swarm: deploy to summary {wall_s:.1f} s, run wall {summary['run']['wall_s']:.1f} s")
+    finally:
+        sh(["docker", "stack", "rm", STACK], check=False)
+        wait_until(lambda: not any(leftovers().values()), "the stack to be gone", timeout_s=180)
+        sh(["docker", "volume", "rm", f"{STACK}_registry-state"], check=False)
+        if made_swarm:
+            sh(["docker", "swarm", "leave", "--force"], check=False)
+    assert leftovers() == {"services": "", "containers": "", "networks": ""}
+    volumes = sh(["docker", "volume", "ls", "-q", "--filter", f"name={STACK}_"]).stdout.strip()
+    assert volumes == ""
+    assert swarm_state() == before
+
+
+def test_the_stack_file_is_the_compose_file_less_what_swarm_does_not_read(tmp_path):
+    """deploy/stack.py: the same services, images, commands and health checks; no depends_on
+    or restart; paths absolute; the workers replicated and spread over the nodes."""
+    import yaml
+
+    env = dict(os.environ, IKQ_SECRETS="./zenoh/secrets", IKQ_WORKERS="5", IKQ_RUN="r1")
+    out = subprocess.run(
+        [sys.executable, str(REPO / "deploy" / "stack.py")],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    stack = yaml.safe_load(out.stdout)
+    compose = yaml.safe_load((REPO / "deploy" / "compose.yaml").read_text())
+    assert set(stack["services"]) == set(compose["services"])
+    for name, svc in stack["services"].items():
+        assert "depends_on" not in svc and "restart" not in svc, name
+        assert svc["image"].startswith(compose["services"][name]["image"].split(":")[0]), name
+        for v in svc.get("volumes", []):
+            host = v.split(":")[0]
+            assert host.startswith("/") or "/" not in host, (name, v)  # absolute, or a named volume
+        assert ("healthcheck" in svc) == ("healthcheck" in compose["services"][name])
+    assert stack["services"]["orchestrator"]["deploy"]["restart_policy"]["condition"] == "none"
+    worker = stack["services"]["worker"]
+    assert worker["deploy"]["replicas"] == 5
+    assert worker["deploy"]["placement"]["preferences"] == [{"spread": "node.id"}]
+    assert "--run" in stack["services"]["orchestrator"]["command"]
+    assert "r1" in stack["services"]["orchestrator"]["command"]
+    # compose's `$$` stays escaped for docker stack deploy's own interpolation
+    assert "$$(cat /etc/hostname)" in str(worker["healthcheck"]["test"])
+    assert Path(stack["services"]["registry"]["volumes"][0].split(":")[0]).is_absolute()
