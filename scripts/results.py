@@ -268,6 +268,27 @@ def calibration() -> list[str]:
     return out
 
 
+# A clip other than the paper's 0.2 is chosen only if it has more than this many more successes
+# at the end over the three tuning cells (90 episodes): smaller differences are noise.
+CLIP_MARGIN = 3
+
+
+def tuning_choice(rows) -> tuple[int, float, dict, dict]:
+    """From the tuning rows (clip, n, summary): the n with the most successes at the paper's
+    clip, then the clip at that n (the paper's unless another beats it by > CLIP_MARGIN)."""
+
+    def successes(s, n):
+        return sum(cell(s, sc, "ikinqp-rl", n)["successes"] for sc in SCENARIOS)
+
+    by_n = {n: successes(s, n) for clip, n, s in rows if clip == 0.2}
+    best_n = max(by_n, key=lambda k: (by_n[k], -k))
+    by_clip = {clip: successes(s, n) for clip, n, s in rows if n == best_n}
+    best_clip = max(by_clip, key=by_clip.get)
+    if by_clip[best_clip] - by_clip[0.2] <= CLIP_MARGIN:
+        best_clip = 0.2
+    return best_n, best_clip, by_n, dict(sorted(by_clip.items()))
+
+
 def tuning() -> list[str]:
     """The tuning runs behind experiments/table1.toml's n (and its clip), on tuning seeds."""
     runs = [load("tuning-n")] + [
@@ -299,14 +320,33 @@ def tuning() -> list[str]:
         out.append("| " + " | ".join(row) + " |")
     first = runs[0]
     lo = first["seed"]
+    n, clip, by_n, by_clip = tuning_choice(rows)
+    episodes = first["episodes_per_cell"] * len(SCENARIOS)
+    ours = load("table1")
+    ran = (
+        {c["n_points"] for c in ours["cells"] if c["mode"] == "ikinqp-rl"},
+        ours["corrector_params"]["action_clip_rad"],
+    )
+    assert ran == ({n}, clip), f"results/table1 ran {ran}, the tuning chose n = {n}, clip {clip}"
     out += [
         "",
         f"`bash scripts/tune.sh`: seeds {lo}–{lo + first['episodes_per_cell'] - 1} of each "
         f"condition, corrected only, {first['episodes_per_cell']} episodes per cell, no "
         "collisions in any ("
         + ", ".join(f"`{s['_dir']}`" for s in runs)
-        + "). Chosen: n = 2 at the paper's clip (the highest success at the end summed over the "
-        "conditions); `experiments/table1.toml` runs it.",
+        + "). Successes at the end over the three conditions, of "
+        f"{episodes}: at the paper's clip by n "
+        + ", ".join(f"{k}: {v}" for k, v in by_n.items())
+        + f"; at n = {n} by clip "
+        + ", ".join(f"{k:g}: {v}" for k, v in by_clip.items())
+        + f". Chosen: n = {n} (the most), and clip {clip:g}: "
+        + (
+            "the paper's, which no other clip beats by more than "
+            f"{CLIP_MARGIN} episodes (a difference that small is noise at 30 per cell)"
+            if clip == 0.2
+            else "more than the margin above the paper's 0.2"
+        )
+        + "; `experiments/table1.toml` runs it.",
         "",
     ]
     assert all(c["collisions"] == 0 for s in runs for c in s["cells"]), "a tuning cell collided"

@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import subprocess
 import time
 
-from conftest import FIXTURES, Traces, orchestrator_run, write_experiment
+from conftest import FIXTURES, REPO, Traces, orchestrator_run, write_experiment
 from ikq_sim.proto import trace_pb2
 
 CORRECTED_SOURCES = {trace_pb2.ACTION_SOURCE_CORRECTED, trace_pb2.ACTION_SOURCE_HOLD}
@@ -135,6 +137,48 @@ def test_the_same_run_through_a_router(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     summary, rows = read_summary(out)
     assert [c["episodes"] for c in summary["cells"]] == [1, 1] and len(rows) == 2
+
+
+def test_slurm_array_tasks_serve_a_run_and_end_with_it(system, tmp_path):
+    """deploy/slurm/ikq-workers.sbatch as two array tasks (run by bash with Slurm's variables,
+    no Slurm here) beside a registry, a corrector and `ikq-orchestrator serve`: every episode
+    counted once, each by one of the tasks, and both tasks exit 0 when the run has finished."""
+    exp = write_experiment(
+        tmp_path / "exp.toml",
+        name="slurm",
+        episodes=2,
+        modes=["baseline", "ikinqp-rl"],
+        scenarios=["far-away"],
+        n_points=7,
+    )
+    system.registry()
+    system.corrector()
+    out = tmp_path / "out"
+    system.orchestrator(exp, "slurm", out)
+    tasks = []
+    for task in (0, 1):
+        env = dict(
+            os.environ,
+            IKQ_ROUTER=system.endpoint,
+            IKQ_ZENOH_MODE="peer",  # the test's hub is a peer, a cluster's a router
+            IKQ_REPO=str(REPO),
+            IKQ_IDENTITY="hpc",
+            IKQ_RUN="slurm",
+            SLURM_ARRAY_JOB_ID="77",
+            SLURM_ARRAY_TASK_ID=str(task),
+        )
+        log = (tmp_path / f"task{task}.log").open("wb")
+        script = REPO / "deploy" / "slurm" / "ikq-workers.sbatch"
+        tasks.append(
+            subprocess.Popen(["bash", str(script)], env=env, stdout=log, stderr=subprocess.STDOUT)
+        )
+    assert system.wait("orchestrator", 300) == 0, system.log("orchestrator")
+    for i, t in enumerate(tasks):
+        assert t.wait(60) == 0, (tmp_path / f"task{i}.log").read_text()[-3000:]
+    summary, rows = read_summary(out)
+    assert [c["episodes"] for c in summary["cells"]] == [2, 2] and len(rows) == 4
+    assert len({r["job_id"] for r in rows}) == 4
+    assert all(r["worker"].startswith("hpc.") for r in rows), [r["worker"] for r in rows]
 
 
 def test_a_killed_worker_loses_no_episode(system, tmp_path):
