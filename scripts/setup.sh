@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Idempotent setup on a fresh machine: Python venv (.venv) with the simulation package and its
-# extras, a second venv (.venv-viz) for the rerun bridge, and a debug build of the Rust
-# workspace. Everything comes from PyPI and crates.io.
+# extras, a second venv (.venv-viz) for the rerun bridge, a debug build of the Rust workspace,
+# and the corrector's Python module `ikinqp` (services/pyikinqp, built with maturin) in .venv.
+# Everything comes from PyPI and crates.io.
 #   IKQ_EXTRAS   pip extras of ikq-sim to install (default: train,test,dev)
 #   IKQ_VIZ      1 (default): also set up .venv-viz; 0: skip it
 #   IKQ_PROFILE  cargo profile for the binaries: debug (default) or release
@@ -50,3 +51,15 @@ if [[ "$profile" == "release" ]]; then
 else
   cargo build --quiet --workspace
 fi
+
+echo "setup: building the Python module ikinqp into .venv ($profile)"
+if [[ ! -x .venv/bin/maturin ]]; then
+  VIRTUAL_ENV="$PWD/.venv" uv pip install --quiet "maturin>=1.7,<2"
+fi
+maturin_flags=()
+if [[ "$profile" == "release" ]]; then maturin_flags+=(--release); fi
+rm -rf target/wheels/ikinqp
+.venv/bin/maturin build --quiet "${maturin_flags[@]}" -m services/pyikinqp/Cargo.toml \
+  -o target/wheels/ikinqp > /dev/null
+# --no-deps: numpy is already there, at the version robosuite needs
+VIRTUAL_ENV="$PWD/.venv" uv pip install --quiet --no-deps --reinstall target/wheels/ikinqp/*.whl

@@ -6,14 +6,12 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::{Parser, Subcommand};
-use ikinqp::kinematics::forward;
 use ikinqp::{Corrector, RobotModel};
 use ikq_corrector::serve::ServeConfig;
 use ikq_corrector::{
-    MAX_WORK_UNITS, SolveReply, check_work, params_document, parse_joint_list, parse_request,
-    percentile,
+    MAX_WORK_UNITS, SolveReply, check_work, fk_document, params_document, parse_joint_list,
+    parse_request, percentile,
 };
-use serde_json::json;
 
 #[derive(Parser)]
 #[command(
@@ -208,27 +206,7 @@ fn fk(corrector: &Corrector, q_rad: &str) -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    let model = corrector.model();
-    let frames = forward(model, &q);
-    let links: Vec<_> = model
-        .link_names
-        .iter()
-        .zip(&frames)
-        .map(|(name, f)| {
-            let r = f.rotation.quaternion();
-            json!({"name": name, "position_m": f.translation.vector.as_slice(), "quat_wxyz": [r.w, r.i, r.j, r.k]})
-        })
-        .collect();
-    let shapes: Vec<_> = model
-        .shapes
-        .iter()
-        .zip(corrector.world_shapes(&frames))
-        .map(|(s, c)| {
-            json!({"link": model.link_names[s.link], "kind": "capsule", "a_m": c.a.coords.as_slice(),
-                   "b_m": c.b.coords.as_slice(), "radius_m": c.radius})
-        })
-        .collect();
-    print_json(&json!({"links": links, "shapes": shapes}));
+    print_json(&fk_document(corrector, &q));
     ExitCode::SUCCESS
 }
 

@@ -10,7 +10,7 @@
 //! [`geometry`] (shapes and exact distances), [`clearance`] (the robot's exact clearance at a
 //! configuration), [`scene`] (obstacles), [`reference`] (spline), [`qp`] (objective + one file
 //! per limit + solve), [`correct`] (the rollout), [`verify`] (each step's exact check and its shrinks),
-//! [`failsafe`] (its target),
+//! [`failsafe`] (its target), [`json`] (the request and reply as `ikq-corrector solve` speaks them),
 //! [`params`] (the one parameter list).
 
 pub mod clearance;
@@ -18,6 +18,7 @@ pub mod correct;
 pub mod error;
 pub mod failsafe;
 pub mod geometry;
+pub mod json;
 pub mod kinematics;
 pub mod model;
 pub mod params;

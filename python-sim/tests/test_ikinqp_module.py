@@ -1,0 +1,137 @@
+"""The Python module `ikinqp` (services/pyikinqp, built by scripts/setup.sh) against the CLI it
+must agree with: `correct_json` answers exactly what `ikq-corrector solve` answers, the typed
+`correct` returns the same points as arrays, `fk` and `params` are the CLI's documents, and bad
+input raises ValueError naming the field."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ikinqp = pytest.importorskip("ikinqp", reason="the ikinqp module: bash scripts/setup.sh")
+
+REPO = Path(__file__).resolve().parents[2]
+FIXTURE = REPO / "tests" / "fixtures" / "solve_request.json"
+
+
+def cli(binary, *args: str, stdin: str | None = None) -> dict:
+    out = subprocess.run(
+        [str(binary), *args], input=stdin, capture_output=True, text=True, timeout=60
+    )
+    return json.loads(out.stdout)
+
+
+def without_time(reply: dict) -> dict:
+    return {k: v for k, v in reply.items() if k != "solve_time_us"}
+
+
+def requests() -> list[str]:
+    """The worked example, a contact-rich one (the block moved in front of the arm, a long
+    proposal: the solver and shrinks run), one with parameter overrides, a start inside the
+    buffer (failsafe), and rejected ones."""
+    base = json.loads(FIXTURE.read_text())
+    links = ikinqp.Corrector().fk(base["q0_rad"])["links"]
+    at = {link["name"]: np.asarray(link["position_m"]) for link in links}
+    rich = json.loads(FIXTURE.read_text())
+    rich["scene"]["obstacles"][0].update(
+        center_m=(at["eef"] + [0.0, -0.15, 0.0]).tolist(), half_extents_m=[0.03, 0.03, 0.03]
+    )
+    rich["q1_rad"] = (np.asarray(base["q0_rad"]) + [0.2, 0.1, 0, 0, 0, 0, 0]).tolist()
+    tuned = dict(base, params={"buffer_m": 0.02, "tracking_model": "velocity", "t1_s": 0.3})
+    inside = json.loads(FIXTURE.read_text())
+    inside["scene"]["obstacles"][0].update(
+        center_m=at["wrist_2"].tolist(), half_extents_m=[0.02, 0.02, 0.02]
+    )
+    bad_box = json.loads(FIXTURE.read_text())
+    bad_box["scene"]["obstacles"][0]["half_extents_m"] = [0.05, 0.0, 0.1]
+    bad_param = dict(base, params={"buffer_m": -1})
+    return [json.dumps(r) for r in (base, rich, tuned, inside, bad_box, bad_param)] + [
+        "{not json",
+        json.dumps(dict(base, q0_rad=[0.0] * 6)),
+    ]
+
+
+@pytest.mark.parametrize("request_text", requests())
+def test_correct_json_answers_what_the_cli_answers(corrector_bin, request_text):
+    ours = json.loads(ikinqp.Corrector().correct_json(request_text))
+    theirs = cli(corrector_bin, "solve", stdin=request_text)
+    assert without_time(ours) == without_time(theirs)
+
+
+def test_correct_returns_the_json_answer_as_arrays(corrector_bin):
+    c = ikinqp.Corrector()
+    statuses, solver_steps = set(), 0
+    for text in requests()[:4]:
+        req = json.loads(text)
+        reply = cli(corrector_bin, "solve", stdin=text)
+        out = c.correct(
+            np.asarray(req["q0_rad"]),
+            req["qd0_rad_s"],
+            req["q1_rad"],
+            obstacles=req["scene"]["obstacles"],
+            **req.get("params", {}),
+        )
+        statuses.add(out.status)
+        solver_steps += out.solver_steps
+        assert out.status == reply["status"] and out.target == reply["target"]
+        pts = reply["points"]
+        assert out.q_rad.shape == (len(pts), ikinqp.DOF)
+        np.testing.assert_array_equal(out.q_rad, [p["q_rad"] for p in pts])
+        np.testing.assert_array_equal(out.setpoint_rad, [p["setpoint_rad"] for p in pts])
+        np.testing.assert_array_equal(out.qd_rad_s, [p["qd_rad_s"] for p in pts])
+        np.testing.assert_array_equal(out.point_min_distance_m, [p["min_distance_m"] for p in pts])
+        assert out.min_distance_m == reply["min_distance_m"]
+        assert out.closest_pair == reply["closest_pair"]
+        assert (out.corrected_steps, out.solver_steps, out.shrinks, out.held_steps) == (
+            reply["corrected_steps"],
+            reply["solver_steps"],
+            reply["shrinks"],
+            reply["held_steps"],
+        )
+        np.testing.assert_array_equal(out.drift_m_per_rad, reply["drift_m_per_rad"])
+        distance, pair = c.clearance(req["q0_rad"], req["scene"]["obstacles"])
+        assert distance == pts[0]["min_distance_m"] and pair == reply["closest_pair"]
+    assert statuses >= {"ok", "failsafe"}, statuses
+    assert solver_steps > 0
+
+
+def test_fk_and_params_are_the_cli_documents(corrector_bin):
+    c = ikinqp.Corrector()
+    q = [0.55, 0.3, 0.0, 1.8, 0.0, 1.042, -1.5707963]
+    assert c.fk(q) == cli(corrector_bin, "fk", "--q-rad", ",".join(map(str, q)))
+    doc = cli(corrector_bin, "params")
+    assert c.params() == doc["defaults"]
+    assert c.param_ranges() == {"ranges": doc["ranges"], "also": doc["also"]}
+    # a model directory is read like the shipped model
+    d = ikinqp.Corrector(REPO / "services" / "ikinqp" / "model")
+    assert d.params() == c.params()
+
+
+@pytest.mark.parametrize(
+    ("call", "field"),
+    [
+        (lambda c, q: c.correct(q[:6], [0] * 7, q), "q0_rad"),
+        (lambda c, q: c.correct([np.nan, *q[1:]], [0] * 7, q), "q0_rad[0]"),
+        (lambda c, q: c.correct(q, [0] * 7, q, buffer_m=-1.0), "params.buffer_m"),
+        (lambda c, q: c.correct(q, [0] * 7, q, no_such_param=1), "params.no_such_param"),
+        (
+            lambda c, q: c.correct(
+                q, [0] * 7, q, [{"id": "b", "center_m": [0, 0, 1], "half_extents_m": [0.1, 0, 1]}]
+            ),
+            "scene.obstacles[0].half_extents_m[1]",
+        ),
+        (lambda c, q: c.correct(q, [0] * 7, q, [{"id": "b"}]), "obstacles[0]"),
+        (lambda c, q: c.clearance([np.inf, *q[1:]]), "q_rad[0]"),
+        (lambda c, q: c.fk(q[:3]), "q_rad"),
+        (lambda c, q: ikinqp.Corrector("panda"), "model"),
+    ],
+)
+def test_bad_input_raises_a_value_error_naming_the_field(call, field):
+    q = [0.55, 0.3, 0.0, 1.8, 0.0, 1.042, -1.5707963]
+    with pytest.raises(ValueError) as e:
+        call(ikinqp.Corrector(), q)
+    assert f"invalid {field}" in str(e.value), str(e.value)

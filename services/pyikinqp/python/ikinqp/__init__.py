@@ -1,0 +1,152 @@
+"""iKinQP in-process: correct a policy's proposed joint target so every point of the returned
+trajectory stays a buffer away from the table, the obstacles and the arm itself, inside joint
+limits, each point certified by exact distances. The Rust library behind `ikq-corrector`,
+without a process or a network in between.
+
+    import ikinqp
+    c = ikinqp.Corrector()                       # the shipped Kinova3 task model
+    out = c.correct(q0, qd0, q1, obstacles=[{"id": "red", "center_m": [-0.2, 0.06, 0.9],
+                                             "half_extents_m": [0.04, 0.04, 0.06]}])
+    out.status, out.q_rad[1], out.setpoint_rad[1], out.min_distance_m
+
+Errors are `ValueError`s that name the field and its range (`invalid q0_rad[3]: must be
+finite`). `correct_json` speaks exactly `ikq-corrector solve`'s JSON (docs/corrector.md).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ikinqp import _core
+
+__all__ = ["DOF", "Correction", "Corrector"]
+
+DOF: int = _core.DOF
+
+
+@dataclass(frozen=True)
+class Correction:
+    """A corrected trajectory: m points (point 0 is the start), each with its certificate."""
+
+    status: str  # "ok", "truncated" (a step failed its exact check) or "failsafe"
+    target: str  # "policy", "last_safe", "preset_left", "preset_center", "preset_right"
+    t_s: np.ndarray  # (m,)
+    q_rad: np.ndarray  # (m, DOF) joint positions
+    qd_rad_s: np.ndarray  # (m, DOF) joint velocities
+    setpoint_rad: np.ndarray  # (m, DOF) what to command for the step ending at each point
+    point_min_distance_m: np.ndarray  # (m,) each point's exact clearance
+    min_distance_m: float  # over every point
+    closest_pair: str  # what set the start's clearance, e.g. "eef|red"
+    corrected_steps: int
+    solver_steps: int
+    shrinks: int
+    held_steps: int
+    drift_m_per_rad: np.ndarray  # (DOF,) the tube: how far any shape moves per rad of each joint
+    solve_time_us: float
+
+
+Obstacle = Mapping[str, Any]  # {"id", "center_m": [3], "half_extents_m": [3], "quat_wxyz": [4]}
+
+
+def _obstacles(obstacles: Iterable[Obstacle]) -> list[tuple]:
+    out = []
+    for i, o in enumerate(obstacles):
+        try:
+            out.append(
+                (
+                    str(o["id"]),
+                    [float(x) for x in o["center_m"]],
+                    [float(x) for x in o["half_extents_m"]],
+                    [float(x) for x in o.get("quat_wxyz", (1.0, 0.0, 0.0, 0.0))],
+                )
+            )
+        except (KeyError, TypeError, ValueError) as e:
+            raise ValueError(
+                f"invalid obstacles[{i}]: needs id, center_m [3], half_extents_m [3] and "
+                f"optionally quat_wxyz [4] ({type(e).__name__}: {e})"
+            ) from None
+    return out
+
+
+def _vector(name: str, v: Sequence[float] | np.ndarray) -> list[float]:
+    a = np.asarray(v, dtype=np.float64)
+    if a.ndim != 1:
+        raise ValueError(f"invalid {name}: expected {DOF} values, got shape {a.shape}")
+    return a.tolist()
+
+
+class Corrector:
+    """The corrector for one robot model: `None` (the shipped Kinova3 task), a shipped model's
+    name (`"kinova3"`), or a model directory (one `*.urdf` and one `*.scene.json`, as
+    `ikq-export-model` writes them)."""
+
+    def __init__(self, model: str | os.PathLike | None = None):
+        self._core = _core.Corrector(None if model is None else os.fspath(model))
+
+    def correct_json(self, request: str) -> str:
+        """Exactly `ikq-corrector solve`'s reply to this JSON request (`solve_time_us` aside)."""
+        return self._core.correct_json(request)
+
+    def correct(
+        self,
+        q0: Sequence[float] | np.ndarray,
+        qd0: Sequence[float] | np.ndarray,
+        q1: Sequence[float] | np.ndarray,
+        obstacles: Iterable[Obstacle] = (),
+        q_last_safe: Sequence[float] | np.ndarray | None = None,
+        **params: Any,
+    ) -> Correction:
+        """Correct the proposal q1 from the measured state (q0, qd0), against the fixed
+        environment plus `obstacles`; `params` override this robot's defaults (`params()`)."""
+        raw = self._core.correct(
+            _vector("q0_rad", q0),
+            _vector("qd0_rad_s", qd0),
+            _vector("q1_rad", q1),
+            _obstacles(obstacles),
+            None if q_last_safe is None else _vector("q_last_safe_rad", q_last_safe),
+            json.dumps(params) if params else None,
+        )
+        status, target, t, q, qd, sp, dist, dmin, pair, counts, drift, us = raw
+        m = len(t)
+        return Correction(
+            status=status,
+            target=target,
+            t_s=np.asarray(t),
+            q_rad=np.asarray(q).reshape(m, DOF),
+            qd_rad_s=np.asarray(qd).reshape(m, DOF),
+            setpoint_rad=np.asarray(sp).reshape(m, DOF),
+            point_min_distance_m=np.asarray(dist),
+            min_distance_m=dmin,
+            closest_pair=pair,
+            corrected_steps=counts[0],
+            solver_steps=counts[1],
+            shrinks=counts[2],
+            held_steps=counts[3],
+            drift_m_per_rad=np.asarray(drift),
+            solve_time_us=us,
+        )
+
+    def clearance(
+        self, q: Sequence[float] | np.ndarray, obstacles: Iterable[Obstacle] = ()
+    ) -> tuple[float, str]:
+        """The exact clearance at q (m) and the pair that sets it."""
+        return self._core.clearance(_vector("q_rad", q), _obstacles(obstacles))
+
+    def fk(self, q: Sequence[float] | np.ndarray) -> dict:
+        """Every link's world pose and every collision capsule at q (`ikq-corrector fk`)."""
+        return json.loads(self._core.fk_json(_vector("q_rad", q)))
+
+    def params(self) -> dict:
+        """This robot's default parameters (what a request that sets nothing gets)."""
+        return json.loads(self._core.params_json())["defaults"]
+
+    def param_ranges(self) -> dict:
+        """Every parameter's range and the other request limits (`ikq-corrector params`)."""
+        doc = json.loads(self._core.params_json())
+        return {"ranges": doc["ranges"], "also": doc["also"]}

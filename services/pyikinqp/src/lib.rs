@@ -1,0 +1,253 @@
+//! `ikinqp._core`: the corrector library in-process for Python (PyO3). Thin: every answer is the
+//! library's, and the JSON form is exactly `ikq-corrector solve`'s (`ikinqp::json`). The typed
+//! Python API (numpy arrays, a `Correction` dataclass) is `python/ikinqp/__init__.py`.
+
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::Path;
+use std::time::Instant;
+
+use ikinqp::json::{
+    MAX_WORK_UNITS, SolveReply, check_work, fk_document, params_document, parse_request,
+};
+use ikinqp::{Correction, JointVector, Obstacle, Params, Request, RobotModel};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+fn invalid(message: impl std::fmt::Display) -> PyErr {
+    PyValueError::new_err(message.to_string())
+}
+
+/// A shipped model by name, or a model directory (one `*.urdf` and one `*.scene.json`, as
+/// `ikq-export-model` writes them).
+fn load_model(model: Option<&str>) -> Result<RobotModel, String> {
+    match model {
+        None | Some("kinova3") => RobotModel::shipped().map_err(|e| e.to_string()),
+        Some(dir) if Path::new(dir).is_dir() => {
+            let find = |suffix: &str| -> Result<String, String> {
+                let mut found = std::fs::read_dir(dir)
+                    .map_err(|e| format!("invalid model: {dir}: {e}"))?
+                    .filter_map(|e| e.ok().map(|e| e.path()))
+                    .filter(|p| p.to_string_lossy().ends_with(suffix));
+                match (found.next(), found.next()) {
+                    (Some(p), None) => std::fs::read_to_string(&p)
+                        .map_err(|e| format!("invalid model: {}: {e}", p.display())),
+                    _ => Err(format!("invalid model: {dir} needs exactly one *{suffix}")),
+                }
+            };
+            RobotModel::from_strs(&find(".urdf")?, &find(".scene.json")?)
+                .map_err(|e| format!("invalid model: {e}"))
+        }
+        Some(other) => Err(format!(
+            "invalid model: {other:?} is neither a shipped model (\"kinova3\") nor a model directory"
+        )),
+    }
+}
+
+fn joints(name: &str, v: &[f64]) -> PyResult<JointVector> {
+    if v.len() != ikinqp::DOF {
+        return Err(invalid(format!(
+            "invalid {name}: expected {} values, got {}",
+            ikinqp::DOF,
+            v.len()
+        )));
+    }
+    Ok(JointVector::from_column_slice(v))
+}
+
+/// A correction that panicked is an answer too: a rejection (SAFE-7), as the CLI gives.
+fn guarded(
+    corrector: &ikinqp::Corrector,
+    req: &Request,
+) -> (Result<Correction, String>, f64) {
+    let t0 = Instant::now();
+    let out = catch_unwind(AssertUnwindSafe(|| corrector.correct(req)))
+        .map_err(|_| "the corrector failed on this request".to_owned())
+        .and_then(|r| r.map_err(|e| e.to_string()));
+    (out, t0.elapsed().as_secs_f64() * 1e6)
+}
+
+/// One obstacle as the Python side passes it: (id, center_m, half_extents_m, quat_wxyz).
+type ObstacleArgs = (String, [f64; 3], [f64; 3], [f64; 4]);
+
+/// What `correct` returns, unpacked into a `Correction` by the Python side: status, target,
+/// t_s, q_rad (flat, m × DOF), qd_rad_s, setpoint_rad, each point's min distance, the minimum,
+/// the closest pair, (corrected, solver, shrinks, held) steps, drift_m_per_rad, solve time µs.
+type Raw = (
+    String,
+    String,
+    Vec<f64>,
+    Vec<f64>,
+    Vec<f64>,
+    Vec<f64>,
+    Vec<f64>,
+    f64,
+    String,
+    [u32; 4],
+    [f64; 7],
+    f64,
+);
+
+fn name_of<T: serde::Serialize>(v: T) -> String {
+    serde_json::to_value(v)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_owned))
+        .unwrap_or_default()
+}
+
+#[pyclass(frozen, module = "ikinqp._core")]
+struct Corrector {
+    inner: ikinqp::Corrector,
+    defaults: Params,
+}
+
+impl Corrector {
+    fn boxes(&self, obstacles: Vec<ObstacleArgs>) -> PyResult<Vec<ikinqp::geometry::BoxShape>> {
+        if obstacles.len() > ikinqp::scene::MAX_OBSTACLES {
+            return Err(invalid(format!(
+                "invalid obstacles: at most {} (got {})",
+                ikinqp::scene::MAX_OBSTACLES,
+                obstacles.len()
+            )));
+        }
+        obstacles
+            .into_iter()
+            .enumerate()
+            .map(|(i, (id, center_m, half_extents_m, quat_wxyz))| {
+                Obstacle {
+                    id,
+                    kind: "box".into(),
+                    center_m,
+                    half_extents_m,
+                    quat_wxyz,
+                }
+                .to_box(i)
+                .map_err(invalid)
+            })
+            .collect()
+    }
+
+    fn params(&self, params_json: Option<&str>) -> PyResult<Params> {
+        match params_json {
+            None => Ok(self.defaults.clone()),
+            Some(text) => {
+                let overrides: serde_json::Value =
+                    serde_json::from_str(text).map_err(|e| invalid(format!("invalid params: {e}")))?;
+                Params::with_overrides(&self.defaults, &overrides).map_err(invalid)
+            }
+        }
+    }
+}
+
+#[pymethods]
+impl Corrector {
+    #[new]
+    #[pyo3(signature = (model = None))]
+    fn new(model: Option<&str>) -> PyResult<Self> {
+        let inner = load_model(model)
+            .and_then(|m| ikinqp::Corrector::new(m).map_err(|e| e.to_string()))
+            .map_err(invalid)?;
+        let defaults = inner.default_params();
+        Ok(Self { inner, defaults })
+    }
+
+    /// Exactly what `ikq-corrector solve` answers for this JSON request (`solve_time_us` aside).
+    fn correct_json(&self, py: Python<'_>, request: &str) -> String {
+        py.detach(|| {
+            let checked = parse_request(&self.inner, request).and_then(|r| {
+                check_work(&self.inner, &r, MAX_WORK_UNITS)
+                    .map(|_| r)
+                    .map_err(|(field, why)| format!("invalid {field}: {why}"))
+            });
+            let reply = match checked {
+                Err(e) => SolveReply::rejected(e),
+                Ok(req) => match guarded(&self.inner, &req) {
+                    (Ok(c), us) => SolveReply::from_correction(c, us),
+                    (Err(e), _) => SolveReply::rejected(e),
+                },
+            };
+            serde_json::to_string(&reply).unwrap_or_else(|e| {
+                serde_json::to_string(&SolveReply::rejected(e.to_string())).unwrap_or_default()
+            })
+        })
+    }
+
+    /// One correction from arrays; errors are `ValueError`s naming the field.
+    #[pyo3(signature = (q0, qd0, q1, obstacles, q_last_safe, params_json))]
+    #[allow(clippy::too_many_arguments)]
+    fn correct(
+        &self,
+        py: Python<'_>,
+        q0: Vec<f64>,
+        qd0: Vec<f64>,
+        q1: Vec<f64>,
+        obstacles: Vec<ObstacleArgs>,
+        q_last_safe: Option<Vec<f64>>,
+        params_json: Option<&str>,
+    ) -> PyResult<Raw> {
+        let req = Request {
+            q0: joints("q0_rad", &q0)?,
+            qd0: joints("qd0_rad_s", &qd0)?,
+            q1: joints("q1_rad", &q1)?,
+            q_last_safe: q_last_safe
+                .as_deref()
+                .map(|v| joints("q_last_safe_rad", v))
+                .transpose()?,
+            obstacles: self.boxes(obstacles)?,
+            params: self.params(params_json)?,
+        };
+        check_work(&self.inner, &req, MAX_WORK_UNITS)
+            .map_err(|(field, why)| invalid(format!("invalid {field}: {why}")))?;
+        let (out, us) = py.detach(|| guarded(&self.inner, &req));
+        let c = out.map_err(invalid)?;
+        let flat = |f: fn(&ikinqp::Point) -> [f64; 7]| -> Vec<f64> {
+            c.points.iter().flat_map(f).collect()
+        };
+        Ok((
+            name_of(c.status),
+            name_of(c.target),
+            c.points.iter().map(|p| p.t_s).collect(),
+            flat(|p| p.q_rad),
+            flat(|p| p.qd_rad_s),
+            flat(|p| p.setpoint_rad),
+            c.points.iter().map(|p| p.min_distance_m).collect(),
+            c.min_distance_m,
+            c.closest_pair.clone(),
+            [c.corrected_steps, c.solver_steps, c.shrinks, c.held_steps],
+            c.drift_m_per_rad,
+            us,
+        ))
+    }
+
+    /// The exact clearance at q against the fixed environment and `obstacles`: the distance
+    /// and the pair that sets it (e.g. `eef|red`).
+    fn clearance(&self, q: Vec<f64>, obstacles: Vec<ObstacleArgs>) -> PyResult<(f64, String)> {
+        let q = joints("q_rad", &q)?;
+        if let Some(i) = q.iter().position(|v| !v.is_finite()) {
+            return Err(invalid(format!("invalid q_rad[{i}]: must be finite")));
+        }
+        let boxes = self.boxes(obstacles)?;
+        let c = self.inner.clearance(&q, &boxes, self.defaults.influence_m);
+        Ok((c.min_distance_m, self.inner.pair_name(c.min_pair, &boxes)))
+    }
+
+    /// `ikq-corrector fk`'s document at q, as JSON.
+    fn fk_json(&self, q: Vec<f64>) -> PyResult<String> {
+        let q = joints("q_rad", &q)?;
+        if let Some(i) = q.iter().position(|v| !v.is_finite()) {
+            return Err(invalid(format!("invalid q_rad[{i}]: must be finite")));
+        }
+        Ok(fk_document(&self.inner, &q).to_string())
+    }
+
+    /// `ikq-corrector params`'s document (this robot's defaults and every range), as JSON.
+    fn params_json(&self) -> String {
+        params_document(&self.inner).to_string()
+    }
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Corrector>()?;
+    m.add("DOF", ikinqp::DOF)?;
+    Ok(())
+}
