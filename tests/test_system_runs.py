@@ -346,3 +346,18 @@ def test_a_broken_scenario_is_named_by_file_and_field_before_anything_starts(tmp
         proc = subprocess.run([*check, str(shipped)], cwd=REPO, capture_output=True, text=True)
         assert proc.returncode == 0, proc.stderr
         assert "is valid" in proc.stderr
+    # the policy the workers would run: one that does not load, one that does not fit the task
+    import numpy as np
+
+    junk, small = tmp_path / "junk.npz", tmp_path / "small.npz"
+    junk.write_text("not an npz")
+    np.savez(small, n_layers=np.array(1), obs_dim=np.array(5), w0=np.zeros((8, 5)), b0=np.zeros(8))
+    good = REPO / "experiments" / "table1.toml"
+    for policy, says in ((junk, "cannot load it"), (small, "maps 5 observations to 8 actions")):
+        proc = subprocess.run(
+            [*check, str(good), "--policy", str(policy)], cwd=REPO, capture_output=True, text=True
+        )
+        assert proc.returncode != 0 and f"policy {policy}: {says}" in proc.stderr, proc.stderr
+    proc = orchestrator_run(good, out, "--policy", str(small), workers=1)
+    assert proc.returncode != 0 and "maps 5 observations" in proc.stderr
+    assert not out.exists()

@@ -18,6 +18,12 @@ GRIPPER = "Robotiq85Gripper"
 ROBOT_PREFIX = "robot0_"
 GRIPPER_PREFIX = "gripper0_right_"
 
+# The policy's interface: 27 observations (joint positions and velocities, end-effector, peg
+# tip and goal positions, goal - peg tip, peg grasped), 8 actions (7 joint-position deltas and
+# the gripper), each in [-1, 1].
+OBS_DIM = 27
+ACTION_DIM = 8
+
 # Arm joints in chain order (MJCF names, without the robot prefix).
 ARM_JOINTS = tuple(f"Actuator{i}" for i in range(1, 8))
 # Arm link bodies in chain order: the base (fixed) then one body per joint.

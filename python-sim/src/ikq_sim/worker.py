@@ -453,10 +453,30 @@ def check_scenarios(text: str) -> list[str]:
     return problems
 
 
+def check_policy(path: str | None) -> list[str]:
+    """What is wrong with the policy a worker would run (`--policy`, default the shipped one):
+    it must load, and take the task's observation and give its action."""
+    from ikq_sim.policy.numpy_policy import NumpyPolicy
+    from ikq_sim.task_model import ACTION_DIM, OBS_DIM
+
+    name = path or "the shipped policy"
+    try:
+        policy = NumpyPolicy.load(path)
+    except (OSError, KeyError, ValueError) as e:
+        return [f"policy {name}: cannot load it: {type(e).__name__}: {e}"]
+    out_dim = policy.layers[-1][0].shape[0]
+    if policy.obs_dim != OBS_DIM or out_dim != ACTION_DIM:
+        return [
+            f"policy {name}: maps {policy.obs_dim} observations to {out_dim} actions; the task "
+            f"has {OBS_DIM} and {ACTION_DIM}"
+        ]
+    return []
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
     if args.check_scenarios:
-        problems = check_scenarios(sys.stdin.read())
+        problems = check_scenarios(sys.stdin.read()) + check_policy(args.policy)
         for line in problems:
             print(line, file=sys.stderr)
         return 2 if problems else 0

@@ -1,8 +1,9 @@
-//! An experiment checked before anything starts: the file itself ([`Experiment::load`]) and
-//! every scenario by the workers' own parser (`ikq-worker --check-scenarios`: the scenarios'
-//! sources and TOML texts as JSON on stdin; it names each broken one by file and field). One
-//! parser for scenarios, the Python one that builds the simulation, so the check and the
-//! episodes never disagree.
+//! An experiment checked before anything starts: the file itself ([`Experiment::load`]), every
+//! scenario by the workers' own parser, and the policy the workers will run, by the workers'
+//! own loader (`ikq-worker --check-scenarios [--policy FILE]`: the scenarios' sources and TOML
+//! texts as JSON on stdin; it names each broken one by file and field, and a policy that does
+//! not load or does not fit the task's observation and action). One parser, the Python one that
+//! builds the simulation, so the check and the episodes never disagree.
 
 use std::io::Write as _;
 use std::path::Path;
@@ -28,9 +29,17 @@ pub fn scenarios_json(experiment: &Experiment) -> String {
 
 /// Every scenario of `experiment` through `worker --check-scenarios`; the error is the
 /// worker's message (one line per broken scenario, naming its file and field).
-pub fn check_scenarios(worker: &Path, experiment: &Experiment) -> Result<()> {
-    let mut child = Command::new(worker)
-        .arg("--check-scenarios")
+pub fn check_scenarios(
+    worker: &Path,
+    experiment: &Experiment,
+    policy: Option<&Path>,
+) -> Result<()> {
+    let mut command = Command::new(worker);
+    command.arg("--check-scenarios");
+    if let Some(policy) = policy {
+        command.arg("--policy").arg(policy);
+    }
+    let mut child = command
         .stdin(Stdio::piped())
         .stdout(Stdio::null())
         .stderr(Stdio::piped())

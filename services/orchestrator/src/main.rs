@@ -37,9 +37,9 @@ enum Command {
         #[command(flatten)]
         rerun: RerunArgs,
     },
-    /// Check an experiment without starting anything: the file, and every scenario with the
-    /// workers' own parser (each broken one named by file and field). `run` does the same
-    /// before it starts anything.
+    /// Check an experiment without starting anything: the file, every scenario with the
+    /// workers' own parser (each broken one named by file and field), and the policy with the
+    /// workers' own loader. `run` does the same before it starts anything.
     Check {
         /// The experiment file (TOML; see experiments/).
         #[arg(long, value_name = "FILE")]
@@ -47,6 +47,9 @@ enum Command {
         /// The worker program whose parser checks the scenarios (default: as for `run`).
         #[arg(long, value_name = "PATH")]
         worker_cmd: Option<PathBuf>,
+        /// The policy the workers would run (a .npz actor; default: the shipped one).
+        #[arg(long, value_name = "FILE")]
+        policy: Option<PathBuf>,
     },
     /// Serve an experiment's jobs only; registry, corrector and workers run elsewhere (e.g.
     /// on other machines through a zenohd router).
@@ -71,7 +74,8 @@ async fn main() -> ExitCode {
         Command::Check {
             experiment,
             worker_cmd,
-        } => run_check(&experiment, worker_cmd),
+            policy,
+        } => run_check(&experiment, worker_cmd, policy),
         Command::Serve { common } => run_serve(common).await,
     };
     match result {

@@ -312,11 +312,15 @@ pub async fn run_serve(c: Common) -> Result<ExitCode> {
 }
 
 /// `ikq-orchestrator check`: the experiment file and every scenario, nothing started.
-pub fn run_check(experiment: &std::path::Path, worker_cmd: Option<PathBuf>) -> Result<ExitCode> {
+pub fn run_check(
+    experiment: &std::path::Path,
+    worker_cmd: Option<PathBuf>,
+    policy: Option<PathBuf>,
+) -> Result<ExitCode> {
     let started = Instant::now();
     let e = Experiment::load(experiment)?;
     let programs = Programs::find(worker_cmd)?;
-    crate::check::check_scenarios(&programs.worker, &e)?;
+    crate::check::check_scenarios(&programs.worker, &e, policy.as_deref())?;
     eprintln!(
         "ikq-orchestrator: {} is valid: {} scenarios, {} cells, {} jobs (checked in {:.2} s)",
         experiment.display(),
@@ -343,7 +347,11 @@ pub async fn run_local(
     let programs = Programs::find(worker_cmd)?;
     if let Some(path) = &c.experiment {
         // Before anything starts or any directory is made: a broken scenario is named now.
-        crate::check::check_scenarios(&programs.worker, &Experiment::load(path)?)?;
+        crate::check::check_scenarios(
+            &programs.worker,
+            &Experiment::load(path)?,
+            policy.as_deref(),
+        )?;
     }
     let mut p = prepare(&c)?;
     let user_flags = c.zenoh.mode != ikq_common::Mode::Peer

@@ -55,10 +55,7 @@ fn joints(name: &str, v: &[f64]) -> PyResult<JointVector> {
 }
 
 /// A correction that panicked is an answer too: a rejection (SAFE-7), as the CLI gives.
-fn guarded(
-    corrector: &ikinqp::Corrector,
-    req: &Request,
-) -> (Result<Correction, String>, f64) {
+fn guarded(corrector: &ikinqp::Corrector, req: &Request) -> (Result<Correction, String>, f64) {
     let t0 = Instant::now();
     let out = catch_unwind(AssertUnwindSafe(|| corrector.correct(req)))
         .map_err(|_| "the corrector failed on this request".to_owned())
@@ -130,8 +127,8 @@ impl Corrector {
         match params_json {
             None => Ok(self.defaults.clone()),
             Some(text) => {
-                let overrides: serde_json::Value =
-                    serde_json::from_str(text).map_err(|e| invalid(format!("invalid params: {e}")))?;
+                let overrides: serde_json::Value = serde_json::from_str(text)
+                    .map_err(|e| invalid(format!("invalid params: {e}")))?;
                 Params::with_overrides(&self.defaults, &overrides).map_err(invalid)
             }
         }

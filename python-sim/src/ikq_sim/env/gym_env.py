@@ -9,8 +9,7 @@ import numpy as np
 from ikq_sim import task_model
 from ikq_sim.env.reach_env import ReachPegEnv
 from ikq_sim.env.scenario import Scenario
-
-OBS_DIM = 27
+from ikq_sim.task_model import ACTION_DIM, OBS_DIM
 
 
 def observation(env: ReachPegEnv) -> np.ndarray:
@@ -52,7 +51,7 @@ class ReachGymEnv(gym.Env):
         self.goal_start_q_rad = goal_start_q_rad
         self.goal_start_prob = goal_start_prob if goal_start_q_rad is not None else 0.0
         self.goal_start_noise_rad = goal_start_noise_rad
-        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(8,), dtype=np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(ACTION_DIM,), dtype=np.float32)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float32)
         self._rng = np.random.default_rng()
 
