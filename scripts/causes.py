@@ -15,7 +15,7 @@ tip to goal.
     .venv/bin/python scripts/causes.py --episodes 5 --out /tmp/causes
 
 Writes results/causes/summary.json and table.md. Episodes run locally, two processes (the
-policy, the simulator and `ikq-corrector solve --lines` in each).
+policy, the simulator and the corrector in-process, the `ikinqp` module, in each).
 """
 
 from __future__ import annotations
@@ -82,7 +82,7 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 
 def run_variant(args: tuple[Variant, str, int, int]) -> dict:
     from ikq_sim import task_model
-    from ikq_sim.corrected import LocalCorrector, find_corrector_binary
+    from ikq_sim.corrected import LocalCorrector
     from ikq_sim.env.gym_env import ReachGymEnv
     from ikq_sim.env.scenario import load
     from ikq_sim.episode import MeasuredEnv, run_episode
@@ -95,7 +95,7 @@ def run_variant(args: tuple[Variant, str, int, int]) -> dict:
     client = None
     if v.mode != "baseline":
         overrides = {"action_clip_rad": v.clip_rad, "controller_damping_ratio": damping}
-        client = LocalCorrector(find_corrector_binary(), overrides=overrides)
+        client = LocalCorrector(overrides=overrides)
     goal = np.asarray(env.task.scenario.goal_m)
     rows = []
     t0 = time.perf_counter()

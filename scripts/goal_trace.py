@@ -2,7 +2,7 @@
 the success window or not), MuJoCo's clearance and closest pair, and what drove the step (policy,
 corrected point with the corrector's certificate, or hold), every --every steps (--around-min:
 the steps around the closest approach instead). Runs the episode locally (the
-policy, the simulator and `ikq-corrector solve --lines`) with an experiment file's corrector
+policy, the simulator and the corrector in-process, the `ikinqp` module) with an experiment file's corrector
 parameters, so a cell's failures can be looked at one by one.
 
     .venv/bin/python scripts/goal_trace.py --scenario far-away --seed 0 --n 7
@@ -18,7 +18,7 @@ import tomllib
 from pathlib import Path
 
 import numpy as np
-from ikq_sim.corrected import LocalCorrector, find_corrector_binary
+from ikq_sim.corrected import LocalCorrector
 from ikq_sim.env.gym_env import ReachGymEnv
 from ikq_sim.env.scenario import load
 from ikq_sim.env.scene_gen import KINDS, generate
@@ -71,7 +71,7 @@ def main(argv=None) -> int:
             )
         )
 
-    client = None if args.baseline else LocalCorrector(find_corrector_binary(), overrides=params)
+    client = None if args.baseline else LocalCorrector(overrides=params)
     mode = "baseline" if args.baseline else "ikinqp-rl"
     try:
         r = run_episode(env, NumpyPolicy.load(None), 0, args.seed, mode, client, args.n, trace)

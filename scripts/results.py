@@ -374,7 +374,9 @@ def causes() -> list[str]:
         "",
         f"`results/causes`: `.venv/bin/python scripts/causes.py`, `{s['scenario']}` seeds "
         f"{lo}–{hi - 1} (tuning seeds), {s['cells'][0]['episodes']} episodes per variant, "
-        "episodes run locally (the policy, the simulator and `ikq-corrector solve --lines`).",
+        "episodes run locally (the policy, the simulator and the corrector's JSON interface: "
+        "`ikq-corrector solve --lines` then, the same library in-process through the `ikinqp` "
+        "module now).",
         "",
     ]
     return out

@@ -34,9 +34,9 @@ _state: dict = {}
 
 
 def _init(overrides: dict) -> None:
-    from ikq_sim.corrected import LocalCorrector, find_corrector_binary
+    from ikq_sim.corrected import LocalCorrector
 
-    _state["client"] = LocalCorrector(find_corrector_binary(), timeout_s=5.0, overrides=overrides)
+    _state["client"] = LocalCorrector(timeout_s=5.0, overrides=overrides)
 
 
 class BrakingProbe:
@@ -222,14 +222,14 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=REPO / "results" / "scene-sweep")
     args = ap.parse_args(argv)
 
-    from ikq_sim.corrected import find_corrector_binary, resolved_params
+    from ikq_sim.corrected import resolved_params
     from ikq_sim.env.scene_gen import KINDS
 
     overrides = {}
     for kv in args.param:
         key, _, value = kv.partition("=")
         overrides[key] = json.loads(value)
-    params = resolved_params(find_corrector_binary(), overrides)
+    params = resolved_params(overrides)
     kinds = args.kinds.split(",") if args.kinds else list(KINDS)
     ns = [int(v) for v in args.n.split(",")]
     jobs = []

@@ -59,8 +59,8 @@ def test_bad_scenario_is_a_clean_error(tmp_path, capsys):
     assert not (tmp_path / "r").exists()
 
 
-def test_corrected_rollout_executes_only_corrected_points(tmp_path, corrector_bin):
-    """ikinqp-rl (Algorithm 1 through a local ikq-corrector): every simulator step is either a
+def test_corrected_rollout_executes_only_corrected_points(tmp_path):
+    """ikinqp-rl (Algorithm 1 through the in-process corrector): every simulator step is either a
     corrected point or a braking hold, never the policy's own action."""
     from ikq_sim.corrected import LocalCorrector, run_corrected
     from ikq_sim.env.gym_env import ReachGymEnv
@@ -69,7 +69,7 @@ def test_corrected_rollout_executes_only_corrected_points(tmp_path, corrector_bi
     from ikq_sim.policy.numpy_policy import NumpyPolicy
 
     env = MeasuredEnv(ReachGymEnv(load("middle")))
-    client = LocalCorrector(corrector_bin)
+    client = LocalCorrector()
     policy = NumpyPolicy.load()
     try:
         obs, _ = env.reset(0)

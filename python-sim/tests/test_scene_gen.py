@@ -34,11 +34,11 @@ def test_a_generated_scene_round_trips_through_its_toml():
             assert parse(tomllib.loads(dumps(scene))) == scene
 
 
-def corrected_episode(scenario, seed: int, n: int, corrector_bin, overrides=None):
+def corrected_episode(scenario, seed: int, n: int, overrides=None):
     """The episode's result, MuJoCo's clearance at the start and at each step an obstacle
     appeared (before the loop could react), and the corrector's params."""
     env = MeasuredEnv(ReachGymEnv(scenario))
-    client = LocalCorrector(corrector_bin, timeout_s=10.0, overrides=overrides)
+    client = LocalCorrector(timeout_s=10.0, overrides=overrides)
     appear = {o.appear_at_step for o in scenario.obstacles if o.appear_at_step > 0}
     at_appearance = {}
 
@@ -60,10 +60,8 @@ def corrected_episode(scenario, seed: int, n: int, corrector_bin, overrides=None
 # onto the peg with the shipped policy: no controller can be held to that; the sweep lists such
 # episodes apart).
 @pytest.mark.parametrize(("kind", "scene", "n"), [("wall", 1, 7), ("boxes", 0, 9), ("late", 3, 11)])
-def test_default_configuration_keeps_the_buffer_on_unseen_scenes(kind, scene, n, corrector_bin):
-    start_m, appeared, r, params = corrected_episode(
-        generate(kind, scene), 1000 * scene, n, corrector_bin
-    )
+def test_default_configuration_keeps_the_buffer_on_unseen_scenes(kind, scene, n):
+    start_m, appeared, r, params = corrected_episode(generate(kind, scene), 1000 * scene, n)
     assert start_m >= params["buffer_m"]  # the scene itself leaves the start outside the buffer
     assert all(d >= params["buffer_m"] for d in appeared.values()), appeared
     assert len(appeared) == (kind == "late")  # the late scene's obstacle did appear mid-episode
@@ -72,11 +70,11 @@ def test_default_configuration_keeps_the_buffer_on_unseen_scenes(kind, scene, n,
     assert r.min_distance_m >= params["buffer_m"], (r.min_distance_m, r.min_distance_pair)
 
 
-def test_a_wider_buffer_is_kept_by_the_executed_motion(corrector_bin):
+def test_a_wider_buffer_is_kept_by_the_executed_motion():
     """buffer_m = 0.03 changes the corrector and the loop alike (the loop reads it from the
     params it sends): MuJoCo's clearance stays above 0.027 m on Middle."""
     from ikq_sim.env.scenario import load
 
-    _, _, r, params = corrected_episode(load("middle"), 11, 7, corrector_bin, {"buffer_m": 0.03})
+    _, _, r, params = corrected_episode(load("middle"), 11, 7, {"buffer_m": 0.03})
     assert params["buffer_m"] == 0.03
     assert r.min_distance_m >= 0.027, (r.min_distance_m, r.min_distance_pair)

@@ -14,7 +14,7 @@ from ikq_sim.env.gym_env import ReachGymEnv
 from ikq_sim.env.scenario import load
 
 
-def tracking_errors(corrector_bin, model: str) -> np.ndarray:
+def tracking_errors(model: str) -> np.ndarray:
     env = ReachGymEnv(load("train"))
     env.reset(seed=3)
     sim = env.task
@@ -22,7 +22,7 @@ def tracking_errors(corrector_bin, model: str) -> np.ndarray:
     for _ in range(5):  # let the reset transient settle
         env.step(hold_action(q_hold, sim.arm_q()))
     rng = np.random.default_rng(0)
-    client = LocalCorrector(corrector_bin, timeout_s=10.0)
+    client = LocalCorrector(timeout_s=10.0)
     errors = []
     try:
         for _ in range(6):
@@ -47,8 +47,8 @@ def tracking_errors(corrector_bin, model: str) -> np.ndarray:
 
 
 @pytest.fixture(scope="module")
-def errors(corrector_bin):
-    return {m: tracking_errors(corrector_bin, m) for m in ("pd", "velocity")}
+def errors():
+    return {m: tracking_errors(m) for m in ("pd", "velocity")}
 
 
 def test_pd_points_are_where_mujoco_takes_the_arm(errors):
@@ -124,8 +124,8 @@ class CertifyingClient:
         return Correction(Status.OK, (point,) * 11, self.drift)
 
 
-def shipped_drift(corrector_bin) -> np.ndarray:
-    client = LocalCorrector(corrector_bin)
+def shipped_drift() -> np.ndarray:
+    client = LocalCorrector()
     try:
         q = list(task_model.INITIAL_Q_RAD)
         return client.solve({"q0_rad": q, "qd0_rad_s": [0.0] * 7, "q1_rad": q}).drift_m_per_rad
@@ -134,9 +134,7 @@ def shipped_drift(corrector_bin) -> np.ndarray:
 
 
 @pytest.mark.parametrize("certificate_m, steps_per_call", [(0.0, 1), (10.0, 7)])
-def test_a_segment_stops_when_the_arm_leaves_the_plans_tube(
-    corrector_bin, certificate_m, steps_per_call
-):
+def test_a_segment_stops_when_the_arm_leaves_the_plans_tube(certificate_m, steps_per_call):
     """SAFE-12: the loop goes on to a segment's next point only while the measured arm's drift
     from the plan, bounded with the corrector's own model (`drift_m_per_rad`), leaves that point
     its tracking margin; no simulator geometry. A plan certified at 0 m (no room) stops after
@@ -147,7 +145,7 @@ def test_a_segment_stops_when_the_arm_leaves_the_plans_tube(
 
     env = MeasuredEnv(ReachGymEnv(load("train")))
     obs, _ = env.reset(3)
-    client = CertifyingClient(certificate_m, shipped_drift(corrector_bin))
+    client = CertifyingClient(certificate_m, shipped_drift())
     stats = run_corrected(env, NumpyPolicy.load(None), client, 7, obs)
     assert env.steps == 200
     assert stats.executed_points == env.steps
@@ -155,7 +153,7 @@ def test_a_segment_stops_when_the_arm_leaves_the_plans_tube(
     assert stats.off_plan == (env.steps - 1 if steps_per_call == 1 else 0)  # the last: done
 
 
-def test_a_segment_stops_when_an_obstacle_appears_that_the_plan_did_not_know(corrector_bin):
+def test_a_segment_stops_when_an_obstacle_appears_that_the_plan_did_not_know():
     """SAFE-12: a plan is certified only for the scene it was asked with. When perception
     reports a new obstacle mid-segment, the loop stops and asks again with it, even though the
     plan's own tube still has room (here a stand-in certifying 10 m: segments of 7 points)."""
@@ -169,7 +167,7 @@ def test_a_segment_stops_when_an_obstacle_appears_that_the_plan_did_not_know(cor
     assert all(s % 7 for s in appear), appear  # each appears inside a 7-point segment
     env = MeasuredEnv(ReachGymEnv(scenario))
     obs, _ = env.reset(3)
-    client = CertifyingClient(10.0, shipped_drift(corrector_bin))
+    client = CertifyingClient(10.0, shipped_drift())
     client.env = env
     stats = run_corrected(env, NumpyPolicy.load(None), client, 7, obs)
     assert stats.scene_changes == len(appear)
@@ -178,7 +176,7 @@ def test_a_segment_stops_when_an_obstacle_appears_that_the_plan_did_not_know(cor
         assert (step, seen) in client.scenes, (step, client.scenes)
 
 
-def test_the_stop_rule_fires_from_the_model_when_the_arm_is_pushed_off_its_plan(corrector_bin):
+def test_the_stop_rule_fires_from_the_model_when_the_arm_is_pushed_off_its_plan():
     """SAFE-12 against a perturbed arm: with the simulator's controller 40 % softer than the one
     the corrector plans with, the arm lags its plan and the tube stops segments sooner (fewer
     points executed per correction) than with the true controller, and the episode stays
@@ -194,7 +192,7 @@ def test_the_stop_rule_fires_from_the_model_when_the_arm_is_pushed_off_its_plan(
         controller = env.task.robots[0].part_controllers["right"]
         controller.kp = controller.kp * kp_scale
         controller.kd = 2 * np.sqrt(controller.kp) * task_model.DAMPING_RATIO
-        client = LocalCorrector(corrector_bin, timeout_s=10.0)
+        client = LocalCorrector(timeout_s=10.0)
         try:
             stats = run_corrected(env, NumpyPolicy.load(None), client, 7, obs)
         finally:

@@ -10,7 +10,7 @@ The corrector is reached through a client with `solve(request: dict) -> Correcti
 robot's defaults with any overrides): the loop reads the buffer and the proposal clip from
 them, so the loop and the corrector never disagree. None from `solve` means no answer in time,
 and the arm then holds (braking; never an uncorrected action). This module ships the local
-client (`ikq-corrector solve --lines` as a child process); the Zenoh client is
+client (the corrector in-process, through the `ikinqp` module); the Zenoh client is
 `ikq_sim.remote.ZenohCorrector`.
 """
 
@@ -18,9 +18,7 @@ from __future__ import annotations
 
 import json
 import os
-import select
 import shutil
-import subprocess
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -62,13 +60,12 @@ def stays_on_plan(reply: Correction, k: int, q_measured: np.ndarray, params: dic
     return drift_m(reply, q_measured, points[k]) <= room
 
 
-def resolved_params(binary: str | Path, overrides: dict | None = None) -> dict:
+def resolved_params(overrides: dict | None = None) -> dict:
     """The robot's default parameters (`ikq-corrector params`) with `overrides` applied; the
     corrector validates them with every request."""
-    out = subprocess.run(
-        [str(binary), "params"], capture_output=True, text=True, check=True, timeout=30
-    )
-    params = json.loads(out.stdout)["defaults"]
+    import ikinqp
+
+    params = ikinqp.Corrector().params()
     for key, value in (overrides or {}).items():
         if key not in params:
             raise ValueError(f"unknown corrector parameter {key!r}; valid: {sorted(params)}")
@@ -77,42 +74,27 @@ def resolved_params(binary: str | Path, overrides: dict | None = None) -> dict:
 
 
 class LocalCorrector:
-    """`ikq-corrector solve --lines` as a child process: one JSON line each way, every request
-    with the same fully resolved `params`."""
+    """The corrector in-process (`ikinqp.Corrector.correct_json`: exactly what `ikq-corrector
+    solve` answers), every request with the same fully resolved `params`. A reply that took
+    longer than `timeout_s` counts as none, as a late one from the service would."""
 
-    def __init__(self, binary: str | Path, timeout_s: float = 1.0, overrides: dict | None = None):
+    def __init__(self, timeout_s: float = 1.0, overrides: dict | None = None):
+        import ikinqp
+
         self.timeout_s = timeout_s
-        self.params = resolved_params(binary, overrides)
-        self.proc = subprocess.Popen(
-            [str(binary), "solve", "--lines"],
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            text=True,
-            bufsize=1,
-        )
+        self.params = resolved_params(overrides)
+        self.core = ikinqp.Corrector()
 
     def solve(self, request: dict) -> Correction | None:
-        if self.proc.poll() is not None:
+        params = {**self.params, **request.get("params", {})}
+        t0 = time.perf_counter()
+        reply = self.core.correct_json(json.dumps({**request, "params": params}))
+        if time.perf_counter() - t0 > self.timeout_s:
             return None
-        try:
-            params = {**self.params, **request.get("params", {})}
-            self.proc.stdin.write(json.dumps({**request, "params": params}) + "\n")
-            self.proc.stdin.flush()
-        except (BrokenPipeError, OSError):
-            return None
-        ready, _, _ = select.select([self.proc.stdout], [], [], self.timeout_s)
-        if not ready:
-            return None
-        line = self.proc.stdout.readline()
-        return Correction.from_json(json.loads(line)) if line else None
+        return Correction.from_json(json.loads(reply))
 
     def close(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.stdin.close()
-            try:
-                self.proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
+        """Nothing to stop (kept so every client can be closed alike)."""
 
 
 def workspace_target_dir() -> Path | None:
@@ -140,11 +122,6 @@ def find_binary(name: str, env_var: str) -> Path:
     if on_path:
         return Path(on_path)
     raise FileNotFoundError(f"{name} not built: run `cargo build --release` or set {env_var}")
-
-
-def find_corrector_binary() -> Path:
-    """IKQ_CORRECTOR_BIN, else the workspace's release or debug build, else PATH."""
-    return find_binary("ikq-corrector", "IKQ_CORRECTOR_BIN")
 
 
 @dataclass

@@ -1,5 +1,5 @@
 """A correction as the loop reads it, whichever client fetched it: `Correction.from_json` (the
-local `ikq-corrector solve --lines` child) and `Correction.from_message` (an
+in-process corrector, `ikinqp.Corrector.correct_json`) and `Correction.from_message` (an
 `ikq.v1.CorrectionReply` over Zenoh) give the same typed value."""
 
 from __future__ import annotations

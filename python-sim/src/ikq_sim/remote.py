@@ -1,6 +1,6 @@
 """The worker's side of the services: its world in the obstacle registry, and the corrector
 reached over Zenoh with the same `solve(request: dict) -> Correction | None` interface as the local
-child-process client (`ikq_sim.corrected.LocalCorrector`), so Algorithm 1 runs unchanged.
+in-process client (`ikq_sim.corrected.LocalCorrector`), so Algorithm 1 runs unchanged.
 
 Consistency: every correction names the scene version the registry stamped on this world's
 latest obstacles; the obstacles are re-published before the request whenever they change (an
