@@ -1,9 +1,9 @@
 """One episode step by step: where the peg tip is relative to the goal (distance, offset, in
 the success window or not), MuJoCo's clearance and closest pair, and what drove the step (policy,
 corrected point with the corrector's certificate, or hold), every --every steps (--around-min:
-the steps around the closest approach instead). Runs the episode locally (the
-policy, the simulator and the corrector in-process, the `ikinqp` module) with an experiment file's corrector
-parameters, so a cell's failures can be looked at one by one.
+the steps around the closest approach instead). Runs the episode locally (the policy, the
+simulator and the corrector in-process, the `ikinqp` module) with an experiment file's
+corrector parameters, so a cell's failures can be looked at one by one.
 
     .venv/bin/python scripts/goal_trace.py --scenario far-away --seed 0 --n 7
     .venv/bin/python scripts/goal_trace.py --scenario far-away --seed 0 --baseline
