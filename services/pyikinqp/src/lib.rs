@@ -12,6 +12,7 @@ use ikinqp::json::{
 use ikinqp::{Correction, JointVector, Obstacle, Params, Request, RobotModel};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use pyo3::types::PyBytes;
 
 fn invalid(message: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(message.to_string())
@@ -67,20 +68,18 @@ fn guarded(corrector: &ikinqp::Corrector, req: &Request) -> (Result<Correction, 
 type ObstacleArgs = (String, [f64; 3], [f64; 3], [f64; 4]);
 
 /// What `correct` returns, unpacked into a `Correction` by the Python side: status, target,
-/// t_s, q_rad (flat, m × DOF), qd_rad_s, setpoint_rad, each point's min distance, the minimum,
-/// the closest pair, (corrected, solver, shrinks, held) steps, drift_m_per_rad, solve time µs.
-type Raw = (
+/// the number of points m, the numbers (little-endian f64: t_s (m), q_rad (m × DOF), qd_rad_s,
+/// setpoint_rad, each point's min distance (m), drift_m_per_rad (DOF); one buffer, so Python
+/// makes every array with one copy), the minimum, the closest pair, (corrected, solver, shrinks,
+/// held) steps, and the solve time in µs.
+type Raw<'py> = (
     String,
     String,
-    Vec<f64>,
-    Vec<f64>,
-    Vec<f64>,
-    Vec<f64>,
-    Vec<f64>,
+    usize,
+    Bound<'py, PyBytes>,
     f64,
     String,
     [u32; 4],
-    [f64; 7],
     f64,
 );
 
@@ -171,16 +170,16 @@ impl Corrector {
     /// One correction from arrays; errors are `ValueError`s naming the field.
     #[pyo3(signature = (q0, qd0, q1, obstacles, q_last_safe, params_json))]
     #[allow(clippy::too_many_arguments)]
-    fn correct(
+    fn correct<'py>(
         &self,
-        py: Python<'_>,
+        py: Python<'py>,
         q0: Vec<f64>,
         qd0: Vec<f64>,
         q1: Vec<f64>,
         obstacles: Vec<ObstacleArgs>,
         q_last_safe: Option<Vec<f64>>,
         params_json: Option<&str>,
-    ) -> PyResult<Raw> {
+    ) -> PyResult<Raw<'py>> {
         let req = Request {
             q0: joints("q0_rad", &q0)?,
             qd0: joints("qd0_rad_s", &qd0)?,
@@ -196,21 +195,25 @@ impl Corrector {
             .map_err(|(field, why)| invalid(format!("invalid {field}: {why}")))?;
         let (out, us) = py.detach(|| guarded(&self.inner, &req));
         let c = out.map_err(invalid)?;
-        let flat = |f: fn(&ikinqp::Point) -> [f64; 7]| -> Vec<f64> {
-            c.points.iter().flat_map(f).collect()
-        };
+        let m = c.points.len();
+        let mut numbers = Vec::with_capacity(m * (3 * ikinqp::DOF + 2) + ikinqp::DOF);
+        numbers.extend(c.points.iter().map(|p| p.t_s));
+        let fields: [fn(&ikinqp::Point) -> [f64; 7]; 3] =
+            [|p| p.q_rad, |p| p.qd_rad_s, |p| p.setpoint_rad];
+        for field in fields {
+            numbers.extend(c.points.iter().flat_map(field));
+        }
+        numbers.extend(c.points.iter().map(|p| p.min_distance_m));
+        numbers.extend(c.drift_m_per_rad);
+        let bytes: Vec<u8> = numbers.iter().flat_map(|x| x.to_le_bytes()).collect();
         Ok((
             name_of(c.status),
             name_of(c.target),
-            c.points.iter().map(|p| p.t_s).collect(),
-            flat(|p| p.q_rad),
-            flat(|p| p.qd_rad_s),
-            flat(|p| p.setpoint_rad),
-            c.points.iter().map(|p| p.min_distance_m).collect(),
+            m,
+            PyBytes::new(py, &bytes),
             c.min_distance_m,
             c.closest_pair.clone(),
             [c.corrected_steps, c.solver_steps, c.shrinks, c.held_steps],
-            c.drift_m_per_rad,
             us,
         ))
     }

@@ -30,7 +30,7 @@ __all__ = ["DOF", "Correction", "Corrector"]
 DOF: int = _core.DOF
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Correction:
     """A corrected trajectory: m points (point 0 is the start), each with its certificate."""
 
@@ -74,7 +74,11 @@ def _obstacles(obstacles: Iterable[Obstacle]) -> list[tuple]:
     return out
 
 
-def _vector(name: str, v: Sequence[float] | np.ndarray) -> list[float]:
+def _vector(name: str, v: Sequence[float] | np.ndarray) -> Sequence[float]:
+    """A joint vector as the extension takes it (a list or tuple passes as it is; the extension
+    checks the length and the numbers)."""
+    if isinstance(v, list | tuple):
+        return v
     a = np.asarray(v, dtype=np.float64)
     if a.ndim != 1:
         raise ValueError(f"invalid {name}: expected {DOF} values, got shape {a.shape}")
@@ -112,24 +116,22 @@ class Corrector:
             None if q_last_safe is None else _vector("q_last_safe_rad", q_last_safe),
             json.dumps(params) if params else None,
         )
-        status, target, t, q, qd, sp, dist, dmin, pair, counts, drift, us = raw
-        m = len(t)
+        status, target, m, numbers, dmin, pair, counts, us = raw
+        a = np.frombuffer(numbers, dtype="<f8").copy()  # one writable buffer, every array a view
+        n = m * DOF
         return Correction(
-            status=status,
-            target=target,
-            t_s=np.asarray(t),
-            q_rad=np.asarray(q).reshape(m, DOF),
-            qd_rad_s=np.asarray(qd).reshape(m, DOF),
-            setpoint_rad=np.asarray(sp).reshape(m, DOF),
-            point_min_distance_m=np.asarray(dist),
-            min_distance_m=dmin,
-            closest_pair=pair,
-            corrected_steps=counts[0],
-            solver_steps=counts[1],
-            shrinks=counts[2],
-            held_steps=counts[3],
-            drift_m_per_rad=np.asarray(drift),
-            solve_time_us=us,
+            status,
+            target,
+            a[:m],
+            a[m : m + n].reshape(m, DOF),
+            a[m + n : m + 2 * n].reshape(m, DOF),
+            a[m + 2 * n : m + 3 * n].reshape(m, DOF),
+            a[m + 3 * n : 2 * m + 3 * n],
+            dmin,
+            pair,
+            *counts,
+            a[2 * m + 3 * n :],
+            us,
         )
 
     def clearance(

@@ -13,20 +13,7 @@ class Corrector:
         obstacles: list[tuple[str, list[float], list[float], list[float]]],
         q_last_safe: list[float] | None,
         params_json: str | None,
-    ) -> tuple[
-        str,
-        str,
-        list[float],
-        list[float],
-        list[float],
-        list[float],
-        list[float],
-        float,
-        str,
-        list[int],
-        list[float],
-        float,
-    ]: ...
+    ) -> tuple[str, str, int, bytes, float, str, list[int], float]: ...
     def clearance(
         self, q: list[float], obstacles: list[tuple[str, list[float], list[float], list[float]]]
     ) -> tuple[float, str]: ...
