@@ -40,17 +40,16 @@ def container(service: str, index: int = 1) -> str:
     return f"{PROJECT}_{service}_{index}"
 
 
-@pytest.fixture(scope="module")
-def stack(tmp_path_factory):
-    # debug binaries: the same code without a second cold build; a tag of its own, so the
-    # user's `latest` images stay what they were
+def images_and_secrets(secrets: Path, results: Path) -> dict:
+    """The images (debug binaries: the same code without a second cold build; a tag of its
+    own, so the user's `latest` images stay what they were), the secrets in `secrets`, and the
+    stack's settings for the small experiment with results in `results`."""
     build_env = dict(
         os.environ,
         IKQ_IMAGE_PROFILE=os.environ.get("IKQ_IMAGE_PROFILE", "debug"),
         IKQ_TAG=TAG,
     )
     sh(["bash", str(REPO / "deploy" / "images" / "build.sh")], env=build_env, timeout=3600)
-    secrets = tmp_path_factory.mktemp("secrets")
     sh(
         [
             sys.executable,
@@ -60,17 +59,22 @@ def stack(tmp_path_factory):
             "/etc/ikq/zenoh/secrets",
         ]
     )
-    results = tmp_path_factory.mktemp("results")
-    env = dict(
+    return dict(
         os.environ,
         IKQ_SECRETS=str(secrets),
         IKQ_RESULTS=str(results),
         IKQ_EXPERIMENTS=str(REPO / "tests" / "fixtures" / "compose"),
         IKQ_EXPERIMENT="small.toml",
         IKQ_EPISODES="2",
-        IKQ_ROUTER_PORT="0",
         IKQ_TAG=TAG,
     )
+
+
+@pytest.fixture(scope="module")
+def stack(tmp_path_factory):
+    results = tmp_path_factory.mktemp("results")
+    env = images_and_secrets(tmp_path_factory.mktemp("secrets"), results)
+    env["IKQ_ROUTER_PORT"] = "0"
     yield env, results
     sh([*COMPOSE, "down", "-v", "--timeout", "5"], env=env, check=False)
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 from conftest import REPO, free_port
-from test_deploy_compose import TAG, check_counts, sh, wait_until
+from test_deploy_compose import check_counts, images_and_secrets, sh, wait_until
 
 pytestmark = pytest.mark.skipif(
     os.environ.get("IKQ_SKIP_DOCKER") == "1", reason="IKQ_SKIP_DOCKER=1"
@@ -42,35 +42,10 @@ def leftovers() -> dict[str, str]:
 
 
 def test_swarm_runs_the_stack_and_leaves_nothing(tmp_path):
-    build_env = dict(
-        os.environ,
-        IKQ_IMAGE_PROFILE=os.environ.get("IKQ_IMAGE_PROFILE", "debug"),
-        IKQ_TAG=TAG,
-    )
-    sh(["bash", str(REPO / "deploy" / "images" / "build.sh")], env=build_env, timeout=3600)
     secrets, results = tmp_path / "secrets", tmp_path / "results"
     results.mkdir()
-    sh(
-        [
-            sys.executable,
-            str(REPO / "deploy" / "zenoh" / "make_secrets.py"),
-            str(secrets),
-            "--path",
-            "/etc/ikq/zenoh/secrets",
-        ]
-    )
-    env = dict(
-        os.environ,
-        IKQ_TAG=TAG,
-        IKQ_RUN="s1",
-        IKQ_SECRETS=str(secrets),
-        IKQ_RESULTS=str(results),
-        IKQ_EXPERIMENTS=str(REPO / "tests" / "fixtures" / "compose"),
-        IKQ_EXPERIMENT="small.toml",
-        IKQ_EPISODES="2",
-        IKQ_ROUTER_PORT=str(free_port()),
-        IKQ_WORKERS="2",
-    )
+    env = images_and_secrets(secrets, results)
+    env.update(IKQ_RUN="s1", IKQ_ROUTER_PORT=str(free_port()), IKQ_WORKERS="2")
     stack_file = tmp_path / "stack.yaml"
     stack_file.write_text(sh([sys.executable, str(REPO / "deploy" / "stack.py")], env=env).stdout)
     before = swarm_state()
