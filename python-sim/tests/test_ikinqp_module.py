@@ -9,10 +9,9 @@ import json
 import subprocess
 from pathlib import Path
 
+import ikinqp  # built into .venv by scripts/setup.sh
 import numpy as np
 import pytest
-
-ikinqp = pytest.importorskip("ikinqp", reason="the ikinqp module: bash scripts/setup.sh")
 
 REPO = Path(__file__).resolve().parents[2]
 FIXTURE = REPO / "tests" / "fixtures" / "solve_request.json"
