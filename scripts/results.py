@@ -60,13 +60,57 @@ def cell(summary: dict, scenario: str, mode: str, n: int | None = None) -> dict 
     return None
 
 
+# The change after which a rerun gives other episodes although no parameter changed: the
+# active-set solver (same optimum to ~1e-9, so trajectories part in the last digits and then
+# wherever the episode is sensitive).
+SOLVER_COMMIT = "f690c3c"
+
+
+def since_then(s: dict, experiment: str) -> str:
+    """What has changed since a committed run was made, computed: defaults of the corrector
+    that the experiment does not set and that differ now, and whether the run's orchestrator was
+    built before SOLVER_COMMIT. Empty when nothing has."""
+    import subprocess
+    import tomllib
+
+    import ikinqp
+
+    if "corrector_params" not in s or all(c["mode"] != "ikinqp-rl" for c in s["cells"]):
+        return ""  # runs of then (their section says so) or baseline only: no corrector
+    now = ikinqp.Corrector().params()
+    text = (RESULTS / s["_dir"].split("/", 1)[1] / "experiment.toml").read_text()
+    overridden = tomllib.loads(text).get("corrector", {})
+    changed = [
+        f"`{k}` {v} (now {now[k]})"
+        for k, v in s["corrector_params"].items()
+        if k in now and k not in overridden and v != now[k]
+    ]
+    rev = s.get("provenance", {}).get("orchestrator", {}).get("git_revision")
+    before_solver = rev is None or (
+        subprocess.run(
+            ["git", "merge-base", "--is-ancestor", SOLVER_COMMIT, rev], cwd=REPO, check=False
+        ).returncode
+        != 0
+    )
+    if not changed and not before_solver:
+        return ""
+    what = []
+    if changed:
+        what.append("defaults that have changed since: " + ", ".join(changed))
+    if before_solver:
+        what.append(f"the solver before the active-set one ({SOLVER_COMMIT})")
+    return (
+        " Made with " + "; and ".join(what) + f": a rerun of `{experiment}` gives other episodes."
+    )
+
+
 def run_line(s: dict, experiment: str) -> str:
     r = s["run"]
     return (
         f"`{s['_dir']}`: `ikq-orchestrator run --experiment {experiment} --workers "
         f"{r['workers']}`, {r['counted']} episodes ({s['episodes_per_cell']} per cell) in "
         f"{r['wall_s'] / 60:.0f} min on {r['workers']} workers, {r['expired_leases']} expired "
-        f"leases, {r['duplicate_results']} duplicate results."
+        f"leases, {r['duplicate_results']} duplicate results." + since_then(s, experiment)
     )
 
 
