@@ -10,14 +10,16 @@ What changes, and nothing else:
   IKQ_SECRETS, ...) and relative host paths are made absolute against `deploy/`, as compose
   does, because a stack read from stdin has no directory of its own;
 - `depends_on` goes: swarm starts every service at once. Nothing needs the order: a worker
-  leases no job before the registry and the corrector are alive (their liveliness tokens), and
-  every service retries its router connection;
-- `restart: unless-stopped` becomes swarm's `restart_policy: any`, the orchestrator's
-  `restart: "no"` becomes `none` (it serves one experiment and exits);
+  leases no job before the registry and the corrector are alive (their liveliness tokens);
+- `restart: unless-stopped` becomes swarm's `restart_policy: any` (a service that started before
+  the router restarts until it is there), the orchestrator's `restart: "no"` becomes `none` (it
+  serves one experiment into a fresh directory and exits), and it waits for the router first;
+- every service is reached by DNS round robin (`endpoint_mode: dnsrr`), not a virtual IP, and
+  the router's port is published on the node that runs it (`mode: host`): no IPVS, which a
+  node inside a container may lack (here: "No route to host" to the virtual IP);
 - the workers: `replicas` (IKQ_WORKERS, default 2) spread over the swarm's nodes
   (`placement.preferences: spread node.id`), so `docker service scale <stack>_worker=N` or a
-  node joining adds workers where there is room;
-- the router's port is published through the swarm's routing mesh on every node.
+  node joining adds workers where there is room.
 The images must be on every node (no registry: `deploy/images/build.sh` there, or
 `docker save | ssh node docker load`), as must the host paths (secrets, experiments, results).
 """
@@ -61,6 +63,22 @@ def absolute_volume(spec: str) -> str:
     return host + sep + rest
 
 
+def after_router(command: list[str], env: dict) -> list[str]:
+    """A command that starts once the router accepts connections. Swarm starts every service
+    at once; the others restart until the router is there, but a service that must not restart
+    (the orchestrator: it serves one run into a fresh directory) waits for it instead."""
+    endpoint = (env.get("IKQ_ROUTER") or "tcp/router:7447").split("/", 1)[1]
+    host, _, port = endpoint.rpartition(":")
+    wait = f'until (exec 3<>"/dev/tcp/{host}/{port}") 2>/dev/null; do sleep 1; done; exec "$$@"'
+    return ["bash", "-c", wait, command[0], *command]
+
+
+def host_port(spec: str) -> dict:
+    """`published:target` as swarm's long form, published on the node that runs the task."""
+    published, _, target = str(spec).rpartition(":")
+    return {"target": int(target), "published": int(published), "protocol": "tcp", "mode": "host"}
+
+
 def stack(doc: dict, env: dict) -> dict:
     doc = interpolate(doc, env)
     out = {k: v for k, v in doc.items() if not k.startswith("x-")}
@@ -71,11 +89,18 @@ def stack(doc: dict, env: dict) -> dict:
         policy = RESTART[str(svc.pop("restart", "no"))]
         deploy = dict(svc.get("deploy", {}))
         deploy["restart_policy"] = {"condition": policy}
+        # names resolve to the tasks themselves (DNS round robin), not to a virtual IP: no
+        # IPVS, which a node inside a container (as here) may lack
+        deploy["endpoint_mode"] = "dnsrr"
+        if policy == "none":
+            svc["command"] = after_router(svc["command"], env)
         if name == "worker":
             deploy["replicas"] = int(env.get("IKQ_WORKERS") or 2)
             deploy["placement"] = {"preferences": [{"spread": "node.id"}]}
         svc["deploy"] = deploy
         svc["volumes"] = [absolute_volume(v) for v in svc.get("volumes", [])]
+        # dnsrr has no routing mesh: a published port is the node's own (mode host)
+        svc["ports"] = [host_port(p) for p in svc.get("ports", [])]
         services[name] = svc
     out["services"] = services
     return out
