@@ -80,10 +80,20 @@ def test_swarm_runs_the_stack_and_leaves_nothing(tmp_path):
     finally:
         sh(["docker", "stack", "rm", STACK], check=False)
         wait_until(lambda: not any(leftovers().values()), "the stack to be gone", timeout_s=180)
-        sh(["docker", "volume", "rm", f"{STACK}_registry-state"], check=False)
+        volume = f"{STACK}_registry-state"
+        # the volume frees once its container is gone, a moment after the task
+        wait_until(
+            lambda: (
+                sh(["docker", "volume", "rm", volume], check=False).returncode == 0
+                or volume not in sh(["docker", "volume", "ls", "-q"]).stdout.split()
+            ),
+            "the stack's volume to be removed",
+            timeout_s=60,
+        )
+        left = leftovers()  # while this node is still a manager (`service ls` needs one)
         if made_swarm:
             sh(["docker", "swarm", "leave", "--force"], check=False)
-    assert leftovers() == {"services": "", "containers": "", "networks": ""}
+    assert left == {"services": "", "containers": "", "networks": ""}
     volumes = sh(["docker", "volume", "ls", "-q", "--filter", f"name={STACK}_"]).stdout.strip()
     assert volumes == ""
     assert swarm_state() == before
