@@ -94,7 +94,8 @@ impl SolveReply {
     }
 }
 
-fn joints(name: &str, v: &[f64]) -> Result<JointVector, String> {
+/// A joint vector from a list, refused (naming `name`) unless it has DOF values.
+pub fn joints(name: &str, v: &[f64]) -> Result<JointVector, String> {
     if v.len() != crate::DOF {
         return Err(format!(
             "invalid {name}: expected {} values, got {}",

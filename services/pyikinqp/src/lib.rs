@@ -45,14 +45,7 @@ fn load_model(model: Option<&str>) -> Result<RobotModel, String> {
 }
 
 fn joints(name: &str, v: &[f64]) -> PyResult<JointVector> {
-    if v.len() != ikinqp::DOF {
-        return Err(invalid(format!(
-            "invalid {name}: expected {} values, got {}",
-            ikinqp::DOF,
-            v.len()
-        )));
-    }
-    Ok(JointVector::from_column_slice(v))
+    ikinqp::json::joints(name, v).map_err(invalid)
 }
 
 /// A correction that panicked is an answer too: a rejection (SAFE-7), as the CLI gives.
