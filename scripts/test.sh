@@ -17,8 +17,8 @@ else
   cargo test --workspace --no-fail-fast
 fi
 echo "test: ruff"
-.venv/bin/ruff check python-sim tests deploy scripts services/pyikinqp
-.venv/bin/ruff format --check python-sim tests deploy scripts services/pyikinqp
+.venv/bin/ruff check python-sim tests deploy scripts services/pyikinqp examples
+.venv/bin/ruff format --check python-sim tests deploy scripts services/pyikinqp examples
 echo "test: the README's and docs/results.md's results are what results/ says"
 .venv/bin/python scripts/results.py --check
 echo "test: the shipped conditions stand where results/calibration put them"

@@ -50,11 +50,13 @@ def test_rust_encoded_request_decodes_and_reencodes_identically():
 
 
 def test_worker_software_fits_the_orchestrators_bounds_and_names_the_policy(tmp_path):
+    from ikq_sim.policy.load import load_policy
     from ikq_sim.policy.numpy_policy import NumpyPolicy
     from ikq_sim.provenance import policy_sha256, software
 
     policy = NumpyPolicy.load()
-    sw = software(policy)
+    sw = software(load_policy(None))
+    assert sw["policy"] == "the shipped policy"
     # services/orchestrator/src/jobs.rs: MAX_SOFTWARE_ENTRIES / _NAME_BYTES / _VALUE_BYTES.
     assert len(sw) <= 32
     assert all(0 < len(k.encode()) <= 64 and len(v.encode()) <= 128 for k, v in sw.items())

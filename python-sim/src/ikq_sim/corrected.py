@@ -17,6 +17,7 @@ client (the corrector in-process, through the `ikinqp` module); the Zenoh client
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import time
@@ -155,72 +156,93 @@ def visible_obstacles(env) -> list[dict]:
     ]
 
 
-def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> CorrectionStats:
-    """Algorithm 1 until the episode ends. n_points counts the points executed after the start
-    point; 11 (the paper's "all") is capped at the 10 that follow it. `trace`, if given, is
-    called after every simulator step with keyword fields (see `ikq_sim.worker.TraceSink`)."""
-    sim = env.task
-    buffer_m = float(client.params["buffer_m"])
-    clip_rad = float(client.params["action_clip_rad"])
-    stats = CorrectionStats()
-    obs = first_obs
-    q_last_safe = None
-    q_hold = None
-    done = False
-    while not done:
+STOP_REASONS = ("done", "n_points", "scene_change", "off_plan", "held")
+
+
+class CorrectedExecution:
+    """Algorithm 1's inner step: one proposal of the policy corrected and executed. `step(action)`
+    proposes q1 = q0 + clip(action[:7]), asks `client` for a correction against the obstacles
+    `obstacles(env)` reports (default: the scenario's visible ones) and executes its first
+    `n_points` points, stopping early as the module's docstring says; with no usable answer the
+    arm holds for one step. It returns what `env.step` returns for the last simulator step, the
+    rewards summed, and `info["correction"]`: the reply's status, the points executed, the lowest
+    certificate among them (m), the round trip (ms) and why it stopped (`STOP_REASONS`).
+
+    `env` is a `ReachGymEnv` (or a wrapper of one): its `task` gives the measured joint state.
+    `trace`, if given, is called after every simulator step (see `ikq_sim.worker.TraceSink`)."""
+
+    def __init__(self, env, client, n_points: int, trace=None, obstacles=None):
+        if not 1 <= n_points <= 11:
+            raise ValueError(f"n_points must be in 1..=11, got {n_points}")
+        self.env = env
+        self.sim = env.task if hasattr(env, "task") else env.unwrapped.task
+        self.client = client
+        self.n_points = n_points
+        self.trace = trace
+        self.obstacles = obstacles or visible_obstacles
+        self.buffer_m = float(client.params["buffer_m"])
+        self.clip_rad = float(client.params["action_clip_rad"])
+        self.stats = CorrectionStats()
+        self.q_last_safe: np.ndarray | None = None
+        self.q_hold: np.ndarray | None = None
+
+    def step(self, action):
+        sim, stats, trace = self.sim, self.stats, self.trace
         q0, qd0 = sim.arm_q(), sim.arm_qd()
-        action = policy.act(obs)
-        q1 = q0 + np.clip(action[:7], -clip_rad, clip_rad)
-        scene = visible_obstacles(env)
+        q1 = q0 + np.clip(np.asarray(action)[:7], -self.clip_rad, self.clip_rad)
+        scene = self.obstacles(self.env)
         request = {
             "scene": {"obstacles": scene},
             "q0_rad": q0.tolist(),
             "qd0_rad_s": qd0.tolist(),
             "q1_rad": q1.tolist(),
         }
-        if q_last_safe is not None:
-            request["q_last_safe_rad"] = q_last_safe.tolist()
+        if self.q_last_safe is not None:
+            request["q_last_safe_rad"] = self.q_last_safe.tolist()
         t0 = time.perf_counter()
-        reply = client.solve(request)
+        reply = self.client.solve(request)
         dt = time.perf_counter() - t0
         stats.calls += 1
         stats.wait_s += dt
         stats.latencies_ms.append(1e3 * dt)
         if reply is None or not reply.usable:
             stats.held += 1
-            q_hold = q0 if q_hold is None else q_hold
-            obs, _, terminated, truncated, _ = env.step(
-                hold_action(q_hold, sim.arm_q(), sim.arm_qd())
+            self.q_hold = q0 if self.q_hold is None else self.q_hold
+            obs, reward, terminated, truncated, info = self.env.step(
+                hold_action(self.q_hold, sim.arm_q(), sim.arm_qd())
             )
-            done = terminated or truncated
+            status = "timeout" if reply is None else reply.status.value
             if trace is not None:
                 trace(
                     source="hold",
                     proposed_q_rad=q1,
-                    executed_q_rad=q_hold,
-                    status="timeout" if reply is None else reply.status.value,
+                    executed_q_rad=self.q_hold,
+                    status=status,
                     latency_ms=1e3 * dt,
                     certificate_m=float("nan"),
                     scene_version=0 if reply is None else reply.scene_version,
                 )
-            continue
-        q_hold = None
+            info = {**info, "correction": _info(status, 0, float("nan"), dt, "held")}
+            return obs, reward, terminated, truncated, info
+        self.q_hold = None
         stats.failsafe += reply.status is Status.FAILSAFE
         stats.truncated += reply.status is Status.TRUNCATED
         stats.corrected += reply.corrected_steps > 0
         points = reply.points
-        if points[0].min_distance_m >= buffer_m + LAST_SAFE_MARGIN_M:
-            q_last_safe = q0
-        last = min(n_points, len(points) - 1)
+        if points[0].min_distance_m >= self.buffer_m + LAST_SAFE_MARGIN_M:
+            self.q_last_safe = q0
+        last = min(self.n_points, len(points) - 1)
+        total_reward, lowest, reason = 0.0, math.inf, "n_points"
         for k in range(1, last + 1):
             point = points[k]
             # The set-point that makes the controller arrive at the point (= the point itself
             # under the corrector's velocity model).
             delta = point.setpoint_rad - sim.arm_q()
             arm = np.clip(delta / task_model.ACTION_SCALE_RAD, -1.0, 1.0)
-            obs, _, terminated, truncated, _ = env.step(np.r_[arm, 1.0])
+            obs, reward, terminated, truncated, info = self.env.step(np.r_[arm, 1.0])
+            total_reward += reward
+            lowest = min(lowest, point.min_distance_m)
             stats.executed_points += 1
-            done = terminated or truncated
             if trace is not None:
                 trace(
                     source="corrected",
@@ -231,12 +253,40 @@ def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> 
                     certificate_m=point.min_distance_m,
                     scene_version=reply.scene_version,
                 )
-            if done or k == last:
+            if terminated or truncated:
+                reason = "done"
                 break
-            if visible_obstacles(env) != scene:  # the plan never saw what appeared
+            if k == last:
+                break
+            if self.obstacles(self.env) != scene:  # the plan never saw what appeared
                 stats.scene_changes += 1
+                reason = "scene_change"
                 break
-            if not stays_on_plan(reply, k, sim.arm_q(), client.params):
+            if not stays_on_plan(reply, k, sim.arm_q(), self.client.params):
                 stats.off_plan += 1
+                reason = "off_plan"
                 break
-    return stats
+        info = {**info, "correction": _info(reply.status.value, k, lowest, dt, reason)}
+        return obs, total_reward, terminated, truncated, info
+
+
+def _info(status: str, executed: int, certificate_m: float, dt_s: float, reason: str) -> dict:
+    return {
+        "status": status,
+        "executed_points": executed,
+        "certificate_m": certificate_m,
+        "latency_ms": 1e3 * dt_s,
+        "stopped": reason,
+    }
+
+
+def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> CorrectionStats:
+    """Algorithm 1 until the episode ends. n_points counts the points executed after the start
+    point; 11 (the paper's "all") is capped at the 10 that follow it. `trace`, if given, is
+    called after every simulator step with keyword fields (see `ikq_sim.worker.TraceSink`)."""
+    execution = CorrectedExecution(env, client, n_points, trace)
+    obs, done = first_obs, False
+    while not done:
+        obs, _, terminated, truncated, _ = execution.step(policy.act(obs))
+        done = terminated or truncated
+    return execution.stats

@@ -97,6 +97,9 @@ def run_episode(
 
     t0 = time.perf_counter()
     obs, _ = env.reset(seed)
+    reset = getattr(policy, "reset", None)
+    if callable(reset):  # a stochastic policy: its draws follow the episode's seed
+        reset(seed)
     stats = CorrectionStats()
     uncorrected = 0
     if mode == "baseline":

@@ -67,13 +67,13 @@ def policy_sha256(policy) -> str:
 
 
 def software(policy) -> dict[str, str]:
-    """Python's version, the installed versions of the simulation's packages, and the policy's
-    digest."""
+    """Python's version, the installed versions of the simulation's packages, and what
+    identifies the policy (a `ikq_sim.policy.load.CheckedPolicy`: its spec and digest)."""
     out = {"python": platform.python_version(), "ikq-sim git": git_revision() or "unknown"}
     for dist in DISTRIBUTIONS:
         try:
             out[dist] = metadata.version(dist)
         except metadata.PackageNotFoundError:
             out[dist] = "not installed"
-    out["policy_sha256"] = policy_sha256(policy)
+    out.update(policy.provenance())
     return out

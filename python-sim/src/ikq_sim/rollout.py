@@ -59,7 +59,13 @@ def parse_args(argv=None):
     p.add_argument("--seed", type=int, default=0, help="episode i uses seed + i")
     p.add_argument("--workers", type=int, default=1, help="local workers (default 1)")
     p.add_argument("--out", type=Path, default=None, help="output directory (default: runs/...)")
-    p.add_argument("--policy", type=Path, default=None, help="policy .npz (default: shipped)")
+    p.add_argument(
+        "--policy",
+        default=None,
+        metavar="SPEC",
+        help="an exported actor (.npz) or module:factory (factory(robot) from a module on "
+        "PYTHONPATH, returning an object with act(obs)); default: the robot's shipped policy",
+    )
     p.add_argument(
         "--orchestrator-bin",
         type=Path,
@@ -109,6 +115,7 @@ def experiment_toml(args, scenarios: list[str]) -> str:
         f"modes = {_toml_value(args.mode)}",
         f"scenarios = {_toml_value(scenarios)}",
         f"n_points = [{args.n_points}]",
+        *([f"policy = {_toml_value(args.policy)}"] if args.policy else []),
         "",
         "[corrector]",
     ]
@@ -125,7 +132,10 @@ def find_orchestrator(explicit: Path | None) -> Path:
 def main(argv=None) -> int:
     args = parse_args(argv)
     from ikq_sim.env.scenario import SHIPPED, ScenarioError, load
+    from ikq_sim.policy.load import is_factory
 
+    if args.policy and not is_factory(args.policy):
+        args.policy = str(Path(args.policy).resolve())  # the experiment file lives elsewhere
     scenarios = []
     try:
         for s in args.scenario:
@@ -142,8 +152,6 @@ def main(argv=None) -> int:
     experiment.write_text(text)
     cmd = [str(orchestrator), "run", "--experiment", str(experiment), "--out", str(out)]
     cmd += ["--workers", str(args.workers)]
-    if args.policy is not None:
-        cmd += ["--policy", str(args.policy.resolve())]
     if args.no_progress:
         cmd.append("--no-progress")
     try:

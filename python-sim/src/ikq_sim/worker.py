@@ -193,12 +193,10 @@ NEEDED_SERVICES = ("registry", "corrector")
 
 
 class Worker:
-    def __init__(self, session, args):
-        from ikq_sim.policy.numpy_policy import NumpyPolicy
-
+    def __init__(self, session, args, policy):
         self.session = session
         self.args = args
-        self.policy = NumpyPolicy.load(args.policy)
+        self.policy = policy
         self.software = software(self.policy)
         self.world = World(session, args.world, timeout_s=args.registry_timeout_s)
         self._envs: dict[str, object] = {}
@@ -383,7 +381,14 @@ def parse_args(argv=None):
         "and world then start with '<identity>.', the only names that identity's access control "
         "lets it use (its liveliness token, trace keys and worlds)",
     )
-    p.add_argument("--policy", default=None, help="policy .npz (default: the shipped one)")
+    p.add_argument(
+        "--policy",
+        default=None,
+        metavar="SPEC",
+        help="the policy to run: an exported actor (.npz) or module:factory, factory(robot) "
+        "from a module on PYTHONPATH returning an object with act(obs) (see "
+        "ikq_sim.policy.load); default: the robot's shipped policy",
+    )
     p.add_argument("--max-jobs", type=int, default=0, help="exit after N jobs (0 = no limit)")
     p.add_argument(
         "--idle-exit-s",
@@ -453,23 +458,15 @@ def check_scenarios(text: str) -> list[str]:
     return problems
 
 
-def check_policy(path: str | None) -> list[str]:
+def check_policy(spec: str | None) -> list[str]:
     """What is wrong with the policy a worker would run (`--policy`, default the shipped one):
     it must load, and take the task's observation and give its action."""
-    from ikq_sim.policy.numpy_policy import NumpyPolicy
-    from ikq_sim.task_model import ACTION_DIM, OBS_DIM
+    from ikq_sim.policy.load import PolicyError, load_policy
 
-    name = path or "the shipped policy"
     try:
-        policy = NumpyPolicy.load(path)
-    except (OSError, KeyError, ValueError) as e:
-        return [f"policy {name}: cannot load it: {type(e).__name__}: {e}"]
-    out_dim = policy.layers[-1][0].shape[0]
-    if policy.obs_dim != OBS_DIM or out_dim != ACTION_DIM:
-        return [
-            f"policy {name}: maps {policy.obs_dim} observations to {out_dim} actions; the task "
-            f"has {OBS_DIM} and {ACTION_DIM}"
-        ]
+        load_policy(spec)
+    except PolicyError as e:
+        return [str(e)]
     return []
 
 
@@ -485,6 +482,13 @@ def main(argv=None) -> int:
         format=f"%(asctime)s %(levelname)s {args.worker_id}: %(message)s",
         stream=sys.stderr,
     )
+    from ikq_sim.policy.load import PolicyError, load_policy
+
+    try:
+        policy = load_policy(args.policy)  # before joining: a broken policy runs no job
+    except PolicyError as e:
+        print(f"ikq-worker: {e}", file=sys.stderr)
+        return 2
     try:
         session = open_session(args)
     except Exception as e:  # noqa: BLE001 - zenoh raises plain exceptions
@@ -492,7 +496,7 @@ def main(argv=None) -> int:
         return 2
     token = session.liveliness().declare_token(keys.alive("worker", args.worker_id))
     try:
-        return Worker(session, args).loop()
+        return Worker(session, args, policy).loop()
     except KeyboardInterrupt:
         return 130
     finally:

@@ -1,6 +1,6 @@
 //! An experiment checked before anything starts: the file itself ([`Experiment::load`]), every
 //! scenario by the workers' own parser, and the policy the workers will run, by the workers'
-//! own loader (`ikq-worker --check-scenarios [--policy FILE]`: the scenarios' sources and TOML
+//! own loader (`ikq-worker --check-scenarios [--policy SPEC]`: the scenarios' sources and TOML
 //! texts as JSON on stdin; it names each broken one by file and field, and a policy that does
 //! not load or does not fit the task's observation and action). One parser, the Python one that
 //! builds the simulation, so the check and the episodes never disagree.
@@ -29,11 +29,7 @@ pub fn scenarios_json(experiment: &Experiment) -> String {
 
 /// Every scenario of `experiment` through `worker --check-scenarios`; the error is the
 /// worker's message (one line per broken scenario, naming its file and field).
-pub fn check_scenarios(
-    worker: &Path,
-    experiment: &Experiment,
-    policy: Option<&Path>,
-) -> Result<()> {
+pub fn check_scenarios(worker: &Path, experiment: &Experiment, policy: Option<&str>) -> Result<()> {
     let mut command = Command::new(worker);
     command.arg("--check-scenarios");
     if let Some(policy) = policy {

@@ -82,6 +82,8 @@ struct ExperimentFile {
     /// Overrides of the robot's default corrector parameters (`ikq-corrector params`).
     #[serde(default)]
     corrector: toml::Table,
+    /// The policy the workers run: a `.npz` path (relative to this file) or `module:factory`.
+    policy: Option<String>,
 }
 
 /// A scenario of the experiment: its name (from the file's `name`), TOML text, and where it
@@ -108,6 +110,42 @@ pub struct Experiment {
     /// `[corrector]` overrides. Every job carries all of them.
     pub params: Params,
     pub corrector: CorrectorParams,
+    /// The policy the workers run (`ikq-worker --policy`): an absolute `.npz` path or
+    /// `module:factory`; None = the robot's shipped policy.
+    pub policy: Option<String>,
+}
+
+/// Whether a policy spec names `module:factory` (dotted Python identifiers, a colon, one
+/// identifier; the worker's `ikq_sim.policy.load.FACTORY`) rather than a file.
+pub fn is_factory(spec: &str) -> bool {
+    let ident = |s: &str| {
+        let mut chars = s.chars();
+        chars
+            .next()
+            .is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
+            && chars.all(|c| c.is_ascii_alphanumeric() || c == '_')
+    };
+    match spec.split_once(':') {
+        Some((module, attr)) => module.split('.').all(ident) && ident(attr),
+        None => false,
+    }
+}
+
+/// A policy spec as the workers get it: `module:factory` as written; a path made absolute
+/// against `base` and required to be a file.
+pub fn resolve_policy(spec: &str, base: &Path) -> Result<String, String> {
+    let path = base.join(spec);
+    if is_factory(spec) && !path.exists() {
+        return Ok(spec.to_owned());
+    }
+    if !path.is_file() {
+        return Err(format!(
+            "policy {spec:?}: no such file ({}), and not a module:factory name",
+            path.display()
+        ));
+    }
+    let path = std::fs::canonicalize(&path).map_err(|e| format!("policy {spec:?}: {e}"))?;
+    Ok(path.display().to_string())
 }
 
 pub fn mode_name(mode: Mode) -> &'static str {
@@ -218,6 +256,12 @@ impl Experiment {
             }
             scenarios.push(s);
         }
+        let policy = file
+            .policy
+            .as_deref()
+            .map(|spec| resolve_policy(spec, base))
+            .transpose()
+            .map_err(invalid)?;
         Ok(Self {
             name: file.name,
             episodes: file.episodes,
@@ -229,6 +273,7 @@ impl Experiment {
             corrector_timeout_s: file.corrector_timeout_s,
             params,
             corrector,
+            policy,
         })
     }
 
@@ -382,6 +427,36 @@ n_points = 7
     }
 
     #[test]
+    fn a_policy_is_a_module_factory_or_a_file_made_absolute() {
+        for (spec, factory) in [
+            ("examples.random_policy:make", true),
+            ("m:f", true),
+            ("_a.b2:_c", true),
+            ("policy.npz", false),
+            ("a/b:c", false),
+            ("a:b:c", false),
+            ("2a:b", false),
+            ("a.:b", false),
+            ("a:", false),
+        ] {
+            assert_eq!(is_factory(spec), factory, "{spec}");
+        }
+        let e =
+            parse("name = \"x\"\nepisodes = 1\nscenarios = [\"middle\"]\npolicy = \"my.pkg:make\"")
+                .unwrap();
+        assert_eq!(e.policy.as_deref(), Some("my.pkg:make"));
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let resolved = resolve_policy("Cargo.toml", dir).unwrap();
+        assert!(Path::new(&resolved).is_absolute() && resolved.ends_with("Cargo.toml"));
+        assert_eq!(
+            parse("name = \"x\"\nepisodes = 1\nscenarios = [\"middle\"]")
+                .unwrap()
+                .policy,
+            None
+        );
+    }
+
+    #[test]
     fn bad_files_name_the_problem() {
         let cases = [
             (
@@ -415,6 +490,14 @@ n_points = 7
             (
                 "name = \"x\"\nepisodes = 1\nscenarios = [\"middle\", \"middle\"]",
                 "two scenarios",
+            ),
+            (
+                "name = \"x\"\nepisodes = 1\nscenarios = [\"middle\"]\npolicy = \"nowhere.npz\"",
+                "policy \"nowhere.npz\": no such file",
+            ),
+            (
+                "name = \"x\"\nepisodes = 1\nscenarios = [\"middle\"]\npolicy = \"a b:c\"",
+                "not a module:factory",
             ),
         ];
         for (text, needle) in cases {

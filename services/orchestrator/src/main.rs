@@ -31,9 +31,10 @@ enum Command {
         /// The worker program (default: IKQ_WORKER_BIN, else .venv/bin/ikq-worker).
         #[arg(long, value_name = "PATH")]
         worker_cmd: Option<PathBuf>,
-        /// The policy the workers run (a .npz actor; default: the shipped one).
-        #[arg(long, value_name = "FILE")]
-        policy: Option<PathBuf>,
+        /// The policy the workers run: a .npz actor or module:factory (a module on
+        /// PYTHONPATH); overrides the experiment's `policy`; default: the robot's shipped one.
+        #[arg(long, value_name = "SPEC")]
+        policy: Option<String>,
         #[command(flatten)]
         rerun: RerunArgs,
     },
@@ -47,9 +48,9 @@ enum Command {
         /// The worker program whose parser checks the scenarios (default: as for `run`).
         #[arg(long, value_name = "PATH")]
         worker_cmd: Option<PathBuf>,
-        /// The policy the workers would run (a .npz actor; default: the shipped one).
-        #[arg(long, value_name = "FILE")]
-        policy: Option<PathBuf>,
+        /// The policy the workers would run (as for `run`; overrides the experiment's).
+        #[arg(long, value_name = "SPEC")]
+        policy: Option<String>,
     },
     /// Serve an experiment's jobs only; registry, corrector and workers run elsewhere (e.g.
     /// on other machines through a zenohd router).

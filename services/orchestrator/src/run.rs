@@ -296,6 +296,13 @@ pub async fn run_serve(c: Common) -> Result<ExitCode> {
         p.run,
         p.table.total()
     );
+    if let Some(policy) = &p.experiment.policy {
+        // Workers elsewhere load their own policy; what each ran is in the provenance.
+        eprintln!(
+            "ikq-orchestrator: the experiment names policy {policy}: start the workers with \
+             --policy (compose: IKQ_POLICY) set to it; summary.json records each worker's"
+        );
+    }
     let grace = Duration::from_secs_f64(p.config.grace_s);
     let run = p.run.clone();
     let end = serve(
@@ -311,15 +318,27 @@ pub async fn run_serve(c: Common) -> Result<ExitCode> {
     finish(&p, &p.table, end)
 }
 
+/// The policy the workers run: `--policy` (a path relative to the working directory) over the
+/// experiment's `policy`; None = the robot's shipped one.
+fn the_policy(flag: Option<String>, experiment: &Experiment) -> Result<Option<String>> {
+    match flag {
+        Some(spec) => crate::experiment::resolve_policy(&spec, std::path::Path::new("."))
+            .map(Some)
+            .map_err(|e| anyhow::anyhow!("--{e}")),
+        None => Ok(experiment.policy.clone()),
+    }
+}
+
 /// `ikq-orchestrator check`: the experiment file and every scenario, nothing started.
 pub fn run_check(
     experiment: &std::path::Path,
     worker_cmd: Option<PathBuf>,
-    policy: Option<PathBuf>,
+    policy: Option<String>,
 ) -> Result<ExitCode> {
     let started = Instant::now();
     let e = Experiment::load(experiment)?;
     let programs = Programs::find(worker_cmd)?;
+    let policy = the_policy(policy, &e)?;
     crate::check::check_scenarios(&programs.worker, &e, policy.as_deref())?;
     eprintln!(
         "ikq-orchestrator: {} is valid: {} scenarios, {} cells, {} jobs (checked in {:.2} s)",
@@ -336,24 +355,19 @@ pub async fn run_local(
     c: Common,
     workers: u32,
     worker_cmd: Option<PathBuf>,
-    policy: Option<PathBuf>,
+    policy: Option<String>,
     rerun: RerunArgs,
 ) -> Result<ExitCode> {
-    if let Some(policy) = &policy
-        && !policy.is_file()
-    {
-        anyhow::bail!("--policy {}: no such file", policy.display());
-    }
     let programs = Programs::find(worker_cmd)?;
     if let Some(path) = &c.experiment {
-        // Before anything starts or any directory is made: a broken scenario is named now.
-        crate::check::check_scenarios(
-            &programs.worker,
-            &Experiment::load(path)?,
-            policy.as_deref(),
-        )?;
+        // Before anything starts or any directory is made: a broken scenario or policy is
+        // named now.
+        let e = Experiment::load(path)?;
+        let policy = the_policy(policy.clone(), &e)?;
+        crate::check::check_scenarios(&programs.worker, &e, policy.as_deref())?;
     }
     let mut p = prepare(&c)?;
+    let policy = the_policy(policy, &p.experiment)?;
     let user_flags = c.zenoh.mode != ikq_common::Mode::Peer
         || !c.zenoh.connect.is_empty()
         || !c.zenoh.listen.is_empty()
@@ -419,7 +433,7 @@ pub async fn run_local(
             id,
         ];
         if let Some(policy) = &policy {
-            args.extend(["--policy".to_owned(), policy.display().to_string()]);
+            args.extend(["--policy".to_owned(), policy.clone()]);
         }
         args.extend(flags.iter().cloned());
         launch.start_worker(&format!("worker-{i}"), &programs.worker, args)?;

@@ -1,0 +1,58 @@
+"""The examples run as a user would run them (examples/), one short episode each."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+from conftest import REPO
+
+EXAMPLES = REPO / "examples"
+
+
+def test_own_policy_runs_a_module_policy_through_the_whole_system(tmp_path):
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [sys.executable, str(EXAMPLES / "own_policy.py"), "--episodes", "1", "--out", str(out)],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads((out / "summary.json").read_text())
+    cells = {c["mode"]: c for c in summary["cells"]}
+    assert set(cells) == {"baseline", "ikinqp-rl"}
+    corrected = cells["ikinqp-rl"]
+    assert corrected["collisions"] == 0 and corrected["uncorrected_steps"] == 0, corrected
+    assert corrected["min_distance_m"] >= 0.015
+    (worker,) = summary["provenance"]["workers"].values()
+    assert worker["policy"] == "random_policy:make" and len(worker["policy_source_sha256"]) == 64
+
+
+def test_a_policy_that_does_not_import_stops_the_run_before_anything_starts(tmp_path):
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [sys.executable, "-m", "ikq_sim.rollout", "--scenario", "middle", "--episodes", "1"]
+        + ["--policy", "no_such_module_here:make", "--out", str(out)],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode != 0
+    assert "policy no_such_module_here:make: cannot import" in proc.stderr, proc.stderr
+    assert not out.exists()
+
+
+def test_own_scenario_runs_in_process_without_a_contact():
+    proc = subprocess.run(
+        [sys.executable, str(EXAMPLES / "own_scenario.py"), "--seed", "1", "--quiet"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "my-shelf seed 1: collided=False" in proc.stdout, proc.stdout
