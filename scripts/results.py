@@ -450,6 +450,43 @@ def table1_section(name: str, title: str) -> list[str]:
     ]
 
 
+MINK_ROWS = (
+    ("ours", "iKinQP (ours)"),
+    ("mink", "mink 1.1.0 + DAQP"),
+    ("mink_typed", "mink, its pairs' order repaired"),
+)
+
+
+def beside_mink() -> list[str]:
+    """The same contact-rich scenes through ours and mink (`bash scripts/bench_vs_mink.sh`)."""
+    s = json.loads((RESULTS / "bench-vs-mink" / "summary.json").read_text())
+    v = s["versions"]
+    lines = [
+        f"Beside mink on {s['scenes_n']} contact-rich scenes (a 10 cm cube 3 cm from the arm, the "
+        "proposal pushing into it; one correction = 10 steps of 0.05 s; buffer "
+        f"{s['buffer_m']} m; both called from Python, interleaved, in one run; "
+        f"`bash scripts/bench_vs_mink.sh`, {v['machine']}):",
+        "",
+        "| | per correction p50 / p99 (ms) | closest MuJoCo distance (m) | scenes inside the "
+        "buffer | scenes penetrating |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for key, label in MINK_ROWS:
+        r = s[key]
+        lines.append(
+            f"| {label} | {r['p50_ms']:.3f} / {r['p99_ms']:.3f} | {r['min_distance_m']:.4f} | "
+            f"{r['below_buffer']} | {r['penetrating']} |"
+        )
+    lines += [
+        "",
+        f"mink / ours, per scene: median {s['ratio_p50']:.1f}×, lowest {s['ratio_min']:.1f}× "
+        "(the goal was 30×). Why mink goes in, and the repair: "
+        "[docs/corrector.md](docs/corrector.md#beside-mink).",
+        "",
+    ]
+    return lines
+
+
 def section() -> str:
     out = [BEGIN, ""]
     out += calibration()
@@ -528,6 +565,7 @@ def headline() -> str:
         f"![Table I, our configuration: rates with 95 % intervals, the paper's as markers]"
         f"({ours['_dir']}/rates.png)",
         "",
+        *beside_mink(),
         END,
     ]
     return "\n".join(lines)
