@@ -100,8 +100,19 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="the learner's reward for the step that ends the episode at the reward termination "
         "is 1 / (1 - gamma), the value of the full reward kept forever (default: on)",
     )
+    p.add_argument(
+        "--corrected",
+        type=int,
+        default=0,
+        metavar="N",
+        help="train with the corrector in the loop: every action runs through "
+        "ikq_sim.SafetyWrapper executing N corrected points (1-11; default 0: off)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    return p.parse_args(argv)
+    args = p.parse_args(argv)
+    if not (args.corrected == 0 or 1 <= args.corrected <= 11):
+        p.error("--corrected must be 0 (off) or 1..=11")
+    return args
 
 
 PROGRESS_FIELDS = ("steps", "success_rate_50", "goal_termination_rate_50", "return_50", "wall_s")
@@ -188,6 +199,10 @@ def main(argv=None) -> int:
         goal_start_prob=args.goal_start_prob,
         goal_start_noise_rad=args.goal_start_noise_rad,
     )
+    if args.corrected:
+        from ikq_sim.safety_wrapper import SafetyWrapper
+
+        env = SafetyWrapper(env, n_points=args.corrected)
     goal_value = 1.0 / (1.0 - args.gamma) if args.learner_goal_value else None
 
     class LearnerReward(gym.Wrapper):
