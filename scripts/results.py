@@ -10,6 +10,7 @@ docs/results.md between their markers. CI runs `--check`.
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import sys
 from pathlib import Path
@@ -426,6 +427,40 @@ def causes() -> list[str]:
     return out
 
 
+def finetune() -> list[str]:
+    """scripts/train_with_corrector.sh: fine-tuning on Middle, plainly and through the wrapper."""
+    out = [
+        "## Training with the corrector in the loop (Middle, tuning seeds)",
+        "",
+        "| fine-tuned on Middle | learner steps, wall (s) | alone: collision | corrected "
+        "(n = 2): collision | success at the end | at any step |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for arm, label in (("plain", "plainly"), ("corrected", "through `SafetyWrapper` (n = 2)")):
+        d = RESULTS / f"finetune-middle-{arm}"
+        s = load(f"finetune-middle-{arm}")
+        with (d / "training_progress.csv").open() as f:
+            rows = list(csv.DictReader(f))
+        steps = int(rows[-1]["steps"]) - 130000
+        base, corr = cell(s, "middle", "baseline"), cell(s, "middle", "ikinqp-rl", 2)
+        out.append(
+            f"| {label} | {steps}, {float(rows[-1]['wall_s']):.0f} | "
+            f"{rate(base, 'collision_rate')} | {rate(corr, 'collision_rate')} | "
+            f"{rate(corr, 'success_rate')} | {rate(corr, 'success_any_step_rate')} |"
+        )
+    out += [
+        "",
+        "`bash scripts/train_with_corrector.sh`: the shipped checkpoint (130 000 steps) trained "
+        "on for 3000 learner steps on Middle, once plainly and once with every action corrected "
+        "(`ikq-train --corrected 2`), then evaluated on seeds 10000–10029, 30 episodes per cell "
+        "(`results/finetune-middle-*`; the runs were made with the same commands under "
+        "`runs/ft-*`). One training seed each, so no spread between trainings is known. Middle's "
+        "block is seen in training here, so neither policy enters Table I.",
+        "",
+    ]
+    return out
+
+
 def rate_of(r: dict) -> str:
     """A {count, rate, ci95} rate of scripts/causes.py in %, with its interval."""
     lo, hi = r["ci95"]
@@ -499,6 +534,7 @@ def section() -> str:
     out += causes()
     out += tuning()
     out += table1_section("table1", "our configuration: n = 2")
+    out += finetune()
     sw = load("n-sweep")
     out += ["## The n-sweep (Middle, corrected, evaluation seeds 0–99)", ""]
     out += sweep(sw)

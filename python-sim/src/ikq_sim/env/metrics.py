@@ -16,6 +16,7 @@ import numpy as np
 from ikq_sim import task_model
 
 GRIPPER_LINK = len(task_model.ARM_BODIES)  # link index of the gripper + peg rigid unit
+KINDS = (None, "env", "obstacle", "self")  # what SceneGeoms.kind_table's codes stand for
 
 
 _NUDGES_M = tuple(
@@ -63,6 +64,8 @@ class SceneGeoms:
     target_geoms: set[int]
     self_pairs: list[tuple[int, int]]
     names: list[str]
+    _pair_cache: dict = field(default_factory=dict, repr=False)
+    _kinds: np.ndarray | None = field(default=None, repr=False)
 
     @staticmethod
     def from_model(m: mujoco.MjModel, obstacle_bodies: list[str], target_body: str) -> SceneGeoms:
@@ -130,19 +133,50 @@ class SceneGeoms:
 
     def min_distance(self, m, d, distmax: float = 0.5) -> tuple[float, str]:
         """Min signed distance (negative = penetration) robot vs environment, obstacles and
-        non-adjacent self pairs, and the pair's names. Bounding spheres prune far pairs."""
-        best, best_pair = distmax, ""
+        non-adjacent self pairs, and the pair's names. A broad phase bounds every pair from
+        below at once (centre gap minus both bounding spheres); exact distances are asked in
+        the order of that bound until it passes the best one found, so far pairs cost nothing.
+        The answer is the minimum over all pairs."""
+        a, b = self._pairs(m)
+        bound = (
+            np.linalg.norm(d.geom_xpos[a] - d.geom_xpos[b], axis=1)
+            - m.geom_rbound[a]
+            - m.geom_rbound[b]
+        )
+        best, best_i = distmax, -1
         fromto = np.zeros(6)
-        others = np.concatenate([self.env_geoms, np.array(self.visible_obstacle_geoms(m), int)])
-        pairs = [(int(r), int(o)) for r in self.robot_geoms for o in others] + self.self_pairs
-        for a, b in pairs:
-            center_gap = np.linalg.norm(d.geom_xpos[a] - d.geom_xpos[b])
-            if center_gap - m.geom_rbound[a] - m.geom_rbound[b] >= best:
-                continue
-            dist = geom_distance(m, d, a, b, best, fromto)
-            if dist < best:
-                best, best_pair = dist, f"{self.names[a]}|{self.names[b]}"
-        return float(best), best_pair
+        for i in np.argsort(bound, kind="stable"):
+            if bound[i] > best:
+                break
+            dist = geom_distance(m, d, int(a[i]), int(b[i]), best, fromto)
+            if dist < best:  # a pair farther than `best` answers `best` itself
+                best, best_i = dist, int(i)
+        if best_i < 0:
+            return float(best), ""
+        return float(best), f"{self.names[a[best_i]]}|{self.names[b[best_i]]}"
+
+    def _pairs(self, m) -> tuple[np.ndarray, np.ndarray]:
+        """The measured pairs as two index arrays (kept while the visible obstacles stay)."""
+        others = tuple(self.env_geoms.tolist()) + tuple(self.visible_obstacle_geoms(m))
+        cached = self._pair_cache.get(others)
+        if cached is None:
+            pairs = [(int(r), o) for r in self.robot_geoms for o in others] + self.self_pairs
+            arr = np.array(pairs, dtype=int).reshape(-1, 2)
+            cached = self._pair_cache[others] = (arr[:, 0].copy(), arr[:, 1].copy())
+        return cached
+
+    def kind_table(self, ngeom: int) -> np.ndarray:
+        """`classify` for every geom pair at once: 0 (not a collision) or the index of its kind
+        in `KINDS`."""
+        if self._kinds is None:
+            table = np.zeros((ngeom, ngeom), dtype=np.int8)
+            for g1 in self.robot_link:
+                for g2 in range(ngeom):
+                    kind = self.classify(g1, g2)
+                    if kind is not None:
+                        table[g1, g2] = table[g2, g1] = KINDS.index(kind)
+            self._kinds = table
+        return self._kinds
 
 
 @dataclass
@@ -169,18 +203,20 @@ class CollisionMonitor:
         if self._t0 < 0:
             self._t0 = time_s
         self.substeps += 1
-        hit = False
-        for i in range(d.ncon):
-            c = d.contact[i]
-            if c.dist > 0:  # within margin but not touching
-                continue
-            kind = self.geoms.classify(int(c.geom1), int(c.geom2))
-            if kind is None:
-                continue
-            hit = True
-            if not self.collided:
-                self.collided = True
-                self.first_kind = kind
-                self.first_pair = f"{self.geoms.names[c.geom1]}|{self.geoms.names[c.geom2]}"
-                self.first_time_s = time_s - self._t0
-        self.contact_substeps += hit
+        n = d.ncon
+        if n == 0:
+            return
+        contact = d.contact
+        g1, g2 = contact.geom1[:n], contact.geom2[:n]
+        # touching (not only within margin) and a collision by `SceneGeoms.classify`
+        kinds = np.where(contact.dist[:n] <= 0, self.geoms.kind_table(m.ngeom)[g1, g2], 0)
+        hits = np.flatnonzero(kinds)
+        if hits.size == 0:
+            return
+        self.contact_substeps += 1
+        if not self.collided:
+            i = int(hits[0])
+            self.collided = True
+            self.first_kind = KINDS[kinds[i]]
+            self.first_pair = f"{self.geoms.names[g1[i]]}|{self.geoms.names[g2[i]]}"
+            self.first_time_s = time_s - self._t0
