@@ -51,9 +51,10 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         rc = run_episode(measured, policy, 0, seed, "ikinqp-rl", client, 2)
         per_step["corrected"].append((time.perf_counter() - t0) / rc.steps)
+        last = {k: f"{1e3 * v[-1]:.2f}" for k, v in per_step.items()}
         print(
-            f"seed {seed}: bare {1e3 * per_step['bare'][-1]:.2f} ms/step, baseline "
-            f"{1e3 * per_step['baseline'][-1]:.2f}, corrected {1e3 * per_step['corrected'][-1]:.2f}",
+            f"seed {seed}: bare {last['bare']} ms/step, baseline {last['baseline']}, corrected "
+            f"{last['corrected']}",
             file=sys.stderr,
         )
     bare = float(np.median(per_step["bare"]))
