@@ -1,9 +1,18 @@
-"""Worker -> corrector -> worker round trip over Zenoh on loopback, as a worker sees it.
+"""Worker -> corrector -> worker round trip over Zenoh on loopback, as a worker sees it, and
+where its time goes.
 
 Starts `ikq-registry` and `ikq-corrector serve` (release build by default), publishes one world
 (the `middle` red block), then sends --requests corrections from the scenarios' start pose
 through the worker's own client (`ikq_sim.remote.ZenohCorrector`) and prints the round trip and
-the corrector's solve time (p50/p99), and their difference: transport + encoding.
+the corrector's solve time (p50/p99), and their difference: transport + encoding. The
+breakdown, each part timed alone over the same number of calls (medians, µs):
+- `client_encode`: the world check (`World.sync`, nothing changed) and building and encoding
+  the `CorrectionRequest`;
+- `client_decode`: decoding a reply and making it a `Correction`;
+- `transport_floor`: a query the corrector refuses at once (an undecodable payload): Python
+  zenoh, the loopback, the corrector's receive and its error reply, no scene lookup or solve;
+- the rest of the round trip, minus those and the solve: the corrector's validation, scene
+  lookup, hand-off to its solver thread and reply encoding.
 
     .venv/bin/python scripts/bench_roundtrip.py [--requests 2000] [--bin-dir target/release]
 """
@@ -74,6 +83,7 @@ def main() -> int:
                 raise SystemExit(f"correction failed: {reply}")
             solve.append(reply.solve_time_us / 1e3)
         rtt, solve = np.asarray(rtt), np.asarray(solve)
+        parts = breakdown(session, client, request, args.requests)
         out = {
             "requests": args.requests,
             "round_trip_p50_ms": float(np.percentile(rtt, 50)),
@@ -81,7 +91,14 @@ def main() -> int:
             "solve_p50_ms": float(np.percentile(solve, 50)),
             "solve_p99_ms": float(np.percentile(solve, 99)),
             "overhead_p50_ms": float(np.percentile(rtt - solve, 50)),
+            **{f"{k}_p50_us": v for k, v in parts.items()},
         }
+        out["corrector_rest_p50_us"] = (
+            1e3 * out["overhead_p50_ms"]
+            - parts["client_encode"]
+            - parts["client_decode"]
+            - parts["transport_floor"]
+        )
         print(json.dumps(out, indent=2))
     finally:
         for p in procs:
@@ -89,6 +106,52 @@ def main() -> int:
             p.wait(timeout=5)
         session.close()
     return 0
+
+
+def breakdown(session, client, request: dict, n: int) -> dict[str, float]:
+    """Median µs of each client-side part and of the refused-query floor (see the docstring)."""
+    from ikq_sim import keys
+    from ikq_sim.correction import Correction
+    from ikq_sim.proto import correction_pb2
+
+    def median_us(fn) -> float:
+        times = []
+        for _ in range(n):
+            t0 = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - t0)
+        return 1e6 * float(np.median(times))
+
+    obstacles = request["scene"]["obstacles"]
+
+    def encode() -> bytes:
+        version = client.world.sync(obstacles)
+        return correction_pb2.CorrectionRequest(
+            world=client.world.name,
+            scene_version=version,
+            q0_rad=request["q0_rad"],
+            qd0_rad_s=request["qd0_rad_s"],
+            q1_rad=request["q1_rad"],
+            params=client.params_msg,
+        ).SerializeToString()
+
+    payload = encode()
+    reply = next(iter(session.get(keys.correct(), payload=payload, timeout=2.0)))
+    reply_bytes = reply.ok.payload.to_bytes()
+
+    def decode() -> Correction:
+        return Correction.from_message(correction_pb2.CorrectionReply.FromString(reply_bytes))
+
+    def refused() -> None:
+        for r in session.get(keys.correct(), payload=b"\xff\xff", timeout=2.0):
+            assert r.ok is None  # the corrector refuses it
+            return
+
+    return {
+        "client_encode": median_us(encode),
+        "client_decode": median_us(decode),
+        "transport_floor": median_us(refused),
+    }
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,10 +51,37 @@ class Point:
     min_distance_m: float  # the certificate: the exact clearance at q_rad
 
 
+class MessagePoints(Sequence):
+    """A reply's points, each decoded on first use: the loop reads the first few of the 11, and
+    decoding all of them was most of the client's time (upb builds a Python float per value)."""
+
+    def __init__(self, repeated):
+        self._repeated = repeated
+        self._decoded: list[Point | None] = [None] * len(repeated)
+
+    def __len__(self) -> int:
+        return len(self._decoded)
+
+    def __getitem__(self, k):
+        if isinstance(k, slice):
+            return [self[i] for i in range(*k.indices(len(self)))]
+        point = self._decoded[k]
+        if point is None:
+            p = self._repeated[k]
+            point = self._decoded[k] = Point(
+                t_s=p.t_s,
+                q_rad=_vector(p.q_rad),
+                qd_rad_s=_vector(p.qd_rad_s),
+                setpoint_rad=_vector(p.setpoint_rad),
+                min_distance_m=p.min_distance_m,
+            )
+        return point
+
+
 @dataclass(frozen=True)
 class Correction:
     status: Status
-    points: tuple[Point, ...]  # points[0] is the start
+    points: Sequence[Point]  # points[0] is the start
     drift_m_per_rad: np.ndarray  # the tube (SAFE-12): shapes move at most this per radian
     min_distance_m: float = float("nan")  # over all points
     closest_pair: str = ""  # the pair that set the start point's clearance
@@ -107,16 +135,7 @@ class Correction:
             return cls.rejected(NO_TUBE)
         return cls(
             status=status,
-            points=tuple(
-                Point(
-                    t_s=p.t_s,
-                    q_rad=_vector(p.q_rad),
-                    qd_rad_s=_vector(p.qd_rad_s),
-                    setpoint_rad=_vector(p.setpoint_rad),
-                    min_distance_m=p.min_distance_m,
-                )
-                for p in rep.points
-            ),
+            points=MessagePoints(rep.points),
             drift_m_per_rad=_vector(rep.drift_m_per_rad),
             min_distance_m=rep.min_distance_m,
             closest_pair=rep.closest_pair,
