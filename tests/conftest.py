@@ -79,10 +79,8 @@ class System:
     def registry(self, *extra: str):
         return self.start("registry", [str(BIN_DIR / "ikq-registry"), *extra], "registry")
 
-    def corrector(self, *extra: str):
-        return self.start(
-            "corrector", [str(BIN_DIR / "ikq-corrector"), "serve", *extra], "corrector"
-        )
+    def corrector(self, *extra: str, name: str = "corrector"):
+        return self.start(name, [str(BIN_DIR / "ikq-corrector"), "serve", *extra], "corrector")
 
     def orchestrator(self, experiment: Path, run: str, out: Path):
         return self.start(

@@ -234,6 +234,53 @@ def test_a_corrector_restart_loses_no_episode_and_executes_no_uncorrected_action
     assert samples and all(s.source in CORRECTED_SOURCES for s in samples)
 
 
+def handled(system, name: str) -> int:
+    """Corrections a corrector reports it answered (its periodic latency log lines)."""
+    import re
+
+    log = (system.tmp / f"{name}.log").read_text(errors="replace")  # all of it
+    return sum(int(n) for n in re.findall(r"corrector latency .*? requests=(\d+)", log))
+
+
+def test_corrector_replicas_share_a_run_and_a_killed_one_costs_no_episode(system, tmp_path):
+    exp = write_experiment(
+        tmp_path / "exp.toml",
+        name="replicas",
+        episodes=4,
+        modes=["ikinqp-rl"],
+        scenarios=["middle"],
+        corrector_timeout_s=0.2,
+    )
+    config = tmp_path / "corrector.toml"
+    config.write_text("metrics_interval_s = 0.5\n")
+    traces = Traces(system.session)
+    system.registry()
+    for name in ("corrector-a", "corrector-b"):
+        system.corrector("--config", str(config), name=name)
+    out = tmp_path / "out"
+    system.orchestrator(exp, "replicas", out)
+    system.worker("w", "replicas")
+    traces.wait_for(lambda s: len(s) >= 80, 180, "corrected steps")
+    time.sleep(1.0)  # a latency log line from each
+    assert handled(system, "corrector-a") > 0 and handled(system, "corrector-b") > 0, system.log(
+        "corrector-b"
+    )
+    system.kill("corrector-b")
+    a_before = handled(system, "corrector-a")
+    assert system.wait("orchestrator", 300) == 0, system.log("orchestrator")
+    summary, rows = read_summary(out)
+    cell = summary["cells"][0]
+    assert cell["episodes"] == 4 and len(rows) == 4
+    assert cell["collisions"] == 0 and cell["uncorrected_steps"] == 0, cell
+    samples = traces.snapshot()
+    assert samples and all(s.source in CORRECTED_SOURCES for s in samples)
+    time.sleep(1.0)
+    a_after = handled(system, "corrector-a")
+    assert a_after > a_before  # the survivor took the rest
+    # each correction was solved by one replica, not by both (zenoh alone asks every one)
+    assert a_after + handled(system, "corrector-b") <= cell["corrector_calls"], cell
+
+
 def test_an_obstacle_appearing_mid_episode_reaches_the_next_correction(system, tmp_path):
     traces, _ = start_run(
         system,

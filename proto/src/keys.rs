@@ -87,6 +87,23 @@ pub fn correct() -> String {
     format!("{ROOT}/corrector/correct")
 }
 
+/// The selector parameter that names the one corrector replica that answers.
+pub const REPLICA_PARAM: &str = "replica";
+
+/// A correction for one corrector replica (its liveliness id): `correct()` with
+/// `?replica=<id>`; asked of every corrector, answered only by that one.
+pub fn correct_at(replica: &str) -> Result<String, InvalidName> {
+    key("corrector id", replica, |r| {
+        format!("{ROOT}/corrector/correct?{REPLICA_PARAM}={r}")
+    })
+}
+
+/// Whether the corrector `id` answers a query whose selector names `replica` (none: any
+/// corrector answers).
+pub fn addressed_to(replica: Option<&str>, id: &str) -> bool {
+    replica.is_none_or(|r| r == id)
+}
+
 /// Orchestrator queryable: `LeaseRequest` in, `LeaseReply` out.
 pub fn job_lease(run: &str) -> Result<String, InvalidName> {
     key("run", run, |r| format!("{ROOT}/jobs/{r}/lease"))
@@ -195,6 +212,7 @@ mod tests {
             ("scene_update_all()", scene_update_all()),
             ("scene_snapshot_all()", scene_snapshot_all()),
             ("correct()", correct()),
+            ("correct_at(host-1-42)", correct_at("host-1-42").unwrap()),
             ("job_lease(table1)", job_lease("table1").unwrap()),
             ("job_lease_any()", job_lease_any()),
             ("job_renew(table1)", job_renew("table1").unwrap()),
@@ -233,6 +251,14 @@ mod tests {
         for (call, key) in ours {
             assert_eq!(keys[call].as_str(), Some(key.as_str()), "{call}");
         }
+    }
+
+    #[test]
+    fn a_replica_answers_what_names_it_or_no_replica() {
+        assert!(addressed_to(None, "a-1"));
+        assert!(addressed_to(Some("a-1"), "a-1"));
+        assert!(!addressed_to(Some("a-2"), "a-1"));
+        assert!(correct_at("a;b").is_err() && correct_at("").is_err());
     }
 
     #[test]

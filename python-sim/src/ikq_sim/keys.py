@@ -46,6 +46,15 @@ def correct() -> str:
     return f"{ROOT}/corrector/correct"
 
 
+REPLICA_PARAM = "replica"
+
+
+def correct_at(replica: str) -> str:
+    """`correct()` for one corrector replica (its liveliness id): asked of every corrector,
+    answered only by that one."""
+    return f"{ROOT}/corrector/correct?{REPLICA_PARAM}={check_chunk('corrector id', replica)}"
+
+
 def job_lease(run: str) -> str:
     return f"{ROOT}/jobs/{check_chunk('run', run)}/lease"
 

@@ -5,11 +5,20 @@ in-process client (`ikq_sim.corrected.LocalCorrector`), so Algorithm 1 runs unch
 Consistency: every correction names the scene version the registry stamped on this world's
 latest obstacles; the obstacles are re-published before the request whenever they change (an
 obstacle appearing mid-episode) and whenever the corrector says the registry lost them or has
-another version. No answer in time, or any error, returns None or `rejected`: the arm holds."""
+another version. No answer in time, or any error, returns None or `rejected`: the arm holds.
+
+Several `ikq-corrector serve` replicas: with a `Replicas`, each request names one alive
+corrector in turn (`keys.correct_at`), is asked of all and answered by that one, so the load
+spreads; a replica that does not answer in time is skipped until the next look at the alive
+ones (the arm holds for that one request, as with a single corrector)."""
 
 from __future__ import annotations
 
 import logging
+import threading
+import time
+
+import zenoh
 
 from ikq_sim import keys
 from ikq_sim.correction import Correction
@@ -29,9 +38,16 @@ class ServiceError(RuntimeError):
         self.field = field
 
 
-def query(session, key: str, payload: bytes, reply_type, timeout_s: float):
-    """One request/reply: the decoded first reply, or ServiceError (typed, or timeout)."""
-    for reply in session.get(key, payload=payload, timeout=timeout_s):
+def query(session, key: str, payload: bytes, reply_type, timeout_s: float, spread: bool = False):
+    """One request/reply: the decoded first reply, or ServiceError (typed, or timeout).
+    `spread`: ask every matching queryable and take the first reply as it comes (a selector
+    that names the one replica that answers)."""
+    extra = (
+        {"target": zenoh.QueryTarget.ALL, "consolidation": zenoh.ConsolidationMode.NONE}
+        if spread
+        else {}
+    )
+    for reply in session.get(key, payload=payload, timeout=timeout_s, **extra):
         if reply.ok is not None:
             return reply_type.FromString(reply.ok.payload.to_bytes())
         err = error_pb2.Error()
@@ -100,10 +116,60 @@ class World:
         return scene.version
 
 
-class ZenohCorrector:
-    """`ikq-corrector serve` over Zenoh, for `ikq_sim.corrected.run_corrected`."""
+class Replicas:
+    """The alive correctors, by their liveliness ids (looked up again every `refresh_s`), named
+    in turn by `next()`; None while none is known (then any corrector answers)."""
 
-    def __init__(self, session, world: World, params=None, timeout_s: float = 0.5):
+    def __init__(self, session, refresh_s: float = 2.0, lookup_timeout_s: float = 0.25):
+        self.session = session
+        self.refresh_s = refresh_s
+        self.lookup_timeout_s = lookup_timeout_s
+        self._ids: list[str] = []
+        self._looked_at = -float("inf")
+        self._turn = 0
+        self._lock = threading.Lock()
+
+    def _lookup(self) -> list[str]:
+        prefix = keys.alive_all("corrector")[:-1]
+        ids = set()
+        for reply in self.session.liveliness().get(
+            keys.alive_all("corrector"), timeout=self.lookup_timeout_s
+        ):
+            if reply.ok is not None:
+                key = str(reply.ok.key_expr)
+                if key.startswith(prefix):
+                    ids.add(key[len(prefix) :])
+        return sorted(ids)
+
+    def next(self) -> str | None:
+        with self._lock:
+            now = time.monotonic()
+            if now - self._looked_at > self.refresh_s:
+                self._ids, self._looked_at = self._lookup(), now
+            if not self._ids:
+                return None
+            self._turn = (self._turn + 1) % len(self._ids)
+            return self._ids[self._turn]
+
+    def skip(self, replica: str) -> None:
+        """`replica` did not answer: leave it out until the next lookup."""
+        with self._lock:
+            if replica in self._ids:
+                self._ids.remove(replica)
+
+
+class ZenohCorrector:
+    """`ikq-corrector serve` over Zenoh, for `ikq_sim.corrected.run_corrected`; with `replicas`,
+    spread over the alive correctors."""
+
+    def __init__(
+        self,
+        session,
+        world: World,
+        params=None,
+        timeout_s: float = 0.5,
+        replicas: Replicas | None = None,
+    ):
         from google.protobuf.json_format import MessageToDict
 
         self.session = session
@@ -113,6 +179,7 @@ class ZenohCorrector:
         # What the loop reads (buffer, clip): a job's parameters are fully resolved.
         self.params = MessageToDict(self.params_msg, preserving_proto_field_name=True)
         self.timeout_s = timeout_s
+        self.replicas = replicas
         self.errors: list[str] = []
 
     def solve(self, request: dict) -> Correction | None:
@@ -129,12 +196,14 @@ class ZenohCorrector:
                     q_last_safe_rad=request.get("q_last_safe_rad") or [],
                     params=self.params_msg,
                 )
+                replica = self.replicas.next() if self.replicas is not None else None
                 rep = query(
                     self.session,
-                    keys.correct(),
+                    keys.correct() if replica is None else keys.correct_at(replica),
                     msg.SerializeToString(),
                     correction_pb2.CorrectionReply,
                     self.timeout_s,
+                    spread=replica is not None,
                 )
                 return Correction.from_message(rep)
             except ServiceError as e:
@@ -143,6 +212,8 @@ class ZenohCorrector:
                     self.world.invalidate()  # the registry lost or changed it: publish again
                     continue
                 if e.code is None:
+                    if replica is not None:
+                        self.replicas.skip(replica)
                     return None  # no answer in time: hold
                 return Correction.rejected(str(e))
         return None

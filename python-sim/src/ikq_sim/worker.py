@@ -30,7 +30,14 @@ from ikq_sim import keys
 from ikq_sim.net import add_zenoh_args, instance_id, open_session
 from ikq_sim.proto import correction_pb2, error_pb2, jobs_pb2, trace_pb2
 from ikq_sim.provenance import add_version_flag, software
-from ikq_sim.remote import ServiceError, World, ZenohCorrector, obstacle_message, query
+from ikq_sim.remote import (
+    Replicas,
+    ServiceError,
+    World,
+    ZenohCorrector,
+    obstacle_message,
+    query,
+)
 
 log = logging.getLogger("ikq-worker")
 
@@ -199,6 +206,7 @@ class Worker:
         self.policy = policy
         self.software = software(self.policy)
         self.world = World(session, args.world, timeout_s=args.registry_timeout_s)
+        self.replicas = Replicas(session)  # corrections spread over the alive correctors
         self._envs: dict[str, object] = {}
 
     def env_for(self, spec: jobs_pb2.JobSpec):
@@ -228,6 +236,7 @@ class Worker:
                 self.world,
                 params=spec.params,
                 timeout_s=spec.corrector_timeout_s or self.args.corrector_timeout_s,
+                replicas=self.replicas,
             )
         sink = events = None
         if self.args.trace:

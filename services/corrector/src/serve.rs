@@ -450,6 +450,10 @@ pub async fn serve(
         tokio::select! {
             q = queries.recv_async() => {
                 let Ok(query) = q else { break };
+                // A query for another replica: no reply (dropping it ends it for this one).
+                if !keys::addressed_to(query.parameters().get(keys::REPLICA_PARAM), &id) {
+                    continue;
+                }
                 let service = service.clone();
                 tokio::spawn(async move { service.answer(&query).await });
             }
