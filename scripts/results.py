@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -522,6 +523,74 @@ def beside_mink() -> list[str]:
     return lines
 
 
+def capacity_rows(replicas: int) -> tuple[dict, list[dict]]:
+    doc = json.loads((RESULTS / "capacity" / f"replicas-{replicas}.json").read_text())
+    return doc, [dict(st["report"], saturated=st["saturated"]) for st in doc["steps"]]
+
+
+def capacity_headline() -> list[str]:
+    """Simulated workers one corrector replica serves, and what 1000 workers need."""
+    doc, rows = capacity_rows(1)
+    fine = [r for r in rows if not r["saturated"]]
+    last, first_bad = fine[-1], next(r for r in rows if r["saturated"])
+    per_worker = rows[0]["corrections_per_worker_per_s"]
+    bad = first_bad["correction_refusals"] / (
+        first_bad["correction_refusals"] + first_bad["corrections_per_s"] * first_bad["seconds"]
+    )
+    return [
+        f"Capacity (`bash scripts/capacity.sh`, simulated workers asking what a simulating one "
+        f"asks, {per_worker:.0f} corrections/s each): one corrector replica on this 2-core "
+        f"machine served {last['workers']} workers ({last['corrections_per_s']:.0f} "
+        f"corrections/s, p99 {last['correction_p99_ms']:.1f} ms); at {first_bad['workers']}, "
+        f"{100 * bad:.1f} % were refused as busy. The first bottleneck of a 1000-worker run is "
+        f"the corrector: about {1000 * per_worker:,.0f} corrections/s, "
+        f"{math.ceil(1000 / last['workers'])} such replicas if they scale linearly (not "
+        "measured; [docs/results.md](docs/results.md#capacity-simulated-workers)).",
+        "",
+    ]
+
+
+def capacity() -> list[str]:
+    out = ["## Capacity (simulated workers)", ""]
+    for replicas in (1, 2):
+        doc, rows = capacity_rows(replicas)
+        out += [
+            f"{replicas} corrector replica(s), {doc['seconds_per_step']:.0f} s per step:",
+            "",
+            "| simulated workers | corrections/s | per worker | p50 / p99 (ms) | timeouts | "
+            "refused as busy | scene updates/s | traces/s | saturated |",
+            "|---:|---:|---:|---:|---:|---:|---:|---:|---|",
+        ]
+        for r in rows:
+            out.append(
+                f"| {r['workers']} | {r['corrections_per_s']:.0f} | "
+                f"{r['corrections_per_worker_per_s']:.1f} | {r['correction_p50_ms']:.2f} / "
+                f"{r['correction_p99_ms']:.2f} | {r['correction_timeouts']} | "
+                f"{r['correction_refusals']} | {r['scene_updates_per_s']:.1f} | "
+                f"{r['traces_per_s']:.0f} | {'yes' if r['saturated'] else 'no'} |"
+            )
+        out.append("")
+    m = doc["mix"]
+    out += [
+        "`REPLICAS=1 bash scripts/capacity.sh` and `REPLICAS=2 ...` (`results/capacity/`): the "
+        "registry and the correctors (release builds) on loopback, and `ikq-loadgen` stepping up "
+        "simulated workers. Each one publishes its world at the start of every "
+        f"{m['steps_per_episode']}-step episode, then, closed loop like the real worker, "
+        f"waits {1e3 * m['sim_s_per_correction']:.0f} ms (the simulator's time for "
+        f"{m['steps_per_correction']} executed points, measured), publishes "
+        f"{m['steps_per_correction']} trace samples, and asks one alive corrector in turn for a "
+        "correction of the start pose against the Middle block. Saturated: a worker gets under "
+        "90 % of the rate one worker alone gets, or over 1 % of its corrections fail. The load "
+        "generator shares the 2 cores with the services, so a replica's capacity on its own "
+        "machine is higher. Two replicas on the same 2 cores add queue room (refusals are "
+        "UNAVAILABLE: the solver queue was full), not CPU. Not measured: the orchestrator "
+        "(1000 workers with 2.2 s episodes ask it for about 450 leases and 450 results per "
+        "second) and the router (peer mode here).",
+        "",
+    ]
+    return out
+
+
 def section() -> str:
     out = [BEGIN, ""]
     out += calibration()
@@ -560,6 +629,7 @@ def section() -> str:
     out += sweep(esw)
     out += ["", run_line(esw, "experiments/n-sweep.toml").replace("`: `", "` (then): `", 1), ""]
     out += scaling()
+    out += capacity()
     out += [END]
     return "\n".join(out)
 
@@ -602,6 +672,7 @@ def headline() -> str:
         f"({ours['_dir']}/rates.png)",
         "",
         *beside_mink(),
+        *capacity_headline(),
         END,
     ]
     return "\n".join(lines)
