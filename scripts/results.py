@@ -537,6 +537,9 @@ def capacity_headline() -> list[str]:
     bad = first_bad["correction_refusals"] / (
         first_bad["correction_refusals"] + first_bad["corrections_per_s"] * first_bad["seconds"]
     )
+    orch = json.loads((RESULTS / "capacity" / "orchestrator.json").read_text())
+    best = max(orch["orchestrator_steps"], key=lambda r: r["corrections_per_s"])
+    episodes_per_worker_s = per_worker / 100  # 100 corrections per 200-step episode at n = 2
     return [
         f"Capacity (`bash scripts/capacity.sh`, simulated workers asking what a simulating one "
         f"asks, {per_worker:.0f} corrections/s each): one corrector replica on this 2-core "
@@ -545,7 +548,10 @@ def capacity_headline() -> list[str]:
         f"{100 * bad:.1f} % were refused as busy. The first bottleneck of a 1000-worker run is "
         f"the corrector: about {1000 * per_worker:,.0f} corrections/s, "
         f"{math.ceil(1000 / last['workers'])} such replicas if they scale linearly (not "
-        "measured; [docs/results.md](docs/results.md#capacity-simulated-workers)).",
+        f"measured). The orchestrator handled up to {best['corrections_per_s']:.0f} lease-and-"
+        f"result cycles/s, enough for about "
+        f"{best['corrections_per_s'] / episodes_per_worker_s:,.0f} such workers "
+        "([docs/results.md](docs/results.md#capacity-simulated-workers)).",
         "",
     ]
 
@@ -570,6 +576,23 @@ def capacity() -> list[str]:
                 f"{r['traces_per_s']:.0f} | {'yes' if r['saturated'] else 'no'} |"
             )
         out.append("")
+    orch = json.loads((RESULTS / "capacity" / "orchestrator.json").read_text())
+    out += [
+        "The orchestrator (`ORCHESTRATOR=1 WORKERS=1,4,16,64 SECONDS_PER_STEP=3 bash "
+        "scripts/capacity.sh`: a 60 000-episode "
+        "experiment; simulated workers lease a job and report a minimal valid result back to "
+        "back, every result journaled before it is acknowledged):",
+        "",
+        "| simulated workers | lease + result cycles/s | p50 / p99 (ms) | failed |",
+        "|---:|---:|---:|---:|",
+    ]
+    for r in orch["orchestrator_steps"]:  # its "corrections" are lease-and-result cycles
+        failed = r["correction_timeouts"] + r["correction_refusals"]
+        out.append(
+            f"| {r['workers']} | {r['corrections_per_s']:.0f} | {r['correction_p50_ms']:.2f} / "
+            f"{r['correction_p99_ms']:.2f} | {failed} |"
+        )
+    out.append("")
     m = doc["mix"]
     out += [
         "`REPLICAS=1 bash scripts/capacity.sh` and `REPLICAS=2 ...` (`results/capacity/`): the "
@@ -583,9 +606,9 @@ def capacity() -> list[str]:
         "90 % of the rate one worker alone gets, or over 1 % of its corrections fail. The load "
         "generator shares the 2 cores with the services, so a replica's capacity on its own "
         "machine is higher. Two replicas on the same 2 cores add queue room (refusals are "
-        "UNAVAILABLE: the solver queue was full), not CPU. Not measured: the orchestrator "
-        "(1000 workers with 2.2 s episodes ask it for about 450 leases and 450 results per "
-        "second) and the router (peer mode here).",
+        "UNAVAILABLE: the solver queue was full), not CPU. 1000 workers with 2.2 s episodes "
+        "ask the orchestrator for about 450 lease-and-result cycles per second. Not measured: "
+        "the router (peer mode here).",
         "",
     ]
     return out

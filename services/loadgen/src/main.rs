@@ -11,7 +11,8 @@ use clap::Parser;
 use ikq_common::{ZenohArgs, init_logging};
 use ikq_loadgen::{Mix, Outcome, StepReport, Tally, report, saturated};
 use ikq_proto::{
-    CorrectionReply, CorrectionRequest, Message, Obstacle, Scene, SceneUpdate, TraceSample, keys,
+    CorrectionReply, CorrectionRequest, EpisodeResult, JobResult, LeaseReply, LeaseRequest,
+    Message, Obstacle, ResultAck, Scene, SceneUpdate, TraceSample, keys, lease_reply,
 };
 use zenoh::Session;
 use zenoh::query::{ConsolidationMode, QueryTarget};
@@ -40,6 +41,12 @@ struct Cli {
     /// Stop stepping up after the first saturated step.
     #[arg(long)]
     stop_when_saturated: bool,
+    /// Load the orchestrator serving this run instead of the correctors
+    /// (`ikq-orchestrator serve --run RUN` of an experiment with enough episodes): simulated
+    /// workers lease a job and report a minimal valid result back to back, stepped as
+    /// `--workers`.
+    #[arg(long, value_name = "RUN")]
+    orchestrator_run: Option<String>,
     /// Write the table as JSON here.
     #[arg(long, value_name = "FILE")]
     out: Option<std::path::PathBuf>,
@@ -213,6 +220,93 @@ async fn worker(
     Ok(tally)
 }
 
+/// One simulated worker leasing and reporting back to back until `until`: the time of each
+/// lease-and-result cycle, or how it failed.
+async fn lease_cycles(
+    session: Session,
+    run: String,
+    index: usize,
+    until: Instant,
+) -> Result<Vec<Outcome>> {
+    let worker_id = format!("loadgen-{index}");
+    let timeout = Duration::from_secs(2);
+    let lease_key = keys::job_lease(&run)?;
+    let result_key = keys::job_result(&run)?;
+    let ask_lease = LeaseRequest {
+        worker_id: worker_id.clone(),
+    }
+    .encode_to_vec();
+    let mut out = Vec::new();
+    while Instant::now() < until {
+        let t0 = Instant::now();
+        let (outcome, bytes) = ask(&session, &lease_key, ask_lease.clone(), false, timeout).await;
+        let lease = match (
+            outcome,
+            LeaseReply::decode(bytes.as_slice()).map(|r| r.outcome),
+        ) {
+            (Outcome::Answered(_), Ok(Some(lease_reply::Outcome::Lease(l)))) => l,
+            (Outcome::Answered(_), _) => {
+                out.push(Outcome::Refused(0)); // no job left: the experiment is too small
+                break;
+            }
+            (o, _) => {
+                out.push(o);
+                continue;
+            }
+        };
+        let Some(job) = lease.job else { continue };
+        let result = JobResult {
+            lease_id: lease.lease_id,
+            job_id: job.job_id,
+            worker_id: worker_id.clone(),
+            episode: Some(EpisodeResult {
+                episode: job.episode,
+                seed: job.seed,
+                steps: 10,
+                min_distance_m: 0.05,
+                ..Default::default()
+            }),
+            ..Default::default()
+        };
+        let (outcome, bytes) = ask(
+            &session,
+            &result_key,
+            result.encode_to_vec(),
+            false,
+            timeout,
+        )
+        .await;
+        let accepted = ResultAck::decode(bytes.as_slice()).is_ok_and(|a| a.accepted);
+        out.push(match outcome {
+            Outcome::Answered(_) if accepted => Outcome::Answered(t0.elapsed().as_secs_f64()),
+            Outcome::Answered(_) => Outcome::Refused(0),
+            o => o,
+        });
+    }
+    Ok(out)
+}
+
+/// `workers` simulated workers leasing and reporting back to back for `seconds` (the report's
+/// "corrections" are lease-and-result cycles here).
+async fn orchestrator_step(
+    session: &Session,
+    run: &str,
+    workers: usize,
+    seconds: f64,
+) -> Result<StepReport> {
+    let until = Instant::now() + Duration::from_secs_f64(seconds);
+    let tasks: Vec<_> = (0..workers)
+        .map(|i| tokio::spawn(lease_cycles(session.clone(), run.to_owned(), i, until)))
+        .collect();
+    let mut tally = Tally::default();
+    for t in tasks {
+        tally
+            .corrections
+            .extend(t.await.context("a simulated worker panicked")??);
+    }
+    Ok(report(workers, seconds, &tally))
+}
+
 async fn step(
     session: &Session,
     workers: usize,
@@ -272,13 +366,18 @@ async fn run(cli: Cli) -> Result<ExitCode> {
         "ikq-loadgen: {replicas} corrector replica(s); {} s per step",
         cli.seconds
     );
-    println!(
-        "| simulated workers | corrections/s | per worker | p50 / p99 (ms) | timeouts | refused \
-         (by code) | scene updates/s | traces/s | saturated |"
-    );
-    println!("|---:|---:|---:|---:|---:|---:|---:|---:|---|");
     let mut rows: Vec<(StepReport, bool)> = Vec::new();
+    if cli.orchestrator_run.is_none() {
+        println!(
+            "| simulated workers | corrections/s | per worker | p50 / p99 (ms) | timeouts | \
+             refused (by code) | scene updates/s | traces/s | saturated |"
+        );
+        println!("|---:|---:|---:|---:|---:|---:|---:|---:|---|");
+    }
     for (i, &n) in cli.workers.iter().enumerate() {
+        if cli.orchestrator_run.is_some() {
+            break;
+        }
         let r = step(&session, n, i, mix, cli.seconds).await?;
         let sat = rows
             .first()
@@ -302,8 +401,28 @@ async fn run(cli: Cli) -> Result<ExitCode> {
             break;
         }
     }
+    let mut orchestrator_rows = Vec::new();
+    if let Some(run) = &cli.orchestrator_run {
+        println!(
+            "\n| simulated workers, back to back | lease + result cycles/s | p50 / p99 (ms) | failed |"
+        );
+        println!("|---:|---:|---:|---:|");
+        for &n in &cli.workers {
+            let r = orchestrator_step(&session, run, n, cli.seconds).await?;
+            println!(
+                "| {} | {:.0} | {:.2} / {:.2} | {} |",
+                r.workers,
+                r.corrections_per_s,
+                r.correction_p50_ms,
+                r.correction_p99_ms,
+                r.correction_timeouts + r.correction_refusals
+            );
+            orchestrator_rows.push(r);
+        }
+    }
     if let Some(path) = &cli.out {
         let doc = serde_json::json!({
+            "orchestrator_steps": orchestrator_rows,
             "replicas": replicas,
             "seconds_per_step": cli.seconds,
             "mix": {
