@@ -52,6 +52,11 @@ def paths(c, child, req: dict) -> dict:
     def typed():
         return c.correct(req["q0_rad"], req["qd0_rad_s"], req["q1_rad"], obstacles).solve_time_us
 
+    arrays = [np.asarray(req[k], dtype=np.float64) for k in ("q0_rad", "qd0_rad_s", "q1_rad")]
+
+    def typed_arrays():
+        return c.correct(*arrays, obstacles).solve_time_us
+
     def as_json():
         return json.loads(c.correct_json(text))["solve_time_us"]
 
@@ -60,7 +65,12 @@ def paths(c, child, req: dict) -> dict:
         child.stdin.flush()
         return json.loads(child.stdout.readline())["solve_time_us"]
 
-    return {"ikinqp.correct": typed, "correct_json": as_json, "solve --lines": lines}
+    return {
+        "ikinqp.correct (lists)": typed,
+        "ikinqp.correct (arrays)": typed_arrays,
+        "correct_json": as_json,
+        "solve --lines": lines,
+    }
 
 
 def main(argv=None) -> int:

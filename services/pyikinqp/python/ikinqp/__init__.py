@@ -54,7 +54,27 @@ class Correction:
 Obstacle = Mapping[str, Any]  # {"id", "center_m": [3], "half_extents_m": [3], "quat_wxyz": [4]}
 
 
-def _obstacles(obstacles: Iterable[Obstacle]) -> list[tuple]:
+_IDENTITY = (1.0, 0.0, 0.0, 0.0)
+
+
+def _with_obstacles(call, obstacles: Iterable[Obstacle]):
+    """`call(raw)` with the obstacles as the extension takes them, (id, center_m,
+    half_extents_m, quat_wxyz): passed as they are (the extension converts and checks the
+    numbers); when that fails, once more through `_checked_obstacles`, which names the obstacle
+    that is wrong (and otherwise lets the extension's own error through)."""
+    if not isinstance(obstacles, list | tuple):
+        obstacles = list(obstacles)
+    try:
+        raw = [
+            (o["id"], o["center_m"], o["half_extents_m"], o.get("quat_wxyz", _IDENTITY))
+            for o in obstacles
+        ]
+        return call(raw)
+    except (KeyError, TypeError, ValueError, AttributeError):
+        return call(_checked_obstacles(obstacles))
+
+
+def _checked_obstacles(obstacles: Iterable[Obstacle]) -> list[tuple]:
     out = []
     for i, o in enumerate(obstacles):
         try:
@@ -63,10 +83,10 @@ def _obstacles(obstacles: Iterable[Obstacle]) -> list[tuple]:
                     str(o["id"]),
                     [float(x) for x in o["center_m"]],
                     [float(x) for x in o["half_extents_m"]],
-                    [float(x) for x in o.get("quat_wxyz", (1.0, 0.0, 0.0, 0.0))],
+                    [float(x) for x in o.get("quat_wxyz", _IDENTITY)],
                 )
             )
-        except (KeyError, TypeError, ValueError) as e:
+        except (KeyError, TypeError, ValueError, AttributeError) as e:
             raise ValueError(
                 f"invalid obstacles[{i}]: needs id, center_m [3], half_extents_m [3] and "
                 f"optionally quat_wxyz [4] ({type(e).__name__}: {e})"
@@ -77,8 +97,11 @@ def _obstacles(obstacles: Iterable[Obstacle]) -> list[tuple]:
 def _vector(name: str, v: Sequence[float] | np.ndarray) -> Sequence[float]:
     """A joint vector as the extension takes it (a list or tuple passes as it is; the extension
     checks the length and the numbers)."""
-    if isinstance(v, list | tuple):
+    kind = type(v)
+    if kind is list or kind is tuple:
         return v
+    if kind is np.ndarray and v.ndim == 1:
+        return v.tolist()
     a = np.asarray(v, dtype=np.float64)
     if a.ndim != 1:
         raise ValueError(f"invalid {name}: expected {DOF} values, got shape {a.shape}")
@@ -108,13 +131,11 @@ class Corrector:
     ) -> Correction:
         """Correct the proposal q1 from the measured state (q0, qd0), against the fixed
         environment plus `obstacles`; `params` override this robot's defaults (`params()`)."""
-        raw = self._core.correct(
-            _vector("q0_rad", q0),
-            _vector("qd0_rad_s", qd0),
-            _vector("q1_rad", q1),
-            _obstacles(obstacles),
-            None if q_last_safe is None else _vector("q_last_safe_rad", q_last_safe),
-            json.dumps(params) if params else None,
+        args = (_vector("q0_rad", q0), _vector("qd0_rad_s", qd0), _vector("q1_rad", q1))
+        last_safe = None if q_last_safe is None else _vector("q_last_safe_rad", q_last_safe)
+        overrides = json.dumps(params) if params else None
+        raw = _with_obstacles(
+            lambda boxes: self._core.correct(*args, boxes, last_safe, overrides), obstacles
         )
         status, target, m, numbers, dmin, pair, counts, us = raw
         a = np.frombuffer(numbers, dtype="<f8").copy()  # one writable buffer, every array a view
@@ -138,7 +159,8 @@ class Corrector:
         self, q: Sequence[float] | np.ndarray, obstacles: Iterable[Obstacle] = ()
     ) -> tuple[float, str]:
         """The exact clearance at q (m) and the pair that sets it."""
-        return self._core.clearance(_vector("q_rad", q), _obstacles(obstacles))
+        q_rad = _vector("q_rad", q)
+        return _with_obstacles(lambda boxes: self._core.clearance(q_rad, boxes), obstacles)
 
     def fk(self, q: Sequence[float] | np.ndarray) -> dict:
         """Every link's world pose and every collision capsule at q (`ikq-corrector fk`)."""
