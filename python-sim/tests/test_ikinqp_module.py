@@ -134,3 +134,22 @@ def test_bad_input_raises_a_value_error_naming_the_field(call, field):
     with pytest.raises(ValueError) as e:
         call(ikinqp.Corrector(), q)
     assert f"invalid {field}" in str(e.value), str(e.value)
+
+
+def test_obstacles_as_arrays_ids_as_numbers_or_from_a_generator_give_the_same_answer():
+    c = ikinqp.Corrector()
+    req = json.loads(requests()[1])
+    q0, qd0, q1 = req["q0_rad"], req["qd0_rad_s"], req["q1_rad"]
+    plain = req["scene"]["obstacles"]
+    assert plain, "the request needs an obstacle"
+    as_arrays = [
+        {**o, "center_m": np.asarray(o["center_m"]), "half_extents_m": tuple(o["half_extents_m"])}
+        for o in plain
+    ]
+    expected = c.correct(q0, qd0, q1, plain)
+    for obstacles in (as_arrays, (dict(o) for o in plain)):
+        out = c.correct(np.asarray(q0), np.asarray(qd0), np.asarray(q1), obstacles)
+        np.testing.assert_array_equal(out.q_rad, expected.q_rad)
+        assert out.closest_pair == expected.closest_pair
+    numbered = [{**o, "id": 7} for o in plain]  # the checked conversion makes it "7"
+    assert c.correct(q0, qd0, q1, numbered).status == expected.status
