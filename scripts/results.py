@@ -530,7 +530,7 @@ def capacity_rows(replicas: int) -> tuple[dict, list[dict]]:
 
 def capacity_headline() -> list[str]:
     """Simulated workers one corrector replica serves, and what 1000 workers need."""
-    doc, rows = capacity_rows(1)
+    _, rows = capacity_rows(1)
     fine = [r for r in rows if not r["saturated"]]
     last, first_bad = fine[-1], next(r for r in rows if r["saturated"])
     per_worker = rows[0]["corrections_per_worker_per_s"]

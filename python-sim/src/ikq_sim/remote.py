@@ -9,14 +9,13 @@ another version. No answer in time, or any error, returns None or `rejected`: th
 
 Several `ikq-corrector serve` replicas: with a `Replicas`, each request names one alive
 corrector in turn (`keys.correct_at`), is asked of all and answered by that one, so the load
-spreads; a replica that does not answer in time is skipped until the next look at the alive
-ones (the arm holds for that one request, as with a single corrector)."""
+spreads; a replica that does not answer in time is skipped until the worker next looks at the
+alive ones, before its next job (the arm holds for that one request, as with a single
+corrector)."""
 
 from __future__ import annotations
 
 import logging
-import threading
-import time
 
 import zenoh
 
@@ -116,46 +115,38 @@ class World:
         return scene.version
 
 
+def alive_ids(session, service: str, timeout_s: float = 1.0) -> list[str]:
+    """The ids of the live instances of `service` (their `keys.alive` tokens), sorted."""
+    key = keys.alive_all(service)
+    prefix = key[:-1]
+    ids = set()
+    for reply in session.liveliness().get(key, timeout=timeout_s):
+        if reply.ok is not None and str(reply.ok.key_expr).startswith(prefix):
+            ids.add(str(reply.ok.key_expr)[len(prefix) :])
+    return sorted(ids)
+
+
 class Replicas:
-    """The alive correctors, by their liveliness ids (looked up again every `refresh_s`), named
-    in turn by `next()`; None while none is known (then any corrector answers)."""
+    """The alive correctors, by their liveliness ids (`update`: the worker's look before every
+    job), named in turn by `next()`; None while none is known (then any corrector answers)."""
 
-    def __init__(self, session, refresh_s: float = 2.0, lookup_timeout_s: float = 0.25):
-        self.session = session
-        self.refresh_s = refresh_s
-        self.lookup_timeout_s = lookup_timeout_s
+    def __init__(self) -> None:
         self._ids: list[str] = []
-        self._looked_at = -float("inf")
         self._turn = 0
-        self._lock = threading.Lock()
 
-    def _lookup(self) -> list[str]:
-        prefix = keys.alive_all("corrector")[:-1]
-        ids = set()
-        for reply in self.session.liveliness().get(
-            keys.alive_all("corrector"), timeout=self.lookup_timeout_s
-        ):
-            if reply.ok is not None:
-                key = str(reply.ok.key_expr)
-                if key.startswith(prefix):
-                    ids.add(key[len(prefix) :])
-        return sorted(ids)
+    def update(self, ids: list[str]) -> None:
+        self._ids = list(ids)
 
     def next(self) -> str | None:
-        with self._lock:
-            now = time.monotonic()
-            if now - self._looked_at > self.refresh_s:
-                self._ids, self._looked_at = self._lookup(), now
-            if not self._ids:
-                return None
-            self._turn = (self._turn + 1) % len(self._ids)
-            return self._ids[self._turn]
+        if not self._ids:
+            return None
+        self._turn = (self._turn + 1) % len(self._ids)
+        return self._ids[self._turn]
 
     def skip(self, replica: str) -> None:
-        """`replica` did not answer: leave it out until the next lookup."""
-        with self._lock:
-            if replica in self._ids:
-                self._ids.remove(replica)
+        """`replica` did not answer: leave it out until the next look."""
+        if replica in self._ids:
+            self._ids.remove(replica)
 
 
 class ZenohCorrector:

@@ -35,6 +35,7 @@ from ikq_sim.remote import (
     ServiceError,
     World,
     ZenohCorrector,
+    alive_ids,
     obstacle_message,
     query,
 )
@@ -206,7 +207,7 @@ class Worker:
         self.policy = policy
         self.software = software(self.policy)
         self.world = World(session, args.world, timeout_s=args.registry_timeout_s)
-        self.replicas = Replicas(session)  # corrections spread over the alive correctors
+        self.replicas = Replicas()  # corrections spread over the alive correctors
         self._envs: dict[str, object] = {}
 
     def env_for(self, spec: jobs_pb2.JobSpec):
@@ -287,11 +288,13 @@ class Worker:
 
     def missing_services(self) -> list[str]:
         """Which of NEEDED_SERVICES has no liveliness token (a corrector withdraws its own
-        while no solve finishes)."""
+        while no solve finishes); the alive correctors become the next job's replicas."""
         missing = []
         for service in NEEDED_SERVICES:
-            replies = self.session.liveliness().get(keys.alive_all(service), timeout=1.0)
-            if not any(r.ok is not None for r in replies):
+            ids = alive_ids(self.session, service)
+            if service == "corrector":
+                self.replicas.update(ids)
+            if not ids:
                 missing.append(service)
         return missing
 

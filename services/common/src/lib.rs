@@ -208,6 +208,32 @@ pub async fn announce(
         .map_err(|e| anyhow::anyhow!("cannot declare liveliness token: {e}"))
 }
 
+/// The ids of the live instances of `service` (the last chunk of each `alive(service, id)`
+/// token answering within `timeout`), sorted.
+pub async fn alive_ids(
+    session: &Session,
+    service: &str,
+    timeout: std::time::Duration,
+) -> Result<Vec<String>> {
+    let key = ikq_proto::keys::alive_all(service)?;
+    let replies = session
+        .liveliness()
+        .get(&key)
+        .timeout(timeout)
+        .await
+        .map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
+    let mut ids = Vec::new();
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.result()
+            && let Some(id) = sample.key_expr().as_str().rsplit('/').next()
+        {
+            ids.push(id.to_owned());
+        }
+    }
+    ids.sort();
+    Ok(ids)
+}
+
 /// A process id unique enough for liveliness keys: `<host>-<pid>`.
 pub fn instance_id() -> String {
     let host = std::fs::read_to_string("/etc/hostname")

@@ -76,24 +76,7 @@ fn red_block() -> Obstacle {
 
 /// The live instances of `service` (their liveliness ids).
 async fn alive(session: &Session, service: &str) -> Result<Vec<String>> {
-    let key = keys::alive_all(service)?;
-    let prefix = key.trim_end_matches('*').to_owned();
-    let replies = session
-        .liveliness()
-        .get(&key)
-        .timeout(Duration::from_millis(500))
-        .await
-        .map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
-    let mut ids = Vec::new();
-    while let Ok(reply) = replies.recv_async().await {
-        if let Ok(sample) = reply.result()
-            && let Some(id) = sample.key_expr().as_str().strip_prefix(&prefix)
-        {
-            ids.push(id.to_owned());
-        }
-    }
-    ids.sort();
-    Ok(ids)
+    ikq_common::alive_ids(session, service, Duration::from_millis(500)).await
 }
 
 /// One query, timed: the first reply's payload, or how it failed.
@@ -341,8 +324,22 @@ async fn run(cli: Cli) -> Result<ExitCode> {
     if cli.workers.is_empty() || cli.workers.contains(&0) {
         bail!("--workers: give counts > 0, e.g. 1,2,4");
     }
-    if !(cli.seconds.is_finite() && cli.seconds > 0.0) {
-        bail!("--seconds must be > 0");
+    for (flag, value, least, range) in [
+        ("--seconds", cli.seconds, f64::MIN_POSITIVE, "(0, 3600]"),
+        ("--timeout-s", cli.timeout_s, f64::MIN_POSITIVE, "(0, 3600]"),
+        (
+            "--sim-s-per-correction",
+            cli.sim_s_per_correction,
+            0.0,
+            "[0, 3600]",
+        ),
+    ] {
+        if !(value.is_finite() && value >= least && value <= 3600.0) {
+            bail!("{flag} must be a number of seconds in {range}, got {value}");
+        }
+    }
+    if cli.steps_per_correction == 0 || cli.steps_per_episode == 0 {
+        bail!("--steps-per-correction and --steps-per-episode must be > 0");
     }
     let mix = Mix {
         sim_s_per_correction: cli.sim_s_per_correction,

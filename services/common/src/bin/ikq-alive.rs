@@ -25,27 +25,15 @@ struct Cli {
 }
 
 async fn alive(cli: &Cli) -> anyhow::Result<Vec<String>> {
-    let key = ikq_proto::keys::alive_all(&cli.service)?;
     let timeout = Duration::try_from_secs_f64(cli.timeout_s)
         .map_err(|_| anyhow::anyhow!("--timeout-s must be a positive number of seconds"))?;
     let session = cli.zenoh.open().await?;
-    let replies = session
-        .liveliness()
-        .get(&key)
-        .timeout(timeout)
-        .await
-        .map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
-    let mut ids = Vec::new();
-    while let Ok(reply) = replies.recv_async().await {
-        if let Ok(sample) = reply.result() {
-            let id = sample.key_expr().as_str().rsplit('/').next().unwrap_or("");
-            if id.starts_with(&cli.id_prefix) {
-                ids.push(id.to_owned());
-            }
-        }
-    }
+    let ids = ikq_common::alive_ids(&session, &cli.service, timeout).await;
     let _ = session.close().await;
-    Ok(ids)
+    Ok(ids?
+        .into_iter()
+        .filter(|id| id.starts_with(&cli.id_prefix))
+        .collect())
 }
 
 #[tokio::main(flavor = "multi_thread", worker_threads = 1)]
