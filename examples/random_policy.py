@@ -34,6 +34,6 @@ class RandomPolicy:
 
 
 def make(robot: str) -> RandomPolicy:
-    if robot != "kinova3":
+    if robot not in ("kinova3", "panda"):  # both: 7 joint deltas and the gripper
         raise ValueError(f"random_policy: no action layout for robot {robot!r}")
     return RandomPolicy()

@@ -80,7 +80,7 @@ def export(out: Path) -> None:
         "env_geoms": names(geoms.env_geoms),
         "cube_body": mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, cube_body),
         "cube_geoms": names(geoms.obstacle_geoms[cube_body]),
-        "arm_joints": [task_model.ROBOT_PREFIX + j for j in task_model.ARM_JOINTS],
+        "arm_joints": [task_model.ROBOT_PREFIX + j for j in task_model.KINOVA3.joints],
         "qpos": d.qpos.tolist(),  # the reset state: the gripper closed on the peg
         "home_rad": list(scenario.initial_q_rad),
     }

@@ -56,3 +56,15 @@ def test_own_scenario_runs_in_process_without_a_contact():
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "my-shelf seed 1: collided=False" in proc.stdout, proc.stdout
+
+
+def test_the_panda_example_runs_alone_and_corrected():
+    proc = subprocess.run(
+        [sys.executable, str(EXAMPLES / "panda.py"), "--seed", "0"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "panda-middle (panda) seed 0 corrected: collided=False" in proc.stdout, proc.stdout

@@ -18,6 +18,7 @@ fn golden_request() -> CorrectionRequest {
             max_shrinks: Some(4),
             ..Default::default()
         }),
+        robot: "panda".into(),
     }
 }
 

@@ -105,9 +105,14 @@ def test_fk_and_params_are_the_cli_documents(corrector_bin):
     doc = cli(corrector_bin, "params")
     assert c.params() == doc["defaults"]
     assert c.param_ranges() == {"ranges": doc["ranges"], "also": doc["also"]}
-    # a model directory is read like the shipped model
-    d = ikinqp.Corrector(REPO / "services" / "ikinqp" / "model")
-    assert d.params() == c.params()
+    # a model directory is read like the shipped model; the Panda is the CLI's too
+    d = ikinqp.Corrector(REPO / "services" / "ikinqp" / "models" / "kinova3")
+    assert d.params() == c.params() and d.fk(q) == c.fk(q)
+    panda = ikinqp.Corrector("panda")
+    assert panda.fk(q) == cli(
+        corrector_bin, "--model", "panda", "fk", "--q-rad", ",".join(map(str, q))
+    )
+    assert panda.fk(q) != c.fk(q)
 
 
 @pytest.mark.parametrize(
@@ -126,7 +131,7 @@ def test_fk_and_params_are_the_cli_documents(corrector_bin):
         (lambda c, q: c.correct(q, [0] * 7, q, [{"id": "b"}]), "obstacles[0]"),
         (lambda c, q: c.clearance([np.inf, *q[1:]]), "q_rad[0]"),
         (lambda c, q: c.fk(q[:3]), "q_rad"),
-        (lambda c, q: ikinqp.Corrector("panda"), "model"),
+        (lambda c, q: ikinqp.Corrector("ur5e"), "model"),
     ],
 )
 def test_bad_input_raises_a_value_error_naming_the_field(call, field):

@@ -43,6 +43,7 @@ def test_rust_encoded_request_decodes_and_reencodes_identically():
     assert list(msg.q0_rad) == [0.55, 0.3, 0.0, 1.8, 0.0, 1.042, -1.25]
     assert msg.qd0_rad_s[6] == 1e-3
     assert not msg.q_last_safe_rad
+    assert msg.robot == "panda"
     assert msg.params.HasField("buffer_m") and msg.params.buffer_m == 0.015
     assert msg.params.interpolate and msg.params.max_shrinks == 4
     assert not msg.params.HasField("dt_s")

@@ -44,7 +44,7 @@ def start_event() -> bytes:
 
 
 def sample(step: int, hold: bool) -> bytes:
-    q = np.asarray(task_model.INITIAL_Q_RAD) + 0.01 * step
+    q = np.asarray(task_model.KINOVA3.initial_q_rad) + 0.01 * step
     return trace_pb2.TraceSample(
         run=RUN,
         job_id=JOB,

@@ -1,4 +1,5 @@
-"""SAFE-6: the corrector's robot model matches the simulator it was exported from.
+"""SAFE-6: the corrector's robot models (each shipped arm: the Kinova Gen3 and the Panda)
+match the simulator they were exported from.
 
 - Rust forward kinematics (`ikq-corrector fk`) equals MuJoCo's body poses to 1e-6.
 - The Python twin of that model (`ikq_sim.robot_geometry`, which the rerun bridge draws with)
@@ -23,17 +24,19 @@ from ikq_sim.env.metrics import geom_distance
 from ikq_sim.env.reach_env import ReachPegEnv
 from ikq_sim.env.scenario import parse
 from ikq_sim.export import robot_model as exporter
-from ikq_sim.robot_geometry import RobotGeometry
+from ikq_sim.robot_geometry import RobotGeometry, model_file
 
-URDF = exporter.DEFAULT_OUT / f"{exporter.MODEL_NAME}.urdf"
-SCENE = exporter.DEFAULT_OUT / f"{exporter.MODEL_NAME}.scene.json"
-MJ_BODIES = [task_model.ROBOT_PREFIX + b for b in task_model.ARM_BODIES] + [task_model.EEF_BODY]
+
+@pytest.fixture(scope="module", params=sorted(task_model.ARMS))
+def arm(request) -> task_model.Arm:
+    return task_model.arm(request.param)
 
 
 @pytest.fixture(scope="module")
-def env():
+def env(arm):
     doc = {
         "name": "probe",
+        "robot": arm.name,
         "target": {"center_m": [-0.225, 0.2, 0.825], "half_extents_m": [0.03, 0.03, 0.025]},
         "obstacles": [
             {"id": "probe", "center_m": [0, 0, -5], "half_extents_m": [0.03, 0.04, 0.05]}
@@ -44,24 +47,32 @@ def env():
     return e
 
 
-def random_q(rng, n):
-    lo = np.array([-np.pi, -2.41, -np.pi, -2.66, -np.pi, -2.23, -np.pi])
-    return rng.uniform(lo, -lo, size=(n, 7))
+def mj_bodies(arm) -> list[str]:
+    return [*arm.body_names(), task_model.EEF_BODY]
 
 
-def test_fk_equals_mujoco_body_poses(env, corrector_bin):
+def random_q(rng, n, env):
+    """Uniform over MuJoCo's joint ranges (+-pi for an unlimited joint)."""
+    m = env.mj_model
+    ids = [m.dof_jntid[i] for i in env.arm_qvel_idx]
+    lo = np.array([m.jnt_range[j][0] if m.jnt_limited[j] else -np.pi for j in ids])
+    hi = np.array([m.jnt_range[j][1] if m.jnt_limited[j] else np.pi for j in ids])
+    return rng.uniform(lo, hi, size=(n, len(ids)))
+
+
+def test_fk_equals_mujoco_body_poses(arm, env, corrector_bin):
     m, d = env.mj_model, env.mj_data
-    ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in MJ_BODIES]
+    ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in mj_bodies(arm)]
     worst_p = worst_q = 0.0
-    for q in random_q(np.random.default_rng(1), 200):
+    for q in random_q(np.random.default_rng(1), 200, env):
         out = subprocess.run(
-            [corrector_bin, "fk", "--q-rad", ",".join(repr(x) for x in q)],
+            [corrector_bin, "--model", arm.name, "fk", "--q-rad", ",".join(repr(x) for x in q)],
             capture_output=True,
             text=True,
             check=True,
         )
         links = json.loads(out.stdout)["links"]
-        assert [link["name"] for link in links][0] == "base" and len(links) == len(ids)
+        assert [link["name"] for link in links] == list(arm.links)
         d.qpos[env.arm_qpos_idx] = q
         mujoco.mj_kinematics(m, d)
         for link, bid in zip(links, ids, strict=True):
@@ -78,16 +89,16 @@ PROBE_XML = """<mujoco><worldbody>
 </worldbody></mujoco>"""
 
 
-def test_python_geometry_equals_mujoco_body_poses(env):
+def test_python_geometry_equals_mujoco_body_poses(arm, env):
     m, d = env.mj_model, env.mj_data
-    ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in MJ_BODIES]
-    geo = RobotGeometry.load(URDF)
+    ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in mj_bodies(arm)]
+    geo = RobotGeometry.load(robot=arm.name)
     worst = 0.0
-    for q in random_q(np.random.default_rng(3), 100):
+    for q in random_q(np.random.default_rng(3), 100, env):
         d.qpos[env.arm_qpos_idx] = q
         mujoco.mj_kinematics(m, d)
         poses = geo.link_poses(q)
-        for name, bid in zip(exporter.LINKS, ids, strict=True):
+        for name, bid in zip(arm.links, ids, strict=True):
             p, r = poses[name]
             worst = max(worst, np.abs(p - d.xpos[bid]).max())
             worst = max(worst, np.abs(r - d.xmat[bid].reshape(3, 3)).max())
@@ -109,25 +120,25 @@ def mujoco_rotate_z(quat_xyzw):
     return out
 
 
-def test_capsules_enclose_mujoco_collision_geometry(env):
+def test_capsules_enclose_mujoco_collision_geometry(arm, env):
     m, d = env.mj_model, env.mj_data
     pm = mujoco.MjModel.from_xml_string(PROBE_XML)
     pd = mujoco.MjData(pm)
     caps = {}
-    for c in RobotGeometry.load(URDF).capsules:
+    for c in RobotGeometry.load(robot=arm.name).capsules:
         caps.setdefault(c.link, []).append(c)
-    links = exporter.LINKS
+    links = arm.links
     sg = env.scene_geoms
     probe_body = env.obstacle_body_ids[0]
     probe_geom = next(iter(sg.obstacle_geoms[probe_body]))
     rng = np.random.default_rng(2)
     fromto = np.zeros(6)
     compared = 0
-    for q in random_q(rng, 25):
+    for q in random_q(rng, 25, env):
         d.qpos[env.arm_qpos_idx] = q
         mujoco.mj_forward(m, d)
         for li, name in enumerate(links):
-            bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, MJ_BODIES[li])
+            bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, mj_bodies(arm)[li])
             geoms = [g for g, link in sg.robot_link.items() if link == li]
             centre = np.mean([d.geom_xpos[g] for g in geoms], axis=0)
             for _ in range(6):
@@ -168,7 +179,7 @@ def test_gripper_capsules_hold_the_fingers_while_the_arm_swings_them():
     gym_env.reset(seed=5)
     task = gym_env.task
     m, d = task.mj_model, task.mj_data
-    eef = [c for c in RobotGeometry.load(URDF).capsules if c.link == "eef"]
+    eef = [c for c in RobotGeometry.load().capsules if c.link == "eef"]
     segments = [
         (
             c.center_p - c.rot[:, 2] * c.length_m / 2,
@@ -178,7 +189,7 @@ def test_gripper_capsules_hold_the_fingers_while_the_arm_swings_them():
         for c in eef
     ]
     sg = task.scene_geoms
-    geoms = [g for g, link in sg.robot_link.items() if link == len(MJ_BODIES) - 1]
+    geoms = [g for g, link in sg.robot_link.items() if link == len(task.arm.bodies)]
     geoms = [g for g in geoms if g != task.peg_geom_id]
     bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, task_model.EEF_BODY)
     rng = np.random.default_rng(4)
@@ -204,21 +215,21 @@ def test_gripper_capsules_hold_the_fingers_while_the_arm_swings_them():
 NUMBER = re.compile(r"-?\d+\.?\d*(?:[eE][-+]?\d+)?")
 
 
-def test_committed_model_is_not_stale(tmp_path):
+def test_committed_model_is_not_stale(arm, tmp_path):
     """Same text and numbers as a fresh export; numbers may differ in the last digits (numpy and
     BLAS builds round differently), not by more than 1e-12."""
-    exporter.export(tmp_path)
-    for f in (URDF, SCENE):
+    exporter.export(tmp_path, arm.name)
+    for f in (model_file(arm.name, ".urdf"), model_file(arm.name, ".scene.json")):
         fresh, committed = (tmp_path / f.name).read_text(), f.read_text()
-        stale = f"{f.name} is stale: regenerate with `ikq-export-model`"
+        stale = f"{f.name} is stale: regenerate with `ikq-export-model --robot {arm.name}`"
         assert NUMBER.sub("#", fresh) == NUMBER.sub("#", committed), stale
         a = np.array([float(x) for x in NUMBER.findall(fresh)])
         b = np.array([float(x) for x in NUMBER.findall(committed)])
         assert a.shape == b.shape and np.allclose(a, b, rtol=1e-12, atol=1e-12), stale
 
 
-def test_visual_meshes_lie_on_mujoco_s_visual_geometry(env):
-    """The drawing meshes (`kinova3_peg.visual.npz`), put where the Python FK says each link is,
+def test_visual_meshes_lie_on_mujoco_s_visual_geometry(arm, env):
+    """The drawing meshes (`<robot>_peg.visual.npz`), put where the Python FK says each link is,
     match MuJoCo's own visual meshes at random configurations: every drawn vertex is within a
     clustering cell's diagonal of a MuJoCo vertex and every MuJoCo vertex within one of a drawn
     vertex (a mesh in the wrong link's frame would be off by centimetres)."""
@@ -228,14 +239,13 @@ def test_visual_meshes_lie_on_mujoco_s_visual_geometry(env):
     from ikq_sim.robot_geometry import load_visual_meshes
 
     m, d = env.mj_model, env.mj_data
-    geo = RobotGeometry.load(URDF)
-    meshes = load_visual_meshes()
-    arm = [task_model.ROBOT_PREFIX + b for b in task_model.ARM_BODIES]
-    owner = link_of_geoms(m, arm, exporter.LINKS)
-    assert set(meshes) == set(owner.values()) and len(meshes) == 9
+    geo = RobotGeometry.load(robot=arm.name)
+    meshes = load_visual_meshes(robot=arm.name)
+    owner = link_of_geoms(m, arm.body_names(), list(arm.links))
+    assert set(meshes) == set(owner.values()) == set(arm.links)
     d.qpos[env.gripper_qpos_idx] = env.closed_gripper_qpos
     worst = 0.0
-    for q in random_q(np.random.default_rng(5), 5):
+    for q in random_q(np.random.default_rng(5), 5, env):
         d.qpos[env.arm_qpos_idx] = q
         mujoco.mj_kinematics(m, d)
         poses = geo.link_poses(q)

@@ -23,7 +23,7 @@ def test_shipped_scenarios_load(name):
     assert s.name == name
     assert len(s.initial_q_rad) == 7
     assert s.goal_m[2] > s.target.center_m[2]
-    assert (name == "train") == (len(s.obstacles) == 0)
+    assert name.endswith("train") == (len(s.obstacles) == 0)
 
 
 def test_load_by_path_with_several_boxes(tmp_path):

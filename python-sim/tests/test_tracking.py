@@ -127,7 +127,7 @@ class CertifyingClient:
 def shipped_drift() -> np.ndarray:
     client = LocalCorrector()
     try:
-        q = list(task_model.INITIAL_Q_RAD)
+        q = list(task_model.KINOVA3.initial_q_rad)
         return client.solve({"q0_rad": q, "qd0_rad_s": [0.0] * 7, "q1_rad": q}).drift_m_per_rad
     finally:
         client.close()

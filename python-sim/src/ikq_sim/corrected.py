@@ -76,20 +76,29 @@ def resolved_params(overrides: dict | None = None) -> dict:
 
 class LocalCorrector:
     """The corrector in-process (`ikinqp.Corrector.correct_json`: exactly what `ikq-corrector
-    solve` answers), every request with the same fully resolved `params`. A reply that took
-    longer than `timeout_s` counts as none, as a late one from the service would."""
+    solve` answers), every request with the same fully resolved `params`, with the model of the
+    robot the request names (`"robot"`, default the Kinova). A reply that took longer than
+    `timeout_s` counts as none, as a late one from the service would."""
 
     def __init__(self, timeout_s: float = 1.0, overrides: dict | None = None):
-        import ikinqp
-
         self.timeout_s = timeout_s
         self.params = resolved_params(overrides)
-        self.core = ikinqp.Corrector()
+        self._cores: dict[str, object] = {}
+
+    def core(self, robot: str):
+        """The in-process corrector of `robot` (loaded on first use)."""
+        import ikinqp
+
+        if robot not in self._cores:
+            self._cores[robot] = ikinqp.Corrector(robot)
+        return self._cores[robot]
 
     def solve(self, request: dict) -> Correction | None:
+        request = dict(request)
+        core = self.core(request.pop("robot", task_model.DEFAULT_ARM))
         params = {**self.params, **request.get("params", {})}
         t0 = time.perf_counter()
-        reply = self.core.correct_json(json.dumps({**request, "params": params}))
+        reply = core.correct_json(json.dumps({**request, "params": params}))
         if time.perf_counter() - t0 > self.timeout_s:
             return None
         return Correction.from_json(json.loads(reply))
@@ -192,6 +201,7 @@ class CorrectedExecution:
         q1 = q0 + np.clip(np.asarray(action)[:7], -self.clip_rad, self.clip_rad)
         scene = self.obstacles(self.env)
         request = {
+            "robot": sim.arm.name,
             "scene": {"obstacles": scene},
             "q0_rad": q0.tolist(),
             "qd0_rad_s": qd0.tolist(),

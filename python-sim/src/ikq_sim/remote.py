@@ -186,6 +186,7 @@ class ZenohCorrector:
                     q1_rad=request["q1_rad"],
                     q_last_safe_rad=request.get("q_last_safe_rad") or [],
                     params=self.params_msg,
+                    robot=request.get("robot", ""),
                 )
                 replica = self.replicas.next() if self.replicas is not None else None
                 rep = query(

@@ -1,6 +1,6 @@
 """The corrector's robot model in Python: forward kinematics and world-frame collision capsules
-from the very URDF `ikq-corrector` plans with (`services/ikinqp/model/kinova3_peg.urdf`), for
-drawing. numpy only; tested against MuJoCo's body poses
+from the very URDF `ikq-corrector` plans with (`services/ikinqp/models/<robot>/<robot>_peg.urdf`),
+for drawing. numpy only; tested against MuJoCo's body poses
 (`python-sim/tests/test_robot_model.py::test_python_geometry_equals_mujoco_body_poses`).
 """
 
@@ -15,10 +15,16 @@ import numpy as np
 
 from ikq_sim import task_model
 
-# Package data: the corrector crate's model directory (`services/ikinqp/model`, which
+# Package data: the corrector crate's models directory (`services/ikinqp/models`, which
 # `ikq-corrector` embeds), linked into the package and copied into its wheel.
-MODEL_DIR = Path(__file__).resolve().parent / "model"
-MODEL_NAME = "kinova3_peg"
+MODELS_DIR = Path(__file__).resolve().parent / "models"
+
+
+def model_file(robot: str, suffix: str) -> Path:
+    """The shipped model file of `robot` ("kinova3", "panda"): `suffix` is ".urdf",
+    ".scene.json" or ".visual.npz"."""
+    arm = task_model.arm(robot)
+    return MODELS_DIR / arm.name / f"{arm.model_name}{suffix}"
 
 
 def rpy_matrix(rpy) -> np.ndarray:
@@ -95,15 +101,11 @@ class RobotGeometry:
         self.joints = joints
         self.capsules = capsules
         self.arm_joints = [j for j in joints if j.axis is not None]
-        if len(self.arm_joints) != len(task_model.ARM_JOINTS):
-            raise ValueError(
-                f"the model has {len(self.arm_joints)} moving joints, "
-                f"expected {len(task_model.ARM_JOINTS)}"
-            )
 
     @classmethod
-    def load(cls, urdf: Path | None = None) -> RobotGeometry:
-        urdf = urdf or MODEL_DIR / f"{MODEL_NAME}.urdf"
+    def load(cls, urdf: Path | None = None, robot: str = task_model.DEFAULT_ARM) -> RobotGeometry:
+        """From a URDF file, or the shipped model of `robot`."""
+        urdf = urdf or model_file(robot, ".urdf")
         root = ET.parse(urdf).getroot()
 
         def origin(el) -> tuple[np.ndarray, np.ndarray]:
@@ -152,7 +154,8 @@ class RobotGeometry:
         return cls(chain, capsules)
 
     def link_poses(self, q_rad) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        """World pose (position, rotation) of every link at joint positions `q_rad` (7 values)."""
+        """World pose (position, rotation) of every link at joint positions `q_rad` (one per
+        joint)."""
         q = np.asarray(q_rad, dtype=float)
         if q.shape != (len(self.arm_joints),):
             raise ValueError(f"expected {len(self.arm_joints)} joint positions, got {q.shape}")
@@ -190,10 +193,12 @@ class RobotGeometry:
         return p + r @ task_model.peg_tip_local_m()
 
 
-def load_visual_meshes(path: Path | None = None) -> dict[str, dict]:
+def load_visual_meshes(
+    path: Path | None = None, robot: str = task_model.DEFAULT_ARM
+) -> dict[str, dict]:
     """The robot's decimated visual meshes per link (`ikq_sim.export.visual_meshes`):
     {link: {"vertices_m" (N × 3, link frame), "triangles" (M × 3), "colors" (N × 3 uint8)}}."""
-    path = path or MODEL_DIR / f"{MODEL_NAME}.visual.npz"
+    path = path or model_file(robot, ".visual.npz")
     out: dict[str, dict] = {}
     with np.load(path) as f:
         for name in f.files:
@@ -202,7 +207,9 @@ def load_visual_meshes(path: Path | None = None) -> dict[str, dict]:
     return out
 
 
-def fixed_environment(scene_json: Path | None = None) -> list[dict]:
+def fixed_environment(
+    scene_json: Path | None = None, robot: str = task_model.DEFAULT_ARM
+) -> list[dict]:
     """The fixed boxes (table, pedestal) of the corrector's scene file."""
-    scene_json = scene_json or MODEL_DIR / f"{MODEL_NAME}.scene.json"
+    scene_json = scene_json or model_file(robot, ".scene.json")
     return json.loads(scene_json.read_text())["environment"]

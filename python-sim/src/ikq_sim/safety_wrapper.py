@@ -13,9 +13,10 @@ no usable answer). The reward returned is the sum over the simulator steps it ra
 (SB3: `SAC("MlpPolicy", SafetyWrapper(env))`) the learner then only ever sees corrected
 execution.
 
-The wrapped env must be the reach task's `ReachGymEnv` (or a gymnasium wrapper of one): the
-corrector's robot model is that arm with its gripper and peg, and the wrapper reads the measured
-joint state from the env's `task`. The obstacles the corrector avoids are those `obstacles(env)`
+The wrapped env must be the reach task's `ReachGymEnv` (or a gymnasium wrapper of one), with
+either shipped arm (the scenario's `robot`: each request names it, and the corrector plans
+with that arm's model, gripper and peg included); the wrapper reads the measured joint state
+from the env's `task`. The obstacles the corrector avoids are those `obstacles(env)`
 returns (default: the scenario's, once they appeared), in the corrector's JSON form (`kind`,
 `center_m`, `half_extents_m`, `quat_wxyz`).
 """

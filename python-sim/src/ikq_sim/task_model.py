@@ -1,8 +1,9 @@
 """The robot in its task: one definition shared by the environment and the model exporter.
 
 Everything that both the simulator scene and the corrector's robot model must agree on lives
-here: which arm and gripper, the held peg, where the base is mounted, the table, the
-joint-position controller and the joint limits the corrector plans with. World frame is the
+here: the arms (`Arm`: the Kinova Gen3 and the Franka Panda, each with its gripper), the held
+peg, where the base is mounted, the table, the joint-position controller and the joint limits
+the corrector plans with. World frame is the
 simulator's world frame; metres, radians, seconds.
 """
 
@@ -10,34 +11,166 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
 
 import numpy as np
 
-ROBOT = "Kinova3"
-GRIPPER = "Robotiq85Gripper"
 ROBOT_PREFIX = "robot0_"
 GRIPPER_PREFIX = "gripper0_right_"
+DEFAULT_ARM = "kinova3"
 
 # The policy's interface: 27 observations (joint positions and velocities, end-effector, peg
 # tip and goal positions, goal - peg tip, peg grasped), 8 actions (7 joint-position deltas and
 # the gripper), each in [-1, 1].
 OBS_DIM = 27
 ACTION_DIM = 8
+EEF_BODY = GRIPPER_PREFIX + "eef"  # the gripper's end-effector frame (robosuite names it so)
 
-# Arm joints in chain order (MJCF names, without the robot prefix).
-ARM_JOINTS = tuple(f"Actuator{i}" for i in range(1, 8))
-# Arm link bodies in chain order: the base (fixed) then one body per joint.
-ARM_BODIES = (
-    "fixed_base_link",
-    "shoulder_link",
-    "HalfArm1_Link",
-    "HalfArm2_Link",
-    "forearm_link",
-    "SphericalWrist1_Link",
-    "SphericalWrist2_Link",
-    "Bracelet_Link",
+
+@dataclass(frozen=True)
+class Arm:
+    """One robosuite arm in the task: what the environment builds and the exporter reads.
+
+    `links` names the corrector model's links (the base, one per joint, then "eef": the gripper
+    with the peg); `bodies` are the MJCF bodies of the base and of each joint's link, in chain
+    order, without the robot prefix."""
+
+    name: str  # the task's name for it: scenario files' `robot`, the model directory
+    robot: str  # robosuite's robot class
+    gripper: str  # robosuite's gripper class
+    joints: tuple[str, ...]
+    bodies: tuple[str, ...]
+    links: tuple[str, ...]
+    # The manufacturer's maximum joint speeds (rad/s).
+    max_speed_rad_s: tuple[float, ...]
+    # Start pose: the peg over the left end of the table, pointing down; the target is at the
+    # other end.
+    initial_q_rad: tuple[float, ...]
+    # Failsafe poses high above the left / centre / right third of the table.
+    failsafe_q_rad: dict
+    # Body pairs (without the prefix) MuJoCo must not collide: they overlap by construction at
+    # their shared joint, and MuJoCo's parent-child filter does not apply because the base is
+    # welded to the world.
+    contact_excludes: tuple[tuple[str, str], ...]
+    # The peg hangs from the hand's rigid body; where the fingers are that body's direct
+    # children (the Panda), MuJoCo's parent-child filter drops every finger-peg contact, so the
+    # fingers would close through the peg and never grasp it. Then the task adds explicit
+    # contact pairs between the peg and each finger geom (`add_peg_finger_pairs`).
+    peg_finger_pairs: bool = False
+    # Links whose collision geometry two capsules enclose far tighter than one, split across
+    # this axis of the link frame (the rest get one capsule each; the gripper always gets two).
+    split_axis: dict = field(default_factory=dict)
+    # Joint ranges the corrector's model narrows below MuJoCo's: {joint: (lower, upper)} in rad,
+    # None keeping MuJoCo's.
+    model_limits_rad: dict = field(default_factory=dict)
+
+    @property
+    def model_name(self) -> str:
+        """The corrector model's file stem (`<name>_peg.urdf`, ...)."""
+        return f"{self.name}_peg"
+
+    @property
+    def velocity_limits_rad_s(self) -> tuple[float, ...]:
+        """The speeds the corrector plans with: the arm's own, capped by what the delta
+        joint-position controller can command per step."""
+        return tuple(min(v, CONTROLLER_REACH_RAD_S) for v in self.max_speed_rad_s)
+
+    def body_names(self) -> list[str]:
+        return [ROBOT_PREFIX + b for b in self.bodies]
+
+
+def _kinova_failsafe(q1: float) -> tuple[float, ...]:
+    return (q1, 0.3, 0.0, 1.6, 0.0, 1.242, -math.pi / 2)
+
+
+KINOVA3 = Arm(
+    name="kinova3",
+    robot="Kinova3",
+    gripper="Robotiq85Gripper",
+    joints=tuple(f"Actuator{i}" for i in range(1, 8)),
+    bodies=(
+        "fixed_base_link",
+        "shoulder_link",
+        "HalfArm1_Link",
+        "HalfArm2_Link",
+        "forearm_link",
+        "SphericalWrist1_Link",
+        "SphericalWrist2_Link",
+        "Bracelet_Link",
+    ),
+    links=(
+        "base",
+        "shoulder",
+        "half_arm_1",
+        "half_arm_2",
+        "forearm",
+        "wrist_1",
+        "wrist_2",
+        "bracelet",
+        "eef",
+    ),
+    # Kinova Gen3 User Guide: 1.39 rad/s joints 1-4, 1.22 rad/s joints 5-7.
+    max_speed_rad_s=(1.39, 1.39, 1.39, 1.39, 1.22, 1.22, 1.22),
+    initial_q_rad=(0.55, 0.3, 0.0, 1.8, 0.0, 1.042, -math.pi / 2),
+    failsafe_q_rad={
+        "left": _kinova_failsafe(-0.9),
+        "center": _kinova_failsafe(0.0),
+        "right": _kinova_failsafe(0.9),
+    },
+    contact_excludes=(("fixed_base_link", "shoulder_link"),),
+    split_axis={"base": 2},  # the squat base
 )
-EEF_BODY = GRIPPER_PREFIX + "eef"
+
+# Franka Emika Panda with its robosuite gripper. The start and failsafe poses put the eef frame
+# where the Kinova's is (`python -m ikq_sim.export.arm_poses` solves for them on MuJoCo's
+# models; python-sim/tests/test_arms.py checks they still do). Its joint 1 turns the other way:
+# the start is at q1 = -0.61 where the Kinova's is at +0.55.
+PANDA = Arm(
+    name="panda",
+    robot="Panda",
+    gripper="PandaGripper",
+    joints=tuple(f"joint{i}" for i in range(1, 8)),
+    bodies=tuple(f"link{i}" for i in range(8)),
+    links=(*(f"link{i}" for i in range(8)), "eef"),
+    # Franka's datasheet: 2.175 rad/s joints 1-4, 2.61 rad/s joints 5-7.
+    max_speed_rad_s=(2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61),
+    initial_q_rad=(-0.605114, -0.261977, -0.007982, -2.703094, -0.003223, 2.440711, 0.725535),
+    failsafe_q_rad={
+        "left": (0.847933, -0.295124, -0.006755, -2.562451, -0.002574, 2.266930, 0.729017),
+        "center": (-0.051866, -0.295115, -0.006957, -2.562448, -0.002647, 2.266930, 0.729072),
+        "right": (-0.951908, -0.295106, -0.006913, -2.562445, -0.002635, 2.266931, 0.729064),
+    },
+    contact_excludes=(("link0", "link1"),),
+    peg_finger_pairs=True,
+    # Each Panda link joins two joint housings at right angles: two capsules per link enclose
+    # 6-44 % less volume than one (the axis with the least; link7, the flange, needs one).
+    split_axis={
+        "link0": 0,
+        "link1": 2,
+        "link2": 2,
+        "link3": 1,
+        "link4": 2,
+        "link5": 2,
+        "link6": 0,
+    },
+    # Below q6 = 0.68 rad the folded wrist drives link7 into link5 (MuJoCo's meshes; -5 cm at
+    # the limit, -0.0175). Above 1.1 they stay >= 1.96 cm apart over every q7, but no capsules
+    # fit them that tightly (theirs are 2-10 mm apart), so the corrector plans inside q6 >= 1.1
+    # and that pair is not checked (export.robot_model.allowed_collisions). The task's poses
+    # have q6 = 2.3-2.4.
+    model_limits_rad={"joint6": (1.1, None)},
+)
+
+ARMS = {a.name: a for a in (KINOVA3, PANDA)}
+
+
+def arm(name: str) -> Arm:
+    """The arm called `name` ("kinova3", "panda"); a ValueError names the known ones."""
+    try:
+        return ARMS[name]
+    except KeyError:
+        raise ValueError(f"robot {name!r} is not one of {sorted(ARMS)}") from None
+
 
 # Table: robosuite TableArena, top surface at z = TABLE_TOP_Z.
 TABLE_FULL_SIZE_M = (0.8, 1.2, 0.05)
@@ -88,25 +221,18 @@ def controller_block() -> dict:
     }
 
 
-# Kinova Gen3 published maximum joint speeds (User Guide: 1.39 rad/s joints 1-4, 1.22 rad/s
-# joints 5-7), capped by what the delta joint-position controller can command per step.
-KINOVA_MAX_SPEED_RAD_S = (1.39, 1.39, 1.39, 1.39, 1.22, 1.22, 1.22)
 CONTROLLER_REACH_RAD_S = ACTION_SCALE_RAD / CONTROL_DT_S
-VELOCITY_LIMITS_RAD_S = tuple(min(v, CONTROLLER_REACH_RAD_S) for v in KINOVA_MAX_SPEED_RAD_S)
 # Unlimited (continuous) joints get this symmetric range in the corrector's model, wide enough
 # never to bind in an episode, finite so the QP stays bounded.
 CONTINUOUS_RANGE_RAD = 2.0 * math.pi
 
-# Start pose: the peg over the left end of the table; the target is at the other end.
-INITIAL_Q_RAD = (0.55, 0.3, 0.0, 1.8, 0.0, 1.042, -math.pi / 2)
 
-
-def controller_config(damping_ratio: float = DAMPING_RATIO) -> dict:
+def controller_config(robot: Arm, damping_ratio: float = DAMPING_RATIO) -> dict:
     """The composite controller config for the arm: delta joint positions, kp 50, the paper's
     damping ratio unless `damping_ratio` says otherwise (scripts/causes.py measures that)."""
     from robosuite.controllers import load_composite_controller_config
 
-    cfg = load_composite_controller_config(controller="BASIC", robot=ROBOT)
+    cfg = load_composite_controller_config(controller="BASIC", robot=robot.robot)
     cfg["body_parts"] = {
         "right": {
             "type": "JOINT_POSITION",
@@ -155,6 +281,22 @@ def attach_peg(gripper_model) -> None:
     )
 
 
+def add_peg_finger_pairs(world_model, gripper_model) -> None:
+    """Explicit contact pairs between the peg and every finger geom of the gripper (see
+    `Arm.peg_finger_pairs`), with the peg's own contact softness."""
+    geoms = gripper_model.important_geoms
+    for name in sorted({g for side in ("left_finger", "right_finger") for g in geoms[side]}):
+        ET.SubElement(
+            world_model.contact,
+            "pair",
+            geom1=peg_geom_name(),
+            geom2=name,
+            condim="4",
+            friction="1 1 0.005 0.0001 0.0001",
+            solref="0.01 1",
+        )
+
+
 def peg_geom_name() -> str:
     return GRIPPER_PREFIX + PEG_NAME
 
@@ -168,15 +310,8 @@ def enable_arm_self_collision(robot_model) -> None:
             geom.set("conaffinity", "1")
 
 
-# Body pairs MuJoCo must not collide: they overlap by construction at their shared joint, and
-# MuJoCo's parent-child filter does not apply because the base is welded to the world.
-CONTACT_EXCLUDES = ((ROBOT_PREFIX + "fixed_base_link", ROBOT_PREFIX + "shoulder_link"),)
-
-
-def add_contact_excludes(world_model) -> None:
-    for b1, b2 in CONTACT_EXCLUDES:
-        ET.SubElement(world_model.contact, "exclude", body1=b1, body2=b2)
-
-
-def arm_body_names() -> list[str]:
-    return [ROBOT_PREFIX + b for b in ARM_BODIES]
+def add_contact_excludes(world_model, robot: Arm) -> None:
+    for b1, b2 in robot.contact_excludes:
+        ET.SubElement(
+            world_model.contact, "exclude", body1=ROBOT_PREFIX + b1, body2=ROBOT_PREFIX + b2
+        )

@@ -26,7 +26,7 @@ from dataclasses import asdict
 import numpy as np
 import zenoh
 
-from ikq_sim import keys
+from ikq_sim import keys, task_model
 from ikq_sim.net import add_zenoh_args, instance_id, open_session
 from ikq_sim.proto import correction_pb2, error_pb2, jobs_pb2, trace_pb2
 from ikq_sim.provenance import add_version_flag, software
@@ -204,7 +204,8 @@ class Worker:
     def __init__(self, session, args, policy):
         self.session = session
         self.args = args
-        self.policy = policy
+        self.policy = policy  # the default robot's; other robots' are loaded on their first job
+        self._policies = {task_model.DEFAULT_ARM: policy}
         self.software = software(self.policy)
         self.world = World(session, args.world, timeout_s=args.registry_timeout_s)
         self.replicas = Replicas()  # corrections spread over the alive correctors
@@ -225,11 +226,20 @@ class Worker:
             env = self._envs[spec.scenario_toml] = MeasuredEnv(ReachGymEnv(scenario))
         return env
 
+    def policy_for(self, robot: str):
+        """The policy (`--policy`) for `robot`; a PolicyError if it has none."""
+        from ikq_sim.policy.load import load_policy
+
+        if robot not in self._policies:
+            self._policies[robot] = load_policy(self.args.policy, robot)
+        return self._policies[robot]
+
     def run_job(self, spec: jobs_pb2.JobSpec) -> jobs_pb2.EpisodeResult:
         from ikq_sim.episode import run_episode
 
         mode = MODES[spec.mode]
         env = self.env_for(spec)
+        policy = self.policy_for(env.task.arm.name)
         client = None
         if mode == "ikinqp-rl":
             client = ZenohCorrector(
@@ -246,7 +256,7 @@ class Worker:
             events.put(start=episode_start(spec, env))
         try:
             result = run_episode(
-                env, self.policy, spec.episode, spec.seed, mode, client, spec.n_points, sink
+                env, policy, spec.episode, spec.seed, mode, client, spec.n_points, sink
             )
             if events is not None:
                 events.put(end=episode_message(result))

@@ -20,6 +20,12 @@ use ikq_corrector::{
     about = "iKinQP safety corrector: correct a proposed joint target, or print forward kinematics"
 )]
 struct Cli {
+    /// The robot: a shipped model's name (kinova3, the default, or panda) or a model directory
+    /// (one *.urdf and one *.scene.json, as ikq-export-model writes them). `serve` takes it
+    /// more than once and serves every shipped model by default; a request names its robot
+    /// (the first when it names none).
+    #[arg(long, global = true, value_name = "NAME|DIR")]
+    model: Vec<String>,
     #[command(subcommand)]
     command: Command,
 }
@@ -68,7 +74,7 @@ enum Command {
     },
     /// Print the world pose of every link and collision shape at a configuration.
     Fk {
-        /// Seven joint angles in radians, comma-separated.
+        /// One angle per joint in radians, comma-separated.
         #[arg(long, allow_hyphen_values = true)]
         q_rad: String,
     },
@@ -212,13 +218,30 @@ fn fk(corrector: &Corrector, q_rad: &str) -> ExitCode {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let corrector = match RobotModel::shipped().and_then(Corrector::new) {
-        Ok(c) => c,
-        Err(e) => {
-            eprintln!("ikq-corrector: {e}");
-            return ExitCode::FAILURE;
-        }
+    let serving = matches!(cli.command, Command::Serve { .. });
+    let specs: Vec<String> = match (cli.model.is_empty(), serving) {
+        (true, true) => ikinqp::model::shipped_names()
+            .into_iter()
+            .map(str::to_owned)
+            .collect(),
+        (true, false) => vec![ikinqp::model::shipped_names()[0].to_owned()],
+        (false, _) => cli.model.clone(),
     };
+    if !serving && specs.len() > 1 {
+        eprintln!("ikq-corrector: --model: only `serve` takes more than one");
+        return ExitCode::from(2);
+    }
+    let mut robots = Vec::new();
+    for spec in &specs {
+        match RobotModel::load(spec).and_then(Corrector::new) {
+            Ok(c) => robots.push((robot_name(spec), c)),
+            Err(e) => {
+                eprintln!("ikq-corrector: --model {spec}: {e}");
+                return ExitCode::FAILURE;
+            }
+        }
+    }
+    let corrector = robots[0].1.clone();
     match cli.command {
         Command::Solve {
             request,
@@ -242,7 +265,7 @@ fn main() -> ExitCode {
             registry_timeout_s,
             scene_key,
             zenoh,
-        } => match serve(corrector, config, registry_timeout_s, scene_key, zenoh) {
+        } => match serve(robots, config, registry_timeout_s, scene_key, zenoh) {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {
                 tracing::error!("{e:#}");
@@ -253,8 +276,16 @@ fn main() -> ExitCode {
     }
 }
 
+/// The name a request uses for the robot of `--model spec`: a shipped model's name, or a model
+/// directory's last component.
+fn robot_name(spec: &str) -> String {
+    std::path::Path::new(spec)
+        .file_name()
+        .map_or_else(|| spec.to_owned(), |n| n.to_string_lossy().into_owned())
+}
+
 fn serve(
-    corrector: Corrector,
+    robots: Vec<(String, Corrector)>,
     config: Option<PathBuf>,
     registry_timeout_s: Option<f64>,
     scene_key: Option<PathBuf>,
@@ -278,7 +309,10 @@ fn serve(
         let session = zenoh.open().await?;
         ikq_corrector::serve::serve(
             session,
-            corrector,
+            robots
+                .into_iter()
+                .map(|(name, c)| (name, std::sync::Arc::new(c)))
+                .collect(),
             config,
             key,
             ikq_common::shutdown_signal(),

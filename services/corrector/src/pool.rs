@@ -24,6 +24,8 @@ use crate::lock;
 pub type Solved = Result<(Correction, f64), ikq_proto::Error>;
 
 struct Job {
+    /// The robot's corrector this request is for.
+    corrector: Arc<Corrector>,
     request: Request,
     deadline: Instant,
     reply: tokio::sync::oneshot::Sender<Solved>,
@@ -152,9 +154,9 @@ impl Shared {
     }
 }
 
-fn work(corrector: &Corrector, shared: &Shared, health: &Health, any: bool) {
+fn work(shared: &Shared, health: &Health, any: bool) {
     while let Some(job) = shared.next(any) {
-        let outcome = solve_before(corrector, &job.request, job.deadline);
+        let outcome = solve_before(&job.corrector, &job.request, job.deadline);
         health.finished(Instant::now());
         let _ = job.reply.send(outcome); // the asker may have given up
     }
@@ -177,12 +179,7 @@ impl Drop for Pool {
 impl Pool {
     /// Start `threads` solver threads (the first for light requests only) behind queues of
     /// `capacity` requests; a request of more than `heavy_units` work units is heavy.
-    pub fn start(
-        corrector: Arc<Corrector>,
-        threads: usize,
-        capacity: usize,
-        heavy_units: u64,
-    ) -> std::io::Result<Self> {
+    pub fn start(threads: usize, capacity: usize, heavy_units: u64) -> std::io::Result<Self> {
         let shared = Arc::new(Shared {
             queues: Mutex::new(Queues::default()),
             ready: Condvar::new(),
@@ -190,12 +187,12 @@ impl Pool {
         });
         let health = Arc::new(Health::new(Instant::now()));
         for i in 0..threads.max(1) {
-            let (corrector, shared, health) = (corrector.clone(), shared.clone(), health.clone());
+            let (shared, health) = (shared.clone(), health.clone());
             // With one thread it takes everything; with more, thread 0 is kept for light work.
             let any = i > 0 || threads <= 1;
             std::thread::Builder::new()
                 .name(format!("ikq-solve-{i}"))
-                .spawn(move || work(&corrector, &shared, &health, any))?;
+                .spawn(move || work(&shared, &health, any))?;
         }
         Ok(Self {
             shared,
@@ -208,11 +205,18 @@ impl Pool {
         &self.health
     }
 
-    /// Queue a request of `work_units` and wait for its answer, at most until shortly after
-    /// its deadline.
-    pub async fn solve(&self, request: Request, work_units: u64, deadline: Instant) -> Solved {
+    /// Queue a request of `work_units` for `corrector` and wait for its answer, at most until
+    /// shortly after its deadline.
+    pub async fn solve(
+        &self,
+        corrector: Arc<Corrector>,
+        request: Request,
+        work_units: u64,
+        deadline: Instant,
+    ) -> Solved {
         let (reply, answer) = tokio::sync::oneshot::channel();
         let job = Job {
+            corrector,
             request,
             deadline,
             reply,

@@ -161,9 +161,12 @@ impl Metrics {
     }
 }
 
+/// The robots one service corrects for, by model name; a request that names none gets the first.
+pub type Robots = Vec<(String, Arc<Corrector>)>;
+
 struct Service {
     session: zenoh::Session,
-    corrector: Arc<Corrector>,
+    robots: Robots,
     pool: Pool,
     config: ServeConfig,
     cache: Mutex<SceneCache>,
@@ -185,6 +188,11 @@ fn scene_boxes(scene: &Scene) -> Result<Vec<BoxShape>, ikq_proto::Error> {
 }
 
 impl Service {
+    /// The corrector for the robot a request names (empty: the first served).
+    fn robot(&self, name: &str) -> Result<Arc<Corrector>, ikq_proto::Error> {
+        pick_robot(&self.robots, name).cloned()
+    }
+
     fn signed(&self, scene: &Scene) -> bool {
         self.scene_key.as_ref().is_none_or(|k| k.verify(scene))
     }
@@ -342,7 +350,8 @@ impl Service {
         } else {
             Some(joints("q_last_safe_rad", &req.q_last_safe_rad)?)
         };
-        let params = params_from_proto(req.params.as_ref(), &self.corrector.default_params())?;
+        let corrector = self.robot(&req.robot)?;
+        let params = params_from_proto(req.params.as_ref(), &corrector.default_params())?;
         let boxes = self.scene(&req.world, req.scene_version).await?;
         let request = Request {
             q0,
@@ -352,9 +361,9 @@ impl Service {
             obstacles: boxes.as_ref().clone(),
             params,
         };
-        let units = crate::check_work(&self.corrector, &request, self.config.max_work_units)
+        let units = crate::check_work(&corrector, &request, self.config.max_work_units)
             .map_err(|(field, message)| ikq_proto::Error::invalid(field, message))?;
-        let (correction, solve_us) = self.pool.solve(request, units, deadline).await?;
+        let (correction, solve_us) = self.pool.solve(corrector, request, units, deadline).await?;
         Metrics::record(&mut lock(&self.metrics).solve_us, solve_us);
         Ok(reply_from_correction(
             correction,
@@ -388,19 +397,48 @@ impl Service {
     }
 }
 
-/// Serve corrections until `stop` resolves; with a `scene_key`, only signed scenes are used.
+/// The corrector of the robot called `name` among `robots`; an empty name is the first.
+pub fn pick_robot<'a>(
+    robots: &'a Robots,
+    name: &str,
+) -> Result<&'a Arc<Corrector>, ikq_proto::Error> {
+    if name.is_empty() {
+        return robots
+            .first()
+            .map(|(_, c)| c)
+            .ok_or_else(|| ikq_proto::Error::invalid("robot", "this corrector serves no robot"));
+    }
+    robots
+        .iter()
+        .find(|(n, _)| n == name)
+        .map(|(_, c)| c)
+        .ok_or_else(|| {
+            let served: Vec<&str> = robots.iter().map(|(n, _)| n.as_str()).collect();
+            ikq_proto::Error::invalid(
+                "robot",
+                format!(
+                    "{name:?} is not served here (served: {})",
+                    served.join(", ")
+                ),
+            )
+        })
+}
+
+/// Serve corrections for `robots` until `stop` resolves; with a `scene_key`, only signed
+/// scenes are used.
 pub async fn serve(
     session: zenoh::Session,
-    corrector: Corrector,
+    robots: Robots,
     config: ServeConfig,
     scene_key: Option<SceneKey>,
     stop: impl std::future::Future<Output = ()>,
 ) -> anyhow::Result<()> {
     config.validate()?;
     let err = |e: zenoh::Error| anyhow::anyhow!("zenoh: {e}");
-    let corrector = Arc::new(corrector);
+    if robots.is_empty() {
+        anyhow::bail!("no robot model to serve");
+    }
     let pool = Pool::start(
-        corrector.clone(),
         config.solve_threads,
         config.queue_capacity,
         config.heavy_work_units,
@@ -408,7 +446,7 @@ pub async fn serve(
     let health = pool.health().clone();
     let service = Arc::new(Service {
         session: session.clone(),
-        corrector,
+        robots,
         pool,
         config: config.clone(),
         cache: Mutex::new(SceneCache::new(
@@ -494,4 +532,30 @@ pub async fn serve(
     let worlds = lock(&service.cache).len();
     lock(&service.metrics).log("final", worlds);
     Ok(())
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_request_names_its_robot_or_gets_the_first() {
+        let corrector = |name: &str| {
+            Arc::new(Corrector::new(ikinqp::RobotModel::named(name).unwrap()).unwrap())
+        };
+        let robots: Robots = vec![
+            ("kinova3".into(), corrector("kinova3")),
+            ("panda".into(), corrector("panda")),
+        ];
+        assert!(Arc::ptr_eq(pick_robot(&robots, "").unwrap(), &robots[0].1));
+        assert!(Arc::ptr_eq(
+            pick_robot(&robots, "panda").unwrap(),
+            &robots[1].1
+        ));
+        let e = pick_robot(&robots, "ur5e").unwrap_err();
+        assert_eq!(e.field, "robot");
+        assert!(e.message.contains("served: kinova3, panda"), "{e}");
+        assert_eq!(pick_robot(&Vec::new(), "").unwrap_err().field, "robot");
+    }
 }

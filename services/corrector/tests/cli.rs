@@ -144,6 +144,35 @@ fn fk_prints_links_and_shapes() {
     assert!(String::from_utf8_lossy(&bad.stderr).contains("expected 7 values"));
 }
 
+#[test]
+fn model_flag_picks_the_robot() {
+    let q = "-0.605,-0.262,-0.008,-2.703,-0.003,2.441,0.726";
+    let out = run(&["--model", "panda", "fk", "--q-rad", q], "");
+    assert_eq!(out.status.code(), Some(0));
+    let names: Vec<Value> = reply(&out)["links"]
+        .as_array()
+        .expect("links")
+        .iter()
+        .map(|l| l["name"].clone())
+        .collect();
+    assert_eq!(names.first(), Some(&Value::from("link0")));
+    assert_eq!(names.last(), Some(&Value::from("eef")));
+    // the same request against the two arms: two different robots answer
+    let kinova = reply(&run(&["solve"], EXAMPLE));
+    let panda = reply(&run(&["--model", "panda", "solve"], EXAMPLE));
+    assert_ne!(kinova["points"], panda["points"]);
+    let unknown = run(&["--model", "ur5e", "params"], "");
+    assert_eq!(unknown.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&unknown.stderr);
+    assert!(
+        err.contains("--model ur5e") && err.contains("kinova3, panda"),
+        "{err}"
+    );
+    let two = run(&["--model", "kinova3", "--model", "panda", "params"], "");
+    assert_eq!(two.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&two.stderr).contains("only `serve`"));
+}
+
 fn corrector() -> ikinqp::Corrector {
     ikinqp::RobotModel::shipped()
         .and_then(ikinqp::Corrector::new)

@@ -20,6 +20,14 @@ fn corrector() -> Corrector {
     Corrector::new(RobotModel::shipped().expect("model")).expect("corrector")
 }
 
+/// The corrector of each shipped robot model, the default first.
+fn shipped_correctors() -> Vec<Corrector> {
+    ikinqp::model::shipped_names()
+        .into_iter()
+        .map(|name| Corrector::new(RobotModel::named(name).expect("model")).expect("corrector"))
+        .collect()
+}
+
 fn obstacle(id: &str, c: [f64; 3], h: [f64; 3]) -> BoxShape {
     BoxShape::new(
         id.into(),
@@ -93,7 +101,7 @@ fn safe_request(
     obstacles: Vec<BoxShape>,
     params: Params,
 ) -> Option<Request> {
-    let q0 = home() + JointVector::from_column_slice(&dq0);
+    let q0 = c.model().home + JointVector::from_column_slice(&dq0);
     let obstacles: Vec<BoxShape> = obstacles
         .into_iter()
         .enumerate()
@@ -115,15 +123,17 @@ fn safe_request(
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(96))]
 
-    /// SAFE-1, SAFE-2: every returned point respects the buffer and the limits.
+    /// SAFE-1, SAFE-2: every returned point respects the buffer and the limits, for every
+    /// shipped robot.
     #[test]
     fn returned_points_are_safe_and_within_limits(
+        robot in 0..ikinqp::model::shipped_names().len(),
         dq0 in proptest::array::uniform7(-0.4f64..0.4),
         qd0 in proptest::array::uniform7(-0.5f64..0.5),
         step in proptest::array::uniform7(-0.3f64..0.3),
         obstacles in proptest::collection::vec(arb_obstacle(), 0..3),
     ) {
-        let c = corrector();
+        let c = shipped_correctors().swap_remove(robot);
         let params = Params::default();
         let req = safe_request(&c, dq0, qd0, step, obstacles, params.clone());
         prop_assume!(req.is_some(), "start inside the buffer");
@@ -304,14 +314,34 @@ fn same_request_same_reply() {
     assert_eq!(a, b);
 }
 
-/// SAFE-8: the presets are safe in the empty scene.
+/// SAFE-8: the presets are safe in the empty scene, for every shipped robot.
 #[test]
 fn presets_are_safe() {
-    let c = corrector();
-    let f = &c.model().failsafe;
-    for q in [f.left, f.center, f.right] {
-        assert!(brute_force_min_distance(&c, &q, &[]) >= 0.015);
+    for c in shipped_correctors() {
+        let f = &c.model().failsafe;
+        for q in [f.left, f.center, f.right] {
+            assert!(brute_force_min_distance(&c, &q, &[]) >= 0.015);
+        }
     }
+}
+
+/// Shipped models by name, a model directory, and a clear error for anything else.
+#[test]
+fn models_load_by_name_or_directory() {
+    assert_eq!(ikinqp::model::shipped_names(), ["kinova3", "panda"]);
+    let panda = RobotModel::load("panda").expect("panda");
+    assert_eq!(panda.joints.len(), 7);
+    assert_eq!(panda.joints[5].name, "joint6");
+    // the corrector plans the Panda's wrist inside q6 >= 1.1 (task_model.PANDA)
+    assert!((panda.lower_rad()[5] - 1.1).abs() < 1e-12);
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/kinova3");
+    let from_dir = RobotModel::load(dir.to_str().expect("utf-8")).expect("directory");
+    assert_eq!(
+        from_dir.self_pairs,
+        RobotModel::shipped().expect("shipped").self_pairs
+    );
+    let e = RobotModel::load("no-such-robot").expect_err("unknown");
+    assert!(e.to_string().contains("kinova3, panda"), "{e}");
 }
 
 /// SAFE-7: invalid joint vectors and parameters are rejected, naming the field.

@@ -25,6 +25,22 @@ pub const SHIPPED_SCENARIOS: &[(&str, &str)] = &[
         include_str!("../../../scenarios/partial-block.toml"),
     ),
     ("far-away", include_str!("../../../scenarios/far-away.toml")),
+    (
+        "panda-train",
+        include_str!("../../../scenarios/panda-train.toml"),
+    ),
+    (
+        "panda-middle",
+        include_str!("../../../scenarios/panda-middle.toml"),
+    ),
+    (
+        "panda-partial-block",
+        include_str!("../../../scenarios/panda-partial-block.toml"),
+    ),
+    (
+        "panda-far-away",
+        include_str!("../../../scenarios/panda-far-away.toml"),
+    ),
 ];
 
 #[derive(Debug, thiserror::Error)]

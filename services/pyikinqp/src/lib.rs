@@ -3,7 +3,6 @@
 //! Python API (numpy arrays, a `Correction` dataclass) is `python/ikinqp/__init__.py`.
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
-use std::path::Path;
 use std::time::Instant;
 
 use ikinqp::json::{
@@ -18,30 +17,14 @@ fn invalid(message: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(message.to_string())
 }
 
-/// A shipped model by name, or a model directory (one `*.urdf` and one `*.scene.json`, as
-/// `ikq-export-model` writes them).
+/// A shipped model by name (default: the first), or a model directory (one `*.urdf` and one
+/// `*.scene.json`, as `ikq-export-model` writes them).
 fn load_model(model: Option<&str>) -> Result<RobotModel, String> {
     match model {
-        None | Some("kinova3") => RobotModel::shipped().map_err(|e| e.to_string()),
-        Some(dir) if Path::new(dir).is_dir() => {
-            let find = |suffix: &str| -> Result<String, String> {
-                let mut found = std::fs::read_dir(dir)
-                    .map_err(|e| format!("invalid model: {dir}: {e}"))?
-                    .filter_map(|e| e.ok().map(|e| e.path()))
-                    .filter(|p| p.to_string_lossy().ends_with(suffix));
-                match (found.next(), found.next()) {
-                    (Some(p), None) => std::fs::read_to_string(&p)
-                        .map_err(|e| format!("invalid model: {}: {e}", p.display())),
-                    _ => Err(format!("invalid model: {dir} needs exactly one *{suffix}")),
-                }
-            };
-            RobotModel::from_strs(&find(".urdf")?, &find(".scene.json")?)
-                .map_err(|e| format!("invalid model: {e}"))
-        }
-        Some(other) => Err(format!(
-            "invalid model: {other:?} is neither a shipped model (\"kinova3\") nor a model directory"
-        )),
+        None => RobotModel::shipped(),
+        Some(spec) => RobotModel::load(spec),
     }
+    .map_err(|e| format!("invalid model: {e}"))
 }
 
 fn joints(name: &str, v: &[f64]) -> PyResult<JointVector> {

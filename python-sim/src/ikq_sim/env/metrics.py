@@ -15,7 +15,6 @@ import numpy as np
 
 from ikq_sim import task_model
 
-GRIPPER_LINK = len(task_model.ARM_BODIES)  # link index of the gripper + peg rigid unit
 KINDS = (None, "env", "obstacle", "self")  # what SceneGeoms.kind_table's codes stand for
 
 
@@ -58,7 +57,8 @@ class SceneGeoms:
     """Geom ids by role, resolved once per compiled model."""
 
     robot_geoms: np.ndarray  # moving robot geoms (arm links after the base, gripper, peg)
-    robot_link: dict[int, int]  # geom id -> link index (0 = base ... 7 = bracelet, 8 = gripper)
+    robot_link: dict[int, int]  # geom id -> link index (0 = base, 1.. one per joint, then the
+    # gripper and peg as one rigid link)
     env_geoms: np.ndarray  # table + mount
     obstacle_geoms: dict[int, list[int]]  # obstacle body id -> its geoms
     target_geoms: set[int]
@@ -68,13 +68,16 @@ class SceneGeoms:
     _kinds: np.ndarray | None = field(default=None, repr=False)
 
     @staticmethod
-    def from_model(m: mujoco.MjModel, obstacle_bodies: list[str], target_body: str) -> SceneGeoms:
+    def from_model(
+        m: mujoco.MjModel, arm: task_model.Arm, obstacle_bodies: list[str], target_body: str
+    ) -> SceneGeoms:
         def name(obj, i):
             return mujoco.mj_id2name(m, obj, i) or f"#{i}"
 
         names = [name(mujoco.mjtObj.mjOBJ_GEOM, g) for g in range(m.ngeom)]
         body_names = [name(mujoco.mjtObj.mjOBJ_BODY, b) for b in range(m.nbody)]
-        arm_bodies = {task_model.ROBOT_PREFIX + b: i for i, b in enumerate(task_model.ARM_BODIES)}
+        arm_bodies = {b: i for i, b in enumerate(arm.body_names())}
+        gripper_link = len(arm_bodies)
         obstacle_ids = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in obstacle_bodies}
         target_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, target_body)
         robot_link: dict[int, int] = {}
@@ -89,7 +92,7 @@ class SceneGeoms:
             if bname in arm_bodies:
                 robot_link[g] = arm_bodies[bname]
             elif bname.startswith(task_model.GRIPPER_PREFIX):
-                robot_link[g] = GRIPPER_LINK
+                robot_link[g] = gripper_link
             elif b in obstacle_ids:
                 obstacles[b].append(g)
             elif b == target_id:

@@ -1,4 +1,5 @@
-"""The reach task: Kinova3 + Robotiq85 holding a peg carries it above a yellow target block.
+"""The reach task: an arm (the scenario's: Kinova3 + Robotiq85, or Panda + its gripper) holding a
+peg carries it above a yellow target block.
 
 A robosuite `ManipulationEnv`. Red box obstacles come from the scenario; they are static bodies,
 preloaded in the model and parked far away until their `appear_at_step` (robosuite cannot add
@@ -29,6 +30,20 @@ SUCCESS_MAX_HEIGHT_M = 0.05
 SUCCESS_MIN_DEPTH_M = 0.005
 
 
+def closed_command(gripper) -> np.ndarray:
+    """The gripper's fully closed command per actuator in [-1, 1], as its own `format_action`
+    saturates it (Robotiq85: +1 for both; Panda: -1 and +1, its fingers close towards 0 from
+    either side); its state is left as it was."""
+    saved = gripper.current_action
+    gripper.current_action = np.zeros(len(gripper.actuators))
+    try:
+        for _ in range(100):
+            command = gripper.format_action(np.ones(gripper.dof))
+        return np.asarray(command, dtype=float).copy()
+    finally:
+        gripper.current_action = saved
+
+
 def reach_terms(tip_m, eef_m, goal_m) -> tuple[float, float]:
     """Appendix E's R_reach (peg tip to goal) and R_y_align (hand to goal in y), each in [0, 1]."""
     goal = np.asarray(goal_m)
@@ -48,6 +63,7 @@ class ReachPegEnv(ManipulationEnv):
         **kwargs,
     ):
         self.scenario = scenario
+        self.arm = scenario.arm
         self._np_random = np.random.default_rng(seed)
         self.monitor: CollisionMonitor | None = None
         self._closed_gripper_qpos: np.ndarray | None = None
@@ -55,9 +71,9 @@ class ReachPegEnv(ManipulationEnv):
         kwargs.setdefault("has_offscreen_renderer", False)
         kwargs.setdefault("use_camera_obs", False)
         super().__init__(
-            robots=task_model.ROBOT,
-            gripper_types=task_model.GRIPPER,
-            controller_configs=task_model.controller_config(damping_ratio),
+            robots=self.arm.robot,
+            gripper_types=self.arm.gripper,
+            controller_configs=task_model.controller_config(self.arm, damping_ratio),
             control_freq=task_model.CONTROL_FREQ_HZ,
             horizon=scenario.horizon_steps,
             ignore_done=False,
@@ -102,13 +118,16 @@ class ReachPegEnv(ManipulationEnv):
             mujoco_robots=[robot.robot_model],
             mujoco_objects=[self.target_obj, *self.obstacle_objs],
         )
-        task_model.add_contact_excludes(self.model)
+        task_model.add_contact_excludes(self.model, self.arm)
+        if self.arm.peg_finger_pairs:
+            task_model.add_peg_finger_pairs(self.model, robot.gripper["right"])
 
     def _setup_references(self):
         super()._setup_references()
         m = self.mj_model
         self.scene_geoms = SceneGeoms.from_model(
             m,
+            self.arm,
             obstacle_bodies=[o.root_body for o in self.obstacle_objs],
             target_body=self.target_obj.root_body,
         )
@@ -132,7 +151,7 @@ class ReachPegEnv(ManipulationEnv):
     def _reset_internal(self):
         super()._reset_internal()
         q0 = np.asarray(self.scenario.initial_q_rad)
-        noise = self._np_random.uniform(-1, 1, size=7) * self.scenario.noise_rad
+        noise = self._np_random.uniform(-1, 1, size=len(q0)) * self.scenario.noise_rad
         self.obstacle_centers_m = [self._draw_center(o) for o in self.scenario.obstacles]
         d = self.mj_data
         m = self.mj_model
@@ -145,7 +164,7 @@ class ReachPegEnv(ManipulationEnv):
         gripper = self.robots[0].gripper["right"]
         d.qpos[self.gripper_qpos_idx] = self._closed_gripper_qpos
         d.qvel[:] = 0.0
-        gripper.current_action = np.ones(2)
+        gripper.current_action = closed_command(gripper)
         mujoco.mj_forward(m, d)
         self.sync_arm_controller()
         self.monitor.reset()
@@ -173,11 +192,13 @@ class ReachPegEnv(ManipulationEnv):
         arm_q = np.asarray(self.scenario.initial_q_rad, dtype=float)
         d.qpos[self.gripper_qpos_idx] = self.robots[0].gripper["right"].init_qpos
         act = self.robots[0]._ref_actuators_indexes_dict[self.robots[0].get_gripper_name("right")]
-        ctrl_range = m.actuator_ctrlrange[act]
+        lo, hi = m.actuator_ctrlrange[act].T
+        # the controller's scaling of the closed command onto the actuators' range
+        closed = 0.5 * (hi + lo) + 0.5 * (hi - lo) * closed_command(self.robots[0].gripper["right"])
         for _ in range(600):
             d.qpos[self.arm_qpos_idx] = arm_q
             d.qvel[self.arm_qvel_idx] = 0.0
-            d.ctrl[act] = ctrl_range[:, 1]  # fully closed command
+            d.ctrl[act] = closed
             mujoco.mj_step(m, d)
         return d.qpos[self.gripper_qpos_idx].copy()
 

@@ -1,4 +1,8 @@
-"""Scenario files: the target, zero or more box obstacles, the initial state and its noise.
+"""Scenario files: the robot, the target, zero or more box obstacles, the initial state and its
+noise.
+
+`robot` names the arm (`ikq_sim.task_model.ARMS`: "kinova3", the default, or "panda"); the start
+pose defaults to that arm's.
 
 Two seeded sources of variation per episode: the arm's start (`initial.noise_rad`, uniform per
 joint) and where each obstacle stands (`obstacles[].xy_jitter_m = [jx, jy]`: its centre moves by
@@ -18,7 +22,16 @@ from pathlib import Path
 
 from ikq_sim import task_model
 
-SHIPPED = ("train", "middle", "partial-block", "far-away")
+SHIPPED = (
+    "train",
+    "middle",
+    "partial-block",
+    "far-away",
+    "panda-train",
+    "panda-middle",
+    "panda-partial-block",
+    "panda-far-away",
+)
 
 
 class ScenarioError(ValueError):
@@ -43,7 +56,8 @@ class Scenario:
     name: str
     target: Box
     obstacles: tuple[Box, ...] = ()
-    initial_q_rad: tuple[float, ...] = task_model.INITIAL_Q_RAD
+    initial_q_rad: tuple[float, ...] = task_model.KINOVA3.initial_q_rad
+    robot: str = task_model.DEFAULT_ARM
     noise_rad: float = 0.02
     horizon_steps: int = 200
     goal_height_m: float = 0.02
@@ -54,6 +68,10 @@ class Scenario:
         """The point the peg tip is sent to: above the centre of the target's top face."""
         c, h = self.target.center_m, self.target.half_extents_m
         return (c[0], c[1], c[2] + h[2] + self.goal_height_m)
+
+    @property
+    def arm(self) -> task_model.Arm:
+        return task_model.arm(self.robot)
 
 
 def _vec(table: dict, key: str, n: int, where: str, positive: bool = False) -> tuple[float, ...]:
@@ -120,10 +138,14 @@ def _box(table: dict, where: str, default_id: str, obstacle: bool = True) -> Box
 
 def parse(doc: dict, source: str = "<memory>") -> Scenario:
     """Build a Scenario from a parsed TOML document."""
-    _check_keys(doc, {"name", "target", "obstacles", "initial", "episode"}, "scenario")
+    _check_keys(doc, {"name", "robot", "target", "obstacles", "initial", "episode"}, "scenario")
     name = doc.get("name")
     if not isinstance(name, str) or not name:
         raise ScenarioError("name: missing or not a string")
+    robot = doc.get("robot", task_model.DEFAULT_ARM)
+    if robot not in task_model.ARMS:
+        raise ScenarioError(f"robot: expected one of {sorted(task_model.ARMS)}, got {robot!r}")
+    arm = task_model.arm(robot)
     if "target" not in doc:
         raise ScenarioError("target: missing table [target]")
     target = _box(doc["target"], "target", "target", obstacle=False)
@@ -138,7 +160,8 @@ def parse(doc: dict, source: str = "<memory>") -> Scenario:
         raise ScenarioError(f"obstacles: ids must be unique, got {ids}")
     initial = doc.get("initial", {})
     _check_keys(initial, {"q_rad", "noise_rad"}, "initial")
-    q = _vec(initial, "q_rad", 7, "initial") if "q_rad" in initial else task_model.INITIAL_Q_RAD
+    n = len(arm.joints)
+    q = _vec(initial, "q_rad", n, "initial") if "q_rad" in initial else arm.initial_q_rad
     noise = initial.get("noise_rad", 0.02)
     if isinstance(noise, bool) or not isinstance(noise, int | float) or not 0 <= noise <= 0.5:
         raise ScenarioError(f"initial.noise_rad: expected a number in [0, 0.5], got {noise!r}")
@@ -155,6 +178,7 @@ def parse(doc: dict, source: str = "<memory>") -> Scenario:
         target=target,
         obstacles=obstacles,
         initial_q_rad=q,
+        robot=robot,
         noise_rad=float(noise),
         horizon_steps=horizon,
         goal_height_m=float(goal_h),
@@ -178,7 +202,8 @@ def dumps(scenario: Scenario) -> str:
             f"appear_at_step = {b.appear_at_step}",
         ]
 
-    lines = [f'name = "{scenario.name}"', "", "[target]", *box(scenario.target)]
+    lines = [f'name = "{scenario.name}"', f'robot = "{scenario.robot}"', "", "[target]"]
+    lines += box(scenario.target)
     for o in scenario.obstacles:
         lines += ["", "[[obstacles]]", *box(o), f"xy_jitter_m = {vec(o.xy_jitter_m)}"]
     lines += [

@@ -1,15 +1,16 @@
 """`ikq-export-model`: write the corrector's robot model from the MJCF robosuite compiles.
 
-Reads the compiled MuJoCo model of the task (Kinova3 + Robotiq85 holding the peg, mounted where
-the task mounts it, see `ikq_sim.task_model`) and writes, into --out:
+Reads the compiled MuJoCo model of the task for one arm (`--robot`: the Kinova3 + Robotiq85 or
+the Panda + its gripper, holding the peg, mounted where the task mounts it, see
+`ikq_sim.task_model`) and writes, into --out (default: the shipped `models/<robot>/`):
 
-- `kinova3_peg.urdf`: link frames, joint axes, position limits, velocity limits, and one
+- `<robot>_peg.urdf`: link frames, joint axes, position limits, velocity limits, and one
   collision capsule per link that encloses that link's MuJoCo collision geometry (vertices of
   the collision meshes, corners of boxes; the gripper in its closed-on-peg and fully closed
   states; the peg itself), grown by a small margin.
-- `kinova3_peg.visual.npz`: the robot's visual meshes per link, decimated, for drawing only
+- `<robot>_peg.visual.npz`: the robot's visual meshes per link, decimated, for drawing only
   (`ikq_sim.export.visual_meshes`).
-- `kinova3_peg.scene.json`: the fixed environment (table, mount) as boxes, the self-collision
+- `<robot>_peg.scene.json`: the fixed environment (table, mount) as boxes, the self-collision
   pairs to check (allowed-collision matrix made by sampling, like MoveIt's SRDF), the three
   failsafe presets, and where they came from.
 
@@ -31,28 +32,21 @@ from ikq_sim import task_model
 from ikq_sim.env.metrics import geom_distance
 from ikq_sim.export import visual_meshes
 from ikq_sim.provenance import add_version_flag
-from ikq_sim.robot_geometry import MODEL_DIR, MODEL_NAME
+from ikq_sim.robot_geometry import MODELS_DIR
 
 ENCLOSE_MARGIN_M = 0.002
 ACM_SAMPLES = 4000
 ACM_SEED = 7
 ACM_NEVER_CLOSE_M = 0.03  # a link pair whose MuJoCo geometry never comes this close is skipped
+ACM_NEVER_TOUCH_M = 0.005  # ... or never this close, when its capsules start inside the buffer
+ACM_BUFFER_M = 0.015  # the corrector's default buffer_m
 FAILSAFE_CLEARANCE_M = 0.10  # presets must clear the table and the mount by this much
-# The package's model (in a source checkout, the corrector crate's `services/ikinqp/model`,
-# which it embeds).
-DEFAULT_OUT = MODEL_DIR
 
-LINKS = [
-    "base",
-    "shoulder",
-    "half_arm_1",
-    "half_arm_2",
-    "forearm",
-    "wrist_1",
-    "wrist_2",
-    "bracelet",
-    "eef",
-]
+
+def default_out(robot: str) -> Path:
+    """The package's model of `robot` (in a source checkout, the corrector crate's
+    `services/ikinqp/models/<robot>`, which it embeds)."""
+    return MODELS_DIR / task_model.arm(robot).name
 
 
 def fmt(x: float) -> str:
@@ -147,9 +141,13 @@ def capsule_volume(a, b, r) -> float:
     return math.pi * r * r * float(np.linalg.norm(b - a)) + 4.0 / 3.0 * math.pi * r**3
 
 
-def fit_two_capsules(points: np.ndarray, axis: int, margin: float):
-    """Split the points across `axis` where two enclosing capsules have the least volume
-    (the gripper: palm and closed fingers)."""
+def fit_two_capsules(hulls: list[np.ndarray], axis: int, margin: float):
+    """Split the points of `hulls` (each a geom's points, MuJoCo colliding with their convex
+    hull) across `axis` where two enclosing capsules have the least volume (the gripper: palm
+    and closed fingers). Each capsule then also encloses where the hulls' edges cross the cut,
+    so the two hold every hull whole, not only its vertices (a face that spans the cut would
+    otherwise bulge out between them)."""
+    points = np.concatenate(hulls)
     best = None
     for cut in np.quantile(points[:, axis], np.linspace(0.15, 0.85, 29)):
         parts = points[points[:, axis] <= cut], points[points[:, axis] > cut]
@@ -158,10 +156,36 @@ def fit_two_capsules(points: np.ndarray, axis: int, margin: float):
         caps = [fit_capsule(p, margin) for p in parts]
         vol = sum(capsule_volume(*c) for c in caps)
         if best is None or vol < best[0]:
-            best = (vol, caps, parts)
-    _, caps, parts = best
+            best = (vol, caps, parts, cut)
+    _, caps, parts, cut = best
+    crossing = np.concatenate([hull_cut(h, axis, cut) for h in hulls] or [np.zeros((0, 3))])
+    for i, part in enumerate(parts):
+        if not capsule_encloses(*caps[i], crossing):
+            caps[i] = fit_capsule(np.concatenate([part, crossing]), margin)
     assert all(capsule_encloses(*c, p) for c, p in zip(caps, parts, strict=True))
+    assert all(capsule_encloses(*c, crossing) for c in caps)
     return caps
+
+
+def hull_cut(points: np.ndarray, axis: int, cut: float) -> np.ndarray:
+    """Where the edges of the convex hull of `points` cross the plane `axis` = `cut` (an end on
+    the plane counts)."""
+    from scipy.spatial import ConvexHull
+
+    side = points[:, axis] - cut
+    if np.all(side <= 0) or np.all(side > 0):
+        return np.zeros((0, 3))
+    hull = ConvexHull(points)
+    edges = {
+        tuple(sorted((s[i], s[j]))) for s in hull.simplices for i, j in ((0, 1), (1, 2), (0, 2))
+    }
+    out = []
+    for i, j in edges:
+        # parts split at side <= 0 | side > 0: a vertex on the plane belongs to both
+        if (side[i] <= 0 < side[j]) or (side[j] <= 0 < side[i]):
+            t = side[i] / (side[i] - side[j])
+            out.append(points[i] + t * (points[j] - points[i]))
+    return np.asarray(out).reshape(-1, 3)
 
 
 def capsule_encloses(a, b, r, points, tol=1e-9) -> bool:
@@ -191,68 +215,77 @@ def finger_path(env, steps: int = 600, every: int = 30) -> list[np.ndarray]:
     return states
 
 
-def build_env():
+def train_scenario(robot: str) -> str:
+    """The obstacle-free scenario of `robot`'s task."""
+    return "train" if robot == task_model.DEFAULT_ARM else f"{robot}-train"
+
+
+def build_env(robot: str = task_model.DEFAULT_ARM):
     from ikq_sim.env.reach_env import ReachPegEnv
     from ikq_sim.env.scenario import load
 
-    env = ReachPegEnv(load("train"), seed=0)
+    env = ReachPegEnv(load(train_scenario(robot)), seed=0)
     env.reset()
     return env
 
 
-def export(out: Path) -> dict:
-    """Write the URDF and the scene JSON into `out`, each section from MuJoCo's compiled model
-    of the task (`build_env`), and return the scene document."""
-    env = build_env()
+def export(out: Path, robot: str = task_model.DEFAULT_ARM) -> dict:
+    """Write the URDF and the scene JSON of `robot` into `out`, each section from MuJoCo's
+    compiled model of the task (`build_env`), and return the scene document."""
+    arm = task_model.arm(robot)
+    env = build_env(robot)
     m, d = env.mj_model, env.mj_data
-    arm_bodies = [task_model.ROBOT_PREFIX + b for b in task_model.ARM_BODIES]
-    world_base_p, base_q, joints, eef_p, eef_q = kinematic_chain(env, m, d, arm_bodies)
-    capsules = link_capsules(env, m, d, arm_bodies)
+    arm_bodies = arm.body_names()
+    world_base_p, base_q, joints, eef_p, eef_q = kinematic_chain(env, m, d, arm)
+    capsules = link_capsules(env, m, d, arm)
     env_boxes = environment_boxes(env, m, d)
-    checked, never = allowed_collisions(env, m, d, joints)
-    presets = failsafe_presets()
+    checked, never, coarse = allowed_collisions(env, m, d, joints, arm, capsules)
 
     out.mkdir(parents=True, exist_ok=True)
-    urdf = write_urdf(joints, world_base_p, base_q, eef_p, eef_q, capsules)
-    (out / f"{MODEL_NAME}.urdf").write_text(urdf)
+    urdf = write_urdf(arm, joints, world_base_p, base_q, eef_p, eef_q, capsules)
+    (out / f"{arm.model_name}.urdf").write_text(urdf)
     table = next(b for b in env_boxes if b["id"] == "table")
     scene = {
-        "model": MODEL_NAME,
+        "model": arm.model_name,
         "generated_by": "ikq-export-model (python-sim/src/ikq_sim/export/robot_model.py)",
         "source": {
             "robosuite": __import__("robosuite").__version__,
             "mujoco": mujoco.__version__,
-            "robot": task_model.ROBOT,
-            "gripper": task_model.GRIPPER,
+            "robot": arm.robot,
+            "gripper": arm.gripper,
         },
         "enclose_margin_m": ENCLOSE_MARGIN_M,
-        "home_rad": list(task_model.INITIAL_Q_RAD),
+        "home_rad": list(arm.initial_q_rad),
         "controller": task_model.controller_block(),
         "environment": env_boxes,
         "self_collision": {
             "check": sorted([list(k) for k in checked]),
             "excluded_never_close": sorted([list(k) for k in never]),
+            "excluded_never_touch": sorted([list(k) for k in coarse]),
+            "never_touch_m": ACM_NEVER_TOUCH_M,
             "samples": ACM_SAMPLES,
             "never_close_m": ACM_NEVER_CLOSE_M,
         },
         "failsafe": {
-            "presets_rad": presets,
+            "presets_rad": {k: list(v) for k, v in arm.failsafe_q_rad.items()},
             "table_center_y_m": table["center_m"][1],
             "table_width_m": 2 * (table["half_extents_m"][1] - ENCLOSE_MARGIN_M),
             "side_link": "eef",
             "clearance_m": FAILSAFE_CLEARANCE_M,
         },
     }
-    (out / f"{MODEL_NAME}.scene.json").write_text(json.dumps(scene, indent=2) + "\n")
-    meshes = visual_meshes.visual_meshes(env, arm_bodies, LINKS)
-    visual_meshes.write(out / f"{MODEL_NAME}.visual.npz", meshes)
+    (out / f"{arm.model_name}.scene.json").write_text(json.dumps(scene, indent=2) + "\n")
+    meshes = visual_meshes.visual_meshes(env, arm_bodies, list(arm.links), arm.initial_q_rad)
+    visual_meshes.write(out / f"{arm.model_name}.visual.npz", meshes)
     return scene
 
 
-def kinematic_chain(env, m, d, arm_bodies):
-    """The base pose, the 7 joints (origins, axes, limits) and the eef offset, from MuJoCo's
+def kinematic_chain(env, m, d, arm: task_model.Arm):
+    """The base pose, the joints (origins, axes, limits) and the eef offset, from MuJoCo's
     body frames with every arm joint at zero."""
     p = task_model.ROBOT_PREFIX
+    arm_bodies = arm.body_names()
+    links = arm.links
     world_base_p, world_base_r = body_pose(m, d, arm_bodies[0])
     base_q = np.zeros(4)
     mujoco.mju_mat2Quat(base_q, world_base_r.reshape(-1))
@@ -261,7 +294,7 @@ def kinematic_chain(env, m, d, arm_bodies):
     mujoco.mj_forward(m, d)
     frames = [body_pose(m, d, b) for b in arm_bodies] + [body_pose(m, d, task_model.EEF_BODY)]
     joints = []
-    for i, jname in enumerate(task_model.ARM_JOINTS):
+    for i, jname in enumerate(arm.joints):
         jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, p + jname)
         if np.linalg.norm(m.jnt_pos[jid]) > 1e-12:
             raise RuntimeError(f"joint {jname} has an offset anchor; the exporter assumes none")
@@ -272,44 +305,53 @@ def kinematic_chain(env, m, d, arm_bodies):
             if limited
             else (-task_model.CONTINUOUS_RANGE_RAD, task_model.CONTINUOUS_RANGE_RAD)
         )
+        narrow_lo, narrow_hi = arm.model_limits_rad.get(jname, (None, None))
+        if narrow_lo is not None or narrow_hi is not None:
+            lo = lo if narrow_lo is None else max(lo, narrow_lo)
+            hi = hi if narrow_hi is None else min(hi, narrow_hi)
+            limited = True
         joints.append(
             {
                 "name": jname,
-                "parent": LINKS[i],
-                "child": LINKS[i + 1],
+                "parent": links[i],
+                "child": links[i + 1],
                 "xyz": origin_p,
                 "rpy": quat_to_rpy(origin_q),
                 "axis": m.jnt_axis[jid],
                 "lower": float(lo),
                 "upper": float(hi),
                 "limited": limited,
-                "velocity": task_model.VELOCITY_LIMITS_RAD_S[i],
+                "velocity": arm.velocity_limits_rad_s[i],
             }
         )
-    eef_p, eef_q = relative(*frames[7], *frames[8])
+    eef_p, eef_q = relative(*frames[-2], *frames[-1])
     return world_base_p, base_q, joints, eef_p, eef_q
 
 
-def link_capsules(env, m, d, arm_bodies) -> dict:
+def link_capsules(env, m, d, arm: task_model.Arm) -> dict:
     """Per link, capsules that enclose its MuJoCo collision geometry (the gripper in every
     finger state, plus the peg), in the link frame."""
-    q_home = np.asarray(task_model.INITIAL_Q_RAD)
+    arm_bodies, links = arm.body_names(), arm.links
+    q_home = np.asarray(arm.initial_q_rad)
     d.qpos[env.arm_qpos_idx] = q_home
     mujoco.mj_forward(m, d)
     sg = env.scene_geoms
     capsules: dict[str, list[tuple[np.ndarray, np.ndarray, float]]] = {}
     for li, body in enumerate(arm_bodies):
         bp, br = body_pose(m, d, body)
-        pts = np.concatenate(
-            [geom_points_world(m, d, g) for g, link in sg.robot_link.items() if link == li]
-        )
-        local = (pts - bp) @ br
-        if li == 0:  # the squat base: two capsules along its axis fit far tighter than one
-            capsules[LINKS[li]] = fit_two_capsules(local, axis=2, margin=ENCLOSE_MARGIN_M)
+        hulls = [
+            (geom_points_world(m, d, g) - bp) @ br
+            for g, link in sg.robot_link.items()
+            if link == li
+        ]
+        local = np.concatenate(hulls)
+        if links[li] in arm.split_axis:
+            axis = arm.split_axis[links[li]]
+            capsules[links[li]] = fit_two_capsules(hulls, axis=axis, margin=ENCLOSE_MARGIN_M)
         else:
             a, b, r = fit_capsule(local, ENCLOSE_MARGIN_M)
             assert capsule_encloses(a, b, r, local)
-            capsules[LINKS[li]] = [(a, b, r)]
+            capsules[links[li]] = [(a, b, r)]
     # gripper: union over every finger state the fingers reach (eef frame): closed on the peg,
     # fully closed, and the whole way open and closed again as MuJoCo moves the linkage (the
     # under-actuated fingers swing along it), so the capsules hold whatever the fingers do.
@@ -332,7 +374,6 @@ def link_capsules(env, m, d, arm_bodies) -> dict:
             pts.append((geom_points_world(m, d, g) - ep) @ er)
     d.qpos[env.gripper_qpos_idx] = closed
     mujoco.mj_forward(m, d)
-    pts = np.concatenate(pts)
     gripper_caps = fit_two_capsules(pts, axis=2, margin=ENCLOSE_MARGIN_M)
     peg_a, peg_b = np.array(task_model.PEG_FROM_LOCAL_M), np.array(task_model.PEG_TO_LOCAL_M)
     capsules["eef"] = [*gripper_caps, (peg_a, peg_b, task_model.PEG_RADIUS_M + ENCLOSE_MARGIN_M)]
@@ -364,9 +405,11 @@ def environment_boxes(env, m, d) -> list[dict]:
     return env_boxes
 
 
-def allowed_collisions(env, m, d, joints):
-    """The link pairs to check for self-collision, sampled on MuJoCo's own geometry."""
+def allowed_collisions(env, m, d, joints, arm: task_model.Arm, capsules: dict):
+    """The link pairs to check for self-collision, sampled on MuJoCo's own geometry: (checked,
+    never close, capsules too coarse)."""
     sg = env.scene_geoms
+    links = arm.links
     # A non-adjacent link pair is checked when its collision geometry (meshes, gripper, peg)
     # comes within ACM_NEVER_CLOSE_M in some sampled configuration; otherwise it never touches.
     rng = np.random.default_rng(ACM_SEED)
@@ -374,9 +417,9 @@ def allowed_collisions(env, m, d, joints):
     lo_s = np.where(limited, [j["lower"] for j in joints], -math.pi)
     hi_s = np.where(limited, [j["upper"] for j in joints], math.pi)
     geoms_of = {
-        li: [g for g, link in sg.robot_link.items() if link == li] for li in range(len(LINKS))
+        li: [g for g, link in sg.robot_link.items() if link == li] for li in range(len(links))
     }
-    link_pairs = [(i, j) for i in range(len(LINKS)) for j in range(i + 2, len(LINKS))]
+    link_pairs = [(i, j) for i in range(len(links)) for j in range(i + 2, len(links))]
     min_d = dict.fromkeys(link_pairs, np.inf)
     fromto = np.zeros(6)
     for _ in range(ACM_SAMPLES):
@@ -387,35 +430,80 @@ def allowed_collisions(env, m, d, joints):
                 for g2 in geoms_of[pair[1]]:
                     dist = geom_distance(m, d, g1, g2, ACM_NEVER_CLOSE_M, fromto)
                     min_d[pair] = min(min_d[pair], dist)
-    checked = {(LINKS[i], LINKS[j]) for (i, j), v in min_d.items() if v < ACM_NEVER_CLOSE_M}
-    never = {(LINKS[i], LINKS[j]) for (i, j), v in min_d.items() if v >= ACM_NEVER_CLOSE_M}
-    return checked, never
+    # A pair whose capsules are inside the buffer already at the start pose cannot be kept out
+    # of it by the corrector (it would hold the arm for ever). When MuJoCo's geometry of that
+    # pair never came within ACM_NEVER_TOUCH_M in the samples, the pair is one that cannot
+    # touch (the Panda's link5 and link7 stay 1.7-2.2 cm apart whatever joint 6 does, its hand
+    # and link6 turn about joint 7 only), and it is not checked: MoveIt's setup assistant
+    # disables pairs that never collide in its samples the same way.
+    coarse: set[tuple[str, str]] = set()
+    for pair in [p for p, v in min_d.items() if v < ACM_NEVER_CLOSE_M]:
+        too_close = capsule_distance(env, m, d, arm, capsules, pair) < ACM_BUFFER_M
+        if too_close and min_d[pair] >= ACM_NEVER_TOUCH_M:
+            coarse.add((links[pair[0]], links[pair[1]]))
+            del min_d[pair]
+    checked = {(links[i], links[j]) for (i, j), v in min_d.items() if v < ACM_NEVER_CLOSE_M}
+    never = {(links[i], links[j]) for (i, j), v in min_d.items() if v >= ACM_NEVER_CLOSE_M}
+    return checked, never, coarse
 
 
-def failsafe_presets() -> dict:
-    """Failsafe poses high above the left / centre / right third of the table."""
-    presets = {}
-    for side, q1 in (("left", -0.9), ("center", 0.0), ("right", 0.9)):
-        q = np.array([q1, 0.3, 0.0, 1.6, 0.0, 1.242, -math.pi / 2])
-        presets[side] = q.tolist()
-    return presets
+def capsule_distance(env, m, d, arm: task_model.Arm, capsules: dict, pair) -> float:
+    """The distance between the capsules of link pair[0] and those of pair[1] at the arm's start
+    pose."""
+    d.qpos[env.arm_qpos_idx] = np.asarray(arm.initial_q_rad)
+    mujoco.mj_kinematics(m, d)
+    bodies = [*arm.body_names(), task_model.EEF_BODY]
+
+    def world(li):
+        p, r = body_pose(m, d, bodies[li])
+        return [(p + r @ a, p + r @ b, rad) for a, b, rad in capsules[arm.links[li]]]
+
+    return min(
+        segment_distance(a1, b1, a2, b2) - r1 - r2
+        for a1, b1, r1 in world(pair[0])
+        for a2, b2, r2 in world(pair[1])
+    )
 
 
-def write_urdf(joints, base_p, base_q, eef_p, eef_q, capsules) -> str:
+def segment_distance(p1, q1, p2, q2) -> float:
+    """The distance between segments p1-q1 and p2-q2 (closest points by clamped projection)."""
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    a, e, f = float(d1 @ d1), float(d2 @ d2), float(d2 @ r)
+    if a < 1e-15 and e < 1e-15:
+        return float(np.linalg.norm(r))
+    if a < 1e-15:
+        s, t = 0.0, float(np.clip(f / e, 0.0, 1.0))
+    else:
+        c = float(d1 @ r)
+        if e < 1e-15:
+            s, t = float(np.clip(-c / a, 0.0, 1.0)), 0.0
+        else:
+            b = float(d1 @ d2)
+            denom = a * e - b * b
+            s = float(np.clip((b * f - c * e) / denom, 0.0, 1.0)) if denom > 1e-15 else 0.0
+            t = (b * s + f) / e
+            if t < 0.0:
+                s, t = float(np.clip(-c / a, 0.0, 1.0)), 0.0
+            elif t > 1.0:
+                s, t = float(np.clip((b - c) / a, 0.0, 1.0)), 1.0
+    return float(np.linalg.norm((p1 + d1 * s) - (p2 + d2 * t)))
+
+
+def write_urdf(arm: task_model.Arm, joints, base_p, base_q, eef_p, eef_q, capsules) -> str:
     lines = [
         '<?xml version="1.0"?>',
         "<!-- Generated by ikq-export-model from robosuite's compiled MJCF; do not edit. -->",
-        f'<robot name="{MODEL_NAME}">',
+        f'<robot name="{arm.model_name}">',
         '  <link name="world"/>',
     ]
-    for link in LINKS:
+    for link in arm.links:
         lines.append(f'  <link name="{link}">')
         for a, b, r in capsules.get(link, []):
             lines += capsule_xml(a, b, r)
         lines.append("  </link>")
     lines += [
         '  <joint name="world_to_base" type="fixed">',
-        '    <parent link="world"/>\n    <child link="base"/>',
+        f'    <parent link="world"/>\n    <child link="{arm.links[0]}"/>',
         f'    <origin xyz="{vec(base_p)}" rpy="{vec(quat_to_rpy(base_q))}"/>',
         "  </joint>",
     ]
@@ -431,8 +519,8 @@ def write_urdf(joints, base_p, base_q, eef_p, eef_q, capsules) -> str:
             "  </joint>",
         ]
     lines += [
-        '  <joint name="bracelet_to_eef" type="fixed">',
-        '    <parent link="bracelet"/>\n    <child link="eef"/>',
+        f'  <joint name="{arm.links[-2]}_to_eef" type="fixed">',
+        f'    <parent link="{arm.links[-2]}"/>\n    <child link="eef"/>',
         f'    <origin xyz="{vec(eef_p)}" rpy="{vec(quat_to_rpy(eef_q))}"/>',
         "  </joint>",
         "</robot>",
@@ -474,15 +562,23 @@ def main(argv=None) -> int:
     )
     add_version_flag(ap)
     ap.add_argument(
-        "--out", type=Path, default=DEFAULT_OUT, help=f"output directory (default: {DEFAULT_OUT})"
+        "--robot",
+        default=task_model.DEFAULT_ARM,
+        choices=sorted(task_model.ARMS),
+        help=f"which arm (default: {task_model.DEFAULT_ARM})",
+    )
+    ap.add_argument(
+        "--out", type=Path, help="output directory (default: the shipped models/<robot>/)"
     )
     args = ap.parse_args(argv)
-    scene = export(args.out)
+    out = args.out or default_out(args.robot)
+    scene = export(out, args.robot)
     sc = scene["self_collision"]
     print(
-        f"ikq-export-model: wrote {args.out}/{MODEL_NAME}.urdf, .scene.json and .visual.npz; "
+        f"ikq-export-model: wrote {out}/{scene['model']}.urdf, .scene.json and .visual.npz; "
         f"{len(sc['check'])} self pairs checked, "
-        f"{len(sc['excluded_never_close'])} never close"
+        f"{len(sc['excluded_never_close'])} never close, "
+        f"{len(sc['excluded_never_touch'])} never touch but too close for capsules"
     )
     return 0
 

@@ -3,7 +3,7 @@ MuJoCo's visual geoms of the compiled task model (arm links, and the gripper hel
 the peg), decimated by vertex clustering and put into the frames of the corrector's URDF links,
 one mesh per link.
 
-Written by `ikq-export-model` beside the URDF as `kinova3_peg.visual.npz`: for every link
+Written by `ikq-export-model` beside the URDF as `<robot>_peg.visual.npz`: for every link
 `<link>/vertices_m` (float32, N × 3, in the link frame), `<link>/triangles` (uint32, M × 3) and
 `<link>/colors` (uint8, N × 3, MuJoCo's geom colours). Drawing only: the corrector never reads
 it (its shapes are the capsules). Clustering moves every vertex by less than a cell's diagonal:
@@ -81,11 +81,11 @@ def link_of_geoms(m, arm_bodies: list[str], links: list[str]) -> dict[int, str]:
     return out
 
 
-def visual_meshes(env, arm_bodies: list[str], links: list[str]) -> dict[str, dict]:
-    """Per link: decimated vertices in the link frame, triangles and vertex colours, at the
-    scenario's start with the gripper closed on the peg."""
+def visual_meshes(env, arm_bodies: list[str], links: list[str], q_rad) -> dict[str, dict]:
+    """Per link: decimated vertices in the link frame, triangles and vertex colours, at `q_rad`
+    (the scenario's start) with the gripper closed on the peg."""
     m, d = env.mj_model, env.mj_data
-    d.qpos[env.arm_qpos_idx] = np.asarray(task_model.INITIAL_Q_RAD)
+    d.qpos[env.arm_qpos_idx] = np.asarray(q_rad)
     d.qpos[env.gripper_qpos_idx] = env.closed_gripper_qpos
     mujoco.mj_forward(m, d)
     frames = {

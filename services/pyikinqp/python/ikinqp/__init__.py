@@ -110,7 +110,7 @@ def _vector(name: str, v: Sequence[float] | np.ndarray) -> Sequence[float]:
 
 class Corrector:
     """The corrector for one robot model: `None` (the shipped Kinova3 task), a shipped model's
-    name (`"kinova3"`), or a model directory (one `*.urdf` and one `*.scene.json`, as
+    name (`"kinova3"`, `"panda"`), or a model directory (one `*.urdf` and one `*.scene.json`, as
     `ikq-export-model` writes them)."""
 
     def __init__(self, model: str | os.PathLike | None = None):

@@ -1,0 +1,116 @@
+"""`python -m ikq_sim.export.arm_poses`: another arm's start and failsafe poses, matched to the
+Kinova's.
+
+For each of the Kinova's poses (the scenario start and the three failsafe presets), solves for
+joint positions of the other arm that put its eef frame where the Kinova's is, in position and
+orientation, on MuJoCo's compiled models of both tasks: a least-squares solve inside the joint
+limits, first pulled weakly towards a seed (robosuite's own home pose for that arm, turned
+towards the pose), then without the pull. Prints them as `ikq_sim.task_model` holds them;
+`python-sim/tests/test_arms.py` checks that the committed poses still match.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+import mujoco
+import numpy as np
+from scipy.optimize import least_squares
+
+from ikq_sim import task_model
+
+# How much a radian of orientation error weighs against a metre of position error.
+ROTATION_WEIGHT_M = 0.1
+# Keep this far inside each joint limit (rad).
+LIMIT_MARGIN_RAD = 0.05
+SEED_PULL = 0.02
+
+
+def eef_pose(env, q) -> tuple[np.ndarray, np.ndarray]:
+    """World position and rotation of the eef frame at arm joints `q` (MuJoCo's kinematics)."""
+    m, d = env.mj_model, env.mj_data
+    d.qpos[env.arm_qpos_idx] = q
+    mujoco.mj_kinematics(m, d)
+    return d.xpos[env.eef_body_id].copy(), d.xmat[env.eef_body_id].reshape(3, 3).copy()
+
+
+def pose_error(env, q, p_goal, r_goal) -> np.ndarray:
+    """Position error (m) and the rotation error vector (rad, scaled by ROTATION_WEIGHT_M)."""
+    p, r = eef_pose(env, q)
+    rel = r_goal.T @ r
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, rel.reshape(-1))
+    rot = np.zeros(3)
+    mujoco.mju_quat2Vel(rot, quat, 1.0)
+    return np.r_[p - p_goal, ROTATION_WEIGHT_M * rot]
+
+
+def joint_bounds(env) -> tuple[np.ndarray, np.ndarray]:
+    m = env.mj_model
+    ids = [m.dof_jntid[i] for i in env.arm_qvel_idx]
+    lo = np.array([m.jnt_range[j][0] if m.jnt_limited[j] else -math.pi for j in ids])
+    hi = np.array([m.jnt_range[j][1] if m.jnt_limited[j] else math.pi for j in ids])
+    return lo + LIMIT_MARGIN_RAD, hi - LIMIT_MARGIN_RAD
+
+
+def solve(env, p_goal, r_goal, seed) -> tuple[np.ndarray, float]:
+    """Joint positions that reach (p_goal, r_goal), and the remaining error norm."""
+    lo, hi = joint_bounds(env)
+    seed = np.clip(seed, lo, hi)
+    near = least_squares(
+        lambda q: np.r_[pose_error(env, q, p_goal, r_goal), SEED_PULL * (q - seed)],
+        seed,
+        bounds=(lo, hi),
+    ).x
+    out = least_squares(
+        lambda q: pose_error(env, q, p_goal, r_goal),
+        near,
+        bounds=(lo, hi),
+        xtol=1e-14,
+        ftol=1e-14,
+        gtol=1e-14,
+    )
+    return out.x, float(np.linalg.norm(out.fun))
+
+
+def matched_poses(robot: str) -> dict[str, np.ndarray]:
+    """The Kinova's start and failsafe poses, as joint positions of `robot`."""
+    from ikq_sim.export.robot_model import build_env
+
+    kinova = build_env(task_model.DEFAULT_ARM)
+    other = build_env(robot)
+    arm = task_model.arm(robot)
+    home = np.asarray(other.robots[0].robot_model.init_qpos, dtype=float)
+    base = other.mj_data.xpos[
+        mujoco.mj_name2id(other.mj_model, mujoco.mjtObj.mjOBJ_BODY, arm.body_names()[0])
+    ]
+    poses = {"initial": task_model.KINOVA3.initial_q_rad, **task_model.KINOVA3.failsafe_q_rad}
+    out = {}
+    for name, q in poses.items():
+        p_goal, r_goal = eef_pose(kinova, np.asarray(q))
+        seed = home.copy()
+        seed[0] = math.atan2(p_goal[1] - base[1], p_goal[0] - base[0])
+        out[name], err = solve(other, p_goal, r_goal, seed)
+        if err > 1e-6:
+            raise RuntimeError(f"{robot} cannot reach the Kinova's {name} pose (error {err:.3g})")
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="python -m ikq_sim.export.arm_poses",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    others = sorted(set(task_model.ARMS) - {task_model.DEFAULT_ARM})
+    ap.add_argument("--robot", default=others[0], choices=others)
+    args = ap.parse_args(argv)
+    for name, q in matched_poses(args.robot).items():
+        print(f"{name}: ({', '.join(f'{x:.6f}' for x in q)})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
