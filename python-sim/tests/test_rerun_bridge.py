@@ -10,8 +10,7 @@ import numpy as np
 
 from ikq_sim import task_model
 from ikq_sim.proto import correction_pb2, jobs_pb2, scene_pb2, trace_pb2
-from ikq_sim.rerun_bridge import Bridge, Viewers, mesh_archetypes, rrd_contents, rrd_path
-from ikq_sim.robot_geometry import RobotGeometry, fixed_environment, load_visual_meshes
+from ikq_sim.rerun_bridge import Bridge, RobotView, Viewers, rrd_contents, rrd_path
 
 RUN, JOB = "unit-run", "middle--ikinqp-rl--n7--e0"
 
@@ -23,7 +22,7 @@ def viewers(save):
     return v
 
 
-def start_event() -> bytes:
+def start_event(robot: str = "") -> bytes:
     box = scene_pb2.Obstacle(id="red", center_m=[0.0, 0.0, 0.9], half_extents_m=[0.04, 0.04, 0.06])
     ev = trace_pb2.EpisodeEvent(run=RUN, job_id=JOB)
     ev.start.CopyFrom(
@@ -38,13 +37,14 @@ def start_event() -> bytes:
             goal_m=[-0.2, 0.2, 0.87],
             buffer_m=0.015,
             control_dt_s=0.05,
+            robot=robot,
         )
     )
     return ev.SerializeToString()
 
 
-def sample(step: int, hold: bool) -> bytes:
-    q = np.asarray(task_model.KINOVA3.initial_q_rad) + 0.01 * step
+def sample(step: int, hold: bool, arm: task_model.Arm = task_model.KINOVA3) -> bytes:
+    q = np.asarray(arm.initial_q_rad) + 0.01 * step
     return trace_pb2.TraceSample(
         run=RUN,
         job_id=JOB,
@@ -63,8 +63,7 @@ def sample(step: int, hold: bool) -> bytes:
 
 def test_an_episode_becomes_series_shapes_and_an_outcome(tmp_path):
     v = viewers(tmp_path / "run.rrd")
-    meshes = mesh_archetypes(load_visual_meshes())
-    bridge = Bridge(RobotGeometry.load(), v.recording, fixed_environment(), meshes=meshes)
+    bridge = Bridge(RobotView.load("kinova3"), v.recording)
     bridge.handle("event", start_event())
     for step in range(1, 13):
         bridge.handle("trace", sample(step, hold=step == 8))
@@ -87,8 +86,8 @@ def test_an_episode_becomes_series_shapes_and_an_outcome(tmp_path):
     assert rows[f"{e}/distance/certificate_m"] == 11  # not at the held step
     assert rows[f"{e}/status/events"] == 1  # the hold
     # the robot's meshes: each link's mesh once, its pose at every step
-    assert len(meshes) == 9
-    for link in meshes:
+    assert len(task_model.KINOVA3.links) == 9
+    for link in task_model.KINOVA3.links:
         assert rows[f"{e}/world/robot/{link}#static"] == 1, link
         assert rows[f"{e}/world/robot/{link}"] == 12, link
     assert rows[f"{e}/world/obstacles"] == 1  # once, when it appears at step 5
@@ -98,9 +97,26 @@ def test_an_episode_becomes_series_shapes_and_an_outcome(tmp_path):
     assert bridge.rejected == 0
 
 
+def test_an_episode_is_drawn_with_the_robot_its_start_names(tmp_path):
+    v = viewers(tmp_path / "panda.rrd")
+    bridge = Bridge(RobotView.load("kinova3"), v.recording)
+    bridge.handle("event", start_event("panda"))
+    for step in range(1, 4):
+        bridge.handle("trace", sample(step, hold=False, arm=task_model.PANDA))
+    bridge.handle("event", start_event("ur5e"))  # no such model: dropped, counted
+    v.close(bridge.recordings.values())
+    rows = rrd_contents(tmp_path / "panda.rrd")["rows"]
+    e = f"/episodes/{JOB}"
+    for link in task_model.PANDA.links:
+        assert rows[f"{e}/world/robot/{link}#static"] == 1, link
+        assert rows[f"{e}/world/robot/{link}"] == 3, link
+    assert f"{e}/world/robot/shoulder#static" not in rows  # no Kinova link
+    assert bridge.rejected == 1
+
+
 def test_malformed_messages_are_counted_and_dropped(tmp_path):
     v = viewers(tmp_path / "bad.rrd")
-    bridge = Bridge(RobotGeometry.load(), v.recording, fixed_environment())
+    bridge = Bridge(RobotView.load("kinova3", meshes=False), v.recording)
     bridge.handle("trace", b"\xff\x00garbage")
     short = trace_pb2.TraceSample(run=RUN, job_id=JOB, step=1, q_rad=[0.1, 0.2])
     bridge.handle("trace", short.SerializeToString())

@@ -49,7 +49,7 @@ from pathlib import Path
 import numpy as np
 from google.protobuf.message import DecodeError
 
-from ikq_sim import keys
+from ikq_sim import keys, task_model
 from ikq_sim.net import add_zenoh_args, instance_id, open_session
 from ikq_sim.proto import correction_pb2, jobs_pb2, trace_pb2
 from ikq_sim.provenance import add_version_flag
@@ -148,10 +148,30 @@ def box_arrays(boxes) -> dict:
 
 
 @dataclass
+class RobotView:
+    """How the bridge draws one robot: its corrector model, the table and mount around it, and
+    its visual meshes as rerun archetypes (None: capsules only)."""
+
+    geometry: RobotGeometry
+    fixed_boxes: list[dict]
+    meshes: dict | None = None
+
+    @staticmethod
+    def load(robot: str, meshes: bool = True, urdf: Path | None = None) -> RobotView:
+        """The shipped model of `robot` (its URDF replaced by `urdf` when given)."""
+        return RobotView(
+            RobotGeometry.load(urdf, robot=robot),
+            fixed_environment(robot=robot),
+            mesh_archetypes(load_visual_meshes(robot=robot)) if meshes else None,
+        )
+
+
+@dataclass
 class EpisodeView:
     """What the bridge remembers of one episode."""
 
     path: str
+    robot: RobotView
     start: trace_pb2.EpisodeStart | None = None
     samples: int = 0
     last_step: int = 0
@@ -162,22 +182,18 @@ class EpisodeView:
 
 class Bridge:
     """Turns decoded messages into rerun logs. `make_recording(run)` returns the rerun
-    `RecordingStream` for a run, with its sinks set."""
+    `RecordingStream` for a run, with its sinks set. Each episode is drawn with the robot its
+    start names (`robot_view(name)`, loaded once per robot; `default` for an episode whose start
+    names none or has not arrived)."""
 
-    def __init__(
-        self,
-        geometry: RobotGeometry,
-        make_recording,
-        fixed_boxes: list[dict],
-        follow=True,
-        meshes: dict | None = None,
-    ):
-        self.geometry = geometry
-        # rerun Mesh3D per link (`mesh_archetypes`), logged once per episode; None: capsules only
-        self.meshes = meshes
+    def __init__(self, default: RobotView, make_recording, follow=True, robot_view=None):
+        self.default = default
+        self.views: dict[str, RobotView] = {}
+        self.robot_view = robot_view or (
+            lambda name: RobotView.load(name, meshes=default.meshes is not None)
+        )
         self.follow = follow  # lay the views out for every new episode, not just the first
         self.make_recording = make_recording
-        self.fixed_boxes = fixed_boxes
         self.recordings: dict[str, object] = {}
         self.episodes: dict[tuple[str, str], EpisodeView] = {}
         self.laid_out: set[str] = set()  # runs whose recording got its blueprint
@@ -196,8 +212,19 @@ class Bridge:
         if ep is None:
             keys.check_chunk("run", run)
             keys.check_chunk("job id", job_id)
-            ep = self.episodes[key] = EpisodeView(path=f"episodes/{job_id}")
+            ep = self.episodes[key] = EpisodeView(path=f"episodes/{job_id}", robot=self.default)
         return ep
+
+    def view(self, robot: str) -> RobotView:
+        """How to draw `robot` (the default for an empty name); ValueError for an unknown one."""
+        if not robot:
+            return self.default
+        if robot not in self.views:
+            try:
+                self.views[robot] = self.robot_view(robot)
+            except (OSError, KeyError) as e:
+                raise ValueError(f"robot {robot!r}: cannot load its model: {e}") from e
+        return self.views[robot]
 
     def handle(self, kind: str, payload: bytes) -> None:
         """One message from Zenoh; bad ones are counted and logged, never raised."""
@@ -215,14 +242,15 @@ class Bridge:
         rec = self.recording(ev.run)
         which = ev.WhichOneof("event")
         if which == "start":
+            ep.robot = self.view(ev.start.robot)
             if self.follow or ev.run not in self.laid_out:
-                rec.send_blueprint(blueprint(ep.path, meshes=self.meshes is not None))
+                rec.send_blueprint(blueprint(ep.path, meshes=ep.robot.meshes is not None))
                 self.laid_out.add(ev.run)
             ep.start = ev.start
             s = ev.start
             rec.log(
                 f"{ep.path}/world/fixed",
-                rr.Boxes3D(**box_arrays(self.fixed_boxes), colors=GREY, fill_mode="solid"),
+                rr.Boxes3D(**box_arrays(ep.robot.fixed_boxes), colors=GREY, fill_mode="solid"),
                 static=True,
             )
             rec.log(
@@ -233,7 +261,7 @@ class Bridge:
             rec.log(
                 f"{ep.path}/world/goal", rr.Points3D([list(s.goal_m)], radii=0.008), static=True
             )
-            for link, mesh in (self.meshes or {}).items():
+            for link, mesh in (ep.robot.meshes or {}).items():
                 rec.log(f"{ep.path}/world/robot/{link}", mesh, static=True)
             mode = "baseline" if s.mode == jobs_pb2.MODE_BASELINE else f"ikinqp-rl n={s.n_points}"
             rec.log(
@@ -259,8 +287,11 @@ class Bridge:
     def on_sample(self, s: trace_pb2.TraceSample) -> None:
         ep = self.episode(s.run, s.job_id)
         rec = self.recording(s.run)
-        if len(s.q_rad) != len(self.geometry.arm_joints):
-            raise ValueError(f"q_rad has {len(s.q_rad)} values, expected 7")
+        geometry, meshes = ep.robot.geometry, ep.robot.meshes
+        if len(s.q_rad) != len(geometry.arm_joints):
+            raise ValueError(
+                f"q_rad has {len(s.q_rad)} values, expected {len(geometry.arm_joints)}"
+            )
         ep.samples += 1
         ep.last_step = max(ep.last_step, s.step)
         rec.set_time("step", sequence=s.step)
@@ -282,11 +313,11 @@ class Bridge:
                 f"{p}/status/events",
                 rr.TextLog(f"step {s.step}: {STATUS_NAMES[code]}", level="WARN"),
             )
-        poses = self.geometry.link_poses(s.q_rad)
-        for link in self.meshes or {}:
+        poses = geometry.link_poses(s.q_rad)
+        for link in meshes or {}:
             pos, rot = poses[link]
             rec.log(f"{p}/world/robot/{link}", rr.Transform3D(translation=pos, mat3x3=rot))
-        caps = self.geometry.world_capsules(poses=poses)
+        caps = geometry.world_capsules(poses=poses)
         rec.log(
             f"{p}/world/arm",
             rr.Capsules3D(
@@ -297,17 +328,17 @@ class Bridge:
                 colors=ORANGE if code == STATUS_HOLD else BLUE,
             ),
         )
-        tip = self.geometry.peg_tip_m(poses=poses)
+        tip = geometry.peg_tip_m(poses=poses)
         ep.peg_path.append(tip)
         rec.log(f"{p}/world/peg_path", rr.LineStrips3D([np.asarray(ep.peg_path)], colors=BLUE))
         for name, q, color in (
             ("proposed", s.proposed_q_rad, RED),
             ("executed", s.executed_q_rad, GREEN),
         ):
-            if len(q) == len(self.geometry.arm_joints):
+            if len(q) == len(geometry.arm_joints):
                 rec.log(
                     f"{p}/world/{name}",
-                    rr.Points3D([self.geometry.peg_tip_m(q)], radii=0.006, colors=color),
+                    rr.Points3D([geometry.peg_tip_m(q)], radii=0.006, colors=color),
                 )
 
     def show_obstacles(self, rec, ep: EpisodeView, step: int) -> None:
@@ -483,7 +514,13 @@ def parse_args(argv=None):
         action="store_false",
         help="keep the views on a run's first episode (default: each new episode)",
     )
-    p.add_argument("--urdf", type=Path, default=None, help="robot model (default: the shipped one)")
+    p.add_argument(
+        "--urdf",
+        type=Path,
+        default=None,
+        help="the default robot's model (default: the shipped Kinova3's; an episode that names "
+        "another shipped robot is drawn with that one's)",
+    )
     p.add_argument(
         "--no-meshes",
         dest="meshes",
@@ -540,9 +577,7 @@ def main(argv=None) -> int:
         )
         return 2
     try:
-        geometry = RobotGeometry.load(args.urdf)
-        fixed = fixed_environment()
-        meshes = mesh_archetypes(load_visual_meshes()) if args.meshes else None
+        default = RobotView.load(task_model.DEFAULT_ARM, meshes=args.meshes, urdf=args.urdf)
     except (OSError, ValueError) as e:
         print(f"ikq-rerun: cannot load the robot model: {e}", file=sys.stderr)
         return 2
@@ -572,7 +607,7 @@ def main(argv=None) -> int:
         signal.signal(sig, lambda *_: stop.set())
     log.info("listening on %s and %s", trace_key, events_key)
 
-    bridge = Bridge(geometry, viewers.recording, fixed, follow=args.follow, meshes=meshes)
+    bridge = Bridge(default, viewers.recording, follow=args.follow)
     deadline = math.inf
     while time.monotonic() < deadline:
         if stop.is_set() and deadline == math.inf:

@@ -110,6 +110,7 @@ def episode_start(spec: jobs_pb2.JobSpec, env) -> trace_pb2.EpisodeStart:
         goal_m=list(scenario.goal_m),
         buffer_m=spec.params.buffer_m,  # a job's parameters are fully resolved
         control_dt_s=env.task.control_timestep,
+        robot=env.task.arm.name,
     )
 
 
@@ -231,7 +232,11 @@ class Worker:
         from ikq_sim.policy.load import load_policy
 
         if robot not in self._policies:
-            self._policies[robot] = load_policy(self.args.policy, robot)
+            self._policies[robot] = policy = load_policy(self.args.policy, robot)
+            # every robot's policy this worker has run, in each result from now on
+            self.software.update(
+                {f"{key} ({robot})": value for key, value in policy.provenance().items()}
+            )
         return self._policies[robot]
 
     def run_job(self, spec: jobs_pb2.JobSpec) -> jobs_pb2.EpisodeResult:
@@ -356,10 +361,7 @@ class Worker:
             keeper = LeaseKeeper(self.session, spec.run, lease, args.worker_id)
             keeper.start()
             result = jobs_pb2.JobResult(
-                lease_id=lease.lease_id,
-                job_id=spec.job_id,
-                worker_id=args.worker_id,
-                software=self.software,
+                lease_id=lease.lease_id, job_id=spec.job_id, worker_id=args.worker_id
             )
             try:
                 t0 = time.perf_counter()
@@ -378,6 +380,7 @@ class Worker:
                 result.error = f"{type(e).__name__}: {e}"
             finally:
                 keeper.stop()
+            result.software.update(self.software)  # after the job: its robot's policy too
             self.report(spec.run, result)
             done_jobs += 1
         return 0
