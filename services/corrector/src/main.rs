@@ -21,9 +21,9 @@ use ikq_corrector::{
 )]
 struct Cli {
     /// The robot: a shipped model's name (kinova3, the default, or panda) or a model directory
-    /// (one *.urdf and one *.scene.json, as ikq-export-model writes them). `serve` takes it
-    /// more than once and serves every shipped model by default; a request names its robot
-    /// (the first when it names none).
+    /// (one *.urdf, one *.srdf and one *.scene.json, as ikq-export-model writes them). `serve`
+    /// takes it more than once and serves every shipped model by default; a request names its
+    /// robot (the first when it names none).
     #[arg(long, global = true, value_name = "NAME|DIR")]
     model: Vec<String>,
     #[command(subcommand)]

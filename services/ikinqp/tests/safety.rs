@@ -340,6 +340,24 @@ fn models_load_by_name_or_directory() {
         from_dir.self_pairs,
         RobotModel::shipped().expect("shipped").self_pairs
     );
+    // the SRDF's disable_collisions leave the pairs the exporter's sampling checks: 19 link
+    // pairs (35 capsule pairs) for the Kinova, 13 (54) for the Panda
+    assert_eq!(from_dir.self_pairs.len(), 35);
+    assert_eq!(panda.self_pairs.len(), 54);
+    let read = |f: &str| std::fs::read_to_string(dir.join(f)).expect("model file");
+    let bad_srdf =
+        r#"<robot name="x"><disable_collisions link1="base" link2="nope" reason="Never"/></robot>"#;
+    let e = RobotModel::from_strs(
+        &read("kinova3_peg.urdf"),
+        bad_srdf,
+        &read("kinova3_peg.scene.json"),
+    )
+    .expect_err("unknown link");
+    assert!(
+        e.to_string()
+            .contains("SRDF: disable_collisions names unknown link nope"),
+        "{e}"
+    );
     let e = RobotModel::load("no-such-robot").expect_err("unknown");
     assert!(e.to_string().contains("kinova3, panda"), "{e}");
 }

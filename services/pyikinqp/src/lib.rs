@@ -17,8 +17,8 @@ fn invalid(message: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(message.to_string())
 }
 
-/// A shipped model by name (default: the first), or a model directory (one `*.urdf` and one
-/// `*.scene.json`, as `ikq-export-model` writes them).
+/// A shipped model by name (default: the first), or a model directory (one `*.urdf`, one
+/// `*.srdf` and one `*.scene.json`, as `ikq-export-model` writes them).
 fn load_model(model: Option<&str>) -> Result<RobotModel, String> {
     match model {
         None => RobotModel::shipped(),

@@ -110,8 +110,8 @@ def _vector(name: str, v: Sequence[float] | np.ndarray) -> Sequence[float]:
 
 class Corrector:
     """The corrector for one robot model: `None` (the shipped Kinova3 task), a shipped model's
-    name (`"kinova3"`, `"panda"`), or a model directory (one `*.urdf` and one `*.scene.json`, as
-    `ikq-export-model` writes them)."""
+    name (`"kinova3"`, `"panda"`), or a model directory (one `*.urdf`, one `*.srdf` and one
+    `*.scene.json`, as `ikq-export-model` writes them)."""
 
     def __init__(self, model: str | os.PathLike | None = None):
         self._core = _core.Corrector(None if model is None else os.fspath(model))
