@@ -1,6 +1,8 @@
 """Run your own policy through the whole system: `ikq-rollout` starts the registry, the
 corrector and a worker on loopback, and the worker imports the policy `random_policy:make`
-(this directory on PYTHONPATH). Baseline and corrected, on the Middle condition.
+(this directory on PYTHONPATH). Baseline and corrected, on the Middle condition (or any
+scenario: `--scenario panda-middle` runs it on the Panda, whose requests the corrector answers
+with the Panda's model).
 
     .venv/bin/python examples/own_policy.py --episodes 5
 """
@@ -20,6 +22,7 @@ HERE = Path(__file__).resolve().parent
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--episodes", type=int, default=5)
+    p.add_argument("--scenario", default="middle")
     p.add_argument("--out", type=Path, default=Path("runs/example-own-policy"))
     args = p.parse_args(argv)
     # The worker is a child process: it finds the policy's module through PYTHONPATH.
@@ -28,7 +31,7 @@ def main(argv=None) -> int:
     )
     return rollout.main(
         [
-            "--scenario", "middle",
+            "--scenario", args.scenario,
             "--mode", "baseline",
             "--mode", "ikinqp-rl",
             "--n-points", "2",

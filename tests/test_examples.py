@@ -6,15 +6,19 @@ import json
 import subprocess
 import sys
 
+import pytest
 from conftest import REPO
 
 EXAMPLES = REPO / "examples"
 
 
-def test_own_policy_runs_a_module_policy_through_the_whole_system(tmp_path):
+@pytest.mark.parametrize("scenario", ["middle", "panda-middle"])
+def test_own_policy_runs_a_module_policy_through_the_whole_system(tmp_path, scenario):
+    """On each arm: the corrector service serves both models, each request naming its robot."""
     out = tmp_path / "out"
     proc = subprocess.run(
-        [sys.executable, str(EXAMPLES / "own_policy.py"), "--episodes", "1", "--out", str(out)],
+        [sys.executable, str(EXAMPLES / "own_policy.py"), "--episodes", "1", "--out", str(out)]
+        + ["--scenario", scenario],
         cwd=REPO,
         capture_output=True,
         text=True,
