@@ -92,7 +92,8 @@ fn arb_obstacle() -> impl Strategy<Value = BoxShape> {
 }
 
 /// A request from the start pose offset by `dq0`, with named obstacles; None when that start is
-/// inside the buffer (the property tests assume a safe start).
+/// inside the buffer or outside the joint limits (the property tests assume a safe start; the
+/// Panda's start is 0.37 rad from joint 4's limit).
 fn safe_request(
     c: &Corrector,
     dq0: [f64; 7],
@@ -107,7 +108,9 @@ fn safe_request(
         .enumerate()
         .map(|(i, b)| BoxShape::new(format!("o{i}"), b.world_from_box, b.half_extents_m))
         .collect();
-    if brute_force_min_distance(c, &q0, &obstacles) < params.buffer_m {
+    let (lo, hi) = (c.model().lower_rad(), c.model().upper_rad());
+    let inside = (0..7).all(|i| q0[i] >= lo[i] && q0[i] <= hi[i]);
+    if !inside || brute_force_min_distance(c, &q0, &obstacles) < params.buffer_m {
         return None;
     }
     let mut req = request(
@@ -136,7 +139,7 @@ proptest! {
         let c = shipped_correctors().swap_remove(robot);
         let params = Params::default();
         let req = safe_request(&c, dq0, qd0, step, obstacles, params.clone());
-        prop_assume!(req.is_some(), "start inside the buffer");
+        prop_assume!(req.is_some(), "start inside the buffer or outside the limits");
         let req = req.expect("assumed");
         let obstacles = &req.obstacles;
         let out = c.correct(&req).expect("valid request");
