@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from ikq_sim.env.gym_env import OBS_DIM
-from ikq_sim.policy.numpy_policy import NumpyPolicy, from_sb3
+from ikq_sim.policy.numpy_policy import SHIPPED_POLICIES, NumpyPolicy, from_sb3
 
 sb3 = pytest.importorskip("stable_baselines3", reason="needs the [train] extra")
 
@@ -25,11 +25,14 @@ def assert_same_actions(model, policy):
         np.testing.assert_allclose(policy.act(obs), expected, atol=1e-5)
 
 
-def test_shipped_numpy_policy_equals_sb3():
-    src = resources.files("ikq_sim") / "policy" / "reach_sac.zip"
+@pytest.mark.parametrize("robot", sorted(SHIPPED_POLICIES))
+def test_shipped_numpy_policy_equals_sb3(robot):
+    """Each robot's shipped actor is the SB3 model shipped beside it (critics and all)."""
+    zip_name = SHIPPED_POLICIES[robot].replace(".npz", ".zip")
+    src = resources.files("ikq_sim") / "policy" / zip_name
     with resources.as_file(src) as path:
         model = sb3.SAC.load(path, device="cpu")
-    assert_same_actions(model, NumpyPolicy.load())
+    assert_same_actions(model, NumpyPolicy.load(robot=robot))
 
 
 def test_the_learner_is_paid_the_absorbing_goal_value_only_at_the_reward_termination():

@@ -1,7 +1,7 @@
 """Which policy a worker runs, from one string (`--policy`, an experiment's `policy`):
 
-- empty or None: the shipped policy of the robot (`reach_sac.npz` for the Kinova3; the Panda
-  has none yet);
+- empty or None: the shipped policy of the robot (`reach_sac.npz` for the Kinova3,
+  `panda_reach_sac.npz` for the Panda);
 - `package.module:factory`: `factory(robot: str)` from a module on `PYTHONPATH`, returning an
   object with `act(obs: np.ndarray) -> np.ndarray` (the env's action, each value in [-1, 1])
   and optionally `reset(seed: int)`, called before every episode with the episode's seed (so a
@@ -25,13 +25,12 @@ from pathlib import Path
 import numpy as np
 
 from ikq_sim import task_model
-from ikq_sim.policy.numpy_policy import NumpyPolicy
+from ikq_sim.policy.numpy_policy import SHIPPED_POLICIES, NumpyPolicy
 from ikq_sim.provenance import policy_sha256
 
 # `a.b.c:make`: Python identifiers, dotted module path, one attribute.
 FACTORY = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*")
 ROBOT = task_model.DEFAULT_ARM  # the robot whose policy a factory is asked for by default
-SHIPPED = {"kinova3": None}  # robot -> its shipped actor (None: NumpyPolicy's default file)
 
 
 class PolicyError(ValueError):
@@ -47,12 +46,12 @@ def load_policy(spec: str | None, robot: str = ROBOT) -> CheckedPolicy:
     """The policy `spec` names (see the module's docstring), checked on one observation."""
     name = spec or "the shipped policy"
     if not spec:
-        if robot not in SHIPPED:
+        if robot not in SHIPPED_POLICIES:
             raise PolicyError(
                 f"policy: no shipped policy for robot {robot!r} (shipped for: "
-                f"{', '.join(sorted(SHIPPED))}); name one with --policy or `policy =`"
+                f"{', '.join(sorted(SHIPPED_POLICIES))}); name one with --policy or `policy =`"
             )
-        inner = NumpyPolicy.load(SHIPPED[robot])
+        inner = NumpyPolicy.load(robot=robot)
     elif is_factory(spec):
         inner = _from_factory(spec, robot)
     else:

@@ -7,7 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-SHIPPED_POLICY = "reach_sac.npz"
+SHIPPED_POLICY = "reach_sac.npz"  # the Kinova3's
+# Each robot's shipped actor (package data in ikq_sim/policy/).
+SHIPPED_POLICIES = {"kinova3": SHIPPED_POLICY, "panda": "panda_reach_sac.npz"}
 
 
 class NumpyPolicy:
@@ -20,10 +22,10 @@ class NumpyPolicy:
         self.obs_dim = obs_dim
 
     @staticmethod
-    def load(path: str | Path | None = None) -> NumpyPolicy:
-        """Load an exported policy (.npz); the shipped one when no path is given."""
+    def load(path: str | Path | None = None, robot: str = "kinova3") -> NumpyPolicy:
+        """Load an exported policy (.npz); `robot`'s shipped one when no path is given."""
         if path is None:
-            src = resources.files("ikq_sim") / "policy" / SHIPPED_POLICY
+            src = resources.files("ikq_sim") / "policy" / SHIPPED_POLICIES[robot]
             with resources.as_file(src) as p:
                 return NumpyPolicy.load(p)
         with np.load(path) as z:
