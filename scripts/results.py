@@ -116,9 +116,13 @@ def run_line(s: dict, experiment: str) -> str:
     )
 
 
-def table1(s: dict) -> list[str]:
+def table1(s: dict, prefix: str = "") -> list[str]:
+    """Table I of a run over the three conditions (`prefix` + their names: "panda-" for the
+    Panda's; the paper's columns only for the paper's arm, the Kinova)."""
+    paper = not prefix
     ns = sorted({c["n_points"] for c in s["cells"] if c["mode"] == "ikinqp-rl"})
-    head = ["condition", "baseline collision % [95 % CI] (paper)", "baseline success % at the end"]
+    head = ["condition", "baseline collision % [95 % CI]" + (" (paper)" if paper else "")]
+    head.append("baseline success % at the end")
     for n in ns:
         head += [
             f"corrected n={n}: collision %",
@@ -126,15 +130,17 @@ def table1(s: dict) -> list[str]:
             "at any step",
             "closest (m)",
         ]
-    head += ["paper corrected: collision % / success % / closest (m)"]
+    if paper:
+        head += ["paper corrected: collision % / success % / closest (m)"]
     lines = ["| " + " | ".join(head) + " |", "|---" + "|---:" * (len(head) - 1) + "|"]
     for sc in SCENARIOS:
-        b = cell(s, sc, "baseline")
+        b = cell(s, prefix + sc, "baseline")
         p = PAPER_TABLE1[sc]
-        row = [sc, f"{rate(b, 'collision_rate')} ({p['baseline']})" if b else "—"]
+        base = rate(b, "collision_rate") if b else "—"
+        row = [prefix + sc, f"{base} ({p['baseline']})" if b and paper else base]
         row.append(rate(b, "success_rate") if b else "—")
         for n in ns:
-            c = cell(s, sc, "ikinqp-rl", n)
+            c = cell(s, prefix + sc, "ikinqp-rl", n)
             row += (
                 [
                     rate(c, "collision_rate"),
@@ -145,7 +151,8 @@ def table1(s: dict) -> list[str]:
                 if c
                 else ["—"] * 4
             )
-        row.append(f"{p['collision']} / {p['success']} / {p['closest_m']:.4f}")
+        if paper:
+            row.append(f"{p['collision']} / {p['success']} / {p['closest_m']:.4f}")
         lines.append("| " + " | ".join(row) + " |")
     return lines
 
@@ -468,13 +475,13 @@ def rate_of(r: dict) -> str:
     return f"{100 * r['rate']:.0f} [{100 * lo:.0f}–{100 * hi:.0f}]"
 
 
-def table1_section(name: str, title: str) -> list[str]:
+def table1_section(name: str, title: str, prefix: str = "") -> list[str]:
     """A Table I run (results/<name>, experiments/<name>.toml): table, run, latency, figures."""
     s = load(name)
     return [
         f"## Table I, {title} (evaluation seeds 0–99)",
         "",
-        *table1(s),
+        *table1(s, prefix),
         "",
         run_line(s, f"experiments/{name}.toml"),
         "",
@@ -484,6 +491,28 @@ def table1_section(name: str, title: str) -> list[str]:
         f"![closest distance per episode](../{s['_dir']}/closest_distance.png)",
         "",
     ]
+
+
+def panda_headline() -> list[str]:
+    """The second arm's Table I, our configuration, in the README."""
+    s = load("table1-panda")
+    (n,) = {c["n_points"] for c in s["cells"] if c["mode"] == "ikinqp-rl"}
+    lines = [
+        "The same conditions with the Franka Panda (its own policy and corrector model, "
+        f"n = {n}, `results/table1-panda`):",
+        "",
+        "| condition | baseline collision | corrected collision | corrected success at the end "
+        "| baseline success at the end | closest distance, corrected (m) |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for sc in SCENARIOS:
+        b, c = cell(s, "panda-" + sc, "baseline"), cell(s, "panda-" + sc, "ikinqp-rl")
+        lines.append(
+            f"| panda-{sc} | {rate(b, 'collision_rate')} | {c['collisions']} of "
+            f"{c['episodes']} | {rate(c, 'success_rate')} | {rate(b, 'success_rate')} | "
+            f"{c['min_distance_m']:.4f} |"
+        )
+    return [*lines, ""]
 
 
 MINK_ROWS = (
@@ -523,8 +552,8 @@ def beside_mink() -> list[str]:
     return lines
 
 
-def capacity_rows(replicas: int) -> tuple[dict, list[dict]]:
-    doc = json.loads((RESULTS / "capacity" / f"replicas-{replicas}.json").read_text())
+def capacity_rows(replicas: int, prefix: str = "") -> tuple[dict, list[dict]]:
+    doc = json.loads((RESULTS / "capacity" / f"{prefix}replicas-{replicas}.json").read_text())
     return doc, [dict(st["report"], saturated=st["saturated"]) for st in doc["steps"]]
 
 
@@ -550,18 +579,40 @@ def capacity_headline() -> list[str]:
         f"{math.ceil(1000 / last['workers'])} such replicas if they scale linearly (not "
         f"measured). The orchestrator handled up to {best['corrections_per_s']:.0f} lease-and-"
         f"result cycles/s, enough for about "
-        f"{best['corrections_per_s'] / episodes_per_worker_s:,.0f} such workers "
+        f"{best['corrections_per_s'] / episodes_per_worker_s:,.0f} such workers. With every "
+        f"process a client of one zenohd router (`ROUTER=1`), {router_summary().rstrip('.')} "
         "([docs/results.md](docs/results.md#capacity-simulated-workers)).",
         "",
     ]
 
 
+def router_summary() -> str:
+    """Where the router run saturated, beside the peer run, as a sentence."""
+    _, peer = capacity_rows(1)
+    _, routed = capacity_rows(1, "router-")
+
+    def last_fine(rows):
+        fine = [r for r in rows if not r["saturated"]]
+        return fine[-1] if fine else None
+
+    p, r = last_fine(peer), last_fine(routed)
+    if r is None:
+        return "it saturated at the first step."
+    return (
+        f"through the router one replica served {r['workers']} workers "
+        f"({r['corrections_per_s']:.0f} corrections/s, p99 {r['correction_p99_ms']:.1f} ms) "
+        f"where peer mode served {p['workers']} ({p['corrections_per_s']:.0f}/s, p99 "
+        f"{p['correction_p99_ms']:.1f} ms)."
+    )
+
+
 def capacity() -> list[str]:
     out = ["## Capacity (simulated workers)", ""]
-    for replicas in (1, 2):
-        doc, rows = capacity_rows(replicas)
+    for prefix, replicas in (("", 1), ("", 2), ("router-", 1)):
+        doc, rows = capacity_rows(replicas, prefix)
+        where = ", every process a client of one zenohd router" if prefix else ""
         out += [
-            f"{replicas} corrector replica(s), {doc['seconds_per_step']:.0f} s per step:",
+            f"{replicas} corrector replica(s){where}, {doc['seconds_per_step']:.0f} s per step:",
             "",
             "| simulated workers | corrections/s | per worker | p50 / p99 (ms) | timeouts | "
             "refused as busy | scene updates/s | traces/s | saturated |",
@@ -607,8 +658,12 @@ def capacity() -> list[str]:
         "generator shares the 2 cores with the services, so a replica's capacity on its own "
         "machine is higher. Two replicas on the same 2 cores add queue room (refusals are "
         "UNAVAILABLE: the solver queue was full), not CPU. 1000 workers with 2.2 s episodes "
-        "ask the orchestrator for about 450 lease-and-result cycles per second. Not measured: "
-        "the router (peer mode here).",
+        "ask the orchestrator for about 450 lease-and-result cycles per second. "
+        "`ROUTER=1 bash scripts/capacity.sh`: the same with every process (registry, "
+        "corrector, load generator) a client of one zenohd (the services' zenoh version) on "
+        "loopback, so every correction, scene update and trace crosses the router, as it does "
+        "across machines; "
+        f"{router_summary()}",
         "",
     ]
     return out
@@ -626,6 +681,14 @@ def section() -> str:
     out += causes()
     out += tuning()
     out += table1_section("table1", "our configuration: n = 2")
+    out += table1_section("table1-panda", "the Franka Panda, our configuration", "panda-")
+    out += [
+        "The Panda runs the Kinova's conditions (`scenarios/panda-*.toml`: the same target and "
+        "blocks, placed by the Kinova's calibration, the Panda's own start) with its own policy "
+        "(`scripts/train_panda.sh`, checked on `panda-train` tuning seeds 30000–30049: "
+        "`results/tuning-panda-policy`) and its own corrector model.",
+        "",
+    ]
     out += finetune()
     sw = load("n-sweep")
     out += ["## The n-sweep (Middle, corrected, evaluation seeds 0–99)", ""]
@@ -694,6 +757,7 @@ def headline() -> str:
         f"![Table I, our configuration: rates with 95 % intervals, the paper's as markers]"
         f"({ours['_dir']}/rates.png)",
         "",
+        *panda_headline(),
         *beside_mink(),
         *capacity_headline(),
         END,
