@@ -50,25 +50,21 @@ def test_a_policy_that_does_not_import_stops_the_run_before_anything_starts(tmp_
     assert not out.exists()
 
 
-def test_own_scenario_runs_in_process_without_a_contact():
+@pytest.mark.parametrize(
+    ("script", "expected"),
+    [
+        (["own_scenario.py", "--seed", "1", "--quiet"], "my-shelf seed 1: collided=False"),
+        (["panda.py", "--seed", "0"], "panda-middle (panda) seed 0 corrected: collided=False"),
+    ],
+)
+def test_in_process_examples_run_without_a_contact(script, expected):
+    """Your own scenario (the Kinova) and the Panda, each through ikq_sim.SafetyWrapper."""
     proc = subprocess.run(
-        [sys.executable, str(EXAMPLES / "own_scenario.py"), "--seed", "1", "--quiet"],
+        [sys.executable, str(EXAMPLES / script[0]), *script[1:]],
         cwd=REPO,
         capture_output=True,
         text=True,
         timeout=600,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
-    assert "my-shelf seed 1: collided=False" in proc.stdout, proc.stdout
-
-
-def test_the_panda_example_runs_alone_and_corrected():
-    proc = subprocess.run(
-        [sys.executable, str(EXAMPLES / "panda.py"), "--seed", "0"],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    assert "panda-middle (panda) seed 0 corrected: collided=False" in proc.stdout, proc.stdout
+    assert expected in proc.stdout, proc.stdout
