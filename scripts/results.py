@@ -493,13 +493,22 @@ def table1_section(name: str, title: str, prefix: str = "") -> list[str]:
     ]
 
 
+def panda_wrist_closest() -> str:
+    """How many corrected Panda episodes had the wrist pair (link5, link7) as their closest."""
+    with (RESULTS / "table1-panda" / "episodes.csv").open() as f:
+        pairs = [r["min_distance_pair"] for r in csv.DictReader(f) if r["mode"] == "ikinqp-rl"]
+    wrist = sum("link5" in p and "link7" in p for p in pairs)
+    return f"that pair was the closest in {wrist} of the {len(pairs)} corrected episodes"
+
+
 def panda_headline() -> list[str]:
     """The second arm's Table I, our configuration, in the README."""
     s = load("table1-panda")
     (n,) = {c["n_points"] for c in s["cells"] if c["mode"] == "ikinqp-rl"}
     lines = [
         "The same conditions with the Franka Panda (its own policy and corrector model, "
-        f"n = {n}, `results/table1-panda`):",
+        f"n = {n}, `results/table1-panda`; its closest distance is its own wrist's, link5 to "
+        "link7, about 2 cm by construction):",
         "",
         "| condition | baseline collision | corrected collision | corrected success at the end "
         "| baseline success at the end | closest distance, corrected (m) |",
@@ -686,7 +695,10 @@ def section() -> str:
         "The Panda runs the Kinova's conditions (`scenarios/panda-*.toml`: the same target and "
         "blocks, placed by the Kinova's calibration, the Panda's own start) with its own policy "
         "(`scripts/train_panda.sh`, checked on `panda-train` tuning seeds 30000–30049: "
-        "`results/tuning-panda-policy`) and its own corrector model.",
+        "`results/tuning-panda-policy`) and its own corrector model. Its closest distance in "
+        "each cell is its own wrist's: link5 and link7, which stay about 2 cm apart by "
+        "construction (docs/corrector.md, the robot models); "
+        f"{panda_wrist_closest()}.",
         "",
     ]
     out += finetune()

@@ -154,8 +154,9 @@ PANDA = Arm(
         "link6": 0,
     },
     # Below q6 = 0.68 rad the folded wrist drives link7 into link5 (MuJoCo's meshes; -5 cm at
-    # the limit, -0.0175). Above 1.1 they stay >= 1.96 cm apart over every q7, but no capsules
-    # fit them that tightly (theirs are 2-10 mm apart), so the corrector plans inside q6 >= 1.1
+    # the limit, -0.0175). From 1.08 up they stay 1.96-2.04 cm apart over every q7, while their
+    # capsules overlap by up to 3 cm (scripts/panda_wrist.py), so the corrector plans inside
+    # q6 >= 1.1
     # and that pair is not checked (export.robot_model.allowed_collisions). The task's poses
     # have q6 = 2.3-2.4.
     model_limits_rad={"joint6": (1.1, None)},
