@@ -46,9 +46,7 @@ def main() -> int:
                 a = p + r @ (c.center_p - c.rot[:, 2] * c.length_m / 2)
                 b = p + r @ (c.center_p + c.rot[:, 2] * c.length_m / 2)
                 ends.setdefault(c.link, []).append((a, b, c.radius_m))
-            for a1, b1, r1 in ends["link5"]:
-                for a2, b2, r2 in ends["link7"]:
-                    capsule = min(capsule, exporter.segment_distance(a1, b1, a2, b2) - r1 - r2)
+            capsule = min(capsule, exporter.capsule_distance(ends["link5"], ends["link7"]))
         print(f"{q6:8.3f} | {mesh:+.4f} | {capsule:+.4f}")
     return 0
 

@@ -77,22 +77,15 @@ def test_a_random_policy_corrected_on_the_panda_never_collides(seed):
 
     sys.path.insert(0, str(REPO / "examples"))
     try:
+        from panda import run  # the example's episode loop
         from random_policy import make
     finally:
         sys.path.pop(0)
     from ikq_sim import SafetyWrapper
 
-    policy = make("panda")
-    policy.reset(seed)
     env = SafetyWrapper(ReachGymEnv(load("panda-middle")))
-    obs, _ = env.reset(seed=seed)
-    task = env.unwrapped.task
-    done, closest = False, np.inf
-    while not done:
-        obs, _, terminated, truncated, info = env.step(policy.act(obs))
-        done = terminated or truncated
-        closest = min(closest, task.min_distance_m()[0])
-    assert not task.monitor.collided
+    collided, closest = run(env, make("panda"), seed)
+    assert not collided
     assert closest >= 0.015, closest
     assert env.stats.calls > 50
 

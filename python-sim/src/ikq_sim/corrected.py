@@ -94,11 +94,11 @@ class LocalCorrector:
         return self._cores[robot]
 
     def solve(self, request: dict) -> Correction | None:
-        request = dict(request)
-        core = self.core(request.pop("robot", task_model.DEFAULT_ARM))
-        params = {**self.params, **request.get("params", {})}
+        core = self.core(request.get("robot", task_model.DEFAULT_ARM))
+        body = {k: v for k, v in request.items() if k != "robot"}  # the JSON request has none
+        body["params"] = {**self.params, **request.get("params", {})}
         t0 = time.perf_counter()
-        reply = core.correct_json(json.dumps({**request, "params": params}))
+        reply = core.correct_json(json.dumps(body))
         if time.perf_counter() - t0 > self.timeout_s:
             return None
         return Correction.from_json(json.loads(reply))

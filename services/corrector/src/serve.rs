@@ -397,11 +397,20 @@ impl Service {
     }
 }
 
+/// Longest robot name a request may give (a model's name; it is echoed in the error otherwise).
+pub const MAX_ROBOT_NAME_BYTES: usize = 64;
+
 /// The corrector of the robot called `name` among `robots`; an empty name is the first.
 pub fn pick_robot<'a>(
     robots: &'a Robots,
     name: &str,
 ) -> Result<&'a Arc<Corrector>, ikq_proto::Error> {
+    if name.len() > MAX_ROBOT_NAME_BYTES {
+        return Err(ikq_proto::Error::invalid(
+            "robot",
+            format!("longer than {MAX_ROBOT_NAME_BYTES} bytes"),
+        ));
+    }
     if name.is_empty() {
         return robots
             .first()
@@ -557,5 +566,13 @@ mod tests {
         assert_eq!(e.field, "robot");
         assert!(e.message.contains("served: kinova3, panda"), "{e}");
         assert_eq!(pick_robot(&Vec::new(), "").unwrap_err().field, "robot");
+        let forged = "p".repeat(10_000);
+        let e = pick_robot(&robots, &forged).unwrap_err();
+        assert_eq!(e.field, "robot");
+        assert!(
+            e.message.len() < 100,
+            "the name is not echoed: {}",
+            e.message.len()
+        );
     }
 }

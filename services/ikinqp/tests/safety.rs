@@ -20,12 +20,10 @@ fn corrector() -> Corrector {
     Corrector::new(RobotModel::shipped().expect("model")).expect("corrector")
 }
 
-/// The corrector of each shipped robot model, the default first.
-fn shipped_correctors() -> Vec<Corrector> {
-    ikinqp::model::shipped_names()
-        .into_iter()
-        .map(|name| Corrector::new(RobotModel::named(name).expect("model")).expect("corrector"))
-        .collect()
+/// The corrector of the `i`-th shipped robot model (0: the default).
+fn shipped_corrector(i: usize) -> Corrector {
+    let name = ikinqp::model::shipped_names()[i];
+    Corrector::new(RobotModel::named(name).expect("model")).expect("corrector")
 }
 
 fn obstacle(id: &str, c: [f64; 3], h: [f64; 3]) -> BoxShape {
@@ -136,7 +134,7 @@ proptest! {
         step in proptest::array::uniform7(-0.3f64..0.3),
         obstacles in proptest::collection::vec(arb_obstacle(), 0..3),
     ) {
-        let c = shipped_correctors().swap_remove(robot);
+        let c = shipped_corrector(robot);
         let params = Params::default();
         let req = safe_request(&c, dq0, qd0, step, obstacles, params.clone());
         prop_assume!(req.is_some(), "start inside the buffer or outside the limits");
@@ -320,7 +318,7 @@ fn same_request_same_reply() {
 /// SAFE-8: the presets are safe in the empty scene, for every shipped robot.
 #[test]
 fn presets_are_safe() {
-    for c in shipped_correctors() {
+    for c in (0..ikinqp::model::shipped_names().len()).map(shipped_corrector) {
         let f = &c.model().failsafe;
         for q in [f.left, f.center, f.right] {
             assert!(brute_force_min_distance(&c, &q, &[]) >= 0.015);

@@ -437,8 +437,9 @@ def allowed_collisions(env, m, d, joints, arm: task_model.Arm, capsules: dict):
     # and link6 turn about joint 7 only), and it is not checked: MoveIt's setup assistant
     # disables pairs that never collide in its samples the same way.
     coarse: dict[tuple[str, str], float] = {}  # the pair -> its closest in the samples
+    at_start = world_segments(env, m, d, arm, capsules, arm.initial_q_rad)
     for pair in [p for p, v in min_d.items() if v < ACM_NEVER_CLOSE_M]:
-        too_close = capsule_distance(env, m, d, arm, capsules, pair) < ACM_BUFFER_M
+        too_close = capsule_distance(at_start[pair[0]], at_start[pair[1]]) < ACM_BUFFER_M
         if too_close and min_d[pair] >= ACM_NEVER_TOUCH_M:
             coarse[(links[pair[0]], links[pair[1]])] = float(min_d[pair])
             del min_d[pair]
@@ -447,21 +448,21 @@ def allowed_collisions(env, m, d, joints, arm: task_model.Arm, capsules: dict):
     return checked, never, coarse
 
 
-def capsule_distance(env, m, d, arm: task_model.Arm, capsules: dict, pair) -> float:
-    """The distance between the capsules of link pair[0] and those of pair[1] at the arm's start
-    pose."""
-    d.qpos[env.arm_qpos_idx] = np.asarray(arm.initial_q_rad)
+def world_segments(env, m, d, arm: task_model.Arm, capsules: dict, q) -> list[list]:
+    """Per link index, its capsules (start, end, radius) in the world at arm joints `q`."""
+    d.qpos[env.arm_qpos_idx] = np.asarray(q)
     mujoco.mj_kinematics(m, d)
-    bodies = [*arm.body_names(), task_model.EEF_BODY]
+    out = []
+    for body, link in zip([*arm.body_names(), task_model.EEF_BODY], arm.links, strict=True):
+        p, r = body_pose(m, d, body)
+        out.append([(p + r @ a, p + r @ b, rad) for a, b, rad in capsules[link]])
+    return out
 
-    def world(li):
-        p, r = body_pose(m, d, bodies[li])
-        return [(p + r @ a, p + r @ b, rad) for a, b, rad in capsules[arm.links[li]]]
 
+def capsule_distance(caps1, caps2) -> float:
+    """The distance between two sets of capsules (start, end, radius)."""
     return min(
-        segment_distance(a1, b1, a2, b2) - r1 - r2
-        for a1, b1, r1 in world(pair[0])
-        for a2, b2, r2 in world(pair[1])
+        segment_distance(a1, b1, a2, b2) - r1 - r2 for a1, b1, r1 in caps1 for a2, b2, r2 in caps2
     )
 
 
