@@ -51,8 +51,12 @@ def test_scenarios_name_their_robot():
     panda = load("panda-middle")
     assert panda.robot == "panda" and panda.initial_q_rad == task_model.PANDA.initial_q_rad
     assert parse(__import__("tomllib").loads(dumps(panda))) == panda
-    with pytest.raises(ScenarioError, match=r"^robot: expected one of \['kinova3', 'panda'\]"):
-        parse({"name": "x", "robot": "ur5e", "target": TARGET})
+    for bad in ("ur5e", ["panda"], 5, "p" * 10_000):
+        with pytest.raises(
+            ScenarioError, match=r"^robot: expected one of \['kinova3', 'panda'\]"
+        ) as e:
+            parse({"name": "x", "robot": bad, "target": TARGET})
+        assert len(str(e.value)) < 120  # a forged name is not echoed whole
     with pytest.raises(ScenarioError, match=r"initial.q_rad: expected a list of 7 numbers"):
         parse({"name": "x", "robot": "panda", "target": TARGET, "initial": {"q_rad": [0.0]}})
 

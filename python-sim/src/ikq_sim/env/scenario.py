@@ -143,8 +143,9 @@ def parse(doc: dict, source: str = "<memory>") -> Scenario:
     if not isinstance(name, str) or not name:
         raise ScenarioError("name: missing or not a string")
     robot = doc.get("robot", task_model.DEFAULT_ARM)
-    if robot not in task_model.ARMS:
-        raise ScenarioError(f"robot: expected one of {sorted(task_model.ARMS)}, got {robot!r}")
+    if not isinstance(robot, str) or robot not in task_model.ARMS:
+        shown = repr(robot) if len(repr(robot)) <= 40 else repr(robot)[:40] + "..."
+        raise ScenarioError(f"robot: expected one of {sorted(task_model.ARMS)}, got {shown}")
     arm = task_model.arm(robot)
     if "target" not in doc:
         raise ScenarioError("target: missing table [target]")
