@@ -93,6 +93,12 @@ impl Active {
 
 /// The optimum of a well-formed problem, or `None` (see the module docs).
 pub fn solve_active_set(problem: &Problem) -> Option<JointVector> {
+    solve_with_multipliers(problem).map(|(u, _)| u)
+}
+
+/// The optimum and the active set that certifies it: at the optimum each active constraint's
+/// multiplier is its Lagrange multiplier (the same in v- and u-space, since a·v = g·u).
+fn solve_with_multipliers(problem: &Problem) -> Option<(JointVector, Active)> {
     let o = &problem.objective;
     if o.h_diag.iter().any(|&h| h <= 0.0) {
         return None;
@@ -123,7 +129,7 @@ pub fn solve_active_set(problem: &Problem) -> Option<JointVector> {
         }
         let Some((p, _)) = worst else {
             let u = v.component_mul(&inv_s);
-            return u.iter().all(|x| x.is_finite()).then_some(u);
+            return u.iter().all(|x| x.is_finite()).then_some((u, active));
         };
         let (a, b) = constraint(problem, &inv_s, p);
         let mut lambda_p = 0.0;
@@ -219,21 +225,51 @@ mod tests {
             })
     }
 
+    /// The Lagrange dual function at multipliers λ ≥ 0 of the active constraints: a lower bound
+    /// on every feasible point's objective (weak duality), whatever solver produced λ.
+    fn dual_value(p: &Problem, active: &Active) -> f64 {
+        let ones = JointVector::from_element(1.0);
+        let mut pull = p.objective.c;
+        let mut offset = 0.0;
+        for (&index, &lambda) in active.index.iter().zip(&active.lambda).take(active.len) {
+            let (a, b) = constraint(p, &ones, index);
+            pull += a * lambda;
+            offset += lambda * b;
+        }
+        let x = -pull.component_div(&p.objective.h_diag);
+        objective_value(p, &x)
+            + active.index[..active.len]
+                .iter()
+                .zip(&active.lambda)
+                .map(|(&index, &lambda)| lambda * constraint(p, &ones, index).0.dot(&x))
+                .sum::<f64>()
+            - offset
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(2000))]
 
-        /// Where clarabel solves the problem, the active set finds the same optimum (the QP is
-        /// strictly convex: the optimum is unique), feasible, with an objective no worse.
+        /// Every answer is feasible and certified optimal by its own multipliers (λ ≥ 0 and a
+        /// duality gap at rounding level: no feasible point does better, independently of how
+        /// they were found), and where clarabel solves the problem, both reach the same objective
+        /// within clarabel's tolerances: its answer may leave rows violated by ~1e-9, which at
+        /// multipliers in the thousands (nearly dependent active rows) is worth ~1e-6 of
+        /// objective, so that comparison is relative to the multipliers' size.
         #[test]
         fn agrees_with_clarabel(p in problems()) {
             let reference = solve_clarabel(&p);
-            let ours = solve_active_set(&p);
-            if let Some(u) = ours {
-                prop_assert!(p.is_feasible(&u, 1e-9), "infeasible answer {u}");
-            }
-            if let (Some(r), Some(u)) = (reference, ours) {
-                prop_assert!(objective_value(&p, &u) <= objective_value(&p, &r) + 1e-7);
-                prop_assert!((u - r).amax() < 1e-4, "ours {u} clarabel {r}");
+            let ours = solve_with_multipliers(&p);
+            if let Some((u, active)) = &ours {
+                prop_assert!(p.is_feasible(u, 1e-9), "infeasible answer {u}");
+                let lambdas = &active.lambda[..active.len];
+                prop_assert!(lambdas.iter().all(|&l| l >= -1e-9), "negative multiplier {lambdas:?}");
+                let scale = 1.0 + objective_value(&p, u).abs() + lambdas.iter().sum::<f64>();
+                let gap = objective_value(&p, u) - dual_value(&p, active);
+                prop_assert!(gap.abs() <= 1e-9 * scale, "duality gap {gap:e} at scale {scale}");
+                if let Some(r) = reference {
+                    let difference = objective_value(&p, u) - objective_value(&p, &r);
+                    prop_assert!(difference.abs() <= 1e-6 * scale, "objectives differ by {difference:e}");
+                }
             }
             if reference.is_some_and(|r| p.is_feasible(&r, 1e-9)) {
                 prop_assert!(ours.is_some(), "clarabel found a feasible optimum, we did not");
