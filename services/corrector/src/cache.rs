@@ -11,12 +11,12 @@ use std::collections::HashMap;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use ikinqp::geometry::BoxShape;
+use ikinqp::geometry::WorldShape;
 
 #[derive(Debug, Clone)]
 struct Entry {
     version: u64,
-    boxes: Arc<Vec<BoxShape>>,
+    shapes: Arc<Vec<WorldShape>>,
     last_used: Instant,
 }
 
@@ -54,13 +54,13 @@ impl SceneCache {
     }
 
     /// The obstacles of `world` if the cache holds exactly `version`.
-    pub fn get(&mut self, world: &str, version: u64, now: Instant) -> Option<Arc<Vec<BoxShape>>> {
+    pub fn get(&mut self, world: &str, version: u64, now: Instant) -> Option<Arc<Vec<WorldShape>>> {
         let e = self.worlds.get_mut(world)?;
         if e.version != version {
             return None;
         }
         e.last_used = now;
-        Some(e.boxes.clone())
+        Some(e.shapes.clone())
     }
 
     /// Take a validated scene of `key_world` (the world its key names), if newer.
@@ -69,7 +69,7 @@ impl SceneCache {
         key_world: &str,
         payload_world: &str,
         version: u64,
-        boxes: Arc<Vec<BoxShape>>,
+        shapes: Arc<Vec<WorldShape>>,
         now: Instant,
     ) -> Result<(), Refused> {
         if key_world != payload_world {
@@ -93,7 +93,7 @@ impl SceneCache {
             key_world.to_owned(),
             Entry {
                 version,
-                boxes,
+                shapes,
                 last_used: now,
             },
         );
@@ -126,7 +126,7 @@ impl SceneCache {
 mod tests {
     use super::*;
 
-    fn boxes() -> Arc<Vec<BoxShape>> {
+    fn shapes() -> Arc<Vec<WorldShape>> {
         Arc::new(Vec::new())
     }
 
@@ -135,25 +135,25 @@ mod tests {
     fn only_newer_scenes_of_the_keyed_world_are_taken() {
         let t = Instant::now();
         let mut c = SceneCache::new(10, Duration::from_secs(60));
-        c.offer("w", "w", 5, boxes(), t).unwrap();
+        c.offer("w", "w", 5, shapes(), t).unwrap();
         assert!(c.get("w", 5, t).is_some());
         assert_eq!(
-            c.offer("w", "w", 4, boxes(), t),
+            c.offer("w", "w", 4, shapes(), t),
             Err(Refused::NotNewer {
                 cached: 5,
                 offered: 4
             })
         );
         assert!(matches!(
-            c.offer("w", "w", 5, boxes(), t),
+            c.offer("w", "w", 5, shapes(), t),
             Err(Refused::NotNewer { .. })
         ));
         assert!(matches!(
-            c.offer("w", "other", 9, boxes(), t),
+            c.offer("w", "other", 9, shapes(), t),
             Err(Refused::WorldMismatch { .. })
         ));
         assert!(c.get("w", 5, t).is_some());
-        c.offer("w", "w", 6, boxes(), t).unwrap();
+        c.offer("w", "w", 6, shapes(), t).unwrap();
         assert!(c.get("w", 5, t).is_none() && c.get("w", 6, t).is_some());
     }
 
@@ -166,13 +166,13 @@ mod tests {
                 &format!("w{i}"),
                 &format!("w{i}"),
                 1,
-                boxes(),
+                shapes(),
                 t + Duration::from_secs(i),
             )
             .unwrap();
         }
         c.get("w0", 1, t + Duration::from_secs(5)).unwrap(); // w1 is now the least recent
-        c.offer("w3", "w3", 1, boxes(), t + Duration::from_secs(6))
+        c.offer("w3", "w3", 1, shapes(), t + Duration::from_secs(6))
             .unwrap();
         assert_eq!(c.len(), 3);
         assert!(c.get("w1", 1, t).is_none() && c.get("w0", 1, t).is_some());

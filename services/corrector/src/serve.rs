@@ -14,7 +14,7 @@
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use ikinqp::geometry::BoxShape;
+use ikinqp::geometry::WorldShape;
 use ikinqp::{Corrector, Request};
 use ikq_common::scene_auth::SceneKey;
 use ikq_common::{bounded_payload, respond};
@@ -176,8 +176,8 @@ struct Service {
     scene_key: Option<SceneKey>,
 }
 
-/// A scene message as validated collision boxes.
-fn scene_boxes(scene: &Scene) -> Result<Vec<BoxShape>, ikq_proto::Error> {
+/// A scene message as validated collision shapes.
+fn scene_shapes(scene: &Scene) -> Result<Vec<WorldShape>, ikq_proto::Error> {
     let obstacles = scene
         .obstacles
         .iter()
@@ -207,13 +207,13 @@ impl Service {
             );
             return;
         }
-        match scene_boxes(scene) {
-            Ok(boxes) => {
+        match scene_shapes(scene) {
+            Ok(shapes) => {
                 let offered = lock(&self.cache).offer(
                     key_world,
                     &scene.world,
                     scene.version,
-                    Arc::new(boxes),
+                    Arc::new(shapes),
                     Instant::now(),
                 );
                 if let Err(why) = offered {
@@ -303,9 +303,9 @@ impl Service {
         &self,
         world: &str,
         version: u64,
-    ) -> Result<Arc<Vec<BoxShape>>, ikq_proto::Error> {
-        if let Some(boxes) = lock(&self.cache).get(world, version, Instant::now()) {
-            return Ok(boxes);
+    ) -> Result<Arc<Vec<WorldShape>>, ikq_proto::Error> {
+        if let Some(shapes) = lock(&self.cache).get(world, version, Instant::now()) {
+            return Ok(shapes);
         }
         let scene = self.fetch(world).await?;
         self.remember(world, &scene);
@@ -324,7 +324,7 @@ impl Service {
                 ),
             ));
         }
-        Ok(Arc::new(scene_boxes(&scene)?))
+        Ok(Arc::new(scene_shapes(&scene)?))
     }
 
     async fn handle(
@@ -352,13 +352,13 @@ impl Service {
         };
         let corrector = self.robot(&req.robot)?;
         let params = params_from_proto(req.params.as_ref(), &corrector.default_params())?;
-        let boxes = self.scene(&req.world, req.scene_version).await?;
+        let shapes = self.scene(&req.world, req.scene_version).await?;
         let request = Request {
             q0,
             qd0,
             q1,
             q_last_safe,
-            obstacles: boxes.as_ref().clone(),
+            obstacles: shapes.as_ref().clone(),
             params,
         };
         let units = crate::check_work(&corrector, &request, self.config.max_work_units)

@@ -94,6 +94,25 @@ fn bad_requests_are_rejected_naming_the_field() {
             "scene.obstacles[0].kind",
         ),
         (
+            // a capsule keeping the box's fields
+            edited(|v| v["scene"]["obstacles"][0]["kind"] = serde_json::json!("capsule")),
+            "scene.obstacles[0].center_m",
+        ),
+        (
+            edited(|v| {
+                v["scene"]["obstacles"][0] = serde_json::json!({"id": "arm", "kind": "capsule",
+                    "a_m": [0.0, 0.0, 1.0], "b_m": [0.1, 0.0, 1.0], "radius_m": -0.04})
+            }),
+            "scene.obstacles[0].radius_m",
+        ),
+        (
+            edited(|v| {
+                v["scene"]["obstacles"][0] = serde_json::json!({"id": "arm", "kind": "capsule",
+                    "a_m": [0.0, 0.0, 1.0], "radius_m": 0.04})
+            }),
+            "scene.obstacles[0].b_m",
+        ),
+        (
             edited(|v| v["surprise"] = serde_json::json!(1)),
             "unknown field `surprise`",
         ),

@@ -6,7 +6,7 @@
 //! Run: `cargo bench -p ikinqp`.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use ikinqp::geometry::{self, BoxShape};
+use ikinqp::geometry::{self, BoxShape, WorldShape};
 use ikinqp::kinematics::forward;
 use ikinqp::model::box_pose;
 use ikinqp::{Corrector, JointVector, Params, Request, RobotModel};
@@ -75,7 +75,7 @@ pub fn contact_rich(c: &Corrector) -> Request {
         qd0: JointVector::zeros(),
         q1,
         q_last_safe: None,
-        obstacles: vec![slab],
+        obstacles: vec![WorldShape::Box(slab)],
         params: Params::default(),
     }
 }
@@ -121,7 +121,7 @@ pub fn contact_rich_scenes(c: &Corrector) -> Vec<Request> {
                 qd0: JointVector::zeros(),
                 q1,
                 q_last_safe: None,
-                obstacles: vec![cube],
+                obstacles: vec![WorldShape::Box(cube)],
                 params: Params::default(),
             };
             if corrector_needs_solver(c, &req) {

@@ -1,5 +1,5 @@
 //! Exact clearance of the robot at one configuration: every moving capsule against the fixed
-//! environment and the request's boxes, and the checked self pairs. Pairs are sorted by a cheap
+//! environment and the request's obstacles, and the checked self pairs. Pairs are sorted by a cheap
 //! lower bound (bounding spheres; face slabs for boxes), and exact distances are computed only
 //! for pairs that may be within the influence distance or closer than the best so far.
 
@@ -7,7 +7,7 @@ use nalgebra::Isometry3;
 
 use crate::JointVector;
 use crate::correct::Corrector;
-use crate::geometry::{self, BoxShape, Capsule};
+use crate::geometry::{self, Capsule, WorldShape};
 use crate::kinematics::forward;
 use crate::qp::limits::collision::Pair;
 
@@ -16,7 +16,7 @@ use crate::qp::limits::collision::Pair;
 pub enum PairOther {
     /// Another robot shape (a self-collision pair), by shape index.
     Shape(usize),
-    /// A world box: the model's environment first, then the request's obstacles.
+    /// A world shape: the model's environment first, then the request's obstacles.
     World(usize),
 }
 
@@ -35,7 +35,7 @@ pub struct Clearance {
 /// A candidate pair's other side, with its shape.
 enum Other<'a> {
     Shape(usize, &'a Capsule),
-    World(usize, &'a BoxShape),
+    World(usize, &'a WorldShape),
 }
 
 impl Corrector {
@@ -52,13 +52,13 @@ impl Corrector {
     pub fn clearance(
         &self,
         q: &JointVector,
-        obstacles: &[BoxShape],
+        obstacles: &[WorldShape],
         influence_m: f64,
     ) -> Clearance {
         let frames = forward(&self.model, q);
         let shapes = self.world_shapes(&frames);
         let spheres: Vec<_> = shapes.iter().map(Capsule::bounding_sphere).collect();
-        let world: Vec<&BoxShape> = self.model.environment.iter().chain(obstacles).collect();
+        let world: Vec<&WorldShape> = self.model.environment.iter().chain(obstacles).collect();
         let world_spheres: Vec<_> = world.iter().map(|b| b.bounding_sphere()).collect();
 
         // Candidate pairs with a cheap lower bound on their distance.
@@ -69,7 +69,7 @@ impl Corrector {
             }
             for (w, b) in world.iter().enumerate() {
                 let bound = geometry::sphere_lower_bound(spheres[i], world_spheres[w])
-                    .max(geometry::capsule_box_lower_bound(&shapes[i], b));
+                    .max(b.slab_lower_bound(&shapes[i]));
                 candidates.push((bound, i, Other::World(w, b)));
             }
         }
@@ -92,7 +92,7 @@ impl Corrector {
             let prediction = influence_m.max(best.min(1e3));
             let (prox, link2, key) = match other {
                 Other::World(w, b) => (
-                    geometry::capsule_box(&shapes[*i], b, prediction),
+                    b.proximity(&shapes[*i], prediction),
                     None,
                     PairOther::World(*w),
                 ),
@@ -124,7 +124,7 @@ impl Corrector {
     }
 
     /// Human-readable name of a clearance's closest pair, e.g. `eef|table`.
-    pub fn pair_name(&self, pair: Option<(usize, PairOther)>, obstacles: &[BoxShape]) -> String {
+    pub fn pair_name(&self, pair: Option<(usize, PairOther)>, obstacles: &[WorldShape]) -> String {
         let Some((i, other)) = pair else {
             return String::new();
         };
@@ -137,7 +137,7 @@ impl Corrector {
                 .iter()
                 .chain(obstacles)
                 .nth(w)
-                .map(|b| b.id.clone())
+                .map(|b| b.id().to_owned())
                 .unwrap_or_default(),
         };
         format!("{}|{}", link(i), other)

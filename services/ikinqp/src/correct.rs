@@ -6,7 +6,7 @@ use serde::Serialize;
 use crate::JointVector;
 use crate::clearance::Clearance;
 use crate::error::{Error, Result};
-use crate::geometry::BoxShape;
+use crate::geometry::WorldShape;
 use crate::model::RobotModel;
 use crate::params::Params;
 use crate::params::TrackingModel;
@@ -36,7 +36,7 @@ pub struct Request {
     pub q1: JointVector,
     pub q_last_safe: Option<JointVector>,
     /// Obstacles besides the model's fixed environment.
-    pub obstacles: Vec<BoxShape>,
+    pub obstacles: Vec<WorldShape>,
     pub params: Params,
 }
 

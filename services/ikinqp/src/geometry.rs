@@ -1,4 +1,4 @@
-//! Collision shapes (capsules for the robot, boxes for the world) and exact signed distances
+//! Collision shapes (capsules for the robot; boxes and capsules for the world) and exact signed distances
 //! with witness points and normals, computed by parry3d. nalgebra is used everywhere else;
 //! parry speaks glam, converted at this boundary only.
 
@@ -69,6 +69,49 @@ impl BoxShape {
             Point3::from(self.world_from_box.translation.vector),
             self.half_extents_m.norm(),
         )
+    }
+}
+
+/// A shape of the world: the fixed environment's boxes and a request's obstacles, which are
+/// boxes or capsules (a forearm, a hand).
+#[derive(Debug, Clone, PartialEq)]
+pub enum WorldShape {
+    Box(BoxShape),
+    Capsule { id: String, capsule: Capsule },
+}
+
+impl WorldShape {
+    pub fn id(&self) -> &str {
+        match self {
+            Self::Box(b) => &b.id,
+            Self::Capsule { id, .. } => id,
+        }
+    }
+
+    pub fn bounding_sphere(&self) -> (Point3<f64>, f64) {
+        match self {
+            Self::Box(b) => b.bounding_sphere(),
+            Self::Capsule { capsule, .. } => capsule.bounding_sphere(),
+        }
+    }
+
+    /// A cheap lower bound on the distance from the robot capsule `c` beside the bounding
+    /// spheres' (the caller has those): a box's face slabs, tight above a wide box such as the
+    /// table; none for a capsule.
+    pub fn slab_lower_bound(&self, c: &Capsule) -> f64 {
+        match self {
+            Self::Box(b) => capsule_box_lower_bound(c, b),
+            Self::Capsule { .. } => f64::NEG_INFINITY,
+        }
+    }
+
+    /// Exact proximity of the robot capsule `c` (shape 1) to this shape (shape 2), or `None`
+    /// when farther apart than `prediction_m`.
+    pub fn proximity(&self, c: &Capsule, prediction_m: f64) -> Option<Proximity> {
+        match self {
+            Self::Box(b) => capsule_box(c, b, prediction_m),
+            Self::Capsule { capsule, .. } => capsule_capsule(c, capsule, prediction_m),
+        }
     }
 }
 

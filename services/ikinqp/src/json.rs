@@ -121,7 +121,7 @@ pub fn to_request(corrector: &Corrector, raw: &SolveRequest) -> Result<Request, 
         None => base,
         Some(overrides) => Params::with_overrides(&base, overrides).map_err(|e| e.to_string())?,
     };
-    let obstacles = raw.scene.to_boxes().map_err(|e| e.to_string())?;
+    let obstacles = raw.scene.to_shapes().map_err(|e| e.to_string())?;
     let req = Request {
         q0: joints("q0_rad", &raw.q0_rad)?,
         qd0: joints("qd0_rad_s", &raw.qd0_rad_s)?,

@@ -10,7 +10,7 @@ use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 use serde::Deserialize;
 
 use crate::error::{Error, Result};
-use crate::geometry::{BoxShape, Capsule};
+use crate::geometry::{BoxShape, Capsule, WorldShape};
 use crate::params::{ControllerSpec, Params};
 use crate::{DOF, JointVector};
 
@@ -88,7 +88,7 @@ pub struct RobotModel {
     /// Shape index pairs checked for self-collision.
     pub self_pairs: Vec<(usize, usize)>,
     /// Fixed environment (table, mount): always part of the scene.
-    pub environment: Vec<BoxShape>,
+    pub environment: Vec<WorldShape>,
     pub failsafe: Failsafe,
     /// The task's start pose (the scenarios' `initial.q_rad`).
     pub home: JointVector,
@@ -386,11 +386,11 @@ impl RobotModel {
             .environment
             .iter()
             .map(|b| {
-                BoxShape::new(
+                WorldShape::Box(BoxShape::new(
                     b.id.clone(),
                     box_pose(b.center_m, b.quat_wxyz),
                     b.half_extents_m.into(),
-                )
+                ))
             })
             .collect();
         let failsafe = presets(&scene.failsafe)?;

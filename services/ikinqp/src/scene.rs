@@ -3,37 +3,203 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::geometry::BoxShape;
+use crate::geometry::{BoxShape, Capsule, WorldShape};
 use crate::model::box_pose;
 
 /// Most obstacles one scene may hold.
 pub const MAX_OBSTACLES: usize = 256;
 /// How far a quaternion's norm may be from 1.
 pub const QUAT_NORM_TOLERANCE: f64 = 1e-6;
-/// Largest half-extent of a box (m): bigger boxes make the exact distance queries fail.
+/// Largest half-extent of a box and radius of a capsule (m): bigger shapes make the exact
+/// distance queries fail.
 pub const MAX_HALF_EXTENT_M: f64 = 100.0;
-/// Largest |coordinate| of a box centre (m).
+/// Largest |coordinate| of a box centre or a capsule end (m).
 pub const MAX_ABS_CENTER_M: f64 = 1000.0;
+/// The obstacle kinds.
+pub const KINDS: [&str; 2] = ["box", "capsule"];
 
-/// A box obstacle in the world frame.
+/// An obstacle in the world frame: a box (`center_m`, `half_extents_m`, `quat_wxyz`) or a
+/// capsule (`a_m`, `b_m`, `radius_m`: the segment a–b swept by a ball, e.g. a forearm). A field
+/// of the other kind must be absent.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Obstacle {
     pub id: String,
     #[serde(default = "box_kind")]
     pub kind: String,
-    pub center_m: [f64; 3],
-    pub half_extents_m: [f64; 3],
-    #[serde(default = "identity_quat")]
-    pub quat_wxyz: [f64; 4],
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub center_m: Option<[f64; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub half_extents_m: Option<[f64; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub quat_wxyz: Option<[f64; 4]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub a_m: Option<[f64; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub b_m: Option<[f64; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub radius_m: Option<f64>,
 }
 
 fn box_kind() -> String {
     "box".to_owned()
 }
 
-fn identity_quat() -> [f64; 4] {
-    [1.0, 0.0, 0.0, 0.0]
+const IDENTITY_QUAT: [f64; 4] = [1.0, 0.0, 0.0, 0.0];
+
+impl Obstacle {
+    /// A box obstacle.
+    pub fn cuboid(
+        id: &str,
+        center_m: [f64; 3],
+        half_extents_m: [f64; 3],
+        quat_wxyz: [f64; 4],
+    ) -> Self {
+        Self {
+            id: id.to_owned(),
+            kind: box_kind(),
+            center_m: Some(center_m),
+            half_extents_m: Some(half_extents_m),
+            quat_wxyz: Some(quat_wxyz),
+            a_m: None,
+            b_m: None,
+            radius_m: None,
+        }
+    }
+
+    /// A capsule obstacle.
+    pub fn capsule(id: &str, a_m: [f64; 3], b_m: [f64; 3], radius_m: f64) -> Self {
+        Self {
+            id: id.to_owned(),
+            kind: "capsule".to_owned(),
+            center_m: None,
+            half_extents_m: None,
+            quat_wxyz: None,
+            a_m: Some(a_m),
+            b_m: Some(b_m),
+            radius_m: Some(radius_m),
+        }
+    }
+
+    /// Validate and turn into a collision shape; errors name `scene.obstacles[i].field`.
+    pub fn to_shape(&self, index: usize) -> Result<WorldShape> {
+        self.shape(&format!("scene.obstacles[{index}]"))
+    }
+
+    /// Every field inside its range; errors name `<prefix>.field`.
+    pub fn check(&self, prefix: &str) -> Result<()> {
+        self.shape(prefix).map(|_| ())
+    }
+
+    /// The validated collision shape; errors name `<prefix>.field`.
+    pub fn shape(&self, prefix: &str) -> Result<WorldShape> {
+        let field = |f: &str| format!("{prefix}.{f}");
+        if self.id.is_empty() || self.id.len() > 128 {
+            return Err(Error::invalid(field("id"), "must be 1 to 128 characters"));
+        }
+        let point = |name: &str, v: Option<[f64; 3]>| -> Result<[f64; 3]> {
+            let v = v.ok_or_else(|| {
+                Error::invalid(field(name), format!("required for a {}", self.kind))
+            })?;
+            match v
+                .iter()
+                .position(|x| !x.is_finite() || x.abs() > MAX_ABS_CENTER_M)
+            {
+                Some(i) => Err(Error::invalid(
+                    format!("{}[{i}]", field(name)),
+                    format!(
+                        "must be in [-{MAX_ABS_CENTER_M}, {MAX_ABS_CENTER_M}] m, got {}",
+                        v[i]
+                    ),
+                )),
+                None => Ok(v),
+            }
+        };
+        let size = |name: &str, v: f64| -> Result<f64> {
+            if v.is_finite() && v > 0.0 && v <= MAX_HALF_EXTENT_M {
+                Ok(v)
+            } else {
+                Err(Error::invalid(
+                    name,
+                    format!("must be in (0, {MAX_HALF_EXTENT_M}] m, got {v}"),
+                ))
+            }
+        };
+        let absent = |name: &str, present: bool| -> Result<()> {
+            if present {
+                Err(Error::invalid(
+                    field(name),
+                    format!("is not a field of a {}", self.kind),
+                ))
+            } else {
+                Ok(())
+            }
+        };
+        match self.kind.as_str() {
+            "box" => {
+                absent("a_m", self.a_m.is_some())?;
+                absent("b_m", self.b_m.is_some())?;
+                absent("radius_m", self.radius_m.is_some())?;
+                let center = point("center_m", self.center_m)?;
+                let half = self
+                    .half_extents_m
+                    .ok_or_else(|| Error::invalid(field("half_extents_m"), "required for a box"))?;
+                for (i, h) in half.iter().enumerate() {
+                    size(&format!("{}[{i}]", field("half_extents_m")), *h)?;
+                }
+                let quat = self.quat_wxyz.unwrap_or(IDENTITY_QUAT);
+                if let Some(i) = quat.iter().position(|v| !v.is_finite()) {
+                    return Err(Error::invalid(
+                        format!("{}[{i}]", field("quat_wxyz")),
+                        "must be finite",
+                    ));
+                }
+                let norm = quat.iter().map(|v| v * v).sum::<f64>().sqrt();
+                if (norm - 1.0).abs() > QUAT_NORM_TOLERANCE {
+                    return Err(Error::invalid(
+                        field("quat_wxyz"),
+                        format!("must be a unit quaternion, norm is {norm}"),
+                    ));
+                }
+                Ok(WorldShape::Box(BoxShape::new(
+                    self.id.clone(),
+                    box_pose(center, quat),
+                    half.into(),
+                )))
+            }
+            "capsule" => {
+                absent("center_m", self.center_m.is_some())?;
+                absent("half_extents_m", self.half_extents_m.is_some())?;
+                absent("quat_wxyz", self.quat_wxyz.is_some())?;
+                let a = point("a_m", self.a_m)?;
+                let b = point("b_m", self.b_m)?;
+                let radius = self
+                    .radius_m
+                    .ok_or_else(|| Error::invalid(field("radius_m"), "required for a capsule"))?;
+                let radius = size(&field("radius_m"), radius)?;
+                Ok(WorldShape::Capsule {
+                    id: self.id.clone(),
+                    capsule: Capsule {
+                        a: a.into(),
+                        b: b.into(),
+                        radius,
+                    },
+                })
+            }
+            other => Err(Error::invalid(
+                field("kind"),
+                format!("unknown kind {:?}; valid: {KINDS:?}", truncated(other)),
+            )),
+        }
+    }
+}
+
+/// At most 32 characters of a value that goes back into an error message.
+fn truncated(s: &str) -> String {
+    match s.char_indices().nth(32) {
+        Some((i, _)) => format!("{}…", &s[..i]),
+        None => s.to_owned(),
+    }
 }
 
 /// The obstacles of one world.
@@ -44,75 +210,10 @@ pub struct Scene {
     pub obstacles: Vec<Obstacle>,
 }
 
-impl Obstacle {
-    /// Validate and turn into a collision box; errors name `scene.obstacles[i].field`.
-    pub fn to_box(&self, index: usize) -> Result<BoxShape> {
-        self.check(&format!("scene.obstacles[{index}]"))?;
-        Ok(BoxShape::new(
-            self.id.clone(),
-            box_pose(self.center_m, self.quat_wxyz),
-            self.half_extents_m.into(),
-        ))
-    }
-
-    /// Every field inside its range; errors name `<prefix>.field`.
-    pub fn check(&self, prefix: &str) -> Result<()> {
-        let field = |f: &str| format!("{prefix}.{f}");
-        if self.id.is_empty() || self.id.len() > 128 {
-            return Err(Error::invalid(field("id"), "must be 1 to 128 characters"));
-        }
-        if self.kind != "box" {
-            return Err(Error::invalid(
-                field("kind"),
-                format!("unknown kind {:?}; valid: \"box\"", self.kind),
-            ));
-        }
-        if let Some(i) = self
-            .center_m
-            .iter()
-            .position(|v| !v.is_finite() || v.abs() > MAX_ABS_CENTER_M)
-        {
-            return Err(Error::invalid(
-                format!("{}[{i}]", field("center_m")),
-                format!(
-                    "must be in [-{MAX_ABS_CENTER_M}, {MAX_ABS_CENTER_M}] m, got {}",
-                    self.center_m[i]
-                ),
-            ));
-        }
-        if let Some(i) = self
-            .half_extents_m
-            .iter()
-            .position(|v| !v.is_finite() || *v <= 0.0 || *v > MAX_HALF_EXTENT_M)
-        {
-            return Err(Error::invalid(
-                format!("{}[{i}]", field("half_extents_m")),
-                format!(
-                    "must be in (0, {MAX_HALF_EXTENT_M}] m, got {}",
-                    self.half_extents_m[i]
-                ),
-            ));
-        }
-        if let Some(i) = self.quat_wxyz.iter().position(|v| !v.is_finite()) {
-            return Err(Error::invalid(
-                format!("{}[{i}]", field("quat_wxyz")),
-                "must be finite",
-            ));
-        }
-        let norm = self.quat_wxyz.iter().map(|v| v * v).sum::<f64>().sqrt();
-        if (norm - 1.0).abs() > QUAT_NORM_TOLERANCE {
-            return Err(Error::invalid(
-                field("quat_wxyz"),
-                format!("must be a unit quaternion, norm is {norm}"),
-            ));
-        }
-        Ok(())
-    }
-}
-
 impl Scene {
-    /// Validate every obstacle (unique ids, finite, positive extents, unit quaternions).
-    pub fn to_boxes(&self) -> Result<Vec<BoxShape>> {
+    /// Validate every obstacle (unique ids, finite, positive sizes, unit quaternions) into
+    /// collision shapes.
+    pub fn to_shapes(&self) -> Result<Vec<WorldShape>> {
         if self.obstacles.len() > MAX_OBSTACLES {
             return Err(Error::invalid(
                 "scene.obstacles",
@@ -133,7 +234,7 @@ impl Scene {
                         format!("duplicate id {:?}", o.id),
                     ));
                 }
-                o.to_box(i)
+                o.to_shape(i)
             })
             .collect()
     }

@@ -6,7 +6,7 @@ use crate::JointVector;
 use crate::clearance::Clearance;
 use crate::correct::Corrector;
 use crate::error::{Error, Result};
-use crate::geometry::BoxShape;
+use crate::geometry::WorldShape;
 use crate::params::Params;
 
 /// The clearance a step's point must keep. Normally the buffer plus the tracking margin, but
@@ -31,7 +31,7 @@ pub struct StepCheck<'a> {
     /// The velocity the shrinks head for: the hardest braking inside the step's bounds.
     pub brake: JointVector,
     pub required_m: f64,
-    pub obstacles: &'a [BoxShape],
+    pub obstacles: &'a [WorldShape],
 }
 
 /// A step that passed: its (possibly shrunk) velocity, configuration and exact clearance, and

@@ -81,5 +81,5 @@ fn chain_has_seven_joints_and_the_end_effector() {
         "gripper and peg have shapes"
     );
     assert!(!m.self_pairs.is_empty());
-    assert!(m.environment.iter().any(|b| b.id == "table"));
+    assert!(m.environment.iter().any(|b| b.id() == "table"));
 }

@@ -2,7 +2,7 @@
 
 use ikinqp::clearance::Clearance;
 use ikinqp::correct::Step;
-use ikinqp::geometry::{self, BoxShape};
+use ikinqp::geometry::{self, BoxShape, Capsule, WorldShape};
 use ikinqp::kinematics::forward;
 use ikinqp::model::box_pose;
 use ikinqp::params::TrackingModel;
@@ -26,16 +26,26 @@ fn shipped_corrector(i: usize) -> Corrector {
     Corrector::new(RobotModel::named(name).expect("model")).expect("corrector")
 }
 
-fn obstacle(id: &str, c: [f64; 3], h: [f64; 3]) -> BoxShape {
-    BoxShape::new(
+fn obstacle(id: &str, c: [f64; 3], h: [f64; 3]) -> WorldShape {
+    WorldShape::Box(BoxShape::new(
         id.into(),
         box_pose(c, [1.0, 0.0, 0.0, 0.0]),
         Vector3::from(h),
-    )
+    ))
+}
+
+/// The same shape under another id.
+fn renamed(shape: WorldShape, id: String) -> WorldShape {
+    match shape {
+        WorldShape::Box(b) => {
+            WorldShape::Box(BoxShape::new(id, b.world_from_box, b.half_extents_m))
+        }
+        WorldShape::Capsule { capsule, .. } => WorldShape::Capsule { id, capsule },
+    }
 }
 
 /// Brute force, independent of the corrector's pruning: min distance over every pair.
-fn brute_force_min_distance(c: &Corrector, q: &JointVector, obstacles: &[BoxShape]) -> f64 {
+fn brute_force_min_distance(c: &Corrector, q: &JointVector, obstacles: &[WorldShape]) -> f64 {
     let m = c.model();
     let shapes = c.world_shapes(&forward(m, q));
     let mut best = f64::INFINITY;
@@ -44,7 +54,13 @@ fn brute_force_min_distance(c: &Corrector, q: &JointVector, obstacles: &[BoxShap
             continue;
         }
         for b in m.environment.iter().chain(obstacles) {
-            if let Some(p) = geometry::capsule_box(&shapes[i], b, 10.0) {
+            let p = match b {
+                WorldShape::Box(b) => geometry::capsule_box(&shapes[i], b, 10.0),
+                WorldShape::Capsule { capsule, .. } => {
+                    geometry::capsule_capsule(&shapes[i], capsule, 10.0)
+                }
+            };
+            if let Some(p) = p {
                 best = best.min(p.distance_m);
             }
         }
@@ -61,7 +77,7 @@ fn request(
     q0: JointVector,
     qd0: JointVector,
     q1: JointVector,
-    obstacles: Vec<BoxShape>,
+    obstacles: Vec<WorldShape>,
 ) -> Request {
     Request {
         q0,
@@ -73,19 +89,36 @@ fn request(
     }
 }
 
-fn arb_obstacle() -> impl Strategy<Value = BoxShape> {
+/// A box, or a capsule the size of a forearm or a hand, somewhere over the table, possibly in
+/// the arm's path.
+fn arb_obstacle() -> impl Strategy<Value = WorldShape> {
     (
         proptest::array::uniform3(0.0f64..1.0),
         proptest::array::uniform3(0.02f64..0.12),
+        proptest::option::of(proptest::array::uniform3(-1.0f64..1.0)),
     )
-        .prop_map(|(u, h)| {
-            // somewhere over the table, possibly in the arm's path
+        .prop_map(|(u, h, axis)| {
             let c = [
                 -0.45 + 0.5 * u[0],
                 -0.45 + 0.9 * u[1],
                 0.8 + h[2] + 0.3 * u[2],
             ];
-            obstacle("box", c, h)
+            match axis {
+                None => obstacle("box", c, h),
+                Some(axis) => {
+                    // half length 2-12 cm along a random direction, radius 2-6 cm
+                    let d = Vector3::from(axis).normalize() * h[0];
+                    let centre = Vector3::from(c);
+                    WorldShape::Capsule {
+                        id: "capsule".into(),
+                        capsule: Capsule {
+                            a: (centre - d).into(),
+                            b: (centre + d).into(),
+                            radius: 0.02 + h[1] / 3.0,
+                        },
+                    }
+                }
+            }
         })
 }
 
@@ -97,14 +130,14 @@ fn safe_request(
     dq0: [f64; 7],
     qd0: [f64; 7],
     step: [f64; 7],
-    obstacles: Vec<BoxShape>,
+    obstacles: Vec<WorldShape>,
     params: Params,
 ) -> Option<Request> {
     let q0 = c.model().home + JointVector::from_column_slice(&dq0);
-    let obstacles: Vec<BoxShape> = obstacles
+    let obstacles: Vec<WorldShape> = obstacles
         .into_iter()
         .enumerate()
-        .map(|(i, b)| BoxShape::new(format!("o{i}"), b.world_from_box, b.half_extents_m))
+        .map(|(i, b)| renamed(b, format!("o{i}")))
         .collect();
     let (lo, hi) = (c.model().lower_rad(), c.model().upper_rad());
     let inside = (0..7).all(|i| q0[i] >= lo[i] && q0[i] <= hi[i]);
@@ -218,7 +251,8 @@ proptest! {
     }
 }
 
-/// SAFE-1: an obstacle right in the path gets the motion corrected, not executed.
+/// SAFE-1: an obstacle right in the path, a wall or a forearm, gets the motion corrected, not
+/// executed.
 #[test]
 fn obstacle_in_the_path_is_avoided() {
     let c = corrector();
@@ -226,33 +260,61 @@ fn obstacle_in_the_path_is_avoided() {
     let eef = forward(c.model(), &q0)[c.model().eef_link()]
         .translation
         .vector;
-    // a box just beyond the gripper in the direction joint 1 will move it
+    // just beyond the gripper in the direction joint 1 will move it
     let wall = obstacle(
         "wall",
         [eef.x + 0.02, eef.y + 0.13, 0.95],
         [0.1, 0.02, 0.15],
     );
+    let forearm = WorldShape::Capsule {
+        id: "forearm".into(),
+        capsule: Capsule {
+            a: [eef.x - 0.15, eef.y + 0.16, eef.z].into(),
+            b: [eef.x + 0.15, eef.y + 0.16, eef.z + 0.05].into(),
+            radius: 0.04,
+        },
+    };
     let mut q1 = q0;
     q1[0] -= 0.2;
-    let out = c
-        .correct(&request(q0, JointVector::zeros(), q1, vec![wall.clone()]))
-        .expect("solves");
-    assert!(
-        out.corrected_steps > 0,
-        "the wall must change the trajectory"
-    );
-    for p in &out.points {
-        let d = brute_force_min_distance(
-            &c,
-            &JointVector::from_column_slice(&p.q_rad),
-            std::slice::from_ref(&wall),
+    for obstacle in [wall, forearm] {
+        let alone = c
+            .correct(&request(q0, JointVector::zeros(), q1, vec![]))
+            .expect("solves");
+        let inside = |q: &[f64; 7]| {
+            brute_force_min_distance(
+                &c,
+                &JointVector::from_column_slice(q),
+                std::slice::from_ref(&obstacle),
+            ) < 0.015
+        };
+        let start = brute_force_min_distance(&c, &q0, std::slice::from_ref(&obstacle));
+        assert!(start > 0.015, "{} starts {start} m away", obstacle.id());
+        assert!(
+            alone.points.iter().any(|p| inside(&p.q_rad)),
+            "{} must stand in the path",
+            obstacle.id()
         );
-        assert!(d >= 0.015, "SAFE-1 violated: {d}");
+        let out = c
+            .correct(&request(
+                q0,
+                JointVector::zeros(),
+                q1,
+                vec![obstacle.clone()],
+            ))
+            .expect("solves");
+        assert!(
+            out.corrected_steps > 0,
+            "{} must change the trajectory",
+            obstacle.id()
+        );
+        for p in &out.points {
+            assert!(!inside(&p.q_rad), "SAFE-1 violated by {}", obstacle.id());
+        }
     }
 }
 
 /// The start pose and a box just under the gripper, touching the peg: a start inside the buffer.
-fn home_with_box_at_the_peg(c: &Corrector) -> (JointVector, BoxShape) {
+fn home_with_box_at_the_peg(c: &Corrector) -> (JointVector, WorldShape) {
     let q0 = home();
     let eef = forward(c.model(), &q0)[c.model().eef_link()]
         .translation

@@ -2,7 +2,7 @@
 //! boxes placed within a few cm of the arm, proposals pushing into them, both tracking models.
 
 use ikinqp::correct::Step;
-use ikinqp::geometry::BoxShape;
+use ikinqp::geometry::{BoxShape, WorldShape};
 use ikinqp::kinematics::forward;
 use ikinqp::model::box_pose;
 use ikinqp::params::TrackingModel;
@@ -54,11 +54,11 @@ fn active_set_matches_clarabel_on_contact_rich_steps() {
         .normalize();
         let half = Vector3::new(0.05, 0.05, 0.05);
         let center = origin + side * rng.uniform(0.13, 0.18);
-        let obstacles = vec![BoxShape::new(
+        let obstacles = vec![WorldShape::Box(BoxShape::new(
             "box".into(),
             box_pose(center.into(), [1.0, 0.0, 0.0, 0.0]),
             half,
-        )];
+        ))];
         let here = c.clearance(&q, &obstacles, p.influence_m);
         if here.min_distance_m < p.buffer_m {
             continue;

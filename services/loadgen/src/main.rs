@@ -71,6 +71,7 @@ fn red_block() -> Obstacle {
         center_m: vec![-0.225, 0.0, 0.9],
         half_extents_m: vec![0.05, 0.06, 0.1],
         quat_wxyz: vec![1.0, 0.0, 0.0, 0.0],
+        ..Obstacle::default()
     }
 }
 

@@ -256,6 +256,7 @@ mod tests {
             center_m: vec![x, 0.0, 0.9],
             half_extents_m: vec![0.05, 0.06, 0.1],
             quat_wxyz: vec![1.0, 0.0, 0.0, 0.0],
+            ..Default::default()
         }
     }
 
@@ -317,6 +318,50 @@ mod tests {
         assert!(r.apply("w", &missing, now_us()).is_err());
         assert!(r.apply("a/b", &upsert(red(0.0)), now_us()).is_err());
         assert_eq!(r.snapshot("w").unwrap(), good);
+    }
+
+    fn forearm() -> ikq_proto::Obstacle {
+        ikq_proto::Obstacle {
+            id: "forearm".into(),
+            kind: "capsule".into(),
+            a_m: vec![-0.3, 0.2, 1.0],
+            b_m: vec![-0.1, 0.2, 1.05],
+            radius_m: 0.04,
+            ..Default::default()
+        }
+    }
+
+    /// A capsule is kept as sent; a field of the other kind, a missing or negative radius and
+    /// an unknown kind are refused naming the field.
+    #[test]
+    fn capsules_are_kept_and_their_fields_checked() {
+        let mut r = Registry::in_memory(Config::default());
+        let scene = r.apply("w", &upsert(forearm()), now_us()).unwrap();
+        assert_eq!(scene.obstacles, vec![forearm()]);
+        let refused = |o: ikq_proto::Obstacle| {
+            let mut r = Registry::in_memory(Config::default());
+            let e = r.apply("w", &upsert(o), now_us()).unwrap_err();
+            assert_eq!(e.code, ErrorCode::InvalidArgument as i32);
+            e.field
+        };
+        let mut with_center = forearm();
+        with_center.center_m = vec![0.0, 0.0, 1.0];
+        assert_eq!(refused(with_center), "upsert[0].center_m");
+        let mut negative = forearm();
+        negative.radius_m = -0.04;
+        assert_eq!(refused(negative), "upsert[0].radius_m");
+        let mut no_radius = forearm();
+        no_radius.radius_m = 0.0;
+        assert_eq!(refused(no_radius), "upsert[0].radius_m");
+        let mut short = forearm();
+        short.b_m.pop();
+        assert_eq!(refused(short), "upsert[0].b_m");
+        let mut sphere = forearm();
+        sphere.kind = "sphere".into();
+        assert_eq!(refused(sphere), "upsert[0].kind");
+        let mut a_box = red(0.0);
+        a_box.radius_m = 0.1;
+        assert_eq!(refused(a_box), "upsert[0].radius_m");
     }
 
     fn persisted(path: &Path) -> Config {

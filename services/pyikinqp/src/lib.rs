@@ -40,8 +40,13 @@ fn guarded(corrector: &ikinqp::Corrector, req: &Request) -> (Result<Correction, 
     (out, t0.elapsed().as_secs_f64() * 1e6)
 }
 
-/// One obstacle as the Python side passes it: (id, center_m, half_extents_m, quat_wxyz).
-type ObstacleArgs = (String, [f64; 3], [f64; 3], [f64; 4]);
+/// One obstacle as the Python side passes it: a box (id, center_m, half_extents_m, quat_wxyz)
+/// or a capsule (id, a_m, b_m, radius_m).
+#[derive(FromPyObject)]
+enum ObstacleArgs {
+    Box(String, [f64; 3], [f64; 3], [f64; 4]),
+    Capsule(String, [f64; 3], [f64; 3], f64),
+}
 
 /// What `correct` returns, unpacked into a `Correction` by the Python side: status, target,
 /// the number of points m, the numbers (little-endian f64: t_s (m), q_rad (m × DOF), qd_rad_s,
@@ -73,7 +78,7 @@ struct Corrector {
 }
 
 impl Corrector {
-    fn boxes(&self, obstacles: Vec<ObstacleArgs>) -> PyResult<Vec<ikinqp::geometry::BoxShape>> {
+    fn shapes(&self, obstacles: Vec<ObstacleArgs>) -> PyResult<Vec<ikinqp::geometry::WorldShape>> {
         if obstacles.len() > ikinqp::scene::MAX_OBSTACLES {
             return Err(invalid(format!(
                 "invalid obstacles: at most {} (got {})",
@@ -84,15 +89,16 @@ impl Corrector {
         obstacles
             .into_iter()
             .enumerate()
-            .map(|(i, (id, center_m, half_extents_m, quat_wxyz))| {
-                Obstacle {
-                    id,
-                    kind: "box".into(),
-                    center_m,
-                    half_extents_m,
-                    quat_wxyz,
+            .map(|(i, o)| {
+                match o {
+                    ObstacleArgs::Box(id, center_m, half_extents_m, quat_wxyz) => {
+                        Obstacle::cuboid(&id, center_m, half_extents_m, quat_wxyz)
+                    }
+                    ObstacleArgs::Capsule(id, a_m, b_m, radius_m) => {
+                        Obstacle::capsule(&id, a_m, b_m, radius_m)
+                    }
                 }
-                .to_box(i)
+                .to_shape(i)
                 .map_err(invalid)
             })
             .collect()
@@ -164,7 +170,7 @@ impl Corrector {
                 .as_deref()
                 .map(|v| joints("q_last_safe_rad", v))
                 .transpose()?,
-            obstacles: self.boxes(obstacles)?,
+            obstacles: self.shapes(obstacles)?,
             params: self.params(params_json)?,
         };
         check_work(&self.inner, &req, MAX_WORK_UNITS)
@@ -201,9 +207,9 @@ impl Corrector {
         if let Some(i) = q.iter().position(|v| !v.is_finite()) {
             return Err(invalid(format!("invalid q_rad[{i}]: must be finite")));
         }
-        let boxes = self.boxes(obstacles)?;
-        let c = self.inner.clearance(&q, &boxes, self.defaults.influence_m);
-        Ok((c.min_distance_m, self.inner.pair_name(c.min_pair, &boxes)))
+        let shapes = self.shapes(obstacles)?;
+        let c = self.inner.clearance(&q, &shapes, self.defaults.influence_m);
+        Ok((c.min_distance_m, self.inner.pair_name(c.min_pair, &shapes)))
     }
 
     /// `ikq-corrector fk`'s document at q, as JSON.

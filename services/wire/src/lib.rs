@@ -33,43 +33,59 @@ pub fn joints(field: &str, v: &[f64]) -> Result<JointVector, ikq_proto::Error> {
 }
 
 /// A message obstacle as the library's, every field checked (errors name `<field>.<name>`).
+/// The message's empty fields are the library's absent ones, so a field of the other kind is
+/// refused by the library's check, naming it.
 pub fn obstacle_from_proto(
     field: &str,
     o: &ikq_proto::Obstacle,
 ) -> Result<Obstacle, ikq_proto::Error> {
+    fn present<const N: usize>(
+        field: String,
+        v: &[f64],
+    ) -> Result<Option<[f64; N]>, ikq_proto::Error> {
+        if v.is_empty() {
+            Ok(None)
+        } else {
+            fixed(&field, v).map(Some)
+        }
+    }
     let obstacle = Obstacle {
         id: o.id.clone(),
-        kind: "box".to_owned(),
-        center_m: fixed(&format!("{field}.center_m"), &o.center_m)?,
-        half_extents_m: fixed(&format!("{field}.half_extents_m"), &o.half_extents_m)?,
-        quat_wxyz: if o.quat_wxyz.is_empty() {
-            [1.0, 0.0, 0.0, 0.0]
-        } else {
-            fixed(&format!("{field}.quat_wxyz"), &o.quat_wxyz)?
-        },
+        kind: if o.kind.is_empty() { "box" } else { &o.kind }.to_owned(),
+        center_m: present(format!("{field}.center_m"), &o.center_m)?,
+        half_extents_m: present(format!("{field}.half_extents_m"), &o.half_extents_m)?,
+        quat_wxyz: present(format!("{field}.quat_wxyz"), &o.quat_wxyz)?,
+        a_m: present(format!("{field}.a_m"), &o.a_m)?,
+        b_m: present(format!("{field}.b_m"), &o.b_m)?,
+        radius_m: (o.radius_m != 0.0).then_some(o.radius_m),
     };
     obstacle.check(field).map_err(from_lib)?;
     Ok(obstacle)
 }
 
 pub fn obstacle_to_proto(o: &Obstacle) -> ikq_proto::Obstacle {
+    let values = |v: Option<&[f64]>| v.map(<[f64]>::to_vec).unwrap_or_default();
     ikq_proto::Obstacle {
         id: o.id.clone(),
-        center_m: o.center_m.to_vec(),
-        half_extents_m: o.half_extents_m.to_vec(),
-        quat_wxyz: o.quat_wxyz.to_vec(),
+        kind: o.kind.clone(),
+        center_m: values(o.center_m.as_ref().map(|v| &v[..])),
+        half_extents_m: values(o.half_extents_m.as_ref().map(|v| &v[..])),
+        quat_wxyz: values(o.quat_wxyz.as_ref().map(|v| &v[..])),
+        a_m: values(o.a_m.as_ref().map(|v| &v[..])),
+        b_m: values(o.b_m.as_ref().map(|v| &v[..])),
+        radius_m: o.radius_m.unwrap_or_default(),
     }
 }
 
 /// Validate a whole obstacle set (unique ids, positive sizes, unit quaternions, at most
-/// `MAX_OBSTACLES`) and return the collision boxes.
+/// `MAX_OBSTACLES`) and return the collision shapes.
 pub fn validate(
     obstacles: &[Obstacle],
-) -> Result<Vec<ikinqp::geometry::BoxShape>, ikq_proto::Error> {
+) -> Result<Vec<ikinqp::geometry::WorldShape>, ikq_proto::Error> {
     ikinqp::Scene {
         obstacles: obstacles.to_vec(),
     }
-    .to_boxes()
+    .to_shapes()
     .map_err(from_lib)
 }
 
@@ -163,7 +179,7 @@ mod tests {
             id: "red".into(),
             center_m: vec![0.0; 3],
             half_extents_m: vec![0.1, 0.0, 0.1],
-            quat_wxyz: vec![],
+            ..Default::default()
         };
         let e = obstacle_from_proto("upsert[0]", &o).unwrap_err();
         assert_eq!(e.code, ErrorCode::InvalidArgument as i32);
@@ -174,6 +190,32 @@ mod tests {
         };
         let e = obstacle_from_proto("upsert[0]", &huge).unwrap_err();
         assert_eq!(e.field, "upsert[0].half_extents_m[0]", "{e}");
+    }
+
+    /// Both kinds come back from the library as they were sent (a box's missing quaternion as
+    /// the identity it means).
+    #[test]
+    fn obstacles_round_trip_through_the_library() {
+        let forearm = ikq_proto::Obstacle {
+            id: "forearm".into(),
+            kind: "capsule".into(),
+            a_m: vec![-0.3, 0.2, 1.0],
+            b_m: vec![-0.1, 0.2, 1.05],
+            radius_m: 0.04,
+            ..Default::default()
+        };
+        let block = ikq_proto::Obstacle {
+            id: "red".into(),
+            kind: "box".into(),
+            center_m: vec![-0.2, 0.0, 0.9],
+            half_extents_m: vec![0.05, 0.06, 0.1],
+            quat_wxyz: vec![1.0, 0.0, 0.0, 0.0],
+            ..Default::default()
+        };
+        for o in [forearm, block] {
+            let back = obstacle_to_proto(&obstacle_from_proto("o", &o).unwrap());
+            assert_eq!(back, o);
+        }
     }
 
     #[test]

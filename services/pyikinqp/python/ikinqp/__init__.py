@@ -51,45 +51,53 @@ class Correction:
     solve_time_us: float
 
 
-Obstacle = Mapping[str, Any]  # {"id", "center_m": [3], "half_extents_m": [3], "quat_wxyz": [4]}
+# a box {"id", "center_m": [3], "half_extents_m": [3], "quat_wxyz": [4] (optional)} or a capsule
+# {"id", "kind": "capsule", "a_m": [3], "b_m": [3], "radius_m"}
+Obstacle = Mapping[str, Any]
 
 
 _IDENTITY = (1.0, 0.0, 0.0, 0.0)
 
 
 def _with_obstacles(call, obstacles: Iterable[Obstacle]):
-    """`call(raw)` with the obstacles as the extension takes them, (id, center_m,
-    half_extents_m, quat_wxyz): passed as they are (the extension converts and checks the
-    numbers); when that fails, once more through `_checked_obstacles`, which names the obstacle
-    that is wrong (and otherwise lets the extension's own error through)."""
+    """`call(raw)` with the obstacles as the extension takes them, a box as (id, center_m,
+    half_extents_m, quat_wxyz) and a capsule as (id, a_m, b_m, radius_m): passed as they are
+    (the extension converts and checks the numbers); when that fails, once more through
+    `_checked_obstacles`, which names the obstacle that is wrong (and otherwise lets the
+    extension's own error through)."""
     if not isinstance(obstacles, list | tuple):
         obstacles = list(obstacles)
     try:
-        raw = [
-            (o["id"], o["center_m"], o["half_extents_m"], o.get("quat_wxyz", _IDENTITY))
-            for o in obstacles
-        ]
-        return call(raw)
+        return call([_raw(o) for o in obstacles])
     except (KeyError, TypeError, ValueError, AttributeError):
         return call(_checked_obstacles(obstacles))
+
+
+def _raw(o: Obstacle) -> tuple:
+    kind = o.get("kind", "box")
+    if kind == "capsule":
+        return (o["id"], o["a_m"], o["b_m"], o["radius_m"])
+    if kind == "box":
+        return (o["id"], o["center_m"], o["half_extents_m"], o.get("quat_wxyz", _IDENTITY))
+    raise ValueError(f"kind: expected 'box' or 'capsule', got {str(kind)[:32]!r}")
 
 
 def _checked_obstacles(obstacles: Iterable[Obstacle]) -> list[tuple]:
     out = []
     for i, o in enumerate(obstacles):
         try:
-            out.append(
-                (
-                    str(o["id"]),
-                    [float(x) for x in o["center_m"]],
-                    [float(x) for x in o["half_extents_m"]],
-                    [float(x) for x in o.get("quat_wxyz", _IDENTITY)],
-                )
-            )
+            raw = _raw(o)
+            floats = [[float(x) for x in v] for v in raw[1:3]]
+            last = raw[3] if o.get("kind", "box") == "box" else float(raw[3])
+            if isinstance(last, float):
+                out.append((str(raw[0]), *floats, last))
+            else:
+                out.append((str(raw[0]), *floats, [float(x) for x in last]))
         except (KeyError, TypeError, ValueError, AttributeError) as e:
             raise ValueError(
-                f"invalid obstacles[{i}]: needs id, center_m [3], half_extents_m [3] and "
-                f"optionally quat_wxyz [4] ({type(e).__name__}: {e})"
+                f"invalid obstacles[{i}]: a box needs id, center_m [3], half_extents_m [3] and "
+                f"optionally quat_wxyz [4]; a capsule needs id, kind = 'capsule', a_m [3], b_m [3] "
+                f"and radius_m ({type(e).__name__}: {e})"
             ) from None
     return out
 
