@@ -12,9 +12,29 @@ from conftest import REPO
 EXAMPLES = REPO / "examples"
 
 
-@pytest.mark.parametrize("scenario", ["middle", "panda-middle"])
+FOREARM_SCENARIO = """
+name = "forearm"
+[target]
+center_m = [-0.225, 0.20, 0.825]
+half_extents_m = [0.03, 0.03, 0.025]
+[[obstacles]]
+id = "forearm"
+kind = "capsule"
+a_m = [-0.36, 0.06, 0.92]
+b_m = [-0.09, 0.07, 0.95]
+radius_m = 0.045
+"""
+
+
+@pytest.mark.parametrize("scenario", ["middle", "panda-middle", "forearm.toml"])
 def test_own_policy_runs_a_module_policy_through_the_whole_system(tmp_path, scenario):
-    """On each arm: the corrector service serves both models, each request naming its robot."""
+    """On each arm: the corrector service serves both models, each request naming its robot;
+    and with a capsule obstacle (a forearm), which the registry holds and the corrector plans
+    against."""
+    if scenario.endswith(".toml"):
+        path = tmp_path / scenario
+        path.write_text(FOREARM_SCENARIO)
+        scenario = str(path)
     out = tmp_path / "out"
     proc = subprocess.run(
         [sys.executable, str(EXAMPLES / "own_policy.py"), "--episodes", "1", "--out", str(out)]
@@ -31,6 +51,7 @@ def test_own_policy_runs_a_module_policy_through_the_whole_system(tmp_path, scen
     corrected = cells["ikinqp-rl"]
     assert corrected["collisions"] == 0 and corrected["uncorrected_steps"] == 0, corrected
     assert corrected["min_distance_m"] >= 0.015
+    assert corrected["held"] < corrected["corrector_calls"], "the corrector must answer"
     (worker,) = summary["provenance"]["workers"].values()
     assert worker["policy"] == "random_policy:make" and len(worker["policy_source_sha256"]) == 64
 

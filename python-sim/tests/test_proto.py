@@ -68,3 +68,22 @@ def test_worker_software_fits_the_orchestrators_bounds_and_names_the_policy(tmp_
     assert policy_sha256(NumpyPolicy.load(tmp_path / "copy.npz")) == sw["policy_sha256"]
     policy.layers[0][1][0] += 1.0
     assert policy_sha256(policy) != sw["policy_sha256"]
+
+
+def test_both_obstacle_kinds_become_their_messages():
+    from ikq_sim.env.scenario import Box, Capsule
+    from ikq_sim.remote import obstacle_message
+
+    forearm = Capsule(id="forearm", a_m=(-0.3, 0.2, 1.0), b_m=(-0.1, 0.2, 1.05), radius_m=0.04)
+    m = obstacle_message(forearm.wire(forearm.center_m))
+    assert (m.kind, list(m.a_m), list(m.b_m), m.radius_m) == (
+        "capsule",
+        [-0.3, 0.2, 1.0],
+        [-0.1, 0.2, 1.05],
+        0.04,
+    )
+    assert not m.center_m and not m.half_extents_m and not m.quat_wxyz
+    block = Box(id="red", center_m=(0.0, 0.0, 0.9), half_extents_m=(0.05, 0.06, 0.1))
+    m = obstacle_message(block.wire(block.center_m))
+    assert m.kind in ("", "box") and list(m.half_extents_m) == [0.05, 0.06, 0.1]
+    assert not m.a_m and not m.b_m and m.radius_m == 0.0

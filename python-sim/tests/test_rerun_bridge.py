@@ -24,13 +24,19 @@ def viewers(save):
 
 def start_event(robot: str = "") -> bytes:
     box = scene_pb2.Obstacle(id="red", center_m=[0.0, 0.0, 0.9], half_extents_m=[0.04, 0.04, 0.06])
+    forearm = scene_pb2.Obstacle(
+        id="forearm", kind="capsule", a_m=[-0.3, 0.2, 1.0], b_m=[-0.1, 0.2, 1.0], radius_m=0.04
+    )
     ev = trace_pb2.EpisodeEvent(run=RUN, job_id=JOB)
     ev.start.CopyFrom(
         trace_pb2.EpisodeStart(
             scenario="middle",
             mode=jobs_pb2.MODE_IKINQP_RL,
             n_points=7,
-            obstacles=[trace_pb2.EpisodeObstacle(box=box, appear_at_step=5)],
+            obstacles=[
+                trace_pb2.EpisodeObstacle(obstacle=box, appear_at_step=5),
+                trace_pb2.EpisodeObstacle(obstacle=forearm, appear_at_step=5),
+            ],
             target=scene_pb2.Obstacle(
                 id="target", center_m=[-0.2, 0.2, 0.83], half_extents_m=[0.03, 0.03, 0.025]
             ),
@@ -90,7 +96,8 @@ def test_an_episode_becomes_series_shapes_and_an_outcome(tmp_path):
     for link in task_model.KINOVA3.links:
         assert rows[f"{e}/world/robot/{link}#static"] == 1, link
         assert rows[f"{e}/world/robot/{link}"] == 12, link
-    assert rows[f"{e}/world/obstacles"] == 1  # once, when it appears at step 5
+    assert rows[f"{e}/world/obstacles"] == 1  # once, when they appear at step 5
+    assert rows[f"{e}/world/capsule_obstacles"] == 1
     assert rows[f"{e}/world/fixed#static"] == 1 and rows[f"{e}/world/target#static"] == 1
     (outcome,) = texts[f"{e}/outcome"]
     assert "collided: no" in outcome and "success: yes" in outcome and "0.0880 m" in outcome

@@ -83,6 +83,76 @@ def test_unknown_name_and_bad_toml(tmp_path):
         load(bad)
 
 
+FOREARM = {
+    "id": "forearm",
+    "kind": "capsule",
+    "a_m": [-0.3, 0.2, 1.0],
+    "b_m": [-0.1, 0.2, 1.05],
+    "radius_m": 0.04,
+}
+
+
+def _with_capsule(key, value):
+    doc = _with(("obstacles",), [dict(FOREARM)])
+    if value is KeyError:
+        del doc["obstacles"][0][key]
+    else:
+        doc["obstacles"][0][key] = value
+    return doc
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "field"),
+    [
+        ("radius_m", -0.04, "obstacles[0].radius_m"),
+        ("radius_m", 0.0, "obstacles[0].radius_m"),
+        ("radius_m", True, "obstacles[0].radius_m"),
+        ("radius_m", KeyError, "obstacles[0].radius_m"),
+        ("b_m", [-0.3, 0.2, 1.0], "obstacles[0].b_m: must be at least"),
+        ("a_m", [0.0, 0.0], "obstacles[0].a_m"),
+        ("center_m", [0.0, 0.0, 1.0], "obstacles[0]: unknown field"),
+        ("kind", "sphere", "obstacles[0].kind: expected 'box' or 'capsule'"),
+        ("kind", ["capsule"], "obstacles[0].kind"),
+    ],
+)
+def test_invalid_capsule_fields_are_named(key, value, field):
+    with pytest.raises(ScenarioError, match=field.replace("[", r"\[").replace("]", r"\]")):
+        parse(_with_capsule(key, value))
+
+
+def test_a_capsule_reads_back_and_goes_to_the_corrector_where_the_episode_put_it():
+    import math
+    import tomllib
+
+    from ikq_sim.env.scenario import Capsule, dumps
+
+    s = parse(_with_capsule("xy_jitter_m", [0.02, 0.0]))
+    (c,) = s.obstacles
+    assert isinstance(c, Capsule) and c.kind == "capsule"
+    assert parse(tomllib.loads(dumps(s))) == s
+    assert c.center_m == pytest.approx((-0.2, 0.2, 1.025))
+    assert c.half_length_m == pytest.approx(math.dist(c.a_m, c.b_m) / 2)
+    wire = c.wire((-0.19, 0.2, 1.025))
+    assert wire["kind"] == "capsule" and wire["radius_m"] == 0.04
+    assert wire["a_m"] == pytest.approx([-0.29, 0.2, 1.0])
+    assert wire["b_m"] == pytest.approx([-0.09, 0.2, 1.05])
+
+
+@pytest.mark.parametrize("direction", [(0, 0, 1), (0, 0, -1), (1, 0, 0), (0.3, -0.5, 0.2)])
+def test_the_capsule_frame_turns_z_onto_a_to_b(direction):
+    import numpy as np
+
+    from ikq_sim.robot_geometry import quat_z_onto_wxyz
+
+    a = np.array([0.1, -0.2, 0.9])
+    b = a + 0.3 * np.asarray(direction, dtype=float)
+    w, x, y, z = quat_z_onto_wxyz(a, b)
+    assert w * w + x * x + y * y + z * z == pytest.approx(1.0)
+    # the rotation's third column (its z axis), from the quaternion
+    z_axis = np.array([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+    assert a + z_axis * np.linalg.norm(b - a) == pytest.approx(b)
+
+
 def test_jitter_reads_back_and_defaults_to_none():
     from ikq_sim.env.scenario import dumps
 

@@ -153,13 +153,7 @@ def visible_obstacles(env) -> list[dict]:
     where this episode placed them."""
     task = env.task
     return [
-        {
-            "id": o.id,
-            "kind": "box",
-            "center_m": [float(x) for x in c],
-            "half_extents_m": list(o.half_extents_m),
-            "quat_wxyz": list(o.quat_wxyz),
-        }
+        o.wire(c)
         for o, c in zip(task.scenario.obstacles, task.obstacle_centers_m, strict=True)
         if o.appear_at_step <= task.timestep
     ]

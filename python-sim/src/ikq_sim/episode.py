@@ -89,10 +89,12 @@ def run_episode(
     client=None,
     n_points: int = 7,
     trace=None,
+    on_reset=None,
 ) -> EpisodeResult:
     """One episode: `baseline` sends the policy's action straight to the simulator;
     `ikinqp-rl` corrects every proposal first (Algorithm 1, see `ikq_sim.corrected`).
-    `trace(**fields)`, if given, is called after every simulator step."""
+    `on_reset(env)`, if given, is called once the episode is reset, before its first step;
+    `trace(**fields)`, if given, after every simulator step."""
     from ikq_sim.corrected import CorrectionStats, run_corrected
 
     t0 = time.perf_counter()
@@ -100,6 +102,8 @@ def run_episode(
     reset = getattr(policy, "reset", None)
     if callable(reset):  # a stochastic policy: its draws follow the episode's seed
         reset(seed)
+    if on_reset is not None:
+        on_reset(env)
     stats = CorrectionStats()
     uncorrected = 0
     if mode == "baseline":

@@ -64,6 +64,15 @@ def query(session, key: str, payload: bytes, reply_type, timeout_s: float, sprea
 
 
 def obstacle_message(o: dict) -> scene_pb2.Obstacle:
+    """A box or capsule obstacle dict (`ikq_sim.env.scenario`'s `wire()`) as its message."""
+    if o.get("kind", "box") == "capsule":
+        return scene_pb2.Obstacle(
+            id=o["id"],
+            kind="capsule",
+            a_m=list(o["a_m"]),
+            b_m=list(o["b_m"]),
+            radius_m=float(o["radius_m"]),
+        )
     return scene_pb2.Obstacle(
         id=o["id"],
         center_m=list(o["center_m"]),
@@ -89,15 +98,7 @@ class World:
     def sync(self, obstacles: list[dict]) -> int:
         """Publish `obstacles` (the whole set) unless the registry already holds exactly them;
         returns the version to name in corrections. Raises ServiceError."""
-        canon = sorted(
-            (
-                o["id"],
-                tuple(o["center_m"]),
-                tuple(o["half_extents_m"]),
-                tuple(o.get("quat_wxyz", ())),
-            )
-            for o in obstacles
-        )
+        canon = sorted(obstacle_message(o).SerializeToString(deterministic=True) for o in obstacles)
         if self.version is not None and canon == self._published:
             return self.version
         update = scene_pb2.SceneUpdate(

@@ -53,7 +53,12 @@ from ikq_sim import keys, task_model
 from ikq_sim.net import add_zenoh_args, instance_id, open_session
 from ikq_sim.proto import correction_pb2, jobs_pb2, trace_pb2
 from ikq_sim.provenance import add_version_flag
-from ikq_sim.robot_geometry import RobotGeometry, fixed_environment, load_visual_meshes
+from ikq_sim.robot_geometry import (
+    RobotGeometry,
+    fixed_environment,
+    load_visual_meshes,
+    quat_z_onto_wxyz,
+)
 
 try:
     import rerun as rr
@@ -144,6 +149,18 @@ def box_arrays(boxes) -> dict:
         "centers": [get(b, "center_m") for b in boxes],
         "half_sizes": [get(b, "half_extents_m") for b in boxes],
         "quaternions": quats,
+    }
+
+
+def capsule_arrays(capsules) -> dict:
+    """rerun Capsules3D fields for capsule `ikq.v1.Obstacle`s: each starts at a and runs along
+    its rotated z to b."""
+    quats = [quat_z_onto_wxyz(c.a_m, c.b_m) for c in capsules]
+    return {
+        "translations": [list(c.a_m) for c in capsules],
+        "quaternions": [[q[1], q[2], q[3], q[0]] for q in quats],
+        "lengths": [math.dist(c.a_m, c.b_m) for c in capsules],
+        "radii": [c.radius_m for c in capsules],
     }
 
 
@@ -342,12 +359,22 @@ class Bridge:
                 )
 
     def show_obstacles(self, rec, ep: EpisodeView, step: int) -> None:
-        present = [o.box for o in ep.start.obstacles if o.appear_at_step <= step]
+        present = [o.obstacle for o in ep.start.obstacles if o.appear_at_step <= step]
         ids = tuple(o.id for o in present)
         if ids != ep.shown_obstacles and present:
+            boxes = [o for o in present if o.kind != "capsule"]
+            capsules = [o for o in present if o.kind == "capsule"]
             rec.log(
                 f"{ep.path}/world/obstacles",
-                rr.Boxes3D(**box_arrays(present), colors=RED, labels=list(ids), fill_mode="solid"),
+                rr.Boxes3D(
+                    **box_arrays(boxes), colors=RED, labels=[o.id for o in boxes], fill_mode="solid"
+                ),
+            )
+            rec.log(
+                f"{ep.path}/world/capsule_obstacles",
+                rr.Capsules3D(
+                    **capsule_arrays(capsules), colors=RED, labels=[o.id for o in capsules]
+                ),
             )
             ep.shown_obstacles = ids
 

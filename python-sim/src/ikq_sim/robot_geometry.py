@@ -7,6 +7,7 @@ for drawing. numpy only; tested against MuJoCo's body poses
 from __future__ import annotations
 
 import json
+import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,6 +44,18 @@ def rpy_matrix(rpy) -> np.ndarray:
 def axis_angle_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
     k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
     return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+
+
+def quat_z_onto_wxyz(a, b) -> tuple[float, float, float, float]:
+    """The shortest rotation (w, x, y, z) that turns the z axis onto the direction a→b (how
+    MuJoCo and rerun lay a capsule along its frame's z)."""
+    length = math.dist(a, b)
+    d = [(bi - ai) / length for ai, bi in zip(a, b, strict=True)]
+    w, x, y = 1.0 + d[2], -d[1], d[0]
+    norm = math.sqrt(w * w + x * x + y * y)
+    if norm < 1e-9:  # a→b along -z: half a turn about x
+        return (0.0, 1.0, 0.0, 0.0)
+    return (w / norm, x / norm, y / norm, 0.0)
 
 
 def matrix_to_quat_xyzw(r: np.ndarray) -> np.ndarray:

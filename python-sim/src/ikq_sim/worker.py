@@ -21,7 +21,6 @@ import sys
 import threading
 import time
 import tomllib
-from dataclasses import asdict
 
 import numpy as np
 import zenoh
@@ -102,11 +101,11 @@ def episode_start(spec: jobs_pb2.JobSpec, env) -> trace_pb2.EpisodeStart:
         seed=spec.seed,
         obstacles=[
             trace_pb2.EpisodeObstacle(
-                box=obstacle_message(asdict(o)), appear_at_step=o.appear_at_step
+                obstacle=obstacle_message(o.wire(c)), appear_at_step=o.appear_at_step
             )
-            for o in scenario.obstacles
+            for o, c in zip(scenario.obstacles, env.task.obstacle_centers_m, strict=True)
         ],
-        target=obstacle_message(asdict(scenario.target)),
+        target=obstacle_message(scenario.target.wire(scenario.target.center_m)),
         goal_m=list(scenario.goal_m),
         buffer_m=spec.params.buffer_m,  # a job's parameters are fully resolved
         control_dt_s=env.task.control_timestep,
@@ -258,10 +257,20 @@ class Worker:
         if self.args.trace:
             sink = TraceSink(self.session, env, spec.run, spec.job_id, self.args.worker_id)
             events = EpisodeEvents(self.session, spec.run, spec.job_id, self.args.worker_id)
-            events.put(start=episode_start(spec, env))
         try:
             result = run_episode(
-                env, policy, spec.episode, spec.seed, mode, client, spec.n_points, sink
+                env,
+                policy,
+                spec.episode,
+                spec.seed,
+                mode,
+                client,
+                spec.n_points,
+                sink,
+                # announced once reset: the obstacles where this episode placed them
+                on_reset=None
+                if events is None
+                else lambda e: events.put(start=episode_start(spec, e)),
             )
             if events is not None:
                 events.put(end=episode_message(result))

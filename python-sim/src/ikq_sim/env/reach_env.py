@@ -12,12 +12,12 @@ import mujoco
 import numpy as np
 from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
 from robosuite.models.arenas import TableArena
-from robosuite.models.objects import BoxObject
+from robosuite.models.objects import BoxObject, CapsuleObject
 from robosuite.models.tasks import ManipulationTask
 
 from ikq_sim import task_model
 from ikq_sim.env.metrics import CollisionMonitor, SceneGeoms
-from ikq_sim.env.scenario import Scenario
+from ikq_sim.env.scenario import Box, Scenario
 
 PARKED_POS_M = np.array([0.0, 0.0, -5.0])  # where an obstacle waits before it appears
 R_MAX = 1.5  # R_reach + 0.5 R_y_align + R_close_gripper at best (1 + 0.5 + 0)
@@ -104,12 +104,11 @@ class ReachPegEnv(ManipulationEnv):
         self.target_obj.get_obj().set("quat", " ".join(map(str, t.quat_wxyz)))
         self.obstacle_objs = []
         for o in self.scenario.obstacles:
-            obj = BoxObject(
-                name=f"obstacle_{o.id}",
-                size=o.half_extents_m,
-                rgba=[0.85, 0.1, 0.1, 1.0],
-                joints=None,
-            )
+            style = {"name": f"obstacle_{o.id}", "rgba": [0.85, 0.1, 0.1, 1.0], "joints": None}
+            if isinstance(o, Box):
+                obj = BoxObject(size=o.half_extents_m, **style)
+            else:
+                obj = CapsuleObject(size=[o.radius_m, o.half_length_m], **style)
             obj.get_obj().set("pos", " ".join(map(str, PARKED_POS_M)))
             obj.get_obj().set("quat", " ".join(map(str, o.quat_wxyz)))
             self.obstacle_objs.append(obj)

@@ -1,5 +1,9 @@
-"""Scenario files: the robot, the target, zero or more box obstacles, the initial state and its
+"""Scenario files: the robot, the target, zero or more obstacles, the initial state and its
 noise.
+
+An obstacle is a box (`kind = "box"`, the default: `center_m`, `half_extents_m`, `quat_wxyz`) or
+a capsule (`kind = "capsule"`: the segment `a_m`–`b_m` swept by a ball of `radius_m`, a forearm
+or a hand); `appear_at_step` says when it appears.
 
 `robot` names the arm (`ikq_sim.task_model.ARMS`: "kinova3", the default, or "panda"); the start
 pose defaults to that arm's.
@@ -19,8 +23,10 @@ import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from typing import ClassVar
 
 from ikq_sim import task_model
+from ikq_sim.robot_geometry import quat_z_onto_wxyz
 
 SHIPPED = (
     "train",
@@ -46,16 +52,68 @@ class Box:
     quat_wxyz: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
     appear_at_step: int = 0
     xy_jitter_m: tuple[float, float] = (0.0, 0.0)  # obstacles only: placement spread per episode
+    kind: ClassVar[str] = "box"
 
+    def wire(self, center_m) -> dict:
+        """The obstacle as the corrector takes it, its centre at `center_m` (this episode's)."""
+        return {
+            "id": self.id,
+            "kind": "box",
+            "center_m": [float(x) for x in center_m],
+            "half_extents_m": list(self.half_extents_m),
+            "quat_wxyz": list(self.quat_wxyz),
+        }
+
+
+@dataclass(frozen=True)
+class Capsule:
+    """The segment a–b swept by a ball of `radius_m` (MuJoCo's capsule along its body's z)."""
+
+    id: str
+    a_m: tuple[float, float, float]
+    b_m: tuple[float, float, float]
+    radius_m: float
+    appear_at_step: int = 0
+    xy_jitter_m: tuple[float, float] = (0.0, 0.0)
+    kind: ClassVar[str] = "capsule"
+
+    @property
+    def center_m(self) -> tuple[float, float, float]:
+        return tuple((a + b) / 2 for a, b in zip(self.a_m, self.b_m, strict=True))
+
+    @property
+    def half_length_m(self) -> float:
+        return math.dist(self.a_m, self.b_m) / 2
+
+    @property
+    def quat_wxyz(self) -> tuple[float, float, float, float]:
+        """The rotation that turns z onto a→b."""
+        return quat_z_onto_wxyz(self.a_m, self.b_m)
+
+    def wire(self, center_m) -> dict:
+        """The obstacle as the corrector takes it, moved so that its centre is at `center_m`."""
+        shift = [c - c0 for c, c0 in zip(center_m, self.center_m, strict=True)]
+        return {
+            "id": self.id,
+            "kind": "capsule",
+            "a_m": [float(a + s) for a, s in zip(self.a_m, shift, strict=True)],
+            "b_m": [float(b + s) for b, s in zip(self.b_m, shift, strict=True)],
+            "radius_m": self.radius_m,
+        }
+
+
+Obstacle = Box | Capsule
 
 MAX_XY_JITTER_M = 0.2
+MAX_RADIUS_M = 0.5
+MIN_CAPSULE_LENGTH_M = 0.001
 
 
 @dataclass(frozen=True)
 class Scenario:
     name: str
     target: Box
-    obstacles: tuple[Box, ...] = ()
+    obstacles: tuple[Obstacle, ...] = ()
     initial_q_rad: tuple[float, ...] = task_model.KINOVA3.initial_q_rad
     robot: str = task_model.DEFAULT_ARM
     noise_rad: float = 0.02
@@ -96,24 +154,14 @@ def _check_keys(table: dict, allowed: set[str], where: str) -> None:
         raise ScenarioError(f"{where}: unknown field(s) {unknown}; valid fields: {sorted(allowed)}")
 
 
-def _box(table: dict, where: str, default_id: str, obstacle: bool = True) -> Box:
-    if not isinstance(table, dict):
-        raise ScenarioError(f"{where}: expected a table")
-    allowed = {"id", "center_m", "half_extents_m", "quat_wxyz", "appear_at_step"}
-    if obstacle:
-        allowed.add("xy_jitter_m")
-    _check_keys(table, allowed, where)
-    box_id = table.get("id", default_id)
-    if not isinstance(box_id, str) or not box_id or not box_id.replace("-", "_").isidentifier():
-        raise ScenarioError(
-            f"{where}.id: expected a name of letters, digits, - or _, got {box_id!r}"
-        )
-    quat = (1.0, 0.0, 0.0, 0.0)
-    if "quat_wxyz" in table:
-        quat = _vec(table, "quat_wxyz", 4, where)
-        norm = math.sqrt(sum(q * q for q in quat))
-        if abs(norm - 1.0) > 1e-6:
-            raise ScenarioError(f"{where}.quat_wxyz: must be a unit quaternion, norm is {norm:.6g}")
+def _identifier(table: dict, where: str, default_id: str) -> str:
+    name = table.get("id", default_id)
+    if not isinstance(name, str) or not name or not name.replace("-", "_").isidentifier():
+        raise ScenarioError(f"{where}.id: expected a name of letters, digits, - or _, got {name!r}")
+    return name
+
+
+def _appearance(table: dict, where: str) -> tuple[int, tuple[float, float]]:
     step = table.get("appear_at_step", 0)
     if isinstance(step, bool) or not isinstance(step, int) or step < 0:
         raise ScenarioError(f"{where}.appear_at_step: expected an integer >= 0, got {step!r}")
@@ -126,6 +174,24 @@ def _box(table: dict, where: str, default_id: str, obstacle: bool = True) -> Box
                     f"{where}.xy_jitter_m[{i}]: expected a number in [0, {MAX_XY_JITTER_M}], "
                     f"got {j!r}"
                 )
+    return step, jitter
+
+
+def _box(table: dict, where: str, default_id: str, obstacle: bool = True) -> Box:
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{where}: expected a table")
+    allowed = {"id", "center_m", "half_extents_m", "quat_wxyz", "appear_at_step"}
+    if obstacle:
+        allowed |= {"xy_jitter_m", "kind"}
+    _check_keys(table, allowed, where)
+    box_id = _identifier(table, where, default_id)
+    quat = (1.0, 0.0, 0.0, 0.0)
+    if "quat_wxyz" in table:
+        quat = _vec(table, "quat_wxyz", 4, where)
+        norm = math.sqrt(sum(q * q for q in quat))
+        if abs(norm - 1.0) > 1e-6:
+            raise ScenarioError(f"{where}.quat_wxyz: must be a unit quaternion, norm is {norm:.6g}")
+    step, jitter = _appearance(table, where)
     return Box(
         id=box_id,
         center_m=_vec(table, "center_m", 3, where),
@@ -134,6 +200,47 @@ def _box(table: dict, where: str, default_id: str, obstacle: bool = True) -> Box
         appear_at_step=step,
         xy_jitter_m=jitter,
     )
+
+
+def _capsule(table: dict, where: str, default_id: str) -> Capsule:
+    allowed = {"id", "kind", "a_m", "b_m", "radius_m", "appear_at_step", "xy_jitter_m"}
+    _check_keys(table, allowed, where)
+    a, b = _vec(table, "a_m", 3, where), _vec(table, "b_m", 3, where)
+    if math.dist(a, b) < MIN_CAPSULE_LENGTH_M:
+        raise ScenarioError(
+            f"{where}.b_m: must be at least {MIN_CAPSULE_LENGTH_M} m from a_m, "
+            f"got {math.dist(a, b):.3g} m"
+        )
+    radius = table.get("radius_m")
+    if (
+        isinstance(radius, bool)
+        or not isinstance(radius, int | float)
+        or not 0 < radius <= MAX_RADIUS_M
+    ):
+        raise ScenarioError(
+            f"{where}.radius_m: expected a number in (0, {MAX_RADIUS_M}] m, got {radius!r}"
+        )
+    step, jitter = _appearance(table, where)
+    return Capsule(
+        id=_identifier(table, where, default_id),
+        a_m=a,
+        b_m=b,
+        radius_m=float(radius),
+        appear_at_step=step,
+        xy_jitter_m=jitter,
+    )
+
+
+def _obstacle(table: dict, where: str, default_id: str) -> Obstacle:
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{where}: expected a table")
+    kind = table.get("kind", "box")
+    if kind == "box":
+        return _box(table, where, default_id)
+    if kind == "capsule":
+        return _capsule(table, where, default_id)
+    shown = repr(kind) if len(repr(kind)) <= 40 else repr(kind)[:40] + "..."
+    raise ScenarioError(f"{where}.kind: expected 'box' or 'capsule', got {shown}")
 
 
 def parse(doc: dict, source: str = "<memory>") -> Scenario:
@@ -154,7 +261,7 @@ def parse(doc: dict, source: str = "<memory>") -> Scenario:
     if not isinstance(raw_obstacles, list):
         raise ScenarioError("obstacles: expected an array of tables [[obstacles]]")
     obstacles = tuple(
-        _box(o, f"obstacles[{i}]", f"obstacle{i}") for i, o in enumerate(raw_obstacles)
+        _obstacle(o, f"obstacles[{i}]", f"obstacle{i}") for i, o in enumerate(raw_obstacles)
     )
     ids = [o.id for o in obstacles]
     if len(set(ids)) != len(ids):
@@ -203,10 +310,22 @@ def dumps(scenario: Scenario) -> str:
             f"appear_at_step = {b.appear_at_step}",
         ]
 
+    def obstacle(o: Obstacle) -> list[str]:
+        if isinstance(o, Box):
+            return box(o)
+        return [
+            f'id = "{o.id}"',
+            'kind = "capsule"',
+            f"a_m = {vec(o.a_m)}",
+            f"b_m = {vec(o.b_m)}",
+            f"radius_m = {o.radius_m!r}",
+            f"appear_at_step = {o.appear_at_step}",
+        ]
+
     lines = [f'name = "{scenario.name}"', f'robot = "{scenario.robot}"', "", "[target]"]
     lines += box(scenario.target)
     for o in scenario.obstacles:
-        lines += ["", "[[obstacles]]", *box(o), f"xy_jitter_m = {vec(o.xy_jitter_m)}"]
+        lines += ["", "[[obstacles]]", *obstacle(o), f"xy_jitter_m = {vec(o.xy_jitter_m)}"]
     lines += [
         "",
         "[initial]",
