@@ -129,3 +129,15 @@ def test_two_capsules_hold_the_whole_hull_not_only_its_vertices():
     vertices_only = [exporter.fit_capsule(e, 0.0) for e in ends]
     assert not held(vertices_only, middle)  # what the split fit did before
     assert held(exporter.fit_two_capsules([rod], axis=0, margin=0.0), middle)
+
+
+def test_the_in_process_corrector_plans_each_robot_with_its_own_defaults():
+    import ikinqp
+
+    from ikq_sim.corrected import LocalCorrector
+
+    client = LocalCorrector(overrides={"buffer_m": 0.02}, robot="panda")
+    for robot in ("panda", "kinova3"):
+        expected = {**ikinqp.Corrector(robot).params(), "buffer_m": 0.02}
+        assert client.params_for(robot) == expected
+    assert client.params == client.params_for("panda")

@@ -111,6 +111,7 @@ def test_an_episode_is_drawn_with_the_robot_its_start_names(tmp_path):
     for step in range(1, 4):
         bridge.handle("trace", sample(step, hold=False, arm=task_model.PANDA))
     bridge.handle("event", start_event("ur5e"))  # no such model: dropped, counted
+    bridge.handle("event", start_event("../" * 5000 + "etc"))  # never a path, never echoed whole
     v.close(bridge.recordings.values())
     rows = rrd_contents(tmp_path / "panda.rrd")["rows"]
     e = f"/episodes/{JOB}"
@@ -118,7 +119,7 @@ def test_an_episode_is_drawn_with_the_robot_its_start_names(tmp_path):
         assert rows[f"{e}/world/robot/{link}#static"] == 1, link
         assert rows[f"{e}/world/robot/{link}"] == 3, link
     assert f"{e}/world/robot/shoulder#static" not in rows  # no Kinova link
-    assert bridge.rejected == 1
+    assert bridge.rejected == 2
 
 
 def test_malformed_messages_are_counted_and_dropped(tmp_path):

@@ -61,12 +61,12 @@ def stays_on_plan(reply: Correction, k: int, q_measured: np.ndarray, params: dic
     return drift_m(reply, q_measured, points[k]) <= room
 
 
-def resolved_params(overrides: dict | None = None) -> dict:
-    """The robot's default parameters (`ikq-corrector params`) with `overrides` applied; the
+def resolved_params(overrides: dict | None = None, robot: str = task_model.DEFAULT_ARM) -> dict:
+    """`robot`'s default parameters (`ikq-corrector params`) with `overrides` applied; the
     corrector validates them with every request."""
     import ikinqp
 
-    params = ikinqp.Corrector().params()
+    params = ikinqp.Corrector(robot).params()
     for key, value in (overrides or {}).items():
         if key not in params:
             raise ValueError(f"unknown corrector parameter {key!r}; valid: {sorted(params)}")
@@ -76,14 +76,27 @@ def resolved_params(overrides: dict | None = None) -> dict:
 
 class LocalCorrector:
     """The corrector in-process (`ikinqp.Corrector.correct_json`: exactly what `ikq-corrector
-    solve` answers), every request with the same fully resolved `params`, with the model of the
-    robot the request names (`"robot"`, default the Kinova). A reply that took longer than
-    `timeout_s` counts as none, as a late one from the service would."""
+    solve` answers), with the model of the robot the request names (`"robot"`, default the
+    Kinova) and that robot's defaults with `overrides`, fully resolved; `params` are those of
+    `robot`. A reply that took longer than `timeout_s` counts as none, as a late one from the
+    service would."""
 
-    def __init__(self, timeout_s: float = 1.0, overrides: dict | None = None):
+    def __init__(
+        self,
+        timeout_s: float = 1.0,
+        overrides: dict | None = None,
+        robot: str = task_model.DEFAULT_ARM,
+    ):
         self.timeout_s = timeout_s
-        self.params = resolved_params(overrides)
+        self.overrides = dict(overrides or {})
+        self._params = {robot: resolved_params(self.overrides, robot)}
+        self.params = self._params[robot]
         self._cores: dict[str, object] = {}
+
+    def params_for(self, robot: str) -> dict:
+        if robot not in self._params:
+            self._params[robot] = resolved_params(self.overrides, robot)
+        return self._params[robot]
 
     def core(self, robot: str):
         """The in-process corrector of `robot` (loaded on first use)."""
@@ -94,9 +107,10 @@ class LocalCorrector:
         return self._cores[robot]
 
     def solve(self, request: dict) -> Correction | None:
-        core = self.core(request.get("robot", task_model.DEFAULT_ARM))
+        robot = request.get("robot", task_model.DEFAULT_ARM)
+        core = self.core(robot)
         body = {k: v for k, v in request.items() if k != "robot"}  # the JSON request has none
-        body["params"] = {**self.params, **request.get("params", {})}
+        body["params"] = {**self.params_for(robot), **request.get("params", {})}
         t0 = time.perf_counter()
         reply = core.correct_json(json.dumps(body))
         if time.perf_counter() - t0 > self.timeout_s:

@@ -233,9 +233,13 @@ class Bridge:
         return ep
 
     def view(self, robot: str) -> RobotView:
-        """How to draw `robot` (the default for an empty name); ValueError for an unknown one."""
+        """How to draw `robot` (the default for an empty name); ValueError for one that is not
+        a shipped arm (its name is never a path, and is shown cut to 40 characters)."""
         if not robot:
             return self.default
+        if robot not in task_model.ARMS:
+            shown = robot if len(robot) <= 40 else robot[:40] + "..."
+            raise ValueError(f"robot {shown!r}: not a shipped arm {sorted(task_model.ARMS)}")
         if robot not in self.views:
             try:
                 self.views[robot] = self.robot_view(robot)

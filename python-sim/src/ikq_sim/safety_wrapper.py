@@ -32,8 +32,8 @@ DEFAULT_N_POINTS = 2
 
 
 class SafetyWrapper(gym.Wrapper):
-    """`corrector`: a client with `solve(request)` and `params` (default: `LocalCorrector()`, the
-    corrector in-process with the robot's default parameters; `ikq_sim.remote.ZenohCorrector`
+    """`corrector`: a client with `solve(request)` and `params` (default: a `LocalCorrector`,
+    the corrector in-process with the env's robot's default parameters; `ZenohCorrector`
     reaches `ikq-corrector serve`). `n_points`: corrected points executed per step, 1..=11."""
 
     def __init__(self, env, corrector=None, n_points: int = DEFAULT_N_POINTS, obstacles=None):
@@ -43,7 +43,8 @@ class SafetyWrapper(gym.Wrapper):
                 f"SafetyWrapper needs the reach task's ReachGymEnv (it reads the arm's measured "
                 f"state from env.task); got {type(env.unwrapped).__name__}"
             )
-        self.corrector = corrector if corrector is not None else LocalCorrector()
+        robot = env.unwrapped.task.arm.name
+        self.corrector = corrector if corrector is not None else LocalCorrector(robot=robot)
         self.n_points = n_points
         self.obstacles = obstacles
         self.execution = self._new_execution()

@@ -1,18 +1,25 @@
 //! Experiment files (TOML): which scenarios, modes and n to run, how many episodes, and the
 //! corrector parameter overrides; expanded into episode jobs.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use ikinqp::Params;
 use ikq_proto::{CorrectorParams, JobSpec, Mode, keys};
 use serde::Deserialize;
 
-/// The corrector parameters the shipped robot gets when an experiment sets none.
-pub fn robot_defaults() -> Result<Params, String> {
-    ikinqp::RobotModel::shipped()
+/// The corrector parameters a shipped robot gets when an experiment sets none (its model's
+/// controller block).
+pub fn robot_defaults(robot: &str) -> Result<Params, String> {
+    ikinqp::RobotModel::named(robot)
         .and_then(ikinqp::Corrector::new)
         .map(|c| c.default_params())
-        .map_err(|e| format!("the shipped robot model: {e}"))
+        .map_err(|e| format!("the shipped robot model {robot}: {e}"))
+}
+
+/// The robot a scenario without `robot` runs (the scenario files' default).
+pub fn default_robot() -> &'static str {
+    ikinqp::model::shipped_names()[0]
 }
 
 /// Scenarios that ship with the package, by name (the top-level `scenarios/`, which the Python
@@ -102,11 +109,13 @@ struct ExperimentFile {
     policy: Option<String>,
 }
 
-/// A scenario of the experiment: its name (from the file's `name`), TOML text, and where it
-/// came from (`shipped <name>` or the file's path), for messages.
+/// A scenario of the experiment: its name (from the file's `name`), its robot (`robot`, a
+/// shipped model), TOML text, and where it came from (`shipped <name>` or the file's path), for
+/// messages.
 #[derive(Debug, Clone)]
 pub struct Scenario {
     pub name: String,
+    pub robot: String,
     pub toml: String,
     pub source: String,
 }
@@ -122,10 +131,9 @@ pub struct Experiment {
     pub n_points: Vec<u32>,
     pub lease_s: f64,
     pub corrector_timeout_s: f64,
-    /// The corrector's parameters, fully resolved: the robot's defaults with the file's
-    /// `[corrector]` overrides. Every job carries all of them.
-    pub params: Params,
-    pub corrector: CorrectorParams,
+    /// The corrector's parameters of each scenario robot, fully resolved: that robot's
+    /// defaults with the file's `[corrector]` overrides. Every job carries all of its robot's.
+    pub params: BTreeMap<String, Params>,
     /// The policy the workers run (`ikq-worker --policy`): an absolute `.npz` path or
     /// `module:factory`; None = the robot's shipped policy.
     pub policy: Option<String>,
@@ -254,10 +262,6 @@ impl Experiment {
         }
         let overrides = serde_json::to_value(&file.corrector)
             .map_err(|e| invalid(format!("corrector: {e}")))?;
-        let params = Params::with_overrides(&robot_defaults().map_err(invalid)?, &overrides)
-            .map_err(|e| invalid(format!("[corrector]: {e}")))?;
-        let corrector =
-            ikq_wire::params_to_proto(&params).map_err(|e| invalid(format!("[corrector]: {e}")))?;
         if file.scenarios.is_empty() {
             return Err(invalid("scenarios: give at least one".into()));
         }
@@ -271,6 +275,17 @@ impl Experiment {
                 )));
             }
             scenarios.push(s);
+        }
+        let mut params = BTreeMap::new();
+        for s in &scenarios {
+            if !params.contains_key(&s.robot) {
+                let resolved =
+                    Params::with_overrides(&robot_defaults(&s.robot).map_err(invalid)?, &overrides)
+                        .map_err(|e| invalid(format!("[corrector] for {}: {e}", s.robot)))?;
+                ikq_wire::params_to_proto(&resolved)
+                    .map_err(|e| invalid(format!("[corrector] for {}: {e}", s.robot)))?;
+                params.insert(s.robot.clone(), resolved);
+            }
         }
         let policy = file
             .policy
@@ -288,9 +303,15 @@ impl Experiment {
             lease_s: file.lease_s,
             corrector_timeout_s: file.corrector_timeout_s,
             params,
-            corrector,
             policy,
         })
+    }
+
+    /// The resolved parameters of a scenario's robot, as jobs carry them.
+    pub fn corrector_params(&self, robot: &str) -> Option<CorrectorParams> {
+        self.params
+            .get(robot)
+            .and_then(|p| ikq_wire::params_to_proto(p).ok())
     }
 
     /// The results' cells, in the file's order.
@@ -341,7 +362,7 @@ impl Experiment {
                     n_points: cell.n_points.unwrap_or(0),
                     episode,
                     seed: self.seed + u64::from(episode),
-                    params: Some(self.corrector.clone()),
+                    params: self.corrector_params(&scenario.robot),
                     corrector_timeout_s: self.corrector_timeout_s,
                 };
                 jobs.push((cell.clone(), spec));
@@ -376,8 +397,24 @@ fn resolve_scenario(entry: &str, base: &Path) -> Result<Scenario, String> {
         .and_then(toml::Value::as_str)
         .ok_or_else(|| format!("scenario {entry:?}: no `name`"))?;
     keys::check_chunk("scenario name", name).map_err(|e| format!("scenario {entry:?}: {e}"))?;
+    let robots = ikinqp::model::shipped_names();
+    let robot = match doc.get("robot") {
+        None => default_robot(),
+        Some(toml::Value::String(r)) if robots.contains(&r.as_str()) => r.as_str(),
+        Some(other) => {
+            let mut shown = other.to_string();
+            if let Some((i, _)) = shown.char_indices().nth(40) {
+                shown.truncate(i);
+                shown.push_str("...");
+            }
+            return Err(format!(
+                "scenario {entry:?}: robot: expected one of {robots:?}, got {shown}"
+            ));
+        }
+    };
     Ok(Scenario {
         name: name.to_owned(),
+        robot: robot.to_owned(),
         toml: toml_text,
         source,
     })
@@ -416,6 +453,41 @@ n_points = 7
         );
     }
 
+    /// Each job carries its own scenario robot's defaults (with the file's overrides); a
+    /// robot nobody ships is refused naming the field.
+    #[test]
+    fn each_scenario_runs_with_its_robot_s_parameters() {
+        let e = parse(
+            "name = \"two\"\nepisodes = 1\nmodes = [\"ikinqp-rl\"]\nscenarios = [\"middle\", \"panda-middle\"]\n[corrector]\nbuffer_m = 0.02\n",
+        )
+        .unwrap();
+        assert_eq!(e.params.keys().collect::<Vec<_>>(), ["kinova3", "panda"]);
+        for (_, job) in e.jobs("r") {
+            let robot = if job.scenario_name.starts_with("panda") {
+                "panda"
+            } else {
+                "kinova3"
+            };
+            let mut expected = robot_defaults(robot).unwrap();
+            expected.buffer_m = 0.02;
+            assert_eq!(
+                job.params,
+                Some(ikq_wire::params_to_proto(&expected).unwrap())
+            );
+        }
+        let dir = std::env::temp_dir().join(format!("ikq-robot-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("ur5e.toml"), "name = \"ur\"\nrobot = \"ur5e\"\n").unwrap();
+        let e = Experiment::parse(
+            "name = \"x\"\nepisodes = 1\nscenarios = [\"ur5e.toml\"]\n",
+            &dir,
+            Path::new("x.toml"),
+        )
+        .unwrap_err();
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert!(e.to_string().contains("robot: expected one of"), "{e}");
+    }
+
     #[test]
     fn a_sweep_gives_one_cell_per_n_and_one_baseline() {
         let e = parse(
@@ -433,7 +505,16 @@ n_points = 7
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../experiments");
         let table1 = Experiment::load(&dir.join("table1.toml")).unwrap();
         assert_eq!((table1.episodes, table1.cells().len()), (100, 6));
-        assert_eq!(table1.corrector.tracking_model.as_deref(), Some("pd"));
+        let kinova = table1.corrector_params("kinova3").unwrap();
+        assert_eq!(kinova.tracking_model.as_deref(), Some("pd"));
+        let panda = Experiment::load(&dir.join("table1-panda.toml")).unwrap();
+        assert_eq!(panda.params.keys().collect::<Vec<_>>(), ["panda"]);
+        assert!(
+            panda
+                .jobs("r")
+                .iter()
+                .all(|(_, j)| j.params == panda.corrector_params("panda"))
+        );
         let sweep = Experiment::load(&dir.join("n-sweep.toml")).unwrap();
         assert_eq!(sweep.n_points, (1..=11).collect::<Vec<_>>());
         for f in std::fs::read_dir(&dir).unwrap() {

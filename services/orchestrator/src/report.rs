@@ -351,9 +351,10 @@ pub fn write(
         "experiment": experiment.name,
         "episodes_per_cell": experiment.episodes,
         "seed": experiment.seed,
-        // The resolved corrector parameters every job ran with (the robot's defaults with the
-        // file's `[corrector]` overrides).
-        "corrector_params": experiment.params,
+        // The resolved corrector parameters every job ran with (its robot's defaults with the
+        // file's `[corrector]` overrides): those of the first scenario's robot, and by robot.
+        "corrector_params": experiment.params.get(&experiment.scenarios[0].robot),
+        "corrector_params_by_robot": experiment.params,
         "run": stats,
         "provenance": provenance,
         "failed_jobs": failed,
