@@ -78,7 +78,7 @@ def test_correct_returns_the_json_answer_as_arrays(corrector_bin):
         solver_steps += out.solver_steps
         assert out.status == reply["status"] and out.target == reply["target"]
         pts = reply["points"]
-        assert out.q_rad.shape == (len(pts), ikinqp.DOF)
+        assert out.q_rad.shape == (len(pts), c.dof)
         np.testing.assert_array_equal(out.q_rad, [p["q_rad"] for p in pts])
         np.testing.assert_array_equal(out.setpoint_rad, [p["setpoint_rad"] for p in pts])
         np.testing.assert_array_equal(out.qd_rad_s, [p["qd_rad_s"] for p in pts])

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::{Parser, Subcommand};
-use ikinqp::{Corrector, RobotModel};
+use ikinqp::{AnyCorrector, Corrector, with_corrector};
 use ikq_corrector::serve::ServeConfig;
 use ikq_corrector::{
     MAX_WORK_UNITS, SolveReply, check_work, fk_document, params_document, parse_joint_list,
@@ -108,7 +108,11 @@ fn read_input(path: Option<PathBuf>) -> Result<String, String> {
     Ok(text)
 }
 
-fn solve(corrector: &Corrector, request: Option<PathBuf>, repeat: u32) -> ExitCode {
+fn solve<const N: usize>(
+    corrector: &Corrector<N>,
+    request: Option<PathBuf>,
+    repeat: u32,
+) -> ExitCode {
     let text = match read_input(request) {
         Ok(t) => t,
         Err(e) => return reject(e),
@@ -147,16 +151,19 @@ fn solve(corrector: &Corrector, request: Option<PathBuf>, repeat: u32) -> ExitCo
 }
 
 /// The work budget (SEC-3), as for the service.
-fn checked(corrector: &Corrector, req: ikinqp::Request) -> Result<ikinqp::Request, String> {
+fn checked<const N: usize>(
+    corrector: &Corrector<N>,
+    req: ikinqp::Request<N>,
+) -> Result<ikinqp::Request<N>, String> {
     check_work(corrector, &req, MAX_WORK_UNITS)
         .map(|_| req)
         .map_err(|(field, why)| format!("invalid {field}: {why}"))
 }
 
 /// A correction; a panic becomes a rejection (SAFE-7).
-fn guarded_correct(
-    corrector: &Corrector,
-    req: &ikinqp::Request,
+fn guarded_correct<const N: usize>(
+    corrector: &Corrector<N>,
+    req: &ikinqp::Request<N>,
 ) -> Result<ikinqp::Correction, String> {
     ikq_corrector::pool::guarded(|| {
         corrector
@@ -166,7 +173,7 @@ fn guarded_correct(
     .map_err(|e| e.to_string())
 }
 
-fn solve_one(corrector: &Corrector, line: &str) -> SolveReply {
+fn solve_one<const N: usize>(corrector: &Corrector<N>, line: &str) -> SolveReply {
     let req = match parse_request(corrector, line).and_then(|r| checked(corrector, r)) {
         Ok(r) => r,
         Err(e) => return SolveReply::rejected(e),
@@ -180,7 +187,7 @@ fn solve_one(corrector: &Corrector, line: &str) -> SolveReply {
     }
 }
 
-fn stream(corrector: &Corrector, request: Option<PathBuf>) -> ExitCode {
+fn stream<const N: usize>(corrector: &Corrector<N>, request: Option<PathBuf>) -> ExitCode {
     let input: Box<dyn BufRead> = match request {
         Some(p) if p.as_os_str() != "-" => match std::fs::File::open(&p) {
             Ok(f) => Box::new(std::io::BufReader::new(f)),
@@ -204,7 +211,7 @@ fn stream(corrector: &Corrector, request: Option<PathBuf>) -> ExitCode {
     ExitCode::SUCCESS
 }
 
-fn fk(corrector: &Corrector, q_rad: &str) -> ExitCode {
+fn fk<const N: usize>(corrector: &Corrector<N>, q_rad: &str) -> ExitCode {
     let q = match parse_joint_list(q_rad) {
         Ok(q) => q,
         Err(e) => {
@@ -233,7 +240,7 @@ fn main() -> ExitCode {
     }
     let mut robots = Vec::new();
     for spec in &specs {
-        match RobotModel::load(spec).and_then(Corrector::new) {
+        match AnyCorrector::load(spec) {
             Ok(c) => robots.push((robot_name(spec), c)),
             Err(e) => {
                 eprintln!("ikq-corrector: --model {spec}: {e}");
@@ -247,17 +254,17 @@ fn main() -> ExitCode {
             request,
             lines: true,
             ..
-        } => stream(&corrector, request),
+        } => with_corrector!(&corrector, c => stream(c, request)),
         Command::Solve {
             request, repeat, ..
-        } => solve(&corrector, request, repeat),
-        Command::Fk { q_rad } => fk(&corrector, &q_rad),
+        } => with_corrector!(&corrector, c => solve(c, request, repeat)),
+        Command::Fk { q_rad } => with_corrector!(&corrector, c => fk(c, &q_rad)),
         Command::Params { proto: true } => {
             print!("{}", ikinqp::params::proto_message());
             ExitCode::SUCCESS
         }
         Command::Params { proto: false } => {
-            print_json(&params_document(&corrector));
+            print_json(&with_corrector!(&corrector, c => params_document(c)));
             ExitCode::SUCCESS
         }
         Command::Serve {
@@ -285,7 +292,7 @@ fn robot_name(spec: &str) -> String {
 }
 
 fn serve(
-    robots: Vec<(String, Corrector)>,
+    robots: ikq_corrector::serve::Robots,
     config: Option<PathBuf>,
     registry_timeout_s: Option<f64>,
     scene_key: Option<PathBuf>,
@@ -307,17 +314,8 @@ fn serve(
         .build()?;
     let served = runtime.block_on(async {
         let session = zenoh.open().await?;
-        ikq_corrector::serve::serve(
-            session,
-            robots
-                .into_iter()
-                .map(|(name, c)| (name, std::sync::Arc::new(c)))
-                .collect(),
-            config,
-            key,
-            ikq_common::shutdown_signal(),
-        )
-        .await
+        ikq_corrector::serve::serve(session, robots, config, key, ikq_common::shutdown_signal())
+            .await
     });
     // SIGTERM stops the process within a second whatever a solver thread is doing: the solver
     // threads are not the runtime's and end with the process.

@@ -24,9 +24,9 @@ use crate::lock;
 pub type Solved = Result<(Correction, f64), ikq_proto::Error>;
 
 struct Job {
-    /// The robot's corrector this request is for.
-    corrector: Arc<Corrector>,
-    request: Request,
+    /// The solve of the request by its robot's corrector (whatever its joint count):
+    /// [`solve_before`] with the job's deadline.
+    solve: Box<dyn FnOnce(Instant) -> Solved + Send>,
     deadline: Instant,
     reply: tokio::sync::oneshot::Sender<Solved>,
 }
@@ -103,7 +103,11 @@ pub fn guarded<T>(f: impl FnOnce() -> Result<T, ikq_proto::Error>) -> Result<T, 
 }
 
 /// Solve one request before `deadline` (the plain function behind every solver thread).
-pub fn solve_before(corrector: &Corrector, request: &Request, deadline: Instant) -> Solved {
+pub fn solve_before<const N: usize>(
+    corrector: &Corrector<N>,
+    request: &Request<N>,
+    deadline: Instant,
+) -> Solved {
     if Instant::now() >= deadline {
         return Err(unavailable(
             "the request's deadline passed while it was queued; the corrector is busy",
@@ -156,7 +160,7 @@ impl Shared {
 
 fn work(shared: &Shared, health: &Health, any: bool) {
     while let Some(job) = shared.next(any) {
-        let outcome = solve_before(&job.corrector, &job.request, job.deadline);
+        let outcome = (job.solve)(job.deadline);
         health.finished(Instant::now());
         let _ = job.reply.send(outcome); // the asker may have given up
     }
@@ -207,17 +211,16 @@ impl Pool {
 
     /// Queue a request of `work_units` for `corrector` and wait for its answer, at most until
     /// shortly after its deadline.
-    pub async fn solve(
+    pub async fn solve<const N: usize>(
         &self,
-        corrector: Arc<Corrector>,
-        request: Request,
+        corrector: Arc<Corrector<N>>,
+        request: Request<N>,
         work_units: u64,
         deadline: Instant,
     ) -> Solved {
         let (reply, answer) = tokio::sync::oneshot::channel();
         let job = Job {
-            corrector,
-            request,
+            solve: Box::new(move |deadline| solve_before(&corrector, &request, deadline)),
             deadline,
             reply,
         };

@@ -15,7 +15,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use ikinqp::geometry::WorldShape;
-use ikinqp::{Corrector, Request};
+use ikinqp::{AnyCorrector, Corrector, Request, with_corrector};
 use ikq_common::scene_auth::SceneKey;
 use ikq_common::{bounded_payload, respond};
 use ikq_proto::{CorrectionReply, CorrectionRequest, ErrorCode, Scene, keys};
@@ -162,7 +162,7 @@ impl Metrics {
 }
 
 /// The robots one service corrects for, by model name; a request that names none gets the first.
-pub type Robots = Vec<(String, Arc<Corrector>)>;
+pub type Robots = Vec<(String, AnyCorrector)>;
 
 struct Service {
     session: zenoh::Session,
@@ -189,7 +189,7 @@ fn scene_shapes(scene: &Scene) -> Result<Vec<WorldShape>, ikq_proto::Error> {
 
 impl Service {
     /// The corrector for the robot a request names (empty: the first served).
-    fn robot(&self, name: &str) -> Result<Arc<Corrector>, ikq_proto::Error> {
+    fn robot(&self, name: &str) -> Result<AnyCorrector, ikq_proto::Error> {
         pick_robot(&self.robots, name).cloned()
     }
 
@@ -342,6 +342,26 @@ impl Service {
                 "must name a version the registry stamped (> 0)",
             ));
         }
+        let robot = self.robot(&req.robot)?;
+        let (correction, solve_us) =
+            with_corrector!(robot, c => self.solve_for(c, &req, deadline).await)?;
+        Metrics::record(&mut lock(&self.metrics).solve_us, solve_us);
+        Ok(reply_from_correction(
+            correction,
+            solve_us,
+            &req.world,
+            req.scene_version,
+        ))
+    }
+
+    /// A decoded request, checked against its robot's corrector (N joints) and solved in the
+    /// pool before `deadline`.
+    async fn solve_for<const N: usize>(
+        &self,
+        corrector: Arc<Corrector<N>>,
+        req: &CorrectionRequest,
+        deadline: Instant,
+    ) -> Result<(ikinqp::Correction, f64), ikq_proto::Error> {
         let q0 = joints("q0_rad", &req.q0_rad)?;
         let qd0 = joints("qd0_rad_s", &req.qd0_rad_s)?;
         let q1 = joints("q1_rad", &req.q1_rad)?;
@@ -350,7 +370,6 @@ impl Service {
         } else {
             Some(joints("q_last_safe_rad", &req.q_last_safe_rad)?)
         };
-        let corrector = self.robot(&req.robot)?;
         let params = params_from_proto(req.params.as_ref(), &corrector.default_params())?;
         let shapes = self.scene(&req.world, req.scene_version).await?;
         let request = Request {
@@ -363,14 +382,7 @@ impl Service {
         };
         let units = crate::check_work(&corrector, &request, self.config.max_work_units)
             .map_err(|(field, message)| ikq_proto::Error::invalid(field, message))?;
-        let (correction, solve_us) = self.pool.solve(corrector, request, units, deadline).await?;
-        Metrics::record(&mut lock(&self.metrics).solve_us, solve_us);
-        Ok(reply_from_correction(
-            correction,
-            solve_us,
-            &req.world,
-            req.scene_version,
-        ))
+        self.pool.solve(corrector, request, units, deadline).await
     }
 
     /// Answer one query (bounded payload, bounded concurrency).
@@ -404,7 +416,7 @@ pub const MAX_ROBOT_NAME_BYTES: usize = 64;
 pub fn pick_robot<'a>(
     robots: &'a Robots,
     name: &str,
-) -> Result<&'a Arc<Corrector>, ikq_proto::Error> {
+) -> Result<&'a AnyCorrector, ikq_proto::Error> {
     if name.len() > MAX_ROBOT_NAME_BYTES {
         return Err(ikq_proto::Error::invalid(
             "robot",
@@ -550,15 +562,13 @@ mod tests {
 
     #[test]
     fn a_request_names_its_robot_or_gets_the_first() {
-        let corrector = |name: &str| {
-            Arc::new(Corrector::new(ikinqp::RobotModel::named(name).unwrap()).unwrap())
-        };
+        let corrector = |name: &str| AnyCorrector::load(name).unwrap();
         let robots: Robots = vec![
             ("kinova3".into(), corrector("kinova3")),
             ("panda".into(), corrector("panda")),
         ];
-        assert!(Arc::ptr_eq(pick_robot(&robots, "").unwrap(), &robots[0].1));
-        assert!(Arc::ptr_eq(
+        assert!(std::ptr::eq(pick_robot(&robots, "").unwrap(), &robots[0].1));
+        assert!(std::ptr::eq(
             pick_robot(&robots, "panda").unwrap(),
             &robots[1].1
         ));

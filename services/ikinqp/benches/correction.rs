@@ -9,9 +9,13 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use ikinqp::geometry::{self, BoxShape, WorldShape};
 use ikinqp::kinematics::forward;
 use ikinqp::model::box_pose;
-use ikinqp::{Corrector, JointVector, Params, Request, RobotModel};
+use ikinqp::{Corrector, Params, Request};
 use nalgebra::Vector3;
 use std::hint::black_box;
+
+/// The shipped arms have 7 joints.
+type JointVector = ikinqp::JointVector<7>;
+type RobotModel = ikinqp::RobotModel<7>;
 
 pub fn free_space(c: &Corrector) -> Request {
     let q0 = c.model().home;

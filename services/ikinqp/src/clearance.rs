@@ -38,7 +38,7 @@ enum Other<'a> {
     World(usize, &'a WorldShape),
 }
 
-impl Corrector {
+impl<const N: usize> Corrector<N> {
     /// World-frame collision capsules of every robot shape at `frames`.
     pub fn world_shapes(&self, frames: &[Isometry3<f64>]) -> Vec<Capsule> {
         self.model
@@ -51,7 +51,7 @@ impl Corrector {
     /// Exact clearance at q against the fixed environment plus `obstacles`.
     pub fn clearance(
         &self,
-        q: &JointVector,
+        q: &JointVector<N>,
         obstacles: &[WorldShape],
         influence_m: f64,
     ) -> Clearance {

@@ -29,12 +29,12 @@ pub const MAX_ABS_JOINT_RAD: f64 = 100.0;
 
 /// A validated correction request.
 #[derive(Debug, Clone)]
-pub struct Request {
-    pub q0: JointVector,
-    pub qd0: JointVector,
+pub struct Request<const N: usize = 7> {
+    pub q0: JointVector<N>,
+    pub qd0: JointVector<N>,
     /// The policy's proposed joint target (clipped to q0 ± action_clip_rad).
-    pub q1: JointVector,
-    pub q_last_safe: Option<JointVector>,
+    pub q1: JointVector<N>,
+    pub q_last_safe: Option<JointVector<N>>,
     /// Obstacles besides the model's fixed environment.
     pub obstacles: Vec<WorldShape>,
     pub params: Params,
@@ -63,16 +63,16 @@ pub enum Target {
 }
 
 /// One trajectory point with its certificate: the exact minimum distance at q.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Point {
     pub t_s: f64,
-    pub q_rad: [f64; 7],
+    pub q_rad: Vec<f64>,
     /// The velocity at the point (the step's u for `velocity`; the predicted joint velocity for
     /// `pd`).
-    pub qd_rad_s: [f64; 7],
+    pub qd_rad_s: Vec<f64>,
     /// The set-point to command for the step that ends at this point (= q_rad for `velocity`;
     /// for `pd` the controller input that makes the arm arrive at q_rad).
-    pub setpoint_rad: [f64; 7],
+    pub setpoint_rad: Vec<f64>,
     pub min_distance_m: f64,
 }
 
@@ -98,37 +98,37 @@ pub struct Correction {
     /// at least point.min_distance_m − D in the corrector's model (against the world, shapes
     /// move at most D; within a self pair, seen from the nearer link, the farther one moves at
     /// most D). What a worker checks the measured state against, with no other geometry.
-    pub drift_m_per_rad: [f64; 7],
+    pub drift_m_per_rad: Vec<f64>,
 }
 
 /// One step's inputs: the configuration q with its clearance, the previous step's velocity, the
 /// reference (q_ref, qd_ref) at the end of the step, and whether the correction is a failsafe.
 #[derive(Debug, Clone, Copy)]
-pub struct Step<'a> {
-    pub q: &'a JointVector,
+pub struct Step<'a, const N: usize> {
+    pub q: &'a JointVector<N>,
     /// The joint velocity at q (the controller's momentum, for `pd`).
-    pub qd: &'a JointVector,
+    pub qd: &'a JointVector<N>,
     /// The controller's one-step response (`pd`; None for the velocity model), computed once
     /// per correction.
     pub reach: Option<&'a ControllerReach>,
-    pub u_prev: &'a JointVector,
+    pub u_prev: &'a JointVector<N>,
     pub here: &'a Clearance,
-    pub q_ref: &'a JointVector,
-    pub qd_ref: &'a JointVector,
+    pub q_ref: &'a JointVector<N>,
+    pub qd_ref: &'a JointVector<N>,
     pub failsafe: bool,
 }
 
 /// The corrector: a robot model plus the algorithm.
 #[derive(Debug, Clone)]
-pub struct Corrector {
-    pub(crate) model: RobotModel,
+pub struct Corrector<const N: usize = 7> {
+    pub(crate) model: RobotModel<N>,
     /// `drift_bound_m_per_rad` of the model, computed once.
-    drift_m_per_rad: [f64; 7],
+    drift_m_per_rad: Vec<f64>,
 }
 
-impl Corrector {
+impl<const N: usize> Corrector<N> {
     /// Build a corrector; fails if a failsafe preset is not itself safe.
-    pub fn new(model: RobotModel) -> Result<Self> {
+    pub fn new(model: RobotModel<N>) -> Result<Self> {
         let drift_m_per_rad = array(&crate::kinematics::drift_bound_m_per_rad(&model));
         let c = Self {
             model,
@@ -152,7 +152,7 @@ impl Corrector {
         Ok(c)
     }
 
-    pub fn model(&self) -> &RobotModel {
+    pub fn model(&self) -> &RobotModel<N> {
         &self.model
     }
 
@@ -162,14 +162,21 @@ impl Corrector {
         Params::for_controller(&self.model.controller)
     }
 
-    pub(crate) fn within_limits(&self, q: &JointVector, tol: f64) -> bool {
+    pub(crate) fn within_limits(&self, q: &JointVector<N>, tol: f64) -> bool {
         let (lo, hi) = (self.model.lower_rad(), self.model.upper_rad());
         (0..q.len()).all(|i| q[i] >= lo[i] - tol && q[i] <= hi[i] + tol)
     }
 
     /// Validate a request's joint vectors against the model.
-    pub fn validate(&self, req: &Request) -> Result<()> {
+    pub fn validate(&self, req: &Request<N>) -> Result<()> {
         req.params.validate()?;
+        let qd1 = req.params.qd1_rad_s.len();
+        if qd1 != 0 && qd1 != N {
+            return Err(Error::invalid(
+                "params.qd1_rad_s",
+                format!("expected {N} values (one per joint) or none, got {qd1}"),
+            ));
+        }
         for (name, v) in [
             ("q0_rad", Some(&req.q0)),
             ("qd0_rad_s", Some(&req.qd0)),
@@ -201,7 +208,7 @@ impl Corrector {
             ));
         }
         let (lo, hi) = (self.model.lower_rad(), self.model.upper_rad());
-        if let Some(i) = (0..7).find(|&i| {
+        if let Some(i) = (0..N).find(|&i| {
             req.q0[i] < lo[i] - START_LIMIT_TOLERANCE_RAD
                 || req.q0[i] > hi[i] + START_LIMIT_TOLERANCE_RAD
         }) {
@@ -217,7 +224,7 @@ impl Corrector {
     }
 
     /// The QP of one step (see [`Step`]).
-    pub fn step_problem(&self, p: &Params, step: &Step) -> Problem {
+    pub fn step_problem(&self, p: &Params, step: &Step<'_, N>) -> Problem<N> {
         let Step {
             q,
             qd,
@@ -263,14 +270,14 @@ impl Corrector {
 
     /// Correct one proposal. The returned points all satisfy the buffer (in failsafe mode: they
     /// never get closer than the start), the joint position and velocity limits.
-    pub fn correct(&self, req: &Request) -> Result<Correction> {
+    pub fn correct(&self, req: &Request<N>) -> Result<Correction> {
         self.correct_until(req, &|| true)
     }
 
     /// A bound on the exact distance queries one correction may make: steps × attempts per
     /// step × (robot shapes × world boxes + self pairs). Services refuse requests above their
     /// budget before solving.
-    pub fn work_units(&self, req: &Request) -> u64 {
+    pub fn work_units(&self, req: &Request<N>) -> u64 {
         let p = &req.params;
         let world = (self.model.environment.len() + req.obstacles.len()) as u64;
         let pairs = self.model.shapes.len() as u64 * world + self.model.self_pairs.len() as u64;
@@ -282,7 +289,7 @@ impl Corrector {
     /// the caller's closure has).
     pub fn correct_until(
         &self,
-        req: &Request,
+        req: &Request<N>,
         keep_going: &dyn Fn() -> bool,
     ) -> Result<Correction> {
         self.validate(req)?;
@@ -296,7 +303,11 @@ impl Corrector {
             let step = (req.q1 - req.q0).map(|v| v.clamp(-p.action_clip_rad, p.action_clip_rad));
             (req.q0 + step, Target::Policy)
         };
-        let qd1 = JointVector::from_column_slice(&p.qd1_rad_s);
+        let qd1 = if p.qd1_rad_s.is_empty() {
+            JointVector::<N>::zeros()
+        } else {
+            JointVector::<N>::from_column_slice(&p.qd1_rad_s)
+        };
         let reference = Reference::new(req.q0, req.qd0, goal, qd1, p.t1_s, p.interpolate);
         let velocity = joint_velocity::bounds(&self.model.velocity_limit_rad_s());
 
@@ -314,7 +325,7 @@ impl Corrector {
             solver_steps: 0,
             shrinks: 0,
             held_steps: 0,
-            drift_m_per_rad: self.drift_m_per_rad,
+            drift_m_per_rad: self.drift_m_per_rad.clone(),
         };
         let reach = controller(p)?;
         let mut q = req.q0;
@@ -425,17 +436,15 @@ fn controller(p: &Params) -> Result<Option<ControllerReach>> {
     }
 }
 
-fn array(v: &JointVector) -> [f64; 7] {
-    let mut a = [0.0; 7];
-    a.copy_from_slice(v.as_slice());
-    a
+fn array<const N: usize>(v: &JointVector<N>) -> Vec<f64> {
+    v.as_slice().to_vec()
 }
 
-fn point(
+fn point<const N: usize>(
     t_s: f64,
-    q: &JointVector,
-    qd: &JointVector,
-    setpoint: &JointVector,
+    q: &JointVector<N>,
+    qd: &JointVector<N>,
+    setpoint: &JointVector<N>,
     min_distance_m: f64,
 ) -> Point {
     Point {

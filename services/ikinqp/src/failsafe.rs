@@ -7,13 +7,13 @@ use nalgebra::Isometry3;
 use crate::JointVector;
 use crate::correct::{Corrector, Request, Target};
 
-impl Corrector {
+impl<const N: usize> Corrector<N> {
     /// The failsafe target for a start inside the buffer.
     pub(crate) fn choose_failsafe(
         &self,
-        req: &Request,
+        req: &Request<N>,
         frames: &[Isometry3<f64>],
-    ) -> (JointVector, Target) {
+    ) -> (JointVector<N>, Target) {
         let buffer = req.params.buffer_m;
         if let Some(q) = req.q_last_safe
             && self.within_limits(&q, 0.0)

@@ -45,7 +45,7 @@ pub struct SolveReply {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub held_steps: Option<u32>,
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub drift_m_per_rad: Option<[f64; 7]>,
+    pub drift_m_per_rad: Option<Vec<f64>>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
 }
@@ -94,28 +94,33 @@ impl SolveReply {
     }
 }
 
-/// A joint vector from a list, refused (naming `name`) unless it has DOF values.
-pub fn joints(name: &str, v: &[f64]) -> Result<JointVector, String> {
-    if v.len() != crate::DOF {
+/// A joint vector from a list, refused (naming `name`) unless it has N values.
+pub fn joints<const N: usize>(name: &str, v: &[f64]) -> Result<JointVector<N>, String> {
+    if v.len() != N {
         return Err(format!(
-            "invalid {name}: expected {} values, got {}",
-            crate::DOF,
+            "invalid {name}: expected {N} values, got {}",
             v.len()
         ));
     }
-    Ok(JointVector::from_column_slice(v))
+    Ok(JointVector::<N>::from_column_slice(v))
 }
 
 /// Parse and validate a JSON request into the library's request; parameters not given are the
 /// robot's defaults (`corrector.default_params()`).
-pub fn parse_request(corrector: &Corrector, json: &str) -> Result<Request, String> {
+pub fn parse_request<const N: usize>(
+    corrector: &Corrector<N>,
+    json: &str,
+) -> Result<Request<N>, String> {
     let raw: SolveRequest =
         serde_json::from_str(json).map_err(|e| format!("invalid request JSON: {e}"))?;
     to_request(corrector, &raw)
 }
 
 /// Validate a decoded request (lengths, finiteness, obstacles, params).
-pub fn to_request(corrector: &Corrector, raw: &SolveRequest) -> Result<Request, String> {
+pub fn to_request<const N: usize>(
+    corrector: &Corrector<N>,
+    raw: &SolveRequest,
+) -> Result<Request<N>, String> {
     let base = corrector.default_params();
     let params = match &raw.params {
         None => base,
@@ -144,9 +149,9 @@ pub const MAX_WORK_UNITS: u64 = 1_000_000;
 
 /// Refuse a request whose work exceeds `max_units` (SEC-3), naming what to lower; else its
 /// work units.
-pub fn check_work(
-    corrector: &Corrector,
-    req: &Request,
+pub fn check_work<const N: usize>(
+    corrector: &Corrector<N>,
+    req: &Request<N>,
     max_units: u64,
 ) -> Result<u64, (&'static str, String)> {
     let units = corrector.work_units(req);
@@ -166,7 +171,7 @@ pub fn check_work(
 
 /// This robot's defaults and the allowed range of every parameter, as `ikq-corrector params`
 /// prints them.
-pub fn params_document(corrector: &Corrector) -> serde_json::Value {
+pub fn params_document<const N: usize>(corrector: &Corrector<N>) -> serde_json::Value {
     serde_json::json!({
         "defaults": corrector.default_params(),
         "ranges": crate::params::FIELDS,
@@ -183,7 +188,10 @@ pub fn params_document(corrector: &Corrector) -> serde_json::Value {
 }
 
 /// Every link's world pose and every collision capsule at q, as `ikq-corrector fk` prints them.
-pub fn fk_document(corrector: &Corrector, q: &JointVector) -> serde_json::Value {
+pub fn fk_document<const N: usize>(
+    corrector: &Corrector<N>,
+    q: &JointVector<N>,
+) -> serde_json::Value {
     let model = corrector.model();
     let frames = crate::kinematics::forward(model, q);
     let links: Vec<_> = model
@@ -209,8 +217,8 @@ pub fn fk_document(corrector: &Corrector, q: &JointVector) -> serde_json::Value 
     serde_json::json!({"links": links, "shapes": shapes})
 }
 
-/// Parse `--q-rad q1,...,q7`.
-pub fn parse_joint_list(s: &str) -> Result<JointVector, String> {
+/// Parse `--q-rad q1,...,qN`.
+pub fn parse_joint_list<const N: usize>(s: &str) -> Result<JointVector<N>, String> {
     let values: Vec<f64> = s
         .split(',')
         .map(|x| {

@@ -2,15 +2,15 @@
 
 use nalgebra::{Isometry3, Matrix3xX, Point3, SMatrix, UnitQuaternion};
 
+use crate::JointVector;
 use crate::model::RobotModel;
-use crate::{DOF, JointVector};
 
 /// Translational Jacobian of a point: 3 rows (x, y, z), one column per joint.
-pub type PointJacobian = SMatrix<f64, 3, DOF>;
+pub type PointJacobian<const N: usize> = SMatrix<f64, 3, N>;
 
-/// World pose of every link: index 0 = base, 1..=7 = arm links, 8 = end effector.
-pub fn forward(model: &RobotModel, q: &JointVector) -> Vec<Isometry3<f64>> {
-    let mut frames = Vec::with_capacity(DOF + 2);
+/// World pose of every link: index 0 = base, 1..=N = arm links, N + 1 = end effector.
+pub fn forward<const N: usize>(model: &RobotModel<N>, q: &JointVector<N>) -> Vec<Isometry3<f64>> {
+    let mut frames = Vec::with_capacity(N + 2);
     let mut world_from_link = model.world_from_base;
     frames.push(world_from_link);
     for (joint, &angle) in model.joints.iter().zip(q.iter()) {
@@ -25,14 +25,14 @@ pub fn forward(model: &RobotModel, q: &JointVector) -> Vec<Isometry3<f64>> {
 
 /// Jacobian of a point fixed to `link`, given in world coordinates, with respect to q:
 /// column j = z_j × (p − o_j) for every joint j that moves the link, zero otherwise.
-pub fn point_jacobian(
-    model: &RobotModel,
+pub fn point_jacobian<const N: usize>(
+    model: &RobotModel<N>,
     frames: &[Isometry3<f64>],
     link: usize,
     point_world: &Point3<f64>,
-) -> PointJacobian {
-    let mut jac = PointJacobian::zeros();
-    let moving = link.min(DOF);
+) -> PointJacobian<N> {
+    let mut jac = PointJacobian::<N>::zeros();
+    let moving = link.min(N);
     for j in 0..moving {
         let frame = &frames[j + 1];
         let axis = frame.rotation * model.joints[j].axis.into_inner();
@@ -43,15 +43,15 @@ pub fn point_jacobian(
 }
 
 /// Finite-difference Jacobian (central differences), for tests and diagnostics.
-pub fn point_jacobian_fd(
-    model: &RobotModel,
-    q: &JointVector,
+pub fn point_jacobian_fd<const N: usize>(
+    model: &RobotModel<N>,
+    q: &JointVector<N>,
     link: usize,
     point_link: &Point3<f64>,
     step_rad: f64,
 ) -> Matrix3xX<f64> {
-    let mut jac = Matrix3xX::zeros(DOF);
-    for j in 0..DOF {
+    let mut jac = Matrix3xX::zeros(N);
+    for j in 0..N {
         let mut qp = *q;
         let mut qm = *q;
         qp[j] += step_rad;
@@ -72,7 +72,7 @@ pub fn point_jacobian_fd(
 /// self pair seen from the other one's link (only the joints between them move it there):
 /// every clearance at q' is at least the clearance at q minus D. The tube a measured
 /// configuration must stay in for a certificate computed at q to still hold.
-pub fn drift_bound_m_per_rad(model: &RobotModel) -> JointVector {
+pub fn drift_bound_m_per_rad<const N: usize>(model: &RobotModel<N>) -> JointVector<N> {
     // offsets[i] = |origin of link i+1 − origin of link i|, for the links after the base.
     let mut offsets: Vec<f64> = model
         .joints
@@ -92,7 +92,7 @@ pub fn drift_bound_m_per_rad(model: &RobotModel) -> JointVector {
             })
             .fold(0.0, f64::max)
     };
-    JointVector::from_fn(|j, _| {
+    JointVector::<N>::from_fn(|j, _| {
         // joint j turns links j+1..=eef; link j+1's origin is on its axis.
         let mut along = 0.0;
         let mut bound = 0.0f64;

@@ -13,6 +13,7 @@
 //! [`failsafe`] (its target), [`json`] (the request and reply as `ikq-corrector solve` speaks them),
 //! [`params`] (the one parameter list).
 
+pub mod any;
 pub mod clearance;
 pub mod correct;
 pub mod error;
@@ -27,13 +28,13 @@ pub mod reference;
 pub mod scene;
 pub mod verify;
 
+pub use any::AnyCorrector;
 pub use correct::{Correction, Corrector, Point, Request, Status, Target};
 pub use error::{Error, Result};
 pub use model::RobotModel;
 pub use params::Params;
 pub use scene::{Obstacle, Scene};
 
-/// Number of arm joints.
-pub const DOF: usize = 7;
-/// A joint-space vector (positions in rad, velocities in rad/s).
-pub type JointVector = nalgebra::SVector<f64, DOF>;
+/// A joint-space vector (positions in rad, velocities in rad/s) of an arm with N joints (the
+/// model's; 7 where none is named).
+pub type JointVector<const N: usize = 7> = nalgebra::SVector<f64, N>;

@@ -122,7 +122,7 @@ impl Checked for u32 {
     }
 }
 
-impl Checked for [f64; 7] {
+impl Checked for Vec<f64> {
     fn check(&self, f: &Field) -> Result<()> {
         for (i, v) in self.iter().enumerate() {
             f.check_number(format!("params.{}[{i}]", f.name), *v)?;
@@ -186,8 +186,8 @@ define_params! {
     dt_s: f64 = 0.05, "double", "s", closed(0.001, 1.0);
     /// Collision buffer: no returned point is closer than this (paper: 0.015 m).
     buffer_m: f64 = 0.015, "double", "m", closed(0.0, 0.5);
-    /// Joint velocity at t1 (paper: 0).
-    qd1_rad_s: [f64; 7] = [0.0; 7], "repeated double", "rad/s", closed(-20.0, 20.0);
+    /// Joint velocity at t1, one value per joint (paper: 0; empty: 0 for every joint).
+    qd1_rad_s: Vec<f64> = Vec::new(), "repeated double", "rad/s", closed(-20.0, 20.0);
     /// Follow a cubic Hermite spline from (q0, q̇0) to (q1, q̇1); otherwise aim at q1 directly.
     interpolate: bool = true, "bool", "", None;
     /// The proposed step q1 - q0 is clipped per joint to ±this (paper: ±0.2).
@@ -434,7 +434,7 @@ mod tests {
             matches!(p.validate(), Err(Error::Invalid { field, .. }) if field == "params.max_shrinks")
         );
         let p = Params {
-            qd1_rad_s: [0.0, 0.0, 30.0, 0.0, 0.0, 0.0, 0.0],
+            qd1_rad_s: vec![0.0, 0.0, 30.0, 0.0, 0.0, 0.0, 0.0],
             ..Params::default()
         };
         assert!(

@@ -4,21 +4,21 @@
 use crate::JointVector;
 
 #[derive(Debug, Clone)]
-pub struct Reference {
-    q0: JointVector,
-    qd0: JointVector,
-    q1: JointVector,
-    qd1: JointVector,
+pub struct Reference<const N: usize = 7> {
+    q0: JointVector<N>,
+    qd0: JointVector<N>,
+    q1: JointVector<N>,
+    qd1: JointVector<N>,
     t1_s: f64,
     interpolate: bool,
 }
 
-impl Reference {
+impl<const N: usize> Reference<N> {
     pub fn new(
-        q0: JointVector,
-        qd0: JointVector,
-        q1: JointVector,
-        qd1: JointVector,
+        q0: JointVector<N>,
+        qd0: JointVector<N>,
+        q1: JointVector<N>,
+        qd1: JointVector<N>,
         t1_s: f64,
         interpolate: bool,
     ) -> Self {
@@ -33,9 +33,9 @@ impl Reference {
     }
 
     /// Reference position and velocity at time t (clamped to [0, t1]).
-    pub fn at(&self, t_s: f64) -> (JointVector, JointVector) {
+    pub fn at(&self, t_s: f64) -> (JointVector<N>, JointVector<N>) {
         if !self.interpolate {
-            return (self.q1, JointVector::zeros());
+            return (self.q1, JointVector::<N>::zeros());
         }
         let h = self.t1_s;
         let s = (t_s / h).clamp(0.0, 1.0);
@@ -58,6 +58,7 @@ impl Reference {
 #[cfg(test)]
 mod tests {
     use super::*;
+    type JointVector = nalgebra::SVector<f64, 7>;
     use approx::assert_relative_eq;
 
     #[test]

@@ -24,35 +24,35 @@ pub fn required_clearance_m(p: &Params, here: &Clearance, failsafe: bool) -> f64
 }
 
 /// One step to verify: from `q`, the QP's velocity `u` for `dt_s`, against `obstacles`.
-pub struct StepCheck<'a> {
+pub struct StepCheck<'a, const N: usize> {
     pub step: usize,
-    pub q: &'a JointVector,
-    pub u: JointVector,
+    pub q: &'a JointVector<N>,
+    pub u: JointVector<N>,
     /// The velocity the shrinks head for: the hardest braking inside the step's bounds.
-    pub brake: JointVector,
+    pub brake: JointVector<N>,
     pub required_m: f64,
     pub obstacles: &'a [WorldShape],
 }
 
 /// A step that passed: its (possibly shrunk) velocity, configuration and exact clearance, and
 /// how many halvings it took.
-pub struct Accepted {
-    pub u: JointVector,
-    pub q: JointVector,
+pub struct Accepted<const N: usize = 7> {
+    pub u: JointVector<N>,
+    pub q: JointVector<N>,
     pub clearance: Clearance,
     pub shrinks: u32,
 }
 
-impl Corrector {
+impl<const N: usize> Corrector<N> {
     /// Verify `check`, halving its velocity towards `brake` up to `max_shrinks` times. `None`:
     /// no version passed (the rollout is truncated there). `keep_going` is asked before every
     /// re-check, so a deadline ends the work with [`Error::Deadline`].
     pub fn verify_step(
         &self,
         p: &Params,
-        check: &StepCheck,
+        check: &StepCheck<'_, N>,
         keep_going: &dyn Fn() -> bool,
-    ) -> Result<Option<Accepted>> {
+    ) -> Result<Option<Accepted<N>>> {
         let mut u = check.u;
         for attempt in 0..=p.max_shrinks {
             if attempt > 0 {

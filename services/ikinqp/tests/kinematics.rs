@@ -1,10 +1,12 @@
 //! SAFE-6 (part): point Jacobians against central finite differences of the forward kinematics.
 
-use ikinqp::JointVector;
 use ikinqp::kinematics::{drift_bound_m_per_rad, forward, point_jacobian, point_jacobian_fd};
-use ikinqp::model::RobotModel;
 use nalgebra::Point3;
 use proptest::prelude::*;
+
+/// The shipped arms have 7 joints.
+type JointVector = ikinqp::JointVector<7>;
+type RobotModel = ikinqp::RobotModel<7>;
 
 fn model() -> RobotModel {
     RobotModel::shipped().expect("shipped model loads")

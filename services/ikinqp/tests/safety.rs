@@ -7,9 +7,13 @@ use ikinqp::kinematics::forward;
 use ikinqp::model::box_pose;
 use ikinqp::params::TrackingModel;
 use ikinqp::qp::limits::controller_reach::ControllerReach;
-use ikinqp::{Corrector, Error, JointVector, Params, Request, RobotModel, Status, Target};
+use ikinqp::{Corrector, Error, Params, Request, Status, Target};
 use nalgebra::Vector3;
 use proptest::prelude::*;
+
+/// The shipped arms have 7 joints.
+type JointVector = ikinqp::JointVector<7>;
+type RobotModel = ikinqp::RobotModel<7>;
 
 /// The task's start pose, from the shipped model.
 fn home() -> JointVector {
@@ -280,7 +284,7 @@ fn obstacle_in_the_path_is_avoided() {
         let alone = c
             .correct(&request(q0, JointVector::zeros(), q1, vec![]))
             .expect("solves");
-        let inside = |q: &[f64; 7]| {
+        let inside = |q: &[f64]| {
             brute_force_min_distance(
                 &c,
                 &JointVector::from_column_slice(q),
@@ -460,7 +464,7 @@ proptest! {
         let q = home() + JointVector::from_column_slice(&q) * 0.3;
         let dq = JointVector::from_column_slice(&dq);
         let obstacles = [obstacle("wall", [-0.2, y, 0.95], [0.05, 0.1, 0.1])];
-        let drift = JointVector::from(c.correct(&Request {
+        let drift = JointVector::from_column_slice(&c.correct(&Request {
             q0: q,
             qd0: JointVector::zeros(),
             q1: q,

@@ -9,8 +9,12 @@ use ikinqp::params::TrackingModel;
 use ikinqp::qp::active_set::solve_active_set;
 use ikinqp::qp::limits::controller_reach::ControllerReach;
 use ikinqp::qp::solve::{FEASIBILITY_TOL, solve_clarabel};
-use ikinqp::{Corrector, JointVector, Params, RobotModel};
+use ikinqp::{Corrector, Params};
 use nalgebra::Vector3;
+
+/// The shipped arms have 7 joints.
+type JointVector = ikinqp::JointVector<7>;
+type RobotModel = ikinqp::RobotModel<7>;
 
 /// A small deterministic generator (the test must not depend on a crate's stream).
 struct Lcg(u64);

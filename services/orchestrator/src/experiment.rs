@@ -11,8 +11,7 @@ use serde::Deserialize;
 /// The corrector parameters a shipped robot gets when an experiment sets none (its model's
 /// controller block).
 pub fn robot_defaults(robot: &str) -> Result<Params, String> {
-    ikinqp::RobotModel::named(robot)
-        .and_then(ikinqp::Corrector::new)
+    ikinqp::AnyCorrector::load(robot)
         .map(|c| c.default_params())
         .map_err(|e| format!("the shipped robot model {robot}: {e}"))
 }

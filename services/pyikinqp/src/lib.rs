@@ -5,10 +5,11 @@
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::time::Instant;
 
+use ikinqp::geometry::WorldShape;
 use ikinqp::json::{
     MAX_WORK_UNITS, SolveReply, check_work, fk_document, params_document, parse_request,
 };
-use ikinqp::{Correction, JointVector, Obstacle, Params, Request, RobotModel};
+use ikinqp::{AnyCorrector, Correction, JointVector, Obstacle, Params, Request, with_corrector};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyBytes;
@@ -19,20 +20,32 @@ fn invalid(message: impl std::fmt::Display) -> PyErr {
 
 /// A shipped model by name (default: the first), or a model directory (one `*.urdf`, one
 /// `*.srdf` and one `*.scene.json`, as `ikq-export-model` writes them).
-fn load_model(model: Option<&str>) -> Result<RobotModel, String> {
+fn load_model(model: Option<&str>) -> Result<AnyCorrector, String> {
     match model {
-        None => RobotModel::shipped(),
-        Some(spec) => RobotModel::load(spec),
+        None => AnyCorrector::shipped(),
+        Some(spec) => AnyCorrector::load(spec),
     }
     .map_err(|e| format!("invalid model: {e}"))
 }
 
-fn joints(name: &str, v: &[f64]) -> PyResult<JointVector> {
+fn joints<const N: usize>(name: &str, v: &[f64]) -> PyResult<JointVector<N>> {
     ikinqp::json::joints(name, v).map_err(invalid)
 }
 
+/// Finite joint values, naming the first that is not.
+fn finite_joints<const N: usize>(name: &str, v: &[f64]) -> PyResult<JointVector<N>> {
+    let q: JointVector<N> = joints(name, v)?;
+    match q.iter().position(|v| !v.is_finite()) {
+        Some(i) => Err(invalid(format!("invalid {name}[{i}]: must be finite"))),
+        None => Ok(q),
+    }
+}
+
 /// A correction that panicked is an answer too: a rejection (SAFE-7), as the CLI gives.
-fn guarded(corrector: &ikinqp::Corrector, req: &Request) -> (Result<Correction, String>, f64) {
+fn guarded<const N: usize>(
+    corrector: &ikinqp::Corrector<N>,
+    req: &Request<N>,
+) -> (Result<Correction, String>, f64) {
     let t0 = Instant::now();
     let out = catch_unwind(AssertUnwindSafe(|| corrector.correct(req)))
         .map_err(|_| "the corrector failed on this request".to_owned())
@@ -73,12 +86,75 @@ fn name_of<T: serde::Serialize>(v: T) -> String {
 
 #[pyclass(frozen, module = "ikinqp._core")]
 struct Corrector {
-    inner: ikinqp::Corrector,
+    inner: AnyCorrector,
     defaults: Params,
 }
 
+/// What `correct_json` answers, for a corrector of N joints.
+fn correct_json<const N: usize>(c: &ikinqp::Corrector<N>, request: &str) -> SolveReply {
+    let checked = parse_request(c, request).and_then(|r| {
+        check_work(c, &r, MAX_WORK_UNITS)
+            .map(|_| r)
+            .map_err(|(field, why)| format!("invalid {field}: {why}"))
+    });
+    match checked {
+        Err(e) => SolveReply::rejected(e),
+        Ok(req) => match guarded(c, &req) {
+            (Ok(out), us) => SolveReply::from_correction(out, us),
+            (Err(e), _) => SolveReply::rejected(e),
+        },
+    }
+}
+
+/// The arrays of one correction (see [`Raw`]), for a corrector of N joints.
+#[allow(clippy::too_many_arguments)]
+fn correct_raw<'py, const N: usize>(
+    py: Python<'py>,
+    c: &ikinqp::Corrector<N>,
+    q: [&[f64]; 3],
+    q_last_safe: Option<&[f64]>,
+    obstacles: Vec<WorldShape>,
+    params: Params,
+) -> PyResult<Raw<'py>> {
+    let req = Request {
+        q0: joints("q0_rad", q[0])?,
+        qd0: joints("qd0_rad_s", q[1])?,
+        q1: joints("q1_rad", q[2])?,
+        q_last_safe: q_last_safe
+            .map(|v| joints("q_last_safe_rad", v))
+            .transpose()?,
+        obstacles,
+        params,
+    };
+    check_work(c, &req, MAX_WORK_UNITS)
+        .map_err(|(field, why)| invalid(format!("invalid {field}: {why}")))?;
+    let (out, us) = py.detach(|| guarded(c, &req));
+    let c = out.map_err(invalid)?;
+    let m = c.points.len();
+    let mut numbers = Vec::with_capacity(m * (3 * N + 2) + N);
+    numbers.extend(c.points.iter().map(|p| p.t_s));
+    let fields: [fn(&ikinqp::Point) -> &[f64]; 3] =
+        [|p| &p.q_rad, |p| &p.qd_rad_s, |p| &p.setpoint_rad];
+    for field in fields {
+        numbers.extend(c.points.iter().flat_map(field));
+    }
+    numbers.extend(c.points.iter().map(|p| p.min_distance_m));
+    numbers.extend(&c.drift_m_per_rad);
+    let bytes: Vec<u8> = numbers.iter().flat_map(|x| x.to_le_bytes()).collect();
+    Ok((
+        name_of(c.status),
+        name_of(c.target),
+        m,
+        PyBytes::new(py, &bytes),
+        c.min_distance_m,
+        c.closest_pair.clone(),
+        [c.corrected_steps, c.solver_steps, c.shrinks, c.held_steps],
+        us,
+    ))
+}
+
 impl Corrector {
-    fn shapes(&self, obstacles: Vec<ObstacleArgs>) -> PyResult<Vec<ikinqp::geometry::WorldShape>> {
+    fn shapes(&self, obstacles: Vec<ObstacleArgs>) -> PyResult<Vec<WorldShape>> {
         if obstacles.len() > ikinqp::scene::MAX_OBSTACLES {
             return Err(invalid(format!(
                 "invalid obstacles: at most {} (got {})",
@@ -121,28 +197,21 @@ impl Corrector {
     #[new]
     #[pyo3(signature = (model = None))]
     fn new(model: Option<&str>) -> PyResult<Self> {
-        let inner = load_model(model)
-            .and_then(|m| ikinqp::Corrector::new(m).map_err(|e| e.to_string()))
-            .map_err(invalid)?;
+        let inner = load_model(model).map_err(invalid)?;
         let defaults = inner.default_params();
         Ok(Self { inner, defaults })
+    }
+
+    /// The arm's joint count (the model's).
+    #[getter]
+    fn dof(&self) -> usize {
+        self.inner.dof()
     }
 
     /// Exactly what `ikq-corrector solve` answers for this JSON request (`solve_time_us` aside).
     fn correct_json(&self, py: Python<'_>, request: &str) -> String {
         py.detach(|| {
-            let checked = parse_request(&self.inner, request).and_then(|r| {
-                check_work(&self.inner, &r, MAX_WORK_UNITS)
-                    .map(|_| r)
-                    .map_err(|(field, why)| format!("invalid {field}: {why}"))
-            });
-            let reply = match checked {
-                Err(e) => SolveReply::rejected(e),
-                Ok(req) => match guarded(&self.inner, &req) {
-                    (Ok(c), us) => SolveReply::from_correction(c, us),
-                    (Err(e), _) => SolveReply::rejected(e),
-                },
-            };
+            let reply = with_corrector!(&self.inner, c => correct_json(c, request));
             serde_json::to_string(&reply).unwrap_or_else(|e| {
                 serde_json::to_string(&SolveReply::rejected(e.to_string())).unwrap_or_default()
             })
@@ -162,74 +231,40 @@ impl Corrector {
         q_last_safe: Option<Vec<f64>>,
         params_json: Option<&str>,
     ) -> PyResult<Raw<'py>> {
-        let req = Request {
-            q0: joints("q0_rad", &q0)?,
-            qd0: joints("qd0_rad_s", &qd0)?,
-            q1: joints("q1_rad", &q1)?,
-            q_last_safe: q_last_safe
-                .as_deref()
-                .map(|v| joints("q_last_safe_rad", v))
-                .transpose()?,
-            obstacles: self.shapes(obstacles)?,
-            params: self.params(params_json)?,
-        };
-        check_work(&self.inner, &req, MAX_WORK_UNITS)
-            .map_err(|(field, why)| invalid(format!("invalid {field}: {why}")))?;
-        let (out, us) = py.detach(|| guarded(&self.inner, &req));
-        let c = out.map_err(invalid)?;
-        let m = c.points.len();
-        let mut numbers = Vec::with_capacity(m * (3 * ikinqp::DOF + 2) + ikinqp::DOF);
-        numbers.extend(c.points.iter().map(|p| p.t_s));
-        let fields: [fn(&ikinqp::Point) -> [f64; 7]; 3] =
-            [|p| p.q_rad, |p| p.qd_rad_s, |p| p.setpoint_rad];
-        for field in fields {
-            numbers.extend(c.points.iter().flat_map(field));
-        }
-        numbers.extend(c.points.iter().map(|p| p.min_distance_m));
-        numbers.extend(c.drift_m_per_rad);
-        let bytes: Vec<u8> = numbers.iter().flat_map(|x| x.to_le_bytes()).collect();
-        Ok((
-            name_of(c.status),
-            name_of(c.target),
-            m,
-            PyBytes::new(py, &bytes),
-            c.min_distance_m,
-            c.closest_pair.clone(),
-            [c.corrected_steps, c.solver_steps, c.shrinks, c.held_steps],
-            us,
-        ))
+        let obstacles = self.shapes(obstacles)?;
+        let params = self.params(params_json)?;
+        let q = [&q0[..], &qd0[..], &q1[..]];
+        with_corrector!(&self.inner, c => {
+            correct_raw(py, c, q, q_last_safe.as_deref(), obstacles, params)
+        })
     }
 
     /// The exact clearance at q against the fixed environment and `obstacles`: the distance
     /// and the pair that sets it (e.g. `eef|red`).
     fn clearance(&self, q: Vec<f64>, obstacles: Vec<ObstacleArgs>) -> PyResult<(f64, String)> {
-        let q = joints("q_rad", &q)?;
-        if let Some(i) = q.iter().position(|v| !v.is_finite()) {
-            return Err(invalid(format!("invalid q_rad[{i}]: must be finite")));
-        }
         let shapes = self.shapes(obstacles)?;
-        let c = self.inner.clearance(&q, &shapes, self.defaults.influence_m);
-        Ok((c.min_distance_m, self.inner.pair_name(c.min_pair, &shapes)))
+        let influence_m = self.defaults.influence_m;
+        with_corrector!(&self.inner, c => {
+            let here = c.clearance(&finite_joints("q_rad", &q)?, &shapes, influence_m);
+            Ok((here.min_distance_m, c.pair_name(here.min_pair, &shapes)))
+        })
     }
 
     /// `ikq-corrector fk`'s document at q, as JSON.
     fn fk_json(&self, q: Vec<f64>) -> PyResult<String> {
-        let q = joints("q_rad", &q)?;
-        if let Some(i) = q.iter().position(|v| !v.is_finite()) {
-            return Err(invalid(format!("invalid q_rad[{i}]: must be finite")));
-        }
-        Ok(fk_document(&self.inner, &q).to_string())
+        with_corrector!(&self.inner, c => {
+            Ok(fk_document(c, &finite_joints("q_rad", &q)?).to_string())
+        })
     }
 
     /// `ikq-corrector params`'s document (this robot's defaults and every range), as JSON.
     fn params_json(&self) -> String {
-        params_document(&self.inner).to_string()
+        with_corrector!(&self.inner, c => params_document(c).to_string())
     }
 }
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Corrector>()?;
-    m.add("DOF", ikinqp::DOF)?;
     Ok(())
 }

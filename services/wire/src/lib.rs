@@ -27,9 +27,9 @@ fn fixed<const N: usize>(field: &str, v: &[f64]) -> Result<[f64; N], ikq_proto::
     Ok(arr)
 }
 
-/// Seven finite joint values.
-pub fn joints(field: &str, v: &[f64]) -> Result<JointVector, ikq_proto::Error> {
-    fixed::<{ ikinqp::DOF }>(field, v).map(|a| JointVector::from_column_slice(&a))
+/// N finite joint values (the arm's joint count).
+pub fn joints<const N: usize>(field: &str, v: &[f64]) -> Result<JointVector<N>, ikq_proto::Error> {
+    fixed::<N>(field, v).map(|a| JointVector::<N>::from_column_slice(&a))
 }
 
 /// A message obstacle as the library's, every field checked (errors name `<field>.<name>`).
@@ -140,13 +140,13 @@ pub fn reply_from_correction(
         status: status as i32,
         points: c
             .points
-            .iter()
+            .into_iter()
             .map(|p| ikq_proto::TrajectoryPoint {
                 t_s: p.t_s,
-                q_rad: p.q_rad.to_vec(),
-                qd_rad_s: p.qd_rad_s.to_vec(),
+                q_rad: p.q_rad,
+                qd_rad_s: p.qd_rad_s,
                 min_distance_m: p.min_distance_m,
-                setpoint_rad: p.setpoint_rad.to_vec(),
+                setpoint_rad: p.setpoint_rad,
             })
             .collect(),
         min_distance_m: c.min_distance_m,
@@ -157,7 +157,7 @@ pub fn reply_from_correction(
         solver_steps: c.solver_steps,
         shrinks: c.shrinks,
         held_steps: c.held_steps,
-        drift_m_per_rad: c.drift_m_per_rad.to_vec(),
+        drift_m_per_rad: c.drift_m_per_rad,
         world: world.to_owned(),
         scene_version,
     }
@@ -170,11 +170,11 @@ mod tests {
 
     #[test]
     fn wrong_lengths_and_nan_name_the_field() {
-        let e = joints("q0_rad", &[0.0; 6]).unwrap_err();
+        let e = joints::<7>("q0_rad", &[0.0; 6]).unwrap_err();
         assert_eq!(e.field, "q0_rad");
         let mut q = [0.0; 7];
         q[3] = f64::NAN;
-        assert_eq!(joints("q0_rad", &q).unwrap_err().field, "q0_rad[3]");
+        assert_eq!(joints::<7>("q0_rad", &q).unwrap_err().field, "q0_rad[3]");
         let o = ikq_proto::Obstacle {
             id: "red".into(),
             center_m: vec![0.0; 3],
@@ -249,7 +249,7 @@ mod tests {
         // Every parameter survives the trip through the message.
         let all = Params {
             buffer_m: 0.021,
-            qd1_rad_s: [0.1; 7],
+            qd1_rad_s: vec![0.1; 7],
             interpolate: false,
             max_shrinks: 7,
             tracking_model: ikinqp::params::TrackingModel::Pd,

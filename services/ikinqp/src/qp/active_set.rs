@@ -1,19 +1,19 @@
 //! A dual active-set solver (Goldfarb and Idnani, 1983) for the shape of this QP: diagonal H,
-//! a box and a few rows, seven variables.
+//! a box and a few rows, one variable per joint (N).
 //!
 //! With s = √h and v = s ∘ u the objective is ½|v − v₀|² (v₀ = −c / s), so a step's QP is the
 //! projection of v₀ onto a polyhedron. The method starts at v₀ (the unconstrained optimum, dual
 //! feasible), adds the most violated constraint, moves along its normal projected onto the
 //! null space of the active normals, and drops an active constraint whose multiplier would turn
 //! negative. Every iterate stays dual feasible, so the first primal-feasible one is the optimum.
-//! At most seven constraints are active; their span is recomputed each iteration (Gram–Schmidt on
-//! at most 7 × 7), which is cheaper here than updating factors. No allocation.
+//! At most N constraints are active; their span is recomputed each iteration (Gram–Schmidt on
+//! at most N × N), which is cheaper here than updating factors. No allocation.
 //!
 //! It answers `None` when it cannot certify an optimum (infeasible, degenerate beyond its
 //! tolerances, or the iteration cap): the caller then asks clarabel, the reference solver.
 
 use super::{Problem, Row};
-use crate::{DOF, JointVector};
+use crate::JointVector;
 
 /// Largest violation (in the row's own units) an answer may keep.
 const VIOLATION_TOL: f64 = 1e-11;
@@ -25,15 +25,19 @@ const MAX_ITERATIONS: usize = 200;
 
 /// Constraint `index` of the problem, scaled into v-space: rows first, then the upper bounds,
 /// then the lower bounds.
-fn constraint(problem: &Problem, inv_s: &JointVector, index: usize) -> (JointVector, f64) {
+fn constraint<const N: usize>(
+    problem: &Problem<N>,
+    inv_s: &JointVector<N>,
+    index: usize,
+) -> (JointVector<N>, f64) {
     let rows = problem.rows.len();
     if index < rows {
         let Row { g, h } = &problem.rows[index];
         (g.transpose().component_mul(inv_s), *h)
     } else {
-        let j = (index - rows) % DOF;
-        let mut a = JointVector::zeros();
-        if index - rows < DOF {
+        let j = (index - rows) % N;
+        let mut a = JointVector::<N>::zeros();
+        if index - rows < N {
             a[j] = inv_s[j];
             (a, problem.bounds.upper[j])
         } else {
@@ -44,14 +48,14 @@ fn constraint(problem: &Problem, inv_s: &JointVector, index: usize) -> (JointVec
 }
 
 /// The active set: constraint indices, their normals and multipliers.
-struct Active {
+struct Active<const N: usize> {
     len: usize,
-    index: [usize; DOF],
-    normal: [JointVector; DOF],
-    lambda: [f64; DOF],
+    index: [usize; N],
+    normal: [JointVector<N>; N],
+    lambda: [f64; N],
 }
 
-impl Active {
+impl<const N: usize> Active<N> {
     fn remove(&mut self, k: usize) {
         for i in k..self.len - 1 {
             self.index[i] = self.index[i + 1];
@@ -63,9 +67,9 @@ impl Active {
 
     /// For a normal a: z, its part outside the span of the active normals, and r, the
     /// coefficients of its part inside (a = z + Σ rᵢ nᵢ). Modified Gram–Schmidt: Q R = N.
-    fn split(&self, a: &JointVector) -> (JointVector, [f64; DOF]) {
-        let mut q = [JointVector::zeros(); DOF];
-        let mut r = [[0.0; DOF]; DOF];
+    fn split(&self, a: &JointVector<N>) -> (JointVector<N>, [f64; N]) {
+        let mut q = [JointVector::<N>::zeros(); N];
+        let mut r = [[0.0; N]; N];
         for i in 0..self.len {
             let mut w = self.normal[i];
             for (k, qk) in q.iter().enumerate().take(i) {
@@ -76,13 +80,13 @@ impl Active {
             q[i] = w / r[i][i];
         }
         let mut z = *a;
-        let mut y = [0.0; DOF];
+        let mut y = [0.0; N];
         for i in 0..self.len {
             y[i] = q[i].dot(&z);
             z -= q[i] * y[i];
         }
         // back substitution R x = y
-        let mut x = [0.0; DOF];
+        let mut x = [0.0; N];
         for i in (0..self.len).rev() {
             let tail: f64 = (i + 1..self.len).map(|k| r[i][k] * x[k]).sum();
             x[i] = (y[i] - tail) / r[i][i];
@@ -92,13 +96,15 @@ impl Active {
 }
 
 /// The optimum of a well-formed problem, or `None` (see the module docs).
-pub fn solve_active_set(problem: &Problem) -> Option<JointVector> {
+pub fn solve_active_set<const N: usize>(problem: &Problem<N>) -> Option<JointVector<N>> {
     solve_with_multipliers(problem).map(|(u, _)| u)
 }
 
 /// The optimum and the active set that certifies it: at the optimum each active constraint's
 /// multiplier is its Lagrange multiplier (the same in v- and u-space, since a·v = g·u).
-fn solve_with_multipliers(problem: &Problem) -> Option<(JointVector, Active)> {
+fn solve_with_multipliers<const N: usize>(
+    problem: &Problem<N>,
+) -> Option<(JointVector<N>, Active<N>)> {
     let o = &problem.objective;
     if o.h_diag.iter().any(|&h| h <= 0.0) {
         return None;
@@ -106,12 +112,12 @@ fn solve_with_multipliers(problem: &Problem) -> Option<(JointVector, Active)> {
     let s = o.h_diag.map(f64::sqrt);
     let inv_s = s.map(|v| 1.0 / v);
     let mut v = -o.c.component_mul(&inv_s);
-    let total = problem.rows.len() + 2 * DOF;
+    let total = problem.rows.len() + 2 * N;
     let mut active = Active {
         len: 0,
-        index: [0; DOF],
-        normal: [JointVector::zeros(); DOF],
-        lambda: [0.0; DOF],
+        index: [0; N],
+        normal: [JointVector::<N>::zeros(); N],
+        lambda: [0.0; N],
     };
     let mut iterations = 0;
     loop {
@@ -166,7 +172,7 @@ fn solve_with_multipliers(problem: &Problem) -> Option<(JointVector, Active)> {
             lambda_p += t;
             if full <= partial {
                 let k = active.len;
-                if k == DOF {
+                if k == N {
                     return None;
                 }
                 active.index[k] = p;
@@ -183,6 +189,8 @@ fn solve_with_multipliers(problem: &Problem) -> Option<(JointVector, Active)> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    type JointVector = nalgebra::SVector<f64, 7>;
+    const DOF: usize = 7;
     use crate::qp::solve::solve_clarabel;
     use crate::qp::{Bounds, Objective};
     use nalgebra::RowSVector;
@@ -227,7 +235,7 @@ mod tests {
 
     /// The Lagrange dual function at multipliers λ ≥ 0 of the active constraints: a lower bound
     /// on every feasible point's objective (weak duality), whatever solver produced λ.
-    fn dual_value(p: &Problem, active: &Active) -> f64 {
+    fn dual_value(p: &Problem, active: &Active<7>) -> f64 {
         let ones = JointVector::from_element(1.0);
         let mut pull = p.objective.c;
         let mut offset = 0.0;

@@ -11,16 +11,16 @@ pub mod solve;
 
 use nalgebra::RowSVector;
 
-use crate::{DOF, JointVector};
+use crate::JointVector;
 
 /// A cost term or a sum of them: ½ uᵀ diag(h) u + cᵀ u. Every term here is separable.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Objective {
-    pub h_diag: JointVector,
-    pub c: JointVector,
+pub struct Objective<const N: usize = 7> {
+    pub h_diag: JointVector<N>,
+    pub c: JointVector<N>,
 }
 
-impl std::ops::Add for Objective {
+impl<const N: usize> std::ops::Add for Objective<N> {
     type Output = Self;
     fn add(self, o: Self) -> Self {
         Self {
@@ -32,12 +32,12 @@ impl std::ops::Add for Objective {
 
 /// Box bounds on u from one limit.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Bounds {
-    pub lower: JointVector,
-    pub upper: JointVector,
+pub struct Bounds<const N: usize = 7> {
+    pub lower: JointVector<N>,
+    pub upper: JointVector<N>,
 }
 
-impl Bounds {
+impl<const N: usize> Bounds<N> {
     /// Intersection of two boxes.
     pub fn intersect(&self, o: &Self) -> Self {
         Self {
@@ -50,7 +50,7 @@ impl Bounds {
     /// two ranges do not overlap takes the reachable value nearest to the other range.
     pub fn intersect_reach(&self, reach: &Self) -> Self {
         let mut out = self.intersect(reach);
-        for i in 0..DOF {
+        for i in 0..N {
             if out.lower[i] > out.upper[i] {
                 let v = if reach.upper[i] < self.lower[i] {
                     reach.upper[i]
@@ -65,50 +65,50 @@ impl Bounds {
     }
 
     /// The point of the box nearest to u = 0: holding still, or braking as hard as possible.
-    pub fn nearest_to_zero(&self) -> JointVector {
+    pub fn nearest_to_zero(&self) -> JointVector<N> {
         self.lower
             .zip_map(&self.upper, |lo, hi| 0.0f64.clamp(lo, hi.max(lo)))
     }
 
-    pub fn contains(&self, u: &JointVector, tol: f64) -> bool {
-        (0..DOF).all(|i| u[i] >= self.lower[i] - tol && u[i] <= self.upper[i] + tol)
+    pub fn contains(&self, u: &JointVector<N>, tol: f64) -> bool {
+        (0..N).all(|i| u[i] >= self.lower[i] - tol && u[i] <= self.upper[i] + tol)
     }
 }
 
 /// One linear inequality g·u ≤ h.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Row {
-    pub g: RowSVector<f64, DOF>,
+pub struct Row<const N: usize = 7> {
+    pub g: RowSVector<f64, N>,
     pub h: f64,
 }
 
 /// What one limit contributes to a step's QP (mink's `compute_qp_inequalities`, in the two
 /// shapes this QP has).
 #[derive(Debug, Clone, PartialEq)]
-pub enum Constraint {
+pub enum Constraint<const N: usize = 7> {
     /// A box on u, intersected with the others.
-    Bounds(Bounds),
+    Bounds(Bounds<N>),
     /// What the arm can physically do in the step: intersected last, and where it does not
     /// overlap the other boxes it wins (see [`Bounds::intersect_reach`]).
-    Reach(Bounds),
+    Reach(Bounds<N>),
     /// Linear inequalities g·u ≤ h.
-    Rows(Vec<Row>),
+    Rows(Vec<Row<N>>),
 }
 
 /// The assembled QP of one step.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Problem {
-    pub objective: Objective,
-    pub bounds: Bounds,
-    pub rows: Vec<Row>,
+pub struct Problem<const N: usize = 7> {
+    pub objective: Objective<N>,
+    pub bounds: Bounds<N>,
+    pub rows: Vec<Row<N>>,
 }
 
-impl Problem {
+impl<const N: usize> Problem<N> {
     /// The QP of an objective and its limits, stacked in one pass.
-    pub fn new(objective: Objective, limits: impl IntoIterator<Item = Constraint>) -> Self {
+    pub fn new(objective: Objective<N>, limits: impl IntoIterator<Item = Constraint<N>>) -> Self {
         let mut bounds = Bounds {
-            lower: JointVector::repeat(f64::NEG_INFINITY),
-            upper: JointVector::repeat(f64::INFINITY),
+            lower: JointVector::<N>::repeat(f64::NEG_INFINITY),
+            upper: JointVector::<N>::repeat(f64::INFINITY),
         };
         let mut reach = Vec::new();
         let mut rows = Vec::new();
@@ -134,7 +134,7 @@ impl Problem {
         let o = &self.objective;
         let b = &self.bounds;
         o.h_diag.iter().chain(o.c.iter()).all(|v| v.is_finite())
-            && (0..DOF).all(|i| {
+            && (0..N).all(|i| {
                 b.lower[i].is_finite() && b.upper[i].is_finite() && b.lower[i] <= b.upper[i]
             })
             && self
@@ -144,7 +144,7 @@ impl Problem {
     }
 
     /// Does u satisfy every bound and row (within `tol`)?
-    pub fn is_feasible(&self, u: &JointVector, tol: f64) -> bool {
+    pub fn is_feasible(&self, u: &JointVector<N>, tol: f64) -> bool {
         self.bounds.contains(u, tol) && self.rows.iter().all(|r| (r.g * u)[0] <= r.h + tol)
     }
 }
@@ -152,6 +152,8 @@ impl Problem {
 #[cfg(test)]
 mod tests {
     use super::*;
+    type JointVector = nalgebra::SVector<f64, 7>;
+    const DOF: usize = 7;
 
     fn boxed(lo: f64, hi: f64) -> Bounds {
         Bounds {

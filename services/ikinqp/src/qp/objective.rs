@@ -4,17 +4,22 @@ use super::Objective;
 use crate::JointVector;
 
 /// w |q_k + u Δt − q_ref|²: track the reference position at the end of the step.
-pub fn position_tracking(w: f64, dt_s: f64, q_k: &JointVector, q_ref: &JointVector) -> Objective {
+pub fn position_tracking<const N: usize>(
+    w: f64,
+    dt_s: f64,
+    q_k: &JointVector<N>,
+    q_ref: &JointVector<N>,
+) -> Objective<N> {
     Objective {
-        h_diag: JointVector::from_element(2.0 * w * dt_s * dt_s),
+        h_diag: JointVector::<N>::from_element(2.0 * w * dt_s * dt_s),
         c: (q_k - q_ref) * (2.0 * w * dt_s),
     }
 }
 
 /// w |u − v|²: track a velocity (the reference's, or the previous step's for smoothness).
-pub fn velocity_tracking(w: f64, v: &JointVector) -> Objective {
+pub fn velocity_tracking<const N: usize>(w: f64, v: &JointVector<N>) -> Objective<N> {
     Objective {
-        h_diag: JointVector::from_element(2.0 * w),
+        h_diag: JointVector::<N>::from_element(2.0 * w),
         c: v * (-2.0 * w),
     }
 }
@@ -22,6 +27,7 @@ pub fn velocity_tracking(w: f64, v: &JointVector) -> Objective {
 #[cfg(test)]
 mod tests {
     use super::*;
+    type JointVector = nalgebra::SVector<f64, 7>;
     use approx::assert_relative_eq;
 
     #[test]

@@ -14,7 +14,7 @@ use clarabel::solver::{
 
 use super::Problem;
 use super::active_set::solve_active_set;
-use crate::{DOF, JointVector};
+use crate::JointVector;
 
 /// How far a solution may violate a row or bound and still count as feasible.
 pub const FEASIBILITY_TOL: f64 = 1e-9;
@@ -32,21 +32,21 @@ pub enum Method {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Solution {
-    pub u: JointVector,
+pub struct Solution<const N: usize = 7> {
+    pub u: JointVector<N>,
     pub method: Method,
 }
 
 /// Solve one step; `None` when the problem is not well formed (a NaN or an empty box): the
 /// caller must not move on it. Nothing here can panic on such input.
-pub fn solve(problem: &Problem) -> Option<Solution> {
+pub fn solve<const N: usize>(problem: &Problem<N>) -> Option<Solution<N>> {
     if !problem.is_well_formed() {
         return None;
     }
     Some(solve_well_formed(problem))
 }
 
-fn solve_well_formed(problem: &Problem) -> Solution {
+fn solve_well_formed<const N: usize>(problem: &Problem<N>) -> Solution<N> {
     let o = &problem.objective;
     let free = -o.c.component_div(&o.h_diag);
     let clamped = free.zip_zip_map(&problem.bounds.lower, &problem.bounds.upper, |u, lo, hi| {
@@ -77,20 +77,20 @@ fn solve_well_formed(problem: &Problem) -> Solution {
 }
 
 /// The reference solver: clarabel's interior point method on the whole problem.
-pub fn solve_clarabel(problem: &Problem) -> Option<JointVector> {
+pub fn solve_clarabel<const N: usize>(problem: &Problem<N>) -> Option<JointVector<N>> {
     let o = &problem.objective;
     let p = CscMatrix::new(
-        DOF,
-        DOF,
-        (0..=DOF).collect(),
-        (0..DOF).collect(),
+        N,
+        N,
+        (0..=N).collect(),
+        (0..N).collect(),
         o.h_diag.iter().copied().collect(),
     );
-    let m = problem.rows.len() + 2 * DOF;
+    let m = problem.rows.len() + 2 * N;
     let (mut ri, mut ci, mut vals, mut b) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::with_capacity(m));
     for (r, row) in problem.rows.iter().enumerate() {
-        for j in 0..DOF {
+        for j in 0..N {
             if row.g[j] != 0.0 {
                 ri.push(r);
                 ci.push(j);
@@ -100,14 +100,14 @@ pub fn solve_clarabel(problem: &Problem) -> Option<JointVector> {
         b.push(row.h);
     }
     let base = problem.rows.len();
-    for j in 0..DOF {
-        ri.extend([base + j, base + DOF + j]);
+    for j in 0..N {
+        ri.extend([base + j, base + N + j]);
         ci.extend([j, j]);
         vals.extend([1.0, -1.0]);
     }
     b.extend(problem.bounds.upper.iter());
     b.extend(problem.bounds.lower.iter().map(|v| -v));
-    let a = CscMatrix::new_from_triplets(m, DOF, ri, ci, vals);
+    let a = CscMatrix::new_from_triplets(m, N, ri, ci, vals);
     // One thread: the machine's other core is the simulator's.
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
@@ -124,7 +124,7 @@ pub fn solve_clarabel(problem: &Problem) -> Option<JointVector> {
     ) {
         return None;
     }
-    let u = JointVector::from_column_slice(&solver.solution.x);
+    let u = JointVector::<N>::from_column_slice(&solver.solution.x);
     let u = u.zip_zip_map(&problem.bounds.lower, &problem.bounds.upper, |u, lo, hi| {
         u.clamp(lo, hi)
     });
@@ -134,6 +134,8 @@ pub fn solve_clarabel(problem: &Problem) -> Option<JointVector> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    type JointVector = nalgebra::SVector<f64, 7>;
+    const DOF: usize = 7;
     use crate::qp::{Bounds, Objective, Row};
     use approx::assert_relative_eq;
     use nalgebra::RowSVector;

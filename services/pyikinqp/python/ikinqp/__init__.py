@@ -25,9 +25,7 @@ import numpy as np
 
 from ikinqp import _core
 
-__all__ = ["DOF", "Correction", "Corrector"]
-
-DOF: int = _core.DOF
+__all__ = ["Correction", "Corrector"]
 
 
 @dataclass(slots=True)
@@ -37,9 +35,9 @@ class Correction:
     status: str  # "ok", "truncated" (a step failed its exact check) or "failsafe"
     target: str  # "policy", "last_safe", "preset_left", "preset_center", "preset_right"
     t_s: np.ndarray  # (m,)
-    q_rad: np.ndarray  # (m, DOF) joint positions
-    qd_rad_s: np.ndarray  # (m, DOF) joint velocities
-    setpoint_rad: np.ndarray  # (m, DOF) what to command for the step ending at each point
+    q_rad: np.ndarray  # (m, dof) joint positions
+    qd_rad_s: np.ndarray  # (m, dof) joint velocities
+    setpoint_rad: np.ndarray  # (m, dof) what to command for the step ending at each point
     point_min_distance_m: np.ndarray  # (m,) each point's exact clearance
     min_distance_m: float  # over every point
     closest_pair: str  # what set the start's clearance, e.g. "eef|red"
@@ -47,7 +45,7 @@ class Correction:
     solver_steps: int
     shrinks: int
     held_steps: int
-    drift_m_per_rad: np.ndarray  # (DOF,) the tube: how far any shape moves per rad of each joint
+    drift_m_per_rad: np.ndarray  # (dof,) the tube: how far any shape moves per rad of each joint
     solve_time_us: float
 
 
@@ -112,7 +110,7 @@ def _vector(name: str, v: Sequence[float] | np.ndarray) -> Sequence[float]:
         return v.tolist()
     a = np.asarray(v, dtype=np.float64)
     if a.ndim != 1:
-        raise ValueError(f"invalid {name}: expected {DOF} values, got shape {a.shape}")
+        raise ValueError(f"invalid {name}: expected one value per joint, got shape {a.shape}")
     return a.tolist()
 
 
@@ -123,6 +121,11 @@ class Corrector:
 
     def __init__(self, model: str | os.PathLike | None = None):
         self._core = _core.Corrector(None if model is None else os.fspath(model))
+
+    @property
+    def dof(self) -> int:
+        """The arm's joint count (the model's)."""
+        return self._core.dof
 
     def correct_json(self, request: str) -> str:
         """Exactly `ikq-corrector solve`'s reply to this JSON request (`solve_time_us` aside)."""
@@ -147,14 +150,15 @@ class Corrector:
         )
         status, target, m, numbers, dmin, pair, counts, us = raw
         a = np.frombuffer(numbers, dtype="<f8").copy()  # one writable buffer, every array a view
-        n = m * DOF
+        dof = self._core.dof
+        n = m * dof
         return Correction(
             status,
             target,
             a[:m],
-            a[m : m + n].reshape(m, DOF),
-            a[m + n : m + 2 * n].reshape(m, DOF),
-            a[m + 2 * n : m + 3 * n].reshape(m, DOF),
+            a[m : m + n].reshape(m, dof),
+            a[m + n : m + 2 * n].reshape(m, dof),
+            a[m + 2 * n : m + 3 * n].reshape(m, dof),
             a[m + 3 * n : 2 * m + 3 * n],
             dmin,
             pair,

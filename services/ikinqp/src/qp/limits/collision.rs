@@ -34,13 +34,13 @@ pub struct Shaping {
     pub retreat_m: f64,
 }
 
-pub fn rows(
-    model: &RobotModel,
+pub fn rows<const N: usize>(
+    model: &RobotModel<N>,
     frames: &[nalgebra::Isometry3<f64>],
     pairs: &[Pair],
     shaping: Shaping,
     dt_s: f64,
-) -> Vec<Row> {
+) -> Vec<Row<N>> {
     pairs
         .iter()
         .map(|pair| {

@@ -70,7 +70,7 @@ impl ControllerReach {
     }
 
     /// The velocities u reachable in one step from joint velocity `qd`.
-    pub fn bounds(&self, qd: &JointVector) -> Bounds {
+    pub fn bounds<const N: usize>(&self, qd: &JointVector<N>) -> Bounds<N> {
         let drift = qd * (self.c / self.dt_s);
         let reach = self.b * self.setpoint_limit_rad / self.dt_s;
         Bounds {
@@ -80,12 +80,20 @@ impl ControllerReach {
     }
 
     /// The set-point offset δ that makes the step move by u Δt.
-    pub fn setpoint_offset(&self, u: &JointVector, qd: &JointVector) -> JointVector {
+    pub fn setpoint_offset<const N: usize>(
+        &self,
+        u: &JointVector<N>,
+        qd: &JointVector<N>,
+    ) -> JointVector<N> {
         (u * self.dt_s - qd * self.c) / self.b
     }
 
     /// The joint velocity at the end of the step.
-    pub fn next_velocity(&self, qd: &JointVector, delta: &JointVector) -> JointVector {
+    pub fn next_velocity<const N: usize>(
+        &self,
+        qd: &JointVector<N>,
+        delta: &JointVector<N>,
+    ) -> JointVector<N> {
         qd * self.e + delta * self.f
     }
 }
@@ -93,6 +101,7 @@ impl ControllerReach {
 #[cfg(test)]
 mod tests {
     use super::*;
+    type JointVector = nalgebra::SVector<f64, 7>;
 
     /// The closed form against a fine explicit integration of the same ODE.
     #[test]

@@ -6,13 +6,13 @@
 use crate::JointVector;
 use crate::qp::Bounds;
 
-pub fn bounds(
-    q_k: &JointVector,
-    lower: &JointVector,
-    upper: &JointVector,
+pub fn bounds<const N: usize>(
+    q_k: &JointVector<N>,
+    lower: &JointVector<N>,
+    upper: &JointVector<N>,
     margin_rad: f64,
     dt_s: f64,
-) -> Bounds {
+) -> Bounds<N> {
     let lo = (lower.add_scalar(margin_rad) - q_k) / dt_s;
     let hi = (upper.add_scalar(-margin_rad) - q_k) / dt_s;
     Bounds {
@@ -24,6 +24,7 @@ pub fn bounds(
 #[cfg(test)]
 mod tests {
     use super::*;
+    type JointVector = nalgebra::SVector<f64, 7>;
 
     #[test]
     fn inside_the_margin_only_deeper_motion_is_blocked() {

@@ -3,7 +3,7 @@
 use crate::JointVector;
 use crate::qp::Bounds;
 
-pub fn bounds(velocity_limit_rad_s: &JointVector) -> Bounds {
+pub fn bounds<const N: usize>(velocity_limit_rad_s: &JointVector<N>) -> Bounds<N> {
     Bounds {
         lower: -velocity_limit_rad_s,
         upper: *velocity_limit_rad_s,
