@@ -158,3 +158,24 @@ def test_obstacles_as_arrays_ids_as_numbers_or_from_a_generator_give_the_same_an
         assert out.closest_pair == expected.closest_pair
     numbered = [{**o, "id": 7} for o in plain]  # the checked conversion makes it "7"
     assert c.correct(q0, qd0, q1, numbered).status == expected.status
+
+
+def test_a_six_joint_model_directory_corrects_six_joints():
+    """The joint count is the model's (services/ikinqp/tests/fixtures/kinova3-six: the Kinova
+    with its last joint locked); the answer is the CLI's."""
+    six = REPO / "services" / "ikinqp" / "tests" / "fixtures" / "kinova3-six"
+    c = ikinqp.Corrector(six)
+    assert c.dof == 6 and ikinqp.Corrector().dof == 7
+    q0 = [0.55, 0.3, 0.0, 1.8, 0.0, 1.042]
+    capsule = {"id": "arm", "kind": "capsule", "a_m": [-0.3, 0.0, 1.2], "b_m": [-0.1, 0.0, 1.2]}
+    out = c.correct(q0, [0.0] * 6, [0.35, *q0[1:]], obstacles=[{**capsule, "radius_m": 0.03}])
+    assert out.q_rad.shape[1] == 6 and out.drift_m_per_rad.shape == (6,)
+    assert out.min_distance_m >= 0.015
+    with pytest.raises(ValueError, match="q0_rad: expected 6 values"):
+        c.correct([*q0, 0.0], [0.0] * 6, q0)
+    request = json.dumps(
+        {"q0_rad": q0, "qd0_rad_s": [0.0] * 6, "q1_rad": [0.35, *q0[1:]],
+         "scene": {"obstacles": [{**capsule, "radius_m": 0.03}]}}
+    )  # fmt: skip
+    mine = json.loads(c.correct_json(request))
+    assert mine["status"] == out.status and len(mine["points"]) == len(out.t_s)

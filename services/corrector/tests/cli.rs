@@ -192,8 +192,53 @@ fn model_flag_picks_the_robot() {
     assert!(String::from_utf8_lossy(&two.stderr).contains("only `serve`"));
 }
 
+/// A model directory of a six-joint arm (ikinqp's tests/six_joints.rs builds it): every command
+/// takes its joint count from the model.
+#[test]
+fn a_model_directory_of_six_joints_is_served_with_six() {
+    let dir = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../ikinqp/tests/fixtures/kinova3-six"
+    );
+    let six = |v: &mut Value| {
+        for key in ["q0_rad", "qd0_rad_s", "q1_rad"] {
+            v[key].as_array_mut().expect("joints").truncate(6);
+        }
+    };
+    let out = run(&["--model", dir, "solve"], &edited(six));
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let r = reply(&out);
+    assert!(
+        r["points"]
+            .as_array()
+            .expect("points")
+            .iter()
+            .all(|p| p["q_rad"].as_array().map(Vec::len) == Some(6))
+    );
+    assert_eq!(r["drift_m_per_rad"].as_array().map(Vec::len), Some(6));
+    let seven = run(&["--model", dir, "solve"], EXAMPLE);
+    assert_eq!(seven.status.code(), Some(2));
+    assert!(
+        reply(&seven)["error"]
+            .as_str()
+            .expect("error")
+            .contains("q0_rad: expected 6 values")
+    );
+    let fk = run(
+        &["--model", dir, "fk", "--q-rad", "0.55,0.3,0,1.8,0,1.042"],
+        "",
+    );
+    assert_eq!(fk.status.code(), Some(0));
+    assert_eq!(reply(&fk)["links"].as_array().map(Vec::len), Some(8)); // base, 6 links, eef
+}
+
 fn corrector() -> ikinqp::Corrector {
-    ikinqp::RobotModel::shipped()
+    ikinqp::RobotModel::<7>::shipped()
         .and_then(ikinqp::Corrector::new)
         .expect("the shipped model")
 }

@@ -243,7 +243,14 @@ fn link_shapes(robot: &urdf_rs::Robot, link_names: &[String]) -> Result<Vec<Link
     let mut shapes = Vec::new();
     for link in &robot.links {
         let Some(index) = link_names.iter().position(|n| n == &link.name) else {
-            continue;
+            if link.collision.is_empty() {
+                continue;
+            }
+            // a shape the chain does not move would never be checked
+            return Err(Error::Model(format!(
+                "link {} has collision shapes but is not on the arm's chain",
+                link.name
+            )));
         };
         for c in &link.collision {
             let urdf_rs::Geometry::Capsule { radius, length } = c.geometry else {
