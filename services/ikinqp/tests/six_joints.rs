@@ -3,6 +3,8 @@
 //! committed as `tests/fixtures/kinova3-six/` (staleness-tested, so the CLI's tests can load
 //! it). Its independent answer is the seven-joint model at q7 = 0.
 
+#![allow(clippy::unwrap_used)]
+
 use std::path::{Path, PathBuf};
 
 use ikinqp::geometry::{self, BoxShape, WorldShape};
