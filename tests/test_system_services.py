@@ -238,3 +238,28 @@ def test_bad_input_gets_typed_errors_and_the_services_keep_serving(system, tmp_p
         5.0,
     )
     assert lease.WhichOneof("outcome") == "lease"
+
+
+def test_one_service_corrects_arms_of_six_and_seven_joints_with_capsule_obstacles(system):
+    """`serve --model kinova3 --model DIR`: each request names its robot and gets answers of
+    that robot's joint count; a request of the other count is refused naming the field."""
+    from conftest import REPO
+
+    six = REPO / "services" / "ikinqp" / "tests" / "fixtures" / "kinova3-six"
+    system.registry()
+    system.corrector("--model", "kinova3", "--model", str(six))
+    s = system.session
+    client = ZenohCorrector(s, World(s, "w-six"), timeout_s=5.0)
+    forearm = {"id": "forearm", "kind": "capsule", "a_m": [0.3, 0.4, 1.0], "b_m": [0.5, 0.4, 1.0]}
+    scene = {"obstacles": [{**forearm, "radius_m": 0.04}]}
+    q0 = Q0[:6]
+    reply = client.solve(
+        {"q0_rad": q0, "qd0_rad_s": [0.0] * 6, "q1_rad": [q + 0.05 for q in q0],
+         "robot": "kinova3-six", "scene": scene}
+    )  # fmt: skip
+    assert reply.status is Status.OK, reply
+    assert all(len(p.q_rad) == 6 for p in reply.points) and len(reply.drift_m_per_rad) == 6
+    seven = client.solve(request(scene=scene))
+    assert seven.status is Status.OK and all(len(p.q_rad) == 7 for p in seven.points)
+    wrong = client.solve(request(scene=scene, robot="kinova3-six"))
+    assert wrong.status is Status.REJECTED and "q0_rad" in wrong.error, wrong

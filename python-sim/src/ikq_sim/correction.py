@@ -22,12 +22,14 @@ class Status(enum.Enum):
 
 
 # A reply the loop cannot check the measured arm against (an older corrector, or a tube that is
-# not 7 finite values >= 0): not executed.
-NO_TUBE = "the reply carries no valid drift_m_per_rad (7 finite values >= 0): the arm holds"
+# not one finite value >= 0 per joint of its points): not executed.
+NO_TUBE = (
+    "the reply carries no valid drift_m_per_rad (one finite value >= 0 per joint): the arm holds"
+)
 
 
-def _is_tube(values) -> bool:
-    return len(values) == 7 and all(math.isfinite(v) and v >= 0 for v in values)
+def _is_tube(values, dof: int) -> bool:
+    return dof > 0 and len(values) == dof and all(math.isfinite(v) and v >= 0 for v in values)
 
 
 _FROM_MESSAGE = {
@@ -97,14 +99,15 @@ class Correction:
 
     @classmethod
     def rejected(cls, error: str) -> Correction:
-        return cls(Status.REJECTED, (), np.zeros(7), error=error)
+        return cls(Status.REJECTED, (), np.zeros(0), error=error)
 
     @classmethod
     def from_json(cls, d: dict) -> Correction:
         status = Status(d["status"])
         if status is Status.REJECTED:
             return cls.rejected(d.get("error", ""))
-        if not _is_tube(d.get("drift_m_per_rad", ())):
+        points = d.get("points") or [{}]
+        if not _is_tube(d.get("drift_m_per_rad", ()), len(points[0].get("q_rad", ()))):
             return cls.rejected(NO_TUBE)
         return cls(
             status=status,
@@ -131,7 +134,8 @@ class Correction:
         status = _FROM_MESSAGE.get(rep.status)
         if status is None:
             return cls.rejected(f"unknown status {rep.status}")
-        if not _is_tube(rep.drift_m_per_rad):
+        dof = len(rep.points[0].q_rad) if rep.points else 0
+        if not _is_tube(rep.drift_m_per_rad, dof):
             return cls.rejected(NO_TUBE)
         return cls(
             status=status,
