@@ -12,7 +12,7 @@ use ikinqp::json::{
 use ikinqp::{AnyCorrector, Correction, JointVector, Obstacle, Params, Request, with_corrector};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::PyBytes;
+use pyo3::types::PyByteArray;
 
 fn invalid(message: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(message.to_string())
@@ -62,15 +62,15 @@ enum ObstacleArgs {
 }
 
 /// What `correct` returns, unpacked into a `Correction` by the Python side: status, target,
-/// the number of points m, the numbers (little-endian f64: t_s (m), q_rad (m × DOF), qd_rad_s,
-/// setpoint_rad, each point's min distance (m), drift_m_per_rad (DOF); one buffer, so Python
-/// makes every array with one copy), the minimum, the closest pair, (corrected, solver, shrinks,
+/// the number of points m, the numbers (little-endian f64: t_s (m), q_rad (m × N), qd_rad_s,
+/// setpoint_rad, each point's min distance (m), drift_m_per_rad (N); one writable buffer that
+/// Python's arrays are views of), the minimum, the closest pair, (corrected, solver, shrinks,
 /// held) steps, and the solve time in µs.
 type Raw<'py> = (
     String,
     String,
     usize,
-    Bound<'py, PyBytes>,
+    Bound<'py, PyByteArray>,
     f64,
     String,
     [u32; 4],
@@ -131,21 +131,30 @@ fn correct_raw<'py, const N: usize>(
     let (out, us) = py.detach(|| guarded(c, &req));
     let c = out.map_err(invalid)?;
     let m = c.points.len();
-    let mut numbers = Vec::with_capacity(m * (3 * N + 2) + N);
-    numbers.extend(c.points.iter().map(|p| p.t_s));
     let fields: [fn(&ikinqp::Point) -> &[f64]; 3] =
         [|p| &p.q_rad, |p| &p.qd_rad_s, |p| &p.setpoint_rad];
-    for field in fields {
-        numbers.extend(c.points.iter().flat_map(field));
-    }
-    numbers.extend(c.points.iter().map(|p| p.min_distance_m));
-    numbers.extend(&c.drift_m_per_rad);
-    let bytes: Vec<u8> = numbers.iter().flat_map(|x| x.to_le_bytes()).collect();
+    let numbers = c
+        .points
+        .iter()
+        .map(|p| p.t_s)
+        .chain(
+            fields
+                .into_iter()
+                .flat_map(|f| c.points.iter().flat_map(f).copied()),
+        )
+        .chain(c.points.iter().map(|p| p.min_distance_m))
+        .chain(c.drift_m_per_rad.iter().copied());
+    let buffer = PyByteArray::new_with(py, 8 * (m * (3 * N + 2) + N), |bytes| {
+        for (chunk, x) in bytes.chunks_exact_mut(8).zip(numbers) {
+            chunk.copy_from_slice(&x.to_le_bytes());
+        }
+        Ok(())
+    })?;
     Ok((
         name_of(c.status),
         name_of(c.target),
         m,
-        PyBytes::new(py, &bytes),
+        buffer,
         c.min_distance_m,
         c.closest_pair.clone(),
         [c.corrected_steps, c.solver_steps, c.shrinks, c.held_steps],

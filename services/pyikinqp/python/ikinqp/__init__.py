@@ -18,7 +18,6 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -28,25 +27,79 @@ from ikinqp import _core
 __all__ = ["Correction", "Corrector"]
 
 
-@dataclass(slots=True)
 class Correction:
-    """A corrected trajectory: m points (point 0 is the start), each with its certificate."""
+    """A corrected trajectory: m points (point 0 is the start), each with its certificate.
 
-    status: str  # "ok", "truncated" (a step failed its exact check) or "failsafe"
-    target: str  # "policy", "last_safe", "preset_left", "preset_center", "preset_right"
-    t_s: np.ndarray  # (m,)
-    q_rad: np.ndarray  # (m, dof) joint positions
-    qd_rad_s: np.ndarray  # (m, dof) joint velocities
-    setpoint_rad: np.ndarray  # (m, dof) what to command for the step ending at each point
-    point_min_distance_m: np.ndarray  # (m,) each point's exact clearance
-    min_distance_m: float  # over every point
-    closest_pair: str  # what set the start's clearance, e.g. "eef|red"
-    corrected_steps: int
-    solver_steps: int
-    shrinks: int
-    held_steps: int
-    drift_m_per_rad: np.ndarray  # (dof,) the tube: how far any shape moves per rad of each joint
-    solve_time_us: float
+    The arrays are views of one buffer, made when first read (making them all was most of a
+    call's cost): `t_s` (m,), `q_rad`, `qd_rad_s`, `setpoint_rad` (m, dof: joint positions,
+    velocities, what to command for the step ending at each point), `point_min_distance_m` (m,
+    each point's exact clearance) and `drift_m_per_rad` (dof,: the tube, how far any shape
+    moves per rad of each joint)."""
+
+    __slots__ = (
+        "status",
+        "target",
+        "min_distance_m",
+        "closest_pair",
+        "corrected_steps",
+        "solver_steps",
+        "shrinks",
+        "held_steps",
+        "solve_time_us",
+        "_numbers",
+        "_m",
+        "_dof",
+    )
+
+    def __init__(self, raw: tuple, dof: int):
+        (
+            self.status,  # "ok", "truncated" (a step failed its exact check) or "failsafe"
+            self.target,  # "policy", "last_safe", "preset_left", "preset_center", "preset_right"
+            self._m,
+            numbers,
+            self.min_distance_m,  # over every point
+            self.closest_pair,  # what set the start's clearance, e.g. "eef|red"
+            (self.corrected_steps, self.solver_steps, self.shrinks, self.held_steps),
+            self.solve_time_us,
+        ) = raw
+        self._numbers = np.frombuffer(numbers, dtype="<f8")  # writable: a bytearray
+        self._dof = dof
+
+    def _points(self, k: int) -> np.ndarray:
+        """Field k (0: q_rad, 1: qd_rad_s, 2: setpoint_rad) of every point, (m, dof)."""
+        m, n = self._m, self._m * self._dof
+        return self._numbers[m + k * n : m + (k + 1) * n].reshape(m, self._dof)
+
+    @property
+    def t_s(self) -> np.ndarray:
+        return self._numbers[: self._m]
+
+    @property
+    def q_rad(self) -> np.ndarray:
+        return self._points(0)
+
+    @property
+    def qd_rad_s(self) -> np.ndarray:
+        return self._points(1)
+
+    @property
+    def setpoint_rad(self) -> np.ndarray:
+        return self._points(2)
+
+    @property
+    def point_min_distance_m(self) -> np.ndarray:
+        start = self._m + 3 * self._m * self._dof
+        return self._numbers[start : start + self._m]
+
+    @property
+    def drift_m_per_rad(self) -> np.ndarray:
+        return self._numbers[2 * self._m + 3 * self._m * self._dof :]
+
+    def __repr__(self) -> str:
+        return (
+            f"Correction(status={self.status!r}, target={self.target!r}, points={self._m}, "
+            f"min_distance_m={self.min_distance_m!r}, closest_pair={self.closest_pair!r})"
+        )
 
 
 # a box {"id", "center_m": [3], "half_extents_m": [3], "quat_wxyz": [4] (optional)} or a capsule
@@ -148,24 +201,7 @@ class Corrector:
         raw = _with_obstacles(
             lambda boxes: self._core.correct(*args, boxes, last_safe, overrides), obstacles
         )
-        status, target, m, numbers, dmin, pair, counts, us = raw
-        a = np.frombuffer(numbers, dtype="<f8").copy()  # one writable buffer, every array a view
-        dof = self._core.dof
-        n = m * dof
-        return Correction(
-            status,
-            target,
-            a[:m],
-            a[m : m + n].reshape(m, dof),
-            a[m + n : m + 2 * n].reshape(m, dof),
-            a[m + 2 * n : m + 3 * n].reshape(m, dof),
-            a[m + 3 * n : 2 * m + 3 * n],
-            dmin,
-            pair,
-            *counts,
-            a[2 * m + 3 * n :],
-            us,
-        )
+        return Correction(raw, self._core.dof)
 
     def clearance(
         self, q: Sequence[float] | np.ndarray, obstacles: Iterable[Obstacle] = ()

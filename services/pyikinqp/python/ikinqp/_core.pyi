@@ -13,7 +13,7 @@ class Corrector:
         obstacles: list[tuple[str, list[float], list[float], list[float] | float]],
         q_last_safe: list[float] | None,
         params_json: str | None,
-    ) -> tuple[str, str, int, bytes, float, str, list[int], float]: ...
+    ) -> tuple[str, str, int, bytearray, float, str, list[int], float]: ...
     def clearance(
         self,
         q: list[float],
