@@ -16,7 +16,7 @@ use ikinqp::geometry::WorldShape;
 #[derive(Debug, Clone)]
 struct Entry {
     version: u64,
-    shapes: Arc<Vec<WorldShape>>,
+    shapes: Arc<[WorldShape]>,
     last_used: Instant,
 }
 
@@ -54,7 +54,7 @@ impl SceneCache {
     }
 
     /// The obstacles of `world` if the cache holds exactly `version`.
-    pub fn get(&mut self, world: &str, version: u64, now: Instant) -> Option<Arc<Vec<WorldShape>>> {
+    pub fn get(&mut self, world: &str, version: u64, now: Instant) -> Option<Arc<[WorldShape]>> {
         let e = self.worlds.get_mut(world)?;
         if e.version != version {
             return None;
@@ -69,7 +69,7 @@ impl SceneCache {
         key_world: &str,
         payload_world: &str,
         version: u64,
-        shapes: Arc<Vec<WorldShape>>,
+        shapes: Arc<[WorldShape]>,
         now: Instant,
     ) -> Result<(), Refused> {
         if key_world != payload_world {
@@ -126,8 +126,8 @@ impl SceneCache {
 mod tests {
     use super::*;
 
-    fn shapes() -> Arc<Vec<WorldShape>> {
-        Arc::new(Vec::new())
+    fn shapes() -> Arc<[WorldShape]> {
+        Arc::from(Vec::new())
     }
 
     /// SEC-6: older or equal versions and mismatched worlds never replace a cached scene.

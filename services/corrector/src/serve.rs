@@ -213,7 +213,7 @@ impl Service {
                     key_world,
                     &scene.world,
                     scene.version,
-                    Arc::new(shapes),
+                    Arc::from(shapes),
                     Instant::now(),
                 );
                 if let Err(why) = offered {
@@ -303,7 +303,7 @@ impl Service {
         &self,
         world: &str,
         version: u64,
-    ) -> Result<Arc<Vec<WorldShape>>, ikq_proto::Error> {
+    ) -> Result<Arc<[WorldShape]>, ikq_proto::Error> {
         if let Some(shapes) = lock(&self.cache).get(world, version, Instant::now()) {
             return Ok(shapes);
         }
@@ -324,7 +324,7 @@ impl Service {
                 ),
             ));
         }
-        Ok(Arc::new(scene_shapes(&scene)?))
+        Ok(Arc::from(scene_shapes(&scene)?))
     }
 
     async fn handle(
@@ -377,7 +377,7 @@ impl Service {
             qd0,
             q1,
             q_last_safe,
-            obstacles: shapes.as_ref().clone(),
+            obstacles: shapes,
             params,
         };
         let units = crate::check_work(&corrector, &request, self.config.max_work_units)

@@ -27,7 +27,7 @@ pub fn free_space(c: &Corrector) -> Request {
         qd0: JointVector::zeros(),
         q1,
         q_last_safe: None,
-        obstacles: vec![],
+        obstacles: vec![].into(),
         params: Params::default(),
     }
 }
@@ -79,7 +79,7 @@ pub fn contact_rich(c: &Corrector) -> Request {
         qd0: JointVector::zeros(),
         q1,
         q_last_safe: None,
-        obstacles: vec![WorldShape::Box(slab)],
+        obstacles: vec![WorldShape::Box(slab)].into(),
         params: Params::default(),
     }
 }
@@ -125,7 +125,7 @@ pub fn contact_rich_scenes(c: &Corrector) -> Vec<Request> {
                 qd0: JointVector::zeros(),
                 q1,
                 q_last_safe: None,
-                obstacles: vec![WorldShape::Box(cube)],
+                obstacles: vec![WorldShape::Box(cube)].into(),
                 params: Params::default(),
             };
             if corrector_needs_solver(c, &req) {

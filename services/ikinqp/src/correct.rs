@@ -36,7 +36,8 @@ pub struct Request<const N: usize = 7> {
     pub q1: JointVector<N>,
     pub q_last_safe: Option<JointVector<N>>,
     /// Obstacles besides the model's fixed environment.
-    pub obstacles: Vec<WorldShape>,
+    /// Shared: a service passes the scene it holds, never a copy.
+    pub obstacles: std::sync::Arc<[WorldShape]>,
     pub params: Params,
 }
 

@@ -136,7 +136,7 @@ pub fn to_request<const N: usize>(
             .as_deref()
             .map(|v| joints("q_last_safe_rad", v))
             .transpose()?,
-        obstacles,
+        obstacles: obstacles.into(),
         params,
     };
     Ok(req)

@@ -88,7 +88,7 @@ fn request(
         qd0,
         q1,
         q_last_safe: None,
-        obstacles,
+        obstacles: obstacles.into(),
         params: Params::default(),
     }
 }
@@ -469,7 +469,7 @@ proptest! {
             qd0: JointVector::zeros(),
             q1: q,
             q_last_safe: None,
-            obstacles: obstacles.to_vec(),
+            obstacles: obstacles.to_vec().into(),
             params: c.default_params(),
         }).expect("corrects").drift_m_per_rad);
         let allowed = drift.dot(&dq.abs());

@@ -194,7 +194,7 @@ fn a_six_joint_arm_avoids_a_wall_in_its_path() {
         qd0: JointVector::<6>::zeros(),
         q1,
         q_last_safe: None,
-        obstacles,
+        obstacles: obstacles.into(),
         params: params.clone(),
     };
     // a wall across the middle of the end effector's unobstructed path

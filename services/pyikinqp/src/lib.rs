@@ -123,7 +123,7 @@ fn correct_raw<'py, const N: usize>(
         q_last_safe: q_last_safe
             .map(|v| joints("q_last_safe_rad", v))
             .transpose()?,
-        obstacles,
+        obstacles: obstacles.into(),
         params,
     };
     check_work(c, &req, MAX_WORK_UNITS)
