@@ -178,7 +178,7 @@ STOP_REASONS = ("done", "n_points", "scene_change", "off_plan", "held")
 
 class CorrectedExecution:
     """Algorithm 1's inner step: one proposal of the policy corrected and executed. `step(action)`
-    proposes q1 = q0 + clip(action[:7]), asks `client` for a correction against the obstacles
+    proposes q1 = q0 + clip(action[:dof]), asks `client` for a correction against the obstacles
     `obstacles(env)` reports (default: the scenario's visible ones) and executes its first
     `n_points` points, stopping early as the module's docstring says; with no usable answer the
     arm holds for one step. It returns what `env.step` returns for the last simulator step, the
@@ -206,7 +206,7 @@ class CorrectedExecution:
     def step(self, action):
         sim, stats, trace = self.sim, self.stats, self.trace
         q0, qd0 = sim.arm_q(), sim.arm_qd()
-        q1 = q0 + np.clip(np.asarray(action)[:7], -self.clip_rad, self.clip_rad)
+        q1 = q0 + np.clip(np.asarray(action)[: len(q0)], -self.clip_rad, self.clip_rad)
         scene = self.obstacles(self.env)
         request = {
             "robot": sim.arm.name,

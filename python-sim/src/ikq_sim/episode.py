@@ -115,7 +115,7 @@ def run_episode(
             uncorrected += 1
             done = terminated or truncated
             if trace is not None:
-                target = q0 + np.clip(action[:7], -1.0, 1.0) * task_model.ACTION_SCALE_RAD
+                target = q0 + np.clip(action[: len(q0)], -1.0, 1.0) * task_model.ACTION_SCALE_RAD
                 trace(
                     source="policy",
                     proposed_q_rad=target,

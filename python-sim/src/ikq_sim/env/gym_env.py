@@ -66,7 +66,7 @@ class ReachGymEnv(gym.Env):
         if self.goal_start_prob > 0 and self._rng.uniform() < self.goal_start_prob:
             start = np.asarray(self.task.scenario.initial_q_rad)
             way = self._rng.uniform() * (np.asarray(self.goal_start_q_rad) - start)
-            noise = self._rng.uniform(-1, 1, size=7) * self.goal_start_noise_rad
+            noise = self._rng.uniform(-1, 1, size=len(start)) * self.goal_start_noise_rad
             d.qpos[self.task.arm_qpos_idx] = start + way + noise
             moved = True
         elif self.start_spread_prob > 0 and self._rng.uniform() < self.start_spread_prob:
