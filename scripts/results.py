@@ -82,10 +82,16 @@ def since_then(s: dict, experiment: str) -> str:
     now = ikinqp.Corrector().params()
     text = (RESULTS / s["_dir"].split("/", 1)[1] / "experiment.toml").read_text()
     overridden = tomllib.loads(text).get("corrector", {})
+    def same(then, current) -> bool:
+        # `qd1_rad_s` = [] means 0 for every joint (it was written out as seven zeros)
+        if isinstance(then, list) and isinstance(current, list) and not (then and current):
+            return not any(then) and not any(current)
+        return then == current
+
     changed = [
         f"`{k}` {v} (now {now[k]})"
         for k, v in s["corrector_params"].items()
-        if k in now and k not in overridden and v != now[k]
+        if k in now and k not in overridden and not same(v, now[k])
     ]
     rev = s.get("provenance", {}).get("orchestrator", {}).get("git_revision")
     before_solver = rev is None or (

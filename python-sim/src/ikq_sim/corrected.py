@@ -164,11 +164,13 @@ class CorrectionStats:
 
 def visible_obstacles(env) -> list[dict]:
     """The obstacles the robot's perception reports now: the scenario's, once they appeared,
-    where this episode placed them."""
+    where this episode placed them and their paths have moved them."""
     task = env.task
     return [
-        o.wire(c)
-        for o, c in zip(task.scenario.obstacles, task.obstacle_centers_m, strict=True)
+        task.obstacle_now(i).wire(c)
+        for i, (o, c) in enumerate(
+            zip(task.scenario.obstacles, task.obstacle_centers_m, strict=True)
+        )
         if o.appear_at_step <= task.timestep
     ]
 

@@ -152,6 +152,11 @@ class ReachPegEnv(ManipulationEnv):
         q0 = np.asarray(self.scenario.initial_q_rad)
         noise = self._np_random.uniform(-1, 1, size=len(q0)) * self.scenario.noise_rad
         self.obstacle_centers_m = [self._draw_center(o) for o in self.scenario.obstacles]
+        # this episode's jitter: every pose along a path moves with it
+        self.obstacle_shifts_m = [
+            c - np.asarray(o.center_m)
+            for o, c in zip(self.scenario.obstacles, self.obstacle_centers_m, strict=True)
+        ]
         d = self.mj_data
         m = self.mj_model
         if self._closed_gripper_qpos is None:  # once, before any obstacle leaves its park
@@ -212,18 +217,46 @@ class ReachPegEnv(ManipulationEnv):
         m = self.mj_model
         m.body_pos[body_id] = self.obstacle_centers_m[i] if visible else PARKED_POS_M
 
+    def obstacle_now(self, i: int):
+        """Obstacle i where its path has it now (the file's place; `obstacle_centers_m[i]` is
+        where this episode put its centre)."""
+        o = self.scenario.obstacles[i]
+        return o.at(self.sim.data.time / self.control_timestep) if o.moves else o
+
+    def _move_obstacles(self) -> bool:
+        """Put every moving obstacle that has appeared where its path has it at the simulator's
+        time (each physics substep, and at each control step's end); whether any moved."""
+        t_steps = self.sim.data.time / self.control_timestep
+        m = self.mj_model
+        moved = False
+        for i, (o, bid) in enumerate(
+            zip(self.scenario.obstacles, self.obstacle_body_ids, strict=True)
+        ):
+            if not o.moves or t_steps < o.appear_at_step:
+                continue
+            now = o.at(t_steps)
+            self.obstacle_centers_m[i] = np.asarray(now.center_m) + self.obstacle_shifts_m[i]
+            m.body_pos[bid] = self.obstacle_centers_m[i]
+            m.body_quat[bid] = now.quat_wxyz
+            moved = True
+        return moved
+
     def _pre_action(self, action, policy_step=False):
         # Runs once per physics substep, after the collision pass: count contacts here.
         self.monitor.record_substep(self.mj_model, self.mj_data, self.sim.data.time)
+        self._move_obstacles()
         super()._pre_action(action, policy_step)
 
     def _post_action(self, action):
         reward, done, info = super()._post_action(action)
         step = self.timestep
+        changed = self._move_obstacles()
         for i, bid in enumerate(self.obstacle_body_ids):
             if self.scenario.obstacles[i].appear_at_step == step:
                 self._place_obstacle(i, bid, visible=True)
-                mujoco.mj_forward(self.mj_model, self.mj_data)
+                changed = True
+        if changed:
+            mujoco.mj_forward(self.mj_model, self.mj_data)
         if self._reward_terms()["total"] >= TERMINATE_FRACTION * R_MAX:
             done = True
         return reward, done, info

@@ -5,6 +5,13 @@ An obstacle is a box (`kind = "box"`, the default: `center_m`, `half_extents_m`,
 a capsule (`kind = "capsule"`: the segment `a_m`–`b_m` swept by a ball of `radius_m`, a forearm
 or a hand); `appear_at_step` says when it appears.
 
+An obstacle may move: `[[obstacles.path]] step = K, center_m = [...]` (a box) or `a_m`, `b_m`
+(a capsule, its length kept) are waypoints. It starts at its own pose at `appear_at_step`, moves
+linearly from waypoint to waypoint (steps strictly increasing) and holds after the last. A
+moving obstacle declares `max_speed_m_s`, the bound on how fast any of its points moves, and
+its path must keep to it. (The corrector does not yet plan against the motion: it sees each
+step's pose.)
+
 `robot` names the arm (`ikq_sim.task_model.ARMS`: "kinova3", the default, or "panda"); the start
 pose defaults to that arm's.
 
@@ -18,10 +25,12 @@ World frame, metres, radians. Errors name the offending field.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
+from itertools import pairwise
 from pathlib import Path
 from typing import ClassVar
 
@@ -45,14 +54,76 @@ class ScenarioError(ValueError):
 
 
 @dataclass(frozen=True)
-class Box:
+class Waypoint:
+    """Where an obstacle is at control step `step`: a box's centre, or a capsule's (a, b)."""
+
+    step: int
+    pose_m: tuple[tuple[float, float, float], ...]
+
+
+class _Moving:
+    """What boxes and capsules share: their pose as points (`pose_m`: a box's centre, a
+    capsule's a and b) and where those are at a time along the path."""
+
+    def _segment_at(self, t_steps: float) -> tuple[tuple, tuple, float]:
+        """The waypoint poses around `t_steps` and how far between them (0..1) it is."""
+        times = [self.appear_at_step, *(w.step for w in self.path)]
+        poses = [self.pose_m, *(w.pose_m for w in self.path)]
+        if t_steps <= times[0]:
+            return poses[0], poses[0], 0.0
+        for (t0, p0), (t1, p1) in pairwise(zip(times, poses, strict=True)):
+            if t_steps <= t1:
+                return p0, p1, (t_steps - t0) / (t1 - t0)
+        return poses[-1], poses[-1], 0.0
+
+    @property
+    def moves(self) -> bool:
+        return bool(self.path)
+
+
+def _lerp(u, v, f: float) -> tuple[float, float, float]:
+    return tuple(a + f * (b - a) for a, b in zip(u, v, strict=True))
+
+
+def capsule_between(p0, p1, f: float) -> tuple[tuple, tuple]:
+    """A capsule's (a, b) a fraction f of the way from pose p0 to p1: its centre moves linearly
+    and its axis turns by the normalised blend of the two, so its length stays the same."""
+    (a0, b0), (a1, b1) = p0, p1
+    half = math.dist(a0, b0) / 2
+    center = _lerp(_lerp(a0, b0, 0.5), _lerp(a1, b1, 0.5), f)
+    axis = _lerp(
+        [(y - x) / (2 * half) for x, y in zip(a0, b0, strict=True)],
+        [(y - x) / (2 * half) for x, y in zip(a1, b1, strict=True)],
+        f,
+    )
+    norm = math.sqrt(sum(x * x for x in axis))
+    axis = [x / norm for x in axis]
+    return (
+        tuple(c - half * x for c, x in zip(center, axis, strict=True)),
+        tuple(c + half * x for c, x in zip(center, axis, strict=True)),
+    )
+
+
+@dataclass(frozen=True)
+class Box(_Moving):
     id: str
     center_m: tuple[float, float, float]
     half_extents_m: tuple[float, float, float]
     quat_wxyz: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
     appear_at_step: int = 0
     xy_jitter_m: tuple[float, float] = (0.0, 0.0)  # obstacles only: placement spread per episode
+    path: tuple[Waypoint, ...] = ()
+    max_speed_m_s: float | None = None  # a moving obstacle's declared bound
     kind: ClassVar[str] = "box"
+
+    @property
+    def pose_m(self) -> tuple[tuple[float, float, float], ...]:
+        return (self.center_m,)
+
+    def at(self, t_steps: float) -> Box:
+        """The box where its path has it at `t_steps` (the file's place, before jitter)."""
+        p0, p1, f = self._segment_at(t_steps)
+        return dataclasses.replace(self, center_m=_lerp(p0[0], p1[0], f), path=())
 
     def wire(self, center_m) -> dict:
         """The obstacle as the corrector takes it, its centre at `center_m` (this episode's)."""
@@ -66,7 +137,7 @@ class Box:
 
 
 @dataclass(frozen=True)
-class Capsule:
+class Capsule(_Moving):
     """The segment a–b swept by a ball of `radius_m` (MuJoCo's capsule along its body's z)."""
 
     id: str
@@ -75,7 +146,19 @@ class Capsule:
     radius_m: float
     appear_at_step: int = 0
     xy_jitter_m: tuple[float, float] = (0.0, 0.0)
+    path: tuple[Waypoint, ...] = ()
+    max_speed_m_s: float | None = None
     kind: ClassVar[str] = "capsule"
+
+    @property
+    def pose_m(self) -> tuple[tuple[float, float, float], ...]:
+        return (self.a_m, self.b_m)
+
+    def at(self, t_steps: float) -> Capsule:
+        """The capsule where its path has it at `t_steps` (the file's place, before jitter)."""
+        p0, p1, f = self._segment_at(t_steps)
+        a, b = capsule_between(p0, p1, f)
+        return dataclasses.replace(self, a_m=a, b_m=b, path=())
 
     @property
     def center_m(self) -> tuple[float, float, float]:
@@ -107,6 +190,9 @@ Obstacle = Box | Capsule
 MAX_XY_JITTER_M = 0.2
 MAX_RADIUS_M = 0.5
 MIN_CAPSULE_LENGTH_M = 0.001
+# A moving obstacle's declared speed bound: up to 2 m/s, a hand's approach speed in ISO 13855.
+MAX_OBSTACLE_SPEED_M_S = 2.0
+MAX_WAYPOINTS = 64
 
 
 @dataclass(frozen=True)
@@ -177,12 +263,92 @@ def _appearance(table: dict, where: str) -> tuple[int, tuple[float, float]]:
     return step, jitter
 
 
+def _motion(
+    table: dict, where: str, appear: int, pose: tuple, keys: tuple[str, ...]
+) -> tuple[tuple[Waypoint, ...], float | None]:
+    """The waypoints (`[[obstacles.path]]`, each `step` and the pose `keys`) and the declared
+    speed bound, checked: steps after `appear_at_step` and increasing, a capsule's length kept,
+    no point faster than `max_speed_m_s`."""
+    raw = table.get("path", [])
+    if not isinstance(raw, list) or len(raw) > MAX_WAYPOINTS:
+        raise ScenarioError(f"{where}.path: expected at most {MAX_WAYPOINTS} tables [[...path]]")
+    speed = table.get("max_speed_m_s")
+    if not raw:
+        if speed is not None:
+            raise ScenarioError(
+                f"{where}.max_speed_m_s: only a moving obstacle (with a path) has one"
+            )
+        return (), None
+    if (
+        isinstance(speed, bool)
+        or not isinstance(speed, int | float)
+        or not 0 < speed <= MAX_OBSTACLE_SPEED_M_S
+    ):
+        raise ScenarioError(
+            f"{where}.max_speed_m_s: a moving obstacle needs its speed bound, a number in "
+            f"(0, {MAX_OBSTACLE_SPEED_M_S}] m/s, got {speed!r}"
+        )
+    path, last_step, last_pose = [], appear, pose
+    for j, w in enumerate(raw):
+        at = f"{where}.path[{j}]"
+        if not isinstance(w, dict):
+            raise ScenarioError(f"{at}: expected a table")
+        _check_keys(w, {"step", *keys}, at)
+        step = w.get("step")
+        if isinstance(step, bool) or not isinstance(step, int) or step <= last_step:
+            raise ScenarioError(
+                f"{at}.step: expected an integer after the previous waypoint's {last_step} "
+                f"(appear_at_step starts the path), got {step!r}"
+            )
+        points = tuple(_vec(w, k, 3, at) for k in keys)
+        if len(points) == 2 and abs(math.dist(*points) - math.dist(*pose)) > 1e-6:
+            raise ScenarioError(
+                f"{at}.b_m: the capsule keeps its length {math.dist(*pose):.6g} m along its path, "
+                f"got {math.dist(*points):.6g} m"
+            )
+        if len(points) == 2:
+            turn = sum(
+                (q1 - q0) * (p1 - p0) for q0, q1, p0, p1 in zip(*last_pose, *points, strict=True)
+            )
+            if turn <= 0:
+                raise ScenarioError(
+                    f"{at}.b_m: a capsule turns less than 90 degrees between waypoints"
+                )
+        fastest = _fastest_m_s(last_pose, points, step - last_step)
+        if fastest > speed:
+            raise ScenarioError(
+                f"{at}.step: reaching this waypoint takes {fastest:.3g} m/s, more than "
+                f"max_speed_m_s = {speed}"
+            )
+        path.append(Waypoint(step=step, pose_m=points))
+        last_step, last_pose = step, points
+    return tuple(path), float(speed)
+
+
+SPEED_SAMPLES = 32
+
+
+def _fastest_m_s(p0: tuple, p1: tuple, steps: int) -> float:
+    """The fastest any pose point moves from p0 to p1 over `steps` control steps: for a box its
+    centre's constant speed; for a capsule (which turns as `capsule_between`) its ends' largest
+    speed over SPEED_SAMPLES pieces of the way (points between the ends move no faster)."""
+    dt = steps * task_model.CONTROL_DT_S
+    if len(p0) == 1:
+        return math.dist(p0[0], p1[0]) / dt
+    fastest, last = 0.0, capsule_between(p0, p1, 0.0)
+    for k in range(1, SPEED_SAMPLES + 1):
+        now = capsule_between(p0, p1, k / SPEED_SAMPLES)
+        moved = max(math.dist(u, v) for u, v in zip(last, now, strict=True))
+        fastest, last = max(fastest, moved * SPEED_SAMPLES / dt), now
+    return fastest
+
+
 def _box(table: dict, where: str, default_id: str, obstacle: bool = True) -> Box:
     if not isinstance(table, dict):
         raise ScenarioError(f"{where}: expected a table")
     allowed = {"id", "center_m", "half_extents_m", "quat_wxyz", "appear_at_step"}
     if obstacle:
-        allowed |= {"xy_jitter_m", "kind"}
+        allowed |= {"xy_jitter_m", "kind", "path", "max_speed_m_s"}
     _check_keys(table, allowed, where)
     box_id = _identifier(table, where, default_id)
     quat = (1.0, 0.0, 0.0, 0.0)
@@ -192,18 +358,23 @@ def _box(table: dict, where: str, default_id: str, obstacle: bool = True) -> Box
         if abs(norm - 1.0) > 1e-6:
             raise ScenarioError(f"{where}.quat_wxyz: must be a unit quaternion, norm is {norm:.6g}")
     step, jitter = _appearance(table, where)
+    center = _vec(table, "center_m", 3, where)
+    path, speed = _motion(table, where, step, (center,), ("center_m",))
     return Box(
         id=box_id,
-        center_m=_vec(table, "center_m", 3, where),
+        center_m=center,
         half_extents_m=_vec(table, "half_extents_m", 3, where, positive=True),
         quat_wxyz=quat,
         appear_at_step=step,
         xy_jitter_m=jitter,
+        path=path,
+        max_speed_m_s=speed,
     )
 
 
 def _capsule(table: dict, where: str, default_id: str) -> Capsule:
     allowed = {"id", "kind", "a_m", "b_m", "radius_m", "appear_at_step", "xy_jitter_m"}
+    allowed |= {"path", "max_speed_m_s"}
     _check_keys(table, allowed, where)
     a, b = _vec(table, "a_m", 3, where), _vec(table, "b_m", 3, where)
     if math.dist(a, b) < MIN_CAPSULE_LENGTH_M:
@@ -221,6 +392,7 @@ def _capsule(table: dict, where: str, default_id: str) -> Capsule:
             f"{where}.radius_m: expected a number in (0, {MAX_RADIUS_M}] m, got {radius!r}"
         )
     step, jitter = _appearance(table, where)
+    path, speed = _motion(table, where, step, (a, b), ("a_m", "b_m"))
     return Capsule(
         id=_identifier(table, where, default_id),
         a_m=a,
@@ -228,6 +400,8 @@ def _capsule(table: dict, where: str, default_id: str) -> Capsule:
         radius_m=float(radius),
         appear_at_step=step,
         xy_jitter_m=jitter,
+        path=path,
+        max_speed_m_s=speed,
     )
 
 
@@ -322,10 +496,21 @@ def dumps(scenario: Scenario) -> str:
             f"appear_at_step = {o.appear_at_step}",
         ]
 
+    def motion(o: Obstacle) -> list[str]:
+        if not o.path:
+            return []
+        keys = ("center_m",) if isinstance(o, Box) else ("a_m", "b_m")
+        lines = [f"max_speed_m_s = {o.max_speed_m_s!r}"]
+        for w in o.path:
+            lines += ["", "[[obstacles.path]]", f"step = {w.step}"]
+            lines += [f"{k} = {vec(p)}" for k, p in zip(keys, w.pose_m, strict=True)]
+        return lines
+
     lines = [f'name = "{scenario.name}"', f'robot = "{scenario.robot}"', "", "[target]"]
     lines += box(scenario.target)
     for o in scenario.obstacles:
         lines += ["", "[[obstacles]]", *obstacle(o), f"xy_jitter_m = {vec(o.xy_jitter_m)}"]
+        lines += motion(o)
     lines += [
         "",
         "[initial]",
