@@ -82,6 +82,7 @@ def since_then(s: dict, experiment: str) -> str:
     now = ikinqp.Corrector().params()
     text = (RESULTS / s["_dir"].split("/", 1)[1] / "experiment.toml").read_text()
     overridden = tomllib.loads(text).get("corrector", {})
+
     def same(then, current) -> bool:
         # `qd1_rad_s` = [] means 0 for every joint (it was written out as seven zeros)
         if isinstance(then, list) and isinstance(current, list) and not (then and current):
