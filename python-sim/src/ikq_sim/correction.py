@@ -18,6 +18,7 @@ class Status(enum.Enum):
     OK = "ok"  # every step solved and verified
     TRUNCATED = "truncated"  # a step failed its exact check: the trajectory stops early
     FAILSAFE = "failsafe"  # the start was inside the buffer: heading for a failsafe
+    EVADING = "evading"  # a moving obstacle can reach the arm wherever it goes: it retreats
     REJECTED = "rejected"  # the request was refused (the error says why)
 
 
@@ -36,6 +37,7 @@ _FROM_MESSAGE = {
     correction_pb2.CORRECTION_STATUS_OK: Status.OK,
     correction_pb2.CORRECTION_STATUS_TRUNCATED: Status.TRUNCATED,
     correction_pb2.CORRECTION_STATUS_FAILSAFE: Status.FAILSAFE,
+    correction_pb2.CORRECTION_STATUS_EVADING: Status.EVADING,
 }
 
 

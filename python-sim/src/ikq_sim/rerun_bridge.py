@@ -70,8 +70,8 @@ log = logging.getLogger("ikq-rerun")
 
 APP_ID = "ikq-rerun"
 DEFAULT_CONNECT = "rerun+http://127.0.0.1:9876/proxy"
-STATUS_POLICY, STATUS_OK, STATUS_TRUNCATED, STATUS_FAILSAFE, STATUS_HOLD = range(5)
-STATUS_NAMES = ("policy", "ok", "truncated", "failsafe", "hold")
+STATUS_POLICY, STATUS_OK, STATUS_TRUNCATED, STATUS_FAILSAFE, STATUS_HOLD, STATUS_EVADING = range(6)
+STATUS_NAMES = ("policy", "ok", "truncated", "failsafe", "hold", "evading")
 RED, YELLOW, GREY, BLUE, ORANGE, GREEN = (
     (220, 40, 40),
     (235, 200, 40),
@@ -90,6 +90,7 @@ def status_code(sample: trace_pb2.TraceSample) -> int:
     return {
         correction_pb2.CORRECTION_STATUS_TRUNCATED: STATUS_TRUNCATED,
         correction_pb2.CORRECTION_STATUS_FAILSAFE: STATUS_FAILSAFE,
+        correction_pb2.CORRECTION_STATUS_EVADING: STATUS_EVADING,
     }.get(sample.status, STATUS_OK)
 
 
@@ -329,7 +330,7 @@ class Bridge:
         rec.log(f"{p}/status/code", rr.Scalars(code))
         if s.source != trace_pb2.ACTION_SOURCE_POLICY:
             rec.log(f"{p}/corrector/latency_ms", rr.Scalars(s.latency_ms))
-        if code in (STATUS_TRUNCATED, STATUS_FAILSAFE, STATUS_HOLD):
+        if code in (STATUS_TRUNCATED, STATUS_FAILSAFE, STATUS_HOLD, STATUS_EVADING):
             rec.log(
                 f"{p}/status/events",
                 rr.TextLog(f"step {s.step}: {STATUS_NAMES[code]}", level="WARN"),

@@ -50,6 +50,7 @@ STATUSES = {
     "ok": correction_pb2.CORRECTION_STATUS_OK,
     "truncated": correction_pb2.CORRECTION_STATUS_TRUNCATED,
     "failsafe": correction_pb2.CORRECTION_STATUS_FAILSAFE,
+    "evading": correction_pb2.CORRECTION_STATUS_EVADING,
 }
 MODES = {jobs_pb2.MODE_BASELINE: "baseline", jobs_pb2.MODE_IKINQP_RL: "ikinqp-rl"}
 # A router identity (deploy/zenoh/make_secrets.py): no '.', which ends it in the names it scopes.

@@ -284,7 +284,7 @@ fn params_lists_defaults_and_ranges_that_solve_enforces() {
     assert_eq!(out.status.code(), Some(0));
     let doc = reply(&out);
     let ranges = doc["ranges"].as_array().expect("ranges");
-    assert_eq!(ranges.len(), 20);
+    assert_eq!(ranges.len(), ikinqp::params::FIELDS.len());
     assert_eq!(doc["defaults"]["buffer_m"], 0.015);
     let kp = ranges
         .iter()

@@ -1,6 +1,8 @@
 //! One correction: reference, the 10-step QP rollout, exact verification of every point,
 //! shrink-or-truncate, and the failsafe.
 
+use std::borrow::Cow;
+
 use serde::Serialize;
 
 use crate::JointVector;
@@ -50,6 +52,11 @@ pub enum Status {
     Truncated,
     /// The start was inside the buffer: the trajectory heads for a failsafe configuration.
     Failsafe,
+    /// A moving obstacle can come within the buffer of the arm during the first step whatever
+    /// the arm does: the trajectory retreats along the greatest gain in clearance from it, and
+    /// no point is closer to where anything can be during its step than the step's start
+    /// was (SAFE-14).
+    Evading,
 }
 
 /// What the trajectory heads for.
@@ -61,6 +68,8 @@ pub enum Target {
     PresetLeft,
     PresetCenter,
     PresetRight,
+    /// Away from a moving obstacle ([`Status::Evading`]).
+    Retreat,
 }
 
 /// One trajectory point with its certificate: the exact minimum distance at q.
@@ -276,13 +285,19 @@ impl<const N: usize> Corrector<N> {
     }
 
     /// A bound on the exact distance queries one correction may make: steps × attempts per
-    /// step × (robot shapes × world boxes + self pairs). Services refuse requests above their
-    /// budget before solving.
+    /// step × (robot shapes × world boxes + self pairs). With a moving obstacle each step also
+    /// takes its start's clearance against the step's world, and an evasion may roll out a
+    /// second time. Services refuse requests above their budget before solving.
     pub fn work_units(&self, req: &Request<N>) -> u64 {
         let p = &req.params;
         let world = (self.model.environment.len() + req.obstacles.len()) as u64;
         let pairs = self.model.shapes.len() as u64 * world + self.model.self_pairs.len() as u64;
-        (p.steps() as u64 + 1) * (u64::from(p.max_shrinks) + 1) * pairs
+        let plain = (p.steps() as u64 + 1) * (u64::from(p.max_shrinks) + 1) * pairs;
+        if req.obstacles.iter().any(WorldShape::is_moving) {
+            2 * (plain + (p.steps() as u64 + 1) * pairs)
+        } else {
+            plain
+        }
     }
 
     /// [`Corrector::correct`], asking `keep_going` before every step and every exact check;
@@ -295,7 +310,6 @@ impl<const N: usize> Corrector<N> {
     ) -> Result<Correction> {
         self.validate(req)?;
         let p = &req.params;
-        let dt = p.dt_s;
         let start = self.clearance(&req.q0, &req.obstacles, p.influence_m);
         let failsafe = start.min_distance_m < p.buffer_m;
         let (goal, target) = if failsafe {
@@ -304,12 +318,109 @@ impl<const N: usize> Corrector<N> {
             let step = (req.q1 - req.q0).map(|v| v.clamp(-p.action_clip_rad, p.action_clip_rad));
             (req.q0 + step, Target::Policy)
         };
+        let plan = Plan {
+            goal,
+            target,
+            failsafe,
+        };
+        let out = self.rollout(req, &start, &plan, keep_going)?;
+        if failsafe || out.points.len() > 1 || !req.obstacles.iter().any(WorldShape::is_moving) {
+            return Ok(out);
+        }
+        // Not one step was certified. Where that is because a moving obstacle can be within the
+        // buffer of the arm holding still, waiting is no answer: retreat from it.
+        let first = self.step_world(req, 0);
+        let held = self.clearance(&req.q0, &first, p.influence_m);
+        if held.min_distance_m >= p.buffer_m {
+            return Ok(out);
+        }
+        let Some(goal) = self.retreat_goal(req, &first) else {
+            return Ok(out);
+        };
+        let plan = Plan {
+            goal,
+            target: Target::Retreat,
+            failsafe: true,
+        };
+        let mut evade = self.rollout(req, &start, &plan, keep_going)?;
+        evade.status = Status::Evading;
+        Ok(evade)
+    }
+
+    /// The world during step k, from k·dt to (k+1)·dt: every moving obstacle swept over that
+    /// interval ([`WorldShape::swept`]), the others as they are.
+    pub fn step_world<'r>(&self, req: &'r Request<N>, k: usize) -> Cow<'r, [WorldShape]> {
+        let p = &req.params;
+        if !req.obstacles.iter().any(WorldShape::is_moving) {
+            return Cow::Borrowed(&req.obstacles);
+        }
+        let (t0, t1) = (k as f64 * p.dt_s, (k + 1) as f64 * p.dt_s);
+        req.obstacles
+            .iter()
+            .map(|o| o.swept(t0, t1, p.obstacle_accel_m_s2))
+            .collect()
+    }
+
+    /// Where to retreat from the moving obstacle nearest to q0 during the first step: q0 moved
+    /// along the gradient of that pair's distance (the greatest gain in clearance), the joint
+    /// that moves most by `action_clip_rad`, inside the joint limits. None when no moving
+    /// obstacle is near enough to have a gradient.
+    fn retreat_goal(&self, req: &Request<N>, first: &[WorldShape]) -> Option<JointVector<N>> {
+        let p = &req.params;
+        let frames = crate::kinematics::forward(&self.model, &req.q0);
+        let shapes = self.world_shapes(&frames);
+        let mut nearest: Option<collision::Pair> = None;
+        for (i, s) in shapes.iter().enumerate() {
+            for o in first.iter().filter(|o| o.is_moving()) {
+                if let Some(prox) = o.proximity(s, p.influence_m)
+                    && nearest.is_none_or(|n| prox.distance_m < n.proximity.distance_m)
+                {
+                    nearest = Some(collision::Pair {
+                        link1: self.model.shapes[i].link,
+                        link2: None,
+                        proximity: prox,
+                    });
+                }
+            }
+        }
+        let shaping = collision::Shaping {
+            target_m: 0.0,
+            gain: 1.0,
+            retreat_m: 0.0,
+        };
+        let row = collision::rows(&self.model, &frames, &[nearest?], shaping, 1.0).pop()?;
+        // the row's g is the rate at which the distance falls: climb against it
+        let ascent = -row.g.transpose();
+        let largest = ascent.amax();
+        if largest.is_nan() || largest <= 1e-9 {
+            return None;
+        }
+        let step = ascent * (p.action_clip_rad / largest);
+        let (lo, hi) = (self.model.lower_rad(), self.model.upper_rad());
+        let margin = p.joint_limit_margin_rad;
+        Some((req.q0 + step).zip_zip_map(&lo, &hi, |v, lo, hi| {
+            v.clamp(lo + margin, (hi - margin).max(lo + margin))
+        }))
+    }
+
+    /// The rollout towards `plan.goal` from the request's start (`start`: its clearance).
+    fn rollout(
+        &self,
+        req: &Request<N>,
+        start: &Clearance,
+        plan: &Plan<N>,
+        keep_going: &dyn Fn() -> bool,
+    ) -> Result<Correction> {
+        let p = &req.params;
+        let dt = p.dt_s;
+        let failsafe = plan.failsafe;
+        let moving = req.obstacles.iter().any(WorldShape::is_moving);
         let qd1 = if p.qd1_rad_s.is_empty() {
             JointVector::<N>::zeros()
         } else {
             JointVector::<N>::from_column_slice(&p.qd1_rad_s)
         };
-        let reference = Reference::new(req.q0, req.qd0, goal, qd1, p.t1_s, p.interpolate);
+        let reference = Reference::new(req.q0, req.qd0, plan.goal, qd1, p.t1_s, p.interpolate);
         let velocity = joint_velocity::bounds(&self.model.velocity_limit_rad_s());
 
         let mut out = Correction {
@@ -318,7 +429,7 @@ impl<const N: usize> Corrector<N> {
             } else {
                 Status::Ok
             },
-            target,
+            target: plan.target,
             points: vec![point(0.0, &req.q0, &req.qd0, &req.q0, start.min_distance_m)],
             min_distance_m: start.min_distance_m,
             closest_pair: self.pair_name(start.min_pair, &req.obstacles),
@@ -337,9 +448,22 @@ impl<const N: usize> Corrector<N> {
             .zip_zip_map(&velocity.lower, &velocity.upper, |v, lo, hi| {
                 v.clamp(lo, hi)
             });
-        let mut here = start;
+        let mut here = start.clone();
         for k in 0..p.steps() {
             let t_next = (k + 1) as f64 * dt;
+            if !keep_going() {
+                return Err(Error::Deadline {
+                    steps_done: k,
+                    steps: p.steps(),
+                });
+            }
+            // With moving obstacles each step plans and checks against where they can be
+            // during it; the start's clearance is then taken against that too.
+            let world = self.step_world(req, k);
+            let world: &[WorldShape] = &world;
+            if moving {
+                here = self.clearance(&q, world, p.influence_m);
+            }
             let (q_ref, qd_ref) = reference.at(t_next);
             let step = Step {
                 q: &q,
@@ -351,12 +475,6 @@ impl<const N: usize> Corrector<N> {
                 qd_ref: &qd_ref,
                 failsafe,
             };
-            if !keep_going() {
-                return Err(Error::Deadline {
-                    steps_done: k,
-                    steps: p.steps(),
-                });
-            }
             let problem = self.step_problem(p, &step);
             let objective = problem.objective;
             let Some(solution) = solve(&problem) else {
@@ -380,7 +498,7 @@ impl<const N: usize> Corrector<N> {
                 u: solution.u,
                 brake: problem.bounds.nearest_to_zero(),
                 required_m: required_clearance_m(p, &here, failsafe),
-                obstacles: &req.obstacles,
+                obstacles: world,
             };
             let accepted = self.verify_step(p, &check, keep_going)?;
             let shrinks = accepted.as_ref().map_or(p.max_shrinks, |a| a.shrinks);
@@ -421,6 +539,14 @@ impl<const N: usize> Corrector<N> {
         }
         Ok(out)
     }
+}
+
+/// What a rollout heads for, and whether as a failsafe (no point closer than its step's start
+/// where that is inside the buffer, pairs inside the band moving apart).
+struct Plan<const N: usize> {
+    goal: JointVector<N>,
+    target: Target,
+    failsafe: bool,
 }
 
 /// The controller model of `tracking_model = "pd"`.

@@ -38,12 +38,17 @@ impl Capsule {
     }
 }
 
-/// An oriented box (table, mount part or obstacle).
+/// An oriented box (table, mount part or obstacle), possibly moving and possibly grown.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BoxShape {
     pub id: String,
     pub world_from_box: Isometry3<f64>,
     pub half_extents_m: Vector3<f64>,
+    /// The box grown by this much in every direction (a rounded box): where a prediction
+    /// ([`WorldShape::swept`]) is unsure. 0 for a measured box.
+    pub margin_m: f64,
+    /// The velocity of its centre (m/s) when it moves ([`WorldShape::swept`]); None: fixed.
+    pub velocity_m_s: Option<Vector3<f64>>,
     pose: Pose,
     cuboid: Cuboid,
 }
@@ -59,16 +64,46 @@ impl BoxShape {
             id,
             world_from_box,
             half_extents_m,
+            margin_m: 0.0,
+            velocity_m_s: None,
             pose,
             cuboid: Cuboid::new(vector(&half_extents_m)),
+        }
+    }
+
+    /// The same box, moving at `velocity_m_s` (its centre's, m/s).
+    pub fn moving(self, velocity_m_s: Vector3<f64>) -> Self {
+        Self {
+            velocity_m_s: Some(velocity_m_s),
+            ..self
         }
     }
 
     pub fn bounding_sphere(&self) -> (Point3<f64>, f64) {
         (
             Point3::from(self.world_from_box.translation.vector),
-            self.half_extents_m.norm(),
+            self.half_extents_m.norm() + self.margin_m,
         )
+    }
+
+    /// Exact proximity of the robot capsule `c` (shape 1) to this box grown by its margin: the
+    /// grown box is the box's Minkowski sum with a ball, so its distance is the box's from the
+    /// capsule grown by the same ball. The witness on the robot stays on the robot's surface.
+    fn proximity(&self, c: &Capsule, prediction_m: f64) -> Option<Proximity> {
+        if self.margin_m == 0.0 {
+            return capsule_box(c, self, prediction_m);
+        }
+        let grown = Capsule {
+            radius: c.radius + self.margin_m,
+            ..*c
+        };
+        let p = capsule_box(&grown, self, prediction_m)?;
+        let shift = p.normal.into_inner() * self.margin_m;
+        Some(Proximity {
+            point1: p.point1 - shift,
+            point2: p.point2 - shift,
+            ..p
+        })
     }
 }
 
@@ -77,7 +112,13 @@ impl BoxShape {
 #[derive(Debug, Clone, PartialEq)]
 pub enum WorldShape {
     Box(BoxShape),
-    Capsule { id: String, capsule: Capsule },
+    Capsule {
+        id: String,
+        capsule: Capsule,
+        /// The velocity of each end, a and b (m/s), when it moves ([`WorldShape::swept`]);
+        /// None: fixed.
+        velocity_m_s: Option<[Vector3<f64>; 2]>,
+    },
 }
 
 impl WorldShape {
@@ -100,8 +141,59 @@ impl WorldShape {
     /// table; none for a capsule.
     pub fn slab_lower_bound(&self, c: &Capsule) -> f64 {
         match self {
-            Self::Box(b) => capsule_box_lower_bound(c, b),
+            Self::Box(b) => capsule_box_lower_bound(c, b) - b.margin_m,
             Self::Capsule { .. } => f64::NEG_INFINITY,
+        }
+    }
+
+    /// Whether the shape moves (it carries a velocity, possibly zero: a person standing still).
+    pub fn is_moving(&self) -> bool {
+        match self {
+            Self::Box(b) => b.velocity_m_s.is_some(),
+            Self::Capsule { velocity_m_s, .. } => velocity_m_s.is_some(),
+        }
+    }
+
+    /// A shape that holds every pose this one can take between `t0_s` and `t1_s` after it was
+    /// measured (t = 0), if its centre (a capsule: each end) moves at its velocity except for
+    /// an acceleration of at most `accel_m_s2` nobody modelled: then at time t it is off the
+    /// prediction p0 + v·t by at most ½·accel·t². The answer is the shape predicted for the
+    /// interval's middle, grown by the distance its prediction covers in half the interval
+    /// plus that error at `t1_s`: speed·(t1 − t0)/2 + ½·accel·t1². (A capsule's points are
+    /// convex combinations of its ends, so they are off by no more than the ends are.) A box
+    /// translates: its orientation is taken as measured. A fixed shape is itself.
+    pub fn swept(&self, t0_s: f64, t1_s: f64, accel_m_s2: f64) -> WorldShape {
+        let mid_s = 0.5 * (t0_s + t1_s);
+        let grow =
+            |speed_m_s: f64| 0.5 * speed_m_s * (t1_s - t0_s) + 0.5 * accel_m_s2 * t1_s * t1_s;
+        match self {
+            Self::Box(b) => match b.velocity_m_s {
+                None => self.clone(),
+                Some(v) => {
+                    let mut pose = b.world_from_box;
+                    pose.translation.vector += v * mid_s;
+                    let mut out = BoxShape::new(b.id.clone(), pose, b.half_extents_m);
+                    out.margin_m = b.margin_m + grow(v.norm());
+                    out.velocity_m_s = b.velocity_m_s;
+                    Self::Box(out)
+                }
+            },
+            Self::Capsule {
+                id,
+                capsule,
+                velocity_m_s,
+            } => match velocity_m_s {
+                None => self.clone(),
+                Some([va, vb]) => Self::Capsule {
+                    id: id.clone(),
+                    capsule: Capsule {
+                        a: capsule.a + va * mid_s,
+                        b: capsule.b + vb * mid_s,
+                        radius: capsule.radius + grow(va.norm().max(vb.norm())),
+                    },
+                    velocity_m_s: *velocity_m_s,
+                },
+            },
         }
     }
 
@@ -109,7 +201,7 @@ impl WorldShape {
     /// when farther apart than `prediction_m`.
     pub fn proximity(&self, c: &Capsule, prediction_m: f64) -> Option<Proximity> {
         match self {
-            Self::Box(b) => capsule_box(c, b, prediction_m),
+            Self::Box(b) => b.proximity(c, prediction_m),
             Self::Capsule { capsule, .. } => capsule_capsule(c, capsule, prediction_m),
         }
     }

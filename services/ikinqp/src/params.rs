@@ -220,6 +220,8 @@ define_params! {
     setpoint_limit_rad: f64 = 0.05, "double", "rad", open(0.0, 1.0);
     /// Points keep this much beyond the buffer (unless already closer, then they may not get closer): room for the arm's tracking error between the planned and the executed motion.
     tracking_margin_m: f64 = 0.0, "double", "m", closed(0.0, 0.1);
+    /// A moving obstacle (one with a velocity) is planned against as moving at that velocity, off by at most an acceleration of this much nobody modelled: the certificate holds while it accelerates no harder (docs/safety.md, SAFE-14). Fixed obstacles are unaffected.
+    obstacle_accel_m_s2: f64 = 5.0, "double", "m/s^2", closed(0.0, 100.0);
 }
 
 /// The facts of a robot's joint position controller, as its model ships them: what the
@@ -481,6 +483,6 @@ mod tests {
             .expect_err("range");
         assert!(e.to_string().contains("params.controller_kp"), "{e}");
         assert!(Params::with_overrides(&base, &serde_json::json!({"buffer_m": "x"})).is_err());
-        assert_eq!(FIELDS.len(), 20);
+        assert_eq!(FIELDS.len(), 21);
     }
 }

@@ -1,5 +1,6 @@
 //! Obstacles a request adds to the fixed environment (table and mount are always present).
 
+use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
@@ -15,12 +16,17 @@ pub const QUAT_NORM_TOLERANCE: f64 = 1e-6;
 pub const MAX_HALF_EXTENT_M: f64 = 100.0;
 /// Largest |coordinate| of a box centre or a capsule end (m).
 pub const MAX_ABS_CENTER_M: f64 = 1000.0;
+/// Largest speed a moving obstacle may declare (m/s): beyond any person's hand.
+pub const MAX_SPEED_M_S: f64 = 10.0;
 /// The obstacle kinds.
 pub const KINDS: [&str; 2] = ["box", "capsule"];
 
 /// An obstacle in the world frame: a box (`center_m`, `half_extents_m`, `quat_wxyz`) or a
 /// capsule (`a_m`, `b_m`, `radius_m`: the segment a–b swept by a ball, e.g. a forearm). A field
-/// of the other kind must be absent.
+/// of the other kind must be absent. An obstacle that moves says how fast, as measured with its
+/// pose: a box its centre's `velocity_m_s`, a capsule each end's (`a_velocity_m_s`,
+/// `b_velocity_m_s`); the corrector then plans against where it can be ([`WorldShape::swept`]).
+/// Without a velocity it stands still.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Obstacle {
@@ -39,6 +45,12 @@ pub struct Obstacle {
     pub b_m: Option<[f64; 3]>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub radius_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub velocity_m_s: Option<[f64; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub a_velocity_m_s: Option<[f64; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub b_velocity_m_s: Option<[f64; 3]>,
 }
 
 fn box_kind() -> String {
@@ -64,6 +76,9 @@ impl Obstacle {
             a_m: None,
             b_m: None,
             radius_m: None,
+            velocity_m_s: None,
+            a_velocity_m_s: None,
+            b_velocity_m_s: None,
         }
     }
 
@@ -78,6 +93,9 @@ impl Obstacle {
             a_m: Some(a_m),
             b_m: Some(b_m),
             radius_m: Some(radius_m),
+            velocity_m_s: None,
+            a_velocity_m_s: None,
+            b_velocity_m_s: None,
         }
     }
 
@@ -125,6 +143,26 @@ impl Obstacle {
                 ))
             }
         };
+        let velocity = |name: &str, v: Option<[f64; 3]>| -> Result<Option<Vector3<f64>>> {
+            let Some(v) = v else { return Ok(None) };
+            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                return Err(Error::invalid(
+                    format!("{}[{i}]", field(name)),
+                    "must be finite",
+                ));
+            }
+            let v = Vector3::from(v);
+            if v.norm() > MAX_SPEED_M_S {
+                return Err(Error::invalid(
+                    field(name),
+                    format!(
+                        "a speed of at most {MAX_SPEED_M_S} m/s, got {} m/s",
+                        v.norm()
+                    ),
+                ));
+            }
+            Ok(Some(v))
+        };
         let absent = |name: &str, present: bool| -> Result<()> {
             if present {
                 Err(Error::invalid(
@@ -140,6 +178,8 @@ impl Obstacle {
                 absent("a_m", self.a_m.is_some())?;
                 absent("b_m", self.b_m.is_some())?;
                 absent("radius_m", self.radius_m.is_some())?;
+                absent("a_velocity_m_s", self.a_velocity_m_s.is_some())?;
+                absent("b_velocity_m_s", self.b_velocity_m_s.is_some())?;
                 let center = point("center_m", self.center_m)?;
                 let half = self
                     .half_extents_m
@@ -161,22 +201,44 @@ impl Obstacle {
                         format!("must be a unit quaternion, norm is {norm}"),
                     ));
                 }
-                Ok(WorldShape::Box(BoxShape::new(
-                    self.id.clone(),
-                    box_pose(center, quat),
-                    half.into(),
-                )))
+                let shape = BoxShape::new(self.id.clone(), box_pose(center, quat), half.into());
+                Ok(WorldShape::Box(
+                    match velocity("velocity_m_s", self.velocity_m_s)? {
+                        Some(v) => shape.moving(v),
+                        None => shape,
+                    },
+                ))
             }
             "capsule" => {
                 absent("center_m", self.center_m.is_some())?;
                 absent("half_extents_m", self.half_extents_m.is_some())?;
                 absent("quat_wxyz", self.quat_wxyz.is_some())?;
+                absent("velocity_m_s", self.velocity_m_s.is_some())?;
                 let a = point("a_m", self.a_m)?;
                 let b = point("b_m", self.b_m)?;
                 let radius = self
                     .radius_m
                     .ok_or_else(|| Error::invalid(field("radius_m"), "required for a capsule"))?;
                 let radius = size(&field("radius_m"), radius)?;
+                let velocity_m_s = match (
+                    velocity("a_velocity_m_s", self.a_velocity_m_s)?,
+                    velocity("b_velocity_m_s", self.b_velocity_m_s)?,
+                ) {
+                    (Some(va), Some(vb)) => Some([va, vb]),
+                    (None, None) => None,
+                    (None, Some(_)) => {
+                        return Err(Error::invalid(
+                            field("a_velocity_m_s"),
+                            "required with b_velocity_m_s (a moving capsule gives both ends')",
+                        ));
+                    }
+                    (Some(_), None) => {
+                        return Err(Error::invalid(
+                            field("b_velocity_m_s"),
+                            "required with a_velocity_m_s (a moving capsule gives both ends')",
+                        ));
+                    }
+                };
                 Ok(WorldShape::Capsule {
                     id: self.id.clone(),
                     capsule: Capsule {
@@ -184,6 +246,7 @@ impl Obstacle {
                         b: b.into(),
                         radius,
                     },
+                    velocity_m_s,
                 })
             }
             other => Err(Error::invalid(

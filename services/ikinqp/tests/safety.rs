@@ -2,41 +2,16 @@
 
 use ikinqp::clearance::Clearance;
 use ikinqp::correct::Step;
-use ikinqp::geometry::{self, BoxShape, Capsule, WorldShape};
+use ikinqp::geometry::{BoxShape, Capsule, WorldShape};
 use ikinqp::kinematics::forward;
-use ikinqp::model::box_pose;
 use ikinqp::params::TrackingModel;
 use ikinqp::qp::limits::controller_reach::ControllerReach;
 use ikinqp::{Corrector, Error, Params, Request, Status, Target};
 use nalgebra::Vector3;
 use proptest::prelude::*;
 
-/// The shipped arms have 7 joints.
-type JointVector = ikinqp::JointVector<7>;
-type RobotModel = ikinqp::RobotModel<7>;
-
-/// The task's start pose, from the shipped model.
-fn home() -> JointVector {
-    RobotModel::shipped().expect("model").home
-}
-
-fn corrector() -> Corrector {
-    Corrector::new(RobotModel::shipped().expect("model")).expect("corrector")
-}
-
-/// The corrector of the `i`-th shipped robot model (0: the default).
-fn shipped_corrector(i: usize) -> Corrector {
-    let name = ikinqp::model::shipped_names()[i];
-    Corrector::new(RobotModel::named(name).expect("model")).expect("corrector")
-}
-
-fn obstacle(id: &str, c: [f64; 3], h: [f64; 3]) -> WorldShape {
-    WorldShape::Box(BoxShape::new(
-        id.into(),
-        box_pose(c, [1.0, 0.0, 0.0, 0.0]),
-        Vector3::from(h),
-    ))
-}
+mod common;
+use common::*;
 
 /// The same shape under another id.
 fn renamed(shape: WorldShape, id: String) -> WorldShape {
@@ -44,37 +19,16 @@ fn renamed(shape: WorldShape, id: String) -> WorldShape {
         WorldShape::Box(b) => {
             WorldShape::Box(BoxShape::new(id, b.world_from_box, b.half_extents_m))
         }
-        WorldShape::Capsule { capsule, .. } => WorldShape::Capsule { id, capsule },
+        WorldShape::Capsule {
+            capsule,
+            velocity_m_s,
+            ..
+        } => WorldShape::Capsule {
+            id,
+            capsule,
+            velocity_m_s,
+        },
     }
-}
-
-/// Brute force, independent of the corrector's pruning: min distance over every pair.
-fn brute_force_min_distance(c: &Corrector, q: &JointVector, obstacles: &[WorldShape]) -> f64 {
-    let m = c.model();
-    let shapes = c.world_shapes(&forward(m, q));
-    let mut best = f64::INFINITY;
-    for (i, s) in m.shapes.iter().enumerate() {
-        if s.link == 0 {
-            continue;
-        }
-        for b in m.environment.iter().chain(obstacles) {
-            let p = match b {
-                WorldShape::Box(b) => geometry::capsule_box(&shapes[i], b, 10.0),
-                WorldShape::Capsule { capsule, .. } => {
-                    geometry::capsule_capsule(&shapes[i], capsule, 10.0)
-                }
-            };
-            if let Some(p) = p {
-                best = best.min(p.distance_m);
-            }
-        }
-    }
-    for &(i, j) in &m.self_pairs {
-        if let Some(p) = geometry::capsule_capsule(&shapes[i], &shapes[j], 10.0) {
-            best = best.min(p.distance_m);
-        }
-    }
-    best
 }
 
 fn request(
@@ -120,6 +74,7 @@ fn arb_obstacle() -> impl Strategy<Value = WorldShape> {
                             b: (centre + d).into(),
                             radius: 0.02 + h[1] / 3.0,
                         },
+                        velocity_m_s: None,
                     }
                 }
             }
@@ -277,6 +232,7 @@ fn obstacle_in_the_path_is_avoided() {
             b: [eef.x + 0.15, eef.y + 0.16, eef.z + 0.05].into(),
             radius: 0.04,
         },
+        velocity_m_s: None,
     };
     let mut q1 = q0;
     q1[0] -= 0.2;

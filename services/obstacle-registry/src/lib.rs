@@ -364,6 +364,65 @@ mod tests {
         assert_eq!(refused(a_box), "upsert[0].radius_m");
     }
 
+    /// Velocities (SAFE-14) are kept as sent; a velocity of the other kind, a capsule with one
+    /// end's velocity, a short vector, a NaN or a speed beyond 10 m/s are refused naming it.
+    #[test]
+    fn velocities_are_kept_and_checked() {
+        let moving_hand = ikq_proto::Obstacle {
+            a_velocity_m_s: vec![0.3, 0.0, 0.0],
+            b_velocity_m_s: vec![0.3, 0.1, 0.0],
+            ..forearm()
+        };
+        let cart = ikq_proto::Obstacle {
+            kind: "box".into(),
+            velocity_m_s: vec![0.0, -0.2, 0.0],
+            ..red(0.0)
+        };
+        for o in [moving_hand.clone(), cart.clone()] {
+            let mut r = Registry::in_memory(Config::default());
+            assert_eq!(
+                r.apply("w", &upsert(o.clone()), now_us())
+                    .unwrap()
+                    .obstacles,
+                vec![o]
+            );
+        }
+        let refused = |o: ikq_proto::Obstacle| {
+            let mut r = Registry::in_memory(Config::default());
+            r.apply("w", &upsert(o), now_us()).unwrap_err().field
+        };
+        let one_end = ikq_proto::Obstacle {
+            b_velocity_m_s: vec![],
+            ..moving_hand.clone()
+        };
+        assert_eq!(refused(one_end), "upsert[0].b_velocity_m_s");
+        let box_velocity = ikq_proto::Obstacle {
+            velocity_m_s: vec![0.1, 0.0, 0.0],
+            ..moving_hand.clone()
+        };
+        assert_eq!(refused(box_velocity), "upsert[0].velocity_m_s");
+        let ends = ikq_proto::Obstacle {
+            a_velocity_m_s: vec![0.1, 0.0, 0.0],
+            ..cart.clone()
+        };
+        assert_eq!(refused(ends), "upsert[0].a_velocity_m_s");
+        let short = ikq_proto::Obstacle {
+            velocity_m_s: vec![0.1, 0.0],
+            ..cart.clone()
+        };
+        assert_eq!(refused(short), "upsert[0].velocity_m_s");
+        let nan = ikq_proto::Obstacle {
+            velocity_m_s: vec![0.1, f64::NAN, 0.0],
+            ..cart.clone()
+        };
+        assert_eq!(refused(nan), "upsert[0].velocity_m_s[1]");
+        let fast = ikq_proto::Obstacle {
+            velocity_m_s: vec![11.0, 0.0, 0.0],
+            ..cart
+        };
+        assert_eq!(refused(fast), "upsert[0].velocity_m_s");
+    }
+
     fn persisted(path: &Path) -> Config {
         Config {
             state_file: Some(path.to_owned()),

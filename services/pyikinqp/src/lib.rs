@@ -53,12 +53,15 @@ fn guarded<const N: usize>(
     (out, t0.elapsed().as_secs_f64() * 1e6)
 }
 
-/// One obstacle as the Python side passes it: a box (id, center_m, half_extents_m, quat_wxyz)
-/// or a capsule (id, a_m, b_m, radius_m).
+/// A velocity, if the obstacle moves (m/s).
+type Velocity = Option<[f64; 3]>;
+
+/// One obstacle as the Python side passes it: a box (id, center_m, half_extents_m, quat_wxyz,
+/// velocity_m_s) or a capsule (id, a_m, b_m, radius_m, a_velocity_m_s, b_velocity_m_s).
 #[derive(FromPyObject)]
 enum ObstacleArgs {
-    Box(String, [f64; 3], [f64; 3], [f64; 4]),
-    Capsule(String, [f64; 3], [f64; 3], f64),
+    Box(String, [f64; 3], [f64; 3], [f64; 4], Velocity),
+    Capsule(String, [f64; 3], [f64; 3], f64, Velocity, Velocity),
 }
 
 /// What `correct` returns, unpacked into a `Correction` by the Python side: status, target,
@@ -176,12 +179,17 @@ impl Corrector {
             .enumerate()
             .map(|(i, o)| {
                 match o {
-                    ObstacleArgs::Box(id, center_m, half_extents_m, quat_wxyz) => {
-                        Obstacle::cuboid(&id, center_m, half_extents_m, quat_wxyz)
+                    ObstacleArgs::Box(id, center_m, half_extents_m, quat_wxyz, velocity_m_s) => {
+                        Obstacle {
+                            velocity_m_s,
+                            ..Obstacle::cuboid(&id, center_m, half_extents_m, quat_wxyz)
+                        }
                     }
-                    ObstacleArgs::Capsule(id, a_m, b_m, radius_m) => {
-                        Obstacle::capsule(&id, a_m, b_m, radius_m)
-                    }
+                    ObstacleArgs::Capsule(id, a_m, b_m, radius_m, va, vb) => Obstacle {
+                        a_velocity_m_s: va,
+                        b_velocity_m_s: vb,
+                        ..Obstacle::capsule(&id, a_m, b_m, radius_m)
+                    },
                 }
                 .to_shape(i)
                 .map_err(invalid)

@@ -58,6 +58,9 @@ pub fn obstacle_from_proto(
         a_m: present(format!("{field}.a_m"), &o.a_m)?,
         b_m: present(format!("{field}.b_m"), &o.b_m)?,
         radius_m: (o.radius_m != 0.0).then_some(o.radius_m),
+        velocity_m_s: present(format!("{field}.velocity_m_s"), &o.velocity_m_s)?,
+        a_velocity_m_s: present(format!("{field}.a_velocity_m_s"), &o.a_velocity_m_s)?,
+        b_velocity_m_s: present(format!("{field}.b_velocity_m_s"), &o.b_velocity_m_s)?,
     };
     obstacle.check(field).map_err(from_lib)?;
     Ok(obstacle)
@@ -74,6 +77,9 @@ pub fn obstacle_to_proto(o: &Obstacle) -> ikq_proto::Obstacle {
         a_m: values(o.a_m.as_ref().map(|v| &v[..])),
         b_m: values(o.b_m.as_ref().map(|v| &v[..])),
         radius_m: o.radius_m.unwrap_or_default(),
+        velocity_m_s: values(o.velocity_m_s.as_ref().map(|v| &v[..])),
+        a_velocity_m_s: values(o.a_velocity_m_s.as_ref().map(|v| &v[..])),
+        b_velocity_m_s: values(o.b_velocity_m_s.as_ref().map(|v| &v[..])),
     }
 }
 
@@ -128,6 +134,7 @@ pub fn reply_from_correction(
         ikinqp::Status::Ok => CorrectionStatus::Ok,
         ikinqp::Status::Truncated => CorrectionStatus::Truncated,
         ikinqp::Status::Failsafe => CorrectionStatus::Failsafe,
+        ikinqp::Status::Evading => CorrectionStatus::Evading,
     };
     let target = match c.target {
         ikinqp::Target::Policy => Target::Policy,
@@ -135,6 +142,7 @@ pub fn reply_from_correction(
         ikinqp::Target::PresetLeft => Target::PresetLeft,
         ikinqp::Target::PresetCenter => Target::PresetCenter,
         ikinqp::Target::PresetRight => Target::PresetRight,
+        ikinqp::Target::Retreat => Target::Retreat,
     };
     CorrectionReply {
         status: status as i32,
@@ -212,7 +220,16 @@ mod tests {
             quat_wxyz: vec![1.0, 0.0, 0.0, 0.0],
             ..Default::default()
         };
-        for o in [forearm, block] {
+        let hand = ikq_proto::Obstacle {
+            a_velocity_m_s: vec![0.3, 0.0, 0.0],
+            b_velocity_m_s: vec![0.25, 0.1, 0.0],
+            ..forearm.clone()
+        };
+        let cart = ikq_proto::Obstacle {
+            velocity_m_s: vec![0.0, -0.2, 0.0],
+            ..block.clone()
+        };
+        for o in [forearm, block, hand, cart] {
             let back = obstacle_to_proto(&obstacle_from_proto("o", &o).unwrap());
             assert_eq!(back, o);
         }

@@ -53,8 +53,11 @@ class Correction:
 
     def __init__(self, raw: tuple, dof: int):
         (
-            self.status,  # "ok", "truncated" (a step failed its exact check) or "failsafe"
-            self.target,  # "policy", "last_safe", "preset_left", "preset_center", "preset_right"
+            # "ok", "truncated" (a step failed its exact check), "failsafe" or "evading" (a moving
+            # obstacle can reach the arm wherever it goes: it retreats)
+            self.status,
+            # "policy", "last_safe", "preset_left", "preset_center", "preset_right", "retreat"
+            self.target,
             self._m,
             numbers,
             self.min_distance_m,  # over every point
@@ -103,7 +106,9 @@ class Correction:
 
 
 # a box {"id", "center_m": [3], "half_extents_m": [3], "quat_wxyz": [4] (optional)} or a capsule
-# {"id", "kind": "capsule", "a_m": [3], "b_m": [3], "radius_m"}
+# {"id", "kind": "capsule", "a_m": [3], "b_m": [3], "radius_m"}; one that moves also has its
+# velocity (m/s): a box "velocity_m_s": [3] (its centre's), a capsule "a_velocity_m_s" and
+# "b_velocity_m_s" (each end's)
 Obstacle = Mapping[str, Any]
 
 
@@ -127,10 +132,27 @@ def _with_obstacles(call, obstacles: Iterable[Obstacle]):
 def _raw(o: Obstacle) -> tuple:
     kind = o.get("kind", "box")
     if kind == "capsule":
-        return (o["id"], o["a_m"], o["b_m"], o["radius_m"])
+        return (
+            o["id"],
+            o["a_m"],
+            o["b_m"],
+            o["radius_m"],
+            o.get("a_velocity_m_s"),
+            o.get("b_velocity_m_s"),
+        )
     if kind == "box":
-        return (o["id"], o["center_m"], o["half_extents_m"], o.get("quat_wxyz", _IDENTITY))
+        return (
+            o["id"],
+            o["center_m"],
+            o["half_extents_m"],
+            o.get("quat_wxyz", _IDENTITY),
+            o.get("velocity_m_s"),
+        )
     raise ValueError(f"kind: expected 'box' or 'capsule', got {str(kind)[:32]!r}")
+
+
+def _floats(v) -> list[float] | None:
+    return None if v is None else [float(x) for x in v]
 
 
 def _checked_obstacles(obstacles: Iterable[Obstacle]) -> list[tuple]:
@@ -138,17 +160,17 @@ def _checked_obstacles(obstacles: Iterable[Obstacle]) -> list[tuple]:
     for i, o in enumerate(obstacles):
         try:
             raw = _raw(o)
-            floats = [[float(x) for x in v] for v in raw[1:3]]
-            last = raw[3] if o.get("kind", "box") == "box" else float(raw[3])
-            if isinstance(last, float):
-                out.append((str(raw[0]), *floats, last))
+            ends = [_floats(v) for v in raw[1:3]]
+            if len(raw) == 5:  # a box
+                out.append((str(raw[0]), *ends, _floats(raw[3]), _floats(raw[4])))
             else:
-                out.append((str(raw[0]), *floats, [float(x) for x in last]))
+                out.append((str(raw[0]), *ends, float(raw[3]), *map(_floats, raw[4:])))
         except (KeyError, TypeError, ValueError, AttributeError) as e:
             raise ValueError(
                 f"invalid obstacles[{i}]: a box needs id, center_m [3], half_extents_m [3] and "
-                f"optionally quat_wxyz [4]; a capsule needs id, kind = 'capsule', a_m [3], b_m [3] "
-                f"and radius_m ({type(e).__name__}: {e})"
+                f"optionally quat_wxyz [4] and velocity_m_s [3]; a capsule needs id, kind = "
+                f"'capsule', a_m [3], b_m [3], radius_m and optionally a_velocity_m_s [3] with "
+                f"b_velocity_m_s [3] ({type(e).__name__}: {e})"
             ) from None
     return out
 

@@ -1,0 +1,338 @@
+//! SAFE-14: obstacles that move. The corrector plans each step against where a moving obstacle
+//! can be during it (its measured velocity, off by at most `obstacle_accel_m_s2` of acceleration
+//! nobody modelled); these tests move the obstacles along motions inside that assumption and
+//! check every returned point against every pose they take, by brute force.
+
+mod common;
+use common::*;
+
+use ikinqp::geometry::{BoxShape, Capsule, WorldShape};
+use ikinqp::kinematics::forward;
+use ikinqp::model::box_pose;
+use ikinqp::{Corrector, Params, Request, Status, Target};
+use nalgebra::{Point3, Vector3};
+use proptest::prelude::*;
+
+/// A moving obstacle with the acceleration it really has (constant, per end for a capsule).
+#[derive(Debug, Clone)]
+struct Mover {
+    shape: WorldShape,
+    accel_m_s2: [Vector3<f64>; 2],
+}
+
+impl Mover {
+    /// Where it really is at time t: measured pose + velocity·t + ½·acceleration·t².
+    fn at(&self, t_s: f64) -> WorldShape {
+        let off = |v: &Vector3<f64>, a: &Vector3<f64>| v * t_s + a * (0.5 * t_s * t_s);
+        match &self.shape {
+            WorldShape::Box(b) => {
+                let v = b.velocity_m_s.expect("moving");
+                let mut pose = b.world_from_box;
+                pose.translation.vector += off(&v, &self.accel_m_s2[0]);
+                WorldShape::Box(BoxShape::new(b.id.clone(), pose, b.half_extents_m))
+            }
+            WorldShape::Capsule {
+                id,
+                capsule,
+                velocity_m_s,
+            } => {
+                let [va, vb] = velocity_m_s.expect("moving");
+                WorldShape::Capsule {
+                    id: id.clone(),
+                    capsule: Capsule {
+                        a: capsule.a + off(&va, &self.accel_m_s2[0]),
+                        b: capsule.b + off(&vb, &self.accel_m_s2[1]),
+                        radius: capsule.radius,
+                    },
+                    velocity_m_s: None,
+                }
+            }
+        }
+    }
+}
+
+fn vector(v: [f64; 3], scale: f64) -> Vector3<f64> {
+    Vector3::from(v) * scale
+}
+
+/// A box or a forearm-sized capsule over the table moving at up to `speed_m_s` (a capsule's
+/// ends independently, so it turns too), accelerating by up to `accel_m_s2`.
+fn arb_mover(speed_m_s: f64, accel_m_s2: f64) -> impl Strategy<Value = Mover> {
+    (
+        proptest::array::uniform3(0.0f64..1.0),
+        proptest::array::uniform3(0.02f64..0.1),
+        proptest::bool::ANY,
+        proptest::array::uniform3(-1.0f64..1.0),
+        proptest::array::uniform3(-1.0f64..1.0),
+        proptest::array::uniform3(-1.0f64..1.0),
+        proptest::array::uniform3(-1.0f64..1.0),
+    )
+        .prop_map(move |(u, h, capsule, v1, v2, a1, a2)| {
+            let c = Vector3::new(-0.45 + 0.5 * u[0], -0.45 + 0.9 * u[1], 0.85 + 0.3 * u[2]);
+            // within the unit ball, so each speed and acceleration stays inside its bound
+            let unit = |v: [f64; 3]| vector(v, 1.0 / 3f64.sqrt());
+            let accel_m_s2 = [unit(a1) * accel_m_s2, unit(a2) * accel_m_s2];
+            let shape = if capsule {
+                let d = vector(h, 1.0);
+                WorldShape::Capsule {
+                    id: "arm".into(),
+                    capsule: Capsule {
+                        a: Point3::from(c - d),
+                        b: Point3::from(c + d),
+                        radius: 0.03 + h[1] / 4.0,
+                    },
+                    velocity_m_s: Some([unit(v1) * speed_m_s, unit(v2) * speed_m_s]),
+                }
+            } else {
+                WorldShape::Box(
+                    BoxShape::new(
+                        "cart".into(),
+                        box_pose(c.into(), [1.0, 0.0, 0.0, 0.0]),
+                        vector(h, 1.0),
+                    )
+                    .moving(unit(v1) * speed_m_s),
+                )
+            };
+            Mover { shape, accel_m_s2 }
+        })
+}
+
+/// Times at which the tests look at an interval: its ends and three points inside.
+fn samples(t0_s: f64, t1_s: f64) -> impl Iterator<Item = f64> {
+    (0..=4).map(move |i| t0_s + (t1_s - t0_s) * f64::from(i) / 4.0)
+}
+
+fn world_at(movers: &[Mover], t_s: f64) -> Vec<WorldShape> {
+    movers.iter().map(|m| m.at(t_s)).collect()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+
+    /// The swept shape holds every pose the obstacle takes over the interval: no robot capsule
+    /// is nearer to any of them than to it.
+    #[test]
+    fn the_swept_shape_holds_every_pose_over_its_interval(
+        mover in arb_mover(1.0, 8.0),
+        t in proptest::array::uniform2(0.0f64..0.6),
+        probe in proptest::array::uniform6(-0.6f64..0.6),
+        radius in 0.01f64..0.08,
+    ) {
+        let (t0, t1) = (t[0].min(t[1]), t[0].max(t[1]));
+        let swept = mover.shape.swept(t0, t1, 8.0);
+        let c = Capsule {
+            a: Point3::new(probe[0], probe[1], 1.0 + probe[2]),
+            b: Point3::new(probe[3], probe[4], 1.0 + probe[5]),
+            radius,
+        };
+        let bound = swept.proximity(&c, 100.0).expect("near").distance_m;
+        for tau in samples(t0, t1) {
+            let d = mover.at(tau).proximity(&c, 100.0).expect("near").distance_m;
+            prop_assert!(d >= bound - 1e-9, "at {tau} s: {d} < swept {bound}");
+        }
+    }
+}
+
+/// No bigger than it must be: a ball-ended obstacle heading straight for a probe, accelerating
+/// towards it at the bound, is exactly as near at the interval's end as its swept shape.
+#[test]
+fn the_swept_shape_is_tight_for_motion_straight_at_the_probe() {
+    let towards = Vector3::new(-1.0, 0.0, 0.0);
+    let (speed, accel) = (0.4, 5.0);
+    let capsule = |x: f64| Capsule {
+        a: Point3::new(x, 0.0, 1.0),
+        b: Point3::new(x, 0.0, 1.0),
+        radius: 0.05,
+    };
+    let mover = Mover {
+        shape: WorldShape::Capsule {
+            id: "hand".into(),
+            capsule: capsule(1.0),
+            velocity_m_s: Some([towards * speed; 2]),
+        },
+        accel_m_s2: [towards * accel; 2],
+    };
+    let probe = capsule(0.0);
+    for (t0, t1) in [(0.0, 0.05), (0.2, 0.25), (0.45, 0.5)] {
+        let swept = mover.shape.swept(t0, t1, accel);
+        let bound = swept.proximity(&probe, 10.0).expect("near").distance_m;
+        let end = mover
+            .at(t1)
+            .proximity(&probe, 10.0)
+            .expect("near")
+            .distance_m;
+        assert!(
+            (end - bound).abs() < 1e-9,
+            "[{t0}, {t1}]: {end} vs swept {bound}"
+        );
+    }
+}
+
+fn request(q0: JointVector, q1: JointVector, obstacles: Vec<WorldShape>) -> Request {
+    Request {
+        q0,
+        qd0: JointVector::zeros(),
+        q1,
+        q_last_safe: None,
+        obstacles: obstacles.into(),
+        params: Params::default(),
+    }
+}
+
+/// SAFE-14 for what it assumes: a certified point (status ok or truncated) keeps the buffer
+/// from every pose a moving obstacle takes during its step; an evading one is no closer to
+/// them than the step's start was to where they could be.
+fn check_points(c: &Corrector, req: &Request, movers: &[Mover]) -> Result<Status, TestCaseError> {
+    let out = c.correct(req).expect("valid request");
+    let p = &req.params;
+    for k in 1..out.points.len() {
+        let (t0, t1) = (out.points[k - 1].t_s, out.points[k].t_s);
+        let q = JointVector::from_column_slice(&out.points[k].q_rad);
+        let floor = if out.status == Status::Evading {
+            let before = JointVector::from_column_slice(&out.points[k - 1].q_rad);
+            let swept = c.step_world(req, k - 1);
+            brute_force_min_distance(c, &before, &swept).min(p.buffer_m)
+        } else {
+            p.buffer_m
+        };
+        for tau in samples(t0, t1) {
+            let d = brute_force_min_distance(c, &q, &world_at(movers, tau));
+            prop_assert!(
+                d >= floor - 1e-9,
+                "{:?}: point {k} is {d} m from the obstacles at {tau} s (floor {floor})",
+                out.status
+            );
+        }
+    }
+    Ok(out.status)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// Obstacles moving at up to 0.5 m/s and accelerating at up to the assumed bound never
+    /// come within the buffer of a certified point during its step.
+    #[test]
+    fn certified_points_keep_the_buffer_from_moving_obstacles(
+        dq0 in proptest::array::uniform7(-0.3f64..0.3),
+        step in proptest::array::uniform7(-0.3f64..0.3),
+        movers in proptest::collection::vec(arb_mover(0.5, Params::default().obstacle_accel_m_s2), 1..3),
+    ) {
+        let c = corrector();
+        let q0 = home() + JointVector::from_column_slice(&dq0);
+        let movers: Vec<Mover> = movers
+            .into_iter()
+            .enumerate()
+            .map(|(i, mut m)| {
+                match &mut m.shape {
+                    WorldShape::Box(b) => b.id = format!("o{i}"),
+                    WorldShape::Capsule { id, .. } => *id = format!("o{i}"),
+                }
+                m
+            })
+            .collect();
+        let shapes: Vec<WorldShape> = movers.iter().map(|m| m.shape.clone()).collect();
+        prop_assume!(brute_force_min_distance(&c, &q0, &shapes) >= Params::default().buffer_m);
+        let (lo, hi) = (c.model().lower_rad(), c.model().upper_rad());
+        prop_assume!((0..7).all(|i| q0[i] >= lo[i] && q0[i] <= hi[i]));
+        let req = request(q0, q0 + JointVector::from_column_slice(&step), shapes);
+        check_points(&c, &req, &movers)?;
+    }
+}
+
+/// A forearm 4 cm from the gripper coming at it at 0.5 m/s: no move of the arm keeps the
+/// buffer during the first step, so the arm evades, along the greatest gain in clearance, and
+/// ends farther from where the forearm was than it started.
+#[test]
+fn an_obstacle_the_arm_cannot_outrun_makes_it_retreat() {
+    let c = corrector();
+    let q0 = home();
+    let frames = forward(c.model(), &q0);
+    let eef = frames[c.model().eef_link()].translation.vector;
+    let radius = 0.04;
+    // beside the gripper along +y, lying along x, its nearest point 4 cm from the gripper's shapes
+    let probe = |y: f64| WorldShape::Capsule {
+        id: "forearm".into(),
+        capsule: Capsule {
+            a: Point3::new(eef.x - 0.15, y, eef.z),
+            b: Point3::new(eef.x + 0.15, y, eef.z),
+            radius,
+        },
+        velocity_m_s: None,
+    };
+    let mut y = eef.y + 0.3;
+    while distance_to(&c, &q0, &[probe(y)]) > 0.04 {
+        y -= 0.001;
+    }
+    let towards = Vector3::new(0.0, -0.5, 0.0);
+    let forearm = match probe(y) {
+        WorldShape::Capsule { id, capsule, .. } => WorldShape::Capsule {
+            id,
+            capsule,
+            velocity_m_s: Some([towards, towards]),
+        },
+        WorldShape::Box(_) => unreachable!(),
+    };
+    let mut q1 = q0;
+    q1[0] += 0.1;
+    let req = request(q0, q1, vec![forearm.clone()]);
+    let out = c.correct(&req).expect("valid");
+    assert_eq!(out.status, Status::Evading, "{out:?}");
+    assert_eq!(out.target, Target::Retreat);
+    assert!(out.points.len() > 1, "it moves");
+    // as if the forearm stood still where it was measured: farther at the end than at the start
+    let still = [probe(y)];
+    let last = JointVector::from_column_slice(&out.points.last().expect("points").q_rad);
+    let (d0, d1) = (distance_to(&c, &q0, &still), distance_to(&c, &last, &still));
+    assert!(d1 > d0 + 0.01, "retreated from {d0} to {d1} m");
+    // and the forearm, going on at its speed, never catches a point closer than its step's start
+    let movers = [Mover {
+        shape: forearm,
+        accel_m_s2: [Vector3::zeros(); 2],
+    }];
+    assert_eq!(
+        check_points(&c, &req, &movers).expect("SAFE-14"),
+        Status::Evading
+    );
+    // the same forearm standing still is simply avoided
+    let calm = request(q0, q1, still.to_vec());
+    assert_ne!(c.correct(&calm).expect("valid").status, Status::Evading);
+}
+
+/// Fixed obstacles are planned exactly as before: a velocity of zero is a standing person (the
+/// acceleration bound still applies), no velocity a fixed thing.
+#[test]
+fn only_obstacles_with_a_velocity_are_predicted() {
+    let c = corrector();
+    let q0 = home();
+    let eef = forward(c.model(), &q0)[c.model().eef_link()]
+        .translation
+        .vector;
+    let fixed = obstacle(
+        "wall",
+        [eef.x + 0.02, eef.y + 0.13, 0.95],
+        [0.1, 0.02, 0.15],
+    );
+    let standing = match fixed.clone() {
+        WorldShape::Box(b) => WorldShape::Box(b.moving(Vector3::zeros())),
+        other => other,
+    };
+    let mut q1 = q0;
+    q1[0] -= 0.2;
+    let a = c
+        .correct(&request(q0, q1, vec![fixed.clone()]))
+        .expect("valid");
+    let same = c.correct(&request(q0, q1, vec![fixed])).expect("valid");
+    assert_eq!(a, same);
+    let b = c
+        .correct(&request(q0, q1, vec![standing.clone()]))
+        .expect("valid");
+    assert_ne!(a.points, b.points, "a standing person is kept farther from");
+    let mut calm = request(q0, q1, vec![standing]);
+    calm.params.obstacle_accel_m_s2 = 0.0;
+    let c0 = c.correct(&calm).expect("valid");
+    assert_eq!(
+        a.points, c0.points,
+        "at rest with no acceleration it stands like a wall"
+    );
+}
