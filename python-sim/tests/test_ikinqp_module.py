@@ -45,10 +45,27 @@ def requests() -> list[str]:
     inside["scene"]["obstacles"][0].update(
         center_m=at["wrist_2"].tolist(), half_extents_m=[0.02, 0.02, 0.02]
     )
+    moving = json.loads(json.dumps(rich))
+    moving["scene"]["obstacles"][0]["velocity_m_s"] = [0.0, 0.3, 0.0]
+    # a forearm beside the gripper coming at it at 0.5 m/s: the arm cannot outrun it, it evades
+    evading = json.loads(FIXTURE.read_text())
+    e = at["eef"] + [0.0, 0.16, 0.0]
+    evading["scene"]["obstacles"] = [
+        {
+            "id": "hand",
+            "kind": "capsule",
+            "a_m": (e - [0.1, 0, 0]).tolist(),
+            "b_m": (e + [0.1, 0, 0]).tolist(),
+            "radius_m": 0.04,
+            "a_velocity_m_s": [0.0, -0.5, 0.0],
+            "b_velocity_m_s": [0.0, -0.5, 0.0],
+        }
+    ]
     bad_box = json.loads(FIXTURE.read_text())
     bad_box["scene"]["obstacles"][0]["half_extents_m"] = [0.05, 0.0, 0.1]
     bad_param = dict(base, params={"buffer_m": -1})
-    return [json.dumps(r) for r in (base, rich, tuned, inside, bad_box, bad_param)] + [
+    cases = (base, rich, tuned, inside, moving, evading, bad_box, bad_param)
+    return [json.dumps(r) for r in cases] + [
         "{not json",
         json.dumps(dict(base, q0_rad=[0.0] * 6)),
     ]
@@ -64,7 +81,7 @@ def test_correct_json_answers_what_the_cli_answers(corrector_bin, request_text):
 def test_correct_returns_the_json_answer_as_arrays(corrector_bin):
     c = ikinqp.Corrector()
     statuses, solver_steps = set(), 0
-    for text in requests()[:4]:
+    for text in requests()[:6]:
         req = json.loads(text)
         reply = cli(corrector_bin, "solve", stdin=text)
         out = c.correct(
@@ -94,7 +111,7 @@ def test_correct_returns_the_json_answer_as_arrays(corrector_bin):
         np.testing.assert_array_equal(out.drift_m_per_rad, reply["drift_m_per_rad"])
         distance, pair = c.clearance(req["q0_rad"], req["scene"]["obstacles"])
         assert distance == pts[0]["min_distance_m"] and pair == reply["closest_pair"]
-    assert statuses >= {"ok", "failsafe"}, statuses
+    assert statuses >= {"ok", "failsafe", "evading"}, statuses
     assert solver_steps > 0
 
 
@@ -115,6 +132,11 @@ def test_fk_and_params_are_the_cli_documents(corrector_bin):
     assert panda.fk(q) != c.fk(q)
 
 
+CART = {"id": "cart", "center_m": [-0.3, 0.4, 1.0], "half_extents_m": [0.05, 0.05, 0.05]}
+HAND = {"id": "hand", "kind": "capsule", "a_m": [-0.3, 0.4, 1.0], "b_m": [-0.2, 0.4, 1.0]}
+HAND["radius_m"] = 0.04
+
+
 @pytest.mark.parametrize(
     ("call", "field"),
     [
@@ -129,6 +151,25 @@ def test_fk_and_params_are_the_cli_documents(corrector_bin):
             "scene.obstacles[0].half_extents_m[1]",
         ),
         (lambda c, q: c.correct(q, [0] * 7, q, [{"id": "b"}]), "obstacles[0]"),
+        (
+            lambda c, q: c.correct(
+                q, [0] * 7, q, [{**CART, "velocity_m_s": [20.0, 0.0, 0.0]}]
+            ),
+            "scene.obstacles[0].velocity_m_s",
+        ),
+        (
+            lambda c, q: c.correct(
+                q, [0] * 7, q, [{**CART, "a_velocity_m_s": [0.1, 0.0, 0.0]}]
+            ),
+            "obstacles[0]: a box needs",
+        ),
+        (
+            lambda c, q: c.correct(
+                q, [0] * 7, q, [{**HAND, "a_velocity_m_s": [0.1, 0.0, 0.0]}]
+            ),
+            "scene.obstacles[0].b_velocity_m_s",
+        ),
+        (lambda c, q: c.correct(q, [0] * 7, q, [{**CART, "velocity_m_s": [1]}]), "obstacles[0]"),
         (lambda c, q: c.clearance([np.inf, *q[1:]]), "q_rad[0]"),
         (lambda c, q: c.fk(q[:3]), "q_rad"),
         (lambda c, q: ikinqp.Corrector("ur5e"), "model"),

@@ -129,10 +129,25 @@ def _with_obstacles(call, obstacles: Iterable[Obstacle]):
         return call(_checked_obstacles(obstacles))
 
 
+# every field of each kind: any other key is refused, so a field meant for the other kind (a
+# velocity of a box's ends, say) is never silently dropped
+_FIELDS = {
+    "box": frozenset(("id", "kind", "center_m", "half_extents_m", "quat_wxyz", "velocity_m_s")),
+    "capsule": frozenset(
+        ("id", "kind", "a_m", "b_m", "radius_m", "a_velocity_m_s", "b_velocity_m_s")
+    ),
+}
+# (field, length) of each kind's vectors, in the extension's order after the id
+_VECTORS = {
+    "box": (("center_m", 3), ("half_extents_m", 3), ("quat_wxyz", 4), ("velocity_m_s", 3)),
+    "capsule": (("a_m", 3), ("b_m", 3), ("a_velocity_m_s", 3), ("b_velocity_m_s", 3)),
+}
+
+
 def _raw(o: Obstacle) -> tuple:
     kind = o.get("kind", "box")
     if kind == "capsule":
-        return (
+        raw = (
             o["id"],
             o["a_m"],
             o["b_m"],
@@ -140,19 +155,29 @@ def _raw(o: Obstacle) -> tuple:
             o.get("a_velocity_m_s"),
             o.get("b_velocity_m_s"),
         )
-    if kind == "box":
-        return (
+    elif kind == "box":
+        raw = (
             o["id"],
             o["center_m"],
             o["half_extents_m"],
             o.get("quat_wxyz", _IDENTITY),
             o.get("velocity_m_s"),
         )
-    raise ValueError(f"kind: expected 'box' or 'capsule', got {str(kind)[:32]!r}")
+    else:
+        raise ValueError(f"kind: expected 'box' or 'capsule', got {str(kind)[:32]!r}")
+    if not o.keys() <= _FIELDS[kind]:
+        extra = sorted(map(str, o.keys() - _FIELDS[kind]))[0]
+        raise ValueError(f"{extra[:32]}: not a field of a {kind}")
+    return raw
 
 
-def _floats(v) -> list[float] | None:
-    return None if v is None else [float(x) for x in v]
+def _floats(name: str, v, n: int) -> list[float] | None:
+    if v is None:
+        return None
+    out = [float(x) for x in v]
+    if len(out) != n:
+        raise ValueError(f"{name}: expected {n} values, got {len(out)}")
+    return out
 
 
 def _checked_obstacles(obstacles: Iterable[Obstacle]) -> list[tuple]:
@@ -160,11 +185,15 @@ def _checked_obstacles(obstacles: Iterable[Obstacle]) -> list[tuple]:
     for i, o in enumerate(obstacles):
         try:
             raw = _raw(o)
-            ends = [_floats(v) for v in raw[1:3]]
-            if len(raw) == 5:  # a box
-                out.append((str(raw[0]), *ends, _floats(raw[3]), _floats(raw[4])))
+            kind = "box" if len(raw) == 5 else "capsule"
+            vectors = [
+                _floats(name, v, n)
+                for (name, n), v in zip(_VECTORS[kind], raw[1:3] + raw[-2:], strict=True)
+            ]
+            if kind == "box":
+                out.append((str(raw[0]), *vectors))
             else:
-                out.append((str(raw[0]), *ends, float(raw[3]), *map(_floats, raw[4:])))
+                out.append((str(raw[0]), *vectors[:2], float(raw[3]), *vectors[2:]))
         except (KeyError, TypeError, ValueError, AttributeError) as e:
             raise ValueError(
                 f"invalid obstacles[{i}]: a box needs id, center_m [3], half_extents_m [3] and "
