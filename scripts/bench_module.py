@@ -1,5 +1,6 @@
 """What calling the corrector costs from Python, beside what the solve itself costs: the module
-`ikinqp` in-process (`correct` with arrays, `correct_json` with JSON) and, for comparison, the
+`ikinqp` in-process (`correct` with lists, arrays, or arrays and a prepared `ikinqp.Scene`;
+`correct_json` with JSON) and, for comparison, the
 `ikq-corrector solve --lines` child process, on the worked example (free space) and a
 contact-rich request. Per call: wall time measured around the call, minus the solve time the
 library measured inside it. Build the module in release first (IKQ_PROFILE=release bash
@@ -57,6 +58,11 @@ def paths(c, child, req: dict) -> dict:
     def typed_arrays():
         return c.correct(*arrays, obstacles).solve_time_us
 
+    scene = ikinqp.Scene(obstacles)
+
+    def prepared():
+        return c.correct(*arrays, scene).solve_time_us
+
     def as_json():
         return json.loads(c.correct_json(text))["solve_time_us"]
 
@@ -68,6 +74,7 @@ def paths(c, child, req: dict) -> dict:
     return {
         "ikinqp.correct (lists)": typed,
         "ikinqp.correct (arrays)": typed_arrays,
+        "ikinqp.correct (arrays, Scene)": prepared,
         "correct_json": as_json,
         "solve --lines": lines,
     }

@@ -152,21 +152,15 @@ HAND["radius_m"] = 0.04
         ),
         (lambda c, q: c.correct(q, [0] * 7, q, [{"id": "b"}]), "obstacles[0]"),
         (
-            lambda c, q: c.correct(
-                q, [0] * 7, q, [{**CART, "velocity_m_s": [20.0, 0.0, 0.0]}]
-            ),
+            lambda c, q: c.correct(q, [0] * 7, q, [{**CART, "velocity_m_s": [20.0, 0.0, 0.0]}]),
             "scene.obstacles[0].velocity_m_s",
         ),
         (
-            lambda c, q: c.correct(
-                q, [0] * 7, q, [{**CART, "a_velocity_m_s": [0.1, 0.0, 0.0]}]
-            ),
+            lambda c, q: c.correct(q, [0] * 7, q, [{**CART, "a_velocity_m_s": [0.1, 0.0, 0.0]}]),
             "obstacles[0]: a box needs",
         ),
         (
-            lambda c, q: c.correct(
-                q, [0] * 7, q, [{**HAND, "a_velocity_m_s": [0.1, 0.0, 0.0]}]
-            ),
+            lambda c, q: c.correct(q, [0] * 7, q, [{**HAND, "a_velocity_m_s": [0.1, 0.0, 0.0]}]),
             "scene.obstacles[0].b_velocity_m_s",
         ),
         (lambda c, q: c.correct(q, [0] * 7, q, [{**CART, "velocity_m_s": [1]}]), "obstacles[0]"),
@@ -220,3 +214,24 @@ def test_a_six_joint_model_directory_corrects_six_joints():
     )  # fmt: skip
     mine = json.loads(c.correct_json(request))
     assert mine["status"] == out.status and len(mine["points"]) == len(out.t_s)
+
+
+def test_a_prepared_scene_gives_the_answer_of_its_obstacles():
+    """`ikinqp.Scene` checks the obstacles once; a correction or a clearance with it is the one
+    with the list. A bad obstacle is refused when the scene is made, naming it."""
+    c = ikinqp.Corrector()
+    for text in requests()[:6]:
+        req = json.loads(text)
+        obstacles = req["scene"]["obstacles"]
+        scene = ikinqp.Scene(obstacles)
+        assert len(scene) == len(obstacles)
+        args = (req["q0_rad"], req["qd0_rad_s"], req["q1_rad"])
+        listed, prepared = c.correct(*args, obstacles), c.correct(*args, scene)
+        assert (prepared.status, prepared.target) == (listed.status, listed.target)
+        np.testing.assert_array_equal(prepared.setpoint_rad, listed.setpoint_rad)
+        np.testing.assert_array_equal(prepared.point_min_distance_m, listed.point_min_distance_m)
+        assert c.clearance(req["q0_rad"], scene) == c.clearance(req["q0_rad"], obstacles)
+    with pytest.raises(ValueError, match=r"invalid scene.obstacles\[1\].half_extents_m\[2\]"):
+        ikinqp.Scene([CART, {**CART, "id": "b", "half_extents_m": [0.1, 0.1, -1.0]}])
+    with pytest.raises(ValueError, match=r"invalid obstacles\[0\]"):
+        ikinqp.Scene([{"id": "nothing"}])

@@ -549,6 +549,32 @@ struct Plan<const N: usize> {
     failsafe: bool,
 }
 
+impl Status {
+    /// The name the JSON reply gives it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Ok => "ok",
+            Self::Truncated => "truncated",
+            Self::Failsafe => "failsafe",
+            Self::Evading => "evading",
+        }
+    }
+}
+
+impl Target {
+    /// The name the JSON reply gives it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Policy => "policy",
+            Self::LastSafe => "last_safe",
+            Self::PresetLeft => "preset_left",
+            Self::PresetCenter => "preset_center",
+            Self::PresetRight => "preset_right",
+            Self::Retreat => "retreat",
+        }
+    }
+}
+
 /// The controller model of `tracking_model = "pd"`.
 fn controller(p: &Params) -> Result<Option<ControllerReach>> {
     match p.tracking_model {
@@ -580,5 +606,34 @@ fn point<const N: usize>(
         qd_rad_s: array(qd),
         setpoint_rad: array(setpoint),
         min_distance_m,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `name` is what serde writes, for every status and target.
+    #[test]
+    fn names_are_the_json_replys() {
+        let json = |v: serde_json::Value| v.as_str().map(str::to_owned).expect("a name");
+        for s in [
+            Status::Ok,
+            Status::Truncated,
+            Status::Failsafe,
+            Status::Evading,
+        ] {
+            assert_eq!(s.name(), json(serde_json::json!(s)));
+        }
+        for t in [
+            Target::Policy,
+            Target::LastSafe,
+            Target::PresetLeft,
+            Target::PresetCenter,
+            Target::PresetRight,
+            Target::Retreat,
+        ] {
+            assert_eq!(t.name(), json(serde_json::json!(t)));
+        }
     }
 }

@@ -3,6 +3,7 @@
 //! Python API (numpy arrays, a `Correction` dataclass) is `python/ikinqp/__init__.py`.
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::sync::Arc;
 use std::time::Instant;
 
 use ikinqp::geometry::WorldShape;
@@ -12,7 +13,7 @@ use ikinqp::json::{
 use ikinqp::{AnyCorrector, Correction, JointVector, Obstacle, Params, Request, with_corrector};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::PyByteArray;
+use pyo3::types::{PyByteArray, PyList, PyTuple};
 
 fn invalid(message: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(message.to_string())
@@ -26,6 +27,30 @@ fn load_model(model: Option<&str>) -> Result<AnyCorrector, String> {
         Some(spec) => AnyCorrector::load(spec),
     }
     .map_err(|e| format!("invalid model: {e}"))
+}
+
+/// The numbers of a list or tuple of floats (the wrapper passes those), read item by item
+/// without the generic sequence protocol; anything else through PyO3's conversion.
+fn floats(name: &str, v: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
+    fn each<'py>(items: impl ExactSizeIterator<Item = Bound<'py, PyAny>>) -> PyResult<Vec<f64>> {
+        let mut out = Vec::with_capacity(items.len());
+        for item in items {
+            out.push(item.extract::<f64>()?);
+        }
+        Ok(out)
+    }
+    let read = if let Ok(list) = v.downcast::<PyList>() {
+        each(list.iter())
+    } else if let Ok(tuple) = v.downcast::<PyTuple>() {
+        each(tuple.iter())
+    } else {
+        v.extract::<Vec<f64>>()
+    };
+    read.map_err(|e| {
+        invalid(format!(
+            "invalid {name}: expected a sequence of numbers ({e})"
+        ))
+    })
 }
 
 fn joints<const N: usize>(name: &str, v: &[f64]) -> PyResult<JointVector<N>> {
@@ -70,8 +95,8 @@ enum ObstacleArgs {
 /// Python's arrays are views of), the minimum, the closest pair, (corrected, solver, shrinks,
 /// held) steps, and the solve time in µs.
 type Raw<'py> = (
-    String,
-    String,
+    &'static str,
+    &'static str,
     usize,
     Bound<'py, PyByteArray>,
     f64,
@@ -79,13 +104,6 @@ type Raw<'py> = (
     [u32; 4],
     f64,
 );
-
-fn name_of<T: serde::Serialize>(v: T) -> String {
-    serde_json::to_value(v)
-        .ok()
-        .and_then(|v| v.as_str().map(str::to_owned))
-        .unwrap_or_default()
-}
 
 #[pyclass(frozen, module = "ikinqp._core")]
 struct Corrector {
@@ -116,7 +134,7 @@ fn correct_raw<'py, const N: usize>(
     c: &ikinqp::Corrector<N>,
     q: [&[f64]; 3],
     q_last_safe: Option<&[f64]>,
-    obstacles: Vec<WorldShape>,
+    obstacles: Arc<[WorldShape]>,
     params: Params,
 ) -> PyResult<Raw<'py>> {
     let req = Request {
@@ -126,7 +144,7 @@ fn correct_raw<'py, const N: usize>(
         q_last_safe: q_last_safe
             .map(|v| joints("q_last_safe_rad", v))
             .transpose()?,
-        obstacles: obstacles.into(),
+        obstacles,
         params,
     };
     check_work(c, &req, MAX_WORK_UNITS)
@@ -134,28 +152,30 @@ fn correct_raw<'py, const N: usize>(
     let (out, us) = py.detach(|| guarded(c, &req));
     let c = out.map_err(invalid)?;
     let m = c.points.len();
-    let fields: [fn(&ikinqp::Point) -> &[f64]; 3] =
-        [|p| &p.q_rad, |p| &p.qd_rad_s, |p| &p.setpoint_rad];
-    let numbers = c
-        .points
-        .iter()
-        .map(|p| p.t_s)
-        .chain(
-            fields
-                .into_iter()
-                .flat_map(|f| c.points.iter().flat_map(f).copied()),
-        )
-        .chain(c.points.iter().map(|p| p.min_distance_m))
-        .chain(c.drift_m_per_rad.iter().copied());
+    // t_s (m), then each point's q_rad, qd_rad_s and setpoint_rad (m × N each), the points'
+    // distances (m), the tube (N)
     let buffer = PyByteArray::new_with(py, 8 * (m * (3 * N + 2) + N), |bytes| {
-        for (chunk, x) in bytes.chunks_exact_mut(8).zip(numbers) {
-            chunk.copy_from_slice(&x.to_le_bytes());
+        let mut at = bytes.chunks_exact_mut(8);
+        let mut put = |x: f64| {
+            if let Some(chunk) = at.next() {
+                chunk.copy_from_slice(&x.to_le_bytes());
+            }
+        };
+        c.points.iter().for_each(|p| put(p.t_s));
+        let fields: [fn(&ikinqp::Point) -> &[f64]; 3] =
+            [|p| &p.q_rad, |p| &p.qd_rad_s, |p| &p.setpoint_rad];
+        for field in fields {
+            c.points
+                .iter()
+                .for_each(|p| field(p).iter().copied().for_each(&mut put));
         }
+        c.points.iter().for_each(|p| put(p.min_distance_m));
+        c.drift_m_per_rad.iter().copied().for_each(put);
         Ok(())
     })?;
     Ok((
-        name_of(c.status),
-        name_of(c.target),
+        c.status.name(),
+        c.target.name(),
         m,
         buffer,
         c.min_distance_m,
@@ -165,38 +185,75 @@ fn correct_raw<'py, const N: usize>(
     ))
 }
 
-impl Corrector {
-    fn shapes(&self, obstacles: Vec<ObstacleArgs>) -> PyResult<Vec<WorldShape>> {
-        if obstacles.len() > ikinqp::scene::MAX_OBSTACLES {
-            return Err(invalid(format!(
-                "invalid obstacles: at most {} (got {})",
-                ikinqp::scene::MAX_OBSTACLES,
-                obstacles.len()
-            )));
-        }
-        obstacles
-            .into_iter()
-            .enumerate()
-            .map(|(i, o)| {
-                match o {
-                    ObstacleArgs::Box(id, center_m, half_extents_m, quat_wxyz, velocity_m_s) => {
-                        Obstacle {
-                            velocity_m_s,
-                            ..Obstacle::cuboid(&id, center_m, half_extents_m, quat_wxyz)
-                        }
+/// The obstacles as collision shapes, each checked (errors name `scene.obstacles[i].field`).
+fn shapes(obstacles: Vec<ObstacleArgs>) -> PyResult<Arc<[WorldShape]>> {
+    if obstacles.len() > ikinqp::scene::MAX_OBSTACLES {
+        return Err(invalid(format!(
+            "invalid obstacles: at most {} (got {})",
+            ikinqp::scene::MAX_OBSTACLES,
+            obstacles.len()
+        )));
+    }
+    obstacles
+        .into_iter()
+        .enumerate()
+        .map(|(i, o)| {
+            match o {
+                ObstacleArgs::Box(id, center_m, half_extents_m, quat_wxyz, velocity_m_s) => {
+                    Obstacle {
+                        velocity_m_s,
+                        ..Obstacle::cuboid(&id, center_m, half_extents_m, quat_wxyz)
                     }
-                    ObstacleArgs::Capsule(id, a_m, b_m, radius_m, va, vb) => Obstacle {
-                        a_velocity_m_s: va,
-                        b_velocity_m_s: vb,
-                        ..Obstacle::capsule(&id, a_m, b_m, radius_m)
-                    },
                 }
-                .to_shape(i)
-                .map_err(invalid)
-            })
-            .collect()
+                ObstacleArgs::Capsule(id, a_m, b_m, radius_m, va, vb) => Obstacle {
+                    a_velocity_m_s: va,
+                    b_velocity_m_s: vb,
+                    ..Obstacle::capsule(&id, a_m, b_m, radius_m)
+                },
+            }
+            .to_shape(i)
+            .map_err(invalid)
+        })
+        .collect()
+}
+
+/// Obstacles checked once and kept, for a scene that many corrections share.
+#[pyclass(frozen, module = "ikinqp._core")]
+struct Scene {
+    shapes: Arc<[WorldShape]>,
+}
+
+#[pymethods]
+impl Scene {
+    #[new]
+    fn new(obstacles: Vec<ObstacleArgs>) -> PyResult<Self> {
+        Ok(Self {
+            shapes: shapes(obstacles)?,
+        })
     }
 
+    fn __len__(&self) -> usize {
+        self.shapes.len()
+    }
+}
+
+/// A call's obstacles: a prepared scene, or the obstacles themselves.
+#[derive(FromPyObject)]
+enum Obstacles<'py> {
+    Scene(PyRef<'py, Scene>),
+    Each(Vec<ObstacleArgs>),
+}
+
+impl Obstacles<'_> {
+    fn shapes(self) -> PyResult<Arc<[WorldShape]>> {
+        match self {
+            Self::Scene(scene) => Ok(scene.shapes.clone()),
+            Self::Each(each) => shapes(each),
+        }
+    }
+}
+
+impl Corrector {
     fn params(&self, params_json: Option<&str>) -> PyResult<Params> {
         match params_json {
             None => Ok(self.defaults.clone()),
@@ -241,14 +298,22 @@ impl Corrector {
     fn correct<'py>(
         &self,
         py: Python<'py>,
-        q0: Vec<f64>,
-        qd0: Vec<f64>,
-        q1: Vec<f64>,
-        obstacles: Vec<ObstacleArgs>,
-        q_last_safe: Option<Vec<f64>>,
+        q0: &Bound<'py, PyAny>,
+        qd0: &Bound<'py, PyAny>,
+        q1: &Bound<'py, PyAny>,
+        obstacles: Obstacles<'py>,
+        q_last_safe: Option<&Bound<'py, PyAny>>,
         params_json: Option<&str>,
     ) -> PyResult<Raw<'py>> {
-        let obstacles = self.shapes(obstacles)?;
+        let (q0, qd0, q1) = (
+            floats("q0_rad", q0)?,
+            floats("qd0_rad_s", qd0)?,
+            floats("q1_rad", q1)?,
+        );
+        let q_last_safe = q_last_safe
+            .map(|v| floats("q_last_safe_rad", v))
+            .transpose()?;
+        let obstacles = obstacles.shapes()?;
         let params = self.params(params_json)?;
         let q = [&q0[..], &qd0[..], &q1[..]];
         with_corrector!(&self.inner, c => {
@@ -258,8 +323,8 @@ impl Corrector {
 
     /// The exact clearance at q against the fixed environment and `obstacles`: the distance
     /// and the pair that sets it (e.g. `eef|red`).
-    fn clearance(&self, q: Vec<f64>, obstacles: Vec<ObstacleArgs>) -> PyResult<(f64, String)> {
-        let shapes = self.shapes(obstacles)?;
+    fn clearance(&self, q: Vec<f64>, obstacles: Obstacles<'_>) -> PyResult<(f64, String)> {
+        let shapes = obstacles.shapes()?;
         let influence_m = self.defaults.influence_m;
         with_corrector!(&self.inner, c => {
             let here = c.clearance(&finite_joints("q_rad", &q)?, &shapes, influence_m);
@@ -283,5 +348,6 @@ impl Corrector {
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Corrector>()?;
+    m.add_class::<Scene>()?;
     Ok(())
 }

@@ -24,7 +24,7 @@ import numpy as np
 
 from ikinqp import _core
 
-__all__ = ["Correction", "Corrector"]
+__all__ = ["Correction", "Corrector", "Scene"]
 
 
 class Correction:
@@ -46,7 +46,8 @@ class Correction:
         "shrinks",
         "held_steps",
         "solve_time_us",
-        "_numbers",
+        "_buffer",
+        "_view",
         "_m",
         "_dof",
     )
@@ -65,8 +66,16 @@ class Correction:
             (self.corrected_steps, self.solver_steps, self.shrinks, self.held_steps),
             self.solve_time_us,
         ) = raw
-        self._numbers = np.frombuffer(numbers, dtype="<f8")  # writable: a bytearray
+        self._buffer = numbers
+        self._view = None
         self._dof = dof
+
+    @property
+    def _numbers(self) -> np.ndarray:
+        """Every number, one array over the buffer (writable: a bytearray), made once."""
+        if self._view is None:
+            self._view = np.frombuffer(self._buffer, dtype="<f8")
+        return self._view
 
     def _points(self, k: int) -> np.ndarray:
         """Field k (0: q_rad, 1: qd_rad_s, 2: setpoint_rad) of every point, (m, dof)."""
@@ -204,6 +213,25 @@ def _checked_obstacles(obstacles: Iterable[Obstacle]) -> list[tuple]:
     return out
 
 
+class Scene:
+    """Obstacles checked once, for the corrections that share them: pass it as `obstacles` to
+    `Corrector.correct` or `Corrector.clearance` in place of the list (each call then skips
+    converting and checking them). Immutable: a scene that changes is a new `Scene`."""
+
+    __slots__ = ("_core", "ids")
+
+    def __init__(self, obstacles: Iterable[Obstacle] = ()):
+        obstacles = list(obstacles)
+        self._core = _with_obstacles(_core.Scene, obstacles)
+        self.ids = tuple(str(o["id"]) for o in obstacles)
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def __repr__(self) -> str:
+        return f"Scene({list(self.ids)!r})"
+
+
 def _vector(name: str, v: Sequence[float] | np.ndarray) -> Sequence[float]:
     """A joint vector as the extension takes it (a list or tuple passes as it is; the extension
     checks the length and the numbers)."""
@@ -225,11 +253,12 @@ class Corrector:
 
     def __init__(self, model: str | os.PathLike | None = None):
         self._core = _core.Corrector(None if model is None else os.fspath(model))
+        self._dof = self._core.dof
 
     @property
     def dof(self) -> int:
         """The arm's joint count (the model's)."""
-        return self._core.dof
+        return self._dof
 
     def correct_json(self, request: str) -> str:
         """Exactly `ikq-corrector solve`'s reply to this JSON request (`solve_time_us` aside)."""
@@ -240,25 +269,31 @@ class Corrector:
         q0: Sequence[float] | np.ndarray,
         qd0: Sequence[float] | np.ndarray,
         q1: Sequence[float] | np.ndarray,
-        obstacles: Iterable[Obstacle] = (),
+        obstacles: Iterable[Obstacle] | Scene = (),
         q_last_safe: Sequence[float] | np.ndarray | None = None,
         **params: Any,
     ) -> Correction:
         """Correct the proposal q1 from the measured state (q0, qd0), against the fixed
-        environment plus `obstacles`; `params` override this robot's defaults (`params()`)."""
+        environment plus `obstacles` (a list, or a prepared `Scene`); `params` override this
+        robot's defaults (`params()`)."""
         args = (_vector("q0_rad", q0), _vector("qd0_rad_s", qd0), _vector("q1_rad", q1))
         last_safe = None if q_last_safe is None else _vector("q_last_safe_rad", q_last_safe)
         overrides = json.dumps(params) if params else None
-        raw = _with_obstacles(
-            lambda boxes: self._core.correct(*args, boxes, last_safe, overrides), obstacles
-        )
-        return Correction(raw, self._core.dof)
+        if type(obstacles) is Scene:
+            raw = self._core.correct(*args, obstacles._core, last_safe, overrides)
+        else:
+            raw = _with_obstacles(
+                lambda boxes: self._core.correct(*args, boxes, last_safe, overrides), obstacles
+            )
+        return Correction(raw, self._dof)
 
     def clearance(
-        self, q: Sequence[float] | np.ndarray, obstacles: Iterable[Obstacle] = ()
+        self, q: Sequence[float] | np.ndarray, obstacles: Iterable[Obstacle] | Scene = ()
     ) -> tuple[float, str]:
         """The exact clearance at q (m) and the pair that sets it."""
         q_rad = _vector("q_rad", q)
+        if type(obstacles) is Scene:
+            return self._core.clearance(q_rad, obstacles._core)
         return _with_obstacles(lambda boxes: self._core.clearance(q_rad, boxes), obstacles)
 
     def fk(self, q: Sequence[float] | np.ndarray) -> dict:

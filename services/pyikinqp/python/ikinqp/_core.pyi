@@ -1,5 +1,16 @@
 """Type stubs of the Rust extension (src/lib.rs); use the typed API in `ikinqp`."""
 
+# a box (id, center_m, half_extents_m, quat_wxyz, velocity_m_s | None) or a capsule (id, a_m, b_m,
+# radius_m, a_velocity_m_s | None, b_velocity_m_s | None)
+ObstacleArgs = (
+    tuple[str, list[float], list[float], list[float], list[float] | None]
+    | tuple[str, list[float], list[float], float, list[float] | None, list[float] | None]
+)
+
+class Scene:
+    def __init__(self, obstacles: list[ObstacleArgs]) -> None: ...
+    def __len__(self) -> int: ...
+
 class Corrector:
     def __init__(self, model: str | None = None) -> None: ...
     @property
@@ -10,14 +21,14 @@ class Corrector:
         q0: list[float],
         qd0: list[float],
         q1: list[float],
-        obstacles: list[tuple[str, list[float], list[float], list[float] | float]],
+        obstacles: Scene | list[ObstacleArgs],
         q_last_safe: list[float] | None,
         params_json: str | None,
     ) -> tuple[str, str, int, bytearray, float, str, list[int], float]: ...
     def clearance(
         self,
         q: list[float],
-        obstacles: list[tuple[str, list[float], list[float], list[float] | float]],
+        obstacles: Scene | list[ObstacleArgs],
     ) -> tuple[float, str]: ...
     def fk_json(self, q: list[float]) -> str: ...
     def params_json(self) -> str: ...
