@@ -11,7 +11,7 @@ import pytest
 
 from ikq_sim.corrected import LocalCorrector, visible_obstacles
 from ikq_sim.env.gym_env import ReachGymEnv
-from ikq_sim.env.scenario import Capsule, load
+from ikq_sim.env.scenario import Capsule, Waypoint, load
 from ikq_sim.episode import MeasuredEnv, run_episode
 from ikq_sim.policy.load import load_policy
 
@@ -86,6 +86,39 @@ def test_corrected_execution_keeps_the_arm_out_of_a_forearm_the_policy_runs_into
     assert alone.collided and "forearm" in alone.first_contact
     result = run_episode(
         MeasuredEnv(ReachGymEnv(forearm_scenario())), policy, 0, 0, "ikinqp-rl", LocalCorrector(), 2
+    )
+    assert not result.collided, result.first_contact
+    assert result.uncorrected_steps == 0
+    assert result.min_distance_m > 0
+
+
+def moving_forearm_scenario():
+    """The forearm swept into the path from 0.2 m beside it at 0.4 m/s during the first half
+    second, then held there: the corrector sees it move (SAFE-14)."""
+    aside = dataclasses.replace(
+        FOREARM,
+        a_m=(FOREARM.a_m[0], FOREARM.a_m[1] + 0.2, FOREARM.a_m[2]),
+        b_m=(FOREARM.b_m[0], FOREARM.b_m[1] + 0.2, FOREARM.b_m[2]),
+        max_speed_m_s=0.4,
+        path=(Waypoint(step=10, pose_m=(FOREARM.a_m, FOREARM.b_m)),),
+    )
+    return dataclasses.replace(load("middle"), name="moving-forearm", obstacles=(aside,))
+
+
+def test_corrected_execution_keeps_the_arm_out_of_a_forearm_moving_into_its_path():
+    policy = load_policy(None)
+    alone = run_episode(
+        MeasuredEnv(ReachGymEnv(moving_forearm_scenario())), policy, 0, 0, "baseline"
+    )
+    assert alone.collided and "forearm" in alone.first_contact
+    result = run_episode(
+        MeasuredEnv(ReachGymEnv(moving_forearm_scenario())),
+        policy,
+        0,
+        0,
+        "ikinqp-rl",
+        LocalCorrector(),
+        2,
     )
     assert not result.collided, result.first_contact
     assert result.uncorrected_steps == 0

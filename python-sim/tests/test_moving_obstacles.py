@@ -138,7 +138,8 @@ def test_a_static_obstacle_declares_no_speed():
 
 def test_mujoco_moves_the_obstacle_along_its_path_and_perception_reports_where():
     """At every control step the capsule's geom is where the path puts it (the episode's jitter
-    added), perception reports exactly that, and no point moved faster than declared."""
+    added), perception reports exactly that with the velocity MuJoCo moved it at, and no point
+    moved faster than declared."""
     scenario = parse(_with(lambda o: o.update(xy_jitter_m=[0.02, 0.02])))
     gym = ReachGymEnv(scenario)
     task = gym.task
@@ -174,4 +175,9 @@ def test_mujoco_moves_the_obstacle_along_its_path_and_perception_reports_where()
         if last is not None:
             fastest = max(np.linalg.norm(e - p) for e, p in zip(ends, last, strict=True)) / DT
             assert fastest <= 0.5 + 1e-9
+            # the velocity perception reports is MuJoCo's motion over the last step (SAFE-14)
+            for end, before, key in zip(
+                ends, last, ("a_velocity_m_s", "b_velocity_m_s"), strict=True
+            ):
+                np.testing.assert_allclose(reported[key], (end - before) / DT, atol=1e-7)
         last = ends

@@ -64,7 +64,8 @@ def query(session, key: str, payload: bytes, reply_type, timeout_s: float, sprea
 
 
 def obstacle_message(o: dict) -> scene_pb2.Obstacle:
-    """A box or capsule obstacle dict (`ikq_sim.env.scenario`'s `wire()`) as its message."""
+    """A box or capsule obstacle dict (`ikq_sim.env.scenario`'s `wire()`, with a moving one's
+    velocity from `ReachEnv.obstacle_velocity`) as its message."""
     if o.get("kind", "box") == "capsule":
         return scene_pb2.Obstacle(
             id=o["id"],
@@ -72,12 +73,15 @@ def obstacle_message(o: dict) -> scene_pb2.Obstacle:
             a_m=list(o["a_m"]),
             b_m=list(o["b_m"]),
             radius_m=float(o["radius_m"]),
+            a_velocity_m_s=list(o.get("a_velocity_m_s", ())),
+            b_velocity_m_s=list(o.get("b_velocity_m_s", ())),
         )
     return scene_pb2.Obstacle(
         id=o["id"],
         center_m=list(o["center_m"]),
         half_extents_m=list(o["half_extents_m"]),
         quat_wxyz=list(o.get("quat_wxyz", (1.0, 0.0, 0.0, 0.0))),
+        velocity_m_s=list(o.get("velocity_m_s", ())),
     )
 
 

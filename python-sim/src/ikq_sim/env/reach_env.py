@@ -223,6 +223,25 @@ class ReachPegEnv(ManipulationEnv):
         o = self.scenario.obstacles[i]
         return o.at(self.sim.data.time / self.control_timestep) if o.moves else o
 
+    def obstacle_velocity(self, i: int) -> dict:
+        """What perception measures of moving obstacle i's motion, as the corrector takes it
+        (SAFE-14): how far its pose moved over the last control step, per second; a box its
+        centre's `velocity_m_s`, a capsule each end's (`a_velocity_m_s`, `b_velocity_m_s`)."""
+        o = self.scenario.obstacles[i]
+        t_steps = self.sim.data.time / self.control_timestep
+        now, before = o.at(t_steps), o.at(t_steps - 1.0)
+        rate = 1.0 / self.control_timestep
+
+        def velocity(p1, p0) -> list[float]:
+            return [float((a - b) * rate) for a, b in zip(p1, p0, strict=True)]
+
+        if hasattr(now, "a_m"):
+            return {
+                "a_velocity_m_s": velocity(now.a_m, before.a_m),
+                "b_velocity_m_s": velocity(now.b_m, before.b_m),
+            }
+        return {"velocity_m_s": velocity(now.center_m, before.center_m)}
+
     def _move_obstacles(self) -> bool:
         """Put every moving obstacle that has appeared where its path has it at the simulator's
         time (each physics substep, and at each control step's end); whether any moved."""
