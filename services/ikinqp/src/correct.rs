@@ -5,7 +5,6 @@ use std::borrow::Cow;
 
 use serde::Serialize;
 
-use crate::JointVector;
 use crate::clearance::Clearance;
 use crate::error::{Error, Result};
 use crate::geometry::WorldShape;
@@ -19,6 +18,7 @@ use crate::qp::solve::{Method, solve};
 use crate::qp::{Constraint, Problem, objective};
 use crate::reference::Reference;
 use crate::verify::{Accepted, StepCheck, required_clearance_m};
+use crate::{JointVector, Joints};
 
 /// How far the measured start may lie outside a joint's range (MuJoCo limits are soft).
 pub const START_LIMIT_TOLERANCE_RAD: f64 = 0.05;
@@ -76,13 +76,13 @@ pub enum Target {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Point {
     pub t_s: f64,
-    pub q_rad: Vec<f64>,
+    pub q_rad: Joints,
     /// The velocity at the point (the step's u for `velocity`; the predicted joint velocity for
     /// `pd`).
-    pub qd_rad_s: Vec<f64>,
+    pub qd_rad_s: Joints,
     /// The set-point to command for the step that ends at this point (= q_rad for `velocity`;
     /// for `pd` the controller input that makes the arm arrive at q_rad).
-    pub setpoint_rad: Vec<f64>,
+    pub setpoint_rad: Joints,
     pub min_distance_m: f64,
 }
 
@@ -108,7 +108,7 @@ pub struct Correction {
     /// at least point.min_distance_m − D in the corrector's model (against the world, shapes
     /// move at most D; within a self pair, seen from the nearer link, the farther one moves at
     /// most D). What a worker checks the measured state against, with no other geometry.
-    pub drift_m_per_rad: Vec<f64>,
+    pub drift_m_per_rad: Joints,
 }
 
 /// One step's inputs: the configuration q with its clearance, the previous step's velocity, the
@@ -133,13 +133,13 @@ pub struct Step<'a, const N: usize> {
 pub struct Corrector<const N: usize = 7> {
     pub(crate) model: RobotModel<N>,
     /// `drift_bound_m_per_rad` of the model, computed once.
-    drift_m_per_rad: Vec<f64>,
+    drift_m_per_rad: Joints,
 }
 
 impl<const N: usize> Corrector<N> {
     /// Build a corrector; fails if a failsafe preset is not itself safe.
     pub fn new(model: RobotModel<N>) -> Result<Self> {
-        let drift_m_per_rad = array(&crate::kinematics::drift_bound_m_per_rad(&model));
+        let drift_m_per_rad = Joints::of(&crate::kinematics::drift_bound_m_per_rad(&model));
         let c = Self {
             model,
             drift_m_per_rad,
@@ -437,7 +437,7 @@ impl<const N: usize> Corrector<N> {
             solver_steps: 0,
             shrinks: 0,
             held_steps: 0,
-            drift_m_per_rad: self.drift_m_per_rad.clone(),
+            drift_m_per_rad: self.drift_m_per_rad,
         };
         let reach = controller(p)?;
         let mut q = req.q0;
@@ -589,10 +589,6 @@ fn controller(p: &Params) -> Result<Option<ControllerReach>> {
     }
 }
 
-fn array<const N: usize>(v: &JointVector<N>) -> Vec<f64> {
-    v.as_slice().to_vec()
-}
-
 fn point<const N: usize>(
     t_s: f64,
     q: &JointVector<N>,
@@ -602,9 +598,9 @@ fn point<const N: usize>(
 ) -> Point {
     Point {
         t_s,
-        q_rad: array(q),
-        qd_rad_s: array(qd),
-        setpoint_rad: array(setpoint),
+        q_rad: Joints::of(q),
+        qd_rad_s: Joints::of(qd),
+        setpoint_rad: Joints::of(setpoint),
         min_distance_m,
     }
 }

@@ -84,7 +84,7 @@ impl SolveReply {
             solver_steps: Some(c.solver_steps),
             shrinks: Some(c.shrinks),
             held_steps: Some(c.held_steps),
-            drift_m_per_rad: Some(c.drift_m_per_rad),
+            drift_m_per_rad: Some(c.drift_m_per_rad.to_vec()),
             error: None,
         }
     }

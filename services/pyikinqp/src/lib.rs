@@ -11,6 +11,7 @@ use ikinqp::json::{
     MAX_WORK_UNITS, SolveReply, check_work, fk_document, params_document, parse_request,
 };
 use ikinqp::{AnyCorrector, Correction, JointVector, Obstacle, Params, Request, with_corrector};
+use pyo3::buffer::PyBuffer;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyByteArray, PyList, PyTuple};
@@ -29,8 +30,9 @@ fn load_model(model: Option<&str>) -> Result<AnyCorrector, String> {
     .map_err(|e| format!("invalid model: {e}"))
 }
 
-/// The numbers of a list or tuple of floats (the wrapper passes those), read item by item
-/// without the generic sequence protocol; anything else through PyO3's conversion.
+/// The numbers of a list or tuple of floats, read item by item without the generic sequence
+/// protocol, or of a contiguous float64 array through the buffer protocol (the wrapper passes
+/// one of those); anything else through PyO3's conversion.
 fn floats(name: &str, v: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
     fn each<'py>(items: impl ExactSizeIterator<Item = Bound<'py, PyAny>>) -> PyResult<Vec<f64>> {
         let mut out = Vec::with_capacity(items.len());
@@ -43,6 +45,10 @@ fn floats(name: &str, v: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
         each(list.iter())
     } else if let Ok(tuple) = v.downcast::<PyTuple>() {
         each(tuple.iter())
+    } else if let Ok(buffer) = PyBuffer::<f64>::get(v)
+        && buffer.dimensions() == 1
+    {
+        buffer.to_vec(v.py())
     } else {
         v.extract::<Vec<f64>>()
     };
@@ -155,10 +161,10 @@ fn correct_raw<'py, const N: usize>(
     // t_s (m), then each point's q_rad, qd_rad_s and setpoint_rad (m × N each), the points'
     // distances (m), the tube (N)
     let buffer = PyByteArray::new_with(py, 8 * (m * (3 * N + 2) + N), |bytes| {
-        let mut at = bytes.chunks_exact_mut(8);
+        let mut at = bytes.as_chunks_mut::<8>().0.iter_mut();
         let mut put = |x: f64| {
             if let Some(chunk) = at.next() {
-                chunk.copy_from_slice(&x.to_le_bytes());
+                *chunk = x.to_le_bytes();
             }
         };
         c.points.iter().for_each(|p| put(p.t_s));

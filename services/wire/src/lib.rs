@@ -151,10 +151,10 @@ pub fn reply_from_correction(
             .into_iter()
             .map(|p| ikq_proto::TrajectoryPoint {
                 t_s: p.t_s,
-                q_rad: p.q_rad,
-                qd_rad_s: p.qd_rad_s,
+                q_rad: p.q_rad.to_vec(),
+                qd_rad_s: p.qd_rad_s.to_vec(),
                 min_distance_m: p.min_distance_m,
-                setpoint_rad: p.setpoint_rad,
+                setpoint_rad: p.setpoint_rad.to_vec(),
             })
             .collect(),
         min_distance_m: c.min_distance_m,
@@ -165,7 +165,7 @@ pub fn reply_from_correction(
         solver_steps: c.solver_steps,
         shrinks: c.shrinks,
         held_steps: c.held_steps,
-        drift_m_per_rad: c.drift_m_per_rad,
+        drift_m_per_rad: c.drift_m_per_rad.to_vec(),
         world: world.to_owned(),
         scene_version,
     }

@@ -233,13 +233,13 @@ class Scene:
 
 
 def _vector(name: str, v: Sequence[float] | np.ndarray) -> Sequence[float]:
-    """A joint vector as the extension takes it (a list or tuple passes as it is; the extension
-    checks the length and the numbers)."""
+    """A joint vector as the extension takes it (a list, a tuple or a contiguous float64 array
+    passes as it is; the extension checks the length and the numbers)."""
     kind = type(v)
     if kind is list or kind is tuple:
         return v
     if kind is np.ndarray and v.ndim == 1:
-        return v.tolist()
+        return v if v.dtype == np.float64 and v.flags.c_contiguous else v.tolist()
     a = np.asarray(v, dtype=np.float64)
     if a.ndim != 1:
         raise ValueError(f"invalid {name}: expected one value per joint, got shape {a.shape}")
