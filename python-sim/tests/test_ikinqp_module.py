@@ -235,3 +235,18 @@ def test_a_prepared_scene_gives_the_answer_of_its_obstacles():
         ikinqp.Scene([CART, {**CART, "id": "b", "half_extents_m": [0.1, 0.1, -1.0]}])
     with pytest.raises(ValueError, match=r"invalid obstacles\[0\]"):
         ikinqp.Scene([{"id": "nothing"}])
+
+
+def test_joint_vectors_as_lists_contiguous_or_strided_arrays_give_the_same_answer():
+    c = ikinqp.Corrector()
+    req = json.loads(requests()[1])
+    obstacles = req["scene"]["obstacles"]
+    expected = c.correct(req["q0_rad"], req["qd0_rad_s"], req["q1_rad"], obstacles)
+    contiguous = [np.asarray(req[k]) for k in ("q0_rad", "qd0_rad_s", "q1_rad")]
+    strided = [np.repeat(v, 2)[::2] for v in contiguous]
+    assert not strided[0].flags.c_contiguous
+    for args in (contiguous, strided, [tuple(v) for v in contiguous]):
+        out = c.correct(*args, obstacles)
+        np.testing.assert_array_equal(out.setpoint_rad, expected.setpoint_rad)
+    with pytest.raises(ValueError, match="invalid q0_rad"):
+        c.correct(np.zeros((7, 1)), contiguous[1], contiguous[2], obstacles)
