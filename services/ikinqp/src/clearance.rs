@@ -80,7 +80,7 @@ impl<const N: usize> Corrector<N> {
                 Other::Shape(j, &shapes[j]),
             ));
         }
-        candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
+        candidates.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
 
         let mut best = f64::INFINITY;
         let mut min_pair = None;
