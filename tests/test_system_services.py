@@ -263,3 +263,40 @@ def test_one_service_corrects_arms_of_six_and_seven_joints_with_capsule_obstacle
     assert seven.status is Status.OK and all(len(p.q_rad) == 7 for p in seven.points)
     wrong = client.solve(request(scene=scene, robot="kinova3-six"))
     assert wrong.status is Status.REJECTED and "q0_rad" in wrong.error, wrong
+
+
+def test_a_moving_obstacle_reaches_the_corrector_with_its_velocity(system):
+    """SAFE-14 across processes: a forearm coming at the gripper at 0.5 m/s, published through
+    the registry with its ends' velocities, makes the service evade, exactly as the library in
+    process answers the same request; standing there, it does not."""
+    import json
+
+    import ikinqp
+    import numpy as np
+
+    system.registry()
+    system.corrector()
+    s = system.session
+    client = ZenohCorrector(s, World(s, "w-moving"), timeout_s=5.0)
+    eef = next(
+        np.asarray(link["position_m"])
+        for link in ikinqp.Corrector().fk(Q0)["links"]
+        if link["name"] == "eef"
+    )
+    e = eef + [0.0, 0.16, 0.0]
+    still = {
+        "id": "hand",
+        "kind": "capsule",
+        "a_m": (e - [0.1, 0.0, 0.0]).tolist(),
+        "b_m": (e + [0.1, 0.0, 0.0]).tolist(),
+        "radius_m": 0.04,
+    }
+    coming = {**still, "a_velocity_m_s": [0.0, -0.5, 0.0], "b_velocity_m_s": [0.0, -0.5, 0.0]}
+    for hand, evades in ((coming, True), (still, False)):
+        req = request(scene={"obstacles": [hand]})
+        reply = client.solve(req)
+        assert (reply.status is Status.EVADING) is evades, reply
+        local = json.loads(ikinqp.Corrector().correct_json(json.dumps(req)))
+        assert reply.status.value == local["status"]
+        for ours, theirs in zip(reply.points, local["points"], strict=True):
+            np.testing.assert_array_equal(ours.q_rad, theirs["q_rad"])
