@@ -156,6 +156,7 @@ class CorrectionStats:
     failsafe: int = 0
     truncated: int = 0
     held: int = 0  # no answer in time (or rejected): the arm held still
+    evading: int = 0  # replies that evaded a moving obstacle (SAFE-14)
     off_plan: int = 0  # segments stopped early: the measured arm left the plan's tube
     scene_changes: int = 0  # segments stopped early: an obstacle appeared after the request
     executed_points: int = 0  # simulator steps driven by a corrected point
@@ -247,6 +248,7 @@ class CorrectedExecution:
         self.q_hold = None
         stats.failsafe += reply.status is Status.FAILSAFE
         stats.truncated += reply.status is Status.TRUNCATED
+        stats.evading += reply.status is Status.EVADING
         stats.corrected += reply.corrected_steps > 0
         points = reply.points
         if points[0].min_distance_m >= self.buffer_m + LAST_SAFE_MARGIN_M:

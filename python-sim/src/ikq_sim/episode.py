@@ -35,6 +35,7 @@ class EpisodeResult:
     failsafe: int = 0
     truncated: int = 0
     held: int = 0
+    evading: int = 0  # replies that evaded a moving obstacle (SAFE-14)
     off_plan_stops: int = 0  # segments stopped because the measured arm left the plan's tube
     scene_change_stops: int = 0  # segments stopped because an obstacle appeared
     uncorrected_steps: int = 0  # simulator steps driven by the policy's own action
@@ -151,6 +152,7 @@ def run_episode(
         failsafe=stats.failsafe,
         truncated=stats.truncated,
         held=stats.held,
+        evading=stats.evading,
         off_plan_stops=stats.off_plan,
         scene_change_stops=stats.scene_changes,
         success_any_step=env.success_any_step,

@@ -188,6 +188,7 @@ def episode_message(r) -> jobs_pb2.EpisodeResult:
         interventions=r.interventions,
         failsafe=r.failsafe,
         truncated=r.truncated,
+        evading=r.evading,
         held=r.held,
         corrector_latency_ms=r.latencies_ms,
         uncorrected_steps=r.uncorrected_steps,

@@ -233,6 +233,7 @@ pub fn check_result(
         ("failsafe", e.failsafe),
         ("truncated", e.truncated),
         ("held", e.held),
+        ("evading", e.evading),
     ] {
         at_most(f, v, e.corrector_calls)?;
     }

@@ -46,6 +46,8 @@ pub struct Cell {
     pub failsafe: u64,
     pub truncated: u64,
     pub held: u64,
+    /// Replies that evaded a moving obstacle (SAFE-14).
+    pub evading: u64,
     /// Simulator steps driven by the policy's own action (must be 0 in corrected mode).
     pub uncorrected_steps: u64,
 }
@@ -144,6 +146,7 @@ pub fn cell(key: &CellKey, results: &[&Finished]) -> Cell {
         failsafe: sum(|e| e.failsafe),
         truncated: sum(|e| e.truncated),
         held: sum(|e| e.held),
+        evading: sum(|e| e.evading),
         uncorrected_steps: sum(|e| e.uncorrected_steps),
     }
 }
@@ -176,14 +179,14 @@ pub fn episodes_csv(results: &[Finished]) -> String {
         "job_id,scenario,mode,n_points,episode,seed,worker,collided,first_contact,first_contact_kind,\
 first_contact_time_s,success,min_distance_m,min_distance_pair,steps,sim_s,wall_s,corrector_calls,\
 corrector_wait_s,interventions,failsafe,truncated,held,uncorrected_steps,success_any_step,\
-goal_terminated\n",
+goal_terminated,evading\n",
     );
     for r in rows {
         let e = &r.episode;
         let n = r.cell.n_points.map(|n| n.to_string()).unwrap_or_default();
         let _ = writeln!(
             out,
-            "{},{},{},{n},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{n},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             csv_field(&r.job_id),
             csv_field(&r.cell.scenario),
             r.cell.mode,
@@ -209,6 +212,7 @@ goal_terminated\n",
             e.uncorrected_steps,
             e.success_any_step,
             e.goal_terminated,
+            e.evading,
         );
     }
     out
