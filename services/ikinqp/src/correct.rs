@@ -7,7 +7,8 @@ use serde::Serialize;
 
 use crate::clearance::Clearance;
 use crate::error::{Error, Result};
-use crate::geometry::WorldShape;
+use crate::geometry::{Proximity, WorldShape};
+use crate::kinematics::point_jacobian;
 use crate::model::RobotModel;
 use crate::params::Params;
 use crate::params::TrackingModel;
@@ -41,6 +42,14 @@ pub struct Request<const N: usize = 7> {
     /// Shared: a service passes the scene it holds, never a copy.
     pub obstacles: std::sync::Arc<[WorldShape]>,
     pub params: Params,
+}
+
+impl<const N: usize> Request<N> {
+    /// Whether an obstacle carries a velocity (then each step is planned against where it can
+    /// be, SAFE-14).
+    pub fn has_moving_obstacles(&self) -> bool {
+        self.obstacles.iter().any(WorldShape::is_moving)
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -293,7 +302,7 @@ impl<const N: usize> Corrector<N> {
         let world = (self.model.environment.len() + req.obstacles.len()) as u64;
         let pairs = self.model.shapes.len() as u64 * world + self.model.self_pairs.len() as u64;
         let plain = (p.steps() as u64 + 1) * (u64::from(p.max_shrinks) + 1) * pairs;
-        if req.obstacles.iter().any(WorldShape::is_moving) {
+        if req.has_moving_obstacles() {
             2 * (plain + (p.steps() as u64 + 1) * pairs)
         } else {
             plain
@@ -323,10 +332,12 @@ impl<const N: usize> Corrector<N> {
             target,
             failsafe,
         };
-        let out = self.rollout(req, &start, &plan, keep_going)?;
-        if failsafe || out.points.len() > 1 || !req.obstacles.iter().any(WorldShape::is_moving) {
+        // Only with a moving obstacle may a second rollout (an evasion) need the start again.
+        let again = req.has_moving_obstacles().then(|| start.clone());
+        let out = self.rollout(req, start, &plan, keep_going)?;
+        let Some(start) = again.filter(|_| !failsafe && out.points.len() == 1) else {
             return Ok(out);
-        }
+        };
         // Not one step was certified. Where that is because a moving obstacle can be within the
         // buffer of the arm holding still, waiting is no answer: retreat from it.
         let first = self.step_world(req, 0);
@@ -342,7 +353,7 @@ impl<const N: usize> Corrector<N> {
             target: Target::Retreat,
             failsafe: true,
         };
-        let mut evade = self.rollout(req, &start, &plan, keep_going)?;
+        let mut evade = self.rollout(req, start, &plan, keep_going)?;
         evade.status = Status::Evading;
         Ok(evade)
     }
@@ -351,7 +362,7 @@ impl<const N: usize> Corrector<N> {
     /// interval ([`WorldShape::swept`]), the others as they are.
     pub fn step_world<'r>(&self, req: &'r Request<N>, k: usize) -> Cow<'r, [WorldShape]> {
         let p = &req.params;
-        if !req.obstacles.iter().any(WorldShape::is_moving) {
+        if !req.has_moving_obstacles() {
             return Cow::Borrowed(&req.obstacles);
         }
         let (t0, t1) = (k as f64 * p.dt_s, (k + 1) as f64 * p.dt_s);
@@ -369,28 +380,21 @@ impl<const N: usize> Corrector<N> {
         let p = &req.params;
         let frames = crate::kinematics::forward(&self.model, &req.q0);
         let shapes = self.world_shapes(&frames);
-        let mut nearest: Option<collision::Pair> = None;
+        let mut nearest: Option<(usize, Proximity)> = None;
         for (i, s) in shapes.iter().enumerate() {
             for o in first.iter().filter(|o| o.is_moving()) {
                 if let Some(prox) = o.proximity(s, p.influence_m)
-                    && nearest.is_none_or(|n| prox.distance_m < n.proximity.distance_m)
+                    && nearest.is_none_or(|(_, n)| prox.distance_m < n.distance_m)
                 {
-                    nearest = Some(collision::Pair {
-                        link1: self.model.shapes[i].link,
-                        link2: None,
-                        proximity: prox,
-                    });
+                    nearest = Some((self.model.shapes[i].link, prox));
                 }
             }
         }
-        let shaping = collision::Shaping {
-            target_m: 0.0,
-            gain: 1.0,
-            retreat_m: 0.0,
-        };
-        let row = collision::rows(&self.model, &frames, &[nearest?], shaping, 1.0).pop()?;
-        // the row's g is the rate at which the distance falls: climb against it
-        let ascent = -row.g.transpose();
+        let (link, prox) = nearest?;
+        // the normal points from the arm to the obstacle: moving the arm's point against it
+        // gains distance fastest
+        let jacobian = point_jacobian(&self.model, &frames, link, &prox.point1);
+        let ascent = -(prox.normal.transpose() * jacobian).transpose();
         let largest = ascent.amax();
         if largest.is_nan() || largest <= 1e-9 {
             return None;
@@ -407,14 +411,14 @@ impl<const N: usize> Corrector<N> {
     fn rollout(
         &self,
         req: &Request<N>,
-        start: &Clearance,
+        start: Clearance,
         plan: &Plan<N>,
         keep_going: &dyn Fn() -> bool,
     ) -> Result<Correction> {
         let p = &req.params;
         let dt = p.dt_s;
         let failsafe = plan.failsafe;
-        let moving = req.obstacles.iter().any(WorldShape::is_moving);
+        let moving = req.has_moving_obstacles();
         let qd1 = if p.qd1_rad_s.is_empty() {
             JointVector::<N>::zeros()
         } else {
@@ -448,7 +452,7 @@ impl<const N: usize> Corrector<N> {
             .zip_zip_map(&velocity.lower, &velocity.upper, |v, lo, hi| {
                 v.clamp(lo, hi)
             });
-        let mut here = start.clone();
+        let mut here = start;
         for k in 0..p.steps() {
             let t_next = (k + 1) as f64 * dt;
             if !keep_going() {
