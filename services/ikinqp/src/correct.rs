@@ -175,6 +175,11 @@ impl<const N: usize> Corrector<N> {
         &self.model
     }
 
+    /// The model's [`crate::kinematics::drift_bound_m_per_rad`] (m per rad of each joint).
+    pub fn drift_m_per_rad(&self) -> &[f64] {
+        &self.drift_m_per_rad
+    }
+
     /// What a request that sets nothing gets: the safe configuration for this robot (its
     /// controller's model, `tracking_model = "pd"` for a position-controlled arm).
     pub fn default_params(&self) -> Params {

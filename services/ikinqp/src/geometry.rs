@@ -197,6 +197,21 @@ impl WorldShape {
         }
     }
 
+    /// Where a moving shape can be once it has moved up to `by_m` from where it was measured
+    /// (any direction; a box keeps its orientation): the shape grown by `by_m` (a capsule's
+    /// radius, a box's margin). A fixed shape stays where it is. The shield's obstacle model:
+    /// after t seconds at up to v m/s, `by_m` = v·t.
+    pub fn reachable(&self, by_m: f64) -> WorldShape {
+        let mut out = self.clone();
+        if self.is_moving() {
+            match &mut out {
+                Self::Box(b) => b.margin_m += by_m,
+                Self::Capsule { capsule, .. } => capsule.radius += by_m,
+            }
+        }
+        out
+    }
+
     /// Exact proximity of the robot capsule `c` (shape 1) to this shape (shape 2), or `None`
     /// when farther apart than `prediction_m`.
     pub fn proximity(&self, c: &Capsule, prediction_m: f64) -> Option<Proximity> {

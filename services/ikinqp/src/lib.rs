@@ -27,6 +27,7 @@ pub mod params;
 pub mod qp;
 pub mod reference;
 pub mod scene;
+pub mod shield;
 pub mod verify;
 
 pub use any::AnyCorrector;
@@ -36,6 +37,7 @@ pub use joints::Joints;
 pub use model::RobotModel;
 pub use params::Params;
 pub use scene::{Obstacle, Scene};
+pub use shield::{ShieldAction, ShieldDecision, ShieldRequest};
 
 /// A joint-space vector (positions in rad, velocities in rad/s) of an arm with N joints (the
 /// model's; 7 where none is named).

@@ -1,0 +1,278 @@
+//! A safety shield to compare the corrector with (the SaRA idea, issue 18): the policy's own
+//! set-point runs unchanged when the arm, executing it for one step and then braking to a
+//! stop, provably keeps `buffer_m + tracking_margin_m` from everything it can meet while it
+//! moves; otherwise the arm brakes.
+//!
+//! What it can meet: the fixed world (the model's environment and the obstacles without a
+//! velocity) and the arm itself where they are, and each moving obstacle (one with a velocity)
+//! anywhere it can have got to by then at up to `obstacle_speed_m_s`, in any direction: its
+//! shape grown by that speed times the time since it was measured ([`WorldShape::reachable`];
+//! its measured velocity is not used). Once the plan has the arm stopped, only the fixed world
+//! and the arm itself are checked: an obstacle that walks into an arm at rest is outside what
+//! a shield can prevent, and SaRA's guarantee is exactly that any contact happens with the
+//! robot at rest.
+//!
+//! The arm's motion is the position controller's model ([`ControllerReach`], `tracking_model =
+//! "pd"`): per joint q̈ = kp (s − q) − kd q̇ with the set-point s held for a step. Its reachable
+//! set has no gaps between samples: per joint E = kp (q − s)² + q̇² never grows
+//! (dE/dt = −2 kd q̇²), so |q − s| ≤ √(E/kp) and |q̇| ≤ √E, hence |q̈| ≤ A = √E (√kp + kd)
+//! for good; over a piece of h seconds from q_a to q_b the joint is then within A·h²/8 of the
+//! chord between them, i.e. within (q_a + q_b)/2 ± (|q_b − q_a|/2 + A·h²/8). Every
+//! configuration in that box has every shape within
+//! Σ_j drift_j · halfwidth_j of its place at the box's centre
+//! ([`crate::kinematics::drift_bound_m_per_rad`]), so the exact clearance at the centre minus
+//! that sum bounds the clearance over the piece from below. After the last braking step the
+//! set-point stays where the arm is, and the joint stays within |q̇|/√kp of it for good.
+//!
+//! The braking law sets each joint's set-point offset to stop it within one step, as far as
+//! `setpoint_limit_rad` allows: δ = clamp(−e q̇ / f). The real controller differs from this
+//! model by the tracking error `tracking_margin_m` is there for.
+
+use crate::clearance::Clearance;
+use crate::correct::Corrector;
+use crate::error::{Error, Result};
+use crate::geometry::WorldShape;
+use crate::params::{Params, TrackingModel};
+use crate::qp::limits::controller_reach::ControllerReach;
+use crate::{JointVector, Joints};
+
+/// Pieces each control step is cut into for the reachable set (more: tighter, slower).
+pub const PIECES_PER_STEP: usize = 8;
+/// The most braking steps a plan may take to stop; one that needs more is not verified.
+pub const MAX_BRAKE_STEPS: usize = 40;
+/// A joint slower than this (rad/s) counts as stopped.
+pub const STOPPED_RAD_S: f64 = 1e-3;
+
+/// One shield decision's input: the measured state, the set-point the policy asks for next
+/// step, and the obstacles (a moving one carries a velocity).
+#[derive(Debug, Clone)]
+pub struct ShieldRequest<const N: usize = 7> {
+    pub q0: JointVector<N>,
+    pub qd0: JointVector<N>,
+    /// The policy's set-point for the next step (within `setpoint_limit_rad` of q0).
+    pub setpoint: JointVector<N>,
+    pub obstacles: std::sync::Arc<[WorldShape]>,
+    pub params: Params,
+}
+
+/// What the shield lets run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ShieldAction {
+    /// The policy's set-point: this step and braking after it keep clear.
+    Intended,
+    /// The braking law's set-point.
+    Brake,
+}
+
+impl ShieldAction {
+    /// The name the Python module gives it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Intended => "intended",
+            Self::Brake => "brake",
+        }
+    }
+}
+
+/// A shield decision.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ShieldDecision {
+    pub action: ShieldAction,
+    /// The set-point to send for the next step.
+    pub setpoint_rad: Joints,
+    /// Whether the plan behind the set-point (intended then braking, or braking from now) was
+    /// shown to keep clear. An unverified brake is still the best the shield has.
+    pub verified: bool,
+    /// The plan's lowest lower bound on clearance (m) while the arm moves, and at rest against
+    /// the fixed world.
+    pub clearance_bound_m: f64,
+    /// When the plan has the arm stopped (s from now); infinite if it does not stop in
+    /// `MAX_BRAKE_STEPS`.
+    pub stop_time_s: f64,
+}
+
+/// What checking one plan found.
+struct PlanCheck {
+    clear: bool,
+    bound_m: f64,
+    stop_time_s: f64,
+}
+
+/// The controller's response over one step and over one piece of it.
+struct Model {
+    step: ControllerReach,
+    piece: ControllerReach,
+    kp: f64,
+    /// √kp + kd: the bound on |q̈| per unit of √E.
+    accel_per_speed: f64,
+}
+
+impl<const N: usize> Corrector<N> {
+    /// The shield's decision for one control step (see the module's documentation).
+    pub fn shield(&self, req: &ShieldRequest<N>) -> Result<ShieldDecision> {
+        let p = &req.params;
+        p.validate()?;
+        if p.tracking_model != TrackingModel::Pd {
+            return Err(Error::invalid(
+                "params.tracking_model",
+                "the shield models the arm's position controller: it needs \"pd\"",
+            ));
+        }
+        for (name, v) in [
+            ("q0_rad", &req.q0),
+            ("qd0_rad_s", &req.qd0),
+            ("setpoint_rad", &req.setpoint),
+        ] {
+            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                return Err(Error::invalid(format!("{name}[{i}]"), "must be finite"));
+            }
+        }
+        let lead = req.setpoint - req.q0;
+        if let Some(i) = lead
+            .iter()
+            .position(|d| d.abs() > p.setpoint_limit_rad + 1e-9)
+        {
+            return Err(Error::invalid(
+                format!("setpoint_rad[{i}]"),
+                format!(
+                    "leads q0 by {} rad, more than setpoint_limit_rad = {}",
+                    lead[i], p.setpoint_limit_rad
+                ),
+            ));
+        }
+        let model = Model {
+            step: reach(p, p.dt_s)?,
+            piece: reach(p, p.dt_s / PIECES_PER_STEP as f64)?,
+            kp: p.controller_kp,
+            accel_per_speed: p.controller_kp.sqrt()
+                + 2.0 * p.controller_kp.sqrt() * p.controller_damping_ratio,
+        };
+        let intended = self.check_plan(req, &model, Some(lead));
+        if intended.clear {
+            return Ok(ShieldDecision {
+                action: ShieldAction::Intended,
+                setpoint_rad: Joints::of(&req.setpoint),
+                verified: true,
+                clearance_bound_m: intended.bound_m,
+                stop_time_s: intended.stop_time_s,
+            });
+        }
+        let braking = self.check_plan(req, &model, None);
+        Ok(ShieldDecision {
+            action: ShieldAction::Brake,
+            setpoint_rad: Joints::of(&(req.q0 + brake(&model.step, &req.qd0))),
+            verified: braking.clear,
+            clearance_bound_m: braking.bound_m,
+            stop_time_s: braking.stop_time_s,
+        })
+    }
+
+    /// Check the plan from the request's state: `first` for one step (if given), then the
+    /// braking law until stopped, then at rest.
+    fn check_plan(
+        &self,
+        req: &ShieldRequest<N>,
+        model: &Model,
+        first: Option<JointVector<N>>,
+    ) -> PlanCheck {
+        let p = &req.params;
+        let required = p.buffer_m + p.tracking_margin_m;
+        let h = p.dt_s / PIECES_PER_STEP as f64;
+        let drift = self.drift_m_per_rad();
+        let (mut q, mut qd) = (req.q0, req.qd0);
+        let mut bound = f64::INFINITY;
+        let mut t = 0.0;
+        let mut stop_time_s = f64::INFINITY;
+        for k in 0..=MAX_BRAKE_STEPS {
+            let stopped = qd.amax() <= STOPPED_RAD_S;
+            if stopped && (k > 0 || first.is_none()) {
+                stop_time_s = t;
+                break;
+            }
+            let delta = match (k, first) {
+                (0, Some(d)) => d,
+                _ if k == MAX_BRAKE_STEPS => break,
+                _ => brake(&model.step, &qd),
+            };
+            let setpoint = q + delta;
+            for _ in 0..PIECES_PER_STEP {
+                let d = setpoint - q;
+                let q_next = q + qd * model.piece.c + d * model.piece.b;
+                let qd_next = qd * model.piece.e + d * model.piece.f;
+                let centre = (q + q_next) * 0.5;
+                let spread: f64 = (0..N)
+                    .map(|j| {
+                        let accel =
+                            (model.kp * d[j] * d[j] + qd[j] * qd[j]).sqrt() * model.accel_per_speed;
+                        drift[j] * (0.5 * (q_next[j] - q[j]).abs() + accel * h * h / 8.0)
+                    })
+                    .sum();
+                t += h;
+                let world: Vec<WorldShape> = req
+                    .obstacles
+                    .iter()
+                    .map(|o| o.reachable(p.obstacle_speed_m_s * t))
+                    .collect();
+                bound = bound.min(self.lower_bound(&centre, &world, spread, required));
+                q = q_next;
+                qd = qd_next;
+            }
+            if bound < required {
+                return PlanCheck {
+                    clear: false,
+                    bound_m: bound,
+                    stop_time_s,
+                };
+            }
+        }
+        // At rest: the set-point where the arm is, each joint within |q̇|/√kp of it; only what
+        // does not move is checked.
+        let fixed: Vec<WorldShape> = req
+            .obstacles
+            .iter()
+            .filter(|o| !o.is_moving())
+            .cloned()
+            .collect();
+        let spread: f64 = drift
+            .iter()
+            .zip(qd.iter())
+            .map(|(l, v)| l * v.abs() / model.kp.sqrt())
+            .sum();
+        bound = bound.min(self.lower_bound(&q, &fixed, spread, required));
+        PlanCheck {
+            clear: bound >= required && stop_time_s.is_finite(),
+            bound_m: bound,
+            stop_time_s,
+        }
+    }
+
+    /// The exact clearance at `q` against `world` less `spread` (m): a lower bound for every
+    /// configuration whose shapes are within `spread` of their place at q.
+    fn lower_bound(
+        &self,
+        q: &JointVector<N>,
+        world: &[WorldShape],
+        spread: f64,
+        required: f64,
+    ) -> f64 {
+        let here: Clearance = self.clearance(q, world, required + spread);
+        here.min_distance_m - spread
+    }
+}
+
+/// The braking law: each joint's set-point offset that stops it in one step, as far as the
+/// set-point limit allows.
+fn brake<const N: usize>(r: &ControllerReach, qd: &JointVector<N>) -> JointVector<N> {
+    let limit = r.setpoint_limit_rad;
+    qd.map(|v| (-r.e * v / r.f).clamp(-limit, limit))
+}
+
+fn reach(p: &Params, dt_s: f64) -> Result<ControllerReach> {
+    ControllerReach::new(
+        p.controller_kp,
+        p.controller_damping_ratio,
+        p.setpoint_limit_rad,
+        dt_s,
+    )
+}
