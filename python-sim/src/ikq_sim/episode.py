@@ -1,6 +1,6 @@
 """One episode, the same for `ikq-rollout` and `ikq-worker`: the env measured with MuJoCo's own
-geometry after every reset and step (`MeasuredEnv`), the episode loop in `baseline` or
-`ikinqp-rl` mode (`run_episode`), and what it measures (`EpisodeResult`)."""
+geometry after every reset and step (`MeasuredEnv`), the episode loop in `baseline`,
+`ikinqp-rl` or `shield` mode (`run_episode`), and what it measures (`EpisodeResult`)."""
 
 from __future__ import annotations
 
@@ -41,6 +41,8 @@ class EpisodeResult:
     uncorrected_steps: int = 0  # simulator steps driven by the policy's own action
     success_any_step: bool = False  # the peg in the success window at some step
     goal_terminated: bool = False  # ended at the reward termination, not at the horizon
+    unverified: int = 0  # shield: brakes whose own plan could not be shown to keep clear
+    time_to_goal_s: float = math.nan  # when the peg was first in the success window
     latencies_ms: list = field(default_factory=list, repr=False)  # every correction round trip
 
 
@@ -58,6 +60,7 @@ class MeasuredEnv:
         self.steps = 0
         self.success_any_step = False
         self.goal_terminated = False
+        self.time_to_goal_s = math.nan
 
     def _measure(self):
         self.last_distance_m, pair = self.task.min_distance_m()
@@ -68,6 +71,7 @@ class MeasuredEnv:
     def reset(self, seed):
         self.min_distance_m, self.min_pair, self.steps = math.inf, "", 0
         self.success_any_step = self.goal_terminated = False
+        self.time_to_goal_s = math.nan
         obs, info = self.env.reset(seed=seed)
         self._measure()
         return obs, info
@@ -76,7 +80,9 @@ class MeasuredEnv:
         out = self.env.step(action)
         self.steps += 1
         self._measure()
-        self.success_any_step |= bool(out[4]["is_success"])
+        if out[4]["is_success"] and not self.success_any_step:
+            self.success_any_step = True
+            self.time_to_goal_s = self.steps * self.task.control_timestep
         self.goal_terminated = bool(out[2])
         return out
 
@@ -93,7 +99,9 @@ def run_episode(
     on_reset=None,
 ) -> EpisodeResult:
     """One episode: `baseline` sends the policy's action straight to the simulator;
-    `ikinqp-rl` corrects every proposal first (Algorithm 1, see `ikq_sim.corrected`).
+    `ikinqp-rl` corrects every proposal first (Algorithm 1, see `ikq_sim.corrected`) with
+    `client`; `shield` runs the policy's action unless the shield brakes (`ikq_sim.shielded`),
+    `client` then being the resolved corrector parameters (a dict).
     `on_reset(env)`, if given, is called once the episode is reset, before its first step;
     `trace(**fields)`, if given, after every simulator step."""
     from ikq_sim.corrected import CorrectionStats, run_corrected
@@ -106,8 +114,19 @@ def run_episode(
     if on_reset is not None:
         on_reset(env)
     stats = CorrectionStats()
-    uncorrected = 0
-    if mode == "baseline":
+    uncorrected = unverified = 0
+    if mode == "shield":
+        from ikq_sim.shielded import run_shielded
+
+        shield = run_shielded(env, policy, client, obs, trace)
+        uncorrected, unverified = shield.intended, shield.unverified
+        stats = CorrectionStats(
+            calls=shield.steps,
+            latencies_ms=shield.decision_ms,
+            corrected=shield.brakes,
+            wait_s=shield.wait_s,
+        )
+    elif mode == "baseline":
         done = False
         while not done:
             action = policy.act(obs)
@@ -126,8 +145,10 @@ def run_episode(
                     certificate_m=float("nan"),
                     scene_version=0,
                 )
-    else:
+    elif mode == "ikinqp-rl":
         stats = run_corrected(env, policy, client, n_points, obs, trace)
+    else:
+        raise ValueError(f"mode: expected baseline, ikinqp-rl or shield, got {mode!r}")
     sim = env.task
     mon = sim.monitor
     lat = np.asarray(stats.latencies_ms)
@@ -158,5 +179,7 @@ def run_episode(
         success_any_step=env.success_any_step,
         goal_terminated=env.goal_terminated,
         uncorrected_steps=uncorrected,
+        unverified=unverified,
+        time_to_goal_s=env.time_to_goal_s,
         latencies_ms=list(stats.latencies_ms),
     )

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from ikq_sim.provenance import add_version_flag
 
-MODES = ("baseline", "ikinqp-rl")
+MODES = ("baseline", "ikinqp-rl", "shield")
 
 
 def parse_args(argv=None):
@@ -38,7 +38,8 @@ def parse_args(argv=None):
         choices=MODES,
         action="append",
         help="baseline: the policy alone; ikinqp-rl: every proposal corrected (Algorithm 1); "
-        "repeat for both (default: baseline)",
+        "shield: the policy's action unless a verified brake is needed (docs/shield.md); "
+        "repeat for several (default: baseline)",
     )
     p.add_argument(
         "--n-points",

@@ -45,6 +45,7 @@ SOURCES = {
     "policy": trace_pb2.ACTION_SOURCE_POLICY,
     "corrected": trace_pb2.ACTION_SOURCE_CORRECTED,
     "hold": trace_pb2.ACTION_SOURCE_HOLD,
+    "shield": trace_pb2.ACTION_SOURCE_SHIELD,
 }
 STATUSES = {
     "ok": correction_pb2.CORRECTION_STATUS_OK,
@@ -52,7 +53,11 @@ STATUSES = {
     "failsafe": correction_pb2.CORRECTION_STATUS_FAILSAFE,
     "evading": correction_pb2.CORRECTION_STATUS_EVADING,
 }
-MODES = {jobs_pb2.MODE_BASELINE: "baseline", jobs_pb2.MODE_IKINQP_RL: "ikinqp-rl"}
+MODES = {
+    jobs_pb2.MODE_BASELINE: "baseline",
+    jobs_pb2.MODE_IKINQP_RL: "ikinqp-rl",
+    jobs_pb2.MODE_SHIELD: "shield",
+}
 # A router identity (deploy/zenoh/make_secrets.py): no '.', which ends it in the names it scopes.
 IDENTITY = re.compile(r"[a-z0-9][a-z0-9-]{0,39}")
 
@@ -193,6 +198,8 @@ def episode_message(r) -> jobs_pb2.EpisodeResult:
         corrector_latency_ms=r.latencies_ms,
         uncorrected_steps=r.uncorrected_steps,
         success_any_step=r.success_any_step,
+        unverified=r.unverified,
+        time_to_goal_s=None if math.isnan(r.time_to_goal_s) else r.time_to_goal_s,
         goal_terminated=r.goal_terminated,
     )
 
@@ -247,7 +254,14 @@ class Worker:
         env = self.env_for(spec)
         policy = self.policy_for(env.task.arm.name)
         client = None
-        if mode == "ikinqp-rl":
+        if mode == "shield":  # in-process; the job's resolved parameters
+            from google.protobuf.json_format import MessageToDict
+
+            from ikq_sim.shielded import shield_params
+
+            params = MessageToDict(spec.params, preserving_proto_field_name=True)
+            client = shield_params(params, env.task.scenario)
+        elif mode == "ikinqp-rl":
             client = ZenohCorrector(
                 self.session,
                 self.world,
@@ -280,7 +294,7 @@ class Worker:
             if sink is not None:
                 sink.close()
                 events.close()
-        if client is not None and client.errors:
+        if mode == "ikinqp-rl" and client.errors:
             log.info(
                 "%s: %d correction errors, first: %s",
                 spec.job_id,

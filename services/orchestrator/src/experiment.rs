@@ -175,6 +175,7 @@ pub fn mode_name(mode: Mode) -> &'static str {
     match mode {
         Mode::Baseline => "baseline",
         Mode::IkinqpRl => "ikinqp-rl",
+        Mode::Shield => "shield",
         Mode::Unspecified => "unspecified",
     }
 }
@@ -213,7 +214,7 @@ impl Experiment {
         }
         if file.modes.is_empty() {
             return Err(invalid(
-                "modes: give at least one of \"baseline\", \"ikinqp-rl\"".into(),
+                "modes: give at least one of \"baseline\", \"ikinqp-rl\", \"shield\"".into(),
             ));
         }
         let mut modes = Vec::new();
@@ -221,9 +222,10 @@ impl Experiment {
             let mode = match m.as_str() {
                 "baseline" => Mode::Baseline,
                 "ikinqp-rl" => Mode::IkinqpRl,
+                "shield" => Mode::Shield,
                 other => {
                     return Err(invalid(format!(
-                        "modes: unknown mode {other:?}; valid: \"baseline\", \"ikinqp-rl\""
+                        "modes: unknown mode {other:?}; valid: \"baseline\", \"ikinqp-rl\", \"shield\""
                     )));
                 }
             };

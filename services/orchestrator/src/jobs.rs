@@ -234,8 +234,18 @@ pub fn check_result(
         ("truncated", e.truncated),
         ("held", e.held),
         ("evading", e.evading),
+        ("unverified", e.unverified),
     ] {
         at_most(f, v, e.corrector_calls)?;
+    }
+    if let Some(t) = e.time_to_goal_s {
+        within("time_to_goal_s", t, 0.0, e.sim_s)?;
+    }
+    if e.success_any_step != e.time_to_goal_s.is_some() {
+        return Err(invalid(
+            "episode.time_to_goal_s",
+            "must be given exactly when success_any_step is true".into(),
+        ));
     }
     if e.success && !e.success_any_step {
         return Err(invalid(

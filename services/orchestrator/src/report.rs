@@ -48,8 +48,13 @@ pub struct Cell {
     pub held: u64,
     /// Replies that evaded a moving obstacle (SAFE-14).
     pub evading: u64,
+    /// Shield: brakes whose own plan could not be shown to keep clear.
+    pub unverified: u64,
     /// Simulator steps driven by the policy's own action (must be 0 in corrected mode).
     pub uncorrected_steps: u64,
+    /// Median over the episodes that got there of when the peg was first in the success
+    /// window (s); NaN if none did.
+    pub median_time_to_goal_s: f64,
 }
 
 /// Linear-interpolation percentile (numpy's default), NaN when empty.
@@ -147,7 +152,13 @@ pub fn cell(key: &CellKey, results: &[&Finished]) -> Cell {
         truncated: sum(|e| e.truncated),
         held: sum(|e| e.held),
         evading: sum(|e| e.evading),
+        unverified: sum(|e| e.unverified),
         uncorrected_steps: sum(|e| e.uncorrected_steps),
+        median_time_to_goal_s: {
+            let mut t: Vec<f64> = eps.iter().filter_map(|e| e.time_to_goal_s).collect();
+            t.sort_by(f64::total_cmp);
+            percentile(&t, 50.0)
+        },
     }
 }
 
@@ -179,14 +190,14 @@ pub fn episodes_csv(results: &[Finished]) -> String {
         "job_id,scenario,mode,n_points,episode,seed,worker,collided,first_contact,first_contact_kind,\
 first_contact_time_s,success,min_distance_m,min_distance_pair,steps,sim_s,wall_s,corrector_calls,\
 corrector_wait_s,interventions,failsafe,truncated,held,uncorrected_steps,success_any_step,\
-goal_terminated,evading\n",
+goal_terminated,evading,unverified,time_to_goal_s\n",
     );
     for r in rows {
         let e = &r.episode;
         let n = r.cell.n_points.map(|n| n.to_string()).unwrap_or_default();
         let _ = writeln!(
             out,
-            "{},{},{},{n},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{n},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             csv_field(&r.job_id),
             csv_field(&r.cell.scenario),
             r.cell.mode,
@@ -213,6 +224,8 @@ goal_terminated,evading\n",
             e.success_any_step,
             e.goal_terminated,
             e.evading,
+            e.unverified,
+            e.time_to_goal_s.map(|t| t.to_string()).unwrap_or_default(),
         );
     }
     out

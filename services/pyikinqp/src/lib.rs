@@ -10,7 +10,9 @@ use ikinqp::geometry::WorldShape;
 use ikinqp::json::{
     MAX_WORK_UNITS, SolveReply, check_work, fk_document, params_document, parse_request,
 };
-use ikinqp::{AnyCorrector, Correction, JointVector, Obstacle, Params, Request, with_corrector};
+use ikinqp::{
+    AnyCorrector, Correction, JointVector, Obstacle, Params, Request, ShieldRequest, with_corrector,
+};
 use pyo3::buffer::PyBuffer;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -191,6 +193,43 @@ fn correct_raw<'py, const N: usize>(
     ))
 }
 
+/// What `shield` returns: the action ("intended" or "brake"), the set-point to send, whether
+/// its plan was verified, the plan's clearance bound (m), when it has the arm stopped (s), and
+/// the decision's time in µs.
+type ShieldRaw = (&'static str, Vec<f64>, bool, f64, f64, f64);
+
+fn shield_raw<const N: usize>(
+    py: Python<'_>,
+    c: &ikinqp::Corrector<N>,
+    q: [&[f64]; 3],
+    obstacles: Arc<[WorldShape]>,
+    params: Params,
+) -> PyResult<ShieldRaw> {
+    let req = ShieldRequest {
+        q0: joints("q0_rad", q[0])?,
+        qd0: joints("qd0_rad_s", q[1])?,
+        setpoint: joints("setpoint_rad", q[2])?,
+        obstacles,
+        params,
+    };
+    let (out, us) = py.detach(|| {
+        let t0 = Instant::now();
+        let out = catch_unwind(AssertUnwindSafe(|| c.shield(&req)))
+            .map_err(|_| "the shield failed on this request".to_owned())
+            .and_then(|r| r.map_err(|e| e.to_string()));
+        (out, t0.elapsed().as_secs_f64() * 1e6)
+    });
+    let d = out.map_err(invalid)?;
+    Ok((
+        d.action.name(),
+        d.setpoint_rad.to_vec(),
+        d.verified,
+        d.clearance_bound_m,
+        d.stop_time_s,
+        us,
+    ))
+}
+
 /// The obstacles as collision shapes, each checked (errors name `scene.obstacles[i].field`).
 fn shapes(obstacles: Vec<ObstacleArgs>) -> PyResult<Arc<[WorldShape]>> {
     if obstacles.len() > ikinqp::scene::MAX_OBSTACLES {
@@ -325,6 +364,28 @@ impl Corrector {
         with_corrector!(&self.inner, c => {
             correct_raw(py, c, q, q_last_safe.as_deref(), obstacles, params)
         })
+    }
+
+    /// One shield decision (`ikinqp::shield`); errors are `ValueError`s naming the field.
+    #[pyo3(signature = (q0, qd0, setpoint, obstacles, params_json))]
+    fn shield<'py>(
+        &self,
+        py: Python<'py>,
+        q0: &Bound<'py, PyAny>,
+        qd0: &Bound<'py, PyAny>,
+        setpoint: &Bound<'py, PyAny>,
+        obstacles: Obstacles<'py>,
+        params_json: Option<&str>,
+    ) -> PyResult<ShieldRaw> {
+        let (q0, qd0, setpoint) = (
+            floats("q0_rad", q0)?,
+            floats("qd0_rad_s", qd0)?,
+            floats("setpoint_rad", setpoint)?,
+        );
+        let obstacles = obstacles.shapes()?;
+        let params = self.params(params_json)?;
+        let q = [&q0[..], &qd0[..], &setpoint[..]];
+        with_corrector!(&self.inner, c => shield_raw(py, c, q, obstacles, params))
     }
 
     /// The exact clearance at q against the fixed environment and `obstacles`: the distance

@@ -18,13 +18,14 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from ikinqp import _core
 
-__all__ = ["Correction", "Corrector", "Scene"]
+__all__ = ["Correction", "Corrector", "Scene", "ShieldDecision"]
 
 
 class Correction:
@@ -122,6 +123,18 @@ Obstacle = Mapping[str, Any]
 
 
 _IDENTITY = (1.0, 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class ShieldDecision:
+    """What the shield lets run for the next control step (`Corrector.shield`)."""
+
+    action: str  # "intended" (the policy's set-point) or "brake"
+    setpoint_rad: np.ndarray  # what to command for the step
+    verified: bool  # the plan behind it was shown to keep clear (an unverified brake is not)
+    clearance_bound_m: float  # that plan's lowest clearance bound
+    stop_time_s: float  # when that plan has the arm stopped (inf: not within its horizon)
+    time_us: float
 
 
 def _with_obstacles(call, obstacles: Iterable[Obstacle]):
@@ -286,6 +299,29 @@ class Corrector:
                 lambda boxes: self._core.correct(*args, boxes, last_safe, overrides), obstacles
             )
         return Correction(raw, self._dof)
+
+    def shield(
+        self,
+        q0: Sequence[float] | np.ndarray,
+        qd0: Sequence[float] | np.ndarray,
+        setpoint: Sequence[float] | np.ndarray,
+        obstacles: Iterable[Obstacle] | Scene = (),
+        **params: Any,
+    ) -> ShieldDecision:
+        """The safety shield's decision for one control step (the SaRA idea; docs/shield.md):
+        the policy's `setpoint` (within `setpoint_limit_rad` of q0) if that step and braking
+        after it keep clear of the fixed world and of every moving obstacle (one with a
+        velocity) anywhere it can get to at `obstacle_speed_m_s`; else the braking set-point."""
+        args = (_vector("q0_rad", q0), _vector("qd0_rad_s", qd0), _vector("setpoint_rad", setpoint))
+        overrides = json.dumps(params) if params else None
+        if type(obstacles) is Scene:
+            raw = self._core.shield(*args, obstacles._core, overrides)
+        else:
+            raw = _with_obstacles(
+                lambda boxes: self._core.shield(*args, boxes, overrides), obstacles
+            )
+        action, sp, verified, bound, stop, us = raw
+        return ShieldDecision(action, np.asarray(sp), verified, bound, stop, us)
 
     def clearance(
         self, q: Sequence[float] | np.ndarray, obstacles: Iterable[Obstacle] | Scene = ()

@@ -25,6 +25,14 @@ class Corrector:
         q_last_safe: list[float] | None,
         params_json: str | None,
     ) -> tuple[str, str, int, bytearray, float, str, list[int], float]: ...
+    def shield(
+        self,
+        q0: list[float],
+        qd0: list[float],
+        setpoint: list[float],
+        obstacles: Scene | list[ObstacleArgs],
+        params_json: str | None,
+    ) -> tuple[str, list[float], bool, float, float, float]: ...
     def clearance(
         self,
         q: list[float],
