@@ -93,13 +93,14 @@ def test_corrected_execution_keeps_the_arm_out_of_a_forearm_the_policy_runs_into
 
 
 def moving_forearm_scenario():
-    """The forearm swept into the path from 0.2 m beside it at 0.4 m/s during the first half
-    second, then held there: the corrector sees it move (SAFE-14)."""
+    """The forearm swept into the path from 0.2 m beside it during the first half second (at up
+    to 0.63 m/s and 3.95 m/s²), then held there: the corrector sees it move (SAFE-14)."""
     aside = dataclasses.replace(
         FOREARM,
         a_m=(FOREARM.a_m[0], FOREARM.a_m[1] + 0.2, FOREARM.a_m[2]),
         b_m=(FOREARM.b_m[0], FOREARM.b_m[1] + 0.2, FOREARM.b_m[2]),
-        max_speed_m_s=0.4,
+        max_speed_m_s=0.7,
+        max_accel_m_s2=4.0,
         path=(Waypoint(step=10, pose_m=(FOREARM.a_m, FOREARM.b_m)),),
     )
     return dataclasses.replace(load("middle"), name="moving-forearm", obstacles=(aside,))

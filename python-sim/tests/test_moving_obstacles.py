@@ -19,7 +19,8 @@ from ikq_sim.env.scenario import Capsule, ScenarioError, dumps, parse
 
 DT = task_model.CONTROL_DT_S
 
-# a forearm that appears at step 2 and sweeps 0.2 m in y by step 12 (0.4 m/s), turning a little
+# a forearm that appears at step 2 and sweeps 0.2 m in y by step 12 (0.4 m/s on average, at most
+# π/2 times that, 0.63 m/s; at most π²/2 · 0.2 m / (0.5 s)² = 3.95 m/s²), turning a little
 DOC = {
     "name": "sweep",
     "target": {"center_m": [-0.225, 0.2, 0.825], "half_extents_m": [0.03, 0.03, 0.025]},
@@ -31,7 +32,8 @@ DOC = {
             "b_m": [-0.1, -0.15, 1.05],
             "radius_m": 0.04,
             "appear_at_step": 2,
-            "max_speed_m_s": 0.5,
+            "max_speed_m_s": 0.7,
+            "max_accel_m_s2": 4.0,
             "path": [
                 {"step": 12, "a_m": [-0.35, 0.05, 1.05], "b_m": [-0.1, 0.05, 1.05]},
                 # turned 0.2 rad about a vertical axis through a (the length kept)
@@ -46,7 +48,8 @@ DOC = {
             "id": "block",
             "center_m": [0.2, -0.3, 0.9],
             "half_extents_m": [0.03, 0.03, 0.03],
-            "max_speed_m_s": 0.2,
+            "max_speed_m_s": 0.35,
+            "max_accel_m_s2": 2.0,
             "path": [{"step": 10, "center_m": [0.2, -0.2, 0.9]}],
         },
     ],
@@ -59,9 +62,15 @@ def _with(edit):
     return doc
 
 
+def _profile(u):
+    """The cosine time profile, independently of the library: at rest at both waypoints."""
+    u = min(max(u, 0.0), 1.0)
+    return (1 - np.cos(np.pi * u)) / 2
+
+
 def _expected(w0, w1, t0, t1, t):
-    """Independent linear interpolation between two waypoints."""
-    f = min(max((t - t0) / (t1 - t0), 0.0), 1.0)
+    """Independent interpolation between two waypoints."""
+    f = _profile((t - t0) / (t1 - t0))
     return np.asarray(w0) + f * (np.asarray(w1) - np.asarray(w0))
 
 
@@ -76,7 +85,7 @@ def _expected_ends(t):
         else (poses[-1], poses[-1])
     )
     a0, b0, a1, b1 = map(np.asarray, (a0, b0, a1, b1))
-    f = 0.0 if t1 == t0 else min(max((t - t0) / (t1 - t0), 0.0), 1.0)
+    f = 0.0 if t1 == t0 else _profile((t - t0) / (t1 - t0))
     center = (a0 + b0) / 2 + f * ((a1 + b1) / 2 - (a0 + b0) / 2)
     d0, d1 = (b0 - a0) / np.linalg.norm(b0 - a0), (b1 - a1) / np.linalg.norm(b1 - a1)
     axis = d0 + f * (d1 - d0)
@@ -88,7 +97,7 @@ def _expected_ends(t):
 def test_the_path_reads_back_and_interpolates_between_waypoints():
     s = parse(DOC)
     forearm, block = s.obstacles
-    assert isinstance(forearm, Capsule) and forearm.moves and forearm.max_speed_m_s == 0.5
+    assert isinstance(forearm, Capsule) and forearm.moves and forearm.max_speed_m_s == 0.7
     import tomllib
 
     assert parse(tomllib.loads(dumps(s))) == s
@@ -110,7 +119,10 @@ def test_the_path_reads_back_and_interpolates_between_waypoints():
     [
         (lambda o: o.pop("max_speed_m_s"), "obstacles[0].max_speed_m_s: a moving obstacle"),
         (lambda o: o.update(max_speed_m_s=3.0), "obstacles[0].max_speed_m_s"),
-        (lambda o: o.update(max_speed_m_s=0.3), "obstacles[0].path[0].step: reaching"),
+        (lambda o: o.update(max_speed_m_s=0.6), "path[0].step: reaching this waypoint takes 0.628"),
+        (lambda o: o.pop("max_accel_m_s2"), "obstacles[0].max_accel_m_s2: a moving obstacle"),
+        (lambda o: o.update(max_accel_m_s2=-1), "obstacles[0].max_accel_m_s2"),
+        (lambda o: o.update(max_accel_m_s2=3.9), "path[0].step: reaching this waypoint takes 3.95"),
         (lambda o: o["path"][1].update(step=12), "obstacles[0].path[1].step"),
         (lambda o: o["path"][0].update(step=2), "obstacles[0].path[0].step"),
         (
@@ -155,7 +167,7 @@ def test_mujoco_moves_the_obstacle_along_its_path_and_perception_reports_where()
     ]
     shift = task.obstacle_shifts_m[0]
     assert abs(shift[0]) <= 0.02 and abs(shift[1]) <= 0.02 and shift[2] == 0.0
-    last = None
+    last = older = None
     for step in range(1, 24):
         gym.step(np.r_[np.zeros(7), 1.0])
         ends = [
@@ -174,10 +186,16 @@ def test_mujoco_moves_the_obstacle_along_its_path_and_perception_reports_where()
         np.testing.assert_allclose(reported["b_m"], ends[1], atol=1e-9)
         if last is not None:
             fastest = max(np.linalg.norm(e - p) for e, p in zip(ends, last, strict=True)) / DT
-            assert fastest <= 0.5 + 1e-9
+            assert fastest <= DOC["obstacles"][0]["max_speed_m_s"] + 1e-9
+            if older is not None:  # the velocity changes no faster than declared
+                hardest = max(
+                    np.linalg.norm(e - 2 * p + o) / DT**2
+                    for e, p, o in zip(ends, last, older, strict=True)
+                )
+                assert hardest <= DOC["obstacles"][0]["max_accel_m_s2"] + 1e-9
             # the velocity perception reports is MuJoCo's motion over the last step (SAFE-14)
             for end, before, key in zip(
                 ends, last, ("a_velocity_m_s", "b_velocity_m_s"), strict=True
             ):
                 np.testing.assert_allclose(reported[key], (end - before) / DT, atol=1e-7)
-        last = ends
+        older, last = last, ends

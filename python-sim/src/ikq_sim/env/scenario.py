@@ -6,11 +6,16 @@ a capsule (`kind = "capsule"`: the segment `a_m`–`b_m` swept by a ball of `rad
 or a hand); `appear_at_step` says when it appears.
 
 An obstacle may move: `[[obstacles.path]] step = K, center_m = [...]` (a box) or `a_m`, `b_m`
-(a capsule, its length kept) are waypoints. It starts at its own pose at `appear_at_step`, moves
-linearly from waypoint to waypoint (steps strictly increasing) and holds after the last. A
-moving obstacle declares `max_speed_m_s`, the bound on how fast any of its points moves, and
-its path must keep to it. (The corrector does not yet plan against the motion: it sees each
-step's pose.)
+(a capsule, its length kept) are waypoints. It starts at its own pose at `appear_at_step`, goes
+from waypoint to waypoint (steps strictly increasing) and holds after the last. Between two
+waypoints it moves along the straight blend of their poses (`capsule_between`) with a cosine
+time profile, f(u) = (1 − cos πu)/2 of the way at u of the time: it starts and stops at each
+waypoint, so its velocity is continuous and its acceleration bounded, as a person's hand's is
+(a linear profile would change velocity at a waypoint in no time, an acceleration no bound
+holds). A moving obstacle declares `max_speed_m_s` and `max_accel_m_s2`, the bounds on how fast
+any of its points moves and accelerates, and its path must keep to both: the shield assumes
+the speed, the corrector's `obstacle_accel_m_s2` must be at least twice the acceleration
+(perception measures velocity over the last control step; docs/safety.md, SAFE-14).
 
 `robot` names the arm (`ikq_sim.task_model.ARMS`: "kinova3", the default, or "panda"); the start
 pose defaults to that arm's.
@@ -73,12 +78,18 @@ class _Moving:
             return poses[0], poses[0], 0.0
         for (t0, p0), (t1, p1) in pairwise(zip(times, poses, strict=True)):
             if t_steps <= t1:
-                return p0, p1, (t_steps - t0) / (t1 - t0)
+                return p0, p1, eased((t_steps - t0) / (t1 - t0))
         return poses[-1], poses[-1], 0.0
 
     @property
     def moves(self) -> bool:
         return bool(self.path)
+
+
+def eased(u: float) -> float:
+    """How far along a path segment an obstacle is at fraction u of its time: the cosine
+    profile, at rest at both ends, its speed peaking at π/2 times the mean halfway."""
+    return 0.5 * (1.0 - math.cos(math.pi * u))
 
 
 def _lerp(u, v, f: float) -> tuple[float, float, float]:
@@ -113,7 +124,8 @@ class Box(_Moving):
     appear_at_step: int = 0
     xy_jitter_m: tuple[float, float] = (0.0, 0.0)  # obstacles only: placement spread per episode
     path: tuple[Waypoint, ...] = ()
-    max_speed_m_s: float | None = None  # a moving obstacle's declared bound
+    max_speed_m_s: float | None = None  # a moving obstacle's declared bounds
+    max_accel_m_s2: float | None = None
     kind: ClassVar[str] = "box"
 
     @property
@@ -148,6 +160,7 @@ class Capsule(_Moving):
     xy_jitter_m: tuple[float, float] = (0.0, 0.0)
     path: tuple[Waypoint, ...] = ()
     max_speed_m_s: float | None = None
+    max_accel_m_s2: float | None = None
     kind: ClassVar[str] = "capsule"
 
     @property
@@ -192,6 +205,8 @@ MAX_RADIUS_M = 0.5
 MIN_CAPSULE_LENGTH_M = 0.001
 # A moving obstacle's declared speed bound: up to 2 m/s, a hand's approach speed in ISO 13855.
 MAX_OBSTACLE_SPEED_M_S = 2.0
+# ... and its acceleration bound (a person's arm: a few m/s²).
+MAX_OBSTACLE_ACCEL_M_S2 = 50.0
 MAX_WAYPOINTS = 64
 
 
@@ -263,31 +278,33 @@ def _appearance(table: dict, where: str) -> tuple[int, tuple[float, float]]:
     return step, jitter
 
 
+def _bound(table: dict, where: str, key: str, what: str, hi: float, unit: str) -> float:
+    v = table.get(key)
+    if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v <= hi:
+        raise ScenarioError(
+            f"{where}.{key}: a moving obstacle needs its {what} bound, a number in "
+            f"(0, {hi}] {unit}, got {v!r}"
+        )
+    return float(v)
+
+
 def _motion(
     table: dict, where: str, appear: int, pose: tuple, keys: tuple[str, ...]
-) -> tuple[tuple[Waypoint, ...], float | None]:
+) -> tuple[tuple[Waypoint, ...], float | None, float | None]:
     """The waypoints (`[[obstacles.path]]`, each `step` and the pose `keys`) and the declared
-    speed bound, checked: steps after `appear_at_step` and increasing, a capsule's length kept,
-    no point faster than `max_speed_m_s`."""
+    speed and acceleration bounds, checked: steps after `appear_at_step` and increasing, a
+    capsule's length kept, no point faster than `max_speed_m_s` nor accelerating harder than
+    `max_accel_m_s2`."""
     raw = table.get("path", [])
     if not isinstance(raw, list) or len(raw) > MAX_WAYPOINTS:
         raise ScenarioError(f"{where}.path: expected at most {MAX_WAYPOINTS} tables [[...path]]")
-    speed = table.get("max_speed_m_s")
     if not raw:
-        if speed is not None:
-            raise ScenarioError(
-                f"{where}.max_speed_m_s: only a moving obstacle (with a path) has one"
-            )
-        return (), None
-    if (
-        isinstance(speed, bool)
-        or not isinstance(speed, int | float)
-        or not 0 < speed <= MAX_OBSTACLE_SPEED_M_S
-    ):
-        raise ScenarioError(
-            f"{where}.max_speed_m_s: a moving obstacle needs its speed bound, a number in "
-            f"(0, {MAX_OBSTACLE_SPEED_M_S}] m/s, got {speed!r}"
-        )
+        for key in ("max_speed_m_s", "max_accel_m_s2"):
+            if key in table:
+                raise ScenarioError(f"{where}.{key}: only a moving obstacle (with a path) has one")
+        return (), None, None
+    speed = _bound(table, where, "max_speed_m_s", "speed", MAX_OBSTACLE_SPEED_M_S, "m/s")
+    accel = _bound(table, where, "max_accel_m_s2", "acceleration", MAX_OBSTACLE_ACCEL_M_S2, "m/s²")
     path, last_step, last_pose = [], appear, pose
     for j, w in enumerate(raw):
         at = f"{where}.path[{j}]"
@@ -314,33 +331,57 @@ def _motion(
                 raise ScenarioError(
                     f"{at}.b_m: a capsule turns less than 90 degrees between waypoints"
                 )
-        fastest = _fastest_m_s(last_pose, points, step - last_step)
+        fastest, hardest = peak_motion(last_pose, points, step - last_step)
         if fastest > speed:
             raise ScenarioError(
                 f"{at}.step: reaching this waypoint takes {fastest:.3g} m/s, more than "
                 f"max_speed_m_s = {speed}"
             )
+        if hardest > accel:
+            raise ScenarioError(
+                f"{at}.step: reaching this waypoint takes {hardest:.3g} m/s², more than "
+                f"max_accel_m_s2 = {accel}"
+            )
         path.append(Waypoint(step=step, pose_m=points))
         last_step, last_pose = step, points
-    return tuple(path), float(speed)
+    return tuple(path), speed, accel
 
 
-SPEED_SAMPLES = 32
+MOTION_SAMPLES = 64
 
 
-def _fastest_m_s(p0: tuple, p1: tuple, steps: int) -> float:
-    """The fastest any pose point moves from p0 to p1 over `steps` control steps: for a box its
-    centre's constant speed; for a capsule (which turns as `capsule_between`) its ends' largest
-    speed over SPEED_SAMPLES pieces of the way (points between the ends move no faster)."""
-    dt = steps * task_model.CONTROL_DT_S
-    if len(p0) == 1:
-        return math.dist(p0[0], p1[0]) / dt
-    fastest, last = 0.0, capsule_between(p0, p1, 0.0)
-    for k in range(1, SPEED_SAMPLES + 1):
-        now = capsule_between(p0, p1, k / SPEED_SAMPLES)
-        moved = max(math.dist(u, v) for u, v in zip(last, now, strict=True))
-        fastest, last = max(fastest, moved * SPEED_SAMPLES / dt), now
-    return fastest
+def _pose_points(p0: tuple, p1: tuple, f: float) -> list[tuple]:
+    """The pose's points (a box's centre; a capsule's ends) a fraction f of the way."""
+    return [_lerp(p0[0], p1[0], f)] if len(p0) == 1 else list(capsule_between(p0, p1, f))
+
+
+def peak_motion(p0: tuple, p1: tuple, steps: int) -> tuple[float, float]:
+    """The largest speed (m/s) and acceleration (m/s²) of any pose point going from p0 to p1
+    over `steps` control steps with the cosine profile, over MOTION_SAMPLES times (the points
+    between a capsule's ends move and accelerate no more than its ends). With g(f) a point's
+    place along the blend and f(u) the profile: velocity g'·f'/T, acceleration
+    (g''·f'² + g'·f'')/T²; g' and g'' by central differences."""
+    duration = steps * task_model.CONTROL_DT_S
+    h = 1e-4
+    speed = accel = 0.0
+    for k in range(MOTION_SAMPLES + 1):
+        u = k / MOTION_SAMPLES
+        f = min(max(eased(u), h), 1.0 - h)
+        df = 0.5 * math.pi * math.sin(math.pi * u)
+        ddf = 0.5 * math.pi**2 * math.cos(math.pi * u)
+        rows = zip(
+            _pose_points(p0, p1, f - h),
+            _pose_points(p0, p1, f),
+            _pose_points(p0, p1, f + h),
+            strict=True,
+        )
+        for lo, mid, hi in rows:
+            g1 = [(c - a) / (2 * h) for a, c in zip(lo, hi, strict=True)]
+            g2 = [(a - 2 * b + c) / (h * h) for a, b, c in zip(lo, mid, hi, strict=True)]
+            v = math.hypot(*(x * df for x in g1)) / duration
+            a = math.hypot(*(y * df * df + x * ddf for x, y in zip(g1, g2, strict=True)))
+            speed, accel = max(speed, v), max(accel, a / duration**2)
+    return speed, accel
 
 
 def _box(table: dict, where: str, default_id: str, obstacle: bool = True) -> Box:
@@ -348,7 +389,7 @@ def _box(table: dict, where: str, default_id: str, obstacle: bool = True) -> Box
         raise ScenarioError(f"{where}: expected a table")
     allowed = {"id", "center_m", "half_extents_m", "quat_wxyz", "appear_at_step"}
     if obstacle:
-        allowed |= {"xy_jitter_m", "kind", "path", "max_speed_m_s"}
+        allowed |= {"xy_jitter_m", "kind", "path", "max_speed_m_s", "max_accel_m_s2"}
     _check_keys(table, allowed, where)
     box_id = _identifier(table, where, default_id)
     quat = (1.0, 0.0, 0.0, 0.0)
@@ -359,7 +400,7 @@ def _box(table: dict, where: str, default_id: str, obstacle: bool = True) -> Box
             raise ScenarioError(f"{where}.quat_wxyz: must be a unit quaternion, norm is {norm:.6g}")
     step, jitter = _appearance(table, where)
     center = _vec(table, "center_m", 3, where)
-    path, speed = _motion(table, where, step, (center,), ("center_m",))
+    path, speed, accel = _motion(table, where, step, (center,), ("center_m",))
     return Box(
         id=box_id,
         center_m=center,
@@ -369,12 +410,13 @@ def _box(table: dict, where: str, default_id: str, obstacle: bool = True) -> Box
         xy_jitter_m=jitter,
         path=path,
         max_speed_m_s=speed,
+        max_accel_m_s2=accel,
     )
 
 
 def _capsule(table: dict, where: str, default_id: str) -> Capsule:
     allowed = {"id", "kind", "a_m", "b_m", "radius_m", "appear_at_step", "xy_jitter_m"}
-    allowed |= {"path", "max_speed_m_s"}
+    allowed |= {"path", "max_speed_m_s", "max_accel_m_s2"}
     _check_keys(table, allowed, where)
     a, b = _vec(table, "a_m", 3, where), _vec(table, "b_m", 3, where)
     if math.dist(a, b) < MIN_CAPSULE_LENGTH_M:
@@ -392,7 +434,7 @@ def _capsule(table: dict, where: str, default_id: str) -> Capsule:
             f"{where}.radius_m: expected a number in (0, {MAX_RADIUS_M}] m, got {radius!r}"
         )
     step, jitter = _appearance(table, where)
-    path, speed = _motion(table, where, step, (a, b), ("a_m", "b_m"))
+    path, speed, accel = _motion(table, where, step, (a, b), ("a_m", "b_m"))
     return Capsule(
         id=_identifier(table, where, default_id),
         a_m=a,
@@ -402,6 +444,7 @@ def _capsule(table: dict, where: str, default_id: str) -> Capsule:
         xy_jitter_m=jitter,
         path=path,
         max_speed_m_s=speed,
+        max_accel_m_s2=accel,
     )
 
 
@@ -500,7 +543,10 @@ def dumps(scenario: Scenario) -> str:
         if not o.path:
             return []
         keys = ("center_m",) if isinstance(o, Box) else ("a_m", "b_m")
-        lines = [f"max_speed_m_s = {o.max_speed_m_s!r}"]
+        lines = [
+            f"max_speed_m_s = {o.max_speed_m_s!r}",
+            f"max_accel_m_s2 = {o.max_accel_m_s2!r}",
+        ]
         for w in o.path:
             lines += ["", "[[obstacles.path]]", f"step = {w.step}"]
             lines += [f"{k} = {vec(p)}" for k, p in zip(keys, w.pose_m, strict=True)]
