@@ -43,6 +43,8 @@ class EpisodeResult:
     goal_terminated: bool = False  # ended at the reward termination, not at the horizon
     unverified: int = 0  # shield: brakes whose own plan could not be shown to keep clear
     time_to_goal_s: float = math.nan  # when the peg was first in the success window
+    # the arm's fastest joint at the first contact (rad/s): below ARM_AT_REST_RAD_S it was at rest
+    first_contact_arm_speed_rad_s: float = math.nan
     latencies_ms: list = field(default_factory=list, repr=False)  # every correction round trip
 
 
@@ -159,6 +161,7 @@ def run_episode(
         first_contact=mon.first_pair,
         first_contact_kind=mon.first_kind,
         first_contact_time_s=mon.first_time_s,
+        first_contact_arm_speed_rad_s=mon.first_arm_speed_rad_s,
         success=bool(sim._check_success()),
         min_distance_m=env.min_distance_m,
         min_distance_pair=env.min_pair,

@@ -200,6 +200,9 @@ def episode_message(r) -> jobs_pb2.EpisodeResult:
         success_any_step=r.success_any_step,
         unverified=r.unverified,
         time_to_goal_s=None if math.isnan(r.time_to_goal_s) else r.time_to_goal_s,
+        first_contact_arm_speed_rad_s=None
+        if math.isnan(r.first_contact_arm_speed_rad_s)
+        else r.first_contact_arm_speed_rad_s,
         goal_terminated=r.goal_terminated,
     )
 

@@ -171,6 +171,14 @@ pub fn resolve_policy(spec: &str, base: &Path) -> Result<String, String> {
     Ok(path.display().to_string())
 }
 
+/// The modes an experiment file can name, by name.
+pub const MODES: [Mode; 3] = [Mode::Baseline, Mode::IkinqpRl, Mode::Shield];
+
+/// The mode of an experiment file's name for it.
+pub fn mode_from_name(name: &str) -> Option<Mode> {
+    MODES.into_iter().find(|&m| mode_name(m) == name)
+}
+
 pub fn mode_name(mode: Mode) -> &'static str {
     match mode {
         Mode::Baseline => "baseline",
@@ -219,15 +227,15 @@ impl Experiment {
         }
         let mut modes = Vec::new();
         for m in &file.modes {
-            let mode = match m.as_str() {
-                "baseline" => Mode::Baseline,
-                "ikinqp-rl" => Mode::IkinqpRl,
-                "shield" => Mode::Shield,
-                other => {
-                    return Err(invalid(format!(
-                        "modes: unknown mode {other:?}; valid: \"baseline\", \"ikinqp-rl\", \"shield\""
-                    )));
-                }
+            let Some(mode) = mode_from_name(m) else {
+                let valid: Vec<String> = MODES
+                    .iter()
+                    .map(|&m| format!("{:?}", mode_name(m)))
+                    .collect();
+                return Err(invalid(format!(
+                    "modes: unknown mode {m:?}; valid: {}",
+                    valid.join(", ")
+                )));
             };
             if modes.contains(&mode) {
                 return Err(invalid(format!("modes: {m:?} listed twice")));
@@ -344,11 +352,7 @@ impl Experiment {
             let Some(scenario) = self.scenarios.iter().find(|s| s.name == cell.scenario) else {
                 continue;
             };
-            let mode = if cell.mode == "baseline" {
-                Mode::Baseline
-            } else {
-                Mode::IkinqpRl
-            };
+            let mode = mode_from_name(&cell.mode).unwrap_or(Mode::Unspecified);
             for episode in 0..self.episodes {
                 let job_id = match cell.n_points {
                     Some(n) => format!("{}--{}--n{n}--e{episode}", cell.scenario, cell.mode),

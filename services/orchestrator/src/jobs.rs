@@ -238,6 +238,15 @@ pub fn check_result(
     ] {
         at_most(f, v, e.corrector_calls)?;
     }
+    if let Some(v) = e.first_contact_arm_speed_rad_s {
+        within("first_contact_arm_speed_rad_s", v, 0.0, 1e3)?;
+    }
+    if e.collided != e.first_contact_arm_speed_rad_s.is_some() {
+        return Err(invalid(
+            "episode.first_contact_arm_speed_rad_s",
+            "must be given exactly when the episode collided".into(),
+        ));
+    }
     if let Some(t) = e.time_to_goal_s {
         within("time_to_goal_s", t, 0.0, e.sim_s)?;
     }
@@ -298,6 +307,12 @@ pub fn check_result(
     }
     if spec.mode == ikq_proto::Mode::Baseline as i32 && e.corrector_calls > 0 {
         return contradiction("corrector_calls", "a baseline episode makes no corrections");
+    }
+    if spec.mode == ikq_proto::Mode::Shield as i32 && e.corrector_calls != e.steps {
+        return contradiction(
+            "corrector_calls",
+            "a shielded episode asks the shield at every step",
+        );
     }
     if spec.mode == ikq_proto::Mode::IkinqpRl as i32 && e.corrector_calls == 0 {
         return contradiction(

@@ -22,6 +22,10 @@ pub struct Cell {
     pub collision_rate: f64,
     /// Wilson score interval, 95 %: [low, high] (NaN without episodes).
     pub collision_rate_ci95: [f64; 2],
+    /// Collisions whose first contact found the arm moving (its fastest joint at
+    /// `ARM_AT_REST_RAD_S` or more): the ones a shield's guarantee rules out, too.
+    pub collisions_arm_moving: usize,
+    pub collision_arm_moving_rate_ci95: [f64; 2],
     pub successes: usize,
     pub success_rate: f64,
     pub success_rate_ci95: [f64; 2],
@@ -56,6 +60,9 @@ pub struct Cell {
     /// window (s); NaN if none did.
     pub median_time_to_goal_s: f64,
 }
+
+/// Below this speed of its fastest joint (rad/s) the arm counts as at rest at a contact.
+pub const ARM_AT_REST_RAD_S: f64 = 0.05;
 
 /// Linear-interpolation percentile (numpy's default), NaN when empty.
 pub fn percentile(sorted: &[f64], p: f64) -> f64 {
@@ -106,6 +113,14 @@ pub fn cell(key: &CellKey, results: &[&Finished]) -> Cell {
     let eps: Vec<_> = results.iter().map(|r| &r.episode).collect();
     let n = eps.len();
     let collisions = eps.iter().filter(|e| e.collided).count();
+    let collisions_arm_moving = eps
+        .iter()
+        .filter(|e| {
+            e.collided
+                && e.first_contact_arm_speed_rad_s
+                    .is_none_or(|v| v >= ARM_AT_REST_RAD_S)
+        })
+        .count();
     let successes = eps.iter().filter(|e| e.success).count();
     let successes_any_step = eps.iter().filter(|e| e.success_any_step).count();
     let goal_terminations = eps.iter().filter(|e| e.goal_terminated).count();
@@ -124,6 +139,8 @@ pub fn cell(key: &CellKey, results: &[&Finished]) -> Cell {
         collisions,
         collision_rate: ratio(collisions, n),
         collision_rate_ci95: wilson95(collisions, n),
+        collisions_arm_moving,
+        collision_arm_moving_rate_ci95: wilson95(collisions_arm_moving, n),
         successes,
         success_rate: ratio(successes, n),
         success_rate_ci95: wilson95(successes, n),
@@ -190,14 +207,14 @@ pub fn episodes_csv(results: &[Finished]) -> String {
         "job_id,scenario,mode,n_points,episode,seed,worker,collided,first_contact,first_contact_kind,\
 first_contact_time_s,success,min_distance_m,min_distance_pair,steps,sim_s,wall_s,corrector_calls,\
 corrector_wait_s,interventions,failsafe,truncated,held,uncorrected_steps,success_any_step,\
-goal_terminated,evading,unverified,time_to_goal_s\n",
+goal_terminated,evading,unverified,time_to_goal_s,first_contact_arm_speed_rad_s\n",
     );
     for r in rows {
         let e = &r.episode;
         let n = r.cell.n_points.map(|n| n.to_string()).unwrap_or_default();
         let _ = writeln!(
             out,
-            "{},{},{},{n},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{n},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             csv_field(&r.job_id),
             csv_field(&r.cell.scenario),
             r.cell.mode,
@@ -226,6 +243,9 @@ goal_terminated,evading,unverified,time_to_goal_s\n",
             e.evading,
             e.unverified,
             e.time_to_goal_s.map(|t| t.to_string()).unwrap_or_default(),
+            e.first_contact_arm_speed_rad_s
+                .map(|v| v.to_string())
+                .unwrap_or_default(),
         );
     }
     out
@@ -320,6 +340,53 @@ pub fn table_md(experiment: &Experiment, cells: &[Cell]) -> String {
                 episodes,
             );
         }
+    }
+    if cells.iter().any(|c| c.mode == "shield") {
+        out.push('\n');
+        out.push_str(&modes_md(cells));
+    }
+    out
+}
+
+/// Every cell side by side, for experiments with a mode the paper did not have (the shield):
+/// collisions (all, and those with the arm moving at the first contact), task success, when
+/// the goal was first reached, the closest distance and the decision's time.
+pub fn modes_md(cells: &[Cell]) -> String {
+    let mut out = String::from(
+        "| condition | mode | collision % [95 % CI] | with the arm moving % [95 % CI] \
+| task success % [95 % CI] | success at any step % | median time to goal (s) \
+| closest distance (m) | decision p50 / p99 (ms) | episodes |\n\
+|---|---|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+    );
+    for c in cells {
+        let n = c.episodes;
+        let mode = match c.n_points {
+            Some(k) => format!("{} (n = {k})", c.mode),
+            None => c.mode.clone(),
+        };
+        let _ = writeln!(
+            out,
+            "| {} | {mode} | {} | {} | {} | {} | {} | {} | {} | {n} |",
+            c.scenario,
+            pct_ci(c.collision_rate, c.collision_rate_ci95),
+            pct_ci(
+                ratio(c.collisions_arm_moving, n),
+                c.collision_arm_moving_rate_ci95
+            ),
+            pct_ci(c.success_rate, c.success_rate_ci95),
+            pct_ci(c.success_any_step_rate, c.success_any_step_rate_ci95),
+            num(c.median_time_to_goal_s, 2),
+            num(c.min_distance_m, 4),
+            if c.mode == "baseline" {
+                "—".into()
+            } else {
+                format!(
+                    "{} / {}",
+                    num(c.corrector_p50_ms, 2),
+                    num(c.corrector_p99_ms, 2)
+                )
+            },
+        );
     }
     out
 }
@@ -442,9 +509,27 @@ mod tests {
         let mut a = f(false, true, 0.03, vec![1.0, 3.0]);
         a.episode.success_any_step = true;
         a.episode.goal_terminated = true;
+        a.episode.time_to_goal_s = Some(1.5);
         let mut b = f(true, false, 0.01, vec![2.0]);
         b.episode.success_any_step = true; // reached, then lost again by the end
+        b.episode.time_to_goal_s = Some(2.5);
+        b.episode.first_contact_arm_speed_rad_s = Some(0.01); // hit at rest
         let c = cell(&key, &[&a, &b]);
+        assert_eq!((c.collisions, c.collisions_arm_moving), (1, 0));
+        assert_eq!(c.median_time_to_goal_s, 2.0);
+        b.episode.first_contact_arm_speed_rad_s = Some(ARM_AT_REST_RAD_S);
+        assert_eq!(cell(&key, &[&a, &b]).collisions_arm_moving, 1);
+        let shield = Cell {
+            mode: "shield".into(),
+            n_points: None,
+            ..c.clone()
+        };
+        let table = modes_md(&[c.clone(), shield]);
+        assert!(
+            table.contains("| middle | ikinqp-rl (n = 7) | 50 [9–91] | 0 [0–66] |"),
+            "{table}"
+        );
+        assert!(table.contains("| middle | shield |"), "{table}");
         assert_eq!((c.episodes, c.collisions, c.successes), (2, 1, 1));
         assert_eq!((c.successes_any_step, c.goal_terminations), (2, 1));
         assert_eq!(c.success_any_step_rate, 1.0);

@@ -184,13 +184,17 @@ class SceneGeoms:
 
 @dataclass
 class CollisionMonitor:
-    """Scans MuJoCo contacts at every physics substep; remembers the first collision."""
+    """Scans MuJoCo contacts at every physics substep; remembers the first collision and how
+    fast the arm moved then (its fastest joint, over the qvel entries `arm_qvel_idx`): a
+    shield's guarantee is that any contact happens with the arm at rest."""
 
     geoms: SceneGeoms
+    arm_qvel_idx: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     collided: bool = False
     first_pair: str = ""
     first_kind: str = ""
     first_time_s: float = float("nan")
+    first_arm_speed_rad_s: float = float("nan")
     substeps: int = 0
     contact_substeps: int = 0
     _t0: float = field(default=0.0, repr=False)
@@ -198,7 +202,7 @@ class CollisionMonitor:
     def reset(self) -> None:
         self.collided = False
         self.first_pair = self.first_kind = ""
-        self.first_time_s = float("nan")
+        self.first_time_s = self.first_arm_speed_rad_s = float("nan")
         self.substeps = self.contact_substeps = 0
         self._t0 = -1.0
 
@@ -223,3 +227,5 @@ class CollisionMonitor:
             self.first_kind = KINDS[kinds[i]]
             self.first_pair = f"{self.geoms.names[g1[i]]}|{self.geoms.names[g2[i]]}"
             self.first_time_s = time_s - self._t0
+            speeds = np.abs(d.qvel[self.arm_qvel_idx])
+            self.first_arm_speed_rad_s = float(speeds.max()) if speeds.size else float("nan")

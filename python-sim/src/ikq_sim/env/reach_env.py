@@ -140,7 +140,7 @@ class ReachPegEnv(ManipulationEnv):
         self.arm_qpos_idx = np.array(self.robots[0]._ref_joint_pos_indexes)
         self.arm_qvel_idx = np.array(self.robots[0]._ref_joint_vel_indexes)
         self.gripper_qpos_idx = np.array(self.robots[0]._ref_gripper_joint_pos_indexes["right"])
-        self.monitor = CollisionMonitor(self.scene_geoms)
+        self.monitor = CollisionMonitor(self.scene_geoms, self.arm_qvel_idx)
 
     # ---- episode -----------------------------------------------------------------------------
     def seed_episode(self, seed: int) -> None:
