@@ -138,3 +138,13 @@ def test_later_runs_are_saved_beside_the_first(tmp_path):
     first = tmp_path / "run.rrd"
     assert rrd_path(first, "a", first=True) == first
     assert rrd_path(first, "b", first=False) == tmp_path / "run-b.rrd"
+
+
+def test_the_shields_brake_shows_as_a_hold_and_a_policy_step_as_the_policys():
+    from ikq_sim import rerun_bridge as rb
+
+    brake = trace_pb2.TraceSample(source=trace_pb2.ACTION_SOURCE_SHIELD)
+    assert rb.status_code(brake) == rb.STATUS_HOLD
+    assert rb.status_code(trace_pb2.TraceSample(source=trace_pb2.ACTION_SOURCE_POLICY)) == (
+        rb.STATUS_POLICY
+    )

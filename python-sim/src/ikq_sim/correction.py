@@ -18,7 +18,7 @@ class Status(enum.Enum):
     OK = "ok"  # every step solved and verified
     TRUNCATED = "truncated"  # a step failed its exact check: the trajectory stops early
     FAILSAFE = "failsafe"  # the start was inside the buffer: heading for a failsafe
-    EVADING = "evading"  # a moving obstacle can reach the arm wherever it goes: it retreats
+    EVADING = "evading"  # a moving obstacle made the arm give way: it retreats or holds (SAFE-14)
     REJECTED = "rejected"  # the request was refused (the error says why)
 
 

@@ -83,7 +83,8 @@ RED, YELLOW, GREY, BLUE, ORANGE, GREEN = (
 
 
 def status_code(sample: trace_pb2.TraceSample) -> int:
-    if sample.source == trace_pb2.ACTION_SOURCE_HOLD:
+    # a hold, or the shield's brake in place of the policy's action
+    if sample.source in (trace_pb2.ACTION_SOURCE_HOLD, trace_pb2.ACTION_SOURCE_SHIELD):
         return STATUS_HOLD
     if sample.source == trace_pb2.ACTION_SOURCE_POLICY:
         return STATUS_POLICY
@@ -285,7 +286,10 @@ class Bridge:
             )
             for link, mesh in (ep.robot.meshes or {}).items():
                 rec.log(f"{ep.path}/world/robot/{link}", mesh, static=True)
-            mode = "baseline" if s.mode == jobs_pb2.MODE_BASELINE else f"ikinqp-rl n={s.n_points}"
+            mode = {
+                jobs_pb2.MODE_BASELINE: "baseline",
+                jobs_pb2.MODE_SHIELD: "shield",
+            }.get(s.mode, f"ikinqp-rl n={s.n_points}")
             rec.log(
                 f"{ep.path}/distance/buffer_m",
                 rr.SeriesLines(colors=RED, names="buffer", widths=1.0),

@@ -7,7 +7,8 @@ with the measured joint state, the corrector's own model and the obstacles perce
 reports (`ikq_sim.corrected.visible_obstacles`); the simulator's geometry only measures.
 
 The shield runs in-process (the Rust library through the `ikinqp` module) with `params`, the
-fully resolved corrector parameters of the job.
+fully resolved corrector parameters of the job: it assumes no point of a moving obstacle moves
+faster than `obstacle_speed_m_s` (the corrector uses the same bound).
 """
 
 from __future__ import annotations
@@ -30,13 +31,26 @@ class ShieldStats:
     wait_s: float = 0.0
 
 
-def shield_params(params: dict, scenario) -> dict:
-    """`params` with the shield's obstacle speed bound set to the fastest moving obstacle's
-    declared `max_speed_m_s`: where the scenario declares how fast its obstacles go, that is
-    what the shield assumes (in place of `obstacle_speed_m_s`); a scenario with nothing that
-    moves keeps `params` as they are."""
-    declared = [o.max_speed_m_s for o in scenario.obstacles if o.moves]
-    return {**params, "obstacle_speed_m_s": max(declared)} if declared else dict(params)
+def assumption_warnings(params: dict, scenario) -> list[str]:
+    """Where the scenario's moving obstacles break what the safe modes assume of them
+    (SAFE-14, SAFE-15): a declared speed above `obstacle_speed_m_s`, or a declared acceleration
+    above half of `obstacle_accel_m_s2` (perception measures velocity over the last control
+    step, which lags by up to half a step's acceleration). Empty when nothing is broken."""
+    out = []
+    for o in scenario.obstacles:
+        if not o.moves:
+            continue
+        if o.max_speed_m_s > params["obstacle_speed_m_s"]:
+            out.append(
+                f"obstacle {o.id}: max_speed_m_s = {o.max_speed_m_s} exceeds the assumed "
+                f"obstacle_speed_m_s = {params['obstacle_speed_m_s']}"
+            )
+        if o.max_accel_m_s2 > params["obstacle_accel_m_s2"] / 2:
+            out.append(
+                f"obstacle {o.id}: max_accel_m_s2 = {o.max_accel_m_s2} exceeds half the assumed "
+                f"obstacle_accel_m_s2 = {params['obstacle_accel_m_s2']}"
+            )
+    return out
 
 
 class ShieldedExecution:

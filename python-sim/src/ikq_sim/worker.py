@@ -257,13 +257,16 @@ class Worker:
         env = self.env_for(spec)
         policy = self.policy_for(env.task.arm.name)
         client = None
-        if mode == "shield":  # in-process; the job's resolved parameters
+        if mode != "baseline":
             from google.protobuf.json_format import MessageToDict
 
-            from ikq_sim.shielded import shield_params
+            from ikq_sim.shielded import assumption_warnings
 
             params = MessageToDict(spec.params, preserving_proto_field_name=True)
-            client = shield_params(params, env.task.scenario)
+            for warning in assumption_warnings(params, env.task.scenario):
+                log.warning("%s: %s: no guarantee covers it", spec.job_id, warning)
+        if mode == "shield":  # in-process, with the job's resolved parameters
+            client = params
         elif mode == "ikinqp-rl":
             client = ZenohCorrector(
                 self.session,

@@ -61,10 +61,12 @@ pub enum Status {
     Truncated,
     /// The start was inside the buffer: the trajectory heads for a failsafe configuration.
     Failsafe,
-    /// A moving obstacle can come within the buffer of the arm during the first step whatever
-    /// the arm does: the trajectory retreats along the greatest gain in clearance from it, and
-    /// no point is closer to where anything can be during its step than the step's start
-    /// was (SAFE-14).
+    /// A moving obstacle made the arm give way (SAFE-14): either it can come within the buffer
+    /// during the first step whatever the arm does, and the trajectory retreats along the
+    /// greatest gain in clearance from it, no point closer to where anything can be during
+    /// its step than the step's start was ([`Target::Retreat`]); or it cut the policy's plan
+    /// to fewer than `yield_below_steps` certified steps and holding still is certified for
+    /// longer, and the arm holds ([`Target::Hold`]).
     Evading,
 }
 
@@ -79,6 +81,8 @@ pub enum Target {
     PresetRight,
     /// Away from a moving obstacle ([`Status::Evading`]).
     Retreat,
+    /// Where the arm is, waiting for a moving obstacle to pass ([`Status::Evading`]).
+    Hold,
 }
 
 /// One trajectory point with its certificate: the exact minimum distance at q.
@@ -340,6 +344,24 @@ impl<const N: usize> Corrector<N> {
         // Only with a moving obstacle may a second rollout (an evasion) need the start again.
         let again = req.has_moving_obstacles().then(|| start.clone());
         let out = self.rollout(req, start, &plan, keep_going)?;
+        // A moving obstacle cut the policy's plan short, but not at once: where holding still
+        // is certified for longer, yield to it (the arm waits for the obstacle to pass).
+        let short = (out.points.len() - 1) < p.yield_below_steps as usize;
+        if let Some(start) = again.as_ref().filter(|_| {
+            !failsafe && out.status == Status::Truncated && out.points.len() > 1 && short
+        }) {
+            let plan = Plan {
+                goal: req.q0,
+                target: Target::Hold,
+                failsafe: false,
+            };
+            let mut hold = self.rollout(req, start.clone(), &plan, keep_going)?;
+            if hold.points.len() > out.points.len() {
+                hold.status = Status::Evading;
+                return Ok(hold);
+            }
+            return Ok(out);
+        }
         let Some(start) = again.filter(|_| !failsafe && out.points.len() == 1) else {
             return Ok(out);
         };
@@ -373,7 +395,7 @@ impl<const N: usize> Corrector<N> {
         let (t0, t1) = (k as f64 * p.dt_s, (k + 1) as f64 * p.dt_s);
         req.obstacles
             .iter()
-            .map(|o| o.swept(t0, t1, p.obstacle_accel_m_s2))
+            .map(|o| o.enclosure(t0, t1, p.obstacle_accel_m_s2, p.obstacle_speed_m_s))
             .collect()
     }
 
@@ -580,6 +602,7 @@ impl Target {
             Self::PresetCenter => "preset_center",
             Self::PresetRight => "preset_right",
             Self::Retreat => "retreat",
+            Self::Hold => "hold",
         }
     }
 }
@@ -637,6 +660,7 @@ mod tests {
             Target::PresetCenter,
             Target::PresetRight,
             Target::Retreat,
+            Target::Hold,
         ] {
             assert_eq!(t.name(), json(serde_json::json!(t)));
         }

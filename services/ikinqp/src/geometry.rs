@@ -197,6 +197,38 @@ impl WorldShape {
         }
     }
 
+    /// Where a moving shape can be between `t0_s` and `t1_s` after it was measured, under
+    /// both assumptions of SAFE-14 (it moves as measured give or take `accel_m_s2`, and no
+    /// point of it moves faster than `max_speed_m_s`): whichever of the two enclosures grows
+    /// it less, [`WorldShape::swept`] (the prediction, grown by speed·(t1 − t0)/2 + ½·a·t1²)
+    /// or [`WorldShape::reachable`] (where it was measured, grown by max_speed·t1). Each holds
+    /// every pose the shape can take then, so either does. A fixed shape is itself.
+    pub fn enclosure(
+        &self,
+        t0_s: f64,
+        t1_s: f64,
+        accel_m_s2: f64,
+        max_speed_m_s: f64,
+    ) -> WorldShape {
+        let speed = match self {
+            Self::Box(b) => match b.velocity_m_s {
+                None => return self.clone(),
+                Some(v) => v.norm(),
+            },
+            Self::Capsule { velocity_m_s, .. } => match velocity_m_s {
+                None => return self.clone(),
+                Some([va, vb]) => va.norm().max(vb.norm()),
+            },
+        };
+        let predicted = 0.5 * speed * (t1_s - t0_s) + 0.5 * accel_m_s2 * t1_s * t1_s;
+        let reach = max_speed_m_s * t1_s;
+        if reach < predicted {
+            self.reachable(reach)
+        } else {
+            self.swept(t0_s, t1_s, accel_m_s2)
+        }
+    }
+
     /// Where a moving shape can be once it has moved up to `by_m` from where it was measured
     /// (any direction; a box keeps its orientation): the shape grown by `by_m` (a capsule's
     /// radius, a box's margin). A fixed shape stays where it is. The shield's obstacle model:

@@ -222,8 +222,10 @@ define_params! {
     tracking_margin_m: f64 = 0.0, "double", "m", closed(0.0, 0.1);
     /// A moving obstacle (one with a velocity) is planned against as moving at that velocity, off by at most an acceleration of this much nobody modelled: the certificate holds while it accelerates no harder (docs/safety.md, SAFE-14). Fixed obstacles are unaffected.
     obstacle_accel_m_s2: f64 = 5.0, "double", "m/s^2", closed(0.0, 100.0);
-    /// The shield's bound on how fast any point of a moving obstacle (one with a velocity) moves, in any direction: where it can be t seconds on is its shape grown by this times t (SaRA's model of a person; the default is the hand speed of ISO 13855). The corrector does not use it.
+    /// How fast any point of a moving obstacle (one with a velocity) can move, in any direction: where it can be t seconds on is within this times t of where it was measured (SaRA's model of a person; the default is the hand speed of ISO 13855). The shield assumes it; the corrector uses it where it bounds a step's obstacle tighter than its prediction does (SAFE-14).
     obstacle_speed_m_s: f64 = 2.0, "double", "m/s", closed(0.0, 10.0);
+    /// With a moving obstacle, a policy plan it cuts to fewer certified steps than this (but not to none) is compared with holding still, and the arm holds if that is certified for longer (status evading, target hold: it waits for the obstacle to pass). 0: never.
+    yield_below_steps: u32 = 4, "uint32", "steps", closed(0.0, 100.0);
 }
 
 /// The facts of a robot's joint position controller, as its model ships them: what the
@@ -485,6 +487,6 @@ mod tests {
             .expect_err("range");
         assert!(e.to_string().contains("params.controller_kp"), "{e}");
         assert!(Params::with_overrides(&base, &serde_json::json!({"buffer_m": "x"})).is_err());
-        assert_eq!(FIELDS.len(), 22);
+        assert_eq!(FIELDS.len(), 23);
     }
 }

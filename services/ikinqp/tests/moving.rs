@@ -235,9 +235,73 @@ proptest! {
         prop_assume!(brute_force_min_distance(&c, &q0, &shapes) >= Params::default().buffer_m);
         let (lo, hi) = (c.model().lower_rad(), c.model().upper_rad());
         prop_assume!((0..7).all(|i| q0[i] >= lo[i] && q0[i] <= hi[i]));
-        let req = request(q0, q0 + JointVector::from_column_slice(&step), shapes);
+        let mut req = request(q0, q0 + JointVector::from_column_slice(&step), shapes);
+        // the fastest they get over the plan (0.5 m/s + 0.5 s of the acceleration bound)
+        req.params.obstacle_speed_m_s = 0.5 + 0.5 * req.params.obstacle_accel_m_s2;
         check_points(&c, &req, &movers)?;
     }
+
+    /// Obstacles at a constant velocity of up to 0.5 m/s with that as their declared speed
+    /// bound: later steps are planned against where they can get to at that speed (tighter
+    /// than the acceleration bound there), and certified points still keep the buffer.
+    #[test]
+    fn certified_points_keep_the_buffer_from_obstacles_within_their_speed_bound(
+        dq0 in proptest::array::uniform7(-0.3f64..0.3),
+        step in proptest::array::uniform7(-0.3f64..0.3),
+        mover in arb_mover(0.5, 0.0),
+    ) {
+        let c = corrector();
+        let q0 = home() + JointVector::from_column_slice(&dq0);
+        let shapes = vec![mover.shape.clone()];
+        prop_assume!(brute_force_min_distance(&c, &q0, &shapes) >= Params::default().buffer_m);
+        let (lo, hi) = (c.model().lower_rad(), c.model().upper_rad());
+        prop_assume!((0..7).all(|i| q0[i] >= lo[i] && q0[i] <= hi[i]));
+        let mut req = request(q0, q0 + JointVector::from_column_slice(&step), shapes);
+        req.params.obstacle_speed_m_s = 0.5;
+        check_points(&c, &req, &[mover])?;
+    }
+}
+
+/// The enclosure is the tighter of the two: at the last step of a plan, a slow obstacle is
+/// bounded by its speed (0.5 m/s · 0.5 s), not by the acceleration bound (½ · 5 · 0.5²).
+#[test]
+fn the_speed_bound_takes_over_where_it_is_tighter() {
+    let hand = WorldShape::Capsule {
+        id: "hand".into(),
+        capsule: Capsule {
+            a: Point3::new(0.0, 0.0, 1.0),
+            b: Point3::new(0.1, 0.0, 1.0),
+            radius: 0.04,
+        },
+        velocity_m_s: Some([Vector3::new(0.0, 0.1, 0.0); 2]),
+    };
+    let radius = |w: WorldShape| match w {
+        WorldShape::Capsule { capsule, .. } => capsule.radius,
+        WorldShape::Box(_) => unreachable!(),
+    };
+    let last = hand.enclosure(0.45, 0.5, 5.0, 0.5);
+    assert!((radius(last) - (0.04 + 0.25)).abs() < 1e-12);
+    let first = hand.enclosure(0.0, 0.05, 5.0, 0.5);
+    assert_eq!(first, hand.swept(0.0, 0.05, 5.0));
+    // tight: coming straight at a probe at the bound, it is exactly as near as the enclosure
+    let ball = |x: f64| Capsule {
+        a: Point3::new(x, 0.0, 1.0),
+        b: Point3::new(x, 0.0, 1.0),
+        radius: 0.05,
+    };
+    let coming = WorldShape::Capsule {
+        id: "hand".into(),
+        capsule: ball(1.0),
+        velocity_m_s: Some([Vector3::new(-0.1, 0.0, 0.0); 2]),
+    };
+    let near = |w: &WorldShape| w.proximity(&ball(0.0), 10.0).expect("near").distance_m;
+    let at_bound = WorldShape::Capsule {
+        id: "hand".into(),
+        capsule: ball(1.0 - 0.5 * 0.5),
+        velocity_m_s: None,
+    };
+    let bound = near(&coming.enclosure(0.45, 0.5, 5.0, 0.5));
+    assert!((bound - near(&at_bound)).abs() < 1e-9, "{bound} vs {}", near(&at_bound));
 }
 
 /// A forearm 4 cm from the gripper coming at it at 0.5 m/s: no move of the arm keeps the
@@ -297,6 +361,63 @@ fn an_obstacle_the_arm_cannot_outrun_makes_it_retreat() {
     // the same forearm standing still is simply avoided
     let calm = request(q0, q1, still.to_vec());
     assert_ne!(c.correct(&calm).expect("valid").status, Status::Evading);
+}
+
+/// A forearm 12 cm beyond where the proposal takes the gripper, coming back at 0.2 m/s: the
+/// policy's plan is cut short, holding still is certified for longer, so the arm yields
+/// (evading, target hold) and waits where it is; with yielding off it is merely truncated.
+#[test]
+fn a_person_in_the_way_makes_the_arm_wait() {
+    let c = corrector();
+    let q0 = home();
+    let eef_at = |q: &JointVector| {
+        forward(c.model(), q)[c.model().eef_link()]
+            .translation
+            .vector
+    };
+    let mut q1 = q0;
+    q1[0] += 0.2;
+    let (e0, e1) = (eef_at(&q0), eef_at(&q1));
+    let ahead = (e1 - e0).normalize();
+    let across = Vector3::new(-ahead.y, ahead.x, 0.0).normalize() * 0.15;
+    let centre = e1 + ahead * 0.12;
+    let forearm = WorldShape::Capsule {
+        id: "forearm".into(),
+        capsule: Capsule {
+            a: Point3::from(centre - across),
+            b: Point3::from(centre + across),
+            radius: 0.04,
+        },
+        velocity_m_s: Some([-ahead * 0.2; 2]),
+    };
+    let req = request(q0, q1, vec![forearm.clone()]);
+    let out = c.correct(&req).expect("valid");
+    assert_eq!(
+        (out.status, out.target),
+        (Status::Evading, Target::Hold),
+        "{out:?}"
+    );
+    let movers = [Mover {
+        shape: forearm,
+        accel_m_s2: [Vector3::zeros(); 2],
+    }];
+    assert_eq!(
+        check_points(&c, &req, &movers).expect("SAFE-14"),
+        Status::Evading
+    );
+    let last = JointVector::from_column_slice(&out.points.last().expect("points").q_rad);
+    assert!(
+        (last - q0).amax() < 0.05,
+        "it holds near where it was: {last:?}"
+    );
+    let mut off = req.clone();
+    off.params.yield_below_steps = 0;
+    let plain = c.correct(&off).expect("valid");
+    assert_eq!(
+        (plain.status, plain.target),
+        (Status::Truncated, Target::Policy)
+    );
+    assert!(plain.points.len() < out.points.len());
 }
 
 /// Fixed obstacles are planned exactly as before: a velocity of zero is a standing person (the

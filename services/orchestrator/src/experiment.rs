@@ -47,6 +47,15 @@ pub const SHIPPED_SCENARIOS: &[(&str, &str)] = &[
         "panda-far-away",
         include_str!("../../../scenarios/panda-far-away.toml"),
     ),
+    (
+        "reach-across",
+        include_str!("../../../scenarios/reach-across.toml"),
+    ),
+    ("handover", include_str!("../../../scenarios/handover.toml")),
+    (
+        "moving-box",
+        include_str!("../../../scenarios/moving-box.toml"),
+    ),
 ];
 
 #[derive(Debug, thiserror::Error)]

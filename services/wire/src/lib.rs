@@ -143,6 +143,7 @@ pub fn reply_from_correction(
         ikinqp::Target::PresetCenter => Target::PresetCenter,
         ikinqp::Target::PresetRight => Target::PresetRight,
         ikinqp::Target::Retreat => Target::Retreat,
+        ikinqp::Target::Hold => Target::Hold,
     };
     CorrectionReply {
         status: status as i32,

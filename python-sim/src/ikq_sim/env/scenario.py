@@ -51,6 +51,9 @@ SHIPPED = (
     "panda-middle",
     "panda-partial-block",
     "panda-far-away",
+    "reach-across",
+    "handover",
+    "moving-box",
 )
 
 

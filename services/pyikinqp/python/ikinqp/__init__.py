@@ -56,9 +56,10 @@ class Correction:
     def __init__(self, raw: tuple, dof: int):
         (
             # "ok", "truncated" (a step failed its exact check), "failsafe" or "evading" (a moving
-            # obstacle can reach the arm wherever it goes: it retreats)
+            # obstacle made the arm give way: it retreats or holds; SAFE-14)
             self.status,
-            # "policy", "last_safe", "preset_left", "preset_center", "preset_right", "retreat"
+            # "policy", "last_safe", "preset_left", "preset_center", "preset_right", "retreat",
+            # "hold"
             self.target,
             self._m,
             numbers,
