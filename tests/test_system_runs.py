@@ -408,3 +408,36 @@ def test_a_broken_scenario_is_named_by_file_and_field_before_anything_starts(tmp
     proc = orchestrator_run(good, out, "--policy", str(small), workers=1)
     assert proc.returncode != 0 and "maps 5 observations" in proc.stderr
     assert not out.exists()
+
+
+def test_a_people_scene_runs_in_all_three_modes(tmp_path):
+    """The people experiment's shape across processes: a shielded episode asks the shield at
+    every step, corrected ones keep out of the person, and the results say how fast the arm
+    moved at any contact and when it first reached the goal."""
+    exp = write_experiment(
+        tmp_path / "exp.toml",
+        name="people-e2e",
+        episodes=1,
+        seed=10000,
+        modes=["baseline", "ikinqp-rl", "shield"],
+        scenarios=["handover"],
+        n_points=2,
+    )
+    exp.write_text(exp.read_text() + "\n[corrector]\nobstacle_speed_m_s = 0.45\n")
+    out = tmp_path / "out"
+    proc = orchestrator_run(exp, out, workers=2)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary, rows = read_summary(out)
+    cells = {c["mode"]: c for c in summary["cells"]}
+    assert set(cells) == {"baseline", "ikinqp-rl", "shield"}
+    assert cells["baseline"]["collisions"] == cells["baseline"]["collisions_arm_moving"] == 1
+    assert cells["ikinqp-rl"]["collisions"] == 0
+    assert cells["shield"]["collisions_arm_moving"] == 0
+    by_mode = {r["mode"]: r for r in rows}
+    shield = by_mode["shield"]
+    assert shield["corrector_calls"] == shield["steps"]
+    assert int(shield["interventions"]) + int(shield["uncorrected_steps"]) == int(shield["steps"])
+    assert float(by_mode["baseline"]["first_contact_arm_speed_rad_s"]) >= 0.05
+    for r in rows:
+        assert (r["time_to_goal_s"] != "") == (r["success_any_step"] == "true"), r
+    assert "| handover | shield |" in (out / "table.md").read_text()

@@ -18,20 +18,21 @@
 //! (dE/dt = −2 kd q̇²), so |q − s| ≤ √(E/kp) and |q̇| ≤ √E, hence |q̈| ≤ A = √E (√kp + kd)
 //! for good; over a piece of h seconds from q_a to q_b the joint is then within A·h²/8 of the
 //! chord between them, i.e. within (q_a + q_b)/2 ± (|q_b − q_a|/2 + A·h²/8). Every
-//! configuration in that box has every shape within
-//! Σ_j drift_j · halfwidth_j of its place at the box's centre
-//! ([`crate::kinematics::drift_bound_m_per_rad`]), so the exact clearance at the centre minus
-//! that sum bounds the clearance over the piece from below. After the last braking step the
-//! set-point stays where the arm is, and the joint stays within |q̇|/√kp of it for good.
+//! configuration in that box has every shape within Σ_j drift_j · halfwidth_j of its place at
+//! the box's centre ([`crate::kinematics::drift_bound_m_per_rad`]), and within a self pair one
+//! shape moves relative to the other only by the joints between their links; so each pair's
+//! exact distance at the centre less its spread bounds that pair over the piece from below.
+//! After the last braking step the set-point stays where the arm is, and the joint stays
+//! within |q̇|/√kp of it for good.
 //!
 //! The braking law sets each joint's set-point offset to stop it within one step, as far as
 //! `setpoint_limit_rad` allows: δ = clamp(−e q̇ / f). The real controller differs from this
 //! model by the tracking error `tracking_margin_m` is there for.
 
-use crate::clearance::Clearance;
 use crate::correct::Corrector;
 use crate::error::{Error, Result};
-use crate::geometry::WorldShape;
+use crate::geometry::{self, WorldShape};
+use crate::kinematics::forward;
 use crate::params::{Params, TrackingModel};
 use crate::qp::limits::controller_reach::ControllerReach;
 use crate::{JointVector, Joints};
@@ -179,7 +180,6 @@ impl<const N: usize> Corrector<N> {
         let p = &req.params;
         let required = p.buffer_m + p.tracking_margin_m;
         let h = p.dt_s / PIECES_PER_STEP as f64;
-        let drift = self.drift_m_per_rad();
         let (mut q, mut qd) = (req.q0, req.qd0);
         let mut bound = f64::INFINITY;
         let mut t = 0.0;
@@ -201,20 +201,18 @@ impl<const N: usize> Corrector<N> {
                 let q_next = q + qd * model.piece.c + d * model.piece.b;
                 let qd_next = qd * model.piece.e + d * model.piece.f;
                 let centre = (q + q_next) * 0.5;
-                let spread: f64 = (0..N)
-                    .map(|j| {
-                        let accel =
-                            (model.kp * d[j] * d[j] + qd[j] * qd[j]).sqrt() * model.accel_per_speed;
-                        drift[j] * (0.5 * (q_next[j] - q[j]).abs() + accel * h * h / 8.0)
-                    })
-                    .sum();
+                let halfwidth = JointVector::<N>::from_fn(|j, _| {
+                    let accel =
+                        (model.kp * d[j] * d[j] + qd[j] * qd[j]).sqrt() * model.accel_per_speed;
+                    0.5 * (q_next[j] - q[j]).abs() + accel * h * h / 8.0
+                });
                 t += h;
                 let world: Vec<WorldShape> = req
                     .obstacles
                     .iter()
                     .map(|o| o.reachable(p.obstacle_speed_m_s * t))
                     .collect();
-                bound = bound.min(self.lower_bound(&centre, &world, spread, required));
+                bound = bound.min(self.lower_bound(&centre, &world, &halfwidth, required));
                 q = q_next;
                 qd = qd_next;
             }
@@ -234,12 +232,8 @@ impl<const N: usize> Corrector<N> {
             .filter(|o| !o.is_moving())
             .cloned()
             .collect();
-        let spread: f64 = drift
-            .iter()
-            .zip(qd.iter())
-            .map(|(l, v)| l * v.abs() / model.kp.sqrt())
-            .sum();
-        bound = bound.min(self.lower_bound(&q, &fixed, spread, required));
+        let halfwidth = qd.map(|v| v.abs() / model.kp.sqrt());
+        bound = bound.min(self.lower_bound(&q, &fixed, &halfwidth, required));
         PlanCheck {
             clear: bound >= required && stop_time_s.is_finite(),
             bound_m: bound,
@@ -247,17 +241,64 @@ impl<const N: usize> Corrector<N> {
         }
     }
 
-    /// The exact clearance at `q` against `world` less `spread` (m): a lower bound for every
-    /// configuration whose shapes are within `spread` of their place at q.
+    /// A lower bound on the clearance of every configuration within `halfwidth` (per joint) of
+    /// `q`: each pair's exact distance at q less how far its shapes can move relative to each
+    /// other there. Against the world that is Σ_j drift_j · halfwidth_j; within a self pair only
+    /// the joints between its two links move one relative to the other. Pairs whose cheap
+    /// lower bound (bounding spheres, a box's slabs) already clears `required` are not computed;
+    /// the answer is then at most their smallest cheap bound, so it stays a lower bound.
     fn lower_bound(
         &self,
         q: &JointVector<N>,
         world: &[WorldShape],
-        spread: f64,
+        halfwidth: &JointVector<N>,
         required: f64,
     ) -> f64 {
-        let here: Clearance = self.clearance(q, world, required + spread);
-        here.min_distance_m - spread
+        let drift = self.drift_m_per_rad();
+        let moved = |joints: std::ops::Range<usize>| -> f64 {
+            joints.map(|j| drift[j] * halfwidth[j]).sum()
+        };
+        let everything = moved(0..N);
+        let frames = forward(&self.model, q);
+        let shapes = self.world_shapes(&frames);
+        let mut best = f64::INFINITY;
+        let mut skipped = f64::INFINITY;
+        let mut pair = |cheap: f64, spread: f64, exact: &dyn Fn(f64) -> Option<f64>| {
+            if cheap - spread >= required {
+                skipped = skipped.min(cheap - spread);
+            } else {
+                // None: farther apart than the cut, so this pair clears `required` too
+                match exact(required + spread) {
+                    Some(d) => best = best.min(d - spread),
+                    None => skipped = skipped.min(required),
+                }
+            }
+        };
+        for (i, s) in self.model.shapes.iter().enumerate() {
+            if s.link == 0 {
+                continue; // the fixed base sits on its mount
+            }
+            let sphere = shapes[i].bounding_sphere();
+            for w in self.model.environment.iter().chain(world) {
+                let cheap = geometry::sphere_lower_bound(sphere, w.bounding_sphere())
+                    .max(w.slab_lower_bound(&shapes[i]));
+                pair(cheap, everything, &|cut| {
+                    w.proximity(&shapes[i], cut).map(|p| p.distance_m)
+                });
+            }
+        }
+        for &(i, j) in &self.model.self_pairs {
+            let (a, b) = (self.model.shapes[i].link, self.model.shapes[j].link);
+            let spread = moved(a.min(b).min(N)..a.max(b).min(N)); // the eef link is rigid on the last
+            let cheap = geometry::sphere_lower_bound(
+                shapes[i].bounding_sphere(),
+                shapes[j].bounding_sphere(),
+            );
+            pair(cheap, spread, &|cut| {
+                geometry::capsule_capsule(&shapes[i], &shapes[j], cut).map(|p| p.distance_m)
+            });
+        }
+        best.min(skipped)
     }
 }
 
@@ -275,4 +316,45 @@ fn reach(p: &Params, dt_s: f64) -> Result<ControllerReach> {
         p.setpoint_limit_rad,
         dt_s,
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::RobotModel;
+
+    /// The lower bound of a joint box holds for configurations sampled in it (corners
+    /// included), by the exact clearance of each: the self pairs' spread too.
+    #[test]
+    fn the_lower_bound_holds_for_every_configuration_in_the_box() {
+        let c = Corrector::new(RobotModel::<7>::shipped().expect("model")).expect("corrector");
+        let home = c.model().home;
+        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut uniform = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..100 {
+            let centre = home + JointVector::<7>::from_fn(|_, _| 0.4 * uniform() - 0.2);
+            let halfwidth = JointVector::<7>::from_fn(|_, _| 0.05 * uniform());
+            let bound = c.lower_bound(&centre, &[], &halfwidth, 0.018);
+            let mut lowest = f64::INFINITY;
+            for k in 0..32 {
+                let corner = k < 16;
+                let q = centre
+                    + JointVector::<7>::from_fn(|j, _| {
+                        let u = if corner {
+                            f64::from(u8::from((k >> (j % 4)) & 1 == 1))
+                        } else {
+                            uniform()
+                        };
+                        halfwidth[j] * (2.0 * u - 1.0)
+                    });
+                lowest = lowest.min(c.clearance(&q, &[], 10.0).min_distance_m);
+            }
+            assert!(lowest >= bound - 1e-12, "{lowest} < bound {bound}");
+        }
+    }
 }

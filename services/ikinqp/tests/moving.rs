@@ -301,7 +301,11 @@ fn the_speed_bound_takes_over_where_it_is_tighter() {
         velocity_m_s: None,
     };
     let bound = near(&coming.enclosure(0.45, 0.5, 5.0, 0.5));
-    assert!((bound - near(&at_bound)).abs() < 1e-9, "{bound} vs {}", near(&at_bound));
+    assert!(
+        (bound - near(&at_bound)).abs() < 1e-9,
+        "{bound} vs {}",
+        near(&at_bound)
+    );
 }
 
 /// A forearm 4 cm from the gripper coming at it at 0.5 m/s: no move of the arm keeps the
