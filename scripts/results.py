@@ -572,7 +572,42 @@ def people_headline() -> list[str]:
         "",
         *people_rows(s),
         "",
+        people_verdict(s),
+        "",
     ]
+
+
+def people_verdict(s: dict) -> str:
+    """What the people experiment shows against its goal (0 collisions in both safe modes,
+    within the declared speed), from its cells."""
+    moving = [
+        f"{100 * c['collision_rate']:.0f} % of {sc}"
+        for sc in PEOPLE
+        if (c := cell(s, sc, "ikinqp-rl"))["collisions_arm_moving"]
+    ]
+    shield_rest = sum(cell(s, sc, "shield")["collisions"] for sc in PEOPLE)
+    shield_moving = sum(cell(s, sc, "shield")["collisions_arm_moving"] for sc in PEOPLE)
+    ours = (
+        "the corrector kept out of every person"
+        if not moving
+        else (
+            "Not yet the goal (no collision in either safe mode while the obstacles keep to their "
+            "declared speed and acceleration): corrected, the arm still met the person, moving, in "
+            + " and ".join(moving)
+            + " episodes"
+        )
+    )
+    ahead = [
+        sc
+        for sc in PEOPLE
+        if cell(s, sc, "shield")["success_rate"] > cell(s, sc, "ikinqp-rl")["success_rate"]
+    ]
+    return (
+        f"{ours}; shielded, it never touched anything while moving ({shield_moving} such "
+        f"collisions), but was run into at rest in {shield_rest} of "
+        f"{sum(cell(s, sc, 'shield')['episodes'] for sc in PEOPLE)} episodes, and it finished "
+        "less often than corrected" + (f" except in {', '.join(ahead)}." if ahead else ".")
+    )
 
 
 def people_section() -> list[str]:
@@ -584,7 +619,9 @@ def people_section() -> list[str]:
         "",
         run_line(s, "experiments/people.toml"),
         "",
-        "Rates in % with Wilson 95 % intervals. \"With the arm moving\" counts the collisions "
+        people_verdict(s),
+        "",
+        'Rates in % with Wilson 95 % intervals. "With the arm moving" counts the collisions '
         "whose first contact found the arm's fastest joint at 0.05 rad/s or more: the shield "
         "can only stop, so a person who walks on into the stopped arm still touches it (SaRA's "
         "guarantee is exactly that contacts happen at rest); the corrector also yields and "

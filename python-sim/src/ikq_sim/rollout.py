@@ -53,7 +53,7 @@ def parse_args(argv=None):
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="ikinqp-rl: override a corrector parameter (JSON value, e.g. buffer_m=0.03 or "
+        help="ikinqp-rl and shield: override a corrector parameter (JSON value, e.g. buffer_m=0.03 or "
         "tracking_model=velocity); unset ones are the robot's defaults (`ikq-corrector params`)",
     )
     p.add_argument("--episodes", type=int, default=100, help="episodes per cell")
