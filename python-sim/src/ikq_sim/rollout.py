@@ -53,8 +53,9 @@ def parse_args(argv=None):
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="ikinqp-rl and shield: override a corrector parameter (JSON value, e.g. buffer_m=0.03 or "
-        "tracking_model=velocity); unset ones are the robot's defaults (`ikq-corrector params`)",
+        help="ikinqp-rl and shield: override a corrector parameter (JSON value, e.g. "
+        "buffer_m=0.03 or tracking_model=velocity); unset ones are the robot's defaults "
+        "(`ikq-corrector params`)",
     )
     p.add_argument("--episodes", type=int, default=100, help="episodes per cell")
     p.add_argument("--seed", type=int, default=0, help="episode i uses seed + i")
