@@ -205,12 +205,28 @@ impl<const N: usize> Corrector<N> {
                 format!("expected {N} values (one per joint) or none, got {qd1}"),
             ));
         }
-        for (name, v) in [
-            ("q0_rad", Some(&req.q0)),
-            ("qd0_rad_s", Some(&req.qd0)),
-            ("q1_rad", Some(&req.q1)),
-            ("q_last_safe_rad", req.q_last_safe.as_ref()),
-        ] {
+        self.validate_state(
+            &req.q0,
+            &req.qd0,
+            &[
+                ("q1_rad", Some(&req.q1)),
+                ("q_last_safe_rad", req.q_last_safe.as_ref()),
+            ],
+        )
+    }
+
+    /// Validate a measured start (q0, qd0) and the request's other joint positions: finite,
+    /// within ±`MAX_ABS_JOINT_RAD`, the start within its joints' ranges (give or take
+    /// `START_LIMIT_TOLERANCE_RAD`) and velocities (up to `START_VELOCITY_FACTOR`); the error
+    /// names the field.
+    pub(crate) fn validate_state(
+        &self,
+        q0: &JointVector<N>,
+        qd0: &JointVector<N>,
+        others: &[(&str, Option<&JointVector<N>>)],
+    ) -> Result<()> {
+        let start = [("q0_rad", Some(q0)), ("qd0_rad_s", Some(qd0))];
+        for &(name, v) in start.iter().chain(others) {
             if let Some(i) = v.and_then(|v| v.iter().position(|x| !x.is_finite())) {
                 return Err(Error::invalid(format!("{name}[{i}]"), "must be finite"));
             }
@@ -224,27 +240,24 @@ impl<const N: usize> Corrector<N> {
             }
         }
         let vmax = self.model.velocity_limit_rad_s();
-        if let Some(i) =
-            (0..req.qd0.len()).find(|&i| req.qd0[i].abs() > START_VELOCITY_FACTOR * vmax[i])
-        {
+        if let Some(i) = (0..N).find(|&i| qd0[i].abs() > START_VELOCITY_FACTOR * vmax[i]) {
             return Err(Error::invalid(
                 format!("qd0_rad_s[{i}]"),
                 format!(
                     "{} rad/s is beyond {START_VELOCITY_FACTOR} x joint {}'s velocity limit {} rad/s",
-                    req.qd0[i], self.model.joints[i].name, vmax[i]
+                    qd0[i], self.model.joints[i].name, vmax[i]
                 ),
             ));
         }
         let (lo, hi) = (self.model.lower_rad(), self.model.upper_rad());
         if let Some(i) = (0..N).find(|&i| {
-            req.q0[i] < lo[i] - START_LIMIT_TOLERANCE_RAD
-                || req.q0[i] > hi[i] + START_LIMIT_TOLERANCE_RAD
+            q0[i] < lo[i] - START_LIMIT_TOLERANCE_RAD || q0[i] > hi[i] + START_LIMIT_TOLERANCE_RAD
         }) {
             return Err(Error::invalid(
                 format!("q0_rad[{i}]"),
                 format!(
                     "{} is outside joint {} range [{}, {}]",
-                    req.q0[i], self.model.joints[i].name, lo[i], hi[i]
+                    q0[i], self.model.joints[i].name, lo[i], hi[i]
                 ),
             ));
         }
@@ -611,13 +624,7 @@ impl Target {
 fn controller(p: &Params) -> Result<Option<ControllerReach>> {
     match p.tracking_model {
         TrackingModel::Velocity => Ok(None),
-        TrackingModel::Pd => ControllerReach::new(
-            p.controller_kp,
-            p.controller_damping_ratio,
-            p.setpoint_limit_rad,
-            p.dt_s,
-        )
-        .map(Some),
+        TrackingModel::Pd => ControllerReach::of(p, p.dt_s).map(Some),
     }
 }
 

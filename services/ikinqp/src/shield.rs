@@ -120,15 +120,7 @@ impl<const N: usize> Corrector<N> {
                 "the shield models the arm's position controller: it needs \"pd\"",
             ));
         }
-        for (name, v) in [
-            ("q0_rad", &req.q0),
-            ("qd0_rad_s", &req.qd0),
-            ("setpoint_rad", &req.setpoint),
-        ] {
-            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-                return Err(Error::invalid(format!("{name}[{i}]"), "must be finite"));
-            }
-        }
+        self.validate_state(&req.q0, &req.qd0, &[("setpoint_rad", Some(&req.setpoint))])?;
         let lead = req.setpoint - req.q0;
         if let Some(i) = lead
             .iter()
@@ -143,8 +135,8 @@ impl<const N: usize> Corrector<N> {
             ));
         }
         let model = Model {
-            step: reach(p, p.dt_s)?,
-            piece: reach(p, p.dt_s / PIECES_PER_STEP as f64)?,
+            step: ControllerReach::of(p, p.dt_s)?,
+            piece: ControllerReach::of(p, p.dt_s / PIECES_PER_STEP as f64)?,
             kp: p.controller_kp,
             accel_per_speed: p.controller_kp.sqrt()
                 + 2.0 * p.controller_kp.sqrt() * p.controller_damping_ratio,
@@ -307,15 +299,6 @@ impl<const N: usize> Corrector<N> {
 fn brake<const N: usize>(r: &ControllerReach, qd: &JointVector<N>) -> JointVector<N> {
     let limit = r.setpoint_limit_rad;
     qd.map(|v| (-r.e * v / r.f).clamp(-limit, limit))
-}
-
-fn reach(p: &Params, dt_s: f64) -> Result<ControllerReach> {
-    ControllerReach::new(
-        p.controller_kp,
-        p.controller_damping_ratio,
-        p.setpoint_limit_rad,
-        dt_s,
-    )
 }
 
 #[cfg(test)]

@@ -260,6 +260,23 @@ fn bad_requests_name_their_field() {
     nan[3] = f64::NAN;
     let bad = request(q, nan, JointVector::zeros(), vec![], params(1.0));
     assert!(err(bad).contains("qd0_rad_s[3]"));
+    // a start no arm has: far outside its joints' range, or spinning at 1e300 rad/s
+    let far = request(
+        q * 1e6,
+        JointVector::zeros(),
+        JointVector::zeros(),
+        vec![],
+        params(1.0),
+    );
+    assert!(err(far).contains("q0_rad[0]"));
+    let spinning = request(
+        q,
+        JointVector::repeat(1e300),
+        JointVector::zeros(),
+        vec![],
+        params(1.0),
+    );
+    assert!(err(spinning).contains("qd0_rad_s[0]"));
     let velocity_model = Params {
         tracking_model: ikinqp::params::TrackingModel::Velocity,
         ..params(1.0)

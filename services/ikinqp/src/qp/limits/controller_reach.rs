@@ -69,6 +69,17 @@ impl ControllerReach {
         Ok(r)
     }
 
+    /// The response over `dt_s` of the controller `p` describes (its kp, damping ratio and
+    /// set-point limit).
+    pub fn of(p: &crate::Params, dt_s: f64) -> Result<Self> {
+        Self::new(
+            p.controller_kp,
+            p.controller_damping_ratio,
+            p.setpoint_limit_rad,
+            dt_s,
+        )
+    }
+
     /// The velocities u reachable in one step from joint velocity `qd`.
     pub fn bounds<const N: usize>(&self, qd: &JointVector<N>) -> Bounds<N> {
         let drift = qd * (self.c / self.dt_s);
