@@ -344,7 +344,9 @@ impl<const N: usize> Corrector<N> {
         let start = self.clearance(&req.q0, &req.obstacles, p.influence_m);
         let failsafe = start.min_distance_m < p.buffer_m;
         let (goal, target) = if failsafe {
-            self.choose_failsafe(req, &start.frames)
+            self.moving_breach_retreat(req)
+                .map(|goal| (goal, Target::Retreat))
+                .unwrap_or_else(|| self.choose_failsafe(req, &start.frames))
         } else {
             let step = (req.q1 - req.q0).map(|v| v.clamp(-p.action_clip_rad, p.action_clip_rad));
             (req.q0 + step, Target::Policy)
@@ -412,9 +414,29 @@ impl<const N: usize> Corrector<N> {
             .collect()
     }
 
+    /// Inside the buffer because of a moving obstacle (the fixed world and the arm itself
+    /// keep it): the failsafe's goal is then away from that obstacle ([`Self::retreat_goal`]),
+    /// not a preset or the last safe pose, which may lie in its way.
+    fn moving_breach_retreat(&self, req: &Request<N>) -> Option<JointVector<N>> {
+        let p = &req.params;
+        if !req.has_moving_obstacles() {
+            return None;
+        }
+        let fixed: Vec<WorldShape> = req
+            .obstacles
+            .iter()
+            .filter(|o| !o.is_moving())
+            .cloned()
+            .collect();
+        if self.clearance(&req.q0, &fixed, p.buffer_m).min_distance_m < p.buffer_m {
+            return None;
+        }
+        self.retreat_goal(req, &self.step_world(req, 0))
+    }
+
     /// Where to retreat from the moving obstacle nearest to q0 during the first step: q0 moved
     /// along the gradient of that pair's distance (the greatest gain in clearance), the joint
-    /// that moves most by `action_clip_rad`, inside the joint limits. None when no moving
+    /// that moves most by `retreat_step_rad`, inside the joint limits. None when no moving
     /// obstacle is near enough to have a gradient.
     fn retreat_goal(&self, req: &Request<N>, first: &[WorldShape]) -> Option<JointVector<N>> {
         let p = &req.params;
@@ -439,7 +461,7 @@ impl<const N: usize> Corrector<N> {
         if largest.is_nan() || largest <= 1e-9 {
             return None;
         }
-        let step = ascent * (p.action_clip_rad / largest);
+        let step = ascent * (p.retreat_step_rad / largest);
         let (lo, hi) = (self.model.lower_rad(), self.model.upper_rad());
         let margin = p.joint_limit_margin_rad;
         Some((req.q0 + step).zip_zip_map(&lo, &hi, |v, lo, hi| {

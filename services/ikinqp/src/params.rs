@@ -226,6 +226,8 @@ define_params! {
     obstacle_speed_m_s: f64 = 2.0, "double", "m/s", closed(0.0, 10.0);
     /// With a moving obstacle, a policy plan it cuts to fewer certified steps than this (but not to none) is compared with holding still, and the arm holds if that is certified for longer (status evading, target hold: it waits for the obstacle to pass). 0: never.
     yield_below_steps: u32 = 4, "uint32", "steps", closed(0.0, 100.0);
+    /// Where a moving obstacle leaves no certified step, or has the arm inside the buffer, the arm retreats along the gradient of its distance from it: the retreat's goal is this far from q0 in the joint that moves most, reached over t1_s (docs/safety.md, SAFE-14).
+    retreat_step_rad: f64 = 0.4, "double", "rad", open(0.0, std::f64::consts::PI);
 }
 
 /// The facts of a robot's joint position controller, as its model ships them: what the
@@ -487,6 +489,6 @@ mod tests {
             .expect_err("range");
         assert!(e.to_string().contains("params.controller_kp"), "{e}");
         assert!(Params::with_overrides(&base, &serde_json::json!({"buffer_m": "x"})).is_err());
-        assert_eq!(FIELDS.len(), 23);
+        assert_eq!(FIELDS.len(), 24);
     }
 }

@@ -180,15 +180,15 @@ fn request(q0: JointVector, q1: JointVector, obstacles: Vec<WorldShape>) -> Requ
 }
 
 /// SAFE-14 for what it assumes: a certified point (status ok or truncated) keeps the buffer
-/// from every pose a moving obstacle takes during its step; an evading one is no closer to
-/// them than the step's start was to where they could be.
+/// from every pose a moving obstacle takes during its step; an evading or failsafe one is no
+/// closer to them than the step's start was to where they could be.
 fn check_points(c: &Corrector, req: &Request, movers: &[Mover]) -> Result<Status, TestCaseError> {
     let out = c.correct(req).expect("valid request");
     let p = &req.params;
     for k in 1..out.points.len() {
         let (t0, t1) = (out.points[k - 1].t_s, out.points[k].t_s);
         let q = JointVector::from_column_slice(&out.points[k].q_rad);
-        let floor = if out.status == Status::Evading {
+        let floor = if matches!(out.status, Status::Evading | Status::Failsafe) {
             let before = JointVector::from_column_slice(&out.points[k - 1].q_rad);
             let swept = c.step_world(req, k - 1);
             brute_force_min_distance(c, &before, &swept).min(p.buffer_m)
@@ -365,6 +365,64 @@ fn an_obstacle_the_arm_cannot_outrun_makes_it_retreat() {
     // the same forearm standing still is simply avoided
     let calm = request(q0, q1, still.to_vec());
     assert_ne!(c.correct(&calm).expect("valid").status, Status::Evading);
+}
+
+/// A forearm already inside the buffer, 1 cm from the gripper and coming on at 0.3 m/s: the
+/// failsafe retreats from it (target retreat, no point closer to where it can be than its
+/// step's start) and ends farther from it, instead of heading for a preset that may lie in
+/// its way; the same capsule standing still sends the arm to a preset as before.
+#[test]
+fn inside_the_buffer_of_a_moving_obstacle_the_failsafe_retreats_from_it() {
+    let c = corrector();
+    let q0 = home();
+    let eef = forward(c.model(), &q0)[c.model().eef_link()]
+        .translation
+        .vector;
+    let probe = |y: f64, velocity_m_s| WorldShape::Capsule {
+        id: "forearm".into(),
+        capsule: Capsule {
+            a: Point3::new(eef.x - 0.15, y, eef.z),
+            b: Point3::new(eef.x + 0.15, y, eef.z),
+            radius: 0.04,
+        },
+        velocity_m_s,
+    };
+    let mut y = eef.y + 0.3;
+    while distance_to(&c, &q0, &[probe(y, None)]) > 0.01 {
+        y -= 0.001;
+    }
+    let towards = Vector3::new(0.0, -0.3, 0.0);
+    let forearm = probe(y, Some([towards, towards]));
+    let still = [probe(y, None)];
+    let req = request(q0, q0, vec![forearm.clone()]);
+    let out = c.correct(&req).expect("valid");
+    assert_eq!(
+        (out.status, out.target),
+        (Status::Failsafe, Target::Retreat),
+        "{out:?}"
+    );
+    assert!(out.points.len() > 1, "it moves");
+    let end = JointVector::from_column_slice(&out.points.last().expect("points").q_rad);
+    let (d0, d1) = (distance_to(&c, &q0, &still), distance_to(&c, &end, &still));
+    assert!(d1 > d0 + 0.01, "retreated from {d0} to {d1} m");
+    let movers = [Mover {
+        shape: forearm,
+        accel_m_s2: [Vector3::zeros(); 2],
+    }];
+    assert_eq!(
+        check_points(&c, &req, &movers).expect("SAFE-14"),
+        Status::Failsafe
+    );
+    let out = c.correct(&request(q0, q0, still.to_vec())).expect("valid");
+    assert_eq!(out.status, Status::Failsafe);
+    assert!(
+        matches!(
+            out.target,
+            Target::PresetLeft | Target::PresetCenter | Target::PresetRight
+        ),
+        "{:?}",
+        out.target
+    );
 }
 
 /// A forearm 12 cm beyond where the proposal takes the gripper, coming back at 0.2 m/s: the
