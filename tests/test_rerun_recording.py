@@ -58,3 +58,39 @@ def test_a_recorded_run_holds_every_step_the_scene_and_each_outcome(tmp_path):
         success = ep["success"] == "true"
         assert f"collided: {'yes' if collided else 'no'}" in outcome, outcome
         assert f"success: {'yes' if success else 'no'}" in outcome, outcome
+
+
+def test_moving_obstacles_are_recorded_where_each_step_saw_them_with_the_volume_planned_against(
+    tmp_path,
+):
+    exp = write_experiment(
+        tmp_path / "exp.toml",
+        name="rrd-moving",
+        episodes=1,
+        seed=10000,  # a tuning seed
+        modes=["ikinqp-rl", "shield"],
+        scenarios=[str(FIXTURES / "forearm-sweep.toml")],
+        n_points=2,
+    )
+    out, rrd = tmp_path / "out", tmp_path / "run.rrd"
+    proc = orchestrator_run(exp, out, "--run", "rrd-moving", "--rerun-save", str(rrd), workers=1)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    with (out / "episodes.csv").open() as f:
+        episodes = {ep["mode"]: ep for ep in csv.DictReader(f)}
+    read = subprocess.run(
+        [str(VIZ_PYTHON), str(REPO / "tests" / "tools" / "rrd_contents.py"), str(rrd)],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    rows = json.loads(read.stdout)["rows"]
+    for mode, ep in episodes.items():
+        e = f"/episodes/{ep['job_id']}"
+        # the forearm and hand move from the first step: drawn at every step, not once
+        assert rows[f"{e}/world/capsule_obstacles"] == int(ep["steps"]) == 30, mode
+    corrected = f"/episodes/{episodes['ikinqp-rl']['job_id']}/world/planned_against/capsules"
+    assert rows[corrected] >= int(episodes["ikinqp-rl"]["corrector_calls"]) - int(
+        episodes["ikinqp-rl"]["held"]
+    )
+    shielded = f"/episodes/{episodes['shield']['job_id']}/world/planned_against/capsules"
+    assert shielded not in rows  # the shield plans against reachable sets, not this

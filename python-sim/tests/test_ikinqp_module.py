@@ -250,3 +250,56 @@ def test_joint_vectors_as_lists_contiguous_or_strided_arrays_give_the_same_answe
         np.testing.assert_array_equal(out.setpoint_rad, expected.setpoint_rad)
     with pytest.raises(ValueError, match="invalid q0_rad"):
         c.correct(np.zeros((7, 1)), contiguous[1], contiguous[2], obstacles)
+
+
+def _segment_distance(p, a, b) -> float:
+    ab = b - a
+    t = np.clip(np.dot(p - a, ab) / np.dot(ab, ab), 0.0, 1.0)
+    return float(np.linalg.norm(p - (a + t * ab)))
+
+
+def test_planned_against_holds_every_pose_a_moving_obstacle_takes_during_the_step():
+    """What the viewer draws as the volume planned against is the corrector's own: every pose
+    of a forearm moving at its measured velocity, give or take the acceleration bound in any
+    direction, within the step, lies inside it."""
+    c = ikinqp.Corrector()
+    p = c.params()
+    dt, accel = p["dt_s"], p["obstacle_accel_m_s2"]
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        a0, b0 = rng.uniform(-0.3, 0.3, 3) + [0, 0, 1], rng.uniform(-0.3, 0.3, 3) + [0, 0, 1]
+        va, vb = rng.uniform(-0.4, 0.4, 3), rng.uniform(-0.4, 0.4, 3)
+        forearm = {
+            "id": "forearm",
+            "kind": "capsule",
+            "a_m": a0.tolist(),
+            "b_m": b0.tolist(),
+            "radius_m": 0.04,
+            "a_velocity_m_s": va.tolist(),
+            "b_velocity_m_s": vb.tolist(),
+        }
+        fixed = {"id": "red", "center_m": [0.0, 0.3, 0.9], "half_extents_m": [0.04, 0.04, 0.06]}
+        for k in (0, 4, 9):
+            shape, box = c.planned_against([forearm, fixed], k)
+            assert box == {
+                **fixed,
+                "kind": "box",
+                "quat_wxyz": [1.0, 0.0, 0.0, 0.0],
+                "margin_m": 0.0,
+            }
+            room = shape["radius_m"] - 0.04
+            a, b = np.asarray(shape["a_m"]), np.asarray(shape["b_m"])
+            for t in np.linspace(k * dt, (k + 1) * dt, 7):
+                for _ in range(5):
+                    d = rng.normal(size=(2, 3))
+                    d /= np.linalg.norm(d, axis=1, keepdims=True)
+                    ends = (
+                        a0 + va * t + 0.5 * accel * t * t * d[0],
+                        b0 + vb * t + 0.5 * accel * t * t * d[1],
+                    )
+                    for end in ends:
+                        assert _segment_distance(end, a, b) <= room + 1e-12, (k, t)
+    with pytest.raises(ValueError, match="step"):
+        c.planned_against([forearm], 10)
+    with pytest.raises(ValueError, match="obstacle_speed_m_s"):
+        c.planned_against([forearm], 0, obstacle_speed_m_s=-1.0)

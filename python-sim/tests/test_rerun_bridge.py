@@ -148,3 +148,89 @@ def test_the_shields_brake_shows_as_a_hold_and_a_policy_step_as_the_policys():
     assert rb.status_code(trace_pb2.TraceSample(source=trace_pb2.ACTION_SOURCE_POLICY)) == (
         rb.STATUS_POLICY
     )
+
+
+def moving_sample(step: int, planned: bool) -> bytes:
+    """A corrected step in a scene where the forearm moves: the scene it saw, and (unless
+    `planned` is False) the forearm as the corrector planned the step against it."""
+    msg = trace_pb2.TraceSample.FromString(sample(step, hold=False))
+    y = 0.3 - 0.02 * step
+    msg.obstacles.append(
+        scene_pb2.Obstacle(
+            id="forearm",
+            kind="capsule",
+            a_m=[-0.3, y, 1.0],
+            b_m=[-0.1, y, 1.0],
+            radius_m=0.04,
+            a_velocity_m_s=[0.0, -0.4, 0.0],
+            b_velocity_m_s=[0.0, -0.4, 0.0],
+        )
+    )
+    msg.obstacles.append(
+        scene_pb2.Obstacle(id="red", center_m=[0.0, 0.0, 0.9], half_extents_m=[0.04, 0.04, 0.06])
+    )
+    if planned:
+        msg.planned_against.append(
+            scene_pb2.Obstacle(
+                id="forearm",
+                kind="capsule",
+                a_m=[-0.3, y - 0.01, 1.0],
+                b_m=[-0.1, y - 0.01, 1.0],
+                radius_m=0.05,
+            )
+        )
+    return msg.SerializeToString()
+
+
+def test_moving_obstacles_follow_the_samples_with_the_volume_planned_against(tmp_path):
+    v = viewers(tmp_path / "moving.rrd")
+    bridge = Bridge(RobotView.load("kinova3", meshes=False), v.recording)
+    bridge.handle("event", start_event())
+    for step in range(1, 7):
+        bridge.handle("trace", moving_sample(step, planned=step != 4))
+    v.close(bridge.recordings.values())
+    rows = rrd_contents(tmp_path / "moving.rrd")["rows"]
+    e = f"/episodes/{JOB}"
+    # the scene is drawn where each step saw it, not once from the start
+    assert rows[f"{e}/world/capsule_obstacles"] == 6
+    assert rows[f"{e}/world/obstacles"] == 6
+    # the swept forearm at the 5 planned steps, cleared at the one without
+    assert rows[f"{e}/world/planned_against/capsules"] >= 5
+    assert bridge.rejected == 0
+
+
+def test_a_sample_with_an_undrawable_obstacle_is_dropped():
+    bridge = Bridge(RobotView.load("kinova3", meshes=False), lambda run: _NullRecording())
+    bridge.handle("event", start_event())
+    for bad in (
+        {"a_m": [0.0, 0.0]},
+        {"radius_m": -0.1},
+        {"radius_m": math.nan},
+    ):
+        msg = trace_pb2.TraceSample.FromString(moving_sample(1, planned=True))
+        o = msg.obstacles[0]
+        for k, val in bad.items():
+            if isinstance(val, list):
+                del getattr(o, k)[:]
+                getattr(o, k).extend(val)
+            else:
+                setattr(o, k, val)
+        bridge.handle("trace", msg.SerializeToString())
+    msg = trace_pb2.TraceSample.FromString(moving_sample(1, planned=True))
+    for _ in range(300):
+        msg.planned_against.append(msg.planned_against[0])
+    bridge.handle("trace", msg.SerializeToString())
+    assert bridge.rejected == 4
+
+
+class _NullRecording:
+    """A recording that keeps nothing (the test only counts what the bridge refuses)."""
+
+    def log(self, *args, **kwargs) -> None:
+        pass
+
+    def send_blueprint(self, *args, **kwargs) -> None:
+        pass
+
+    def set_time(self, *args, **kwargs) -> None:
+        pass

@@ -242,6 +242,7 @@ class CorrectedExecution:
                     latency_ms=1e3 * dt,
                     certificate_m=float("nan"),
                     scene_version=0 if reply is None else reply.scene_version,
+                    obstacles=scene,
                 )
             info = {**info, "correction": _info(status, 0, float("nan"), dt, "held")}
             return obs, reward, terminated, truncated, info
@@ -274,6 +275,8 @@ class CorrectedExecution:
                     latency_ms=1e3 * dt,
                     certificate_m=point.min_distance_m,
                     scene_version=reply.scene_version,
+                    obstacles=scene,
+                    planned_step=k - 1,
                 )
             if terminated or truncated:
                 reason = "done"

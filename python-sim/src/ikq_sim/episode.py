@@ -106,7 +106,7 @@ def run_episode(
     `client` then being the resolved corrector parameters (a dict).
     `on_reset(env)`, if given, is called once the episode is reset, before its first step;
     `trace(**fields)`, if given, after every simulator step."""
-    from ikq_sim.corrected import CorrectionStats, run_corrected
+    from ikq_sim.corrected import CorrectionStats, run_corrected, visible_obstacles
 
     t0 = time.perf_counter()
     obs, _ = env.reset(seed)
@@ -133,6 +133,7 @@ def run_episode(
         while not done:
             action = policy.act(obs)
             q0 = env.task.arm_q()
+            scene = visible_obstacles(env) if trace is not None else ()
             obs, _, terminated, truncated, _ = env.step(action)
             uncorrected += 1
             done = terminated or truncated
@@ -146,6 +147,7 @@ def run_episode(
                     latency_ms=0.0,
                     certificate_m=float("nan"),
                     scene_version=0,
+                    obstacles=scene,
                 )
     elif mode == "ikinqp-rl":
         stats = run_corrected(env, policy, client, n_points, obs, trace)

@@ -80,6 +80,8 @@ RED, YELLOW, GREY, BLUE, ORANGE, GREEN = (
     (245, 150, 40),
     (40, 170, 80),
 )
+PLANNED = (220, 40, 40, 50)  # where a moving obstacle can be during the step: translucent red
+MAX_SAMPLE_OBSTACLES = 256  # the corrector's own bound on a scene (ikinqp::scene::MAX_OBSTACLES)
 
 
 def status_code(sample: trace_pb2.TraceSample) -> int:
@@ -154,6 +156,29 @@ def box_arrays(boxes) -> dict:
     }
 
 
+def checked_obstacles(obstacles, name: str) -> list:
+    """A sample's obstacles, each a drawable box or capsule (3-vectors, a unit-length-ish
+    quaternion or none, finite positive sizes); a ValueError naming the field otherwise."""
+    if len(obstacles) > MAX_SAMPLE_OBSTACLES:
+        raise ValueError(f"{name}: {len(obstacles)} obstacles, at most {MAX_SAMPLE_OBSTACLES}")
+    for i, o in enumerate(obstacles):
+        if o.kind == "capsule":
+            fields = {"a_m": 3, "b_m": 3}
+            sizes = [o.radius_m]
+        else:
+            fields = {"center_m": 3, "half_extents_m": 3}
+            sizes = list(o.half_extents_m)
+            if len(o.quat_wxyz) not in (0, 4):
+                raise ValueError(f"{name}[{i}].quat_wxyz: {len(o.quat_wxyz)} values, expected 4")
+        for f, n in fields.items():
+            v = getattr(o, f)
+            if len(v) != n or not all(math.isfinite(x) for x in v):
+                raise ValueError(f"{name}[{i}].{f}: expected {n} finite values")
+        if not all(math.isfinite(x) and x > 0 for x in sizes):
+            raise ValueError(f"{name}[{i}]: sizes must be finite and positive")
+    return list(obstacles)
+
+
 def capsule_arrays(capsules) -> dict:
     """rerun Capsules3D fields for capsule `ikq.v1.Obstacle`s: each starts at a and runs along
     its rotated z to b."""
@@ -195,6 +220,7 @@ class EpisodeView:
     samples: int = 0
     last_step: int = 0
     shown_obstacles: tuple[str, ...] = ()
+    planned_shown: bool = False
     peg_path: list = field(default_factory=list)
     ended: bool = False
 
@@ -327,7 +353,12 @@ class Bridge:
             rec.log(f"{p}/distance/measured_m", rr.Scalars(s.distance_m))
         if ep.start is not None:
             rec.log(f"{p}/distance/buffer_m", rr.Scalars(ep.start.buffer_m))
-            self.show_obstacles(rec, ep, s.step)
+            if s.obstacles:  # something moves: draw the scene the step's decision saw
+                self.log_obstacles(rec, ep, checked_obstacles(s.obstacles, "obstacles"))
+                ep.shown_obstacles = ()
+            else:
+                self.show_obstacles(rec, ep, s.step)
+            self.show_planned(rec, ep, checked_obstacles(s.planned_against, "planned_against"))
         if math.isfinite(s.certificate_m) and s.source == trace_pb2.ACTION_SOURCE_CORRECTED:
             rec.log(f"{p}/distance/certificate_m", rr.Scalars(s.certificate_m))
         code = status_code(s)
@@ -368,24 +399,41 @@ class Bridge:
                 )
 
     def show_obstacles(self, rec, ep: EpisodeView, step: int) -> None:
+        """The start's obstacles that have appeared by `step`, where the episode placed them."""
         present = [o.obstacle for o in ep.start.obstacles if o.appear_at_step <= step]
         ids = tuple(o.id for o in present)
         if ids != ep.shown_obstacles and present:
-            boxes = [o for o in present if o.kind != "capsule"]
-            capsules = [o for o in present if o.kind == "capsule"]
-            rec.log(
-                f"{ep.path}/world/obstacles",
-                rr.Boxes3D(
-                    **box_arrays(boxes), colors=RED, labels=[o.id for o in boxes], fill_mode="solid"
-                ),
-            )
-            rec.log(
-                f"{ep.path}/world/capsule_obstacles",
-                rr.Capsules3D(
-                    **capsule_arrays(capsules), colors=RED, labels=[o.id for o in capsules]
-                ),
-            )
+            self.log_obstacles(rec, ep, present)
             ep.shown_obstacles = ids
+
+    def log_obstacles(self, rec, ep: EpisodeView, obstacles: list) -> None:
+        boxes = [o for o in obstacles if o.kind != "capsule"]
+        capsules = [o for o in obstacles if o.kind == "capsule"]
+        rec.log(
+            f"{ep.path}/world/obstacles",
+            rr.Boxes3D(
+                **box_arrays(boxes), colors=RED, labels=[o.id for o in boxes], fill_mode="solid"
+            ),
+        )
+        rec.log(
+            f"{ep.path}/world/capsule_obstacles",
+            rr.Capsules3D(**capsule_arrays(capsules), colors=RED, labels=[o.id for o in capsules]),
+        )
+
+    def show_planned(self, rec, ep: EpisodeView, planned: list) -> None:
+        """Where the corrector planned this step against each moving obstacle (translucent),
+        cleared at a step that carries none."""
+        path = f"{ep.path}/world/planned_against"
+        if not planned:
+            if ep.planned_shown:
+                rec.log(path, rr.Clear(recursive=True))
+                ep.planned_shown = False
+            return
+        boxes = [o for o in planned if o.kind != "capsule"]
+        capsules = [o for o in planned if o.kind == "capsule"]
+        rec.log(f"{path}/boxes", rr.Boxes3D(**box_arrays(boxes), colors=PLANNED))
+        rec.log(f"{path}/capsules", rr.Capsules3D(**capsule_arrays(capsules), colors=PLANNED))
+        ep.planned_shown = True
 
 
 def blueprint(episode_path: str, meshes: bool = True):

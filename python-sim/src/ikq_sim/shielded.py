@@ -78,8 +78,9 @@ class ShieldedExecution:
         q0, qd0 = sim.arm_q(), sim.arm_qd()
         dof = len(q0)
         setpoint = q0 + np.clip(action[:dof], -1.0, 1.0) * task_model.ACTION_SCALE_RAD
+        scene = self.obstacles(self.env)
         t0 = time.perf_counter()
-        d = self.core.shield(q0, qd0, setpoint, self.obstacles(self.env), **self.params)
+        d = self.core.shield(q0, qd0, setpoint, scene, **self.params)
         dt = time.perf_counter() - t0
         stats.steps += 1
         stats.wait_s += dt
@@ -102,6 +103,7 @@ class ShieldedExecution:
                 latency_ms=1e3 * dt,
                 certificate_m=d.clearance_bound_m,
                 scene_version=0,
+                obstacles=scene,
             )
         info = {
             **info,

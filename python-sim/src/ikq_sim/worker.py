@@ -27,7 +27,7 @@ import zenoh
 
 from ikq_sim import keys, task_model
 from ikq_sim.net import add_zenoh_args, instance_id, open_session
-from ikq_sim.proto import correction_pb2, error_pb2, jobs_pb2, trace_pb2
+from ikq_sim.proto import correction_pb2, error_pb2, jobs_pb2, scene_pb2, trace_pb2
 from ikq_sim.provenance import add_version_flag, software
 from ikq_sim.remote import (
     Replicas,
@@ -63,13 +63,22 @@ IDENTITY = re.compile(r"[a-z0-9][a-z0-9-]{0,39}")
 
 
 class TraceSink:
-    """Publishes one `TraceSample` per simulator step on `trace_from(run, job_id, publisher)`."""
+    """Publishes one `TraceSample` per simulator step on `trace_from(run, job_id, publisher)`.
+    In a scene where something moves, a sample also carries the obstacles the step's decision
+    saw and, given the job's resolved corrector `params` (corrected mode), each moving one as
+    the corrector planned that step against it (`ikinqp.Corrector.planned_against`)."""
 
-    def __init__(self, session, env, run: str, job_id: str, publisher: str):
+    def __init__(self, session, env, run: str, job_id: str, publisher: str, params=None):
         self.env = env
         self.run, self.job_id = run, job_id
         self.publisher = session.declare_publisher(keys.trace_from(run, job_id, publisher))
         self.samples = 0
+        self.params = params
+        self.core = None
+        if params is not None:
+            import ikinqp
+
+            self.core = ikinqp.Corrector(env.task.arm.name)
 
     def __call__(self, **f) -> None:
         env = self.env
@@ -89,11 +98,34 @@ class TraceSink:
             certificate_m=f["certificate_m"],
             scene_version=f["scene_version"],
         )
+        scene = f.get("obstacles") or ()
+        if any(moves(o) for o in scene):
+            sample.obstacles.extend(obstacle_message(o) for o in scene)
+            step = f.get("planned_step")
+            if self.core is not None and step is not None:
+                planned = self.core.planned_against(scene, step, **self.params)
+                sample.planned_against.extend(
+                    drawn_message(p) for o, p in zip(scene, planned, strict=True) if moves(o)
+                )
         self.publisher.put(sample.SerializeToString())
         self.samples += 1
 
     def close(self) -> None:
         self.publisher.undeclare()
+
+
+def moves(obstacle: dict) -> bool:
+    """Whether an obstacle dict carries a velocity (the corrector then predicts it)."""
+    return "velocity_m_s" in obstacle or "a_velocity_m_s" in obstacle
+
+
+def drawn_message(shape: dict) -> scene_pb2.Obstacle:
+    """A shape of `ikinqp.Corrector.planned_against` as an obstacle message to draw: a
+    rounded box (`margin_m`) as the box that holds it, its half extents grown by the margin."""
+    if shape["kind"] == "box":
+        grown = [h + shape["margin_m"] for h in shape["half_extents_m"]]
+        shape = {k: v for k, v in shape.items() if k != "margin_m"} | {"half_extents_m": grown}
+    return obstacle_message(shape)
 
 
 def episode_start(spec: jobs_pb2.JobSpec, env) -> trace_pb2.EpisodeStart:
@@ -277,7 +309,14 @@ class Worker:
             )
         sink = events = None
         if self.args.trace:
-            sink = TraceSink(self.session, env, spec.run, spec.job_id, self.args.worker_id)
+            sink = TraceSink(
+                self.session,
+                env,
+                spec.run,
+                spec.job_id,
+                self.args.worker_id,
+                params if mode == "ikinqp-rl" else None,
+            )
             events = EpisodeEvents(self.session, spec.run, spec.job_id, self.args.worker_id)
         try:
             result = run_episode(

@@ -403,15 +403,10 @@ impl<const N: usize> Corrector<N> {
     /// The world during step k, from k·dt to (k+1)·dt: every moving obstacle swept over that
     /// interval ([`WorldShape::swept`]), the others as they are.
     pub fn step_world<'r>(&self, req: &'r Request<N>, k: usize) -> Cow<'r, [WorldShape]> {
-        let p = &req.params;
         if !req.has_moving_obstacles() {
             return Cow::Borrowed(&req.obstacles);
         }
-        let (t0, t1) = (k as f64 * p.dt_s, (k + 1) as f64 * p.dt_s);
-        req.obstacles
-            .iter()
-            .map(|o| o.enclosure(t0, t1, p.obstacle_accel_m_s2, p.obstacle_speed_m_s))
-            .collect()
+        Cow::Owned(step_enclosures(&req.obstacles, &req.params, k))
     }
 
     /// Inside the buffer because of a moving obstacle (the fixed world and the arm itself
@@ -664,6 +659,17 @@ fn point<const N: usize>(
         setpoint_rad: Joints::of(setpoint),
         min_distance_m,
     }
+}
+
+/// Every obstacle during step k, from k·Δt to (k+1)·Δt, as the corrector plans and checks that
+/// step: a moving one (with a velocity) by its enclosure over the interval
+/// ([`WorldShape::enclosure`], SAFE-14), a fixed one as it is.
+pub fn step_enclosures(obstacles: &[WorldShape], p: &Params, k: usize) -> Vec<WorldShape> {
+    let (t0, t1) = (k as f64 * p.dt_s, (k + 1) as f64 * p.dt_s);
+    obstacles
+        .iter()
+        .map(|o| o.enclosure(t0, t1, p.obstacle_accel_m_s2, p.obstacle_speed_m_s))
+        .collect()
 }
 
 #[cfg(test)]

@@ -399,6 +399,29 @@ impl Corrector {
         })
     }
 
+    /// The obstacles as the corrector plans and checks step `step` against them
+    /// (`ikinqp::correct::step_enclosures`), as JSON: a moving one by its enclosure over that
+    /// step (a capsule with its radius grown; a box with `margin_m`, the rounded box), a fixed
+    /// one as it is.
+    #[pyo3(signature = (obstacles, step, params_json))]
+    fn planned_against_json(
+        &self,
+        obstacles: Obstacles<'_>,
+        step: usize,
+        params_json: Option<&str>,
+    ) -> PyResult<String> {
+        let shapes = obstacles.shapes()?;
+        let params = self.params(params_json)?;
+        if step >= params.steps() {
+            return Err(invalid(format!(
+                "step: {step} is beyond the plan's {} steps",
+                params.steps()
+            )));
+        }
+        let planned = ikinqp::correct::step_enclosures(&shapes, &params, step);
+        Ok(serde_json::Value::Array(planned.iter().map(shape_json).collect()).to_string())
+    }
+
     /// `ikq-corrector fk`'s document at q, as JSON.
     fn fk_json(&self, q: Vec<f64>) -> PyResult<String> {
         with_corrector!(&self.inner, c => {
@@ -409,6 +432,27 @@ impl Corrector {
     /// `ikq-corrector params`'s document (this robot's defaults and every range), as JSON.
     fn params_json(&self) -> String {
         with_corrector!(&self.inner, c => params_document(c).to_string())
+    }
+}
+
+/// A world shape as an obstacle's JSON fields, a box with its `margin_m`.
+fn shape_json(shape: &WorldShape) -> serde_json::Value {
+    match shape {
+        WorldShape::Box(b) => {
+            let t = b.world_from_box.translation.vector;
+            let q = b.world_from_box.rotation.quaternion();
+            serde_json::json!({
+                "id": b.id, "kind": "box", "center_m": [t.x, t.y, t.z],
+                "half_extents_m": [b.half_extents_m.x, b.half_extents_m.y, b.half_extents_m.z],
+                "quat_wxyz": [q.w, q.i, q.j, q.k], "margin_m": b.margin_m,
+            })
+        }
+        WorldShape::Capsule { id, capsule, .. } => serde_json::json!({
+            "id": id, "kind": "capsule",
+            "a_m": [capsule.a.x, capsule.a.y, capsule.a.z],
+            "b_m": [capsule.b.x, capsule.b.y, capsule.b.z],
+            "radius_m": capsule.radius,
+        }),
     }
 }
 

@@ -324,6 +324,23 @@ class Corrector:
         action, sp, verified, bound, stop, us = raw
         return ShieldDecision(action, np.asarray(sp), verified, bound, stop, us)
 
+    def planned_against(
+        self, obstacles: Iterable[Obstacle] | Scene = (), step: int = 0, **params: Any
+    ) -> list[dict]:
+        """The obstacles as a correction plans and checks its step `step` (from step·dt_s to
+        (step + 1)·dt_s) against them (SAFE-14): a moving one (with a velocity) by where it
+        can be during that step, a capsule with its radius grown or a box with `margin_m`
+        (the box grown by that much in every direction, a rounded box); a fixed one as it is.
+        One dict per obstacle, in order, with its obstacle fields."""
+        overrides = json.dumps(params) if params else None
+        if type(obstacles) is Scene:
+            raw = self._core.planned_against_json(obstacles._core, step, overrides)
+        else:
+            raw = _with_obstacles(
+                lambda boxes: self._core.planned_against_json(boxes, step, overrides), obstacles
+            )
+        return json.loads(raw)
+
     def clearance(
         self, q: Sequence[float] | np.ndarray, obstacles: Iterable[Obstacle] | Scene = ()
     ) -> tuple[float, str]:

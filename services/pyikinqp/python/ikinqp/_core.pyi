@@ -33,6 +33,12 @@ class Corrector:
         obstacles: Scene | list[ObstacleArgs],
         params_json: str | None,
     ) -> tuple[str, list[float], bool, float, float, float]: ...
+    def planned_against_json(
+        self,
+        obstacles: Scene | list[ObstacleArgs],
+        step: int,
+        params_json: str | None,
+    ) -> str: ...
     def clearance(
         self,
         q: list[float],
