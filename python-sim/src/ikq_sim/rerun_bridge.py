@@ -9,14 +9,18 @@ id is the run name); every episode under its own entity path:
     episodes/<job_id>/distance/certificate_m   the corrector's exact distance at the executed point
     episodes/<job_id>/corrector/latency_ms     round trip of the correction behind the step
     episodes/<job_id>/status/code              0 policy (baseline), 1 ok, 2 truncated, 3 failsafe,
-                                               4 hold (no usable correction)
-    episodes/<job_id>/status/events            text: every truncated, failsafe or held step
+                                               4 hold (no usable correction), 5 evading
+    episodes/<job_id>/status/events            text: every truncated, failsafe, held or evading step
     episodes/<job_id>/world/robot/<link>       the robot's visual meshes at the measured q
     episodes/<job_id>/world/arm                the corrector's collision capsules at the measured q
                                                (hidden in the layout: tick it to see them)
     episodes/<job_id>/world/fixed              table and pedestal boxes
     episodes/<job_id>/world/target, /goal      the yellow block and the point the peg is sent to
-    episodes/<job_id>/world/obstacles          red boxes, from the step each appears
+    episodes/<job_id>/world/obstacles          red boxes, from the step each appears (and capsules,
+                  .../world/capsule_obstacles  `capsule_obstacles`); where something moves, at each
+                                               step where that step's decision saw them
+    episodes/<job_id>/world/planned_against    corrected, something moving: each moving obstacle as
+                                               the corrector planned the executed step against it
     episodes/<job_id>/world/proposed           peg tip at the policy's proposed target
     episodes/<job_id>/world/executed           peg tip at the set-point the simulator was given
     episodes/<job_id>/world/peg_path           the peg tip's path so far
