@@ -12,30 +12,34 @@ from conftest import FIXTURES, REPO, orchestrator_run, write_experiment
 VIZ_PYTHON = REPO / ".venv-viz" / "bin" / "python"
 
 
-def test_a_recorded_run_holds_every_step_the_scene_and_each_outcome(tmp_path):
-    exp = write_experiment(
-        tmp_path / "exp.toml",
-        name="rrd",
-        episodes=1,
-        seed=3,
-        modes=["baseline", "ikinqp-rl"],
-        scenarios=[str(FIXTURES / "appear-mid-episode.toml")],
-        n_points=7,
-    )
+def record(tmp_path, run: str, **experiment) -> tuple[list[dict], dict]:
+    """Run an experiment of one episode per cell with --rerun-save; its episodes.csv rows and
+    what the recording holds (rerun's own reader)."""
+    exp = write_experiment(tmp_path / "exp.toml", name=run, episodes=1, **experiment)
     out, rrd = tmp_path / "out", tmp_path / "run.rrd"
-    proc = orchestrator_run(exp, out, "--run", "rrd-e2e", "--rerun-save", str(rrd), workers=1)
+    proc = orchestrator_run(exp, out, "--run", run, "--rerun-save", str(rrd), workers=1)
     assert proc.returncode == 0, proc.stderr[-3000:]
     with (out / "episodes.csv").open() as f:
         episodes = list(csv.DictReader(f))
-    assert len(episodes) == 2
-
     read = subprocess.run(
         [str(VIZ_PYTHON), str(REPO / "tests" / "tools" / "rrd_contents.py"), str(rrd)],
         capture_output=True,
         text=True,
         check=True,
     )
-    got = json.loads(read.stdout)
+    return episodes, json.loads(read.stdout)
+
+
+def test_a_recorded_run_holds_every_step_the_scene_and_each_outcome(tmp_path):
+    episodes, got = record(
+        tmp_path,
+        "rrd-e2e",
+        seed=3,
+        modes=["baseline", "ikinqp-rl"],
+        scenarios=[str(FIXTURES / "appear-mid-episode.toml")],
+        n_points=7,
+    )
+    assert len(episodes) == 2
     assert got["recordings"] == ["rrd-e2e"]
     rows, texts = got["rows"], got["texts"]
     for ep in episodes:
@@ -63,27 +67,15 @@ def test_a_recorded_run_holds_every_step_the_scene_and_each_outcome(tmp_path):
 def test_moving_obstacles_are_recorded_where_each_step_saw_them_with_the_volume_planned_against(
     tmp_path,
 ):
-    exp = write_experiment(
-        tmp_path / "exp.toml",
-        name="rrd-moving",
-        episodes=1,
+    found, got = record(
+        tmp_path,
+        "rrd-moving",
         seed=10000,  # a tuning seed
         modes=["ikinqp-rl", "shield"],
         scenarios=[str(FIXTURES / "forearm-sweep.toml")],
         n_points=2,
     )
-    out, rrd = tmp_path / "out", tmp_path / "run.rrd"
-    proc = orchestrator_run(exp, out, "--run", "rrd-moving", "--rerun-save", str(rrd), workers=1)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    with (out / "episodes.csv").open() as f:
-        episodes = {ep["mode"]: ep for ep in csv.DictReader(f)}
-    read = subprocess.run(
-        [str(VIZ_PYTHON), str(REPO / "tests" / "tools" / "rrd_contents.py"), str(rrd)],
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    rows = json.loads(read.stdout)["rows"]
+    episodes, rows = {ep["mode"]: ep for ep in found}, got["rows"]
     for mode, ep in episodes.items():
         e = f"/episodes/{ep['job_id']}"
         # the forearm and hand move from the first step: drawn at every step, not once

@@ -308,74 +308,15 @@ fn the_speed_bound_takes_over_where_it_is_tighter() {
     );
 }
 
-/// A forearm 4 cm from the gripper coming at it at 0.5 m/s: no move of the arm keeps the
-/// buffer during the first step, so the arm evades, along the greatest gain in clearance, and
-/// ends farther from where the forearm was than it started.
-#[test]
-fn an_obstacle_the_arm_cannot_outrun_makes_it_retreat() {
-    let c = corrector();
-    let q0 = home();
-    let frames = forward(c.model(), &q0);
-    let eef = frames[c.model().eef_link()].translation.vector;
-    let radius = 0.04;
-    // beside the gripper along +y, lying along x, its nearest point 4 cm from the gripper's shapes
-    let probe = |y: f64| WorldShape::Capsule {
-        id: "forearm".into(),
-        capsule: Capsule {
-            a: Point3::new(eef.x - 0.15, y, eef.z),
-            b: Point3::new(eef.x + 0.15, y, eef.z),
-            radius,
-        },
-        velocity_m_s: None,
-    };
-    let mut y = eef.y + 0.3;
-    while distance_to(&c, &q0, &[probe(y)]) > 0.04 {
-        y -= 0.001;
-    }
-    let towards = Vector3::new(0.0, -0.5, 0.0);
-    let forearm = match probe(y) {
-        WorldShape::Capsule { id, capsule, .. } => WorldShape::Capsule {
-            id,
-            capsule,
-            velocity_m_s: Some([towards, towards]),
-        },
-        WorldShape::Box(_) => unreachable!(),
-    };
-    let mut q1 = q0;
-    q1[0] += 0.1;
-    let req = request(q0, q1, vec![forearm.clone()]);
-    let out = c.correct(&req).expect("valid");
-    assert_eq!(out.status, Status::Evading, "{out:?}");
-    assert_eq!(out.target, Target::Retreat);
-    assert!(out.points.len() > 1, "it moves");
-    // as if the forearm stood still where it was measured: farther at the end than at the start
-    let still = [probe(y)];
-    let last = JointVector::from_column_slice(&out.points.last().expect("points").q_rad);
-    let (d0, d1) = (distance_to(&c, &q0, &still), distance_to(&c, &last, &still));
-    assert!(d1 > d0 + 0.01, "retreated from {d0} to {d1} m");
-    // and the forearm, going on at its speed, never catches a point closer than its step's start
-    let movers = [Mover {
-        shape: forearm,
-        accel_m_s2: [Vector3::zeros(); 2],
-    }];
-    assert_eq!(
-        check_points(&c, &req, &movers).expect("SAFE-14"),
-        Status::Evading
-    );
-    // the same forearm standing still is simply avoided
-    let calm = request(q0, q1, still.to_vec());
-    assert_ne!(c.correct(&calm).expect("valid").status, Status::Evading);
-}
-
-/// A forearm already inside the buffer, 1 cm from the gripper and coming on at 0.3 m/s: the
-/// failsafe retreats from it (target retreat, no point closer to where it can be than its
-/// step's start) and ends farther from it, instead of heading for a preset that may lie in
-/// its way; the same capsule standing still sends the arm to a preset as before.
-#[test]
-fn inside_the_buffer_of_a_moving_obstacle_the_failsafe_retreats_from_it() {
-    let c = corrector();
-    let q0 = home();
-    let eef = forward(c.model(), &q0)[c.model().eef_link()]
+/// A forearm lying along x beside the gripper (+y), its nearest point `gap_m` from the arm's
+/// shapes at q0: moving at `velocity` (both ends), and the same standing still.
+fn forearm_beside_gripper(
+    c: &Corrector,
+    q0: &JointVector,
+    gap_m: f64,
+    velocity: Vector3<f64>,
+) -> (WorldShape, WorldShape) {
+    let eef = forward(c.model(), q0)[c.model().eef_link()]
         .translation
         .vector;
     let probe = |y: f64, velocity_m_s| WorldShape::Capsule {
@@ -388,32 +329,72 @@ fn inside_the_buffer_of_a_moving_obstacle_the_failsafe_retreats_from_it() {
         velocity_m_s,
     };
     let mut y = eef.y + 0.3;
-    while distance_to(&c, &q0, &[probe(y, None)]) > 0.01 {
+    while distance_to(c, q0, &[probe(y, None)]) > gap_m {
         y -= 0.001;
     }
-    let towards = Vector3::new(0.0, -0.3, 0.0);
-    let forearm = probe(y, Some([towards, towards]));
-    let still = [probe(y, None)];
-    let req = request(q0, q0, vec![forearm.clone()]);
-    let out = c.correct(&req).expect("valid");
+    (probe(y, Some([velocity, velocity])), probe(y, None))
+}
+
+/// The reply retreats (target retreat, with `status`): it moves, ends more than 1 cm farther
+/// from where the forearm was than it started, and the forearm, going on at its velocity, never
+/// catches a point closer than its step's start.
+fn assert_it_retreats(
+    c: &Corrector,
+    req: &Request,
+    forearm: WorldShape,
+    still: WorldShape,
+    status: Status,
+) {
+    let out = c.correct(req).expect("valid");
     assert_eq!(
         (out.status, out.target),
-        (Status::Failsafe, Target::Retreat),
+        (status, Target::Retreat),
         "{out:?}"
     );
     assert!(out.points.len() > 1, "it moves");
-    let end = JointVector::from_column_slice(&out.points.last().expect("points").q_rad);
-    let (d0, d1) = (distance_to(&c, &q0, &still), distance_to(&c, &end, &still));
+    let last = JointVector::from_column_slice(&out.points.last().expect("points").q_rad);
+    let still = [still];
+    let (d0, d1) = (
+        distance_to(c, &req.q0, &still),
+        distance_to(c, &last, &still),
+    );
     assert!(d1 > d0 + 0.01, "retreated from {d0} to {d1} m");
     let movers = [Mover {
         shape: forearm,
         accel_m_s2: [Vector3::zeros(); 2],
     }];
-    assert_eq!(
-        check_points(&c, &req, &movers).expect("SAFE-14"),
-        Status::Failsafe
-    );
-    let out = c.correct(&request(q0, q0, still.to_vec())).expect("valid");
+    assert_eq!(check_points(c, req, &movers).expect("SAFE-14"), status);
+}
+
+/// A forearm 4 cm from the gripper coming at it at 0.5 m/s: no move of the arm keeps the
+/// buffer during the first step, so the arm evades, along the greatest gain in clearance, and
+/// ends farther from where the forearm was than it started.
+#[test]
+fn an_obstacle_the_arm_cannot_outrun_makes_it_retreat() {
+    let c = corrector();
+    let q0 = home();
+    let (forearm, still) = forearm_beside_gripper(&c, &q0, 0.04, Vector3::new(0.0, -0.5, 0.0));
+    let mut q1 = q0;
+    q1[0] += 0.1;
+    let req = request(q0, q1, vec![forearm.clone()]);
+    assert_it_retreats(&c, &req, forearm, still.clone(), Status::Evading);
+    // the same forearm standing still is simply avoided
+    let calm = request(q0, q1, vec![still]);
+    assert_ne!(c.correct(&calm).expect("valid").status, Status::Evading);
+}
+
+/// A forearm already inside the buffer, 1 cm from the gripper and coming on at 0.3 m/s: the
+/// failsafe retreats from it (target retreat, no point closer to where it can be than its
+/// step's start) and ends farther from it, instead of heading for a preset that may lie in
+/// its way; the same capsule standing still sends the arm to a preset as before.
+#[test]
+fn inside_the_buffer_of_a_moving_obstacle_the_failsafe_retreats_from_it() {
+    let c = corrector();
+    let q0 = home();
+    let (forearm, still) = forearm_beside_gripper(&c, &q0, 0.01, Vector3::new(0.0, -0.3, 0.0));
+    let req = request(q0, q0, vec![forearm.clone()]);
+    assert_it_retreats(&c, &req, forearm, still.clone(), Status::Failsafe);
+    let out = c.correct(&request(q0, q0, vec![still])).expect("valid");
     assert_eq!(out.status, Status::Failsafe);
     assert!(
         matches!(
