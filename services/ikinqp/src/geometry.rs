@@ -148,9 +148,17 @@ impl WorldShape {
 
     /// Whether the shape moves (it carries a velocity, possibly zero: a person standing still).
     pub fn is_moving(&self) -> bool {
+        self.speed_m_s().is_some()
+    }
+
+    /// The fastest measured speed of any point of a moving shape (a box its centre's, a
+    /// capsule its faster end's: its points move no faster); None for a fixed one.
+    pub fn speed_m_s(&self) -> Option<f64> {
         match self {
-            Self::Box(b) => b.velocity_m_s.is_some(),
-            Self::Capsule { velocity_m_s, .. } => velocity_m_s.is_some(),
+            Self::Box(b) => b.velocity_m_s.map(|v| v.norm()),
+            Self::Capsule { velocity_m_s, .. } => {
+                velocity_m_s.map(|[va, vb]| va.norm().max(vb.norm()))
+            }
         }
     }
 
@@ -210,15 +218,8 @@ impl WorldShape {
         accel_m_s2: f64,
         max_speed_m_s: f64,
     ) -> WorldShape {
-        let speed = match self {
-            Self::Box(b) => match b.velocity_m_s {
-                None => return self.clone(),
-                Some(v) => v.norm(),
-            },
-            Self::Capsule { velocity_m_s, .. } => match velocity_m_s {
-                None => return self.clone(),
-                Some([va, vb]) => va.norm().max(vb.norm()),
-            },
+        let Some(speed) = self.speed_m_s() else {
+            return self.clone();
         };
         let predicted = 0.5 * speed * (t1_s - t0_s) + 0.5 * accel_m_s2 * t1_s * t1_s;
         let reach = max_speed_m_s * t1_s;
