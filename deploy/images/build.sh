@@ -6,6 +6,7 @@
 #   ikq-services:<tag>     ikq-registry, ikq-corrector, ikq-orchestrator, ikq-alive and zenohd
 #                          (built from crates.io with `cargo install zenohd@<the services' zenoh>`)
 #   ikq-worker:<tag>       robosuite + mujoco + eclipse-zenoh + the shipped policy (no torch)
+#                          + the corrector's Python module (ikinqp, built here with maturin)
 #   ikq-rerun:<tag>        the rerun bridge
 #
 # <tag> is the git revision (`git rev-parse --short HEAD`, "-dirty" with uncommitted changes),
@@ -87,6 +88,14 @@ EOF
 evdev="$(.venv/bin/python -c 'import importlib.metadata as m; print(m.version("evdev"))')"
 mkdir -p "$stage/python/wheels"
 python3 -m pip wheel --quiet --no-deps "evdev==$evdev" -w "$stage/python/wheels"
+# The corrector's Python module, from the same sources as the services' binaries: the worker runs
+# the shield in-process with it and draws the trace's planned-against volume. A file of its own,
+# installed by path (never resolved against an index).
+mkdir -p "$stage/python/module"
+case "$profile" in
+  release) .venv/bin/maturin build --quiet --release -m services/pyikinqp/Cargo.toml -o "$stage/python/module" ;;
+  debug) .venv/bin/maturin build --quiet -m services/pyikinqp/Cargo.toml -o "$stage/python/module" ;;
+esac
 { grep -v '^pytest' python-sim/viz-requirements.txt; echo "protobuf==$protobuf"; } \
   > "$stage/python/viz-requirements.txt"
 

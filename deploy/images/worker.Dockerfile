@@ -1,5 +1,6 @@
 # The evaluation worker: robosuite, mujoco, eclipse-zenoh and the shipped numpy policy (no
-# torch), the python-sim package as in the repository (with its generated ikq.v1 messages).
+# torch), the corrector's Python module `ikinqp` (the shield, in-process), the python-sim
+# package as in the repository (with its generated ikq.v1 messages).
 ARG BASE
 FROM ${BASE}
 # The build machine's extra certificate authorities (a TLS-inspecting proxy in front of PyPI,
@@ -17,6 +18,8 @@ COPY requirements.txt /opt/ikq/requirements.txt
 COPY wheels/ /opt/ikq/wheels/
 RUN VIRTUAL_ENV=/opt/venv /opt/venv/bin/uv pip install --quiet --no-cache \
       --find-links /opt/ikq/wheels -r /opt/ikq/requirements.txt
+COPY module/ /opt/ikq/module/
+RUN VIRTUAL_ENV=/opt/venv /opt/venv/bin/uv pip install --quiet --no-cache --no-deps /opt/ikq/module/*.whl
 COPY ikq/ /opt/ikq/
 RUN VIRTUAL_ENV=/opt/venv /opt/venv/bin/uv pip install --quiet --no-cache --no-deps -e /opt/ikq/python-sim
 COPY bin/ikq-alive /usr/local/bin/ikq-alive
