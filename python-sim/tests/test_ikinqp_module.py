@@ -299,7 +299,8 @@ def test_planned_against_holds_every_pose_a_moving_obstacle_takes_during_the_ste
                     )
                     for end in ends:
                         assert _segment_distance(end, a, b) <= room + 1e-12, (k, t)
-    with pytest.raises(ValueError, match="step"):
-        c.planned_against([forearm], 10)
+    for step in (10, -1, 2**70, 1.5):
+        with pytest.raises(ValueError, match="step"):
+            c.planned_against([forearm], step)
     with pytest.raises(ValueError, match="obstacle_speed_m_s"):
         c.planned_against([forearm], 0, obstacle_speed_m_s=-1.0)

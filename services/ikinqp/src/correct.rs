@@ -344,9 +344,7 @@ impl<const N: usize> Corrector<N> {
         let start = self.clearance(&req.q0, &req.obstacles, p.influence_m);
         let failsafe = start.min_distance_m < p.buffer_m;
         let (goal, target) = if failsafe {
-            self.moving_breach_retreat(req)
-                .map(|goal| (goal, Target::Retreat))
-                .unwrap_or_else(|| self.choose_failsafe(req, &start.frames))
+            self.choose_failsafe(req, &start.frames)
         } else {
             let step = (req.q1 - req.q0).map(|v| v.clamp(-p.action_clip_rad, p.action_clip_rad));
             (req.q0 + step, Target::Policy)
@@ -409,31 +407,15 @@ impl<const N: usize> Corrector<N> {
         Cow::Owned(step_enclosures(&req.obstacles, &req.params, k))
     }
 
-    /// Inside the buffer because of a moving obstacle (the fixed world and the arm itself
-    /// keep it): the failsafe's goal is then away from that obstacle ([`Self::retreat_goal`]),
-    /// not a preset or the last safe pose, which may lie in its way.
-    fn moving_breach_retreat(&self, req: &Request<N>) -> Option<JointVector<N>> {
-        let p = &req.params;
-        if !req.has_moving_obstacles() {
-            return None;
-        }
-        let fixed: Vec<WorldShape> = req
-            .obstacles
-            .iter()
-            .filter(|o| !o.is_moving())
-            .cloned()
-            .collect();
-        if self.clearance(&req.q0, &fixed, p.buffer_m).min_distance_m < p.buffer_m {
-            return None;
-        }
-        self.retreat_goal(req, &self.step_world(req, 0))
-    }
-
     /// Where to retreat from the moving obstacle nearest to q0 during the first step: q0 moved
     /// along the gradient of that pair's distance (the greatest gain in clearance), the joint
     /// that moves most by `retreat_step_rad`, inside the joint limits. None when no moving
     /// obstacle is near enough to have a gradient.
-    fn retreat_goal(&self, req: &Request<N>, first: &[WorldShape]) -> Option<JointVector<N>> {
+    pub(crate) fn retreat_goal(
+        &self,
+        req: &Request<N>,
+        first: &[WorldShape],
+    ) -> Option<JointVector<N>> {
         let p = &req.params;
         let frames = crate::kinematics::forward(&self.model, &req.q0);
         let shapes = self.world_shapes(&frames);

@@ -1,11 +1,13 @@
 //! The failsafe target (the paper's Appendix, "Deriving Failsafe Joint Positions"): when the
 //! start is inside the buffer, head for the last safe configuration if it is itself safe and
-//! within limits, else the preset pose above the third of the table the gripper is over.
+//! within limits, else the preset pose above the third of the table the gripper is over; where
+//! a moving obstacle put it there, away from that obstacle (SAFE-14).
 
 use nalgebra::Isometry3;
 
 use crate::JointVector;
 use crate::correct::{Corrector, Request, Target};
+use crate::geometry::WorldShape;
 
 impl<const N: usize> Corrector<N> {
     /// The failsafe target for a start inside the buffer.
@@ -14,6 +16,9 @@ impl<const N: usize> Corrector<N> {
         req: &Request<N>,
         frames: &[Isometry3<f64>],
     ) -> (JointVector<N>, Target) {
+        if let Some(goal) = self.moving_breach_retreat(req) {
+            return (goal, Target::Retreat);
+        }
         let buffer = req.params.buffer_m;
         if let Some(q) = req.q_last_safe
             && self.within_limits(&q, 0.0)
@@ -31,5 +36,25 @@ impl<const N: usize> Corrector<N> {
         } else {
             (f.center, Target::PresetCenter)
         }
+    }
+
+    /// Inside the buffer because of a moving obstacle (the fixed world and the arm itself
+    /// keep it): the failsafe's goal is then away from that obstacle ([`Self::retreat_goal`]),
+    /// not a preset or the last safe pose, which may lie in its way.
+    fn moving_breach_retreat(&self, req: &Request<N>) -> Option<JointVector<N>> {
+        let p = &req.params;
+        if !req.has_moving_obstacles() {
+            return None;
+        }
+        let fixed: Vec<WorldShape> = req
+            .obstacles
+            .iter()
+            .filter(|o| !o.is_moving())
+            .cloned()
+            .collect();
+        if self.clearance(&req.q0, &fixed, p.buffer_m).min_distance_m < p.buffer_m {
+            return None;
+        }
+        self.retreat_goal(req, &self.step_world(req, 0))
     }
 }

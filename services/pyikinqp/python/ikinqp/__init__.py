@@ -332,6 +332,8 @@ class Corrector:
         can be during that step, a capsule with its radius grown or a box with `margin_m`
         (the box grown by that much in every direction, a rounded box); a fixed one as it is.
         One dict per obstacle, in order, with its obstacle fields."""
+        if type(step) is not int or not 0 <= step < 2**32:
+            raise ValueError(f"step: expected a step index of the plan, got {step!r}")
         overrides = json.dumps(params) if params else None
         if type(obstacles) is Scene:
             raw = self._core.planned_against_json(obstacles._core, step, overrides)
