@@ -7,7 +7,6 @@ use nalgebra::Isometry3;
 
 use crate::JointVector;
 use crate::correct::{Corrector, Request, Target};
-use crate::geometry::WorldShape;
 
 impl<const N: usize> Corrector<N> {
     /// The failsafe target for a start inside the buffer.
@@ -46,12 +45,7 @@ impl<const N: usize> Corrector<N> {
         if !req.has_moving_obstacles() {
             return None;
         }
-        let fixed: Vec<WorldShape> = req
-            .obstacles
-            .iter()
-            .filter(|o| !o.is_moving())
-            .cloned()
-            .collect();
+        let fixed = crate::geometry::fixed_shapes(&req.obstacles);
         if self.clearance(&req.q0, &fixed, p.buffer_m).min_distance_m < p.buffer_m {
             return None;
         }

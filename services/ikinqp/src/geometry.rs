@@ -121,6 +121,11 @@ pub enum WorldShape {
     },
 }
 
+/// The shapes among `shapes` that do not move (those without a velocity).
+pub fn fixed_shapes(shapes: &[WorldShape]) -> Vec<WorldShape> {
+    shapes.iter().filter(|o| !o.is_moving()).cloned().collect()
+}
+
 impl WorldShape {
     pub fn id(&self) -> &str {
         match self {

@@ -218,12 +218,7 @@ impl<const N: usize> Corrector<N> {
         }
         // At rest: the set-point where the arm is, each joint within |q̇|/√kp of it; only what
         // does not move is checked.
-        let fixed: Vec<WorldShape> = req
-            .obstacles
-            .iter()
-            .filter(|o| !o.is_moving())
-            .cloned()
-            .collect();
+        let fixed = crate::geometry::fixed_shapes(&req.obstacles);
         let halfwidth = qd.map(|v| v.abs() / model.kp.sqrt());
         bound = bound.min(self.lower_bound(&q, &fixed, &halfwidth, required));
         PlanCheck {

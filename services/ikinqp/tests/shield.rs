@@ -84,12 +84,7 @@ fn brute_force_plan(c: &Corrector, req: &ShieldRequest, first: Option<JointVecto
     .expect("model");
     let substeps = (p.dt_s / SUBSTEP_S).round() as usize;
     let (mut q, mut qd) = (req.q0, req.qd0);
-    let fixed: Vec<WorldShape> = req
-        .obstacles
-        .iter()
-        .filter(|o| !o.is_moving())
-        .cloned()
-        .collect();
+    let fixed = ikinqp::geometry::fixed_shapes(&req.obstacles);
     let mut moving_min = f64::INFINITY;
     let mut t = 0.0;
     let mut k = 0;
