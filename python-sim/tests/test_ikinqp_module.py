@@ -238,6 +238,9 @@ def test_a_prepared_scene_gives_the_answer_of_its_obstacles():
 
 
 def test_joint_vectors_as_lists_contiguous_or_strided_arrays_give_the_same_answer():
+    """The extension reads the joint vectors itself (the wrapper passes them as they are): a
+    list, a tuple, a float64 array of any strides, and (converted) any other array of numbers
+    give the list's answer; anything else is refused, naming the field."""
     c = ikinqp.Corrector()
     req = json.loads(requests()[1])
     obstacles = req["scene"]["obstacles"]
@@ -248,8 +251,25 @@ def test_joint_vectors_as_lists_contiguous_or_strided_arrays_give_the_same_answe
     for args in (contiguous, strided, [tuple(v) for v in contiguous]):
         out = c.correct(*args, obstacles)
         np.testing.assert_array_equal(out.setpoint_rad, expected.setpoint_rad)
-    with pytest.raises(ValueError, match="invalid q0_rad"):
+    # float32 and int arrays are read by conversion: each value as its float64
+    as_f32 = [v.astype(np.float32) for v in contiguous]
+    out = c.correct(*as_f32, obstacles)
+    widened = c.correct(*[v.astype(np.float64) for v in as_f32], obstacles)
+    np.testing.assert_array_equal(out.setpoint_rad, widened.setpoint_rad)
+    assert c.clearance(np.zeros(7, dtype=np.int64)) == c.clearance([0.0] * 7)
+    assert c.clearance(range(7)) == c.clearance([float(i) for i in range(7)])
+    assert c.fk(contiguous[0]) == c.fk(req["q0_rad"]) == c.fk(strided[0])
+    two_d = r"invalid q0_rad: expected one value per joint, got shape \[7, 1\]"
+    with pytest.raises(ValueError, match=two_d):
         c.correct(np.zeros((7, 1)), contiguous[1], contiguous[2], obstacles)
+    with pytest.raises(ValueError, match="invalid qd0_rad_s: expected a sequence of numbers"):
+        c.correct(contiguous[0], b"\x00" * 7, contiguous[2], obstacles)
+    with pytest.raises(ValueError, match="invalid q1_rad: expected a sequence of numbers"):
+        c.correct(contiguous[0], contiguous[1], "0123456", obstacles)
+    with pytest.raises(ValueError, match="invalid q_last_safe_rad: expected 7 values"):
+        c.correct(*contiguous, obstacles, q_last_safe=np.zeros(6))
+    with pytest.raises(ValueError, match="invalid setpoint_rad: expected a sequence of numbers"):
+        c.shield(contiguous[0], contiguous[1], {"a": 1}, obstacles)
 
 
 def _segment_distance(p, a, b) -> float:

@@ -61,8 +61,10 @@ impl<const N: usize> Corrector<N> {
         let world: Vec<&WorldShape> = self.model.environment.iter().chain(obstacles).collect();
         let world_spheres: Vec<_> = world.iter().map(|b| b.bounding_sphere()).collect();
 
-        // Candidate pairs with a cheap lower bound on their distance.
-        let mut candidates: Vec<(f64, usize, Other)> = Vec::new();
+        // Candidate pairs with a cheap lower bound on their distance (allocated once, at its
+        // final size: growing it was 9 % of a free-space correction's instructions)
+        let mut candidates: Vec<(f64, usize, Other)> =
+            Vec::with_capacity(shapes.len() * world.len() + self.model.self_pairs.len());
         for (i, s) in self.model.shapes.iter().enumerate() {
             if s.link == 0 {
                 continue; // the fixed base sits on its mount

@@ -16,7 +16,7 @@ use ikinqp::{
 use pyo3::buffer::PyBuffer;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::{PyByteArray, PyList, PyTuple};
+use pyo3::types::{PyByteArray, PyBytes, PyList, PyTuple};
 
 fn invalid(message: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(message.to_string())
@@ -33,8 +33,8 @@ fn load_model(model: Option<&str>) -> Result<AnyCorrector, String> {
 }
 
 /// The numbers of a list or tuple of floats, read item by item without the generic sequence
-/// protocol, or of a contiguous float64 array through the buffer protocol (the wrapper passes
-/// one of those); anything else through PyO3's conversion.
+/// protocol, or of a one-dimensional float64 array (any strides) through the buffer protocol;
+/// any other sequence of numbers (an int or float32 array, a range) through PyO3's conversion.
 fn floats(name: &str, v: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
     fn each<'py>(items: impl ExactSizeIterator<Item = Bound<'py, PyAny>>) -> PyResult<Vec<f64>> {
         let mut out = Vec::with_capacity(items.len());
@@ -47,10 +47,18 @@ fn floats(name: &str, v: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
         each(list.iter())
     } else if let Ok(tuple) = v.downcast::<PyTuple>() {
         each(tuple.iter())
-    } else if let Ok(buffer) = PyBuffer::<f64>::get(v)
-        && buffer.dimensions() == 1
-    {
+    } else if let Ok(buffer) = PyBuffer::<f64>::get(v) {
+        if buffer.dimensions() != 1 {
+            return Err(invalid(format!(
+                "invalid {name}: expected one value per joint, got shape {:?}",
+                buffer.shape()
+            )));
+        }
         buffer.to_vec(v.py())
+    } else if v.is_instance_of::<PyBytes>() || v.is_instance_of::<PyByteArray>() {
+        return Err(invalid(format!(
+            "invalid {name}: expected a sequence of numbers, got bytes"
+        )));
     } else {
         v.extract::<Vec<f64>>()
     };
@@ -98,10 +106,11 @@ enum ObstacleArgs {
 }
 
 /// What `correct` returns, unpacked into a `Correction` by the Python side: status, target,
-/// the number of points m, the numbers (little-endian f64: t_s (m), q_rad (m × N), qd_rad_s,
-/// setpoint_rad, each point's min distance (m), drift_m_per_rad (N); one writable buffer that
-/// Python's arrays are views of), the minimum, the closest pair, (corrected, solver, shrinks,
-/// held) steps, and the solve time in µs.
+/// the number of points m, the numbers (f64 in the machine's byte order: t_s (m), q_rad
+/// (m × N), qd_rad_s, setpoint_rad, each point's min distance (m), drift_m_per_rad (N); one
+/// writable buffer that Python's arrays are views of), the minimum, the closest pair, the
+/// corrected, solver, shrinks and held steps, and the solve time in µs. One flat tuple: a nested
+/// one cost more to make.
 type Raw<'py> = (
     &'static str,
     &'static str,
@@ -109,7 +118,10 @@ type Raw<'py> = (
     Bound<'py, PyByteArray>,
     f64,
     String,
-    [u32; 4],
+    u32,
+    u32,
+    u32,
+    u32,
     f64,
 );
 
@@ -161,26 +173,20 @@ fn correct_raw<'py, const N: usize>(
     let c = out.map_err(invalid)?;
     let m = c.points.len();
     // t_s (m), then each point's q_rad, qd_rad_s and setpoint_rad (m × N each), the points'
-    // distances (m), the tube (N)
-    let buffer = PyByteArray::new_with(py, 8 * (m * (3 * N + 2) + N), |bytes| {
-        let mut at = bytes.as_chunks_mut::<8>().0.iter_mut();
-        let mut put = |x: f64| {
-            if let Some(chunk) = at.next() {
-                *chunk = x.to_le_bytes();
-            }
-        };
-        c.points.iter().for_each(|p| put(p.t_s));
-        let fields: [fn(&ikinqp::Point) -> &[f64]; 3] =
-            [|p| &p.q_rad, |p| &p.qd_rad_s, |p| &p.setpoint_rad];
-        for field in fields {
-            c.points
-                .iter()
-                .for_each(|p| field(p).iter().copied().for_each(&mut put));
-        }
-        c.points.iter().for_each(|p| put(p.min_distance_m));
-        c.drift_m_per_rad.iter().copied().for_each(put);
-        Ok(())
-    })?;
+    // distances (m), the tube (N): gathered in one array, then copied into one buffer (writing
+    // the buffer number by number was 40 % of the extension's cost outside the solve)
+    let mut numbers = Vec::with_capacity(m * (3 * N + 2) + N);
+    numbers.extend(c.points.iter().map(|p| p.t_s));
+    let fields: [fn(&ikinqp::Point) -> &[f64]; 3] =
+        [|p| &p.q_rad, |p| &p.qd_rad_s, |p| &p.setpoint_rad];
+    for field in fields {
+        c.points
+            .iter()
+            .for_each(|p| numbers.extend_from_slice(field(p)));
+    }
+    numbers.extend(c.points.iter().map(|p| p.min_distance_m));
+    numbers.extend_from_slice(&c.drift_m_per_rad);
+    let buffer = PyByteArray::new(py, bytemuck::cast_slice(&numbers));
     Ok((
         c.status.name(),
         c.target.name(),
@@ -188,7 +194,10 @@ fn correct_raw<'py, const N: usize>(
         buffer,
         c.min_distance_m,
         c.closest_pair.clone(),
-        [c.corrected_steps, c.solver_steps, c.shrinks, c.held_steps],
+        c.corrected_steps,
+        c.solver_steps,
+        c.shrinks,
+        c.held_steps,
         us,
     ))
 }
@@ -390,7 +399,12 @@ impl Corrector {
 
     /// The exact clearance at q against the fixed environment and `obstacles`: the distance
     /// and the pair that sets it (e.g. `eef|red`).
-    fn clearance(&self, q: Vec<f64>, obstacles: Obstacles<'_>) -> PyResult<(f64, String)> {
+    fn clearance(
+        &self,
+        q: &Bound<'_, PyAny>,
+        obstacles: Obstacles<'_>,
+    ) -> PyResult<(f64, String)> {
+        let q = floats("q_rad", q)?;
         let shapes = obstacles.shapes()?;
         let influence_m = self.defaults.influence_m;
         with_corrector!(&self.inner, c => {
@@ -423,7 +437,8 @@ impl Corrector {
     }
 
     /// `ikq-corrector fk`'s document at q, as JSON.
-    fn fk_json(&self, q: Vec<f64>) -> PyResult<String> {
+    fn fk_json(&self, q: &Bound<'_, PyAny>) -> PyResult<String> {
+        let q = floats("q_rad", q)?;
         with_corrector!(&self.inner, c => {
             Ok(fk_document(c, &finite_joints("q_rad", &q)?).to_string())
         })

@@ -62,13 +62,15 @@ class Correction:
             # "hold"
             self.target,
             self._m,
-            numbers,
+            self._buffer,
             self.min_distance_m,  # over every point
             self.closest_pair,  # what set the start's clearance, e.g. "eef|red"
-            (self.corrected_steps, self.solver_steps, self.shrinks, self.held_steps),
+            self.corrected_steps,
+            self.solver_steps,
+            self.shrinks,
+            self.held_steps,
             self.solve_time_us,
         ) = raw
-        self._buffer = numbers
         self._view = None
         self._dof = dof
 
@@ -76,7 +78,7 @@ class Correction:
     def _numbers(self) -> np.ndarray:
         """Every number, one array over the buffer (writable: a bytearray), made once."""
         if self._view is None:
-            self._view = np.frombuffer(self._buffer, dtype="<f8")
+            self._view = np.frombuffer(self._buffer, dtype="=f8")
         return self._view
 
     def _points(self, k: int) -> np.ndarray:
@@ -246,20 +248,6 @@ class Scene:
         return f"Scene({list(self.ids)!r})"
 
 
-def _vector(name: str, v: Sequence[float] | np.ndarray) -> Sequence[float]:
-    """A joint vector as the extension takes it (a list, a tuple or a contiguous float64 array
-    passes as it is; the extension checks the length and the numbers)."""
-    kind = type(v)
-    if kind is list or kind is tuple:
-        return v
-    if kind is np.ndarray and v.ndim == 1:
-        return v if v.dtype == np.float64 and v.flags.c_contiguous else v.tolist()
-    a = np.asarray(v, dtype=np.float64)
-    if a.ndim != 1:
-        raise ValueError(f"invalid {name}: expected one value per joint, got shape {a.shape}")
-    return a.tolist()
-
-
 class Corrector:
     """The corrector for one robot model: `None` (the shipped Kinova3 task), a shipped model's
     name (`"kinova3"`, `"panda"`), or a model directory (one `*.urdf`, one `*.srdf` and one
@@ -290,14 +278,15 @@ class Corrector:
         """Correct the proposal q1 from the measured state (q0, qd0), against the fixed
         environment plus `obstacles` (a list, or a prepared `Scene`); `params` override this
         robot's defaults (`params()`)."""
-        args = (_vector("q0_rad", q0), _vector("qd0_rad_s", qd0), _vector("q1_rad", q1))
-        last_safe = None if q_last_safe is None else _vector("q_last_safe_rad", q_last_safe)
+        # the joint vectors go to the extension as they are (it reads lists, tuples and float64
+        # arrays directly, any other sequence of numbers by conversion, and names a bad one)
         overrides = json.dumps(params) if params else None
         if type(obstacles) is Scene:
-            raw = self._core.correct(*args, obstacles._core, last_safe, overrides)
+            raw = self._core.correct(q0, qd0, q1, obstacles._core, q_last_safe, overrides)
         else:
             raw = _with_obstacles(
-                lambda boxes: self._core.correct(*args, boxes, last_safe, overrides), obstacles
+                lambda boxes: self._core.correct(q0, qd0, q1, boxes, q_last_safe, overrides),
+                obstacles,
             )
         return Correction(raw, self._dof)
 
@@ -313,13 +302,12 @@ class Corrector:
         the policy's `setpoint` (within `setpoint_limit_rad` of q0) if that step and braking
         after it keep clear of the fixed world and of every moving obstacle (one with a
         velocity) anywhere it can get to at `obstacle_speed_m_s`; else the braking set-point."""
-        args = (_vector("q0_rad", q0), _vector("qd0_rad_s", qd0), _vector("setpoint_rad", setpoint))
         overrides = json.dumps(params) if params else None
         if type(obstacles) is Scene:
-            raw = self._core.shield(*args, obstacles._core, overrides)
+            raw = self._core.shield(q0, qd0, setpoint, obstacles._core, overrides)
         else:
             raw = _with_obstacles(
-                lambda boxes: self._core.shield(*args, boxes, overrides), obstacles
+                lambda boxes: self._core.shield(q0, qd0, setpoint, boxes, overrides), obstacles
             )
         action, sp, verified, bound, stop, us = raw
         return ShieldDecision(action, np.asarray(sp), verified, bound, stop, us)
@@ -347,14 +335,13 @@ class Corrector:
         self, q: Sequence[float] | np.ndarray, obstacles: Iterable[Obstacle] | Scene = ()
     ) -> tuple[float, str]:
         """The exact clearance at q (m) and the pair that sets it."""
-        q_rad = _vector("q_rad", q)
         if type(obstacles) is Scene:
-            return self._core.clearance(q_rad, obstacles._core)
-        return _with_obstacles(lambda boxes: self._core.clearance(q_rad, boxes), obstacles)
+            return self._core.clearance(q, obstacles._core)
+        return _with_obstacles(lambda boxes: self._core.clearance(q, boxes), obstacles)
 
     def fk(self, q: Sequence[float] | np.ndarray) -> dict:
         """Every link's world pose and every collision capsule at q (`ikq-corrector fk`)."""
-        return json.loads(self._core.fk_json(_vector("q_rad", q)))
+        return json.loads(self._core.fk_json(q))
 
     def params(self) -> dict:
         """This robot's default parameters (what a request that sets nothing gets)."""

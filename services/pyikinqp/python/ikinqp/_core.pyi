@@ -1,5 +1,12 @@
 """Type stubs of the Rust extension (src/lib.rs); use the typed API in `ikinqp`."""
 
+from collections.abc import Sequence
+
+import numpy as np
+
+# a joint vector: a list, a tuple or a one-dimensional array of numbers
+Joints = Sequence[float] | np.ndarray
+
 # a box (id, center_m, half_extents_m, quat_wxyz, velocity_m_s | None) or a capsule (id, a_m, b_m,
 # radius_m, a_velocity_m_s | None, b_velocity_m_s | None)
 ObstacleArgs = (
@@ -18,18 +25,18 @@ class Corrector:
     def correct_json(self, request: str) -> str: ...
     def correct(
         self,
-        q0: list[float],
-        qd0: list[float],
-        q1: list[float],
+        q0: Joints,
+        qd0: Joints,
+        q1: Joints,
         obstacles: Scene | list[ObstacleArgs],
-        q_last_safe: list[float] | None,
+        q_last_safe: Joints | None,
         params_json: str | None,
-    ) -> tuple[str, str, int, bytearray, float, str, list[int], float]: ...
+    ) -> tuple[str, str, int, bytearray, float, str, int, int, int, int, float]: ...
     def shield(
         self,
-        q0: list[float],
-        qd0: list[float],
-        setpoint: list[float],
+        q0: Joints,
+        qd0: Joints,
+        setpoint: Joints,
         obstacles: Scene | list[ObstacleArgs],
         params_json: str | None,
     ) -> tuple[str, list[float], bool, float, float, float]: ...
@@ -41,8 +48,8 @@ class Corrector:
     ) -> str: ...
     def clearance(
         self,
-        q: list[float],
+        q: Joints,
         obstacles: Scene | list[ObstacleArgs],
     ) -> tuple[float, str]: ...
-    def fk_json(self, q: list[float]) -> str: ...
+    def fk_json(self, q: Joints) -> str: ...
     def params_json(self) -> str: ...
