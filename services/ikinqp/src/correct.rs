@@ -5,7 +5,7 @@ use std::borrow::Cow;
 
 use serde::Serialize;
 
-use crate::clearance::Clearance;
+use crate::clearance::{Clearance, PairOther};
 use crate::error::{Error, Result};
 use crate::geometry::{Proximity, WorldShape};
 use crate::kinematics::point_jacobian;
@@ -18,7 +18,7 @@ use crate::qp::limits::{joint_position, joint_velocity};
 use crate::qp::solve::{Method, solve};
 use crate::qp::{Constraint, Problem, objective};
 use crate::reference::Reference;
-use crate::verify::{Accepted, StepCheck, required_clearance_m};
+use crate::verify::{Accepted, StepCheck, Verdict, required_clearance_m};
 use crate::{JointVector, Joints};
 
 /// How far the measured start may lie outside a joint's range (MuJoCo limits are soft).
@@ -64,9 +64,10 @@ pub enum Status {
     /// A moving obstacle made the arm give way (SAFE-14): either it can come within the buffer
     /// during the first step whatever the arm does, and the trajectory retreats along the
     /// greatest gain in clearance from it, no point closer to where anything can be during
-    /// its step than the step's start was ([`Target::Retreat`]); or it cut the policy's plan
-    /// to fewer than `yield_below_steps` certified steps and holding still is certified for
-    /// longer, and the arm holds ([`Target::Hold`]).
+    /// its step than the step's start was ([`Target::Retreat`]); or, moving at
+    /// `yield_min_speed_m_s` or more, it cut the policy's plan to fewer than
+    /// `yield_below_steps` certified steps and holding still is certified for longer, and the
+    /// arm holds ([`Target::Hold`]).
     Evading,
 }
 
@@ -356,19 +357,28 @@ impl<const N: usize> Corrector<N> {
         };
         // Only with a moving obstacle may a second rollout (an evasion) need the start again.
         let again = req.has_moving_obstacles().then(|| start.clone());
-        let out = self.rollout(req, start, &plan, keep_going)?;
-        // A moving obstacle cut the policy's plan short, but not at once: where holding still
-        // is certified for longer, yield to it (the arm waits for the obstacle to pass).
+        let Rollout {
+            correction: out,
+            cut_by,
+        } = self.rollout(req, start, &plan, keep_going)?;
+        // An obstacle moving at `yield_min_speed_m_s` or more cut the policy's plan short, but
+        // not at once: where holding still is certified for longer, yield to it (the arm waits
+        // for the obstacle to pass). One standing still, or the fixed world, would not pass.
         let short = (out.points.len() - 1) < p.yield_below_steps as usize;
+        let passing = cut_by
+            .and_then(|i| req.obstacles[i].speed_m_s())
+            .is_some_and(|v| v >= p.yield_min_speed_m_s);
         if let Some(start) = again.as_ref().filter(|_| {
-            !failsafe && out.status == Status::Truncated && out.points.len() > 1 && short
+            !failsafe && out.status == Status::Truncated && out.points.len() > 1 && short && passing
         }) {
             let plan = Plan {
                 goal: req.q0,
                 target: Target::Hold,
                 failsafe: false,
             };
-            let mut hold = self.rollout(req, start.clone(), &plan, keep_going)?;
+            let mut hold = self
+                .rollout(req, start.clone(), &plan, keep_going)?
+                .correction;
             if hold.points.len() > out.points.len() {
                 hold.status = Status::Evading;
                 return Ok(hold);
@@ -393,7 +403,7 @@ impl<const N: usize> Corrector<N> {
             target: Target::Retreat,
             failsafe: true,
         };
-        let mut evade = self.rollout(req, start, &plan, keep_going)?;
+        let mut evade = self.rollout(req, start, &plan, keep_going)?.correction;
         evade.status = Status::Evading;
         Ok(evade)
     }
@@ -453,7 +463,7 @@ impl<const N: usize> Corrector<N> {
         start: Clearance,
         plan: &Plan<N>,
         keep_going: &dyn Fn() -> bool,
-    ) -> Result<Correction> {
+    ) -> Result<Rollout> {
         let p = &req.params;
         let dt = p.dt_s;
         let failsafe = plan.failsafe;
@@ -492,6 +502,7 @@ impl<const N: usize> Corrector<N> {
                 v.clamp(lo, hi)
             });
         let mut here = start;
+        let mut cut_by = None;
         for k in 0..p.steps() {
             let t_next = (k + 1) as f64 * dt;
             if !keep_going() {
@@ -543,22 +554,28 @@ impl<const N: usize> Corrector<N> {
                 required_m: required_clearance_m(p, &here, failsafe),
                 obstacles: world,
             };
-            let accepted = self.verify_step(p, &check, keep_going)?;
-            let shrinks = accepted.as_ref().map_or(p.max_shrinks, |a| a.shrinks);
+            let verdict = self.verify_step(p, &check, keep_going)?;
+            let shrinks = match &verdict {
+                Verdict::Passed(a) => a.shrinks,
+                Verdict::Failed(_) => p.max_shrinks,
+            };
             out.shrinks += shrinks;
             corrected |= shrinks > 0;
             out.corrected_steps += u32::from(corrected);
-            let Some(Accepted {
+            let Accepted {
                 u,
                 q: q_next,
                 clearance: next,
                 ..
-            }) = accepted
-            else {
-                if !failsafe {
-                    out.status = Status::Truncated;
+            } = match verdict {
+                Verdict::Passed(accepted) => accepted,
+                Verdict::Failed(refused) => {
+                    if !failsafe {
+                        out.status = Status::Truncated;
+                    }
+                    cut_by = self.obstacle_of(refused.min_pair, req.obstacles.len());
+                    break;
                 }
-                break;
             };
             let (qd_next, setpoint) = match &reach {
                 Some(r) => {
@@ -580,8 +597,28 @@ impl<const N: usize> Corrector<N> {
             u_prev = u;
             here = next;
         }
-        Ok(out)
+        Ok(Rollout {
+            correction: out,
+            cut_by,
+        })
     }
+
+    /// The request's obstacle (its index among `count`) on the world side of a clearance's
+    /// closest pair; None for the fixed environment, the arm itself or no pair.
+    fn obstacle_of(&self, pair: Option<(usize, PairOther)>, count: usize) -> Option<usize> {
+        let Some((_, PairOther::World(w))) = pair else {
+            return None;
+        };
+        w.checked_sub(self.model.environment.len())
+            .filter(|&i| i < count)
+    }
+}
+
+/// A rollout's trajectory and, where a step failed its check, the request's obstacle that the
+/// closest pair of its last version tried was against (None: the fixed world or the arm).
+struct Rollout {
+    correction: Correction,
+    cut_by: Option<usize>,
 }
 
 /// What a rollout heads for, and whether as a failsafe (no point closer than its step's start

@@ -228,6 +228,8 @@ define_params! {
     yield_below_steps: u32 = 4, "uint32", "steps", closed(0.0, 100.0);
     /// Where a moving obstacle leaves no certified step, or has the arm inside the buffer, the arm retreats along the gradient of its distance from it: the retreat's goal is this far from q0 in the joint that moves most, reached over t1_s (docs/safety.md, SAFE-14).
     retreat_step_rad: f64 = 0.4, "double", "rad", open(0.0, std::f64::consts::PI);
+    /// The arm yields (yield_below_steps) only to an obstacle measured moving at least this fast, and only where it is that obstacle that cut the plan: one standing still would not pass, so waiting for it would hold the arm for as long as it stands (its plan, cut short, is still certified against where it can get to at obstacle_speed_m_s). 0: to any moving obstacle, standing or not.
+    yield_min_speed_m_s: f64 = 0.05, "double", "m/s", closed(0.0, 10.0);
 }
 
 /// The facts of a robot's joint position controller, as its model ships them: what the
@@ -489,6 +491,6 @@ mod tests {
             .expect_err("range");
         assert!(e.to_string().contains("params.controller_kp"), "{e}");
         assert!(Params::with_overrides(&base, &serde_json::json!({"buffer_m": "x"})).is_err());
-        assert_eq!(FIELDS.len(), 24);
+        assert_eq!(FIELDS.len(), 25);
     }
 }

@@ -43,21 +43,28 @@ pub struct Accepted<const N: usize = 7> {
     pub shrinks: u32,
 }
 
+/// What verifying a step found.
+pub enum Verdict<const N: usize = 7> {
+    /// A version of the step passed.
+    Passed(Accepted<N>),
+    /// None did (the rollout is truncated there): the clearance of the last version tried, the
+    /// one nearest to braking, whose closest pair is what stopped the step.
+    Failed(Clearance),
+}
+
 impl<const N: usize> Corrector<N> {
-    /// Verify `check`, halving its velocity towards `brake` up to `max_shrinks` times. `None`:
-    /// no version passed (the rollout is truncated there). `keep_going` is asked before every
-    /// re-check, so a deadline ends the work with [`Error::Deadline`].
+    /// Verify `check`, halving its velocity towards `brake` up to `max_shrinks` times.
+    /// `keep_going` is asked before every re-check, so a deadline ends the work with
+    /// [`Error::Deadline`].
     pub fn verify_step(
         &self,
         p: &Params,
         check: &StepCheck<'_, N>,
         keep_going: &dyn Fn() -> bool,
-    ) -> Result<Option<Accepted<N>>> {
+    ) -> Result<Verdict<N>> {
         let mut u = check.u;
-        for attempt in 0..=p.max_shrinks {
-            if attempt > 0 {
-                u = check.brake + (u - check.brake) * 0.5;
-            }
+        let mut attempt = 0;
+        loop {
             let q_next = check.q + u * p.dt_s;
             if !q_next.iter().all(|v| v.is_finite()) {
                 return Err(Error::Numeric {
@@ -65,22 +72,26 @@ impl<const N: usize> Corrector<N> {
                     reason: "a step's configuration is not finite".into(),
                 });
             }
-            if attempt > 0 && !keep_going() {
-                return Err(Error::Deadline {
-                    steps_done: check.step,
-                    steps: p.steps(),
-                });
-            }
             let next = self.clearance(&q_next, check.obstacles, p.influence_m);
             if next.min_distance_m >= check.required_m {
-                return Ok(Some(Accepted {
+                return Ok(Verdict::Passed(Accepted {
                     u,
                     q: q_next,
                     clearance: next,
                     shrinks: attempt,
                 }));
             }
+            if attempt == p.max_shrinks {
+                return Ok(Verdict::Failed(next));
+            }
+            if !keep_going() {
+                return Err(Error::Deadline {
+                    steps_done: check.step,
+                    steps: p.steps(),
+                });
+            }
+            attempt += 1;
+            u = check.brake + (u - check.brake) * 0.5;
         }
-        Ok(None)
     }
 }

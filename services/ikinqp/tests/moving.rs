@@ -406,12 +406,9 @@ fn inside_the_buffer_of_a_moving_obstacle_the_failsafe_retreats_from_it() {
     );
 }
 
-/// A forearm 12 cm beyond where the proposal takes the gripper, coming back at 0.2 m/s: the
-/// policy's plan is cut short, holding still is certified for longer, so the arm yields
-/// (evading, target hold) and waits where it is; with yielding off it is merely truncated.
-#[test]
-fn a_person_in_the_way_makes_the_arm_wait() {
-    let c = corrector();
+/// A proposal that turns the arm's base 0.2 rad from home, and a forearm lying across the
+/// gripper's way `beyond_m` beyond where the proposal takes it, coming back along it at 0.2 m/s.
+fn forearm_ahead(c: &Corrector, beyond_m: f64) -> (JointVector, JointVector, WorldShape) {
     let q0 = home();
     let eef_at = |q: &JointVector| {
         forward(c.model(), q)[c.model().eef_link()]
@@ -423,7 +420,7 @@ fn a_person_in_the_way_makes_the_arm_wait() {
     let (e0, e1) = (eef_at(&q0), eef_at(&q1));
     let ahead = (e1 - e0).normalize();
     let across = Vector3::new(-ahead.y, ahead.x, 0.0).normalize() * 0.15;
-    let centre = e1 + ahead * 0.12;
+    let centre = e1 + ahead * beyond_m;
     let forearm = WorldShape::Capsule {
         id: "forearm".into(),
         capsule: Capsule {
@@ -433,6 +430,16 @@ fn a_person_in_the_way_makes_the_arm_wait() {
         },
         velocity_m_s: Some([-ahead * 0.2; 2]),
     };
+    (q0, q1, forearm)
+}
+
+/// A forearm 12 cm beyond where the proposal takes the gripper, coming back at 0.2 m/s: the
+/// policy's plan is cut short, holding still is certified for longer, so the arm yields
+/// (evading, target hold) and waits where it is; with yielding off it is merely truncated.
+#[test]
+fn a_person_in_the_way_makes_the_arm_wait() {
+    let c = corrector();
+    let (q0, q1, forearm) = forearm_ahead(&c, 0.12);
     let req = request(q0, q1, vec![forearm.clone()]);
     let out = c.correct(&req).expect("valid");
     assert_eq!(
@@ -461,6 +468,49 @@ fn a_person_in_the_way_makes_the_arm_wait() {
         (Status::Truncated, Target::Policy)
     );
     assert!(plain.points.len() < out.points.len());
+}
+
+/// A forearm 18 cm beyond, standing still (measured at rest, below `yield_min_speed_m_s`): it
+/// cuts the plan short as well, but it would not pass, so the arm does not wait for it and
+/// goes on with its plan, cut short and certified against wherever the forearm can get to
+/// (truncated, target policy); yielding to any moving obstacle (`yield_min_speed_m_s = 0`)
+/// holds the arm, holding still being certified for longer. A person standing beside the
+/// target held the arm there for the rest of the episode (handover, tuning seeds).
+#[test]
+fn a_person_standing_in_the_way_does_not_hold_the_arm() {
+    let c = corrector();
+    let (q0, q1, forearm) = forearm_ahead(&c, 0.18);
+    let WorldShape::Capsule { id, capsule, .. } = forearm else {
+        unreachable!("a capsule")
+    };
+    let standing = WorldShape::Capsule {
+        id,
+        capsule,
+        velocity_m_s: Some([Vector3::zeros(); 2]),
+    };
+    let req = request(q0, q1, vec![standing.clone()]);
+    let out = c.correct(&req).expect("valid");
+    assert_eq!(
+        (out.status, out.target),
+        (Status::Truncated, Target::Policy),
+        "{out:?}"
+    );
+    let movers = [Mover {
+        shape: standing,
+        accel_m_s2: [Vector3::zeros(); 2],
+    }];
+    assert_eq!(
+        check_points(&c, &req, &movers).expect("SAFE-14"),
+        Status::Truncated
+    );
+    let mut any = req.clone();
+    any.params.yield_min_speed_m_s = 0.0;
+    let waits = c.correct(&any).expect("valid");
+    assert_eq!(
+        (waits.status, waits.target),
+        (Status::Evading, Target::Hold)
+    );
+    assert!(waits.points.len() > out.points.len());
 }
 
 /// Fixed obstacles are planned exactly as before: a velocity of zero is a standing person (the
