@@ -66,8 +66,9 @@ pub enum Status {
     /// greatest gain in clearance from it, no point closer to where anything can be during
     /// its step than the step's start was ([`Target::Retreat`]); or, moving at
     /// `yield_min_speed_m_s` or more, it cut the policy's plan to fewer than
-    /// `yield_below_steps` certified steps and holding still is certified for longer, and the
-    /// arm holds ([`Target::Hold`]).
+    /// `yield_below_steps` certified steps, and the arm holds ([`Target::Hold`]) where that is
+    /// certified for longer, or else backs away along the same gradient, every point keeping
+    /// the buffer, where that is certified as long ([`Target::Retreat`]).
     Evading,
 }
 
@@ -318,15 +319,16 @@ impl<const N: usize> Corrector<N> {
 
     /// A bound on the exact distance queries one correction may make: steps × attempts per
     /// step × (robot shapes × world boxes + self pairs). With a moving obstacle each step also
-    /// takes its start's clearance against the step's world, and an evasion may roll out a
-    /// second time. Services refuse requests above their budget before solving.
+    /// takes its start's clearance against the step's world, and giving way may roll out twice
+    /// more (holding still, backing away). Services refuse requests above their budget before
+    /// solving.
     pub fn work_units(&self, req: &Request<N>) -> u64 {
         let p = &req.params;
         let world = (self.model.environment.len() + req.obstacles.len()) as u64;
         let pairs = self.model.shapes.len() as u64 * world + self.model.self_pairs.len() as u64;
         let plain = (p.steps() as u64 + 1) * (u64::from(p.max_shrinks) + 1) * pairs;
         if req.has_moving_obstacles() {
-            2 * (plain + (p.steps() as u64 + 1) * pairs)
+            3 * (plain + (p.steps() as u64 + 1) * pairs)
         } else {
             plain
         }
@@ -355,15 +357,17 @@ impl<const N: usize> Corrector<N> {
             target,
             failsafe,
         };
-        // Only with a moving obstacle may a second rollout (an evasion) need the start again.
+        // Only with a moving obstacle may more rollouts (giving way) need the start again.
         let again = req.has_moving_obstacles().then(|| start.clone());
         let Rollout {
             correction: out,
             cut_by,
         } = self.rollout(req, start, &plan, keep_going)?;
         // An obstacle moving at `yield_min_speed_m_s` or more cut the policy's plan short, but
-        // not at once: where holding still is certified for longer, yield to it (the arm waits
-        // for the obstacle to pass). One standing still, or the fixed world, would not pass.
+        // not at once: give way to it. Where holding still is certified for longer, hold (the
+        // arm waits for the obstacle to pass); else where backing away from it is certified as
+        // long, back away now, before the obstacle leaves no step at all. One standing still,
+        // or the fixed world, would not pass: the plan stays as it is.
         let short = (out.points.len() - 1) < p.yield_below_steps as usize;
         let passing = cut_by
             .and_then(|i| req.obstacles[i].speed_m_s())
@@ -371,19 +375,7 @@ impl<const N: usize> Corrector<N> {
         if let Some(start) = again.as_ref().filter(|_| {
             !failsafe && out.status == Status::Truncated && out.points.len() > 1 && short && passing
         }) {
-            let plan = Plan {
-                goal: req.q0,
-                target: Target::Hold,
-                failsafe: false,
-            };
-            let mut hold = self
-                .rollout(req, start.clone(), &plan, keep_going)?
-                .correction;
-            if hold.points.len() > out.points.len() {
-                hold.status = Status::Evading;
-                return Ok(hold);
-            }
-            return Ok(out);
+            return self.give_way(req, start, out, keep_going);
         }
         let Some(start) = again.filter(|_| !failsafe && out.points.len() == 1) else {
             return Ok(out);
@@ -406,6 +398,47 @@ impl<const N: usize> Corrector<N> {
         let mut evade = self.rollout(req, start, &plan, keep_going)?.correction;
         evade.status = Status::Evading;
         Ok(evade)
+    }
+
+    /// The policy's plan `out`, cut short by a passing obstacle, or what gives way to it
+    /// instead: holding still where that is certified for longer, else backing away along the
+    /// gradient of the distance to the nearest moving obstacle (every point keeping the buffer)
+    /// where that is certified as long; both `evading`.
+    fn give_way(
+        &self,
+        req: &Request<N>,
+        start: &Clearance,
+        out: Correction,
+        keep_going: &dyn Fn() -> bool,
+    ) -> Result<Correction> {
+        let hold = Plan {
+            goal: req.q0,
+            target: Target::Hold,
+            failsafe: false,
+        };
+        let mut hold = self
+            .rollout(req, start.clone(), &hold, keep_going)?
+            .correction;
+        if hold.points.len() > out.points.len() {
+            hold.status = Status::Evading;
+            return Ok(hold);
+        }
+        let Some(goal) = self.retreat_goal(req, &self.step_world(req, 0)) else {
+            return Ok(out);
+        };
+        let away = Plan {
+            goal,
+            target: Target::Retreat,
+            failsafe: false,
+        };
+        let mut away = self
+            .rollout(req, start.clone(), &away, keep_going)?
+            .correction;
+        if away.points.len() < out.points.len() {
+            return Ok(out);
+        }
+        away.status = Status::Evading;
+        Ok(away)
     }
 
     /// The world during step k, from k·dt to (k+1)·dt: every moving obstacle swept over that

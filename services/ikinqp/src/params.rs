@@ -224,7 +224,7 @@ define_params! {
     obstacle_accel_m_s2: f64 = 5.0, "double", "m/s^2", closed(0.0, 100.0);
     /// How fast any point of a moving obstacle (one with a velocity) can move, in any direction: where it can be t seconds on is within this times t of where it was measured (SaRA's model of a person; the default is the hand speed of ISO 13855). The shield assumes it; the corrector uses it where it bounds a step's obstacle tighter than its prediction does (SAFE-14).
     obstacle_speed_m_s: f64 = 2.0, "double", "m/s", closed(0.0, 10.0);
-    /// With a moving obstacle, a policy plan it cuts to fewer certified steps than this (but not to none) is compared with holding still, and the arm holds if that is certified for longer (status evading, target hold: it waits for the obstacle to pass). 0: never.
+    /// A policy plan that a moving obstacle cuts to fewer certified steps than this (but not to none) gives way to it: the arm holds where that is certified for longer (status evading, target hold: it waits for the obstacle to pass), else backs away from it where that is certified as long (target retreat). 0: never.
     yield_below_steps: u32 = 4, "uint32", "steps", closed(0.0, 100.0);
     /// Where a moving obstacle leaves no certified step, or has the arm inside the buffer, the arm retreats along the gradient of its distance from it: the retreat's goal is this far from q0 in the joint that moves most, reached over t1_s (docs/safety.md, SAFE-14).
     retreat_step_rad: f64 = 0.4, "double", "rad", open(0.0, std::f64::consts::PI);

@@ -513,6 +513,61 @@ fn a_person_standing_in_the_way_does_not_hold_the_arm() {
     assert!(waits.points.len() > out.points.len());
 }
 
+/// A forearm 9 cm from the gripper coming at it at 0.35 m/s (assumed no faster than 0.45 m/s),
+/// the proposal turning the base 0.1 rad: the policy's plan is cut short, and holding still is
+/// cut as soon, since the forearm keeps coming; backing away along the greatest gain in
+/// clearance is certified at least as long, so the arm backs away now (evading, target
+/// retreat, every point keeping the buffer from every pose the forearm takes during its step)
+/// instead of going on into the forearm's way until no step is left. With yielding off it is
+/// merely truncated, and ends nearer the forearm.
+#[test]
+fn a_person_coming_on_makes_the_arm_back_away_before_it_is_cornered() {
+    let c = corrector();
+    let q0 = home();
+    let (forearm, still) = forearm_beside_gripper(&c, &q0, 0.09, Vector3::new(0.0, -0.35, 0.0));
+    let mut q1 = q0;
+    q1[0] += 0.1;
+    let mut req = request(q0, q1, vec![forearm.clone()]);
+    req.params.obstacle_speed_m_s = 0.45;
+    let out = c.correct(&req).expect("valid");
+    assert_eq!(
+        (out.status, out.target),
+        (Status::Evading, Target::Retreat),
+        "{out:?}"
+    );
+    assert!(out.points.len() > 1, "it moves");
+    assert!(
+        out.points
+            .iter()
+            .all(|pt| pt.min_distance_m >= req.params.buffer_m),
+        "each point is certified as in ok"
+    );
+    let movers = [Mover {
+        shape: forearm,
+        accel_m_s2: [Vector3::zeros(); 2],
+    }];
+    check_points(&c, &req, &movers).expect("SAFE-14");
+    let mut off = req.clone();
+    off.params.yield_below_steps = 0;
+    let plain = c.correct(&off).expect("valid");
+    assert_eq!(
+        (plain.status, plain.target),
+        (Status::Truncated, Target::Policy)
+    );
+    let end = |c: &ikinqp::Correction| {
+        JointVector::from_column_slice(&c.points.last().expect("points").q_rad)
+    };
+    let still = [still];
+    let (away, on) = (
+        distance_to(&c, &end(&out), &still),
+        distance_to(&c, &end(&plain), &still),
+    );
+    assert!(
+        away > on,
+        "backing away ends {away} m from the forearm, going on {on} m"
+    );
+}
+
 /// Fixed obstacles are planned exactly as before: a velocity of zero is a standing person (the
 /// acceleration bound still applies), no velocity a fixed thing.
 #[test]
