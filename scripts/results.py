@@ -627,14 +627,16 @@ def people_section() -> list[str]:
         "guarantee is exactly that contacts happen at rest); the corrector also yields and "
         "retreats. Both safe modes assume the scenes' declared speed, 0.45 m/s "
         "(`obstacle_speed_m_s`); the corrector also the acceleration bound, 5 m/s², twice the "
-        "most any scene declares. How the scenes and the corrector's two new choices were made: "
-        "the scenes were laid out from the policy's path on `train` (seed 0) and tried on seeds "
-        "0–3 (of the evaluation seeds, before the first run) and on tuning seeds 10000–10009; "
-        "`yield_below_steps = 4` was picked on those seeds 0–3 of the three scenes, from "
-        "trials of yielding never and whenever holding was certified longer; "
-        "`retreat_step_rad = 0.4` and the failsafe's retreat from a moving obstacle on tuning "
-        "seeds of reach-across (10000–10059 against the corrector before them; 0.2, 0.4 and "
-        "0.8 on 10000–10019).",
+        "most any scene declares. How the scenes and the corrector's choices for moving obstacles "
+        "were made: the scenes were laid out from the policy's path on `train` (seed 0) and tried "
+        "on seeds 0–3 (of the evaluation seeds, before the first run) and on tuning seeds "
+        "10000–10009; everything the corrector does with moving obstacles was chosen on tuning "
+        "seeds: `retreat_step_rad = 0.4` and the failsafe's retreat from a moving obstacle on "
+        "reach-across 10000–10059 (0.2, 0.4 and 0.8 on 10000–10019); giving way only to the "
+        "obstacle that cut the plan, when it moves (`yield_min_speed_m_s = 0.05`), backing away "
+        "where holding is not certified longer, and `yield_below_steps = 10` (of 4, 6, 8 and 10) "
+        "on reach-across 10000–10059, handover 10000–10039 and moving-box 10000–10039. An "
+        "earlier `yield_below_steps = 4` had been picked on seeds 0–3.",
         "",
     ]
 

@@ -399,11 +399,7 @@ impl Corrector {
 
     /// The exact clearance at q against the fixed environment and `obstacles`: the distance
     /// and the pair that sets it (e.g. `eef|red`).
-    fn clearance(
-        &self,
-        q: &Bound<'_, PyAny>,
-        obstacles: Obstacles<'_>,
-    ) -> PyResult<(f64, String)> {
+    fn clearance(&self, q: &Bound<'_, PyAny>, obstacles: Obstacles<'_>) -> PyResult<(f64, String)> {
         let q = floats("q_rad", q)?;
         let shapes = obstacles.shapes()?;
         let influence_m = self.defaults.influence_m;
