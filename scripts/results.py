@@ -588,7 +588,7 @@ def people_verdict(s: dict) -> str:
     shield_rest = sum(cell(s, sc, "shield")["collisions"] for sc in PEOPLE)
     shield_moving = sum(cell(s, sc, "shield")["collisions_arm_moving"] for sc in PEOPLE)
     ours = (
-        "the corrector kept out of every person"
+        "Corrected, the arm met no one: no collision in any cell, moving or at rest"
         if not moving
         else (
             "Not yet the goal (no collision in either safe mode while the obstacles keep to their "
@@ -597,16 +597,20 @@ def people_verdict(s: dict) -> str:
             + " episodes"
         )
     )
-    ahead = [
-        sc
-        for sc in PEOPLE
-        if cell(s, sc, "shield")["success_rate"] > cell(s, sc, "ikinqp-rl")["success_rate"]
-    ]
+
+    def versus(sc: str) -> float:
+        return cell(s, sc, "shield")["success_rate"] - cell(s, sc, "ikinqp-rl")["success_rate"]
+
+    ahead = [sc for sc in PEOPLE if versus(sc) > 0]
+    tied = [sc for sc in PEOPLE if versus(sc) == 0]
+    unlike = (f" except in {', '.join(ahead)}" if ahead else "") + (
+        f" (as often in {', '.join(tied)})" if tied else ""
+    )
     return (
         f"{ours}; shielded, it never touched anything while moving ({shield_moving} such "
         f"collisions), but was run into at rest in {shield_rest} of "
         f"{sum(cell(s, sc, 'shield')['episodes'] for sc in PEOPLE)} episodes, and it finished "
-        "less often than corrected" + (f" except in {', '.join(ahead)}." if ahead else ".")
+        f"less often than corrected{unlike}."
     )
 
 
