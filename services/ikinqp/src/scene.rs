@@ -133,15 +133,19 @@ impl Obstacle {
                 None => Ok(v),
             }
         };
-        let size = |name: &str, v: f64| -> Result<f64> {
+        // a size, field `name` (its element `index`): the name is written only for an error
+        let size = |name: &str, index: Option<usize>, v: f64| -> Result<f64> {
             if v.is_finite() && v > 0.0 && v <= MAX_HALF_EXTENT_M {
-                Ok(v)
-            } else {
-                Err(Error::invalid(
-                    name,
-                    format!("must be in (0, {MAX_HALF_EXTENT_M}] m, got {v}"),
-                ))
+                return Ok(v);
             }
+            let name = match index {
+                Some(i) => format!("{}[{i}]", field(name)),
+                None => field(name),
+            };
+            Err(Error::invalid(
+                name,
+                format!("must be in (0, {MAX_HALF_EXTENT_M}] m, got {v}"),
+            ))
         };
         let velocity = |name: &str, v: Option<[f64; 3]>| -> Result<Option<Vector3<f64>>> {
             let Some(v) = v else { return Ok(None) };
@@ -185,7 +189,7 @@ impl Obstacle {
                     .half_extents_m
                     .ok_or_else(|| Error::invalid(field("half_extents_m"), "required for a box"))?;
                 for (i, h) in half.iter().enumerate() {
-                    size(&format!("{}[{i}]", field("half_extents_m")), *h)?;
+                    size("half_extents_m", Some(i), *h)?;
                 }
                 let quat = self.quat_wxyz.unwrap_or(IDENTITY_QUAT);
                 if let Some(i) = quat.iter().position(|v| !v.is_finite()) {
@@ -219,7 +223,7 @@ impl Obstacle {
                 let radius = self
                     .radius_m
                     .ok_or_else(|| Error::invalid(field("radius_m"), "required for a capsule"))?;
-                let radius = size(&field("radius_m"), radius)?;
+                let radius = size("radius_m", None, radius)?;
                 let velocity_m_s = match (
                     velocity("a_velocity_m_s", self.a_velocity_m_s)?,
                     velocity("b_velocity_m_s", self.b_velocity_m_s)?,
