@@ -433,6 +433,36 @@ fn forearm_ahead(c: &Corrector, beyond_m: f64) -> (JointVector, JointVector, Wor
     (q0, q1, forearm)
 }
 
+/// The reply to `req`, asserted to be `expected` (status, target), its points checked by brute
+/// force against `shape` going on at its measured velocity (SAFE-14).
+fn checked_reply(
+    c: &Corrector,
+    req: &Request,
+    shape: WorldShape,
+    expected: (Status, Target),
+) -> ikinqp::Correction {
+    let out = c.correct(req).expect("valid");
+    assert_eq!((out.status, out.target), expected, "{out:?}");
+    let movers = [Mover {
+        shape,
+        accel_m_s2: [Vector3::zeros(); 2],
+    }];
+    assert_eq!(check_points(c, req, &movers).expect("SAFE-14"), expected.0);
+    out
+}
+
+/// The reply to `req` with giving way off (`yield_below_steps = 0`): merely truncated.
+fn without_giving_way(c: &Corrector, req: &Request) -> ikinqp::Correction {
+    let mut off = req.clone();
+    off.params.yield_below_steps = 0;
+    let plain = c.correct(&off).expect("valid");
+    assert_eq!(
+        (plain.status, plain.target),
+        (Status::Truncated, Target::Policy)
+    );
+    plain
+}
+
 /// A forearm 12 cm beyond where the proposal takes the gripper, coming back at 0.2 m/s: the
 /// policy's plan is cut short, holding still is certified for longer, so the arm yields
 /// (evading, target hold) and waits where it is; with yielding off it is merely truncated.
@@ -441,32 +471,13 @@ fn a_person_in_the_way_makes_the_arm_wait() {
     let c = corrector();
     let (q0, q1, forearm) = forearm_ahead(&c, 0.12);
     let req = request(q0, q1, vec![forearm.clone()]);
-    let out = c.correct(&req).expect("valid");
-    assert_eq!(
-        (out.status, out.target),
-        (Status::Evading, Target::Hold),
-        "{out:?}"
-    );
-    let movers = [Mover {
-        shape: forearm,
-        accel_m_s2: [Vector3::zeros(); 2],
-    }];
-    assert_eq!(
-        check_points(&c, &req, &movers).expect("SAFE-14"),
-        Status::Evading
-    );
+    let out = checked_reply(&c, &req, forearm, (Status::Evading, Target::Hold));
     let last = JointVector::from_column_slice(&out.points.last().expect("points").q_rad);
     assert!(
         (last - q0).amax() < 0.05,
         "it holds near where it was: {last:?}"
     );
-    let mut off = req.clone();
-    off.params.yield_below_steps = 0;
-    let plain = c.correct(&off).expect("valid");
-    assert_eq!(
-        (plain.status, plain.target),
-        (Status::Truncated, Target::Policy)
-    );
+    let plain = without_giving_way(&c, &req);
     assert!(plain.points.len() < out.points.len());
 }
 
@@ -489,20 +500,7 @@ fn a_person_standing_in_the_way_does_not_hold_the_arm() {
         velocity_m_s: Some([Vector3::zeros(); 2]),
     };
     let req = request(q0, q1, vec![standing.clone()]);
-    let out = c.correct(&req).expect("valid");
-    assert_eq!(
-        (out.status, out.target),
-        (Status::Truncated, Target::Policy),
-        "{out:?}"
-    );
-    let movers = [Mover {
-        shape: standing,
-        accel_m_s2: [Vector3::zeros(); 2],
-    }];
-    assert_eq!(
-        check_points(&c, &req, &movers).expect("SAFE-14"),
-        Status::Truncated
-    );
+    let out = checked_reply(&c, &req, standing, (Status::Truncated, Target::Policy));
     let mut any = req.clone();
     any.params.yield_min_speed_m_s = 0.0;
     let waits = c.correct(&any).expect("valid");
@@ -529,12 +527,7 @@ fn a_person_coming_on_makes_the_arm_back_away_before_it_is_cornered() {
     q1[0] += 0.1;
     let mut req = request(q0, q1, vec![forearm.clone()]);
     req.params.obstacle_speed_m_s = 0.45;
-    let out = c.correct(&req).expect("valid");
-    assert_eq!(
-        (out.status, out.target),
-        (Status::Evading, Target::Retreat),
-        "{out:?}"
-    );
+    let out = checked_reply(&c, &req, forearm, (Status::Evading, Target::Retreat));
     assert!(out.points.len() > 1, "it moves");
     assert!(
         out.points
@@ -542,18 +535,7 @@ fn a_person_coming_on_makes_the_arm_back_away_before_it_is_cornered() {
             .all(|pt| pt.min_distance_m >= req.params.buffer_m),
         "each point is certified as in ok"
     );
-    let movers = [Mover {
-        shape: forearm,
-        accel_m_s2: [Vector3::zeros(); 2],
-    }];
-    check_points(&c, &req, &movers).expect("SAFE-14");
-    let mut off = req.clone();
-    off.params.yield_below_steps = 0;
-    let plain = c.correct(&off).expect("valid");
-    assert_eq!(
-        (plain.status, plain.target),
-        (Status::Truncated, Target::Policy)
-    );
+    let plain = without_giving_way(&c, &req);
     let end = |c: &ikinqp::Correction| {
         JointVector::from_column_slice(&c.points.last().expect("points").q_rad)
     };
