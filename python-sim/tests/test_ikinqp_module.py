@@ -145,6 +145,15 @@ HAND["radius_m"] = 0.04
         (lambda c, q: c.correct(q, [0] * 7, q, buffer_m=-1.0), "params.buffer_m"),
         (lambda c, q: c.correct(q, [0] * 7, q, no_such_param=1), "params.no_such_param"),
         (
+            lambda c, q: c.correct(q, [0] * 7, q, yield_min_speed_m_s=np.nan),
+            "params.yield_min_speed_m_s",
+        ),
+        (
+            lambda c, q: c.shield(q, [0] * 7, q, obstacle_speed_m_s=np.inf),
+            "params.obstacle_speed_m_s",
+        ),
+        (lambda c, q: c.correct(q, [0] * 7, q, yield_below_steps=201), "params.yield_below_steps"),
+        (
             lambda c, q: c.correct(
                 q, [0] * 7, q, [{"id": "b", "center_m": [0, 0, 1], "half_extents_m": [0.1, 0, 1]}]
             ),

@@ -16,6 +16,7 @@ finite`). `correct_json` speaks exactly `ikq-corrector solve`'s JSON (docs/corre
 from __future__ import annotations
 
 import json
+import math
 import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -248,6 +249,17 @@ class Scene:
         return f"Scene({list(self.ids)!r})"
 
 
+def _overrides(params: dict) -> str | None:
+    """Parameter overrides as the extension takes them (JSON), None for none. JSON has no NaN or
+    infinity, so a non-finite number is refused here, naming the field as the extension would."""
+    if not params:
+        return None
+    for name, v in params.items():
+        if isinstance(v, float) and not math.isfinite(v):
+            raise ValueError(f"invalid params.{name}: must be finite, got {v}")
+    return json.dumps(params)
+
+
 class Corrector:
     """The corrector for one robot model: `None` (the shipped Kinova3 task), a shipped model's
     name (`"kinova3"`, `"panda"`), or a model directory (one `*.urdf`, one `*.srdf` and one
@@ -280,7 +292,7 @@ class Corrector:
         robot's defaults (`params()`)."""
         # the joint vectors go to the extension as they are (it reads lists, tuples and float64
         # arrays directly, any other sequence of numbers by conversion, and names a bad one)
-        overrides = json.dumps(params) if params else None
+        overrides = _overrides(params)
         if type(obstacles) is Scene:
             raw = self._core.correct(q0, qd0, q1, obstacles._core, q_last_safe, overrides)
         else:
@@ -302,7 +314,7 @@ class Corrector:
         the policy's `setpoint` (within `setpoint_limit_rad` of q0) if that step and braking
         after it keep clear of the fixed world and of every moving obstacle (one with a
         velocity) anywhere it can get to at `obstacle_speed_m_s`; else the braking set-point."""
-        overrides = json.dumps(params) if params else None
+        overrides = _overrides(params)
         if type(obstacles) is Scene:
             raw = self._core.shield(q0, qd0, setpoint, obstacles._core, overrides)
         else:
@@ -322,7 +334,7 @@ class Corrector:
         One dict per obstacle, in order, with its obstacle fields."""
         if type(step) is not int or not 0 <= step < 2**32:
             raise ValueError(f"step: expected a step index of the plan, got {step!r}")
-        overrides = json.dumps(params) if params else None
+        overrides = _overrides(params)
         if type(obstacles) is Scene:
             raw = self._core.planned_against_json(obstacles._core, step, overrides)
         else:
