@@ -32,6 +32,30 @@ pub struct Clearance {
     pub close: Vec<Pair>,
 }
 
+/// The closest pair so far, and the pairs within the influence distance.
+struct Nearest {
+    best: f64,
+    pair: Option<(usize, PairOther)>,
+    close: Vec<Pair>,
+}
+
+/// A candidate pair: a lower bound on its distance, the robot shape and the other side.
+type Candidate<'a> = (f64, usize, Other<'a>);
+
+/// Puts a candidate in the near list if it may be within the influence distance.
+fn file<'a>(
+    c: Candidate<'a>,
+    influence_m: f64,
+    near: &mut Vec<Candidate<'a>>,
+    far: &mut Vec<Candidate<'a>>,
+) {
+    if c.0 < influence_m {
+        near.push(c)
+    } else {
+        far.push(c)
+    }
+}
+
 /// A candidate pair's other side, with its shape.
 enum Other<'a> {
     Shape(usize, &'a Capsule),
@@ -61,67 +85,111 @@ impl<const N: usize> Corrector<N> {
         let world: Vec<&WorldShape> = self.model.environment.iter().chain(obstacles).collect();
         let world_spheres: Vec<_> = world.iter().map(|b| b.bounding_sphere()).collect();
 
-        // Candidate pairs with a cheap lower bound on their distance (allocated once, at its
-        // final size: growing it was 9 % of a free-space correction's instructions)
-        let mut candidates: Vec<(f64, usize, Other)> =
-            Vec::with_capacity(shapes.len() * world.len() + self.model.self_pairs.len());
+        // Candidate pairs with a cheap lower bound on their distance, in two lists: those that
+        // may be within the influence distance (each checked exactly, nearest first) and the
+        // rest (checked, nearest first, only while nothing within it was found: free space).
+        // Sorting every pair was a quarter of a contact-rich correction's instructions, and the
+        // face slabs of far pairs a tenth. Both sorts are stable: the order is a stable sort
+        // of all pairs by the same bounds.
+        let pairs = shapes.len() * world.len() + self.model.self_pairs.len();
+        let mut near: Vec<Candidate> = Vec::with_capacity(pairs);
+        let mut far: Vec<Candidate> = Vec::with_capacity(pairs);
         for (i, s) in self.model.shapes.iter().enumerate() {
             if s.link == 0 {
                 continue; // the fixed base sits on its mount
             }
             for (w, b) in world.iter().enumerate() {
-                let bound = geometry::sphere_lower_bound(spheres[i], world_spheres[w])
-                    .max(b.slab_lower_bound(&shapes[i]));
-                candidates.push((bound, i, Other::World(w, b)));
+                // the slabs only where the spheres leave the pair near: a far pair needs its
+                // tighter bound only in free space (below)
+                let sphere = geometry::sphere_lower_bound(spheres[i], world_spheres[w]);
+                let bound = if sphere < influence_m {
+                    sphere.max(b.slab_lower_bound(&shapes[i]))
+                } else {
+                    sphere
+                };
+                file(
+                    (bound, i, Other::World(w, b)),
+                    influence_m,
+                    &mut near,
+                    &mut far,
+                );
             }
         }
         for &(i, j) in &self.model.self_pairs {
-            candidates.push((
-                geometry::sphere_lower_bound(spheres[i], spheres[j]),
-                i,
-                Other::Shape(j, &shapes[j]),
-            ));
+            let bound = geometry::sphere_lower_bound(spheres[i], spheres[j]);
+            file(
+                (bound, i, Other::Shape(j, &shapes[j])),
+                influence_m,
+                &mut near,
+                &mut far,
+            );
         }
-        candidates.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+        near.sort_by(|a, b| a.0.total_cmp(&b.0));
 
-        let mut best = f64::INFINITY;
-        let mut min_pair = None;
-        let mut close = Vec::new();
-        for (bound, i, other) in &candidates {
-            if *bound >= influence_m && *bound >= best {
-                break; // sorted: no later pair can be close or closer
+        let mut found = Nearest {
+            best: f64::INFINITY,
+            pair: None,
+            close: Vec::new(),
+        };
+        for (_, i, other) in &near {
+            self.check(&shapes, *i, other, influence_m, &mut found);
+        }
+        // every far pair's bound is >= influence_m: none is needed once a near one is that close
+        if found.best >= influence_m {
+            for (bound, i, other) in &mut far {
+                if let Other::World(_, b) = other {
+                    *bound = bound.max(b.slab_lower_bound(&shapes[*i]));
+                }
             }
-            let prediction = influence_m.max(best.min(1e3));
-            let (prox, link2, key) = match other {
-                Other::World(w, b) => (
-                    b.proximity(&shapes[*i], prediction),
-                    None,
-                    PairOther::World(*w),
-                ),
-                Other::Shape(j, c) => (
-                    geometry::capsule_capsule(&shapes[*i], c, prediction),
-                    Some(self.model.shapes[*j].link),
-                    PairOther::Shape(*j),
-                ),
-            };
-            let Some(prox) = prox else { continue };
-            if prox.distance_m < best {
-                best = prox.distance_m;
-                min_pair = Some((*i, key));
-            }
-            if prox.distance_m < influence_m {
-                close.push(Pair {
-                    link1: self.model.shapes[*i].link,
-                    link2,
-                    proximity: prox,
-                });
+            far.sort_by(|a, b| a.0.total_cmp(&b.0));
+            for (bound, i, other) in &far {
+                if *bound >= found.best {
+                    break; // sorted: no later pair can be closer
+                }
+                self.check(&shapes, *i, other, influence_m, &mut found);
             }
         }
         Clearance {
             frames,
-            min_distance_m: best,
-            min_pair,
-            close,
+            min_distance_m: found.best,
+            min_pair: found.pair,
+            close: found.close,
+        }
+    }
+
+    /// One candidate pair's exact distance, folded into what was found so far.
+    fn check(
+        &self,
+        shapes: &[Capsule],
+        i: usize,
+        other: &Other,
+        influence_m: f64,
+        found: &mut Nearest,
+    ) {
+        let prediction = influence_m.max(found.best.min(1e3));
+        let (prox, link2, key) = match other {
+            Other::World(w, b) => (
+                b.proximity(&shapes[i], prediction),
+                None,
+                PairOther::World(*w),
+            ),
+            Other::Shape(j, c) => (
+                geometry::capsule_capsule(&shapes[i], c, prediction),
+                Some(self.model.shapes[*j].link),
+                PairOther::Shape(*j),
+            ),
+        };
+        let Some(prox) = prox else { return };
+        if prox.distance_m < found.best {
+            found.best = prox.distance_m;
+            found.pair = Some((i, key));
+        }
+        if prox.distance_m < influence_m {
+            found.close.push(Pair {
+                link1: self.model.shapes[i].link,
+                link2,
+                proximity: prox,
+            });
         }
     }
 
