@@ -13,7 +13,8 @@ Two steps, two environments (robosuite pins an old mink; mink's own DAQP solver 
   pose, the proposal a 0.2 rad step of every joint before the link towards it; kept where the
   correction needs its solver). Each scene goes through
   - ours: `ikinqp.Corrector.correct` (10 steps of 0.05 s and the exact check of every point),
-    called from Python;
+    called from Python with the scene's cube as an `ikinqp.Scene` made before the timer starts,
+    as mink's limits are;
   - mink: 10 calls of `mink.solve_ik` with `dt = 0.05` s and DAQP, each followed by
     `integrate_inplace`; a `PostureTask` on the arm towards the same straight-line reference
     ours tracks (q0 + k/10 (q1 - q0) at step k), the gripper frozen (`DofFreezingTask`),
@@ -252,9 +253,13 @@ def bench(directory: Path, out: Path, repeats: int) -> int:
     for i, (q1, box) in enumerate(cases):
         scene.place_cube(box["center_m"])
         times: dict[str, list[float]] = {who: [] for who in SIDES}
+        # each side's set-up for the scene is outside its timer: ours' obstacles checked and
+        # converted once (a `Scene`), mink's limits and configuration built before its timer
+        # starts (mink_correction)
+        obstacles = ikinqp.Scene([box])
         for _ in range(repeats):  # interleaved, so all see the same machine
             t0 = time.perf_counter()
-            c = corrector.correct(q0, np.zeros(7), q1, [box])
+            c = corrector.correct(q0, np.zeros(7), q1, obstacles)
             times["ours"].append(time.perf_counter() - t0)
             reached = {"ours": list(c.q_rad)}  # the start included: ours may stop at it
             for who, typed in (("mink", False), ("mink_typed", True)):

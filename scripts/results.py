@@ -659,7 +659,9 @@ def beside_mink() -> list[str]:
     lines = [
         f"Beside mink on {s['scenes_n']} contact-rich scenes (a 10 cm cube 3 cm from the arm, the "
         "proposal pushing into it; one correction = 10 steps of 0.05 s; buffer "
-        f"{s['buffer_m']} m; both called from Python, interleaved, in one run; "
+        f"{s['buffer_m']} m; both called from Python, interleaved, in one run, each side's "
+        "set-up for a scene outside its timer (ours: the cube as an `ikinqp.Scene`; mink: its "
+        "limits); "
         f"`bash scripts/bench_vs_mink.sh`, {v['machine']}):",
         "",
         "| | per correction p50 / p99 (ms) | closest MuJoCo distance (m) | scenes inside the "
