@@ -45,6 +45,9 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--n", type=int, default=7, help="points executed per correction")
     ap.add_argument("--baseline", action="store_true", help="the policy alone")
+    ap.add_argument(
+        "--policy", type=Path, default=None, help="an exported actor (.npz; default: shipped)"
+    )
     ap.add_argument("--experiment", type=Path, default=REPO / "experiments" / "table1.toml")
     ap.add_argument("--every", type=int, default=10, help="print every this many steps")
     ap.add_argument(
@@ -74,7 +77,7 @@ def main(argv=None) -> int:
     client = None if args.baseline else LocalCorrector(overrides=params)
     mode = "baseline" if args.baseline else "ikinqp-rl"
     try:
-        r = run_episode(env, NumpyPolicy.load(None), 0, args.seed, mode, client, args.n, trace)
+        r = run_episode(env, NumpyPolicy.load(args.policy), 0, args.seed, mode, client, args.n, trace)
     finally:
         if client is not None:
             client.close()
