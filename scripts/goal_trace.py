@@ -77,7 +77,8 @@ def main(argv=None) -> int:
     client = None if args.baseline else LocalCorrector(overrides=params)
     mode = "baseline" if args.baseline else "ikinqp-rl"
     try:
-        r = run_episode(env, NumpyPolicy.load(args.policy), 0, args.seed, mode, client, args.n, trace)
+        policy = NumpyPolicy.load(args.policy)
+        r = run_episode(env, policy, 0, args.seed, mode, client, args.n, trace)
     finally:
         if client is not None:
             client.close()

@@ -442,6 +442,51 @@ def causes() -> list[str]:
     return out
 
 
+SCENARIOS_WITH_TRAIN = ("train", "middle", "partial-block", "far-away")
+
+
+def paper_loop_policy() -> list[str]:
+    """scripts/train_paper_loop.sh: the shipped policy trained on in the paper's loop (n = 7)."""
+    tuned = load("tuning-paper-loop-policy")
+    before = load("tuning-paper-loop-shipped")
+    shipped = {sc: cell(before, sc, "ikinqp-rl", 7) for sc in SCENARIOS_WITH_TRAIN}
+    with (RESULTS / "tuning-paper-loop-policy" / "training_progress.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    steps, wall = int(rows[-1]["steps"]) - 130000, float(rows[-1]["wall_s"])
+    out = [
+        "### A policy trained on in the paper's loop (tuning seeds)",
+        "",
+        "| scenario, paper's configuration (n = 7) | shipped: success at the end % [95 % CI] / "
+        "any step | trained on in the loop: success at the end / any step | collisions "
+        "(both) |",
+        "|---|---:|---:|---:|",
+    ]
+    for sc, before in shipped.items():
+        after = cell(tuned, sc, "ikinqp-rl", 7)
+        hits = before["collisions"] + after["collisions"]
+        b_any, a_any = (pct(100 * c["success_any_step_rate"]) for c in (before, after))
+        out.append(
+            f"| {sc} | {rate(before, 'success_rate')} / {b_any} | "
+            f"{rate(after, 'success_rate')} / {a_any} | "
+            f"{hits} of {before['episodes'] + after['episodes']} |"
+        )
+    out += [
+        "",
+        f"`bash scripts/train_paper_loop.sh`: the shipped checkpoint trained on for {steps} "
+        f"learner steps ({wall:.0f} s here, beside other work) on `train`, every action through "
+        "the paper's configuration (`ikq-train --corrected 7`), then run at n = 7 on seeds "
+        "10000–10029, 30 episodes per cell, the shipped policy the same way in the same session "
+        "(`results/tuning-paper-loop-policy`, `results/tuning-paper-loop-shipped`). It ends in "
+        "the success window more often without a block (none of either at the reward "
+        "termination) but loses Middle and Partial-Block: in the trace of Middle seed 10001 "
+        "(`scripts/goal_trace.py --policy`) it drives the peg down beside the block, stays "
+        "there 2.5 cm from it for some 40 steps and then drifts off; the shipped policy went "
+        "round the block there. It is in no table.",
+        "",
+    ]
+    return out
+
+
 def finetune() -> list[str]:
     """scripts/train_with_corrector.sh: fine-tuning on Middle, plainly and through the wrapper."""
     out = [
@@ -811,6 +856,7 @@ def section() -> str:
         "",
     ]
     out += causes()
+    out += paper_loop_policy()
     out += tuning()
     out += table1_section("table1", "our configuration: n = 2")
     out += table1_section("table1-panda", "the Franka Panda, our configuration", "panda-")
