@@ -442,14 +442,11 @@ def causes() -> list[str]:
     return out
 
 
-SCENARIOS_WITH_TRAIN = ("train", "middle", "partial-block", "far-away")
-
-
 def paper_loop_policy() -> list[str]:
     """scripts/train_paper_loop.sh: the shipped policy trained on in the paper's loop (n = 7)."""
     tuned = load("tuning-paper-loop-policy")
     before = load("tuning-paper-loop-shipped")
-    shipped = {sc: cell(before, sc, "ikinqp-rl", 7) for sc in SCENARIOS_WITH_TRAIN}
+    shipped = {sc: cell(before, sc, "ikinqp-rl", 7) for sc in ("train", *SCENARIOS)}
     with (RESULTS / "tuning-paper-loop-policy" / "training_progress.csv").open() as f:
         rows = list(csv.DictReader(f))
     steps, wall = int(rows[-1]["steps"]) - 130000, float(rows[-1]["wall_s"])

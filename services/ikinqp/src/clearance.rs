@@ -42,20 +42,6 @@ struct Nearest {
 /// A candidate pair: a lower bound on its distance, the robot shape and the other side.
 type Candidate<'a> = (f64, usize, Other<'a>);
 
-/// Puts a candidate in the near list if it may be within the influence distance.
-fn file<'a>(
-    c: Candidate<'a>,
-    influence_m: f64,
-    near: &mut Vec<Candidate<'a>>,
-    far: &mut Vec<Candidate<'a>>,
-) {
-    if c.0 < influence_m {
-        near.push(c)
-    } else {
-        far.push(c)
-    }
-}
-
 /// A candidate pair's other side, with its shape.
 enum Other<'a> {
     Shape(usize, &'a Capsule),
@@ -107,22 +93,22 @@ impl<const N: usize> Corrector<N> {
                 } else {
                     sphere
                 };
-                file(
-                    (bound, i, Other::World(w, b)),
-                    influence_m,
-                    &mut near,
-                    &mut far,
-                );
+                let list = if bound < influence_m {
+                    &mut near
+                } else {
+                    &mut far
+                };
+                list.push((bound, i, Other::World(w, b)));
             }
         }
         for &(i, j) in &self.model.self_pairs {
             let bound = geometry::sphere_lower_bound(spheres[i], spheres[j]);
-            file(
-                (bound, i, Other::Shape(j, &shapes[j])),
-                influence_m,
-                &mut near,
-                &mut far,
-            );
+            let list = if bound < influence_m {
+                &mut near
+            } else {
+                &mut far
+            };
+            list.push((bound, i, Other::Shape(j, &shapes[j])));
         }
         near.sort_by(|a, b| a.0.total_cmp(&b.0));
 

@@ -451,16 +451,24 @@ fn checked_reply(
     out
 }
 
+/// The reply to `req` with its parameters changed by `change`, checked to be `expected`.
+fn reply_with(
+    c: &Corrector,
+    req: &Request,
+    change: impl FnOnce(&mut Params),
+    expected: (Status, Target),
+) -> ikinqp::Correction {
+    let mut changed = req.clone();
+    change(&mut changed.params);
+    let out = c.correct(&changed).expect("valid");
+    assert_eq!((out.status, out.target), expected, "{out:?}");
+    out
+}
+
 /// The reply to `req` with giving way off (`yield_below_steps = 0`): merely truncated.
 fn without_giving_way(c: &Corrector, req: &Request) -> ikinqp::Correction {
-    let mut off = req.clone();
-    off.params.yield_below_steps = 0;
-    let plain = c.correct(&off).expect("valid");
-    assert_eq!(
-        (plain.status, plain.target),
-        (Status::Truncated, Target::Policy)
-    );
-    plain
+    let off = |p: &mut Params| p.yield_below_steps = 0;
+    reply_with(c, req, off, (Status::Truncated, Target::Policy))
 }
 
 /// A forearm 12 cm beyond where the proposal takes the gripper, coming back at 0.2 m/s: the
@@ -501,13 +509,8 @@ fn a_person_standing_in_the_way_does_not_hold_the_arm() {
     };
     let req = request(q0, q1, vec![standing.clone()]);
     let out = checked_reply(&c, &req, standing, (Status::Truncated, Target::Policy));
-    let mut any = req.clone();
-    any.params.yield_min_speed_m_s = 0.0;
-    let waits = c.correct(&any).expect("valid");
-    assert_eq!(
-        (waits.status, waits.target),
-        (Status::Evading, Target::Hold)
-    );
+    let any = |p: &mut Params| p.yield_min_speed_m_s = 0.0;
+    let waits = reply_with(&c, &req, any, (Status::Evading, Target::Hold));
     assert!(waits.points.len() > out.points.len());
 }
 
