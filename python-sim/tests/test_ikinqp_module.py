@@ -173,6 +173,33 @@ HAND["radius_m"] = 0.04
             "scene.obstacles[0].b_velocity_m_s",
         ),
         (lambda c, q: c.correct(q, [0] * 7, q, [{**CART, "velocity_m_s": [1]}]), "obstacles[0]"),
+        (
+            lambda c, q: c.correct(q, [0] * 7, q, [{**CART, "velocity_m_s": [5.0, 0.0, 0.0]}]),
+            "scene.obstacles[0].velocity_m_s",  # above the default speed bound, 2 m/s
+        ),
+        (
+            lambda c, q: c.correct(
+                q, [0] * 7, q, [{**CART, "velocity_m_s": [5.0, 0.0, 0.0], "max_speed_m_s": 4.0}]
+            ),
+            "scene.obstacles[0].velocity_m_s",  # above its own
+        ),
+        (
+            lambda c, q: c.correct(
+                q, [0] * 7, q, [{**CART, "velocity_m_s": [0.1, 0, 0], "max_accel_m_s2": 200.0}]
+            ),
+            "scene.obstacles[0].max_accel_m_s2",
+        ),
+        (
+            lambda c, q: c.correct(q, [0] * 7, q, [{**CART, "max_speed_m_s": 1.0}]),
+            "scene.obstacles[0].max_speed_m_s",  # a fixed one does not move
+        ),
+        (lambda c, q: c.correct(q, [0] * 7, q, [CART, CART]), "scene.obstacles[1].id"),
+        (
+            lambda c, q: c.correct(q, [0] * 7, q, qd1_rad_s=[0.0] * 6 + [np.nan]),
+            "params.qd1_rad_s[6]",
+        ),
+        (lambda c, q: c.correct(q, [0] * 7, q, w_smooth=object()), "params.w_smooth"),
+        (lambda c, q: c.correct(q, [0] * 7, q, [CART] * 1000), "scene.obstacles"),
         (lambda c, q: c.clearance([np.inf, *q[1:]]), "q_rad[0]"),
         (lambda c, q: c.fk(q[:3]), "q_rad"),
         (lambda c, q: ikinqp.Corrector("ur5e"), "model"),
@@ -333,3 +360,48 @@ def test_planned_against_holds_every_pose_a_moving_obstacle_takes_during_the_ste
             c.planned_against([forearm], step)
     with pytest.raises(ValueError, match="obstacle_speed_m_s"):
         c.planned_against([forearm], 0, obstacle_speed_m_s=-1.0)
+
+
+def test_arrays_in_either_byte_order_numpy_scalars_and_huge_scenes_are_read_as_meant():
+    """A big-endian float64 array is read by value (it was read as little-endian: q0 became
+    about 1e-319 per joint and the reply `ok` for that pose); numpy scalars are numbers; a
+    million obstacles are refused by their count before any is converted (7-8 s and 600 MB
+    before); duplicate keys in a JSON request's params are refused as duplicate fields are."""
+    import time
+
+    c = ikinqp.Corrector()
+    q = np.asarray([0.5, 0.25, 0.0, 2.0, 0.0, 1.0, -1.5])
+    qd = np.zeros(7)
+    native = c.correct(q, qd, q + 0.05)
+    swapped = c.correct(q.astype(">f8"), qd.astype(">f8"), (q + 0.05).astype(">f8"))
+    np.testing.assert_array_equal(swapped.q_rad, native.q_rad)
+    assert c.clearance(q.astype(">f8")) == c.clearance(q)
+    assert c.fk(q.astype(">f8")) == c.fk(q)
+    out = c.correct(q, qd, q + 0.05, w_smooth=np.float32(0.5))
+    np.testing.assert_array_equal(out.q_rad, c.correct(q, qd, q + 0.05, w_smooth=0.5).q_rad)
+    t0 = time.monotonic()
+    with pytest.raises(ValueError, match=r"at most 256 obstacles, got 1000000"):
+        c.correct(q, qd, q, [CART] * 1_000_000)
+    assert time.monotonic() - t0 < 1.0
+    text = json.dumps({"q0_rad": q.tolist(), "qd0_rad_s": qd.tolist(), "q1_rad": q.tolist()})
+    twice = text[:-1] + ', "params": {"w_smooth": 0.1, "w_smooth": 0.2}}'
+    reply = json.loads(c.correct_json(twice))
+    assert reply["status"] == "rejected" and "duplicate field `w_smooth`" in reply["error"]
+    long_center = json.loads(FIXTURE.read_text())
+    long_center["scene"]["obstacles"][0]["center_m"] = [0.0, 0.5, 1.5, 3.0]
+    reply = json.loads(c.correct_json(json.dumps(long_center)))
+    assert reply["error"] == "invalid scene.obstacles[0].center_m: too many values"
+
+
+def test_a_start_that_cannot_stop_inside_a_limit_says_which_joint():
+    """SAFE-2: 0.02 rad inside joint 1's limit at 0.99 rad/s the arm cannot stop inside it: the
+    points end before it (`truncated`) and `stopped_by` names the joint."""
+    c = ikinqp.Corrector()
+    q = np.asarray([2 * np.pi - 0.02, 0.25, 0.0, 2.0, 0.0, 1.0, -1.5])
+    qd = np.zeros(7)
+    qd[0] = 0.99
+    out = c.correct(q, qd, q + 0.1)
+    assert out.status == "truncated"
+    assert out.stopped_by == "joint Actuator1 upper limit"
+    assert out.q_rad[:, 0].max() <= 2 * np.pi
+    assert c.correct(q, np.zeros(7), q).stopped_by == ""

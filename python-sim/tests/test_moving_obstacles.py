@@ -198,4 +198,9 @@ def test_mujoco_moves_the_obstacle_along_its_path_and_perception_reports_where()
                 ends, last, ("a_velocity_m_s", "b_velocity_m_s"), strict=True
             ):
                 np.testing.assert_allclose(reported[key], (end - before) / DT, atol=1e-7)
+            # and the bounds the corrector plans it under: the declared speed, twice the
+            # declared acceleration (the mean velocity lags by up to half a step's; SAFE-14)
+            declared = DOC["obstacles"][0]
+            assert reported["max_speed_m_s"] == declared["max_speed_m_s"]
+            assert reported["max_accel_m_s2"] == 2 * declared["max_accel_m_s2"]
         older, last = last, ends

@@ -1,10 +1,8 @@
 """The shield mode (issue 18's comparison) and the scenes with people: the module's decision,
-an episode in each mode of each shipped people scene (on a tuning seed), and what the safe
-modes assume of the scenes' obstacles."""
+an episode in each mode of each shipped people scene (on a tuning seed), and the obstacles'
+own bounds reaching the safe modes."""
 
 from __future__ import annotations
-
-import dataclasses
 
 import ikinqp
 import numpy as np
@@ -15,11 +13,8 @@ from ikq_sim.env.gym_env import ReachGymEnv
 from ikq_sim.env.scenario import load
 from ikq_sim.episode import MeasuredEnv, run_episode
 from ikq_sim.policy.load import load_policy
-from ikq_sim.shielded import assumption_warnings
 
 PEOPLE = ("reach-across", "handover", "moving-box")
-# what experiments/people.toml assumes of them
-ASSUMED = {"obstacle_speed_m_s": 0.45}
 ARM_AT_REST_RAD_S = 0.05  # as the orchestrator's report counts it
 SEED = 10_000  # a tuning seed: the evaluation seeds 0-99 are for results/people
 
@@ -72,15 +67,26 @@ def test_a_bad_shield_request_names_its_field(kwargs, field):
         c.shield(q, qd, setpoint, **kwargs)
 
 
-def test_the_people_scenes_keep_to_what_the_safe_modes_assume():
-    params = {**resolved_params(), **ASSUMED}
-    for name in PEOPLE:
-        assert assumption_warnings(params, load(name)) == [], name
-    fast = load("reach-across")
-    faster = dataclasses.replace(fast.obstacles[0], max_speed_m_s=0.5, max_accel_m_s2=3.0)
-    warnings = assumption_warnings(params, dataclasses.replace(fast, obstacles=(faster,)))
-    assert [w.split(":")[0] for w in warnings] == ["obstacle forearm"] * 2
-    assert "max_speed_m_s = 0.5" in warnings[0] and "max_accel_m_s2 = 3.0" in warnings[1]
+def test_an_obstacle_measured_faster_than_its_bound_is_refused_by_both_safe_modes():
+    """SAFE-14: a velocity above the obstacle's own bound, or the parameters' where it declares
+    none, breaks the assumption a plan would hold under: refused, naming the field."""
+    c = ikinqp.Corrector()
+    q = np.asarray(load("train").initial_q_rad)
+    qd = np.zeros(7)
+    fast = _forearm([-0.3, 0.3, 1.0], [-0.3, 0.1, 1.0]) | {
+        "a_velocity_m_s": [0.0, -3.0, 0.0],
+        "b_velocity_m_s": [0.0, -1.0, 0.0],
+    }
+    field = r"scene\.obstacles\[0\]\.a_velocity_m_s"
+    with pytest.raises(ValueError, match=field + ".*params.obstacle_speed_m_s"):
+        c.correct(q, qd, q, [fast])
+    with pytest.raises(ValueError, match=field + ".*its max_speed_m_s"):
+        c.shield(q, qd, q, [fast | {"max_speed_m_s": 2.5}])
+    declared = fast | {"max_speed_m_s": 3.0, "max_accel_m_s2": 10.0}
+    assert c.correct(q, qd, q, [declared]).status in ("ok", "truncated", "evading")
+    assert c.shield(q, qd, q, [declared]).action in ("intended", "brake")
+    with pytest.raises(ValueError, match=r"max_speed_m_s.*only for a moving obstacle"):
+        c.correct(q, qd, q, [_forearm([-0.3, 0.3, 1.0], [-0.3, 0.1, 1.0], False) | {"max_speed_m_s": 1.0}])
 
 
 @pytest.fixture(scope="module")
@@ -95,10 +101,10 @@ def test_each_people_scene_end_to_end_in_the_safe_modes(name, policy):
     env = MeasuredEnv(ReachGymEnv(load(name)))
     alone = run_episode(env, policy, 0, SEED, "baseline")
     assert alone.collided, "the scene tests something"
-    corrected = run_episode(env, policy, 0, SEED, "ikinqp-rl", LocalCorrector(overrides=ASSUMED), 2)
+    corrected = run_episode(env, policy, 0, SEED, "ikinqp-rl", LocalCorrector(), 2)
     assert not corrected.collided, corrected.first_contact
     assert corrected.uncorrected_steps == 0
-    shielded = run_episode(env, policy, 0, SEED, "shield", {**resolved_params(), **ASSUMED})
+    shielded = run_episode(env, policy, 0, SEED, "shield", resolved_params())
     assert shielded.corrector_calls == shielded.steps
     assert shielded.interventions + shielded.uncorrected_steps == shielded.steps
     if shielded.collided:

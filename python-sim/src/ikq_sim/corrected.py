@@ -166,13 +166,14 @@ class CorrectionStats:
 def visible_obstacles(env) -> list[dict]:
     """The obstacles the robot's perception reports now: the scenario's, once they appeared,
     where this episode placed them and their paths have moved them; one on a path also with
-    its velocity over the last control step (the corrector predicts it, SAFE-14)."""
+    its velocity over the last control step and its bounds (`ReachEnv.obstacle_motion`: the
+    corrector predicts it under them, SAFE-14)."""
     task = env.task
     seen = []
     for i, (o, c) in enumerate(zip(task.scenario.obstacles, task.obstacle_centers_m, strict=True)):
         if o.appear_at_step <= task.timestep:
             wire = task.obstacle_now(i).wire(c)
-            seen.append({**wire, **task.obstacle_velocity(i)} if o.moves else wire)
+            seen.append({**wire, **task.obstacle_motion(i)} if o.moves else wire)
     return seen
 
 

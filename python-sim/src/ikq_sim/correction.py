@@ -89,6 +89,7 @@ class Correction:
     drift_m_per_rad: np.ndarray  # the tube (SAFE-12): shapes move at most this per radian
     min_distance_m: float = float("nan")  # over all points
     closest_pair: str = ""  # the pair that set the start point's clearance
+    stopped_by: str = ""  # why the points end early: a pair or a joint limit ("" if they don't)
     corrected_steps: int = 0
     solve_time_us: float = 0.0
     scene_version: int = 0
@@ -126,6 +127,7 @@ class Correction:
             drift_m_per_rad=np.asarray(d["drift_m_per_rad"]),
             min_distance_m=d["min_distance_m"],
             closest_pair=d.get("closest_pair", ""),
+            stopped_by=d.get("stopped_by", ""),
             corrected_steps=d.get("corrected_steps", 0),
             solve_time_us=d.get("solve_time_us", 0.0),
             scene_version=d.get("scene_version", 0),
@@ -145,6 +147,7 @@ class Correction:
             drift_m_per_rad=_vector(rep.drift_m_per_rad),
             min_distance_m=rep.min_distance_m,
             closest_pair=rep.closest_pair,
+            stopped_by=rep.stopped_by,
             corrected_steps=rep.corrected_steps,
             solve_time_us=rep.solve_time_us,
             scene_version=rep.scene_version,

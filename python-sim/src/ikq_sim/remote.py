@@ -65,7 +65,7 @@ def query(session, key: str, payload: bytes, reply_type, timeout_s: float, sprea
 
 def obstacle_message(o: dict) -> scene_pb2.Obstacle:
     """A box or capsule obstacle dict (`ikq_sim.env.scenario`'s `wire()`, with a moving one's
-    velocity from `ReachEnv.obstacle_velocity`) as its message."""
+    velocity and bounds from `ReachEnv.obstacle_motion`) as its message."""
     if o.get("kind", "box") == "capsule":
         return scene_pb2.Obstacle(
             id=o["id"],
@@ -75,6 +75,8 @@ def obstacle_message(o: dict) -> scene_pb2.Obstacle:
             radius_m=float(o["radius_m"]),
             a_velocity_m_s=list(o.get("a_velocity_m_s", ())),
             b_velocity_m_s=list(o.get("b_velocity_m_s", ())),
+            max_speed_m_s=o.get("max_speed_m_s"),
+            max_accel_m_s2=o.get("max_accel_m_s2"),
         )
     return scene_pb2.Obstacle(
         id=o["id"],
@@ -82,6 +84,8 @@ def obstacle_message(o: dict) -> scene_pb2.Obstacle:
         half_extents_m=list(o["half_extents_m"]),
         quat_wxyz=list(o.get("quat_wxyz", (1.0, 0.0, 0.0, 0.0))),
         velocity_m_s=list(o.get("velocity_m_s", ())),
+        max_speed_m_s=o.get("max_speed_m_s"),
+        max_accel_m_s2=o.get("max_accel_m_s2"),
     )
 
 

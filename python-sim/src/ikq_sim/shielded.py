@@ -8,7 +8,8 @@ reports (`ikq_sim.corrected.visible_obstacles`); the simulator's geometry only m
 
 The shield runs in-process (the Rust library through the `ikinqp` module) with `params`, the
 fully resolved corrector parameters of the job: it assumes no point of a moving obstacle moves
-faster than `obstacle_speed_m_s` (the corrector uses the same bound).
+faster than its speed bound (its own `max_speed_m_s`, which perception reports from the
+scenario, else `obstacle_speed_m_s`; the corrector uses the same bound).
 """
 
 from __future__ import annotations
@@ -29,28 +30,6 @@ class ShieldStats:
     intended: int = 0  # steps that ran the policy's action unchanged
     decision_ms: list[float] = field(default_factory=list)
     wait_s: float = 0.0
-
-
-def assumption_warnings(params: dict, scenario) -> list[str]:
-    """Where the scenario's moving obstacles break what the safe modes assume of them
-    (SAFE-14, SAFE-15): a declared speed above `obstacle_speed_m_s`, or a declared acceleration
-    above half of `obstacle_accel_m_s2` (perception measures velocity over the last control
-    step, which lags by up to half a step's acceleration). Empty when nothing is broken."""
-    out = []
-    for o in scenario.obstacles:
-        if not o.moves:
-            continue
-        if o.max_speed_m_s > params["obstacle_speed_m_s"]:
-            out.append(
-                f"obstacle {o.id}: max_speed_m_s = {o.max_speed_m_s} exceeds the assumed "
-                f"obstacle_speed_m_s = {params['obstacle_speed_m_s']}"
-            )
-        if o.max_accel_m_s2 > params["obstacle_accel_m_s2"] / 2:
-            out.append(
-                f"obstacle {o.id}: max_accel_m_s2 = {o.max_accel_m_s2} exceeds half the assumed "
-                f"obstacle_accel_m_s2 = {params['obstacle_accel_m_s2']}"
-            )
-    return out
 
 
 class ShieldedExecution:

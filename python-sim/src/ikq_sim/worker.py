@@ -292,11 +292,7 @@ class Worker:
         if mode != "baseline":
             from google.protobuf.json_format import MessageToDict
 
-            from ikq_sim.shielded import assumption_warnings
-
             params = MessageToDict(spec.params, preserving_proto_field_name=True)
-            for warning in assumption_warnings(params, env.task.scenario):
-                log.warning("%s: %s: no guarantee covers it", spec.job_id, warning)
         if mode == "shield":  # in-process, with the job's resolved parameters
             client = params
         elif mode == "ikinqp-rl":

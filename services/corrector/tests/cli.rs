@@ -79,7 +79,7 @@ fn bad_requests_are_rejected_naming_the_field() {
         ),
         (
             edited(|v| v["q1_rad"][2] = serde_json::json!("x")),
-            "invalid request JSON",
+            "invalid q1_rad[2]",
         ),
         (
             edited(|v| v["scene"]["obstacles"][0]["half_extents_m"][1] = serde_json::json!(0.0)),
@@ -128,7 +128,7 @@ fn bad_requests_are_rejected_naming_the_field() {
             edited(|v| v["q0_rad"][1] = serde_json::json!(3.5)),
             "q0_rad[1]",
         ),
-        ("{\"q0_rad\": [1e999]}".into(), "invalid request JSON"),
+        ("{\"q0_rad\": [1e999]}".into(), "invalid q0_rad[0]"),
     ];
     for (request, field) in cases {
         let out = run(&["solve"], &request);

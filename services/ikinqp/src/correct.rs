@@ -18,7 +18,9 @@ use crate::qp::limits::{joint_position, joint_velocity};
 use crate::qp::solve::{Method, solve};
 use crate::qp::{Constraint, Problem, objective};
 use crate::reference::Reference;
-use crate::verify::{Accepted, StepCheck, Verdict, required_clearance_m};
+use crate::verify::{
+    Accepted, PositionLimits, Refusal, Side, StepCheck, Verdict, required_clearance_m,
+};
 use crate::{JointVector, Joints};
 
 /// How far the measured start may lie outside a joint's range (MuJoCo limits are soft).
@@ -110,6 +112,10 @@ pub struct Correction {
     pub min_distance_m: f64,
     /// The pair that set the first point's minimum distance, e.g. `eef|table`.
     pub closest_pair: String,
+    /// Why the trajectory ends before its last step: the pair whose clearance stopped it
+    /// (`eef|red`) or the joint limit it would have crossed (`joint A1 upper limit`). Empty
+    /// when every step was certified.
+    pub stopped_by: String,
     /// Steps whose solution differs from plain tracking (a limit was active or a step shrank).
     pub corrected_steps: u32,
     /// Steps that needed a QP solver (the others: the clamped optimum satisfied every row).
@@ -192,6 +198,15 @@ impl<const N: usize> Corrector<N> {
         Params::for_controller(&self.model.controller)
     }
 
+    /// Where a rollout from the measured start `q0` may put each joint (SAFE-2): its range, or
+    /// up to `q0` where the start lies outside it.
+    pub fn position_limits(&self, q0: &JointVector<N>) -> PositionLimits<N> {
+        PositionLimits {
+            lower: self.model.lower_rad().inf(q0),
+            upper: self.model.upper_rad().sup(q0),
+        }
+    }
+
     pub(crate) fn within_limits(&self, q: &JointVector<N>, tol: f64) -> bool {
         let (lo, hi) = (self.model.lower_rad(), self.model.upper_rad());
         (0..q.len()).all(|i| q[i] >= lo[i] - tol && q[i] <= hi[i] + tol)
@@ -200,6 +215,7 @@ impl<const N: usize> Corrector<N> {
     /// Validate a request's joint vectors against the model.
     pub fn validate(&self, req: &Request<N>) -> Result<()> {
         req.params.validate()?;
+        crate::motion::check_measured_speeds(&req.obstacles, &req.params)?;
         let qd1 = req.params.qd1_rad_s.len();
         if qd1 != 0 && qd1 != N {
             return Err(Error::invalid(
@@ -441,13 +457,17 @@ impl<const N: usize> Corrector<N> {
         Ok(away)
     }
 
-    /// The world during step k, from k·dt to (k+1)·dt: every moving obstacle swept over that
-    /// interval ([`WorldShape::swept`]), the others as they are.
+    /// The world during step k, from k·dt to (k+1)·dt: every moving obstacle by its enclosure
+    /// over that interval ([`crate::motion::step_enclosures`]), the others as they are.
     pub fn step_world<'r>(&self, req: &'r Request<N>, k: usize) -> Cow<'r, [WorldShape]> {
         if !req.has_moving_obstacles() {
             return Cow::Borrowed(&req.obstacles);
         }
-        Cow::Owned(step_enclosures(&req.obstacles, &req.params, k))
+        Cow::Owned(crate::motion::step_enclosures(
+            &req.obstacles,
+            &req.params,
+            k,
+        ))
     }
 
     /// Where to retreat from the moving obstacle nearest to q0 during the first step: q0 moved
@@ -519,6 +539,7 @@ impl<const N: usize> Corrector<N> {
             points: vec![point(0.0, &req.q0, &req.qd0, &req.q0, start.min_distance_m)],
             min_distance_m: start.min_distance_m,
             closest_pair: self.pair_name(start.min_pair, &req.obstacles),
+            stopped_by: String::new(),
             corrected_steps: 0,
             solver_steps: 0,
             shrinks: 0,
@@ -526,6 +547,7 @@ impl<const N: usize> Corrector<N> {
             drift_m_per_rad: self.drift_m_per_rad,
         };
         let reach = controller(p)?;
+        let limits = self.position_limits(&req.q0);
         let mut q = req.q0;
         let mut qd = req.qd0;
         // qd0 is finite and the limits positive (validated), so the clamp cannot panic.
@@ -586,6 +608,7 @@ impl<const N: usize> Corrector<N> {
                 brake: problem.bounds.nearest_to_zero(),
                 required_m: required_clearance_m(p, &here, failsafe),
                 obstacles: world,
+                limits: &limits,
             };
             let verdict = self.verify_step(p, &check, keep_going)?;
             let shrinks = match &verdict {
@@ -606,7 +629,19 @@ impl<const N: usize> Corrector<N> {
                     if !failsafe {
                         out.status = Status::Truncated;
                     }
-                    cut_by = self.obstacle_of(refused.min_pair, req.obstacles.len());
+                    out.stopped_by = match &refused {
+                        Refusal::Clearance(c) => {
+                            cut_by = self.obstacle_of(c.min_pair, req.obstacles.len());
+                            self.pair_name(c.min_pair, &req.obstacles)
+                        }
+                        Refusal::JointLimit { joint, side } => {
+                            let side = match side {
+                                Side::Lower => "lower",
+                                Side::Upper => "upper",
+                            };
+                            format!("joint {} {side} limit", self.model.joints[*joint].name)
+                        }
+                    };
                     break;
                 }
             };
@@ -711,17 +746,6 @@ fn point<const N: usize>(
         setpoint_rad: Joints::of(setpoint),
         min_distance_m,
     }
-}
-
-/// Every obstacle during step k, from k·Δt to (k+1)·Δt, as the corrector plans and checks that
-/// step: a moving one (with a velocity) by its enclosure over the interval
-/// ([`WorldShape::enclosure`], SAFE-14), a fixed one as it is.
-pub fn step_enclosures(obstacles: &[WorldShape], p: &Params, k: usize) -> Vec<WorldShape> {
-    let (t0, t1) = (k as f64 * p.dt_s, (k + 1) as f64 * p.dt_s);
-    obstacles
-        .iter()
-        .map(|o| o.enclosure(t0, t1, p.obstacle_accel_m_s2, p.obstacle_speed_m_s))
-        .collect()
 }
 
 #[cfg(test)]

@@ -7,6 +7,8 @@ use parry3d_f64::math::{Pose, Rotation, Vector};
 use parry3d_f64::query;
 use parry3d_f64::shape::{Capsule as ParryCapsule, Cuboid};
 
+use crate::motion::MotionBounds;
+
 /// A capsule: segment a–b swept by a ball of `radius`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Capsule {
@@ -49,6 +51,8 @@ pub struct BoxShape {
     pub margin_m: f64,
     /// The velocity of its centre (m/s) when it moves ([`WorldShape::swept`]); None: fixed.
     pub velocity_m_s: Option<Vector3<f64>>,
+    /// What a moving box declares of how it can move (SAFE-14); none: the request's defaults.
+    pub bounds: MotionBounds,
     pose: Pose,
     cuboid: Cuboid,
 }
@@ -66,6 +70,7 @@ impl BoxShape {
             half_extents_m,
             margin_m: 0.0,
             velocity_m_s: None,
+            bounds: MotionBounds::default(),
             pose,
             cuboid: Cuboid::new(vector(&half_extents_m)),
         }
@@ -77,6 +82,11 @@ impl BoxShape {
             velocity_m_s: Some(velocity_m_s),
             ..self
         }
+    }
+
+    /// The same box, declaring how it can move.
+    pub fn bounded(self, bounds: MotionBounds) -> Self {
+        Self { bounds, ..self }
     }
 
     pub fn bounding_sphere(&self) -> (Point3<f64>, f64) {
@@ -118,6 +128,8 @@ pub enum WorldShape {
         /// The velocity of each end, a and b (m/s), when it moves ([`WorldShape::swept`]);
         /// None: fixed.
         velocity_m_s: Option<[Vector3<f64>; 2]>,
+        /// What a moving capsule declares of how it can move (SAFE-14); none: the defaults.
+        bounds: MotionBounds,
     },
 }
 
@@ -165,89 +177,6 @@ impl WorldShape {
                 velocity_m_s.map(|[va, vb]| va.norm().max(vb.norm()))
             }
         }
-    }
-
-    /// A shape that holds every pose this one can take between `t0_s` and `t1_s` after it was
-    /// measured (t = 0), if its centre (a capsule: each end) moves at its velocity except for
-    /// an acceleration of at most `accel_m_s2` nobody modelled: then at time t it is off the
-    /// prediction p0 + v·t by at most ½·accel·t². The answer is the shape predicted for the
-    /// interval's middle, grown by the distance its prediction covers in half the interval
-    /// plus that error at `t1_s`: speed·(t1 − t0)/2 + ½·accel·t1². (A capsule's points are
-    /// convex combinations of its ends, so they are off by no more than the ends are.) A box
-    /// translates: its orientation is taken as measured. A fixed shape is itself.
-    pub fn swept(&self, t0_s: f64, t1_s: f64, accel_m_s2: f64) -> WorldShape {
-        let mid_s = 0.5 * (t0_s + t1_s);
-        let grow =
-            |speed_m_s: f64| 0.5 * speed_m_s * (t1_s - t0_s) + 0.5 * accel_m_s2 * t1_s * t1_s;
-        match self {
-            Self::Box(b) => match b.velocity_m_s {
-                None => self.clone(),
-                Some(v) => {
-                    let mut pose = b.world_from_box;
-                    pose.translation.vector += v * mid_s;
-                    let mut out = BoxShape::new(b.id.clone(), pose, b.half_extents_m);
-                    out.margin_m = b.margin_m + grow(v.norm());
-                    out.velocity_m_s = b.velocity_m_s;
-                    Self::Box(out)
-                }
-            },
-            Self::Capsule {
-                id,
-                capsule,
-                velocity_m_s,
-            } => match velocity_m_s {
-                None => self.clone(),
-                Some([va, vb]) => Self::Capsule {
-                    id: id.clone(),
-                    capsule: Capsule {
-                        a: capsule.a + va * mid_s,
-                        b: capsule.b + vb * mid_s,
-                        radius: capsule.radius + grow(va.norm().max(vb.norm())),
-                    },
-                    velocity_m_s: *velocity_m_s,
-                },
-            },
-        }
-    }
-
-    /// Where a moving shape can be between `t0_s` and `t1_s` after it was measured, under
-    /// both assumptions of SAFE-14 (it moves as measured give or take `accel_m_s2`, and no
-    /// point of it moves faster than `max_speed_m_s`): whichever of the two enclosures grows
-    /// it less, [`WorldShape::swept`] (the prediction, grown by speed·(t1 − t0)/2 + ½·a·t1²)
-    /// or [`WorldShape::reachable`] (where it was measured, grown by max_speed·t1). Each holds
-    /// every pose the shape can take then, so either does. A fixed shape is itself.
-    pub fn enclosure(
-        &self,
-        t0_s: f64,
-        t1_s: f64,
-        accel_m_s2: f64,
-        max_speed_m_s: f64,
-    ) -> WorldShape {
-        let Some(speed) = self.speed_m_s() else {
-            return self.clone();
-        };
-        let predicted = 0.5 * speed * (t1_s - t0_s) + 0.5 * accel_m_s2 * t1_s * t1_s;
-        let reach = max_speed_m_s * t1_s;
-        if reach < predicted {
-            self.reachable(reach)
-        } else {
-            self.swept(t0_s, t1_s, accel_m_s2)
-        }
-    }
-
-    /// Where a moving shape can be once it has moved up to `by_m` from where it was measured
-    /// (any direction; a box keeps its orientation): the shape grown by `by_m` (a capsule's
-    /// radius, a box's margin). A fixed shape stays where it is. The shield's obstacle model:
-    /// after t seconds at up to v m/s, `by_m` = v·t.
-    pub fn reachable(&self, by_m: f64) -> WorldShape {
-        let mut out = self.clone();
-        if self.is_moving() {
-            match &mut out {
-                Self::Box(b) => b.margin_m += by_m,
-                Self::Capsule { capsule, .. } => capsule.radius += by_m,
-            }
-        }
-        out
     }
 
     /// Exact proximity of the robot capsule `c` (shape 1) to this shape (shape 2), or `None`

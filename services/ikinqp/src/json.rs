@@ -19,8 +19,8 @@ pub struct SolveRequest {
     #[serde(default)]
     pub q_last_safe_rad: Option<Vec<f64>>,
     /// Overrides of the robot's default parameters (`ikq-corrector params`); absent keys keep
-    /// the default.
-    #[serde(default)]
+    /// the default, a key given twice is refused.
+    #[serde(default, deserialize_with = "unique_keys")]
     pub params: Option<serde_json::Value>,
 }
 
@@ -36,6 +36,8 @@ pub struct SolveReply {
     pub target: Option<crate::Target>,
     #[serde(skip_serializing_if = "String::is_empty")]
     pub closest_pair: String,
+    #[serde(skip_serializing_if = "String::is_empty")]
+    pub stopped_by: String,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub corrected_steps: Option<u32>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -59,6 +61,7 @@ impl SolveReply {
             solve_time_us: 0.0,
             target: None,
             closest_pair: String::new(),
+            stopped_by: String::new(),
             corrected_steps: None,
             solver_steps: None,
             shrinks: None,
@@ -80,6 +83,7 @@ impl SolveReply {
             solve_time_us,
             target: Some(c.target),
             closest_pair: c.closest_pair,
+            stopped_by: c.stopped_by,
             corrected_steps: Some(c.corrected_steps),
             solver_steps: Some(c.solver_steps),
             shrinks: Some(c.shrinks),
@@ -92,6 +96,87 @@ impl SolveReply {
     pub fn is_rejected(&self) -> bool {
         self.status == "rejected"
     }
+}
+
+/// A JSON value in which no object has a key twice (serde_json keeps the last of a repeated
+/// key; the derived request types refuse one: so does this).
+struct Unique(serde_json::Value);
+
+impl<'de> Deserialize<'de> for Unique {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        d.deserialize_any(UniqueVisitor).map(Unique)
+    }
+}
+
+struct UniqueVisitor;
+
+impl<'de> serde::de::Visitor<'de> for UniqueVisitor {
+    type Value = serde_json::Value;
+
+    fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str("a JSON value")
+    }
+    fn visit_bool<E>(self, v: bool) -> Result<Self::Value, E> {
+        Ok(v.into())
+    }
+    fn visit_i64<E>(self, v: i64) -> Result<Self::Value, E> {
+        Ok(v.into())
+    }
+    fn visit_u64<E>(self, v: u64) -> Result<Self::Value, E> {
+        Ok(v.into())
+    }
+    fn visit_f64<E>(self, v: f64) -> Result<Self::Value, E> {
+        Ok(v.into())
+    }
+    fn visit_str<E>(self, v: &str) -> Result<Self::Value, E> {
+        Ok(v.into())
+    }
+    fn visit_string<E>(self, v: String) -> Result<Self::Value, E> {
+        Ok(v.into())
+    }
+    fn visit_unit<E>(self) -> Result<Self::Value, E> {
+        Ok(serde_json::Value::Null)
+    }
+    fn visit_none<E>(self) -> Result<Self::Value, E> {
+        Ok(serde_json::Value::Null)
+    }
+    fn visit_some<D: serde::Deserializer<'de>>(self, d: D) -> Result<Self::Value, D::Error> {
+        Unique::deserialize(d).map(|u| u.0)
+    }
+    fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut a: A) -> Result<Self::Value, A::Error> {
+        let mut out = Vec::new();
+        while let Some(Unique(v)) = a.next_element()? {
+            out.push(v);
+        }
+        Ok(out.into())
+    }
+    fn visit_map<A: serde::de::MapAccess<'de>>(self, mut a: A) -> Result<Self::Value, A::Error> {
+        let mut out = serde_json::Map::new();
+        while let Some(key) = a.next_key::<String>()? {
+            let Unique(v) = a.next_value()?;
+            if out.contains_key(&key) {
+                return Err(serde::de::Error::custom(format!(
+                    "duplicate field `{}`",
+                    key.chars().take(32).collect::<String>()
+                )));
+            }
+            out.insert(key, v);
+        }
+        Ok(out.into())
+    }
+}
+
+fn unique_keys<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<Option<serde_json::Value>, D::Error> {
+    Option::<Unique>::deserialize(d).map(|u| u.map(|u| u.0))
+}
+
+/// Parse JSON text, refusing an object with a key given twice.
+pub fn parse_unique(text: &str) -> Result<serde_json::Value, String> {
+    serde_json::from_str::<Unique>(text)
+        .map(|u| u.0)
+        .map_err(|e| e.to_string())
 }
 
 /// A joint vector from a list, refused (naming `name`) unless it has N values.
@@ -111,9 +196,31 @@ pub fn parse_request<const N: usize>(
     corrector: &Corrector<N>,
     json: &str,
 ) -> Result<Request<N>, String> {
-    let raw: SolveRequest =
-        serde_json::from_str(json).map_err(|e| format!("invalid request JSON: {e}"))?;
-    to_request(corrector, &raw)
+    to_request(corrector, &read_request(json)?)
+}
+
+/// Decode a JSON request; an error names the field where it was found (`scene.obstacles[0]
+/// .center_m: expected 3 values`), where serde_json alone says only a line and column.
+pub fn read_request(json: &str) -> Result<SolveRequest, String> {
+    let mut de = serde_json::Deserializer::from_str(json);
+    let raw: SolveRequest = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner();
+        // a fixed-size array with more values ends as "trailing characters" inside it
+        let known = !(path == "." || path.contains('?'));
+        let why = if inner.to_string().starts_with("trailing characters") && known {
+            "too many values".to_owned()
+        } else {
+            inner.to_string()
+        };
+        if !known {
+            format!("invalid request JSON: {why}")
+        } else {
+            format!("invalid {path}: {why}")
+        }
+    })?;
+    de.end().map_err(|e| format!("invalid request JSON: {e}"))?;
+    Ok(raw)
 }
 
 /// Validate a decoded request (lengths, finiteness, obstacles, params).

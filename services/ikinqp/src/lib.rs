@@ -7,7 +7,8 @@
 //! minimum distance. No I/O, no clocks: numbers in, numbers out.
 //!
 //! Layout: [`model`] (robot from URDF + scene JSON), [`kinematics`] (FK, point Jacobians),
-//! [`geometry`] (shapes and exact distances), [`clearance`] (the robot's exact clearance at a
+//! [`geometry`] (shapes and exact distances), [`motion`] (moving obstacles: their assumption and
+//! enclosures, SAFE-14), [`clearance`] (the robot's exact clearance at a
 //! configuration), [`scene`] (obstacles), [`reference`] (spline), [`qp`] (objective + one file
 //! per limit + solve), [`correct`] (the rollout), [`verify`] (each step's exact check and its shrinks),
 //! [`failsafe`] (its target), [`json`] (the request and reply as `ikq-corrector solve` speaks them),
@@ -23,6 +24,7 @@ pub mod joints;
 pub mod json;
 pub mod kinematics;
 pub mod model;
+pub mod motion;
 pub mod params;
 pub mod qp;
 pub mod reference;

@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 use crate::geometry::{BoxShape, Capsule, WorldShape};
 use crate::model::box_pose;
+use crate::motion::{MAX_ACCEL_M_S2, MotionBounds, check_measured_speed};
 
 /// Most obstacles one scene may hold.
 pub const MAX_OBSTACLES: usize = 256;
@@ -51,6 +52,14 @@ pub struct Obstacle {
     pub a_velocity_m_s: Option<[f64; 3]>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub b_velocity_m_s: Option<[f64; 3]>,
+    /// A moving obstacle's bound on the speed of any of its points (m/s, in [0, 10]); absent:
+    /// the request's `obstacle_speed_m_s` (SAFE-14, [`crate::motion`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_speed_m_s: Option<f64>,
+    /// A moving obstacle's bound on the acceleration of any of its points (m/s², in [0, 100]);
+    /// absent: the request's `obstacle_accel_m_s2`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_accel_m_s2: Option<f64>,
 }
 
 fn box_kind() -> String {
@@ -79,6 +88,8 @@ impl Obstacle {
             velocity_m_s: None,
             a_velocity_m_s: None,
             b_velocity_m_s: None,
+            max_speed_m_s: None,
+            max_accel_m_s2: None,
         }
     }
 
@@ -96,6 +107,8 @@ impl Obstacle {
             velocity_m_s: None,
             a_velocity_m_s: None,
             b_velocity_m_s: None,
+            max_speed_m_s: None,
+            max_accel_m_s2: None,
         }
     }
 
@@ -115,6 +128,63 @@ impl Obstacle {
         if self.id.is_empty() || self.id.len() > 128 {
             return Err(Error::invalid(field("id"), "must be 1 to 128 characters"));
         }
+        let bounds = self.bounds(&field)?;
+        let shape = self.geometry(&field)?;
+        if !bounds.is_empty() && !shape.is_moving() {
+            let name = if self.max_speed_m_s.is_some() {
+                "max_speed_m_s"
+            } else {
+                "max_accel_m_s2"
+            };
+            return Err(Error::invalid(
+                field(name),
+                "only for a moving obstacle (one with a velocity); one without stands still",
+            ));
+        }
+        let shape = match shape {
+            WorldShape::Box(b) => WorldShape::Box(b.bounded(bounds)),
+            WorldShape::Capsule {
+                id,
+                capsule,
+                velocity_m_s,
+                ..
+            } => WorldShape::Capsule {
+                id,
+                capsule,
+                velocity_m_s,
+                bounds,
+            },
+        };
+        if let Some(max) = bounds.max_speed_m_s {
+            check_measured_speed(&shape, max, prefix, "its max_speed_m_s")?;
+        }
+        Ok(shape)
+    }
+
+    /// The declared motion bounds, each inside its range; errors name `field(..)`.
+    fn bounds(&self, field: &dyn Fn(&str) -> String) -> Result<MotionBounds> {
+        let bound = |name: &str, v: Option<f64>, max: f64, unit: &str| -> Result<Option<f64>> {
+            match v {
+                Some(x) if !(x.is_finite() && (0.0..=max).contains(&x)) => Err(Error::invalid(
+                    field(name),
+                    format!("must be in [0, {max}] {unit}, got {x}"),
+                )),
+                _ => Ok(v),
+            }
+        };
+        Ok(MotionBounds {
+            max_speed_m_s: bound("max_speed_m_s", self.max_speed_m_s, MAX_SPEED_M_S, "m/s")?,
+            max_accel_m_s2: bound(
+                "max_accel_m_s2",
+                self.max_accel_m_s2,
+                MAX_ACCEL_M_S2,
+                "m/s^2",
+            )?,
+        })
+    }
+
+    /// The shape and its measured velocity, without the declared bounds.
+    fn geometry(&self, field: &dyn Fn(&str) -> String) -> Result<WorldShape> {
         let point = |name: &str, v: Option<[f64; 3]>| -> Result<[f64; 3]> {
             let v = v.ok_or_else(|| {
                 Error::invalid(field(name), format!("required for a {}", self.kind))
@@ -251,6 +321,7 @@ impl Obstacle {
                         radius,
                     },
                     velocity_m_s,
+                    bounds: MotionBounds::default(),
                 })
             }
             other => Err(Error::invalid(

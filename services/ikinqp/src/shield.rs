@@ -5,9 +5,10 @@
 //!
 //! What it can meet: the fixed world (the model's environment and the obstacles without a
 //! velocity) and the arm itself where they are, and each moving obstacle (one with a velocity)
-//! anywhere it can have got to by then at up to `obstacle_speed_m_s`, in any direction: its
-//! shape grown by that speed times the time since it was measured ([`WorldShape::reachable`];
-//! its measured velocity is not used). Once the plan has the arm stopped, only the fixed world
+//! anywhere it can have got to by then at up to its speed bound (its own `max_speed_m_s`, else
+//! `obstacle_speed_m_s`), in any direction: its shape grown by that speed times the time since
+//! it was measured ([`WorldShape::reachable_after`]; its measured velocity is not used, and one
+//! measured faster than its bound is refused). Once the plan has the arm stopped, only the fixed world
 //! and the arm itself are checked: an obstacle that walks into an arm at rest is outside what
 //! a shield can prevent, and SaRA's guarantee is exactly that any contact happens with the
 //! robot at rest.
@@ -114,6 +115,7 @@ impl<const N: usize> Corrector<N> {
     pub fn shield(&self, req: &ShieldRequest<N>) -> Result<ShieldDecision> {
         let p = &req.params;
         p.validate()?;
+        crate::motion::check_measured_speeds(&req.obstacles, p)?;
         if p.tracking_model != TrackingModel::Pd {
             return Err(Error::invalid(
                 "params.tracking_model",
@@ -202,7 +204,7 @@ impl<const N: usize> Corrector<N> {
                 let world: Vec<WorldShape> = req
                     .obstacles
                     .iter()
-                    .map(|o| o.reachable(p.obstacle_speed_m_s * t))
+                    .map(|o| o.reachable_after(t, p))
                     .collect();
                 bound = bound.min(self.lower_bound(&centre, &world, &halfwidth, required));
                 q = q_next;

@@ -1,6 +1,6 @@
-//! Exact verification of one rollout step: the step's configuration is checked with exact
-//! distances; a step that fails is halved towards the hardest braking the step allows until it
-//! passes, or the rollout ends there (SAFE-1).
+//! Exact verification of one rollout step: the step's configuration is checked against the
+//! joint position limits and with exact distances; a step that fails is halved towards the
+//! hardest braking the step allows until it passes, or the rollout ends there (SAFE-1, SAFE-2).
 
 use crate::JointVector;
 use crate::clearance::Clearance;
@@ -23,7 +23,39 @@ pub fn required_clearance_m(p: &Params, here: &Clearance, failsafe: bool) -> f64
     }
 }
 
-/// One step to verify: from `q`, the QP's velocity `u` for `dt_s`, against `obstacles`.
+/// The joint positions a point may take (rad): each joint's range, widened to the measured
+/// start where that lies outside it (the start is never taken further out).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PositionLimits<const N: usize> {
+    pub lower: JointVector<N>,
+    pub upper: JointVector<N>,
+}
+
+impl<const N: usize> PositionLimits<N> {
+    /// The first joint of `q` outside the limits (beyond rounding), with which side.
+    pub fn violated(&self, q: &JointVector<N>) -> Option<(usize, Side)> {
+        const TOL_RAD: f64 = 1e-9;
+        (0..N).find_map(|i| {
+            if q[i] < self.lower[i] - TOL_RAD {
+                Some((i, Side::Lower))
+            } else if q[i] > self.upper[i] + TOL_RAD {
+                Some((i, Side::Upper))
+            } else {
+                None
+            }
+        })
+    }
+}
+
+/// Which end of a joint's range.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Side {
+    Lower,
+    Upper,
+}
+
+/// One step to verify: from `q`, the QP's velocity `u` for `dt_s`, against `obstacles` and
+/// `limits`.
 pub struct StepCheck<'a, const N: usize> {
     pub step: usize,
     pub q: &'a JointVector<N>,
@@ -32,6 +64,7 @@ pub struct StepCheck<'a, const N: usize> {
     pub brake: JointVector<N>,
     pub required_m: f64,
     pub obstacles: &'a [WorldShape],
+    pub limits: &'a PositionLimits<N>,
 }
 
 /// A step that passed: its (possibly shrunk) velocity, configuration and exact clearance, and
@@ -47,9 +80,18 @@ pub struct Accepted<const N: usize = 7> {
 pub enum Verdict<const N: usize = 7> {
     /// A version of the step passed.
     Passed(Accepted<N>),
-    /// None did (the rollout is truncated there): the clearance of the last version tried, the
-    /// one nearest to braking, whose closest pair is what stopped the step.
-    Failed(Clearance),
+    /// None did (the rollout is truncated there): what stopped the last version tried, the one
+    /// nearest to braking.
+    Failed(Refusal),
+}
+
+/// Why the last version of a failed step was refused.
+pub enum Refusal {
+    /// It left this joint's range on that side (the controller's momentum can carry the arm
+    /// past a limit that no set-point then keeps it inside).
+    JointLimit { joint: usize, side: Side },
+    /// Its clearance fell short; the closest pair is what stopped it.
+    Clearance(Clearance),
 }
 
 impl<const N: usize> Corrector<N> {
@@ -72,17 +114,23 @@ impl<const N: usize> Corrector<N> {
                     reason: "a step's configuration is not finite".into(),
                 });
             }
-            let next = self.clearance(&q_next, check.obstacles, p.influence_m);
-            if next.min_distance_m >= check.required_m {
-                return Ok(Verdict::Passed(Accepted {
-                    u,
-                    q: q_next,
-                    clearance: next,
-                    shrinks: attempt,
-                }));
-            }
+            let refusal = match check.limits.violated(&q_next) {
+                Some((joint, side)) => Refusal::JointLimit { joint, side },
+                None => {
+                    let next = self.clearance(&q_next, check.obstacles, p.influence_m);
+                    if next.min_distance_m >= check.required_m {
+                        return Ok(Verdict::Passed(Accepted {
+                            u,
+                            q: q_next,
+                            clearance: next,
+                            shrinks: attempt,
+                        }));
+                    }
+                    Refusal::Clearance(next)
+                }
+            };
             if attempt == p.max_shrinks {
-                return Ok(Verdict::Failed(next));
+                return Ok(Verdict::Failed(refusal));
             }
             if !keep_going() {
                 return Err(Error::Deadline {

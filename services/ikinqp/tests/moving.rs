@@ -9,6 +9,7 @@ use common::*;
 use ikinqp::geometry::{BoxShape, Capsule, WorldShape};
 use ikinqp::kinematics::forward;
 use ikinqp::model::box_pose;
+use ikinqp::motion::Assumption;
 use ikinqp::{Corrector, Params, Request, Status, Target};
 use nalgebra::{Point3, Vector3};
 use proptest::prelude::*;
@@ -35,6 +36,7 @@ impl Mover {
                 id,
                 capsule,
                 velocity_m_s,
+                ..
             } => {
                 let [va, vb] = velocity_m_s.expect("moving");
                 WorldShape::Capsule {
@@ -45,6 +47,7 @@ impl Mover {
                         radius: capsule.radius,
                     },
                     velocity_m_s: None,
+                    bounds: Default::default(),
                 }
             }
         }
@@ -82,6 +85,7 @@ fn arb_mover(speed_m_s: f64, accel_m_s2: f64) -> impl Strategy<Value = Mover> {
                         radius: 0.03 + h[1] / 4.0,
                     },
                     velocity_m_s: Some([unit(v1) * speed_m_s, unit(v2) * speed_m_s]),
+                    bounds: Default::default(),
                 }
             } else {
                 WorldShape::Box(
@@ -149,6 +153,7 @@ fn the_swept_shape_is_tight_for_motion_straight_at_the_probe() {
             id: "hand".into(),
             capsule: capsule(1.0),
             velocity_m_s: Some([towards * speed; 2]),
+            bounds: Default::default(),
         },
         accel_m_s2: [towards * accel; 2],
     };
@@ -183,6 +188,15 @@ fn request(q0: JointVector, q1: JointVector, obstacles: Vec<WorldShape>) -> Requ
 /// from every pose a moving obstacle takes during its step; an evading or failsafe one is no
 /// closer to them than the step's start was to where they could be.
 fn check_points(c: &Corrector, req: &Request, movers: &[Mover]) -> Result<Status, TestCaseError> {
+    check_points_against(c, req, &|t| world_at(movers, t))
+}
+
+/// [`check_points`] against the obstacles `truth(t)` says there are at time t.
+fn check_points_against(
+    c: &Corrector,
+    req: &Request,
+    truth: &dyn Fn(f64) -> Vec<WorldShape>,
+) -> Result<Status, TestCaseError> {
     let out = c.correct(req).expect("valid request");
     let p = &req.params;
     for k in 1..out.points.len() {
@@ -196,7 +210,7 @@ fn check_points(c: &Corrector, req: &Request, movers: &[Mover]) -> Result<Status
             p.buffer_m
         };
         for tau in samples(t0, t1) {
-            let d = brute_force_min_distance(c, &q, &world_at(movers, tau));
+            let d = brute_force_min_distance(c, &q, &truth(tau));
             prop_assert!(
                 d >= floor - 1e-9,
                 "{:?}: point {k} is {d} m from the obstacles at {tau} s (floor {floor})",
@@ -262,6 +276,12 @@ proptest! {
     }
 }
 
+/// Speed bound 0.5 m/s, acceleration bound 5 m/s².
+const A_5_0P5: Assumption = Assumption {
+    max_speed_m_s: 0.5,
+    max_accel_m_s2: 5.0,
+};
+
 /// The enclosure is the tighter of the two: at the last step of a plan, a slow obstacle is
 /// bounded by its speed (0.5 m/s · 0.5 s), not by the acceleration bound (½ · 5 · 0.5²).
 #[test]
@@ -274,14 +294,15 @@ fn the_speed_bound_takes_over_where_it_is_tighter() {
             radius: 0.04,
         },
         velocity_m_s: Some([Vector3::new(0.0, 0.1, 0.0); 2]),
+        bounds: Default::default(),
     };
     let radius = |w: WorldShape| match w {
         WorldShape::Capsule { capsule, .. } => capsule.radius,
         WorldShape::Box(_) => unreachable!(),
     };
-    let last = hand.enclosure(0.45, 0.5, 5.0, 0.5);
+    let last = hand.enclosure(0.45, 0.5, A_5_0P5);
     assert!((radius(last) - (0.04 + 0.25)).abs() < 1e-12);
-    let first = hand.enclosure(0.0, 0.05, 5.0, 0.5);
+    let first = hand.enclosure(0.0, 0.05, A_5_0P5);
     assert_eq!(first, hand.swept(0.0, 0.05, 5.0));
     // tight: coming straight at a probe at the bound, it is exactly as near as the enclosure
     let ball = |x: f64| Capsule {
@@ -293,14 +314,16 @@ fn the_speed_bound_takes_over_where_it_is_tighter() {
         id: "hand".into(),
         capsule: ball(1.0),
         velocity_m_s: Some([Vector3::new(-0.1, 0.0, 0.0); 2]),
+        bounds: Default::default(),
     };
     let near = |w: &WorldShape| w.proximity(&ball(0.0), 10.0).expect("near").distance_m;
     let at_bound = WorldShape::Capsule {
         id: "hand".into(),
         capsule: ball(1.0 - 0.5 * 0.5),
         velocity_m_s: None,
+        bounds: Default::default(),
     };
-    let bound = near(&coming.enclosure(0.45, 0.5, 5.0, 0.5));
+    let bound = near(&coming.enclosure(0.45, 0.5, A_5_0P5));
     assert!(
         (bound - near(&at_bound)).abs() < 1e-9,
         "{bound} vs {}",
@@ -327,6 +350,7 @@ fn forearm_beside_gripper(
             radius: 0.04,
         },
         velocity_m_s,
+        bounds: Default::default(),
     };
     let mut y = eef.y + 0.3;
     while distance_to(c, q0, &[probe(y, None)]) > gap_m {
@@ -429,6 +453,7 @@ fn forearm_ahead(c: &Corrector, beyond_m: f64) -> (JointVector, JointVector, Wor
             radius: 0.04,
         },
         velocity_m_s: Some([-ahead * 0.2; 2]),
+        bounds: Default::default(),
     };
     (q0, q1, forearm)
 }
@@ -506,6 +531,7 @@ fn a_person_standing_in_the_way_does_not_hold_the_arm() {
         id,
         capsule,
         velocity_m_s: Some([Vector3::zeros(); 2]),
+        bounds: Default::default(),
     };
     let req = request(q0, q1, vec![standing.clone()]);
     let out = checked_reply(&c, &req, standing, (Status::Truncated, Target::Policy));
@@ -589,4 +615,165 @@ fn only_obstacles_with_a_velocity_are_predicted() {
         a.points, c0.points,
         "at rest with no acceleration it stands like a wall"
     );
+}
+
+/// A 10 cm box level with the gripper, 0.2 m to its side, measured moving straight at it at
+/// `speed_m_s`.
+fn box_coming_at_the_gripper(c: &Corrector, q0: &JointVector, speed_m_s: f64) -> BoxShape {
+    let eef = forward(c.model(), q0)[c.model().eef_link()]
+        .translation
+        .vector;
+    BoxShape::new(
+        "fast".into(),
+        box_pose([eef.x, eef.y + 0.2, eef.z], [1.0, 0.0, 0.0, 0.0]),
+        Vector3::new(0.05, 0.05, 0.05),
+    )
+    .moving(Vector3::new(0.0, -speed_m_s, 0.0))
+}
+
+/// Where `b` (measured at rest) is at t when it accelerates at `accel_m_s2` along `direction`
+/// until it reaches `cap_m_s`, then goes on at that speed.
+fn accelerating_then_capped(
+    b: &BoxShape,
+    direction: Vector3<f64>,
+    accel_m_s2: f64,
+    cap_m_s: f64,
+    t_s: f64,
+) -> WorldShape {
+    let t_cap = cap_m_s / accel_m_s2;
+    let s = if t_s < t_cap {
+        0.5 * accel_m_s2 * t_s * t_s
+    } else {
+        0.5 * accel_m_s2 * t_cap * t_cap + cap_m_s * (t_s - t_cap)
+    };
+    let mut pose = b.world_from_box;
+    pose.translation.vector += direction.normalize() * s;
+    WorldShape::Box(BoxShape::new(b.id.clone(), pose, b.half_extents_m))
+}
+
+/// SAFE-14, the assumption the request states: a box measured at 10 m/s (inside the field's
+/// range) with the default speed bound of 2 m/s contradicts it: refused, naming the velocity
+/// (it was answered `ok`, every point certified while the box, moving as measured, was 9 cm
+/// into the gripper at t = 0.05 s). Declaring its bound, the same box is planned under it and
+/// no certified point comes within the buffer of it moving as measured or accelerating at the
+/// bound in any of seven directions.
+#[test]
+fn a_box_measured_faster_than_its_bound_is_refused_and_planned_under_a_declared_one() {
+    let c = corrector();
+    let q0 = home();
+    let fast = box_coming_at_the_gripper(&c, &q0, 10.0);
+    let err = c
+        .correct(&request(q0, q0, vec![WorldShape::Box(fast.clone())]))
+        .expect_err("refused");
+    assert!(
+        matches!(&err, ikinqp::Error::Invalid { field, reason }
+            if field == "scene.obstacles[0].velocity_m_s" && reason.contains("params.obstacle_speed_m_s")),
+        "{err}"
+    );
+    let declared = fast.bounded(ikinqp::motion::MotionBounds {
+        max_speed_m_s: Some(10.0),
+        max_accel_m_s2: None,
+    });
+    let req = request(q0, q0, vec![WorldShape::Box(declared.clone())]);
+    let accel = req.params.obstacle_accel_m_s2;
+    let directions = [
+        Vector3::zeros(),
+        Vector3::x(),
+        -Vector3::x(),
+        Vector3::y(),
+        -Vector3::y(),
+        Vector3::z(),
+        -Vector3::z(),
+    ];
+    for d in directions {
+        let mover = Mover {
+            shape: WorldShape::Box(declared.clone()),
+            accel_m_s2: [d * accel, d * accel],
+        };
+        check_points(&c, &req, &[mover]).expect("SAFE-14");
+    }
+}
+
+/// SAFE-14's second assumption, stated per obstacle: a box measured at rest that then
+/// accelerates at 50 m/s² towards the gripper up to 2 m/s (so it keeps the speed bound, not
+/// the default 5 m/s² one). Without saying so the corrector certifies points the box runs into
+/// (that is what this motion tests); declaring `max_accel_m_s2 = 50` it certifies none.
+#[test]
+fn a_box_that_accelerates_harder_than_the_default_is_planned_under_its_declared_bound() {
+    let c = corrector();
+    let q0 = home();
+    let mut q1 = q0;
+    q1[0] -= 0.2;
+    let resting = box_coming_at_the_gripper(&c, &q0, 0.0);
+    let toward = -Vector3::y();
+    let truth = |b: &BoxShape| {
+        let b = b.clone();
+        move |t: f64| vec![accelerating_then_capped(&b, toward, 50.0, 2.0, t)]
+    };
+    let undeclared = request(q0, q1, vec![WorldShape::Box(resting.clone())]);
+    assert!(
+        check_points_against(&c, &undeclared, &truth(&resting)).is_err(),
+        "the motion breaks the default assumption: some certified point is hit"
+    );
+    let declared = resting.clone().bounded(ikinqp::motion::MotionBounds {
+        max_speed_m_s: None,
+        max_accel_m_s2: Some(50.0),
+    });
+    let req = request(q0, q1, vec![WorldShape::Box(declared)]);
+    check_points_against(&c, &req, &truth(&resting)).expect("SAFE-14");
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+
+    /// Obstacles that declare their own bounds (a speed of up to 3 m/s measured, an
+    /// acceleration bound of up to 40 m/s², and a speed bound that holds over the plan), moving
+    /// and accelerating within them: no certified point comes within the buffer of any pose
+    /// they take, whatever the request's defaults say.
+    #[test]
+    fn certified_points_keep_the_buffer_under_each_obstacles_declared_bounds(
+        dq0 in proptest::array::uniform7(-0.3f64..0.3),
+        step in proptest::array::uniform7(-0.3f64..0.3),
+        speed in 0.0f64..3.0,
+        accel in 0.0f64..40.0,
+        unit_mover in arb_mover(1.0, 1.0),
+    ) {
+        let c = corrector();
+        let q0 = home() + JointVector::from_column_slice(&dq0);
+        let scale = |s: &WorldShape| -> WorldShape {
+            let bounds = ikinqp::motion::MotionBounds {
+                // the fastest it gets over the plan, measured speed plus 0.5 s of acceleration
+                max_speed_m_s: Some((speed + accel * 0.5).min(10.0)),
+                max_accel_m_s2: Some(accel),
+            };
+            match s {
+                WorldShape::Box(b) => WorldShape::Box(
+                    b.clone().moving(b.velocity_m_s.expect("moving") * speed).bounded(bounds),
+                ),
+                WorldShape::Capsule { id, capsule, velocity_m_s, .. } => {
+                    let [va, vb] = velocity_m_s.expect("moving");
+                    WorldShape::Capsule {
+                        id: id.clone(),
+                        capsule: *capsule,
+                        velocity_m_s: Some([va * speed, vb * speed]),
+                        bounds,
+                    }
+                }
+            }
+        };
+        let mover = Mover {
+            shape: scale(&unit_mover.shape),
+            accel_m_s2: unit_mover.accel_m_s2.map(|a| a * accel),
+        };
+        prop_assume!(mover.shape.speed_m_s().expect("moving") + accel * 0.5 <= 10.0);
+        let shapes = vec![mover.shape.clone()];
+        prop_assume!(brute_force_min_distance(&c, &q0, &shapes) >= Params::default().buffer_m);
+        let (lo, hi) = (c.model().lower_rad(), c.model().upper_rad());
+        prop_assume!((0..7).all(|i| q0[i] >= lo[i] && q0[i] <= hi[i]));
+        let mut req = request(q0, q0 + JointVector::from_column_slice(&step), shapes);
+        // defaults that would not hold these obstacles: only their own bounds may be used
+        req.params.obstacle_speed_m_s = 10.0;
+        req.params.obstacle_accel_m_s2 = 0.0;
+        check_points(&c, &req, &[mover])?;
+    }
 }

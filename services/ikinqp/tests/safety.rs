@@ -27,6 +27,7 @@ fn renamed(shape: WorldShape, id: String) -> WorldShape {
             id,
             capsule,
             velocity_m_s,
+            bounds: Default::default(),
         },
     }
 }
@@ -75,6 +76,7 @@ fn arb_obstacle() -> impl Strategy<Value = WorldShape> {
                             radius: 0.02 + h[1] / 3.0,
                         },
                         velocity_m_s: None,
+                        bounds: Default::default(),
                     }
                 }
             }
@@ -233,6 +235,7 @@ fn obstacle_in_the_path_is_avoided() {
             radius: 0.04,
         },
         velocity_m_s: None,
+        bounds: Default::default(),
     };
     let mut q1 = q0;
     q1[0] -= 0.2;
@@ -432,5 +435,99 @@ proptest! {
         let before = brute_force_min_distance(&c, &q, &obstacles);
         let after = brute_force_min_distance(&c, &(q + dq), &obstacles);
         prop_assert!(after >= before - allowed - 1e-9, "{before} - {allowed} > {after}");
+    }
+}
+
+/// Every point of `out` inside the joint ranges, widened only to a start outside them.
+fn assert_inside_the_limits(c: &Corrector, req: &Request, out: &ikinqp::Correction) {
+    let limits = c.position_limits(&req.q0);
+    for (k, p) in out.points.iter().enumerate() {
+        let q = JointVector::from_column_slice(&p.q_rad);
+        for i in 0..7 {
+            assert!(
+                q[i] >= limits.lower[i] && q[i] <= limits.upper[i],
+                "point {k}: joint {i} at {} outside [{}, {}] ({:?}, stopped by {:?})",
+                q[i],
+                limits.lower[i],
+                limits.upper[i],
+                out.status,
+                out.stopped_by
+            );
+        }
+    }
+}
+
+/// SAFE-2: a start 0.02 rad inside joint 1's upper limit moving at it at 0.99 rad/s (inside its
+/// velocity limit), the policy proposing to go on, cannot be stopped inside the limit: it was
+/// answered `ok` with points up to 0.07 rad past it; now the trajectory ends before it, says so and names the joint. So too
+/// with a controller too soft to brake within the plan (kp 0.1, 1 s steps), which went 2.9 rad
+/// past joint 2's limit as a failsafe.
+#[test]
+fn a_start_that_cannot_stop_inside_a_limit_ends_before_it_naming_the_joint() {
+    let c = corrector();
+    let hi = c.model().upper_rad();
+    let mut q0 = JointVector::from_column_slice(&[0.5, 0.25, 0.0, 2.0, 0.0, 1.0, -1.5]);
+    q0[0] = hi[0] - 0.02;
+    let mut qd0 = JointVector::zeros();
+    qd0[0] = 0.99;
+    let mut req = request(q0, qd0, q0.add_scalar(0.1), vec![]);
+    req.params = c.default_params(); // the arm's position controller (pd)
+    let out = c.correct(&req).expect("valid");
+    assert_eq!(out.status, Status::Truncated);
+    assert_eq!(
+        out.stopped_by,
+        format!("joint {} upper limit", c.model().joints[0].name)
+    );
+    assert_inside_the_limits(&c, &req, &out);
+
+    let mut soft = request(home(), JointVector::zeros(), home(), vec![]);
+    soft.q0[1] = hi[1] - 0.3;
+    soft.qd0[1] = 1.0;
+    soft.q1 = soft.q0;
+    soft.params = c.default_params();
+    soft.params.controller_kp = 0.1;
+    soft.params.dt_s = 1.0;
+    soft.params.t1_s = 5.0;
+    let out = c.correct(&soft).expect("valid");
+    assert_ne!(out.status, Status::Ok);
+    assert!(out.stopped_by.starts_with("joint "), "{}", out.stopped_by);
+    assert_inside_the_limits(&c, &soft, &out);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(128))]
+
+    /// SAFE-2 near the limits: a start within 0.2 rad of a joint's limit, moving at it at up to
+    /// the velocity limit, with any proposal: no point outside a limit, ever; a trajectory cut
+    /// short by one names a joint.
+    #[test]
+    fn no_point_leaves_a_limit_from_starts_moving_at_it(
+        joint in 0usize..7,
+        upper in proptest::bool::ANY,
+        inside in 0.0f64..0.2,
+        speed in 0.0f64..1.0,
+        step in proptest::array::uniform7(-0.3f64..0.3),
+        tracking in proptest::bool::ANY,
+    ) {
+        let c = corrector();
+        let m = c.model();
+        let (lo, hi, vmax) = (m.lower_rad(), m.upper_rad(), m.velocity_limit_rad_s());
+        let mut q0 = home();
+        let mut qd0 = JointVector::zeros();
+        let sign = if upper { 1.0 } else { -1.0 };
+        q0[joint] = if upper { hi[joint] - inside } else { lo[joint] + inside };
+        qd0[joint] = sign * speed * vmax[joint];
+        let mut req = request(q0, qd0, q0 + JointVector::from_column_slice(&step), vec![]);
+        req.params = c.default_params();
+        if tracking {
+            req.params.tracking_model = TrackingModel::Velocity;
+        }
+        prop_assume!(brute_force_min_distance(&c, &q0, &[]) >= req.params.buffer_m);
+        let out = c.correct(&req).expect("valid request");
+        assert_inside_the_limits(&c, &req, &out);
+        if out.stopped_by.starts_with("joint ") {
+            prop_assert_ne!(out.status, Status::Ok);
+        }
+        prop_assert_eq!(out.stopped_by.is_empty(), out.points.len() == req.params.steps() + 1);
     }
 }

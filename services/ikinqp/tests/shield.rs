@@ -51,6 +51,7 @@ fn forearm(a: [f64; 3], b: [f64; 3]) -> WorldShape {
             radius: 0.04,
         },
         velocity_m_s: Some([Vector3::zeros(), Vector3::zeros()]),
+        bounds: Default::default(),
     }
 }
 
@@ -144,6 +145,7 @@ fn arb_obstacle() -> impl Strategy<Value = WorldShape> {
                         radius: 0.03 + h[1] / 4.0,
                     },
                     velocity_m_s: v.map(|v| [v, v]),
+                    bounds: Default::default(),
                 }
             } else {
                 let b = BoxShape::new(

@@ -33,8 +33,9 @@ fn load_model(model: Option<&str>) -> Result<AnyCorrector, String> {
 }
 
 /// The numbers of a list or tuple of floats, read item by item without the generic sequence
-/// protocol, or of a one-dimensional float64 array (any strides) through the buffer protocol;
-/// any other sequence of numbers (an int or float32 array, a range) through PyO3's conversion.
+/// protocol, or of a one-dimensional float64 array in the machine's byte order (any strides)
+/// through the buffer protocol; any other sequence of numbers (an int, float32 or
+/// other-endian array, a range) through PyO3's conversion, number by number.
 fn floats(name: &str, v: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
     fn each<'py>(items: impl ExactSizeIterator<Item = Bound<'py, PyAny>>) -> PyResult<Vec<f64>> {
         let mut out = Vec::with_capacity(items.len());
@@ -47,7 +48,9 @@ fn floats(name: &str, v: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
         each(list.iter())
     } else if let Ok(tuple) = v.downcast::<PyTuple>() {
         each(tuple.iter())
-    } else if let Ok(buffer) = PyBuffer::<f64>::get(v) {
+    } else if let Ok(buffer) = PyBuffer::<f64>::get(v)
+        && native_order(&buffer)
+    {
         if buffer.dimensions() != 1 {
             return Err(invalid(format!(
                 "invalid {name}: expected one value per joint, got shape {:?}",
@@ -67,6 +70,18 @@ fn floats(name: &str, v: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
             "invalid {name}: expected a sequence of numbers ({e})"
         ))
     })
+}
+
+/// Whether a buffer's numbers are in this machine's byte order: PyO3 takes a float64 buffer
+/// of either order as f64 (`'>d'` reads as `'<d'`), so the order is checked here.
+fn native_order(buffer: &PyBuffer<f64>) -> bool {
+    let format = buffer.format().to_bytes();
+    let foreign: &[u8] = if cfg!(target_endian = "little") {
+        b">!"
+    } else {
+        b"<"
+    };
+    !format.first().is_some_and(|c| foreign.contains(c))
 }
 
 fn joints<const N: usize>(name: &str, v: &[f64]) -> PyResult<JointVector<N>> {
@@ -97,19 +112,62 @@ fn guarded<const N: usize>(
 /// A velocity, if the obstacle moves (m/s).
 type Velocity = Option<[f64; 3]>;
 
+/// A moving obstacle's declared bound (max_speed_m_s, max_accel_m_s2), if it declares one.
+type DeclaredBound = Option<f64>;
+
 /// One obstacle as the Python side passes it: a box (id, center_m, half_extents_m, quat_wxyz,
-/// velocity_m_s) or a capsule (id, a_m, b_m, radius_m, a_velocity_m_s, b_velocity_m_s).
+/// velocity_m_s, max_speed_m_s, max_accel_m_s2) or a capsule (id, a_m, b_m, radius_m,
+/// a_velocity_m_s, b_velocity_m_s, max_speed_m_s, max_accel_m_s2).
 #[derive(FromPyObject)]
 enum ObstacleArgs {
-    Box(String, [f64; 3], [f64; 3], [f64; 4], Velocity),
-    Capsule(String, [f64; 3], [f64; 3], f64, Velocity, Velocity),
+    Box(
+        String,
+        [f64; 3],
+        [f64; 3],
+        [f64; 4],
+        Velocity,
+        DeclaredBound,
+        DeclaredBound,
+    ),
+    Capsule(
+        String,
+        [f64; 3],
+        [f64; 3],
+        f64,
+        Velocity,
+        Velocity,
+        DeclaredBound,
+        DeclaredBound,
+    ),
+}
+
+impl ObstacleArgs {
+    fn into_obstacle(self) -> Obstacle {
+        match self {
+            Self::Box(id, center_m, half_extents_m, quat_wxyz, velocity_m_s, speed, accel) => {
+                Obstacle {
+                    velocity_m_s,
+                    max_speed_m_s: speed,
+                    max_accel_m_s2: accel,
+                    ..Obstacle::cuboid(&id, center_m, half_extents_m, quat_wxyz)
+                }
+            }
+            Self::Capsule(id, a_m, b_m, radius_m, va, vb, speed, accel) => Obstacle {
+                a_velocity_m_s: va,
+                b_velocity_m_s: vb,
+                max_speed_m_s: speed,
+                max_accel_m_s2: accel,
+                ..Obstacle::capsule(&id, a_m, b_m, radius_m)
+            },
+        }
+    }
 }
 
 /// What `correct` returns, unpacked into a `Correction` by the Python side: status, target,
 /// the number of points m, the numbers (f64 in the machine's byte order: t_s (m), q_rad
 /// (m × N), qd_rad_s, setpoint_rad, each point's min distance (m), drift_m_per_rad (N); one
-/// writable buffer that Python's arrays are views of), the minimum, the closest pair, the
-/// corrected, solver, shrinks and held steps, and the solve time in µs. One flat tuple: a nested
+/// writable buffer that Python's arrays are views of), the minimum, the closest pair, what
+/// stopped the trajectory early (or ""), the corrected, solver, shrinks and held steps, and the solve time in µs. One flat tuple: a nested
 /// one cost more to make.
 type Raw<'py> = (
     &'static str,
@@ -117,6 +175,7 @@ type Raw<'py> = (
     usize,
     Bound<'py, PyByteArray>,
     f64,
+    String,
     String,
     u32,
     u32,
@@ -194,6 +253,7 @@ fn correct_raw<'py, const N: usize>(
         buffer,
         c.min_distance_m,
         c.closest_pair.clone(),
+        c.stopped_by.clone(),
         c.corrected_steps,
         c.solver_steps,
         c.shrinks,
@@ -239,36 +299,27 @@ fn shield_raw<const N: usize>(
     ))
 }
 
-/// The obstacles as collision shapes, each checked (errors name `scene.obstacles[i].field`).
-fn shapes(obstacles: Vec<ObstacleArgs>) -> PyResult<Arc<[WorldShape]>> {
-    if obstacles.len() > ikinqp::scene::MAX_OBSTACLES {
+/// The obstacles as collision shapes, each checked as `ikinqp::Scene::to_shapes` checks them
+/// (count, unique ids, every field; errors name `scene.obstacles[i].field`). The count is
+/// checked before any obstacle is converted.
+fn shapes(obstacles: &Bound<'_, PyAny>) -> PyResult<Arc<[WorldShape]>> {
+    let count = obstacles
+        .len()
+        .map_err(|e| invalid(format!("invalid obstacles: expected a sequence ({e})")))?;
+    if count > ikinqp::scene::MAX_OBSTACLES {
         return Err(invalid(format!(
-            "invalid obstacles: at most {} (got {})",
+            "invalid scene.obstacles: at most {} obstacles, got {count}",
             ikinqp::scene::MAX_OBSTACLES,
-            obstacles.len()
         )));
     }
-    obstacles
-        .into_iter()
-        .enumerate()
-        .map(|(i, o)| {
-            match o {
-                ObstacleArgs::Box(id, center_m, half_extents_m, quat_wxyz, velocity_m_s) => {
-                    Obstacle {
-                        velocity_m_s,
-                        ..Obstacle::cuboid(&id, center_m, half_extents_m, quat_wxyz)
-                    }
-                }
-                ObstacleArgs::Capsule(id, a_m, b_m, radius_m, va, vb) => Obstacle {
-                    a_velocity_m_s: va,
-                    b_velocity_m_s: vb,
-                    ..Obstacle::capsule(&id, a_m, b_m, radius_m)
-                },
-            }
-            .to_shape(i)
-            .map_err(invalid)
-        })
-        .collect()
+    let mut each = Vec::with_capacity(count);
+    for item in obstacles.try_iter()? {
+        each.push(item?.extract::<ObstacleArgs>()?.into_obstacle());
+    }
+    ikinqp::Scene { obstacles: each }
+        .to_shapes()
+        .map(Arc::from)
+        .map_err(invalid)
 }
 
 /// Obstacles checked once and kept, for a scene that many corrections share.
@@ -280,7 +331,7 @@ struct Scene {
 #[pymethods]
 impl Scene {
     #[new]
-    fn new(obstacles: Vec<ObstacleArgs>) -> PyResult<Self> {
+    fn new(obstacles: &Bound<'_, PyAny>) -> PyResult<Self> {
         Ok(Self {
             shapes: shapes(obstacles)?,
         })
@@ -291,18 +342,18 @@ impl Scene {
     }
 }
 
-/// A call's obstacles: a prepared scene, or the obstacles themselves.
+/// A call's obstacles: a prepared scene, or the obstacles themselves (a sequence).
 #[derive(FromPyObject)]
 enum Obstacles<'py> {
     Scene(PyRef<'py, Scene>),
-    Each(Vec<ObstacleArgs>),
+    Each(Bound<'py, PyAny>),
 }
 
 impl Obstacles<'_> {
     fn shapes(self) -> PyResult<Arc<[WorldShape]>> {
         match self {
             Self::Scene(scene) => Ok(scene.shapes.clone()),
-            Self::Each(each) => shapes(each),
+            Self::Each(each) => shapes(&each),
         }
     }
 }
@@ -312,7 +363,7 @@ impl Corrector {
         match params_json {
             None => Ok(self.defaults.clone()),
             Some(text) => {
-                let overrides: serde_json::Value = serde_json::from_str(text)
+                let overrides = ikinqp::json::parse_unique(text)
                     .map_err(|e| invalid(format!("invalid params: {e}")))?;
                 Params::with_overrides(&self.defaults, &overrides).map_err(invalid)
             }
@@ -410,7 +461,7 @@ impl Corrector {
     }
 
     /// The obstacles as the corrector plans and checks step `step` against them
-    /// (`ikinqp::correct::step_enclosures`), as JSON: a moving one by its enclosure over that
+    /// (`ikinqp::motion::step_enclosures`), as JSON: a moving one by its enclosure over that
     /// step (a capsule with its radius grown; a box with `margin_m`, the rounded box), a fixed
     /// one as it is.
     #[pyo3(signature = (obstacles, step, params_json))]
@@ -428,7 +479,7 @@ impl Corrector {
                 params.steps()
             )));
         }
-        let planned = ikinqp::correct::step_enclosures(&shapes, &params, step);
+        let planned = ikinqp::motion::step_enclosures(&shapes, &params, step);
         Ok(serde_json::Value::Array(planned.iter().map(shape_json).collect()).to_string())
     }
 
@@ -471,5 +522,6 @@ fn shape_json(shape: &WorldShape) -> serde_json::Value {
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Corrector>()?;
     m.add_class::<Scene>()?;
+    m.add("MAX_OBSTACLES", ikinqp::scene::MAX_OBSTACLES)?;
     Ok(())
 }

@@ -61,6 +61,8 @@ pub fn obstacle_from_proto(
         velocity_m_s: present(format!("{field}.velocity_m_s"), &o.velocity_m_s)?,
         a_velocity_m_s: present(format!("{field}.a_velocity_m_s"), &o.a_velocity_m_s)?,
         b_velocity_m_s: present(format!("{field}.b_velocity_m_s"), &o.b_velocity_m_s)?,
+        max_speed_m_s: o.max_speed_m_s,
+        max_accel_m_s2: o.max_accel_m_s2,
     };
     obstacle.check(field).map_err(from_lib)?;
     Ok(obstacle)
@@ -80,6 +82,8 @@ pub fn obstacle_to_proto(o: &Obstacle) -> ikq_proto::Obstacle {
         velocity_m_s: values(o.velocity_m_s.as_ref().map(|v| &v[..])),
         a_velocity_m_s: values(o.a_velocity_m_s.as_ref().map(|v| &v[..])),
         b_velocity_m_s: values(o.b_velocity_m_s.as_ref().map(|v| &v[..])),
+        max_speed_m_s: o.max_speed_m_s,
+        max_accel_m_s2: o.max_accel_m_s2,
     }
 }
 
@@ -162,6 +166,7 @@ pub fn reply_from_correction(
         solve_time_us,
         target: target as i32,
         closest_pair: c.closest_pair,
+        stopped_by: c.stopped_by,
         corrected_steps: c.corrected_steps,
         solver_steps: c.solver_steps,
         shrinks: c.shrinks,

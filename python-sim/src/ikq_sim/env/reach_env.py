@@ -20,6 +20,9 @@ from ikq_sim.env.metrics import CollisionMonitor, SceneGeoms
 from ikq_sim.env.scenario import Box, Scenario
 
 PARKED_POS_M = np.array([0.0, 0.0, -5.0])  # where an obstacle waits before it appears
+# perception's velocity is a mean over the last control step: it declares this many times a
+# moving obstacle's acceleration bound to the corrector (`ReachEnv.obstacle_motion`)
+MEASUREMENT_LAG_FACTOR = 2.0
 R_MAX = 1.5  # R_reach + 0.5 R_y_align + R_close_gripper at best (1 + 0.5 + 0)
 TERMINATE_FRACTION = 0.975
 GRIPPER_OPEN_PENALTY = -100.0
@@ -223,11 +226,20 @@ class ReachPegEnv(ManipulationEnv):
         o = self.scenario.obstacles[i]
         return o.at(self.sim.data.time / self.control_timestep) if o.moves else o
 
-    def obstacle_velocity(self, i: int) -> dict:
-        """What perception measures of moving obstacle i's motion, as the corrector takes it
-        (SAFE-14): how far its pose moved over the last control step, per second; a box its
-        centre's `velocity_m_s`, a capsule each end's (`a_velocity_m_s`, `b_velocity_m_s`)."""
+    def obstacle_motion(self, i: int) -> dict:
+        """What perception reports of moving obstacle i's motion, as the corrector takes it
+        (SAFE-14): how far its pose moved over the last control step, per second (a box its
+        centre's `velocity_m_s`, a capsule each end's `a_velocity_m_s`, `b_velocity_m_s`), and
+        the bounds the plan holds under. The speed bound is the scenario's `max_speed_m_s` (a
+        mean velocity is no faster). The acceleration bound is twice the scenario's
+        `max_accel_m_s2`: the mean over the last step is off the velocity now by up to
+        ½·a·h (h the control step), so a prediction from it errs by up to ½·a·h·t + ½·a·t²,
+        at most a·t² = ½·(2a)·t² for t ≥ h, which every step of a plan is."""
         o = self.scenario.obstacles[i]
+        bounds = {
+            "max_speed_m_s": o.max_speed_m_s,
+            "max_accel_m_s2": MEASUREMENT_LAG_FACTOR * o.max_accel_m_s2,
+        }
         t_steps = self.sim.data.time / self.control_timestep
         now, before = o.at(t_steps), o.at(t_steps - 1.0)
         rate = 1.0 / self.control_timestep
@@ -239,8 +251,9 @@ class ReachPegEnv(ManipulationEnv):
             return {
                 "a_velocity_m_s": velocity(now.a_m, before.a_m),
                 "b_velocity_m_s": velocity(now.b_m, before.b_m),
+                **bounds,
             }
-        return {"velocity_m_s": velocity(now.center_m, before.center_m)}
+        return {"velocity_m_s": velocity(now.center_m, before.center_m), **bounds}
 
     def _move_obstacles(self) -> bool:
         """Put every moving obstacle that has appeared where its path has it at the simulator's

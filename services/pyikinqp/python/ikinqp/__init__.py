@@ -43,6 +43,7 @@ class Correction:
         "target",
         "min_distance_m",
         "closest_pair",
+        "stopped_by",
         "corrected_steps",
         "solver_steps",
         "shrinks",
@@ -66,6 +67,9 @@ class Correction:
             self._buffer,
             self.min_distance_m,  # over every point
             self.closest_pair,  # what set the start's clearance, e.g. "eef|red"
+            # why the points end before the last step: a pair ("eef|red") or a joint limit
+            # ("joint A1 upper limit"); "" when every step was certified
+            self.stopped_by,
             self.corrected_steps,
             self.solver_steps,
             self.shrinks,
@@ -122,7 +126,8 @@ class Correction:
 # a box {"id", "center_m": [3], "half_extents_m": [3], "quat_wxyz": [4] (optional)} or a capsule
 # {"id", "kind": "capsule", "a_m": [3], "b_m": [3], "radius_m"}; one that moves also has its
 # velocity (m/s): a box "velocity_m_s": [3] (its centre's), a capsule "a_velocity_m_s" and
-# "b_velocity_m_s" (each end's)
+# "b_velocity_m_s" (each end's), and may declare its bounds "max_speed_m_s" and
+# "max_accel_m_s2" (else the parameters obstacle_speed_m_s and obstacle_accel_m_s2; SAFE-14)
 Obstacle = Mapping[str, Any]
 
 
@@ -149,6 +154,10 @@ def _with_obstacles(call, obstacles: Iterable[Obstacle]):
     extension's own error through)."""
     if not isinstance(obstacles, list | tuple):
         obstacles = list(obstacles)
+    if len(obstacles) > _core.MAX_OBSTACLES:
+        raise ValueError(
+            f"invalid scene.obstacles: at most {_core.MAX_OBSTACLES} obstacles, got {len(obstacles)}"
+        )
     try:
         return call([_raw(o) for o in obstacles])
     except (KeyError, TypeError, ValueError, AttributeError):
@@ -157,10 +166,13 @@ def _with_obstacles(call, obstacles: Iterable[Obstacle]):
 
 # every field of each kind: any other key is refused, so a field meant for the other kind (a
 # velocity of a box's ends, say) is never silently dropped
+_BOUNDS = ("max_speed_m_s", "max_accel_m_s2")
 _FIELDS = {
-    "box": frozenset(("id", "kind", "center_m", "half_extents_m", "quat_wxyz", "velocity_m_s")),
+    "box": frozenset(
+        ("id", "kind", "center_m", "half_extents_m", "quat_wxyz", "velocity_m_s", *_BOUNDS)
+    ),
     "capsule": frozenset(
-        ("id", "kind", "a_m", "b_m", "radius_m", "a_velocity_m_s", "b_velocity_m_s")
+        ("id", "kind", "a_m", "b_m", "radius_m", "a_velocity_m_s", "b_velocity_m_s", *_BOUNDS)
     ),
 }
 # (field, length) of each kind's vectors, in the extension's order after the id
@@ -180,6 +192,8 @@ def _raw(o: Obstacle) -> tuple:
             o["radius_m"],
             o.get("a_velocity_m_s"),
             o.get("b_velocity_m_s"),
+            o.get("max_speed_m_s"),
+            o.get("max_accel_m_s2"),
         )
     elif kind == "box":
         raw = (
@@ -188,6 +202,8 @@ def _raw(o: Obstacle) -> tuple:
             o["half_extents_m"],
             o.get("quat_wxyz", _IDENTITY),
             o.get("velocity_m_s"),
+            o.get("max_speed_m_s"),
+            o.get("max_accel_m_s2"),
         )
     else:
         raise ValueError(f"kind: expected 'box' or 'capsule', got {str(kind)[:32]!r}")
@@ -206,26 +222,36 @@ def _floats(name: str, v, n: int) -> list[float] | None:
     return out
 
 
+def _number(name: str, v) -> float | None:
+    if v is None:
+        return None
+    if isinstance(v, str | bytes):
+        raise TypeError(f"{name}: expected a number, got {type(v).__name__}")
+    return float(v)
+
+
 def _checked_obstacles(obstacles: Iterable[Obstacle]) -> list[tuple]:
     out = []
     for i, o in enumerate(obstacles):
         try:
             raw = _raw(o)
-            kind = "box" if len(raw) == 5 else "capsule"
+            kind = "box" if len(raw) == 7 else "capsule"
+            bounds = tuple(_number(n, v) for n, v in zip(_BOUNDS, raw[-2:], strict=True))
             vectors = [
                 _floats(name, v, n)
-                for (name, n), v in zip(_VECTORS[kind], raw[1:3] + raw[-2:], strict=True)
+                for (name, n), v in zip(_VECTORS[kind], raw[1:3] + raw[-4:-2], strict=True)
             ]
             if kind == "box":
-                out.append((str(raw[0]), *vectors))
+                out.append((str(raw[0]), *vectors, *bounds))
             else:
-                out.append((str(raw[0]), *vectors[:2], float(raw[3]), *vectors[2:]))
+                out.append((str(raw[0]), *vectors[:2], float(raw[3]), *vectors[2:], *bounds))
         except (KeyError, TypeError, ValueError, AttributeError) as e:
             raise ValueError(
                 f"invalid obstacles[{i}]: a box needs id, center_m [3], half_extents_m [3] and "
                 f"optionally quat_wxyz [4] and velocity_m_s [3]; a capsule needs id, kind = "
                 f"'capsule', a_m [3], b_m [3], radius_m and optionally a_velocity_m_s [3] with "
-                f"b_velocity_m_s [3] ({type(e).__name__}: {e})"
+                f"b_velocity_m_s [3]; a moving one may declare max_speed_m_s and max_accel_m_s2 "
+                f"({type(e).__name__}: {e})"
             ) from None
     return out
 
@@ -249,15 +275,28 @@ class Scene:
         return f"Scene({list(self.ids)!r})"
 
 
+def _plain(name: str, v):
+    """A parameter value as JSON can carry it: numpy numbers and arrays as Python's, every
+    number finite (JSON has no NaN or infinity), named as the extension names a field."""
+    if isinstance(v, np.ndarray):
+        v = v.tolist()
+    elif isinstance(v, np.generic):
+        v = v.item()
+    if isinstance(v, list | tuple):
+        return [_plain(f"{name}[{i}]", x) for i, x in enumerate(v)]
+    if isinstance(v, float) and not math.isfinite(v):
+        raise ValueError(f"invalid {name}: must be finite, got {v}")
+    if v is not None and not isinstance(v, str | bool | int | float):
+        raise ValueError(f"invalid {name}: expected a number, a string or a list, got {type(v).__name__}")
+    return v
+
+
 def _overrides(params: dict) -> str | None:
-    """Parameter overrides as the extension takes them (JSON), None for none. JSON has no NaN or
-    infinity, so a non-finite number is refused here, naming the field as the extension would."""
+    """Parameter overrides as the extension takes them (JSON), None for none; a value JSON
+    cannot carry is a ValueError naming params.<field>."""
     if not params:
         return None
-    for name, v in params.items():
-        if isinstance(v, float) and not math.isfinite(v):
-            raise ValueError(f"invalid params.{name}: must be finite, got {v}")
-    return json.dumps(params)
+    return json.dumps({name: _plain(f"params.{name}", v) for name, v in params.items()})
 
 
 class Corrector:
