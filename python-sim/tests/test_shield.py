@@ -86,7 +86,8 @@ def test_an_obstacle_measured_faster_than_its_bound_is_refused_by_both_safe_mode
     assert c.correct(q, qd, q, [declared]).status in ("ok", "truncated", "evading")
     assert c.shield(q, qd, q, [declared]).action in ("intended", "brake")
     with pytest.raises(ValueError, match=r"max_speed_m_s.*only for a moving obstacle"):
-        c.correct(q, qd, q, [_forearm([-0.3, 0.3, 1.0], [-0.3, 0.1, 1.0], False) | {"max_speed_m_s": 1.0}])
+        still = _forearm([-0.3, 0.3, 1.0], [-0.3, 0.1, 1.0], False)
+        c.correct(q, qd, q, [still | {"max_speed_m_s": 1.0}])
 
 
 @pytest.fixture(scope="module")

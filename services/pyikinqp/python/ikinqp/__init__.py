@@ -155,9 +155,8 @@ def _with_obstacles(call, obstacles: Iterable[Obstacle]):
     if not isinstance(obstacles, list | tuple):
         obstacles = list(obstacles)
     if len(obstacles) > _core.MAX_OBSTACLES:
-        raise ValueError(
-            f"invalid scene.obstacles: at most {_core.MAX_OBSTACLES} obstacles, got {len(obstacles)}"
-        )
+        most, got = _core.MAX_OBSTACLES, len(obstacles)
+        raise ValueError(f"invalid scene.obstacles: at most {most} obstacles, got {got}")
     try:
         return call([_raw(o) for o in obstacles])
     except (KeyError, TypeError, ValueError, AttributeError):
@@ -287,7 +286,8 @@ def _plain(name: str, v):
     if isinstance(v, float) and not math.isfinite(v):
         raise ValueError(f"invalid {name}: must be finite, got {v}")
     if v is not None and not isinstance(v, str | bool | int | float):
-        raise ValueError(f"invalid {name}: expected a number, a string or a list, got {type(v).__name__}")
+        kind = type(v).__name__
+        raise ValueError(f"invalid {name}: expected a number, a string or a list, got {kind}")
     return v
 
 
