@@ -67,6 +67,16 @@ def _with(path, value):
         (("obstacles", 0, "xy_jitter_m"), [0.01], "obstacles[0].xy_jitter_m"),
         (("target", "xy_jitter_m"), [0.01, 0.01], "target: unknown field"),
         (("name",), KeyError, "name"),
+        # issue 34: what the corrector would refuse is no experiment either
+        (("obstacles", 0, "center_m"), [1e9, 0.0, 0.9], "obstacles[0].center_m[0]"),
+        (("obstacles", 0, "half_extents_m"), [1e9, 0.04, 0.06], "obstacles[0].half_extents_m[0]"),
+        (("episode",), {"horizon_steps": 10**12}, "episode.horizon_steps"),
+        (("initial",), {"q_rad": [1e300] + [0.0] * 6}, "initial.q_rad[0]"),
+        (
+            ("obstacles",),
+            [{"center_m": [0.3, 0.3, 0.9], "half_extents_m": [0.01] * 3}] * 257,
+            "obstacles: at most 256",
+        ),
     ],
 )
 def test_invalid_fields_are_named(path, value, field):
@@ -179,3 +189,27 @@ def test_the_workers_scenario_check_names_source_and_field_and_refuses_absurd_in
     assert "JSON list" in check_scenarios('{"a": 1}')[0]
     broken_toml = json.dumps([{"source": "x", "toml": "x = ["}])
     assert check_scenarios(broken_toml)[0].startswith("scenario x")
+    # a start outside a joint's range, or in collision in the corrector's model, names it
+    HOME = "[0.55, 0.3, 0.0, 1.8, 0.0, 1.042, -1.5707963]"  # noqa: N806 (far-away's start)
+    assert HOME in good
+    out_of_range = good.replace(HOME, "[0.0, 3.0, 0.0, 0.0, 0.0, 0.0, 0.0]")
+    (msg,) = check_scenarios(json.dumps([{"source": "far.toml", "toml": out_of_range}]))
+    assert "initial.q_rad: q0_rad[1]: 3 is outside joint Actuator2 range" in msg, msg
+    folded = good.replace(HOME, "[0.0, 2.2, 0.0, 0.5, 0.0, 0.5, 0.0]")
+    (msg,) = check_scenarios(json.dumps([{"source": "far.toml", "toml": folded}]))
+    assert "the start is in collision: forearm|table at -0.0" in msg, msg
+
+
+def test_a_corrected_episode_whose_every_correction_was_refused_is_not_counted():
+    """Issue 34: a scene the registry refuses held the arm for the whole episode, counted as
+    0 % collisions; now such a job fails, naming the first refusal."""
+    from types import SimpleNamespace
+
+    from ikq_sim.worker import EpisodeNotRun, check_it_ran
+
+    refused = SimpleNamespace(unanswered=200, errors=["registry: INVALID_ARGUMENT: center_m"])
+    with pytest.raises(EpisodeNotRun, match="every one of its 200 corrections.*center_m"):
+        check_it_ran(SimpleNamespace(corrector_calls=200), refused)
+    some = SimpleNamespace(unanswered=3, errors=["a timeout"] * 3)
+    check_it_ran(SimpleNamespace(corrector_calls=200), some)
+    check_it_ran(SimpleNamespace(corrector_calls=0), SimpleNamespace(unanswered=0, errors=[]))

@@ -74,6 +74,31 @@ def resolved_params(overrides: dict | None = None, robot: str = task_model.DEFAU
     return params
 
 
+def start_problem(scenario, overrides: dict | None = None) -> str | None:
+    """What keeps the scenario's start from being a corrected episode's first state, in the
+    corrector's own model: a joint outside its range (beyond the corrector's tolerance), or a
+    clearance inside the buffer from the table, the mount, the arm itself or an obstacle there
+    from step 0 (where the file puts it), naming the pair and the distance. None when clear."""
+    import ikinqp
+
+    core = ikinqp.Corrector(scenario.robot)
+    buffer_m = resolved_params(overrides, scenario.robot)["buffer_m"]
+    q = np.asarray(scenario.initial_q_rad)
+    obstacles = [o.wire(o.center_m) for o in scenario.obstacles if o.appear_at_step == 0]
+    try:
+        start = core.correct(q, np.zeros_like(q), q, obstacles, buffer_m=buffer_m)
+    except ValueError as e:
+        return f"initial.q_rad: {str(e).removeprefix('invalid ')}"
+    d = float(start.point_min_distance_m[0])
+    if d < buffer_m:
+        _, pair = core.clearance(q, obstacles)
+        state = "in collision" if d < 0 else "inside the buffer"
+        return (
+            f"initial.q_rad: the start is {state}: {pair} at {d:.4f} m (the buffer is {buffer_m} m)"
+        )
+    return None
+
+
 class LocalCorrector:
     """The corrector in-process (`ikinqp.Corrector.correct_json`: exactly what `ikq-corrector
     solve` answers), with the model of the robot the request names (`"robot"`, default the

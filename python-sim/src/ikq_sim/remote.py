@@ -181,6 +181,7 @@ class ZenohCorrector:
         self.timeout_s = timeout_s
         self.replicas = replicas
         self.errors: list[str] = []
+        self.unanswered = 0  # calls refused or not answered in time (the arm held)
 
     def solve(self, request: dict) -> Correction | None:
         obstacles = request.get("scene", {}).get("obstacles", [])
@@ -215,6 +216,9 @@ class ZenohCorrector:
                 if e.code is None:
                     if replica is not None:
                         self.replicas.skip(replica)
+                    self.unanswered += 1
                     return None  # no answer in time: hold
+                self.unanswered += 1
                 return Correction.rejected(str(e))
+        self.unanswered += 1
         return None

@@ -62,6 +62,23 @@ MODES = {
 IDENTITY = re.compile(r"[a-z0-9][a-z0-9-]{0,39}")
 
 
+class EpisodeNotRun(RuntimeError):
+    """A job whose episode ran without being what its mode says (every correction refused or
+    unanswered): reported as the job's error, never counted as a result."""
+
+
+def check_it_ran(result, client) -> None:
+    """Raise `EpisodeNotRun` when every correction of a corrected episode was refused or went
+    unanswered (`client.unanswered`): the arm held still throughout, which says nothing about
+    the corrector (a scene the registry refuses, a request it cannot take)."""
+    if client.unanswered >= result.corrector_calls > 0:
+        first = client.errors[0] if client.errors else "no reply in time"
+        raise EpisodeNotRun(
+            f"every one of its {result.corrector_calls} corrections was refused or "
+            f"unanswered; first: {first}"
+        )
+
+
 class TraceSink:
     """Publishes one `TraceSample` per simulator step on `trace_from(run, job_id, publisher)`.
     In a scene where something moves, a sample also carries the obstacles the step's decision
@@ -342,6 +359,7 @@ class Worker:
                 len(client.errors),
                 client.errors[0],
             )
+            check_it_ran(result, client)
         return episode_message(result)
 
     def report(self, run: str, result: jobs_pb2.JobResult) -> None:
@@ -539,13 +557,17 @@ def check_scenarios(text: str) -> list[str]:
         return [f"--check-scenarios: stdin is not JSON: {e}"]
     if not isinstance(entries, list) or not all(isinstance(x, dict) for x in entries):
         return ["--check-scenarios: stdin must be a JSON list of {source, toml} objects"]
+    from ikq_sim.corrected import start_problem
+
     problems = []
     for entry in entries:
         source = entry.get("source", "<unnamed>")
         try:
-            parse(tomllib.loads(entry["toml"]), source)
+            problem = start_problem(parse(tomllib.loads(entry["toml"]), source))
         except (ScenarioError, tomllib.TOMLDecodeError, KeyError, TypeError) as e:
-            problems.append(f"scenario {source}: {e}")
+            problem = str(e)
+        if problem is not None:
+            problems.append(f"scenario {source}: {problem}")
     return problems
 
 

@@ -409,6 +409,20 @@ pub struct RunStats {
     pub wall_s: f64,
 }
 
+/// The jobs that failed every attempt, under the table: counted in no cell, so a cell with
+/// fewer episodes than the experiment's says why. Empty when none failed.
+pub fn failures_md(failures: &[Failure]) -> String {
+    let Some(first) = failures.first() else {
+        return String::new();
+    };
+    format!(
+        "\n{} job(s) failed every attempt and are counted in no cell (summary.json `failed_jobs`); the first, {}: {}\n",
+        failures.len(),
+        first.job_id,
+        first.errors.last().map_or("", String::as_str)
+    )
+}
+
 /// Write `text` to `path` atomically and durably (`ikq_common::durable::write_atomic`).
 pub fn write_atomic(path: &Path, text: &str) -> anyhow::Result<()> {
     ikq_common::durable::write_atomic(path, text.as_bytes())
@@ -445,7 +459,8 @@ pub fn write(
         "cells": cells,
     });
     write_atomic(&out.join("episodes.csv"), &episodes_csv(results))?;
-    let table = table_md(experiment, &cells);
+    let mut table = table_md(experiment, &cells);
+    table.push_str(&failures_md(failures));
     write_atomic(&out.join("table.md"), &table)?;
     write_atomic(
         &out.join("summary.json"),
@@ -457,6 +472,23 @@ pub fn write(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Issue 34: a job that failed every attempt is said under the table, with its reason.
+    #[test]
+    fn failed_jobs_are_said_under_the_table() {
+        assert_eq!(failures_md(&[]), "");
+        let failed = Failure {
+            job_id: "far--ikinqp-rl--n2--e3".into(),
+            scenario: "far".into(),
+            errors: vec!["EpisodeNotRun: every one of its 200 corrections was refused".into()],
+        };
+        let text = failures_md(&[failed]);
+        assert!(text.contains("1 job(s) failed every attempt"), "{text}");
+        assert!(
+            text.contains("far--ikinqp-rl--n2--e3: EpisodeNotRun: every one"),
+            "{text}"
+        );
+    }
 
     #[test]
     fn percentile_matches_numpy() {

@@ -211,6 +211,12 @@ MAX_OBSTACLE_SPEED_M_S = 2.0
 # ... and its acceleration bound (a person's arm: a few m/s²).
 MAX_OBSTACLE_ACCEL_M_S2 = 50.0
 MAX_WAYPOINTS = 64
+# The corrector's ranges (ikinqp::scene): a coordinate or a joint value in metres or radians, a
+# box's half extent, and the obstacles of one scene; an episode's length (1000 s at 20 Hz).
+MAX_ABS_COORDINATE = 1000.0
+MAX_HALF_EXTENT_M = 100.0
+MAX_OBSTACLES = 256
+MAX_HORIZON_STEPS = 20_000
 
 
 @dataclass(frozen=True)
@@ -237,6 +243,8 @@ class Scenario:
 
 
 def _vec(table: dict, key: str, n: int, where: str, positive: bool = False) -> tuple[float, ...]:
+    """`n` finite numbers, each within ±MAX_ABS_COORDINATE (a half extent, `positive`, in
+    (0, MAX_HALF_EXTENT_M])."""
     if key not in table:
         raise ScenarioError(f"{where}.{key}: missing (expected {n} numbers)")
     v = table[key]
@@ -246,8 +254,15 @@ def _vec(table: dict, key: str, n: int, where: str, positive: bool = False) -> t
     for i, x in enumerate(v):
         if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
             raise ScenarioError(f"{where}.{key}[{i}]: expected a finite number, got {x!r}")
-        if positive and x <= 0:
-            raise ScenarioError(f"{where}.{key}[{i}]: must be > 0, got {x!r}")
+        if positive and not 0 < x <= MAX_HALF_EXTENT_M:
+            raise ScenarioError(
+                f"{where}.{key}[{i}]: expected a number in (0, {MAX_HALF_EXTENT_M}], got {x!r}"
+            )
+        if abs(x) > MAX_ABS_COORDINATE:
+            raise ScenarioError(
+                f"{where}.{key}[{i}]: expected a number in [-{MAX_ABS_COORDINATE}, "
+                f"{MAX_ABS_COORDINATE}], got {x!r}"
+            )
         out.append(float(x))
     return tuple(out)
 
@@ -480,6 +495,10 @@ def parse(doc: dict, source: str = "<memory>") -> Scenario:
     raw_obstacles = doc.get("obstacles", [])
     if not isinstance(raw_obstacles, list):
         raise ScenarioError("obstacles: expected an array of tables [[obstacles]]")
+    if len(raw_obstacles) > MAX_OBSTACLES:
+        raise ScenarioError(
+            f"obstacles: at most {MAX_OBSTACLES} (the corrector's bound), got {len(raw_obstacles)}"
+        )
     obstacles = tuple(
         _obstacle(o, f"obstacles[{i}]", f"obstacle{i}") for i, o in enumerate(raw_obstacles)
     )
@@ -496,8 +515,15 @@ def parse(doc: dict, source: str = "<memory>") -> Scenario:
     episode = doc.get("episode", {})
     _check_keys(episode, {"horizon_steps", "goal_height_m"}, "episode")
     horizon = episode.get("horizon_steps", 200)
-    if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon <= 0:
-        raise ScenarioError(f"episode.horizon_steps: expected an integer > 0, got {horizon!r}")
+    if (
+        isinstance(horizon, bool)
+        or not isinstance(horizon, int)
+        or not 0 < horizon <= MAX_HORIZON_STEPS
+    ):
+        raise ScenarioError(
+            f"episode.horizon_steps: expected an integer in [1, {MAX_HORIZON_STEPS}], "
+            f"got {horizon!r}"
+        )
     goal_h = episode.get("goal_height_m", 0.02)
     if isinstance(goal_h, bool) or not isinstance(goal_h, int | float) or not 0 <= goal_h <= 0.3:
         raise ScenarioError(f"episode.goal_height_m: expected a number in [0, 0.3], got {goal_h!r}")
