@@ -120,6 +120,32 @@ def test_sec1_absurd_controllers_get_a_typed_error_at_once_and_others_are_served
     assert kp["range"]["max"] == 1e4 and doc["defaults"]["controller_kp"] == 50.0
 
 
+def test_safe14_an_obstacle_faster_than_its_bound_is_refused_through_the_registry(system):
+    """Issue 34: a box measured at 10 m/s across the gripper (inside the field's 10 m/s range)
+    was stored, and the corrector answered OK with every point certified while the box, moving
+    as measured, was 9 cm into the gripper. Now the corrector refuses it, naming the velocity,
+    unless the obstacle declares a bound that holds it; a velocity above its own declared bound
+    never reaches a scene."""
+    s = system.session
+    system.registry()
+    system.corrector()
+    eef = eef_position(s)
+    box = {
+        "id": "fast",
+        "center_m": [eef[0], eef[1] + 0.2, eef[2]],
+        "half_extents_m": [0.05, 0.05, 0.05],
+        "velocity_m_s": [0.0, -10.0, 0.0],
+    }
+    world = World(s, "w-fast")
+    err, _ = timed_error(s, correction("w-fast", world.sync([box])))
+    assert err is not None and err.code == E.ERROR_CODE_INVALID_ARGUMENT, err
+    assert err.field == "scene.obstacles[0].velocity_m_s", err
+    err, _ = timed_error(s, correction("w-fast", world.sync([box | {"max_speed_m_s": 10.0}])))
+    assert err is None, err
+    with pytest.raises(ServiceError, match="velocity_m_s"):
+        world.sync([box | {"max_speed_m_s": 5.0}])
+
+
 def test_sec2_boxes_outside_their_range_never_reach_a_scene(system):
     """A box with half-extents 1e154 used to be stored and to panic parry on every later
     correction of its world."""

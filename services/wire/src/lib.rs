@@ -208,6 +208,28 @@ mod tests {
 
     /// Both kinds come back from the library as they were sent (a box's missing quaternion as
     /// the identity it means).
+    /// SAFE-14 (c) at the registry: a velocity above the obstacle's own declared bound, or a
+    /// bound on an obstacle that does not move, is refused where it enters.
+    #[test]
+    fn an_obstacle_faster_than_its_own_bound_is_refused() {
+        let fast = ikq_proto::Obstacle {
+            id: "cart".into(),
+            center_m: vec![-0.2, 0.0, 0.9],
+            half_extents_m: vec![0.05, 0.05, 0.05],
+            velocity_m_s: vec![0.0, -3.0, 0.0],
+            max_speed_m_s: Some(2.0),
+            ..Default::default()
+        };
+        let e = obstacle_from_proto("upsert[0]", &fast).unwrap_err();
+        assert_eq!(e.field, "upsert[0].velocity_m_s", "{e}");
+        let still = ikq_proto::Obstacle {
+            velocity_m_s: vec![],
+            ..fast
+        };
+        let e = obstacle_from_proto("upsert[0]", &still).unwrap_err();
+        assert_eq!(e.field, "upsert[0].max_speed_m_s", "{e}");
+    }
+
     #[test]
     fn obstacles_round_trip_through_the_library() {
         let forearm = ikq_proto::Obstacle {
@@ -235,7 +257,12 @@ mod tests {
             velocity_m_s: vec![0.0, -0.2, 0.0],
             ..block.clone()
         };
-        for o in [forearm, block, hand, cart] {
+        let bounded = ikq_proto::Obstacle {
+            max_speed_m_s: Some(0.45),
+            max_accel_m_s2: Some(3.0),
+            ..hand.clone()
+        };
+        for o in [forearm, block, hand, cart, bounded] {
             let back = obstacle_to_proto(&obstacle_from_proto("o", &o).unwrap());
             assert_eq!(back, o);
         }
