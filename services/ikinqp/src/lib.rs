@@ -17,6 +17,7 @@
 pub mod any;
 pub mod clearance;
 pub mod correct;
+pub mod detour;
 pub mod error;
 pub mod failsafe;
 pub mod geometry;

@@ -32,6 +32,18 @@ impl std::str::FromStr for TrackingModel {
     }
 }
 
+/// What the loop does when the arm is stuck in front of an obstacle. See [`Params::detour`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DetourMode {
+    /// Nothing: the corrector only projects the policy's proposals.
+    #[default]
+    Off,
+    /// Plan a detour to where the policy, imagined in the corrector's model without the
+    /// obstacles, would take the arm ([`crate::detour`]).
+    Imagined,
+}
+
 /// Most QP steps one correction may take (t1_s / dt_s).
 pub const MAX_STEPS: usize = 200;
 
@@ -143,6 +155,12 @@ impl Checked for TrackingModel {
     }
 }
 
+impl Checked for DetourMode {
+    fn check(&self, _: &Field) -> Result<()> {
+        Ok(())
+    }
+}
+
 /// The one list of parameters: doc, name, type, default, proto type, unit, range.
 macro_rules! define_params {
     ($( #[doc = $doc:literal] $name:ident : $ty:ty = $default:expr, $proto:literal, $unit:literal, $range:expr; )*) => {
@@ -230,6 +248,14 @@ define_params! {
     retreat_step_rad: f64 = 0.4, "double", "rad", open(0.0, std::f64::consts::PI);
     /// The arm yields (yield_below_steps) only to an obstacle measured moving at least this fast, and only where it is that obstacle that cut the plan: one standing still would not pass, so waiting for it would hold the arm for as long as it stands (its plan, cut short, is still certified against where it can get to at obstacle_speed_m_s). 0: to any moving obstacle, standing or not.
     yield_min_speed_m_s: f64 = 0.05, "double", "m/s", closed(0.0, 10.0);
+    /// The loop's answer to an arm stuck in front of an obstacle (read by the executing loop, not by a correction): "off", or "imagined": when the executed motion makes no progress along the policy's proposals while a limit is active (detour_stall_steps in a row), plan a joint-space detour (RRT-Connect, every vertex detour_clearance_m beyond the buffer) to where the policy, imagined in the corrector's model without the obstacles, would take the arm, and propose its points instead of the policy's until it is done; every executed point is still corrected and certified (docs/corrector.md, detours).
+    detour: DetourMode = DetourMode::Off, "string", "", None;
+    /// How far beyond the buffer every configuration of a planned detour keeps (m): room for the corrector to track it without being stopped by the same obstacle again.
+    detour_clearance_m: f64 = 0.02, "double", "m", closed(0.0, 0.2);
+    /// The most RRT-Connect iterations one detour may take (each an extension and a connection attempt); beyond it no detour is planned.
+    detour_max_iterations: u32 = 400, "uint32", "", closed(1.0, 10000.0);
+    /// Control steps in a row without progress along the policy's proposals, a limit active, before the loop plans a detour.
+    detour_stall_steps: u32 = 10, "uint32", "steps", closed(1.0, 1000.0);
 }
 
 /// The facts of a robot's joint position controller, as its model ships them: what the

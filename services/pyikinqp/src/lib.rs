@@ -299,6 +299,42 @@ fn shield_raw<const N: usize>(
     ))
 }
 
+/// What `plan_detour` returns (see there).
+type DetourRaw = (Option<Vec<f64>>, &'static str, u32, u32, f64);
+
+fn detour_raw<const N: usize>(
+    py: Python<'_>,
+    c: &ikinqp::Corrector<N>,
+    q0: &[f64],
+    goal: &[f64],
+    obstacles: Arc<[WorldShape]>,
+    params: Params,
+) -> PyResult<DetourRaw> {
+    let req = ikinqp::detour::DetourRequest {
+        q0: finite_joints("q0_rad", q0)?,
+        goal: finite_joints("goal_rad", goal)?,
+        obstacles,
+        params,
+    };
+    let (out, us) = py.detach(|| {
+        let t0 = Instant::now();
+        let out = catch_unwind(AssertUnwindSafe(|| c.plan_detour(&req, &|| true)))
+            .map_err(|_| "the planner failed on this request".to_owned())
+            .and_then(|r| r.map_err(|e| e.to_string()));
+        (out, t0.elapsed().as_secs_f64() * 1e6)
+    });
+    Ok(match out.map_err(invalid)? {
+        Ok(d) => (
+            Some(d.waypoints.iter().flat_map(|q| q.iter().copied()).collect()),
+            "",
+            d.iterations,
+            d.checks,
+            us,
+        ),
+        Err(why) => (None, why.name(), 0, 0, us),
+    })
+}
+
 /// The obstacles as collision shapes, each checked as `ikinqp::Scene::to_shapes` checks them
 /// (count, unique ids, every field; errors name `scene.obstacles[i].field`). The count is
 /// checked before any obstacle is converted.
@@ -481,6 +517,24 @@ impl Corrector {
         }
         let planned = ikinqp::motion::step_enclosures(&shapes, &params, step);
         Ok(serde_json::Value::Array(planned.iter().map(shape_json).collect()).to_string())
+    }
+
+    /// A detour from `q0` to `goal` around the fixed environment and `obstacles`
+    /// (`ikinqp::detour`): (waypoints as a flat list of len × dof values, or None when there is
+    /// none, why not ("" when found), RRT iterations, clearance checks, time in µs).
+    #[pyo3(signature = (q0, goal, obstacles, params_json))]
+    fn plan_detour(
+        &self,
+        py: Python<'_>,
+        q0: &Bound<'_, PyAny>,
+        goal: &Bound<'_, PyAny>,
+        obstacles: Obstacles<'_>,
+        params_json: Option<&str>,
+    ) -> PyResult<DetourRaw> {
+        let (q0, goal) = (floats("q0_rad", q0)?, floats("goal_rad", goal)?);
+        let obstacles = obstacles.shapes()?;
+        let params = self.params(params_json)?;
+        with_corrector!(&self.inner, c => detour_raw(py, c, &q0, &goal, obstacles, params))
     }
 
     /// `ikq-corrector fk`'s document at q, as JSON.

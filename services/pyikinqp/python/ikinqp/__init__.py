@@ -26,7 +26,7 @@ import numpy as np
 
 from ikinqp import _core
 
-__all__ = ["Correction", "Corrector", "Scene", "ShieldDecision"]
+__all__ = ["Correction", "Corrector", "Detour", "Scene", "ShieldDecision"]
 
 
 class Correction:
@@ -132,6 +132,19 @@ Obstacle = Mapping[str, Any]
 
 
 _IDENTITY = (1.0, 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Detour:
+    """A planned detour (`Corrector.plan_detour`): the configurations to pass through, q0 first
+    and the goal last (k, dof), or None with why not: "start_invalid", "goal_invalid" (either
+    end inside the planner's clearance) or "not_found" (not within `detour_max_iterations`)."""
+
+    waypoints: np.ndarray | None
+    why: str
+    iterations: int
+    checks: int
+    time_us: float
 
 
 @dataclass(frozen=True)
@@ -362,6 +375,28 @@ class Corrector:
             )
         action, sp, verified, bound, stop, us = raw
         return ShieldDecision(action, np.asarray(sp), verified, bound, stop, us)
+
+    def plan_detour(
+        self,
+        q0: Sequence[float] | np.ndarray,
+        goal: Sequence[float] | np.ndarray,
+        obstacles: Iterable[Obstacle] | Scene = (),
+        **params: Any,
+    ) -> Detour:
+        """A joint-space path from q0 to `goal` that keeps `buffer_m + detour_clearance_m` from
+        the world and `buffer_m` from the arm itself (RRT-Connect, then shortcuts; a moving
+        obstacle where it can get to within `t1_s`). A hint to execute through `correct`,
+        never a certificate: `Detour.waypoints` is None when there is none (`why`)."""
+        overrides = _overrides(params)
+        if type(obstacles) is Scene:
+            raw = self._core.plan_detour(q0, goal, obstacles._core, overrides)
+        else:
+            raw = _with_obstacles(
+                lambda boxes: self._core.plan_detour(q0, goal, boxes, overrides), obstacles
+            )
+        flat, why, iterations, checks, us = raw
+        waypoints = None if flat is None else np.asarray(flat).reshape(-1, self._dof)
+        return Detour(waypoints, why, iterations, checks, us)
 
     def planned_against(
         self, obstacles: Iterable[Obstacle] | Scene = (), step: int = 0, **params: Any

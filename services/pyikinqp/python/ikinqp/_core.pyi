@@ -7,12 +7,16 @@ import numpy as np
 # a joint vector: a list, a tuple or a one-dimensional array of numbers
 Joints = Sequence[float] | np.ndarray
 
-# a box (id, center_m, half_extents_m, quat_wxyz, velocity_m_s | None) or a capsule (id, a_m, b_m,
-# radius_m, a_velocity_m_s | None, b_velocity_m_s | None)
+# a box (id, center_m, half_extents_m, quat_wxyz, velocity_m_s | None, max_speed_m_s | None,
+# max_accel_m_s2 | None) or a capsule (id, a_m, b_m, radius_m, a_velocity_m_s | None,
+# b_velocity_m_s | None, max_speed_m_s | None, max_accel_m_s2 | None)
+Vec = list[float]
 ObstacleArgs = (
-    tuple[str, list[float], list[float], list[float], list[float] | None]
-    | tuple[str, list[float], list[float], float, list[float] | None, list[float] | None]
+    tuple[str, Vec, Vec, Vec, Vec | None, float | None, float | None]
+    | tuple[str, Vec, Vec, float, Vec | None, Vec | None, float | None, float | None]
 )
+
+MAX_OBSTACLES: int
 
 class Scene:
     def __init__(self, obstacles: list[ObstacleArgs]) -> None: ...
@@ -31,7 +35,7 @@ class Corrector:
         obstacles: Scene | list[ObstacleArgs],
         q_last_safe: Joints | None,
         params_json: str | None,
-    ) -> tuple[str, str, int, bytearray, float, str, int, int, int, int, float]: ...
+    ) -> tuple[str, str, int, bytearray, float, str, str, int, int, int, int, float]: ...
     def shield(
         self,
         q0: Joints,
@@ -40,6 +44,13 @@ class Corrector:
         obstacles: Scene | list[ObstacleArgs],
         params_json: str | None,
     ) -> tuple[str, list[float], bool, float, float, float]: ...
+    def plan_detour(
+        self,
+        q0: Joints,
+        goal: Joints,
+        obstacles: Scene | list[ObstacleArgs],
+        params_json: str | None,
+    ) -> tuple[list[float] | None, str, int, int, float]: ...
     def planned_against_json(
         self,
         obstacles: Scene | list[ObstacleArgs],

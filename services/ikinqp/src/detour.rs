@@ -1,0 +1,375 @@
+//! A detour around what blocks the arm (issue 33): a joint-space path from q0 to a goal
+//! configuration that keeps a clearance margin from the fixed world, the obstacles and the arm
+//! itself, found by RRT-Connect (Kuffner and LaValle, 2000) and shortened by random shortcuts.
+//!
+//! The path is a *hint*, not a certificate: the loop executes it as ordinary proposals, and
+//! every point the arm executes is still corrected and certified point by point (SAFE-1). So
+//! the planner may check its edges by sampling: a configuration is valid when it is inside the
+//! joint limits, its exact clearance from the world (table, mount, obstacles) is at least
+//! `buffer_m + detour_clearance_m`, and from the arm itself at least `buffer_m` (an arm's own
+//! links pass close by design: the Kinova's start keeps 2.3 cm); an edge is sampled at steps
+//! short enough that, by the model's drift bound
+//! ([`crate::kinematics::drift_bound_m_per_rad`]), no shape moves more than the clearance it
+//! has to spare (never shorter than [`MIN_EDGE_STEP_RAD`]). Deterministic: the random numbers
+//! come from a generator seeded by the request's numbers, so the same request gives the same
+//! path (SAFE-5).
+
+use crate::JointVector;
+use crate::correct::Corrector;
+use crate::error::{Error, Result};
+use crate::geometry::WorldShape;
+use crate::params::Params;
+
+/// The shortest step an edge check takes (rad, largest joint): where the clearance to spare is
+/// small the drift bound would ask for tiny steps.
+pub const MIN_EDGE_STEP_RAD: f64 = 0.02;
+/// How far one RRT extension goes (rad, largest joint).
+pub const EXTEND_STEP_RAD: f64 = 0.3;
+/// Shortcut attempts on a found path.
+pub const SHORTCUTS: usize = 60;
+/// How far from q0 an unlimited joint is sampled (rad): half a turn either way.
+pub const UNLIMITED_SPAN_RAD: f64 = std::f64::consts::PI;
+
+/// A detour request: from the measured `q0` to `goal`, against the fixed environment plus
+/// `obstacles` (a moving one where it was measured, grown by where it can get to over the
+/// correction's horizon).
+#[derive(Debug, Clone)]
+pub struct DetourRequest<const N: usize = 7> {
+    pub q0: JointVector<N>,
+    pub goal: JointVector<N>,
+    pub obstacles: std::sync::Arc<[WorldShape]>,
+    pub params: Params,
+}
+
+/// A found detour: the configurations to pass through, q0 first and the goal last, each with
+/// its exact clearance; and the work it took.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Detour<const N: usize = 7> {
+    pub waypoints: Vec<JointVector<N>>,
+    pub clearances_m: Vec<f64>,
+    /// RRT iterations used (each one extension and one connection attempt).
+    pub iterations: u32,
+    /// Exact clearance queries made.
+    pub checks: u32,
+}
+
+/// Why no detour came back.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NoDetour {
+    /// The start does not keep the planner's clearance (it plans only from a valid start).
+    StartInvalid,
+    /// The goal does not keep it.
+    GoalInvalid,
+    /// No path within `detour_max_iterations`.
+    NotFound,
+}
+
+impl NoDetour {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::StartInvalid => "start_invalid",
+            Self::GoalInvalid => "goal_invalid",
+            Self::NotFound => "not_found",
+        }
+    }
+}
+
+/// SplitMix64 (Steele, Lea and Flood 2014): small, fast and seedable, enough for sampling.
+struct Rng(u64);
+
+impl Rng {
+    fn seeded<const N: usize>(a: &JointVector<N>, b: &JointVector<N>) -> Self {
+        let mut s = 0x9E37_79B9_7F4A_7C15u64;
+        for v in a.iter().chain(b.iter()) {
+            s = (s ^ v.to_bits())
+                .rotate_left(23)
+                .wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        }
+        Self(s)
+    }
+
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in [0, 1).
+    fn unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    fn below(&mut self, n: usize) -> usize {
+        (self.unit() * n as f64) as usize % n.max(1)
+    }
+}
+
+/// One tree of RRT-Connect: configurations and each one's parent (the root's is itself).
+struct Tree<const N: usize> {
+    nodes: Vec<JointVector<N>>,
+    parent: Vec<usize>,
+}
+
+impl<const N: usize> Tree<N> {
+    fn rooted(q: JointVector<N>) -> Self {
+        Self {
+            nodes: vec![q],
+            parent: vec![0],
+        }
+    }
+
+    fn nearest(&self, q: &JointVector<N>) -> usize {
+        let mut best = (0, f64::INFINITY);
+        for (i, n) in self.nodes.iter().enumerate() {
+            let d = (n - q).norm_squared();
+            if d < best.1 {
+                best = (i, d);
+            }
+        }
+        best.0
+    }
+
+    fn add(&mut self, q: JointVector<N>, parent: usize) -> usize {
+        self.nodes.push(q);
+        self.parent.push(parent);
+        self.nodes.len() - 1
+    }
+
+    /// The configurations from node `i` back to the root.
+    fn to_root(&self, mut i: usize) -> Vec<JointVector<N>> {
+        let mut out = vec![self.nodes[i]];
+        while self.parent[i] != i {
+            i = self.parent[i];
+            out.push(self.nodes[i]);
+        }
+        out
+    }
+}
+
+/// What an extension reached.
+enum Extend {
+    Reached(usize),
+    Advanced(usize),
+    Trapped,
+}
+
+/// The planner's view of one request: validity and edge checks, counted.
+struct Space<'a, const N: usize> {
+    corrector: &'a Corrector<N>,
+    obstacles: &'a [WorldShape],
+    /// What the world must keep (buffer + detour clearance) and the arm itself (buffer).
+    required_m: f64,
+    self_required_m: f64,
+    influence_m: f64,
+    lower: JointVector<N>,
+    upper: JointVector<N>,
+    drift_max_m_per_rad: f64,
+    checks: u32,
+}
+
+impl<const N: usize> Space<'_, N> {
+    /// The exact clearance at q to spare (the least of the world's beyond `required_m` and the
+    /// arm's own beyond `self_required_m`: valid where it is ≥ 0), and the exact clearance; None
+    /// outside the sampling box (the joint limits).
+    fn spare(&mut self, q: &JointVector<N>) -> Option<(f64, f64)> {
+        if (0..N).any(|i| q[i] < self.lower[i] || q[i] > self.upper[i]) {
+            return None;
+        }
+        self.checks += 1;
+        let here = self
+            .corrector
+            .clearance(q, self.obstacles, self.influence_m);
+        let mut spare = here.min_distance_m - self.self_required_m;
+        for pair in &here.close {
+            if pair.link2.is_none() {
+                spare = spare.min(pair.proximity.distance_m - self.required_m);
+            }
+        }
+        Some((spare, here.min_distance_m))
+    }
+
+    fn valid(&mut self, q: &JointVector<N>) -> bool {
+        self.spare(q).is_some_and(|(spare, _)| spare >= 0.0)
+    }
+
+    /// Whether the straight joint-space segment a–b keeps the clearance, sampled at steps no
+    /// shape can cross the clearance to spare in (by the drift bound), at least
+    /// `MIN_EDGE_STEP_RAD` long. `a` is taken as valid.
+    fn edge(&mut self, a: &JointVector<N>, b: &JointVector<N>) -> bool {
+        let d = b - a;
+        let length = d.amax();
+        if length == 0.0 {
+            return true;
+        }
+        let mut s = 0.0;
+        let mut spare = 0.0;
+        loop {
+            let step = (spare / (self.drift_max_m_per_rad * N as f64)).max(MIN_EDGE_STEP_RAD);
+            s = (s + step / length).min(1.0);
+            let q = a + d * s;
+            match self.spare(&q) {
+                Some((left, _)) if left >= 0.0 => spare = left,
+                _ => return false,
+            }
+            if s >= 1.0 {
+                return true;
+            }
+        }
+    }
+
+    fn sample(&self, rng: &mut Rng) -> JointVector<N> {
+        JointVector::<N>::from_fn(|i, _| {
+            self.lower[i] + rng.unit() * (self.upper[i] - self.lower[i])
+        })
+    }
+
+    /// One step of `tree` from its node nearest `q` towards `q`, at most `EXTEND_STEP_RAD`.
+    fn extend(&mut self, tree: &mut Tree<N>, q: &JointVector<N>) -> Extend {
+        let near = tree.nearest(q);
+        let from = tree.nodes[near];
+        let d = q - from;
+        let length = d.amax();
+        let (to, reached) = if length <= EXTEND_STEP_RAD {
+            (*q, true)
+        } else {
+            (from + d * (EXTEND_STEP_RAD / length), false)
+        };
+        if !self.edge(&from, &to) {
+            return Extend::Trapped;
+        }
+        let i = tree.add(to, near);
+        if reached {
+            Extend::Reached(i)
+        } else {
+            Extend::Advanced(i)
+        }
+    }
+
+    /// Extend `tree` towards `q` until it reaches it or is trapped.
+    fn connect(&mut self, tree: &mut Tree<N>, q: &JointVector<N>) -> Extend {
+        loop {
+            match self.extend(tree, q) {
+                Extend::Advanced(_) => continue,
+                other => return other,
+            }
+        }
+    }
+}
+
+impl<const N: usize> Corrector<N> {
+    /// A detour from `req.q0` to `req.goal` (module docs), or why there is none. `keep_going`
+    /// is asked every iteration, as a correction's is.
+    pub fn plan_detour(
+        &self,
+        req: &DetourRequest<N>,
+        keep_going: &dyn Fn() -> bool,
+    ) -> Result<std::result::Result<Detour<N>, NoDetour>> {
+        let p = &req.params;
+        p.validate()?;
+        crate::motion::check_measured_speeds(&req.obstacles, p)?;
+        self.validate_state(
+            &req.q0,
+            &JointVector::<N>::zeros(),
+            &[("goal_rad", Some(&req.goal))],
+        )?;
+        // A moving obstacle counts where it can get to over the correction's horizon.
+        let horizon_s = p.t1_s;
+        let obstacles: Vec<WorldShape> = req
+            .obstacles
+            .iter()
+            .map(|o| o.reachable_after(horizon_s, p))
+            .collect();
+        let margin = p.joint_limit_margin_rad;
+        let (lo, hi) = (self.model.lower_rad(), self.model.upper_rad());
+        let lower = JointVector::<N>::from_fn(|i, _| {
+            (lo[i] + margin).max(req.q0[i].min(req.goal[i]) - UNLIMITED_SPAN_RAD)
+        });
+        let upper = JointVector::<N>::from_fn(|i, _| {
+            (hi[i] - margin).min(req.q0[i].max(req.goal[i]) + UNLIMITED_SPAN_RAD)
+        });
+        let mut space = Space {
+            corrector: self,
+            obstacles: &obstacles,
+            required_m: p.buffer_m + p.detour_clearance_m,
+            self_required_m: p.buffer_m,
+            influence_m: p.influence_m.max(p.buffer_m + p.detour_clearance_m),
+            lower,
+            upper,
+            drift_max_m_per_rad: self.drift_m_per_rad().iter().copied().fold(0.0, f64::max),
+            checks: 0,
+        };
+        if !space.valid(&req.q0) {
+            return Ok(Err(NoDetour::StartInvalid));
+        }
+        if !space.valid(&req.goal) {
+            return Ok(Err(NoDetour::GoalInvalid));
+        }
+        let mut rng = Rng::seeded(&req.q0, &req.goal);
+        let mut start = Tree::rooted(req.q0);
+        let mut goal = Tree::rooted(req.goal);
+        let mut iterations = 0;
+        let path = 'search: {
+            if space.edge(&req.q0, &req.goal) {
+                break 'search Some(vec![req.q0, req.goal]);
+            }
+            // `a` grows towards a sample, `b` connects to what `a` added; they swap each time.
+            let mut a_is_start = true;
+            while iterations < p.detour_max_iterations {
+                if !keep_going() {
+                    return Err(Error::Deadline {
+                        steps_done: iterations as usize,
+                        steps: p.detour_max_iterations as usize,
+                    });
+                }
+                iterations += 1;
+                let sample = space.sample(&mut rng);
+                let (a, b) = if a_is_start {
+                    (&mut start, &mut goal)
+                } else {
+                    (&mut goal, &mut start)
+                };
+                let added = match space.extend(a, &sample) {
+                    Extend::Trapped => None,
+                    Extend::Reached(i) | Extend::Advanced(i) => Some(i),
+                };
+                if let Some(i) = added {
+                    let target = a.nodes[i];
+                    if let Extend::Reached(j) = space.connect(b, &target) {
+                        let (si, gi) = if a_is_start { (i, j) } else { (j, i) };
+                        let mut path = start.to_root(si);
+                        path.reverse();
+                        path.extend(goal.to_root(gi).into_iter().skip(1));
+                        break 'search Some(path);
+                    }
+                }
+                a_is_start = !a_is_start;
+            }
+            None
+        };
+        let Some(mut path) = path else {
+            return Ok(Err(NoDetour::NotFound));
+        };
+        for _ in 0..SHORTCUTS {
+            if path.len() < 3 {
+                break;
+            }
+            let i = rng.below(path.len() - 2);
+            let j = i + 2 + rng.below(path.len() - i - 2);
+            if space.edge(&path[i], &path[j]) {
+                path.drain(i + 1..j);
+            }
+        }
+        let clearances_m = path
+            .iter()
+            .map(|q| space.spare(q).map_or(f64::NEG_INFINITY, |(_, c)| c))
+            .collect();
+        Ok(Ok(Detour {
+            waypoints: path,
+            clearances_m,
+            iterations,
+            checks: space.checks,
+        }))
+    }
+}
