@@ -186,6 +186,7 @@ class CorrectionStats:
     scene_changes: int = 0  # segments stopped early: an obstacle appeared after the request
     executed_points: int = 0  # simulator steps driven by a corrected point
     wait_s: float = 0.0
+    detour: object = None  # `ikq_sim.detour.DetourStats` where detours ran
 
 
 def visible_obstacles(env) -> list[dict]:
@@ -217,7 +218,7 @@ class CorrectedExecution:
     `env` is a `ReachGymEnv` (or a wrapper of one): its `task` gives the measured joint state.
     `trace`, if given, is called after every simulator step (see `ikq_sim.worker.TraceSink`)."""
 
-    def __init__(self, env, client, n_points: int, trace=None, obstacles=None):
+    def __init__(self, env, client, n_points: int, trace=None, obstacles=None, detours=None):
         if not 1 <= n_points <= 11:
             raise ValueError(f"n_points must be in 1..=11, got {n_points}")
         self.env = env
@@ -229,14 +230,25 @@ class CorrectedExecution:
         self.buffer_m = float(client.params["buffer_m"])
         self.clip_rad = float(client.params["action_clip_rad"])
         self.stats = CorrectionStats()
+        self.detours = detours  # `ikq_sim.detour.Detours`, or None (detour = "off")
+        self.last_reply: Correction | None = None  # the last step's usable reply, if any
         self.q_last_safe: np.ndarray | None = None
         self.q_hold: np.ndarray | None = None
 
     def step(self, action):
-        sim, stats, trace = self.sim, self.stats, self.trace
+        sim = self.sim
         q0, qd0 = sim.arm_q(), sim.arm_qd()
         q1 = q0 + np.clip(np.asarray(action)[: len(q0)], -self.clip_rad, self.clip_rad)
         scene = self.obstacles(self.env)
+        if self.detours is None:
+            return self._step(q0, qd0, q1, scene)
+        q1 = self.detours.proposal(q0, q1)
+        out = self._step(q0, qd0, q1, scene)
+        self.detours.observe(q0, q1, sim.arm_q(), self.last_reply, scene)
+        return out
+
+    def _step(self, q0, qd0, q1, scene):
+        sim, stats, trace = self.sim, self.stats, self.trace
         request = {
             "robot": sim.arm.name,
             "scene": {"obstacles": scene},
@@ -248,6 +260,7 @@ class CorrectedExecution:
             request["q_last_safe_rad"] = self.q_last_safe.tolist()
         t0 = time.perf_counter()
         reply = self.client.solve(request)
+        self.last_reply = reply if reply is not None and reply.usable else None
         dt = time.perf_counter() - t0
         stats.calls += 1
         stats.wait_s += dt
@@ -331,13 +344,42 @@ def _info(status: str, executed: int, certificate_m: float, dt_s: float, reason:
     }
 
 
+def detours_for(env, policy, params: dict):
+    """The loop's detours (`ikq_sim.detour`) where `params["detour"]` asks for them, planned by
+    the corrector's library in-process with the same parameters; None for "off"."""
+    mode = params.get("detour", "off")
+    if mode == "off":
+        return None
+    if mode != "imagined":
+        raise ValueError(f"invalid params.detour: {mode!r}; valid: 'off', 'imagined'")
+    import ikinqp
+
+    from ikq_sim.detour import Detours, imagined_goal
+
+    task = env.task
+    core = ikinqp.Corrector(task.arm.name)
+    goal_m = task.scenario.goal_m
+    overrides = {k: v for k, v in params.items() if v != [] or k != "qd1_rad_s"}
+    return Detours(
+        int(params["detour_stall_steps"]),
+        imagine=lambda q: imagined_goal(policy, core, goal_m, q),
+        plan=lambda q, goal, obstacles: core.plan_detour(
+            q, goal, obstacles, tool_point_m=task_model.peg_tip_local_m(), **overrides
+        ),
+    )
+
+
 def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> CorrectionStats:
     """Algorithm 1 until the episode ends. n_points counts the points executed after the start
     point; 11 (the paper's "all") is capped at the 10 that follow it. `trace`, if given, is
     called after every simulator step with keyword fields (see `ikq_sim.worker.TraceSink`)."""
-    execution = CorrectedExecution(env, client, n_points, trace)
+    execution = CorrectedExecution(
+        env, client, n_points, trace, detours=detours_for(env, policy, client.params)
+    )
     obs, done = first_obs, False
     while not done:
         obs, _, terminated, truncated, _ = execution.step(policy.act(obs))
         done = terminated or truncated
+    if execution.detours is not None:
+        execution.stats.detour = execution.detours.stats
     return execution.stats

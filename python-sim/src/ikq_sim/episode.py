@@ -36,6 +36,9 @@ class EpisodeResult:
     truncated: int = 0
     held: int = 0
     evading: int = 0  # replies that evaded a moving obstacle (SAFE-14)
+    stalled_steps: int = 0  # detours on: steps the arm was stuck behind a limit (issue 33)
+    detours_started: int = 0  # ... detours planned and followed
+    detours_completed: int = 0  # ... followed to their end
     off_plan_stops: int = 0  # segments stopped because the measured arm left the plan's tube
     scene_change_stops: int = 0  # segments stopped because an obstacle appeared
     uncorrected_steps: int = 0  # simulator steps driven by the policy's own action
@@ -179,6 +182,9 @@ def run_episode(
         truncated=stats.truncated,
         held=stats.held,
         evading=stats.evading,
+        stalled_steps=0 if stats.detour is None else stats.detour.stalled_steps,
+        detours_started=0 if stats.detour is None else stats.detour.started,
+        detours_completed=0 if stats.detour is None else stats.detour.completed,
         off_plan_stops=stats.off_plan,
         scene_change_stops=stats.scene_changes,
         success_any_step=env.success_any_step,

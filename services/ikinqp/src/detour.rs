@@ -10,7 +10,9 @@
 //! links pass close by design: the Kinova's start keeps 2.3 cm); an edge is sampled at steps
 //! short enough that, by the model's drift bound
 //! ([`crate::kinematics::drift_bound_m_per_rad`]), no shape moves more than the clearance it
-//! has to spare (never shorter than [`MIN_EDGE_STEP_RAD`]). Deterministic: the random numbers
+//! has to spare (never shorter than [`MIN_EDGE_STEP_RAD`]). An arm stuck in front of a block
+//! starts closer than that: its first edges may keep only the clearance the start has, so long
+//! as each ends where the full margin holds. Deterministic: the random numbers
 //! come from a generator seeded by the request's numbers, so the same request gives the same
 //! path (SAFE-5).
 
@@ -26,26 +28,44 @@ pub const MIN_EDGE_STEP_RAD: f64 = 0.02;
 /// How far one RRT extension goes (rad, largest joint).
 pub const EXTEND_STEP_RAD: f64 = 0.3;
 /// Shortcut attempts on a found path.
-pub const SHORTCUTS: usize = 60;
+pub const SHORTCUTS: usize = 200;
 /// How far from q0 an unlimited joint is sampled (rad): half a turn either way.
 pub const UNLIMITED_SPAN_RAD: f64 = std::f64::consts::PI;
+/// A goal inside the margin is moved: up to this many samples around it, ...
+pub const GOAL_SAMPLES: usize = 300;
+/// ... each joint within this of it (rad; the spread grows from a tenth of it), ...
+pub const GOAL_SPREAD_RAD: f64 = 1.5;
+/// ... the tool point pulled back to where the goal has it by damped least squares ...
+pub const GOAL_IK_ITERATIONS: usize = 12;
+/// ... to within this (m); the nearest of the first `GOAL_CANDIDATES` found is the goal.
+pub const GOAL_TOLERANCE_M: f64 = 0.005;
+pub const GOAL_CANDIDATES: usize = 6;
+/// What a goal keeps beyond the buffer from the world (m); the way there keeps
+/// `detour_clearance_m` wherever it is not near the start or the goal.
+pub const GOAL_MARGIN_M: f64 = 0.005;
 
 /// A detour request: from the measured `q0` to `goal`, against the fixed environment plus
 /// `obstacles` (a moving one where it was measured, grown by where it can get to over the
-/// correction's horizon).
+/// correction's horizon). A goal inside the margin is moved to a configuration near it that
+/// keeps `tool_point_m` (a point fixed to the end effector, in its frame: the tip of a held
+/// peg; the link's origin by default) where the goal has it.
 #[derive(Debug, Clone)]
 pub struct DetourRequest<const N: usize = 7> {
     pub q0: JointVector<N>,
     pub goal: JointVector<N>,
+    pub tool_point_m: nalgebra::Vector3<f64>,
     pub obstacles: std::sync::Arc<[WorldShape]>,
     pub params: Params,
 }
 
-/// A found detour: the configurations to pass through, q0 first and the goal last, each with
-/// its exact clearance; and the work it took.
+/// A found detour: the configurations to pass through, q0 first and the goal last (the goal
+/// asked for, or where it was moved to keep the margin), each with its exact clearance; and
+/// the work it took.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Detour<const N: usize = 7> {
     pub waypoints: Vec<JointVector<N>>,
+    /// How far the goal was moved (rad, largest joint): 0 when it kept the margin.
+    pub goal_moved_rad: f64,
     pub clearances_m: Vec<f64>,
     /// RRT iterations used (each one extension and one connection attempt).
     pub iterations: u32,
@@ -58,7 +78,8 @@ pub struct Detour<const N: usize = 7> {
 pub enum NoDetour {
     /// The start does not keep the planner's clearance (it plans only from a valid start).
     StartInvalid,
-    /// The goal does not keep it.
+    /// The goal does not keep it, nor any configuration sampled around it with the end
+    /// effector within `GOAL_TOLERANCE_M`.
     GoalInvalid,
     /// No path within `detour_max_iterations`.
     NotFound,
@@ -162,6 +183,9 @@ struct Space<'a, const N: usize> {
     /// What the world must keep (buffer + detour clearance) and the arm itself (buffer).
     required_m: f64,
     self_required_m: f64,
+    /// The start and the goal, which may lie inside the margin by up to `root_slack_m`.
+    roots: [JointVector<N>; 2],
+    root_slack_m: f64,
     influence_m: f64,
     lower: JointVector<N>,
     upper: JointVector<N>,
@@ -190,30 +214,47 @@ impl<const N: usize> Space<'_, N> {
         Some((spare, here.min_distance_m))
     }
 
-    fn valid(&mut self, q: &JointVector<N>) -> bool {
-        self.spare(q).is_some_and(|(spare, _)| spare >= 0.0)
+    /// A goal need keep only `GOAL_MARGIN_M` beyond the buffer from the world (the tool at a
+    /// target beside a block), the buffer from the arm itself.
+    fn valid_goal_at(&mut self, q: &JointVector<N>) -> bool {
+        let relaxed = self.required_m - self.self_required_m - GOAL_MARGIN_M;
+        self.spare(q)
+            .is_some_and(|(spare, _)| spare >= -relaxed.max(0.0))
     }
 
-    /// Whether the straight joint-space segment a–b keeps the clearance, sampled at steps no
-    /// shape can cross the clearance to spare in (by the drift bound), at least
-    /// `MIN_EDGE_STEP_RAD` long. `a` is taken as valid.
-    fn edge(&mut self, a: &JointVector<N>, b: &JointVector<N>) -> bool {
+    /// Whether the straight joint-space segment a–b keeps the clearance; `b_is_new`: b is a
+    /// configuration to add (it must keep the full margin), else a node already checked.
+    /// Along an edge that touches a root (the start or the goal), which may lie inside the
+    /// margin, the samples keep what the roots keep (`root_slack_m`), at `MIN_EDGE_STEP_RAD`;
+    /// elsewhere they keep the full margin, at steps no shape can cross the clearance to spare
+    /// in (by the drift bound), at least `MIN_EDGE_STEP_RAD` long.
+    fn edge(&mut self, a: &JointVector<N>, b: &JointVector<N>, b_is_new: bool) -> bool {
         let d = b - a;
         let length = d.amax();
         if length == 0.0 {
             return true;
         }
+        let at_root = self.roots.iter().any(|r| r == a || r == b);
+        let slack = if at_root { self.root_slack_m } else { 0.0 };
         let mut s = 0.0;
         let mut spare = 0.0;
         loop {
-            let step = (spare / (self.drift_max_m_per_rad * N as f64)).max(MIN_EDGE_STEP_RAD);
+            let step = if at_root {
+                MIN_EDGE_STEP_RAD
+            } else {
+                (spare / (self.drift_max_m_per_rad * N as f64)).max(MIN_EDGE_STEP_RAD)
+            };
             s = (s + step / length).min(1.0);
-            let q = a + d * s;
-            match self.spare(&q) {
-                Some((left, _)) if left >= 0.0 => spare = left,
+            let end = s >= 1.0;
+            if end && !b_is_new {
+                return true;
+            }
+            let need = if end { 0.0 } else { -slack };
+            match self.spare(&(a + d * s)) {
+                Some((left, _)) if left >= need => spare = left,
                 _ => return false,
             }
-            if s >= 1.0 {
+            if end {
                 return true;
             }
         }
@@ -225,8 +266,9 @@ impl<const N: usize> Space<'_, N> {
         })
     }
 
-    /// One step of `tree` from its node nearest `q` towards `q`, at most `EXTEND_STEP_RAD`.
-    fn extend(&mut self, tree: &mut Tree<N>, q: &JointVector<N>) -> Extend {
+    /// One step of `tree` from its node nearest `q` towards `q` (a sample, or a node of the
+    /// other tree: `q_is_node`), at most `EXTEND_STEP_RAD`.
+    fn extend(&mut self, tree: &mut Tree<N>, q: &JointVector<N>, q_is_node: bool) -> Extend {
         let near = tree.nearest(q);
         let from = tree.nodes[near];
         let d = q - from;
@@ -236,7 +278,7 @@ impl<const N: usize> Space<'_, N> {
         } else {
             (from + d * (EXTEND_STEP_RAD / length), false)
         };
-        if !self.edge(&from, &to) {
+        if !self.edge(&from, &to, !(reached && q_is_node)) {
             return Extend::Trapped;
         }
         let i = tree.add(to, near);
@@ -250,7 +292,7 @@ impl<const N: usize> Space<'_, N> {
     /// Extend `tree` towards `q` until it reaches it or is trapped.
     fn connect(&mut self, tree: &mut Tree<N>, q: &JointVector<N>) -> Extend {
         loop {
-            match self.extend(tree, q) {
+            match self.extend(tree, q, true) {
                 Extend::Advanced(_) => continue,
                 other => return other,
             }
@@ -259,6 +301,55 @@ impl<const N: usize> Space<'_, N> {
 }
 
 impl<const N: usize> Corrector<N> {
+    /// `goal` if it keeps the planner's margin, else the valid configuration nearest it among
+    /// the first `GOAL_CANDIDATES` found: samples around it (the spread growing to
+    /// `GOAL_SPREAD_RAD`), each with the tool point pulled back to where the goal has it
+    /// (damped least squares on its position, the orientation free). Where the policy wants the
+    /// tool, with the arm turned so that nothing is in the way there (a gripper beside a block).
+    fn valid_goal(
+        &self,
+        space: &mut Space<'_, N>,
+        goal: &JointVector<N>,
+        tool: &nalgebra::Vector3<f64>,
+        rng: &mut Rng,
+    ) -> Option<JointVector<N>> {
+        if space.valid_goal_at(goal) {
+            return Some(*goal);
+        }
+        let eef = self.model.eef_link();
+        let tool_at =
+            |frames: &[nalgebra::Isometry3<f64>]| frames[eef] * nalgebra::Point3::from(*tool);
+        let target = tool_at(&crate::kinematics::forward(&self.model, goal));
+        let mut found: Vec<JointVector<N>> = Vec::new();
+        for k in 0..GOAL_SAMPLES {
+            let spread = GOAL_SPREAD_RAD * (0.1 + 0.9 * k as f64 / GOAL_SAMPLES as f64);
+            let mut q = goal + JointVector::<N>::from_fn(|_, _| spread * (2.0 * rng.unit() - 1.0));
+            let mut error = f64::INFINITY;
+            for _ in 0..GOAL_IK_ITERATIONS {
+                let frames = crate::kinematics::forward(&self.model, &q);
+                let at = tool_at(&frames);
+                let e = target - at;
+                error = e.norm();
+                if error <= 1e-4 {
+                    break;
+                }
+                let j = crate::kinematics::point_jacobian(&self.model, &frames, eef, &at);
+                let jjt = j * j.transpose() + nalgebra::Matrix3::identity() * 1e-4;
+                let Some(inv) = jjt.try_inverse() else { break };
+                q += j.transpose() * (inv * e);
+            }
+            if error <= GOAL_TOLERANCE_M && space.valid_goal_at(&q) {
+                found.push(q);
+                if found.len() == GOAL_CANDIDATES {
+                    break;
+                }
+            }
+        }
+        found
+            .into_iter()
+            .min_by(|a, b| (a - goal).norm().total_cmp(&(b - goal).norm()))
+    }
+
     /// A detour from `req.q0` to `req.goal` (module docs), or why there is none. `keep_going`
     /// is asked every iteration, as a correction's is.
     pub fn plan_detour(
@@ -298,21 +389,33 @@ impl<const N: usize> Corrector<N> {
             lower,
             upper,
             drift_max_m_per_rad: self.drift_m_per_rad().iter().copied().fold(0.0, f64::max),
+            roots: [req.q0, req.goal],
+            root_slack_m: 0.0,
             checks: 0,
         };
-        if !space.valid(&req.q0) {
-            return Ok(Err(NoDetour::StartInvalid));
-        }
-        if !space.valid(&req.goal) {
-            return Ok(Err(NoDetour::GoalInvalid));
-        }
+        // A start inside the margin (an arm stuck at the buffer of what blocks it) may leave
+        // through clearance no lower than its own, and the goal (the tool beside the block) be
+        // reached through the goal's; a start inside the buffer is the failsafe's.
+        let start_slack = match space.spare(&req.q0) {
+            Some((spare, clear)) if clear >= p.buffer_m => (-spare).max(0.0),
+            _ => return Ok(Err(NoDetour::StartInvalid)),
+        };
         let mut rng = Rng::seeded(&req.q0, &req.goal);
+        let Some(goal_q) = self.valid_goal(&mut space, &req.goal, &req.tool_point_m, &mut rng)
+        else {
+            return Ok(Err(NoDetour::GoalInvalid));
+        };
+        let goal_slack = space
+            .spare(&goal_q)
+            .map_or(0.0, |(spare, _)| (-spare).max(0.0));
+        space.roots = [req.q0, goal_q];
+        space.root_slack_m = start_slack.max(goal_slack);
         let mut start = Tree::rooted(req.q0);
-        let mut goal = Tree::rooted(req.goal);
+        let mut goal = Tree::rooted(goal_q);
         let mut iterations = 0;
         let path = 'search: {
-            if space.edge(&req.q0, &req.goal) {
-                break 'search Some(vec![req.q0, req.goal]);
+            if space.edge(&req.q0, &goal_q, false) {
+                break 'search Some(vec![req.q0, goal_q]);
             }
             // `a` grows towards a sample, `b` connects to what `a` added; they swap each time.
             let mut a_is_start = true;
@@ -330,7 +433,7 @@ impl<const N: usize> Corrector<N> {
                 } else {
                     (&mut goal, &mut start)
                 };
-                let added = match space.extend(a, &sample) {
+                let added = match space.extend(a, &sample, false) {
                     Extend::Trapped => None,
                     Extend::Reached(i) | Extend::Advanced(i) => Some(i),
                 };
@@ -357,7 +460,7 @@ impl<const N: usize> Corrector<N> {
             }
             let i = rng.below(path.len() - 2);
             let j = i + 2 + rng.below(path.len() - i - 2);
-            if space.edge(&path[i], &path[j]) {
+            if space.edge(&path[i], &path[j], false) {
                 path.drain(i + 1..j);
             }
         }
@@ -367,6 +470,7 @@ impl<const N: usize> Corrector<N> {
             .collect();
         Ok(Ok(Detour {
             waypoints: path,
+            goal_moved_rad: (goal_q - req.goal).amax(),
             clearances_m,
             iterations,
             checks: space.checks,

@@ -38,6 +38,8 @@ pub use correct::{Correction, Corrector, Point, Request, Status, Target};
 pub use error::{Error, Result};
 pub use joints::Joints;
 pub use model::RobotModel;
+/// The linear algebra the types are made of, for callers that build them.
+pub use nalgebra;
 pub use params::Params;
 pub use scene::{Obstacle, Scene};
 pub use shield::{ShieldAction, ShieldDecision, ShieldRequest};

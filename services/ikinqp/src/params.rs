@@ -255,7 +255,7 @@ define_params! {
     /// The most RRT-Connect iterations one detour may take (each an extension and a connection attempt); beyond it no detour is planned.
     detour_max_iterations: u32 = 400, "uint32", "", closed(1.0, 10000.0);
     /// Control steps in a row without progress along the policy's proposals, a limit active, before the loop plans a detour.
-    detour_stall_steps: u32 = 10, "uint32", "steps", closed(1.0, 1000.0);
+    detour_stall_steps: u32 = 5, "uint32", "steps", closed(1.0, 1000.0);
 }
 
 /// The facts of a robot's joint position controller, as its model ships them: what the

@@ -31,6 +31,7 @@ fn request(q0: JointVector, goal: JointVector, obstacles: Vec<WorldShape>) -> De
     DetourRequest {
         q0,
         goal,
+        tool_point_m: nalgebra::Vector3::zeros(),
         obstacles: obstacles.into(),
         params: Params {
             detour_max_iterations: 2000,

@@ -300,19 +300,20 @@ fn shield_raw<const N: usize>(
 }
 
 /// What `plan_detour` returns (see there).
-type DetourRaw = (Option<Vec<f64>>, &'static str, u32, u32, f64);
+type DetourRaw = (Option<Vec<f64>>, &'static str, u32, u32, f64, f64);
 
 fn detour_raw<const N: usize>(
     py: Python<'_>,
     c: &ikinqp::Corrector<N>,
-    q0: &[f64],
-    goal: &[f64],
+    q: [&[f64]; 2],
+    tool_point_m: ikinqp::nalgebra::Vector3<f64>,
     obstacles: Arc<[WorldShape]>,
     params: Params,
 ) -> PyResult<DetourRaw> {
     let req = ikinqp::detour::DetourRequest {
-        q0: finite_joints("q0_rad", q0)?,
-        goal: finite_joints("goal_rad", goal)?,
+        q0: finite_joints("q0_rad", q[0])?,
+        goal: finite_joints("goal_rad", q[1])?,
+        tool_point_m,
         obstacles,
         params,
     };
@@ -329,9 +330,10 @@ fn detour_raw<const N: usize>(
             "",
             d.iterations,
             d.checks,
+            d.goal_moved_rad,
             us,
         ),
-        Err(why) => (None, why.name(), 0, 0, us),
+        Err(why) => (None, why.name(), 0, 0, 0.0, us),
     })
 }
 
@@ -521,20 +523,31 @@ impl Corrector {
 
     /// A detour from `q0` to `goal` around the fixed environment and `obstacles`
     /// (`ikinqp::detour`): (waypoints as a flat list of len × dof values, or None when there is
-    /// none, why not ("" when found), RRT iterations, clearance checks, time in µs).
-    #[pyo3(signature = (q0, goal, obstacles, params_json))]
+    /// none, why not ("" when found), RRT iterations, clearance checks, how far the goal was
+    /// moved (rad), time in µs).
+    #[pyo3(signature = (q0, goal, tool_point_m, obstacles, params_json))]
     fn plan_detour(
         &self,
         py: Python<'_>,
         q0: &Bound<'_, PyAny>,
         goal: &Bound<'_, PyAny>,
+        tool_point_m: [f64; 3],
         obstacles: Obstacles<'_>,
         params_json: Option<&str>,
     ) -> PyResult<DetourRaw> {
         let (q0, goal) = (floats("q0_rad", q0)?, floats("goal_rad", goal)?);
+        if let Some(i) = tool_point_m
+            .iter()
+            .position(|v| !v.is_finite() || v.abs() > 10.0)
+        {
+            return Err(invalid(format!(
+                "invalid tool_point_m[{i}]: must be in [-10, 10] m"
+            )));
+        }
         let obstacles = obstacles.shapes()?;
         let params = self.params(params_json)?;
-        with_corrector!(&self.inner, c => detour_raw(py, c, &q0, &goal, obstacles, params))
+        let tool = ikinqp::nalgebra::Vector3::from(tool_point_m);
+        with_corrector!(&self.inner, c => detour_raw(py, c, [&q0, &goal], tool, obstacles, params))
     }
 
     /// `ikq-corrector fk`'s document at q, as JSON.
@@ -542,6 +555,18 @@ impl Corrector {
         let q = floats("q_rad", q)?;
         with_corrector!(&self.inner, c => {
             Ok(fk_document(c, &finite_joints("q_rad", &q)?).to_string())
+        })
+    }
+
+    /// The end-effector link's world pose at q: (position_m [3], quat_wxyz [4]); what
+    /// `fk_json` says of it, without the rest of the document.
+    fn eef_pose(&self, q: &Bound<'_, PyAny>) -> PyResult<([f64; 3], [f64; 4])> {
+        let q = floats("q_rad", q)?;
+        with_corrector!(&self.inner, c => {
+            let frames = ikinqp::kinematics::forward(c.model(), &finite_joints("q_rad", &q)?);
+            let f = frames[c.model().eef_link()];
+            let (t, r) = (f.translation.vector, f.rotation.quaternion());
+            Ok(([t.x, t.y, t.z], [r.w, r.i, r.j, r.k]))
         })
     }
 

@@ -13,13 +13,22 @@ from ikq_sim.task_model import ACTION_DIM, OBS_DIM
 
 
 def observation(env: ReachPegEnv) -> np.ndarray:
-    """Joint positions (7) and velocities (7), eef (3), peg tip (3), goal (3), goal - tip (3),
-    peg grasped (1). Cameras are out of reach of a 2-core CPU; see docs/simulation.md."""
-    tip = env.peg_tip_m()
+    """The task's observation of `env` now (`observation_of`). Cameras are out of reach of a
+    2-core CPU; see docs/simulation.md."""
     goal = np.asarray(env.scenario.goal_m)
-    return np.concatenate(
-        [env.arm_q(), env.arm_qd(), env.eef_m(), tip, goal, goal - tip, [float(env.peg_grasped())]]
-    ).astype(np.float32)
+    return observation_of(
+        env.arm_q(), env.arm_qd(), env.eef_m(), env.peg_tip_m(), goal, env.peg_grasped()
+    )
+
+
+def observation_of(q, qd, eef_m, tip_m, goal_m, grasped: bool) -> np.ndarray:
+    """Joint positions (7) and velocities (7), eef (3), peg tip (3), goal (3), goal - tip (3),
+    peg grasped (1): the one layout, measured (`observation`) or imagined
+    (`ikq_sim.detour.imagined_goal`)."""
+    tip, goal = np.asarray(tip_m), np.asarray(goal_m)
+    return np.concatenate([q, qd, eef_m, tip, goal, goal - tip, [float(grasped)]]).astype(
+        np.float32
+    )
 
 
 class ReachGymEnv(gym.Env):

@@ -137,13 +137,15 @@ _IDENTITY = (1.0, 0.0, 0.0, 0.0)
 @dataclass(frozen=True)
 class Detour:
     """A planned detour (`Corrector.plan_detour`): the configurations to pass through, q0 first
-    and the goal last (k, dof), or None with why not: "start_invalid", "goal_invalid" (either
-    end inside the planner's clearance) or "not_found" (not within `detour_max_iterations`)."""
+    and the goal last (k, dof), or None with why not: "start_invalid" (inside the buffer),
+    "goal_invalid" (inside the planner's clearance, and no configuration sampled near it with
+    the end effector within 3 cm is not) or "not_found" (not within `detour_max_iterations`)."""
 
     waypoints: np.ndarray | None
     why: str
     iterations: int
     checks: int
+    goal_moved_rad: float  # a goal inside the margin is moved to a valid one near it
     time_us: float
 
 
@@ -381,22 +383,26 @@ class Corrector:
         q0: Sequence[float] | np.ndarray,
         goal: Sequence[float] | np.ndarray,
         obstacles: Iterable[Obstacle] | Scene = (),
+        tool_point_m: Sequence[float] = (0.0, 0.0, 0.0),
         **params: Any,
     ) -> Detour:
         """A joint-space path from q0 to `goal` that keeps `buffer_m + detour_clearance_m` from
         the world and `buffer_m` from the arm itself (RRT-Connect, then shortcuts; a moving
-        obstacle where it can get to within `t1_s`). A hint to execute through `correct`,
-        never a certificate: `Detour.waypoints` is None when there is none (`why`)."""
+        obstacle where it can get to within `t1_s`). A goal inside that margin is moved to a
+        configuration near it with `tool_point_m` (in the end effector's frame) where the goal
+        has it. A hint to execute through `correct`, never a certificate: `Detour.waypoints` is
+        None when there is none (`why`)."""
         overrides = _overrides(params)
+        tool = [float(v) for v in tool_point_m]
         if type(obstacles) is Scene:
-            raw = self._core.plan_detour(q0, goal, obstacles._core, overrides)
+            raw = self._core.plan_detour(q0, goal, tool, obstacles._core, overrides)
         else:
             raw = _with_obstacles(
-                lambda boxes: self._core.plan_detour(q0, goal, boxes, overrides), obstacles
+                lambda boxes: self._core.plan_detour(q0, goal, tool, boxes, overrides), obstacles
             )
-        flat, why, iterations, checks, us = raw
+        flat, why, iterations, checks, moved, us = raw
         waypoints = None if flat is None else np.asarray(flat).reshape(-1, self._dof)
-        return Detour(waypoints, why, iterations, checks, us)
+        return Detour(waypoints, why, iterations, checks, moved, us)
 
     def planned_against(
         self, obstacles: Iterable[Obstacle] | Scene = (), step: int = 0, **params: Any
@@ -428,6 +434,11 @@ class Corrector:
     def fk(self, q: Sequence[float] | np.ndarray) -> dict:
         """Every link's world pose and every collision capsule at q (`ikq-corrector fk`)."""
         return json.loads(self._core.fk_json(q))
+
+    def eef_pose(self, q: Sequence[float] | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The end-effector link's world pose at q: position (m) and quaternion (w, x, y, z)."""
+        position, quat = self._core.eef_pose(q)
+        return np.asarray(position), np.asarray(quat)
 
     def params(self) -> dict:
         """This robot's default parameters (what a request that sets nothing gets)."""

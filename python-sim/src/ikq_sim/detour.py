@@ -1,0 +1,234 @@
+"""Getting over or around what blocks the arm (issue 33; `detour = "imagined"`).
+
+The corrector projects each proposal onto the safe set; in front of a block the policy keeps
+proposing the straight way and the projection stops the arm there. The loop notices it from
+what a real robot has, and aims the corrector elsewhere for a while:
+
+1. **Stalled**: a step is stalled when its reply was shaped by a limit (`corrected_steps` > 0:
+   a collision row, a joint limit or a shrink changed the plan), the policy asked to move
+   (its proposal at least `ASK_MIN_RAD` from the measured start in some joint) and the
+   measured arm moved less than `PROGRESS_MIN` of that proposal along its direction.
+   `detour_stall_steps` stalled steps in a row are a deadlock.
+2. **Where the policy wants to go**: the policy imagined in the corrector's own model without
+   the obstacles (`imagined_goal`): its observation built by forward kinematics, its actions
+   applied as the joint-position controller's set-point steps, until its peg settles (within
+   `SETTLED_M`, or no nearer by 1 mm over `SETTLE_STEPS`) or `IMAGINED_STEPS` pass; the
+   configuration where the imagined peg came nearest the goal.
+3. **A way there**: `ikinqp.Corrector.plan_detour` (RRT-Connect in joint space, every vertex
+   `detour_clearance_m` beyond the buffer from the world), from the measured start.
+4. **Following it**: while a detour is active each proposal is the point of the path
+   `LOOKAHEAD_RAD` ahead of the measured arm (pure pursuit), corrected and certified by the
+   corrector exactly as the policy's would be (SAFE-1: the detour only changes what the
+   corrector aims for). It ends when the arm is within `ARRIVED_RAD` of the path's end
+   (completed) or stalls again (abandoned; the policy proposes again, and no detour is planned
+   for `COOLDOWN_STEPS`).
+5. **Staying**: the path's end is where the policy itself would settle, turned where needed so
+   that nothing is in the way there; the policy, back in charge, would turn the arm back
+   into the block. So a completed detour parks the arm at its end (proposing it) for as long
+   as the policy, imagined again every `COOLDOWN_STEPS`, still settles there (within
+   `MIN_DETOUR_RAD`); where it wants to go elsewhere, it proposes again.
+
+Nothing here reads the simulator's geometry: the measured joints, the replies, the
+corrector's model and the obstacles perception reports.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ikq_sim import task_model
+
+ASK_MIN_RAD = 0.02  # a proposal this far (largest joint) asks the arm to move
+PROGRESS_MIN = 0.05  # share of the proposal the executed step must cover not to be stalled
+IMAGINED_STEPS = 300  # the imagined policy's horizon (15 s at 20 Hz)
+SETTLED_M = 0.005  # the imagined peg closer than this to the goal: settled
+SETTLE_STEPS = 20  # ... or no closer by 1 mm over this many imagined steps
+MIN_DETOUR_RAD = 0.1  # an imagined goal nearer than this (largest joint) is no detour
+LOOKAHEAD_RAD = 0.2  # how far along the path each detour proposal aims (largest joint)
+ARRIVED_RAD = 0.05  # within this of the path's end (largest joint): the detour is done
+COOLDOWN_STEPS = 20  # after a detour ends, the policy's own steps before another
+
+
+@dataclass
+class DetourStats:
+    stalled_steps: int = 0  # steps counted stalled (while the policy proposed)
+    planned: int = 0  # deadlocks that asked for a detour
+    started: int = 0  # detours found and followed
+    completed: int = 0  # followed to the path's end
+    abandoned: int = 0  # stalled again on the way
+    not_found: int = 0  # no goal or no path (why in `reasons`)
+    detour_steps: int = 0  # steps whose proposal came from a detour
+    plan_ms: list[float] | None = None
+    reasons: dict | None = None
+
+    def __post_init__(self):
+        self.plan_ms = [] if self.plan_ms is None else self.plan_ms
+        self.reasons = {} if self.reasons is None else self.reasons
+
+
+def _rotation(quat_wxyz) -> np.ndarray:
+    w, x, y, z = quat_wxyz
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def imagined_goal(policy, core, goal_m, q0: np.ndarray) -> np.ndarray:
+    """Where `policy` would take the arm from q0 with nothing in the way, imagined in the
+    corrector's model `core` (no simulator): the reach task's observation from forward
+    kinematics (the eef link and the peg tip, `task_model.peg_tip_local_m`), each action
+    applied as the joint-position controller's set-point step (±`ACTION_SCALE_RAD`), the
+    joint velocity that step's. The configuration where the peg came nearest `goal_m`."""
+    from ikq_sim.env.gym_env import observation_of
+
+    goal = np.asarray(goal_m, dtype=float)
+    tip_local = task_model.peg_tip_local_m()
+    q, qd = np.asarray(q0, dtype=float).copy(), np.zeros(len(q0))
+    best_q, best_d, since = q.copy(), np.inf, 0
+    for _ in range(IMAGINED_STEPS):
+        eef_m, quat = core.eef_pose(q)
+        tip = eef_m + _rotation(quat) @ tip_local
+        d = float(np.linalg.norm(goal - tip))
+        since = 0 if d < best_d - 0.001 else since + 1
+        if d < best_d:
+            best_q, best_d = q.copy(), d
+        if d < SETTLED_M or since >= SETTLE_STEPS:
+            break
+        action = np.asarray(policy.act(observation_of(q, qd, eef_m, tip, goal, True)))
+        step = task_model.ACTION_SCALE_RAD * np.clip(action[: len(q)], -1.0, 1.0)
+        q, qd = q + step, step / task_model.CONTROL_DT_S
+    return best_q
+
+
+class Path:
+    """A detour's waypoints (k, dof) and pure pursuit along them."""
+
+    def __init__(self, waypoints: np.ndarray):
+        self.waypoints = np.asarray(waypoints, dtype=float)
+
+    def _nearest(self, q: np.ndarray) -> tuple[int, float]:
+        """The segment nearest q and the fraction along it."""
+        best = (0, 0.0, np.inf)
+        for i, (a, b) in enumerate(zip(self.waypoints[:-1], self.waypoints[1:], strict=True)):
+            d = b - a
+            t = float(np.clip(np.dot(q - a, d) / max(np.dot(d, d), 1e-12), 0.0, 1.0))
+            dist = float(np.linalg.norm(q - (a + t * d)))
+            if dist < best[2]:
+                best = (i, t, dist)
+        return best[0], best[1]
+
+    def target(self, q: np.ndarray, lookahead_rad: float | None = None) -> np.ndarray:
+        """The point of the path `lookahead_rad` (largest joint) beyond the one nearest q."""
+        i, t = self._nearest(q)
+        w = self.waypoints
+        left = LOOKAHEAD_RAD if lookahead_rad is None else lookahead_rad
+        point = w[i] + t * (w[i + 1] - w[i])
+        while i < len(w) - 1:
+            seg = w[i + 1] - point
+            length = float(np.abs(seg).max())
+            if length >= left:
+                return point + seg * (left / length)
+            left -= length
+            point, i = w[i + 1], i + 1
+        return w[-1].copy()
+
+    def arrived(self, q: np.ndarray) -> bool:
+        return float(np.abs(self.waypoints[-1] - q).max()) <= ARRIVED_RAD
+
+
+class Detours:
+    """The loop's detours for one episode (module docs): `proposal` gives what to propose,
+    `observe` reads what the executed step did. `imagine(q0) -> goal` says where the policy
+    wants to go; `plan(q0, goal, obstacles) -> ikinqp.Detour` plans the way."""
+
+    def __init__(
+        self,
+        stall_steps: int,
+        imagine: Callable[[np.ndarray], np.ndarray],
+        plan: Callable,
+    ):
+        self.stall_steps = int(stall_steps)
+        self.imagine = imagine
+        self.plan = plan
+        self.path: Path | None = None
+        self.parked: np.ndarray | None = None  # a completed detour's end, held
+        self.goal: np.ndarray | None = None  # the imagined goal the path was planned to
+        self.stalled = 0
+        self.cooldown = 0
+        self.stats = DetourStats()
+
+    @property
+    def active(self) -> bool:
+        return self.path is not None
+
+    def proposal(self, q0: np.ndarray, q1_policy: np.ndarray) -> np.ndarray:
+        if self.parked is not None:
+            self.stats.detour_steps += 1
+            return self.parked
+        if self.path is None:
+            return q1_policy
+        self.stats.detour_steps += 1
+        return self.path.target(q0)
+
+    def observe(self, q0, q1, q_after, reply, obstacles) -> None:
+        """After a step from q0 that proposed q1 and ended at q_after (measured) with `reply`
+        (None: held): count a stall, end a detour, or start one."""
+        asked = np.asarray(q1) - q0
+        ask = float(np.abs(asked).max())
+        moved = float(np.dot(np.asarray(q_after) - q0, asked) / max(np.dot(asked, asked), 1e-12))
+        limited = reply is not None and reply.corrected_steps > 0
+        stalled = limited and ask >= ASK_MIN_RAD and moved < PROGRESS_MIN
+        self.stalled = self.stalled + 1 if stalled else 0
+        if self.parked is not None:
+            self.cooldown -= 1
+            if self.cooldown <= 0:
+                goal = self.imagine(np.asarray(q_after))
+                if float(np.abs(goal - self.goal).max()) >= MIN_DETOUR_RAD:
+                    self.parked = None  # the policy wants to go elsewhere: it proposes again
+                self.cooldown = COOLDOWN_STEPS
+            return
+        if self.path is not None:
+            if self.path.arrived(q_after):
+                self.stats.completed += 1
+                self.parked = self.path.waypoints[-1]
+                self._end()
+            elif self.stalled >= self.stall_steps:
+                self.stats.abandoned += 1
+                self._end()
+            return
+        self.stats.stalled_steps += stalled
+        if self.cooldown > 0:
+            self.cooldown -= 1
+            return
+        if self.stalled >= self.stall_steps:
+            self.stalled = 0
+            self._start(np.asarray(q_after), obstacles)
+
+    def _end(self) -> None:
+        self.path, self.stalled, self.cooldown = None, 0, COOLDOWN_STEPS
+
+    def _start(self, q: np.ndarray, obstacles) -> None:
+        import time
+
+        self.stats.planned += 1
+        t0 = time.perf_counter()
+        goal = self.imagine(q)
+        why = "near" if float(np.abs(goal - q).max()) < MIN_DETOUR_RAD else ""
+        if not why:
+            detour = self.plan(q, goal, obstacles)
+            why = detour.why
+        self.stats.plan_ms.append(1e3 * (time.perf_counter() - t0))
+        if why:
+            self.stats.not_found += 1
+            self.stats.reasons[why] = self.stats.reasons.get(why, 0) + 1
+            self.cooldown = COOLDOWN_STEPS
+            return
+        self.stats.started += 1
+        self.path, self.goal = Path(detour.waypoints), goal

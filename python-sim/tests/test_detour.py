@@ -1,0 +1,135 @@
+"""Detours (issue 33, `ikq_sim.detour`): the stall detector fires on a head-on block and not in
+free space, the pure pursuit follows a path to its end, the planner's detour around a box is
+clear of it, and in the loop with `detour = "imagined"` an arm stopped by a block plans and
+follows a detour (on a tuning seed, the corrector certifying every executed point)."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import ikinqp
+import numpy as np
+import pytest
+
+from ikq_sim import detour as dm
+
+Q0 = np.asarray([0.55, 0.3, 0.0, 1.8, 0.0, 1.042, -1.5707963])
+
+
+def _reply(corrected_steps: int):
+    return SimpleNamespace(corrected_steps=corrected_steps)
+
+
+def _detours(plans: list):
+    def plan(q, goal, obstacles):
+        plans.append((q, goal))
+        return SimpleNamespace(why="", waypoints=np.stack([q, goal]))
+
+    return dm.Detours(5, imagine=lambda q: q + 0.5, plan=plan)
+
+
+def test_the_detector_fires_on_a_head_on_block_and_not_in_free_space():
+    """Head on: the policy asks for 0.2 rad, a limit shapes every reply, the arm moves 1 % of
+    it: after `stall_steps` such steps a detour is planned from the measured state. Free space
+    (the arm covers half of each proposal, or no limit is active) never plans one."""
+    asked = np.full(7, 0.2)
+    plans: list = []
+    blocked = _detours(plans)
+    q = Q0.copy()
+    for _ in range(5):
+        blocked.observe(q, q + asked, q + 0.01 * asked, _reply(3), [])
+    assert len(plans) == 1 and blocked.active
+    assert blocked.stats.started == 1 and blocked.stats.stalled_steps == 5
+    np.testing.assert_allclose(plans[0][0], q + 0.01 * asked)
+    free: list = []
+    moving, unlimited = _detours(free), _detours(free)
+    for _ in range(50):
+        moving.observe(q, q + asked, q + 0.5 * asked, _reply(3), [])
+        unlimited.observe(q, q + asked, q + 0.01 * asked, _reply(0), [])
+        unlimited.observe(q, q + asked, q, None, [])  # held: no reply says a limit is active
+    assert free == [] and moving.stats.stalled_steps == 0 == unlimited.stats.stalled_steps
+
+
+def test_a_detour_is_followed_to_its_end_parks_there_and_hands_back_when_the_policy_moves_on():
+    plans: list = []
+    d = _detours(plans)
+    q = Q0.copy()
+    for _ in range(5):
+        d.observe(q, q + 0.2, q, _reply(1), [])
+    end = d.path.waypoints[-1]
+    for _ in range(20):
+        target = d.proposal(q, q + 0.2)
+        assert float(np.abs(target - q).max()) <= dm.LOOKAHEAD_RAD + 1e-12
+        q = q + 0.8 * (target - q)
+        d.observe(q, target, q, _reply(0), [])
+        if not d.active:
+            break
+    assert d.stats.completed == 1 and not d.active
+    assert float(np.abs(end - q).max()) <= dm.ARRIVED_RAD
+    # parked at the end while the policy, imagined again, still settles there ...
+    np.testing.assert_array_equal(d.proposal(q, q + 0.2), end)
+    # ... here it wants to go on (the stand-in imagines 0.5 rad beyond wherever the arm is):
+    # after the cooldown the policy proposes again
+    for _ in range(dm.COOLDOWN_STEPS):
+        d.observe(q, end, q, _reply(0), [])
+    np.testing.assert_array_equal(d.proposal(q, q + 0.2), q + 0.2)
+
+
+def test_the_planners_detour_around_a_box_in_the_way_keeps_its_clearance():
+    c = ikinqp.Corrector()
+    goal = Q0.copy()
+    goal[0] -= 1.4
+    mid = (Q0 + goal) / 2
+    eef, _ = c.eef_pose(mid)
+    red = {"id": "red", "center_m": eef.tolist(), "half_extents_m": [0.05, 0.06, 0.1]}
+    assert c.clearance(mid, [red])[0] < 0  # in the way
+    d = c.plan_detour(Q0, goal, [red])
+    assert d.why == "" and len(d.waypoints) > 2
+    params = c.params()
+    for a, b in zip(d.waypoints[:-1], d.waypoints[1:], strict=True):
+        for s in np.linspace(0, 1, 60):
+            assert c.clearance(a + s * (b - a), [red])[0] >= params["buffer_m"]
+    again = c.plan_detour(Q0, goal, [red])
+    np.testing.assert_array_equal(again.waypoints, d.waypoints)
+    with pytest.raises(ValueError, match=r"goal_rad\[2\]"):
+        c.plan_detour(Q0, [0.0, 0.0, np.nan, 0.0, 0.0, 0.0, 0.0], [red])
+    with pytest.raises(ValueError, match="params.detour"):
+        c.plan_detour(Q0, goal, [red], detour="sideways")
+
+
+@pytest.fixture(scope="module")
+def policy():
+    from ikq_sim.policy.load import load_policy
+
+    return load_policy(None)
+
+
+def test_in_the_loop_a_stalled_arm_plans_and_follows_a_detour_and_every_step_is_corrected(policy):
+    """Middle, tuning seed 10001: corrected with detours off the arm stops in front of the red
+    block (no success). With `detour = "imagined"` the loop sees the stall, plans a detour and
+    follows it to its end; no collision, MuJoCo's closest approach above the buffer, no
+    uncorrected step. Turning the detector off (no step ever stalled) plans none. (Success at
+    the end is not yet what detours give: issue 33 stands open, docs/corrector.md.)"""
+    from ikq_sim.corrected import LocalCorrector
+    from ikq_sim.env.gym_env import ReachGymEnv
+    from ikq_sim.env.scenario import load
+    from ikq_sim.episode import MeasuredEnv, run_episode
+
+    env = MeasuredEnv(ReachGymEnv(load("middle")))
+    on = {"detour": "imagined", "detour_stall_steps": 5}
+    off = run_episode(env, policy, 0, SEED, "ikinqp-rl", LocalCorrector(), 2)
+    assert not off.success and not off.collided and off.detours_started == 0
+    with_detours = run_episode(env, policy, 0, SEED, "ikinqp-rl", LocalCorrector(overrides=on), 2)
+    assert with_detours.stalled_steps >= 5 and with_detours.detours_completed >= 1, with_detours
+    assert not with_detours.collided and with_detours.min_distance_m >= 0.015
+    assert with_detours.uncorrected_steps == 0
+    deaf = pytest.MonkeyPatch()
+    deaf.setattr(dm, "PROGRESS_MIN", -np.inf)  # the mutation: no step is ever stalled
+    try:
+        mutated = run_episode(env, policy, 0, SEED, "ikinqp-rl", LocalCorrector(overrides=on), 2)
+    finally:
+        deaf.undo()
+    assert mutated.detours_started == 0 and mutated.stalled_steps == 0
+
+
+SEED = 10_001  # a tuning seed: evaluation seeds 0-99 are for the tables
