@@ -423,7 +423,6 @@ def test_a_people_scene_runs_in_all_three_modes(tmp_path):
         scenarios=["handover"],
         n_points=2,
     )
-    exp.write_text(exp.read_text() + "\n[corrector]\nobstacle_speed_m_s = 0.45\n")
     out = tmp_path / "out"
     proc = orchestrator_run(exp, out, workers=2)
     assert proc.returncode == 0, proc.stderr[-3000:]
