@@ -69,17 +69,6 @@ class DetourStats:
         self.reasons = {} if self.reasons is None else self.reasons
 
 
-def _rotation(quat_wxyz) -> np.ndarray:
-    w, x, y, z = quat_wxyz
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
 def imagined_goal(policy, core, goal_m, q0: np.ndarray) -> np.ndarray:
     """Where `policy` would take the arm from q0 with nothing in the way, imagined in the
     corrector's model `core` (no simulator): the reach task's observation from forward
@@ -93,8 +82,8 @@ def imagined_goal(policy, core, goal_m, q0: np.ndarray) -> np.ndarray:
     q, qd = np.asarray(q0, dtype=float).copy(), np.zeros(len(q0))
     best_q, best_d, since = q.copy(), np.inf, 0
     for _ in range(IMAGINED_STEPS):
-        eef_m, quat = core.eef_pose(q)
-        tip = eef_m + _rotation(quat) @ tip_local
+        eef_m, rotation = core.eef_pose(q)
+        tip = eef_m + rotation @ tip_local
         d = float(np.linalg.norm(goal - tip))
         since = 0 if d < best_d - 0.001 else since + 1
         if d < best_d:

@@ -558,15 +558,16 @@ impl Corrector {
         })
     }
 
-    /// The end-effector link's world pose at q: (position_m [3], quat_wxyz [4]); what
-    /// `fk_json` says of it, without the rest of the document.
-    fn eef_pose(&self, q: &Bound<'_, PyAny>) -> PyResult<([f64; 3], [f64; 4])> {
+    /// The end-effector link's world pose at q: (position_m [3], rotation matrix, rows [3][3]);
+    /// what `fk_json` says of it, without the rest of the document.
+    fn eef_pose(&self, q: &Bound<'_, PyAny>) -> PyResult<([f64; 3], [[f64; 3]; 3])> {
         let q = floats("q_rad", q)?;
         with_corrector!(&self.inner, c => {
             let frames = ikinqp::kinematics::forward(c.model(), &finite_joints("q_rad", &q)?);
             let f = frames[c.model().eef_link()];
-            let (t, r) = (f.translation.vector, f.rotation.quaternion());
-            Ok(([t.x, t.y, t.z], [r.w, r.i, r.j, r.k]))
+            let (t, r) = (f.translation.vector, f.rotation.to_rotation_matrix());
+            let row = |i: usize| [r[(i, 0)], r[(i, 1)], r[(i, 2)]];
+            Ok(([t.x, t.y, t.z], [row(0), row(1), row(2)]))
         })
     }
 

@@ -436,9 +436,9 @@ class Corrector:
         return json.loads(self._core.fk_json(q))
 
     def eef_pose(self, q: Sequence[float] | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The end-effector link's world pose at q: position (m) and quaternion (w, x, y, z)."""
-        position, quat = self._core.eef_pose(q)
-        return np.asarray(position), np.asarray(quat)
+        """The end-effector link's world pose at q: position (m, (3,)) and rotation (3, 3)."""
+        position, rotation = self._core.eef_pose(q)
+        return np.asarray(position), np.asarray(rotation)
 
     def params(self) -> dict:
         """This robot's default parameters (what a request that sets nothing gets)."""
