@@ -389,6 +389,21 @@ def test_a_broken_scenario_is_named_by_file_and_field_before_anything_starts(tmp
     check = [str(BIN_DIR / "ikq-orchestrator"), "check", "--experiment"]
     proc = subprocess.run([*check, str(exp)], cwd=REPO, capture_output=True, text=True)
     assert proc.returncode != 0 and "bogus_key" in proc.stderr
+    # issue 34: what the corrector would refuse is refused before anything starts (a scene of
+    # 1e9 m ran, every update refused and every correction held, and counted 0 % collisions)
+    for old, new, field in (
+        ("[-0.112, 0.139, 0.86]", "[1e9, 0.139, 0.86]", "obstacles[0].center_m[0]"),
+        ("horizon_steps = 200", "horizon_steps = 1000000000000", "episode.horizon_steps"),
+        (
+            "[0.55, 0.3, 0.0, 1.8, 0.0, 1.042, -1.5707963]",
+            "[0.0, 2.2, 0.0, 0.5, 0.0, 0.5, 0.0]",
+            "initial.q_rad: the start is in collision",
+        ),
+    ):
+        assert old in text, old
+        bad.write_text(text.replace(old, new))
+        proc = subprocess.run([*check, str(exp)], cwd=REPO, capture_output=True, text=True)
+        assert proc.returncode != 0 and f"scenario {bad}: {field}" in proc.stderr, proc.stderr
     for shipped in sorted((REPO / "experiments").glob("*.toml")):
         proc = subprocess.run([*check, str(shipped)], cwd=REPO, capture_output=True, text=True)
         assert proc.returncode == 0, proc.stderr
