@@ -359,12 +359,11 @@ def detours_for(env, policy, params: dict):
     task = env.task
     core = ikinqp.Corrector(task.arm.name)
     goal_m = task.scenario.goal_m
-    overrides = {k: v for k, v in params.items() if v != [] or k != "qd1_rad_s"}
     return Detours(
         int(params["detour_stall_steps"]),
         imagine=lambda q: imagined_goal(policy, core, goal_m, q),
         plan=lambda q, goal, obstacles: core.plan_detour(
-            q, goal, obstacles, tool_point_m=task_model.peg_tip_local_m(), **overrides
+            q, goal, obstacles, tool_point_m=task_model.peg_tip_local_m(), **params
         ),
     )
 

@@ -69,6 +69,15 @@ impl WorldShape {
         }
     }
 
+    /// The same shape, declaring `bounds` of how it can move.
+    pub fn bounded(mut self, declared: MotionBounds) -> Self {
+        match &mut self {
+            Self::Box(b) => b.bounds = declared,
+            Self::Capsule { bounds, .. } => *bounds = declared,
+        }
+        self
+    }
+
     /// The assumption this moving shape is planned under with parameters `p`.
     pub fn assumption(&self, p: &Params) -> Assumption {
         self.bounds().resolve(p)

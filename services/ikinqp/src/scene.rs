@@ -141,20 +141,7 @@ impl Obstacle {
                 "only for a moving obstacle (one with a velocity); one without stands still",
             ));
         }
-        let shape = match shape {
-            WorldShape::Box(b) => WorldShape::Box(b.bounded(bounds)),
-            WorldShape::Capsule {
-                id,
-                capsule,
-                velocity_m_s,
-                ..
-            } => WorldShape::Capsule {
-                id,
-                capsule,
-                velocity_m_s,
-                bounds,
-            },
-        };
+        let shape = shape.bounded(bounds);
         if let Some(max) = bounds.max_speed_m_s {
             check_measured_speed(&shape, max, prefix, "its max_speed_m_s")?;
         }
