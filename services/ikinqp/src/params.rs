@@ -517,6 +517,6 @@ mod tests {
             .expect_err("range");
         assert!(e.to_string().contains("params.controller_kp"), "{e}");
         assert!(Params::with_overrides(&base, &serde_json::json!({"buffer_m": "x"})).is_err());
-        assert_eq!(FIELDS.len(), 25);
+        assert_eq!(FIELDS.len(), 29);
     }
 }
