@@ -675,16 +675,16 @@ def people_section() -> list[str]:
         "(SAFE-14): its `max_speed_m_s` (0.25–0.45 m/s) and, the corrector, twice its "
         "`max_accel_m_s2` (perception's velocity lags by half a step); until issue 34 both "
         "assumed 0.45 m/s and 5 m/s² of every obstacle, and the choices below were made under "
-        "that (not tuned again since). How the scenes and the corrector's choices for moving obstacles "
-        "were made: the scenes were laid out from the policy's path on `train` (seed 0) and tried "
-        "on seeds 0–3 (of the evaluation seeds, before the first run) and on tuning seeds "
-        "10000–10009; everything the corrector does with moving obstacles was chosen on tuning "
-        "seeds: `retreat_step_rad = 0.4` and the failsafe's retreat from a moving obstacle on "
-        "reach-across 10000–10059 (0.2, 0.4 and 0.8 on 10000–10019); giving way only to the "
-        "obstacle that cut the plan, when it moves (`yield_min_speed_m_s = 0.05`), backing away "
-        "where holding is not certified longer, and `yield_below_steps = 10` (of 4, 6, 8 and 10) "
-        "on reach-across 10000–10059, handover 10000–10039 and moving-box 10000–10039. An "
-        "earlier `yield_below_steps = 4` had been picked on seeds 0–3.",
+        "that (not tuned again since). How the scenes and the corrector's choices for moving "
+        "obstacles were made: the scenes were laid out from the policy's path on `train` (seed "
+        "0) and tried on seeds 0–3 (of the evaluation seeds, before the first run) and on "
+        "tuning seeds 10000–10009; everything the corrector does with moving obstacles was "
+        "chosen on tuning seeds: `retreat_step_rad = 0.4` and the failsafe's retreat from a "
+        "moving obstacle on reach-across 10000–10059 (0.2, 0.4 and 0.8 on 10000–10019); giving "
+        "way only to the obstacle that cut the plan, when it moves (`yield_min_speed_m_s = "
+        "0.05`), backing away where holding is not certified longer, and `yield_below_steps = "
+        "10` (of 4, 6, 8 and 10) on reach-across 10000–10059, handover 10000–10039 and moving-"
+        "box 10000–10039. An earlier `yield_below_steps = 4` had been picked on seeds 0–3.",
         "",
     ]
 
