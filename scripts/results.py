@@ -89,10 +89,16 @@ def since_then(s: dict, experiment: str) -> str:
             return not any(then) and not any(current)
         return then == current
 
+    # the detour's settings do nothing in a run with detours off
+    idle = (
+        {k for k in now if k.startswith("detour_")}
+        if s["corrector_params"].get("detour", "off") == "off"
+        else set()
+    )
     changed = [
         f"`{k}` {v} (now {now[k]})"
         for k, v in s["corrector_params"].items()
-        if k in now and k not in overridden and not same(v, now[k])
+        if k in now and k not in overridden and k not in idle and not same(v, now[k])
     ]
     rev = s.get("provenance", {}).get("orchestrator", {}).get("git_revision")
     before_solver = rev is None or (
