@@ -161,12 +161,15 @@ class ShieldDecision:
     time_us: float
 
 
-def _with_obstacles(call, obstacles: Iterable[Obstacle]):
-    """`call(raw)` with the obstacles as the extension takes them, a box as (id, center_m,
+def _with_obstacles(call, obstacles: Iterable[Obstacle] | Scene):
+    """`call(raw)` with the obstacles as the extension takes them: a prepared `Scene` as its
+    checked shapes; a list with a box as (id, center_m,
     half_extents_m, quat_wxyz) and a capsule as (id, a_m, b_m, radius_m): passed as they are
     (the extension converts and checks the numbers); when that fails, once more through
     `_checked_obstacles`, which names the obstacle that is wrong (and otherwise lets the
     extension's own error through)."""
+    if type(obstacles) is Scene:
+        return call(obstacles._core)
     if not isinstance(obstacles, list | tuple):
         obstacles = list(obstacles)
     if len(obstacles) > _core.MAX_OBSTACLES:
@@ -347,13 +350,10 @@ class Corrector:
         # the joint vectors go to the extension as they are (it reads lists, tuples and float64
         # arrays directly, any other sequence of numbers by conversion, and names a bad one)
         overrides = _overrides(params)
-        if type(obstacles) is Scene:
-            raw = self._core.correct(q0, qd0, q1, obstacles._core, q_last_safe, overrides)
-        else:
-            raw = _with_obstacles(
-                lambda boxes: self._core.correct(q0, qd0, q1, boxes, q_last_safe, overrides),
-                obstacles,
-            )
+        raw = _with_obstacles(
+            lambda boxes: self._core.correct(q0, qd0, q1, boxes, q_last_safe, overrides),
+            obstacles,
+        )
         return Correction(raw, self._dof)
 
     def shield(
@@ -369,12 +369,9 @@ class Corrector:
         after it keep clear of the fixed world and of every moving obstacle (one with a
         velocity) anywhere it can get to at `obstacle_speed_m_s`; else the braking set-point."""
         overrides = _overrides(params)
-        if type(obstacles) is Scene:
-            raw = self._core.shield(q0, qd0, setpoint, obstacles._core, overrides)
-        else:
-            raw = _with_obstacles(
-                lambda boxes: self._core.shield(q0, qd0, setpoint, boxes, overrides), obstacles
-            )
+        raw = _with_obstacles(
+            lambda boxes: self._core.shield(q0, qd0, setpoint, boxes, overrides), obstacles
+        )
         action, sp, verified, bound, stop, us = raw
         return ShieldDecision(action, np.asarray(sp), verified, bound, stop, us)
 
@@ -394,12 +391,9 @@ class Corrector:
         None when there is none (`why`)."""
         overrides = _overrides(params)
         tool = [float(v) for v in tool_point_m]
-        if type(obstacles) is Scene:
-            raw = self._core.plan_detour(q0, goal, tool, obstacles._core, overrides)
-        else:
-            raw = _with_obstacles(
-                lambda boxes: self._core.plan_detour(q0, goal, tool, boxes, overrides), obstacles
-            )
+        raw = _with_obstacles(
+            lambda boxes: self._core.plan_detour(q0, goal, tool, boxes, overrides), obstacles
+        )
         flat, why, iterations, checks, moved, us = raw
         waypoints = None if flat is None else np.asarray(flat).reshape(-1, self._dof)
         return Detour(waypoints, why, iterations, checks, moved, us)
@@ -415,20 +409,15 @@ class Corrector:
         if type(step) is not int or not 0 <= step < 2**32:
             raise ValueError(f"step: expected a step index of the plan, got {step!r}")
         overrides = _overrides(params)
-        if type(obstacles) is Scene:
-            raw = self._core.planned_against_json(obstacles._core, step, overrides)
-        else:
-            raw = _with_obstacles(
-                lambda boxes: self._core.planned_against_json(boxes, step, overrides), obstacles
-            )
+        raw = _with_obstacles(
+            lambda boxes: self._core.planned_against_json(boxes, step, overrides), obstacles
+        )
         return json.loads(raw)
 
     def clearance(
         self, q: Sequence[float] | np.ndarray, obstacles: Iterable[Obstacle] | Scene = ()
     ) -> tuple[float, str]:
         """The exact clearance at q (m) and the pair that sets it."""
-        if type(obstacles) is Scene:
-            return self._core.clearance(q, obstacles._core)
         return _with_obstacles(lambda boxes: self._core.clearance(q, boxes), obstacles)
 
     def fk(self, q: Sequence[float] | np.ndarray) -> dict:
