@@ -20,58 +20,77 @@ def _reply(corrected_steps: int):
     return SimpleNamespace(corrected_steps=corrected_steps)
 
 
-def _detours(plans: list):
+def _tool_at(q):
+    """A stand-in arm whose tool point is its first three joints (m)."""
+    return np.asarray(q[:3], dtype=float)
+
+
+def _detours(plans: list, imagine=lambda q, qd: q + 0.5):
     def plan(q, goal, obstacles):
         plans.append((q, goal))
         return SimpleNamespace(why="", waypoints=np.stack([q, goal]))
 
-    return dm.Detours(5, imagine=lambda q: q + 0.5, plan=plan)
+    return dm.Detours(5, imagine=imagine, plan=plan, tool_at=_tool_at)
 
 
-def test_the_detector_fires_on_a_head_on_block_and_not_in_free_space():
-    """Head on: the policy asks for 0.2 rad, a limit shapes every reply, the arm moves 1 % of
-    it: after `stall_steps` such steps a detour is planned from the measured state. Free space
-    (the arm covers half of each proposal, or no limit is active) never plans one."""
+def test_the_detector_fires_on_a_head_on_block_or_sliding_along_it_and_not_in_free_space():
+    """Head on: the policy asks the tool for 0.2 m, a limit shapes every reply, the tool moves
+    1 % of it; or it slides sideways along the block's face: after `stall_steps` such steps a
+    detour is planned from the measured state. Free space (the tool covers half of each ask,
+    or no limit is active, or the reply was none) never plans one, nor does a policy that asks
+    the tool to stay (turning the wrist, say)."""
     asked = np.full(7, 0.2)
-    plans: list = []
-    blocked = _detours(plans)
-    q = Q0.copy()
-    for _ in range(5):
-        blocked.observe(q, q + asked, q + 0.01 * asked, _reply(3), [])
-    assert len(plans) == 1 and blocked.active
-    assert blocked.stats.started == 1 and blocked.stats.stalled_steps == 5
-    np.testing.assert_allclose(plans[0][0], q + 0.01 * asked)
+    sideways = np.r_[0.1, -0.1, 0.0, np.zeros(4)]  # perpendicular to what is asked
+    zero = np.zeros(7)
+    for got in (0.01 * asked, sideways):
+        plans: list = []
+        blocked = _detours(plans)
+        q = Q0.copy()
+        for _ in range(5):
+            blocked.observe(q, q + asked, q + got, zero, _reply(3), [])
+        assert len(plans) == 1 and blocked.active
+        assert blocked.stats.started == 1 and blocked.stats.stalled_steps == 1
+        np.testing.assert_allclose(plans[0][0], q + got)
     free: list = []
-    moving, unlimited = _detours(free), _detours(free)
+    moving, unlimited, turning = _detours(free), _detours(free), _detours(free)
+    wrist = np.r_[np.zeros(6), 0.2]
     for _ in range(50):
-        moving.observe(q, q + asked, q + 0.5 * asked, _reply(3), [])
-        unlimited.observe(q, q + asked, q + 0.01 * asked, _reply(0), [])
-        unlimited.observe(q, q + asked, q, None, [])  # held: no reply says a limit is active
-    assert free == [] and moving.stats.stalled_steps == 0 == unlimited.stats.stalled_steps
+        moving.observe(q, q + asked, q + 0.5 * asked, zero, _reply(3), [])
+        unlimited.observe(q, q + asked, q + 0.01 * asked, zero, _reply(0), [])
+        unlimited.observe(q, q + asked, q, zero, None, [])  # held: no reply says a limit is active
+        turning.observe(q, q + wrist, q, zero, _reply(3), [])
+    assert free == []
+    assert moving.stats.stalled_steps == unlimited.stats.stalled_steps == 0
+    assert turning.stats.stalled_steps == 0
 
 
 def test_a_detour_is_followed_to_its_end_parks_there_and_hands_back_when_the_policy_moves_on():
     plans: list = []
-    d = _detours(plans)
+    wants = {"goal": None}
+    d = _detours(plans, imagine=lambda q, qd: q + 0.5 if wants["goal"] is None else wants["goal"])
     q = Q0.copy()
     for _ in range(5):
-        d.observe(q, q + 0.2, q, _reply(1), [])
+        d.observe(q, q + 0.2, q, np.zeros(7), _reply(1), [])
     end = d.path.waypoints[-1]
     for _ in range(20):
         target = d.proposal(q, q + 0.2)
         assert float(np.abs(target - q).max()) <= dm.LOOKAHEAD_RAD + 1e-12
         q = q + 0.8 * (target - q)
-        d.observe(q, target, q, _reply(0), [])
+        d.observe(q, target, q, np.zeros(7), _reply(0), [])
         if not d.active:
             break
     assert d.stats.completed == 1 and not d.active
     assert float(np.abs(end - q).max()) <= dm.ARRIVED_RAD
-    # parked at the end while the policy, imagined again, still settles there ...
+    # parked at the end while the policy, imagined again, still takes the tool there (the
+    # arm turned another way there is the same goal) ...
+    wants["goal"] = end + np.r_[np.zeros(3), 0.5, 0.5, 0.5, 0.5]
+    for _ in range(3 * dm.COOLDOWN_STEPS):
+        d.observe(q, end, q, np.zeros(7), _reply(0), [])
     np.testing.assert_array_equal(d.proposal(q, q + 0.2), end)
-    # ... here it wants to go on (the stand-in imagines 0.5 rad beyond wherever the arm is):
-    # after the cooldown the policy proposes again
+    # ... here it wants the tool elsewhere: after the cooldown the policy proposes again
+    wants["goal"] = end + 0.5
     for _ in range(dm.COOLDOWN_STEPS):
-        d.observe(q, end, q, _reply(0), [])
+        d.observe(q, end, q, np.zeros(7), _reply(0), [])
     np.testing.assert_array_equal(d.proposal(q, q + 0.2), q + 0.2)
 
 
@@ -106,10 +125,9 @@ def policy():
 
 def test_in_the_loop_a_stalled_arm_plans_and_follows_a_detour_and_every_step_is_corrected(policy):
     """Middle, tuning seed 10001: corrected with detours off the arm stops in front of the red
-    block (no success). With `detour = "imagined"` the loop sees the stall, plans a detour and
-    follows it to its end; no collision, MuJoCo's closest approach above the buffer, no
-    uncorrected step. Turning the detector off (no step ever stalled) plans none. (Success at
-    the end is not yet what detours give: issue 33 stands open, docs/corrector.md.)"""
+    block (no success). With `detour = "imagined"` the loop sees the stall, plans a detour,
+    follows it to its end and succeeds; no collision, MuJoCo's closest approach above the
+    buffer, no uncorrected step. Turning the detector off (no step ever stalled) plans none."""
     from ikq_sim.corrected import LocalCorrector
     from ikq_sim.env.gym_env import ReachGymEnv
     from ikq_sim.env.scenario import load
@@ -120,7 +138,8 @@ def test_in_the_loop_a_stalled_arm_plans_and_follows_a_detour_and_every_step_is_
     off = run_episode(env, policy, 0, SEED, "ikinqp-rl", LocalCorrector(), 2)
     assert not off.success and not off.collided and off.detours_started == 0
     with_detours = run_episode(env, policy, 0, SEED, "ikinqp-rl", LocalCorrector(overrides=on), 2)
-    assert with_detours.stalled_steps >= 5 and with_detours.detours_completed >= 1, with_detours
+    assert with_detours.stalled_steps >= 1 and with_detours.detours_completed >= 1, with_detours
+    assert with_detours.success
     assert not with_detours.collided and with_detours.min_distance_m >= 0.015
     assert with_detours.uncorrected_steps == 0
     deaf = pytest.MonkeyPatch()

@@ -244,7 +244,7 @@ class CorrectedExecution:
             return self._step(q0, qd0, q1, scene)
         q1 = self.detours.proposal(q0, q1)
         out = self._step(q0, qd0, q1, scene)
-        self.detours.observe(q0, q1, sim.arm_q(), self.last_reply, scene)
+        self.detours.observe(q0, q1, sim.arm_q(), sim.arm_qd(), self.last_reply, scene)
         return out
 
     def _step(self, q0, qd0, q1, scene):
@@ -359,12 +359,19 @@ def detours_for(env, policy, params: dict):
     task = env.task
     core = ikinqp.Corrector(task.arm.name)
     goal_m = task.scenario.goal_m
+    tool_m = task_model.peg_tip_local_m()
+
+    def tool_at(q):
+        position, rotation = core.eef_pose(q)
+        return position + rotation @ tool_m
+
     return Detours(
         int(params["detour_stall_steps"]),
-        imagine=lambda q: imagined_goal(policy, core, goal_m, q),
+        imagine=lambda q, qd: imagined_goal(policy, core, goal_m, q, qd, params),
         plan=lambda q, goal, obstacles: core.plan_detour(
-            q, goal, obstacles, tool_point_m=task_model.peg_tip_local_m(), **params
+            q, goal, obstacles, tool_point_m=tool_m, **params
         ),
+        tool_at=tool_at,
     )
 
 

@@ -34,6 +34,7 @@ corrector's model and the obstacles perception reports.
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -41,15 +42,22 @@ import numpy as np
 
 from ikq_sim import task_model
 
-ASK_MIN_RAD = 0.02  # a proposal this far (largest joint) asks the arm to move
-PROGRESS_MIN = 0.05  # share of the proposal the executed step must cover not to be stalled
+ASK_MIN_M = 0.005  # a proposal moving the tool point this far asks the arm to move
+PROGRESS_MIN = 0.05  # share of what the proposals asked the executed steps must cover
 IMAGINED_STEPS = 300  # the imagined policy's horizon (15 s at 20 Hz)
 SETTLED_M = 0.005  # the imagined peg closer than this to the goal: settled
-SETTLE_STEPS = 20  # ... or no closer by 1 mm over this many imagined steps
-MIN_DETOUR_RAD = 0.1  # an imagined goal nearer than this (largest joint) is no detour
+MIN_DETOUR_M = 0.02  # an imagined goal with the tool point nearer than this is no detour
 LOOKAHEAD_RAD = 0.2  # how far along the path each detour proposal aims (largest joint)
 ARRIVED_RAD = 0.05  # within this of the path's end (largest joint): the detour is done
 COOLDOWN_STEPS = 20  # after a detour ends, the policy's own steps before another
+# What the imagined arm's motion depends on (`Corrector.modelled_step`).
+CONTROLLER_PARAMS = (
+    "tracking_model",
+    "controller_kp",
+    "controller_damping_ratio",
+    "setpoint_limit_rad",
+    "dt_s",
+)
 
 
 @dataclass
@@ -69,30 +77,33 @@ class DetourStats:
         self.reasons = {} if self.reasons is None else self.reasons
 
 
-def imagined_goal(policy, core, goal_m, q0: np.ndarray) -> np.ndarray:
-    """Where `policy` would take the arm from q0 with nothing in the way, imagined in the
-    corrector's model `core` (no simulator): the reach task's observation from forward
+def imagined_goal(policy, core, goal_m, q0, qd0, params: dict) -> np.ndarray:
+    """Where `policy` would take the arm from (q0, qd0) with nothing in the way, imagined in
+    the corrector's model `core` (no simulator): the reach task's observation from forward
     kinematics (the eef link and the peg tip, `task_model.peg_tip_local_m`), each action
-    applied as the joint-position controller's set-point step (±`ACTION_SCALE_RAD`), the
-    joint velocity that step's. The configuration where the peg came nearest `goal_m`."""
+    applied as the joint-position controller's set-point step (±`setpoint_limit_rad`) and the
+    arm's motion under it as the corrector models it (`Corrector.modelled_step` with
+    `params`: the controller's own response for `tracking_model = "pd"`). The configuration
+    where the peg came nearest `goal_m`."""
     from ikq_sim.env.gym_env import observation_of
 
     goal = np.asarray(goal_m, dtype=float)
     tip_local = task_model.peg_tip_local_m()
-    q, qd = np.asarray(q0, dtype=float).copy(), np.zeros(len(q0))
-    best_q, best_d, since = q.copy(), np.inf, 0
+    limit = float(params["setpoint_limit_rad"])
+    controller = {k: params[k] for k in CONTROLLER_PARAMS}
+    q, qd = np.asarray(q0, dtype=float).copy(), np.asarray(qd0, dtype=float).copy()
+    best_q, best_d = q.copy(), np.inf
     for _ in range(IMAGINED_STEPS):
         eef_m, rotation = core.eef_pose(q)
         tip = eef_m + rotation @ tip_local
         d = float(np.linalg.norm(goal - tip))
-        since = 0 if d < best_d - 0.001 else since + 1
         if d < best_d:
             best_q, best_d = q.copy(), d
-        if d < SETTLED_M or since >= SETTLE_STEPS:
+        if d < SETTLED_M:
             break
         action = np.asarray(policy.act(observation_of(q, qd, eef_m, tip, goal, True)))
-        step = task_model.ACTION_SCALE_RAD * np.clip(action[: len(q)], -1.0, 1.0)
-        q, qd = q + step, step / task_model.CONTROL_DT_S
+        offset = limit * np.clip(action[: len(q)], -1.0, 1.0)
+        q, qd = core.modelled_step(q, qd, offset, **controller)
     return best_q
 
 
@@ -134,22 +145,24 @@ class Path:
 
 class Detours:
     """The loop's detours for one episode (module docs): `proposal` gives what to propose,
-    `observe` reads what the executed step did. `imagine(q0) -> goal` says where the policy
-    wants to go; `plan(q0, goal, obstacles) -> ikinqp.Detour` plans the way."""
+    `observe` reads what the executed step did. `imagine(q, qd) -> goal` says where the policy
+    wants to go; `plan(q0, goal, obstacles) -> ikinqp.Detour` plans the way; `tool_at(q)` is
+    the tool point's position (m) in the corrector's model."""
 
     def __init__(
         self,
         stall_steps: int,
-        imagine: Callable[[np.ndarray], np.ndarray],
+        imagine: Callable[[np.ndarray, np.ndarray], np.ndarray],
         plan: Callable,
+        tool_at: Callable[[np.ndarray], np.ndarray],
     ):
         self.stall_steps = int(stall_steps)
         self.imagine = imagine
         self.plan = plan
+        self.tool_at = tool_at
         self.path: Path | None = None
         self.parked: np.ndarray | None = None  # a completed detour's end, held
-        self.goal: np.ndarray | None = None  # the imagined goal the path was planned to
-        self.stalled = 0
+        self.pressed: deque = deque(maxlen=self.stall_steps)  # (progress, asked) (m) per step
         self.cooldown = 0
         self.stats = DetourStats()
 
@@ -166,20 +179,32 @@ class Detours:
         self.stats.detour_steps += 1
         return self.path.target(q0)
 
-    def observe(self, q0, q1, q_after, reply, obstacles) -> None:
-        """After a step from q0 that proposed q1 and ended at q_after (measured) with `reply`
-        (None: held): count a stall, end a detour, or start one."""
-        asked = np.asarray(q1) - q0
-        ask = float(np.abs(asked).max())
-        moved = float(np.dot(np.asarray(q_after) - q0, asked) / max(np.dot(asked, asked), 1e-12))
-        limited = reply is not None and reply.corrected_steps > 0
-        stalled = limited and ask >= ASK_MIN_RAD and moved < PROGRESS_MIN
-        self.stalled = self.stalled + 1 if stalled else 0
+    def stalled(self, q0, q1, q_after, reply) -> bool:
+        """Whether the arm is stalled after this step: the last `stall_steps` steps each
+        pressed (a limit shaped the reply, and the proposal asked the tool point to move at
+        least `ASK_MIN_M`), and over them the tool point covered less than `PROGRESS_MIN` of
+        what the proposals asked, along what they asked (sliding along a face is no progress)."""
+        tool0 = self.tool_at(np.asarray(q0))
+        want = self.tool_at(np.asarray(q1)) - tool0
+        asked = float(np.linalg.norm(want))
+        if reply is None or reply.corrected_steps == 0 or asked < ASK_MIN_M:
+            self.pressed.clear()
+            return False
+        got = self.tool_at(np.asarray(q_after)) - tool0
+        self.pressed.append((float(np.dot(got, want)) / asked, asked))
+        if len(self.pressed) < self.pressed.maxlen:
+            return False
+        return sum(p for p, _ in self.pressed) < PROGRESS_MIN * sum(a for _, a in self.pressed)
+
+    def observe(self, q0, q1, q_after, qd_after, reply, obstacles) -> None:
+        """After a step from q0 that proposed q1 and ended at (q_after, qd_after) (measured)
+        with `reply` (None: held): count a stall, end a detour, or start one."""
+        stalled = self.stalled(q0, q1, q_after, reply)
         if self.parked is not None:
             self.cooldown -= 1
             if self.cooldown <= 0:
-                goal = self.imagine(np.asarray(q_after))
-                if float(np.abs(goal - self.goal).max()) >= MIN_DETOUR_RAD:
+                goal = self.imagine(np.asarray(q_after), np.asarray(qd_after))
+                if self._apart_m(goal, self.parked) >= MIN_DETOUR_M:
                     self.parked = None  # the policy wants to go elsewhere: it proposes again
                 self.cooldown = COOLDOWN_STEPS
             return
@@ -188,7 +213,7 @@ class Detours:
                 self.stats.completed += 1
                 self.parked = self.path.waypoints[-1]
                 self._end()
-            elif self.stalled >= self.stall_steps:
+            elif stalled:
                 self.stats.abandoned += 1
                 self._end()
             return
@@ -196,20 +221,25 @@ class Detours:
         if self.cooldown > 0:
             self.cooldown -= 1
             return
-        if self.stalled >= self.stall_steps:
-            self.stalled = 0
-            self._start(np.asarray(q_after), obstacles)
+        if stalled:
+            self._start(np.asarray(q_after), np.asarray(qd_after), obstacles)
+
+    def _apart_m(self, a: np.ndarray, b: np.ndarray) -> float:
+        """How far apart configurations a and b put the tool point (m)."""
+        return float(np.linalg.norm(self.tool_at(a) - self.tool_at(b)))
 
     def _end(self) -> None:
-        self.path, self.stalled, self.cooldown = None, 0, COOLDOWN_STEPS
+        self.path, self.cooldown = None, COOLDOWN_STEPS
+        self.pressed.clear()
 
-    def _start(self, q: np.ndarray, obstacles) -> None:
+    def _start(self, q: np.ndarray, qd: np.ndarray, obstacles) -> None:
         import time
 
+        self.pressed.clear()
         self.stats.planned += 1
         t0 = time.perf_counter()
-        goal = self.imagine(q)
-        why = "near" if float(np.abs(goal - q).max()) < MIN_DETOUR_RAD else ""
+        goal = self.imagine(q, qd)
+        why = "near" if self._apart_m(goal, q) < MIN_DETOUR_M else ""
         if not why:
             detour = self.plan(q, goal, obstacles)
             why = detour.why
@@ -220,4 +250,4 @@ class Detours:
             self.cooldown = COOLDOWN_STEPS
             return
         self.stats.started += 1
-        self.path, self.goal = Path(detour.waypoints), goal
+        self.path = Path(detour.waypoints)

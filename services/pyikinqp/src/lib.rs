@@ -302,6 +302,22 @@ fn shield_raw<const N: usize>(
 /// What `plan_detour` returns (see there).
 type DetourRaw = (Option<Vec<f64>>, &'static str, u32, u32, f64, f64);
 
+/// `Corrector.modelled_step` for a corrector of N joints (the corrector only fixes N).
+fn modelled_step_raw<const N: usize>(
+    _c: &ikinqp::Corrector<N>,
+    params: &Params,
+    v: [&[f64]; 3],
+) -> PyResult<(Vec<f64>, Vec<f64>)> {
+    let (q1, qd1) = ikinqp::qp::limits::controller_reach::modelled_step::<N>(
+        params,
+        &finite_joints("q_rad", v[0])?,
+        &finite_joints("qd_rad_s", v[1])?,
+        &finite_joints("setpoint_offset_rad", v[2])?,
+    )
+    .map_err(invalid)?;
+    Ok((q1.iter().copied().collect(), qd1.iter().copied().collect()))
+}
+
 fn detour_raw<const N: usize>(
     py: Python<'_>,
     c: &ikinqp::Corrector<N>,
@@ -569,6 +585,26 @@ impl Corrector {
             let row = |i: usize| [r[(i, 0)], r[(i, 1)], r[(i, 2)]];
             Ok(([t.x, t.y, t.z], [row(0), row(1), row(2)]))
         })
+    }
+
+    /// One control step of the arm as the corrector models it
+    /// (`ikinqp::qp::limits::controller_reach::modelled_step`): from (q, q̇) with the set-point
+    /// offset δ, the joint positions and velocities a step later.
+    #[pyo3(signature = (q, qd, setpoint_offset, params_json))]
+    fn modelled_step(
+        &self,
+        q: &Bound<'_, PyAny>,
+        qd: &Bound<'_, PyAny>,
+        setpoint_offset: &Bound<'_, PyAny>,
+        params_json: Option<&str>,
+    ) -> PyResult<(Vec<f64>, Vec<f64>)> {
+        let (q, qd, delta) = (
+            floats("q_rad", q)?,
+            floats("qd_rad_s", qd)?,
+            floats("setpoint_offset_rad", setpoint_offset)?,
+        );
+        let params = self.params(params_json)?;
+        with_corrector!(&self.inner, c => modelled_step_raw(c, &params, [&q, &qd, &delta]))
     }
 
     /// `ikq-corrector params`'s document (this robot's defaults and every range), as JSON.

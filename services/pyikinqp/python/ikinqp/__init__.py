@@ -429,6 +429,20 @@ class Corrector:
         position, rotation = self._core.eef_pose(q)
         return np.asarray(position), np.asarray(rotation)
 
+    def modelled_step(
+        self,
+        q: Sequence[float] | np.ndarray,
+        qd: Sequence[float] | np.ndarray,
+        setpoint_offset_rad: Sequence[float] | np.ndarray,
+        **params: Any,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """One control step of the arm as the corrector plans it (`tracking_model`): from
+        joint positions q (rad) and velocities qd (rad/s) with the set-point q + offset (the
+        offset clipped to `setpoint_limit_rad`), the positions and velocities `dt_s` later.
+        "pd": the position controller's exact response; "velocity": arriving at the set-point."""
+        q1, qd1 = self._core.modelled_step(q, qd, setpoint_offset_rad, _overrides(params))
+        return np.asarray(q1), np.asarray(qd1)
+
     def params(self) -> dict:
         """This robot's default parameters (what a request that sets nothing gets)."""
         return json.loads(self._core.params_json())["defaults"]

@@ -107,6 +107,35 @@ impl ControllerReach {
     ) -> JointVector<N> {
         qd * self.e + delta * self.f
     }
+
+    /// Where one step with set-point offset δ takes the arm from (q, q̇): (q + c q̇ + b δ, q̇').
+    pub fn step<const N: usize>(
+        &self,
+        q: &JointVector<N>,
+        qd: &JointVector<N>,
+        delta: &JointVector<N>,
+    ) -> (JointVector<N>, JointVector<N>) {
+        (q + qd * self.c + delta * self.b, self.next_velocity(qd, delta))
+    }
+}
+
+/// One control step of the arm as the corrector models it (`params.tracking_model`): from
+/// (q, q̇) with the set-point q + δ (|δ| clipped to `setpoint_limit_rad`), the joint position and
+/// velocity a step `dt_s` later. "pd": the controller's exact response; "velocity": the arm
+/// arrives at the set-point, at the step's mean velocity. What a caller imagines the arm doing
+/// with the same model the corrector plans with (the loop's imagined policy, `ikq_sim.detour`).
+pub fn modelled_step<const N: usize>(
+    p: &crate::Params,
+    q: &JointVector<N>,
+    qd: &JointVector<N>,
+    delta: &JointVector<N>,
+) -> Result<(JointVector<N>, JointVector<N>)> {
+    let limit = p.setpoint_limit_rad;
+    let delta = delta.map(|d| d.clamp(-limit, limit));
+    match p.tracking_model {
+        crate::params::TrackingModel::Velocity => Ok((q + delta, delta / p.dt_s)),
+        crate::params::TrackingModel::Pd => Ok(ControllerReach::of(p, p.dt_s)?.step(q, qd, &delta)),
+    }
 }
 
 #[cfg(test)]
@@ -133,6 +162,34 @@ mod tests {
         let u = JointVector::repeat((q - q0) / 0.05);
         let d = r.setpoint_offset(&u, &JointVector::repeat(v0));
         assert!((d[0] - delta).abs() < 1e-4);
+        let (q1, v1) = r.step(
+            &JointVector::repeat(q0),
+            &JointVector::repeat(v0),
+            &JointVector::repeat(delta),
+        );
+        assert!((q1[3] - q).abs() < 1e-6 && (v1[3] - v).abs() < 1e-4);
+    }
+
+    /// The modelled step clips the set-point to the controller's reach, and under "velocity"
+    /// arrives at it; under "pd" it is the controller's response.
+    #[test]
+    fn the_modelled_step_follows_the_tracking_model() {
+        let mut p = crate::Params {
+            tracking_model: crate::params::TrackingModel::Velocity,
+            ..crate::Params::default()
+        };
+        let (q, qd) = (JointVector::repeat(0.1), JointVector::repeat(0.2));
+        let far = JointVector::repeat(1.0);
+        let (q1, v1) = modelled_step(&p, &q, &qd, &far).expect("valid");
+        let limit = p.setpoint_limit_rad;
+        assert!((q1[0] - (0.1 + limit)).abs() < 1e-12, "{q1}");
+        assert!((v1[0] - limit / p.dt_s).abs() < 1e-12, "{v1}");
+        p.tracking_model = crate::params::TrackingModel::Pd;
+        let r = ControllerReach::of(&p, p.dt_s).expect("valid");
+        let (q1, v1) = modelled_step(&p, &q, &qd, &far).expect("valid");
+        let want = r.step(&q, &qd, &JointVector::repeat(limit));
+        assert_eq!((q1, v1), want);
+        assert!(q1[0] < 0.1 + limit, "the arm lags its set-point: {q1}");
     }
 
     /// What used to hang (kp = 1e80: the exponential's squaring never ends) or put NaN into a
