@@ -354,7 +354,7 @@ def detours_for(env, policy, params: dict):
         raise ValueError(f"invalid params.detour: {mode!r}; valid: 'off', 'imagined'")
     import ikinqp
 
-    from ikq_sim.detour import Detours, imagined_goal
+    from ikq_sim.detour import Detours, imagine
 
     task = env.task
     core = ikinqp.Corrector(task.arm.name)
@@ -367,11 +367,12 @@ def detours_for(env, policy, params: dict):
 
     return Detours(
         int(params["detour_stall_steps"]),
-        imagine=lambda q, qd: imagined_goal(policy, core, goal_m, q, qd, params),
+        imagine=lambda q, qd, obstacles: imagine(policy, core, goal_m, q, qd, params, obstacles),
         plan=lambda q, goal, obstacles: core.plan_detour(
             q, goal, obstacles, tool_point_m=tool_m, **params
         ),
         tool_at=tool_at,
+        buffer_m=float(params["buffer_m"]),
     )
 
 

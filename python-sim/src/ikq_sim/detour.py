@@ -67,6 +67,7 @@ class DetourStats:
     started: int = 0  # detours found and followed
     completed: int = 0  # followed to the path's end
     abandoned: int = 0  # stalled again on the way
+    handed_back: int = 0  # parked, the policy imagined wanting to go elsewhere: it proposes
     not_found: int = 0  # no goal or no path (why in `reasons`)
     detour_steps: int = 0  # steps whose proposal came from a detour
     plan_ms: list[float] | None = None
@@ -77,34 +78,47 @@ class DetourStats:
         self.reasons = {} if self.reasons is None else self.reasons
 
 
-def imagined_goal(policy, core, goal_m, q0, qd0, params: dict) -> np.ndarray:
+@dataclass(frozen=True)
+class Imagined:
+    """Where the policy would take the arm with nothing in the way (`imagine`)."""
+
+    q_rad: np.ndarray  # the configuration where the imagined peg came nearest the goal
+    clearance_m: float  # the least exact clearance on the way there, in the world as perceived
+
+
+def imagine(policy, core, goal_m, q0, qd0, params: dict, obstacles=()) -> Imagined:
     """Where `policy` would take the arm from (q0, qd0) with nothing in the way, imagined in
     the corrector's model `core` (no simulator): the reach task's observation from forward
     kinematics (the eef link and the peg tip, `task_model.peg_tip_local_m`), each action
     applied as the joint-position controller's set-point step (±`setpoint_limit_rad`) and the
     arm's motion under it as the corrector models it (`Corrector.modelled_step` with
     `params`: the controller's own response for `tracking_model = "pd"`). The configuration
-    where the peg came nearest `goal_m`."""
+    where the peg came nearest `goal_m`, and how close that way comes to `obstacles`, the
+    fixed world and the arm itself (exact clearance at every imagined step)."""
+    import ikinqp
+
     from ikq_sim.env.gym_env import observation_of
 
     goal = np.asarray(goal_m, dtype=float)
     tip_local = task_model.peg_tip_local_m()
     limit = float(params["setpoint_limit_rad"])
     controller = {k: params[k] for k in CONTROLLER_PARAMS}
+    scene = ikinqp.Scene(obstacles)
     q, qd = np.asarray(q0, dtype=float).copy(), np.asarray(qd0, dtype=float).copy()
-    best_q, best_d = q.copy(), np.inf
+    best_q, best_d, lowest, lowest_to_best = q.copy(), np.inf, np.inf, np.inf
     for _ in range(IMAGINED_STEPS):
         eef_m, rotation = core.eef_pose(q)
         tip = eef_m + rotation @ tip_local
         d = float(np.linalg.norm(goal - tip))
+        lowest = min(lowest, core.clearance(q, scene)[0])
         if d < best_d:
-            best_q, best_d = q.copy(), d
+            best_q, best_d, lowest_to_best = q.copy(), d, lowest
         if d < SETTLED_M:
             break
         action = np.asarray(policy.act(observation_of(q, qd, eef_m, tip, goal, True)))
         offset = limit * np.clip(action[: len(q)], -1.0, 1.0)
         q, qd = core.modelled_step(q, qd, offset, **controller)
-    return best_q
+    return Imagined(best_q, lowest_to_best)
 
 
 class Path:
@@ -145,21 +159,24 @@ class Path:
 
 class Detours:
     """The loop's detours for one episode (module docs): `proposal` gives what to propose,
-    `observe` reads what the executed step did. `imagine(q, qd) -> goal` says where the policy
-    wants to go; `plan(q0, goal, obstacles) -> ikinqp.Detour` plans the way; `tool_at(q)` is
-    the tool point's position (m) in the corrector's model."""
+    `observe` reads what the executed step did. `imagine(q, qd, obstacles) -> Imagined` says
+    where the policy wants to go and how close its own way there comes to what is around;
+    `plan(q0, goal, obstacles) -> ikinqp.Detour` plans the way; `tool_at(q)` is the tool
+    point's position (m) in the corrector's model; `buffer_m` the corrector's buffer."""
 
     def __init__(
         self,
         stall_steps: int,
-        imagine: Callable[[np.ndarray, np.ndarray], np.ndarray],
+        imagine: Callable[..., Imagined],
         plan: Callable,
         tool_at: Callable[[np.ndarray], np.ndarray],
+        buffer_m: float,
     ):
         self.stall_steps = int(stall_steps)
         self.imagine = imagine
         self.plan = plan
         self.tool_at = tool_at
+        self.buffer_m = float(buffer_m)
         self.path: Path | None = None
         self.parked: np.ndarray | None = None  # a completed detour's end, held
         self.pressed: deque = deque(maxlen=self.stall_steps)  # (progress, asked) (m) per step
@@ -200,16 +217,18 @@ class Detours:
         """After a step from q0 that proposed q1 and ended at (q_after, qd_after) (measured)
         with `reply` (None: held): count a stall, end a detour, or start one."""
         stalled = self.stalled(q0, q1, q_after, reply)
+        q, qd = np.asarray(q_after), np.asarray(qd_after)
         if self.parked is not None:
             self.cooldown -= 1
             if self.cooldown <= 0:
-                goal = self.imagine(np.asarray(q_after), np.asarray(qd_after))
-                if self._apart_m(goal, self.parked) >= MIN_DETOUR_M:
-                    self.parked = None  # the policy wants to go elsewhere: it proposes again
                 self.cooldown = COOLDOWN_STEPS
+                wants = self.imagine(q, qd, obstacles)
+                if self._apart_m(wants.q_rad, self.parked) >= MIN_DETOUR_M:
+                    self.stats.handed_back += 1  # it wants to go elsewhere: it proposes again
+                    self.parked = None
             return
         if self.path is not None:
-            if self.path.arrived(q_after):
+            if self.path.arrived(q):
                 self.stats.completed += 1
                 self.parked = self.path.waypoints[-1]
                 self._end()
@@ -222,7 +241,7 @@ class Detours:
             self.cooldown -= 1
             return
         if stalled:
-            self._start(np.asarray(q_after), np.asarray(qd_after), obstacles)
+            self._start(q, qd, obstacles)
 
     def _apart_m(self, a: np.ndarray, b: np.ndarray) -> float:
         """How far apart configurations a and b put the tool point (m)."""
@@ -238,10 +257,13 @@ class Detours:
         self.pressed.clear()
         self.stats.planned += 1
         t0 = time.perf_counter()
-        goal = self.imagine(q, qd)
-        why = "near" if self._apart_m(goal, q) < MIN_DETOUR_M else ""
-        if not why:
-            detour = self.plan(q, goal, obstacles)
+        wants = self.imagine(q, qd, obstacles)
+        if self._apart_m(wants.q_rad, q) < MIN_DETOUR_M:
+            why = "near"  # it is where it wants to be
+        elif wants.clearance_m >= self.buffer_m:
+            why = "free"  # its own way there is clear: nothing to get around
+        else:
+            detour = self.plan(q, wants.q_rad, obstacles)
             why = detour.why
         self.stats.plan_ms.append(1e3 * (time.perf_counter() - t0))
         if why:

@@ -595,8 +595,14 @@ def main(argv=None) -> int:
         format=f"%(asctime)s %(levelname)s {args.worker_id}: %(message)s",
         stream=sys.stderr,
     )
+    from threadpoolctl import threadpool_limits
+
     from ikq_sim.policy.load import PolicyError, load_policy
 
+    # A worker runs one episode at a time, beside others on the same cores: BLAS threads for
+    # the policy's small matrices only contend with them (two workers on two cores: single
+    # imagined-policy rollouts of 30 ms took 0.9 s, FINDINGS.md).
+    threadpool_limits(1)
     try:
         policy = load_policy(args.policy)  # before joining: a broken policy runs no job
     except PolicyError as e:
