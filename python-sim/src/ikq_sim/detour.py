@@ -70,11 +70,11 @@ class DetourStats:
     handed_back: int = 0  # parked, the policy imagined wanting to go elsewhere: it proposes
     not_found: int = 0  # no goal or no path (why in `reasons`)
     detour_steps: int = 0  # steps whose proposal came from a detour
-    plan_ms: list[float] | None = None
+    decision_ms: list[float] | None = None
     reasons: dict | None = None
 
     def __post_init__(self):
-        self.plan_ms = [] if self.plan_ms is None else self.plan_ms
+        self.decision_ms = [] if self.decision_ms is None else self.decision_ms
         self.reasons = {} if self.reasons is None else self.reasons
 
 
@@ -265,7 +265,7 @@ class Detours:
         else:
             detour = self.plan(q, wants.q_rad, obstacles)
             why = detour.why
-        self.stats.plan_ms.append(1e3 * (time.perf_counter() - t0))
+        self.stats.decision_ms.append(1e3 * (time.perf_counter() - t0))
         if why:
             self.stats.not_found += 1
             self.stats.reasons[why] = self.stats.reasons.get(why, 0) + 1

@@ -39,6 +39,7 @@ class EpisodeResult:
     stalled_steps: int = 0  # detours on: steps the arm was stuck behind a limit (issue 33)
     detours_started: int = 0  # ... detours planned and followed
     detours_completed: int = 0  # ... followed to their end
+    detour_steps: int = 0  # ... proposals that came from a detour instead of the policy
     off_plan_stops: int = 0  # segments stopped because the measured arm left the plan's tube
     scene_change_stops: int = 0  # segments stopped because an obstacle appeared
     uncorrected_steps: int = 0  # simulator steps driven by the policy's own action
@@ -49,6 +50,7 @@ class EpisodeResult:
     # the arm's fastest joint at the first contact (rad/s): below ARM_AT_REST_RAD_S it was at rest
     first_contact_arm_speed_rad_s: float = math.nan
     latencies_ms: list = field(default_factory=list, repr=False)  # every correction round trip
+    detour_decision_ms: list = field(default_factory=list, repr=False)  # imagine (+ plan) times
 
 
 class MeasuredEnv:
@@ -110,6 +112,7 @@ def run_episode(
     `on_reset(env)`, if given, is called once the episode is reset, before its first step;
     `trace(**fields)`, if given, after every simulator step."""
     from ikq_sim.corrected import CorrectionStats, run_corrected, visible_obstacles
+    from ikq_sim.detour import DetourStats
 
     t0 = time.perf_counter()
     obs, _ = env.reset(seed)
@@ -159,6 +162,7 @@ def run_episode(
     sim = env.task
     mon = sim.monitor
     lat = np.asarray(stats.latencies_ms)
+    detour = DetourStats() if stats.detour is None else stats.detour
     return EpisodeResult(
         episode=episode,
         seed=seed,
@@ -182,9 +186,11 @@ def run_episode(
         truncated=stats.truncated,
         held=stats.held,
         evading=stats.evading,
-        stalled_steps=0 if stats.detour is None else stats.detour.stalled_steps,
-        detours_started=0 if stats.detour is None else stats.detour.started,
-        detours_completed=0 if stats.detour is None else stats.detour.completed,
+        stalled_steps=detour.stalled_steps,
+        detours_started=detour.started,
+        detours_completed=detour.completed,
+        detour_steps=detour.detour_steps,
+        detour_decision_ms=list(detour.decision_ms),
         off_plan_stops=stats.off_plan,
         scene_change_stops=stats.scene_changes,
         success_any_step=env.success_any_step,

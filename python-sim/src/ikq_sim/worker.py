@@ -253,6 +253,11 @@ def episode_message(r) -> jobs_pb2.EpisodeResult:
         if math.isnan(r.first_contact_arm_speed_rad_s)
         else r.first_contact_arm_speed_rad_s,
         goal_terminated=r.goal_terminated,
+        stalled_steps=r.stalled_steps,
+        detours_started=r.detours_started,
+        detours_completed=r.detours_completed,
+        detour_steps=r.detour_steps,
+        detour_decision_ms=r.detour_decision_ms,
     )
 
 

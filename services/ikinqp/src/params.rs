@@ -37,10 +37,10 @@ impl std::str::FromStr for TrackingModel {
 #[serde(rename_all = "lowercase")]
 pub enum DetourMode {
     /// Nothing: the corrector only projects the policy's proposals.
-    #[default]
     Off,
     /// Plan a detour to where the policy, imagined in the corrector's model without the
     /// obstacles, would take the arm ([`crate::detour`]).
+    #[default]
     Imagined,
 }
 
@@ -248,13 +248,13 @@ define_params! {
     retreat_step_rad: f64 = 0.4, "double", "rad", open(0.0, std::f64::consts::PI);
     /// The arm yields (yield_below_steps) only to an obstacle measured moving at least this fast, and only where it is that obstacle that cut the plan: one standing still would not pass, so waiting for it would hold the arm for as long as it stands (its plan, cut short, is still certified against where it can get to at obstacle_speed_m_s). 0: to any moving obstacle, standing or not.
     yield_min_speed_m_s: f64 = 0.05, "double", "m/s", closed(0.0, 10.0);
-    /// The loop's answer to an arm stuck in front of an obstacle (read by the executing loop, not by a correction): "off", or "imagined": when the executed motion makes no progress along the policy's proposals while a limit is active (detour_stall_steps in a row), plan a joint-space detour (RRT-Connect, every vertex detour_clearance_m beyond the buffer) to where the policy, imagined in the corrector's model without the obstacles, would take the arm, and propose its points instead of the policy's until it is done; every executed point is still corrected and certified (docs/corrector.md, detours).
-    detour: DetourMode = DetourMode::Off, "string", "", None;
+    /// The loop's answer to an arm stuck in front of an obstacle (read by the executing loop, not by a correction): "imagined" (default): when over detour_stall_steps steps, a limit shaping every reply, the tool point covers less than 5 % of what the policy's proposals ask of it, the loop imagines the policy in the corrector's model without the obstacles (the arm moving as tracking_model says); where that way comes within the buffer of what is around, it plans a joint-space detour (RRT-Connect, every vertex detour_clearance_m beyond the buffer) to where the imagined policy takes the arm and proposes its points instead of the policy's until it is done; every executed point is still corrected and certified (docs/corrector.md, detours). "off": the policy's proposals only.
+    detour: DetourMode = DetourMode::Imagined, "string", "", None;
     /// How far beyond the buffer every configuration of a planned detour keeps (m): room for the corrector to track it without being stopped by the same obstacle again.
     detour_clearance_m: f64 = 0.02, "double", "m", closed(0.0, 0.2);
     /// The most RRT-Connect iterations one detour may take (each an extension and a connection attempt); beyond it no detour is planned.
     detour_max_iterations: u32 = 400, "uint32", "", closed(1.0, 10000.0);
-    /// Control steps in a row without progress along the policy's proposals, a limit active, before the loop plans a detour.
+    /// The stall window: control steps in a row, a limit shaping each reply, over which the tool point covering less than 5 % of what the proposals ask is a stall.
     detour_stall_steps: u32 = 5, "uint32", "steps", closed(1.0, 1000.0);
 }
 

@@ -225,9 +225,13 @@ pub fn check_result(
     for (f, v) in [
         ("uncorrected_steps", e.uncorrected_steps),
         ("corrector_calls", e.corrector_calls),
+        ("stalled_steps", e.stalled_steps),
+        ("detours_started", e.detours_started),
+        ("detour_steps", e.detour_steps),
     ] {
         at_most(f, v, e.steps)?;
     }
+    at_most("detours_completed", e.detours_completed, e.detours_started)?;
     for (f, v) in [
         ("interventions", e.interventions),
         ("failsafe", e.failsafe),
@@ -282,6 +286,26 @@ pub fn check_result(
             "must be a finite, non-negative time".into(),
         ));
     }
+    if e.detour_decision_ms.len() > e.steps as usize {
+        return Err(invalid(
+            "episode.detour_decision_ms",
+            format!(
+                "{} detour decisions in {} steps",
+                e.detour_decision_ms.len(),
+                e.steps
+            ),
+        ));
+    }
+    if let Some(i) = e
+        .detour_decision_ms
+        .iter()
+        .position(|v| !(v.is_finite() && *v >= 0.0 && *v <= 1e6))
+    {
+        return Err(invalid(
+            &format!("episode.detour_decision_ms[{i}]"),
+            "must be a finite, non-negative time".into(),
+        ));
+    }
     within("min_distance_m", e.min_distance_m, -10.0, 1000.0)?;
     within("sim_s", e.sim_s, 0.0, 1e6)?;
     within("wall_s", e.wall_s, 0.0, 1e6)?;
@@ -319,6 +343,11 @@ pub fn check_result(
             "corrector_calls",
             "a corrected episode asks the corrector at least once",
         );
+    }
+    if spec.mode != ikq_proto::Mode::IkinqpRl as i32
+        && (e.detours_started > 0 || !e.detour_decision_ms.is_empty())
+    {
+        return contradiction("detours_started", "only a corrected episode takes detours");
     }
     for (f, v) in [
         ("first_contact", &e.first_contact),
@@ -830,6 +859,19 @@ mod tests {
             },
             EpisodeResult {
                 corrector_calls: 3,
+                ..result_for(&a)
+            },
+            // Detours: in a baseline episode, more completed than started, a time that is none.
+            EpisodeResult {
+                detours_started: 1,
+                ..result_for(&a)
+            },
+            EpisodeResult {
+                detours_completed: 1,
+                ..result_for(&a)
+            },
+            EpisodeResult {
+                detour_decision_ms: vec![f32::NAN],
                 ..result_for(&a)
             },
         ] {

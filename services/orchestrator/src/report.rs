@@ -59,6 +59,15 @@ pub struct Cell {
     /// Median over the episodes that got there of when the peg was first in the success
     /// window (s); NaN if none did.
     pub median_time_to_goal_s: f64,
+    /// Detours (corrected mode): stall detections, detours followed, followed to their end,
+    /// episodes with at least one, proposals that came from one, and the 99th percentile of
+    /// a detour decision's time (the imagined policy and the planner, ms; NaN without one).
+    pub stalled_steps: u64,
+    pub detours_started: u64,
+    pub detours_completed: u64,
+    pub episodes_with_detour: usize,
+    pub detour_steps: u64,
+    pub detour_decision_p99_ms: f64,
 }
 
 /// Below this speed of its fastest joint (rad/s) the arm counts as at rest at a contact.
@@ -176,6 +185,19 @@ pub fn cell(key: &CellKey, results: &[&Finished]) -> Cell {
             t.sort_by(f64::total_cmp);
             percentile(&t, 50.0)
         },
+        stalled_steps: sum(|e| e.stalled_steps),
+        detours_started: sum(|e| e.detours_started),
+        detours_completed: sum(|e| e.detours_completed),
+        episodes_with_detour: eps.iter().filter(|e| e.detours_started > 0).count(),
+        detour_steps: sum(|e| e.detour_steps),
+        detour_decision_p99_ms: {
+            let mut t: Vec<f64> = eps
+                .iter()
+                .flat_map(|e| e.detour_decision_ms.iter().map(|&v| f64::from(v)))
+                .collect();
+            t.sort_by(f64::total_cmp);
+            percentile(&t, 99.0)
+        },
     }
 }
 
@@ -207,14 +229,15 @@ pub fn episodes_csv(results: &[Finished]) -> String {
         "job_id,scenario,mode,n_points,episode,seed,worker,collided,first_contact,first_contact_kind,\
 first_contact_time_s,success,min_distance_m,min_distance_pair,steps,sim_s,wall_s,corrector_calls,\
 corrector_wait_s,interventions,failsafe,truncated,held,uncorrected_steps,success_any_step,\
-goal_terminated,evading,unverified,time_to_goal_s,first_contact_arm_speed_rad_s\n",
+goal_terminated,evading,unverified,time_to_goal_s,first_contact_arm_speed_rad_s,stalled_steps,\
+detours_started,detours_completed,detour_steps\n",
     );
     for r in rows {
         let e = &r.episode;
         let n = r.cell.n_points.map(|n| n.to_string()).unwrap_or_default();
         let _ = writeln!(
             out,
-            "{},{},{},{n},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{n},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             csv_field(&r.job_id),
             csv_field(&r.cell.scenario),
             r.cell.mode,
@@ -246,6 +269,10 @@ goal_terminated,evading,unverified,time_to_goal_s,first_contact_arm_speed_rad_s\
             e.first_contact_arm_speed_rad_s
                 .map(|v| v.to_string())
                 .unwrap_or_default(),
+            e.stalled_steps,
+            e.detours_started,
+            e.detours_completed,
+            e.detour_steps,
         );
     }
     out
@@ -281,8 +308,9 @@ pub fn table_md(experiment: &Experiment, cells: &[Cell]) -> String {
     let mut out = String::from(
         "| condition | n | baseline collision % [95 % CI] | iKinQP-RL collision % [95 % CI] \
 | iKinQP-RL task success % [95 % CI] | success at any step % | ended at the goal % \
-| closest distance (m) | corrector p50 / p99 (ms) | episodes |\n\
-|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+| closest distance (m) | corrector p50 / p99 (ms) | episodes | iKinQP-RL episodes with a detour \
+(detours followed to the end / started) |\n\
+|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for s in &experiment.scenarios {
         let base = cells
@@ -306,7 +334,7 @@ pub fn table_md(experiment: &Experiment, cells: &[Cell]) -> String {
                 .join(" / ");
             let _ = writeln!(
                 out,
-                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 s.name,
                 c.and_then(|c| c.n_points)
                     .map(|n| n.to_string())
@@ -338,6 +366,7 @@ pub fn table_md(experiment: &Experiment, cells: &[Cell]) -> String {
                     num(c.corrector_p99_ms, 2)
                 )),
                 episodes,
+                c.map_or("—".into(), detours),
             );
         }
     }
@@ -346,6 +375,14 @@ pub fn table_md(experiment: &Experiment, cells: &[Cell]) -> String {
         out.push_str(&modes_md(cells));
     }
     out
+}
+
+/// A corrected cell's detours: the episodes with one, and how many were followed to the end.
+fn detours(c: &Cell) -> String {
+    format!(
+        "{} ({} / {})",
+        c.episodes_with_detour, c.detours_completed, c.detours_started
+    )
 }
 
 /// Every cell side by side, for experiments with a mode the paper did not have (the shield):
@@ -542,6 +579,10 @@ mod tests {
         a.episode.success_any_step = true;
         a.episode.goal_terminated = true;
         a.episode.time_to_goal_s = Some(1.5);
+        a.episode.stalled_steps = 3;
+        a.episode.detours_started = 2;
+        a.episode.detours_completed = 1;
+        a.episode.detour_decision_ms = vec![5.0, 15.0];
         let mut b = f(true, false, 0.01, vec![2.0]);
         b.episode.success_any_step = true; // reached, then lost again by the end
         b.episode.time_to_goal_s = Some(2.5);
@@ -568,5 +609,8 @@ mod tests {
         assert_eq!(c.min_distance_m, 0.01);
         assert_eq!(c.corrector_p50_ms, 2.0);
         assert!((c.corrector_wait_share - 0.05).abs() < 1e-12);
+        assert_eq!((c.stalled_steps, c.episodes_with_detour), (3, 1));
+        assert!((c.detour_decision_p99_ms - 14.9).abs() < 1e-9);
+        assert_eq!(detours(&c), "1 (1 / 2)");
     }
 }

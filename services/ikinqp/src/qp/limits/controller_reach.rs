@@ -115,7 +115,10 @@ impl ControllerReach {
         qd: &JointVector<N>,
         delta: &JointVector<N>,
     ) -> (JointVector<N>, JointVector<N>) {
-        (q + qd * self.c + delta * self.b, self.next_velocity(qd, delta))
+        (
+            q + qd * self.c + delta * self.b,
+            self.next_velocity(qd, delta),
+        )
     }
 }
 
