@@ -25,12 +25,17 @@ def _tool_at(q):
     return np.asarray(q[:3], dtype=float)
 
 
-def _detours(plans: list, imagine=lambda q, qd: q + 0.5):
+def _blocked(goal):
+    """What the stand-in imagination says: the policy wants `goal`, its own way blocked."""
+    return dm.Imagined(goal, clearance_m=0.0)
+
+
+def _detours(plans: list, imagine=lambda q, qd, obstacles: _blocked(q + 0.5)):
     def plan(q, goal, obstacles):
         plans.append((q, goal))
         return SimpleNamespace(why="", waypoints=np.stack([q, goal]))
 
-    return dm.Detours(5, imagine=imagine, plan=plan, tool_at=_tool_at)
+    return dm.Detours(5, imagine=imagine, plan=plan, tool_at=_tool_at, buffer_m=0.015)
 
 
 def test_the_detector_fires_on_a_head_on_block_or_sliding_along_it_and_not_in_free_space():
@@ -62,12 +67,26 @@ def test_the_detector_fires_on_a_head_on_block_or_sliding_along_it_and_not_in_fr
     assert free == []
     assert moving.stats.stalled_steps == unlimited.stats.stalled_steps == 0
     assert turning.stats.stalled_steps == 0
+    # Stalled, but the policy's own imagined way is clear (nothing to get around): no detour.
+    clear = dm.Detours(
+        5,
+        imagine=lambda q, qd, o: dm.Imagined(q + 0.5, clearance_m=0.05),
+        plan=lambda *a: pytest.fail("planned a detour where the way is clear"),
+        tool_at=_tool_at,
+        buffer_m=0.015,
+    )
+    for _ in range(5):
+        clear.observe(q, q + asked, q, zero, _reply(3), [])
+    assert clear.stats.reasons == {"free": 1} and not clear.active
 
 
 def test_a_detour_is_followed_to_its_end_parks_there_and_hands_back_when_the_policy_moves_on():
     plans: list = []
     wants = {"goal": None}
-    d = _detours(plans, imagine=lambda q, qd: q + 0.5 if wants["goal"] is None else wants["goal"])
+    d = _detours(
+        plans,
+        imagine=lambda q, qd, o: _blocked(q + 0.5 if wants["goal"] is None else wants["goal"]),
+    )
     q = Q0.copy()
     for _ in range(5):
         d.observe(q, q + 0.2, q, np.zeros(7), _reply(1), [])
@@ -135,7 +154,7 @@ def test_in_the_loop_a_stalled_arm_plans_and_follows_a_detour_and_every_step_is_
 
     env = MeasuredEnv(ReachGymEnv(load("middle")))
     on = {"detour": "imagined", "detour_stall_steps": 5}
-    off = run_episode(env, policy, 0, SEED, "ikinqp-rl", LocalCorrector(), 2)
+    off = run_episode(env, policy, 0, SEED, "ikinqp-rl", LocalCorrector(overrides={"detour": "off"}), 2)
     assert not off.success and not off.collided and off.detours_started == 0
     with_detours = run_episode(env, policy, 0, SEED, "ikinqp-rl", LocalCorrector(overrides=on), 2)
     assert with_detours.stalled_steps >= 1 and with_detours.detours_completed >= 1, with_detours
@@ -149,6 +168,39 @@ def test_in_the_loop_a_stalled_arm_plans_and_follows_a_detour_and_every_step_is_
     finally:
         deaf.undo()
     assert mutated.detours_started == 0 and mutated.stalled_steps == 0
+    assert not mutated.success  # what the detector gives
+
+
+def test_the_imagined_policy_goes_where_the_real_one_goes(policy):
+    """From the start of `train` (tuning seed 10000), the policy imagined in the corrector's
+    model brings the peg within 1 cm of the goal, and within 1 cm of where the real policy in
+    MuJoCo ends. Imagined with the arm arriving at each set-point ("velocity", the model
+    before this), the imagined policy never gets within 3 cm: the controller's lag matters."""
+    from ikq_sim.corrected import resolved_params
+    from ikq_sim.env.gym_env import ReachGymEnv
+    from ikq_sim.env.scenario import load
+    from ikq_sim.episode import MeasuredEnv, run_episode
+    from ikq_sim.task_model import peg_tip_local_m
+
+    env = MeasuredEnv(ReachGymEnv(load("train")))
+    real = run_episode(env, policy, 0, 10_000, "baseline")
+    assert real.success
+    real_tip, goal = env.task.peg_tip_m(), np.asarray(env.task.scenario.goal_m)
+    env.reset(10_000)
+    q0 = env.task.arm_q()
+    core = ikinqp.Corrector()
+
+    def tip(q):
+        p, rotation = core.eef_pose(q)
+        return p + rotation @ peg_tip_local_m()
+
+    params = resolved_params()
+    wants = dm.imagine(policy, core, goal, q0, np.zeros(7), params)
+    assert np.linalg.norm(tip(wants.q_rad) - goal) < 0.01
+    assert np.linalg.norm(tip(wants.q_rad) - real_tip) < 0.01
+    assert wants.clearance_m >= params["buffer_m"]  # nothing in its way in `train`
+    naive = dm.imagine(policy, core, goal, q0, np.zeros(7), {**params, "tracking_model": "velocity"})
+    assert np.linalg.norm(tip(naive.q_rad) - goal) > 0.03
 
 
 SEED = 10_001  # a tuning seed: evaluation seeds 0-99 are for the tables

@@ -45,21 +45,30 @@ def test_random_actions_through_the_wrapper_never_touch_anything():
 
 
 def test_the_wrapper_runs_the_episode_the_workers_run():
+    """Given the policy, the wrapper's episode is the evaluation's, detours included; without
+    it, the evaluation's with detours off."""
     from ikq_sim.episode import MeasuredEnv, run_episode
 
     policy = load_policy(None)
-    measured = MeasuredEnv(ReachGymEnv(load("partial-block")))
-    result = run_episode(measured, policy, 0, 5, "ikinqp-rl", LocalCorrector(), 2)
-    q_eval = measured.task.arm_q()
+    for overrides, given in (({}, policy), ({"detour": "off"}, None)):
+        measured = MeasuredEnv(ReachGymEnv(load("partial-block")))
+        corrector = LocalCorrector(overrides=overrides)
+        result = run_episode(measured, policy, 0, 5, "ikinqp-rl", corrector, 2)
+        q_eval = measured.task.arm_q()
 
-    env = SafetyWrapper(ReachGymEnv(load("partial-block")), LocalCorrector(), n_points=2)
-    obs, _ = env.reset(seed=5)
-    done = False
-    while not done:
-        obs, _, terminated, truncated, _ = env.step(policy.act(obs))
-        done = terminated or truncated
-    assert env.stats.calls == result.corrector_calls
-    assert np.array_equal(env.unwrapped.task.arm_q(), q_eval)
+        env = SafetyWrapper(
+            ReachGymEnv(load("partial-block")), LocalCorrector(), n_points=2, policy=given
+        )
+        obs, _ = env.reset(seed=5)
+        done = False
+        while not done:
+            obs, _, terminated, truncated, _ = env.step(policy.act(obs))
+            done = terminated or truncated
+        assert env.stats.calls == result.corrector_calls
+        assert np.array_equal(env.unwrapped.task.arm_q(), q_eval)
+        if given is not None:
+            assert result.detours_started >= 1  # the case it exercises
+            assert env.stats.detour.started == result.detours_started
 
 
 def test_only_the_reach_task_can_be_wrapped_and_n_points_is_checked():

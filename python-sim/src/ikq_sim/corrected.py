@@ -231,6 +231,8 @@ class CorrectedExecution:
         self.clip_rad = float(client.params["action_clip_rad"])
         self.stats = CorrectionStats()
         self.detours = detours  # `ikq_sim.detour.Detours`, or None (detour = "off")
+        if detours is not None:
+            self.stats.detour = detours.stats
         self.last_reply: Correction | None = None  # the last step's usable reply, if any
         self.q_last_safe: np.ndarray | None = None
         self.q_hold: np.ndarray | None = None
@@ -316,6 +318,7 @@ class CorrectedExecution:
                     scene_version=reply.scene_version,
                     obstacles=scene,
                     planned_step=k - 1,
+                    from_detour=self.detours is not None and self.detours.steering,
                 )
             if terminated or truncated:
                 reason = "done"
@@ -356,7 +359,7 @@ def detours_for(env, policy, params: dict):
 
     from ikq_sim.detour import Detours, imagine
 
-    task = env.task
+    task = env.task if hasattr(env, "task") else env.unwrapped.task
     core = ikinqp.Corrector(task.arm.name)
     goal_m = task.scenario.goal_m
     tool_m = task_model.peg_tip_local_m()
@@ -387,6 +390,4 @@ def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> 
     while not done:
         obs, _, terminated, truncated, _ = execution.step(policy.act(obs))
         done = terminated or truncated
-    if execution.detours is not None:
-        execution.stats.detour = execution.detours.stats
     return execution.stats

@@ -187,6 +187,11 @@ class Detours:
     def active(self) -> bool:
         return self.path is not None
 
+    @property
+    def steering(self) -> bool:
+        """Whether the proposals come from a detour (followed, or parked at its end)."""
+        return self.path is not None or self.parked is not None
+
     def proposal(self, q0: np.ndarray, q1_policy: np.ndarray) -> np.ndarray:
         if self.parked is not None:
             self.stats.detour_steps += 1

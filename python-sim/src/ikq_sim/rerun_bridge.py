@@ -115,6 +115,11 @@ def outcome_text(job_id: str, r: jobs_pb2.EpisodeResult) -> str:
             f"- corrections: {r.corrector_calls} (truncated {r.truncated}, failsafe "
             f"{r.failsafe}, held {r.held}), waiting {r.corrector_wait_s:.2f} s"
         )
+    if r.stalled_steps or r.detours_started:
+        lines.append(
+            f"- detours: {r.detours_started} started, {r.detours_completed} followed to the end "
+            f"({r.stalled_steps} stall detections)"
+        )
     return "\n".join(lines)
 
 
@@ -365,6 +370,7 @@ class Bridge:
             self.show_planned(rec, ep, checked_obstacles(s.planned_against, "planned_against"))
         if math.isfinite(s.certificate_m) and s.source == trace_pb2.ACTION_SOURCE_CORRECTED:
             rec.log(f"{p}/distance/certificate_m", rr.Scalars(s.certificate_m))
+            rec.log(f"{p}/status/detour", rr.Scalars(float(s.from_detour)))
         code = status_code(s)
         rec.log(f"{p}/status/code", rr.Scalars(code))
         if s.source != trace_pb2.ACTION_SOURCE_POLICY:

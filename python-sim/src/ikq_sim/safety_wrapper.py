@@ -19,13 +19,18 @@ with that arm's model, gripper and peg included); the wrapper reads the measured
 from the env's `task`. The obstacles the corrector avoids are those `obstacles(env)`
 returns (default: the scenario's, once they appeared), in the corrector's JSON form (`kind`,
 `center_m`, `half_extents_m`, `quat_wxyz`).
+
+Detours (`detour = "imagined"`, the default; `ikq_sim.detour`, docs/corrector.md) need the
+policy itself: the loop imagines it to know where it wants to go. Pass it as `policy` (anything
+with `act(obs)`), and an arm stuck in front of a block is taken around it as in the evaluation;
+without it the wrapper only corrects the actions it is given.
 """
 
 from __future__ import annotations
 
 import gymnasium as gym
 
-from ikq_sim.corrected import CorrectedExecution, LocalCorrector
+from ikq_sim.corrected import CorrectedExecution, LocalCorrector, detours_for
 
 # Our configuration (experiments/table1.toml, chosen on tuning seeds): 2 of the 10 points.
 DEFAULT_N_POINTS = 2
@@ -34,9 +39,17 @@ DEFAULT_N_POINTS = 2
 class SafetyWrapper(gym.Wrapper):
     """`corrector`: a client with `solve(request)` and `params` (default: a `LocalCorrector`,
     the corrector in-process with the env's robot's default parameters; `ZenohCorrector`
-    reaches `ikq-corrector serve`). `n_points`: corrected points executed per step, 1..=11."""
+    reaches `ikq-corrector serve`). `n_points`: corrected points executed per step, 1..=11.
+    `policy`: the policy whose actions `step` gets, for detours (module docs)."""
 
-    def __init__(self, env, corrector=None, n_points: int = DEFAULT_N_POINTS, obstacles=None):
+    def __init__(
+        self,
+        env,
+        corrector=None,
+        n_points: int = DEFAULT_N_POINTS,
+        obstacles=None,
+        policy=None,
+    ):
         super().__init__(env)
         if not hasattr(env.unwrapped, "task"):
             raise TypeError(
@@ -47,10 +60,16 @@ class SafetyWrapper(gym.Wrapper):
         self.corrector = corrector if corrector is not None else LocalCorrector(robot=robot)
         self.n_points = n_points
         self.obstacles = obstacles
+        self.policy = policy
         self.execution = self._new_execution()
 
     def _new_execution(self) -> CorrectedExecution:
-        return CorrectedExecution(self.env, self.corrector, self.n_points, obstacles=self.obstacles)
+        detours = None
+        if self.policy is not None:
+            detours = detours_for(self.env, self.policy, self.corrector.params)
+        return CorrectedExecution(
+            self.env, self.corrector, self.n_points, obstacles=self.obstacles, detours=detours
+        )
 
     def reset(self, **kwargs):
         """A new episode: the loop's memory (last safe configuration, hold) starts afresh."""

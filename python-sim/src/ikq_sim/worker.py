@@ -114,6 +114,7 @@ class TraceSink:
             latency_ms=f["latency_ms"],
             certificate_m=f["certificate_m"],
             scene_version=f["scene_version"],
+            from_detour=f.get("from_detour", False),
         )
         scene = f.get("obstacles") or ()
         if any(moves(o) for o in scene):
