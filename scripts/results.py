@@ -530,6 +530,31 @@ def rate_of(r: dict) -> str:
     return f"{100 * r['rate']:.0f} [{100 * lo:.0f}–{100 * hi:.0f}]"
 
 
+def detours(s: dict) -> list[str]:
+    """How often a run's corrected cells took detours (docs/corrector.md, detours), and what a
+    detour decision cost; nothing for a run made before detours were counted."""
+    corrected = [c for c in s["cells"] if c["mode"] == "ikinqp-rl" and "detours_started" in c]
+    if not corrected or s.get("corrector_params", {}).get("detour", "off") == "off":
+        return []
+
+    def one(c: dict) -> str:
+        n = "" if c["n_points"] is None else f" (n = {c['n_points']})"
+        return (
+            f"{c['scenario']}{n}: {c['episodes_with_detour']} of {c['episodes']} episodes with "
+            f"a detour, {c['detours_completed']} of {c['detours_started']} followed to the end"
+        )
+
+    per_cell = "; ".join(one(c) for c in corrected)
+    p99 = [c["detour_decision_p99_ms"] for c in corrected if c["detour_decision_p99_ms"]]
+    cost = (
+        f" A detour decision (imagining the policy, and planning where its way is blocked) took "
+        f"{min(p99):.0f}–{max(p99):.0f} ms at the 99th percentile per cell."
+        if p99
+        else ""
+    )
+    return [f"Detours (`detour = \"imagined\"`): {per_cell}.{cost}", ""]
+
+
 def table1_section(name: str, title: str, prefix: str = "") -> list[str]:
     """A Table I run (results/<name>, experiments/<name>.toml): table, run, latency, figures."""
     s = load(name)
@@ -542,6 +567,7 @@ def table1_section(name: str, title: str, prefix: str = "") -> list[str]:
         "",
         *latency(s),
         "",
+        *detours(s),
         f"![collision and success rates](../{s['_dir']}/rates.png)",
         f"![closest distance per episode](../{s['_dir']}/closest_distance.png)",
         "",
