@@ -552,7 +552,7 @@ def detours(s: dict) -> list[str]:
         if p99
         else ""
     )
-    return [f"Detours (`detour = \"imagined\"`): {per_cell}.{cost}", ""]
+    return [f'Detours (`detour = "imagined"`): {per_cell}.{cost}', ""]
 
 
 def table1_section(name: str, title: str, prefix: str = "") -> list[str]:

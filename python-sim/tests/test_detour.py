@@ -154,7 +154,9 @@ def test_in_the_loop_a_stalled_arm_plans_and_follows_a_detour_and_every_step_is_
 
     env = MeasuredEnv(ReachGymEnv(load("middle")))
     on = {"detour": "imagined", "detour_stall_steps": 5}
-    off = run_episode(env, policy, 0, SEED, "ikinqp-rl", LocalCorrector(overrides={"detour": "off"}), 2)
+    off = run_episode(
+        env, policy, 0, SEED, "ikinqp-rl", LocalCorrector(overrides={"detour": "off"}), 2
+    )
     assert not off.success and not off.collided and off.detours_started == 0
     with_detours = run_episode(env, policy, 0, SEED, "ikinqp-rl", LocalCorrector(overrides=on), 2)
     assert with_detours.stalled_steps >= 1 and with_detours.detours_completed >= 1, with_detours
@@ -199,7 +201,9 @@ def test_the_imagined_policy_goes_where_the_real_one_goes(policy):
     assert np.linalg.norm(tip(wants.q_rad) - goal) < 0.01
     assert np.linalg.norm(tip(wants.q_rad) - real_tip) < 0.01
     assert wants.clearance_m >= params["buffer_m"]  # nothing in its way in `train`
-    naive = dm.imagine(policy, core, goal, q0, np.zeros(7), {**params, "tracking_model": "velocity"})
+    naive = dm.imagine(
+        policy, core, goal, q0, np.zeros(7), {**params, "tracking_model": "velocity"}
+    )
     assert np.linalg.norm(tip(naive.q_rad) - goal) > 0.03
 
 

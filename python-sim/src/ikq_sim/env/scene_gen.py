@@ -9,7 +9,11 @@ Kinds (`KINDS`), each a function of (kind, seed) only:
 - `beside-link`: a box placed 2-8 cm beside one of the arm's links (or the gripper) at the start
   pose, plus one on the way;
 - `late`: 1-2 boxes on the way that appear while the arm moves (steps 2-30);
-- `random`: 1-3 boxes anywhere over the table, any yaw, some appearing late.
+- `random`: 1-3 boxes anywhere over the table, any yaw, some appearing late;
+- `block`: the Middle block changed as a new user would try it (issue 33): moved up to 5 cm
+  along the table and towards the start, 1-1.5 times as tall, 1-2 times as wide, and in half
+  of the scenes a second box on the way; its far face always 3 cm or more before the target,
+  so the target stays clear and a way over or around is left. Never used in tuning.
 
 The start pose, the target and the noise are the evaluation conditions' (`middle`). Boxes that
 would leave the start inside the corrector's buffer are the sweep's business: it measures the
@@ -24,7 +28,7 @@ import numpy as np
 
 from ikq_sim.env.scenario import Box, Scenario, load
 
-KINDS = ("wall", "boxes", "beside-link", "late", "random")
+KINDS = ("wall", "boxes", "beside-link", "late", "random", "block")
 TABLE_TOP_Z_M = 0.8
 # The way from the start (peg over y ~ -0.25) to the target (y = 0.20): x and y ranges (m).
 WAY_X_M = (-0.32, -0.13)
@@ -57,6 +61,19 @@ def _on_the_way(rng, box_id: str, step: int = 0, yaw_rad: float = 0.0) -> Box:
         yaw=yaw_rad,
         step=step,
     )
+
+
+def _middle_block_changed(rng) -> Box:
+    """The Middle block (`scenarios/middle.toml`) moved, made taller and wider (`block`)."""
+    (block,) = load("middle").obstacles
+    cx, cy, _ = block.center_m
+    hx, hy, hz = block.half_extents_m
+    hx *= rng.uniform(1.0, 2.0)
+    height = 2 * hz * rng.uniform(1.0, 1.5)
+    target = load("middle").target
+    far_face_max = target.center_m[1] - target.half_extents_m[1] - 0.03
+    y = min(cy + rng.uniform(-0.05, 0.05), far_face_max - hy)
+    return _standing_box(rng, "block", cx + rng.uniform(-0.05, 0.05), y, (hx, hy), height)
 
 
 def _beside_link(rng, box_id: str) -> Box:
@@ -119,6 +136,10 @@ def generate(kind: str, seed: int) -> Scenario:
             _on_the_way(rng, f"late{i}", step=int(rng.integers(2, 31)))
             for i in range(int(rng.integers(1, 3)))
         ]
+    elif kind == "block":
+        boxes = [_middle_block_changed(rng)]
+        if rng.uniform() < 0.5:
+            boxes.append(_on_the_way(rng, "second"))
     else:
         boxes = [
             _standing_box(
