@@ -203,6 +203,9 @@ HAND["radius_m"] = 0.04
         (lambda c, q: c.clearance([np.inf, *q[1:]]), "q_rad[0]"),
         (lambda c, q: c.fk(q[:3]), "q_rad"),
         (lambda c, q: ikinqp.Corrector("ur5e"), "model"),
+        (lambda c, q: c.controller().step(q, q[:6], q), "qd_rad_s"),
+        (lambda c, q: c.controller().step(q, q, [np.nan] + q[1:]), "setpoint_offset_rad[0]"),
+        (lambda c, q: c.controller(tracking_model="ideal"), "params.tracking_model"),
     ],
 )
 def test_bad_input_raises_a_value_error_naming_the_field(call, field):
@@ -405,3 +408,17 @@ def test_a_start_that_cannot_stop_inside_a_limit_says_which_joint():
     assert out.stopped_by == "joint Actuator1 upper limit"
     assert out.q_rad[:, 0].max() <= 2 * np.pi
     assert c.correct(q, np.zeros(7), q).stopped_by == ""
+
+
+def test_the_controller_is_the_one_the_corrector_plans_with():
+    """`Corrector.controller().step` moves the arm as the corrector's plan says it moves: from
+    a corrected point's state, the point's set-point takes the arm to the next point."""
+    c = ikinqp.Corrector()
+    q0 = np.asarray([0.55, 0.3, 0.0, 1.8, 0.0, 1.042, -1.5707963])
+    reply = c.correct(q0, np.zeros(7), q0 + 0.1, tracking_model="pd")
+    controller = c.controller(tracking_model="pd")
+    for k in range(3):
+        q, qd = reply.q_rad[k], reply.qd_rad_s[k]
+        q1, qd1 = controller.step(q, qd, reply.setpoint_rad[k + 1] - q)
+        np.testing.assert_allclose(q1, reply.q_rad[k + 1], atol=1e-9)
+        np.testing.assert_allclose(qd1, reply.qd_rad_s[k + 1], atol=1e-9)

@@ -50,7 +50,7 @@ MIN_DETOUR_M = 0.02  # an imagined goal with the tool point nearer than this is 
 LOOKAHEAD_RAD = 0.2  # how far along the path each detour proposal aims (largest joint)
 ARRIVED_RAD = 0.05  # within this of the path's end (largest joint): the detour is done
 COOLDOWN_STEPS = 20  # after a detour ends, the policy's own steps before another
-# What the imagined arm's motion depends on (`Corrector.modelled_step`).
+# What the imagined arm's motion depends on (`Corrector.controller`).
 CONTROLLER_PARAMS = (
     "tracking_model",
     "controller_kp",
@@ -91,7 +91,7 @@ def imagine(policy, core, goal_m, q0, qd0, params: dict, obstacles=()) -> Imagin
     the corrector's model `core` (no simulator): the reach task's observation from forward
     kinematics (the eef link and the peg tip, `task_model.peg_tip_local_m`), each action
     applied as the joint-position controller's set-point step (±`setpoint_limit_rad`) and the
-    arm's motion under it as the corrector models it (`Corrector.modelled_step` with
+    arm's motion under it as the corrector models it (`Corrector.controller` with
     `params`: the controller's own response for `tracking_model = "pd"`). The configuration
     where the peg came nearest `goal_m`, and how close that way comes to `obstacles`, the
     fixed world and the arm itself (exact clearance at every imagined step)."""
@@ -102,7 +102,7 @@ def imagine(policy, core, goal_m, q0, qd0, params: dict, obstacles=()) -> Imagin
     goal = np.asarray(goal_m, dtype=float)
     tip_local = task_model.peg_tip_local_m()
     limit = float(params["setpoint_limit_rad"])
-    controller = {k: params[k] for k in CONTROLLER_PARAMS}
+    controller = core.controller(**{k: params[k] for k in CONTROLLER_PARAMS})
     scene = ikinqp.Scene(obstacles)
     q, qd = np.asarray(q0, dtype=float).copy(), np.asarray(qd0, dtype=float).copy()
     best_q, best_d, lowest, lowest_to_best = q.copy(), np.inf, np.inf, np.inf
@@ -117,7 +117,7 @@ def imagine(policy, core, goal_m, q0, qd0, params: dict, obstacles=()) -> Imagin
             break
         action = np.asarray(policy.act(observation_of(q, qd, eef_m, tip, goal, True)))
         offset = limit * np.clip(action[: len(q)], -1.0, 1.0)
-        q, qd = core.modelled_step(q, qd, offset, **controller)
+        q, qd = controller.step(q, qd, offset)
     return Imagined(best_q, lowest_to_best)
 
 

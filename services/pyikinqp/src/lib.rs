@@ -10,6 +10,7 @@ use ikinqp::geometry::WorldShape;
 use ikinqp::json::{
     MAX_WORK_UNITS, SolveReply, check_work, fk_document, params_document, parse_request,
 };
+use ikinqp::qp::limits::controller_reach::ModelledController;
 use ikinqp::{
     AnyCorrector, Correction, JointVector, Obstacle, Params, Request, ShieldRequest, with_corrector,
 };
@@ -302,20 +303,48 @@ fn shield_raw<const N: usize>(
 /// What `plan_detour` returns (see there).
 type DetourRaw = (Option<Vec<f64>>, &'static str, u32, u32, f64, f64);
 
-/// `Corrector.modelled_step` for a corrector of N joints (the corrector only fixes N).
-fn modelled_step_raw<const N: usize>(
-    _c: &ikinqp::Corrector<N>,
-    params: &Params,
-    v: [&[f64]; 3],
-) -> PyResult<(Vec<f64>, Vec<f64>)> {
-    let (q1, qd1) = ikinqp::qp::limits::controller_reach::modelled_step::<N>(
-        params,
-        &finite_joints("q_rad", v[0])?,
-        &finite_joints("qd_rad_s", v[1])?,
-        &finite_joints("setpoint_offset_rad", v[2])?,
-    )
-    .map_err(invalid)?;
-    Ok((q1.iter().copied().collect(), qd1.iter().copied().collect()))
+/// The arm's controller as the corrector models it: `step` imagines one control step.
+#[pyclass(frozen, module = "ikinqp._core")]
+struct Controller {
+    model: ModelledController,
+    dof: usize,
+}
+
+#[pymethods]
+impl Controller {
+    /// From joint positions q and velocities qd with the set-point q + offset, the positions
+    /// and velocities a control step later.
+    fn step(
+        &self,
+        q: &Bound<'_, PyAny>,
+        qd: &Bound<'_, PyAny>,
+        setpoint_offset: &Bound<'_, PyAny>,
+    ) -> PyResult<(Vec<f64>, Vec<f64>)> {
+        let (q, qd, delta) = (
+            floats("q_rad", q)?,
+            floats("qd_rad_s", qd)?,
+            floats("setpoint_offset_rad", setpoint_offset)?,
+        );
+        for (name, v) in [
+            ("q_rad", &q),
+            ("qd_rad_s", &qd),
+            ("setpoint_offset_rad", &delta),
+        ] {
+            if v.len() != self.dof {
+                return Err(invalid(format!(
+                    "invalid {name}: expected {} values, got {}",
+                    self.dof,
+                    v.len()
+                )));
+            }
+            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                return Err(invalid(format!("invalid {name}[{i}]: must be finite")));
+            }
+        }
+        Ok((0..self.dof)
+            .map(|i| self.model.step(q[i], qd[i], delta[i]))
+            .unzip())
+    }
 }
 
 fn detour_raw<const N: usize>(
@@ -587,24 +616,16 @@ impl Corrector {
         })
     }
 
-    /// One control step of the arm as the corrector models it
-    /// (`ikinqp::qp::limits::controller_reach::modelled_step`): from (q, q̇) with the set-point
-    /// offset δ, the joint positions and velocities a step later.
-    #[pyo3(signature = (q, qd, setpoint_offset, params_json))]
-    fn modelled_step(
-        &self,
-        q: &Bound<'_, PyAny>,
-        qd: &Bound<'_, PyAny>,
-        setpoint_offset: &Bound<'_, PyAny>,
-        params_json: Option<&str>,
-    ) -> PyResult<(Vec<f64>, Vec<f64>)> {
-        let (q, qd, delta) = (
-            floats("q_rad", q)?,
-            floats("qd_rad_s", qd)?,
-            floats("setpoint_offset_rad", setpoint_offset)?,
-        );
+    /// The arm's controller as the corrector models it under these parameters
+    /// (`ikinqp::qp::limits::controller_reach::ModelledController`).
+    #[pyo3(signature = (params_json))]
+    fn controller(&self, params_json: Option<&str>) -> PyResult<Controller> {
         let params = self.params(params_json)?;
-        with_corrector!(&self.inner, c => modelled_step_raw(c, &params, [&q, &qd, &delta]))
+        let model = ModelledController::of(&params).map_err(invalid)?;
+        Ok(Controller {
+            model,
+            dof: self.inner.dof(),
+        })
     }
 
     /// `ikq-corrector params`'s document (this robot's defaults and every range), as JSON.
@@ -638,6 +659,7 @@ fn shape_json(shape: &WorldShape) -> serde_json::Value {
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Corrector>()?;
     m.add_class::<Scene>()?;
+    m.add_class::<Controller>()?;
     m.add("MAX_OBSTACLES", ikinqp::scene::MAX_OBSTACLES)?;
     Ok(())
 }

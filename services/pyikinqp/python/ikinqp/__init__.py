@@ -317,6 +317,27 @@ def _overrides(params: dict) -> str | None:
     return json.dumps({name: _plain(f"params.{name}", v) for name, v in params.items()})
 
 
+class Controller:
+    """The arm's controller as the corrector models it (`Corrector.controller`)."""
+
+    __slots__ = ("_core",)
+
+    def __init__(self, core):
+        self._core = core
+
+    def step(
+        self,
+        q: Sequence[float] | np.ndarray,
+        qd: Sequence[float] | np.ndarray,
+        setpoint_offset_rad: Sequence[float] | np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """From joint positions q (rad) and velocities qd (rad/s) with the set-point q + offset
+        (the offset clipped to `setpoint_limit_rad`), the positions and velocities `dt_s`
+        later."""
+        q1, qd1 = self._core.step(q, qd, setpoint_offset_rad)
+        return np.asarray(q1), np.asarray(qd1)
+
+
 class Corrector:
     """The corrector for one robot model: `None` (the shipped Kinova3 task), a shipped model's
     name (`"kinova3"`, `"panda"`), or a model directory (one `*.urdf`, one `*.srdf` and one
@@ -429,19 +450,11 @@ class Corrector:
         position, rotation = self._core.eef_pose(q)
         return np.asarray(position), np.asarray(rotation)
 
-    def modelled_step(
-        self,
-        q: Sequence[float] | np.ndarray,
-        qd: Sequence[float] | np.ndarray,
-        setpoint_offset_rad: Sequence[float] | np.ndarray,
-        **params: Any,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """One control step of the arm as the corrector plans it (`tracking_model`): from
-        joint positions q (rad) and velocities qd (rad/s) with the set-point q + offset (the
-        offset clipped to `setpoint_limit_rad`), the positions and velocities `dt_s` later.
-        "pd": the position controller's exact response; "velocity": arriving at the set-point."""
-        q1, qd1 = self._core.modelled_step(q, qd, setpoint_offset_rad, _overrides(params))
-        return np.asarray(q1), np.asarray(qd1)
+    def controller(self, **params: Any) -> Controller:
+        """The arm's joint-position controller as the corrector plans with it under these
+        parameters (`tracking_model`: "pd", the controller's exact response, or "velocity",
+        arriving at each set-point): `Controller.step` imagines one control step."""
+        return Controller(self._core.controller(_overrides(params)))
 
     def params(self) -> dict:
         """This robot's default parameters (what a request that sets nothing gets)."""

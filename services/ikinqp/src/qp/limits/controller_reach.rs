@@ -122,22 +122,46 @@ impl ControllerReach {
     }
 }
 
-/// One control step of the arm as the corrector models it (`params.tracking_model`): from
-/// (q, q̇) with the set-point q + δ (|δ| clipped to `setpoint_limit_rad`), the joint position and
-/// velocity a step `dt_s` later. "pd": the controller's exact response; "velocity": the arm
-/// arrives at the set-point, at the step's mean velocity. What a caller imagines the arm doing
-/// with the same model the corrector plans with (the loop's imagined policy, `ikq_sim.detour`).
-pub fn modelled_step<const N: usize>(
-    p: &crate::Params,
-    q: &JointVector<N>,
-    qd: &JointVector<N>,
-    delta: &JointVector<N>,
-) -> Result<(JointVector<N>, JointVector<N>)> {
-    let limit = p.setpoint_limit_rad;
-    let delta = delta.map(|d| d.clamp(-limit, limit));
-    match p.tracking_model {
-        crate::params::TrackingModel::Velocity => Ok((q + delta, delta / p.dt_s)),
-        crate::params::TrackingModel::Pd => Ok(ControllerReach::of(p, p.dt_s)?.step(q, qd, &delta)),
+/// The arm's joint-position controller as the corrector models it (`params.tracking_model`),
+/// for callers that imagine the arm moving with the same model the corrector plans with (the
+/// loop's imagined policy, `ikq_sim.detour`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ModelledController {
+    /// "velocity": the arm arrives at each set-point, at the step's mean velocity.
+    Velocity { setpoint_limit_rad: f64, dt_s: f64 },
+    /// "pd": the controller's exact one-step response.
+    Pd(ControllerReach),
+}
+
+impl ModelledController {
+    /// The controller `p` describes (its tracking model, kp, damping ratio, set-point limit and
+    /// `dt_s`).
+    pub fn of(p: &crate::Params) -> Result<Self> {
+        Ok(match p.tracking_model {
+            crate::params::TrackingModel::Velocity => Self::Velocity {
+                setpoint_limit_rad: p.setpoint_limit_rad,
+                dt_s: p.dt_s,
+            },
+            crate::params::TrackingModel::Pd => Self::Pd(ControllerReach::of(p, p.dt_s)?),
+        })
+    }
+
+    /// One control step of one joint: from (q, q̇) with the set-point q + δ (δ clipped to the
+    /// set-point limit), the joint position and velocity a step later.
+    pub fn step(&self, q: f64, qd: f64, delta: f64) -> (f64, f64) {
+        match *self {
+            Self::Velocity {
+                setpoint_limit_rad,
+                dt_s,
+            } => {
+                let d = delta.clamp(-setpoint_limit_rad, setpoint_limit_rad);
+                (q + d, d / dt_s)
+            }
+            Self::Pd(r) => {
+                let d = delta.clamp(-r.setpoint_limit_rad, r.setpoint_limit_rad);
+                (q + r.c * qd + r.b * d, r.e * qd + r.f * d)
+            }
+        }
     }
 }
 
@@ -181,18 +205,21 @@ mod tests {
             tracking_model: crate::params::TrackingModel::Velocity,
             ..crate::Params::default()
         };
-        let (q, qd) = (JointVector::repeat(0.1), JointVector::repeat(0.2));
-        let far = JointVector::repeat(1.0);
-        let (q1, v1) = modelled_step(&p, &q, &qd, &far).expect("valid");
         let limit = p.setpoint_limit_rad;
-        assert!((q1[0] - (0.1 + limit)).abs() < 1e-12, "{q1}");
-        assert!((v1[0] - limit / p.dt_s).abs() < 1e-12, "{v1}");
+        let (q1, v1) = ModelledController::of(&p)
+            .expect("valid")
+            .step(0.1, 0.2, 1.0);
+        assert!((q1 - (0.1 + limit)).abs() < 1e-12, "{q1}");
+        assert!((v1 - limit / p.dt_s).abs() < 1e-12, "{v1}");
         p.tracking_model = crate::params::TrackingModel::Pd;
         let r = ControllerReach::of(&p, p.dt_s).expect("valid");
-        let (q1, v1) = modelled_step(&p, &q, &qd, &far).expect("valid");
+        let (q1, v1) = ModelledController::of(&p)
+            .expect("valid")
+            .step(0.1, 0.2, 1.0);
+        let (q, qd) = (JointVector::repeat(0.1), JointVector::repeat(0.2));
         let want = r.step(&q, &qd, &JointVector::repeat(limit));
-        assert_eq!((q1, v1), want);
-        assert!(q1[0] < 0.1 + limit, "the arm lags its set-point: {q1}");
+        assert_eq!((q1, v1), (want.0[0], want.1[0]));
+        assert!(q1 < 0.1 + limit, "the arm lags its set-point: {q1}");
     }
 
     /// What used to hang (kp = 1e80: the exponential's squaring never ends) or put NaN into a
