@@ -455,3 +455,34 @@ def test_a_people_scene_runs_in_all_three_modes(tmp_path):
     for r in rows:
         assert (r["time_to_goal_s"] != "") == (r["success_any_step"] == "true"), r
     assert "| handover | shield |" in (out / "table.md").read_text()
+
+
+def test_a_taller_block_is_got_over_corrected_with_detours_and_not_without(tmp_path):
+    """Issue 33 through the whole system: Middle with its block 1.4 times as tall, corrected
+    (n = 2, tuning seed 10001), the robot's defaults (detours on): the arm gets over it to the
+    goal, a detour counted in episodes.csv, nothing closer than the buffer. The mutation, the
+    same run with `detour = "off"`: the corrector alone stops the arm at the block."""
+    runs = {}
+    for name, corrector in (("on", ""), ("off", '\n[corrector]\ndetour = "off"\n')):
+        exp = write_experiment(
+            tmp_path / f"{name}.toml",
+            name=f"taller-{name}",
+            episodes=1,
+            seed=10001,
+            modes=["ikinqp-rl"],
+            scenarios=[str(FIXTURES / "middle-taller.toml")],
+            n_points=2,
+        )
+        exp.write_text(exp.read_text() + corrector)
+        out = tmp_path / name
+        proc = orchestrator_run(exp, out, workers=1)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        _, (row,) = read_summary(out)
+        runs[name] = row
+    on, off = runs["on"], runs["off"]
+    assert on["success"] == "true" and int(on["detours_started"]) >= 1, on
+    assert int(on["detours_completed"]) >= 1 and int(on["detour_steps"]) > 0, on
+    assert on["collided"] == "false" and float(on["min_distance_m"]) >= 0.015, on
+    assert int(on["uncorrected_steps"]) == 0
+    assert off["success"] == "false" and int(off["detours_started"]) == 0, off
+    assert off["collided"] == "false"

@@ -158,8 +158,24 @@ def test_in_the_loop_a_stalled_arm_plans_and_follows_a_detour_and_every_step_is_
         env, policy, 0, SEED, "ikinqp-rl", LocalCorrector(overrides={"detour": "off"}), 2
     )
     assert not off.success and not off.collided and off.detours_started == 0
-    with_detours = run_episode(env, policy, 0, SEED, "ikinqp-rl", LocalCorrector(overrides=on), 2)
+    steered = []
+
+    def trace(**f):
+        if f.get("from_detour"):
+            steered.append((f["certificate_m"], env.task.arm_q().copy(), f["obstacles"]))
+
+    with_detours = run_episode(
+        env, policy, 0, SEED, "ikinqp-rl", LocalCorrector(overrides=on), 2, trace
+    )
     assert with_detours.stalled_steps >= 1 and with_detours.detours_completed >= 1, with_detours
+    # Every step a detour steered ran a certified point, and the arm where it was measured keeps
+    # the buffer by the corrector's exact distance (less the tracking margin it plans with).
+    core, params = ikinqp.Corrector(), ikinqp.Corrector().params()
+    assert steered
+    for certificate_m, q_measured, obstacles in steered:
+        assert certificate_m >= params["buffer_m"]
+        clearance_m, pair = core.clearance(q_measured, obstacles)
+        assert clearance_m >= params["buffer_m"] - params["tracking_margin_m"], pair
     assert with_detours.success
     assert not with_detours.collided and with_detours.min_distance_m >= 0.015
     assert with_detours.uncorrected_steps == 0
