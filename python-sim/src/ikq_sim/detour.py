@@ -4,16 +4,20 @@ The corrector projects each proposal onto the safe set; in front of a block the 
 proposing the straight way and the projection stops the arm there. The loop notices it from
 what a real robot has, and aims the corrector elsewhere for a while:
 
-1. **Stalled**: a step is stalled when its reply was shaped by a limit (`corrected_steps` > 0:
-   a collision row, a joint limit or a shrink changed the plan), the policy asked to move
-   (its proposal at least `ASK_MIN_RAD` from the measured start in some joint) and the
-   measured arm moved less than `PROGRESS_MIN` of that proposal along its direction.
-   `detour_stall_steps` stalled steps in a row are a deadlock.
-2. **Where the policy wants to go**: the policy imagined in the corrector's own model without
-   the obstacles (`imagined_goal`): its observation built by forward kinematics, its actions
-   applied as the joint-position controller's set-point steps, until its peg settles (within
-   `SETTLED_M`, or no nearer by 1 mm over `SETTLE_STEPS`) or `IMAGINED_STEPS` pass; the
-   configuration where the imagined peg came nearest the goal.
+1. **Stalled**: a step presses when its reply was shaped by a limit (`corrected_steps` > 0:
+   a collision row, a joint limit or a shrink changed the plan) and the policy's proposal asked
+   the tool point to move at least `ASK_MIN_M`. `detour_stall_steps` pressing steps in a row
+   over which the measured tool point covered less than `PROGRESS_MIN` of what the proposals
+   asked, along what they asked (sliding along a face is no progress), are a deadlock.
+2. **Where the policy wants to go** (`imagine`): the policy imagined in the corrector's own
+   model without the obstacles: its observation built by forward kinematics, its actions
+   applied as the joint-position controller's set-point steps and the arm moving as the
+   corrector models the controller (`Corrector.controller`), until its peg is within
+   `SETTLED_M` of the goal or `IMAGINED_STEPS` pass; the configuration where the imagined peg
+   came nearest the goal, and the least exact clearance on the way there. Where that
+   configuration is within `MIN_DETOUR_M` (tool point) of the arm it is "near" (no detour);
+   where the imagined way keeps the buffer from everything perceived it is "free" (nothing to
+   get around; the policy goes on).
 3. **A way there**: `ikinqp.Corrector.plan_detour` (RRT-Connect in joint space, every vertex
    `detour_clearance_m` beyond the buffer from the world), from the measured start.
 4. **Following it**: while a detour is active each proposal is the point of the path
@@ -22,11 +26,11 @@ what a real robot has, and aims the corrector elsewhere for a while:
    corrector aims for). It ends when the arm is within `ARRIVED_RAD` of the path's end
    (completed) or stalls again (abandoned; the policy proposes again, and no detour is planned
    for `COOLDOWN_STEPS`).
-5. **Staying**: the path's end is where the policy itself would settle, turned where needed so
-   that nothing is in the way there; the policy, back in charge, would turn the arm back
-   into the block. So a completed detour parks the arm at its end (proposing it) for as long
-   as the policy, imagined again every `COOLDOWN_STEPS`, still settles there (within
-   `MIN_DETOUR_RAD`); where it wants to go elsewhere, it proposes again.
+5. **Staying**: the path's end is where the policy itself would settle; the policy, back in
+   charge, would turn the arm back into the block on its straight way. So a completed detour
+   parks the arm at its end (proposing it) for as long as the policy, imagined again every
+   `COOLDOWN_STEPS`, still settles there (tool point within `MIN_DETOUR_M`); where it wants to
+   go elsewhere (the goal moved), it proposes again.
 
 Nothing here reads the simulator's geometry: the measured joints, the replies, the
 corrector's model and the obstacles perception reports.

@@ -24,7 +24,7 @@ def observation(env: ReachPegEnv) -> np.ndarray:
 def observation_of(q, qd, eef_m, tip_m, goal_m, grasped: bool) -> np.ndarray:
     """Joint positions (7) and velocities (7), eef (3), peg tip (3), goal (3), goal - tip (3),
     peg grasped (1): the one layout, measured (`observation`) or imagined
-    (`ikq_sim.detour.imagined_goal`)."""
+    (`ikq_sim.detour.imagine`)."""
     tip, goal = np.asarray(tip_m), np.asarray(goal_m)
     return np.concatenate([q, qd, eef_m, tip, goal, goal - tip, [float(grasped)]]).astype(
         np.float32
