@@ -12,8 +12,9 @@ what a real robot has, and aims the corrector elsewhere for a while:
 2. **Where the policy wants to go** (`imagine`): the policy imagined in the corrector's own
    model without the obstacles: its observation built by forward kinematics, its actions
    applied as the joint-position controller's set-point steps and the arm moving as the
-   corrector models the controller (`Corrector.controller`), until its peg is within
-   `SETTLED_M` of the goal or `IMAGINED_STEPS` pass; the configuration where the imagined peg
+   corrector models the controller (`Corrector.controller`), until its peg settles (within
+   `SETTLED_M` of the goal, or no nearer by `SETTLE_GAIN_M` over `SETTLE_STEPS`) or
+   `IMAGINED_STEPS` pass; the configuration where the imagined peg
    came nearest the goal, and the least exact clearance on the way there. Where that
    configuration is within `MIN_DETOUR_M` (tool point) of the arm it is "near" (no detour);
    where the imagined way keeps the buffer from everything perceived it is "free" (nothing to
@@ -38,6 +39,7 @@ corrector's model and the obstacles perception reports.
 
 from __future__ import annotations
 
+import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -50,6 +52,8 @@ ASK_MIN_M = 0.005  # a proposal moving the tool point this far asks the arm to m
 PROGRESS_MIN = 0.05  # share of what the proposals asked the executed steps must cover
 IMAGINED_STEPS = 300  # the imagined policy's horizon (15 s at 20 Hz)
 SETTLED_M = 0.005  # the imagined peg closer than this to the goal: settled
+SETTLE_STEPS = 30  # ... or no nearer by SETTLE_GAIN_M over this many imagined steps: settled
+SETTLE_GAIN_M = 0.001
 MIN_DETOUR_M = 0.02  # an imagined goal with the tool point nearer than this is no detour
 LOOKAHEAD_RAD = 0.2  # how far along the path each detour proposal aims (largest joint)
 ARRIVED_RAD = 0.05  # within this of the path's end (largest joint): the detour is done
@@ -74,7 +78,7 @@ class DetourStats:
     handed_back: int = 0  # parked, the policy imagined wanting to go elsewhere: it proposes
     not_found: int = 0  # no goal or no path (why in `reasons`)
     detour_steps: int = 0  # steps whose proposal came from a detour
-    decision_ms: list[float] | None = None
+    decision_ms: list[float] | None = None  # each decision's time: a deadlock's, a parked check's
     reasons: dict | None = None
 
     def __post_init__(self):
@@ -96,9 +100,10 @@ def imagine(policy, core, goal_m, q0, qd0, params: dict, obstacles=()) -> Imagin
     kinematics (the eef link and the peg tip, `task_model.peg_tip_local_m`), each action
     applied as the joint-position controller's set-point step (±`setpoint_limit_rad`) and the
     arm's motion under it as the corrector models it (`Corrector.controller` with
-    `params`: the controller's own response for `tracking_model = "pd"`). The configuration
-    where the peg came nearest `goal_m`, and how close that way comes to `obstacles`, the
-    fixed world and the arm itself (exact clearance at every imagined step)."""
+    `params`: the controller's own response for `tracking_model = "pd"`), until the peg
+    settles (module docs). The configuration where the peg came nearest `goal_m`, and how
+    close that way comes to `obstacles`, the fixed world and the arm itself (exact clearance
+    at every imagined step)."""
     import ikinqp
 
     from ikq_sim.env.gym_env import observation_of
@@ -110,14 +115,17 @@ def imagine(policy, core, goal_m, q0, qd0, params: dict, obstacles=()) -> Imagin
     scene = ikinqp.Scene(obstacles)
     q, qd = np.asarray(q0, dtype=float).copy(), np.asarray(qd0, dtype=float).copy()
     best_q, best_d, lowest, lowest_to_best = q.copy(), np.inf, np.inf, np.inf
-    for _ in range(IMAGINED_STEPS):
+    gained_at, gained_d = 0, np.inf  # the last step that came SETTLE_GAIN_M nearer
+    for step in range(IMAGINED_STEPS):
         eef_m, rotation = core.eef_pose(q)
         tip = eef_m + rotation @ tip_local
         d = float(np.linalg.norm(goal - tip))
         lowest = min(lowest, core.clearance(q, scene)[0])
         if d < best_d:
             best_q, best_d, lowest_to_best = q.copy(), d, lowest
-        if d < SETTLED_M:
+        if d < gained_d - SETTLE_GAIN_M:
+            gained_at, gained_d = step, d
+        if d < SETTLED_M or step - gained_at >= SETTLE_STEPS:
             break
         action = np.asarray(policy.act(observation_of(q, qd, eef_m, tip, goal, True)))
         offset = limit * np.clip(action[: len(q)], -1.0, 1.0)
@@ -231,7 +239,9 @@ class Detours:
             self.cooldown -= 1
             if self.cooldown <= 0:
                 self.cooldown = COOLDOWN_STEPS
+                t0 = time.perf_counter()
                 wants = self.imagine(q, qd, obstacles)
+                self.stats.decision_ms.append(1e3 * (time.perf_counter() - t0))
                 if self._apart_m(wants.q_rad, self.parked) >= MIN_DETOUR_M:
                     self.stats.handed_back += 1  # it wants to go elsewhere: it proposes again
                     self.parked = None
@@ -261,8 +271,6 @@ class Detours:
         self.pressed.clear()
 
     def _start(self, q: np.ndarray, qd: np.ndarray, obstacles) -> None:
-        import time
-
         self.pressed.clear()
         self.stats.planned += 1
         t0 = time.perf_counter()
