@@ -26,6 +26,16 @@ def test_shipped_scenarios_load(name):
     assert name.endswith("train") == (len(s.obstacles) == 0)
 
 
+def test_the_50_s_middle_is_middle_with_robosuites_horizon():
+    """experiments/scenarios/middle-50s.toml (issue 38) differs from middle only in its name and
+    its horizon (1000 steps, 50 s)."""
+    import dataclasses
+
+    long = load(REPO_SCENARIOS.parent / "experiments" / "scenarios" / "middle-50s.toml")
+    assert (long.name, long.horizon_steps) == ("middle-50s", 1000)
+    assert dataclasses.replace(long, name="middle", horizon_steps=200) == load("middle")
+
+
 def test_load_by_path_with_several_boxes(tmp_path):
     p = tmp_path / "two.toml"
     p.write_text(

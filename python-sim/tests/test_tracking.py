@@ -113,7 +113,12 @@ class CertifyingClient:
         self.certificate_m, self.drift, self.calls = certificate_m, drift_m_per_rad, 0
         self.env = None  # set it to record the step each request is made at
         self.scenes: list[tuple] = []  # (step, the obstacle ids the request carried)
-        self.params = {"buffer_m": 0.015, "action_clip_rad": 0.2, "tracking_margin_m": 0.003}
+        self.params = {
+            "buffer_m": 0.015,
+            "action_clip_rad": 0.2,
+            "tracking_margin_m": 0.003,
+            "execution": "setpoint",
+        }
 
     def solve(self, request: dict) -> Correction:
         self.calls += 1
@@ -180,7 +185,7 @@ def test_the_stop_rule_fires_from_the_model_when_the_arm_is_pushed_off_its_plan(
     """SAFE-12 against a perturbed arm: with the simulator's controller 40 % softer than the one
     the corrector plans with, the arm lags its plan and the tube stops segments sooner (fewer
     points executed per correction) than with the true controller, and the episode stays
-    outside the buffer."""
+    outside the buffer. Detours off: a parked detour holds the arm still, where no tube fires."""
     from ikq_sim.corrected import run_corrected
     from ikq_sim.episode import MeasuredEnv
     from ikq_sim.policy.numpy_policy import NumpyPolicy
@@ -192,7 +197,7 @@ def test_the_stop_rule_fires_from_the_model_when_the_arm_is_pushed_off_its_plan(
         controller = env.task.robots[0].part_controllers["right"]
         controller.kp = controller.kp * kp_scale
         controller.kd = 2 * np.sqrt(controller.kp) * task_model.DAMPING_RATIO
-        client = LocalCorrector(timeout_s=10.0)
+        client = LocalCorrector(timeout_s=10.0, overrides={"detour": "off"})
         try:
             stats = run_corrected(env, NumpyPolicy.load(None), client, 7, obs)
         finally:
@@ -225,3 +230,88 @@ def test_a_reply_without_its_tube_is_not_executed():
         assert Correction.from_json({**reply, "drift_m_per_rad": forged}).error == NO_TUBE
     msg = correction_pb2.CorrectionReply(status=correction_pb2.CORRECTION_STATUS_OK)
     assert not Correction.from_message(msg).usable
+
+
+def executed_segment(execution: str):
+    """One proposal of `train` corrected and executed with `params.execution`: the reply's
+    executed points, and per simulator step the measured joints before it and the arm's action."""
+    from ikq_sim.corrected import CorrectedExecution
+
+    env = ReachGymEnv(load("train"))
+    env.reset(seed=3)
+    sim, step, sent = env.task, env.step, []
+
+    def spy(action):
+        sent.append((sim.arm_q().copy(), np.asarray(action)[:7].copy()))
+        return step(action)
+
+    env.step = spy
+    execution_ = CorrectedExecution(env, LocalCorrector(overrides={"execution": execution}), 7)
+    q_start = sim.arm_q().copy()
+    execution_.step(np.full(7, 0.2))
+    points = execution_.last_reply.points[1 : 1 + len(sent)]
+    return points, sent, float(np.abs(sim.arm_q() - q_start).max())
+
+
+def test_each_point_becomes_the_action_params_execution_says():
+    """Issue 38: "setpoint" commands each point's set-point in the controller's units; under
+    "paper-unscaled" (Algorithm 1, line 8, read literally) the action is q_c[i] - q_measured in
+    radians, so the controller moves 0.05 of it per step and the arm covers a small part of what
+    the same plan covers under "setpoint"."""
+    moved = {}
+    for execution in ("setpoint", "paper-unscaled"):
+        points, sent, moved[execution] = executed_segment(execution)
+        assert len(sent) >= 3  # the tube may end the segment before its 7 points
+        for point, (q_before, action) in zip(points, sent, strict=True):
+            if execution == "setpoint":
+                want = (point.setpoint_rad - q_before) / task_model.ACTION_SCALE_RAD
+            else:
+                want = point.q_rad - q_before
+            np.testing.assert_allclose(action, np.clip(want, -1.0, 1.0), atol=1e-12)
+    assert moved["paper-unscaled"] < 0.2 * moved["setpoint"], moved
+
+
+def test_an_unknown_execution_is_refused_naming_the_field():
+    """By the corrector (a rejected reply) and by the loop before its first step."""
+    from ikq_sim.corrected import CorrectedExecution
+
+    client = LocalCorrector(overrides={"execution": "scaled"})
+    q = [0.0] * 7
+    reply = client.solve({"q0_rad": q, "qd0_rad_s": q, "q1_rad": q})
+    assert reply.status is Status.REJECTED and "params.execution" in reply.error, reply
+    with pytest.raises(ValueError, match="params.execution"):
+        CorrectedExecution(ReachGymEnv(load("train")), client, 7)
+
+
+def test_a_lagging_step_is_checked_before_it_is_commanded():
+    """paper-unscaled's certificate of the executed motion (`LaggedStep`): the arm's state after
+    the step, predicted with the corrector's controller model, must keep the buffer and the
+    tracking margin. A box where the step ends is refused; the same step with nothing there,
+    or holding with the box ahead of the arm's way, is not."""
+    import ikinqp
+
+    from ikq_sim.corrected import LaggedStep, resolved_params
+    from ikq_sim.detour import CONTROLLER_PARAMS
+
+    params = resolved_params()
+    lagged = LaggedStep(task_model.DEFAULT_ARM, params)
+    core = ikinqp.Corrector()
+    q, qd = np.asarray(task_model.KINOVA3.initial_q_rad), np.full(7, 0.8)
+    setpoint = q + 0.05
+    controller = core.controller(**{k: params[k] for k in CONTROLLER_PARAMS})
+    q_next, _ = controller.step(q, qd, setpoint - q)
+    now_m, then_m = core.eef_pose(q)[0], core.eef_pose(q_next)[0]  # the eef moves 5.9 cm
+    ahead = then_m + 0.5 * (then_m - now_m)
+    box = {"id": "ahead", "kind": "box", "center_m": list(ahead), "half_extents_m": [0.005] * 3}
+    assert core.clearance(q, [box])[0] > params["buffer_m"]  # clear where the arm is now
+    assert not lagged.keeps_clear(q, qd, setpoint, [box])
+    assert lagged.keeps_clear(q, qd, setpoint, [])
+    assert lagged.keeps_clear(q, np.zeros(7), q, [box])
+
+
+def test_paper_unscaled_is_refused_where_obstacles_move():
+    from ikq_sim.corrected import CorrectedExecution
+
+    client = LocalCorrector(overrides={"execution": "paper-unscaled"})
+    with pytest.raises(ValueError, match="params.execution"):
+        CorrectedExecution(ReachGymEnv(load("moving-box")), client, 7)

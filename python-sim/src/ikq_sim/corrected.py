@@ -61,6 +61,33 @@ def stays_on_plan(reply: Correction, k: int, q_measured: np.ndarray, params: dic
     return drift_m(reply, q_measured, points[k]) <= room
 
 
+class LaggedStep:
+    """`execution = "paper-unscaled"`'s certificate of the executed motion: the arm lags its plan
+    there, so the plan's tube does not describe it. Before each step, the arm's state at the end
+    of it under the commanded set-point is predicted with the corrector's own controller model
+    (`ikinqp.Corrector.controller`) and checked with its exact clearance against the scene the
+    plan was asked with, the fixed world and the arm itself: it must keep `buffer_m +
+    tracking_margin_m` (where the arm is already closer than that, get no closer) and never
+    come within `buffer_m`, the rule the corrector keeps its own points to. Fixed obstacles
+    only: a moving one may be elsewhere by the end of the step."""
+
+    def __init__(self, robot: str, params: dict):
+        import ikinqp
+
+        from ikq_sim.detour import CONTROLLER_PARAMS
+
+        self.core = ikinqp.Corrector(robot)
+        self.controller = self.core.controller(**{k: params[k] for k in CONTROLLER_PARAMS})
+        self.buffer_m = float(params["buffer_m"])
+        self.keep_m = self.buffer_m + float(params["tracking_margin_m"])
+
+    def keeps_clear(self, q, qd, setpoint, obstacles) -> bool:
+        q_next, _ = self.controller.step(q, qd, np.asarray(setpoint) - q)
+        now_m = self.core.clearance(q, obstacles)[0]
+        then_m = self.core.clearance(q_next, obstacles)[0]
+        return then_m >= self.buffer_m and then_m >= min(self.keep_m, now_m)
+
+
 def resolved_params(overrides: dict | None = None, robot: str = task_model.DEFAULT_ARM) -> dict:
     """`robot`'s default parameters (`ikq-corrector params`) with `overrides` applied; the
     corrector validates them with every request."""
@@ -204,6 +231,7 @@ def visible_obstacles(env) -> list[dict]:
 
 
 STOP_REASONS = ("done", "n_points", "scene_change", "off_plan", "held")
+EXECUTIONS = ("setpoint", "paper-unscaled")  # `params.execution`
 
 
 class CorrectedExecution:
@@ -229,6 +257,19 @@ class CorrectedExecution:
         self.obstacles = obstacles or visible_obstacles
         self.buffer_m = float(client.params["buffer_m"])
         self.clip_rad = float(client.params["action_clip_rad"])
+        self.execution = client.params["execution"]
+        if self.execution not in EXECUTIONS:
+            raise ValueError(
+                f"invalid params.execution: {self.execution!r}; valid: {', '.join(EXECUTIONS)}"
+            )
+        self.lagged = None  # paper-unscaled: each lagging step checked before it is commanded
+        if self.execution == "paper-unscaled":
+            if any(o.moves for o in self.sim.scenario.obstacles):
+                raise ValueError(
+                    "invalid params.execution: 'paper-unscaled' is for scenes whose obstacles "
+                    f"stand still; {self.sim.scenario.name!r} has moving ones"
+                )
+            self.lagged = LaggedStep(self.sim.arm.name, client.params)
         self.stats = CorrectionStats()
         self.detours = detours  # `ikq_sim.detour.Detours`, or None (detour = "off")
         if detours is not None:
@@ -296,22 +337,43 @@ class CorrectedExecution:
         if points[0].min_distance_m >= self.buffer_m + LAST_SAFE_MARGIN_M:
             self.q_last_safe = q0
         last = min(self.n_points, len(points) - 1)
-        total_reward, lowest, reason = 0.0, math.inf, "n_points"
+        total_reward, lowest, reason, executed = 0.0, math.inf, "n_points", 0
         for k in range(1, last + 1):
             point = points[k]
-            # The set-point that makes the controller arrive at the point (= the point itself
-            # under the corrector's velocity model).
-            delta = point.setpoint_rad - sim.arm_q()
-            arm = np.clip(delta / task_model.ACTION_SCALE_RAD, -1.0, 1.0)
+            q_now, qd_now = sim.arm_q(), sim.arm_qd()
+            arm, setpoint = self._action(point, q_now)
+            if self.lagged is not None and not self.lagged.keeps_clear(
+                q_now, qd_now, setpoint, scene
+            ):
+                stats.off_plan += 1  # the lagging arm would leave what is certified
+                reason = "off_plan"
+                if executed == 0:  # this step holds, and the next asks again
+                    obs, reward, terminated, truncated, info = self.env.step(
+                        hold_action(q_now, q_now, qd_now)
+                    )
+                    total_reward += reward
+                    if trace is not None:
+                        trace(
+                            source="hold",
+                            proposed_q_rad=q1,
+                            executed_q_rad=q_now,
+                            status=reply.status.value,
+                            latency_ms=1e3 * dt,
+                            certificate_m=float("nan"),
+                            scene_version=reply.scene_version,
+                            obstacles=scene,
+                        )
+                break
             obs, reward, terminated, truncated, info = self.env.step(np.r_[arm, 1.0])
             total_reward += reward
             lowest = min(lowest, point.min_distance_m)
             stats.executed_points += 1
+            executed += 1
             if trace is not None:
                 trace(
                     source="corrected",
                     proposed_q_rad=q1,
-                    executed_q_rad=point.setpoint_rad,
+                    executed_q_rad=setpoint,
                     status=reply.status.value,
                     latency_ms=1e3 * dt,
                     certificate_m=point.min_distance_m,
@@ -329,12 +391,26 @@ class CorrectedExecution:
                 stats.scene_changes += 1
                 reason = "scene_change"
                 break
-            if not stays_on_plan(reply, k, sim.arm_q(), self.client.params):
+            if self.lagged is None and not stays_on_plan(reply, k, sim.arm_q(), self.client.params):
                 stats.off_plan += 1
                 reason = "off_plan"
                 break
-        info = {**info, "correction": _info(reply.status.value, k, lowest, dt, reason)}
+        info = {**info, "correction": _info(reply.status.value, executed, lowest, dt, reason)}
         return obs, total_reward, terminated, truncated, info
+
+    def _action(self, point: Point, q_measured: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The arm's action for one corrected point, measured at `q_measured`, and the set-point
+        it commands (`params.execution`)."""
+        scale = task_model.ACTION_SCALE_RAD
+        if self.execution == "paper-unscaled":
+            # Algorithm 1, line 8, read literally: the step in radians is the action, and the
+            # controller moves its set-point `scale` per unit of it: the arm lags the plan.
+            arm = np.clip(point.q_rad - q_measured, -1.0, 1.0)
+            return arm, q_measured + scale * arm
+        # The set-point that makes the controller arrive at the point (= the point itself
+        # under the corrector's velocity model).
+        arm = np.clip((point.setpoint_rad - q_measured) / scale, -1.0, 1.0)
+        return arm, point.setpoint_rad
 
 
 def _info(status: str, executed: int, certificate_m: float, dt_s: float, reason: str) -> dict:

@@ -44,6 +44,21 @@ pub enum DetourMode {
     Imagined,
 }
 
+/// How the executing loop turns a corrected point into the simulator's action. See
+/// [`Params::execution`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Execution {
+    /// Each point's set-point (`setpoint_rad`), in the controller's units: the arm moves as
+    /// the corrector planned it.
+    #[default]
+    Setpoint,
+    /// The paper's Algorithm 1 read literally (line 8): the action is `q_c[i] - q_measured`
+    /// in radians, which the joint-position controller scales by `setpoint_limit_rad`, so the
+    /// arm lags its plan (issue 38).
+    PaperUnscaled,
+}
+
 /// Most QP steps one correction may take (t1_s / dt_s).
 pub const MAX_STEPS: usize = 200;
 
@@ -161,6 +176,12 @@ impl Checked for DetourMode {
     }
 }
 
+impl Checked for Execution {
+    fn check(&self, _: &Field) -> Result<()> {
+        Ok(())
+    }
+}
+
 /// The one list of parameters: doc, name, type, default, proto type, unit, range.
 macro_rules! define_params {
     ($( #[doc = $doc:literal] $name:ident : $ty:ty = $default:expr, $proto:literal, $unit:literal, $range:expr; )*) => {
@@ -256,6 +277,8 @@ define_params! {
     detour_max_iterations: u32 = 400, "uint32", "", closed(1.0, 10000.0);
     /// The stall window: control steps in a row, a limit shaping each reply, over which the tool point covering less than 5 % of what the proposals ask is a stall.
     detour_stall_steps: u32 = 5, "uint32", "steps", closed(1.0, 1000.0);
+    /// How the executing loop turns each executed point into the simulator's action (read by the loop, not by a correction): "setpoint" (default): the point's set-point (setpoint_rad) in the controller's units, so the arm moves as the corrector planned; "paper-unscaled": the paper's Algorithm 1 read literally, the action is q_c[i] - q_measured in radians, which the joint-position controller scales by setpoint_limit_rad, so the arm lags its certified plan, and each step is checked before it is commanded instead (its end, predicted with the controller model, keeps buffer_m + tracking_margin_m; fixed scenes only) (issue 38; docs/corrector.md).
+    execution: Execution = Execution::Setpoint, "string", "", None;
 }
 
 /// The facts of a robot's joint position controller, as its model ships them: what the
@@ -517,6 +540,15 @@ mod tests {
             .expect_err("range");
         assert!(e.to_string().contains("params.controller_kp"), "{e}");
         assert!(Params::with_overrides(&base, &serde_json::json!({"buffer_m": "x"})).is_err());
-        assert_eq!(FIELDS.len(), 29);
+        // The loop's modes: a known one applies, an unknown one is an error naming its field.
+        let p = Params::with_overrides(&base, &serde_json::json!({"execution": "paper-unscaled"}))
+            .expect("ok");
+        assert_eq!(p.execution, Execution::PaperUnscaled);
+        for (key, value) in [("execution", "paper"), ("detour", "sometimes")] {
+            let e = Params::with_overrides(&base, &serde_json::json!({ key: value }))
+                .expect_err("unknown mode");
+            assert!(e.to_string().contains(&format!("params.{key}")), "{e}");
+        }
+        assert_eq!(FIELDS.len(), 30);
     }
 }
