@@ -207,8 +207,12 @@ def sweep(s: dict) -> list[str]:
     return lines
 
 
-def scene_sweep() -> list[str]:
-    f = RESULTS / "scene-sweep" / "summary.json"
+def scene_sweep(
+    name: str = "scene-sweep", title: str = "Unseen scenes (the certificate in execution)"
+) -> list[str]:
+    """A run of scripts/scene_sweep.py (results/<name>): per scene kind, episodes, exclusions,
+    collisions, success and the closest distance."""
+    f = RESULTS / name / "summary.json"
     if not f.is_file():
         return []
     s = json.loads(f.read_text())
@@ -229,7 +233,7 @@ def scene_sweep() -> list[str]:
             k[key] += c[key]
         k["min_distance_m"] = min(k["min_distance_m"], c["min_distance_m"])
     out = [
-        "## Unseen scenes (the certificate in execution)",
+        f"## {title}",
         "",
         "| kind | episodes | excluded (start inside the buffer, or a late obstacle inside it or"
         " within a braking arm's reach) | collisions |"
@@ -244,8 +248,8 @@ def scene_sweep() -> list[str]:
     ns = sorted({int(name.split("n=")[1]) for name in s["cells"]})
     out += [
         "",
-        f"`results/scene-sweep`: "
-        f"`.venv/bin/python scripts/scene_sweep.py`, {s['episodes']} "
+        f"`results/{name}`: "
+        f"`.venv/bin/python scripts/scene_sweep.py {s.get('args', '')}`, {s['episodes']} "
         f"corrected episodes on seeded scenes of `ikq_sim.env.scene_gen`, n in {ns}, the robot's "
         f"default corrector configuration (buffer {s['buffer_m']} m, no overrides), in "
         f"{s['wall_s'] / 60:.0f} min on 2 processes; {s['uncorrected_steps']} uncorrected steps. "
@@ -572,6 +576,34 @@ def table1_section(name: str, title: str, prefix: str = "") -> list[str]:
         f"![collision and success rates](../{s['_dir']}/rates.png)",
         f"![closest distance per episode](../{s['_dir']}/closest_distance.png)",
         "",
+    ]
+
+
+def goal_seeker() -> list[str]:
+    """A second policy that knows nothing of obstacles on Middle (results/goal-seeker)."""
+    s = load("goal-seeker")
+    lines = [
+        "## A second policy: a scripted goal seeker (Middle, evaluation seeds 0–99)",
+        "",
+        "`examples/goal_seeker.py`: a task-space P-controller that steers the peg tip straight "
+        'at the goal and knows nothing of obstacles (`policy = "goal_seeker:make"`, run with '
+        "`PYTHONPATH=examples`). The corrector and the detours see it only through its actions.",
+        "",
+        "| mode | collision % [95 % CI] | success % at the end | at any step | closest (m) |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for mode, label in (("baseline", "the policy alone"), ("ikinqp-rl", "iKinQP-RL")):
+        c = cell(s, "middle", mode)
+        lines.append(
+            f"| {label} | {rate(c, 'collision_rate')} | {rate(c, 'success_rate')} | "
+            f"{rate(c, 'success_any_step_rate')} | {c['min_distance_m']:.4f} |"
+        )
+    return [
+        *lines,
+        "",
+        run_line(s, "experiments/goal-seeker.toml"),
+        "",
+        *detours(s),
     ]
 
 
@@ -902,6 +934,7 @@ def section() -> str:
         f"{panda_wrist_closest()}.",
         "",
     ]
+    out += goal_seeker()
     out += finetune()
     out += people_section()
     sw = load("n-sweep")
@@ -910,6 +943,18 @@ def section() -> str:
     out += ["", run_line(sw, "experiments/n-sweep.toml"), ""]
     out += [f"![success and closest distance against n](../{sw['_dir']}/n_sweep.png)", ""]
     out += scene_sweep()
+    block = scene_sweep(
+        "block-sweep",
+        "Unseen blocking scenes: the Middle block moved, taller, wider, a second box (issue 33)",
+    )
+    if block:
+        out += [
+            *block,
+            "The `block` kind (`ikq_sim.env.scene_gen`) was written after the detours were "
+            "tuned and never used in tuning: scene seeds 0–19, 5 episode seeds each, n = 2 (our "
+            "configuration), the robot's defaults (detours on).",
+            "",
+        ]
     t1 = load("earlier/table1")
     esw = load("earlier/n-sweep")
     out += [

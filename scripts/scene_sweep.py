@@ -265,6 +265,11 @@ def main(argv=None) -> int:
     rows.sort(key=lambda r: (r["kind"], r["scene_seed"], r["seed"]))
     summary = summarize(rows, float(params["buffer_m"]))
     summary["params"] = params
+    summary["args"] = " ".join(  # how it was run, less where it wrote to
+        a
+        for a, prev in zip(sys.argv[1:], ["", *sys.argv[1:]], strict=False)
+        if not (a.startswith("--out") or prev == "--out")
+    )
     summary["wall_s"] = round(time.perf_counter() - t0, 1)
     args.out.mkdir(parents=True, exist_ok=True)
     with (args.out / "episodes.csv").open("w", newline="") as f:
