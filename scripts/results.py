@@ -207,19 +207,75 @@ def sweep(s: dict) -> list[str]:
     return lines
 
 
+def paper_reading() -> list[str]:
+    """Issue 38: the paper's Appendix D n-table (Middle, 20 episodes per n, tuning seeds) under
+    each reading of Algorithm 1's line 8 that has a committed run, beside the paper's."""
+    readings = [
+        (r, load(f"tuning-paper-reading-{r}"))
+        for r in ("setpoint", "unscaled")
+        if (RESULTS / f"tuning-paper-reading-{r}" / "summary.json").is_file()
+    ]
+    if not readings:
+        return []
+    out = [
+        "## The paper's loop read two ways: Appendix D's n-table (Middle, tuning seeds)",
+        "",
+        'Issue 38. `execution = "setpoint"` commands each corrected point\'s set-point (the arm '
+        'moves as planned); `"paper-unscaled"` reads Algorithm 1\'s line 8 literally (the '
+        "action is q_c[i] − q_measured in radians, which the controller scales by 0.05, so the "
+        "arm lags its plan; each lagging step is checked before it is commanded, "
+        "docs/corrector.md). Middle at robosuite's 1000-step horizon "
+        "(`experiments/scenarios/middle-50s.toml`), the paper's configuration, no detours, "
+        "tuning seeds 10000–10019. A timeout is an episode that did not end at the goal "
+        "(the reward's termination) within the horizon.",
+        "",
+        "| reading | n | collision % | success % at the end | ended at the goal % | "
+        "timeouts | median time to goal (s) | paper 20 eps: collision % / success % / time (s) "
+        "| paper 100 eps: collision % / success % / time (s) |",
+        "|---|---:|---:|---:|---:|---:|---:|---|---|",
+    ]
+    for reading, s in readings:
+        for c in sorted(s["cells"], key=lambda c: c["n_points"]):
+            n, t = c["n_points"], c["median_time_to_goal_s"]
+            p20, p100 = PAPER_N_20.get(n), PAPER_N_100.get(n)
+            t20, t100 = paper.N_SWEEP_20_TIME_S.get(n), paper.N_SWEEP_100_TIME_S.get(n)
+            out.append(
+                f"| {reading} | {n} | {rate(c, 'collision_rate')} | {rate(c, 'success_rate')} | "
+                f"{rate(c, 'goal_termination_rate')} | "
+                f"{c['episodes'] - c['goal_terminations']} of {c['episodes']} | "
+                f"{'—' if t is None else f'{t:.1f}'} | "
+                + (f"{pct(p20[0])} / {pct(p20[1])} / {t20 or '—'}" if p20 else "—")
+                + " | "
+                + (f"{p100[0]} / {p100[1]} / {t100}" if p100 else "—")
+                + " |"
+            )
+    for reading, s in readings:
+        out += ["", run_line(s, f"experiments/tuning-paper-reading-{reading}.toml")]
+    return [*out, ""]
+
+
+def load_sweep(name: str) -> dict | None:
+    """A scene sweep's summary (results/<name>/summary.json), or None where there is none."""
+    f = RESULTS / name / "summary.json"
+    return json.loads(f.read_text()) if f.is_file() else None
+
+
+def sweep_successes(s: dict) -> int:
+    return sum(c["successes"] for c in s["cells"].values())
+
+
 def scene_sweep(
     name: str = "scene-sweep", title: str = "Unseen scenes (the certificate in execution)"
 ) -> list[str]:
     """A run of scripts/scene_sweep.py (results/<name>): per scene kind, episodes, exclusions,
     collisions, success and the closest distance."""
-    f = RESULTS / name / "summary.json"
-    if not f.is_file():
+    s = load_sweep(name)
+    if s is None:
         return []
-    s = json.loads(f.read_text())
     kinds: dict[str, dict] = {}
-    for name, c in s["cells"].items():
+    for cell_name, c in s["cells"].items():
         k = kinds.setdefault(
-            name.split(" ")[0],
+            cell_name.split(" ")[0],
             {
                 "episodes": 0,
                 "excluded": 0,
@@ -240,18 +296,20 @@ def scene_sweep(
         " below the buffer | success | closest (m) |",
         "|---|---:|---:|---:|---:|---:|---:|",
     ]
-    for name, k in kinds.items():
+    for kind, k in kinds.items():
         out.append(
-            f"| {name} | {k['episodes']} | {k['excluded']} | {k['collisions']} | "
+            f"| {kind} | {k['episodes']} | {k['excluded']} | {k['collisions']} | "
             f"{k['below_buffer']} | {k['successes']} | {k['min_distance_m']:.4f} |"
         )
-    ns = sorted({int(name.split("n=")[1]) for name in s["cells"]})
+    ns = sorted({int(cell_name.split("n=")[1]) for cell_name in s["cells"]})
+    overrides = [a for a in s.get("args", "").split() if "=" in a and not a.startswith("--")]
     out += [
         "",
         f"`results/{name}`: "
         f"`.venv/bin/python scripts/scene_sweep.py {s.get('args', '')}`, {s['episodes']} "
         f"corrected episodes on seeded scenes of `ikq_sim.env.scene_gen`, n in {ns}, the robot's "
-        f"default corrector configuration (buffer {s['buffer_m']} m, no overrides), in "
+        f"default corrector configuration (buffer {s['buffer_m']} m, "
+        f"{'overrides: ' + ', '.join(overrides) if overrides else 'no overrides'}), in "
         f"{s['wall_s'] / 60:.0f} min on 2 processes; {s['uncorrected_steps']} uncorrected steps. "
         "Collisions and closest distances count the episodes not excluded. Of the "
         f"{s['excluded']} excluded, {s.get('excluded_by_braking', 0)} are late obstacles that "
@@ -922,6 +980,7 @@ def section() -> str:
     out += causes()
     out += paper_loop_policy()
     out += tuning()
+    out += paper_reading()
     out += table1_section("table1", "our configuration: n = 2")
     out += table1_section("table1-panda", "the Franka Panda, our configuration", "panda-")
     out += [
@@ -948,8 +1007,20 @@ def section() -> str:
         "Unseen blocking scenes: the Middle block moved, taller, wider, a second box (issue 33)",
     )
     if block:
+        off = load_sweep("block-sweep-off")
         out += [
             *block,
+            *(
+                [
+                    f"With detours off (`results/block-sweep-off`, the same scenes and seeds, "
+                    f"`--param 'detour=\"off\"'`): {sweep_successes(off)} "
+                    f"of {off['episodes']} episodes succeed, {off['collisions']} collide, closest "
+                    f"{off['min_distance_m']:.4f} m.",
+                    "",
+                ]
+                if off
+                else []
+            ),
             "The `block` kind (`ikq_sim.env.scene_gen`) was written after the detours were "
             "tuned and never used in tuning: scene seeds 0–19, 5 episode seeds each, n = 2 (our "
             "configuration), the robot's defaults (detours on).",

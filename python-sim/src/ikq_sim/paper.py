@@ -25,3 +25,6 @@ N_SWEEP_20 = {
 }
 # ... and 100 episodes per n: (collision %, success %, closest distance m).
 N_SWEEP_100 = {6: (0, 84, 0.0183), 7: (0, 88, 0.0167), 8: (0, 93, 0.0152)}
+# Their "Total Eps Time (s)" (the 20-episode table gives none at n = 4, all timeouts, or 9, 11).
+N_SWEEP_20_TIME_S = {5: 46.655, 6: 29.41, 7: 21.71, 8: 16.16}
+N_SWEEP_100_TIME_S = {6: 30.65, 7: 24.88, 8: 21.88}
