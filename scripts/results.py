@@ -609,9 +609,14 @@ def detours(s: dict) -> list[str]:
     per_cell = "; ".join(one(c) for c in corrected)
     p99 = [c["detour_decision_p99_ms"] for c in corrected if c["detour_decision_p99_ms"]]
     cost = (
-        f" A detour decision (at a stall: imagining the policy, and planning where its way is "
-        f"blocked; at a parked detour: imagining it again) took "
-        f"{min(p99):.0f}–{max(p99):.0f} ms at the 99th percentile per cell."
+        " A detour decision (at a stall: imagining the policy, and planning where its way is "
+        "blocked; at a parked detour: imagining it again) took "
+        + (
+            f"{min(p99):.0f} ms at the 99th percentile"
+            if round(min(p99)) == round(max(p99))
+            else f"{min(p99):.0f}–{max(p99):.0f} ms at the 99th percentile per cell"
+        )
+        + "."
         if p99
         else ""
     )
