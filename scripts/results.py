@@ -193,18 +193,25 @@ def sweep(s: dict) -> list[str]:
     ]
     for c in sorted(s["cells"], key=lambda c: c["n_points"]):
         n = c["n_points"]
-        p20 = PAPER_N_20.get(n)
-        p100 = PAPER_N_100.get(n)
         lines.append(
             f"| {n} | {rate(c, 'collision_rate')} | {rate(c, 'success_rate')} | "
             f"{rate(c, 'success_any_step_rate')} | {rate(c, 'goal_termination_rate')} | "
-            f"{c['min_distance_m']:.4f} | {c['mean_episode_s']:.2f} | "
-            + (f"{pct(p20[0])} / {pct(p20[1])}" if p20 else "—")
-            + " | "
-            + (f"{p100[0]} / {p100[1]} / {p100[2]:.4f}" if p100 else "—")
-            + " |"
+            f"{c['min_distance_m']:.4f} | {c['mean_episode_s']:.2f} | " + paper_n_columns(n)
         )
     return lines
+
+
+def paper_n_columns(n: int, times: bool = False) -> str:
+    """The paper's Appendix D cells for n (20 and 100 episodes), with their episode times."""
+    p20, p100 = PAPER_N_20.get(n), PAPER_N_100.get(n)
+    t20 = f" / {paper.N_SWEEP_20_TIME_S.get(n) or '—'}" if times else ""
+    t100 = f" / {paper.N_SWEEP_100_TIME_S.get(n)}" if times else ""
+    return (
+        (f"{pct(p20[0])} / {pct(p20[1])}{t20}" if p20 else "—")
+        + " | "
+        + (f"{p100[0]} / {p100[1]} / {p100[2]:.4f}{t100}" if p100 else "—")
+        + " |"
+    )
 
 
 def paper_reading() -> list[str]:
@@ -231,23 +238,17 @@ def paper_reading() -> list[str]:
         "",
         "| reading | n | collision % | success % at the end | ended at the goal % | "
         "timeouts | median time to goal (s) | paper 20 eps: collision % / success % / time (s) "
-        "| paper 100 eps: collision % / success % / time (s) |",
+        "| paper 100 eps: collision % / success % / closest (m) / time (s) |",
         "|---|---:|---:|---:|---:|---:|---:|---|---|",
     ]
     for reading, s in readings:
         for c in sorted(s["cells"], key=lambda c: c["n_points"]):
             n, t = c["n_points"], c["median_time_to_goal_s"]
-            p20, p100 = PAPER_N_20.get(n), PAPER_N_100.get(n)
-            t20, t100 = paper.N_SWEEP_20_TIME_S.get(n), paper.N_SWEEP_100_TIME_S.get(n)
             out.append(
                 f"| {reading} | {n} | {rate(c, 'collision_rate')} | {rate(c, 'success_rate')} | "
                 f"{rate(c, 'goal_termination_rate')} | "
                 f"{c['episodes'] - c['goal_terminations']} of {c['episodes']} | "
-                f"{'—' if t is None else f'{t:.1f}'} | "
-                + (f"{pct(p20[0])} / {pct(p20[1])} / {t20 or '—'}" if p20 else "—")
-                + " | "
-                + (f"{p100[0]} / {p100[1]} / {t100}" if p100 else "—")
-                + " |"
+                f"{'—' if t is None else f'{t:.1f}'} | " + paper_n_columns(n, times=True)
             )
     for reading, s in readings:
         out += ["", run_line(s, f"experiments/tuning-paper-reading-{reading}.toml")]

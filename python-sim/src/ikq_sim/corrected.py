@@ -311,21 +311,11 @@ class CorrectedExecution:
         if reply is None or not reply.usable:
             stats.held += 1
             self.q_hold = q0 if self.q_hold is None else self.q_hold
-            obs, reward, terminated, truncated, info = self.env.step(
-                hold_action(self.q_hold, sim.arm_q(), sim.arm_qd())
-            )
             status = "timeout" if reply is None else reply.status.value
-            if trace is not None:
-                trace(
-                    source="hold",
-                    proposed_q_rad=q1,
-                    executed_q_rad=self.q_hold,
-                    status=status,
-                    latency_ms=1e3 * dt,
-                    certificate_m=float("nan"),
-                    scene_version=0 if reply is None else reply.scene_version,
-                    obstacles=scene,
-                )
+            version = 0 if reply is None else reply.scene_version
+            obs, reward, terminated, truncated, info = self._hold(
+                self.q_hold, q1, status, dt, version, scene
+            )
             info = {**info, "correction": _info(status, 0, float("nan"), dt, "held")}
             return obs, reward, terminated, truncated, info
         self.q_hold = None
@@ -348,21 +338,10 @@ class CorrectedExecution:
                 stats.off_plan += 1  # the lagging arm would leave what is certified
                 reason = "off_plan"
                 if executed == 0:  # this step holds, and the next asks again
-                    obs, reward, terminated, truncated, info = self.env.step(
-                        hold_action(q_now, q_now, qd_now)
+                    obs, reward, terminated, truncated, info = self._hold(
+                        q_now, q1, reply.status.value, dt, reply.scene_version, scene
                     )
                     total_reward += reward
-                    if trace is not None:
-                        trace(
-                            source="hold",
-                            proposed_q_rad=q1,
-                            executed_q_rad=q_now,
-                            status=reply.status.value,
-                            latency_ms=1e3 * dt,
-                            certificate_m=float("nan"),
-                            scene_version=reply.scene_version,
-                            obstacles=scene,
-                        )
                 break
             obs, reward, terminated, truncated, info = self.env.step(np.r_[arm, 1.0])
             total_reward += reward
@@ -397,6 +376,23 @@ class CorrectedExecution:
                 break
         info = {**info, "correction": _info(reply.status.value, executed, lowest, dt, reason)}
         return obs, total_reward, terminated, truncated, info
+
+    def _hold(self, q_hold, q1, status: str, dt: float, scene_version: int, scene):
+        """One step holding at `q_hold` (braking, `hold_action`), traced; `env.step`'s return."""
+        sim = self.sim
+        out = self.env.step(hold_action(q_hold, sim.arm_q(), sim.arm_qd()))
+        if self.trace is not None:
+            self.trace(
+                source="hold",
+                proposed_q_rad=q1,
+                executed_q_rad=q_hold,
+                status=status,
+                latency_ms=1e3 * dt,
+                certificate_m=float("nan"),
+                scene_version=scene_version,
+                obstacles=scene,
+            )
+        return out
 
     def _action(self, point: Point, q_measured: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The arm's action for one corrected point, measured at `q_measured`, and the set-point
