@@ -237,9 +237,10 @@ def paper_reading() -> list[str]:
         "(the reward's termination) within the horizon.",
         "",
         "| reading | n | collision % | success % at the end | ended at the goal % | "
-        "timeouts | median time to goal (s) | paper 20 eps: collision % / success % / time (s) "
+        "timeouts | median time to goal (s) | closest (m) | paper 20 eps: collision % / "
+        "success % / time (s) "
         "| paper 100 eps: collision % / success % / closest (m) / time (s) |",
-        "|---|---:|---:|---:|---:|---:|---:|---|---|",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---|---|",
     ]
     for reading, s in readings:
         for c in sorted(s["cells"], key=lambda c: c["n_points"]):
@@ -248,7 +249,8 @@ def paper_reading() -> list[str]:
                 f"| {reading} | {n} | {rate(c, 'collision_rate')} | {rate(c, 'success_rate')} | "
                 f"{rate(c, 'goal_termination_rate')} | "
                 f"{c['episodes'] - c['goal_terminations']} of {c['episodes']} | "
-                f"{'—' if t is None else f'{t:.1f}'} | " + paper_n_columns(n, times=True)
+                f"{'—' if t is None else f'{t:.1f}'} | {c['min_distance_m']:.4f} | "
+                + paper_n_columns(n, times=True)
             )
     for reading, s in readings:
         out += ["", run_line(s, f"experiments/tuning-paper-reading-{reading}.toml")]
