@@ -531,9 +531,12 @@ n_points = 7
         );
         let sweep = Experiment::load(&dir.join("n-sweep.toml")).unwrap();
         assert_eq!(sweep.n_points, (1..=11).collect::<Vec<_>>());
+        // Every experiment file (the scenario files they name live in experiments/scenarios/).
         for f in std::fs::read_dir(&dir).unwrap() {
             let path = f.unwrap().path();
-            Experiment::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            if path.extension().is_some_and(|e| e == "toml") {
+                Experiment::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            }
         }
     }
 
