@@ -404,8 +404,13 @@ def test_a_broken_scenario_is_named_by_file_and_field_before_anything_starts(tmp
         bad.write_text(text.replace(old, new))
         proc = subprocess.run([*check, str(exp)], cwd=REPO, capture_output=True, text=True)
         assert proc.returncode != 0 and f"scenario {bad}: {field}" in proc.stderr, proc.stderr
+    # Every shipped experiment, with examples/ on PYTHONPATH as goal-seeker.toml's header says
+    # (its policy is examples/goal_seeker.py).
+    examples = {**os.environ, "PYTHONPATH": str(REPO / "examples")}
     for shipped in sorted((REPO / "experiments").glob("*.toml")):
-        proc = subprocess.run([*check, str(shipped)], cwd=REPO, capture_output=True, text=True)
+        proc = subprocess.run(
+            [*check, str(shipped)], cwd=REPO, capture_output=True, text=True, env=examples
+        )
         assert proc.returncode == 0, proc.stderr
         assert "is valid" in proc.stderr
     # the policy the workers would run: one that does not load, one that does not fit the task
