@@ -291,14 +291,14 @@ def test_a_lagging_step_is_checked_before_it_is_commanded():
     import ikinqp
 
     from ikq_sim.corrected import LaggedStep, resolved_params
-    from ikq_sim.detour import CONTROLLER_PARAMS
+    from ikq_sim.detour import arm_controller
 
     params = resolved_params()
     lagged = LaggedStep(task_model.DEFAULT_ARM, params)
     core = ikinqp.Corrector()
     q, qd = np.asarray(task_model.KINOVA3.initial_q_rad), np.full(7, 0.8)
     setpoint = q + 0.05
-    controller = core.controller(**{k: params[k] for k in CONTROLLER_PARAMS})
+    controller = arm_controller(core, params)
     q_next, _ = controller.step(q, qd, setpoint - q)
     now_m, then_m = core.eef_pose(q)[0], core.eef_pose(q_next)[0]  # the eef moves 5.9 cm
     ahead = then_m + 0.5 * (then_m - now_m)

@@ -74,10 +74,10 @@ class LaggedStep:
     def __init__(self, robot: str, params: dict):
         import ikinqp
 
-        from ikq_sim.detour import CONTROLLER_PARAMS
+        from ikq_sim.detour import arm_controller
 
         self.core = ikinqp.Corrector(robot)
-        self.controller = self.core.controller(**{k: params[k] for k in CONTROLLER_PARAMS})
+        self.controller = arm_controller(self.core, params)
         self.buffer_m = float(params["buffer_m"])
         self.keep_m = self.buffer_m + float(params["tracking_margin_m"])
 

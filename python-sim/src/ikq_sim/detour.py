@@ -68,6 +68,12 @@ CONTROLLER_PARAMS = (
 )
 
 
+def arm_controller(core, params: dict):
+    """The arm's controller as the corrector `core` models it under `params`
+    (`ikinqp.Corrector.controller`, parsed once)."""
+    return core.controller(**{k: params[k] for k in CONTROLLER_PARAMS})
+
+
 @dataclass
 class DetourStats:
     stalled_steps: int = 0  # steps counted stalled (while the policy proposed)
@@ -111,7 +117,7 @@ def imagine(policy, core, goal_m, q0, qd0, params: dict, obstacles=()) -> Imagin
     goal = np.asarray(goal_m, dtype=float)
     tip_local = task_model.peg_tip_local_m()
     limit = float(params["setpoint_limit_rad"])
-    controller = core.controller(**{k: params[k] for k in CONTROLLER_PARAMS})
+    controller = arm_controller(core, params)
     scene = ikinqp.Scene(obstacles)
     q, qd = np.asarray(q0, dtype=float).copy(), np.asarray(qd0, dtype=float).copy()
     best_q, best_d, lowest, lowest_to_best = q.copy(), np.inf, np.inf, np.inf
