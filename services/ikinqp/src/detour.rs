@@ -45,8 +45,8 @@ pub const GOAL_CANDIDATES: usize = 6;
 pub const GOAL_MARGIN_M: f64 = 0.005;
 
 /// A detour request: from the measured `q0` to `goal`, against the fixed environment plus
-/// `obstacles` (a moving one where it was measured, grown by where it can get to over the
-/// correction's horizon). A goal inside the margin is moved to a configuration near it that
+/// `obstacles` (a moving one by its enclosure over the first control step under its
+/// assumption, [`crate::motion::step_enclosures`]; later steps are the corrections'). A goal inside the margin is moved to a configuration near it that
 /// keeps `tool_point_m` (a point fixed to the end effector, in its frame: the tip of a held
 /// peg; the link's origin by default) where the goal has it.
 #[derive(Debug, Clone)]
@@ -365,13 +365,11 @@ impl<const N: usize> Corrector<N> {
             &JointVector::<N>::zeros(),
             &[("goal_rad", Some(&req.goal))],
         )?;
-        // A moving obstacle counts where it can get to over the correction's horizon.
-        let horizon_s = p.t1_s;
-        let obstacles: Vec<WorldShape> = req
-            .obstacles
-            .iter()
-            .map(|o| o.reachable_after(horizon_s, p))
-            .collect();
+        // A moving obstacle counts where it can be during the first control step, as the
+        // correction plans that step: the path is a hint, and where the obstacle goes later
+        // each correction along it plans for (a box at rest grown by all its speed bound
+        // allows over the horizon would swallow the arm stopped at its buffer).
+        let obstacles = crate::motion::step_enclosures(&req.obstacles, p, 0);
         let margin = p.joint_limit_margin_rad;
         let (lo, hi) = (self.model.lower_rad(), self.model.upper_rad());
         let lower = JointVector::<N>::from_fn(|i, _| {

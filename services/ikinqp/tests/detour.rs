@@ -127,3 +127,52 @@ fn free_space_gives_the_straight_line_and_bad_ends_say_why() {
         "{late:?}"
     );
 }
+
+#[test]
+fn a_box_at_rest_that_could_move_is_planned_around_where_the_next_step_has_it() {
+    // A pushed box that has come to rest in the way (moving-box, issue 33): measured still,
+    // declared able to move at 0.25 m/s and 1 m/s². The arm stopped at its buffer keeps that
+    // from where the box can be during the next control step; grown by all its speed bound
+    // allows over the horizon (0.125 m) the box would swallow the start.
+    let c = corrector();
+    let (q0, goal) = start_and_goal();
+    let fixed = box_in_the_way(&c, &q0, &goal);
+    let WorldShape::Box(b) = &fixed else {
+        unreachable!()
+    };
+    // slide the box towards the start's gripper until 3 cm of clearance are left
+    let eef = forward(c.model(), &q0)[c.model().eef_link()]
+        .translation
+        .vector;
+    let towards = (eef - b.world_from_box.translation.vector).normalize();
+    let at = |s: f64| {
+        let mut moved = b.clone();
+        moved.world_from_box.translation.vector += towards * s;
+        WorldShape::Box(moved)
+    };
+    let (mut lo, mut hi) = (0.0, (eef - b.world_from_box.translation.vector).norm());
+    for _ in 0..40 {
+        let mid = 0.5 * (lo + hi);
+        if distance_to(&c, &q0, &[at(mid)]) > 0.03 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let WorldShape::Box(rest) = at(lo) else {
+        unreachable!()
+    };
+    let still = WorldShape::Box(rest.moving(nalgebra::Vector3::zeros()).bounded(
+        ikinqp::motion::MotionBounds {
+            max_speed_m_s: Some(0.25),
+            max_accel_m_s2: Some(1.0),
+        },
+    ));
+    let req = request(q0, goal, vec![still.clone()]);
+    let detour = c
+        .plan_detour(&req, &|| true)
+        .expect("valid")
+        .expect("a way around the box where it is");
+    assert!(detour.waypoints.len() > 2, "not the straight line");
+    assert_path_clear(&c, &detour.waypoints, &[still], req.params.buffer_m);
+}
