@@ -35,7 +35,15 @@ def _detours(plans: list, imagine=lambda q, qd, obstacles: _blocked(q + 0.5)):
         plans.append((q, goal))
         return SimpleNamespace(why="", waypoints=np.stack([q, goal]))
 
-    return dm.Detours(5, imagine=imagine, plan=plan, tool_at=_tool_at, buffer_m=0.015)
+    return dm.Detours(
+        5,
+        imagine=imagine,
+        plan=plan,
+        tool_at=_tool_at,
+        buffer_m=0.015,
+        moving_m_s=0.05,
+        wait_steps=20,
+    )
 
 
 def test_the_detector_fires_on_a_head_on_block_or_sliding_along_it_and_not_in_free_space():
@@ -74,6 +82,8 @@ def test_the_detector_fires_on_a_head_on_block_or_sliding_along_it_and_not_in_fr
         plan=lambda *a: pytest.fail("planned a detour where the way is clear"),
         tool_at=_tool_at,
         buffer_m=0.015,
+        moving_m_s=0.05,
+        wait_steps=20,
     )
     for _ in range(5):
         clear.observe(q, q + asked, q, zero, _reply(3), [])
@@ -111,6 +121,40 @@ def test_a_detour_is_followed_to_its_end_parks_there_and_hands_back_when_the_pol
     for _ in range(dm.COOLDOWN_STEPS):
         d.observe(q, end, q, np.zeros(7), _reply(0), [])
     np.testing.assert_array_equal(d.proposal(q, q + 0.2), q + 0.2)
+
+
+def test_no_detour_goes_around_what_moves_and_one_being_followed_yields_to_it():
+    """A person's arm sweeping in (0.4 m/s, a capsule) stalls the arm: the corrector yields to
+    it and no detour is planned around where it was, nor until it has stood still for
+    `wait_steps` (it may go on). Something never seen moving (a box measured at 0 m/s, or
+    slower than `moving_m_s`) is gone around at once; when it moves, the detour ends and the
+    policy proposes."""
+    plans: list = []
+    d = _detours(plans)
+    q, asked, zero = Q0.copy(), np.full(7, 0.2), np.zeros(7)
+    arm = {"id": "forearm", "a_velocity_m_s": [0.0, -0.4, 0.0], "b_velocity_m_s": [0, -0.4, 0]}
+    for _ in range(20):
+        d.observe(q, q + asked, q, zero, _reply(3), [arm])
+    assert plans == [] and not d.steering and d.stats.stalled_steps > 0
+    paused = {**arm, "a_velocity_m_s": [0.0, 0.0, 0.0], "b_velocity_m_s": [0.0, 0.0, 0.0]}
+    for _ in range(19):
+        d.observe(q, q + asked, q, zero, _reply(3), [paused])
+    assert plans == []
+    d.observe(q, q + asked, q, zero, _reply(3), [paused])
+    assert len(plans) == 1 and d.active
+    box = {"id": "red", "velocity_m_s": [0.0, 0.0, 0.0]}
+    creeping = {"id": "red", "velocity_m_s": [0.0, 0.04, 0.0]}
+    for still in ([box], [creeping]):
+        plans.clear()
+        d = _detours(plans)
+        for _ in range(5):
+            d.observe(q, q + asked, q, zero, _reply(3), still)
+        assert len(plans) == 1 and d.active
+    target = d.proposal(q, q + asked)
+    d.observe(q, target, q, zero, _reply(0), [{"id": "red", "velocity_m_s": [0.0, 0.1, 0.0]}])
+    assert not d.steering and d.stats.yielded == 1
+    np.testing.assert_array_equal(d.proposal(q, q + asked), q + asked)
+    assert dm.speed_m_s(arm) == pytest.approx(0.4) and dm.speed_m_s({"id": "fixed"}) == 0.0
 
 
 def test_the_planners_detour_around_a_box_in_the_way_keeps_its_clearance():

@@ -448,6 +448,8 @@ def detours_for(env, policy, params: dict):
         ),
         tool_at=tool_at,
         buffer_m=float(params["buffer_m"]),
+        moving_m_s=float(params["yield_min_speed_m_s"]),
+        wait_steps=int(params["detour_wait_steps"]),
     )
 
 

@@ -32,6 +32,16 @@ what a real robot has, and aims the corrector elsewhere for a while:
    parks the arm at its end (proposing it) for as long as the policy, imagined again every
    `COOLDOWN_STEPS`, still settles there (tool point within `MIN_DETOUR_M`); where it wants to
    go elsewhere (the goal moved), it proposes again.
+6. **Only around what stands still**: while an obstacle is measured moving at least
+   `yield_min_speed_m_s` (the speed the corrector yields to: one that moves will pass), no
+   detour is planned, and one being followed or parked at ends (`yielded`); nor until every
+   obstacle has stood still for `detour_wait_steps` (one that has just stopped may go on: a
+   person's arm that pauses). A path planned around where a person's arm was is stale a
+   fraction of a second later, and following it took the arm far from the goal, where the
+   policy did not find its way back (reach-across, tuning seeds 10000-10009: 6 of 10 reached
+   the goal planning around moving obstacles, 4 of 10 yielding to them but not waiting, 10 of
+   10 waiting 10, 20 or 40 steps). What was never seen moving is gone around at once; a
+   pushed box that comes to rest, once it has stood still.
 
 Nothing here reads the simulator's geometry: the measured joints, the replies, the
 corrector's model and the obstacles perception reports.
@@ -82,6 +92,7 @@ class DetourStats:
     completed: int = 0  # followed to the path's end
     abandoned: int = 0  # stalled again on the way
     handed_back: int = 0  # parked, the policy imagined wanting to go elsewhere: it proposes
+    yielded: int = 0  # followed or parked when an obstacle moved: the policy proposes again
     not_found: int = 0  # no goal or no path (why in `reasons`)
     detour_steps: int = 0  # steps whose proposal came from a detour
     decision_ms: list[float] | None = None  # each decision's time: a deadlock's, a parked check's
@@ -139,6 +150,13 @@ def imagine(policy, core, goal_m, q0, qd0, params: dict, obstacles=()) -> Imagin
     return Imagined(best_q, lowest_to_best)
 
 
+def speed_m_s(obstacle: dict) -> float:
+    """How fast perception measured `obstacle` moving (m/s; a capsule's faster end; 0 for one
+    reported without a velocity)."""
+    keys = ("velocity_m_s", "a_velocity_m_s", "b_velocity_m_s")
+    return max((float(np.linalg.norm(obstacle[k])) for k in keys if k in obstacle), default=0.0)
+
+
 class Path:
     """A detour's waypoints (k, dof) and pure pursuit along them."""
 
@@ -180,7 +198,8 @@ class Detours:
     `observe` reads what the executed step did. `imagine(q, qd, obstacles) -> Imagined` says
     where the policy wants to go and how close its own way there comes to what is around;
     `plan(q0, goal, obstacles) -> ikinqp.Detour` plans the way; `tool_at(q)` is the tool
-    point's position (m) in the corrector's model; `buffer_m` the corrector's buffer."""
+    point's position (m) in the corrector's model; `buffer_m` the corrector's buffer;
+    `moving_m_s` the speed from which an obstacle counts as moving (`yield_min_speed_m_s`)."""
 
     def __init__(
         self,
@@ -189,12 +208,17 @@ class Detours:
         plan: Callable,
         tool_at: Callable[[np.ndarray], np.ndarray],
         buffer_m: float,
+        moving_m_s: float,
+        wait_steps: int,
     ):
         self.stall_steps = int(stall_steps)
         self.imagine = imagine
         self.plan = plan
         self.tool_at = tool_at
         self.buffer_m = float(buffer_m)
+        self.moving_m_s = float(moving_m_s)
+        self.wait_steps = int(wait_steps)
+        self.still_steps = self.wait_steps  # since an obstacle last moved (none has yet)
         self.path: Path | None = None
         self.parked: np.ndarray | None = None  # a completed detour's end, held
         self.pressed: deque = deque(maxlen=self.stall_steps)  # (progress, asked) (m) per step
@@ -241,6 +265,17 @@ class Detours:
         with `reply` (None: held): count a stall, end a detour, or start one."""
         stalled = self.stalled(q0, q1, q_after, reply)
         q, qd = np.asarray(q_after), np.asarray(qd_after)
+        if any(speed_m_s(o) >= self.moving_m_s for o in obstacles):
+            self.still_steps = 0
+            if self.steering:  # it will pass: the policy proposes, the corrector yields
+                self.stats.yielded += 1
+                self.parked = None
+                self._end()
+        else:
+            self.still_steps += 1
+        if self.still_steps < self.wait_steps:  # it moves, or may go on: wait for it
+            self.stats.stalled_steps += stalled
+            return
         if self.parked is not None:
             self.cooldown -= 1
             if self.cooldown <= 0:

@@ -279,6 +279,8 @@ define_params! {
     detour_stall_steps: u32 = 5, "uint32", "steps", closed(1.0, 1000.0);
     /// How the executing loop turns each executed point into the simulator's action (read by the loop, not by a correction): "setpoint" (default): the point's set-point (setpoint_rad) in the controller's units, so the arm moves as the corrector planned; "paper-unscaled": the paper's Algorithm 1 read literally, the action is q_c[i] - q_measured in radians, which the joint-position controller scales by setpoint_limit_rad, so the arm lags its certified plan, and each step is checked before it is commanded instead (its end, predicted with the controller model, keeps buffer_m + tracking_margin_m; fixed scenes only) (issue 38; docs/corrector.md).
     execution: Execution = Execution::Setpoint, "string", "", None;
+    /// How many control steps every obstacle must have been measured slower than yield_min_speed_m_s before a detour goes around what blocks the arm (read by the loop): one that moves is yielded to and passes, and one that has just stopped may go on (a person's arm that pauses); an obstacle never seen moving is gone around at once.
+    detour_wait_steps: u32 = 20, "uint32", "steps", closed(0.0, 1000.0);
 }
 
 /// The facts of a robot's joint position controller, as its model ships them: what the
@@ -549,6 +551,6 @@ mod tests {
                 .expect_err("unknown mode");
             assert!(e.to_string().contains(&format!("params.{key}")), "{e}");
         }
-        assert_eq!(FIELDS.len(), 30);
+        assert_eq!(FIELDS.len(), 31);
     }
 }

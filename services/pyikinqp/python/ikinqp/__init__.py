@@ -139,7 +139,7 @@ class Detour:
     """A planned detour (`Corrector.plan_detour`): the configurations to pass through, q0 first
     and the goal last (k, dof), or None with why not: "start_invalid" (inside the buffer),
     "goal_invalid" (inside the planner's clearance, and no configuration sampled near it with
-    the end effector within 3 cm is not) or "not_found" (not within `detour_max_iterations`)."""
+    the tool point within 5 mm is not) or "not_found" (not within `detour_max_iterations`)."""
 
     waypoints: np.ndarray | None
     why: str
@@ -406,7 +406,8 @@ class Corrector:
     ) -> Detour:
         """A joint-space path from q0 to `goal` that keeps `buffer_m + detour_clearance_m` from
         the world and `buffer_m` from the arm itself (RRT-Connect, then shortcuts; a moving
-        obstacle where it can get to within `t1_s`). A goal inside that margin is moved to a
+        obstacle where it can be during the next control step, as a correction plans that
+        step). A goal inside that margin is moved to a
         configuration near it with `tool_point_m` (in the end effector's frame) where the goal
         has it. A hint to execute through `correct`, never a certificate: `Detour.waypoints` is
         None when there is none (`why`)."""
