@@ -452,14 +452,25 @@ impl<const N: usize> Corrector<N> {
         let Some(mut path) = path else {
             return Ok(Err(NoDetour::NotFound));
         };
+        // A pair that failed stays failed until the path changes: it is drawn but not checked
+        // again (the same path as checking it, at a fraction of the work), and once every pair
+        // has failed the path is as short as shortcuts make it.
+        let mut failed = std::collections::HashSet::new();
         for _ in 0..SHORTCUTS {
-            if path.len() < 3 {
+            let k = path.len();
+            if k < 3 || failed.len() == (k - 1) * (k - 2) / 2 {
                 break;
             }
-            let i = rng.below(path.len() - 2);
-            let j = i + 2 + rng.below(path.len() - i - 2);
+            let i = rng.below(k - 2);
+            let j = i + 2 + rng.below(k - i - 2);
+            if failed.contains(&(i, j)) {
+                continue;
+            }
             if space.edge(&path[i], &path[j], false) {
                 path.drain(i + 1..j);
+                failed.clear();
+            } else {
+                failed.insert((i, j));
             }
         }
         let clearances_m = path
