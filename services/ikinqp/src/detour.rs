@@ -215,7 +215,9 @@ impl<const N: usize> Space<'_, N> {
     }
 
     /// A goal need keep only `GOAL_MARGIN_M` beyond the buffer from the world (the tool at a
-    /// target beside a block), the buffer from the arm itself.
+    /// target beside a block). From the arm itself it is relaxed by as much, which leaves it
+    /// only out of contact (≥ 0 m; the arm's own links are held to the buffer by each correction
+    /// on the way, so a goal closer than that is approached, not reached).
     fn valid_goal_at(&mut self, q: &JointVector<N>) -> bool {
         let relaxed = self.required_m - self.self_required_m - GOAL_MARGIN_M;
         self.spare(q)
