@@ -112,6 +112,12 @@ fn free_space_gives_the_straight_line_and_bad_ends_say_why() {
     assert_eq!(from_inside.expect("valid"), Err(NoDetour::StartInvalid));
     let into = c.plan_detour(&request(goal, q0, vec![red]), &|| true);
     assert_eq!(into.expect("valid"), Err(NoDetour::GoalInvalid));
+    // a goal beyond the joint limits is no error (an imagined goal may lie a little past one and
+    // is moved inside); one no configuration near it can reach keeps the margin: goal_invalid
+    let mut beyond = goal;
+    beyond[1] = 9.0;
+    let out = c.plan_detour(&request(q0, beyond, vec![]), &|| true);
+    assert_eq!(out.expect("valid"), Err(NoDetour::GoalInvalid));
     let mut bad = goal;
     bad[2] = f64::NAN;
     let err = c
