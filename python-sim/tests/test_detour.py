@@ -154,7 +154,10 @@ def test_no_detour_goes_around_what_moves_and_one_being_followed_yields_to_it():
     d.observe(q, target, q, zero, _reply(0), [{"id": "red", "velocity_m_s": [0.0, 0.1, 0.0]}])
     assert not d.steering and d.stats.yielded == 1
     np.testing.assert_array_equal(d.proposal(q, q + asked), q + asked)
-    assert dm.speed_m_s(arm) == pytest.approx(0.4) and dm.speed_m_s({"id": "fixed"}) == 0.0
+    assert dm.speed_m_s(arm) == pytest.approx(0.4) and dm.speed_m_s({"id": "fixed"}) is None
+    # `moving_m_s` = 0 (as yield_min_speed_m_s = 0 reads): everything reported with a velocity
+    # moves, standing or not; what is reported without one is fixed and gone around
+    assert dm.moving(box, 0.0) and not dm.moving({"id": "fixed"}, 0.0)
 
 
 def test_the_planners_detour_around_a_box_in_the_way_keeps_its_clearance():

@@ -150,11 +150,19 @@ def imagine(policy, core, goal_m, q0, qd0, params: dict, obstacles=()) -> Imagin
     return Imagined(best_q, lowest_to_best)
 
 
-def speed_m_s(obstacle: dict) -> float:
-    """How fast perception measured `obstacle` moving (m/s; a capsule's faster end; 0 for one
-    reported without a velocity)."""
-    keys = ("velocity_m_s", "a_velocity_m_s", "b_velocity_m_s")
-    return max((float(np.linalg.norm(obstacle[k])) for k in keys if k in obstacle), default=0.0)
+def speed_m_s(obstacle: dict) -> float | None:
+    """How fast perception measured `obstacle` moving (m/s; a capsule's faster end); None for
+    one reported without a velocity (fixed)."""
+    keys = [k for k in ("velocity_m_s", "a_velocity_m_s", "b_velocity_m_s") if k in obstacle]
+    return max(float(np.linalg.norm(obstacle[k])) for k in keys) if keys else None
+
+
+def moving(obstacle: dict, min_speed_m_s: float) -> bool:
+    """Whether `obstacle` counts as moving: reported with a velocity at least `min_speed_m_s`
+    (with 0, any obstacle reported with a velocity, standing or not, as the corrector's
+    `yield_min_speed_m_s` reads it)."""
+    speed = speed_m_s(obstacle)
+    return speed is not None and speed >= min_speed_m_s
 
 
 class Path:
@@ -218,7 +226,7 @@ class Detours:
         self.buffer_m = float(buffer_m)
         self.moving_m_s = float(moving_m_s)
         self.wait_steps = int(wait_steps)
-        self.still_steps = self.wait_steps  # since an obstacle last moved (none has yet)
+        self.still_steps = self.wait_steps  # steps since an obstacle last moved (none has yet)
         self.path: Path | None = None
         self.parked: np.ndarray | None = None  # a completed detour's end, held
         self.pressed: deque = deque(maxlen=self.stall_steps)  # (progress, asked) (m) per step
@@ -265,15 +273,16 @@ class Detours:
         with `reply` (None: held): count a stall, end a detour, or start one."""
         stalled = self.stalled(q0, q1, q_after, reply)
         q, qd = np.asarray(q_after), np.asarray(qd_after)
-        if any(speed_m_s(o) >= self.moving_m_s for o in obstacles):
+        if any(moving(o, self.moving_m_s) for o in obstacles):
             self.still_steps = 0
             if self.steering:  # it will pass: the policy proposes, the corrector yields
                 self.stats.yielded += 1
                 self.parked = None
                 self._end()
-        else:
-            self.still_steps += 1
-        if self.still_steps < self.wait_steps:  # it moves, or may go on: wait for it
+            self.stats.stalled_steps += stalled
+            return
+        self.still_steps += 1
+        if self.still_steps < self.wait_steps:  # it has just stopped and may go on: wait
             self.stats.stalled_steps += stalled
             return
         if self.parked is not None:

@@ -46,9 +46,10 @@ pub const GOAL_MARGIN_M: f64 = 0.005;
 
 /// A detour request: from the measured `q0` to `goal`, against the fixed environment plus
 /// `obstacles` (a moving one by its enclosure over the first control step under its
-/// assumption, [`crate::motion::step_enclosures`]; later steps are the corrections'). A goal inside the margin is moved to a configuration near it that
-/// keeps `tool_point_m` (a point fixed to the end effector, in its frame: the tip of a held
-/// peg; the link's origin by default) where the goal has it.
+/// assumption, [`crate::motion::step_enclosures`]; later steps are the corrections'). A goal
+/// inside the margin is moved to a configuration near it that keeps `tool_point_m` (a point
+/// fixed to the end effector, in its frame: the tip of a held peg; the link's origin by
+/// default) where the goal has it.
 #[derive(Debug, Clone)]
 pub struct DetourRequest<const N: usize = 7> {
     pub q0: JointVector<N>,
