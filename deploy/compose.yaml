@@ -76,7 +76,7 @@ services:
     # identity only use names that start with "<identity>." (worlds, traces, its token).
     command: [ikq-worker, --keep-running, --idle-exit-s, "0",
               --identity, "${IKQ_WORKER_IDENTITY:-worker}",
-              --policy, "${IKQ_POLICY:-}",
+              --policy, "${IKQ_POLICY:-}", --allow-policy, "${IKQ_ALLOW_POLICY:-}",
               --mode, client, --connect, "${IKQ_ROUTER:-tcp/router:7447}",
               --zenoh-config, "/etc/ikq/zenoh/secrets/${IKQ_WORKER_IDENTITY:-worker}/client.json5"]
     volumes: ["${IKQ_SECRETS:-./zenoh/secrets}/${IKQ_WORKER_IDENTITY:-worker}:/etc/ikq/zenoh/secrets/${IKQ_WORKER_IDENTITY:-worker}:ro",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -65,9 +66,28 @@ def test_a_policy_that_does_not_import_stops_the_run_before_anything_starts(tmp_
         capture_output=True,
         text=True,
         timeout=120,
+        env={**os.environ, "IKQ_ALLOW_POLICY": "no_such_module_here"},
     )
     assert proc.returncode != 0
     assert "policy no_such_module_here:make: cannot import" in proc.stderr, proc.stderr
+    assert not out.exists()
+
+
+def test_a_policy_outside_the_allow_list_is_never_imported(tmp_path):
+    """An experiment naming any importable callable (the adversary's `os:mkdir`) runs nothing:
+    the workers import only the shipped factories unless their operator allows more."""
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [sys.executable, "-m", "ikq_sim.rollout", "--scenario", "middle", "--episodes", "1"]
+        + ["--policy", "os:mkdir", "--out", str(out)],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={k: v for k, v in os.environ.items() if k != "IKQ_ALLOW_POLICY"},
+    )
+    assert proc.returncode != 0
+    assert "module 'os' is not on this worker's allow-list" in proc.stderr, proc.stderr
     assert not out.exists()
 
 

@@ -446,21 +446,23 @@ def test_sec9_only_lease_holders_count_and_an_error_fails_one_job_not_the_run(sy
     assert summary["failed_jobs"] == []
 
 
-def journal_records(path) -> int:
-    """Complete length-delimited records in a journal file."""
-    from google.protobuf.internal.decoder import _DecodeVarint
+# The sealed file's framing (ikq_common::sealed): a 16-byte header, then per record a u32 length,
+# an 8-byte head, the payload and a 32-byte tag.
+SEALED_HEADER, SEALED_PREFIX, SEALED_TAG = 16, 12, 32
 
+
+def journal_records(path) -> list[tuple[int, int]]:
+    """(offset, payload length) of each complete record in a sealed journal file."""
     data = path.read_bytes() if path.exists() else b""
-    n = at = 0
-    while at < len(data):
-        try:
-            length, start = _DecodeVarint(data, at)
-        except IndexError:
+    out, at = [], SEALED_HEADER
+    while at + SEALED_PREFIX <= len(data):
+        length = int.from_bytes(data[at : at + 4], "little")
+        end = at + SEALED_PREFIX + length + SEALED_TAG
+        if end > len(data):
             break
-        if start + length > len(data):
-            break
-        at, n = start + length, n + 1
-    return n
+        out.append((at, length))
+        at = end
+    return out
 
 
 def test_rel1_a_killed_orchestrator_resumes_its_run_with_nothing_lost(system, tmp_path):
@@ -471,11 +473,11 @@ def test_rel1_a_killed_orchestrator_resumes_its_run_with_nothing_lost(system, tm
     system.worker("w2", "rel1")
     journal = out / "journal.binpb"
     t0 = time.monotonic()
-    while journal_records(journal) < 2:
+    while len(journal_records(journal)) < 2:
         assert time.monotonic() - t0 < 180, system.log("orchestrator")
         time.sleep(0.1)
     system.kill("orchestrator")  # SIGKILL
-    before = journal_records(journal)
+    before = len(journal_records(journal))
     assert not (out / "summary.json").exists()
     system.start(
         "orchestrator",
@@ -487,8 +489,41 @@ def test_rel1_a_killed_orchestrator_resumes_its_run_with_nothing_lost(system, tm
     assert len(rows) == 4 and len({r["job_id"] for r in rows}) == 4
     summary = json.loads((out / "summary.json").read_text())
     assert summary["run"]["counted"] == 4
-    assert journal_records(journal) >= 4 and before >= 2
+    assert len(journal_records(journal)) >= 4 and before >= 2
     assert "resuming run rel1" in system.log("orchestrator")
+    # A journal changed after the fact refuses the resume, naming the file and the offset: a
+    # flipped bit in a length or a value, a record deleted, a special file in its place.
+    good = journal.read_bytes()
+    (a, _), (b, length), *_ = journal_records(journal)
+    value = b + SEALED_PREFIX + length // 2
+    second = good[b : b + SEALED_PREFIX + length + SEALED_TAG]
+    for bad in [
+        good[:b] + bytes([good[b] ^ 0x80]) + good[b + 1 :],
+        good[:value] + bytes([good[value] ^ 0x10]) + good[value + 1 :],
+        good[:a] + good[b:],
+        good + second,
+    ]:
+        journal.write_bytes(bad)
+        refused = subprocess.run(
+            [str(BIN_DIR / "ikq-orchestrator"), "serve", "--resume", str(out), "--no-progress"],
+            capture_output=True,
+            text=True,
+            timeout=30,
+            env=dict(os.environ),
+        )
+        assert refused.returncode != 0, refused.stderr
+        assert f"corrupt file {journal}" in refused.stderr and "at byte" in refused.stderr
+        assert journal.read_bytes() == bad, "a refused journal is left as found"
+    journal.unlink()
+    journal.symlink_to("/dev/zero")
+    refused = subprocess.run(
+        [str(BIN_DIR / "ikq-orchestrator"), "serve", "--resume", str(out), "--no-progress"],
+        capture_output=True,
+        text=True,
+        timeout=30,
+        env=dict(os.environ),
+    )
+    assert refused.returncode != 0 and "not a regular file" in refused.stderr, refused.stderr
     # A fresh run into the same directory is refused; --resume of a finished run is a no-op.
     again = subprocess.run(
         [str(BIN_DIR / "ikq-orchestrator"), "serve", "--experiment", str(exp), "--out", str(out)],

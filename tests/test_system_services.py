@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import subprocess
 
 import pytest
 from ikq_sim import keys
@@ -105,6 +106,24 @@ def test_a_restarted_registry_never_serves_an_empty_scene(system, tmp_path):
     system.registry("--state-file", str(state))
     again = snapshot(s, "w-persist")
     assert again.version == v3 and [o.id for o in again.obstacles] == ["red"]
+    # Edited by hand into another valid scene (the block moved from x = -0.225 to +0.225): the
+    # registry refuses to start, naming the file and the offset, and leaves the file as found.
+    from conftest import BIN_DIR
+
+    system.kill("registry")
+    data = bytearray(state.read_bytes())
+    at = data.index(b'"center_m":[-0.225') + len(b'"center_m":[')
+    data[at : at + 1] = b" "
+    state.write_bytes(bytes(data))
+    refused = subprocess.run(
+        [str(BIN_DIR / "ikq-registry"), "--state-file", str(state)],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert refused.returncode != 0, refused.stderr
+    assert f"corrupt file {state} at byte" in refused.stderr, refused.stderr
+    assert state.read_bytes() == bytes(data)
 
 
 def expect_error(session, key, payload, reply_type, code, field=None):

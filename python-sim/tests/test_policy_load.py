@@ -9,14 +9,16 @@ import textwrap
 import numpy as np
 import pytest
 
-from ikq_sim.policy.load import PolicyError, is_factory, load_policy
+from ikq_sim.policy.load import PolicyError, allowed_modules, is_factory, load_policy
 from ikq_sim.task_model import ACTION_DIM, OBS_DIM
 
 
 @pytest.fixture
 def module_dir(tmp_path, monkeypatch):
-    """A directory on sys.path; `write(name, source)` puts a module there."""
+    """A directory on sys.path; `write(name, source)` puts a module there. Any module may be
+    a policy here (`IKQ_ALLOW_POLICY=*`)."""
     monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setenv("IKQ_ALLOW_POLICY", "*")
 
     def write(name: str, source: str) -> None:
         (tmp_path / f"{name}.py").write_text(textwrap.dedent(source))
@@ -130,3 +132,40 @@ def test_the_workers_check_names_the_policy(module_dir):
     assert check_policy(None) == []
     (problem,) = check_policy("no_such_module_xyz:make")
     assert "PYTHONPATH" in problem
+
+
+SIDE_EFFECT = """
+from pathlib import Path
+Path(__file__).with_name("imported").write_text("ran")
+def make(robot):
+    raise AssertionError("never called")
+"""
+
+
+def test_a_worker_imports_only_modules_on_its_allow_list(module_dir, tmp_path, monkeypatch):
+    from ikq_sim.worker import check_policy
+
+    module_dir("eager", SIDE_EFFECT)
+    monkeypatch.delenv("IKQ_ALLOW_POLICY")
+    assert allowed_modules() == ("random_policy", "goal_seeker")
+    for spec in ["os:system", "builtins:exec", "eager:make"]:
+        with pytest.raises(PolicyError, match="not on this worker's allow-list") as e:
+            load_policy(spec)
+        assert spec in str(e.value) and "IKQ_ALLOW_POLICY" in str(e.value)
+    assert not (tmp_path / "imported").exists(), "a refused module is never imported"
+    (problem,) = check_policy("eager:make")
+    assert "allow-list" in problem
+    # The environment, or a worker's flag over it, extends the list; a name allows its
+    # submodules, not its siblings; a bad name is refused by name.
+    monkeypatch.setenv("IKQ_ALLOW_POLICY", "os, pkg.sub")
+    assert allowed_modules() == ("os", "pkg.sub")
+    assert allowed_modules("eager") == ("eager",)
+    assert allowed_modules("") == ("os", "pkg.sub"), "an empty flag is no flag (compose)"
+    with pytest.raises(PolicyError, match="not on this worker's allow-list"):
+        load_policy("pkg.subtle:make")
+    with pytest.raises(PolicyError, match="cannot import 'pkg.sub.x'"):
+        load_policy("pkg.sub.x:make")
+    with pytest.raises(PolicyError, match="'a b' is not a module name"):
+        allowed_modules("a b")
+    assert "never called" in check_policy("eager:make", "eager")[0]
+    assert (tmp_path / "imported").exists()

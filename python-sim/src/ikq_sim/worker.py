@@ -295,10 +295,12 @@ class Worker:
 
     def policy_for(self, robot: str):
         """The policy (`--policy`) for `robot`; a PolicyError if it has none."""
-        from ikq_sim.policy.load import load_policy
+        from ikq_sim.policy.load import allowed_modules, load_policy
 
         if robot not in self._policies:
-            self._policies[robot] = policy = load_policy(self.args.policy, robot)
+            self._policies[robot] = policy = load_policy(
+                self.args.policy, robot, allowed_modules(self.args.allow_policy)
+            )
             # every robot's policy this worker has run, in each result from now on
             self.software.update(
                 {f"{key} ({robot})": value for key, value in policy.provenance().items()}
@@ -504,6 +506,14 @@ def parse_args(argv=None):
         "from a module on PYTHONPATH returning an object with act(obs) (see "
         "ikq_sim.policy.load); default: the robot's shipped policy",
     )
+    p.add_argument(
+        "--allow-policy",
+        default=None,
+        metavar="MODULES",
+        help="the only modules a module:factory policy may come from (comma-separated; a name "
+        "allows its submodules; '*' allows any); default: $IKQ_ALLOW_POLICY, else the shipped "
+        "factories (random_policy, goal_seeker)",
+    )
     p.add_argument("--max-jobs", type=int, default=0, help="exit after N jobs (0 = no limit)")
     p.add_argument(
         "--idle-exit-s",
@@ -577,13 +587,14 @@ def check_scenarios(text: str) -> list[str]:
     return problems
 
 
-def check_policy(spec: str | None) -> list[str]:
+def check_policy(spec: str | None, allow: str | None = None) -> list[str]:
     """What is wrong with the policy a worker would run (`--policy`, default the shipped one):
-    it must load, and take the task's observation and give its action."""
-    from ikq_sim.policy.load import PolicyError, load_policy
+    it must be allowed (`--allow-policy`), load, and take the task's observation and give its
+    action."""
+    from ikq_sim.policy.load import PolicyError, allowed_modules, load_policy
 
     try:
-        load_policy(spec)
+        load_policy(spec, allow=allowed_modules(allow))
     except PolicyError as e:
         return [str(e)]
     return []
@@ -592,7 +603,7 @@ def check_policy(spec: str | None) -> list[str]:
 def main(argv=None) -> int:
     args = parse_args(argv)
     if args.check_scenarios:
-        problems = check_scenarios(sys.stdin.read()) + check_policy(args.policy)
+        problems = check_scenarios(sys.stdin.read()) + check_policy(args.policy, args.allow_policy)
         for line in problems:
             print(line, file=sys.stderr)
         return 2 if problems else 0
@@ -603,14 +614,15 @@ def main(argv=None) -> int:
     )
     from threadpoolctl import threadpool_limits
 
-    from ikq_sim.policy.load import PolicyError, load_policy
+    from ikq_sim.policy.load import PolicyError, allowed_modules, load_policy
 
     # A worker runs one episode at a time, beside others on the same cores: BLAS threads for
     # the policy's small matrices only contend with them (two workers on two cores: single
     # imagined-policy rollouts of 30 ms took 0.9 s, FINDINGS.md).
     threadpool_limits(1)
     try:
-        policy = load_policy(args.policy)  # before joining: a broken policy runs no job
+        # before joining: a broken or forbidden policy runs no job
+        policy = load_policy(args.policy, allow=allowed_modules(args.allow_policy))
     except PolicyError as e:
         print(f"ikq-worker: {e}", file=sys.stderr)
         return 2

@@ -5,6 +5,7 @@
 
 pub mod durable;
 pub mod scene_auth;
+pub mod sealed;
 
 /// The build these binaries come from (`build.rs`).
 pub mod build {

@@ -75,6 +75,12 @@ impl SceneKey {
         Ok(Self::from_bytes(&bytes))
     }
 
+    /// The key that seals the registry's state file: derived from this one (so a signature
+    /// over a scene is never a valid record, nor the other way round).
+    pub fn state_seal(&self) -> crate::sealed::Seal {
+        crate::sealed::Seal::keyed(hmac::sign(&self.0, b"ikq registry state file").as_ref())
+    }
+
     fn tag(&self, scene: &Scene) -> hmac::Tag {
         let mut unsigned = scene.clone();
         unsigned.signature.clear();

@@ -18,6 +18,7 @@ pub mod serve;
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
+use ikq_common::sealed::Seal;
 use ikq_proto::{ErrorCode, Scene, SceneUpdate};
 use ikq_wire::{obstacle_from_proto, obstacle_to_proto, validate};
 use serde::Deserialize;
@@ -91,13 +92,14 @@ impl Registry {
         }
     }
 
-    /// A registry persisted in `config.state_file` (if any), loading what it holds. A file that
-    /// exists but cannot be read is an error: better refuse to start than serve empty scenes.
-    pub fn open(config: Config) -> anyhow::Result<Self> {
+    /// A registry persisted in `config.state_file` (if any), its records sealed with `seal`
+    /// (keyed with the scene key where there is one), loading what it holds. A file that exists
+    /// but does not check is an error: better refuse to start than serve wrong scenes.
+    pub fn open(config: Config, seal: Seal) -> anyhow::Result<Self> {
         let Some(path) = config.state_file.clone() else {
             return Ok(Self::in_memory(config));
         };
-        let (journal, worlds) = Journal::open(&path)?;
+        let (journal, worlds) = Journal::open(&path, seal)?;
         check_state(&path, &worlds)?;
         let mut per_identity = HashMap::new();
         for name in worlds.keys() {
@@ -474,21 +476,28 @@ mod tests {
         let path = dir.join("state.json");
         let _ = std::fs::remove_file(&path);
         let before = {
-            let mut r = Registry::open(persisted(&path)).unwrap();
+            let mut r = Registry::open(persisted(&path), Seal::checksum()).unwrap();
             r.apply("w", &upsert(red(0.2)), now_us()).unwrap()
         };
-        let mut r = Registry::open(persisted(&path)).unwrap();
+        let mut r = Registry::open(persisted(&path), Seal::checksum()).unwrap();
         assert_eq!(r.snapshot("w").unwrap(), before);
         assert!(r.apply("w", &upsert(red(0.3)), now_us()).unwrap().version > before.version);
         std::fs::write(&path, "{not json\n\n").unwrap();
-        assert!(Registry::open(persisted(&path)).is_err());
+        assert!(Registry::open(persisted(&path), Seal::checksum()).is_err());
         let max = format!(
-            "{{\"world\":\"w\",\"version\":{},\"obstacles\":[]}}\n\n",
+            "{{\"world\":\"w\",\"version\":{},\"obstacles\":[]}}",
             u64::MAX
         );
-        std::fs::write(&path, max).unwrap();
+        let _ = std::fs::remove_file(&path);
+        let (mut f, _) = ikq_common::sealed::SealedFile::open(
+            &path,
+            Seal::checksum(),
+            journal::MAX_RECORD_BYTES,
+        )
+        .unwrap();
+        f.append(max.as_bytes()).unwrap();
         assert!(
-            Registry::open(persisted(&path)).is_err(),
+            Registry::open(persisted(&path), Seal::checksum()).is_err(),
             "u64::MAX is refused"
         );
         std::fs::remove_dir_all(&dir).unwrap();

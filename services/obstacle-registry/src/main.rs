@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Parser;
 use ikq_common::scene_auth::SceneKey;
+use ikq_common::sealed::Seal;
 use ikq_common::{ZenohArgs, init_logging, load_config, shutdown_signal};
 use ikq_obstacle_registry::serve::serve;
 use ikq_obstacle_registry::{Config, Registry};
@@ -20,8 +21,9 @@ struct Cli {
     /// Config file (TOML): `state_file = "path"`, `max_worlds`, `max_worlds_per_identity`.
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
-    /// Persist every world in this journal file (JSON lines, fsync'd per update; overrides the
-    /// config); without one a restarted registry knows no world until workers publish again.
+    /// Persist every world in this journal file (sealed records, fsync'd per update; keyed with
+    /// the scene key where one is given; overrides the config); without one a restarted
+    /// registry knows no world until workers publish again.
     #[arg(long, value_name = "FILE")]
     state_file: Option<PathBuf>,
     /// Sign every scene with the key in this file (64 hex digits, shared with the corrector's
@@ -44,7 +46,10 @@ async fn main() -> Result<()> {
         anyhow::bail!("max_worlds and max_worlds_per_identity must be >= 1");
     }
     let key = cli.scene_key.as_deref().map(SceneKey::load).transpose()?;
-    let registry = Registry::open(config)?;
+    let seal = key
+        .as_ref()
+        .map_or_else(Seal::checksum, SceneKey::state_seal);
+    let registry = Registry::open(config, seal)?;
     let session = cli.zenoh.open().await?;
     serve(&session, registry, key, shutdown_signal()).await
 }

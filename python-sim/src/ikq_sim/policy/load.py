@@ -8,6 +8,12 @@
   stochastic policy gives the same episode for the same seed on any worker);
 - anything else: the path of an exported actor (`.npz`, `ikq_sim.policy.numpy_policy`).
 
+A worker imports only what its operator allows (SEC-26): a factory's module must be on the
+allow-list, `--allow-policy` of `ikq-worker` or `IKQ_ALLOW_POLICY` (comma-separated module
+names; a name allows its submodules; `*` allows any), by default the factories this project
+ships (`SHIPPED_FACTORY_MODULES`). So an experiment file naming `os:system` runs nothing. An
+exported actor is data (read without pickle), never code.
+
 `load_policy` imports and builds it and `check_policy` calls it once on the task's observation
 shape, so a policy that does not import, or that maps the wrong shapes, is a clean error before
 any episode. Every action it gives during an episode goes through `CheckedPolicy`, which
@@ -19,7 +25,9 @@ from __future__ import annotations
 import hashlib
 import importlib
 import inspect
+import os
 import re
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +39,9 @@ from ikq_sim.provenance import policy_sha256
 # `a.b.c:make`: Python identifiers, dotted module path, one attribute.
 FACTORY = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*")
 ROBOT = task_model.DEFAULT_ARM  # the robot whose policy a factory is asked for by default
+# The factories the project ships (`examples/`, with that directory on PYTHONPATH).
+SHIPPED_FACTORY_MODULES = ("random_policy", "goal_seeker")
+ALLOW_ENV = "IKQ_ALLOW_POLICY"
 
 
 class PolicyError(ValueError):
@@ -42,8 +53,30 @@ def is_factory(spec: str) -> bool:
     return bool(FACTORY.fullmatch(spec)) and not Path(spec).exists()
 
 
-def load_policy(spec: str | None, robot: str = ROBOT) -> CheckedPolicy:
-    """The policy `spec` names (see the module's docstring), checked on one observation."""
+def allowed_modules(flag: str | None = None) -> tuple[str, ...]:
+    """The modules a factory may come from: `flag` (a worker's `--allow-policy`), else
+    `$IKQ_ALLOW_POLICY`, else (unset or empty) the shipped ones; comma-separated names, `*`
+    for any."""
+    text = flag or os.environ.get(ALLOW_ENV)
+    if not text:
+        return SHIPPED_FACTORY_MODULES
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    for n in names:
+        if n != "*" and not re.fullmatch(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*", n):
+            raise PolicyError(f"{ALLOW_ENV} / --allow-policy: {n!r} is not a module name or '*'")
+    return names
+
+
+def is_allowed(module: str, allow: Sequence[str]) -> bool:
+    """Whether `module` is on `allow` (a name allows itself and its submodules)."""
+    return any(a == "*" or module == a or module.startswith(a + ".") for a in allow)
+
+
+def load_policy(
+    spec: str | None, robot: str = ROBOT, allow: Sequence[str] | None = None
+) -> CheckedPolicy:
+    """The policy `spec` names (see the module's docstring), checked on one observation; a
+    factory only from a module on `allow` (default `allowed_modules()`)."""
     name = spec or "the shipped policy"
     if not spec:
         if robot not in SHIPPED_POLICIES:
@@ -53,6 +86,14 @@ def load_policy(spec: str | None, robot: str = ROBOT) -> CheckedPolicy:
             )
         inner = NumpyPolicy.load(robot=robot)
     elif is_factory(spec):
+        allow = allowed_modules() if allow is None else tuple(allow)
+        module = spec.partition(":")[0]
+        if not is_allowed(module, allow):
+            raise PolicyError(
+                f"policy {spec}: module {module!r} is not on this worker's allow-list "
+                f"({', '.join(allow) or 'empty'}); a worker imports only modules its operator "
+                f"allows: --allow-policy or {ALLOW_ENV}={module} (comma-separated; '*' for any)"
+            )
         inner = _from_factory(spec, robot)
     else:
         try:

@@ -28,7 +28,7 @@ class NumpyPolicy:
             src = resources.files("ikq_sim") / "policy" / SHIPPED_POLICIES[robot]
             with resources.as_file(src) as p:
                 return NumpyPolicy.load(p)
-        with np.load(path) as z:
+        with np.load(path, allow_pickle=False) as z:  # data only, never code
             n = int(z["n_layers"])
             layers = [
                 (z[f"w{i}"].astype(np.float64), z[f"b{i}"].astype(np.float64)) for i in range(n)
