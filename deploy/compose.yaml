@@ -45,7 +45,7 @@ services:
 
   registry:
     image: ikq-services:${IKQ_TAG:-latest}
-    command: [ikq-registry, --state-file, /state/registry.json,
+    command: [ikq-registry, --state-file, /state/registry.state,
               --scene-key, /etc/ikq/zenoh/secrets/registry/scene.key, --mode, client,
               --connect, "${IKQ_ROUTER:-tcp/router:7447}",
               --zenoh-config, /etc/ikq/zenoh/secrets/registry/client.json5]

@@ -98,7 +98,7 @@ fn active_set_matches_clarabel_on_contact_rich_steps() {
             continue; // no solver runs for this one
         }
         with_rows_active += 1;
-        let (ours, reference) = (solve_active_set(&problem), solve_clarabel(&problem));
+        let (ours, reference) = (solve_active_set(&problem).ok(), solve_clarabel(&problem));
         let reference = reference.filter(|u| problem.is_feasible(u, 1e-7));
         let (ours, reference) = match (ours, reference) {
             (Some(ours), Some(reference)) => (ours, reference),

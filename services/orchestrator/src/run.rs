@@ -392,7 +392,7 @@ pub async fn run_local(
     let key_flag = ["--scene-key".to_owned(), key_file.display().to_string()];
     let mut args = vec![
         "--state-file".to_owned(),
-        p.out.join("registry-state.jsonl").display().to_string(),
+        p.out.join("registry.state").display().to_string(),
     ];
     args.extend(key_flag.iter().cloned());
     args.extend(flags.iter().cloned());

@@ -9,8 +9,13 @@
 //! At most N constraints are active; their span is recomputed each iteration (Gram–Schmidt on
 //! at most N × N), which is cheaper here than updating factors. No allocation.
 //!
-//! It answers `None` when it cannot certify an optimum (infeasible, degenerate beyond its
-//! tolerances, or the iteration cap): the caller then asks clarabel, the reference solver.
+//! Where no step can reduce a violated constraint's violation, the constraint's normal is a
+//! combination of the active normals with signs that prove the problem infeasible (Farkas):
+//! that certificate is checked on its own numbers, with a margin for rounding and for the
+//! tolerance any solver's answer is accepted at, and then answered [`Failure::Infeasible`], so
+//! nobody need try again. Anything else it cannot certify (an infeasibility without a margin,
+//! degeneracy beyond its tolerances, the iteration cap) is [`Failure::Unsure`]: the caller then
+//! asks clarabel, the reference solver.
 
 use super::{Problem, Row};
 use crate::JointVector;
@@ -22,6 +27,20 @@ const VIOLATION_TOL: f64 = 1e-11;
 const DEPENDENCE_TOL: f64 = 1e-9;
 /// Iterations before giving up (each adds or drops one constraint).
 const MAX_ITERATIONS: usize = 200;
+/// An infeasibility counts as certified only if no point violates every constraint by less
+/// than this (in the rows' own units): far above rounding and above the tolerance clarabel's
+/// answers are accepted at, so clarabel could not have found one either.
+pub const INFEASIBLE_MARGIN: f64 = 1e-6;
+
+/// Why there is no answer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Failure {
+    /// No point violates the constraints by less than [`INFEASIBLE_MARGIN`] (a checked Farkas
+    /// certificate): no solver can do better.
+    Infeasible,
+    /// Not certified either way: ask the reference solver.
+    Unsure,
+}
 
 /// Constraint `index` of the problem, scaled into v-space: rows first, then the upper bounds,
 /// then the lower bounds.
@@ -95,22 +114,61 @@ impl<const N: usize> Active<N> {
     }
 }
 
-/// The optimum of a well-formed problem, or `None` (see the module docs).
-pub fn solve_active_set<const N: usize>(problem: &Problem<N>) -> Option<JointVector<N>> {
+/// The optimum of a well-formed problem, or why there is none (see the module docs).
+pub fn solve_active_set<const N: usize>(problem: &Problem<N>) -> Result<JointVector<N>, Failure> {
     solve_with_multipliers(problem).map(|(u, _)| u)
+}
+
+/// Whether constraint `p` (normal `a`, bound `b`), dependent on the active set with
+/// coefficients `r` (all ≤ 0: a = Σ rᵢ nᵢ + residual), proves the problem infeasible: adding
+/// `p` to the active constraints weighted by −rᵢ ≥ 0 gives residual · v ≤ b − Σ rᵢ bᵢ, and
+/// no v in the box (|v| ≤ `v_max`) satisfies that even with every constraint relaxed by
+/// [`INFEASIBLE_MARGIN`].
+fn certifies_infeasible<const N: usize>(
+    problem: &Problem<N>,
+    inv_s: &JointVector<N>,
+    active: &Active<N>,
+    (a, b): (&JointVector<N>, f64),
+    r: &[f64; N],
+    v_max: f64,
+) -> bool {
+    let mut residual = *a;
+    let mut rhs = b;
+    let mut weight = 1.0;
+    for i in 0..active.len {
+        if r[i] > 0.0 {
+            return false;
+        }
+        let (n, bi) = constraint(problem, inv_s, active.index[i]);
+        residual -= n * r[i];
+        rhs -= r[i] * bi;
+        weight -= r[i];
+    }
+    rhs + INFEASIBLE_MARGIN * weight + residual.norm() * v_max < 0.0
 }
 
 /// The optimum and the active set that certifies it: at the optimum each active constraint's
 /// multiplier is its Lagrange multiplier (the same in v- and u-space, since a·v = g·u).
 fn solve_with_multipliers<const N: usize>(
     problem: &Problem<N>,
-) -> Option<(JointVector<N>, Active<N>)> {
+) -> Result<(JointVector<N>, Active<N>), Failure> {
     let o = &problem.objective;
     if o.h_diag.iter().any(|&h| h <= 0.0) {
-        return None;
+        return Err(Failure::Unsure);
     }
     let s = o.h_diag.map(f64::sqrt);
     let inv_s = s.map(|v| 1.0 / v);
+    // The largest |v| in the box (v = s ∘ u).
+    let v_max = (0..N)
+        .map(|j| {
+            (s[j]
+                * problem.bounds.lower[j]
+                    .abs()
+                    .max(problem.bounds.upper[j].abs()))
+            .powi(2)
+        })
+        .sum::<f64>()
+        .sqrt();
     let mut v = -o.c.component_mul(&inv_s);
     let total = problem.rows.len() + 2 * N;
     let mut active = Active {
@@ -135,7 +193,11 @@ fn solve_with_multipliers<const N: usize>(
         }
         let Some((p, _)) = worst else {
             let u = v.component_mul(&inv_s);
-            return u.iter().all(|x| x.is_finite()).then_some((u, active));
+            return if u.iter().all(|x| x.is_finite()) {
+                Ok((u, active))
+            } else {
+                Err(Failure::Unsure)
+            };
         };
         let (a, b) = constraint(problem, &inv_s, p);
         let mut lambda_p = 0.0;
@@ -143,7 +205,7 @@ fn solve_with_multipliers<const N: usize>(
         loop {
             iterations += 1;
             if iterations > MAX_ITERATIONS {
-                return None;
+                return Err(Failure::Unsure);
             }
             let (z, r) = active.split(&a);
             let independent = z.norm() > DEPENDENCE_TOL * a.norm();
@@ -161,7 +223,13 @@ fn solve_with_multipliers<const N: usize>(
                 });
             let t = full.min(partial);
             if !t.is_finite() {
-                return None; // infeasible: no step reduces the violation
+                // No step reduces the violation: infeasible, if the numbers prove it.
+                let proof = certifies_infeasible(problem, &inv_s, &active, (&a, b), &r, v_max);
+                return Err(if proof {
+                    Failure::Infeasible
+                } else {
+                    Failure::Unsure
+                });
             }
             if independent {
                 v -= z * t;
@@ -173,7 +241,7 @@ fn solve_with_multipliers<const N: usize>(
             if full <= partial {
                 let k = active.len;
                 if k == N {
-                    return None;
+                    return Err(Failure::Unsure);
                 }
                 active.index[k] = p;
                 active.normal[k] = a;
@@ -181,7 +249,7 @@ fn solve_with_multipliers<const N: usize>(
                 active.len += 1;
                 break;
             }
-            active.remove(drop?);
+            active.remove(drop.ok_or(Failure::Unsure)?);
         }
     }
 }
@@ -267,7 +335,7 @@ mod tests {
         fn agrees_with_clarabel(p in problems()) {
             let reference = solve_clarabel(&p);
             let ours = solve_with_multipliers(&p);
-            if let Some((u, active)) = &ours {
+            if let Ok((u, active)) = &ours {
                 prop_assert!(p.is_feasible(u, 1e-9), "infeasible answer {u}");
                 let lambdas = &active.lambda[..active.len];
                 prop_assert!(lambdas.iter().all(|&l| l >= -1e-9), "negative multiplier {lambdas:?}");
@@ -280,8 +348,38 @@ mod tests {
                 }
             }
             if reference.is_some_and(|r| p.is_feasible(&r, 1e-9)) {
-                prop_assert!(ours.is_some(), "clarabel found a feasible optimum, we did not");
+                prop_assert!(ours.is_ok(), "clarabel found a feasible optimum, we did not");
             }
+            // A certified infeasibility: clarabel finds no point either, not even one within
+            // the margin.
+            if matches!(ours, Err(Failure::Infeasible)) {
+                prop_assert!(
+                    reference.is_none_or(|r| !p.is_feasible(&r, INFEASIBLE_MARGIN)),
+                    "certified infeasible, but clarabel found {reference:?}"
+                );
+            }
+        }
+
+        /// Infeasible problems of the failsafe's shape (the box cannot reach what a row asks):
+        /// most are certified, and never one that clarabel can solve.
+        #[test]
+        fn certified_infeasibility_is_never_wrong(p in problems(), row in vector(), gap in 0.0..0.5f64) {
+            let mut p = p;
+            let g = RowSVector::from(row);
+            // Within the box g·u ≥ min over the box; ask for less than that minus the gap.
+            let least: f64 = (0..DOF)
+                .map(|j| (g[j] * p.bounds.lower[j]).min(g[j] * p.bounds.upper[j]))
+                .sum();
+            p.rows.push(Row { g, h: least - gap });
+            let ours = solve_with_multipliers(&p);
+            if matches!(ours, Err(Failure::Infeasible)) {
+                let reference = solve_clarabel(&p);
+                prop_assert!(
+                    reference.is_none_or(|r| !p.is_feasible(&r, INFEASIBLE_MARGIN)),
+                    "certified infeasible, but clarabel found {reference:?}"
+                );
+            }
+            prop_assert!(ours.is_err() || gap < 1e-9, "an infeasible problem answered");
         }
     }
 
@@ -301,6 +399,12 @@ mod tests {
             // u_0 <= -0.5 and -u_0 <= -0.5 cannot both hold
             rows: vec![Row { g, h: -0.5 }, Row { g: -g, h: -0.5 }],
         };
-        assert_eq!(solve_active_set(&p), None);
+        assert_eq!(solve_active_set(&p), Err(Failure::Infeasible));
+        // Only just infeasible (by less than the margin): not certified, clarabel decides.
+        let q = Problem {
+            rows: vec![Row { g, h: 0.0 }, Row { g: -g, h: -1e-8 }],
+            ..p
+        };
+        assert_eq!(solve_active_set(&q), Err(Failure::Unsure));
     }
 }

@@ -3,9 +3,12 @@
 //! The objective is diagonal, so under the box bounds alone the optimum is the unconstrained
 //! optimum clamped to the box. When that point also satisfies every collision row it is the
 //! optimum of the whole convex QP, and no solver runs. Otherwise the dual active-set solver
-//! ([`super::active_set`]) solves it; where that cannot certify an optimum, clarabel (the
-//! reference interior-point solver) does. If both fail, the bounded u nearest 0 is returned (u = 0,
-//! always feasible, unless momentum puts it out of the controller's reach: then hardest braking).
+//! ([`super::active_set`]) solves it; where that can certify neither an optimum nor that there
+//! is none, clarabel (the reference interior-point solver) does. Where there is none (certified,
+//! or clarabel fails too), the bounded u nearest 0 is returned (u = 0, always feasible, unless
+//! momentum puts it out of the controller's reach: then hardest braking). The certificate
+//! saves the failsafe's steps, whose rows often cannot all hold, clarabel's slow way to the
+//! same answer.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -13,7 +16,7 @@ use clarabel::solver::{
 };
 
 use super::Problem;
-use super::active_set::solve_active_set;
+use super::active_set::{Failure, solve_active_set};
 use crate::JointVector;
 
 /// How far a solution may violate a row or bound and still count as feasible.
@@ -27,7 +30,8 @@ pub enum Method {
     ActiveSet,
     /// Solved by clarabel (the active set could not certify an optimum).
     Clarabel,
-    /// Both solvers failed; holding (u = 0, or the hardest braking the controller allows).
+    /// No solution (certified by the active set, or both solvers failed); holding (u = 0, or
+    /// the hardest braking the controller allows).
     Hold,
 }
 
@@ -58,21 +62,26 @@ fn solve_well_formed<const N: usize>(problem: &Problem<N>) -> Solution<N> {
             method: Method::Clamped,
         };
     }
-    if let Some(u) = solve_active_set(problem) {
-        return Solution {
-            u,
-            method: Method::ActiveSet,
-        };
+    let hold = Solution {
+        u: problem.bounds.nearest_to_zero(),
+        method: Method::Hold,
+    };
+    match solve_active_set(problem) {
+        Ok(u) => {
+            return Solution {
+                u,
+                method: Method::ActiveSet,
+            };
+        }
+        Err(Failure::Infeasible) => return hold,
+        Err(Failure::Unsure) => {}
     }
     match solve_clarabel(problem) {
         Some(u) => Solution {
             u,
             method: Method::Clarabel,
         },
-        None => Solution {
-            u: problem.bounds.nearest_to_zero(),
-            method: Method::Hold,
-        },
+        None => hold,
     }
 }
 
