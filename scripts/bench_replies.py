@@ -63,12 +63,6 @@ def draw_requests(n: int, seed: int, corrector) -> list[dict]:
     return out
 
 
-def percentile(xs: list[float], q: float) -> float:
-    """Nearest rank (the corrector's own percentile)."""
-    s = sorted(xs)
-    return s[max(0, int(np.ceil(q / 100 * len(s))) - 1)]
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--requests", type=int, default=60)
@@ -89,8 +83,8 @@ def main() -> None:
     print(f"{'reply':<12}{'requests':>9}{'p50':>9}{'p99':>9}{'max':>9}")
     for status, ts in sorted(by_status.items()) + [("all", every)]:
         print(
-            f"{status:<12}{len(ts) // args.repeats:>9}{percentile(ts, 50):>9.0f}"
-            f"{percentile(ts, 99):>9.0f}{max(ts):>9.0f}"
+            f"{status:<12}{len(ts) // args.repeats:>9}{np.percentile(ts, 50):>9.0f}"
+            f"{np.percentile(ts, 99):>9.0f}{max(ts):>9.0f}"
         )
 
 

@@ -6,6 +6,7 @@
 pub mod durable;
 pub mod scene_auth;
 pub mod sealed;
+pub mod stats;
 
 /// The build these binaries come from (`build.rs`).
 pub mod build {

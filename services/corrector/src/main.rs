@@ -7,10 +7,11 @@ use std::time::Instant;
 
 use clap::{Parser, Subcommand};
 use ikinqp::{AnyCorrector, Corrector, with_corrector};
+use ikq_common::stats::percentile;
 use ikq_corrector::serve::ServeConfig;
 use ikq_corrector::{
     MAX_WORK_UNITS, SolveReply, check_work, fk_document, params_document, parse_joint_list,
-    parse_request, percentile,
+    parse_request,
 };
 
 #[derive(Parser)]

@@ -143,7 +143,7 @@ impl Metrics {
         let mut handle = std::mem::take(&mut self.handle_us);
         solve.sort_by(f64::total_cmp);
         handle.sort_by(f64::total_cmp);
-        let p = |v: &[f64], q| crate::percentile(v, q);
+        let p = |v: &[f64], q| ikq_common::stats::percentile(v, q);
         tracing::info!(
             window,
             requests = handle.len(),

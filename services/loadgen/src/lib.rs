@@ -71,15 +71,9 @@ pub struct StepReport {
     pub traces_per_s: f64,
 }
 
-/// The q-th percentile (0..=100) of `values` (nearest rank on sorted values); NaN if empty.
+/// The `q`-th percentile of unsorted `values` (ikq_common's one definition).
 pub fn percentile(values: &[f64], q: f64) -> f64 {
-    if values.is_empty() {
-        return f64::NAN;
-    }
-    let mut v = values.to_vec();
-    v.sort_by(f64::total_cmp);
-    let rank = ((q / 100.0) * (v.len() - 1) as f64).round() as usize;
-    v[rank.min(v.len() - 1)]
+    ikq_common::stats::percentile(&ikq_common::stats::sorted(values), q)
 }
 
 fn latencies_ms(outcomes: &[Outcome]) -> Vec<f64> {
@@ -158,8 +152,8 @@ mod tests {
         let r = report(2, 2.0, &t);
         assert_eq!(r.corrections_per_s, 2.0);
         assert_eq!(r.corrections_per_worker_per_s, 1.0);
-        assert_eq!(r.correction_p50_ms, 3.0); // nearest rank of 4 values
-        assert_eq!(r.correction_p99_ms, 4.0);
+        assert_eq!(r.correction_p50_ms, 2.5); // interpolated, as numpy
+        assert!((r.correction_p99_ms - 3.97).abs() < 1e-9);
         assert_eq!((r.correction_timeouts, r.correction_refusals), (1, 1));
         assert_eq!(r.refused_by_code.get(&5), Some(&1));
         assert_eq!((r.scene_updates_per_s, r.traces_per_s), (0.5, 20.0));

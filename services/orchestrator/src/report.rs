@@ -4,6 +4,8 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
+use ikq_common::stats::percentile;
+
 use serde::Serialize;
 
 use crate::experiment::{CellKey, Experiment};
@@ -72,20 +74,6 @@ pub struct Cell {
 
 /// Below this speed of its fastest joint (rad/s) the arm counts as at rest at a contact.
 pub const ARM_AT_REST_RAD_S: f64 = 0.05;
-
-/// Linear-interpolation percentile (numpy's default), NaN when empty.
-pub fn percentile(sorted: &[f64], p: f64) -> f64 {
-    match sorted.len() {
-        0 => f64::NAN,
-        1 => sorted[0],
-        n => {
-            let rank = (p / 100.0).clamp(0.0, 1.0) * (n - 1) as f64;
-            let lo = rank.floor() as usize;
-            let hi = rank.ceil() as usize;
-            sorted[lo] + (sorted[hi] - sorted[lo]) * (rank - lo as f64)
-        }
-    }
-}
 
 fn mean(v: impl Iterator<Item = f64>) -> f64 {
     let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
@@ -525,14 +513,6 @@ mod tests {
             text.contains("far--ikinqp-rl--n2--e3: EpisodeNotRun: every one"),
             "{text}"
         );
-    }
-
-    #[test]
-    fn percentile_matches_numpy() {
-        let v = [1.0, 2.0, 3.0, 4.0];
-        assert_eq!(percentile(&v, 50.0), 2.5);
-        assert!((percentile(&v, 99.0) - 3.97).abs() < 1e-12);
-        assert!(percentile(&[], 50.0).is_nan());
     }
 
     #[test]
