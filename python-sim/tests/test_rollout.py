@@ -45,11 +45,16 @@ def test_report_reads_run_directories(tmp_path, capsys):
         "success_rate": 1.0,
         "min_distance_m": -0.01,
     }
-    summary = {"cells": [cell]}
+    train = {**cell, "scenario": "train", "collision_rate": 0.0}
+    summary = {"cells": [cell, train]}
     (run / "summary.json").write_text(json.dumps(summary))
     assert report([str(tmp_path / "run")]) == 0
-    row = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| middle")]
-    assert row and "| 90 | 100 |" in row[0], row
+    out = capsys.readouterr().out.splitlines()
+    (row,) = [line for line in out if line.startswith("| middle")]
+    # ours 90, the paper's Table I 100; success ours 100, the paper's text 100
+    assert "| 90 | 100 | 100 | 100 |" in row, row
+    (row,) = [line for line in out if line.startswith("| train")]
+    assert "| 0 | — | 100 | — |" in row, row
     assert report([str(tmp_path / "empty")]) == 2
 
 

@@ -11,6 +11,10 @@ TABLE1 = {
     "partial-block": {"baseline": 86, "collision": 0, "success": 100, "closest_m": 0.0173},
     "far-away": {"baseline": 32, "collision": 0, "success": 100, "closest_m": 0.0184},
 }
+# The policy alone's task success in each of those conditions, given in the text, not the table
+# (Sec. "Results": "All environments in the Baseline condition maintained a 100% per-task
+# success rate").
+BASELINE_SUCCESS = 100
 # Seconds per iKinQP call in the paper.
 CALL_S = 0.10
 # Appendix B on Middle, 20 episodes per n: (collision %, success % or None where not given).

@@ -12,15 +12,11 @@ import json
 import sys
 from pathlib import Path
 
+from ikq_sim.paper import BASELINE_SUCCESS, TABLE1
 from ikq_sim.provenance import add_version_flag
 
-# Paper, Table I (100 episodes per cell): baseline collisions; iKinQP-RL collisions and success.
-PAPER = {
-    "middle": {"baseline_collision": 100, "corrected_collision": 0, "corrected_success": 83},
-    "partial-block": {"baseline_collision": 86, "corrected_collision": 0, "corrected_success": 100},
-    "far-away": {"baseline_collision": 32, "corrected_collision": 0, "corrected_success": 100},
-    "train": {"baseline_collision": None, "corrected_collision": None, "corrected_success": None},
-}
+# The rows' order: the paper's conditions as its Table I lists them, then the rest.
+ORDER = [*TABLE1, "train"]
 
 
 def load_summaries(dirs: list[Path]) -> list[dict]:
@@ -34,7 +30,7 @@ def load_summaries(dirs: list[Path]) -> list[dict]:
             for s in doc["cells"]:
                 s["_source"] = str(f)
                 out.append(s)
-    order = {name: i for i, name in enumerate(PAPER)}
+    order = {name: i for i, name in enumerate(ORDER)}
     return sorted(
         out,
         key=lambda s: (
@@ -56,12 +52,10 @@ def table(summaries: list[dict]) -> str:
         "|---|---|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
     for s in summaries:
-        paper = PAPER.get(s["scenario"], {})
+        paper = TABLE1.get(s["scenario"])
         corrected = s["mode"] != "baseline"
-        paper_coll = paper.get("corrected_collision" if corrected else "baseline_collision")
-        paper_succ = paper.get("corrected_success") if corrected else None
-        if not corrected and s["scenario"] != "train":
-            paper_succ = 100  # the paper's policy alone reached the target in every episode
+        paper_coll = paper and paper["collision" if corrected else "baseline"]
+        paper_succ = paper and (paper["success"] if corrected else BASELINE_SUCCESS)
         cells = [
             s["scenario"],
             s["mode"],
@@ -75,6 +69,11 @@ def table(summaries: list[dict]) -> str:
             f"`{s['_source']}`",
         ]
         lines.append("| " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "Paper: its Table I (`ikq_sim.paper.TABLE1`); the policy alone's task success is its "
+        "text's (`BASELINE_SUCCESS`); — where it gives none.",
+    ]
     return "\n".join(lines) + "\n"
 
 
