@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -30,6 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from ikq_sim.stats import wilson95
 
 REPO = Path(__file__).resolve().parents[1]
 TUNING_SEED = 10000  # tuning seeds 10000-10099: never evaluation (0-99) or calibration (20000+)
@@ -68,16 +68,6 @@ class ScaledPolicy:
         a = np.array(self.policy.act(obs), dtype=np.float64)
         a[:7] *= self.scale
         return a
-
-
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """Wilson score 95 % interval of k successes in n trials."""
-    if n == 0:
-        return (math.nan, math.nan)
-    p = k / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return (max(0.0, centre - half), min(1.0, centre + half))
 
 
 def run_variant(args: tuple[Variant, str, int, int]) -> dict:
@@ -119,7 +109,7 @@ def run_variant(args: tuple[Variant, str, int, int]) -> dict:
 
     def rate(key: str) -> dict:
         k = sum(r[key] for r in rows)
-        lo, hi = wilson(k, len(rows))
+        lo, hi = wilson95(k, len(rows))
         return {"count": k, "rate": k / len(rows), "ci95": [lo, hi]}
 
     return {

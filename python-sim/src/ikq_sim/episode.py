@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ikq_sim import task_model
+from ikq_sim.stats import percentile
 
 
 @dataclass
@@ -178,8 +179,8 @@ def run_episode(
         sim_s=env.steps * sim.control_timestep,
         wall_s=time.perf_counter() - t0,
         corrector_calls=stats.calls,
-        corrector_p50_ms=float(np.percentile(lat, 50)) if lat.size else math.nan,
-        corrector_p99_ms=float(np.percentile(lat, 99)) if lat.size else math.nan,
+        corrector_p50_ms=percentile(lat, 50),
+        corrector_p99_ms=percentile(lat, 99),
         corrector_wait_s=stats.wait_s,
         interventions=stats.corrected,
         failsafe=stats.failsafe,

@@ -1,6 +1,8 @@
-//! The one percentile every service reports (the corrector's metrics and `bench`, the load
-//! generator, the run's tables): linear interpolation between the closest ranks, numpy's
-//! default, so a "p99" means the same in every table and in the Python scripts.
+//! The statistics every table shows, defined once (Python's twin: `ikq_sim.stats`): the one
+//! percentile every service reports (the corrector's metrics and `bench`, the load generator,
+//! the run's tables), linear interpolation between the closest ranks, numpy's default, so a
+//! "p99" means the same in every table and in the Python scripts; and the Wilson interval of
+//! a rate.
 
 /// The `p`-th percentile (0–100) of `sorted` (ascending), NaN when empty.
 pub fn percentile(sorted: &[f64], p: f64) -> f64 {
@@ -27,9 +29,45 @@ pub fn sorted(values: &[f64]) -> Vec<f64> {
     v
 }
 
+const Z95: f64 = 1.959_963_984_540_054;
+
+/// The Wilson score interval (95 %) of `k` successes in `n` trials: unlike the normal
+/// approximation it stays inside [0, 1] and is not empty at k = 0 or k = n.
+pub fn wilson95(k: usize, n: usize) -> [f64; 2] {
+    if n == 0 {
+        return [f64::NAN; 2];
+    }
+    let (k, n) = (k as f64, n as f64);
+    let p = k / n;
+    let z2 = Z95 * Z95;
+    let denom = 1.0 + z2 / n;
+    let centre = (p + z2 / (2.0 * n)) / denom;
+    let half = Z95 / denom * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt();
+    [(centre - half).max(0.0), (centre + half).min(1.0)]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn wilson_intervals_match_published_values() {
+        // Newcombe (1998), Statistics in Medicine 17:857, Table II, method 3 (Wilson score).
+        let close =
+            |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).abs() < 5e-5 && (a[1] - b[1]).abs() < 5e-5;
+        for (k, n, want) in [
+            (81, 263, [0.2553, 0.3662]),
+            (15, 148, [0.0624, 0.1605]),
+            (0, 20, [0.0, 0.1611]),
+            (1, 29, [0.0061, 0.1718]),
+        ] {
+            assert!(close(wilson95(k, n), want), "{k}/{n}: {:?}", wilson95(k, n));
+        }
+        let all = wilson95(100, 100);
+        assert_eq!(all[1], 1.0);
+        assert!(all[0] > 0.96 && all[0] < 0.97, "{all:?}");
+        assert!(wilson95(0, 0)[0].is_nan());
+    }
 
     #[test]
     fn percentile_matches_numpy() {

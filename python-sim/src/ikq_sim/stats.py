@@ -1,0 +1,28 @@
+"""The statistics every table shows, defined once (Rust's twin: `ikq_common::stats`): the
+percentile is numpy's default (linear interpolation between the closest ranks), the interval of
+a rate is Wilson's score interval at 95 %."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+Z95 = 1.959963984540054
+
+
+def percentile(values, p: float) -> float:
+    """The `p`-th percentile (0-100) of `values`, NaN when there are none."""
+    a = np.asarray(values, dtype=np.float64)
+    return float(np.percentile(a, p)) if a.size else math.nan
+
+
+def wilson95(k: int, n: int) -> tuple[float, float]:
+    """The Wilson score interval (95 %) of `k` successes in `n` trials; NaNs when n = 0."""
+    if n == 0:
+        return (math.nan, math.nan)
+    p, z2 = k / n, Z95 * Z95
+    denom = 1 + z2 / n
+    centre = (p + z2 / (2 * n)) / denom
+    half = Z95 / denom * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
+    return (max(0.0, centre - half), min(1.0, centre + half))
