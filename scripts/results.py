@@ -252,9 +252,29 @@ def paper_reading() -> list[str]:
                 f"{'—' if t is None else f'{t:.1f}'} | {c['min_distance_m']:.4f} | "
                 + paper_n_columns(n, times=True)
             )
+    out += ["", *paper_reading_verdict(readings)]
     for reading, s in readings:
         out += ["", run_line(s, f"experiments/tuning-paper-reading-{reading}.toml")]
     return [*out, ""]
+
+
+def paper_reading_verdict(readings: list[tuple[str, dict]]) -> list[str]:
+    """What the readings' n-tables say against the paper's shape (success rising to n = 6-8,
+    collisions at n >= 9), from the cells."""
+    lines = []
+    for reading, s in readings:
+        cells = sorted(s["cells"], key=lambda c: c["n_points"])
+        success = ", ".join(f"{100 * c['success_rate']:.0f}" for c in cells)
+        collisions = sum(c["collisions"] for c in cells)
+        ns = f"n = {cells[0]['n_points']}–{cells[-1]['n_points']}"
+        lines.append(
+            f"- `{reading}`: success at the end {success} % at {ns}; {collisions} collisions."
+        )
+    theirs = ", ".join(
+        f"n = {n}: {'—' if succ is None else f'{succ} %'} success, {coll} % collisions"
+        for n, (coll, succ) in sorted(PAPER_N_20.items())
+    )
+    return [f"Against the paper's 20-episode n-table ({theirs}):", "", *lines]
 
 
 def load_sweep(name: str) -> dict | None:
