@@ -263,17 +263,32 @@ def test_a_worker_cannot_serve_jobs_or_publish_scenes(router):
     other, corrector = session(cfg("guest"), endpoint), session(cfg("corrector"), endpoint)
     try:
         # a worker impersonating the orchestrator: another worker's results never reach it
-        key = keys.job_result("run1")
+        key = keys.job_result("run1", "guest.h-1")
         fake = worker.declare_queryable(key, lambda q: q.reply(q.key_expr, b"forged"))
         time.sleep(0.3)
         assert not [r for r in other.get(key, payload=b"r", timeout=1.0) if r.ok is not None]
         fake.undeclare()
-        # the real orchestrator's queryable is reached by the same worker
-        real = orch.declare_queryable(key, lambda q: q.reply(q.key_expr, b"ack"))
+        # the real orchestrator's queryables (every worker's keys) are reached by the worker
+        real = [
+            orch.declare_queryable(k("run1"), lambda q: q.reply(q.key_expr, b"ack"))
+            for k in (keys.job_leases, keys.job_renewals, keys.job_results)
+        ]
         time.sleep(0.3)
-        got = [r.ok.payload.to_bytes() for r in other.get(key, payload=b"r", timeout=2.0) if r.ok]
-        assert got == [b"ack"]
-        real.undeclare()
+
+        def answered(who, key):
+            return [
+                r.ok.payload.to_bytes() for r in who.get(key, payload=b"r", timeout=1.5) if r.ok
+            ]
+
+        assert answered(other, key) == [b"ack"]
+        assert answered(other, keys.job_lease_any("guest.h-1")) == [b"ack"]
+        # ... but only as one of its own identity's ids (SEC-9: leases are capped per identity)
+        for job_key in (keys.job_lease, keys.job_renew, keys.job_result):
+            assert answered(worker, job_key("run1", "worker.h-1")) == [b"ack"]
+            assert answered(worker, job_key("run1", "guest.h-1")) == []
+        assert answered(worker, keys.job_lease_any("worker-b.h-1")) == []
+        for q in real:
+            q.undeclare()
         # a worker publishing a scene never reaches the corrector's subscription
         seen = []
         sub = corrector.declare_subscriber(keys.scene_changes_all(), lambda s: seen.append(s))

@@ -391,9 +391,20 @@ def test_sec9_only_lease_holders_count_and_an_error_fails_one_job_not_the_run(sy
 
     # A forged result and a forged error for predictable job ids, without a lease.
     lease = ask(
-        keys.job_lease("sec9"), jobs_pb2.LeaseRequest(worker_id="mallory"), jobs_pb2.LeaseReply
+        keys.job_lease("sec9", "mallory"),
+        jobs_pb2.LeaseRequest(worker_id="mallory"),
+        jobs_pb2.LeaseReply,
     ).lease
     job = lease.job
+    # A request counts only as the worker its key names (behind the router: the caller's own
+    # identity's ids), so mallory cannot lease, renew or report as alice.
+    with pytest.raises(ServiceError) as e:
+        ask(
+            keys.job_lease("sec9", "mallory"),
+            jobs_pb2.LeaseRequest(worker_id="alice"),
+            jobs_pb2.LeaseReply,
+        )
+    assert e.value.code == E.ERROR_CODE_INVALID_ARGUMENT and e.value.field == "worker_id"
     others = [j for j in (f"far-away--baseline--e{i}" for i in range(2)) if j != job.job_id]
     for forged in [
         jobs_pb2.JobResult(
@@ -405,12 +416,12 @@ def test_sec9_only_lease_holders_count_and_an_error_fails_one_job_not_the_run(sy
         jobs_pb2.JobResult(lease_id="sec9-2", job_id=job.job_id, worker_id="x", error="stop"),
     ]:
         with pytest.raises(ServiceError) as e:
-            ask(keys.job_result("sec9"), forged, jobs_pb2.ResultAck)
+            ask(keys.job_result("sec9", forged.worker_id), forged, jobs_pb2.ResultAck)
         assert e.value.code == E.ERROR_CODE_UNKNOWN_LEASE, e.value
     # Someone else's lease, under another worker id: not renewable, not completable.
     with pytest.raises(ServiceError):
         ask(
-            keys.job_renew("sec9"),
+            keys.job_renew("sec9", "eve"),
             jobs_pb2.RenewRequest(lease_id=lease.lease_id, worker_id="eve"),
             jobs_pb2.RenewReply,
         )
@@ -424,18 +435,20 @@ def test_sec9_only_lease_holders_count_and_an_error_fails_one_job_not_the_run(sy
         ),
     )
     with pytest.raises(ServiceError) as e:
-        ask(keys.job_result("sec9"), bad, jobs_pb2.ResultAck)
+        ask(keys.job_result("sec9", "mallory"), bad, jobs_pb2.ResultAck)
     assert e.value.field == "episode.uncorrected_steps"
     # That was a failed attempt: the job went back to the queue. The holder's error fails an
     # attempt too, never the run.
     lease = ask(
-        keys.job_lease("sec9"), jobs_pb2.LeaseRequest(worker_id="mallory"), jobs_pb2.LeaseReply
+        keys.job_lease("sec9", "mallory"),
+        jobs_pb2.LeaseRequest(worker_id="mallory"),
+        jobs_pb2.LeaseReply,
     ).lease
     assert lease.job.job_id == job.job_id
     err = jobs_pb2.JobResult(
         lease_id=lease.lease_id, job_id=job.job_id, worker_id="mallory", error="boom"
     )
-    assert ask(keys.job_result("sec9"), err, jobs_pb2.ResultAck).accepted
+    assert ask(keys.job_result("sec9", "mallory"), err, jobs_pb2.ResultAck).accepted
     system.worker("honest", "sec9")
     assert system.wait("orchestrator", 240) == 0, system.log("orchestrator")
     summary = json.loads((out / "summary.json").read_text())

@@ -231,13 +231,17 @@ def test_bad_input_gets_typed_errors_and_the_services_keep_serving(system, tmp_p
         E.ERROR_CODE_UNKNOWN_WORLD,
     )
 
-    expect_error(s, keys.job_lease("bad"), b"\xff", jobs_pb2.LeaseReply, E.ERROR_CODE_MALFORMED)
+    expect_error(
+        s, keys.job_lease("bad", "x"), b"\xff", jobs_pb2.LeaseReply, E.ERROR_CODE_MALFORMED
+    )
     renew = jobs_pb2.RenewRequest(lease_id="nope", worker_id="x").SerializeToString()
-    expect_error(s, keys.job_renew("bad"), renew, jobs_pb2.RenewReply, E.ERROR_CODE_UNKNOWN_LEASE)
+    expect_error(
+        s, keys.job_renew("bad", "x"), renew, jobs_pb2.RenewReply, E.ERROR_CODE_UNKNOWN_LEASE
+    )
     result = jobs_pb2.JobResult(job_id="nope", worker_id="x", episode=jobs_pb2.EpisodeResult())
     expect_error(
         s,
-        keys.job_result("bad"),
+        keys.job_result("bad", "x"),
         result.SerializeToString(),
         jobs_pb2.ResultAck,
         E.ERROR_CODE_INVALID_ARGUMENT,
@@ -251,7 +255,7 @@ def test_bad_input_gets_typed_errors_and_the_services_keep_serving(system, tmp_p
     assert snapshot(s, "w-good").version == version
     lease = query(
         s,
-        keys.job_lease("bad"),
+        keys.job_lease("bad", "t"),
         jobs_pb2.LeaseRequest(worker_id="t").SerializeToString(),
         jobs_pb2.LeaseReply,
         5.0,

@@ -91,7 +91,10 @@ def rules_for(identity: str, worker: bool) -> list[dict]:
         # match the identity "worker-b").
         own = f"{identity}.$*"
         world = f"{R}/registry/{own}/update"
-        queries = [f"{R}/jobs/*/lease", f"{R}/jobs/*/renew", f"{R}/jobs/*/result"]
+        # jobs/<run>/{lease,renew,result}/<worker id> (ikq_proto::keys::job_lease): a worker
+        # asks only as one of its identity's ids, so the orchestrator's per-identity lease cap
+        # cannot be dodged by inventing ids of another identity (SEC-9).
+        queries = [f"{R}/jobs/*/{kind}/{own}" for kind in ("lease", "renew", "result")]
         queries += [f"{R}/corrector/correct", world]
         # trace/<run>/<job>/<publisher> with the publisher's id (ikq_proto::keys::trace_from)
         published = [f"{R}/trace/*/*/{own}", f"{R}/episode/*/*/{own}"]

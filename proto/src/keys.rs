@@ -104,24 +104,64 @@ pub fn addressed_to(replica: Option<&str>, id: &str) -> bool {
     replica.is_none_or(|r| r == id)
 }
 
-/// Orchestrator queryable: `LeaseRequest` in, `LeaseReply` out.
-pub fn job_lease(run: &str) -> Result<String, InvalidName> {
-    key("run", run, |r| format!("{ROOT}/jobs/{r}/lease"))
+/// A worker's lease request (`LeaseRequest` in, `LeaseReply` out), asked as the worker `worker`
+/// (its id, a chunk of its own: a router's access control confines each worker identity `X` to
+/// the ids `X.*`, so the orchestrator can count leases per identity, SEC-9).
+pub fn job_lease(run: &str, worker: &str) -> Result<String, InvalidName> {
+    check_chunk("run", run)?;
+    key("worker id", worker, |w| {
+        format!("{ROOT}/jobs/{run}/lease/{w}")
+    })
 }
 
 /// A worker that serves whichever run is going on.
-pub fn job_lease_any() -> String {
-    format!("{ROOT}/jobs/*/lease")
+pub fn job_lease_any(worker: &str) -> Result<String, InvalidName> {
+    key("worker id", worker, |w| format!("{ROOT}/jobs/*/lease/{w}"))
 }
 
-/// Orchestrator queryable: `RenewRequest` in, `RenewReply` out.
-pub fn job_renew(run: &str) -> Result<String, InvalidName> {
-    key("run", run, |r| format!("{ROOT}/jobs/{r}/renew"))
+/// A worker's renewal (`RenewRequest` in, `RenewReply` out).
+pub fn job_renew(run: &str, worker: &str) -> Result<String, InvalidName> {
+    check_chunk("run", run)?;
+    key("worker id", worker, |w| {
+        format!("{ROOT}/jobs/{run}/renew/{w}")
+    })
 }
 
-/// Orchestrator queryable: `JobResult` in, `ResultAck` out.
-pub fn job_result(run: &str) -> Result<String, InvalidName> {
-    key("run", run, |r| format!("{ROOT}/jobs/{r}/result"))
+/// A worker's result (`JobResult` in, `ResultAck` out).
+pub fn job_result(run: &str, worker: &str) -> Result<String, InvalidName> {
+    check_chunk("run", run)?;
+    key("worker id", worker, |w| {
+        format!("{ROOT}/jobs/{run}/result/{w}")
+    })
+}
+
+/// The orchestrator's queryables for `run`: every worker's leases, renewals and results.
+pub fn job_leases(run: &str) -> Result<String, InvalidName> {
+    key("run", run, |r| format!("{ROOT}/jobs/{r}/lease/*"))
+}
+
+pub fn job_renewals(run: &str) -> Result<String, InvalidName> {
+    key("run", run, |r| format!("{ROOT}/jobs/{r}/renew/*"))
+}
+
+pub fn job_results(run: &str) -> Result<String, InvalidName> {
+    key("run", run, |r| format!("{ROOT}/jobs/{r}/result/*"))
+}
+
+/// The worker id a job query was asked as (its last chunk, a plain name: a wildcard or anything
+/// else is None), whatever the run chunk says.
+pub fn job_worker_of(key: &str) -> Option<&str> {
+    let rest = key.strip_prefix(ROOT)?.strip_prefix('/')?;
+    let worker = match rest.split('/').collect::<Vec<_>>()[..] {
+        ["jobs", _, "lease" | "renew" | "result", w] => w,
+        _ => return None,
+    };
+    check_chunk("worker id", worker).ok().map(|_| worker)
+}
+
+/// The identity a worker id belongs to: its part before the first '.' (the router's scope).
+pub fn identity_of(id: &str) -> &str {
+    id.split_once('.').map_or(id, |(identity, _)| identity)
 }
 
 /// Worker publication: the `TraceSample`s of one episode, published by the worker `publisher`
@@ -213,10 +253,22 @@ mod tests {
             ("scene_snapshot_all()", scene_snapshot_all()),
             ("correct()", correct()),
             ("correct_at(host-1-42)", correct_at("host-1-42").unwrap()),
-            ("job_lease(table1)", job_lease("table1").unwrap()),
-            ("job_lease_any()", job_lease_any()),
-            ("job_renew(table1)", job_renew("table1").unwrap()),
-            ("job_result(table1)", job_result("table1").unwrap()),
+            (
+                "job_lease(table1,w.h-1)",
+                job_lease("table1", "w.h-1").unwrap(),
+            ),
+            ("job_lease_any(w.h-1)", job_lease_any("w.h-1").unwrap()),
+            (
+                "job_renew(table1,w.h-1)",
+                job_renew("table1", "w.h-1").unwrap(),
+            ),
+            (
+                "job_result(table1,w.h-1)",
+                job_result("table1", "w.h-1").unwrap(),
+            ),
+            ("job_leases(table1)", job_leases("table1").unwrap()),
+            ("job_renewals(table1)", job_renewals("table1").unwrap()),
+            ("job_results(table1)", job_results("table1").unwrap()),
             (
                 "trace_from(table1,middle--ikinqp-rl--n7--e3,worker.host-1-42)",
                 trace_from("table1", "middle--ikinqp-rl--n7--e3", "worker.host-1-42").unwrap(),

@@ -55,20 +55,36 @@ def correct_at(replica: str) -> str:
     return f"{ROOT}/corrector/correct?{REPLICA_PARAM}={check_chunk('corrector id', replica)}"
 
 
-def job_lease(run: str) -> str:
-    return f"{ROOT}/jobs/{check_chunk('run', run)}/lease"
+def job_lease(run: str, worker: str) -> str:
+    """A worker's lease request, asked as the worker `worker` (its id, a chunk of its own: a
+    router confines each worker identity X to the ids `X.*`, SEC-9)."""
+    return f"{ROOT}/jobs/{check_chunk('run', run)}/lease/{check_chunk('worker id', worker)}"
 
 
-def job_lease_any() -> str:
-    return f"{ROOT}/jobs/*/lease"
+def job_lease_any(worker: str) -> str:
+    """A worker's lease request for whichever run is going on."""
+    return f"{ROOT}/jobs/*/lease/{check_chunk('worker id', worker)}"
 
 
-def job_renew(run: str) -> str:
-    return f"{ROOT}/jobs/{check_chunk('run', run)}/renew"
+def job_renew(run: str, worker: str) -> str:
+    return f"{ROOT}/jobs/{check_chunk('run', run)}/renew/{check_chunk('worker id', worker)}"
 
 
-def job_result(run: str) -> str:
-    return f"{ROOT}/jobs/{check_chunk('run', run)}/result"
+def job_result(run: str, worker: str) -> str:
+    return f"{ROOT}/jobs/{check_chunk('run', run)}/result/{check_chunk('worker id', worker)}"
+
+
+def job_leases(run: str) -> str:
+    """The orchestrator's queryables for `run`: every worker's leases, renewals, results."""
+    return f"{ROOT}/jobs/{check_chunk('run', run)}/lease/*"
+
+
+def job_renewals(run: str) -> str:
+    return f"{ROOT}/jobs/{check_chunk('run', run)}/renew/*"
+
+
+def job_results(run: str) -> str:
+    return f"{ROOT}/jobs/{check_chunk('run', run)}/result/*"
 
 
 def trace_from(run: str, job_id: str, publisher: str) -> str:

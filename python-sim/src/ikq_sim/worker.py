@@ -212,7 +212,7 @@ class LeaseKeeper(threading.Thread):
             try:
                 query(
                     self.session,
-                    keys.job_renew(self.run_name),
+                    keys.job_renew(self.run_name, self.worker_id),
                     req.SerializeToString(),
                     jobs_pb2.RenewReply,
                     2.0,
@@ -375,7 +375,7 @@ class Worker:
             try:
                 ack = query(
                     self.session,
-                    keys.job_result(run),
+                    keys.job_result(run, result.worker_id),
                     result.SerializeToString(),
                     jobs_pb2.ResultAck,
                     2.0,
@@ -406,7 +406,8 @@ class Worker:
         return missing
 
     def lease(self):
-        key = keys.job_lease(self.args.run) if self.args.run else keys.job_lease_any()
+        me = self.args.worker_id
+        key = keys.job_lease(self.args.run, me) if self.args.run else keys.job_lease_any(me)
         req = jobs_pb2.LeaseRequest(worker_id=self.args.worker_id).SerializeToString()
         for reply in self.session.get(key, payload=req, timeout=2.0):
             if reply.ok is None:

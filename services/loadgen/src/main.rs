@@ -214,8 +214,8 @@ async fn lease_cycles(
 ) -> Result<Vec<Outcome>> {
     let worker_id = format!("loadgen-{index}");
     let timeout = Duration::from_secs(2);
-    let lease_key = keys::job_lease(&run)?;
-    let result_key = keys::job_result(&run)?;
+    let lease_key = keys::job_lease(&run, &worker_id)?;
+    let result_key = keys::job_result(&run, &worker_id)?;
     let ask_lease = LeaseRequest {
         worker_id: worker_id.clone(),
     }

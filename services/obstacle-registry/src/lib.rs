@@ -51,10 +51,8 @@ impl Default for Config {
 /// in the year 294 000): refused, so versions can never wrap and repeat.
 pub const MAX_VERSION: u64 = u64::MAX / 2;
 
-/// The identity a world belongs to: its name up to the first '.'.
-pub fn identity_of(world: &str) -> &str {
-    world.split_once('.').map_or(world, |(id, _)| id)
-}
+/// The identity a world belongs to: its name up to the first '.' (as for worker ids).
+pub use ikq_proto::keys::identity_of;
 
 /// Every world's obstacles.
 #[derive(Debug)]

@@ -2,7 +2,10 @@
 //! and only from the holder of the job's lease (SEC-9).
 //!
 //! - A pending job, or one whose lease expired, is leased to the next worker that asks; a
-//!   worker holds at most `max_leases_per_worker` live leases. Lease ids are 128 random bits.
+//!   worker holds at most `max_leases_per_worker` live leases and the workers of one identity
+//!   (their ids' part before the first '.', which the router's access control vouches for in
+//!   the key a worker asks on) at most `max_leases_per_identity` together, so rotating worker
+//!   ids gains an identity nothing. Lease ids are 128 random bits.
 //! - A renewal, a result or an error counts only with the job's current `lease_id` *and* the
 //!   `worker_id` it was granted to; anything else is `UNKNOWN_LEASE`. A lease that expired but
 //!   was not yet handed to someone else still counts (same seed, same episode).
@@ -16,7 +19,7 @@
 use std::collections::{BTreeMap, HashMap};
 use std::time::{Duration, Instant};
 
-use ikq_proto::{EpisodeResult, ErrorCode, JobSpec, Lease, ResultAck};
+use ikq_proto::{EpisodeResult, ErrorCode, JobSpec, Lease, ResultAck, keys};
 
 use crate::experiment::CellKey;
 
@@ -87,6 +90,9 @@ pub enum Attempt {
 pub struct Limits {
     pub lease: Duration,
     pub max_leases_per_worker: usize,
+    /// Live leases all the workers of one identity (the part of their ids before the first
+    /// '.', the router's scope) may hold together: rotating worker ids gains nothing beyond it.
+    pub max_leases_per_identity: usize,
     pub max_attempts: u32,
     /// Longest episode a result may report (simulator steps).
     pub max_steps: u32,
@@ -97,6 +103,7 @@ impl Limits {
     pub const DEFAULT: Self = Self {
         lease: Duration::from_secs(60),
         max_leases_per_worker: 2,
+        max_leases_per_identity: 256,
         max_attempts: 3,
         max_steps: 100_000,
     };
@@ -417,10 +424,11 @@ impl JobTable {
         &self.failures
     }
 
-    fn live_leases(&self, worker: &str, now: Instant) -> usize {
+    /// Live leases held by the workers `holds` picks out (by their ids).
+    fn live_leases(&self, holds: impl Fn(&str) -> bool, now: Instant) -> usize {
         self.jobs
             .iter()
-            .filter(|j| matches!(&j.state, State::Leased { worker: w, until, .. } if w == worker && *until > now))
+            .filter(|j| matches!(&j.state, State::Leased { worker: w, until, .. } if holds(w) && *until > now))
             .count()
     }
 
@@ -429,7 +437,11 @@ impl JobTable {
         if self.is_finished() {
             return Grant::Finished;
         }
-        if self.live_leases(worker, now) >= self.limits.max_leases_per_worker {
+        let identity = keys::identity_of(worker);
+        if self.live_leases(|w| w == worker, now) >= self.limits.max_leases_per_worker
+            || self.live_leases(|w| keys::identity_of(w) == identity, now)
+                >= self.limits.max_leases_per_identity
+        {
             return Grant::Wait(Duration::from_secs(1));
         }
         let mut soonest: Option<Instant> = None;

@@ -28,6 +28,9 @@ pub struct Config {
     pub worker_restarts: Option<u32>,
     /// Live leases one worker may hold at once.
     pub max_leases_per_worker: usize,
+    /// Live leases the workers of one identity (their ids' part before the first '.') may hold
+    /// together.
+    pub max_leases_per_identity: usize,
     /// A job whose lease holders report an error this many times is recorded as failed.
     pub max_attempts: u32,
 }
@@ -39,6 +42,7 @@ impl Default for Config {
             startup_timeout_s: 60.0,
             worker_restarts: None,
             max_leases_per_worker: jobs::Limits::DEFAULT.max_leases_per_worker,
+            max_leases_per_identity: jobs::Limits::DEFAULT.max_leases_per_identity,
             max_attempts: jobs::Limits::DEFAULT.max_attempts,
         }
     }
@@ -60,6 +64,12 @@ impl Config {
             anyhow::bail!(
                 "max_leases_per_worker must be in [1, 64], got {}",
                 self.max_leases_per_worker
+            );
+        }
+        if !(1..=100_000).contains(&self.max_leases_per_identity) {
+            anyhow::bail!(
+                "max_leases_per_identity must be in [1, 100000], got {}",
+                self.max_leases_per_identity
             );
         }
         if !(1..=100).contains(&self.max_attempts) {

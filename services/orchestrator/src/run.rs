@@ -38,7 +38,7 @@ pub struct Common {
     #[arg(long)]
     run: Option<String>,
     /// Orchestrator config file (TOML): grace_s, startup_timeout_s, worker_restarts,
-    /// max_leases_per_worker, max_attempts.
+    /// max_leases_per_worker, max_leases_per_identity, max_attempts.
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
     /// No progress bar.
@@ -95,6 +95,7 @@ struct Prepared {
 fn new_table(experiment: &Experiment, run: &str, config: &Config) -> JobTable {
     let mut limits = Limits::new(Duration::from_secs_f64(experiment.lease_s));
     limits.max_leases_per_worker = config.max_leases_per_worker;
+    limits.max_leases_per_identity = config.max_leases_per_identity;
     limits.max_attempts = config.max_attempts;
     JobTable::new(experiment.jobs(run), limits)
 }

@@ -62,15 +62,32 @@ pub fn progress_line(done: usize, total: usize, done_at_start: usize, elapsed: D
     format!("{done}/{total} episodes, {per_min:.1}/min, about {left_s:.0} s left")
 }
 
-/// A lease request.
+/// The payload's worker id must be the one the query was asked as (the key's last chunk, which
+/// behind the router only the worker's own identity can use, SEC-9).
+pub fn check_asked_as(key: &str, worker_id: &str) -> Result<(), ikq_proto::Error> {
+    keys::check_chunk("worker id", worker_id)
+        .map_err(|e| ikq_proto::Error::invalid("worker_id", e.to_string()))?;
+    match keys::job_worker_of(key) {
+        Some(w) if w == worker_id => Ok(()),
+        asked => Err(ikq_proto::Error::invalid(
+            "worker_id",
+            format!(
+                "{worker_id:?} is not the worker this query was asked as ({})",
+                asked.map_or("no plain worker id in the key".into(), |w| format!("{w:?}"))
+            ),
+        )),
+    }
+}
+
+/// A lease request asked on `key`.
 pub fn on_lease(
     table: &mut JobTable,
+    key: &str,
     bytes: &[u8],
     now: Instant,
 ) -> Result<LeaseReply, ikq_proto::Error> {
     let req = ikq_proto::decode::<LeaseRequest>("LeaseRequest", bytes)?;
-    keys::check_chunk("worker id", &req.worker_id)
-        .map_err(|e| ikq_proto::Error::invalid("worker_id", e.to_string()))?;
+    check_asked_as(key, &req.worker_id)?;
     let outcome = match table.lease(&req.worker_id, now) {
         Grant::Lease(l) => {
             tracing::debug!(
@@ -94,26 +111,31 @@ pub fn on_lease(
     })
 }
 
-/// A renewal.
+/// A renewal asked on `key`.
 pub fn on_renew(
     table: &mut JobTable,
+    key: &str,
     bytes: &[u8],
     now: Instant,
 ) -> Result<RenewReply, ikq_proto::Error> {
     let req = ikq_proto::decode::<RenewRequest>("RenewRequest", bytes)?;
+    check_asked_as(key, &req.worker_id)?;
     let d = table.renew(&req.lease_id, &req.worker_id, now)?;
     Ok(RenewReply {
         lease_s: d.as_secs_f64(),
     })
 }
 
-/// A result or an error from a lease holder: checked by the table, journaled, then answered.
+/// A result or an error from a lease holder, asked on `key`: checked by the table, journaled,
+/// then answered.
 pub fn on_result(
     table: &mut JobTable,
     journal: &mut Journal,
+    key: &str,
     bytes: &[u8],
 ) -> Result<ResultAck, ikq_proto::Error> {
     let res = ikq_proto::decode::<JobResult>("JobResult", bytes)?;
+    check_asked_as(key, &res.worker_id)?;
     let persist = |journal: &mut Journal, res: &JobResult| {
         journal.append(res).map_err(|e| {
             tracing::error!("cannot write the journal: {e}");
@@ -198,15 +220,15 @@ pub async fn serve(
 ) -> anyhow::Result<End> {
     let err = |e: zenoh::Error| anyhow::anyhow!("zenoh: {e}");
     let leases = session
-        .declare_queryable(keys::job_lease(run)?)
+        .declare_queryable(keys::job_leases(run)?)
         .await
         .map_err(err)?;
     let renewals = session
-        .declare_queryable(keys::job_renew(run)?)
+        .declare_queryable(keys::job_renewals(run)?)
         .await
         .map_err(err)?;
     let results = session
-        .declare_queryable(keys::job_result(run)?)
+        .declare_queryable(keys::job_results(run)?)
         .await
         .map_err(err)?;
     // Announced only once the queryables exist, so "alive" means "answering".
@@ -233,15 +255,18 @@ pub async fn serve(
         tokio::select! {
             q = leases.recv_async() => {
                 let Ok(query) = q else { break };
-                answer(&query, MAX_SMALL_BYTES, |b| on_lease(table, b, Instant::now())).await;
+                let key = query.key_expr().as_str().to_owned();
+                answer(&query, MAX_SMALL_BYTES, |b| on_lease(table, &key, b, Instant::now())).await;
             }
             q = renewals.recv_async() => {
                 let Ok(query) = q else { break };
-                answer(&query, MAX_SMALL_BYTES, |b| on_renew(table, b, Instant::now())).await;
+                let key = query.key_expr().as_str().to_owned();
+                answer(&query, MAX_SMALL_BYTES, |b| on_renew(table, &key, b, Instant::now())).await;
             }
             q = results.recv_async() => {
                 let Ok(query) = q else { break };
-                if let Some(e) = answer(&query, MAX_RESULT_BYTES, |b| on_result(table, journal, b)).await {
+                let key = query.key_expr().as_str().to_owned();
+                if let Some(e) = answer(&query, MAX_RESULT_BYTES, |b| on_result(table, journal, &key, b)).await {
                     tracing::warn!(error = %e, "result refused");
                 }
                 let (collisions, successes) = table.results().iter().fold((0, 0), |(c, s), r| {
@@ -299,6 +324,62 @@ mod tests {
         JobTable::new(vec![(cell, spec)], Limits::new(Duration::from_secs(10)))
     }
 
+    /// SEC-9: a request counts only as the worker its key names (the router vouches for the
+    /// key's identity), and the workers of one identity share one cap of live leases.
+    #[test]
+    fn a_worker_asks_only_as_itself_and_an_identity_gains_nothing_by_new_ids() {
+        let mut specs = Vec::new();
+        for i in 0..10 {
+            let cell = CellKey {
+                scenario: "s".into(),
+                mode: "baseline".into(),
+                n_points: None,
+            };
+            let spec = JobSpec {
+                run: "r".into(),
+                job_id: format!("j{i}"),
+                ..Default::default()
+            };
+            specs.push((cell, spec));
+        }
+        let limits = Limits {
+            max_leases_per_identity: 3,
+            ..Limits::new(Duration::from_secs(10))
+        };
+        let mut t = JobTable::new(specs, limits);
+        let now = Instant::now();
+        let ask = |t: &mut JobTable, key: &str, worker: &str| {
+            let req = LeaseRequest {
+                worker_id: worker.into(),
+            };
+            on_lease(t, key, &req.encode_to_vec(), now)
+        };
+        let own = |w: &str| keys::job_lease("r", w).unwrap();
+        // Another worker's id in the payload, a wildcard or no worker in the key: refused.
+        for (key, worker) in [
+            (own("mallory.a"), "alice.a"),
+            (keys::job_leases("r").unwrap(), "alice.a"),
+            ("ikq/v1/jobs/r/lease".to_owned(), "alice.a"),
+        ] {
+            let e = ask(&mut t, &key, worker).unwrap_err();
+            assert_eq!(e.field, "worker_id", "{key}");
+        }
+        let leased = |r: LeaseReply| matches!(r.outcome, Some(lease_reply::Outcome::Lease(_)));
+        // mallory rotates ids: three leases in all, whatever the ids; alice still gets hers.
+        let mut got = 0;
+        for i in 0..8 {
+            let w = format!("mallory.{i}");
+            got += usize::from(leased(ask(&mut t, &own(&w), &w).unwrap()));
+        }
+        assert_eq!(got, 3);
+        assert!(leased(ask(&mut t, &own("alice.a"), "alice.a").unwrap()));
+        let any = keys::job_lease_any("alice.b").unwrap();
+        assert!(
+            leased(ask(&mut t, &any, "alice.b").unwrap()),
+            "the run chunk may be a wildcard"
+        );
+    }
+
     #[test]
     fn progress_line_says_counted_rate_and_time_left() {
         let line = progress_line(30, 130, 10, Duration::from_secs(60));
@@ -316,10 +397,12 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let (mut journal, _) = Journal::open(&dir).unwrap();
         let mut t = table();
+        let lease_key = keys::job_lease("r", "w").unwrap();
+        let result_key = keys::job_result("r", "w").unwrap();
         let lease = LeaseRequest {
             worker_id: "w".into(),
         };
-        let reply = on_lease(&mut t, &lease.encode_to_vec(), Instant::now()).unwrap();
+        let reply = on_lease(&mut t, &lease_key, &lease.encode_to_vec(), Instant::now()).unwrap();
         let Some(lease_reply::Outcome::Lease(l)) = reply.outcome else {
             panic!("no lease")
         };
@@ -330,8 +413,8 @@ mod tests {
             error: "stop everything".into(),
             ..Default::default()
         };
-        assert!(on_result(&mut t, &mut journal, &forged.encode_to_vec()).is_err());
-        assert!(on_result(&mut t, &mut journal, b"\xff\xff").is_err());
+        assert!(on_result(&mut t, &mut journal, &result_key, &forged.encode_to_vec()).is_err());
+        assert!(on_result(&mut t, &mut journal, &result_key, b"\xff\xff").is_err());
         let good = JobResult {
             lease_id: l.lease_id.clone(),
             job_id: "j0".into(),
@@ -354,9 +437,10 @@ mod tests {
         let mut l = l;
         for (mut bad, field) in [(bad, "episode.min_distance_m"), (bloated, "software")] {
             bad.lease_id = l.lease_id.clone();
-            let e = on_result(&mut t, &mut journal, &bad.encode_to_vec()).unwrap_err();
+            let e = on_result(&mut t, &mut journal, &result_key, &bad.encode_to_vec()).unwrap_err();
             assert_eq!(e.field, field);
-            let reply = on_lease(&mut t, &lease.encode_to_vec(), Instant::now()).unwrap();
+            let reply =
+                on_lease(&mut t, &lease_key, &lease.encode_to_vec(), Instant::now()).unwrap();
             let Some(lease_reply::Outcome::Lease(again)) = reply.outcome else {
                 panic!("the job is leased again")
             };
@@ -367,7 +451,7 @@ mod tests {
             ..good
         };
         assert!(
-            on_result(&mut t, &mut journal, &good.encode_to_vec())
+            on_result(&mut t, &mut journal, &result_key, &good.encode_to_vec())
                 .unwrap()
                 .accepted
         );
