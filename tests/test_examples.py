@@ -57,37 +57,32 @@ def test_own_policy_runs_a_module_policy_through_the_whole_system(tmp_path, scen
     assert worker["policy"] == "random_policy:make" and len(worker["policy_source_sha256"]) == 64
 
 
-def test_a_policy_that_does_not_import_stops_the_run_before_anything_starts(tmp_path):
+@pytest.mark.parametrize(
+    ("policy", "allow", "says"),
+    [
+        # a module that is allowed but does not import
+        ("no_such_module_here:make", "no_such_module_here", "cannot import"),
+        # any importable callable (the adversary's `os:mkdir`) runs nothing: the workers
+        # import only the shipped factories unless their operator allows more
+        ("os:mkdir", None, "module 'os' is not on this worker's allow-list"),
+    ],
+)
+def test_a_policy_that_cannot_run_stops_the_run_before_anything_starts(
+    tmp_path, policy, allow, says
+):
     out = tmp_path / "out"
+    env = {k: v for k, v in os.environ.items() if k != "IKQ_ALLOW_POLICY"}
     proc = subprocess.run(
         [sys.executable, "-m", "ikq_sim.rollout", "--scenario", "middle", "--episodes", "1"]
-        + ["--policy", "no_such_module_here:make", "--out", str(out)],
+        + ["--policy", policy, "--out", str(out)],
         cwd=REPO,
         capture_output=True,
         text=True,
         timeout=120,
-        env={**os.environ, "IKQ_ALLOW_POLICY": "no_such_module_here"},
+        env=env if allow is None else {**env, "IKQ_ALLOW_POLICY": allow},
     )
     assert proc.returncode != 0
-    assert "policy no_such_module_here:make: cannot import" in proc.stderr, proc.stderr
-    assert not out.exists()
-
-
-def test_a_policy_outside_the_allow_list_is_never_imported(tmp_path):
-    """An experiment naming any importable callable (the adversary's `os:mkdir`) runs nothing:
-    the workers import only the shipped factories unless their operator allows more."""
-    out = tmp_path / "out"
-    proc = subprocess.run(
-        [sys.executable, "-m", "ikq_sim.rollout", "--scenario", "middle", "--episodes", "1"]
-        + ["--policy", "os:mkdir", "--out", str(out)],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=120,
-        env={k: v for k, v in os.environ.items() if k != "IKQ_ALLOW_POLICY"},
-    )
-    assert proc.returncode != 0
-    assert "module 'os' is not on this worker's allow-list" in proc.stderr, proc.stderr
+    assert f"policy {policy}: " in proc.stderr and says in proc.stderr, proc.stderr
     assert not out.exists()
 
 

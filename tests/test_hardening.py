@@ -510,6 +510,16 @@ def test_rel1_a_killed_orchestrator_resumes_its_run_with_nothing_lost(system, tm
     (a, _), (b, length), *_ = journal_records(journal)
     value = b + SEALED_PREFIX + length // 2
     second = good[b : b + SEALED_PREFIX + length + SEALED_TAG]
+
+    def resume():
+        return subprocess.run(
+            [str(BIN_DIR / "ikq-orchestrator"), "serve", "--resume", str(out), "--no-progress"],
+            capture_output=True,
+            text=True,
+            timeout=30,
+            env=dict(os.environ),
+        )
+
     for bad in [
         good[:b] + bytes([good[b] ^ 0x80]) + good[b + 1 :],
         good[:value] + bytes([good[value] ^ 0x10]) + good[value + 1 :],
@@ -517,25 +527,13 @@ def test_rel1_a_killed_orchestrator_resumes_its_run_with_nothing_lost(system, tm
         good + second,
     ]:
         journal.write_bytes(bad)
-        refused = subprocess.run(
-            [str(BIN_DIR / "ikq-orchestrator"), "serve", "--resume", str(out), "--no-progress"],
-            capture_output=True,
-            text=True,
-            timeout=30,
-            env=dict(os.environ),
-        )
+        refused = resume()
         assert refused.returncode != 0, refused.stderr
         assert f"corrupt file {journal}" in refused.stderr and "at byte" in refused.stderr
         assert journal.read_bytes() == bad, "a refused journal is left as found"
     journal.unlink()
     journal.symlink_to("/dev/zero")
-    refused = subprocess.run(
-        [str(BIN_DIR / "ikq-orchestrator"), "serve", "--resume", str(out), "--no-progress"],
-        capture_output=True,
-        text=True,
-        timeout=30,
-        env=dict(os.environ),
-    )
+    refused = resume()
     assert refused.returncode != 0 and "not a regular file" in refused.stderr, refused.stderr
     # A fresh run into the same directory is refused; --resume of a finished run is a no-op.
     again = subprocess.run(

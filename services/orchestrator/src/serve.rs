@@ -310,43 +310,39 @@ mod tests {
     use crate::jobs::Limits;
     use ikq_proto::{EpisodeResult, JobSpec, Message};
 
+    /// `jobs` baseline jobs `j0`, `j1`, ... of run `r`.
+    fn table_of(jobs: usize, limits: Limits) -> JobTable {
+        let specs = (0..jobs)
+            .map(|i| {
+                let cell = CellKey {
+                    scenario: "s".into(),
+                    mode: "baseline".into(),
+                    n_points: None,
+                };
+                let spec = JobSpec {
+                    run: "r".into(),
+                    job_id: format!("j{i}"),
+                    ..Default::default()
+                };
+                (cell, spec)
+            })
+            .collect();
+        JobTable::new(specs, limits)
+    }
+
     fn table() -> JobTable {
-        let cell = CellKey {
-            scenario: "s".into(),
-            mode: "baseline".into(),
-            n_points: None,
-        };
-        let spec = JobSpec {
-            run: "r".into(),
-            job_id: "j0".into(),
-            ..Default::default()
-        };
-        JobTable::new(vec![(cell, spec)], Limits::new(Duration::from_secs(10)))
+        table_of(1, Limits::new(Duration::from_secs(10)))
     }
 
     /// SEC-9: a request counts only as the worker its key names (the router vouches for the
     /// key's identity), and the workers of one identity share one cap of live leases.
     #[test]
     fn a_worker_asks_only_as_itself_and_an_identity_gains_nothing_by_new_ids() {
-        let mut specs = Vec::new();
-        for i in 0..10 {
-            let cell = CellKey {
-                scenario: "s".into(),
-                mode: "baseline".into(),
-                n_points: None,
-            };
-            let spec = JobSpec {
-                run: "r".into(),
-                job_id: format!("j{i}"),
-                ..Default::default()
-            };
-            specs.push((cell, spec));
-        }
         let limits = Limits {
             max_leases_per_identity: 3,
             ..Limits::new(Duration::from_secs(10))
         };
-        let mut t = JobTable::new(specs, limits);
+        let mut t = table_of(10, limits);
         let now = Instant::now();
         let ask = |t: &mut JobTable, key: &str, worker: &str| {
             let req = LeaseRequest {
