@@ -240,7 +240,13 @@ impl Pool {
             self.health.started(Instant::now());
             queue.push_back(job);
         }
-        self.shared.ready.notify_all();
+        // Any thread takes a light job: wake one. A heavy one only the others take: wake all,
+        // so the light-only thread cannot swallow the only wake-up.
+        if work_units > self.heavy_units {
+            self.shared.ready.notify_all();
+        } else {
+            self.shared.ready.notify_one();
+        }
         // The answer is due at the deadline: a solve still running then stops at its next
         // step on its own (it checks the same deadline), and a thread stuck beyond that is the
         // watchdog's business; the asker hears UNAVAILABLE now.

@@ -11,14 +11,15 @@
 //! solved, solves run on their own threads behind a bounded queue with a deadline, panics are
 //! answered `INTERNAL`, and the liveliness token is withdrawn while solves stop finishing.
 
+use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use ikinqp::geometry::WorldShape;
-use ikinqp::{AnyCorrector, Corrector, Request, with_corrector};
+use ikinqp::{AnyCorrector, Corrector, Params, Request, with_corrector};
 use ikq_common::scene_auth::SceneKey;
 use ikq_common::{bounded_payload, respond};
-use ikq_proto::{CorrectionReply, CorrectionRequest, ErrorCode, Scene, keys};
+use ikq_proto::{CorrectionReply, CorrectionRequest, ErrorCode, Message, Scene, keys};
 use ikq_wire::{joints, obstacle_from_proto, params_from_proto, reply_from_correction, validate};
 use serde::Deserialize;
 
@@ -174,6 +175,41 @@ struct Service {
     in_flight: Arc<tokio::sync::Semaphore>,
     /// With a key, only scenes the registry signed are used (SEC-6).
     scene_key: Option<SceneKey>,
+    params: Mutex<ParamsCache>,
+}
+
+/// Distinct parameter messages a service remembers resolved; more and it starts over.
+const PARAMS_CACHE_ENTRIES: usize = 64;
+
+/// Parameter messages already resolved over a robot's defaults and validated, by robot and
+/// encoded message: a worker sends the same message with every request of a run, and resolving
+/// it (serde over the defaults, then every range) was the largest part of the service's own
+/// work on a request. Only what validated is kept; anything else is resolved (and refused)
+/// again.
+#[derive(Debug, Default)]
+struct ParamsCache(HashMap<(String, Vec<u8>), Params>);
+
+impl ParamsCache {
+    fn resolve(
+        &mut self,
+        robot: &str,
+        message: Option<&ikq_proto::CorrectorParams>,
+        defaults: &Params,
+    ) -> Result<Params, ikq_proto::Error> {
+        let Some(m) = message else {
+            return params_from_proto(None, defaults);
+        };
+        let key = (robot.to_owned(), m.encode_to_vec());
+        if let Some(p) = self.0.get(&key) {
+            return Ok(p.clone());
+        }
+        let p = params_from_proto(Some(m), defaults)?;
+        if self.0.len() >= PARAMS_CACHE_ENTRIES {
+            self.0.clear();
+        }
+        self.0.insert(key, p.clone());
+        Ok(p)
+    }
 }
 
 /// A scene message as validated collision shapes.
@@ -370,7 +406,11 @@ impl Service {
         } else {
             Some(joints("q_last_safe_rad", &req.q_last_safe_rad)?)
         };
-        let params = params_from_proto(req.params.as_ref(), &corrector.default_params())?;
+        let params = lock(&self.params).resolve(
+            &req.robot,
+            req.params.as_ref(),
+            &corrector.default_params(),
+        )?;
         let shapes = self.scene(&req.world, req.scene_version).await?;
         let request = Request {
             q0,
@@ -477,6 +517,7 @@ pub async fn serve(
         metrics: Mutex::default(),
         in_flight: Arc::new(tokio::sync::Semaphore::new(config.max_in_flight)),
         scene_key,
+        params: Mutex::default(),
     });
     let changes = session
         .declare_subscriber(keys::scene_changes_all())
@@ -559,6 +600,37 @@ pub async fn serve(
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn resolved_parameters_are_remembered_only_when_valid() {
+        let c = Corrector::<7>::new(ikinqp::RobotModel::load("kinova3").unwrap()).unwrap();
+        let defaults = c.default_params();
+        let mut cache = ParamsCache::default();
+        let mut m = ikq_wire::params_to_proto(&defaults).unwrap();
+        m.buffer_m = Some(0.02);
+        let first = cache.resolve("", Some(&m), &defaults).unwrap();
+        assert_eq!(first.buffer_m, 0.02);
+        assert_eq!(cache.resolve("", Some(&m), &defaults).unwrap(), first);
+        assert_eq!(cache.0.len(), 1);
+        // An out-of-range value is refused every time, and never remembered.
+        m.buffer_m = Some(-1.0);
+        for _ in 0..2 {
+            let e = cache.resolve("", Some(&m), &defaults).unwrap_err();
+            assert_eq!(e.field, "params.buffer_m");
+        }
+        assert_eq!(cache.0.len(), 1);
+        // Another robot's defaults are another entry; no message is the defaults.
+        m.buffer_m = Some(0.02);
+        cache.resolve("panda", Some(&m), &defaults).unwrap();
+        assert_eq!(cache.0.len(), 2);
+        assert_eq!(cache.resolve("", None, &defaults).unwrap(), defaults);
+        // Bounded: past its size it starts over.
+        for i in 0..PARAMS_CACHE_ENTRIES {
+            m.buffer_m = Some(0.02 + i as f64 * 1e-4);
+            cache.resolve("", Some(&m), &defaults).unwrap();
+        }
+        assert!(cache.0.len() <= PARAMS_CACHE_ENTRIES);
+    }
 
     #[test]
     fn a_request_names_its_robot_or_gets_the_first() {
