@@ -546,6 +546,75 @@ def test_rel1_a_killed_orchestrator_resumes_its_run_with_nothing_lost(system, tm
     assert again.returncode != 0 and "--resume" in again.stderr
 
 
+def test_rel3_a_full_disk_acknowledges_nothing_unjournaled_and_the_run_completes(system, tmp_path):
+    """The orchestrator's disk fills while it journals: each result it cannot record is
+    refused with the reason (the worker keeps it and retries), no record is left half written
+    in the journal, and once there is space again the run completes with every job counted
+    once and a journal that reads back whole."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    mount = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=512k", "tmpfs", str(disk)])
+    if mount.returncode != 0:
+        pytest.skip("mounting a tmpfs needs root")
+    try:
+        exp = write_experiment(
+            tmp_path / "e.toml",
+            name="rel3",
+            episodes=10,
+            modes=["baseline"],
+            scenarios=["far-away"],
+        )
+        system.registry()
+        system.corrector()
+        out = disk / "out"
+        system.orchestrator(exp, "rel3", out)
+        journal = out / "journal.binpb"
+        t0 = time.monotonic()
+        while not journal.exists():
+            assert time.monotonic() - t0 < 30, system.log("orchestrator")
+            time.sleep(0.05)
+        # Fill the disk: the journal's first page takes a few records, then nothing fits.
+        filler = disk / "filler"
+        with filler.open("wb", buffering=0) as f:
+            try:
+                while True:
+                    f.write(b"\0" * 4096)
+            except OSError:
+                pass
+        system.worker("w1", "rel3")
+        t0 = time.monotonic()
+        while "cannot write the journal" not in system.log("orchestrator"):
+            assert time.monotonic() - t0 < 180, system.log("orchestrator")
+            time.sleep(0.1)
+        full_at = len(journal_records(journal))
+        records_end = max(
+            (at + SEALED_PREFIX + n + SEALED_TAG for at, n in journal_records(journal)),
+            default=SEALED_HEADER,
+        )
+        assert journal.stat().st_size == records_end, "a refused append left bytes behind"
+        assert "No space left on device" in system.log("orchestrator")
+        filler.unlink()  # space is back: the worker's retry is counted
+        assert system.wait("orchestrator", 240) == 0, system.log("orchestrator")
+        rows = read_rows(out)
+        assert len(rows) == 10 and len({r["job_id"] for r in rows}) == 10
+        counted = json.loads((out / "summary.json").read_text())["run"]["counted"]
+        assert counted == 10 and 0 < full_at < 10
+        resumed = subprocess.run(
+            [str(BIN_DIR / "ikq-orchestrator"), "serve", "--resume", str(out), "--no-progress"],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            env=dict(os.environ),
+        )
+        assert resumed.returncode == 0, resumed.stderr
+        assert "10 of 10 jobs already have their result" in resumed.stderr
+        print(f"REL-3: the disk filled after {full_at} of 10 results; all 10 counted once")
+    finally:
+        if "orchestrator" in system.procs:
+            system.kill("orchestrator")
+        subprocess.run(["umount", "-l", str(disk)], check=False)
+
+
 def test_the_limits_document_matches_the_corrector():
     """docs/limits.md's parameter table is what `ikq-corrector params` says."""
     from conftest import REPO

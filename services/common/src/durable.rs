@@ -13,15 +13,18 @@ pub fn sync_dir(path: &Path) -> std::io::Result<()> {
 }
 
 /// Replace `path` with `bytes` all or nothing: a temporary file beside it, fsync'd, renamed
-/// over it, the directory fsync'd. A crash leaves the old file or the new one, never a mix.
+/// over it, the directory fsync'd. A crash leaves the old file or the new one, never a mix; a
+/// failed write (a full disk) leaves the old one and no temporary.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let tmp = path.with_extension("tmp");
-    {
-        let mut f = std::fs::File::create(&tmp)?;
+    let written = std::fs::File::create(&tmp).and_then(|mut f| {
         f.write_all(bytes)?;
-        f.sync_all()?;
+        f.sync_all()
+    });
+    if let Err(e) = written.and_then(|()| std::fs::rename(&tmp, path)) {
+        let _ = std::fs::remove_file(&tmp); // a full disk keeps no half-written copy
+        return Err(e);
     }
-    std::fs::rename(&tmp, path)?;
     sync_dir(path)
 }
 

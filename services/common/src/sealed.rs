@@ -221,6 +221,10 @@ pub struct SealedFile {
     seal: Seal,
     max_record_bytes: usize,
     records: u64,
+    /// The length of the records that checked and were appended.
+    bytes: u64,
+    /// A failed append could not be cut off again.
+    poisoned: bool,
 }
 
 impl SealedFile {
@@ -259,6 +263,7 @@ impl SealedFile {
             .open(path)
             .with_context(|| format!("cannot open {}", path.display()))?;
         let records = payloads.len() as u64;
+        let bytes = file.metadata()?.len();
         Ok((
             Self {
                 path: path.to_owned(),
@@ -266,17 +271,41 @@ impl SealedFile {
                 seal,
                 max_record_bytes,
                 records,
+                bytes,
+                poisoned: false,
             },
             payloads,
         ))
     }
 
-    /// Append one record and make it durable.
+    /// Append one record and make it durable. A write that fails (a full disk) is cut off
+    /// again, so a later append never follows half a record; if even that fails the file takes
+    /// no more appends (what it holds is still read back, its torn end dropped).
     pub fn append(&mut self, payload: &[u8]) -> std::io::Result<()> {
         self.check_size(payload)?;
-        self.file
-            .write_all(&self.seal.frame(self.records, payload))?;
-        self.file.sync_data()?;
+        if self.poisoned {
+            return Err(std::io::Error::other(format!(
+                "{}: an earlier append could not be undone; restart to go on",
+                self.path.display()
+            )));
+        }
+        let frame = self.seal.frame(self.records, payload);
+        let written = self
+            .file
+            .write_all(&frame)
+            .and_then(|()| self.file.sync_data());
+        if let Err(e) = written {
+            if self
+                .file
+                .set_len(self.bytes)
+                .and_then(|()| self.file.sync_data())
+                .is_err()
+            {
+                self.poisoned = true;
+            }
+            return Err(e);
+        }
+        self.bytes += frame.len() as u64;
         self.records += 1;
         Ok(())
     }
@@ -296,6 +325,8 @@ impl SealedFile {
         crate::durable::write_atomic(&self.path, &bytes)?;
         self.file = OpenOptions::new().append(true).open(&self.path)?;
         self.records = n;
+        self.bytes = bytes.len() as u64;
+        self.poisoned = false;
         Ok(())
     }
 

@@ -542,6 +542,20 @@ impl JobTable {
         worker: &str,
         episode: Option<EpisodeResult>,
     ) -> Result<ResultAck, ikq_proto::Error> {
+        self.complete_then(lease_id, job_id, worker, episode, || Ok(()))
+    }
+
+    /// [`JobTable::complete`], with `record` (the journal's append) run once the result is
+    /// known to count and before the table counts it: if it fails, nothing changes, so a
+    /// result is never counted, nor later acknowledged as a duplicate, without its record.
+    pub fn complete_then(
+        &mut self,
+        lease_id: &str,
+        job_id: &str,
+        worker: &str,
+        episode: Option<EpisodeResult>,
+        record: impl FnOnce() -> Result<(), ikq_proto::Error>,
+    ) -> Result<ResultAck, ikq_proto::Error> {
         if let Some(&i) = self.index.get(job_id)
             && let State::Done { lease_id: l } = &self.jobs[i].state
         {
@@ -561,8 +575,9 @@ impl JobTable {
         let Some(episode) = episode else {
             return Err(invalid("episode", "a result needs its episode".into()));
         };
+        check_result(&self.jobs[i].spec, &episode, self.limits.max_steps)?;
+        record()?;
         let job = &mut self.jobs[i];
-        check_result(&job.spec, &episode, self.limits.max_steps)?;
         job.state = State::Done {
             lease_id: lease_id.to_owned(),
         };
@@ -606,13 +621,15 @@ impl JobTable {
     pub fn complete_result(
         &mut self,
         res: &ikq_proto::JobResult,
+        record: impl FnOnce() -> Result<(), ikq_proto::Error>,
     ) -> Result<ResultAck, ikq_proto::Error> {
         check_software(&res.software)?;
-        let ack = self.complete(
+        let ack = self.complete_then(
             &res.lease_id,
             &res.job_id,
             &res.worker_id,
             res.episode.clone(),
+            record,
         )?;
         if ack.accepted {
             let software = res.software.iter().map(|(k, v)| (k.clone(), v.clone()));
@@ -635,7 +652,21 @@ impl JobTable {
         worker: &str,
         error: &str,
     ) -> Result<Attempt, ikq_proto::Error> {
+        self.fail_then(lease_id, job_id, worker, error, || Ok(()))
+    }
+
+    /// [`JobTable::fail`], with `record` run once the error is the holder's and before the
+    /// table counts the attempt (nothing changes if it fails).
+    pub fn fail_then(
+        &mut self,
+        lease_id: &str,
+        job_id: &str,
+        worker: &str,
+        error: &str,
+        record: impl FnOnce() -> Result<(), ikq_proto::Error>,
+    ) -> Result<Attempt, ikq_proto::Error> {
         let i = self.held(job_id, lease_id, worker)?;
+        record()?;
         let max = self.limits.max_attempts;
         let job = &mut self.jobs[i];
         job.errors.push(error.chars().take(2000).collect());
@@ -673,7 +704,7 @@ impl JobTable {
             until: Instant::now(),
         };
         if r.error.is_empty() {
-            self.complete_result(r).map(|_| ())
+            self.complete_result(r, || Ok(())).map(|_| ())
         } else {
             self.fail(&r.lease_id, &r.job_id, &r.worker_id, &r.error)
                 .map(|_| ())
@@ -902,6 +933,45 @@ mod tests {
         );
         assert_eq!(t.done(), 1);
         assert!(t.refused >= 3);
+    }
+
+    /// REL-3: a result whose record cannot be written (a full disk) is refused and changes
+    /// nothing: the job is still the worker's, and its retry counts (not as a duplicate).
+    /// Likewise an error.
+    #[test]
+    fn nothing_counts_before_its_record_is_written() {
+        let t0 = Instant::now();
+        let mut t = table(2, 10);
+        let full = || {
+            Err(ikq_proto::Error::new(
+                ErrorCode::Unavailable,
+                "",
+                "no space left on device",
+            ))
+        };
+        let a = leased(t.lease("a", t0));
+        let job = job_of(&a);
+        let e = t
+            .complete_then(&a.lease_id, &job, "a", Some(result_for(&a)), full)
+            .unwrap_err();
+        assert_eq!(e.code, ErrorCode::Unavailable as i32);
+        assert_eq!((t.done(), t.results().len()), (0, 0));
+        let ack = t
+            .complete(&a.lease_id, &job, "a", Some(result_for(&a)))
+            .unwrap();
+        assert!(ack.accepted && !ack.duplicate);
+        let b = leased(t.lease("b", t0));
+        assert!(
+            t.fail_then(&b.lease_id, &job_of(&b), "b", "boom", full)
+                .is_err()
+        );
+        assert!(
+            t.complete(&b.lease_id, &job_of(&b), "b", Some(result_for(&b)))
+                .unwrap()
+                .accepted,
+            "the failed record changed nothing: the job is still b's"
+        );
+        assert!(t.is_finished());
     }
 
     #[test]

@@ -156,19 +156,24 @@ pub fn on_result(
             episode: None,
             ..res
         };
-        table.fail(
+        table.fail_then(
             &failed.lease_id,
             &failed.job_id,
             &failed.worker_id,
             &failed.error,
+            || persist(journal, &failed),
         )?;
-        persist(journal, &failed)?;
         tracing::warn!(job = failed.job_id, worker = failed.worker_id, error = %problem, "an invalid result counts as a failed attempt");
         return Err(problem);
     }
     if !res.error.is_empty() {
-        let attempt = table.fail(&res.lease_id, &res.job_id, &res.worker_id, &res.error)?;
-        persist(journal, &res)?;
+        let attempt = table.fail_then(
+            &res.lease_id,
+            &res.job_id,
+            &res.worker_id,
+            &res.error,
+            || persist(journal, &res),
+        )?;
         match attempt {
             Attempt::Retry(n) => tracing::warn!(
                 job = res.job_id,
@@ -189,13 +194,10 @@ pub fn on_result(
             duplicate: false,
         });
     }
-    let ack = table.complete_result(&res)?;
+    // Journaled before it counts: a result the journal could not take is refused (the worker
+    // keeps it and asks again) and not counted, so its retry is not a "duplicate".
+    let ack = table.complete_result(&res, || persist(journal, &res))?;
     if ack.accepted {
-        if let Err(e) = persist(journal, &res) {
-            // Not durable, so not counted: a later retry of the worker counts it.
-            tracing::error!(job = res.job_id, "result not journaled: {e}");
-            return Err(e);
-        }
         tracing::debug!(job = res.job_id, worker = res.worker_id, "result counted");
     } else {
         tracing::info!(
