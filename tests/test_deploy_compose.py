@@ -208,3 +208,52 @@ def test_compose_runs_scales_and_survives_a_killed_and_a_cut_off_worker(stack):
             rows = got["rows"].get(f"/episodes/{row['job_id']}/distance/measured_m", 0)
             steps = int(row["steps"])
             assert rows == steps if exact else rows >= steps, (name, row["job_id"], rows, steps)
+
+
+def test_compose_survives_the_router_the_corrector_and_the_registry_going_away(stack):
+    """Faults of a real deployment, one after the other in one run (each once an episode of the
+    run was counted since the last): the router killed and started again; the corrector cut off
+    the network for 10 s (the arm holds on a missing reply); the registry killed and started
+    again (its state file in its volume). The run finishes with every episode counted once, no
+    corrected episode colliding or taking an uncorrected step; the time from each fault to the
+    next counted episode is printed."""
+    env, results = stack
+    env = dict(env, IKQ_EPISODES="6")
+    recovered = {}
+
+    def counted() -> int:
+        return sum(finished_jobs(container("worker", i)) for i in (1, 2))
+
+    def after(fault: str, act) -> None:
+        at = counted()
+        wait_until(lambda: counted() > at, f"an episode before the {fault}")
+        t0, at = time.monotonic(), counted()
+        act()
+        wait_until(lambda: counted() > at, f"an episode after the {fault}", timeout_s=240)
+        recovered[fault] = time.monotonic() - t0
+
+    def faults():
+        after("router restart", lambda: sh(["docker", "restart", "-t", "0", container("router")]))
+        network = f"{PROJECT}_default"
+
+        def cut_corrector():
+            sh(["docker", "network", "disconnect", network, container("corrector")])
+            time.sleep(10)
+            sh(["docker", "network", "connect", network, container("corrector")])
+
+        after("corrector partition (10 s)", cut_corrector)
+        after(
+            "registry restart", lambda: sh(["docker", "restart", "-t", "0", container("registry")])
+        )
+
+    summary = run(env, "c3", workers=2, during=faults)
+    cells = summary["cells"]
+    assert summary["run"]["counted"] == summary["run"]["jobs"] == 24
+    with (results / "c3" / "episodes.csv").open() as f:
+        job_ids = [r.split(",")[0] for r in f.read().splitlines()[1:]]
+    assert len(job_ids) == 24 and len(set(job_ids)) == 24
+    for c in cells:
+        if c["mode"] == "ikinqp-rl":
+            assert c["collisions"] == 0 and c["uncorrected_steps"] == 0, c
+    print("REL faults, seconds from the fault to the next counted episode:", recovered)
+    sh([*COMPOSE, "down", "-v", "--timeout", "5"], env=env)
