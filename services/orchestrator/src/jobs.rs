@@ -16,7 +16,7 @@
 //!
 //! Time is passed in, so the table is tested without clocks.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::time::{Duration, Instant};
 
 use ikq_proto::{EpisodeResult, ErrorCode, JobSpec, Lease, ResultAck, keys};
@@ -120,6 +120,10 @@ impl Limits {
 pub struct JobTable {
     jobs: Vec<Job>,
     index: HashMap<String, usize>,
+    /// The jobs (indices) now pending and now leased: a lease looks at these, not at every job
+    /// (a million-job run would cost a scan of all of them per lease).
+    pending: BTreeSet<usize>,
+    leased: BTreeSet<usize>,
     limits: Limits,
     done: usize,
     /// Leases that expired and were handed out again.
@@ -378,7 +382,10 @@ impl JobTable {
             .enumerate()
             .map(|(i, (_, s))| (s.job_id.clone(), i))
             .collect();
+        let pending = (0..jobs.len()).collect();
         Self {
+            pending,
+            leased: BTreeSet::new(),
             jobs: jobs
                 .into_iter()
                 .map(|(cell, spec)| Job {
@@ -424,11 +431,36 @@ impl JobTable {
         &self.failures
     }
 
+    /// Job `i` takes `state`; the pending and leased sets follow.
+    fn set_state(&mut self, i: usize, state: State) {
+        self.pending.remove(&i);
+        self.leased.remove(&i);
+        match state {
+            State::Pending => {
+                self.pending.insert(i);
+            }
+            State::Leased { .. } => {
+                self.leased.insert(i);
+            }
+            State::Done { .. } | State::Failed => {}
+        }
+        self.jobs[i].state = state;
+    }
+
+    /// Job `i`'s lease: its holder and its end (None unless leased).
+    fn lease_of(&self, i: usize) -> Option<(&str, Instant)> {
+        match &self.jobs[i].state {
+            State::Leased { worker, until, .. } => Some((worker, *until)),
+            _ => None,
+        }
+    }
+
     /// Live leases held by the workers `holds` picks out (by their ids).
     fn live_leases(&self, holds: impl Fn(&str) -> bool, now: Instant) -> usize {
-        self.jobs
+        self.leased
             .iter()
-            .filter(|j| matches!(&j.state, State::Leased { worker: w, until, .. } if holds(w) && *until > now))
+            .filter_map(|&i| self.lease_of(i))
+            .filter(|&(w, until)| holds(w) && until > now)
             .count()
     }
 
@@ -444,28 +476,34 @@ impl JobTable {
         {
             return Grant::Wait(Duration::from_secs(1));
         }
-        let mut soonest: Option<Instant> = None;
-        let pick = self.jobs.iter().position(|j| match &j.state {
-            State::Pending => true,
-            State::Leased { until, .. } => {
-                soonest = Some(soonest.map_or(*until, |s| s.min(*until)));
-                *until <= now
-            }
-            State::Done { .. } | State::Failed => false,
-        });
+        // The first job, in the run's order, that is pending or whose lease expired.
+        let expired = self
+            .leased
+            .iter()
+            .copied()
+            .find(|&i| self.lease_of(i).is_some_and(|(_, until)| until <= now));
+        let pick = match (self.pending.first().copied(), expired) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
         let Some(i) = pick else {
+            let soonest = self
+                .leased
+                .iter()
+                .filter_map(|&i| self.lease_of(i))
+                .map(|(_, u)| u)
+                .min();
             let wait = soonest
                 .map(|s| s.saturating_duration_since(now))
                 .unwrap_or(Duration::from_secs(1));
             return Grant::Wait(wait.clamp(Duration::from_millis(50), Duration::from_secs(1)));
         };
-        let job = &mut self.jobs[i];
         if let State::Leased {
             lease_id, worker, ..
-        } = &job.state
+        } = &self.jobs[i].state
         {
             tracing::warn!(
-                job = job.spec.job_id,
+                job = self.jobs[i].spec.job_id,
                 lease_id,
                 worker,
                 "lease expired: job runs again"
@@ -473,11 +511,15 @@ impl JobTable {
             self.expired += 1;
         }
         let lease_id = random_lease_id();
-        job.state = State::Leased {
-            lease_id: lease_id.clone(),
-            worker: worker.to_owned(),
-            until: now + self.limits.lease,
-        };
+        self.set_state(
+            i,
+            State::Leased {
+                lease_id: lease_id.clone(),
+                worker: worker.to_owned(),
+                until: now + self.limits.lease,
+            },
+        );
+        let job = &mut self.jobs[i];
         job.leases += 1;
         Grant::Lease(Box::new(Lease {
             lease_id,
@@ -577,10 +619,13 @@ impl JobTable {
         };
         check_result(&self.jobs[i].spec, &episode, self.limits.max_steps)?;
         record()?;
-        let job = &mut self.jobs[i];
-        job.state = State::Done {
-            lease_id: lease_id.to_owned(),
-        };
+        self.set_state(
+            i,
+            State::Done {
+                lease_id: lease_id.to_owned(),
+            },
+        );
+        let job = &self.jobs[i];
         self.done += 1;
         self.results.push(Finished {
             cell: job.cell.clone(),
@@ -672,7 +717,8 @@ impl JobTable {
         job.errors.push(error.chars().take(2000).collect());
         let attempts = job.errors.len() as u32;
         if attempts >= max {
-            job.state = State::Failed;
+            self.set_state(i, State::Failed);
+            let job = &self.jobs[i];
             self.done += 1;
             self.failures.push(Failure {
                 job_id: job_id.to_owned(),
@@ -681,7 +727,7 @@ impl JobTable {
             });
             Ok(Attempt::GivenUp)
         } else {
-            job.state = State::Pending;
+            self.set_state(i, State::Pending);
             Ok(Attempt::Retry(attempts + 1))
         }
     }
@@ -698,11 +744,14 @@ impl JobTable {
         if matches!(self.jobs[i].state, State::Done { .. } | State::Failed) {
             return Ok(());
         }
-        self.jobs[i].state = State::Leased {
-            lease_id: r.lease_id.clone(),
-            worker: r.worker_id.clone(),
-            until: Instant::now(),
-        };
+        self.set_state(
+            i,
+            State::Leased {
+                lease_id: r.lease_id.clone(),
+                worker: r.worker_id.clone(),
+                until: Instant::now(),
+            },
+        );
         if r.error.is_empty() {
             self.complete_result(r, || Ok(())).map(|_| ())
         } else {
