@@ -6,7 +6,9 @@
 # (default 30) it records the orchestrator's resident memory, open files and journal size; at the
 # end it stops the orchestrator, resumes the run to count the journal's results and checks that
 # each result the load generator saw accepted is there exactly once. Writes
-# results/soak/{samples.csv,summary.json} (OUT=... elsewhere).
+# results/soak/{samples.csv,summary.json} (OUT=... elsewhere). EPISODES (default 1000000) sizes
+# the run; IKQ_BIN_DIR takes the binaries from there instead of building release ones (the
+# test suite's short soak: tests/test_hardening.py).
 #   bash scripts/soak.sh            SOAK_S=60 bash scripts/soak.sh (a short one)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -14,9 +16,14 @@ soak_s="${SOAK_S:-420}"
 sample_s="${SAMPLE_S:-30}"
 workers="${WORKERS:-4}"
 out="${OUT:-results/soak}"
-bin="${CARGO_TARGET_DIR:-target}/release"
-cargo build --quiet --release -p ikq-obstacle-registry -p ikq-corrector -p ikq-loadgen \
-  -p ikq-orchestrator
+episodes="${EPISODES:-1000000}"
+if [[ -n "${IKQ_BIN_DIR:-}" ]]; then
+  bin="$IKQ_BIN_DIR"
+else
+  bin="${CARGO_TARGET_DIR:-target}/release"
+  cargo build --quiet --release -p ikq-obstacle-registry -p ikq-corrector -p ikq-loadgen \
+    -p ikq-orchestrator
+fi
 mkdir -p "$out"
 port="$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')"
 hub="tcp/127.0.0.1:$port"
@@ -29,7 +36,7 @@ pids+=($!)
 # the load generator starts only with a corrector alive (it asks none in this mode)
 "$bin/ikq-corrector" serve "${join[@]}" 2> "$logs/corrector.log" &
 pids+=($!)
-printf 'name = "soak"\nepisodes = 1000000\nmodes = ["baseline"]\nscenarios = ["train"]\n' \
+printf 'name = "soak"\nepisodes = %s\nmodes = ["baseline"]\nscenarios = ["train"]\n' "$episodes" \
   > "$logs/soak.toml"
 "$bin/ikq-orchestrator" serve --experiment "$logs/soak.toml" --run soak --out "$logs/run" \
   --no-progress "${join[@]}" > "$logs/orchestrator.out" 2> "$logs/orchestrator.log" &

@@ -615,6 +615,37 @@ def test_rel3_a_full_disk_acknowledges_nothing_unjournaled_and_the_run_completes
         subprocess.run(["umount", "-l", str(disk)], check=False)
 
 
+def test_rel5_a_short_soak_counts_every_answered_result_once_and_keeps_its_files(tmp_path):
+    """The soak script, short (scripts/soak.sh; the long run is results/soak): simulated workers
+    leasing and reporting back to back; every cycle the load generator saw answered is in the
+    journal exactly once, none failed, and the orchestrator's open files stay flat."""
+    from conftest import REPO
+
+    out = tmp_path / "soak"
+    env = dict(
+        os.environ,
+        SOAK_S="8",
+        SAMPLE_S="2",
+        EPISODES="50000",
+        IKQ_BIN_DIR=str(BIN_DIR),
+        OUT=str(out),
+    )
+    proc = subprocess.run(
+        ["bash", str(REPO / "scripts" / "soak.sh")],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    s = json.loads((out / "summary.json").read_text())
+    assert s["lease_and_result_cycles_answered"] > 0 and s["cycles_failed"] == 0, s
+    assert s["journaled_results"] == s["lease_and_result_cycles_answered"], s
+    lo, hi = s["open_files_min_max"]
+    assert hi - lo <= 3, s
+    print(f"REL-5 (short): {s['journaled_results']} results, {s['cycles_per_s']:.0f} cycles/s")
+
+
 def test_the_limits_document_matches_the_corrector():
     """docs/limits.md's parameter table is what `ikq-corrector params` says."""
     from conftest import REPO

@@ -133,6 +133,9 @@ pub struct JobTable {
     /// Renewals, results or errors refused because they did not come from the lease holder.
     pub refused: u32,
     results: Vec<Finished>,
+    /// Of `results`: how many collided, how many succeeded.
+    collisions: usize,
+    successes: usize,
     failures: Vec<Failure>,
     /// What each worker whose results were counted runs (`JobResult.software`), latest report.
     software: BTreeMap<String, BTreeMap<String, String>>,
@@ -403,6 +406,8 @@ impl JobTable {
             duplicates: 0,
             refused: 0,
             results: Vec::new(),
+            collisions: 0,
+            successes: 0,
             failures: Vec::new(),
             software: BTreeMap::new(),
         }
@@ -424,6 +429,12 @@ impl JobTable {
     /// Counted results, in the order they arrived.
     pub fn results(&self) -> &[Finished] {
         &self.results
+    }
+
+    /// Counted results that collided, and that succeeded (for the progress line; kept as the
+    /// results come, not summed over them each time).
+    pub fn outcome_counts(&self) -> (usize, usize) {
+        (self.collisions, self.successes)
     }
 
     /// Jobs given up after their errors.
@@ -627,6 +638,8 @@ impl JobTable {
         );
         let job = &self.jobs[i];
         self.done += 1;
+        self.collisions += usize::from(episode.collided);
+        self.successes += usize::from(episode.success);
         self.results.push(Finished {
             cell: job.cell.clone(),
             job_id: job_id.to_owned(),
@@ -1021,6 +1034,13 @@ mod tests {
             "the failed record changed nothing: the job is still b's"
         );
         assert!(t.is_finished());
+        let summed = t.results().iter().fold((0, 0), |(c, s), r| {
+            (
+                c + usize::from(r.episode.collided),
+                s + usize::from(r.episode.success),
+            )
+        });
+        assert_eq!(t.outcome_counts(), summed);
     }
 
     #[test]

@@ -271,9 +271,7 @@ pub async fn serve(
                 if let Some(e) = answer(&query, MAX_RESULT_BYTES, |b| on_result(table, journal, &key, b)).await {
                     tracing::warn!(error = %e, "result refused");
                 }
-                let (collisions, successes) = table.results().iter().fold((0, 0), |(c, s), r| {
-                    (c + usize::from(r.episode.collided), s + usize::from(r.episode.success))
-                });
+                let (collisions, successes) = table.outcome_counts();
                 bar.set_position(table.done() as u64);
                 bar.set_message(format!(
                     "collisions {collisions} successes {successes} failed {}",
