@@ -17,14 +17,9 @@ bin="${CARGO_TARGET_DIR:-target}/release"
 cargo build --quiet --release -p ikq-obstacle-registry -p ikq-corrector -p ikq-loadgen \
   -p ikq-orchestrator
 mkdir -p "$out"
-port="$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')"
-hub="tcp/127.0.0.1:$port"
-logs="$(mktemp -d)"
-pids=()
-trap 'kill "${pids[@]}" 2>/dev/null || true; wait 2>/dev/null || true; rm -rf "$logs"' EXIT
-name="replicas-$replicas"
 # how each process joins: the registry is the hub peers connect to, or all are a router's clients
-join=(--connect "$hub" --listen tcp/127.0.0.1:0)
+source scripts/loopback.sh
+name="replicas-$replicas"
 if [[ "${ROUTER:-0}" == "1" ]]; then
   zenohd="$(bash deploy/zenoh/zenohd.sh)"
   "$zenohd" --listen "$hub" --no-multicast-scouting 2> "$logs/zenohd.log" &

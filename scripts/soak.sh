@@ -25,12 +25,7 @@ else
     -p ikq-orchestrator
 fi
 mkdir -p "$out"
-port="$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')"
-hub="tcp/127.0.0.1:$port"
-logs="$(mktemp -d)"
-pids=()
-trap 'kill "${pids[@]}" 2>/dev/null || true; wait 2>/dev/null || true; rm -rf "$logs"' EXIT
-join=(--connect "$hub" --listen tcp/127.0.0.1:0)
+source scripts/loopback.sh
 "$bin/ikq-registry" --listen "$hub" 2> "$logs/registry.log" &
 pids+=($!)
 # the load generator starts only with a corrector alive (it asks none in this mode)

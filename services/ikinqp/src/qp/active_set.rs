@@ -135,14 +135,14 @@ fn certifies_infeasible<const N: usize>(
     let mut residual = *a;
     let mut rhs = b;
     let mut weight = 1.0;
-    for i in 0..active.len {
-        if r[i] > 0.0 {
+    for (&ri, &index) in r.iter().zip(&active.index).take(active.len) {
+        if ri > 0.0 {
             return false;
         }
-        let (n, bi) = constraint(problem, inv_s, active.index[i]);
-        residual -= n * r[i];
-        rhs -= r[i] * bi;
-        weight -= r[i];
+        let (n, bi) = constraint(problem, inv_s, index);
+        residual -= n * ri;
+        rhs -= ri * bi;
+        weight -= ri;
     }
     rhs + INFEASIBLE_MARGIN * weight + residual.norm() * v_max < 0.0
 }
