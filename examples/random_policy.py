@@ -34,6 +34,8 @@ class RandomPolicy:
 
 
 def make(robot: str) -> RandomPolicy:
-    if robot not in ("kinova3", "panda"):  # both: 7 joint deltas and the gripper
+    from ikq_sim import task_model
+
+    if len(task_model.arm(robot).joints) != ACTION_DIM - 1:  # 7 joint deltas and the gripper
         raise ValueError(f"random_policy: no action layout for robot {robot!r}")
     return RandomPolicy()

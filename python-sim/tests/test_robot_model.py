@@ -27,7 +27,7 @@ from ikq_sim.export import robot_model as exporter
 from ikq_sim.robot_geometry import RobotGeometry, model_file
 
 
-@pytest.fixture(scope="module", params=sorted(task_model.ARMS))
+@pytest.fixture(scope="module", params=task_model.arm_names())
 def arm(request) -> task_model.Arm:
     return task_model.arm(request.param)
 
@@ -221,7 +221,10 @@ def test_committed_model_is_not_stale(arm, tmp_path):
     exporter.export(tmp_path, arm.name)
     for f in (model_file(arm.name, suffix) for suffix in (".urdf", ".srdf", ".scene.json")):
         fresh, committed = (tmp_path / f.name).read_text(), f.read_text()
-        stale = f"{f.name} is stale: regenerate with `ikq-export-model --robot {arm.name}`"
+        stale = (
+            f"{f.name} is stale: regenerate with `ikq-export-model --robosuite {arm.robot} "
+            f"--out services/ikinqp/models/{arm.name}`"
+        )
         assert NUMBER.sub("#", fresh) == NUMBER.sub("#", committed), stale
         a = np.array([float(x) for x in NUMBER.findall(fresh)])
         b = np.array([float(x) for x in NUMBER.findall(committed)])

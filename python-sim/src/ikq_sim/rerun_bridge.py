@@ -274,9 +274,9 @@ class Bridge:
         a shipped arm (its name is never a path, and is shown cut to 40 characters)."""
         if not robot:
             return self.default
-        if robot not in task_model.ARMS:
+        if robot not in task_model.arm_names():
             shown = robot if len(robot) <= 40 else robot[:40] + "..."
-            raise ValueError(f"robot {shown!r}: not a shipped arm {sorted(task_model.ARMS)}")
+            raise ValueError(f"robot {shown!r}: not a shipped arm {task_model.arm_names()}")
         if robot not in self.views:
             try:
                 self.views[robot] = self.robot_view(robot)

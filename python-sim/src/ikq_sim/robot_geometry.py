@@ -16,16 +16,16 @@ import numpy as np
 
 from ikq_sim import task_model
 
-# Package data: the corrector crate's models directory (`services/ikinqp/models`, which
-# `ikq-corrector` embeds), linked into the package and copied into its wheel.
-MODELS_DIR = Path(__file__).resolve().parent / "models"
+MODELS_DIR = task_model.MODELS_DIR
 
 
 def model_file(robot: str, suffix: str) -> Path:
-    """The shipped model file of `robot` ("kinova3", "panda"): `suffix` is ".urdf",
-    ".scene.json" or ".visual.npz"."""
-    arm = task_model.arm(robot)
-    return MODELS_DIR / arm.name / f"{arm.model_name}{suffix}"
+    """The shipped model file of `robot` ("kinova3", "panda", ...): `suffix` is ".urdf",
+    ".scene.json" or ".visual.npz" (by name alone: the viewer has no robosuite to derive an
+    arm with)."""
+    if robot not in task_model.arm_names():
+        raise ValueError(f"robot {robot!r} is not one of {task_model.arm_names()}")
+    return MODELS_DIR / robot / f"{robot}_peg{suffix}"
 
 
 def rpy_matrix(rpy) -> np.ndarray:

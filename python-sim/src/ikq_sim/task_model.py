@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -58,8 +59,10 @@ class Arm:
     # contact pairs between the peg and each finger geom (`add_peg_finger_pairs`).
     peg_finger_pairs: bool = False
     # Links whose collision geometry two capsules enclose far tighter than one, split across
-    # this axis of the link frame (the rest get one capsule each; the gripper always gets two).
-    split_axis: dict = field(default_factory=dict)
+    # this axis of the link frame (the rest get one capsule each; the gripper always gets two);
+    # "auto": every link where two capsules enclose less than AUTO_SPLIT_VOLUME_RATIO of one,
+    # across the axis with the least (`ikq_sim.export.robot_model.link_capsules`).
+    split_axis: dict | str = field(default_factory=dict)
     # Joint ranges the corrector's model narrows below MuJoCo's: {joint: (lower, upper)} in rad,
     # None keeping MuJoCo's.
     model_limits_rad: dict = field(default_factory=dict)
@@ -162,15 +165,33 @@ PANDA = Arm(
     model_limits_rad={"joint6": (1.1, None)},
 )
 
+# The arms written by hand here; any other robosuite arm is derived from robosuite's MJCF
+# (`ikq_sim.robosuite_arms`) once its model is exported into MODELS_DIR.
 ARMS = {a.name: a for a in (KINOVA3, PANDA)}
+
+# Package data: the corrector crate's models directory (`services/ikinqp/models`, which
+# `ikq-corrector` embeds), linked into the package and copied into its wheel.
+MODELS_DIR = Path(__file__).resolve().parent / "models"
+
+
+def arm_names() -> list[str]:
+    """Every arm the task can run: the hand-written ones and each exported in MODELS_DIR."""
+    exported = {p.parent.name for p in MODELS_DIR.glob("*/*_peg.scene.json")}
+    return sorted(set(ARMS) | exported)
 
 
 def arm(name: str) -> Arm:
-    """The arm called `name` ("kinova3", "panda"); a ValueError names the known ones."""
-    try:
+    """The arm called `name` ("kinova3", "panda", "iiwa", ...): a hand-written one, or the
+    robosuite arm of that name whose model is exported; a ValueError names the known ones."""
+    if name in ARMS:
         return ARMS[name]
-    except KeyError:
-        raise ValueError(f"robot {name!r} is not one of {sorted(ARMS)}") from None
+    if isinstance(name, str) and name.isidentifier():
+        from ikq_sim import robosuite_arms
+
+        found = robosuite_arms.exported(name, MODELS_DIR)
+        if found is not None:
+            return found
+    raise ValueError(f"robot {name!r} is not one of {arm_names()}")
 
 
 # Table: robosuite TableArena, top surface at z = TABLE_TOP_Z.
@@ -286,7 +307,9 @@ def add_peg_finger_pairs(world_model, gripper_model) -> None:
     """Explicit contact pairs between the peg and every finger geom of the gripper (see
     `Arm.peg_finger_pairs`), with the peg's own contact softness."""
     geoms = gripper_model.important_geoms
-    for name in sorted({g for side in ("left_finger", "right_finger") for g in geoms[side]}):
+    fingers = {g for side in ("left_finger", "right_finger") for g in geoms.get(side, [])}
+    fingers = fingers or {g for s in ("left_fingerpad", "right_fingerpad") for g in geoms[s]}
+    for name in sorted(fingers):
         ET.SubElement(
             world_model.contact,
             "pair",
@@ -303,11 +326,13 @@ def peg_geom_name() -> str:
 
 
 def enable_arm_self_collision(robot_model) -> None:
-    """robosuite ships the arm's collision meshes with conaffinity 0 (no arm-arm contacts):
-    turn them on so MuJoCo reports self-collisions."""
+    """robosuite ships some arms' collision geoms with conaffinity 0 (the Kinova: no arm-arm
+    contacts) or contype 0 (the IIWA): turn both on for every collision geom of the arm
+    (robosuite's visual geoms are group 1), so MuJoCo reports every contact, self-collisions
+    included. The gripper's geoms keep robosuite's settings."""
     for geom in robot_model.worldbody.iter("geom"):
-        name = geom.get("name", "")
-        if name.endswith("_collision") and geom.get("contype", "1") != "0":
+        if geom.get("name", "").startswith(ROBOT_PREFIX) and geom.get("group", "0") != "1":
+            geom.set("contype", "1")
             geom.set("conaffinity", "1")
 
 

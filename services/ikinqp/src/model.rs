@@ -22,21 +22,9 @@ struct Shipped {
     scene: &'static str,
 }
 
-/// The models shipped with the library. The first is the default.
-const SHIPPED: &[Shipped] = &[
-    Shipped {
-        name: "kinova3",
-        urdf: include_str!("../models/kinova3/kinova3_peg.urdf"),
-        srdf: include_str!("../models/kinova3/kinova3_peg.srdf"),
-        scene: include_str!("../models/kinova3/kinova3_peg.scene.json"),
-    },
-    Shipped {
-        name: "panda",
-        urdf: include_str!("../models/panda/panda_peg.urdf"),
-        srdf: include_str!("../models/panda/panda_peg.srdf"),
-        scene: include_str!("../models/panda/panda_peg.scene.json"),
-    },
-];
+/// The models shipped with the library (every directory under `models/`, `build.rs`). The
+/// first is the default.
+const SHIPPED: &[Shipped] = include!(concat!(env!("OUT_DIR"), "/shipped.rs"));
 
 /// The names of the shipped models, the default first.
 pub fn shipped_names() -> Vec<&'static str> {

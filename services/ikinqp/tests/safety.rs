@@ -354,7 +354,7 @@ fn presets_are_safe() {
 /// Shipped models by name, a model directory, and a clear error for anything else.
 #[test]
 fn models_load_by_name_or_directory() {
-    assert_eq!(ikinqp::model::shipped_names(), ["kinova3", "panda"]);
+    assert_eq!(ikinqp::model::shipped_names(), ["kinova3", "iiwa", "panda"]);
     let panda = RobotModel::load("panda").expect("panda");
     assert_eq!(panda.joints.len(), 7);
     assert_eq!(panda.joints[5].name, "joint6");

@@ -56,6 +56,14 @@ pub const SHIPPED_SCENARIOS: &[(&str, &str)] = &[
         "moving-box",
         include_str!("../../../scenarios/moving-box.toml"),
     ),
+    (
+        "iiwa-train",
+        include_str!("../../../scenarios/iiwa-train.toml"),
+    ),
+    (
+        "iiwa-middle",
+        include_str!("../../../scenarios/iiwa-middle.toml"),
+    ),
 ];
 
 #[derive(Debug, thiserror::Error)]

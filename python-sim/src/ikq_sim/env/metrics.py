@@ -78,6 +78,14 @@ class SceneGeoms:
         body_names = [name(mujoco.mjtObj.mjOBJ_BODY, b) for b in range(m.nbody)]
         arm_bodies = {b: i for i, b in enumerate(arm.body_names())}
         gripper_link = len(arm_bodies)
+        # a robot body without a joint of its own (a camera mount, a cover) is part of the link
+        # it hangs from
+        for b in range(m.nbody):
+            up = b
+            while up > 0 and body_names[up] not in arm_bodies:
+                up = int(m.body_parentid[up])
+            if body_names[b].startswith(task_model.ROBOT_PREFIX) and up > 0:
+                arm_bodies.setdefault(body_names[b], arm_bodies[body_names[up]])
         obstacle_ids = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in obstacle_bodies}
         target_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, target_body)
         robot_link: dict[int, int] = {}

@@ -63,10 +63,13 @@ class ReachPegEnv(ManipulationEnv):
         scenario: Scenario,
         seed: int | None = None,
         damping_ratio: float = task_model.DAMPING_RATIO,
+        arm: task_model.Arm | None = None,
         **kwargs,
     ):
+        """`arm` is the scenario's robot unless given (the exporter builds an arm's task before
+        its model exists)."""
         self.scenario = scenario
-        self.arm = scenario.arm
+        self.arm = arm or scenario.arm
         self._np_random = np.random.default_rng(seed)
         self.monitor: CollisionMonitor | None = None
         self._closed_gripper_qpos: np.ndarray | None = None

@@ -17,7 +17,8 @@ any of its points moves and accelerates, and its path must keep to both: the shi
 the speed, the corrector's `obstacle_accel_m_s2` must be at least twice the acceleration
 (perception measures velocity over the last control step; docs/safety.md, SAFE-14).
 
-`robot` names the arm (`ikq_sim.task_model.ARMS`: "kinova3", the default, or "panda"); the start
+`robot` names the arm (`ikq_sim.task_model.arm_names()`: "kinova3", the default, "panda", or
+any robosuite arm whose model is exported, e.g. "iiwa"); the start
 pose defaults to that arm's.
 
 Two seeded sources of variation per episode: the arm's start (`initial.noise_rad`, uniform per
@@ -54,6 +55,8 @@ SHIPPED = (
     "reach-across",
     "handover",
     "moving-box",
+    "iiwa-train",
+    "iiwa-middle",
 )
 
 
@@ -485,9 +488,9 @@ def parse(doc: dict, source: str = "<memory>") -> Scenario:
     if not isinstance(name, str) or not name:
         raise ScenarioError("name: missing or not a string")
     robot = doc.get("robot", task_model.DEFAULT_ARM)
-    if not isinstance(robot, str) or robot not in task_model.ARMS:
+    if not isinstance(robot, str) or robot not in task_model.arm_names():
         shown = repr(robot) if len(repr(robot)) <= 40 else repr(robot)[:40] + "..."
-        raise ScenarioError(f"robot: expected one of {sorted(task_model.ARMS)}, got {shown}")
+        raise ScenarioError(f"robot: expected one of {task_model.arm_names()}, got {shown}")
     arm = task_model.arm(robot)
     if "target" not in doc:
         raise ScenarioError("target: missing table [target]")

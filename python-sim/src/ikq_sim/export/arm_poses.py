@@ -26,6 +26,13 @@ ROTATION_WEIGHT_M = 0.1
 # Keep this far inside each joint limit (rad).
 LIMIT_MARGIN_RAD = 0.05
 SEED_PULL = 0.02
+# A derived arm's poses (`find_poses`): how close to the Kinova's eef pose, how many seeded
+# starts beside robosuite's home pose, and how far from everything the pose must be.
+REACH_TOL_M = 1e-3
+REACH_TOL_RAD = 1e-2
+SEEDS = 12
+SEED = 11
+MIN_POSE_CLEARANCE_M = 0.015  # the corrector's default buffer_m
 
 
 def eef_pose(env, q) -> tuple[np.ndarray, np.ndarray]:
@@ -76,25 +83,77 @@ def solve(env, p_goal, r_goal, seed) -> tuple[np.ndarray, float]:
 
 
 def matched_poses(robot: str) -> dict[str, np.ndarray]:
-    """The Kinova's start and failsafe poses, as joint positions of `robot`."""
+    """The Kinova's start and failsafe poses, as joint positions of the hand-written `robot`
+    (exactly: within 1e-6 of its eef pose, from robosuite's home pose turned towards it)."""
     from ikq_sim.export.robot_model import build_env
 
     kinova = build_env(task_model.DEFAULT_ARM)
     other = build_env(robot)
-    arm = task_model.arm(robot)
-    home = np.asarray(other.robots[0].robot_model.init_qpos, dtype=float)
-    base = other.mj_data.xpos[
-        mujoco.mj_name2id(other.mj_model, mujoco.mjtObj.mjOBJ_BODY, arm.body_names()[0])
-    ]
-    poses = {"initial": task_model.KINOVA3.initial_q_rad, **task_model.KINOVA3.failsafe_q_rad}
     out = {}
-    for name, q in poses.items():
-        p_goal, r_goal = eef_pose(kinova, np.asarray(q))
-        seed = home.copy()
-        seed[0] = math.atan2(p_goal[1] - base[1], p_goal[0] - base[0])
-        out[name], err = solve(other, p_goal, r_goal, seed)
+    for name, (p_goal, r_goal) in kinova_targets(kinova).items():
+        out[name], err = solve(other, p_goal, r_goal, home_seed(other, p_goal))
         if err > 1e-6:
             raise RuntimeError(f"{robot} cannot reach the Kinova's {name} pose (error {err:.3g})")
+    return out
+
+
+def kinova_targets(kinova) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """The eef pose (position, rotation) of each of the Kinova's task poses."""
+    poses = {"initial": task_model.KINOVA3.initial_q_rad, **task_model.KINOVA3.failsafe_q_rad}
+    return {name: eef_pose(kinova, np.asarray(q)) for name, q in poses.items()}
+
+
+def home_seed(env, p_goal) -> np.ndarray:
+    """robosuite's home pose of the arm, its first joint turned towards `p_goal`."""
+    seed = np.asarray(env.robots[0].robot_model.init_qpos, dtype=float).copy()
+    base = env.mj_data.xpos[
+        mujoco.mj_name2id(env.mj_model, mujoco.mjtObj.mjOBJ_BODY, env.arm.body_names()[0])
+    ]
+    seed[0] = math.atan2(p_goal[1] - base[1], p_goal[0] - base[0])
+    return seed
+
+
+def find_poses(kinova, env, arm: task_model.Arm, self_clearance_m) -> dict[str, np.ndarray]:
+    """Start and failsafe poses of an arm derived from robosuite (`env` is its task): for each
+    of the Kinova's task poses, joint positions that put this arm's eef within REACH_TOL_M and
+    REACH_TOL_RAD of the Kinova's, from robosuite's home pose and SEEDS seeded draws inside the
+    limits, at least MIN_POSE_CLEARANCE_M from everything on MuJoCo's geometry (the table, the
+    mount, the arm itself), keeping the one farthest from everything in that and in
+    `self_clearance_m(q)`, the arm's own clearance in the corrector's capsules. A RuntimeError
+    names a pose no draw reaches collision-free."""
+    m, d = env.mj_model, env.mj_data
+    lo, hi = joint_bounds(env)
+    rng = np.random.default_rng(SEED)
+    draws = [rng.uniform(lo, hi) for _ in range(SEEDS)]
+    out = {}
+    for name, (p_goal, r_goal) in kinova_targets(kinova).items():
+        best, best_score, reached, closest = None, -np.inf, -np.inf, ""
+        for seed in (home_seed(env, p_goal), *draws):
+            q, _ = solve(env, p_goal, r_goal, seed)
+            err = pose_error(env, q, p_goal, r_goal)
+            if np.linalg.norm(err[:3]) > REACH_TOL_M:
+                continue
+            if np.linalg.norm(err[3:]) / ROTATION_WEIGHT_M > REACH_TOL_RAD:
+                continue
+            d.qpos[env.arm_qpos_idx] = q
+            mujoco.mj_kinematics(m, d)
+            clear, pair = env.scene_geoms.min_distance(m, d)
+            if clear > reached:
+                reached, closest = clear, pair
+            score = min(clear, self_clearance_m(q))
+            if clear >= MIN_POSE_CLEARANCE_M and score > best_score:
+                best, best_score = q, score
+        if best is None:
+            found = (
+                "none reached it"
+                if reached == -np.inf
+                else f"the best is {reached:.4f} m from {closest}"
+            )
+            raise RuntimeError(
+                f"{arm.robot}: no collision-free pose puts the eef where the Kinova's {name} "
+                f"pose does ({1 + SEEDS} starts; {found}, {MIN_POSE_CLEARANCE_M} m needed)"
+            )
+        out[name] = best
     return out
 
 

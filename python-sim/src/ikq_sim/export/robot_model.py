@@ -20,9 +20,11 @@ Regenerating is deterministic (fixed seed); a test fails when the committed file
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import mujoco
@@ -32,7 +34,6 @@ from ikq_sim import task_model
 from ikq_sim.env.metrics import geom_distance
 from ikq_sim.export import visual_meshes
 from ikq_sim.provenance import add_version_flag
-from ikq_sim.robot_geometry import MODELS_DIR
 
 ENCLOSE_MARGIN_M = 0.002
 ACM_SAMPLES = 4000
@@ -41,12 +42,14 @@ ACM_NEVER_CLOSE_M = 0.03  # a link pair whose MuJoCo geometry never comes this c
 ACM_NEVER_TOUCH_M = 0.005  # ... or never this close, when its capsules start inside the buffer
 ACM_BUFFER_M = 0.015  # the corrector's default buffer_m
 FAILSAFE_CLEARANCE_M = 0.10  # presets must clear the table and the mount by this much
-
-
-def default_out(robot: str) -> Path:
-    """The package's model of `robot` (in a source checkout, the corrector crate's
-    `services/ikinqp/models/<robot>`, which it embeds)."""
-    return MODELS_DIR / task_model.arm(robot).name
+# An arm derived from robosuite gets two capsules on a link where they enclose less than this
+# fraction of one capsule's volume (the Panda's hand-chosen splits save 6-44 %).
+AUTO_SPLIT_VOLUME_RATIO = 0.85
+AUTO_MAX_CAPSULES = 4
+# A pair that touches, with capsules inside the buffer at a task pose, gets a joint range that
+# keeps it apart (`narrowed_range`): the grid of that joint, and of each other joint between.
+NARROW_GRID = 121
+NARROW_OTHER_GRID = 24
 
 
 def fmt(x: float) -> str:
@@ -99,9 +102,39 @@ def geom_points_world(m, d, g: int) -> np.ndarray:
         local = (
             np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * size
         )
+    elif t == mujoco.mjtGeom.mjGEOM_CYLINDER:  # rims as circumscribed polygons
+        rim = circumscribed_circle(size[0])
+        local = np.concatenate([np.c_[rim, np.full(len(rim), z)] for z in (-size[1], size[1])])
+    elif t in (mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_CAPSULE):
+        half = size[1] if t == mujoco.mjtGeom.mjGEOM_CAPSULE else 0.0
+        ball = circumscribed_sphere(size[0])
+        local = np.concatenate([ball + [0.0, 0.0, z] for z in (-half, half)])
     else:
         raise ValueError(f"unsupported collision geom type {t} for geom {g}")
     return pos + local @ rot.T
+
+
+CIRCLE_SIDES = 24
+
+
+def circumscribed_circle(r: float) -> np.ndarray:
+    """A polygon (x, y) that encloses the circle of radius r: CIRCLE_SIDES vertices at
+    r / cos(pi / CIRCLE_SIDES)."""
+    a = np.linspace(0.0, 2 * math.pi, CIRCLE_SIDES, endpoint=False)
+    return np.c_[np.cos(a), np.sin(a)] * (r / math.cos(math.pi / CIRCLE_SIDES))
+
+
+def circumscribed_sphere(r: float) -> np.ndarray:
+    """Points whose convex hull encloses the ball of radius r: circumscribed polygons on
+    latitude rings every pi / 8 (the poles included), each ring's radius grown so its band's
+    faces stay outside the ball."""
+    rings = np.linspace(-math.pi / 2, math.pi / 2, 9)
+    grow = r / (math.cos(math.pi / 16) * math.cos(math.pi / CIRCLE_SIDES))
+    out = []
+    for lat in rings:
+        ring = circumscribed_circle(1.0) * math.cos(math.pi / CIRCLE_SIDES) * math.cos(lat)
+        out.append(np.c_[ring, np.full(len(ring), math.sin(lat))] * grow)
+    return np.concatenate(out)
 
 
 def fit_capsule(points: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray, float]:
@@ -215,31 +248,62 @@ def finger_path(env, steps: int = 600, every: int = 30) -> list[np.ndarray]:
     return states
 
 
-def train_scenario(robot: str) -> str:
-    """The obstacle-free scenario of `robot`'s task."""
-    return "train" if robot == task_model.DEFAULT_ARM else f"{robot}-train"
-
-
-def build_env(robot: str = task_model.DEFAULT_ARM):
+def build_env(arm: task_model.Arm | str = task_model.DEFAULT_ARM):
+    """The task with `arm` (an Arm or its name) in the obstacle-free training scene, reset: the
+    Kinova's `train`, the arm's start pose in place of the Kinova's."""
     from ikq_sim.env.reach_env import ReachPegEnv
     from ikq_sim.env.scenario import load
 
-    env = ReachPegEnv(load(train_scenario(robot)), seed=0)
+    arm = task_model.arm(arm) if isinstance(arm, str) else arm
+    if arm.name == task_model.DEFAULT_ARM:
+        scenario = load("train")  # its start as the file writes it (-1.5707963, not -pi/2)
+    else:
+        scenario = replace(
+            load("train"),
+            name=f"{arm.name}-train",
+            robot=arm.name,
+            initial_q_rad=tuple(arm.initial_q_rad),
+        )
+    env = ReachPegEnv(scenario, seed=0, arm=arm)
     env.reset()
     return env
 
 
-def export(out: Path, robot: str = task_model.DEFAULT_ARM) -> dict:
-    """Write the URDF and the scene JSON of `robot` into `out`, each section from MuJoCo's
-    compiled model of the task (`build_env`), and return the scene document."""
-    arm = task_model.arm(robot)
-    env = build_env(robot)
+def export(out: Path, arm: task_model.Arm | str = task_model.DEFAULT_ARM, log=print) -> dict:
+    """Write the URDF, SRDF, scene JSON and visual meshes of `arm` into `out`, each section
+    from MuJoCo's compiled model of the task (`build_env`), and return the scene document. An
+    arm derived from robosuite (`ikq_sim.robosuite_arms`) first gets its start and failsafe
+    poses (`arm_poses.find_poses`)."""
+    arm = task_model.arm(arm) if isinstance(arm, str) else arm
+    if arm.split_axis == "auto":
+        from ikq_sim.export import arm_poses
+
+        log(f"ikq-export-model: {arm.robot}: finding the start and failsafe poses")
+        env = build_env(arm)
+        m, d = env.mj_model, env.mj_data
+        capsules = link_capsules(env, m, d, arm)
+        sampled = sampled_min_distances(env, m, d, kinematic_chain(env, m, d, arm)[2], arm)
+        # the pairs the allowed-collision matrix will check whatever the poses (they touch)
+        touching = [pair for pair, v in sampled.items() if v < ACM_NEVER_TOUCH_M]
+
+        def self_clearance_m(q) -> float:  # the capsules' own, over the pairs that touch
+            at = world_segments(env, m, d, arm, capsules, q)
+            return min((capsule_distance(at[i], at[j]) for i, j in touching), default=np.inf)
+
+        poses = arm_poses.find_poses(build_env(task_model.DEFAULT_ARM), env, arm, self_clearance_m)
+        arm = replace(
+            arm,
+            initial_q_rad=tuple(poses["initial"]),
+            failsafe_q_rad={k: tuple(poses[k]) for k in ("left", "center", "right")},
+        )
+    log(f"ikq-export-model: {arm.robot}: fitting capsules and sampling self-collisions")
+    env = build_env(arm)
     m, d = env.mj_model, env.mj_data
     arm_bodies = arm.body_names()
     world_base_p, base_q, joints, eef_p, eef_q = kinematic_chain(env, m, d, arm)
     capsules = link_capsules(env, m, d, arm)
     env_boxes = environment_boxes(env, m, d)
-    checked, never, coarse = allowed_collisions(env, m, d, joints, arm, capsules)
+    checked, never, coarse, narrowed = allowed_collisions(env, m, d, joints, arm, capsules)
 
     out.mkdir(parents=True, exist_ok=True)
     urdf = write_urdf(arm, joints, world_base_p, base_q, eef_p, eef_q, capsules)
@@ -274,10 +338,30 @@ def export(out: Path, robot: str = task_model.DEFAULT_ARM) -> dict:
         },
     }
     (out / f"{arm.model_name}.scene.json").write_text(json.dumps(scene, indent=2) + "\n")
-    (out / f"{arm.model_name}.srdf").write_text(write_srdf(arm, never, coarse))
+    (out / f"{arm.model_name}.srdf").write_text(write_srdf(arm, never, coarse, narrowed))
     meshes = visual_meshes.visual_meshes(env, arm_bodies, list(arm.links), arm.initial_q_rad)
     visual_meshes.write(out / f"{arm.model_name}.visual.npz", meshes)
+    verify(out, arm)
     return scene
+
+
+def verify(out: Path, arm: task_model.Arm) -> None:
+    """Load what was written as the corrector does (`ikinqp.Corrector`: it refuses a failsafe
+    preset inside the buffer) and check the start pose is clear of the buffer in the model; a
+    RuntimeError names the pair and the distance."""
+    import ikinqp
+
+    try:
+        core = ikinqp.Corrector(str(out))
+    except ValueError as e:
+        raise RuntimeError(f"the corrector refuses the model written to {out}: {e}") from None
+    buffer_m = core.params()["buffer_m"]
+    clear_m, pair = core.clearance(np.asarray(arm.initial_q_rad), [])
+    if clear_m < buffer_m:
+        raise RuntimeError(
+            f"{arm.robot}: its start pose is {clear_m:.4f} m from {pair} in the written model, "
+            f"inside the {buffer_m} m buffer"
+        )
 
 
 def kinematic_chain(env, m, d, arm: task_model.Arm):
@@ -344,14 +428,19 @@ def link_capsules(env, m, d, arm: task_model.Arm) -> dict:
             for g, link in sg.robot_link.items()
             if link == li
         ]
+        if not hulls:  # a link with no collision geometry of its own (the Jaco's link_7)
+            capsules[links[li]] = []
+            continue
         local = np.concatenate(hulls)
-        if links[li] in arm.split_axis:
+        one = fit_capsule(local, ENCLOSE_MARGIN_M)
+        assert capsule_encloses(*one, local)
+        if arm.split_axis == "auto":
+            capsules[links[li]] = tightest(hulls, one)
+        elif links[li] in arm.split_axis:
             axis = arm.split_axis[links[li]]
             capsules[links[li]] = fit_two_capsules(hulls, axis=axis, margin=ENCLOSE_MARGIN_M)
         else:
-            a, b, r = fit_capsule(local, ENCLOSE_MARGIN_M)
-            assert capsule_encloses(a, b, r, local)
-            capsules[links[li]] = [(a, b, r)]
+            capsules[links[li]] = [one]
     # gripper: union over every finger state the fingers reach (eef frame): closed on the peg,
     # fully closed, and the whole way open and closed again as MuJoCo moves the linkage (the
     # under-actuated fingers swing along it), so the capsules hold whatever the fingers do.
@@ -380,6 +469,60 @@ def link_capsules(env, m, d, arm: task_model.Arm) -> dict:
     return capsules
 
 
+def tightest(hulls: list[np.ndarray], one) -> list:
+    """Capsules that together hold every hull whole, chosen from the geometry: starting from
+    the one capsule `one`, the capsule whose split across a link-frame axis saves the most
+    volume is split while the two enclose less than AUTO_SPLIT_VOLUME_RATIO of it, up to
+    AUTO_MAX_CAPSULES (a straight tube stays one; a flange disc becomes strips; a link joining
+    two housings at an angle becomes two)."""
+    pieces = [(one, [h for h in hulls if len(h)])]
+    while len(pieces) < AUTO_MAX_CAPSULES:
+        best = None
+        for i, (cap, piece) in enumerate(pieces):
+            split = best_split(piece)
+            if split is None:
+                continue
+            saving = capsule_volume(*cap) - sum(capsule_volume(*c) for c, _ in split)
+            if sum(capsule_volume(*c) for c, _ in split) < AUTO_SPLIT_VOLUME_RATIO * (
+                capsule_volume(*cap)
+            ) and (best is None or saving > best[0]):
+                best = (saving, i, split)
+        if best is None:
+            break
+        _, i, split = best
+        pieces[i : i + 1] = split
+    caps = [cap for cap, _ in pieces]
+    points = np.concatenate(hulls)
+    assert all(any(capsule_encloses(*c, p[None]) for c in caps) for p in points)
+    return caps
+
+
+def best_split(piece: list[np.ndarray]):
+    """The split of `piece` (convex hulls' vertices) across a link-frame axis whose two
+    enclosing capsules have the least volume: [(capsule, hulls), (capsule, hulls)], each side's
+    hulls cut at the plane (their vertices on that side and where their edges cross it), so
+    each capsule holds its half of every hull whole; None when no cut leaves 8 points a side."""
+    points = np.concatenate(piece)
+    best = None
+    for axis in range(3):
+        for cut in np.quantile(points[:, axis], np.linspace(0.15, 0.85, 15)):
+            sides = ([], [])
+            for h in piece:
+                crossing = hull_cut(h, axis, cut)
+                below, above = h[h[:, axis] <= cut], h[h[:, axis] > cut]
+                if len(below):
+                    sides[0].append(np.concatenate([below, crossing]))
+                if len(above):
+                    sides[1].append(np.concatenate([above, crossing]))
+            if min(sum(len(h) for h in side) for side in sides) < 8:
+                continue
+            split = [(fit_capsule(np.concatenate(side), ENCLOSE_MARGIN_M), side) for side in sides]
+            volume = sum(capsule_volume(*c) for c, _ in split)
+            if best is None or volume < best[0]:
+                best = (volume, split)
+    return None if best is None else best[1]
+
+
 def environment_boxes(env, m, d) -> list[dict]:
     """The fixed environment (table, mount) as boxes grown by the enclosing margin."""
     sg = env.scene_geoms
@@ -405,20 +548,22 @@ def environment_boxes(env, m, d) -> list[dict]:
     return env_boxes
 
 
-def allowed_collisions(env, m, d, joints, arm: task_model.Arm, capsules: dict):
-    """The link pairs to check for self-collision, sampled on MuJoCo's own geometry: (checked,
-    never close, capsules too coarse)."""
-    sg = env.scene_geoms
+def geoms_of_links(env, arm: task_model.Arm) -> dict[int, list[int]]:
+    """Each link index's MuJoCo collision geoms."""
+    robot_link = env.scene_geoms.robot_link
+    return {li: [g for g, link in robot_link.items() if link == li] for li in range(len(arm.links))}
+
+
+def sampled_min_distances(env, m, d, joints, arm: task_model.Arm) -> dict:
+    """Per non-adjacent link pair (indices), its closest on MuJoCo's geometry (meshes, gripper,
+    peg) over ACM_SAMPLES seeded configurations inside the joint ranges, cut at
+    ACM_NEVER_CLOSE_M."""
     links = arm.links
-    # A non-adjacent link pair is checked when its collision geometry (meshes, gripper, peg)
-    # comes within ACM_NEVER_CLOSE_M in some sampled configuration; otherwise it never touches.
     rng = np.random.default_rng(ACM_SEED)
     limited = np.array([j["limited"] for j in joints])
     lo_s = np.where(limited, [j["lower"] for j in joints], -math.pi)
     hi_s = np.where(limited, [j["upper"] for j in joints], math.pi)
-    geoms_of = {
-        li: [g for g, link in sg.robot_link.items() if link == li] for li in range(len(links))
-    }
+    geoms_of = geoms_of_links(env, arm)
     link_pairs = [(i, j) for i in range(len(links)) for j in range(i + 2, len(links))]
     min_d = dict.fromkeys(link_pairs, np.inf)
     fromto = np.zeros(6)
@@ -430,22 +575,104 @@ def allowed_collisions(env, m, d, joints, arm: task_model.Arm, capsules: dict):
                 for g2 in geoms_of[pair[1]]:
                     dist = geom_distance(m, d, g1, g2, ACM_NEVER_CLOSE_M, fromto)
                     min_d[pair] = min(min_d[pair], dist)
-    # A pair whose capsules are inside the buffer already at the start pose cannot be kept out
+    return min_d
+
+
+def allowed_collisions(env, m, d, joints, arm: task_model.Arm, capsules: dict):
+    """The link pairs to check for self-collision, sampled on MuJoCo's own geometry: (checked,
+    never close, capsules too coarse, {pair: the joint range that keeps it apart}). A pair is
+    checked when its geometry comes within ACM_NEVER_CLOSE_M in some sampled configuration;
+    otherwise it never touches. For an arm derived from robosuite, a pair that does touch but
+    whose capsules are inside the buffer at a task pose gets a narrowed joint range instead
+    (`narrowed_range`; `joints` is changed in place)."""
+    links = arm.links
+    min_d = sampled_min_distances(env, m, d, joints, arm)
+    # A pair whose capsules are inside the buffer already at a task pose cannot be kept out
     # of it by the corrector (it would hold the arm for ever). When MuJoCo's geometry of that
     # pair never came within ACM_NEVER_TOUCH_M in the samples, the pair is one that cannot
     # touch (the Panda's link5 and link7 stay 1.7-2.2 cm apart whatever joint 6 does, its hand
     # and link6 turn about joint 7 only), and it is not checked: MoveIt's setup assistant
     # disables pairs that never collide in its samples the same way.
     coarse: dict[tuple[str, str], float] = {}  # the pair -> its closest in the samples
-    at_start = world_segments(env, m, d, arm, capsules, arm.initial_q_rad)
+    narrowed: dict[tuple[str, str], tuple] = {}  # the pair -> (joint, lower, upper)
+    # The task's poses: the start and the failsafe presets (the loader refuses a preset inside
+    # the buffer).
+    at_poses = [
+        world_segments(env, m, d, arm, capsules, q)
+        for q in (arm.initial_q_rad, *arm.failsafe_q_rad.values())
+    ]
     for pair in [p for p, v in min_d.items() if v < ACM_NEVER_CLOSE_M]:
-        too_close = capsule_distance(at_start[pair[0]], at_start[pair[1]]) < ACM_BUFFER_M
+        too_close = any(
+            capsule_distance(at[pair[0]], at[pair[1]]) < ACM_BUFFER_M for at in at_poses
+        )
         if too_close and min_d[pair] >= ACM_NEVER_TOUCH_M:
             coarse[(links[pair[0]], links[pair[1]])] = float(min_d[pair])
             del min_d[pair]
+        elif too_close and arm.split_axis == "auto":
+            found = narrowed_range(env, m, d, arm, joints, pair)
+            if found is None:
+                continue  # the loader refuses the model, naming the pair (`verify`)
+            k, lo, hi = found
+            joints[k].update(lower=lo, upper=hi, limited=True)
+            narrowed[(links[pair[0]], links[pair[1]])] = (joints[k]["name"], lo, hi)
+            del min_d[pair]
     checked = {(links[i], links[j]) for (i, j), v in min_d.items() if v < ACM_NEVER_CLOSE_M}
     never = {(links[i], links[j]) for (i, j), v in min_d.items() if v >= ACM_NEVER_CLOSE_M}
-    return checked, never, coarse
+    return checked, never, coarse, narrowed
+
+
+def narrowed_range(env, m, d, arm: task_model.Arm, joints, pair) -> tuple | None:
+    """A joint range that keeps link pair `pair` (indices) at least ACM_BUFFER_M apart on
+    MuJoCo's geometry and holds every task pose: for each joint between the two links (with at
+    most two others between them), its range on a NARROW_GRID-point grid, each point checked
+    against a NARROW_OTHER_GRID-point grid of each other joint between them; the widest
+    interval of points all at least the buffer apart that contains every task pose's value.
+    (joint index, lower, upper), or None. The Panda's hand-found q6 >= 1.1 is this rule."""
+    i, j = pair
+    between = list(range(i, j))  # joint k moves link k + 1
+    poses = [np.asarray(q) for q in (arm.initial_q_rad, *arm.failsafe_q_rad.values())]
+    geoms = geoms_of_links(env, arm)
+    fromto = np.zeros(6)
+
+    def apart_m(q) -> float:
+        d.qpos[env.arm_qpos_idx] = q
+        mujoco.mj_kinematics(m, d)
+        return min(
+            geom_distance(m, d, g1, g2, ACM_NEVER_CLOSE_M, fromto)
+            for g1 in geoms[i]
+            for g2 in geoms[j]
+        )
+
+    best = None
+    for k in between:
+        others = [o for o in between if o != k]
+        if len(others) > 2:
+            continue
+        grid = np.linspace(joints[k]["lower"], joints[k]["upper"], NARROW_GRID)
+        other_grids = [
+            np.linspace(joints[o]["lower"], joints[o]["upper"], NARROW_OTHER_GRID) for o in others
+        ]
+        safe = []
+        for v in grid:
+            q = poses[0].copy()
+            q[k] = v
+            worst = np.inf
+            for combo in itertools.product(*other_grids):
+                q[others] = combo
+                worst = min(worst, apart_m(q))
+            safe.append(worst >= ACM_BUFFER_M)
+        values = [p[k] for p in poses]
+        a = int(np.searchsorted(grid, min(values), side="right")) - 1
+        b = int(np.searchsorted(grid, max(values), side="left"))
+        if a < 0 or b >= len(grid) or not all(safe[a : b + 1]):
+            continue
+        while a > 0 and safe[a - 1]:
+            a -= 1
+        while b < len(grid) - 1 and safe[b + 1]:
+            b += 1
+        if best is None or grid[b] - grid[a] > best[2] - best[1]:
+            best = (k, float(grid[a]), float(grid[b]))
+    return best
 
 
 def world_segments(env, m, d, arm: task_model.Arm, capsules: dict, q) -> list[list]:
@@ -462,7 +689,12 @@ def world_segments(env, m, d, arm: task_model.Arm, capsules: dict, q) -> list[li
 def capsule_distance(caps1, caps2) -> float:
     """The distance between two sets of capsules (start, end, radius)."""
     return min(
-        segment_distance(a1, b1, a2, b2) - r1 - r2 for a1, b1, r1 in caps1 for a2, b2, r2 in caps2
+        (
+            segment_distance(a1, b1, a2, b2) - r1 - r2
+            for a1, b1, r1 in caps1
+            for a2, b2, r2 in caps2
+        ),
+        default=np.inf,
     )
 
 
@@ -490,7 +722,7 @@ def segment_distance(p1, q1, p2, q2) -> float:
     return float(np.linalg.norm((p1 + d1 * s) - (p2 + d2 * t)))
 
 
-def write_srdf(arm: task_model.Arm, never, coarse) -> str:
+def write_srdf(arm: task_model.Arm, never, coarse, narrowed) -> str:
     """The self-collision exclusions as MoveIt's SRDF `disable_collisions`: adjacent links
     (they share a joint), pairs never within ACM_NEVER_CLOSE_M in the samples ("Never"), and
     pairs whose capsules start inside the buffer though MuJoCo's geometry never came within
@@ -502,6 +734,15 @@ def write_srdf(arm: task_model.Arm, never, coarse) -> str:
         (a, b, "NeverTouch", f"  <!-- closest in the samples: {coarse[(a, b)]:.4f} m -->")
         for a, b in sorted(coarse)
     ]
+    rows += [
+        (
+            a,
+            b,
+            "NarrowedRange",
+            "  <!-- {} in [{:.4f}, {:.4f}] rad keeps it apart -->".format(*narrowed[(a, b)]),
+        )
+        for a, b in sorted(narrowed)
+    ]
     lines = [
         '<?xml version="1.0"?>',
         "<!-- Generated by ikq-export-model from robosuite's compiled MJCF; do not edit. -->",
@@ -509,6 +750,16 @@ def write_srdf(arm: task_model.Arm, never, coarse) -> str:
         f"{ACM_NEVER_CLOSE_M} m on MuJoCo's geometry. NeverTouch: its capsules are inside the "
         f"{ACM_BUFFER_M} m buffer at the start pose, and MuJoCo's geometry never came within "
         f"{ACM_NEVER_TOUCH_M} m. -->",
+        *(
+            [
+                "<!-- NarrowedRange: the pair touches, its capsules are inside the buffer at a "
+                "task pose, and the corrector's model narrows one joint between the two links to "
+                f"where MuJoCo's geometry keeps them {ACM_BUFFER_M} m apart ({NARROW_GRID} "
+                f"points, each against {NARROW_OTHER_GRID} of every other joint between). -->"
+            ]
+            if narrowed
+            else []
+        ),
         f'<robot name="{arm.model_name}">',
         *(
             f'  <disable_collisions link1="{a}" link2="{b}" reason="{r}"/>{c}'
@@ -585,6 +836,16 @@ def capsule_xml(a, b, r) -> list[str]:
     ]
 
 
+def resolve_arm(name: str, gripper: str | None = None) -> task_model.Arm:
+    """A hand-written task arm by its name, else robosuite's arm of that class (any case)
+    derived from its MJCF with `gripper` (default its own); a ValueError names the known ones."""
+    from ikq_sim import robosuite_arms
+
+    if name.lower() in task_model.ARMS and gripper is None:
+        return task_model.ARMS[name.lower()]
+    return robosuite_arms.derive(name, gripper)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(
         prog="ikq-export-model",
@@ -593,23 +854,42 @@ def main(argv=None) -> int:
     )
     add_version_flag(ap)
     ap.add_argument(
+        "--robosuite",
         "--robot",
+        dest="robot",
+        metavar="NAME",
         default=task_model.DEFAULT_ARM,
-        choices=sorted(task_model.ARMS),
-        help=f"which arm (default: {task_model.DEFAULT_ARM})",
+        help="which arm: a task arm (kinova3, panda: their hand-written definitions) or any "
+        "of robosuite's single arms by class name (IIWA, Jaco, Sawyer, UR5e, ...; any case), "
+        f"derived from its MJCF (default: {task_model.DEFAULT_ARM})",
     )
     ap.add_argument(
-        "--out", type=Path, help="output directory (default: the shipped models/<robot>/)"
+        "--gripper",
+        help="a derived arm's robosuite gripper class (default: the robot's own, e.g. "
+        "Robotiq140Gripper for the IIWA)",
+    )
+    ap.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        help="output directory (the shipped models are services/ikinqp/models/<name>; "
+        "nothing is overwritten unless named here)",
     )
     args = ap.parse_args(argv)
-    out = args.out or default_out(args.robot)
-    scene = export(out, args.robot)
+    try:
+        arm = resolve_arm(args.robot, args.gripper)
+    except ValueError as e:
+        ap.error(str(e))
+    out = args.out
+    scene = export(out, arm)
     srdf = (out / scene["self_collision"]["srdf"]).read_text()
     never, touch = srdf.count('reason="Never"'), srdf.count('reason="NeverTouch"')
+    narrowed = srdf.count('reason="NarrowedRange"')
     print(
         f"ikq-export-model: wrote {out}/{scene['model']}.urdf, .srdf, .scene.json and "
         f".visual.npz; {scene['self_collision']['checked_pairs']} self pairs checked, "
-        f"{never} never close, {touch} never touch but too close for capsules"
+        f"{never} never close, {touch} never touch but too close for capsules, {narrowed} kept "
+        "apart by a narrowed joint range"
     )
     return 0
 

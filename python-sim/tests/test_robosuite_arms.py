@@ -1,0 +1,134 @@
+"""Any robosuite arm (issue 36): the arm derived from robosuite's MJCF, the exporter's
+automatic choices (poses, capsules, joint ranges), and the IIWA, which nobody hand-wrote, run
+corrected end to end. The model checks against MuJoCo (FK, capsules, staleness) run for every
+shipped arm in test_robot_model.py."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial import ConvexHull
+
+from ikq_sim import robosuite_arms, task_model
+from ikq_sim.export import robot_model as exporter
+
+
+def test_the_derived_chain_is_the_one_written_by_hand():
+    """The Kinova and the Panda are written by hand (task_model); derived from robosuite's MJCF
+    they have the same joints, bodies and peg-finger contact rule."""
+    for hand in (task_model.KINOVA3, task_model.PANDA):
+        derived = robosuite_arms.derive(hand.robot)
+        assert derived.joints == hand.joints
+        assert derived.bodies == hand.bodies
+        assert derived.gripper == hand.gripper
+        assert derived.peg_finger_pairs == hand.peg_finger_pairs
+        assert derived.contact_excludes == hand.contact_excludes
+
+
+def test_a_derived_arm_plans_at_the_controllers_reach():
+    arm = robosuite_arms.derive("iiwa")  # any case
+    assert arm.name == "iiwa" and arm.robot == "IIWA"
+    assert arm.joints == tuple(f"joint_{i}" for i in range(1, 8))
+    assert arm.links[0] == "fixed_base_link" and arm.links[-1] == "eef"
+    assert arm.velocity_limits_rad_s == (task_model.CONTROLLER_REACH_RAD_S,) * 7
+
+
+@pytest.mark.parametrize(
+    ("name", "gripper", "message"),
+    [
+        ("R2D2", None, "not one of robosuite's single arms"),
+        ("IIWA", "Hook", "gripper 'Hook' is not one of robosuite's grippers"),
+    ],
+)
+def test_bad_names_are_refused_naming_them(name, gripper, message):
+    with pytest.raises(robosuite_arms.ArmError, match=message):
+        robosuite_arms.derive(name, gripper)
+
+
+def test_an_arm_without_a_model_is_named_with_the_known_ones():
+    with pytest.raises(ValueError, match=r"robot 'sawyer' is not one of \['iiwa', 'kinova3'"):
+        task_model.arm("sawyer")
+
+
+def test_round_geoms_are_enclosed_by_their_points():
+    """The exporter encloses cylinders, spheres and capsules by points whose convex hull holds
+    the shape (every face at least the radius from the centre)."""
+    ball = ConvexHull(exporter.circumscribed_sphere(1.0))
+    assert (-ball.equations[:, -1]).min() >= 1.0
+    circle = ConvexHull(exporter.circumscribed_circle(1.0))
+    assert (-circle.equations[:, -1]).min() >= 1.0 - 1e-12
+
+
+def box(lo, hi) -> np.ndarray:
+    return np.array(
+        [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+    )
+
+
+def test_the_tightest_capsules_hold_every_hull_whole():
+    """An elbow (two tubes at a right angle, the Panda's links' kind): two capsules far smaller
+    than one, and every point of both boxes, not only their corners, lies in one of them."""
+    hulls = [box((0, -0.02, -0.02), (0.2, 0.02, 0.02)), box((-0.02, 0, -0.02), (0.02, 0.2, 0.02))]
+    one = exporter.fit_capsule(np.concatenate(hulls), exporter.ENCLOSE_MARGIN_M)
+    caps = exporter.tightest(hulls, one)
+    assert len(caps) >= 2
+    volume = sum(exporter.capsule_volume(*c) for c in caps)
+    assert volume < exporter.AUTO_SPLIT_VOLUME_RATIO * exporter.capsule_volume(*one)
+    rng = np.random.default_rng(0)
+    for h in hulls:
+        inside = rng.uniform(h.min(axis=0), h.max(axis=0), (1000, 3))
+        held = np.zeros(len(inside), dtype=bool)
+        for c in caps:
+            held |= [exporter.capsule_encloses(*c, p[None]) for p in inside]
+        assert held.all()
+
+
+def test_a_straight_tube_stays_one_capsule():
+    hull = box((0, -0.02, -0.02), (0.3, 0.02, 0.02))
+    one = exporter.fit_capsule(hull, exporter.ENCLOSE_MARGIN_M)
+    assert len(exporter.tightest([hull], one)) == 1
+
+
+@pytest.fixture(scope="module")
+def iiwa_srdf() -> str:
+    return (task_model.MODELS_DIR / "iiwa" / "iiwa_peg.srdf").read_text()
+
+
+def test_the_iiwa_wrist_is_kept_apart_by_a_narrowed_range_found_on_mujoco(iiwa_srdf):
+    """Its link_5 and link_7 touch when joint 6 folds, and their capsules overlap at the task's
+    poses: the exporter narrows joint 6 to where MuJoCo's meshes stay the buffer apart, and the
+    corrector's model has that range."""
+    import ikinqp
+
+    assert 'link1="link_5" link2="link_7" reason="NarrowedRange"' in iiwa_srdf
+    core = ikinqp.Corrector("iiwa")
+    scene = task_model.arm("iiwa")
+    assert core.dof == 7
+    q = np.asarray(scene.initial_q_rad)
+    clear_m, pair = core.clearance(q, [])
+    assert clear_m >= core.params()["buffer_m"], pair
+
+
+@pytest.mark.parametrize("seed", [0, 2])
+def test_a_random_policy_corrected_on_the_iiwa_never_collides(seed):
+    """The IIWA, derived and exported with no hand edits, in Middle under the seeded random
+    walk: no collision, MuJoCo's closest at least the buffer."""
+    import sys
+
+    from conftest import REPO
+
+    from ikq_sim import SafetyWrapper
+    from ikq_sim.env.gym_env import ReachGymEnv
+    from ikq_sim.env.scenario import load
+
+    sys.path.insert(0, str(REPO / "examples"))
+    try:
+        from panda import run  # the example's episode loop
+        from random_policy import make
+    finally:
+        sys.path.pop(0)
+    env = SafetyWrapper(ReachGymEnv(load("iiwa-middle")))
+    collided, closest = run(env, make("iiwa"), seed)
+    assert not collided
+    assert closest >= 0.015, closest
+    assert env.stats.calls > 50
