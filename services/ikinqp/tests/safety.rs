@@ -385,7 +385,7 @@ fn models_load_by_name_or_directory() {
         "{e}"
     );
     let e = RobotModel::load("no-such-robot").expect_err("unknown");
-    assert!(e.to_string().contains("kinova3, panda"), "{e}");
+    assert!(e.to_string().contains("kinova3, iiwa, panda"), "{e}");
 }
 
 /// SAFE-7: invalid joint vectors and parameters are rejected, naming the field.
