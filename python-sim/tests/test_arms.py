@@ -53,7 +53,7 @@ def test_scenarios_name_their_robot():
     assert parse(__import__("tomllib").loads(dumps(panda))) == panda
     for bad in ("ur5e", ["panda"], 5, "p" * 10_000):
         with pytest.raises(
-            ScenarioError, match=r"^robot: expected one of \['kinova3', 'panda'\]"
+            ScenarioError, match=r"^robot: expected one of \['iiwa', 'kinova3', 'panda'\]"
         ) as e:
             parse({"name": "x", "robot": bad, "target": TARGET})
         assert len(str(e.value)) < 120  # a forged name is not echoed whole
@@ -71,10 +71,14 @@ def test_the_panda_env_builds_its_own_arm_and_gripper():
     assert "robot0_link0" in names
 
 
-@pytest.mark.parametrize("seed", [0, 2])
-def test_a_random_policy_corrected_on_the_panda_never_collides(seed):
+@pytest.mark.parametrize(
+    ("scenario", "seed"),
+    [("panda-middle", 0), ("panda-middle", 2), ("iiwa-middle", 0), ("iiwa-middle", 2)],
+)
+def test_a_random_policy_corrected_never_collides(scenario, seed):
     """Seeds on which the random walk alone hits the block or the table (examples/panda.py:
-    alone, seeds 0 and 2 collide; closest -0.0006 m)."""
+    on the Panda alone, seeds 0 and 2 collide, closest -0.0006 m; on the IIWA, derived from
+    robosuite's MJCF with no hand edits (issue 36), seed 2, -0.0078 m)."""
     import sys
 
     from conftest import REPO
@@ -87,8 +91,8 @@ def test_a_random_policy_corrected_on_the_panda_never_collides(seed):
         sys.path.pop(0)
     from ikq_sim import SafetyWrapper
 
-    env = SafetyWrapper(ReachGymEnv(load("panda-middle")))
-    collided, closest = run(env, make("panda"), seed)
+    env = SafetyWrapper(ReachGymEnv(load(scenario)))
+    collided, closest = run(env, make(env.unwrapped.task.arm.name), seed)
     assert not collided
     assert closest >= 0.015, closest
     assert env.stats.calls > 50

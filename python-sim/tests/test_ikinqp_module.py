@@ -276,6 +276,21 @@ def test_a_prepared_scene_gives_the_answer_of_its_obstacles():
         ikinqp.Scene([{"id": "nothing"}])
 
 
+@pytest.mark.parametrize("wrong", [None, "red", CART])
+def test_what_is_not_a_list_of_obstacles_is_a_value_error_naming_obstacles(wrong):
+    """None, a string or a single obstacle in place of the list (issue 36: `obstacles=None`
+    was a TypeError from inside)."""
+    c = ikinqp.Corrector()
+    q = np.array([0.55, 0.3, 0.0, 1.8, 0.0, 1.042, -1.5707963])
+    for call in (
+        lambda: c.correct(q, np.zeros(7), q, wrong),
+        lambda: c.clearance(q, wrong),
+        lambda: ikinqp.Scene(wrong),
+    ):
+        with pytest.raises(ValueError, match="invalid obstacles: expected a list of obstacles"):
+            call()
+
+
 def test_joint_vectors_as_lists_contiguous_or_strided_arrays_give_the_same_answer():
     """The extension reads the joint vectors itself (the wrapper passes them as they are): a
     list, a tuple, a float64 array of any strides, and (converted) any other array of numbers

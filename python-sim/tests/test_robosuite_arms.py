@@ -1,7 +1,7 @@
 """Any robosuite arm (issue 36): the arm derived from robosuite's MJCF, the exporter's
-automatic choices (poses, capsules, joint ranges), and the IIWA, which nobody hand-wrote, run
-corrected end to end. The model checks against MuJoCo (FK, capsules, staleness) run for every
-shipped arm in test_robot_model.py."""
+automatic choices (poses, capsules, joint ranges) and the IIWA's model, which nobody
+hand-wrote. The model checks against MuJoCo (FK, capsules, staleness) run for every shipped arm
+in test_robot_model.py; the IIWA's corrected random walk in test_arms.py."""
 
 from __future__ import annotations
 
@@ -107,28 +107,3 @@ def test_the_iiwa_wrist_is_kept_apart_by_a_narrowed_range_found_on_mujoco(iiwa_s
     q = np.asarray(scene.initial_q_rad)
     clear_m, pair = core.clearance(q, [])
     assert clear_m >= core.params()["buffer_m"], pair
-
-
-@pytest.mark.parametrize("seed", [0, 2])
-def test_a_random_policy_corrected_on_the_iiwa_never_collides(seed):
-    """The IIWA, derived and exported with no hand edits, in Middle under the seeded random
-    walk: no collision, MuJoCo's closest at least the buffer."""
-    import sys
-
-    from conftest import REPO
-
-    from ikq_sim import SafetyWrapper
-    from ikq_sim.env.gym_env import ReachGymEnv
-    from ikq_sim.env.scenario import load
-
-    sys.path.insert(0, str(REPO / "examples"))
-    try:
-        from panda import run  # the example's episode loop
-        from random_policy import make
-    finally:
-        sys.path.pop(0)
-    env = SafetyWrapper(ReachGymEnv(load("iiwa-middle")))
-    collided, closest = run(env, make("iiwa"), seed)
-    assert not collided
-    assert closest >= 0.015, closest
-    assert env.stats.calls > 50

@@ -170,6 +170,7 @@ def _with_obstacles(call, obstacles: Iterable[Obstacle] | Scene):
     extension's own error through)."""
     if type(obstacles) is Scene:
         return call(obstacles._core)
+    _require_obstacles(obstacles)
     if not isinstance(obstacles, list | tuple):
         obstacles = list(obstacles)
     if len(obstacles) > _core.MAX_OBSTACLES:
@@ -179,6 +180,16 @@ def _with_obstacles(call, obstacles: Iterable[Obstacle] | Scene):
         return call([_raw(o) for o in obstacles])
     except (KeyError, TypeError, ValueError, AttributeError):
         return call(_checked_obstacles(obstacles))
+
+
+def _require_obstacles(obstacles) -> None:
+    """A ValueError naming the field for what is not a collection of obstacles (None, a
+    string, a single obstacle's dict), instead of a TypeError from deep inside."""
+    if obstacles is None or isinstance(obstacles, str | bytes | Mapping):
+        shown = type(obstacles).__name__
+        raise ValueError(
+            f"invalid obstacles: expected a list of obstacles (dicts) or a Scene, got {shown}"
+        )
 
 
 # every field of each kind: any other key is refused, so a field meant for the other kind (a
@@ -281,6 +292,7 @@ class Scene:
     __slots__ = ("_core", "ids")
 
     def __init__(self, obstacles: Iterable[Obstacle] = ()):
+        _require_obstacles(obstacles)
         obstacles = list(obstacles)
         self._core = _with_obstacles(_core.Scene, obstacles)
         self.ids = tuple(str(o["id"]) for o in obstacles)
@@ -340,8 +352,8 @@ class Controller:
 
 class Corrector:
     """The corrector for one robot model: `None` (the shipped Kinova3 task), a shipped model's
-    name (`"kinova3"`, `"panda"`), or a model directory (one `*.urdf`, one `*.srdf` and one
-    `*.scene.json`, as `ikq-export-model` writes them)."""
+    name (`"kinova3"`, `"panda"`, `"iiwa"`), or a model directory anywhere (one `*.urdf`, one
+    `*.srdf` and one `*.scene.json`, as `ikq-export-model` writes them)."""
 
     def __init__(self, model: str | os.PathLike | None = None):
         self._core = _core.Corrector(None if model is None else os.fspath(model))
