@@ -53,7 +53,7 @@ def test_scenarios_name_their_robot():
     assert parse(__import__("tomllib").loads(dumps(panda))) == panda
     for bad in ("ur5e", ["panda"], 5, "p" * 10_000):
         with pytest.raises(
-            ScenarioError, match=r"^robot: expected one of \['iiwa', 'kinova3', 'panda'\]"
+            ScenarioError, match=r"^robot: expected one of \['iiwa', 'kinova3', 'panda', 'sawyer'\]"
         ) as e:
             parse({"name": "x", "robot": bad, "target": TARGET})
         assert len(str(e.value)) < 120  # a forged name is not echoed whole
@@ -73,12 +73,20 @@ def test_the_panda_env_builds_its_own_arm_and_gripper():
 
 @pytest.mark.parametrize(
     ("scenario", "seed"),
-    [("panda-middle", 0), ("panda-middle", 2), ("iiwa-middle", 0), ("iiwa-middle", 2)],
+    [
+        ("panda-middle", 0),
+        ("panda-middle", 2),
+        ("iiwa-middle", 0),
+        ("iiwa-middle", 2),
+        ("sawyer-middle", 2),
+    ],
 )
 def test_a_random_policy_corrected_never_collides(scenario, seed):
     """Seeds on which the random walk alone hits the block or the table (examples/panda.py:
-    on the Panda alone, seeds 0 and 2 collide, closest -0.0006 m; on the IIWA, derived from
-    robosuite's MJCF with no hand edits (issue 36), seed 2, -0.0078 m)."""
+    on the Panda alone, seeds 0 and 2 collide, closest -0.0006 m; on the IIWA and the Sawyer,
+    derived from robosuite's MJCF with no hand edits (issue 36), seed 2, -0.0078 / -0.0002 m).
+    MuJoCo's closest stays at least the buffer, or what the arm's own construction has at the
+    start where that is less (the Sawyer's base is 7 mm from its l1 cover whatever it does)."""
     import sys
 
     from conftest import REPO
@@ -92,9 +100,11 @@ def test_a_random_policy_corrected_never_collides(scenario, seed):
     from ikq_sim import SafetyWrapper
 
     env = SafetyWrapper(ReachGymEnv(load(scenario)))
+    env.reset(seed=seed)
+    built_in = env.unwrapped.task.min_distance_m()[0]
     collided, closest = run(env, make(env.unwrapped.task.arm.name), seed)
     assert not collided
-    assert closest >= 0.015, closest
+    assert closest >= min(0.015, built_in) - 1e-9, (closest, built_in)
     assert env.stats.calls > 50
 
 

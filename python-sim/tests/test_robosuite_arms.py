@@ -46,8 +46,8 @@ def test_bad_names_are_refused_naming_them(name, gripper, message):
 
 
 def test_an_arm_without_a_model_is_named_with_the_known_ones():
-    with pytest.raises(ValueError, match=r"robot 'sawyer' is not one of \['iiwa', 'kinova3'"):
-        task_model.arm("sawyer")
+    with pytest.raises(ValueError, match=r"robot 'jaco' is not one of \['iiwa', 'kinova3'"):
+        task_model.arm("jaco")
 
 
 def test_round_geoms_are_enclosed_by_their_points():

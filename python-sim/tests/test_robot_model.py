@@ -157,8 +157,11 @@ def test_capsules_enclose_mujoco_collision_geometry(arm, env):
                     quat = np.zeros(4)
                     mujoco.mju_mat2Quat(quat, rot.reshape(-1))
                     pd.mocap_quat[0] = quat
-                    pm.geom_size[0, :2] = [radius, length / 2]
-                    pm.geom_rbound[0] = radius + length / 2
+                    # mj_geomDistance answers distmax for a capsule of (near) zero length (a
+                    # ball: the Sawyer's head); 1e-6 m of length is a capsule it measures
+                    half = max(length / 2, 1e-6)
+                    pm.geom_size[0, :2] = [radius, half]
+                    pm.geom_rbound[0] = radius + half
                     mujoco.mj_kinematics(pm, pd)
                     capsule = min(capsule, mujoco.mj_geomDistance(pm, pd, 0, 1, 1.0, fromto))
                 assert capsule <= mesh + 1e-6, (name, q, box_pos, capsule, mesh)

@@ -184,7 +184,7 @@ fn model_flag_picks_the_robot() {
     assert_eq!(unknown.status.code(), Some(1));
     let err = String::from_utf8_lossy(&unknown.stderr);
     assert!(
-        err.contains("--model ur5e") && err.contains("kinova3, iiwa, panda"),
+        err.contains("--model ur5e") && err.contains("kinova3, iiwa, panda, sawyer"),
         "{err}"
     );
     let two = run(&["--model", "kinova3", "--model", "panda", "params"], "");

@@ -354,7 +354,10 @@ fn presets_are_safe() {
 /// Shipped models by name, a model directory, and a clear error for anything else.
 #[test]
 fn models_load_by_name_or_directory() {
-    assert_eq!(ikinqp::model::shipped_names(), ["kinova3", "iiwa", "panda"]);
+    assert_eq!(
+        ikinqp::model::shipped_names(),
+        ["kinova3", "iiwa", "panda", "sawyer"]
+    );
     let panda = RobotModel::load("panda").expect("panda");
     assert_eq!(panda.joints.len(), 7);
     assert_eq!(panda.joints[5].name, "joint6");
@@ -385,7 +388,10 @@ fn models_load_by_name_or_directory() {
         "{e}"
     );
     let e = RobotModel::load("no-such-robot").expect_err("unknown");
-    assert!(e.to_string().contains("kinova3, iiwa, panda"), "{e}");
+    assert!(
+        e.to_string().contains("kinova3, iiwa, panda, sawyer"),
+        "{e}"
+    );
 }
 
 /// SAFE-7: invalid joint vectors and parameters are rejected, naming the field.

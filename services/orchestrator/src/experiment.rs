@@ -64,6 +64,14 @@ pub const SHIPPED_SCENARIOS: &[(&str, &str)] = &[
         "iiwa-middle",
         include_str!("../../../scenarios/iiwa-middle.toml"),
     ),
+    (
+        "sawyer-train",
+        include_str!("../../../scenarios/sawyer-train.toml"),
+    ),
+    (
+        "sawyer-middle",
+        include_str!("../../../scenarios/sawyer-middle.toml"),
+    ),
 ];
 
 #[derive(Debug, thiserror::Error)]

@@ -57,6 +57,8 @@ SHIPPED = (
     "moving-box",
     "iiwa-train",
     "iiwa-middle",
+    "sawyer-train",
+    "sawyer-middle",
 )
 
 

@@ -113,21 +113,23 @@ def home_seed(env, p_goal) -> np.ndarray:
     return seed
 
 
-def find_poses(kinova, env, arm: task_model.Arm, self_clearance_m) -> dict[str, np.ndarray]:
+def find_poses(
+    kinova, env, arm: task_model.Arm, mujoco_clearance_m, self_clearance_m
+) -> dict[str, np.ndarray]:
     """Start and failsafe poses of an arm derived from robosuite (`env` is its task): for each
     of the Kinova's task poses, joint positions that put this arm's eef within REACH_TOL_M and
     REACH_TOL_RAD of the Kinova's, from robosuite's home pose and SEEDS seeded draws inside the
-    limits, at least MIN_POSE_CLEARANCE_M from everything on MuJoCo's geometry (the table, the
-    mount, the arm itself), keeping the one farthest from everything in that and in
-    `self_clearance_m(q)`, the arm's own clearance in the corrector's capsules. A RuntimeError
-    names a pose no draw reaches collision-free."""
-    m, d = env.mj_model, env.mj_data
+    limits, at least MIN_POSE_CLEARANCE_M from everything on MuJoCo's geometry
+    (`mujoco_clearance_m(q)`: the table, the mount, the arm's own pairs that can touch),
+    keeping the one farthest from everything in that and in `self_clearance_m(q)`, the arm's
+    own clearance in the corrector's capsules. A RuntimeError names a pose no draw reaches
+    collision-free."""
     lo, hi = joint_bounds(env)
     rng = np.random.default_rng(SEED)
     draws = [rng.uniform(lo, hi) for _ in range(SEEDS)]
     out = {}
     for name, (p_goal, r_goal) in kinova_targets(kinova).items():
-        best, best_score, reached, closest = None, -np.inf, -np.inf, ""
+        best, best_score, reached = None, -np.inf, -np.inf
         for seed in (home_seed(env, p_goal), *draws):
             q, _ = solve(env, p_goal, r_goal, seed)
             err = pose_error(env, q, p_goal, r_goal)
@@ -135,20 +137,13 @@ def find_poses(kinova, env, arm: task_model.Arm, self_clearance_m) -> dict[str, 
                 continue
             if np.linalg.norm(err[3:]) / ROTATION_WEIGHT_M > REACH_TOL_RAD:
                 continue
-            d.qpos[env.arm_qpos_idx] = q
-            mujoco.mj_kinematics(m, d)
-            clear, pair = env.scene_geoms.min_distance(m, d)
-            if clear > reached:
-                reached, closest = clear, pair
+            clear = mujoco_clearance_m(q)
+            reached = max(reached, clear)
             score = min(clear, self_clearance_m(q))
             if clear >= MIN_POSE_CLEARANCE_M and score > best_score:
                 best, best_score = q, score
         if best is None:
-            found = (
-                "none reached it"
-                if reached == -np.inf
-                else f"the best is {reached:.4f} m from {closest}"
-            )
+            found = "none reached it" if reached == -np.inf else f"the best is {reached:.4f} m"
             raise RuntimeError(
                 f"{arm.robot}: no collision-free pose puts the eef where the Kinova's {name} "
                 f"pose does ({1 + SEEDS} starts; {found}, {MIN_POSE_CLEARANCE_M} m needed)"

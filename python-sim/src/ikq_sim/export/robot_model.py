@@ -286,11 +286,27 @@ def export(out: Path, arm: task_model.Arm | str = task_model.DEFAULT_ARM, log=pr
         # the pairs the allowed-collision matrix will check whatever the poses (they touch)
         touching = [pair for pair, v in sampled.items() if v < ACM_NEVER_TOUCH_M]
 
+        geoms = geoms_of_links(env, arm)
+        moving = [g for li in range(1, len(arm.links)) for g in geoms[li]]
+        fromto = np.zeros(6)
+
+        def mujoco_clearance_m(q) -> float:
+            """MuJoCo's, from the table and the mount and over the self pairs that touch (a
+            pair that never comes within ACM_NEVER_TOUCH_M is never checked, whatever its
+            distance: a cover 7 mm from the next link by construction)."""
+            d.qpos[env.arm_qpos_idx] = q
+            mujoco.mj_kinematics(m, d)
+            pairs = [(g, e) for g in moving for e in env.scene_geoms.env_geoms]
+            pairs += [(g1, g2) for i, j in touching for g1 in geoms[i] for g2 in geoms[j]]
+            return min(geom_distance(m, d, a, b, 0.5, fromto) for a, b in pairs)
+
         def self_clearance_m(q) -> float:  # the capsules' own, over the pairs that touch
             at = world_segments(env, m, d, arm, capsules, q)
             return min((capsule_distance(at[i], at[j]) for i, j in touching), default=np.inf)
 
-        poses = arm_poses.find_poses(build_env(task_model.DEFAULT_ARM), env, arm, self_clearance_m)
+        poses = arm_poses.find_poses(
+            build_env(task_model.DEFAULT_ARM), env, arm, mujoco_clearance_m, self_clearance_m
+        )
         arm = replace(
             arm,
             initial_q_rad=tuple(poses["initial"]),
