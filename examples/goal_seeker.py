@@ -18,15 +18,21 @@ from ikq_sim import task_model
 GAIN = 0.5  # share of the tip's error asked for per step
 DAMPING_M = 0.05  # damped least squares: the Jacobian's singular values below this are damped
 FD_STEP_RAD = 1e-5  # finite-difference step of the Jacobian
-DOF = 7
-# The reach task's observation (ikq_sim.env.gym_env.observation_of): q (7), qd (7), eef (3),
-# peg tip (3), goal (3), goal - tip (3), grasped (1).
-Q, TIP, GOAL = slice(0, 7), slice(17, 20), slice(20, 23)
 
 
 class GoalSeeker:
+    """For an arm of `dof` joints, whose observation (ikq_sim.env.gym_env.observation_of) is
+    q (dof), qd (dof), eef (3), peg tip (3), goal (3), goal - tip (3), grasped (1)."""
+
     def __init__(self, robot: str) -> None:
         self.core = ikinqp.Corrector(robot)
+        self.dof = self.core.dof
+        n = self.dof
+        self.q, self.tip, self.goal = (
+            slice(0, n),
+            slice(2 * n + 3, 2 * n + 6),
+            slice(2 * n + 6, 2 * n + 9),
+        )
         self.tip_local_m = task_model.peg_tip_local_m()
 
     def tip_m(self, q: np.ndarray) -> np.ndarray:
@@ -35,13 +41,11 @@ class GoalSeeker:
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=float)
-        q, tip, goal = obs[Q], obs[TIP], obs[GOAL]
+        q, tip, goal = obs[self.q], obs[self.tip], obs[self.goal]
         here = self.tip_m(q)
+        step = FD_STEP_RAD * np.eye(self.dof)
         jacobian = np.stack(
-            [
-                (self.tip_m(q + FD_STEP_RAD * np.eye(DOF)[i]) - here) / FD_STEP_RAD
-                for i in range(DOF)
-            ],
+            [(self.tip_m(q + step[i]) - here) / FD_STEP_RAD for i in range(self.dof)],
             axis=1,
         )
         error = GAIN * (goal - tip)
@@ -52,6 +56,7 @@ class GoalSeeker:
 
 
 def make(robot: str) -> GoalSeeker:
-    if robot not in ("kinova3", "panda"):  # both: 7 joint deltas and the gripper
-        raise ValueError(f"goal_seeker: no action layout for robot {robot!r}")
+    """For any arm the task runs (the corrector's model of it gives the kinematics)."""
+    if robot not in task_model.arm_names():
+        raise ValueError(f"goal_seeker: robot {robot!r} is not one of {task_model.arm_names()}")
     return GoalSeeker(robot)

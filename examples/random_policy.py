@@ -11,31 +11,30 @@ from __future__ import annotations
 
 import numpy as np
 
-ACTION_DIM = 8  # 7 joint-position deltas and the gripper (the reach task's action)
-
-
 KEEP = 0.9  # share of the last action kept each step
 STEP = 0.25  # bound of the uniform change added each step
 
 
 class RandomPolicy:
-    def __init__(self) -> None:
+    """`action_dim`: the arm's joint-position deltas and the gripper, last."""
+
+    def __init__(self, action_dim: int = 8) -> None:
+        self.action_dim = action_dim
         self.reset(0)
 
     def reset(self, seed: int) -> None:
         self.rng = np.random.default_rng(seed)
-        self.action = np.zeros(ACTION_DIM)
+        self.action = np.zeros(self.action_dim)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        change = self.rng.uniform(-STEP, STEP, ACTION_DIM)
+        change = self.rng.uniform(-STEP, STEP, self.action_dim)
         self.action = np.clip(KEEP * self.action + change, -1.0, 1.0)
-        self.action[7] = 1.0  # keep the gripper closed on the peg
+        self.action[-1] = 1.0  # keep the gripper closed on the peg
         return self.action.copy()
 
 
 def make(robot: str) -> RandomPolicy:
+    """For any arm the task runs (its joint count sets the action)."""
     from ikq_sim import task_model
 
-    if len(task_model.arm(robot).joints) != ACTION_DIM - 1:  # 7 joint deltas and the gripper
-        raise ValueError(f"random_policy: no action layout for robot {robot!r}")
-    return RandomPolicy()
+    return RandomPolicy(task_model.arm(robot).action_dim)

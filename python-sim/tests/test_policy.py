@@ -8,8 +8,8 @@ from importlib import resources
 import numpy as np
 import pytest
 
-from ikq_sim.env.gym_env import OBS_DIM
 from ikq_sim.policy.numpy_policy import SHIPPED_POLICIES, NumpyPolicy, from_sb3
+from ikq_sim.task_model import OBS_DIM
 
 sb3 = pytest.importorskip("stable_baselines3", reason="needs the [train] extra")
 

@@ -107,3 +107,24 @@ def test_the_iiwa_wrist_is_kept_apart_by_a_narrowed_range_found_on_mujoco(iiwa_s
     q = np.asarray(scene.initial_q_rad)
     clear_m, pair = core.clearance(q, [])
     assert clear_m >= core.params()["buffer_m"], pair
+
+
+def test_a_six_joint_arm_observes_and_acts_with_its_own_joint_count():
+    """The UR5e (6 joints): observation 2n + 13 = 25, action n + 1 = 7, in the gym view and in
+    the policy check (a 7-joint policy's action is refused)."""
+    from ikq_sim.env.gym_env import ReachGymEnv
+    from ikq_sim.env.scenario import load
+    from ikq_sim.policy.load import CheckedPolicy, PolicyError, task_dims
+
+    env = ReachGymEnv(load("ur5e-train"))
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.shape == obs.shape == (25,)
+    assert env.action_space.shape == (7,)
+    assert task_dims("ur5e") == (25, 7)
+
+    class Seven:
+        def act(self, obs):
+            return np.zeros(8)
+
+    with pytest.raises(PolicyError, match=r"the task's action has shape \(7,\)"):
+        CheckedPolicy(Seven(), "seven", 7).act(obs)

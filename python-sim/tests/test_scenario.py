@@ -21,7 +21,7 @@ VALID = {
 def test_shipped_scenarios_load(name):
     s = load(name)
     assert s.name == name
-    assert len(s.initial_q_rad) == 7
+    assert len(s.initial_q_rad) == len(s.arm.joints)
     assert s.goal_m[2] > s.target.center_m[2]
     assert name.endswith("train") == (len(s.obstacles) == 0)
 

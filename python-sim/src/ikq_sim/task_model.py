@@ -20,11 +20,22 @@ ROBOT_PREFIX = "robot0_"
 GRIPPER_PREFIX = "gripper0_right_"
 DEFAULT_ARM = "kinova3"
 
-# The policy's interface: 27 observations (joint positions and velocities, end-effector, peg
-# tip and goal positions, goal - peg tip, peg grasped), 8 actions (7 joint-position deltas and
-# the gripper), each in [-1, 1].
-OBS_DIM = 27
-ACTION_DIM = 8
+
+def obs_dim(joints: int) -> int:
+    """The policy's observation of an arm with `joints` joints: joint positions and velocities,
+    end-effector, peg tip and goal positions, goal - peg tip, peg grasped."""
+    return 2 * joints + 13
+
+
+def action_dim(joints: int) -> int:
+    """The policy's action: one joint-position delta per joint and the gripper, each in
+    [-1, 1]."""
+    return joints + 1
+
+
+# ... of the 7-joint arms (the Kinova, the Panda: their trained policies): 27 and 8
+OBS_DIM = obs_dim(7)
+ACTION_DIM = action_dim(7)
 EEF_BODY = GRIPPER_PREFIX + "eef"  # the gripper's end-effector frame (robosuite names it so)
 
 
@@ -66,6 +77,14 @@ class Arm:
     # Joint ranges the corrector's model narrows below MuJoCo's: {joint: (lower, upper)} in rad,
     # None keeping MuJoCo's.
     model_limits_rad: dict = field(default_factory=dict)
+
+    @property
+    def obs_dim(self) -> int:
+        return obs_dim(len(self.joints))
+
+    @property
+    def action_dim(self) -> int:
+        return action_dim(len(self.joints))
 
     @property
     def model_name(self) -> str:

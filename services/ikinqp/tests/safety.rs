@@ -122,7 +122,7 @@ proptest! {
     /// shipped robot.
     #[test]
     fn returned_points_are_safe_and_within_limits(
-        robot in 0..ikinqp::model::shipped_names().len(),
+        robot in 0..shipped_with(7).len(),
         dq0 in proptest::array::uniform7(-0.4f64..0.4),
         qd0 in proptest::array::uniform7(-0.5f64..0.5),
         step in proptest::array::uniform7(-0.3f64..0.3),
@@ -340,14 +340,21 @@ fn same_request_same_reply() {
     assert_eq!(a, b);
 }
 
-/// SAFE-8: the presets are safe in the empty scene, for every shipped robot.
+/// SAFE-8: the presets are safe in the empty scene, for every shipped robot (brute force for
+/// the 7-joint ones; a 6-joint one's corrector is built, which refuses an unsafe preset).
 #[test]
 fn presets_are_safe() {
-    for c in (0..ikinqp::model::shipped_names().len()).map(shipped_corrector) {
+    for c in (0..shipped_with(7).len()).map(shipped_corrector) {
         let f = &c.model().failsafe;
         for q in [f.left, f.center, f.right] {
             assert!(brute_force_min_distance(&c, &q, &[]) >= 0.015);
         }
+    }
+    let six = shipped_with(6);
+    assert_eq!(six, ["ur5e"]);
+    for name in six {
+        let model = ikinqp::RobotModel::<6>::named(name).expect("model");
+        ikinqp::Corrector::new(model).expect("its presets are safe");
     }
 }
 
@@ -356,7 +363,7 @@ fn presets_are_safe() {
 fn models_load_by_name_or_directory() {
     assert_eq!(
         ikinqp::model::shipped_names(),
-        ["kinova3", "iiwa", "panda", "sawyer"]
+        ["kinova3", "iiwa", "panda", "sawyer", "ur5e"]
     );
     let panda = RobotModel::load("panda").expect("panda");
     assert_eq!(panda.joints.len(), 7);
@@ -389,7 +396,7 @@ fn models_load_by_name_or_directory() {
     );
     let e = RobotModel::load("no-such-robot").expect_err("unknown");
     assert!(
-        e.to_string().contains("kinova3, iiwa, panda, sawyer"),
+        e.to_string().contains("kinova3, iiwa, panda, sawyer, ur5e"),
         "{e}"
     );
 }

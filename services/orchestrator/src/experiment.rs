@@ -72,6 +72,14 @@ pub const SHIPPED_SCENARIOS: &[(&str, &str)] = &[
         "sawyer-middle",
         include_str!("../../../scenarios/sawyer-middle.toml"),
     ),
+    (
+        "ur5e-train",
+        include_str!("../../../scenarios/ur5e-train.toml"),
+    ),
+    (
+        "ur5e-middle",
+        include_str!("../../../scenarios/ur5e-middle.toml"),
+    ),
 ];
 
 #[derive(Debug, thiserror::Error)]
@@ -507,9 +515,9 @@ n_points = 7
         }
         let dir = std::env::temp_dir().join(format!("ikq-robot-test-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        std::fs::write(dir.join("ur5e.toml"), "name = \"ur\"\nrobot = \"ur5e\"\n").unwrap();
+        std::fs::write(dir.join("jaco.toml"), "name = \"j\"\nrobot = \"jaco\"\n").unwrap();
         let e = Experiment::parse(
-            "name = \"x\"\nepisodes = 1\nscenarios = [\"ur5e.toml\"]\n",
+            "name = \"x\"\nepisodes = 1\nscenarios = [\"jaco.toml\"]\n",
             &dir,
             Path::new("x.toml"),
         )

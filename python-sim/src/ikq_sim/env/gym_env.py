@@ -1,4 +1,5 @@
-"""Gymnasium view of the reach task: a flat low-dimensional observation and the 8-D action."""
+"""Gymnasium view of the reach task: a flat low-dimensional observation and the action (one
+joint-position delta per joint and the gripper: 8-D for a 7-joint arm)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,6 @@ import numpy as np
 from ikq_sim import task_model
 from ikq_sim.env.reach_env import ReachPegEnv
 from ikq_sim.env.scenario import Scenario
-from ikq_sim.task_model import ACTION_DIM, OBS_DIM
 
 
 def observation(env: ReachPegEnv) -> np.ndarray:
@@ -22,7 +22,7 @@ def observation(env: ReachPegEnv) -> np.ndarray:
 
 
 def observation_of(q, qd, eef_m, tip_m, goal_m, grasped: bool) -> np.ndarray:
-    """Joint positions (7) and velocities (7), eef (3), peg tip (3), goal (3), goal - tip (3),
+    """Joint positions (n) and velocities (n), eef (3), peg tip (3), goal (3), goal - tip (3),
     peg grasped (1): the one layout, measured (`observation`) or imagined
     (`ikq_sim.detour.imagine`)."""
     tip, goal = np.asarray(tip_m), np.asarray(goal_m)
@@ -60,8 +60,11 @@ class ReachGymEnv(gym.Env):
         self.goal_start_q_rad = goal_start_q_rad
         self.goal_start_prob = goal_start_prob if goal_start_q_rad is not None else 0.0
         self.goal_start_noise_rad = goal_start_noise_rad
-        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(ACTION_DIM,), dtype=np.float32)
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float32)
+        arm = self.task.arm
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(arm.action_dim,), dtype=np.float32)
+        self.observation_space = gym.spaces.Box(
+            -np.inf, np.inf, shape=(arm.obs_dim,), dtype=np.float32
+        )
         self._rng = np.random.default_rng()
 
     def reset(self, *, seed: int | None = None, options=None):

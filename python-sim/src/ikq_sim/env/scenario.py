@@ -59,6 +59,8 @@ SHIPPED = (
     "iiwa-middle",
     "sawyer-train",
     "sawyer-middle",
+    "ur5e-train",
+    "ur5e-middle",
 )
 
 

@@ -148,8 +148,18 @@ def find_poses(
                 f"{arm.robot}: no collision-free pose puts the eef where the Kinova's {name} "
                 f"pose does ({1 + SEEDS} starts; {found}, {MIN_POSE_CLEARANCE_M} m needed)"
             )
-        out[name] = best
+        ref = home_seed(env, p_goal) if name == "initial" else out["initial"]
+        out[name] = nearest_turn(best, ref, lo, hi)
     return out
+
+
+def nearest_turn(q: np.ndarray, ref: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """q with each joint moved by whole turns to the angle nearest `ref` inside [lo, hi] (the
+    same pose: a joint with more than a turn of range reaches it at several angles, and a
+    preset a turn away from the start would have the arm wind a whole turn to reach it)."""
+    turns = np.round((ref - q) / (2 * math.pi))
+    moved = q + 2 * math.pi * turns
+    return np.where((moved >= lo) & (moved <= hi), moved, q)
 
 
 def main(argv=None) -> int:

@@ -78,6 +78,7 @@ def load_policy(
     """The policy `spec` names (see the module's docstring), checked on one observation; a
     factory only from a module on `allow` (default `allowed_modules()`)."""
     name = spec or "the shipped policy"
+    obs_dim, action_dim = task_dims(robot)
     if not spec:
         if robot not in SHIPPED_POLICIES:
             raise PolicyError(
@@ -101,13 +102,13 @@ def load_policy(
         except (OSError, KeyError, ValueError) as e:
             raise PolicyError(f"policy {name}: cannot load it: {type(e).__name__}: {e}") from e
         out_dim = inner.layers[-1][0].shape[0]
-        if (inner.obs_dim, out_dim) != (task_model.OBS_DIM, task_model.ACTION_DIM):
+        if (inner.obs_dim, out_dim) != (obs_dim, action_dim):
             raise PolicyError(
                 f"policy {name}: maps {inner.obs_dim} observations to {out_dim} actions; the "
-                f"task has {task_model.OBS_DIM} and {task_model.ACTION_DIM}"
+                f"task has {obs_dim} and {action_dim}"
             )
-    policy = CheckedPolicy(inner, name)
-    check_policy(policy)
+    policy = CheckedPolicy(inner, name, action_dim)
+    check_policy(policy, obs_dim)
     return policy
 
 
@@ -135,18 +136,31 @@ def _from_factory(spec: str, robot: str):
     return inner
 
 
-def check_policy(policy: CheckedPolicy) -> None:
+def task_dims(robot: str) -> tuple[int, int]:
+    """The observation and action sizes of `robot`'s task (the shipped 7-joint arms without
+    building anything; another arm by its joint count)."""
+    if robot in task_model.ARMS:
+        return task_model.ARMS[robot].obs_dim, task_model.ARMS[robot].action_dim
+    try:
+        arm = task_model.arm(robot)
+    except ValueError as e:
+        raise PolicyError(f"policy: {e}") from None
+    return arm.obs_dim, arm.action_dim
+
+
+def check_policy(policy: CheckedPolicy, obs_dim: int = task_model.OBS_DIM) -> None:
     """Call the policy once on a zero observation of the task's shape: it must answer with the
     task's action shape, finite and in [-1, 1] (`CheckedPolicy.act` raises otherwise)."""
-    policy.act(np.zeros(task_model.OBS_DIM))
+    policy.act(np.zeros(obs_dim))
 
 
 class CheckedPolicy:
-    """A policy whose every action is checked: shape (ACTION_DIM,), finite, in [-1, 1]."""
+    """A policy whose every action is checked: shape (action_dim,), finite, in [-1, 1]."""
 
-    def __init__(self, inner, name: str):
+    def __init__(self, inner, name: str, action_dim: int = task_model.ACTION_DIM):
         self.inner = inner
         self.name = name
+        self.action_dim = action_dim
 
     def reset(self, seed: int) -> None:
         """Start an episode: the inner policy's `reset(seed)`, if it has one."""
@@ -162,10 +176,10 @@ class CheckedPolicy:
         except Exception as e:  # noqa: BLE001 - named, then the episode fails
             raise PolicyError(f"policy {self.name}: act raised {type(e).__name__}: {e}") from e
         action = np.asarray(raw, dtype=np.float64)
-        if action.shape != (task_model.ACTION_DIM,):
+        if action.shape != (self.action_dim,):
             raise PolicyError(
                 f"policy {self.name}: act returned shape {action.shape}; the task's action has "
-                f"shape ({task_model.ACTION_DIM},)"
+                f"shape ({self.action_dim},)"
             )
         if not np.all(np.isfinite(action)) or np.any(np.abs(action) > 1.0):
             raise PolicyError(

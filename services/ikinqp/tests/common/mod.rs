@@ -22,9 +22,22 @@ pub fn corrector() -> Corrector {
     Corrector::new(RobotModel::shipped().expect("model")).expect("corrector")
 }
 
-/// The corrector of the `i`-th shipped robot model (0: the default).
+/// The shipped models whose arm has `joints` joints (the default first).
+pub fn shipped_with(joints: usize) -> Vec<&'static str> {
+    ikinqp::model::shipped_names()
+        .into_iter()
+        .filter(|n| {
+            ikinqp::model::ModelFiles::named(n)
+                .and_then(|f| f.joint_count())
+                .ok()
+                == Some(joints)
+        })
+        .collect()
+}
+
+/// The corrector of the `i`-th shipped 7-joint robot model (0: the default).
 pub fn shipped_corrector(i: usize) -> Corrector {
-    let name = ikinqp::model::shipped_names()[i];
+    let name = shipped_with(7)[i];
     Corrector::new(RobotModel::named(name).expect("model")).expect("corrector")
 }
 
