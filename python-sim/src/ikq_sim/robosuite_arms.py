@@ -22,6 +22,7 @@ their models, tables and tests were made with them.
 
 from __future__ import annotations
 
+import functools
 import json
 from dataclasses import replace
 from pathlib import Path
@@ -33,8 +34,10 @@ class ArmError(ValueError):
     """A robot robosuite does not have, or one whose MJCF is not a serial chain of hinges."""
 
 
-def single_arm_classes() -> list[str]:
-    """robosuite's fixed-base single-arm robots (its robot registry, the arm's model loaded)."""
+@functools.cache
+def single_arm_classes() -> tuple[str, ...]:
+    """robosuite's fixed-base single-arm robots (its robot registry, the arm's model loaded;
+    once per process: the registry does not change)."""
     from robosuite.models import robots as models
     from robosuite.robots import ROBOT_CLASS_MAPPING
 
@@ -45,7 +48,7 @@ def single_arm_classes() -> list[str]:
         model = getattr(models, name)()
         if model.arm_type == "single":
             out.append(name)
-    return out
+    return tuple(out)
 
 
 def task_name(robot_class: str) -> str:
@@ -60,7 +63,7 @@ def robot_class_of(name: str) -> str:
     for c in classes:
         if name.lower() == c.lower():
             return c
-    raise ArmError(f"robot {name!r} is not one of robosuite's single arms {classes}")
+    raise ArmError(f"robot {name!r} is not one of robosuite's single arms {list(classes)}")
 
 
 def _strip(name: str, prefix: str) -> str:
@@ -174,9 +177,11 @@ def poses_from(scene_json: Path) -> dict:
     return {"initial": tuple(doc["home_rad"]), **doc["failsafe"]["presets_rad"]}
 
 
+@functools.cache
 def exported(name: str, models_dir: Path) -> task_model.Arm | None:
     """The arm `name` as the exported model in `models_dir/<name>/` describes it (its robosuite
-    robot and gripper, its poses), or None when there is no such model."""
+    robot and gripper, its poses), or None when there is no such model; read once per process
+    (every parse of a scenario and every env asks)."""
     scene = models_dir / name / f"{name}_peg.scene.json"
     if not scene.is_file():
         return None
