@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import ikinqp
 import numpy as np
-from ikq_sim import task_model
+from ikq_sim import arms, task_model
 
 GAIN = 0.5  # share of the tip's error asked for per step
 DAMPING_M = 0.05  # damped least squares: the Jacobian's singular values below this are damped
@@ -57,6 +57,6 @@ class GoalSeeker:
 
 def make(robot: str) -> GoalSeeker:
     """For any arm the task runs (the corrector's model of it gives the kinematics)."""
-    if robot not in task_model.arm_names():
-        raise ValueError(f"goal_seeker: robot {robot!r} is not one of {task_model.arm_names()}")
+    if robot not in arms.arm_names():
+        raise ValueError(f"goal_seeker: robot {robot!r} is not one of {arms.arm_names()}")
     return GoalSeeker(robot)

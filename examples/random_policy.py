@@ -35,6 +35,6 @@ class RandomPolicy:
 
 def make(robot: str) -> RandomPolicy:
     """For any arm the task runs (its joint count sets the action)."""
-    from ikq_sim import task_model
+    from ikq_sim import arms
 
-    return RandomPolicy(task_model.arm(robot).action_dim)
+    return RandomPolicy(arms.arm(robot).action_dim)

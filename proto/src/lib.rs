@@ -9,6 +9,11 @@ pub mod v1 {
     include!(concat!(env!("OUT_DIR"), "/ikq.v1.rs"));
 }
 
+/// The episode table's columns, generated from `EpisodeResult`'s descriptor (`build.rs`).
+pub mod columns {
+    include!(concat!(env!("OUT_DIR"), "/columns.rs"));
+}
+
 pub use prost::Message;
 pub use v1::*;
 

@@ -87,3 +87,44 @@ def test_both_obstacle_kinds_become_their_messages():
     m = obstacle_message(block.wire(block.center_m))
     assert m.kind in ("", "box") and list(m.half_extents_m) == [0.05, 0.06, 0.1]
     assert not m.a_m and not m.b_m and m.radius_m == 0.0
+
+
+def test_an_episode_result_goes_on_the_wire_field_by_field():
+    """Every field of the message comes from the result's field of that name: one added to both
+    is sent without a line in the worker; a NaN optional stays absent, lists are lists."""
+    import dataclasses
+    import math
+
+    from ikq_sim.episode import EpisodeResult
+    from ikq_sim.proto import jobs_pb2
+    from ikq_sim.worker import RESULT_NAMES, episode_message
+
+    names = {f.name for f in dataclasses.fields(EpisodeResult)}
+    for f in jobs_pb2.EpisodeResult.DESCRIPTOR.fields:
+        assert RESULT_NAMES.get(f.name, f.name) in names, f.name
+    r = EpisodeResult(
+        episode=3,
+        seed=11,
+        collided=True,
+        first_contact="a|b",
+        first_contact_kind="obstacle",
+        first_contact_time_s=0.5,
+        success=False,
+        min_distance_m=-0.001,
+        min_distance_pair="a|b",
+        steps=40,
+        sim_s=2.0,
+        wall_s=1.0,
+        corrector_calls=20,
+        detour_steps=5,
+        first_contact_arm_speed_rad_s=0.3,
+        latencies_ms=[1.5, 2.5],
+        detour_decision_ms=[4.0],
+    )
+    m = episode_message(r)
+    assert (m.episode, m.seed, m.collided, m.first_contact, m.steps) == (3, 11, True, "a|b", 40)
+    assert (m.min_distance_m, m.corrector_calls, m.detour_steps) == (-0.001, 20, 5)
+    assert list(m.corrector_latency_ms) == [1.5, 2.5] and list(m.detour_decision_ms) == [4.0]
+    assert math.isclose(m.first_contact_arm_speed_rad_s, 0.3)
+    assert not m.HasField("time_to_goal_s")  # NaN in the result: never reached the goal
+    assert jobs_pb2.EpisodeResult.FromString(m.SerializeToString()) == m

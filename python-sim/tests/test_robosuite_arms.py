@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
-from ikq_sim import robosuite_arms, task_model
+from ikq_sim import arms, robosuite_arms, task_model
 from ikq_sim.export import robot_model as exporter
 
 
@@ -47,7 +47,7 @@ def test_bad_names_are_refused_naming_them(name, gripper, message):
 
 def test_an_arm_without_a_model_is_named_with_the_known_ones():
     with pytest.raises(ValueError, match=r"robot 'jaco' is not one of \['iiwa', 'kinova3'"):
-        task_model.arm("jaco")
+        arms.arm("jaco")
 
 
 def test_round_geoms_are_enclosed_by_their_points():
@@ -102,7 +102,7 @@ def test_the_iiwa_wrist_is_kept_apart_by_a_narrowed_range_found_on_mujoco(iiwa_s
 
     assert 'link1="link_5" link2="link_7" reason="NarrowedRange"' in iiwa_srdf
     core = ikinqp.Corrector("iiwa")
-    scene = task_model.arm("iiwa")
+    scene = arms.arm("iiwa")
     assert core.dof == 7
     q = np.asarray(scene.initial_q_rad)
     clear_m, pair = core.clearance(q, [])

@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from ikq_sim import task_model
+from ikq_sim import arms, task_model
 from ikq_sim.env.metrics import geom_distance
 from ikq_sim.env.reach_env import ReachPegEnv
 from ikq_sim.env.scenario import parse
@@ -27,9 +27,9 @@ from ikq_sim.export import robot_model as exporter
 from ikq_sim.robot_geometry import RobotGeometry, model_file
 
 
-@pytest.fixture(scope="module", params=task_model.arm_names())
+@pytest.fixture(scope="module", params=arms.arm_names())
 def arm(request) -> task_model.Arm:
-    return task_model.arm(request.param)
+    return arms.arm(request.param)
 
 
 @pytest.fixture(scope="module")

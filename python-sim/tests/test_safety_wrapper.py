@@ -76,3 +76,17 @@ def test_only_the_reach_task_can_be_wrapped_and_n_points_is_checked():
         SafetyWrapper(gym.make("CartPole-v1"))
     with pytest.raises(ValueError, match="n_points"):
         SafetyWrapper(ReachGymEnv(load("train")), n_points=12)
+
+
+def test_n_points_is_bounded_by_the_points_of_one_correction():
+    """t1_s / dt_s + 1 points (the orchestrator's rule too): 21 at t1_s = 1.0, 6 at 0.25."""
+    env = ReachGymEnv(load("train"))
+    long = LocalCorrector(overrides={"t1_s": 1.0})
+    assert SafetyWrapper(env, long, n_points=21).n_points == 21
+    with pytest.raises(ValueError, match=r"n_points must be in 1..=21"):
+        SafetyWrapper(env, long, n_points=22)
+    short = LocalCorrector(overrides={"t1_s": 0.25})
+    with pytest.raises(ValueError, match=r"n_points must be in 1..=6"):
+        SafetyWrapper(env, short, n_points=11)
+    with pytest.raises(ValueError, match=r"n_points must be in 1..=11"):
+        SafetyWrapper(env, LocalCorrector(), n_points=0)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from ikq_sim import task_model
-from ikq_sim.corrected import LocalCorrector, hold_action
+from ikq_sim.corrected import LocalCorrector, hold_action, resolved_params
 from ikq_sim.correction import Correction, Point, Status
 from ikq_sim.env.gym_env import ReachGymEnv
 from ikq_sim.env.scenario import load
@@ -113,7 +113,8 @@ class CertifyingClient:
         self.certificate_m, self.drift, self.calls = certificate_m, drift_m_per_rad, 0
         self.env = None  # set it to record the step each request is made at
         self.scenes: list[tuple] = []  # (step, the obstacle ids the request carried)
-        self.params = {
+        self.params = {  # fully resolved, as every client's are
+            **resolved_params(),
             "buffer_m": 0.015,
             "action_clip_rad": 0.2,
             "tracking_margin_m": 0.003,
@@ -290,7 +291,7 @@ def test_a_lagging_step_is_checked_before_it_is_commanded():
     or holding with the box ahead of the arm's way, is not."""
     import ikinqp
 
-    from ikq_sim.corrected import LaggedStep, resolved_params
+    from ikq_sim.corrected import LaggedStep
     from ikq_sim.detour import arm_controller
 
     params = resolved_params()

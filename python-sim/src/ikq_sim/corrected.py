@@ -16,6 +16,7 @@ client (the corrector in-process, through the `ikinqp` module); the Zenoh client
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -99,6 +100,13 @@ def resolved_params(overrides: dict | None = None, robot: str = task_model.DEFAU
             raise ValueError(f"unknown corrector parameter {key!r}; valid: {sorted(params)}")
         params[key] = value
     return params
+
+
+@functools.cache
+def default_buffer_m() -> float:
+    """The corrector's default `buffer_m` (m), from the one definition of its parameters (what
+    the exporter keeps its poses and self pairs to)."""
+    return float(resolved_params()["buffer_m"])
 
 
 def start_problem(scenario, overrides: dict | None = None) -> str | None:
@@ -230,6 +238,14 @@ def visible_obstacles(env) -> list[dict]:
     return seen
 
 
+def points_per_correction(params: dict) -> int:
+    """The points a correction returns under `params`: the start and one per step (`t1_s /
+    dt_s`). `n_points` counts the points executed after the start, so it is at most this; this
+    many (the paper's "all") executes every point after the start. The orchestrator's
+    `points_per_correction` is the same rule."""
+    return round(float(params["t1_s"]) / float(params["dt_s"])) + 1
+
+
 STOP_REASONS = ("done", "n_points", "scene_change", "off_plan", "held")
 EXECUTIONS = ("setpoint", "paper-unscaled")  # `params.execution`
 
@@ -247,8 +263,12 @@ class CorrectedExecution:
     `trace`, if given, is called after every simulator step (see `ikq_sim.worker.TraceSink`)."""
 
     def __init__(self, env, client, n_points: int, trace=None, obstacles=None, detours=None):
-        if not 1 <= n_points <= 11:
-            raise ValueError(f"n_points must be in 1..=11, got {n_points}")
+        most = points_per_correction(client.params)
+        if not 1 <= n_points <= most:
+            raise ValueError(
+                f"n_points must be in 1..={most} (the points of one correction: "
+                f"t1_s / dt_s + 1), got {n_points}"
+            )
         self.env = env
         self.sim = env.task if hasattr(env, "task") else env.unwrapped.task
         self.client = client
@@ -455,8 +475,9 @@ def detours_for(env, policy, params: dict):
 
 def run_corrected(env, policy, client, n_points: int, first_obs, trace=None) -> CorrectionStats:
     """Algorithm 1 until the episode ends. n_points counts the points executed after the start
-    point; 11 (the paper's "all") is capped at the 10 that follow it. `trace`, if given, is
-    called after every simulator step with keyword fields (see `ikq_sim.worker.TraceSink`)."""
+    point; `points_per_correction` (the paper's "all") executes every point after the start.
+    `trace`, if given, is called after every simulator step with keyword fields (see
+    `ikq_sim.worker.TraceSink`)."""
     execution = CorrectedExecution(
         env, client, n_points, trace, detours=detours_for(env, policy, client.params)
     )

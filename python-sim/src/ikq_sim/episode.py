@@ -112,8 +112,7 @@ def run_episode(
     `client` then being the resolved corrector parameters (a dict).
     `on_reset(env)`, if given, is called once the episode is reset, before its first step;
     `trace(**fields)`, if given, after every simulator step."""
-    from ikq_sim.corrected import CorrectionStats, run_corrected, visible_obstacles
-    from ikq_sim.detour import DetourStats
+    from ikq_sim.corrected import CorrectionStats, run_corrected
 
     t0 = time.perf_counter()
     obs, _ = env.reset(seed)
@@ -136,30 +135,57 @@ def run_episode(
             wait_s=shield.wait_s,
         )
     elif mode == "baseline":
-        done = False
-        while not done:
-            action = policy.act(obs)
-            q0 = env.task.arm_q()
-            scene = visible_obstacles(env) if trace is not None else ()
-            obs, _, terminated, truncated, _ = env.step(action)
-            uncorrected += 1
-            done = terminated or truncated
-            if trace is not None:
-                target = q0 + np.clip(action[: len(q0)], -1.0, 1.0) * task_model.ACTION_SCALE_RAD
-                trace(
-                    source="policy",
-                    proposed_q_rad=target,
-                    executed_q_rad=target,
-                    status="",
-                    latency_ms=0.0,
-                    certificate_m=float("nan"),
-                    scene_version=0,
-                    obstacles=scene,
-                )
+        uncorrected = run_baseline(env, policy, obs, trace)
     elif mode == "ikinqp-rl":
         stats = run_corrected(env, policy, client, n_points, obs, trace)
     else:
         raise ValueError(f"mode: expected baseline, ikinqp-rl or shield, got {mode!r}")
+    return episode_result(
+        env, episode, seed, stats, time.perf_counter() - t0, uncorrected, unverified
+    )
+
+
+def run_baseline(env: MeasuredEnv, policy, obs, trace=None) -> int:
+    """The policy's actions straight to the simulator until the episode ends; the steps run
+    (every one uncorrected). `trace(**fields)`, if given, after every step."""
+    from ikq_sim.corrected import visible_obstacles
+
+    done, steps = False, 0
+    while not done:
+        action = policy.act(obs)
+        q0 = env.task.arm_q()
+        scene = visible_obstacles(env) if trace is not None else ()
+        obs, _, terminated, truncated, _ = env.step(action)
+        steps += 1
+        done = terminated or truncated
+        if trace is not None:
+            target = q0 + np.clip(action[: len(q0)], -1.0, 1.0) * task_model.ACTION_SCALE_RAD
+            trace(
+                source="policy",
+                proposed_q_rad=target,
+                executed_q_rad=target,
+                status="",
+                latency_ms=0.0,
+                certificate_m=float("nan"),
+                scene_version=0,
+                obstacles=scene,
+            )
+    return steps
+
+
+def episode_result(
+    env: MeasuredEnv,
+    episode: int,
+    seed: int,
+    stats,
+    wall_s: float,
+    uncorrected: int,
+    unverified: int,
+) -> EpisodeResult:
+    """The finished episode's result: its outcome as the simulator measured it, and the
+    corrector's counts (`ikq_sim.corrected.CorrectionStats`)."""
+    from ikq_sim.detour import DetourStats
+
     sim = env.task
     mon = sim.monitor
     lat = np.asarray(stats.latencies_ms)
@@ -177,7 +203,7 @@ def run_episode(
         min_distance_pair=env.min_pair,
         steps=env.steps,
         sim_s=env.steps * sim.control_timestep,
-        wall_s=time.perf_counter() - t0,
+        wall_s=wall_s,
         corrector_calls=stats.calls,
         corrector_p50_ms=percentile(lat, 50),
         corrector_p99_ms=percentile(lat, 99),

@@ -53,7 +53,7 @@ from pathlib import Path
 import numpy as np
 from google.protobuf.message import DecodeError
 
-from ikq_sim import keys, task_model
+from ikq_sim import arms, keys, task_model
 from ikq_sim.net import add_zenoh_args, instance_id, open_session
 from ikq_sim.proto import correction_pb2, jobs_pb2, trace_pb2
 from ikq_sim.provenance import add_version_flag
@@ -274,9 +274,9 @@ class Bridge:
         a shipped arm (its name is never a path, and is shown cut to 40 characters)."""
         if not robot:
             return self.default
-        if robot not in task_model.arm_names():
+        if robot not in arms.arm_names():
             shown = robot if len(robot) <= 40 else robot[:40] + "..."
-            raise ValueError(f"robot {shown!r}: not a shipped arm {task_model.arm_names()}")
+            raise ValueError(f"robot {shown!r}: not a shipped arm {arms.arm_names()}")
         if robot not in self.views:
             try:
                 self.views[robot] = self.robot_view(robot)

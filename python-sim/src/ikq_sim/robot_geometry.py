@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ikq_sim import task_model
+from ikq_sim import arms, task_model
 
 MODELS_DIR = task_model.MODELS_DIR
 
@@ -23,8 +23,8 @@ def model_file(robot: str, suffix: str) -> Path:
     """The shipped model file of `robot` ("kinova3", "panda", ...): `suffix` is ".urdf",
     ".scene.json" or ".visual.npz" (by name alone: the viewer has no robosuite to derive an
     arm with)."""
-    if robot not in task_model.arm_names():
-        raise ValueError(f"robot {robot!r} is not one of {task_model.arm_names()}")
+    if robot not in arms.arm_names():
+        raise ValueError(f"robot {robot!r} is not one of {arms.arm_names()}")
     return MODELS_DIR / robot / f"{robot}_peg{suffix}"
 
 

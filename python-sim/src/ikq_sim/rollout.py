@@ -80,8 +80,8 @@ def parse_args(argv=None):
     args.mode = args.mode or ["baseline"]
     if args.episodes <= 0:
         p.error("--episodes must be > 0")
-    if not 1 <= args.n_points <= 11:
-        p.error("--n-points must be in 1..=11 (the corrector returns t1/dt = 10 new points)")
+    if args.n_points < 1:  # its upper bound, the points of one correction, is the experiment's
+        p.error("--n-points must be >= 1")
     args.overrides = {}
     for item in args.param:
         key, sep, value = item.partition("=")

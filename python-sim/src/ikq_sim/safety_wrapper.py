@@ -39,7 +39,8 @@ DEFAULT_N_POINTS = 2
 class SafetyWrapper(gym.Wrapper):
     """`corrector`: a client with `solve(request)` and `params` (default: a `LocalCorrector`,
     the corrector in-process with the env's robot's default parameters; `ZenohCorrector`
-    reaches `ikq-corrector serve`). `n_points`: corrected points executed per step, 1..=11.
+    reaches `ikq-corrector serve`). `n_points`: corrected points executed per step, 1 to the
+    points of one correction (`ikq_sim.corrected.points_per_correction`: 11 by default).
     `policy`: the policy whose actions `step` gets, for detours (module docs)."""
 
     def __init__(

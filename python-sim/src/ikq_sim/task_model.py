@@ -185,32 +185,13 @@ PANDA = Arm(
 )
 
 # The arms written by hand here; any other robosuite arm is derived from robosuite's MJCF
-# (`ikq_sim.robosuite_arms`) once its model is exported into MODELS_DIR.
+# (`ikq_sim.robosuite_arms`) once its model is exported into MODELS_DIR (`ikq_sim.arms` finds
+# either by name).
 ARMS = {a.name: a for a in (KINOVA3, PANDA)}
 
 # Package data: the corrector crate's models directory (`services/ikinqp/models`, which
 # `ikq-corrector` embeds), linked into the package and copied into its wheel.
 MODELS_DIR = Path(__file__).resolve().parent / "models"
-
-
-def arm_names() -> list[str]:
-    """Every arm the task can run: the hand-written ones and each exported in MODELS_DIR."""
-    exported = {p.parent.name for p in MODELS_DIR.glob("*/*_peg.scene.json")}
-    return sorted(set(ARMS) | exported)
-
-
-def arm(name: str) -> Arm:
-    """The arm called `name` ("kinova3", "panda", "iiwa", ...): a hand-written one, or the
-    robosuite arm of that name whose model is exported; a ValueError names the known ones."""
-    if name in ARMS:
-        return ARMS[name]
-    if isinstance(name, str) and name.isidentifier():
-        from ikq_sim import robosuite_arms
-
-        found = robosuite_arms.exported(name, MODELS_DIR)
-        if found is not None:
-            return found
-    raise ValueError(f"robot {name!r} is not one of {arm_names()}")
 
 
 # Table: robosuite TableArena, top surface at z = TABLE_TOP_Z.

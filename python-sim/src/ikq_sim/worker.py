@@ -224,42 +224,22 @@ class LeaseKeeper(threading.Thread):
         self.stopped.set()
 
 
+# `EpisodeResult` fields whose name differs from the message's.
+RESULT_NAMES = {"corrector_latency_ms": "latencies_ms"}
+
+
 def episode_message(r) -> jobs_pb2.EpisodeResult:
-    return jobs_pb2.EpisodeResult(
-        episode=r.episode,
-        seed=r.seed,
-        collided=r.collided,
-        first_contact=r.first_contact,
-        first_contact_kind=r.first_contact_kind,
-        first_contact_time_s=r.first_contact_time_s,
-        success=r.success,
-        min_distance_m=r.min_distance_m,
-        min_distance_pair=r.min_distance_pair,
-        steps=r.steps,
-        sim_s=r.sim_s,
-        wall_s=r.wall_s,
-        corrector_calls=r.corrector_calls,
-        corrector_wait_s=r.corrector_wait_s,
-        interventions=r.interventions,
-        failsafe=r.failsafe,
-        truncated=r.truncated,
-        evading=r.evading,
-        held=r.held,
-        corrector_latency_ms=r.latencies_ms,
-        uncorrected_steps=r.uncorrected_steps,
-        success_any_step=r.success_any_step,
-        unverified=r.unverified,
-        time_to_goal_s=None if math.isnan(r.time_to_goal_s) else r.time_to_goal_s,
-        first_contact_arm_speed_rad_s=None
-        if math.isnan(r.first_contact_arm_speed_rad_s)
-        else r.first_contact_arm_speed_rad_s,
-        goal_terminated=r.goal_terminated,
-        stalled_steps=r.stalled_steps,
-        detours_started=r.detours_started,
-        detours_completed=r.detours_completed,
-        detour_steps=r.detour_steps,
-        detour_decision_ms=r.detour_decision_ms,
-    )
+    """The wire form of an `ikq_sim.episode.EpisodeResult`: each field of the message from the
+    result's field of its name (`RESULT_NAMES` where they differ), so a field added to both is
+    sent without a line here; an optional number the result gives as NaN is left absent."""
+    message = jobs_pb2.EpisodeResult()
+    for f in message.DESCRIPTOR.fields:
+        value = getattr(r, RESULT_NAMES.get(f.name, f.name))
+        if f.is_repeated:
+            getattr(message, f.name).extend(value)
+        elif not (f.has_presence and isinstance(value, float) and math.isnan(value)):
+            setattr(message, f.name, value)
+    return message
 
 
 # What a worker needs alive before it leases a job: without them a corrected episode would hold

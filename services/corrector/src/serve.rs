@@ -233,6 +233,27 @@ impl Service {
         self.scene_key.as_ref().is_none_or(|k| k.verify(scene))
     }
 
+    /// A publication on the scene-change key: a bounded, decodable scene offered to the cache
+    /// ([`Self::remember`]); anything else ignored with a warning.
+    fn on_scene_change(&self, sample: &zenoh::sample::Sample) {
+        let Some(world) = keys::world_of(sample.key_expr().as_str()) else {
+            return;
+        };
+        let payload = sample.payload().to_bytes();
+        if payload.len() > MAX_SCENE_BYTES {
+            tracing::warn!(
+                world,
+                bytes = payload.len(),
+                "ignoring an oversized scene publication"
+            );
+            return;
+        }
+        match ikq_proto::decode::<Scene>("Scene", &payload) {
+            Ok(scene) => self.remember(world, &scene),
+            Err(e) => tracing::warn!(error = %e, "ignoring a scene publication"),
+        }
+    }
+
     /// Offer a scene received for `key_world` to the cache (SEC-6).
     fn remember(&self, key_world: &str, scene: &Scene) {
         if !self.signed(scene) {
@@ -535,7 +556,7 @@ pub async fn serve(
         if config.metrics_interval_s > 0.0 {
             config.metrics_interval_s
         } else {
-            1e9
+            1e9 // never
         },
     ));
     metrics_tick.tick().await;
@@ -559,16 +580,7 @@ pub async fn serve(
             }
             s = changes.recv_async() => {
                 let Ok(sample) = s else { break };
-                let Some(world) = keys::world_of(sample.key_expr().as_str()) else { continue };
-                let payload = sample.payload().to_bytes();
-                if payload.len() > MAX_SCENE_BYTES {
-                    tracing::warn!(world, bytes = payload.len(), "ignoring an oversized scene publication");
-                    continue;
-                }
-                match ikq_proto::decode::<Scene>("Scene", &payload) {
-                    Ok(scene) => service.remember(world, &scene),
-                    Err(e) => tracing::warn!(error = %e, "ignoring a scene publication"),
-                }
+                service.on_scene_change(&sample);
             }
             _ = health_tick.tick() => {
                 let now = Instant::now();

@@ -6,9 +6,9 @@
 use nalgebra::Isometry3;
 
 use crate::JointVector;
-use crate::correct::Corrector;
 use crate::geometry::{self, Capsule, WorldShape};
 use crate::kinematics::forward;
+use crate::model::RobotModel;
 use crate::qp::limits::collision::Pair;
 
 /// What a robot shape's closest pair is against.
@@ -48,11 +48,10 @@ enum Other<'a> {
     World(usize, &'a WorldShape),
 }
 
-impl<const N: usize> Corrector<N> {
+impl<const N: usize> RobotModel<N> {
     /// World-frame collision capsules of every robot shape at `frames`.
     pub fn world_shapes(&self, frames: &[Isometry3<f64>]) -> Vec<Capsule> {
-        self.model
-            .shapes
+        self.shapes
             .iter()
             .map(|s| s.capsule.transformed(&frames[s.link]))
             .collect()
@@ -65,10 +64,10 @@ impl<const N: usize> Corrector<N> {
         obstacles: &[WorldShape],
         influence_m: f64,
     ) -> Clearance {
-        let frames = forward(&self.model, q);
+        let frames = forward(self, q);
         let shapes = self.world_shapes(&frames);
         let spheres: Vec<_> = shapes.iter().map(Capsule::bounding_sphere).collect();
-        let world: Vec<&WorldShape> = self.model.environment.iter().chain(obstacles).collect();
+        let world: Vec<&WorldShape> = self.environment.iter().chain(obstacles).collect();
         let world_spheres: Vec<_> = world.iter().map(|b| b.bounding_sphere()).collect();
 
         // Candidate pairs with a cheap lower bound on their distance, in two lists: those that
@@ -77,10 +76,10 @@ impl<const N: usize> Corrector<N> {
         // Sorting every pair was a quarter of a contact-rich correction's instructions, and the
         // face slabs of far pairs a tenth. Both sorts are stable: the order is a stable sort
         // of all pairs by the same bounds.
-        let pairs = shapes.len() * world.len() + self.model.self_pairs.len();
+        let pairs = shapes.len() * world.len() + self.self_pairs.len();
         let mut near: Vec<Candidate> = Vec::with_capacity(pairs);
         let mut far: Vec<Candidate> = Vec::with_capacity(pairs);
-        for (i, s) in self.model.shapes.iter().enumerate() {
+        for (i, s) in self.shapes.iter().enumerate() {
             if s.link == 0 {
                 continue; // the fixed base sits on its mount
             }
@@ -101,7 +100,7 @@ impl<const N: usize> Corrector<N> {
                 list.push((bound, i, Other::World(w, b)));
             }
         }
-        for &(i, j) in &self.model.self_pairs {
+        for &(i, j) in &self.self_pairs {
             let bound = geometry::sphere_lower_bound(spheres[i], spheres[j]);
             let list = if bound < influence_m {
                 &mut near
@@ -161,7 +160,7 @@ impl<const N: usize> Corrector<N> {
             ),
             Other::Shape(j, c) => (
                 geometry::capsule_capsule(&shapes[i], c, prediction),
-                Some(self.model.shapes[*j].link),
+                Some(self.shapes[*j].link),
                 PairOther::Shape(*j),
             ),
         };
@@ -172,7 +171,7 @@ impl<const N: usize> Corrector<N> {
         }
         if prox.distance_m < influence_m {
             found.close.push(Pair {
-                link1: self.model.shapes[i].link,
+                link1: self.shapes[i].link,
                 link2,
                 proximity: prox,
             });
@@ -184,11 +183,10 @@ impl<const N: usize> Corrector<N> {
         let Some((i, other)) = pair else {
             return String::new();
         };
-        let link = |s: usize| self.model.link_names[self.model.shapes[s].link].clone();
+        let link = |s: usize| self.link_names[self.shapes[s].link].clone();
         let other = match other {
             PairOther::Shape(j) => link(j),
             PairOther::World(w) => self
-                .model
                 .environment
                 .iter()
                 .chain(obstacles)

@@ -19,7 +19,7 @@ use crate::qp::solve::{Method, solve};
 use crate::qp::{Constraint, Problem, objective};
 use crate::reference::Reference;
 use crate::verify::{
-    Accepted, PositionLimits, Refusal, Side, StepCheck, Verdict, required_clearance_m,
+    Accepted, PositionLimits, Refusal, Side, StepCheck, Verdict, required_clearance_m, verify_step,
 };
 use crate::{JointVector, Joints};
 
@@ -185,6 +185,32 @@ impl<const N: usize> Corrector<N> {
 
     pub fn model(&self) -> &RobotModel<N> {
         &self.model
+    }
+
+    /// World-frame collision capsules of every robot shape at `frames`
+    /// ([`RobotModel::world_shapes`]).
+    pub fn world_shapes(
+        &self,
+        frames: &[nalgebra::Isometry3<f64>],
+    ) -> Vec<crate::geometry::Capsule> {
+        self.model.world_shapes(frames)
+    }
+
+    /// Exact clearance at q against the fixed environment plus `obstacles`
+    /// ([`RobotModel::clearance`]).
+    pub fn clearance(
+        &self,
+        q: &JointVector<N>,
+        obstacles: &[WorldShape],
+        influence_m: f64,
+    ) -> Clearance {
+        self.model.clearance(q, obstacles, influence_m)
+    }
+
+    /// Human-readable name of a clearance's closest pair, e.g. `eef|table`
+    /// ([`RobotModel::pair_name`]).
+    pub fn pair_name(&self, pair: Option<(usize, PairOther)>, obstacles: &[WorldShape]) -> String {
+        self.model.pair_name(pair, obstacles)
     }
 
     /// The model's [`crate::kinematics::drift_bound_m_per_rad`] (m per rad of each joint).
@@ -521,31 +547,9 @@ impl<const N: usize> Corrector<N> {
         let dt = p.dt_s;
         let failsafe = plan.failsafe;
         let moving = req.has_moving_obstacles();
-        let qd1 = if p.qd1_rad_s.is_empty() {
-            JointVector::<N>::zeros()
-        } else {
-            JointVector::<N>::from_column_slice(&p.qd1_rad_s)
-        };
-        let reference = Reference::new(req.q0, req.qd0, plan.goal, qd1, p.t1_s, p.interpolate);
+        let reference = reference(req, plan);
         let velocity = joint_velocity::bounds(&self.model.velocity_limit_rad_s());
-
-        let mut out = Correction {
-            status: if failsafe {
-                Status::Failsafe
-            } else {
-                Status::Ok
-            },
-            target: plan.target,
-            points: vec![point(0.0, &req.q0, &req.qd0, &req.q0, start.min_distance_m)],
-            min_distance_m: start.min_distance_m,
-            closest_pair: self.pair_name(start.min_pair, &req.obstacles),
-            stopped_by: String::new(),
-            corrected_steps: 0,
-            solver_steps: 0,
-            shrinks: 0,
-            held_steps: 0,
-            drift_m_per_rad: self.drift_m_per_rad,
-        };
+        let mut out = self.started(req, &start, plan);
         let reach = controller(p)?;
         let limits = self.position_limits(&req.q0);
         let mut q = req.q0;
@@ -584,40 +588,7 @@ impl<const N: usize> Corrector<N> {
                 qd_ref: &qd_ref,
                 failsafe,
             };
-            let problem = self.step_problem(p, &step);
-            let objective = problem.objective;
-            let Some(solution) = solve(&problem) else {
-                return Err(Error::Numeric {
-                    step: k,
-                    reason: "the step's QP has a non-finite number or an empty box".into(),
-                });
-            };
-            match solution.method {
-                Method::Clamped => {}
-                Method::ActiveSet | Method::Clarabel => out.solver_steps += 1,
-                Method::Hold => out.held_steps += 1,
-            }
-            let free = -objective.c.component_div(&objective.h_diag);
-            let mut corrected = (solution.u - free).amax() > 1e-9;
-
-            // Exact verification; halve the step until it passes, else truncate.
-            let check = StepCheck {
-                step: k,
-                q: &q,
-                u: solution.u,
-                brake: problem.bounds.nearest_to_zero(),
-                required_m: required_clearance_m(p, &here, failsafe),
-                obstacles: world,
-                limits: &limits,
-            };
-            let verdict = self.verify_step(p, &check, keep_going)?;
-            let shrinks = match &verdict {
-                Verdict::Passed(a) => a.shrinks,
-                Verdict::Failed(_) => p.max_shrinks,
-            };
-            out.shrinks += shrinks;
-            corrected |= shrinks > 0;
-            out.corrected_steps += u32::from(corrected);
+            let verdict = self.solve_step(p, k, &step, world, &limits, keep_going, &mut out)?;
             let Accepted {
                 u,
                 q: q_next,
@@ -629,19 +600,10 @@ impl<const N: usize> Corrector<N> {
                     if !failsafe {
                         out.status = Status::Truncated;
                     }
-                    out.stopped_by = match &refused {
-                        Refusal::Clearance(c) => {
-                            cut_by = self.obstacle_of(c.min_pair, req.obstacles.len());
-                            self.pair_name(c.min_pair, &req.obstacles)
-                        }
-                        Refusal::JointLimit { joint, side } => {
-                            let side = match side {
-                                Side::Lower => "lower",
-                                Side::Upper => "upper",
-                            };
-                            format!("joint {} {side} limit", self.model.joints[*joint].name)
-                        }
-                    };
+                    if let Refusal::Clearance(c) = &refused {
+                        cut_by = self.obstacle_of(c.min_pair, req.obstacles.len());
+                    }
+                    out.stopped_by = self.refusal_name(&refused, &req.obstacles);
                     break;
                 }
             };
@@ -669,6 +631,90 @@ impl<const N: usize> Corrector<N> {
             correction: out,
             cut_by,
         })
+    }
+
+    /// Step `k`'s QP solved and its answer verified exactly (halved until it passes, else
+    /// refused), counted in `out` (solver, held, shrunk and corrected steps).
+    #[allow(clippy::too_many_arguments)]
+    fn solve_step(
+        &self,
+        p: &Params,
+        k: usize,
+        step: &Step<'_, N>,
+        world: &[WorldShape],
+        limits: &PositionLimits<N>,
+        keep_going: &dyn Fn() -> bool,
+        out: &mut Correction,
+    ) -> Result<Verdict<N>> {
+        let problem = self.step_problem(p, step);
+        let objective = problem.objective;
+        let Some(solution) = solve(&problem) else {
+            return Err(Error::Numeric {
+                step: k,
+                reason: "the step's QP has a non-finite number or an empty box".into(),
+            });
+        };
+        match solution.method {
+            Method::Clamped => {}
+            Method::ActiveSet | Method::Clarabel => out.solver_steps += 1,
+            Method::Hold => out.held_steps += 1,
+        }
+        let free = -objective.c.component_div(&objective.h_diag);
+        let mut corrected = (solution.u - free).amax() > 1e-9;
+        // Exact verification; halve the step until it passes, else truncate.
+        let check = StepCheck {
+            step: k,
+            q: step.q,
+            u: solution.u,
+            brake: problem.bounds.nearest_to_zero(),
+            required_m: required_clearance_m(p, step.here, step.failsafe),
+            obstacles: world,
+            limits,
+        };
+        let verdict = verify_step(&self.model, p, &check, keep_going)?;
+        let shrinks = match &verdict {
+            Verdict::Passed(a) => a.shrinks,
+            Verdict::Failed(_) => p.max_shrinks,
+        };
+        out.shrinks += shrinks;
+        corrected |= shrinks > 0;
+        out.corrected_steps += u32::from(corrected);
+        Ok(verdict)
+    }
+
+    /// A rollout's reply before its first step: the start point, its clearance, no steps yet.
+    fn started(&self, req: &Request<N>, start: &Clearance, plan: &Plan<N>) -> Correction {
+        Correction {
+            status: if plan.failsafe {
+                Status::Failsafe
+            } else {
+                Status::Ok
+            },
+            target: plan.target,
+            points: vec![point(0.0, &req.q0, &req.qd0, &req.q0, start.min_distance_m)],
+            min_distance_m: start.min_distance_m,
+            closest_pair: self.pair_name(start.min_pair, &req.obstacles),
+            stopped_by: String::new(),
+            corrected_steps: 0,
+            solver_steps: 0,
+            shrinks: 0,
+            held_steps: 0,
+            drift_m_per_rad: self.drift_m_per_rad,
+        }
+    }
+
+    /// What stopped a rollout, as its reply's `stopped_by` names it.
+    fn refusal_name(&self, refused: &Refusal, obstacles: &[WorldShape]) -> String {
+        match refused {
+            Refusal::Clearance(c) => self.pair_name(c.min_pair, obstacles),
+            Refusal::JointLimit { joint, side } => {
+                let side = match side {
+                    Side::Lower => "lower",
+                    Side::Upper => "upper",
+                };
+                format!("joint {} {side} limit", self.model.joints[*joint].name)
+            }
+        }
     }
 
     /// The request's obstacle (its index among `count`) on the world side of a clearance's
@@ -730,6 +776,18 @@ fn controller(p: &Params) -> Result<Option<ControllerReach>> {
         TrackingModel::Velocity => Ok(None),
         TrackingModel::Pd => ControllerReach::of(p, p.dt_s).map(Some),
     }
+}
+
+/// The reference the rollout tracks: from the start state to the plan's goal at `qd1_rad_s`
+/// (zero when not given) by `t1_s`.
+fn reference<const N: usize>(req: &Request<N>, plan: &Plan<N>) -> Reference<N> {
+    let p = &req.params;
+    let qd1 = if p.qd1_rad_s.is_empty() {
+        JointVector::<N>::zeros()
+    } else {
+        JointVector::<N>::from_column_slice(&p.qd1_rad_s)
+    };
+    Reference::new(req.q0, req.qd0, plan.goal, qd1, p.t1_s, p.interpolate)
 }
 
 fn point<const N: usize>(

@@ -303,6 +303,85 @@ impl<const N: usize> Space<'_, N> {
     }
 }
 
+impl<const N: usize> Space<'_, N> {
+    /// RRT-Connect from `from` to `to`: the direct edge if it is clear, else two trees, one
+    /// grown towards a sample and the other connected to what it added, swapping each time,
+    /// for at most `max_iterations`. The path (from → to) if found, and the iterations spent.
+    fn search(
+        &mut self,
+        from: JointVector<N>,
+        to: JointVector<N>,
+        rng: &mut Rng,
+        max_iterations: u32,
+        keep_going: &dyn Fn() -> bool,
+    ) -> Result<(Option<Vec<JointVector<N>>>, u32)> {
+        if self.edge(&from, &to, false) {
+            return Ok((Some(vec![from, to]), 0));
+        }
+        let mut start = Tree::rooted(from);
+        let mut goal = Tree::rooted(to);
+        let mut a_is_start = true;
+        let mut iterations = 0;
+        while iterations < max_iterations {
+            if !keep_going() {
+                return Err(Error::Deadline {
+                    steps_done: iterations as usize,
+                    steps: max_iterations as usize,
+                });
+            }
+            iterations += 1;
+            let sample = self.sample(rng);
+            let (a, b) = if a_is_start {
+                (&mut start, &mut goal)
+            } else {
+                (&mut goal, &mut start)
+            };
+            let added = match self.extend(a, &sample, false) {
+                Extend::Trapped => None,
+                Extend::Reached(i) | Extend::Advanced(i) => Some(i),
+            };
+            if let Some(i) = added {
+                let target = a.nodes[i];
+                if let Extend::Reached(j) = self.connect(b, &target) {
+                    let (si, gi) = if a_is_start { (i, j) } else { (j, i) };
+                    let mut path = start.to_root(si);
+                    path.reverse();
+                    path.extend(goal.to_root(gi).into_iter().skip(1));
+                    return Ok((Some(path), iterations));
+                }
+            }
+            a_is_start = !a_is_start;
+        }
+        Ok((None, iterations))
+    }
+
+    /// Up to [`SHORTCUTS`] random shortcuts of `path`, each kept where its edge is clear. A
+    /// pair that failed stays failed until the path changes: it is drawn but not checked again
+    /// (the same path as checking it, at a fraction of the work), and once every pair has
+    /// failed the path is as short as shortcuts make it.
+    fn shortcut(&mut self, mut path: Vec<JointVector<N>>, rng: &mut Rng) -> Vec<JointVector<N>> {
+        let mut failed = std::collections::HashSet::new();
+        for _ in 0..SHORTCUTS {
+            let k = path.len();
+            if k < 3 || failed.len() == (k - 1) * (k - 2) / 2 {
+                break;
+            }
+            let i = rng.below(k - 2);
+            let j = i + 2 + rng.below(k - i - 2);
+            if failed.contains(&(i, j)) {
+                continue;
+            }
+            if self.edge(&path[i], &path[j], false) {
+                path.drain(i + 1..j);
+                failed.clear();
+            } else {
+                failed.insert((i, j));
+            }
+        }
+        path
+    }
+}
+
 impl<const N: usize> Corrector<N> {
     /// `goal` if it keeps the planner's margin, else the valid configuration nearest it among
     /// the first `GOAL_CANDIDATES` found: samples around it (the spread growing to
@@ -411,71 +490,17 @@ impl<const N: usize> Corrector<N> {
             .map_or(0.0, |(spare, _)| (-spare).max(0.0));
         space.roots = [req.q0, goal_q];
         space.root_slack_m = start_slack.max(goal_slack);
-        let mut start = Tree::rooted(req.q0);
-        let mut goal = Tree::rooted(goal_q);
-        let mut iterations = 0;
-        let path = 'search: {
-            if space.edge(&req.q0, &goal_q, false) {
-                break 'search Some(vec![req.q0, goal_q]);
-            }
-            // `a` grows towards a sample, `b` connects to what `a` added; they swap each time.
-            let mut a_is_start = true;
-            while iterations < p.detour_max_iterations {
-                if !keep_going() {
-                    return Err(Error::Deadline {
-                        steps_done: iterations as usize,
-                        steps: p.detour_max_iterations as usize,
-                    });
-                }
-                iterations += 1;
-                let sample = space.sample(&mut rng);
-                let (a, b) = if a_is_start {
-                    (&mut start, &mut goal)
-                } else {
-                    (&mut goal, &mut start)
-                };
-                let added = match space.extend(a, &sample, false) {
-                    Extend::Trapped => None,
-                    Extend::Reached(i) | Extend::Advanced(i) => Some(i),
-                };
-                if let Some(i) = added {
-                    let target = a.nodes[i];
-                    if let Extend::Reached(j) = space.connect(b, &target) {
-                        let (si, gi) = if a_is_start { (i, j) } else { (j, i) };
-                        let mut path = start.to_root(si);
-                        path.reverse();
-                        path.extend(goal.to_root(gi).into_iter().skip(1));
-                        break 'search Some(path);
-                    }
-                }
-                a_is_start = !a_is_start;
-            }
-            None
+        let (path, iterations) = match space.search(
+            req.q0,
+            goal_q,
+            &mut rng,
+            p.detour_max_iterations,
+            keep_going,
+        )? {
+            (Some(path), iterations) => (path, iterations),
+            (None, _) => return Ok(Err(NoDetour::NotFound)),
         };
-        let Some(mut path) = path else {
-            return Ok(Err(NoDetour::NotFound));
-        };
-        // A pair that failed stays failed until the path changes: it is drawn but not checked
-        // again (the same path as checking it, at a fraction of the work), and once every pair
-        // has failed the path is as short as shortcuts make it.
-        let mut failed = std::collections::HashSet::new();
-        for _ in 0..SHORTCUTS {
-            let k = path.len();
-            if k < 3 || failed.len() == (k - 1) * (k - 2) / 2 {
-                break;
-            }
-            let i = rng.below(k - 2);
-            let j = i + 2 + rng.below(k - i - 2);
-            if failed.contains(&(i, j)) {
-                continue;
-            }
-            if space.edge(&path[i], &path[j], false) {
-                path.drain(i + 1..j);
-                failed.clear();
-            } else {
-                failed.insert((i, j));
-            }
-        }
+        let path = space.shortcut(path, &mut rng);
         let clearances_m = path
             .iter()
             .map(|q| space.spare(q).map_or(f64::NEG_INFINITY, |(_, c)| c))

@@ -7,7 +7,19 @@ use parry3d_f64::math::{Pose, Rotation, Vector};
 use parry3d_f64::query;
 use parry3d_f64::shape::{Capsule as ParryCapsule, Cuboid};
 
-use crate::motion::MotionBounds;
+/// What a moving obstacle declares of how it can move; a bound it leaves out is the request's
+/// (`obstacle_speed_m_s`, `obstacle_accel_m_s2`), as the motion module resolves it.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct MotionBounds {
+    pub max_speed_m_s: Option<f64>,
+    pub max_accel_m_s2: Option<f64>,
+}
+
+impl MotionBounds {
+    pub fn is_empty(&self) -> bool {
+        self.max_speed_m_s.is_none() && self.max_accel_m_s2.is_none()
+    }
+}
 
 /// A capsule: segment a–b swept by a ball of `radius`.
 #[derive(Debug, Clone, Copy, PartialEq)]

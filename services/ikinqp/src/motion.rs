@@ -31,13 +31,7 @@ pub const MAX_ACCEL_M_S2: f64 = 100.0;
 /// soundness.
 pub const SPEED_TOLERANCE_M_S: f64 = 1e-9;
 
-/// What a moving obstacle declares of how it can move; a bound it leaves out is the request's
-/// (`obstacle_speed_m_s`, `obstacle_accel_m_s2`).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct MotionBounds {
-    pub max_speed_m_s: Option<f64>,
-    pub max_accel_m_s2: Option<f64>,
-}
+pub use crate::geometry::MotionBounds;
 
 /// The assumption one moving obstacle's certificate holds under (A1 and A2 above).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -53,10 +47,6 @@ impl MotionBounds {
             max_speed_m_s: self.max_speed_m_s.unwrap_or(p.obstacle_speed_m_s),
             max_accel_m_s2: self.max_accel_m_s2.unwrap_or(p.obstacle_accel_m_s2),
         }
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.max_speed_m_s.is_none() && self.max_accel_m_s2.is_none()
     }
 }
 

@@ -39,7 +39,7 @@ pub enum DetourMode {
     /// Nothing: the corrector only projects the policy's proposals.
     Off,
     /// Plan a detour to where the policy, imagined in the corrector's model without the
-    /// obstacles, would take the arm ([`crate::detour`]).
+    /// obstacles, would take the arm (the detour planner's).
     #[default]
     Imagined,
 }

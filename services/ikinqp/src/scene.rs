@@ -172,149 +172,174 @@ impl Obstacle {
 
     /// The shape and its measured velocity, without the declared bounds.
     fn geometry(&self, field: &dyn Fn(&str) -> String) -> Result<WorldShape> {
-        let point = |name: &str, v: Option<[f64; 3]>| -> Result<[f64; 3]> {
-            let v = v.ok_or_else(|| {
-                Error::invalid(field(name), format!("required for a {}", self.kind))
-            })?;
-            match v
-                .iter()
-                .position(|x| !x.is_finite() || x.abs() > MAX_ABS_CENTER_M)
-            {
-                Some(i) => Err(Error::invalid(
-                    format!("{}[{i}]", field(name)),
-                    format!(
-                        "must be in [-{MAX_ABS_CENTER_M}, {MAX_ABS_CENTER_M}] m, got {}",
-                        v[i]
-                    ),
-                )),
-                None => Ok(v),
-            }
-        };
-        // a size, field `name` (its element `index`): the name is written only for an error
-        let size = |name: &str, index: Option<usize>, v: f64| -> Result<f64> {
-            if v.is_finite() && v > 0.0 && v <= MAX_HALF_EXTENT_M {
-                return Ok(v);
-            }
-            let name = match index {
-                Some(i) => format!("{}[{i}]", field(name)),
-                None => field(name),
-            };
-            Err(Error::invalid(
-                name,
-                format!("must be in (0, {MAX_HALF_EXTENT_M}] m, got {v}"),
-            ))
-        };
-        let velocity = |name: &str, v: Option<[f64; 3]>| -> Result<Option<Vector3<f64>>> {
-            let Some(v) = v else { return Ok(None) };
-            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-                return Err(Error::invalid(
-                    format!("{}[{i}]", field(name)),
-                    "must be finite",
-                ));
-            }
-            let v = Vector3::from(v);
-            if v.norm() > MAX_SPEED_M_S {
-                return Err(Error::invalid(
-                    field(name),
-                    format!(
-                        "a speed of at most {MAX_SPEED_M_S} m/s, got {} m/s",
-                        v.norm()
-                    ),
-                ));
-            }
-            Ok(Some(v))
-        };
-        let absent = |name: &str, present: bool| -> Result<()> {
-            if present {
-                Err(Error::invalid(
-                    field(name),
-                    format!("is not a field of a {}", self.kind),
-                ))
-            } else {
-                Ok(())
-            }
+        let fields = Fields {
+            field,
+            kind: &self.kind,
         };
         match self.kind.as_str() {
-            "box" => {
-                absent("a_m", self.a_m.is_some())?;
-                absent("b_m", self.b_m.is_some())?;
-                absent("radius_m", self.radius_m.is_some())?;
-                absent("a_velocity_m_s", self.a_velocity_m_s.is_some())?;
-                absent("b_velocity_m_s", self.b_velocity_m_s.is_some())?;
-                let center = point("center_m", self.center_m)?;
-                let half = self
-                    .half_extents_m
-                    .ok_or_else(|| Error::invalid(field("half_extents_m"), "required for a box"))?;
-                for (i, h) in half.iter().enumerate() {
-                    size("half_extents_m", Some(i), *h)?;
-                }
-                let quat = self.quat_wxyz.unwrap_or(IDENTITY_QUAT);
-                if let Some(i) = quat.iter().position(|v| !v.is_finite()) {
-                    return Err(Error::invalid(
-                        format!("{}[{i}]", field("quat_wxyz")),
-                        "must be finite",
-                    ));
-                }
-                let norm = quat.iter().map(|v| v * v).sum::<f64>().sqrt();
-                if (norm - 1.0).abs() > QUAT_NORM_TOLERANCE {
-                    return Err(Error::invalid(
-                        field("quat_wxyz"),
-                        format!("must be a unit quaternion, norm is {norm}"),
-                    ));
-                }
-                let shape = BoxShape::new(self.id.clone(), box_pose(center, quat), half.into());
-                Ok(WorldShape::Box(
-                    match velocity("velocity_m_s", self.velocity_m_s)? {
-                        Some(v) => shape.moving(v),
-                        None => shape,
-                    },
-                ))
-            }
-            "capsule" => {
-                absent("center_m", self.center_m.is_some())?;
-                absent("half_extents_m", self.half_extents_m.is_some())?;
-                absent("quat_wxyz", self.quat_wxyz.is_some())?;
-                absent("velocity_m_s", self.velocity_m_s.is_some())?;
-                let a = point("a_m", self.a_m)?;
-                let b = point("b_m", self.b_m)?;
-                let radius = self
-                    .radius_m
-                    .ok_or_else(|| Error::invalid(field("radius_m"), "required for a capsule"))?;
-                let radius = size("radius_m", None, radius)?;
-                let velocity_m_s = match (
-                    velocity("a_velocity_m_s", self.a_velocity_m_s)?,
-                    velocity("b_velocity_m_s", self.b_velocity_m_s)?,
-                ) {
-                    (Some(va), Some(vb)) => Some([va, vb]),
-                    (None, None) => None,
-                    (None, Some(_)) => {
-                        return Err(Error::invalid(
-                            field("a_velocity_m_s"),
-                            "required with b_velocity_m_s (a moving capsule gives both ends')",
-                        ));
-                    }
-                    (Some(_), None) => {
-                        return Err(Error::invalid(
-                            field("b_velocity_m_s"),
-                            "required with a_velocity_m_s (a moving capsule gives both ends')",
-                        ));
-                    }
-                };
-                Ok(WorldShape::Capsule {
-                    id: self.id.clone(),
-                    capsule: Capsule {
-                        a: a.into(),
-                        b: b.into(),
-                        radius,
-                    },
-                    velocity_m_s,
-                    bounds: MotionBounds::default(),
-                })
-            }
+            "box" => self.box_shape(&fields),
+            "capsule" => self.capsule_shape(&fields),
             other => Err(Error::invalid(
                 field("kind"),
                 format!("unknown kind {:?}; valid: {KINDS:?}", truncated(other)),
             )),
+        }
+    }
+
+    fn box_shape(&self, f: &Fields) -> Result<WorldShape> {
+        f.absent("a_m", self.a_m.is_some())?;
+        f.absent("b_m", self.b_m.is_some())?;
+        f.absent("radius_m", self.radius_m.is_some())?;
+        f.absent("a_velocity_m_s", self.a_velocity_m_s.is_some())?;
+        f.absent("b_velocity_m_s", self.b_velocity_m_s.is_some())?;
+        let center = f.point("center_m", self.center_m)?;
+        let half = self
+            .half_extents_m
+            .ok_or_else(|| Error::invalid((f.field)("half_extents_m"), "required for a box"))?;
+        for (i, h) in half.iter().enumerate() {
+            f.size("half_extents_m", Some(i), *h)?;
+        }
+        let quat = self.quat_wxyz.unwrap_or(IDENTITY_QUAT);
+        if let Some(i) = quat.iter().position(|v| !v.is_finite()) {
+            return Err(Error::invalid(
+                format!("{}[{i}]", (f.field)("quat_wxyz")),
+                "must be finite",
+            ));
+        }
+        let norm = quat.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if (norm - 1.0).abs() > QUAT_NORM_TOLERANCE {
+            return Err(Error::invalid(
+                (f.field)("quat_wxyz"),
+                format!("must be a unit quaternion, norm is {norm}"),
+            ));
+        }
+        let shape = BoxShape::new(self.id.clone(), box_pose(center, quat), half.into());
+        Ok(WorldShape::Box(
+            match f.velocity("velocity_m_s", self.velocity_m_s)? {
+                Some(v) => shape.moving(v),
+                None => shape,
+            },
+        ))
+    }
+
+    fn capsule_shape(&self, f: &Fields) -> Result<WorldShape> {
+        f.absent("center_m", self.center_m.is_some())?;
+        f.absent("half_extents_m", self.half_extents_m.is_some())?;
+        f.absent("quat_wxyz", self.quat_wxyz.is_some())?;
+        f.absent("velocity_m_s", self.velocity_m_s.is_some())?;
+        let a = f.point("a_m", self.a_m)?;
+        let b = f.point("b_m", self.b_m)?;
+        let radius = self
+            .radius_m
+            .ok_or_else(|| Error::invalid((f.field)("radius_m"), "required for a capsule"))?;
+        let radius = f.size("radius_m", None, radius)?;
+        let both = "(a moving capsule gives both ends')";
+        let velocity_m_s = match (
+            f.velocity("a_velocity_m_s", self.a_velocity_m_s)?,
+            f.velocity("b_velocity_m_s", self.b_velocity_m_s)?,
+        ) {
+            (Some(va), Some(vb)) => Some([va, vb]),
+            (None, None) => None,
+            (None, Some(_)) => {
+                return Err(Error::invalid(
+                    (f.field)("a_velocity_m_s"),
+                    format!("required with b_velocity_m_s {both}"),
+                ));
+            }
+            (Some(_), None) => {
+                return Err(Error::invalid(
+                    (f.field)("b_velocity_m_s"),
+                    format!("required with a_velocity_m_s {both}"),
+                ));
+            }
+        };
+        Ok(WorldShape::Capsule {
+            id: self.id.clone(),
+            capsule: Capsule {
+                a: a.into(),
+                b: b.into(),
+                radius,
+            },
+            velocity_m_s,
+            bounds: MotionBounds::default(),
+        })
+    }
+}
+
+/// The checks one obstacle's fields get, each error naming `field(name)`.
+struct Fields<'a> {
+    field: &'a dyn Fn(&str) -> String,
+    /// The obstacle's kind, for "required for a <kind>".
+    kind: &'a str,
+}
+
+impl Fields<'_> {
+    /// A point whose every coordinate is finite and within [`MAX_ABS_CENTER_M`].
+    fn point(&self, name: &str, v: Option<[f64; 3]>) -> Result<[f64; 3]> {
+        let v = v.ok_or_else(|| {
+            Error::invalid((self.field)(name), format!("required for a {}", self.kind))
+        })?;
+        match v
+            .iter()
+            .position(|x| !x.is_finite() || x.abs() > MAX_ABS_CENTER_M)
+        {
+            Some(i) => Err(Error::invalid(
+                format!("{}[{i}]", (self.field)(name)),
+                format!(
+                    "must be in [-{MAX_ABS_CENTER_M}, {MAX_ABS_CENTER_M}] m, got {}",
+                    v[i]
+                ),
+            )),
+            None => Ok(v),
+        }
+    }
+
+    /// A size in (0, [`MAX_HALF_EXTENT_M`]], field `name` (its element `index`).
+    fn size(&self, name: &str, index: Option<usize>, v: f64) -> Result<f64> {
+        if v.is_finite() && v > 0.0 && v <= MAX_HALF_EXTENT_M {
+            return Ok(v);
+        }
+        let name = match index {
+            Some(i) => format!("{}[{i}]", (self.field)(name)),
+            None => (self.field)(name),
+        };
+        Err(Error::invalid(
+            name,
+            format!("must be in (0, {MAX_HALF_EXTENT_M}] m, got {v}"),
+        ))
+    }
+
+    /// A measured velocity, finite and at most [`MAX_SPEED_M_S`]; None when absent.
+    fn velocity(&self, name: &str, v: Option<[f64; 3]>) -> Result<Option<Vector3<f64>>> {
+        let Some(v) = v else { return Ok(None) };
+        if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+            return Err(Error::invalid(
+                format!("{}[{i}]", (self.field)(name)),
+                "must be finite",
+            ));
+        }
+        let v = Vector3::from(v);
+        if v.norm() > MAX_SPEED_M_S {
+            return Err(Error::invalid(
+                (self.field)(name),
+                format!(
+                    "a speed of at most {MAX_SPEED_M_S} m/s, got {} m/s",
+                    v.norm()
+                ),
+            ));
+        }
+        Ok(Some(v))
+    }
+
+    /// A field of the other kind, refused when `present`.
+    fn absent(&self, name: &str, present: bool) -> Result<()> {
+        if present {
+            Err(Error::invalid(
+                (self.field)(name),
+                format!("is not a field of a {}", self.kind),
+            ))
+        } else {
+            Ok(())
         }
     }
 }

@@ -4,9 +4,9 @@
 
 use crate::JointVector;
 use crate::clearance::Clearance;
-use crate::correct::Corrector;
 use crate::error::{Error, Result};
 use crate::geometry::WorldShape;
+use crate::model::RobotModel;
 use crate::params::Params;
 
 /// The clearance a step's point must keep. Normally the buffer plus the tracking margin, but
@@ -94,52 +94,50 @@ pub enum Refusal {
     Clearance(Clearance),
 }
 
-impl<const N: usize> Corrector<N> {
-    /// Verify `check`, halving its velocity towards `brake` up to `max_shrinks` times.
-    /// `keep_going` is asked before every re-check, so a deadline ends the work with
-    /// [`Error::Deadline`].
-    pub fn verify_step(
-        &self,
-        p: &Params,
-        check: &StepCheck<'_, N>,
-        keep_going: &dyn Fn() -> bool,
-    ) -> Result<Verdict<N>> {
-        let mut u = check.u;
-        let mut attempt = 0;
-        loop {
-            let q_next = check.q + u * p.dt_s;
-            if !q_next.iter().all(|v| v.is_finite()) {
-                return Err(Error::Numeric {
-                    step: check.step,
-                    reason: "a step's configuration is not finite".into(),
-                });
-            }
-            let refusal = match check.limits.violated(&q_next) {
-                Some((joint, side)) => Refusal::JointLimit { joint, side },
-                None => {
-                    let next = self.clearance(&q_next, check.obstacles, p.influence_m);
-                    if next.min_distance_m >= check.required_m {
-                        return Ok(Verdict::Passed(Accepted {
-                            u,
-                            q: q_next,
-                            clearance: next,
-                            shrinks: attempt,
-                        }));
-                    }
-                    Refusal::Clearance(next)
-                }
-            };
-            if attempt == p.max_shrinks {
-                return Ok(Verdict::Failed(refusal));
-            }
-            if !keep_going() {
-                return Err(Error::Deadline {
-                    steps_done: check.step,
-                    steps: p.steps(),
-                });
-            }
-            attempt += 1;
-            u = check.brake + (u - check.brake) * 0.5;
+/// Verify `check`, halving its velocity towards `brake` up to `max_shrinks` times.
+/// `keep_going` is asked before every re-check, so a deadline ends the work with
+/// [`Error::Deadline`].
+pub fn verify_step<const N: usize>(
+    model: &RobotModel<N>,
+    p: &Params,
+    check: &StepCheck<'_, N>,
+    keep_going: &dyn Fn() -> bool,
+) -> Result<Verdict<N>> {
+    let mut u = check.u;
+    let mut attempt = 0;
+    loop {
+        let q_next = check.q + u * p.dt_s;
+        if !q_next.iter().all(|v| v.is_finite()) {
+            return Err(Error::Numeric {
+                step: check.step,
+                reason: "a step's configuration is not finite".into(),
+            });
         }
+        let refusal = match check.limits.violated(&q_next) {
+            Some((joint, side)) => Refusal::JointLimit { joint, side },
+            None => {
+                let next = model.clearance(&q_next, check.obstacles, p.influence_m);
+                if next.min_distance_m >= check.required_m {
+                    return Ok(Verdict::Passed(Accepted {
+                        u,
+                        q: q_next,
+                        clearance: next,
+                        shrinks: attempt,
+                    }));
+                }
+                Refusal::Clearance(next)
+            }
+        };
+        if attempt == p.max_shrinks {
+            return Ok(Verdict::Failed(refusal));
+        }
+        if !keep_going() {
+            return Err(Error::Deadline {
+                steps_done: check.step,
+                steps: p.steps(),
+            });
+        }
+        attempt += 1;
+        u = check.brake + (u - check.brake) * 0.5;
     }
 }

@@ -321,7 +321,8 @@ async fn step(
     Ok(report(workers, seconds, &tally))
 }
 
-async fn run(cli: Cli) -> Result<ExitCode> {
+/// The request mix the flags ask for, each flag inside its range.
+fn mix_of(cli: &Cli) -> Result<Mix> {
     if cli.workers.is_empty() || cli.workers.contains(&0) {
         bail!("--workers: give counts > 0, e.g. 1,2,4");
     }
@@ -342,12 +343,16 @@ async fn run(cli: Cli) -> Result<ExitCode> {
     if cli.steps_per_correction == 0 || cli.steps_per_episode == 0 {
         bail!("--steps-per-correction and --steps-per-episode must be > 0");
     }
-    let mix = Mix {
+    Ok(Mix {
         sim_s_per_correction: cli.sim_s_per_correction,
         steps_per_correction: cli.steps_per_correction,
         steps_per_episode: cli.steps_per_episode,
         timeout_s: cli.timeout_s,
-    };
+    })
+}
+
+async fn run(cli: Cli) -> Result<ExitCode> {
+    let mix = mix_of(&cli)?;
     let session = cli.zenoh.open().await?;
     // The session may still be connecting: wait a while for the services' tokens.
     let patience = Instant::now() + Duration::from_secs(10);
@@ -364,19 +369,48 @@ async fn run(cli: Cli) -> Result<ExitCode> {
         "ikq-loadgen: {replicas} corrector replica(s); {} s per step",
         cli.seconds
     );
-    let mut rows: Vec<(StepReport, bool)> = Vec::new();
-    if cli.orchestrator_run.is_none() {
-        println!(
-            "| simulated workers | corrections/s | per worker | p50 / p99 (ms) | timeouts | \
-             refused (by code) | scene updates/s | traces/s | saturated |"
-        );
-        println!("|---:|---:|---:|---:|---:|---:|---:|---:|---|");
+    let (rows, orchestrator_rows) = match &cli.orchestrator_run {
+        None => (corrector_steps(&session, &cli, mix).await?, Vec::new()),
+        Some(run) => (Vec::new(), orchestrator_steps(&session, &cli, run).await?),
+    };
+    if let Some(path) = &cli.out {
+        let doc = serde_json::json!({
+            "orchestrator_steps": orchestrator_rows,
+            "replicas": replicas,
+            "seconds_per_step": cli.seconds,
+            "mix": {
+                "sim_s_per_correction": mix.sim_s_per_correction,
+                "steps_per_correction": mix.steps_per_correction,
+                "steps_per_episode": mix.steps_per_episode,
+                "timeout_s": mix.timeout_s,
+            },
+            "steps": rows.iter().map(|(r, s)| serde_json::json!({"report": r, "saturated": s})).collect::<Vec<_>>(),
+        });
+        std::fs::write(path, serde_json::to_string_pretty(&doc)? + "\n")
+            .with_context(|| format!("cannot write {}", path.display()))?;
     }
+    session
+        .close()
+        .await
+        .map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The corrector under each `--workers` count in turn, a table row each; a row is saturated
+/// when its per-worker rate fell below 90 % of the first's (`--stop-when-saturated` ends there).
+async fn corrector_steps(
+    session: &zenoh::Session,
+    cli: &Cli,
+    mix: Mix,
+) -> Result<Vec<(StepReport, bool)>> {
+    println!(
+        "| simulated workers | corrections/s | per worker | p50 / p99 (ms) | timeouts | \
+         refused (by code) | scene updates/s | traces/s | saturated |"
+    );
+    println!("|---:|---:|---:|---:|---:|---:|---:|---:|---|");
+    let mut rows: Vec<(StepReport, bool)> = Vec::new();
     for (i, &n) in cli.workers.iter().enumerate() {
-        if cli.orchestrator_run.is_some() {
-            break;
-        }
-        let r = step(&session, n, i, mix, cli.seconds).await?;
+        let r = step(session, n, i, mix, cli.seconds).await?;
         let sat = rows
             .first()
             .is_some_and(|(alone, _)| saturated(alone, &r, 0.9));
@@ -399,46 +433,34 @@ async fn run(cli: Cli) -> Result<ExitCode> {
             break;
         }
     }
-    let mut orchestrator_rows = Vec::new();
-    if let Some(run) = &cli.orchestrator_run {
+    Ok(rows)
+}
+
+/// The orchestrator of run `run` under each `--workers` count of back-to-back lease + result
+/// cycles, a table row each.
+async fn orchestrator_steps(
+    session: &zenoh::Session,
+    cli: &Cli,
+    run: &str,
+) -> Result<Vec<StepReport>> {
+    println!(
+        "\n| simulated workers, back to back | lease + result cycles/s | p50 / p99 (ms) | failed |"
+    );
+    println!("|---:|---:|---:|---:|");
+    let mut rows = Vec::new();
+    for &n in &cli.workers {
+        let r = orchestrator_step(session, run, n, cli.seconds).await?;
         println!(
-            "\n| simulated workers, back to back | lease + result cycles/s | p50 / p99 (ms) | failed |"
+            "| {} | {:.0} | {:.2} / {:.2} | {} |",
+            r.workers,
+            r.corrections_per_s,
+            r.correction_p50_ms,
+            r.correction_p99_ms,
+            r.correction_timeouts + r.correction_refusals
         );
-        println!("|---:|---:|---:|---:|");
-        for &n in &cli.workers {
-            let r = orchestrator_step(&session, run, n, cli.seconds).await?;
-            println!(
-                "| {} | {:.0} | {:.2} / {:.2} | {} |",
-                r.workers,
-                r.corrections_per_s,
-                r.correction_p50_ms,
-                r.correction_p99_ms,
-                r.correction_timeouts + r.correction_refusals
-            );
-            orchestrator_rows.push(r);
-        }
+        rows.push(r);
     }
-    if let Some(path) = &cli.out {
-        let doc = serde_json::json!({
-            "orchestrator_steps": orchestrator_rows,
-            "replicas": replicas,
-            "seconds_per_step": cli.seconds,
-            "mix": {
-                "sim_s_per_correction": mix.sim_s_per_correction,
-                "steps_per_correction": mix.steps_per_correction,
-                "steps_per_episode": mix.steps_per_episode,
-                "timeout_s": mix.timeout_s,
-            },
-            "steps": rows.iter().map(|(r, s)| serde_json::json!({"report": r, "saturated": s})).collect::<Vec<_>>(),
-        });
-        std::fs::write(path, serde_json::to_string_pretty(&doc)? + "\n")
-            .with_context(|| format!("cannot write {}", path.display()))?;
-    }
-    session
-        .close()
-        .await
-        .map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
-    Ok(ExitCode::SUCCESS)
+    Ok(rows)
 }
 
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]

@@ -230,6 +230,88 @@ pub struct CellKey {
     pub n_points: Option<u32>,
 }
 
+/// The experiment's modes by name: at least one, each known, none twice.
+fn parse_modes(names: &[String]) -> Result<Vec<Mode>, String> {
+    if names.is_empty() {
+        return Err("modes: give at least one of \"baseline\", \"ikinqp-rl\", \"shield\"".into());
+    }
+    let mut modes = Vec::new();
+    for m in names {
+        let Some(mode) = mode_from_name(m) else {
+            let valid: Vec<String> = MODES
+                .iter()
+                .map(|&m| format!("{:?}", mode_name(m)))
+                .collect();
+            return Err(format!(
+                "modes: unknown mode {m:?}; valid: {}",
+                valid.join(", ")
+            ));
+        };
+        if modes.contains(&mode) {
+            return Err(format!("modes: {m:?} listed twice"));
+        }
+        modes.push(mode);
+    }
+    Ok(modes)
+}
+
+/// Each scenario's robot's corrector parameters: its defaults with the experiment's
+/// `[corrector]` overrides, valid and expressible on the wire.
+fn resolve_params(
+    scenarios: &[Scenario],
+    overrides: &serde_json::Value,
+) -> Result<BTreeMap<String, Params>, String> {
+    let mut params = BTreeMap::new();
+    for s in scenarios {
+        if !params.contains_key(&s.robot) {
+            let resolved = Params::with_overrides(&robot_defaults(&s.robot)?, overrides)
+                .map_err(|e| format!("[corrector] for {}: {e}", s.robot))?;
+            ikq_wire::params_to_proto(&resolved)
+                .map_err(|e| format!("[corrector] for {}: {e}", s.robot))?;
+            params.insert(s.robot.clone(), resolved);
+        }
+    }
+    Ok(params)
+}
+
+/// The points a correction returns under `p`: the start and one per step (`t1_s / dt_s`).
+/// `n_points` counts the points executed after the start, so it is at most this; this many
+/// (the paper's "all") executes every point after the start.
+pub fn points_per_correction(p: &Params) -> u32 {
+    u32::try_from(p.steps()).map_or(u32::MAX, |steps| steps.saturating_add(1))
+}
+
+/// The experiment's `n_points`: at least one, none twice, each in 1..= the points a correction
+/// returns under every robot's parameters ([`points_per_correction`]).
+fn parse_n_points(n: NPoints, params: &BTreeMap<String, Params>) -> Result<Vec<u32>, String> {
+    let n_points = match n {
+        NPoints::One(n) => vec![n],
+        NPoints::Sweep(v) => v,
+    };
+    if n_points.is_empty() {
+        return Err("n_points: give at least one value".into());
+    }
+    let Some((robot, most)) = params
+        .iter()
+        .map(|(robot, p)| (robot.as_str(), points_per_correction(p)))
+        .min_by_key(|&(_, m)| m)
+    else {
+        return Err("scenarios: give at least one".into());
+    };
+    for (i, n) in n_points.iter().enumerate() {
+        if !(1..=most).contains(n) {
+            return Err(format!(
+                "n_points[{i}] must be 1..={most} (the points of one correction of {robot}: \
+                 t1_s / dt_s + 1), got {n}"
+            ));
+        }
+        if n_points[..i].contains(n) {
+            return Err(format!("n_points: {n} listed twice"));
+        }
+    }
+    Ok(n_points)
+}
+
 impl Experiment {
     /// Read and validate an experiment file; scenario paths are relative to its directory.
     pub fn load(path: &Path) -> Result<Self, ExperimentError> {
@@ -253,43 +335,7 @@ impl Experiment {
                 file.episodes
             )));
         }
-        if file.modes.is_empty() {
-            return Err(invalid(
-                "modes: give at least one of \"baseline\", \"ikinqp-rl\", \"shield\"".into(),
-            ));
-        }
-        let mut modes = Vec::new();
-        for m in &file.modes {
-            let Some(mode) = mode_from_name(m) else {
-                let valid: Vec<String> = MODES
-                    .iter()
-                    .map(|&m| format!("{:?}", mode_name(m)))
-                    .collect();
-                return Err(invalid(format!(
-                    "modes: unknown mode {m:?}; valid: {}",
-                    valid.join(", ")
-                )));
-            };
-            if modes.contains(&mode) {
-                return Err(invalid(format!("modes: {m:?} listed twice")));
-            }
-            modes.push(mode);
-        }
-        let n_points = match file.n_points {
-            NPoints::One(n) => vec![n],
-            NPoints::Sweep(v) => v,
-        };
-        if n_points.is_empty() {
-            return Err(invalid("n_points: give at least one value".into()));
-        }
-        for (i, n) in n_points.iter().enumerate() {
-            if !(1..=11).contains(n) {
-                return Err(invalid(format!("n_points[{i}] must be 1..=11, got {n}")));
-            }
-            if n_points[..i].contains(n) {
-                return Err(invalid(format!("n_points: {n} listed twice")));
-            }
-        }
+        let modes = parse_modes(&file.modes).map_err(invalid)?;
         if !(file.lease_s.is_finite() && file.lease_s >= 1.0) {
             return Err(invalid(format!(
                 "lease_s must be >= 1, got {}",
@@ -318,17 +364,8 @@ impl Experiment {
             }
             scenarios.push(s);
         }
-        let mut params = BTreeMap::new();
-        for s in &scenarios {
-            if !params.contains_key(&s.robot) {
-                let resolved =
-                    Params::with_overrides(&robot_defaults(&s.robot).map_err(invalid)?, &overrides)
-                        .map_err(|e| invalid(format!("[corrector] for {}: {e}", s.robot)))?;
-                ikq_wire::params_to_proto(&resolved)
-                    .map_err(|e| invalid(format!("[corrector] for {}: {e}", s.robot)))?;
-                params.insert(s.robot.clone(), resolved);
-            }
-        }
+        let params = resolve_params(&scenarios, &overrides).map_err(invalid)?;
+        let n_points = parse_n_points(file.n_points, &params).map_err(invalid)?;
         let policy = file
             .policy
             .as_deref()
@@ -524,6 +561,22 @@ n_points = 7
         .unwrap_err();
         std::fs::remove_dir_all(&dir).unwrap();
         assert!(e.to_string().contains("robot: expected one of"), "{e}");
+    }
+
+    #[test]
+    fn n_points_is_bounded_by_the_points_of_one_correction() {
+        // t1_s / dt_s + 1 points: 21 at t1_s = 1.0, 6 at 0.25 (dt_s = 0.05).
+        let with = |t1: f64, n: &str| {
+            parse(&format!(
+                "name = \"x\"\nepisodes = 1\nscenarios = [\"middle\"]\nn_points = {n}\n\
+                 [corrector]\nt1_s = {t1}\n"
+            ))
+        };
+        assert_eq!(with(1.0, "[12, 21]").unwrap().n_points, [12, 21]);
+        assert!(with(1.0, "22").is_err());
+        let e = with(0.25, "11").unwrap_err().to_string();
+        assert!(e.contains("n_points[0] must be 1..=6"), "{e}");
+        assert_eq!(with(0.25, "6").unwrap().n_points, [6]);
     }
 
     #[test]

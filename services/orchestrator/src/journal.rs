@@ -20,7 +20,7 @@ pub const FILE: &str = "journal.binpb";
 
 /// Largest record: a result as large as the service takes, with room for what the job table
 /// adds to it.
-pub const MAX_RECORD_BYTES: usize = 2 * crate::serve::MAX_RESULT_BYTES;
+pub const MAX_RECORD_BYTES: usize = 2 * crate::result_check::MAX_RESULT_BYTES;
 
 #[derive(Debug)]
 pub struct Journal(SealedFile);

@@ -1,5 +1,5 @@
 //! The episode orchestrator: experiment files expanded into episode jobs ([`experiment`]),
-//! leased to workers and counted exactly once ([`jobs`]), journaled so a run survives the
+//! leased to workers and counted exactly once ([`jobs`]) once they pass [`result_check`], journaled so a run survives the
 //! orchestrator's death ([`journal`]), served over Zenoh ([`serve`]),
 //! summarised like the paper's Table I ([`report`]); [`run`] is one run of an experiment and
 //! [`launch`] the processes a local run starts.
@@ -11,6 +11,7 @@ pub mod journal;
 pub mod launch;
 pub mod provenance;
 pub mod report;
+pub mod result_check;
 pub mod run;
 pub mod serve;
 

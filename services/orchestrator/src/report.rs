@@ -192,59 +192,34 @@ fn csv_field(s: &str) -> String {
     }
 }
 
+/// The columns of `episodes.csv` that say which job an episode was: the rest are the
+/// episode's own ([`ikq_proto::columns::EPISODE_COLUMNS`], generated from the message).
+pub const JOB_COLUMNS: [&str; 5] = ["job_id", "scenario", "mode", "n_points", "worker"];
+
 /// One row per counted episode, sorted by job id.
 pub fn episodes_csv(results: &[Finished]) -> String {
     let mut rows: Vec<&Finished> = results.iter().collect();
     rows.sort_by(|a, b| (&a.cell, a.episode.episode).cmp(&(&b.cell, b.episode.episode)));
-    let mut out = String::from(
-        "job_id,scenario,mode,n_points,episode,seed,worker,collided,first_contact,first_contact_kind,\
-first_contact_time_s,success,min_distance_m,min_distance_pair,steps,sim_s,wall_s,corrector_calls,\
-corrector_wait_s,interventions,failsafe,truncated,held,uncorrected_steps,success_any_step,\
-goal_terminated,evading,unverified,time_to_goal_s,first_contact_arm_speed_rad_s,stalled_steps,\
-detours_started,detours_completed,detour_steps\n",
-    );
+    let header: Vec<&str> = JOB_COLUMNS
+        .iter()
+        .chain(ikq_proto::columns::EPISODE_COLUMNS)
+        .copied()
+        .collect();
+    let mut out = header.join(",") + "\n";
     for r in rows {
-        let e = &r.episode;
-        let n = r.cell.n_points.map(|n| n.to_string()).unwrap_or_default();
-        let _ = writeln!(
-            out,
-            "{},{},{},{n},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-            csv_field(&r.job_id),
-            csv_field(&r.cell.scenario),
-            r.cell.mode,
-            e.episode,
-            e.seed,
-            csv_field(&r.worker),
-            e.collided,
-            csv_field(&e.first_contact),
-            csv_field(&e.first_contact_kind),
-            e.first_contact_time_s,
-            e.success,
-            e.min_distance_m,
-            csv_field(&e.min_distance_pair),
-            e.steps,
-            e.sim_s,
-            e.wall_s,
-            e.corrector_calls,
-            e.corrector_wait_s,
-            e.interventions,
-            e.failsafe,
-            e.truncated,
-            e.held,
-            e.uncorrected_steps,
-            e.success_any_step,
-            e.goal_terminated,
-            e.evading,
-            e.unverified,
-            e.time_to_goal_s.map(|t| t.to_string()).unwrap_or_default(),
-            e.first_contact_arm_speed_rad_s
-                .map(|v| v.to_string())
-                .unwrap_or_default(),
-            e.stalled_steps,
-            e.detours_started,
-            e.detours_completed,
-            e.detour_steps,
-        );
+        let job = [
+            r.job_id.clone(),
+            r.cell.scenario.clone(),
+            r.cell.mode.to_string(),
+            r.cell.n_points.map(|n| n.to_string()).unwrap_or_default(),
+            r.worker.clone(),
+        ];
+        let values: Vec<String> = job
+            .into_iter()
+            .chain(ikq_proto::columns::episode_values(&r.episode))
+            .map(|v| csv_field(&v))
+            .collect();
+        let _ = writeln!(out, "{}", values.join(","));
     }
     out
 }
@@ -478,6 +453,7 @@ pub fn write(
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
@@ -496,6 +472,69 @@ mod tests {
             text.contains("far--ikinqp-rl--n2--e3: EpisodeNotRun: every one"),
             "{text}"
         );
+    }
+
+    /// Every scalar field of the message is a column, generated from its descriptor: the
+    /// columns of an earlier run (before they were generated) are all still there, with their
+    /// values, and the lists are not.
+    #[test]
+    fn episodes_csv_has_a_column_per_scalar_field_of_the_message() {
+        let finished = Finished {
+            cell: CellKey {
+                scenario: "a,b".into(),
+                mode: "ikinqp-rl".into(),
+                n_points: Some(2),
+            },
+            job_id: "j".into(),
+            worker: "w".into(),
+            episode: ikq_proto::EpisodeResult {
+                episode: 3,
+                seed: 7,
+                first_contact_time_s: f64::NAN,
+                min_distance_m: 0.25,
+                time_to_goal_s: Some(1.5),
+                detour_steps: 4,
+                corrector_latency_ms: vec![1.0],
+                ..Default::default()
+            },
+        };
+        let text = episodes_csv(&[finished]);
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let row = lines.next().unwrap();
+        let stamp_20261223 = "job_id,scenario,mode,n_points,episode,seed,worker,collided,\
+            first_contact,first_contact_kind,first_contact_time_s,success,min_distance_m,\
+            min_distance_pair,steps,sim_s,wall_s,corrector_calls,corrector_wait_s,interventions,\
+            failsafe,truncated,held,uncorrected_steps,success_any_step,goal_terminated,evading,\
+            unverified,time_to_goal_s,first_contact_arm_speed_rad_s,stalled_steps,\
+            detours_started,detours_completed,detour_steps";
+        let added_since = ["off_plan_stops", "scene_change_stops"];
+        let mut expected: Vec<&str> = stamp_20261223.split(',').chain(added_since).collect();
+        let mut got = header.clone();
+        expected.sort_unstable();
+        got.sort_unstable();
+        assert_eq!(
+            got, expected,
+            "the lists (corrector_latency_ms, ...) are no columns"
+        );
+        let value = |name: &str| {
+            let i = header.iter().position(|h| *h == name).unwrap();
+            // the scenario's quoted comma is the only one inside a field here
+            let fields: Vec<String> = row
+                .replacen("\"a,b\"", "a;b", 1)
+                .split(',')
+                .map(String::from)
+                .collect();
+            fields[i].clone()
+        };
+        assert_eq!(value("scenario"), "a;b");
+        assert_eq!(value("seed"), "7");
+        assert_eq!(value("first_contact_time_s"), "NaN");
+        assert_eq!(value("min_distance_m"), "0.25");
+        assert_eq!(value("time_to_goal_s"), "1.5");
+        assert_eq!(value("first_contact_arm_speed_rad_s"), "");
+        assert_eq!(value("detour_steps"), "4");
+        assert_eq!(value("worker"), "w");
     }
 
     #[test]

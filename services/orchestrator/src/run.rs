@@ -352,6 +352,67 @@ pub fn run_check(
     Ok(ExitCode::SUCCESS)
 }
 
+/// Every half second: the services still up, dead workers restarted (at most
+/// `max_restarts` in all); the first failure, when one comes.
+async fn supervise(launch: &mut Launch, max_restarts: u32) -> anyhow::Error {
+    loop {
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        if let Err(e) = launch
+            .check_services()
+            .and_then(|()| launch.revive_workers(max_restarts))
+        {
+            return e;
+        }
+    }
+}
+
+/// The run's registry and corrector, which take scenes signed with a fresh key of this run
+/// (kept on --resume: the corrector takes scenes only from this run's registry, whoever else is
+/// on the network, SEC-6), and the rerun bridge where asked (started and subscribed before any
+/// worker, so it sees every episode from its start); each waited for until it is alive.
+async fn start_services(
+    session: &zenoh::Session,
+    launch: &mut Launch,
+    programs: &Programs,
+    p: &Prepared,
+    flags: &[String],
+    rerun: &RerunArgs,
+) -> Result<()> {
+    let key_file = p.out.join("scene.key");
+    if !key_file.exists() {
+        ikq_common::scene_auth::SceneKey::write_new(&key_file)?;
+    }
+    let key_flag = ["--scene-key".to_owned(), key_file.display().to_string()];
+    let mut args = vec![
+        "--state-file".to_owned(),
+        p.out.join("registry.state").display().to_string(),
+    ];
+    args.extend(key_flag.iter().cloned());
+    args.extend(flags.iter().cloned());
+    launch.start_service("registry", &programs.registry, args)?;
+    let mut args = vec!["serve".to_owned()];
+    args.extend(key_flag.iter().cloned());
+    args.extend(flags.iter().cloned());
+    launch.start_service("corrector", &programs.corrector, args)?;
+    let startup = Duration::from_secs_f64(p.config.startup_timeout_s);
+    wait_alive(session, launch, &["registry", "corrector"], startup).await?;
+    let Some(viewer) = rerun.bridge_flags() else {
+        return Ok(());
+    };
+    let id = format!("{}-rerun", p.run);
+    let mut args = vec![
+        "--run".to_owned(),
+        p.run.clone(),
+        "--id".to_owned(),
+        id.clone(),
+    ];
+    args.extend(viewer);
+    args.extend(flags.iter().cloned());
+    launch.start_service("rerun", &programs.rerun, args)?;
+    let token = [("rerun", ikq_proto::keys::alive("rerun", &id)?)];
+    wait_tokens(session, launch, &token, startup).await
+}
+
 pub async fn run_local(
     c: Common,
     workers: u32,
@@ -384,54 +445,16 @@ pub async fn run_local(
     let flags = child_zenoh_flags(&c.zenoh, hub.as_deref());
     let session = zenoh.open().await?;
     let mut launch = Launch::new(p.out.join("logs"))?;
-    // A fresh scene key per run (kept on --resume): the corrector takes scenes only from this
-    // run's registry, whoever else is on the network (SEC-6).
-    let key_file = p.out.join("scene.key");
-    if !key_file.exists() {
-        ikq_common::scene_auth::SceneKey::write_new(&key_file)?;
-    }
-    let key_flag = ["--scene-key".to_owned(), key_file.display().to_string()];
-    let mut args = vec![
-        "--state-file".to_owned(),
-        p.out.join("registry.state").display().to_string(),
-    ];
-    args.extend(key_flag.iter().cloned());
-    args.extend(flags.iter().cloned());
-    launch.start_service("registry", &programs.registry, args)?;
-    let mut args = vec!["serve".to_owned()];
-    args.extend(key_flag.iter().cloned());
-    args.extend(flags.iter().cloned());
-    launch.start_service("corrector", &programs.corrector, args)?;
-    let startup = Duration::from_secs_f64(p.config.startup_timeout_s);
-    if let Err(e) = wait_alive(&session, &mut launch, &["registry", "corrector"], startup).await {
+    if let Err(e) = start_services(&session, &mut launch, &programs, &p, &flags, &rerun).await {
         launch.stop(Duration::ZERO).await;
         return Err(e);
     }
-    if let Some(viewer) = rerun.bridge_flags() {
-        // Started (and subscribed) before any worker, so it sees every episode from its start.
-        let id = format!("{}-rerun", p.run);
-        let mut args = vec![
-            "--run".to_owned(),
-            p.run.clone(),
-            "--id".to_owned(),
-            id.clone(),
-        ];
-        args.extend(viewer);
-        args.extend(flags.iter().cloned());
-        launch.start_service("rerun", &programs.rerun, args)?;
-        let token = [("rerun", ikq_proto::keys::alive("rerun", &id)?)];
-        if let Err(e) = wait_tokens(&session, &mut launch, &token, startup).await {
-            launch.stop(Duration::ZERO).await;
-            return Err(e);
-        }
-    }
     for i in 1..=workers {
-        let id = format!("{}-w{i}", p.run);
         let mut args = vec![
             "--run".to_owned(),
             p.run.clone(),
             "--worker-id".to_owned(),
-            id,
+            format!("{}-w{i}", p.run),
         ];
         if let Some(policy) = &policy {
             args.extend(["--policy".to_owned(), policy.clone()]);
@@ -458,20 +481,9 @@ pub async fn run_local(
             grace,
             shutdown_signal(),
         );
-        let supervising = async {
-            loop {
-                tokio::time::sleep(Duration::from_millis(500)).await;
-                if let Err(e) = launch
-                    .check_services()
-                    .and_then(|()| launch.revive_workers(max_restarts))
-                {
-                    return e;
-                }
-            }
-        };
         tokio::select! {
             r = serving => r,
-            e = supervising => Err(e),
+            e = supervise(&mut launch, max_restarts) => Err(e),
         }
     };
     launch.stop(Duration::from_secs(10)).await;

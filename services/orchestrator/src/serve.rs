@@ -15,11 +15,10 @@ use ikq_proto::{
 
 use crate::jobs::{Attempt, Grant, JobTable};
 use crate::journal::Journal;
+use crate::result_check::MAX_RESULT_BYTES;
 
 /// Largest lease or renewal request (bytes).
 pub const MAX_SMALL_BYTES: usize = 4 * 1024;
-/// Largest result (bytes): an episode's latencies for every step fit many times over.
-pub const MAX_RESULT_BYTES: usize = 256 * 1024;
 
 /// How a run ended.
 #[derive(Debug)]

@@ -17,7 +17,7 @@ any of its points moves and accelerates, and its path must keep to both: the shi
 the speed, the corrector's `obstacle_accel_m_s2` must be at least twice the acceleration
 (perception measures velocity over the last control step; docs/safety.md, SAFE-14).
 
-`robot` names the arm (`ikq_sim.task_model.arm_names()`: "kinova3", the default, "panda", or
+`robot` names the arm (`ikq_sim.arms.arm_names()`: "kinova3", the default, "panda", or
 any robosuite arm whose model is exported, e.g. "iiwa"); the start
 pose defaults to that arm's.
 
@@ -40,7 +40,7 @@ from itertools import pairwise
 from pathlib import Path
 from typing import ClassVar
 
-from ikq_sim import task_model
+from ikq_sim import arms, task_model
 from ikq_sim.robot_geometry import quat_z_onto_wxyz
 
 SHIPPED = (
@@ -246,7 +246,7 @@ class Scenario:
 
     @property
     def arm(self) -> task_model.Arm:
-        return task_model.arm(self.robot)
+        return arms.arm(self.robot)
 
 
 def _vec(table: dict, key: str, n: int, where: str, positive: bool = False) -> tuple[float, ...]:
@@ -492,10 +492,10 @@ def parse(doc: dict, source: str = "<memory>") -> Scenario:
     if not isinstance(name, str) or not name:
         raise ScenarioError("name: missing or not a string")
     robot = doc.get("robot", task_model.DEFAULT_ARM)
-    if not isinstance(robot, str) or robot not in task_model.arm_names():
+    if not isinstance(robot, str) or robot not in arms.arm_names():
         shown = repr(robot) if len(repr(robot)) <= 40 else repr(robot)[:40] + "..."
-        raise ScenarioError(f"robot: expected one of {task_model.arm_names()}, got {shown}")
-    arm = task_model.arm(robot)
+        raise ScenarioError(f"robot: expected one of {arms.arm_names()}, got {shown}")
+    arm = arms.arm(robot)
     if "target" not in doc:
         raise ScenarioError("target: missing table [target]")
     target = _box(doc["target"], "target", "target", obstacle=False)

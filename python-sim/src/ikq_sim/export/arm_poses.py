@@ -14,12 +14,14 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from dataclasses import replace
 
 import mujoco
 import numpy as np
 from scipy.optimize import least_squares
 
-from ikq_sim import task_model
+from ikq_sim import arms, task_model
+from ikq_sim.corrected import default_buffer_m
 
 # How much a radian of orientation error weighs against a metre of position error.
 ROTATION_WEIGHT_M = 0.1
@@ -32,7 +34,6 @@ REACH_TOL_M = 1e-3
 REACH_TOL_RAD = 1e-2
 SEEDS = 12
 SEED = 11
-MIN_POSE_CLEARANCE_M = 0.015  # the corrector's default buffer_m
 
 
 def eef_pose(env, q) -> tuple[np.ndarray, np.ndarray]:
@@ -82,11 +83,30 @@ def solve(env, p_goal, r_goal, seed) -> tuple[np.ndarray, float]:
     return out.x, float(np.linalg.norm(out.fun))
 
 
+def build_env(arm: task_model.Arm | str = task_model.DEFAULT_ARM):
+    """The task with `arm` (an Arm or its name) in the obstacle-free training scene, reset: the
+    Kinova's `train`, the arm's start pose in place of the Kinova's."""
+    from ikq_sim.env.reach_env import ReachPegEnv
+    from ikq_sim.env.scenario import load
+
+    arm = arms.arm(arm) if isinstance(arm, str) else arm
+    if arm.name == task_model.DEFAULT_ARM:
+        scenario = load("train")  # its start as the file writes it (-1.5707963, not -pi/2)
+    else:
+        scenario = replace(
+            load("train"),
+            name=f"{arm.name}-train",
+            robot=arm.name,
+            initial_q_rad=tuple(arm.initial_q_rad),
+        )
+    env = ReachPegEnv(scenario, seed=0, arm=arm)
+    env.reset()
+    return env
+
+
 def matched_poses(robot: str) -> dict[str, np.ndarray]:
     """The Kinova's start and failsafe poses, as joint positions of the hand-written `robot`
     (exactly: within 1e-6 of its eef pose, from robosuite's home pose turned towards it)."""
-    from ikq_sim.export.robot_model import build_env
-
     kinova = build_env(task_model.DEFAULT_ARM)
     other = build_env(robot)
     out = {}
@@ -119,7 +139,7 @@ def find_poses(
     """Start and failsafe poses of an arm derived from robosuite (`env` is its task): for each
     of the Kinova's task poses, joint positions that put this arm's eef within REACH_TOL_M and
     REACH_TOL_RAD of the Kinova's, from robosuite's home pose and SEEDS seeded draws inside the
-    limits, at least MIN_POSE_CLEARANCE_M from everything on MuJoCo's geometry
+    limits, at least the corrector's default buffer_m from everything on MuJoCo's geometry
     (`mujoco_clearance_m(q)`: the table, the mount, the arm's own pairs that can touch),
     keeping the one farthest from everything in that and in `self_clearance_m(q)`, the arm's
     own clearance in the corrector's capsules. A RuntimeError names a pose no draw reaches
@@ -140,13 +160,13 @@ def find_poses(
             clear = mujoco_clearance_m(q)
             reached = max(reached, clear)
             score = min(clear, self_clearance_m(q))
-            if clear >= MIN_POSE_CLEARANCE_M and score > best_score:
+            if clear >= default_buffer_m() and score > best_score:
                 best, best_score = q, score
         if best is None:
             found = "none reached it" if reached == -np.inf else f"the best is {reached:.4f} m"
             raise RuntimeError(
                 f"{arm.robot}: no collision-free pose puts the eef where the Kinova's {name} "
-                f"pose does ({1 + SEEDS} starts; {found}, {MIN_POSE_CLEARANCE_M} m needed)"
+                f"pose does ({1 + SEEDS} starts; {found}, {default_buffer_m()} m needed)"
             )
         ref = home_seed(env, p_goal) if name == "initial" else out["initial"]
         out[name] = nearest_turn(best, ref, lo, hi)

@@ -30,9 +30,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from ikq_sim import task_model
+from ikq_sim import arms, task_model
+from ikq_sim.corrected import default_buffer_m
 from ikq_sim.env.metrics import geom_distance
-from ikq_sim.export import visual_meshes
+from ikq_sim.export import arm_poses, visual_meshes
+from ikq_sim.export.arm_poses import build_env
 from ikq_sim.provenance import add_version_flag
 
 ENCLOSE_MARGIN_M = 0.002
@@ -40,7 +42,6 @@ ACM_SAMPLES = 4000
 ACM_SEED = 7
 ACM_NEVER_CLOSE_M = 0.03  # a link pair whose MuJoCo geometry never comes this close is skipped
 ACM_NEVER_TOUCH_M = 0.005  # ... or never this close, when its capsules start inside the buffer
-ACM_BUFFER_M = 0.015  # the corrector's default buffer_m
 FAILSAFE_CLEARANCE_M = 0.10  # presets must clear the table and the mount by this much
 # An arm derived from robosuite gets two capsules on a link where they enclose less than this
 # fraction of one capsule's volume (the Panda's hand-chosen splits save 6-44 %).
@@ -248,36 +249,13 @@ def finger_path(env, steps: int = 600, every: int = 30) -> list[np.ndarray]:
     return states
 
 
-def build_env(arm: task_model.Arm | str = task_model.DEFAULT_ARM):
-    """The task with `arm` (an Arm or its name) in the obstacle-free training scene, reset: the
-    Kinova's `train`, the arm's start pose in place of the Kinova's."""
-    from ikq_sim.env.reach_env import ReachPegEnv
-    from ikq_sim.env.scenario import load
-
-    arm = task_model.arm(arm) if isinstance(arm, str) else arm
-    if arm.name == task_model.DEFAULT_ARM:
-        scenario = load("train")  # its start as the file writes it (-1.5707963, not -pi/2)
-    else:
-        scenario = replace(
-            load("train"),
-            name=f"{arm.name}-train",
-            robot=arm.name,
-            initial_q_rad=tuple(arm.initial_q_rad),
-        )
-    env = ReachPegEnv(scenario, seed=0, arm=arm)
-    env.reset()
-    return env
-
-
 def export(out: Path, arm: task_model.Arm | str = task_model.DEFAULT_ARM, log=print) -> dict:
     """Write the URDF, SRDF, scene JSON and visual meshes of `arm` into `out`, each section
     from MuJoCo's compiled model of the task (`build_env`), and return the scene document. An
     arm derived from robosuite (`ikq_sim.robosuite_arms`) first gets its start and failsafe
     poses (`arm_poses.find_poses`)."""
-    arm = task_model.arm(arm) if isinstance(arm, str) else arm
+    arm = arms.arm(arm) if isinstance(arm, str) else arm
     if arm.split_axis == "auto":
-        from ikq_sim.export import arm_poses
-
         log(f"ikq-export-model: {arm.robot}: finding the start and failsafe poses")
         env = build_env(arm)
         m, d = env.mj_model, env.mj_data
@@ -619,7 +597,7 @@ def allowed_collisions(env, m, d, joints, arm: task_model.Arm, capsules: dict):
     ]
     for pair in [p for p, v in min_d.items() if v < ACM_NEVER_CLOSE_M]:
         too_close = any(
-            capsule_distance(at[pair[0]], at[pair[1]]) < ACM_BUFFER_M for at in at_poses
+            capsule_distance(at[pair[0]], at[pair[1]]) < default_buffer_m() for at in at_poses
         )
         if too_close and min_d[pair] >= ACM_NEVER_TOUCH_M:
             coarse[(links[pair[0]], links[pair[1]])] = float(min_d[pair])
@@ -638,12 +616,13 @@ def allowed_collisions(env, m, d, joints, arm: task_model.Arm, capsules: dict):
 
 
 def narrowed_range(env, m, d, arm: task_model.Arm, joints, pair) -> tuple | None:
-    """A joint range that keeps link pair `pair` (indices) at least ACM_BUFFER_M apart on
-    MuJoCo's geometry and holds every task pose: for each joint between the two links (with at
-    most two others between them), its range on a NARROW_GRID-point grid, each point checked
-    against a NARROW_OTHER_GRID-point grid of each other joint between them; the widest
-    interval of points all at least the buffer apart that contains every task pose's value.
-    (joint index, lower, upper), or None. The Panda's hand-found q6 >= 1.1 is this rule."""
+    """A joint range that keeps link pair `pair` (indices) at least the corrector's default
+    buffer_m apart on MuJoCo's geometry and holds every task pose: for each joint between the
+    two links (with at most two others between them), its range on a NARROW_GRID-point grid,
+    each point checked against a NARROW_OTHER_GRID-point grid of each other joint between
+    them; the widest interval of points all at least the buffer apart that contains every task
+    pose's value. (joint index, lower, upper), or None. The Panda's hand-found q6 >= 1.1 is
+    this rule."""
     i, j = pair
     between = list(range(i, j))  # joint k moves link k + 1
     poses = [np.asarray(q) for q in (arm.initial_q_rad, *arm.failsafe_q_rad.values())]
@@ -676,7 +655,7 @@ def narrowed_range(env, m, d, arm: task_model.Arm, joints, pair) -> tuple | None
             for combo in itertools.product(*other_grids):
                 q[others] = combo
                 worst = min(worst, apart_m(q))
-            safe.append(worst >= ACM_BUFFER_M)
+            safe.append(worst >= default_buffer_m())
         values = [p[k] for p in poses]
         a = int(np.searchsorted(grid, min(values), side="right")) - 1
         b = int(np.searchsorted(grid, max(values), side="left"))
@@ -764,13 +743,13 @@ def write_srdf(arm: task_model.Arm, never, coarse, narrowed) -> str:
         "<!-- Generated by ikq-export-model from robosuite's compiled MJCF; do not edit. -->",
         f"<!-- Never: {ACM_SAMPLES} sampled configurations never brought the pair within "
         f"{ACM_NEVER_CLOSE_M} m on MuJoCo's geometry. NeverTouch: its capsules are inside the "
-        f"{ACM_BUFFER_M} m buffer at the start pose, and MuJoCo's geometry never came within "
+        f"{default_buffer_m()} m buffer at the start pose, and MuJoCo's geometry never came within "
         f"{ACM_NEVER_TOUCH_M} m. -->",
         *(
             [
                 "<!-- NarrowedRange: the pair touches, its capsules are inside the buffer at a "
                 "task pose, and the corrector's model narrows one joint between the two links to "
-                f"where MuJoCo's geometry keeps them {ACM_BUFFER_M} m apart ({NARROW_GRID} "
+                f"where MuJoCo's geometry keeps them {default_buffer_m()} m apart ({NARROW_GRID} "
                 f"points, each against {NARROW_OTHER_GRID} of every other joint between). -->"
             ]
             if narrowed

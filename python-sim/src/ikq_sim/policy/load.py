@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ikq_sim import task_model
+from ikq_sim import arms, task_model
 from ikq_sim.policy.numpy_policy import SHIPPED_POLICIES, NumpyPolicy
 from ikq_sim.provenance import policy_sha256
 
@@ -142,7 +142,7 @@ def task_dims(robot: str) -> tuple[int, int]:
     if robot in task_model.ARMS:
         return task_model.ARMS[robot].obs_dim, task_model.ARMS[robot].action_dim
     try:
-        arm = task_model.arm(robot)
+        arm = arms.arm(robot)
     except ValueError as e:
         raise PolicyError(f"policy: {e}") from None
     return arm.obs_dim, arm.action_dim

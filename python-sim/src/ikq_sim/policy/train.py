@@ -106,12 +106,13 @@ def parse_args(argv=None) -> argparse.Namespace:
         default=0,
         metavar="N",
         help="train with the corrector in the loop: every action runs through "
-        "ikq_sim.SafetyWrapper executing N corrected points (1-11; default 0: off)",
+        "ikq_sim.SafetyWrapper executing N corrected points (1 to the points of one "
+        "correction, t1_s / dt_s + 1: 11 by default; default 0: off)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
-    if not (args.corrected == 0 or 1 <= args.corrected <= 11):
-        p.error("--corrected must be 0 (off) or 1..=11")
+    if args.corrected < 0:  # its upper bound is the robot's (`SafetyWrapper` checks it)
+        p.error("--corrected must be 0 (off) or >= 1")
     return args
 
 
@@ -167,17 +168,11 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     try:
         import torch
-        from stable_baselines3 import SAC
-        from stable_baselines3.common.callbacks import BaseCallback
+        from stable_baselines3 import SAC  # noqa: F401 (the [train] extra's check)
     except ImportError:
         print("ikq-train needs the [train] extra: pip install 'ikq-sim[train]'", file=sys.stderr)
         return 2
-    import gymnasium as gym
-    from tqdm import tqdm
-
-    from ikq_sim.env.gym_env import ReachGymEnv
     from ikq_sim.env.scenario import ScenarioError, load
-    from ikq_sim.policy.numpy_policy import from_sb3
 
     torch.set_num_threads(1)
     try:
@@ -186,7 +181,30 @@ def main(argv=None) -> int:
         print(f"ikq-train: {e}", file=sys.stderr)
         return 2
     args.out.mkdir(parents=True, exist_ok=True)
-    scenario = dataclasses.replace(scenario, horizon_steps=args.horizon_steps)
+    try:
+        env = training_env(args, dataclasses.replace(scenario, horizon_steps=args.horizon_steps))
+    except ValueError as e:
+        print(f"ikq-train: {e}", file=sys.stderr)
+        return 2
+    model, reset_timesteps = learner(args, env)
+    done_steps = 0 if reset_timesteps else model.num_timesteps
+    cb = progress(args, done_steps)
+    remaining = max(args.steps - done_steps, 0)
+    model.learn(total_timesteps=remaining, callback=cb, reset_num_timesteps=reset_timesteps)
+    cb.checkpoint()
+    cb.bar.close()
+    print(f"ikq-train: {model.num_timesteps} steps; checkpoint and policy.npz in {args.out}")
+    return 0
+
+
+def training_env(args, scenario):
+    """The env the learner sees: the reach task with the training start distribution,
+    corrected where `--corrected` asks (`SafetyWrapper`), its reward the learner's
+    (`learner_reward`; the env's own kept in `info["env_reward"]`)."""
+    import gymnasium as gym
+
+    from ikq_sim.env.gym_env import ReachGymEnv
+
     goal_q = None
     if args.goal_start_prob > 0:
         goal_q = goal_configuration(ReachGymEnv(scenario).task)
@@ -202,7 +220,10 @@ def main(argv=None) -> int:
     if args.corrected:
         from ikq_sim.safety_wrapper import SafetyWrapper
 
-        env = SafetyWrapper(env, n_points=args.corrected)
+        try:
+            env = SafetyWrapper(env, n_points=args.corrected)
+        except ValueError as e:
+            raise ValueError(f"--corrected {args.corrected}: {e}") from e
     goal_value = 1.0 / (1.0 - args.gamma) if args.learner_goal_value else None
 
     class LearnerReward(gym.Wrapper):
@@ -212,29 +233,45 @@ def main(argv=None) -> int:
             r = learner_reward(reward, terminated, args.learner_reward_floor, goal_value)
             return obs, r, terminated, truncated, info
 
-    env = LearnerReward(env)
+    return LearnerReward(env)
+
+
+def learner(args, env):
+    """The SAC learner: the checkpoint in `--out` with its replay buffer on `--resume`, else a
+    new one; and whether its step count starts from zero."""
+    from stable_baselines3 import SAC
+
     latest = args.out / "latest.zip"
     if args.resume and latest.exists():
         model = SAC.load(latest, env=env, device="cpu")
         buf = args.out / "latest_replay.pkl"
         if buf.exists():
             model.load_replay_buffer(buf)
-        reset_timesteps = False
-    else:
-        model = SAC(
-            "MlpPolicy",
-            env,
-            seed=args.seed,
-            device="cpu",
-            verbose=0,
-            learning_starts=args.learning_starts,
-            batch_size=args.batch_size,
-            gamma=args.gamma,
-            buffer_size=1_000_000,
-            ent_coef=args.ent_coef,
-        )
-        reset_timesteps = True
-    done_steps = 0 if reset_timesteps else model.num_timesteps
+        return model, False
+    model = SAC(
+        "MlpPolicy",
+        env,
+        seed=args.seed,
+        device="cpu",
+        verbose=0,
+        learning_starts=args.learning_starts,
+        batch_size=args.batch_size,
+        gamma=args.gamma,
+        buffer_size=1_000_000,
+        ent_coef=args.ent_coef,
+    )
+    return model, True
+
+
+def progress(args, done_steps: int):
+    """The training callback: a progress bar with the last 50 episodes' success and return,
+    and every `--checkpoint-every` steps the checkpoint, its replay buffer, `policy.npz` and a
+    row of `progress.csv` (`PROGRESS_FIELDS`)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+    from tqdm import tqdm
+
+    from ikq_sim.policy.numpy_policy import from_sb3
+
     log_path = args.out / "progress.csv"
 
     class Progress(BaseCallback):
@@ -292,13 +329,7 @@ def main(argv=None) -> int:
                     ]
                 )
 
-    cb = Progress()
-    remaining = max(args.steps - done_steps, 0)
-    model.learn(total_timesteps=remaining, callback=cb, reset_num_timesteps=reset_timesteps)
-    cb.checkpoint()
-    cb.bar.close()
-    print(f"ikq-train: {model.num_timesteps} steps; checkpoint and policy.npz in {args.out}")
-    return 0
+    return Progress()
 
 
 def mean(values) -> float:

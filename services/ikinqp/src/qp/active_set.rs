@@ -149,6 +149,43 @@ fn certifies_infeasible<const N: usize>(
 
 /// The optimum and the active set that certifies it: at the optimum each active constraint's
 /// multiplier is its Lagrange multiplier (the same in v- and u-space, since a·v = g·u).
+/// The largest |v| in the box (v = s ∘ u).
+fn box_radius<const N: usize>(problem: &Problem<N>, s: &JointVector<N>) -> f64 {
+    (0..N)
+        .map(|j| {
+            (s[j]
+                * problem.bounds.lower[j]
+                    .abs()
+                    .max(problem.bounds.upper[j].abs()))
+            .powi(2)
+        })
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// Of the `total` constraints not active, the most violated at `v`, relative to its normal's
+/// length (the first of equals); None when every one holds within [`VIOLATION_TOL`].
+fn most_violated<const N: usize>(
+    problem: &Problem<N>,
+    inv_s: &JointVector<N>,
+    active: &Active<N>,
+    v: &JointVector<N>,
+    total: usize,
+) -> Option<usize> {
+    let mut worst: Option<(usize, f64)> = None;
+    for i in (0..total).filter(|i| !active.index[..active.len].contains(i)) {
+        let (a, b) = constraint(problem, inv_s, i);
+        let violation = a.dot(v) - b;
+        if violation > VIOLATION_TOL {
+            let scaled = violation / a.norm();
+            if worst.is_none_or(|(_, w)| scaled > w) {
+                worst = Some((i, scaled));
+            }
+        }
+    }
+    worst.map(|(i, _)| i)
+}
+
 fn solve_with_multipliers<const N: usize>(
     problem: &Problem<N>,
 ) -> Result<(JointVector<N>, Active<N>), Failure> {
@@ -158,17 +195,7 @@ fn solve_with_multipliers<const N: usize>(
     }
     let s = o.h_diag.map(f64::sqrt);
     let inv_s = s.map(|v| 1.0 / v);
-    // The largest |v| in the box (v = s ∘ u).
-    let v_max = (0..N)
-        .map(|j| {
-            (s[j]
-                * problem.bounds.lower[j]
-                    .abs()
-                    .max(problem.bounds.upper[j].abs()))
-            .powi(2)
-        })
-        .sum::<f64>()
-        .sqrt();
+    let v_max = box_radius(problem, &s);
     let mut v = -o.c.component_mul(&inv_s);
     let total = problem.rows.len() + 2 * N;
     let mut active = Active {
@@ -179,19 +206,7 @@ fn solve_with_multipliers<const N: usize>(
     };
     let mut iterations = 0;
     loop {
-        // the most violated constraint, relative to its normal's length
-        let mut worst: Option<(usize, f64)> = None;
-        for i in (0..total).filter(|i| !active.index[..active.len].contains(i)) {
-            let (a, b) = constraint(problem, &inv_s, i);
-            let violation = a.dot(&v) - b;
-            if violation > VIOLATION_TOL {
-                let scaled = violation / a.norm();
-                if worst.is_none_or(|(_, w)| scaled > w) {
-                    worst = Some((i, scaled));
-                }
-            }
-        }
-        let Some((p, _)) = worst else {
+        let Some(p) = most_violated(problem, &inv_s, &active, &v, total) else {
             let u = v.component_mul(&inv_s);
             return if u.iter().all(|x| x.is_finite()) {
                 Ok((u, active))
