@@ -8,7 +8,7 @@ import ikinqp
 import numpy as np
 import pytest
 
-from ikq_sim.corrected import LocalCorrector, resolved_params
+from ikq_sim.corrected import LocalCorrector
 from ikq_sim.env.gym_env import ReachGymEnv
 from ikq_sim.env.scenario import load
 from ikq_sim.episode import MeasuredEnv, run_episode
@@ -105,7 +105,7 @@ def test_each_people_scene_end_to_end_in_the_safe_modes(name, policy):
     corrected = run_episode(env, policy, 0, SEED, "ikinqp-rl", LocalCorrector(), 2)
     assert not corrected.collided, corrected.first_contact
     assert corrected.uncorrected_steps == 0
-    shielded = run_episode(env, policy, 0, SEED, "shield", resolved_params())
+    shielded = run_episode(env, policy, 0, SEED, "shield", LocalCorrector())
     assert shielded.corrector_calls == shielded.steps
     assert shielded.interventions + shielded.uncorrected_steps == shielded.steps
     if shielded.collided:

@@ -10,8 +10,9 @@ The corrector is reached through a client with `solve(request: dict) -> Correcti
 robot's defaults with any overrides): the loop reads the buffer and the proposal clip from
 them, so the loop and the corrector never disagree. None from `solve` means no answer in time,
 and the arm then holds (braking; never an uncorrected action). This module ships the local
-client (the corrector in-process, through the `ikinqp` module); the Zenoh client is
-`ikq_sim.remote.ZenohCorrector`.
+client (the corrector in-process, through the `ikinqp` module), which also answers the shield
+mode (`shield(...)`, `ikq_sim.shielded`); the Zenoh client is `ikq_sim.remote.ZenohCorrector`
+(corrections only: the service does not serve the shield).
 """
 
 from __future__ import annotations
@@ -176,6 +177,11 @@ class LocalCorrector:
         if time.perf_counter() - t0 > self.timeout_s:
             return None
         return Correction.from_json(json.loads(reply))
+
+    def shield(self, robot: str, q0, qd0, setpoint, obstacles: list[dict]):
+        """The shield's decision on a set-point (`ikinqp.Corrector.shield`, docs/shield.md) with
+        `robot`'s resolved parameters: run it, or brake."""
+        return self.core(robot).shield(q0, qd0, setpoint, obstacles, **self.params_for(robot))
 
     def close(self) -> None:
         """Nothing to stop (kept so every client can be closed alike)."""

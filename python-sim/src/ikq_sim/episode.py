@@ -108,8 +108,8 @@ def run_episode(
 ) -> EpisodeResult:
     """One episode: `baseline` sends the policy's action straight to the simulator;
     `ikinqp-rl` corrects every proposal first (Algorithm 1, see `ikq_sim.corrected`) with
-    `client`; `shield` runs the policy's action unless the shield brakes (`ikq_sim.shielded`),
-    `client` then being the resolved corrector parameters (a dict).
+    `client`; `shield` runs the policy's action unless `client`'s shield brakes
+    (`ikq_sim.shielded`; a client with `shield`, `ikq_sim.corrected.LocalCorrector`).
     `on_reset(env)`, if given, is called once the episode is reset, before its first step;
     `trace(**fields)`, if given, after every simulator step."""
     from ikq_sim.corrected import CorrectionStats, run_corrected

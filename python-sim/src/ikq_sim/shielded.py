@@ -6,8 +6,9 @@ can be at its speed bound; then the arm brakes instead. Like the corrected mode 
 with the measured joint state, the corrector's own model and the obstacles perception
 reports (`ikq_sim.corrected.visible_obstacles`); the simulator's geometry only measures.
 
-The shield runs in-process (the Rust library through the `ikinqp` module) with `params`, the
-fully resolved corrector parameters of the job: it assumes no point of a moving obstacle moves
+The shield is asked through the same kind of client as the corrected mode's
+(`ikq_sim.corrected.LocalCorrector`: the Rust library in-process through the `ikinqp` module),
+with its fully resolved parameters (the job's): it assumes no point of a moving obstacle moves
 faster than its speed bound (its own `max_speed_m_s`, which perception reports from the
 scenario, else `obstacle_speed_m_s`; the corrector uses the same bound).
 """
@@ -38,15 +39,12 @@ class ShieldedExecution:
     gripper command kept). Returns what `env.step` returns, with `info["shield"]`: the action,
     whether verified, the plan's clearance bound (m) and the decision's time (ms)."""
 
-    def __init__(self, env, params: dict, trace=None, obstacles=None):
-        import ikinqp
-
+    def __init__(self, env, client, trace=None, obstacles=None):
         from ikq_sim.corrected import visible_obstacles
 
         self.env = env
         self.sim = env.task if hasattr(env, "task") else env.unwrapped.task
-        self.core = ikinqp.Corrector(self.sim.arm.name)
-        self.params = dict(params)
+        self.client = client  # with `shield(robot, q0, qd0, setpoint, obstacles)`
         self.trace = trace
         self.obstacles = obstacles or visible_obstacles
         self.stats = ShieldStats()
@@ -59,7 +57,7 @@ class ShieldedExecution:
         setpoint = q0 + np.clip(action[:dof], -1.0, 1.0) * task_model.ACTION_SCALE_RAD
         scene = self.obstacles(self.env)
         t0 = time.perf_counter()
-        d = self.core.shield(q0, qd0, setpoint, scene, **self.params)
+        d = self.client.shield(sim.arm.name, q0, qd0, setpoint, scene)
         dt = time.perf_counter() - t0
         stats.steps += 1
         stats.wait_s += dt
@@ -96,9 +94,9 @@ class ShieldedExecution:
         return obs, reward, terminated, truncated, info
 
 
-def run_shielded(env, policy, params: dict, first_obs, trace=None) -> ShieldStats:
-    """The shield mode until the episode ends."""
-    execution = ShieldedExecution(env, params, trace)
+def run_shielded(env, policy, client, first_obs, trace=None) -> ShieldStats:
+    """The shield mode until the episode ends, asking `client` (`ShieldedExecution`)."""
+    execution = ShieldedExecution(env, client, trace)
     obs, done = first_obs, False
     while not done:
         obs, _, terminated, truncated, _ = execution.step(policy.act(obs))

@@ -298,8 +298,10 @@ class Worker:
             from google.protobuf.json_format import MessageToDict
 
             params = MessageToDict(spec.params, preserving_proto_field_name=True)
-        if mode == "shield":  # in-process, with the job's resolved parameters
-            client = params
+        if mode == "shield":  # in-process (the service serves no shield), the job's parameters
+            from ikq_sim.corrected import LocalCorrector
+
+            client = LocalCorrector(overrides=params, robot=env.task.arm.name)
         elif mode == "ikinqp-rl":
             client = ZenohCorrector(
                 self.session,
