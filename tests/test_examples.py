@@ -91,10 +91,12 @@ def test_a_policy_that_cannot_run_stops_the_run_before_anything_starts(
     [
         (["own_scenario.py", "--seed", "1", "--quiet"], "my-shelf seed 1: collided=False"),
         (["panda.py", "--seed", "0"], "panda-middle (panda) seed 0 corrected: collided=False"),
+        (["lift.py", "--robot", "UR5e", "--seed", "1"], "lift (UR5e) seed 1 corrected: touched=[]"),
     ],
 )
 def test_in_process_examples_run_without_a_contact(script, expected):
-    """Your own scenario (the Kinova) and the Panda, each through ikq_sim.SafetyWrapper."""
+    """Your own scenario (the Kinova), the Panda, and robosuite's stock Lift (the UR5e), each
+    through ikq_sim.SafetyWrapper."""
     proc = subprocess.run(
         [sys.executable, str(EXAMPLES / script[0]), *script[1:]],
         cwd=REPO,

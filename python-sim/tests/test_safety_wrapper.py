@@ -71,8 +71,8 @@ def test_the_wrapper_runs_the_episode_the_workers_run():
             assert env.stats.detour.started == result.detours_started
 
 
-def test_only_the_reach_task_can_be_wrapped_and_n_points_is_checked():
-    with pytest.raises(TypeError, match="ReachGymEnv"):
+def test_an_env_without_an_adapter_is_refused_and_n_points_is_checked():
+    with pytest.raises(TypeError, match="arm: SafetyWrapper reads and drives the arm"):
         SafetyWrapper(gym.make("CartPole-v1"))
     with pytest.raises(ValueError, match="n_points"):
         SafetyWrapper(ReachGymEnv(load("train")), n_points=12)

@@ -36,13 +36,18 @@ LAST_SAFE_MARGIN_M = 0.01  # q0 becomes q_last_safe when this far beyond the buf
 HOLD_BRAKE_S = 0.2  # a holding arm's set-point leads against its velocity by this much time
 
 
-def hold_action(q_hold: np.ndarray, q_now: np.ndarray, qd_now: np.ndarray | None = None):
+def brake_unit(q_hold, q_now, qd_now=None, scale_rad: float = task_model.ACTION_SCALE_RAD):
     """Hold = brake, then stay: the set-point goes back to where the hold began and, while the
-    arm still moves, further against its velocity (up to the controller's per-step reach), so
-    the position controller takes the momentum out instead of letting it carry the arm on."""
+    arm still moves, further against its velocity (up to the controller's per-step reach,
+    `scale_rad`), so the position controller takes the momentum out instead of letting it
+    carry the arm on. The arm's action in [-1, 1] (`ikq_sim.arm_io`: `command`)."""
     target = q_hold if qd_now is None else q_hold - HOLD_BRAKE_S * np.asarray(qd_now)
-    arm = np.clip((target - q_now) / task_model.ACTION_SCALE_RAD, -1.0, 1.0)
-    return np.r_[arm, 1.0]
+    return np.clip((target - q_now) / scale_rad, -1.0, 1.0)
+
+
+def hold_action(q_hold: np.ndarray, q_now: np.ndarray, qd_now: np.ndarray | None = None):
+    """The reach task's holding action (`brake_unit`, the gripper closed on the peg)."""
+    return np.r_[brake_unit(q_hold, q_now, qd_now), 1.0]
 
 
 def drift_m(reply: Correction, q_measured: np.ndarray, point: Point) -> float:
@@ -140,15 +145,17 @@ class LocalCorrector:
     solve` answers), with the model of the robot the request names (`"robot"`, default the
     Kinova) and that robot's defaults with `overrides`, fully resolved; `params` are those of
     `robot`. A reply that took longer than `timeout_s` counts as none, as a late one from the
-    service would."""
+    service would. `tool=False`: the arm holds no tool (`ikinqp.Corrector(..., tool=False)`)."""
 
     def __init__(
         self,
         timeout_s: float = 1.0,
         overrides: dict | None = None,
         robot: str = task_model.DEFAULT_ARM,
+        tool: bool = True,
     ):
         self.timeout_s = timeout_s
+        self.tool = tool
         self.overrides = dict(overrides or {})
         self._params = {robot: resolved_params(self.overrides, robot)}
         self.params = self._params[robot]
@@ -164,7 +171,7 @@ class LocalCorrector:
         import ikinqp
 
         if robot not in self._cores:
-            self._cores[robot] = ikinqp.Corrector(robot)
+            self._cores[robot] = ikinqp.Corrector(robot, tool=self.tool)
         return self._cores[robot]
 
     def solve(self, request: dict) -> Correction | None:
@@ -265,10 +272,22 @@ class CorrectedExecution:
     rewards summed, and `info["correction"]`: the reply's status, the points executed, the lowest
     certificate among them (m), the round trip (ms) and why it stopped (`STOP_REASONS`).
 
-    `env` is a `ReachGymEnv` (or a wrapper of one): its `task` gives the measured joint state.
+    `arm` reads and drives the env's arm (`ikq_sim.arm_io`; default `ReachArm(env)`: `env` is
+    then a `ReachGymEnv`, or a wrapper of one). For another env `obstacles` must be given.
     `trace`, if given, is called after every simulator step (see `ikq_sim.worker.TraceSink`)."""
 
-    def __init__(self, env, client, n_points: int, trace=None, obstacles=None, detours=None):
+    def __init__(
+        self, env, client, n_points: int, trace=None, obstacles=None, detours=None, arm=None
+    ):
+        from ikq_sim.arm_io import ReachArm
+
+        self.arm = arm if arm is not None else ReachArm(env)
+        reach = isinstance(self.arm, ReachArm)
+        if not reach and obstacles is None:
+            raise ValueError(
+                "obstacles: required for an env other than the reach task (a callable of the "
+                "env, e.g. ikq_sim.arm_io.mujoco_obstacles; [] for none beyond the model's cell)"
+            )
         most = points_per_correction(client.params)
         if not 1 <= n_points <= most:
             raise ValueError(
@@ -276,11 +295,13 @@ class CorrectedExecution:
                 f"t1_s / dt_s + 1), got {n_points}"
             )
         self.env = env
-        self.sim = env.task if hasattr(env, "task") else env.unwrapped.task
+        self.sim = self.arm.task if reach else None  # the reach task's, for its scenario
         self.client = client
         self.n_points = n_points
         self.trace = trace
-        self.obstacles = obstacles or visible_obstacles
+        if obstacles is None:
+            obstacles = visible_obstacles
+        self.obstacles = obstacles if callable(obstacles) else lambda env: list(obstacles)
         self.buffer_m = float(client.params["buffer_m"])
         self.clip_rad = float(client.params["action_clip_rad"])
         self.execution = client.params["execution"]
@@ -290,36 +311,40 @@ class CorrectedExecution:
             )
         self.lagged = None  # paper-unscaled: each lagging step checked before it is commanded
         if self.execution == "paper-unscaled":
+            if self.sim is None:
+                raise ValueError("invalid params.execution: 'paper-unscaled' is the reach task's")
             if any(o.moves for o in self.sim.scenario.obstacles):
                 raise ValueError(
                     "invalid params.execution: 'paper-unscaled' is for scenes whose obstacles "
                     f"stand still; {self.sim.scenario.name!r} has moving ones"
                 )
-            self.lagged = LaggedStep(self.sim.arm.name, client.params)
+            self.lagged = LaggedStep(self.arm.robot, client.params)
         self.stats = CorrectionStats()
         self.detours = detours  # `ikq_sim.detour.Detours`, or None (detour = "off")
         if detours is not None:
             self.stats.detour = detours.stats
+        self.action = None  # the policy's last action
         self.last_reply: Correction | None = None  # the last step's usable reply, if any
         self.q_last_safe: np.ndarray | None = None
         self.q_hold: np.ndarray | None = None
 
     def step(self, action):
-        sim = self.sim
-        q0, qd0 = sim.arm_q(), sim.arm_qd()
-        q1 = q0 + np.clip(np.asarray(action)[: len(q0)], -self.clip_rad, self.clip_rad)
+        arm = self.arm
+        self.action = action  # the policy's, for what `arm.command` keeps of it (a gripper)
+        q0, qd0 = arm.q(), arm.qd()
+        q1 = q0 + np.clip(arm.step_rad(action, q0), -self.clip_rad, self.clip_rad)
         scene = self.obstacles(self.env)
         if self.detours is None:
             return self._step(q0, qd0, q1, scene)
         q1 = self.detours.proposal(q0, q1)
         out = self._step(q0, qd0, q1, scene)
-        self.detours.observe(q0, q1, sim.arm_q(), sim.arm_qd(), self.last_reply, scene)
+        self.detours.observe(q0, q1, arm.q(), arm.qd(), self.last_reply, scene)
         return out
 
     def _step(self, q0, qd0, q1, scene):
-        sim, stats, trace = self.sim, self.stats, self.trace
+        arm, stats, trace = self.arm, self.stats, self.trace
         request = {
-            "robot": sim.arm.name,
+            "robot": arm.robot,
             "scene": {"obstacles": scene},
             "q0_rad": q0.tolist(),
             "qd0_rad_s": qd0.tolist(),
@@ -356,8 +381,8 @@ class CorrectedExecution:
         total_reward, lowest, reason, executed = 0.0, math.inf, "n_points", 0
         for k in range(1, last + 1):
             point = points[k]
-            q_now, qd_now = sim.arm_q(), sim.arm_qd()
-            arm, setpoint = self._action(point, q_now)
+            q_now, qd_now = arm.q(), arm.qd()
+            unit, setpoint = self._action(point, q_now)
             if self.lagged is not None and not self.lagged.keeps_clear(
                 q_now, qd_now, setpoint, scene
             ):
@@ -369,7 +394,7 @@ class CorrectedExecution:
                     )
                     total_reward += reward
                 break
-            obs, reward, terminated, truncated, info = self.env.step(np.r_[arm, 1.0])
+            obs, reward, terminated, truncated, info = self.env.step(arm.command(unit, self.action))
             total_reward += reward
             lowest = min(lowest, point.min_distance_m)
             stats.executed_points += 1
@@ -396,7 +421,7 @@ class CorrectedExecution:
                 stats.scene_changes += 1
                 reason = "scene_change"
                 break
-            if self.lagged is None and not stays_on_plan(reply, k, sim.arm_q(), self.client.params):
+            if self.lagged is None and not stays_on_plan(reply, k, arm.q(), self.client.params):
                 stats.off_plan += 1
                 reason = "off_plan"
                 break
@@ -404,9 +429,10 @@ class CorrectedExecution:
         return obs, total_reward, terminated, truncated, info
 
     def _hold(self, q_hold, q1, status: str, dt: float, scene_version: int, scene):
-        """One step holding at `q_hold` (braking, `hold_action`), traced; `env.step`'s return."""
-        sim = self.sim
-        out = self.env.step(hold_action(q_hold, sim.arm_q(), sim.arm_qd()))
+        """One step holding at `q_hold` (braking, `brake_unit`), traced; `env.step`'s return."""
+        arm = self.arm
+        unit = brake_unit(q_hold, arm.q(), arm.qd(), arm.setpoint_limit_rad)
+        out = self.env.step(arm.command(unit, self.action))
         if self.trace is not None:
             self.trace(
                 source="hold",
@@ -423,7 +449,7 @@ class CorrectedExecution:
     def _action(self, point: Point, q_measured: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The arm's action for one corrected point, measured at `q_measured`, and the set-point
         it commands (`params.execution`)."""
-        scale = task_model.ACTION_SCALE_RAD
+        scale = self.arm.setpoint_limit_rad
         if self.execution == "paper-unscaled":
             # Algorithm 1, line 8, read literally: the step in radians is the action, and the
             # controller moves its set-point `scale` per unit of it: the arm lags the plan.

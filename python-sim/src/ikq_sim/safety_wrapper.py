@@ -13,12 +13,16 @@ no usable answer). The reward returned is the sum over the simulator steps it ra
 (SB3: `SAC("MlpPolicy", SafetyWrapper(env))`) the learner then only ever sees corrected
 execution.
 
-The wrapped env must be the reach task's `ReachGymEnv` (or a gymnasium wrapper of one), with
-either shipped arm (the scenario's `robot`: each request names it, and the corrector plans
-with that arm's model, gripper and peg included); the wrapper reads the measured joint state
-from the env's `task`. The obstacles the corrector avoids are those `obstacles(env)`
-returns (default: the scenario's, once they appeared), in the corrector's JSON form (`kind`,
-`center_m`, `half_extents_m`, `quat_wxyz`).
+The wrapper reads the arm's measured joint state and drives its controller through an adapter
+(`ikq_sim.arm_io`): `ReachArm` for the reach task's `ReachGymEnv` (either shipped arm, the
+scenario's `robot`), `RobosuiteArm` for any robosuite single-arm env under robosuite's delta
+`JOINT_POSITION` controller (stock `Lift`, through `GymWrapper` or not), both found by
+themselves; any other env passes its own as `arm`. The corrector plans with the adapter's model
+of the arm (`arm.robot`) and its controller (`arm.overrides`). The obstacles the corrector
+avoids are those `obstacles` gives: a list, or a callable of the env returning one, in the
+corrector's JSON form (`kind`, `center_m`, `half_extents_m`, `quat_wxyz`; capsules `a_m`,
+`b_m`, `radius_m`; `ikq_sim.arm_io.mujoco_obstacles` makes them from MuJoCo geoms). For the
+reach task the default is the scenario's, once they appeared; another env must give them.
 
 Detours (`detour = "imagined"`, the default; `ikq_sim.detour`, docs/corrector.md) need the
 policy itself: the loop imagines it to know where it wants to go. Pass it as `policy` (anything
@@ -30,6 +34,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 
+from ikq_sim.arm_io import ReachArm, RobosuiteArm
 from ikq_sim.corrected import CorrectedExecution, LocalCorrector, detours_for
 
 # Our configuration (experiments/table1.toml, chosen on tuning seeds): 2 of the 10 points.
@@ -38,10 +43,11 @@ DEFAULT_N_POINTS = 2
 
 class SafetyWrapper(gym.Wrapper):
     """`corrector`: a client with `solve(request)` and `params` (default: a `LocalCorrector`,
-    the corrector in-process with the env's robot's default parameters; `ZenohCorrector`
-    reaches `ikq-corrector serve`). `n_points`: corrected points executed per step, 1 to the
-    points of one correction (`ikq_sim.corrected.points_per_correction`: 11 by default).
-    `policy`: the policy whose actions `step` gets, for detours (module docs)."""
+    the corrector in-process with the arm's model and the defaults of its controller;
+    `ZenohCorrector` reaches `ikq-corrector serve`). `n_points`: corrected points executed per
+    step, 1 to the points of one correction (`ikq_sim.corrected.points_per_correction`: 11 by
+    default). `obstacles`, `arm`: see the module docs. `policy`: the policy whose actions
+    `step` gets, for detours (the reach task's only)."""
 
     def __init__(
         self,
@@ -50,18 +56,20 @@ class SafetyWrapper(gym.Wrapper):
         n_points: int = DEFAULT_N_POINTS,
         obstacles=None,
         policy=None,
+        arm=None,
     ):
         super().__init__(env)
-        if not hasattr(env.unwrapped, "task"):
-            raise TypeError(
-                f"SafetyWrapper needs the reach task's ReachGymEnv (it reads the arm's measured "
-                f"state from env.task); got {type(env.unwrapped).__name__}"
+        self.arm = arm if arm is not None else default_arm(env)
+        if corrector is None:
+            corrector = LocalCorrector(
+                robot=self.arm.robot, overrides=self.arm.overrides, tool=self.arm.tool
             )
-        robot = env.unwrapped.task.arm.name
-        self.corrector = corrector if corrector is not None else LocalCorrector(robot=robot)
+        self.corrector = corrector
         self.n_points = n_points
         self.obstacles = obstacles
         self.policy = policy
+        if policy is not None and not isinstance(self.arm, ReachArm):
+            raise ValueError("policy: detours are the reach task's (they plan to its goal)")
         self.execution = self._new_execution()
 
     def _new_execution(self) -> CorrectedExecution:
@@ -69,7 +77,12 @@ class SafetyWrapper(gym.Wrapper):
         if self.policy is not None:
             detours = detours_for(self.env, self.policy, self.corrector.params)
         return CorrectedExecution(
-            self.env, self.corrector, self.n_points, obstacles=self.obstacles, detours=detours
+            self.env,
+            self.corrector,
+            self.n_points,
+            obstacles=self.obstacles,
+            detours=detours,
+            arm=self.arm,
         )
 
     def reset(self, **kwargs):
@@ -85,3 +98,16 @@ class SafetyWrapper(gym.Wrapper):
     def stats(self):
         """This episode's correction counts (`ikq_sim.corrected.CorrectionStats`)."""
         return self.execution.stats
+
+
+def default_arm(env):
+    """The adapter of an env that has one built in: the reach task's, or a robosuite env's."""
+    inner = env.unwrapped
+    if hasattr(inner, "task"):
+        return ReachArm(env)
+    if hasattr(inner, "robots") and hasattr(inner, "sim"):
+        return RobosuiteArm(env)
+    raise TypeError(
+        f"arm: SafetyWrapper reads and drives the arm through an adapter (ikq_sim.arm_io); "
+        f"{type(inner).__name__} has none built in, pass arm="
+    )

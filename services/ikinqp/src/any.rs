@@ -33,13 +33,19 @@ macro_rules! with_corrector {
 impl AnyCorrector {
     /// The corrector of a model's files, its joint count read from the URDF.
     pub fn from_files(files: &ModelFiles) -> Result<Self> {
+        Self::from_files_with(files, true)
+    }
+
+    /// As [`Self::from_files`]; without the held tool where `tool` is false
+    /// ([`RobotModel::without_tool`]).
+    pub fn from_files_with(files: &ModelFiles, tool: bool) -> Result<Self> {
+        fn model<const N: usize>(files: &ModelFiles, tool: bool) -> Result<Corrector<N>> {
+            let m = RobotModel::<N>::from_files(files)?;
+            Corrector::new(if tool { m } else { m.without_tool() })
+        }
         match files.joint_count()? {
-            6 => Ok(Self::Six(Arc::new(Corrector::new(
-                RobotModel::from_files(files)?,
-            )?))),
-            7 => Ok(Self::Seven(Arc::new(Corrector::new(
-                RobotModel::from_files(files)?,
-            )?))),
+            6 => Ok(Self::Six(Arc::new(model(files, tool)?))),
+            7 => Ok(Self::Seven(Arc::new(model(files, tool)?))),
             n => Err(Error::Model(format!(
                 "the URDF's arm has {n} joints; supported: {JOINT_COUNTS:?}"
             ))),
@@ -49,6 +55,11 @@ impl AnyCorrector {
     /// A shipped model's name or a model directory (see [`ModelFiles::load`]).
     pub fn load(spec: &str) -> Result<Self> {
         Self::from_files(&ModelFiles::load(spec)?)
+    }
+
+    /// As [`Self::load`], with or without the held tool.
+    pub fn load_with(spec: &str, tool: bool) -> Result<Self> {
+        Self::from_files_with(&ModelFiles::load(spec)?, tool)
     }
 
     /// The default shipped model.

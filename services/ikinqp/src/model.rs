@@ -46,11 +46,17 @@ pub struct Joint {
     pub continuous: bool,
 }
 
+/// The URDF name of a collision shape that is the held tool (the reach task's peg), not the
+/// robot: [`RobotModel::without_tool`] leaves it out for an arm that holds none.
+pub const TOOL_SHAPE: &str = "tool";
+
 /// A collision capsule fixed to a link, in that link's frame.
 #[derive(Debug, Clone)]
 pub struct LinkShape {
     pub link: usize,
     pub capsule: Capsule,
+    /// The held tool's shape (URDF collision name [`TOOL_SHAPE`]).
+    pub tool: bool,
 }
 
 /// The three preset failsafe poses and how the gripper's side of the table picks one.
@@ -253,6 +259,7 @@ fn link_shapes(robot: &urdf_rs::Robot, link_names: &[String]) -> Result<Vec<Link
             shapes.push(LinkShape {
                 link: index,
                 capsule: Capsule { a, b, radius },
+                tool: c.name.as_deref() == Some(TOOL_SHAPE),
             });
         }
     }
@@ -418,6 +425,30 @@ impl<const N: usize> RobotModel<N> {
 
     pub fn from_files(f: &ModelFiles) -> Result<Self> {
         Self::from_strs(&f.urdf, &f.srdf, &f.scene)
+    }
+
+    /// The same arm holding no tool: its [`TOOL_SHAPE`] shapes and their self pairs left out
+    /// (the rest of the model, the presets included, unchanged; [`crate::Corrector::new`]
+    /// checks the presets again).
+    pub fn without_tool(mut self) -> Self {
+        let mut index = Vec::with_capacity(self.shapes.len());
+        let mut kept = 0;
+        for s in &self.shapes {
+            index.push((!s.tool).then_some(kept));
+            kept += usize::from(!s.tool);
+        }
+        self.self_pairs = self
+            .self_pairs
+            .iter()
+            .filter_map(|&(i, j)| Some((index[i]?, index[j]?)))
+            .collect();
+        self.shapes.retain(|s| !s.tool);
+        self
+    }
+
+    /// Whether the model holds a tool (a [`TOOL_SHAPE`] shape).
+    pub fn has_tool(&self) -> bool {
+        self.shapes.iter().any(|s| s.tool)
     }
 
     /// Build from URDF, SRDF and scene JSON text.

@@ -85,3 +85,41 @@ fn chain_has_seven_joints_and_the_end_effector() {
     assert!(!m.self_pairs.is_empty());
     assert!(m.environment.iter().any(|b| b.id() == "table"));
 }
+
+/// Every shipped model names its held tool (the peg); without it the model keeps every other
+/// shape and every self pair between them, and the end effector's clearance from the table
+/// only grows (the peg is what reaches furthest down).
+#[test]
+fn a_model_without_its_tool_keeps_the_rest() {
+    use ikinqp::AnyCorrector;
+    for name in ikinqp::model::shipped_names() {
+        if AnyCorrector::load(name).expect("loads").dof() != 7 {
+            continue;
+        }
+        let with = RobotModel::named(name).expect("loads");
+        assert!(with.has_tool(), "{name}: no collision named \"tool\"");
+        let without = with.clone().without_tool();
+        assert!(!without.has_tool());
+        let tools = with.shapes.iter().filter(|s| s.tool).count();
+        assert_eq!(tools, 1, "{name}");
+        assert_eq!(without.shapes.len(), with.shapes.len() - tools);
+        let kept = with
+            .self_pairs
+            .iter()
+            .filter(|&&(i, j)| !with.shapes[i].tool && !with.shapes[j].tool);
+        assert_eq!(without.self_pairs.len(), kept.count(), "{name}");
+        for &(i, j) in &without.self_pairs {
+            assert!(i < without.shapes.len() && j < without.shapes.len());
+        }
+        let (a, b) = (
+            ikinqp::Corrector::new(with).expect("presets safe"),
+            ikinqp::Corrector::new(without).expect("presets safe"),
+        );
+        let q = a.model().home;
+        let (da, db) = (a.clearance(&q, &[], 1.0), b.clearance(&q, &[], 1.0));
+        assert!(
+            db.min_distance_m >= da.min_distance_m,
+            "{name}: {da:?} {db:?}"
+        );
+    }
+}

@@ -24,13 +24,11 @@ fn invalid(message: impl std::fmt::Display) -> PyErr {
 }
 
 /// A shipped model by name (default: the first), or a model directory (one `*.urdf`, one
-/// `*.srdf` and one `*.scene.json`, as `ikq-export-model` writes them).
-fn load_model(model: Option<&str>) -> Result<AnyCorrector, String> {
-    match model {
-        None => AnyCorrector::shipped(),
-        Some(spec) => AnyCorrector::load(spec),
-    }
-    .map_err(|e| format!("invalid model: {e}"))
+/// `*.srdf` and one `*.scene.json`, as `ikq-export-model` writes them); without its held tool
+/// where `tool` is false.
+fn load_model(model: Option<&str>, tool: bool) -> Result<AnyCorrector, String> {
+    let spec = model.unwrap_or(ikinqp::model::shipped_names()[0]);
+    AnyCorrector::load_with(spec, tool).map_err(|e| format!("invalid model: {e}"))
 }
 
 /// The numbers of a list or tuple of floats, read item by item without the generic sequence
@@ -457,9 +455,9 @@ impl Corrector {
 #[pymethods]
 impl Corrector {
     #[new]
-    #[pyo3(signature = (model = None))]
-    fn new(model: Option<&str>) -> PyResult<Self> {
-        let inner = load_model(model).map_err(invalid)?;
+    #[pyo3(signature = (model = None, tool = true))]
+    fn new(model: Option<&str>, tool: bool) -> PyResult<Self> {
+        let inner = load_model(model, tool).map_err(invalid)?;
         let defaults = inner.default_params();
         Ok(Self { inner, defaults })
     }

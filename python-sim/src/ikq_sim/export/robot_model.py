@@ -40,6 +40,9 @@ from ikq_sim.provenance import add_version_flag
 ENCLOSE_MARGIN_M = 0.002
 ACM_SAMPLES = 4000
 ACM_SEED = 7
+# The URDF name of the held tool's collision (the peg; the corrector's `TOOL_SHAPE`: a model
+# loaded with `tool=False` leaves it out).
+TOOL_SHAPE = "tool"
 ACM_NEVER_CLOSE_M = 0.03  # a link pair whose MuJoCo geometry never comes this close is skipped
 ACM_NEVER_TOUCH_M = 0.005  # ... or never this close, when its capsules start inside the buffer
 FAILSAFE_CLEARANCE_M = 0.10  # presets must clear the table and the mount by this much
@@ -775,8 +778,11 @@ def write_urdf(arm: task_model.Arm, joints, base_p, base_q, eef_p, eef_q, capsul
     ]
     for link in arm.links:
         lines.append(f'  <link name="{link}">')
-        for a, b, r in capsules.get(link, []):
-            lines += capsule_xml(a, b, r)
+        shapes = capsules.get(link, [])
+        for k, (a, b, r) in enumerate(shapes):
+            # the peg, appended last to the eef's capsules (fit_capsules), is the held tool
+            tool = link == "eef" and k == len(shapes) - 1
+            lines += capsule_xml(a, b, r, name=TOOL_SHAPE if tool else None)
         lines.append("  </link>")
     lines += [
         '  <joint name="world_to_base" type="fixed">',
@@ -806,8 +812,9 @@ def write_urdf(arm: task_model.Arm, joints, base_p, base_q, eef_p, eef_q, capsul
     return "\n".join(lines)
 
 
-def capsule_xml(a, b, r) -> list[str]:
-    """URDF capsule: along the local z axis, centred at the origin; `length` is the segment."""
+def capsule_xml(a, b, r, name: str | None = None) -> list[str]:
+    """URDF capsule: along the local z axis, centred at the origin; `length` is the segment;
+    `name`, the collision's (TOOL_SHAPE for the held tool)."""
     a, b = np.asarray(a), np.asarray(b)
     length = float(np.linalg.norm(b - a))
     z = (b - a) / length if length > 1e-12 else np.array([0.0, 0.0, 1.0])
@@ -824,7 +831,7 @@ def capsule_xml(a, b, r) -> list[str]:
     mujoco.mju_mat2Quat(q, rot.reshape(-1))
     mid = 0.5 * (a + b)
     return [
-        "    <collision>",
+        "    <collision>" if name is None else f'    <collision name="{name}">',
         f'      <origin xyz="{vec(mid)}" rpy="{vec(quat_to_rpy(q))}"/>',
         f'      <geometry><capsule radius="{fmt(r)}" length="{fmt(length)}"/></geometry>',
         "    </collision>",

@@ -59,7 +59,7 @@
       <origin xyz="-0.005550432648285419 4.710789766271387e-06 -0.02581072550409203" rpy="0 1.5707963267948966 0"/>
       <geometry><capsule radius="0.06110658399427308" length="0.18156373297512612"/></geometry>
     </collision>
-    <collision>
+    <collision name="tool">
       <origin xyz="0 0 0.03" rpy="0 0 0"/>
       <geometry><capsule radius="0.014" length="0.12"/></geometry>
     </collision>

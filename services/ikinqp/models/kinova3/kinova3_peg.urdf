@@ -63,7 +63,7 @@
       <origin xyz="-1.787642378570098e-08 -1.1777342843362763e-08 -0.024271649534266096" rpy="0 1.5707963267948966 0"/>
       <geometry><capsule radius="0.04027172423360954" length="0.12116712124138816"/></geometry>
     </collision>
-    <collision>
+    <collision name="tool">
       <origin xyz="0 0 0.03" rpy="0 0 0"/>
       <geometry><capsule radius="0.014" length="0.12"/></geometry>
     </collision>

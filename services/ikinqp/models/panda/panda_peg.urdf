@@ -87,7 +87,7 @@
       <origin xyz="-0.0019309444454062782 1.285290838151207e-06 -0.02503987060896349" rpy="0 1.5707963267948966 0"/>
       <geometry><capsule radius="0.0367387419926178" length="0.17257787264471397"/></geometry>
     </collision>
-    <collision>
+    <collision name="tool">
       <origin xyz="0 0 0.03" rpy="0 0 0"/>
       <geometry><capsule radius="0.014" length="0.12"/></geometry>
     </collision>

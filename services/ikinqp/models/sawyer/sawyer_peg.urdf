@@ -71,7 +71,7 @@
       <origin xyz="-0.0008958410755316344 0.0002664339028359294 -0.012893203628724816" rpy="0.06890037428897774 -1.5697977619931578 -0.06883166144395347"/>
       <geometry><capsule radius="0.029169113457488266" length="0.09707313727672709"/></geometry>
     </collision>
-    <collision>
+    <collision name="tool">
       <origin xyz="0 0 0.03" rpy="0 0 0"/>
       <geometry><capsule radius="0.014" length="0.12"/></geometry>
     </collision>

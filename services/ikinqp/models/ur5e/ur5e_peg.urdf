@@ -53,7 +53,7 @@
       <origin xyz="8.044920017657997e-08 5.56895940860271e-09 -0.024301172304919093" rpy="0 1.5707963267948966 0"/>
       <geometry><capsule radius="0.04024563393776254" length="0.1211913823629783"/></geometry>
     </collision>
-    <collision>
+    <collision name="tool">
       <origin xyz="0 0 0.03" rpy="0 0 0"/>
       <geometry><capsule radius="0.014" length="0.12"/></geometry>
     </collision>

@@ -352,11 +352,13 @@ class Controller:
 
 class Corrector:
     """The corrector for one robot model: `None` (the shipped Kinova3 task), a shipped model's
-    name (`"kinova3"`, `"panda"`, `"iiwa"`), or a model directory anywhere (one `*.urdf`, one
-    `*.srdf` and one `*.scene.json`, as `ikq-export-model` writes them)."""
+    name (`"kinova3"`, `"panda"`, `"iiwa"`, `"sawyer"`, `"ur5e"`), or a model directory anywhere
+    (one `*.urdf`, one `*.srdf` and one `*.scene.json`, as `ikq-export-model` writes them).
+    `tool=False`: the arm holds no tool; the model's tool shapes (the reach task's peg, URDF
+    collisions named "tool") are left out."""
 
-    def __init__(self, model: str | os.PathLike | None = None):
-        self._core = _core.Corrector(None if model is None else os.fspath(model))
+    def __init__(self, model: str | os.PathLike | None = None, tool: bool = True):
+        self._core = _core.Corrector(None if model is None else os.fspath(model), bool(tool))
         self._dof = self._core.dof
 
     @property

@@ -1,0 +1,82 @@
+"""`SafetyWrapper` around a stock robosuite env (`ikq_sim.arm_io.RobosuiteArm`): robosuite's own
+`Lift` under its delta JOINT_POSITION controller, a box we add, a seeded random policy;
+MuJoCo's geometry measures what happened."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ikq_sim import SafetyWrapper
+from ikq_sim.arm_io import RobosuiteArm, mujoco_obstacles
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "examples"))
+from lift import ASIDE, BOX_NAME, IN_THE_WAY, Pushing, closest_m, lift, robot_contacts  # noqa: E402
+
+
+def corrected_run(box, obstacles: bool) -> tuple[float, set, object]:
+    """300 steps of `Pushing(0)` through `SafetyWrapper` on Lift with the box at `box`, the
+    corrector told of the table and the box (`obstacles`) or of nothing beyond its model's cell:
+    MuJoCo's closest distance, what the robot touched, the wrapper."""
+    env = lift("Panda", box=box)
+    sim = env.unwrapped.sim
+    scene = mujoco_obstacles(sim.model._model, sim.data._data, ["table_collision", BOX_NAME])
+    safe = SafetyWrapper(env, obstacles=scene if obstacles else [], n_points=1)
+    policy = Pushing(0)
+    safe.reset(seed=0)
+    closest, touched, done = np.inf, set(), False
+    while not done:
+        _, _, terminated, truncated, info = safe.step(policy.act())
+        assert info["correction"]["status"] in ("ok", "truncated", "failsafe")
+        touched |= {w for _, w in robot_contacts(env)}
+        closest = min(closest, closest_m(env))
+        done = terminated or truncated
+    return closest, touched, safe
+
+
+@pytest.mark.parametrize("box", [ASIDE, IN_THE_WAY], ids=["into-the-table", "into-the-box"])
+def test_stock_lift_pushed_into_the_table_or_a_box_touches_neither_corrected(box):
+    bare = lift("Panda", box=box)
+    bare.reset(seed=0)
+    policy = Pushing(0)
+    touched = set()
+    for _ in range(300):
+        bare.step(policy.act())
+        touched |= {w for _, w in robot_contacts(bare)}
+    assert (BOX_NAME if box == IN_THE_WAY else "table_collision") in touched, touched
+
+    closest, touched, safe = corrected_run(box, obstacles=True)
+    assert safe.arm.robot == "panda" and not safe.arm.tool
+    assert safe.corrector.params["controller_damping_ratio"] == 1.0  # robosuite's, not ours
+    assert not touched and safe.stats.calls == 300
+    assert closest >= 0.015 - 0.003, closest  # the buffer, less the tracking margin
+    if box == IN_THE_WAY:  # the box is avoided because the corrector is told of it
+        _, touched, _ = corrected_run(box, obstacles=False)
+        assert BOX_NAME in touched, touched
+
+
+def test_the_adapter_refuses_what_it_cannot_drive():
+    with pytest.raises(TypeError, match="controller: .*OperationalSpaceController"):
+        RobosuiteArm(lift("Panda", controller="OSC_POSE", box=None))
+    with pytest.raises(ValueError, match="model: 'iiwa' puts the end effector"):
+        RobosuiteArm(lift("Kinova3", box=None), model="iiwa")
+
+
+def test_mujoco_geoms_become_obstacles_at_their_exact_distance():
+    """Box, sphere and capsule geoms as the corrector sees them are MuJoCo's: from any probe
+    configuration, the corrector's clearance to each equals MuJoCo's distance to it."""
+    import ikinqp
+
+    env = lift("Panda", box=None)
+    m, d = env.unwrapped.sim.model._model, env.unwrapped.sim.data._data
+    (table,) = mujoco_obstacles(m, d, ["table_collision"])
+    assert table["kind"] == "box" and np.allclose(table["half_extents_m"], [0.4, 0.4, 0.025])
+    with pytest.raises(ValueError, match="geom 'nowhere': not in the model"):
+        mujoco_obstacles(m, d, ["nowhere"])
+    core = ikinqp.Corrector("panda")
+    q = env.unwrapped.sim.data.qpos[:7].copy()
+    d_table, pair = core.clearance(q, [table])
+    assert np.isfinite(d_table) and pair
