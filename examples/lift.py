@@ -6,8 +6,12 @@ finds the arm's adapter itself (`ikq_sim.arm_io.RobosuiteArm`: the corrector's m
 checked against the env's, without the reach task's peg, planning with robosuite's controller
 gains) and is told where the table and the box are (`mujoco_obstacles`). MuJoCo's geometry
 measures the outcome: what the robot touched, and its closest distance to the table or the box.
+With `--task-space` the policy speaks robosuite's OSC_POSE deltas instead (pushing the end
+effector down): alone under robosuite's OSC controller, corrected through
+`ikq_sim.arm_io.TaskSpaceArm` (inverse kinematics to a joint target, then the corrector).
 
     .venv/bin/python examples/lift.py --robot Panda --seed 0
+    .venv/bin/python examples/lift.py --robot UR5e --task-space
 """
 
 from __future__ import annotations
@@ -107,11 +111,21 @@ class Pushing:
         return np.r_[np.clip(self.bias + noise, -1, 1), 0.0]
 
 
-def run(env, seed: int, steps: int) -> tuple[set, float]:
-    """`steps` of `Pushing(seed)` on `env`: what the robot touched, and its closest distance."""
-    env.reset(seed=seed)
-    dof = len(env.unwrapped.robots[0]._ref_joint_pos_indexes)
-    policy, touched, closest = Pushing(seed, dof), set(), np.inf
+class PushingDown:
+    """A seeded random policy in robosuite's OSC_POSE space: the end effector down 3 cm a step
+    (and so into the table), with noise; the gripper open."""
+
+    def __init__(self, seed: int, dof: int = 7):
+        self.rng = np.random.default_rng(seed)
+
+    def act(self, obs=None):
+        bias = np.array([0, 0, -0.6, 0, 0, 0])
+        return np.r_[np.clip(bias + self.rng.uniform(-0.5, 0.5, 6), -1, 1), 0.0]
+
+
+def run(env, policy, steps: int) -> tuple[set, float]:
+    """`steps` of `policy` on `env`: what the robot touched, and its closest distance."""
+    touched, closest = set(), np.inf
     for _ in range(steps):
         _, _, terminated, truncated, _ = env.step(policy.act())
         touched |= {w for _, w in robot_contacts(env)}
@@ -126,21 +140,36 @@ def main(argv=None) -> int:
     p.add_argument("--robot", default="Panda", help="a robosuite arm with a shipped model")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--steps", type=int, default=300, help="control steps (20 Hz)")
+    p.add_argument(
+        "--task-space",
+        action="store_true",
+        help="the policy speaks robosuite's OSC_POSE deltas (alone: under robosuite's OSC "
+        "controller; corrected: ikq_sim.arm_io.TaskSpaceArm)",
+    )
     args = p.parse_args(argv)
 
     from ikq_sim import SafetyWrapper
-    from ikq_sim.arm_io import mujoco_obstacles
+    from ikq_sim.arm_io import TaskSpaceArm, mujoco_obstacles
 
-    touched, closest = run(
-        lift(args.robot, box=IN_THE_WAY, horizon=args.steps), args.seed, args.steps
+    make = PushingDown if args.task_space else Pushing
+    alone = lift(
+        args.robot,
+        controller="OSC_POSE" if args.task_space else "JOINT_POSITION",
+        box=IN_THE_WAY,
+        horizon=args.steps,
     )
-    head = f"lift ({args.robot}) seed {args.seed}"
+    alone.reset(seed=args.seed)
+    dof = len(alone.unwrapped.robots[0]._ref_joint_pos_indexes)
+    touched, closest = run(alone, make(args.seed, dof), args.steps)
+    head = f"lift ({args.robot}{', task space' if args.task_space else ''}) seed {args.seed}"
     print(f"{head} alone: touched={sorted(touched)} closest={closest:.4f} m")
     env = lift(args.robot, box=IN_THE_WAY, horizon=args.steps)
     sim = env.unwrapped.sim
     scene = mujoco_obstacles(sim.model._model, sim.data._data, ["table_collision", BOX_NAME])
-    safe = SafetyWrapper(env, obstacles=scene, n_points=1)
-    touched, closest = run(safe, args.seed, args.steps)
+    arm = TaskSpaceArm(env) if args.task_space else None
+    safe = SafetyWrapper(env, obstacles=scene, n_points=1, arm=arm)
+    safe.reset(seed=args.seed)
+    touched, closest = run(safe, make(args.seed, dof), args.steps)
     print(
         f"{head} corrected: touched={sorted(touched)} "
         f"closest={closest:.4f} m ({safe.stats.corrected} of {safe.stats.calls} steps corrected)"

@@ -1,6 +1,7 @@
-"""`SafetyWrapper` around a stock robosuite env (`ikq_sim.arm_io.RobosuiteArm`): robosuite's own
-`Lift` under its delta JOINT_POSITION controller, a box we add, a seeded random policy;
-MuJoCo's geometry measures what happened."""
+"""`SafetyWrapper` around a stock robosuite env (`ikq_sim.arm_io`): robosuite's own `Lift` under
+its delta JOINT_POSITION controller, a box we add, seeded random policies in joint space
+(`RobosuiteArm`) and in robosuite's OSC_POSE space (`TaskSpaceArm`); MuJoCo's geometry measures
+what happened (`examples/lift.py` builds the env and measures)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ import numpy as np
 import pytest
 
 from ikq_sim import SafetyWrapper
-from ikq_sim.arm_io import RobosuiteArm, mujoco_obstacles
+from ikq_sim.arm_io import RobosuiteArm, TaskSpaceArm, mujoco_obstacles, rotation_vector
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "examples"))
 from lift import ASIDE, BOX_NAME, IN_THE_WAY, Pushing, closest_m, lift, robot_contacts  # noqa: E402
@@ -80,3 +81,67 @@ def test_mujoco_geoms_become_obstacles_at_their_exact_distance():
     q = env.unwrapped.sim.data.qpos[:7].copy()
     d_table, pair = core.clearance(q, [table])
     assert np.isfinite(d_table) and pair
+
+
+def pushing_down(seed: int):
+    """OSC_POSE actions: the end effector down 3 cm a step, with noise; the gripper open."""
+    rng = np.random.default_rng(seed)
+    bias = np.array([0, 0, -0.6, 0, 0, 0])
+    while True:
+        yield np.r_[np.clip(bias + rng.uniform(-0.5, 0.5, 6), -1, 1), 0.0]
+
+
+def test_a_policy_in_robosuite_s_osc_pose_space_is_corrected_too():
+    """The same task-space actions: in stock Lift under OSC_POSE the gripper hits the table;
+    through `TaskSpaceArm` (inverse kinematics to a joint target, then the corrector) nothing is
+    touched, and every target was reached by the IK to 1e-4 m (each is 3 cm away)."""
+    bare = lift("Panda", controller="OSC_POSE", box=None)
+    bare.reset(seed=0)
+    actions = pushing_down(0)
+    touched = set()
+    for _ in range(100):
+        bare.step(next(actions))
+        touched |= {w for _, w in robot_contacts(bare)}
+    assert "table_collision" in touched
+
+    env = lift("Panda", box=IN_THE_WAY)
+    sim = env.unwrapped.sim
+    scene = mujoco_obstacles(sim.model._model, sim.data._data, ["table_collision", BOX_NAME])
+    safe = SafetyWrapper(env, obstacles=scene, n_points=1, arm=TaskSpaceArm(env))
+    assert safe.action_space.shape == (7,)
+    safe.reset(seed=0)
+    actions = pushing_down(0)
+    closest, worst_ik = np.inf, 0.0
+    for _ in range(200):
+        _, _, _, _, info = safe.step(next(actions))
+        assert not robot_contacts(env), robot_contacts(env)
+        closest = min(closest, closest_m(env))
+        worst_ik = max(worst_ik, info["correction"]["ik_error_m"])
+    assert closest >= 0.015 - 0.003, closest
+    assert worst_ik < 1e-4, worst_ik
+
+
+def test_task_space_targets_are_reached_as_mujoco_measures_them():
+    """From random configurations, random OSC_POSE steps: the IK's joint positions put MuJoCo's
+    grip site (the OSC controller's reference) within 1 mm and 0.01 rad of the asked pose; an
+    unreachable target gets the nearest joint target and says how far it stays."""
+    import mujoco
+
+    env = lift("Panda", box=None)
+    env.reset(seed=0)
+    arm = TaskSpaceArm(env)
+    m, d = env.unwrapped.sim.model._model, env.unwrapped.sim.data._data
+    site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, arm.controller.ref_name)
+    rng = np.random.default_rng(1)
+    q_home = arm.q()
+    for _ in range(20):
+        q = q_home + rng.uniform(-0.3, 0.3, 7)
+        p_goal, r_goal = arm.target_pose(rng.uniform(-1, 1, 6), q)
+        d.qpos[arm.qpos] = arm.ik(q, p_goal, r_goal)
+        mujoco.mj_kinematics(m, d)
+        r_site = d.site_xmat[site].reshape(3, 3)
+        assert np.linalg.norm(d.site_xpos[site] - p_goal) < 1e-3
+        assert np.linalg.norm(rotation_vector(r_goal @ r_site.T)) < 0.01
+    p, r = arm.core.eef_pose(q_home)
+    arm.ik(q_home, p + np.array([2.0, 0.0, 0.0]), r)  # 2 m out: beyond the arm's reach
+    assert arm.last_ik[0] > 0.5

@@ -16,10 +16,12 @@ An adapter gives the loop what a real robot has and nothing of the simulator's g
 - `tool`: whether the arm holds the model's tool (the reach task's peg; `ikinqp.Corrector`'s
   `tool`).
 
-Two ship: `ReachArm` (the reach task, `ReachGymEnv`) and `RobosuiteArm` (any robosuite
+Three ship: `ReachArm` (the reach task, `ReachGymEnv`), `RobosuiteArm` (any robosuite
 single-arm env, e.g. stock `Lift` through `robosuite.wrappers.GymWrapper`, under robosuite's
-delta `JOINT_POSITION` controller). `mujoco_obstacles` turns MuJoCo geoms into corrector
-obstacles, for the env's own fixtures or boxes a user adds.
+delta `JOINT_POSITION` controller) and `TaskSpaceArm` (the same env, driven by a policy that
+speaks robosuite's `OSC_POSE` deltas: end-effector position and axis-angle steps, turned into
+a joint target by inverse kinematics in the corrector's own model). `mujoco_obstacles` turns
+MuJoCo geoms into corrector obstacles, for the env's own fixtures or boxes a user adds.
 """
 
 from __future__ import annotations
@@ -191,3 +193,84 @@ def mujoco_obstacles(model, data, geoms) -> list[dict]:
             }
         )
     return out
+
+
+# robosuite's OSC_POSE defaults (controllers/config/default/parts/osc_pose.json): one unit of
+# action moves the end effector's goal this far (m, then rad about each axis).
+OSC_POSE_OUTPUT_MAX = (0.05, 0.05, 0.05, 0.5, 0.5, 0.5)
+IK_ITERATIONS = 30
+IK_DAMPING = 1e-4  # damped least squares: lambda^2 on the diagonal
+IK_TOL_M = 1e-5
+IK_TOL_RAD = 1e-4
+IK_FD_STEP_RAD = 1e-7
+
+
+def rotation_vector(r: np.ndarray) -> np.ndarray:
+    """The axis-angle vector of rotation matrix `r` (rad)."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(r).as_rotvec()
+
+
+class TaskSpaceArm(RobosuiteArm):
+    """A robosuite arm under its delta JOINT_POSITION controller, proposed to by a policy that
+    speaks `OSC_POSE` deltas (`action[:6]` in [-1, 1], scaled by `output_max`: a position step
+    of the end effector in the robot's base frame and an axis-angle turn of its orientation, as
+    robosuite's OSC applies them from the pose reached; the rest of the action is the
+    gripper's). Each step the target pose becomes a joint target by damped least squares on the
+    corrector's own forward kinematics (`ik`); the corrector then certifies the motion to it as
+    it does any proposal. `last_ik` is the last target's residual (m, rad): nonzero where the
+    target is out of reach, and the nearest joint target is proposed instead."""
+
+    def __init__(self, env, model: str | None = None, output_max=OSC_POSE_OUTPUT_MAX):
+        super().__init__(env, model)
+        self.output_max = np.asarray(output_max, dtype=float)
+        if self.output_max.shape != (6,) or not np.all(self.output_max > 0):
+            raise ValueError(f"output_max: six positive scales, got {output_max}")
+        origin = self.controller.origin_ori  # the base frame OSC_POSE's deltas are in
+        self.world_from_base = np.asarray(origin, dtype=float).reshape(3, 3)
+        self.last_ik = (0.0, 0.0)
+
+    def action_dim(self) -> int:
+        """The policy's action: six task-space numbers, then the gripper's."""
+        return 6 + (self.env.action_dim - len(self.qpos))
+
+    def target_pose(self, action, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Where `action` asks the end effector to be from `q` (world frame)."""
+        from scipy.spatial.transform import Rotation
+
+        step = self.output_max * np.clip(np.asarray(action, dtype=float)[:6], -1.0, 1.0)
+        p, r = self.core.eef_pose(q)
+        b = self.world_from_base
+        turn = b @ Rotation.from_rotvec(step[3:]).as_matrix() @ b.T
+        return p + b @ step[:3], turn @ r
+
+    def ik(self, q: np.ndarray, p_goal: np.ndarray, r_goal: np.ndarray) -> np.ndarray:
+        """Joint positions from `q` that put the end effector at (`p_goal`, `r_goal`), by damped
+        least squares on the corrector's FK (a forward-difference Jacobian); sets `last_ik`."""
+        q = np.asarray(q, dtype=float).copy()
+        err = np.zeros(6)
+        for _ in range(IK_ITERATIONS):
+            err = self._pose_error(q, p_goal, r_goal)
+            if np.linalg.norm(err[:3]) < IK_TOL_M and np.linalg.norm(err[3:]) < IK_TOL_RAD:
+                break
+            jac = np.empty((6, len(q)))
+            for i in range(len(q)):
+                dq = np.zeros(len(q))
+                dq[i] = IK_FD_STEP_RAD
+                jac[:, i] = (err - self._pose_error(q + dq, p_goal, r_goal)) / IK_FD_STEP_RAD
+            q += jac.T @ np.linalg.solve(jac @ jac.T + IK_DAMPING * np.eye(6), err)
+        err = self._pose_error(q, p_goal, r_goal)
+        self.last_ik = (float(np.linalg.norm(err[:3])), float(np.linalg.norm(err[3:])))
+        return q
+
+    def _pose_error(self, q, p_goal, r_goal) -> np.ndarray:
+        p, r = self.core.eef_pose(q)
+        return np.r_[p_goal - p, rotation_vector(r_goal @ r.T)]
+
+    def step_rad(self, action, q: np.ndarray) -> np.ndarray:
+        return self.ik(q, *self.target_pose(action, q)) - q
+
+    def command(self, arm_unit: np.ndarray, action=None) -> np.ndarray:
+        rest = np.zeros(0) if action is None else np.asarray(action, dtype=float)[6:]
+        return np.r_[arm_unit, rest]

@@ -17,7 +17,10 @@ The wrapper reads the arm's measured joint state and drives its controller throu
 (`ikq_sim.arm_io`): `ReachArm` for the reach task's `ReachGymEnv` (either shipped arm, the
 scenario's `robot`), `RobosuiteArm` for any robosuite single-arm env under robosuite's delta
 `JOINT_POSITION` controller (stock `Lift`, through `GymWrapper` or not), both found by
-themselves; any other env passes its own as `arm`. The corrector plans with the adapter's model
+themselves; `TaskSpaceArm(env)` for a policy that speaks robosuite's `OSC_POSE` deltas (the
+wrapper's action space is then those six numbers and the gripper's; `info["correction"]` adds
+the inverse kinematics' residual, `ik_error_m` / `ik_error_rad`); any other env passes its own
+as `arm`. The corrector plans with the adapter's model
 of the arm (`arm.robot`) and its controller (`arm.overrides`). The obstacles the corrector
 avoids are those `obstacles` gives: a list, or a callable of the env returning one, in the
 corrector's JSON form (`kind`, `center_m`, `half_extents_m`, `quat_wxyz`; capsules `a_m`,
@@ -33,8 +36,9 @@ without it the wrapper only corrects the actions it is given.
 from __future__ import annotations
 
 import gymnasium as gym
+import numpy as np
 
-from ikq_sim.arm_io import ReachArm, RobosuiteArm
+from ikq_sim.arm_io import ReachArm, RobosuiteArm, TaskSpaceArm
 from ikq_sim.corrected import CorrectedExecution, LocalCorrector, detours_for
 
 # Our configuration (experiments/table1.toml, chosen on tuning seeds): 2 of the 10 points.
@@ -70,6 +74,8 @@ class SafetyWrapper(gym.Wrapper):
         self.policy = policy
         if policy is not None and not isinstance(self.arm, ReachArm):
             raise ValueError("policy: detours are the reach task's (they plan to its goal)")
+        if isinstance(self.arm, TaskSpaceArm):  # the policy speaks OSC_POSE deltas
+            self.action_space = gym.spaces.Box(-1.0, 1.0, (self.arm.action_dim(),), np.float32)
         self.execution = self._new_execution()
 
     def _new_execution(self) -> CorrectedExecution:
@@ -92,7 +98,12 @@ class SafetyWrapper(gym.Wrapper):
         return out
 
     def step(self, action):
-        return self.execution.step(action)
+        obs, reward, terminated, truncated, info = self.execution.step(action)
+        if isinstance(self.arm, TaskSpaceArm):  # how far the proposal is from the asked pose
+            error_m, error_rad = self.arm.last_ik
+            info["correction"] = {**info["correction"], "ik_error_m": error_m}
+            info["correction"]["ik_error_rad"] = error_rad
+        return obs, reward, terminated, truncated, info
 
     @property
     def stats(self):
