@@ -18,5 +18,5 @@ resume=()
 if [[ "${RESUME:-0}" == "1" ]]; then resume=(--resume); fi
 .venv/bin/ikq-train --scenario panda-train --steps "${STEPS:-120000}" --learner-reward-floor -1 \
   --goal-start-prob 0.3 --start-offset-rad 0 1.2 --out "$out" --no-progress "${resume[@]}"
-.venv/bin/ikq-rollout --scenario panda-train --mode baseline --episodes 50 --seed 30000 \
+.venv/bin/ikq-rollout --scenario panda-train --modes baseline --episodes 50 --seed 30000 \
   --workers 2 --policy "$out/policy.npz" --out "$out/tuning-30000" --no-progress

@@ -19,10 +19,10 @@ cp python-sim/src/ikq_sim/policy/reach_sac.zip "$out/latest.zip"
   --corrected 7
 res=results/tuning-paper-loop-policy
 .venv/bin/ikq-rollout --scenario train --scenario middle --scenario partial-block \
-  --scenario far-away --mode ikinqp-rl --n-points 7 --episodes 30 --seed 10000 --workers 2 \
+  --scenario far-away --modes ikinqp-rl --n-points 7 --episodes 30 --seed 10000 --workers 2 \
   --policy "$out/policy.npz" --out "$res" --no-progress
 cp "$out/progress.csv" "$res/training_progress.csv"
 cp "$out/policy.npz" "$res/policy.npz"
 .venv/bin/ikq-rollout --scenario train --scenario middle --scenario partial-block \
-  --scenario far-away --mode ikinqp-rl --n-points 7 --episodes 30 --seed 10000 --workers 2 \
+  --scenario far-away --modes ikinqp-rl --n-points 7 --episodes 30 --seed 10000 --workers 2 \
   --out results/tuning-paper-loop-shipped --no-progress

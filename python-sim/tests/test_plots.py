@@ -92,3 +92,34 @@ def test_a_training_directory_gets_its_learning_curve(tmp_path):
     assert main([str(tmp_path)]) == 0
     png = tmp_path / "learning_curve.png"
     assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_paper_s_markers_only_on_the_paper_s_experiment(tmp_path):
+    """Issue 36: a user's run of a scenario that happens to be named `middle` with their own
+    policy gets no paper markers unless asked (`--paper on`); the paper's experiment gets them."""
+    from pathlib import Path
+
+    from ikq_sim.plots import is_paper_run, pyplot, rates
+
+    repo = Path(__file__).resolve().parents[2]
+    assert is_paper_run(repo / "results" / "table1-paper")
+    summary = json.loads((repo / "results" / "table1-paper" / "summary.json").read_text())
+    text = summary["provenance"]["experiment_toml"]
+    for edited in (
+        'policy = "mine:make"\n' + text,  # top level, before [corrector]
+        text.replace('"middle"', '"my/middle.toml"', 1),
+    ):
+        summary["provenance"]["experiment_toml"] = edited
+        (tmp_path / "summary.json").write_text(json.dumps(summary))
+        assert not is_paper_run(tmp_path), edited
+
+    plt = pyplot()
+    cells = [
+        {**c, "collision_rate_ci95": [0, 0.1], "success_rate_ci95": [0, 0.1]}
+        for c in summary["cells"]
+    ]
+    for marks, expected in ((True, True), (False, False)):
+        fig = rates(plt, "x", cells, marks)
+        labels = {line.get_label() for ax in fig.axes for line in ax.lines}
+        assert ("paper (Table I)" in labels) == expected, labels
+        plt.close(fig)

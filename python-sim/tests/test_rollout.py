@@ -8,15 +8,18 @@ import json
 from ikq_sim.rollout import main
 
 
-def test_two_episode_rollout_is_an_experiment_run(tmp_path, corrector_bin):
+def test_two_episode_rollout_is_an_experiment_run(tmp_path, corrector_bin, capfd):
     """ikq-rollout writes the experiment its flags describe and runs it through
     ikq-orchestrator: one summary shape (cells), the resolved parameters recorded."""
     out = tmp_path / "run"
-    args = ["--scenario", "middle", "--mode", "baseline", "--mode", "ikinqp-rl"]
+    args = ["--scenario", "middle", "--modes", "baseline", "--mode", "ikinqp-rl"]
     args += ["--episodes", "2", "--seed", "3", "--n-points", "3", "--param", "buffer_m=0.02"]
     args += ["--out", str(out), "--no-progress"]
     args += ["--orchestrator-bin", str(corrector_bin.parent / "ikq-orchestrator")]
     assert main(args) == 0
+    printed = capfd.readouterr()
+    assert printed.out.count("| middle |") == 1, printed.out  # the table once, not twice
+    assert "experiment.toml" in printed.err and "rates.png" in printed.err
     summary = json.loads((out / "summary.json").read_text())
     cells = {c["mode"]: c for c in summary["cells"]}
     assert set(cells) == {"baseline", "ikinqp-rl"}
@@ -29,6 +32,7 @@ def test_two_episode_rollout_is_an_experiment_run(tmp_path, corrector_bin):
     rows = list(csv.DictReader((out / "episodes.csv").open()))
     assert sorted(int(r["seed"]) for r in rows) == [3, 3, 4, 4]
     assert (out / "table.md").read_text().startswith("|")
+    assert (out / "rates.png").is_file() and (out / "closest_distance.png").is_file()
 
 
 def test_report_reads_run_directories(tmp_path, capsys):

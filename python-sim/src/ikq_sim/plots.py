@@ -4,13 +4,18 @@ For a run with several conditions (Table I):
   closest_distance  per condition, every episode's closest distance to collision as a strip
                     with a box per mode, one shared y-axis, the 0.015 m buffer as a line;
   rates             collision % and task success % (at the episode's end) per condition and
-                    mode, Wilson 95 % intervals, every value written on its bar (0 too), and the
-                    paper's Table I values as black markers.
+                    mode, Wilson 95 % intervals, every value written on its bar (a bar of 0
+                    drawn as its outline), and the paper's Table I values as black markers
+                    where the run is the paper's experiment (`--paper`).
 For a run of one condition at several n (the n-sweep):
   n_sweep           success at the end and at any step, with intervals, and the closest
-                    distance, against n, with the paper's Appendix B points.
+                    distance, against n, with the paper's Appendix B points (`--paper`).
 For a training directory (`ikq-train --out`, with progress.csv):
   learning_curve    success, reward termination and return per checkpoint.
+
+`--paper auto` (the default) draws the paper's values only on a run of the paper's experiment:
+its conditions (the shipped `middle`, `partial-block`, `far-away`) with the shipped policy and
+arm; `on` always, `off` never.
 
 Each figure is written in every --format (png at 200 dpi, pdf as vectors) into the run's own
 directory, or into --out as <run name>-<figure>.<format>.
@@ -44,6 +49,31 @@ def load(run: Path) -> tuple[list[dict], list[dict]]:
     with (run / "episodes.csv").open() as f:
         episodes = list(csv.DictReader(f))
     return summary["cells"], episodes
+
+
+PAPER_CHOICES = ("auto", "on", "off")
+
+
+def is_paper_run(run: Path) -> bool:
+    """The run is of the paper's experiment: every scenario a shipped condition of its Table I
+    (by name, not a file), the shipped policy (no `policy`), the default arm."""
+    import tomllib
+
+    from ikq_sim import task_model
+
+    summary = json.loads((run / "summary.json").read_text())
+    text = summary.get("provenance", {}).get("experiment_toml")
+    if not text:
+        return False
+    experiment = tomllib.loads(text)
+    scenarios = experiment.get("scenarios", [])
+    robots = set(summary.get("corrector_params_by_robot", {task_model.DEFAULT_ARM: None}))
+    return (
+        "policy" not in experiment
+        and bool(scenarios)
+        and all(s in paper.TABLE1 for s in scenarios)
+        and robots <= {task_model.DEFAULT_ARM}
+    )
 
 
 def pyplot():
@@ -153,7 +183,7 @@ def closest_distance(plt, name: str, cells: list[dict], episodes: list[dict]):
     return fig
 
 
-def rates(plt, name: str, cells: list[dict]):
+def rates(plt, name: str, cells: list[dict], paper_marks: bool = True):
     scenarios = list(dict.fromkeys(c["scenario"] for c in cells))
     series = list(dict.fromkeys(label(c["mode"], c["n_points"]) for c in cells))
     colors = {s: plt.cm.tab10(i % 10) for i, s in enumerate(series)}
@@ -176,14 +206,15 @@ def rates(plt, name: str, cells: list[dict]):
                 values.append(v)
                 low.append(lo)
                 high.append(hi)
-                p = paper.TABLE1.get(scenario)
+                p = paper.TABLE1.get(scenario) if paper_marks else None
                 if p is not None:
                     baseline = s == "baseline"
                     if baseline and paper_baseline_key:
                         marks.append((x, p[paper_baseline_key]))
                     elif not baseline:
                         marks.append((x, p[paper_key]))
-            ax.bar(xs, values, width, color=colors[s], label=s)
+            # the outline keeps a bar of 0 visible
+            ax.bar(xs, values, width, color=colors[s], edgecolor=colors[s], lw=1.5, label=s)
             ax.errorbar(xs, values, yerr=[low, high], fmt="none", ecolor="black", lw=0.8, capsize=2)
             for x, v, hi in zip(xs, values, high, strict=True):
                 ax.text(x, v + hi + 1.5, f"{v:.0f}", ha="center", va="bottom", fontsize=7)
@@ -207,7 +238,7 @@ def rates(plt, name: str, cells: list[dict]):
     return fig
 
 
-def n_sweep(plt, name: str, cells: list[dict]):
+def n_sweep(plt, name: str, cells: list[dict], paper_marks: bool = True):
     cells = sorted(cells, key=lambda c: c["n_points"])
     ns = [c["n_points"] for c in cells]
     fig, (rate_ax, dist_ax) = plt.subplots(1, 2, figsize=(10, 3.6))
@@ -223,8 +254,11 @@ def n_sweep(plt, name: str, cells: list[dict]):
         (paper.N_SWEEP_20, "D", "paper, 20 episodes"),
         (paper.N_SWEEP_100, "*", "paper, 100 episodes"),
     ):
-        pts = [(n, row[1]) for n, row in table.items() if row[1] is not None]
-        rate_ax.plot(*zip(*pts, strict=True), marker, color="black", ms=5, ls="none", label=text)
+        pts = [(n, row[1]) for n, row in table.items() if row[1] is not None and paper_marks]
+        if pts:
+            rate_ax.plot(
+                *zip(*pts, strict=True), marker, color="black", ms=5, ls="none", label=text
+            )
     rate_ax.set(
         xlabel="n (corrected points executed per proposal)",
         ylabel="% of episodes",
@@ -232,10 +266,16 @@ def n_sweep(plt, name: str, cells: list[dict]):
         xticks=ns,
     )
     dist_ax.plot(ns, [c["min_distance_m"] for c in cells], "o-", label="closest over episodes")
-    pts = [(n, row[2]) for n, row in paper.N_SWEEP_100.items()]
-    dist_ax.plot(
-        *zip(*pts, strict=True), "*", color="black", ms=6, ls="none", label="paper, 100 episodes"
-    )
+    pts = [(n, row[2]) for n, row in paper.N_SWEEP_100.items() if paper_marks]
+    if pts:
+        dist_ax.plot(
+            *zip(*pts, strict=True),
+            "*",
+            color="black",
+            ms=6,
+            ls="none",
+            label="paper, 100 episodes",
+        )
     dist_ax.axhline(BUFFER_M, color="tab:red", lw=1.0, ls="--", label="buffer 0.015 m")
     dist_ax.set(
         xlabel="n (corrected points executed per proposal)",
@@ -278,8 +318,13 @@ def learning_curve(plt, train_dir: Path):
     return fig
 
 
-def figures(run: Path, out: Path | None, formats: tuple[str, ...]) -> list[Path]:
-    """Every figure `run` has data for, written as the module docstring says."""
+def figures(
+    run: Path, out: Path | None, formats: tuple[str, ...], paper_marks: str = "auto"
+) -> list[Path]:
+    """Every figure `run` has data for, written as the module docstring says; the paper's
+    values as `paper_marks` (`PAPER_CHOICES`) says."""
+    if paper_marks not in PAPER_CHOICES:
+        raise ValueError(f"--paper: {paper_marks!r}; valid: {', '.join(PAPER_CHOICES)}")
     plt = pyplot()
     out_dir = out if out is not None else run
     prefix = f"{run.name}-" if out is not None else ""
@@ -289,12 +334,13 @@ def figures(run: Path, out: Path | None, formats: tuple[str, ...]) -> list[Path]
         cells, episodes = load(run)
         if not cells:
             raise ValueError("summary.json has no cells")
+        marks = paper_marks == "on" or (paper_marks == "auto" and is_paper_run(run))
         if is_sweep(cells):
-            drawn = {"n_sweep": n_sweep(plt, run.name, cells)}
+            drawn = {"n_sweep": n_sweep(plt, run.name, cells, marks)}
         else:
             drawn = {
                 "closest_distance": closest_distance(plt, run.name, cells, episodes),
-                "rates": rates(plt, run.name, cells),
+                "rates": rates(plt, run.name, cells, marks),
             }
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -321,6 +367,13 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--format", default="png", help=f"comma-separated, of {', '.join(FORMATS)} (default png)"
     )
+    ap.add_argument(
+        "--paper",
+        choices=PAPER_CHOICES,
+        default="auto",
+        help="the paper's values as markers: auto (default) only on a run of the paper's "
+        "experiment (its conditions, the shipped policy and arm), on, off",
+    )
     args = ap.parse_args(argv)
     formats = tuple(f.strip() for f in args.format.split(",") if f.strip())
     bad = [f for f in formats if f not in FORMATS]
@@ -328,7 +381,7 @@ def main(argv=None) -> int:
         ap.error(f"--format: {', '.join(bad) or 'none given'}: choose from {', '.join(FORMATS)}")
     for run in args.runs:
         try:
-            for p in figures(run, args.out, formats):
+            for p in figures(run, args.out, formats, args.paper):
                 print(p)
         except (OSError, KeyError, ValueError) as e:
             print(f"ikq-plot: {run}: {e}", file=sys.stderr)

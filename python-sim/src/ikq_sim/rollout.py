@@ -2,7 +2,8 @@
 writing an experiment file. A thin front of `ikq-orchestrator run`: it writes the experiment
 its flags describe and runs it (registry, corrector and --workers workers on loopback), so a
 rollout is the same episodes, the same resolved corrector parameters and the same outputs
-(`summary.json`, `episodes.csv`, `table.md`, `experiment.toml`) as any experiment run.
+(`summary.json`, `episodes.csv`, `table.md`, `experiment.toml`) as any experiment run, and
+then draws its figures (`ikq-plot`) into the run directory.
 """
 
 from __future__ import annotations
@@ -26,27 +27,35 @@ def parse_args(argv=None):
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_version_flag(p)
+    from ikq_sim.env.scenario import SHIPPED
+
     p.add_argument(
         "--scenario",
         required=True,
         action="append",
-        help="shipped name (train, middle, partial-block, far-away) or a TOML path; repeat for "
-        "several (a cell each)",
+        help=f"a shipped name ({', '.join(SHIPPED)}) or a TOML path; repeat for several (a "
+        "cell each)",
     )
     p.add_argument(
-        "--mode",
+        "--modes",
         choices=MODES,
-        action="append",
+        nargs="+",
+        action="extend",
+        metavar="MODE",
         help="baseline: the policy alone; ikinqp-rl: every proposal corrected (Algorithm 1); "
         "shield: the policy's action unless a verified brake is needed (docs/shield.md); "
-        "repeat for several (default: baseline)",
+        "one or more (default: baseline). Not the Zenoh session mode (that is "
+        "ikq-orchestrator's --mode)",
     )
+    # The old spelling, kept for scripts: it read like the orchestrator's Zenoh --mode.
+    p.add_argument("--mode", dest="modes", choices=MODES, action="append", help=argparse.SUPPRESS)
     p.add_argument(
         "--n-points",
         type=int,
         default=7,
-        help="ikinqp-rl: corrected points executed per proposal after the start point "
-        "(paper: 7 of 11; 11 = all, capped at the 10 new points)",
+        help="ikinqp-rl: corrected points executed per proposal after the start point, at "
+        "most the points of one correction (t1_s / dt_s + 1: 11 by default, = all); default "
+        "7, the paper's (our configuration, experiments/table1.toml: 2)",
     )
     p.add_argument(
         "--param",
@@ -59,7 +68,9 @@ def parse_args(argv=None):
     )
     p.add_argument("--episodes", type=int, default=100, help="episodes per cell")
     p.add_argument("--seed", type=int, default=0, help="episode i uses seed + i")
-    p.add_argument("--workers", type=int, default=1, help="local workers (default 1)")
+    p.add_argument(
+        "--workers", type=int, default=2, help="local workers (default 2, as ikq-orchestrator run)"
+    )
     p.add_argument("--out", type=Path, default=None, help="output directory (default: runs/...)")
     p.add_argument(
         "--policy",
@@ -77,7 +88,7 @@ def parse_args(argv=None):
     )
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
-    args.mode = args.mode or ["baseline"]
+    args.modes = list(dict.fromkeys(args.modes or ["baseline"]))
     if args.episodes <= 0:
         p.error("--episodes must be > 0")
     if args.n_points < 1:  # its upper bound, the points of one correction, is the experiment's
@@ -114,7 +125,7 @@ def experiment_toml(args, scenarios: list[str]) -> str:
         'name = "rollout"',
         f"episodes = {args.episodes}",
         f"seed = {args.seed}",
-        f"modes = {_toml_value(args.mode)}",
+        f"modes = {_toml_value(args.modes)}",
         f"scenarios = {_toml_value(scenarios)}",
         f"n_points = [{args.n_points}]",
         *([f"policy = {_toml_value(args.policy)}"] if args.policy else []),
@@ -160,10 +171,16 @@ def main(argv=None) -> int:
         code = subprocess.call(cmd)
     finally:
         experiment.unlink(missing_ok=True)
-    if code == 0:
-        print((out / "table.md").read_text(), end="")
-        print(f"ikq-rollout: results in {out}", file=sys.stderr)
-    return code
+    if code != 0:
+        return code
+    from ikq_sim.plots import figures
+
+    drawn = ", ".join(p.name for p in figures(out, None, ("png",)))
+    print(
+        f"ikq-rollout: results in {out} (the experiment it ran: experiment.toml; figures: {drawn})",
+        file=sys.stderr,
+    )
+    return 0
 
 
 if __name__ == "__main__":
