@@ -51,9 +51,9 @@ def test_scenarios_name_their_robot():
     panda = load("panda-middle")
     assert panda.robot == "panda" and panda.initial_q_rad == task_model.PANDA.initial_q_rad
     assert parse(__import__("tomllib").loads(dumps(panda))) == panda
-    for bad in ("jaco", ["panda"], 5, "p" * 10_000):
+    for bad in ("baxter", ["panda"], 5, "p" * 10_000):
         with pytest.raises(
-            ScenarioError, match=r"^robot: expected one of \['iiwa', 'kinova3', 'panda',"
+            ScenarioError, match=r"^robot: expected one of \['iiwa', 'jaco', 'kinova3', 'panda',"
         ) as e:
             parse({"name": "x", "robot": bad, "target": TARGET})
         assert len(str(e.value)) < 120  # a forged name is not echoed whole
@@ -80,13 +80,16 @@ def test_the_panda_env_builds_its_own_arm_and_gripper():
         ("iiwa-middle", 2),
         ("sawyer-middle", 2),
         ("ur5e-middle", 2),
+        ("jaco-middle", 13),
+        ("xarm7-middle", 6),
     ],
 )
 def test_a_random_policy_corrected_never_collides(scenario, seed):
     """Seeds on which the random walk alone hits the block or the table (examples/panda.py:
     on the Panda alone, seeds 0 and 2 collide, closest -0.0006 m; on the IIWA, the Sawyer and
     the 6-joint UR5e, derived from robosuite's MJCF with no hand edits (issue 36), seed 2,
-    -0.0078 / -0.0002 / -0.0003 m).
+    -0.0078 / -0.0002 / -0.0003 m; the Jaco seed 13, 0.0000 m, the xArm 7 seed 6, -0.0001 m,
+    the first such seeds from 0).
     MuJoCo's closest stays at least the buffer, or what the arm's own construction has at the
     start where that is less (the Sawyer's base is 7 mm from its l1 cover whatever it does)."""
     import sys

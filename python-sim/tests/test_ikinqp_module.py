@@ -202,7 +202,7 @@ HAND["radius_m"] = 0.04
         (lambda c, q: c.correct(q, [0] * 7, q, [CART] * 1000), "scene.obstacles"),
         (lambda c, q: c.clearance([np.inf, *q[1:]]), "q_rad[0]"),
         (lambda c, q: c.fk(q[:3]), "q_rad"),
-        (lambda c, q: ikinqp.Corrector("jaco"), "model"),
+        (lambda c, q: ikinqp.Corrector("baxter"), "model"),
         (lambda c, q: c.controller().step(q, q[:6], q), "qd_rad_s"),
         (lambda c, q: c.controller().step(q, q, [np.nan] + q[1:]), "setpoint_offset_rad[0]"),
         (lambda c, q: c.controller(tracking_model="ideal"), "params.tracking_model"),

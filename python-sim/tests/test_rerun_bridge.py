@@ -110,7 +110,7 @@ def test_an_episode_is_drawn_with_the_robot_its_start_names(tmp_path):
     bridge.handle("event", start_event("panda"))
     for step in range(1, 4):
         bridge.handle("trace", sample(step, hold=False, arm=task_model.PANDA))
-    bridge.handle("event", start_event("jaco"))  # no such model: dropped, counted
+    bridge.handle("event", start_event("baxter"))  # no such model: dropped, counted
     bridge.handle("event", start_event("../" * 5000 + "etc"))  # never a path, never echoed whole
     v.close(bridge.recordings.values())
     rows = rrd_contents(tmp_path / "panda.rrd")["rows"]

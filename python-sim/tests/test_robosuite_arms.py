@@ -46,8 +46,10 @@ def test_bad_names_are_refused_naming_them(name, gripper, message):
 
 
 def test_an_arm_without_a_model_is_named_with_the_known_ones():
-    with pytest.raises(ValueError, match=r"robot 'jaco' is not one of \['iiwa', 'kinova3'"):
-        arms.arm("jaco")
+    with pytest.raises(
+        ValueError, match=r"robot 'baxter' is not one of \['iiwa', 'jaco', 'kinova3'"
+    ):
+        arms.arm("baxter")
 
 
 def test_round_geoms_are_enclosed_by_their_points():
@@ -128,3 +130,28 @@ def test_a_six_joint_arm_observes_and_acts_with_its_own_joint_count():
 
     with pytest.raises(PolicyError, match=r"the task's action has shape \(7,\)"):
         CheckedPolicy(Seven(), "seven", 7).act(obs)
+
+
+@pytest.mark.parametrize("name", ["jaco", "xarm7"])
+def test_a_pair_in_contact_by_construction_is_not_checked_and_not_measured(name):
+    """The Jaco's link 6 and palm (0.13 mm apart) and the xArm's link 6 and gripper base
+    (overlapping): "Always" in the SRDF, their bodies' contacts excluded in the task's MuJoCo
+    model, left out of MuJoCo's closest distance; every other pair is still measured."""
+    import mujoco
+
+    from ikq_sim.env.gym_env import ReachGymEnv
+    from ikq_sim.env.scenario import load
+
+    srdf = (task_model.MODELS_DIR / name / f"{name}_peg.srdf").read_text()
+    assert srdf.count('reason="Always"') == 1
+    arm = arms.arm(name)
+    excluded = [p for p in arm.contact_excludes if p[1].startswith(task_model.GRIPPER_PREFIX)]
+    assert len(excluded) == 1
+    task = ReachGymEnv(load(f"{name}-middle")).unwrapped.task
+    m = task.mj_model
+    ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in excluded[0]]
+    signatures = set(m.exclude_signature[: m.nexclude].tolist())
+    assert (ids[0] << 16) + ids[1] in signatures or (ids[1] << 16) + ids[0] in signatures
+    d, pair = task.min_distance_m()
+    assert d > 0.015 and not task.monitor.collided, (d, pair)
+    assert len(task.scene_geoms.self_pairs) > 0  # the other self pairs are measured

@@ -140,6 +140,8 @@ def test_capsules_enclose_mujoco_collision_geometry(arm, env):
         for li, name in enumerate(links):
             bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, mj_bodies(arm)[li])
             geoms = [g for g, link in sg.robot_link.items() if link == li]
+            if not geoms:
+                continue  # a link with no geometry has no capsule either (the xArm's link 7)
             centre = np.mean([d.geom_xpos[g] for g in geoms], axis=0)
             for _ in range(6):
                 box_pos = centre + rng.normal(size=3) * 0.12
@@ -248,7 +250,11 @@ def test_visual_meshes_lie_on_mujoco_s_visual_geometry(arm, env):
     geo = RobotGeometry.load(robot=arm.name)
     meshes = load_visual_meshes(robot=arm.name)
     owner = link_of_geoms(m, arm.body_names(), list(arm.links))
-    assert set(meshes) == set(owner.values()) == set(arm.links)
+    assert set(meshes) == set(owner.values()) <= set(arm.links)
+    # a link without a drawn mesh has no geometry in MuJoCo at all (the Jaco's link 7)
+    for li, link in enumerate(arm.links):
+        if link not in meshes:
+            assert not [g for g, i in env.scene_geoms.robot_link.items() if i == li], link
     d.qpos[env.gripper_qpos_idx] = env.closed_gripper_qpos
     worst = 0.0
     for q in random_q(np.random.default_rng(5), 5, env):

@@ -185,6 +185,9 @@ def exported(name: str, models_dir: Path) -> task_model.Arm | None:
     scene = models_dir / name / f"{name}_peg.scene.json"
     if not scene.is_file():
         return None
-    source = json.loads(scene.read_text()).get("source", {})
+    doc = json.loads(scene.read_text())
+    source = doc.get("source", {})
     arm = derive(source["robot"], source["gripper"], poses_from(scene))
-    return replace(arm, name=name)
+    # bodies in contact by construction (the exporter's "Always" pairs), by MuJoCo name
+    built_in = tuple(tuple(pair) for pair in doc.get("contact_excludes", ()))
+    return replace(arm, name=name, contact_excludes=arm.contact_excludes + built_in)

@@ -337,7 +337,12 @@ def enable_arm_self_collision(robot_model) -> None:
 
 
 def add_contact_excludes(world_model, robot: Arm) -> None:
+    """MuJoCo `<exclude>`s for the arm's `contact_excludes`: the arm's bodies by their name in
+    the arm (prefixed here), or any body by its full MuJoCo name (the robot's or the gripper's
+    prefix already on it)."""
+
+    def full(b: str) -> str:
+        return b if b.startswith((ROBOT_PREFIX, GRIPPER_PREFIX)) else ROBOT_PREFIX + b
+
     for b1, b2 in robot.contact_excludes:
-        ET.SubElement(
-            world_model.contact, "exclude", body1=ROBOT_PREFIX + b1, body2=ROBOT_PREFIX + b2
-        )
+        ET.SubElement(world_model.contact, "exclude", body1=full(b1), body2=full(b2))

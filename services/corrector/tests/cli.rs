@@ -180,11 +180,12 @@ fn model_flag_picks_the_robot() {
     let kinova = reply(&run(&["solve"], EXAMPLE));
     let panda = reply(&run(&["--model", "panda", "solve"], EXAMPLE));
     assert_ne!(kinova["points"], panda["points"]);
-    let unknown = run(&["--model", "jaco", "params"], "");
+    let unknown = run(&["--model", "baxter", "params"], "");
     assert_eq!(unknown.status.code(), Some(1));
     let err = String::from_utf8_lossy(&unknown.stderr);
     assert!(
-        err.contains("--model jaco") && err.contains("kinova3, iiwa, panda, sawyer, ur5e"),
+        err.contains("--model baxter")
+            && err.contains("kinova3, iiwa, jaco, panda, sawyer, ur5e, xarm7"),
         "{err}"
     );
     let two = run(&["--model", "kinova3", "--model", "panda", "params"], "");

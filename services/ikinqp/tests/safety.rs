@@ -363,7 +363,9 @@ fn presets_are_safe() {
 fn models_load_by_name_or_directory() {
     assert_eq!(
         ikinqp::model::shipped_names(),
-        ["kinova3", "iiwa", "panda", "sawyer", "ur5e"]
+        [
+            "kinova3", "iiwa", "jaco", "panda", "sawyer", "ur5e", "xarm7"
+        ]
     );
     let panda = RobotModel::load("panda").expect("panda");
     assert_eq!(panda.joints.len(), 7);
@@ -396,7 +398,8 @@ fn models_load_by_name_or_directory() {
     );
     let e = RobotModel::load("no-such-robot").expect_err("unknown");
     assert!(
-        e.to_string().contains("kinova3, iiwa, panda, sawyer, ur5e"),
+        e.to_string()
+            .contains("kinova3, iiwa, jaco, panda, sawyer, ur5e, xarm7"),
         "{e}"
     );
 }

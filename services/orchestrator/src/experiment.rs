@@ -80,6 +80,22 @@ pub const SHIPPED_SCENARIOS: &[(&str, &str)] = &[
         "ur5e-middle",
         include_str!("../../../scenarios/ur5e-middle.toml"),
     ),
+    (
+        "jaco-train",
+        include_str!("../../../scenarios/jaco-train.toml"),
+    ),
+    (
+        "jaco-middle",
+        include_str!("../../../scenarios/jaco-middle.toml"),
+    ),
+    (
+        "xarm7-train",
+        include_str!("../../../scenarios/xarm7-train.toml"),
+    ),
+    (
+        "xarm7-middle",
+        include_str!("../../../scenarios/xarm7-middle.toml"),
+    ),
 ];
 
 #[derive(Debug, thiserror::Error)]
@@ -552,9 +568,13 @@ n_points = 7
         }
         let dir = std::env::temp_dir().join(format!("ikq-robot-test-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        std::fs::write(dir.join("jaco.toml"), "name = \"j\"\nrobot = \"jaco\"\n").unwrap();
+        std::fs::write(
+            dir.join("baxter.toml"),
+            "name = \"j\"\nrobot = \"baxter\"\n",
+        )
+        .unwrap();
         let e = Experiment::parse(
-            "name = \"x\"\nepisodes = 1\nscenarios = [\"jaco.toml\"]\n",
+            "name = \"x\"\nepisodes = 1\nscenarios = [\"baxter.toml\"]\n",
             &dir,
             Path::new("x.toml"),
         )

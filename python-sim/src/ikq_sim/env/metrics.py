@@ -108,11 +108,18 @@ class SceneGeoms:
             elif names[g] == "table_collision" or bname.startswith("fixed_mount"):
                 env.append(g)
         moving = np.array(sorted(g for g, link in robot_link.items() if link > 0))
+        # MuJoCo's <exclude>s (the arm's contacts by construction) are no pair to measure
+        excluded = {int(x) for x in m.exclude_signature[: m.nexclude]}
+
+        def excluded_pair(a: int, b: int) -> bool:
+            b1, b2 = int(m.geom_bodyid[a]), int(m.geom_bodyid[b])
+            return (b1 << 16) + b2 in excluded or (b2 << 16) + b1 in excluded
+
         self_pairs = [
             (a, b)
             for a in sorted(robot_link)
             for b in sorted(robot_link)
-            if a < b and abs(robot_link[a] - robot_link[b]) >= 2
+            if a < b and abs(robot_link[a] - robot_link[b]) >= 2 and not excluded_pair(a, b)
         ]
         return SceneGeoms(moving, robot_link, np.array(env), obstacles, target, self_pairs, names)
 

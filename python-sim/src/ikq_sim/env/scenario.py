@@ -61,6 +61,10 @@ SHIPPED = (
     "sawyer-middle",
     "ur5e-train",
     "ur5e-middle",
+    "jaco-train",
+    "jaco-middle",
+    "xarm7-train",
+    "xarm7-middle",
 )
 
 

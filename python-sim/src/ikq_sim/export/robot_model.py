@@ -43,6 +43,9 @@ ACM_SEED = 7
 # The URDF name of the held tool's collision (the peg; the corrector's `TOOL_SHAPE`: a model
 # loaded with `tool=False` leaves it out).
 TOOL_SHAPE = "tool"
+# A geom pair this close in every sampled configuration is in contact by construction (a
+# wrist cover against the hand it turns with): "Always", not checked, its contacts excluded.
+ACM_ALWAYS_TOUCH_M = 0.001
 ACM_NEVER_CLOSE_M = 0.03  # a link pair whose MuJoCo geometry never comes this close is skipped
 ACM_NEVER_TOUCH_M = 0.005  # ... or never this close, when its capsules start inside the buffer
 FAILSAFE_CLEARANCE_M = 0.10  # presets must clear the table and the mount by this much
@@ -263,9 +266,10 @@ def export(out: Path, arm: task_model.Arm | str = task_model.DEFAULT_ARM, log=pr
         env = build_env(arm)
         m, d = env.mj_model, env.mj_data
         capsules = link_capsules(env, m, d, arm)
-        sampled = sampled_min_distances(env, m, d, kinematic_chain(env, m, d, arm)[2], arm)
-        # the pairs the allowed-collision matrix will check whatever the poses (they touch)
-        touching = [pair for pair, v in sampled.items() if v < ACM_NEVER_TOUCH_M]
+        sampled, always = sampled_min_distances(env, m, d, kinematic_chain(env, m, d, arm)[2], arm)
+        # the pairs the allowed-collision matrix will check whatever the poses (they touch and
+        # are not in contact by construction)
+        touching = [p for p, v in sampled.items() if v < ACM_NEVER_TOUCH_M and p not in always]
 
         geoms = geoms_of_links(env, arm)
         moving = [g for li in range(1, len(arm.links)) for g in geoms[li]]
@@ -300,7 +304,7 @@ def export(out: Path, arm: task_model.Arm | str = task_model.DEFAULT_ARM, log=pr
     world_base_p, base_q, joints, eef_p, eef_q = kinematic_chain(env, m, d, arm)
     capsules = link_capsules(env, m, d, arm)
     env_boxes = environment_boxes(env, m, d)
-    checked, never, coarse, narrowed = allowed_collisions(env, m, d, joints, arm, capsules)
+    checked, never, coarse, narrowed, always = allowed_collisions(env, m, d, joints, arm, capsules)
 
     out.mkdir(parents=True, exist_ok=True)
     urdf = write_urdf(arm, joints, world_base_p, base_q, eef_p, eef_q, capsules)
@@ -319,6 +323,11 @@ def export(out: Path, arm: task_model.Arm | str = task_model.DEFAULT_ARM, log=pr
         "home_rad": list(arm.initial_q_rad),
         "controller": task_model.controller_block(),
         "environment": env_boxes,
+        **(
+            {"contact_excludes": [list(b) for pair in sorted(always) for b in always[pair]]}
+            if always
+            else {}
+        ),
         "self_collision": {  # the pairs themselves: <robot>_peg.srdf
             "srdf": f"{arm.model_name}.srdf",
             "checked_pairs": len(checked),
@@ -335,7 +344,7 @@ def export(out: Path, arm: task_model.Arm | str = task_model.DEFAULT_ARM, log=pr
         },
     }
     (out / f"{arm.model_name}.scene.json").write_text(json.dumps(scene, indent=2) + "\n")
-    (out / f"{arm.model_name}.srdf").write_text(write_srdf(arm, never, coarse, narrowed))
+    (out / f"{arm.model_name}.srdf").write_text(write_srdf(arm, never, coarse, narrowed, always))
     meshes = visual_meshes.visual_meshes(env, arm_bodies, list(arm.links), arm.initial_q_rad)
     visual_meshes.write(out / f"{arm.model_name}.visual.npz", meshes)
     verify(out, arm)
@@ -551,10 +560,12 @@ def geoms_of_links(env, arm: task_model.Arm) -> dict[int, list[int]]:
     return {li: [g for g, link in robot_link.items() if link == li] for li in range(len(arm.links))}
 
 
-def sampled_min_distances(env, m, d, joints, arm: task_model.Arm) -> dict:
+def sampled_min_distances(env, m, d, joints, arm: task_model.Arm) -> tuple[dict, dict]:
     """Per non-adjacent link pair (indices), its closest on MuJoCo's geometry (meshes, gripper,
     peg) over ACM_SAMPLES seeded configurations inside the joint ranges, cut at
-    ACM_NEVER_CLOSE_M."""
+    ACM_NEVER_CLOSE_M; and the pairs in contact by construction (MoveIt's "Always"): those with
+    a geom pair within ACM_ALWAYS_TOUCH_M in every sample, {pair: [(body, body), ...]} of those
+    geoms."""
     links = arm.links
     rng = np.random.default_rng(ACM_SEED)
     limited = np.array([j["limited"] for j in joints])
@@ -563,27 +574,39 @@ def sampled_min_distances(env, m, d, joints, arm: task_model.Arm) -> dict:
     geoms_of = geoms_of_links(env, arm)
     link_pairs = [(i, j) for i in range(len(links)) for j in range(i + 2, len(links))]
     min_d = dict.fromkeys(link_pairs, np.inf)
+    overlapping: dict | None = None  # geom pairs that overlapped in every sample so far
     fromto = np.zeros(6)
     for _ in range(ACM_SAMPLES):
         d.qpos[env.arm_qpos_idx] = rng.uniform(lo_s, hi_s)
         mujoco.mj_kinematics(m, d)
+        now = set()
         for pair in link_pairs:
             for g1 in geoms_of[pair[0]]:
                 for g2 in geoms_of[pair[1]]:
                     dist = geom_distance(m, d, g1, g2, ACM_NEVER_CLOSE_M, fromto)
                     min_d[pair] = min(min_d[pair], dist)
-    return min_d
+                    if dist < ACM_ALWAYS_TOUCH_M:
+                        now.add((pair, g1, g2))
+        overlapping = now if overlapping is None else overlapping & now
+    body = lambda g: mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, m.geom_bodyid[g])  # noqa: E731
+    always: dict = {}
+    for pair, g1, g2 in sorted(overlapping or ()):
+        always.setdefault(pair, set()).add((body(g1), body(g2)))
+    return min_d, {pair: sorted(bodies) for pair, bodies in always.items()}
 
 
 def allowed_collisions(env, m, d, joints, arm: task_model.Arm, capsules: dict):
     """The link pairs to check for self-collision, sampled on MuJoCo's own geometry: (checked,
-    never close, capsules too coarse, {pair: the joint range that keeps it apart}). A pair is
+    never close, capsules too coarse, {pair: the joint range that keeps it apart}, {pair in
+    contact by construction: its overlapping body pairs}). A pair is
     checked when its geometry comes within ACM_NEVER_CLOSE_M in some sampled configuration;
     otherwise it never touches. For an arm derived from robosuite, a pair that does touch but
     whose capsules are inside the buffer at a task pose gets a narrowed joint range instead
     (`narrowed_range`; `joints` is changed in place)."""
     links = arm.links
-    min_d = sampled_min_distances(env, m, d, joints, arm)
+    min_d, always = sampled_min_distances(env, m, d, joints, arm)
+    for pair in always:  # in contact by construction: not checked, MuJoCo excludes it too
+        del min_d[pair]
     # A pair whose capsules are inside the buffer already at a task pose cannot be kept out
     # of it by the corrector (it would hold the arm for ever). When MuJoCo's geometry of that
     # pair never came within ACM_NEVER_TOUCH_M in the samples, the pair is one that cannot
@@ -615,7 +638,8 @@ def allowed_collisions(env, m, d, joints, arm: task_model.Arm, capsules: dict):
             del min_d[pair]
     checked = {(links[i], links[j]) for (i, j), v in min_d.items() if v < ACM_NEVER_CLOSE_M}
     never = {(links[i], links[j]) for (i, j), v in min_d.items() if v >= ACM_NEVER_CLOSE_M}
-    return checked, never, coarse, narrowed
+    named_always = {(links[i], links[j]): bodies for (i, j), bodies in always.items()}
+    return checked, never, coarse, narrowed, named_always
 
 
 def narrowed_range(env, m, d, arm: task_model.Arm, joints, pair) -> tuple | None:
@@ -720,11 +744,13 @@ def segment_distance(p1, q1, p2, q2) -> float:
     return float(np.linalg.norm((p1 + d1 * s) - (p2 + d2 * t)))
 
 
-def write_srdf(arm: task_model.Arm, never, coarse, narrowed) -> str:
+def write_srdf(arm: task_model.Arm, never, coarse, narrowed, always=None) -> str:
     """The self-collision exclusions as MoveIt's SRDF `disable_collisions`: adjacent links
-    (they share a joint), pairs never within ACM_NEVER_CLOSE_M in the samples ("Never"), and
+    (they share a joint), pairs never within ACM_NEVER_CLOSE_M in the samples ("Never"),
     pairs whose capsules start inside the buffer though MuJoCo's geometry never came within
-    ACM_NEVER_TOUCH_M ("NeverTouch"). Every other pair of links is checked."""
+    ACM_NEVER_TOUCH_M ("NeverTouch"), and pairs within ACM_ALWAYS_TOUCH_M in every sample
+    ("Always": parts in contact by construction). Every other pair of links is checked."""
+    always = always or {}
     links = arm.links
     rows = [(links[i], links[i + 1], "Adjacent", "") for i in range(len(links) - 1)]
     rows += [(a, b, "Never", "") for a, b in sorted(never)]
@@ -741,6 +767,10 @@ def write_srdf(arm: task_model.Arm, never, coarse, narrowed) -> str:
         )
         for a, b in sorted(narrowed)
     ]
+    rows += [
+        (a, b, "Always", f"  <!-- bodies {', '.join('/'.join(p) for p in always[(a, b)])} -->")
+        for a, b in sorted(always)
+    ]
     lines = [
         '<?xml version="1.0"?>',
         "<!-- Generated by ikq-export-model from robosuite's compiled MJCF; do not edit. -->",
@@ -756,6 +786,16 @@ def write_srdf(arm: task_model.Arm, never, coarse, narrowed) -> str:
                 f"points, each against {NARROW_OTHER_GRID} of every other joint between). -->"
             ]
             if narrowed
+            else []
+        ),
+        *(
+            [
+                f"<!-- Always: the pair is within {ACM_ALWAYS_TOUCH_M} m in every one of the "
+                f"{ACM_SAMPLES} samples on MuJoCo's geometry (parts in contact by "
+                "construction); not checked, and the task excludes those bodies' contacts "
+                "(scene JSON contact_excludes). -->"
+            ]
+            if always
             else []
         ),
         f'<robot name="{arm.model_name}">',

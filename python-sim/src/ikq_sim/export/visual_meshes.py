@@ -45,11 +45,14 @@ def _body_pose(m, d, body: int) -> tuple[np.ndarray, np.ndarray]:
     return d.xpos[body].copy(), d.xmat[body].reshape(3, 3).copy()
 
 
+VISUAL_GROUP = 1  # robosuite's group of the robot's visual geoms
+
+
 def _is_visual(m, g: int) -> bool:
-    return (
-        m.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH
-        and m.geom_contype[g] == 0
-        and m.geom_conaffinity[g] == 0
+    """A mesh that is drawn: robosuite's visual group, or one that collides with nothing (an
+    arm whose visual meshes also collide, as the xArm 7's, has no other)."""
+    return m.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH and (
+        m.geom_group[g] == VISUAL_GROUP or (m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0)
     )
 
 

@@ -352,7 +352,8 @@ class Controller:
 
 class Corrector:
     """The corrector for one robot model: `None` (the shipped Kinova3 task), a shipped model's
-    name (`"kinova3"`, `"panda"`, `"iiwa"`, `"sawyer"`, `"ur5e"`), or a model directory anywhere
+    name (`"kinova3"`, `"panda"`, `"iiwa"`, `"jaco"`, `"sawyer"`, `"ur5e"`, `"xarm7"`), or a
+    model directory anywhere
     (one `*.urdf`, one `*.srdf` and one `*.scene.json`, as `ikq-export-model` writes them).
     `tool=False`: the arm holds no tool; the model's tool shapes (the reach task's peg, URDF
     collisions named "tool") are left out."""
