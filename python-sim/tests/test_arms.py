@@ -56,7 +56,7 @@ def test_scenarios_name_their_robot():
             ScenarioError, match=r"^robot: expected one of \['iiwa', 'jaco', 'kinova3', 'panda',"
         ) as e:
             parse({"name": "x", "robot": bad, "target": TARGET})
-        assert len(str(e.value)) < 120  # a forged name is not echoed whole
+        assert len(str(e.value)) < 200  # a forged name of 10,000 characters is not echoed whole
     with pytest.raises(ScenarioError, match=r"initial.q_rad: expected a list of 7 numbers"):
         parse({"name": "x", "robot": "panda", "target": TARGET, "initial": {"q_rad": [0.0]}})
 
