@@ -53,8 +53,9 @@ def test_own_policy_runs_a_module_policy_through_the_whole_system(tmp_path, scen
     assert corrected["collisions"] == 0 and corrected["uncorrected_steps"] == 0, corrected
     assert corrected["min_distance_m"] >= 0.015
     assert corrected["held"] < corrected["corrector_calls"], "the corrector must answer"
-    (worker,) = summary["provenance"]["workers"].values()
-    assert worker["policy"] == "random_policy:make" and len(worker["policy_source_sha256"]) == 64
+    workers = summary["provenance"]["workers"].values()  # ikq-rollout starts 2 by default
+    assert workers and all(w["policy"] == "random_policy:make" for w in workers)
+    assert all(len(w["policy_source_sha256"]) == 64 for w in workers)
 
 
 @pytest.mark.parametrize(
