@@ -145,3 +145,16 @@ def test_task_space_targets_are_reached_as_mujoco_measures_them():
     p, r = arm.core.eef_pose(q_home)
     arm.ik(q_home, p + np.array([2.0, 0.0, 0.0]), r)  # 2 m out: beyond the arm's reach
     assert arm.last_ik[0] > 0.5
+
+
+def test_a_non_finite_action_holds_the_arm_in_either_space():
+    """NaN from a policy is no proposal: the corrector refuses it and the arm holds, in joint
+    space and in task space (where it would otherwise break the inverse kinematics)."""
+    for task_space in (False, True):
+        env = lift("Panda", box=None)
+        arm = TaskSpaceArm(env) if task_space else None
+        safe = SafetyWrapper(env, obstacles=[], n_points=1, arm=arm)
+        safe.reset(seed=0)
+        _, _, _, _, info = safe.step(np.full(safe.action_space.shape, np.nan))
+        assert info["correction"]["stopped"] == "held", info["correction"]
+        assert safe.stats.held == 1

@@ -269,6 +269,10 @@ class TaskSpaceArm(RobosuiteArm):
         return np.r_[p_goal - p, rotation_vector(r_goal @ r.T)]
 
     def step_rad(self, action, q: np.ndarray) -> np.ndarray:
+        if not np.all(np.isfinite(np.asarray(action, dtype=float)[:6])):
+            # no pose to aim at: a step the corrector refuses, as a joint-space NaN (the arm holds)
+            self.last_ik = (float("nan"), float("nan"))
+            return np.full(len(q), np.nan)
         return self.ik(q, *self.target_pose(action, q)) - q
 
     def command(self, arm_unit: np.ndarray, action=None) -> np.ndarray:
