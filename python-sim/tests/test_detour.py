@@ -123,6 +123,35 @@ def test_a_detour_is_followed_to_its_end_parks_there_and_hands_back_when_the_pol
     np.testing.assert_array_equal(d.proposal(q, q + 0.2), q + 0.2)
 
 
+def test_a_detour_stalled_with_the_tool_at_its_end_is_completed_and_one_stalled_short_abandoned():
+    """The Panda's own wrist rows keep its last joints a few hundredths of a radian short of a
+    path's end, the peg already in the goal's window (panda-middle, tuning seeds 10013, 10015,
+    10018): a stall there completes the detour and parks the arm; the policy, back in charge in
+    a pose it never saw, took the peg 0.2-0.45 m away. A stall with the tool far from the end
+    abandons it. The stand-in's tool point is its first three joints: 0.01 rad short in each
+    leaves it 1.7 cm from the end (the wrist ARRIVED_RAD + 0.01 rad short), 0.05 rad 8.7 cm."""
+    asked = np.full(7, 0.2)
+    for offset, completed in (
+        (np.r_[np.full(3, 0.01), np.full(4, dm.ARRIVED_RAD + 0.01)], True),
+        (np.r_[np.full(3, 0.05), np.zeros(4)], False),
+    ):
+        d = _detours([])
+        q = Q0.copy()
+        for _ in range(5):
+            d.observe(q, q + asked, q, np.zeros(7), _reply(1), [])
+        end = d.path.waypoints[-1].copy()
+        short = end - offset
+        assert not d.path.arrived(short)
+        for _ in range(5):  # pressing, and not moving
+            d.observe(short, d.proposal(short, short + asked), short, np.zeros(7), _reply(2), [])
+        assert not d.active
+        assert (d.stats.completed, d.stats.abandoned) == ((1, 0) if completed else (0, 1))
+        if completed:
+            np.testing.assert_array_equal(d.proposal(short, short + asked), end)
+        else:
+            np.testing.assert_array_equal(d.proposal(short, short + asked), short + asked)
+
+
 def test_no_detour_goes_around_what_moves_and_one_being_followed_yields_to_it():
     """A person's arm sweeping in (0.4 m/s, a capsule) stalls the arm: the corrector yields to
     it and no detour is planned around where it was, nor until it has stood still for

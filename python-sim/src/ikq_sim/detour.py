@@ -25,8 +25,10 @@ what a real robot has, and aims the corrector elsewhere for a while:
    `LOOKAHEAD_RAD` ahead of the measured arm (pure pursuit), corrected and certified by the
    corrector exactly as the policy's would be (SAFE-1: the detour only changes what the
    corrector aims for). It ends when the arm is within `ARRIVED_RAD` of the path's end
-   (completed) or stalls again (abandoned; the policy proposes again, and no detour is planned
-   for `COOLDOWN_STEPS`).
+   (completed), or stalls again: completed where the tool point stalls within `MIN_DETOUR_M` of
+   where the path ends (what is left is no detour: the Panda's own wrist rows keep its last
+   joints a few hundredths of a radian short, with the peg in the goal's window), abandoned
+   elsewhere (the policy proposes again, and no detour is planned for `COOLDOWN_STEPS`).
 5. **Staying**: the path's end is where the policy itself would settle; the policy, back in
    charge, would turn the arm back into the block on its straight way. So a completed detour
    parks the arm at its end (proposing it) for as long as the policy, imagined again every
@@ -197,8 +199,12 @@ class Path:
             point, i = w[i + 1], i + 1
         return w[-1].copy()
 
+    @property
+    def end(self) -> np.ndarray:
+        return self.waypoints[-1]
+
     def arrived(self, q: np.ndarray) -> bool:
-        return float(np.abs(self.waypoints[-1] - q).max()) <= ARRIVED_RAD
+        return float(np.abs(self.end - q).max()) <= ARRIVED_RAD
 
 
 class Detours:
@@ -297,9 +303,9 @@ class Detours:
                     self.parked = None
             return
         if self.path is not None:
-            if self.path.arrived(q):
+            if self.path.arrived(q) or (stalled and self._apart_m(q, self.path.end) < MIN_DETOUR_M):
                 self.stats.completed += 1
-                self.parked = self.path.waypoints[-1]
+                self.parked = self.path.end
                 self._end()
             elif stalled:
                 self.stats.abandoned += 1
