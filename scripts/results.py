@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 from ikq_sim import paper
+from ikq_sim.stats import percentile
 
 REPO = Path(__file__).resolve().parents[1]
 README = REPO / "README.md"
@@ -181,6 +182,7 @@ def latency(s: dict) -> list[str]:
         f"the paper's ≈ {1e3 * PAPER_CALL_S:.0f} ms per iKinQP call "
         f"({1e3 * PAPER_CALL_S / max(p50):.0f}× or more at the median). Share of corrected "
         f"episode time spent waiting for corrections: {min(wait):.1f}–{max(wait):.1f} %."
+        + wall_per_sim_s(s)
     ]
 
 
@@ -613,6 +615,31 @@ def rate_of(r: dict) -> str:
     """A {count, rate, ci95} rate of scripts/causes.py in %, with its interval."""
     lo, hi = r["ci95"]
     return f"{100 * r['rate']:.0f} [{100 * lo:.0f}–{100 * hi:.0f}]"
+
+
+def wall_per_sim_s(s: dict) -> str:
+    """Wall-clock time per simulated second, corrected over the policy alone, per condition of
+    the run (medians over its episodes, `episodes.csv`: `wall_s / sim_s`; both modes in the
+    same run, so on the same machine and under the same load)."""
+    per: dict[tuple[str, str], list[float]] = {}
+    with (REPO / s["_dir"] / "episodes.csv").open() as f:
+        for r in csv.DictReader(f):
+            per.setdefault((r["scenario"], r["mode"]), []).append(
+                float(r["wall_s"]) / float(r["sim_s"])
+            )
+    ratios = [
+        f"{sc} {percentile(per[sc, 'ikinqp-rl'], 50) / percentile(per[sc, 'baseline'], 50):.2f}×"
+        for sc in dict.fromkeys(sc for sc, _ in per)
+        if (sc, "baseline") in per and (sc, "ikinqp-rl") in per
+    ]
+    if not ratios:
+        return ""
+    return (
+        " Wall-clock time per simulated second, corrected over the policy alone (medians per "
+        "episode, both in this run: the corrector, the detours and the round trips included): "
+        + ", ".join(ratios)
+        + "."
+    )
 
 
 def detours(s: dict) -> list[str]:
