@@ -32,8 +32,8 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use ikq_proto::Message;
-use zenoh::Session;
 use zenoh::query::Query;
+use zenoh::{Session, Wait};
 
 /// The Zenoh flags flattened into every service's command line.
 ///
@@ -246,18 +246,20 @@ pub fn instance_id() -> String {
     format!("{host}-{}", std::process::id())
 }
 
-/// Reply a message to a query on the query's own key.
-pub async fn reply_ok(query: &Query, message: &impl Message) {
+/// Reply a message to a query on the query's own key. Zenoh sends a reply at once (its
+/// `.await` is a ready future), so this never blocks: any thread may call it, a solver
+/// thread included.
+pub fn reply_ok(query: &Query, message: &impl Message) {
     let key = query.key_expr().clone();
-    if let Err(e) = query.reply(key, message.encode_to_vec()).await {
+    if let Err(e) = query.reply(key, message.encode_to_vec()).wait() {
         tracing::warn!("cannot send reply: {e}");
     }
 }
 
-/// Reply a typed error.
-pub async fn reply_err(query: &Query, error: &ikq_proto::Error) {
+/// Reply a typed error (as [`reply_ok`], from any thread).
+pub fn reply_err(query: &Query, error: &ikq_proto::Error) {
     tracing::debug!(key = %query.key_expr(), %error, "error reply");
-    if let Err(e) = query.reply_err(error.encode_to_vec()).await {
+    if let Err(e) = query.reply_err(error.encode_to_vec()).wait() {
         tracing::warn!("cannot send error reply: {e}");
     }
 }
@@ -283,22 +285,22 @@ pub fn bounded_payload(query: &Query, max_bytes: usize) -> Result<Vec<u8>, ikq_p
 }
 
 /// Reply a handler's result: the message, or the typed error.
-pub async fn respond<M: Message>(query: &Query, result: &Result<M, ikq_proto::Error>) {
+pub fn respond<M: Message>(query: &Query, result: &Result<M, ikq_proto::Error>) {
     match result {
-        Ok(message) => reply_ok(query, message).await,
-        Err(e) => reply_err(query, e).await,
+        Ok(message) => reply_ok(query, message),
+        Err(e) => reply_err(query, e),
     }
 }
 
 /// Answer a query with a plain handler: the payload (refused above `max_bytes`) goes to
 /// `handle`, its result back as the reply. Returns the handler's error, for logging.
-pub async fn answer<M: Message>(
+pub fn answer<M: Message>(
     query: &Query,
     max_bytes: usize,
     handle: impl FnOnce(&[u8]) -> Result<M, ikq_proto::Error>,
 ) -> Option<ikq_proto::Error> {
     let result = bounded_payload(query, max_bytes).and_then(|bytes| handle(&bytes));
-    respond(query, &result).await;
+    respond(query, &result);
     result.err()
 }
 

@@ -23,12 +23,16 @@ use crate::lock;
 /// A finished solve: the correction and how long it took (µs).
 pub type Solved = Result<(Correction, f64), ikq_proto::Error>;
 
+/// What is done with a finished solve, on the solver thread that finished it (reply to the
+/// query, or hand it to an async asker).
+pub type Done = Box<dyn FnOnce(Solved) + Send>;
+
 struct Job {
     /// The solve of the request by its robot's corrector (whatever its joint count):
     /// [`solve_before`] with the job's deadline.
     solve: Box<dyn FnOnce(Instant) -> Solved + Send>,
     deadline: Instant,
-    reply: tokio::sync::oneshot::Sender<Solved>,
+    done: Done,
 }
 
 /// Whether solves still finish.
@@ -162,7 +166,7 @@ fn work(shared: &Shared, health: &Health, any: bool) {
     while let Some(job) = shared.next(any) {
         let outcome = (job.solve)(job.deadline);
         health.finished(Instant::now());
-        let _ = job.reply.send(outcome); // the asker may have given up
+        (job.done)(outcome);
     }
 }
 
@@ -209,8 +213,47 @@ impl Pool {
         &self.health
     }
 
-    /// Queue a request of `work_units` for `corrector` and wait for its answer, at most until
-    /// shortly after its deadline.
+    /// Queue a request of `work_units` for `corrector`; `done` gets its solve on the solver
+    /// thread that finishes it (a request still queued at `deadline` is answered `UNAVAILABLE`
+    /// unsolved, one being solved stops at its next step), or at once, here, `UNAVAILABLE`
+    /// where the queue is full.
+    pub fn submit<const N: usize>(
+        &self,
+        corrector: Arc<Corrector<N>>,
+        request: Request<N>,
+        work_units: u64,
+        deadline: Instant,
+        done: Done,
+    ) {
+        let heavy = work_units > self.heavy_units;
+        {
+            let mut q = lock(&self.shared.queues);
+            let queue = if heavy { &mut q.heavy } else { &mut q.light };
+            if queue.len() >= self.shared.capacity {
+                let waiting = queue.len();
+                drop(q);
+                done(Err(unavailable(format!(
+                    "the corrector is busy ({waiting} requests waiting); hold and ask again"
+                ))));
+                return;
+            }
+            self.health.started(Instant::now());
+            queue.push_back(Job {
+                solve: Box::new(move |deadline| solve_before(&corrector, &request, deadline)),
+                deadline,
+                done,
+            });
+        }
+        // Any thread takes a light job: wake one. A heavy one only the others take: wake all,
+        // so the light-only thread cannot swallow the only wake-up.
+        if heavy {
+            self.shared.ready.notify_all();
+        } else {
+            self.shared.ready.notify_one();
+        }
+    }
+
+    /// [`Self::submit`], waited for asynchronously, at most until shortly after `deadline`.
     pub async fn solve<const N: usize>(
         &self,
         corrector: Arc<Corrector<N>>,
@@ -219,34 +262,10 @@ impl Pool {
         deadline: Instant,
     ) -> Solved {
         let (reply, answer) = tokio::sync::oneshot::channel();
-        let job = Job {
-            solve: Box::new(move |deadline| solve_before(&corrector, &request, deadline)),
-            deadline,
-            reply,
-        };
-        {
-            let mut q = lock(&self.shared.queues);
-            let queue = if work_units > self.heavy_units {
-                &mut q.heavy
-            } else {
-                &mut q.light
-            };
-            if queue.len() >= self.shared.capacity {
-                return Err(unavailable(format!(
-                    "the corrector is busy ({} requests waiting); hold and ask again",
-                    queue.len()
-                )));
-            }
-            self.health.started(Instant::now());
-            queue.push_back(job);
-        }
-        // Any thread takes a light job: wake one. A heavy one only the others take: wake all,
-        // so the light-only thread cannot swallow the only wake-up.
-        if work_units > self.heavy_units {
-            self.shared.ready.notify_all();
-        } else {
-            self.shared.ready.notify_one();
-        }
+        let done: Done = Box::new(move |solved| {
+            let _ = reply.send(solved); // the asker may have given up
+        });
+        self.submit(corrector, request, work_units, deadline, done);
         // The answer is due at the deadline: a solve still running then stops at its next
         // step on its own (it checks the same deadline), and a thread stuck beyond that is the
         // watchdog's business; the asker hears UNAVAILABLE now.
@@ -270,6 +289,52 @@ mod tests {
         assert_eq!(e.code, ErrorCode::Internal as i32);
         assert!(e.message.contains("boom"), "{e}");
         assert_eq!(guarded(|| Ok(3)).unwrap(), 3);
+    }
+
+    #[test]
+    fn a_submitted_request_is_answered_on_the_solver_thread_and_a_late_one_unsolved() {
+        let model = ikinqp::RobotModel::load("kinova3").unwrap();
+        let corrector = Arc::new(Corrector::<7>::new(model).unwrap());
+        let q0 = ikinqp::JointVector::<7>::from_column_slice(&[
+            0.55,
+            0.3,
+            0.0,
+            1.8,
+            0.0,
+            1.042,
+            -std::f64::consts::FRAC_PI_2,
+        ]);
+        let request = || Request {
+            q0,
+            qd0: ikinqp::JointVector::<7>::zeros(),
+            q1: q0.add_scalar(0.05),
+            q_last_safe: None,
+            obstacles: Arc::from(Vec::new()),
+            params: corrector.default_params(),
+        };
+        let pool = Pool::start(1, 4, 20_000).unwrap();
+        let (tx, rx) = std::sync::mpsc::channel();
+        for deadline in [
+            Instant::now() + Duration::from_secs(5),
+            Instant::now() - Duration::from_millis(1),
+        ] {
+            let tx = tx.clone();
+            let done: Done = Box::new(move |solved| {
+                let thread = std::thread::current().name().map(str::to_owned);
+                tx.send((thread, solved)).unwrap();
+            });
+            pool.submit(corrector.clone(), request(), 1, deadline, done);
+        }
+        let (thread, solved) = rx.recv_timeout(Duration::from_secs(5)).unwrap();
+        assert_eq!(thread.as_deref(), Some("ikq-solve-0"));
+        let (correction, solve_us) = solved.unwrap();
+        assert!(solve_us > 0.0 && !correction.points.is_empty());
+        let (thread, late) = rx.recv_timeout(Duration::from_secs(5)).unwrap();
+        assert_eq!(thread.as_deref(), Some("ikq-solve-0"));
+        let e = late.unwrap_err();
+        assert_eq!(e.code, ErrorCode::Unavailable as i32);
+        assert!(e.message.contains("deadline passed"), "{e}");
+        assert_eq!(pool.health().pending(), 0);
     }
 
     #[test]

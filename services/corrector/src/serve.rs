@@ -22,10 +22,12 @@ use ikq_common::{bounded_payload, respond};
 use ikq_proto::{CorrectionReply, CorrectionRequest, ErrorCode, Message, Scene, keys};
 use ikq_wire::{joints, obstacle_from_proto, params_from_proto, reply_from_correction, validate};
 use serde::Deserialize;
+use tokio::sync::OwnedSemaphorePermit;
+use zenoh::query::Query;
 
 use crate::cache::SceneCache;
 use crate::lock;
-use crate::pool::Pool;
+use crate::pool::{Done, Pool};
 
 /// Largest request payload (bytes); a correction request is a few hundred.
 pub const MAX_REQUEST_BYTES: usize = 64 * 1024;
@@ -176,6 +178,8 @@ struct Service {
     /// With a key, only scenes the registry signed are used (SEC-6).
     scene_key: Option<SceneKey>,
     params: Mutex<ParamsCache>,
+    /// Where a request whose scene must be fetched is handled.
+    runtime: tokio::runtime::Handle,
 }
 
 /// Distinct parameter messages a service remembers resolved; more and it starts over.
@@ -210,6 +214,20 @@ impl ParamsCache {
         self.0.insert(key, p.clone());
         Ok(p)
     }
+}
+
+/// A request's bytes decoded, with its world and scene version checked.
+fn decode_request(bytes: &[u8]) -> Result<CorrectionRequest, ikq_proto::Error> {
+    let req: CorrectionRequest = ikq_proto::decode("CorrectionRequest", bytes)?;
+    keys::check_chunk("world", &req.world)
+        .map_err(|e| ikq_proto::Error::invalid("world", e.to_string()))?;
+    if req.scene_version == 0 {
+        return Err(ikq_proto::Error::invalid(
+            "scene_version",
+            "must name a version the registry stamped (> 0)",
+        ));
+    }
+    Ok(req)
 }
 
 /// A scene message as validated collision shapes.
@@ -384,44 +402,87 @@ impl Service {
         Ok(Arc::from(scene_shapes(&scene)?))
     }
 
-    async fn handle(
-        &self,
-        bytes: &[u8],
-        arrived: Instant,
-    ) -> Result<CorrectionReply, ikq_proto::Error> {
-        let deadline = arrived + Duration::from_secs_f64(self.config.deadline_s);
-        let req: CorrectionRequest = ikq_proto::decode("CorrectionRequest", bytes)?;
-        keys::check_chunk("world", &req.world)
-            .map_err(|e| ikq_proto::Error::invalid("world", e.to_string()))?;
-        if req.scene_version == 0 {
-            return Err(ikq_proto::Error::invalid(
-                "scene_version",
-                "must name a version the registry stamped (> 0)",
-            ));
+    /// Answer one query: on Zenoh's thread up to the solver's queue, where the request's scene
+    /// is cached (the common case; the solver thread that solves it replies), else on the
+    /// async runtime, which asks the registry for the scene first. Every request is bounded:
+    /// `max_in_flight` at once, its payload, its work, its deadline.
+    fn on_query(self: &Arc<Self>, query: Query) {
+        let arrived = Instant::now();
+        let Ok(permit) = self.in_flight.clone().try_acquire_owned() else {
+            let busy = ikq_proto::Error::new(
+                ErrorCode::Unavailable,
+                "",
+                format!(
+                    "the corrector is handling {} requests; hold and ask again",
+                    self.config.max_in_flight
+                ),
+            );
+            self.answered(&query, &Err(busy), arrived);
+            return;
+        };
+        let decoded = bounded_payload(&query, MAX_REQUEST_BYTES)
+            .and_then(|bytes| decode_request(&bytes))
+            .and_then(|req| Ok((self.robot(&req.robot)?, req)));
+        match decoded {
+            Ok((robot, req)) => {
+                with_corrector!(robot, c => self.queue(c, req, query, arrived, permit))
+            }
+            Err(e) => self.answered(&query, &Err(e), arrived),
         }
-        let robot = self.robot(&req.robot)?;
-        let (correction, solve_us) =
-            with_corrector!(robot, c => self.solve_for(c, &req, deadline).await)?;
-        Metrics::record(&mut lock(&self.metrics).solve_us, solve_us);
-        Ok(reply_from_correction(
-            correction,
-            solve_us,
-            &req.world,
-            req.scene_version,
-        ))
     }
 
-    /// A decoded request, checked against its robot's corrector (N joints) and solved in the
-    /// pool before `deadline`.
-    async fn solve_for<const N: usize>(
-        &self,
+    /// A decoded request to the solver's queue, or to the async runtime when its scene must be
+    /// fetched. `permit` is held until the reply is sent.
+    fn queue<const N: usize>(
+        self: &Arc<Self>,
         corrector: Arc<Corrector<N>>,
+        req: CorrectionRequest,
+        query: Query,
+        arrived: Instant,
+        permit: OwnedSemaphorePermit,
+    ) {
+        let deadline = arrived + Duration::from_secs_f64(self.config.deadline_s);
+        let cached = lock(&self.cache).get(&req.world, req.scene_version, Instant::now());
+        let Some(shapes) = cached else {
+            let service = self.clone();
+            self.runtime.spawn(async move {
+                let result = match service.scene(&req.world, req.scene_version).await {
+                    Ok(shapes) => match service.request_for(&corrector, &req, shapes) {
+                        Ok((request, units)) => service
+                            .pool
+                            .solve(corrector, request, units, deadline)
+                            .await
+                            .map(|solved| service.reply_of(solved, &req)),
+                        Err(e) => Err(e),
+                    },
+                    Err(e) => Err(e),
+                };
+                service.answered(&query, &result, arrived);
+                drop(permit);
+            });
+            return;
+        };
+        let (request, units) = match self.request_for(&corrector, &req, shapes) {
+            Ok(checked) => checked,
+            Err(e) => return self.answered(&query, &Err(e), arrived),
+        };
+        let service = self.clone();
+        let done: Done = Box::new(move |solved| {
+            let result = solved.map(|solved| service.reply_of(solved, &req));
+            service.answered(&query, &result, arrived);
+            drop(permit);
+        });
+        self.pool.submit(corrector, request, units, deadline, done);
+    }
+
+    /// A decoded request, checked against its robot's corrector (N joints), with its scene:
+    /// the library's request and its work units (bounded).
+    fn request_for<const N: usize>(
+        &self,
+        corrector: &Corrector<N>,
         req: &CorrectionRequest,
-        deadline: Instant,
-    ) -> Result<(ikinqp::Correction, f64), ikq_proto::Error> {
-        let q0 = joints("q0_rad", &req.q0_rad)?;
-        let qd0 = joints("qd0_rad_s", &req.qd0_rad_s)?;
-        let q1 = joints("q1_rad", &req.q1_rad)?;
+        obstacles: Arc<[WorldShape]>,
+    ) -> Result<(Request<N>, u64), ikq_proto::Error> {
         let q_last_safe = if req.q_last_safe_rad.is_empty() {
             None
         } else {
@@ -432,38 +493,37 @@ impl Service {
             req.params.as_ref(),
             &corrector.default_params(),
         )?;
-        let shapes = self.scene(&req.world, req.scene_version).await?;
         let request = Request {
-            q0,
-            qd0,
-            q1,
+            q0: joints("q0_rad", &req.q0_rad)?,
+            qd0: joints("qd0_rad_s", &req.qd0_rad_s)?,
+            q1: joints("q1_rad", &req.q1_rad)?,
             q_last_safe,
-            obstacles: shapes,
+            obstacles,
             params,
         };
-        let units = crate::check_work(&corrector, &request, self.config.max_work_units)
+        let units = crate::check_work(corrector, &request, self.config.max_work_units)
             .map_err(|(field, message)| ikq_proto::Error::invalid(field, message))?;
-        self.pool.solve(corrector, request, units, deadline).await
+        Ok((request, units))
     }
 
-    /// Answer one query (bounded payload, bounded concurrency).
-    async fn answer(&self, query: &zenoh::query::Query) {
-        let arrived = Instant::now();
-        let result = match self.in_flight.clone().try_acquire_owned() {
-            Ok(_permit) => match bounded_payload(query, MAX_REQUEST_BYTES) {
-                Ok(bytes) => self.handle(&bytes, arrived).await,
-                Err(e) => Err(e),
-            },
-            Err(_) => Err(ikq_proto::Error::new(
-                ErrorCode::Unavailable,
-                "",
-                format!(
-                    "the corrector is handling {} requests; hold and ask again",
-                    self.config.max_in_flight
-                ),
-            )),
-        };
-        respond(query, &result).await;
+    /// A solve as the reply to `req`.
+    fn reply_of(
+        &self,
+        (correction, solve_us): (ikinqp::Correction, f64),
+        req: &CorrectionRequest,
+    ) -> CorrectionReply {
+        Metrics::record(&mut lock(&self.metrics).solve_us, solve_us);
+        reply_from_correction(correction, solve_us, &req.world, req.scene_version)
+    }
+
+    /// Reply `result` (from whichever thread has it) and count it.
+    fn answered(
+        &self,
+        query: &Query,
+        result: &Result<CorrectionReply, ikq_proto::Error>,
+        arrived: Instant,
+    ) {
+        respond(query, result);
         let mut m = lock(&self.metrics);
         Metrics::record(&mut m.handle_us, arrived.elapsed().as_secs_f64() * 1e6);
         m.errors += u64::from(result.is_err());
@@ -539,17 +599,29 @@ pub async fn serve(
         in_flight: Arc::new(tokio::sync::Semaphore::new(config.max_in_flight)),
         scene_key,
         params: Mutex::default(),
+        runtime: tokio::runtime::Handle::current(),
     });
     let changes = session
         .declare_subscriber(keys::scene_changes_all())
         .await
         .map_err(err)?;
-    let queries = session
+    let id = ikq_common::instance_id();
+    // Queries are taken on Zenoh's own thread ([`Service::on_query`]), not through a channel
+    // to this loop: a correction crosses the receive thread and one solver thread.
+    let _queries = session
         .declare_queryable(keys::correct())
+        .callback({
+            let (service, id) = (service.clone(), id.clone());
+            move |query| {
+                // A query for another replica: no reply (dropping it ends it for this one).
+                if keys::addressed_to(query.parameters().get(keys::REPLICA_PARAM), &id) {
+                    service.on_query(query);
+                }
+            }
+        })
         .await
         .map_err(err)?;
     // Announced only once the queryable exists, so "alive" means "answering".
-    let id = ikq_common::instance_id();
     let mut alive = Some(ikq_common::announce(&session, "corrector", &id).await?);
     let watchdog = Duration::from_secs_f64(config.watchdog_s);
     let mut metrics_tick = tokio::time::interval(Duration::from_secs_f64(
@@ -569,15 +641,6 @@ pub async fn serve(
     tokio::pin!(stop);
     loop {
         tokio::select! {
-            q = queries.recv_async() => {
-                let Ok(query) = q else { break };
-                // A query for another replica: no reply (dropping it ends it for this one).
-                if !keys::addressed_to(query.parameters().get(keys::REPLICA_PARAM), &id) {
-                    continue;
-                }
-                let service = service.clone();
-                tokio::spawn(async move { service.answer(&query).await });
-            }
             s = changes.recv_async() => {
                 let Ok(sample) = s else { break };
                 service.on_scene_change(&sample);

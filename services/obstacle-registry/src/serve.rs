@@ -54,8 +54,7 @@ pub async fn serve(
                     let scene = sign(registry.apply(world, &update, now_us())?);
                     accepted = Some(scene.clone());
                     Ok(scene)
-                })
-                .await;
+                });
                 if let Some(scene) = accepted {
                     tracing::debug!(world = scene.world, version = scene.version, n = scene.obstacles.len(), "scene updated");
                     publish(session, &scene).await;
@@ -70,8 +69,7 @@ pub async fn serve(
                 answer(&query, MAX_SNAPSHOT_REQUEST_BYTES, |_| match world {
                     Some(world) => registry.snapshot(world).map(sign),
                     None => Err(ikq_proto::Error::invalid("world", "not a plain key chunk")),
-                })
-                .await;
+                });
             }
             () = &mut stop => break,
         }

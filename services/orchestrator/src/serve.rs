@@ -257,17 +257,17 @@ pub async fn serve(
             q = leases.recv_async() => {
                 let Ok(query) = q else { break };
                 let key = query.key_expr().as_str().to_owned();
-                answer(&query, MAX_SMALL_BYTES, |b| on_lease(table, &key, b, Instant::now())).await;
+                answer(&query, MAX_SMALL_BYTES, |b| on_lease(table, &key, b, Instant::now()));
             }
             q = renewals.recv_async() => {
                 let Ok(query) = q else { break };
                 let key = query.key_expr().as_str().to_owned();
-                answer(&query, MAX_SMALL_BYTES, |b| on_renew(table, &key, b, Instant::now())).await;
+                answer(&query, MAX_SMALL_BYTES, |b| on_renew(table, &key, b, Instant::now()));
             }
             q = results.recv_async() => {
                 let Ok(query) = q else { break };
                 let key = query.key_expr().as_str().to_owned();
-                if let Some(e) = answer(&query, MAX_RESULT_BYTES, |b| on_result(table, journal, &key, b)).await {
+                if let Some(e) = answer(&query, MAX_RESULT_BYTES, |b| on_result(table, journal, &key, b)) {
                     tracing::warn!(error = %e, "result refused");
                 }
                 let (collisions, successes) = table.outcome_counts();
