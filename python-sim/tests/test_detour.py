@@ -207,6 +207,13 @@ def test_the_planners_detour_around_a_box_in_the_way_keeps_its_clearance():
     np.testing.assert_array_equal(again.waypoints, d.waypoints)
     with pytest.raises(ValueError, match=r"goal_rad\[2\]"):
         c.plan_detour(Q0, [0.0, 0.0, np.nan, 0.0, 0.0, 0.0, 0.0], [red])
+    with pytest.raises(ValueError, match=r"goal_rad\[0\]: must be in \[-100, 100\] rad"):
+        c.plan_detour(Q0, np.r_[1e6, goal[1:]], [red])
+    with pytest.raises(ValueError, match="goal_rad: expected 7 values, got 6"):
+        c.plan_detour(Q0, goal[:6], [red])
+    beyond = goal.copy()
+    beyond[1] = 5.0  # past the joint's limit: no path, and the arm is left to the policy
+    assert c.plan_detour(Q0, beyond, [red]).why == "goal_invalid"
     with pytest.raises(ValueError, match="params.detour"):
         c.plan_detour(Q0, goal, [red], detour="sideways")
 
