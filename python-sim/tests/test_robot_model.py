@@ -4,8 +4,9 @@ match the simulator they were exported from.
 - Rust forward kinematics (`ikq-corrector fk`) equals MuJoCo's body poses to 1e-6.
 - The Python twin of that model (`ikq_sim.robot_geometry`, which the rerun bridge draws with)
   equals them too, and so does its peg tip.
-- Every exported capsule encloses its link's MuJoCo collision geometry: against random probe
-  boxes, the capsule distance never exceeds MuJoCo's mesh distance (both via mj_geomDistance).
+- Every exported capsule encloses its link's MuJoCo collision geometry: at 1000 random
+  configurations, against a random probe box near each link, the capsule distance never
+  exceeds MuJoCo's mesh distance (both via mj_geomDistance).
 - The committed model files are what the exporter writes today.
 """
 
@@ -86,6 +87,7 @@ def test_fk_equals_mujoco_body_poses(arm, env, corrector_bin):
 PROBE_XML = """<mujoco><worldbody>
 <body name="cap" mocap="true"><geom name="cap" type="capsule" size="0.05 0.1"/></body>
 <body name="box" mocap="true"><geom name="box" type="box" size="0.03 0.04 0.05"/></body>
+<body name="ball" mocap="true"><geom name="ball" type="sphere" size="0.05"/></body>
 </worldbody></mujoco>"""
 
 
@@ -120,6 +122,11 @@ def mujoco_rotate_z(quat_xyzw):
     return out
 
 
+# Configurations per arm at which the capsules are compared with MuJoCo's geometry (issue 36:
+# at least 1000), one random probe box near each link at each.
+CONFIGURATIONS = 1000
+
+
 def test_capsules_enclose_mujoco_collision_geometry(arm, env):
     m, d = env.mj_model, env.mj_data
     pm = mujoco.MjModel.from_xml_string(PROBE_XML)
@@ -134,7 +141,7 @@ def test_capsules_enclose_mujoco_collision_geometry(arm, env):
     rng = np.random.default_rng(2)
     fromto = np.zeros(6)
     compared = 0
-    for q in random_q(rng, 25, env):
+    for q in random_q(rng, CONFIGURATIONS, env):
         d.qpos[env.arm_qpos_idx] = q
         mujoco.mj_forward(m, d)
         for li, name in enumerate(links):
@@ -143,7 +150,7 @@ def test_capsules_enclose_mujoco_collision_geometry(arm, env):
             if not geoms:
                 continue  # a link with no geometry has no capsule either (the xArm's link 7)
             centre = np.mean([d.geom_xpos[g] for g in geoms], axis=0)
-            for _ in range(6):
+            for _ in range(1):
                 box_pos = centre + rng.normal(size=3) * 0.12
                 m.body_pos[probe_body] = box_pos
                 mujoco.mj_kinematics(m, d)
@@ -159,17 +166,22 @@ def test_capsules_enclose_mujoco_collision_geometry(arm, env):
                     quat = np.zeros(4)
                     mujoco.mju_mat2Quat(quat, rot.reshape(-1))
                     pd.mocap_quat[0] = quat
-                    # mj_geomDistance answers distmax for a capsule of (near) zero length (a
-                    # ball: the Sawyer's head); 1e-6 m of length is a capsule it measures
-                    half = max(length / 2, 1e-6)
-                    pm.geom_size[0, :2] = [radius, half]
-                    pm.geom_rbound[0] = radius + half
-                    mujoco.mj_kinematics(pm, pd)
-                    capsule = min(capsule, mujoco.mj_geomDistance(pm, pd, 0, 1, 1.0, fromto))
+                    if length < 1e-9:  # a ball (the Sawyer's head, wrist): MuJoCo's sphere
+                        # (mj_geomDistance can answer distmax for a zero-length capsule)
+                        pd.mocap_pos[2] = pd.mocap_pos[0]
+                        pm.geom_size[2, 0] = pm.geom_rbound[2] = radius
+                        mujoco.mj_kinematics(pm, pd)
+                        at = mujoco.mj_geomDistance(pm, pd, 2, 1, 1.0, fromto)
+                    else:
+                        pm.geom_size[0, :2] = [radius, length / 2]
+                        pm.geom_rbound[0] = radius + length / 2
+                        mujoco.mj_kinematics(pm, pd)
+                        at = mujoco.mj_geomDistance(pm, pd, 0, 1, 1.0, fromto)
+                    capsule = min(capsule, at)
                 assert capsule <= mesh + 1e-6, (name, q, box_pos, capsule, mesh)
                 compared += 1
     m.body_pos[probe_body] = [0, 0, -5]
-    assert compared > 300, compared
+    assert compared > 3 * CONFIGURATIONS, compared
 
 
 def test_gripper_capsules_hold_the_fingers_while_the_arm_swings_them():
