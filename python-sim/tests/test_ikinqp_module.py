@@ -115,21 +115,35 @@ def test_correct_returns_the_json_answer_as_arrays(corrector_bin):
     assert solver_steps > 0
 
 
+def _as_json(doc):
+    """A document with its arrays as lists (what the CLI prints)."""
+    if isinstance(doc, dict):
+        return {k: _as_json(v) for k, v in doc.items()}
+    if isinstance(doc, list):
+        return [_as_json(v) for v in doc]
+    return doc.tolist() if isinstance(doc, np.ndarray) else doc
+
+
 def test_fk_and_params_are_the_cli_documents(corrector_bin):
     c = ikinqp.Corrector()
     q = [0.55, 0.3, 0.0, 1.8, 0.0, 1.042, -1.5707963]
-    assert c.fk(q) == cli(corrector_bin, "fk", "--q-rad", ",".join(map(str, q)))
+    fk = c.fk(q)
+    assert _as_json(fk) == cli(corrector_bin, "fk", "--q-rad", ",".join(map(str, q)))
+    for link in fk["links"]:
+        assert link["position_m"].shape == (3,) and link["quat_wxyz"].shape == (4,)
+    for shape in fk["shapes"]:
+        assert shape["a_m"].shape == shape["b_m"].shape == (3,)
     doc = cli(corrector_bin, "params")
     assert c.params() == doc["defaults"]
     assert c.param_ranges() == {"ranges": doc["ranges"], "also": doc["also"]}
     # a model directory is read like the shipped model; the Panda is the CLI's too
     d = ikinqp.Corrector(REPO / "services" / "ikinqp" / "models" / "kinova3")
-    assert d.params() == c.params() and d.fk(q) == c.fk(q)
+    assert d.params() == c.params() and _as_json(d.fk(q)) == _as_json(fk)
     panda = ikinqp.Corrector("panda")
-    assert panda.fk(q) == cli(
+    assert _as_json(panda.fk(q)) == cli(
         corrector_bin, "--model", "panda", "fk", "--q-rad", ",".join(map(str, q))
     )
-    assert panda.fk(q) != c.fk(q)
+    assert _as_json(panda.fk(q)) != _as_json(fk)
 
 
 CART = {"id": "cart", "center_m": [-0.3, 0.4, 1.0], "half_extents_m": [0.05, 0.05, 0.05]}
@@ -312,7 +326,8 @@ def test_joint_vectors_as_lists_contiguous_or_strided_arrays_give_the_same_answe
     np.testing.assert_array_equal(out.setpoint_rad, widened.setpoint_rad)
     assert c.clearance(np.zeros(7, dtype=np.int64)) == c.clearance([0.0] * 7)
     assert c.clearance(range(7)) == c.clearance([float(i) for i in range(7)])
-    assert c.fk(contiguous[0]) == c.fk(req["q0_rad"]) == c.fk(strided[0])
+    fks = [_as_json(c.fk(q)) for q in (contiguous[0], req["q0_rad"], strided[0])]
+    assert fks[0] == fks[1] == fks[2]
     two_d = r"invalid q0_rad: expected one value per joint, got shape \[7, 1\]"
     with pytest.raises(ValueError, match=two_d):
         c.correct(np.zeros((7, 1)), contiguous[1], contiguous[2], obstacles)
@@ -394,7 +409,7 @@ def test_arrays_in_either_byte_order_numpy_scalars_and_huge_scenes_are_read_as_m
     swapped = c.correct(q.astype(">f8"), qd.astype(">f8"), (q + 0.05).astype(">f8"))
     np.testing.assert_array_equal(swapped.q_rad, native.q_rad)
     assert c.clearance(q.astype(">f8")) == c.clearance(q)
-    assert c.fk(q.astype(">f8")) == c.fk(q)
+    assert _as_json(c.fk(q.astype(">f8"))) == _as_json(c.fk(q))
     out = c.correct(q, qd, q + 0.05, w_smooth=np.float32(0.5))
     np.testing.assert_array_equal(out.q_rad, c.correct(q, qd, q + 0.05, w_smooth=0.5).q_rad)
     t0 = time.monotonic()

@@ -29,6 +29,9 @@ from ikinqp import _core
 __all__ = ["Correction", "Corrector", "Detour", "Scene", "ShieldDecision"]
 
 
+# The fields of `Corrector.fk` that are points or quaternions (arrays there, lists in JSON).
+_FK_ARRAYS = ("position_m", "quat_wxyz", "a_m", "b_m")
+
 class Correction:
     """A corrected trajectory: m points (point 0 is the start), each with its certificate.
 
@@ -458,8 +461,16 @@ class Corrector:
         return _with_obstacles(lambda boxes: self._core.clearance(q, boxes), obstacles)
 
     def fk(self, q: Sequence[float] | np.ndarray) -> dict:
-        """Every link's world pose and every collision capsule at q (`ikq-corrector fk`)."""
-        return json.loads(self._core.fk_json(q))
+        """Every link's world pose and every collision capsule at q: `ikq-corrector fk`'s
+        document, its points and quaternions as arrays (`position_m` (3,), `quat_wxyz` (4,),
+        a capsule's `a_m` and `b_m` (3,))."""
+        doc = json.loads(self._core.fk_json(q))
+        for part in doc.values():
+            for item in part:
+                for key in _FK_ARRAYS:
+                    if key in item:
+                        item[key] = np.asarray(item[key])
+        return doc
 
     def eef_pose(self, q: Sequence[float] | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The end-effector link's world pose at q: position (m, (3,)) and rotation (3, 3)."""
