@@ -32,6 +32,7 @@ __all__ = ["Correction", "Corrector", "Detour", "Scene", "ShieldDecision"]
 # The fields of `Corrector.fk` that are points or quaternions (arrays there, lists in JSON).
 _FK_ARRAYS = ("position_m", "quat_wxyz", "a_m", "b_m")
 
+
 class Correction:
     """A corrected trajectory: m points (point 0 is the start), each with its certificate.
 
