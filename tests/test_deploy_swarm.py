@@ -1,9 +1,10 @@
 """The same images and services on Docker Swarm: `deploy/stack.py` turns deploy/compose.yaml into a
 stack file, `docker stack deploy` runs it on a single-node swarm (made for the test when the
-engine is not in one), a 2-episode-per-cell experiment completes with every episode counted
-exactly once, and `docker stack rm` (and removing the stack's volume) leaves nothing: no service,
-container, network or volume of the stack, and an engine that was not a swarm before is not one
-after.
+engine is not in one), a 6-episode-per-cell experiment completes with every episode counted
+exactly once while swarm's tasks of the router, the corrector, the registry and a worker are
+killed one after the other (swarm starts new ones: REL-6), and `docker stack rm` (and removing
+the stack's volume) leaves nothing: no service, container, network or volume of the stack, and
+an engine that was not a swarm before is not one after.
 
 Set IKQ_SKIP_DOCKER=1 to skip on a machine without Docker (CI has it)."""
 
@@ -18,7 +19,7 @@ from pathlib import Path
 
 import pytest
 from conftest import REPO, free_port
-from test_deploy_compose import check_counts, images_and_secrets, sh, wait_until
+from test_deploy_compose import images_and_secrets, sh, wait_until
 
 pytestmark = pytest.mark.skipif(
     os.environ.get("IKQ_SKIP_DOCKER") == "1", reason="IKQ_SKIP_DOCKER=1"
@@ -41,11 +42,38 @@ def leftovers() -> dict[str, str]:
     }
 
 
-def test_swarm_runs_the_stack_and_leaves_nothing(tmp_path):
+def task_container(service: str) -> str:
+    """The running container of one of the stack's services (a worker: the first listed)."""
+    label = f"label=com.docker.swarm.service.name={STACK}_{service}"
+    ids = sh(["docker", "ps", "-q", "--filter", label, "--filter", "status=running"]).stdout.split()
+    assert ids, f"no running task of {service}"
+    return ids[0]
+
+
+def counted() -> int:
+    """Episodes the workers reported done so far (every task's log, killed ones included)."""
+    logs = sh(["docker", "service", "logs", "--raw", f"{STACK}_worker"], check=False)
+    return (logs.stdout + logs.stderr).count("collided=")
+
+
+def kill_tasks_one_after_another(recovered: dict) -> None:
+    """Each of the router's, the corrector's, the registry's and a worker's tasks killed once an
+    episode was counted since the last fault; the time from each to the next counted episode
+    goes into `recovered`."""
+    for service in ("router", "corrector", "registry", "worker"):
+        at = counted()
+        wait_until(lambda: counted() > at, f"an episode before killing the {service}", 600)
+        t0, at = time.monotonic(), counted()
+        sh(["docker", "kill", task_container(service)])
+        wait_until(lambda: counted() > at, f"an episode after killing the {service}", 300)
+        recovered[service] = round(time.monotonic() - t0, 1)
+
+
+def test_swarm_runs_the_stack_through_its_tasks_being_killed_and_leaves_nothing(tmp_path):
     secrets, results = tmp_path / "secrets", tmp_path / "results"
     results.mkdir()
     env = images_and_secrets(secrets, results)
-    env.update(IKQ_RUN="s1", IKQ_ROUTER_PORT=str(free_port()), IKQ_WORKERS="2")
+    env.update(IKQ_RUN="s1", IKQ_ROUTER_PORT=str(free_port()), IKQ_WORKERS="2", IKQ_EPISODES="6")
     stack_file = tmp_path / "stack.yaml"
     stack_file.write_text(sh([sys.executable, str(REPO / "deploy" / "stack.py")], env=env).stdout)
     before = swarm_state()
@@ -58,16 +86,22 @@ def test_swarm_runs_the_stack_and_leaves_nothing(tmp_path):
             ["docker", "stack", "deploy", "--resolve-image", "never", "-c", str(stack_file), STACK],
             env=env,
         )
+        recovered: dict = {}
+        kill_tasks_one_after_another(recovered)
         summary_path = results / "s1" / "summary.json"
         wait_until(summary_path.exists, "the swarm run's summary.json", timeout_s=900)
         wall_s = time.monotonic() - t0
         summary = json.loads(summary_path.read_text())
-        check_counts(summary)
-        assert summary["run"]["workers"] == 2
+        assert summary["run"]["counted"] == summary["run"]["jobs"] == 24
         assert summary["run"]["duplicate_results"] == 0
+        for c in summary["cells"]:
+            assert c["episodes"] == 6, c
+            if c["mode"] == "ikinqp-rl":
+                assert c["collisions"] == 0 and c["uncorrected_steps"] == 0, c
         with (results / "s1" / "episodes.csv").open() as f:
             job_ids = [r.split(",")[0] for r in f.read().splitlines()[1:]]
-        assert len(job_ids) == 8 and len(set(job_ids)) == 8
+        assert len(job_ids) == 24 and len(set(job_ids)) == 24
+        print("REL-6, seconds from each killed task to the next counted episode:", recovered)
         # the orchestrator served its one experiment and exited, and swarm left it so
         tasks = ["docker", "service", "ps", f"{STACK}_orchestrator"]
         tasks += ["--format", "{{.CurrentState}}"]

@@ -128,3 +128,18 @@ def test_an_episode_result_goes_on_the_wire_field_by_field():
     assert math.isclose(m.first_contact_arm_speed_rad_s, 0.3)
     assert not m.HasField("time_to_goal_s")  # NaN in the result: never reached the goal
     assert jobs_pb2.EpisodeResult.FromString(m.SerializeToString()) == m
+
+
+def test_every_mode_of_the_schema_has_its_name_and_no_other_value_is_one():
+    """`ikq_sim.modes.Mode` is the schema's `Mode` by name (MODE_IKINQP_RL is "ikinqp-rl"), both
+    ways; the unspecified value and values the schema lacks are refused naming the field."""
+    from ikq_sim.modes import Mode
+    from ikq_sim.proto import jobs_pb2
+
+    numbers = [v.number for v in jobs_pb2.Mode.DESCRIPTOR.values if v.number]
+    assert sorted(Mode.from_proto(n).to_proto() for n in numbers) == sorted(numbers)
+    assert {Mode.from_proto(n) for n in numbers} == set(Mode)
+    assert Mode.from_proto(jobs_pb2.MODE_IKINQP_RL) == "ikinqp-rl"
+    for bad in (jobs_pb2.MODE_UNSPECIFIED, 99, -1):
+        with pytest.raises(ValueError, match="invalid mode"):
+            Mode.from_proto(bad)

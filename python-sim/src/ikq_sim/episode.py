@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ikq_sim import task_model
+from ikq_sim.modes import Mode
 from ikq_sim.stats import percentile
 
 
@@ -100,7 +101,7 @@ def run_episode(
     policy,
     episode: int,
     seed: int,
-    mode: str = "baseline",
+    mode: Mode | str = Mode.BASELINE,
     client=None,
     n_points: int = 7,
     trace=None,
@@ -114,6 +115,8 @@ def run_episode(
     `trace(**fields)`, if given, after every simulator step."""
     from ikq_sim.corrected import CorrectionStats, run_corrected
 
+    if mode not in set(Mode):
+        raise ValueError(f"mode: expected one of {', '.join(Mode)}, got {mode!r}")
     t0 = time.perf_counter()
     obs, _ = env.reset(seed)
     reset = getattr(policy, "reset", None)
@@ -123,7 +126,7 @@ def run_episode(
         on_reset(env)
     stats = CorrectionStats()
     uncorrected = unverified = 0
-    if mode == "shield":
+    if mode == Mode.SHIELD:
         from ikq_sim.shielded import run_shielded
 
         shield = run_shielded(env, policy, client, obs, trace)
@@ -134,12 +137,10 @@ def run_episode(
             corrected=shield.brakes,
             wait_s=shield.wait_s,
         )
-    elif mode == "baseline":
+    elif mode == Mode.BASELINE:
         uncorrected = run_baseline(env, policy, obs, trace)
-    elif mode == "ikinqp-rl":
-        stats = run_corrected(env, policy, client, n_points, obs, trace)
     else:
-        raise ValueError(f"mode: expected baseline, ikinqp-rl or shield, got {mode!r}")
+        stats = run_corrected(env, policy, client, n_points, obs, trace)
     return episode_result(
         env, episode, seed, stats, time.perf_counter() - t0, uncorrected, unverified
     )

@@ -54,6 +54,7 @@ import numpy as np
 from google.protobuf.message import DecodeError
 
 from ikq_sim import arms, keys, task_model
+from ikq_sim.modes import Mode
 from ikq_sim.net import add_zenoh_args, instance_id, open_session
 from ikq_sim.proto import correction_pb2, jobs_pb2, trace_pb2
 from ikq_sim.provenance import add_version_flag
@@ -321,10 +322,9 @@ class Bridge:
             )
             for link, mesh in (ep.robot.meshes or {}).items():
                 rec.log(f"{ep.path}/world/robot/{link}", mesh, static=True)
-            mode = {
-                jobs_pb2.MODE_BASELINE: "baseline",
-                jobs_pb2.MODE_SHIELD: "shield",
-            }.get(s.mode, f"ikinqp-rl n={s.n_points}")
+            mode = Mode.from_proto(s.mode)
+            if mode == Mode.CORRECTED:
+                mode = f"{mode} n={s.n_points}"
             rec.log(
                 f"{ep.path}/distance/buffer_m",
                 rr.SeriesLines(colors=RED, names="buffer", widths=1.0),

@@ -15,9 +15,10 @@ import sys
 import time
 from pathlib import Path
 
+from ikq_sim.modes import Mode
 from ikq_sim.provenance import add_version_flag
 
-MODES = ("baseline", "ikinqp-rl", "shield")
+MODES = tuple(Mode)
 
 
 def parse_args(argv=None):
@@ -88,7 +89,7 @@ def parse_args(argv=None):
     )
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
-    args.modes = list(dict.fromkeys(args.modes or ["baseline"]))
+    args.modes = list(dict.fromkeys(args.modes or [Mode.BASELINE]))
     if args.episodes <= 0:
         p.error("--episodes must be > 0")
     if args.n_points < 1:  # its upper bound, the points of one correction, is the experiment's

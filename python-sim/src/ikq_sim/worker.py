@@ -26,6 +26,7 @@ import numpy as np
 import zenoh
 
 from ikq_sim import keys, task_model
+from ikq_sim.modes import Mode
 from ikq_sim.net import add_zenoh_args, instance_id, open_session
 from ikq_sim.proto import correction_pb2, error_pb2, jobs_pb2, scene_pb2, trace_pb2
 from ikq_sim.provenance import add_version_flag, software
@@ -52,11 +53,6 @@ STATUSES = {
     "truncated": correction_pb2.CORRECTION_STATUS_TRUNCATED,
     "failsafe": correction_pb2.CORRECTION_STATUS_FAILSAFE,
     "evading": correction_pb2.CORRECTION_STATUS_EVADING,
-}
-MODES = {
-    jobs_pb2.MODE_BASELINE: "baseline",
-    jobs_pb2.MODE_IKINQP_RL: "ikinqp-rl",
-    jobs_pb2.MODE_SHIELD: "shield",
 }
 # A router identity (deploy/zenoh/make_secrets.py): no '.', which ends it in the names it scopes.
 IDENTITY = re.compile(r"[a-z0-9][a-z0-9-]{0,39}")
@@ -290,19 +286,19 @@ class Worker:
     def run_job(self, spec: jobs_pb2.JobSpec) -> jobs_pb2.EpisodeResult:
         from ikq_sim.episode import run_episode
 
-        mode = MODES[spec.mode]
+        mode = Mode.from_proto(spec.mode)
         env = self.env_for(spec)
         policy = self.policy_for(env.task.arm.name)
         client = None
-        if mode != "baseline":
+        if mode != Mode.BASELINE:
             from google.protobuf.json_format import MessageToDict
 
             params = MessageToDict(spec.params, preserving_proto_field_name=True)
-        if mode == "shield":  # in-process (the service serves no shield), the job's parameters
+        if mode == Mode.SHIELD:  # in-process (the service serves no shield), the job's parameters
             from ikq_sim.corrected import LocalCorrector
 
             client = LocalCorrector(overrides=params, robot=env.task.arm.name)
-        elif mode == "ikinqp-rl":
+        elif mode == Mode.CORRECTED:
             client = ZenohCorrector(
                 self.session,
                 self.world,
@@ -318,7 +314,7 @@ class Worker:
                 spec.run,
                 spec.job_id,
                 self.args.worker_id,
-                params if mode == "ikinqp-rl" else None,
+                params if mode == Mode.CORRECTED else None,
             )
             events = EpisodeEvents(self.session, spec.run, spec.job_id, self.args.worker_id)
         try:
@@ -342,7 +338,7 @@ class Worker:
             if sink is not None:
                 sink.close()
                 events.close()
-        if mode == "ikinqp-rl" and client.errors:
+        if mode == Mode.CORRECTED and client.errors:
             log.info(
                 "%s: %d correction errors, first: %s",
                 spec.job_id,
@@ -444,7 +440,7 @@ class Worker:
                 log.info(
                     "%s: %s, collided=%s success=%s closest=%.4f m (%.1f s)",
                     spec.job_id,
-                    MODES[spec.mode],
+                    Mode.from_proto(spec.mode),
                     result.episode.collided,
                     result.episode.success,
                     result.episode.min_distance_m,

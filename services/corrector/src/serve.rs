@@ -566,6 +566,27 @@ pub fn pick_robot<'a>(
         })
 }
 
+/// The queryable of corrections addressed to replica `id`. Queries are taken on Zenoh's own
+/// thread ([`Service::on_query`]), not through a channel to the service's loop: a correction
+/// crosses the receive thread and one solver thread.
+async fn take_corrections(
+    session: &zenoh::Session,
+    service: &Arc<Service>,
+    id: &str,
+) -> anyhow::Result<zenoh::query::Queryable<()>> {
+    let (service, id) = (service.clone(), id.to_owned());
+    session
+        .declare_queryable(keys::correct())
+        .callback(move |query| {
+            // A query for another replica: no reply (dropping it ends it for this one).
+            if keys::addressed_to(query.parameters().get(keys::REPLICA_PARAM), &id) {
+                service.on_query(query);
+            }
+        })
+        .await
+        .map_err(|e| anyhow::anyhow!("zenoh: {e}"))
+}
+
 /// Serve corrections for `robots` until `stop` resolves; with a `scene_key`, only signed
 /// scenes are used.
 pub async fn serve(
@@ -606,21 +627,7 @@ pub async fn serve(
         .await
         .map_err(err)?;
     let id = ikq_common::instance_id();
-    // Queries are taken on Zenoh's own thread ([`Service::on_query`]), not through a channel
-    // to this loop: a correction crosses the receive thread and one solver thread.
-    let _queries = session
-        .declare_queryable(keys::correct())
-        .callback({
-            let (service, id) = (service.clone(), id.clone());
-            move |query| {
-                // A query for another replica: no reply (dropping it ends it for this one).
-                if keys::addressed_to(query.parameters().get(keys::REPLICA_PARAM), &id) {
-                    service.on_query(query);
-                }
-            }
-        })
-        .await
-        .map_err(err)?;
+    let _queries = take_corrections(&session, &service, &id).await?;
     // Announced only once the queryable exists, so "alive" means "answering".
     let mut alive = Some(ikq_common::announce(&session, "corrector", &id).await?);
     let watchdog = Duration::from_secs_f64(config.watchdog_s);
