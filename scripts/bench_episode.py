@@ -27,21 +27,19 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=10000, help="tuning seeds by default")
     args = p.parse_args(argv)
 
-    from ikq_sim.corrected import LocalCorrector
     from ikq_sim.env.gym_env import ReachGymEnv
     from ikq_sim.env.scenario import load
-    from ikq_sim.episode import MeasuredEnv, run_episode
-    from ikq_sim.policy.numpy_policy import NumpyPolicy
+    from ikq_sim.episode import LocalEpisodes
+    from ikq_sim.modes import Mode
 
     scenario = load(args.scenario)
-    policy = NumpyPolicy.load()
+    local = LocalEpisodes(scenario)
+    policy = local.policy
     bare_env = ReachGymEnv(scenario)
-    measured = MeasuredEnv(ReachGymEnv(scenario))
-    client = LocalCorrector()
     per_step: dict[str, list[float]] = {"bare": [], "baseline": [], "corrected": []}
     for seed in range(args.seed, args.seed + args.episodes):
         t0 = time.perf_counter()
-        r = run_episode(measured, policy, 0, seed, "baseline")
+        r = local.run(seed, Mode.BASELINE)
         per_step["baseline"].append((time.perf_counter() - t0) / r.steps)
         obs, _ = bare_env.reset(seed=seed)
         t0 = time.perf_counter()
@@ -49,7 +47,7 @@ def main(argv=None) -> int:
             obs, *_ = bare_env.step(policy.act(obs))
         per_step["bare"].append((time.perf_counter() - t0) / r.steps)
         t0 = time.perf_counter()
-        rc = run_episode(measured, policy, 0, seed, "ikinqp-rl", client, 2)
+        rc = local.run(seed, Mode.CORRECTED, 2)
         per_step["corrected"].append((time.perf_counter() - t0) / rc.steps)
         last = {k: f"{1e3 * v[-1]:.2f}" for k, v in per_step.items()}
         print(

@@ -72,40 +72,35 @@ class ScaledPolicy:
 
 def run_variant(args: tuple[Variant, str, int, int]) -> dict:
     from ikq_sim import task_model
-    from ikq_sim.corrected import LocalCorrector
-    from ikq_sim.env.gym_env import ReachGymEnv
     from ikq_sim.env.scenario import load
-    from ikq_sim.episode import MeasuredEnv, run_episode
+    from ikq_sim.episode import LocalEpisodes
     from ikq_sim.policy.numpy_policy import NumpyPolicy
 
     v, scenario, seed, episodes = args
     damping = task_model.DAMPING_RATIO if v.damping_ratio is None else v.damping_ratio
-    env = MeasuredEnv(ReachGymEnv(load(scenario), damping_ratio=damping))
-    policy = ScaledPolicy(NumpyPolicy.load(), v.proposal_scale)
-    client = None
-    if v.mode != "baseline":
-        overrides = {"action_clip_rad": v.clip_rad, "controller_damping_ratio": damping}
-        client = LocalCorrector(overrides=overrides)
+    local = LocalEpisodes(
+        load(scenario),
+        overrides={"action_clip_rad": v.clip_rad, "controller_damping_ratio": damping},
+        policy=ScaledPolicy(NumpyPolicy.load(), v.proposal_scale),
+        damping_ratio=damping,
+    )
+    env = local.env
     goal = np.asarray(env.task.scenario.goal_m)
     rows = []
     t0 = time.perf_counter()
-    try:
-        for i in range(episodes):
-            r = run_episode(env, policy, i, seed + i, v.mode, client, v.n)
-            rows.append(
-                {
-                    "seed": seed + i,
-                    "success": r.success,
-                    "success_any_step": r.success_any_step,
-                    "goal_terminated": r.goal_terminated,
-                    "collided": r.collided,
-                    "final_distance_m": float(np.linalg.norm(env.task.peg_tip_m() - goal)),
-                    "steps": r.steps,
-                }
-            )
-    finally:
-        if client is not None:
-            client.close()
+    for i in range(episodes):
+        r = local.run(seed + i, v.mode, v.n, episode=i)
+        rows.append(
+            {
+                "seed": seed + i,
+                "success": r.success,
+                "success_any_step": r.success_any_step,
+                "goal_terminated": r.goal_terminated,
+                "collided": r.collided,
+                "final_distance_m": float(np.linalg.norm(env.task.peg_tip_m() - goal)),
+                "steps": r.steps,
+            }
+        )
 
     def rate(key: str) -> dict:
         k = sum(r[key] for r in rows)

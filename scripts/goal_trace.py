@@ -18,11 +18,10 @@ import tomllib
 from pathlib import Path
 
 import numpy as np
-from ikq_sim.corrected import LocalCorrector
-from ikq_sim.env.gym_env import ReachGymEnv
 from ikq_sim.env.scenario import load
 from ikq_sim.env.scene_gen import KINDS, generate
-from ikq_sim.episode import MeasuredEnv, run_episode
+from ikq_sim.episode import LocalEpisodes
+from ikq_sim.modes import Mode
 from ikq_sim.policy.numpy_policy import NumpyPolicy
 
 REPO = Path(__file__).resolve().parents[1]
@@ -46,7 +45,10 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=7, help="points executed per correction")
     ap.add_argument("--baseline", action="store_true", help="the policy alone")
     ap.add_argument(
-        "--policy", type=Path, default=None, help="an exported actor (.npz; default: shipped)"
+        "--policy",
+        type=Path,
+        default=None,
+        help="an exported actor (.npz; default: the scenario's robot's shipped one)",
     )
     ap.add_argument("--experiment", type=Path, default=REPO / "experiments" / "table1.toml")
     ap.add_argument("--every", type=int, default=10, help="print every this many steps")
@@ -55,7 +57,12 @@ def main(argv=None) -> int:
     )
     args = ap.parse_args(argv)
     params = tomllib.loads(args.experiment.read_text()).get("corrector", {})
-    env = MeasuredEnv(ReachGymEnv(scenario(args.scenario)))
+    local = LocalEpisodes(
+        scenario(args.scenario),
+        overrides=params,
+        policy=None if args.policy is None else NumpyPolicy.load(args.policy),
+    )
+    env = local.env
     goal = np.asarray(env.task.scenario.goal_m)
     rows = []
 
@@ -74,14 +81,8 @@ def main(argv=None) -> int:
             )
         )
 
-    client = None if args.baseline else LocalCorrector(overrides=params)
-    mode = "baseline" if args.baseline else "ikinqp-rl"
-    try:
-        policy = NumpyPolicy.load(args.policy)
-        r = run_episode(env, policy, 0, args.seed, mode, client, args.n, trace)
-    finally:
-        if client is not None:
-            client.close()
+    mode = Mode.BASELINE if args.baseline else Mode.CORRECTED
+    r = local.run(args.seed, mode, args.n, trace=trace)
     if args.around_min:
         i = min(range(len(rows)), key=lambda k: rows[k][4])
         shown = rows[max(0, i - 14) : i + 1]

@@ -34,9 +34,7 @@ _state: dict = {}
 
 
 def _init(overrides: dict) -> None:
-    from ikq_sim.corrected import LocalCorrector
-
-    _state["client"] = LocalCorrector(timeout_s=5.0, overrides=overrides)
+    _state["overrides"] = overrides
 
 
 class BrakingProbe:
@@ -84,16 +82,13 @@ class BrakingProbe:
 
 def run_scene(job: tuple[str, int, list[tuple[int, int]]]) -> list[dict]:
     """All episodes of one scene (the env is built once per scene)."""
-    from ikq_sim.env.gym_env import ReachGymEnv
     from ikq_sim.env.scene_gen import generate
-    from ikq_sim.episode import MeasuredEnv, run_episode
-    from ikq_sim.policy.numpy_policy import NumpyPolicy
+    from ikq_sim.episode import LocalEpisodes
 
     kind, scene_seed, episodes = job
     scenario = generate(kind, scene_seed)
-    env = MeasuredEnv(ReachGymEnv(scenario))
-    policy = NumpyPolicy.load(None)
-    client = _state["client"]
+    local = LocalEpisodes(scenario, overrides=_state["overrides"], timeout_s=5.0)
+    env = local.env
     appear = {o.appear_at_step for o in scenario.obstacles if o.appear_at_step > 0}
     probe = BrakingProbe(scenario)
     rows = []
@@ -109,7 +104,7 @@ def run_scene(job: tuple[str, int, list[tuple[int, int]]]) -> list[dict]:
                 braking = probe.clearance_m(env.steps, d.qpos.copy(), d.qvel.copy())
                 at_appearance[1] = min(at_appearance[1], braking)
 
-        r = run_episode(env, policy, 0, seed, "ikinqp-rl", client, n, trace)
+        r = local.run(seed, n_points=n, trace=trace)
         rows.append(
             {
                 "kind": kind,

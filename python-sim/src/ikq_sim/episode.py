@@ -146,6 +146,37 @@ def run_episode(
     )
 
 
+class LocalEpisodes:
+    """Episodes of one scenario in this process, as a worker runs them: `env` (the simulator,
+    measured), `policy` (default: the shipped one of the scenario's robot) and `client`
+    (`ikq_sim.corrected.LocalCorrector`: the corrector's library with `overrides` over that
+    robot's defaults, for the corrected and shield modes). `env_options` go to `ReachGymEnv`.
+    The one way scripts assemble a local episode (bench_episode, causes, goal_trace,
+    scene_sweep)."""
+
+    def __init__(self, scenario, overrides=None, policy=None, timeout_s=1.0, **env_options):
+        from ikq_sim.corrected import LocalCorrector
+        from ikq_sim.env.gym_env import ReachGymEnv
+        from ikq_sim.policy.numpy_policy import NumpyPolicy
+
+        self.env = MeasuredEnv(ReachGymEnv(scenario, **env_options))
+        robot = self.env.task.arm.name
+        self.policy = NumpyPolicy.load(robot=robot) if policy is None else policy
+        self.client = LocalCorrector(timeout_s=timeout_s, overrides=overrides, robot=robot)
+
+    def run(
+        self,
+        seed: int,
+        mode: Mode | str = Mode.CORRECTED,
+        n_points: int = 2,
+        episode: int = 0,
+        trace=None,
+    ) -> EpisodeResult:
+        """One episode from `seed` (`run_episode`; the baseline asks no corrector)."""
+        client = None if mode == Mode.BASELINE else self.client
+        return run_episode(self.env, self.policy, episode, seed, mode, client, n_points, trace)
+
+
 def run_baseline(env: MeasuredEnv, policy, obs, trace=None) -> int:
     """The policy's actions straight to the simulator until the episode ends; the steps run
     (every one uncorrected). `trace(**fields)`, if given, after every step."""
