@@ -295,15 +295,7 @@ mod tests {
     fn a_submitted_request_is_answered_on_the_solver_thread_and_a_late_one_unsolved() {
         let model = ikinqp::RobotModel::load("kinova3").unwrap();
         let corrector = Arc::new(Corrector::<7>::new(model).unwrap());
-        let q0 = ikinqp::JointVector::<7>::from_column_slice(&[
-            0.55,
-            0.3,
-            0.0,
-            1.8,
-            0.0,
-            1.042,
-            -std::f64::consts::FRAC_PI_2,
-        ]);
+        let q0 = corrector.model().home;
         let request = || Request {
             q0,
             qd0: ikinqp::JointVector::<7>::zeros(),
