@@ -446,17 +446,16 @@ impl Service {
         let Some(shapes) = cached else {
             let service = self.clone();
             self.runtime.spawn(async move {
-                let result = match service.scene(&req.world, req.scene_version).await {
-                    Ok(shapes) => match service.request_for(&corrector, &req, shapes) {
-                        Ok((request, units)) => service
-                            .pool
-                            .solve(corrector, request, units, deadline)
-                            .await
-                            .map(|solved| service.reply_of(solved, &req)),
-                        Err(e) => Err(e),
-                    },
-                    Err(e) => Err(e),
-                };
+                let result = async {
+                    let shapes = service.scene(&req.world, req.scene_version).await?;
+                    let (request, units) = service.request_for(&corrector, &req, shapes)?;
+                    let solved = service
+                        .pool
+                        .solve(corrector, request, units, deadline)
+                        .await?;
+                    Ok(service.reply_of(solved, &req))
+                }
+                .await;
                 service.answered(&query, &result, arrived);
                 drop(permit);
             });
