@@ -62,10 +62,10 @@ def kill_tasks_one_after_another(recovered: dict) -> None:
     goes into `recovered`."""
     for service in ("router", "corrector", "registry", "worker"):
         at = counted()
-        wait_until(lambda: counted() > at, f"an episode before killing the {service}", 600)
+        wait_until(lambda at=at: counted() > at, f"an episode before killing the {service}", 600)
         t0, at = time.monotonic(), counted()
         sh(["docker", "kill", task_container(service)])
-        wait_until(lambda: counted() > at, f"an episode after killing the {service}", 300)
+        wait_until(lambda at=at: counted() > at, f"an episode after killing the {service}", 300)
         recovered[service] = round(time.monotonic() - t0, 1)
 
 
