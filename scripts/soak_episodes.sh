@@ -6,7 +6,8 @@
 # (orchestrator, registry, corrector, workers) and the journal's size. At the end it checks that
 # every job was counted once, with no duplicate and no corrected episode colliding or taking an
 # uncorrected step, and writes results/soak-episodes/{samples.csv,summary.json} (OUT=...
-# elsewhere). Release binaries (built here when missing).
+# elsewhere). Release binaries (built here when missing); IKQ_BIN_DIR takes them from there instead
+# (the test suite's short soak: tests/test_hardening.py).
 #   bash scripts/soak_episodes.sh           EPISODES=20 SAMPLE_S=5 bash scripts/soak_episodes.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -14,8 +15,12 @@ episodes="${EPISODES:-1000}"
 sample_s="${SAMPLE_S:-60}"
 workers="${WORKERS:-2}"
 out="${OUT:-results/soak-episodes}"
-bin="${CARGO_TARGET_DIR:-target}/release"
-cargo build --quiet --release -p ikq-obstacle-registry -p ikq-corrector -p ikq-orchestrator
+if [[ -n "${IKQ_BIN_DIR:-}" ]]; then
+  bin="$IKQ_BIN_DIR"
+else
+  bin="${CARGO_TARGET_DIR:-target}/release"
+  cargo build --quiet --release -p ikq-obstacle-registry -p ikq-corrector -p ikq-orchestrator
+fi
 mkdir -p "$out"
 run="$(mktemp -d)"
 trap 'kill "$orch" 2>/dev/null || true; wait 2>/dev/null || true; rm -rf "$run"' EXIT

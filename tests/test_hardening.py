@@ -646,6 +646,29 @@ def test_rel5_a_short_soak_counts_every_answered_result_once_and_keeps_its_files
     print(f"REL-5 (short): {s['journaled_results']} results, {s['cycles_per_s']:.0f} cycles/s")
 
 
+def test_rel5_a_short_soak_with_real_episodes_counts_each_once(tmp_path):
+    """The real-episode soak script, short (scripts/soak_episodes.sh; the long run is
+    results/soak-episodes): Table I's six cells at one episode each through `ikq-orchestrator
+    run`, every episode counted once, none colliding corrected, each process sampled."""
+    from conftest import REPO
+
+    out = tmp_path / "soak"
+    env = dict(os.environ, EPISODES="1", SAMPLE_S="1", IKQ_BIN_DIR=str(BIN_DIR), OUT=str(out))
+    proc = subprocess.run(
+        ["bash", str(REPO / "scripts" / "soak_episodes.sh")],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    s = json.loads((out / "summary.json").read_text())
+    assert s["counted"] == s["episodes"] == 6 and s["duplicate_results"] == 0, s
+    assert s["corrected_collisions"] == 0 and s["uncorrected_steps"] == 0, s
+    names = {p.split()[0] for p in s["processes"]}
+    assert {"ikq-orchestrator", "ikq-registry", "ikq-corrector", "worker"} <= names, names
+
+
 def test_the_limits_document_matches_the_corrector():
     """docs/limits.md's parameter table is what `ikq-corrector params` says."""
     from conftest import REPO
