@@ -615,30 +615,28 @@ def test_rel3_a_full_disk_acknowledges_nothing_unjournaled_and_the_run_completes
         subprocess.run(["umount", "-l", str(disk)], check=False)
 
 
+def soak(script: str, out, **settings) -> dict:
+    """Run a soak script of scripts/ short, with this suite's binaries, into `out`; its
+    summary.json."""
+    from conftest import REPO
+
+    env = dict(os.environ, IKQ_BIN_DIR=str(BIN_DIR), OUT=str(out), **settings)
+    proc = subprocess.run(
+        ["bash", str(REPO / "scripts" / script)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads((out / "summary.json").read_text())
+
+
 def test_rel5_a_short_soak_counts_every_answered_result_once_and_keeps_its_files(tmp_path):
     """The soak script, short (scripts/soak.sh; the long run is results/soak): simulated workers
     leasing and reporting back to back; every cycle the load generator saw answered is in the
     journal exactly once, none failed, and the orchestrator's open files stay flat."""
-    from conftest import REPO
-
-    out = tmp_path / "soak"
-    env = dict(
-        os.environ,
-        SOAK_S="8",
-        SAMPLE_S="2",
-        EPISODES="50000",
-        IKQ_BIN_DIR=str(BIN_DIR),
-        OUT=str(out),
-    )
-    proc = subprocess.run(
-        ["bash", str(REPO / "scripts" / "soak.sh")],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    s = json.loads((out / "summary.json").read_text())
+    s = soak("soak.sh", tmp_path / "soak", SOAK_S="8", SAMPLE_S="2", EPISODES="50000")
     assert s["lease_and_result_cycles_answered"] > 0 and s["cycles_failed"] == 0, s
     assert s["journaled_results"] == s["lease_and_result_cycles_answered"], s
     lo, hi = s["open_files_min_max"]
@@ -650,19 +648,7 @@ def test_rel5_a_short_soak_with_real_episodes_counts_each_once(tmp_path):
     """The real-episode soak script, short (scripts/soak_episodes.sh; the long run is
     results/soak-episodes): Table I's six cells at one episode each through `ikq-orchestrator
     run`, every episode counted once, none colliding corrected, each process sampled."""
-    from conftest import REPO
-
-    out = tmp_path / "soak"
-    env = dict(os.environ, EPISODES="1", SAMPLE_S="1", IKQ_BIN_DIR=str(BIN_DIR), OUT=str(out))
-    proc = subprocess.run(
-        ["bash", str(REPO / "scripts" / "soak_episodes.sh")],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    s = json.loads((out / "summary.json").read_text())
+    s = soak("soak_episodes.sh", tmp_path / "soak", EPISODES="1", SAMPLE_S="1")
     assert s["counted"] == s["episodes"] == 6 and s["duplicate_results"] == 0, s
     assert s["corrected_collisions"] == 0 and s["uncorrected_steps"] == 0, s
     names = {p.split()[0] for p in s["processes"]}
