@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 from ikq_sim import paper
+from ikq_sim.modes import Mode
 from ikq_sim.stats import percentile
 
 REPO = Path(__file__).resolve().parents[1]
@@ -627,10 +628,11 @@ def wall_per_sim_s(s: dict) -> str:
             per.setdefault((r["scenario"], r["mode"]), []).append(
                 float(r["wall_s"]) / float(r["sim_s"])
             )
+    alone, corrected = Mode.BASELINE, Mode.CORRECTED
     ratios = [
-        f"{sc} {percentile(per[sc, 'ikinqp-rl'], 50) / percentile(per[sc, 'baseline'], 50):.2f}×"
+        f"{sc} {percentile(per[sc, corrected], 50) / percentile(per[sc, alone], 50):.2f}×"
         for sc in dict.fromkeys(sc for sc, _ in per)
-        if (sc, "baseline") in per and (sc, "ikinqp-rl") in per
+        if (sc, alone) in per and (sc, corrected) in per
     ]
     if not ratios:
         return ""

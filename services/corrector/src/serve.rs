@@ -230,6 +230,14 @@ fn decode_request(bytes: &[u8]) -> Result<CorrectionRequest, ikq_proto::Error> {
     Ok(req)
 }
 
+/// A solve as the reply to `req`.
+fn reply_to(
+    (correction, solve_us): (ikinqp::Correction, f64),
+    req: &CorrectionRequest,
+) -> CorrectionReply {
+    reply_from_correction(correction, solve_us, &req.world, req.scene_version)
+}
+
 /// A scene message as validated collision shapes.
 fn scene_shapes(scene: &Scene) -> Result<Vec<WorldShape>, ikq_proto::Error> {
     let obstacles = scene
@@ -453,7 +461,7 @@ impl Service {
                         .pool
                         .solve(corrector, request, units, deadline)
                         .await?;
-                    Ok(service.reply_of(solved, &req))
+                    Ok(reply_to(solved, &req))
                 }
                 .await;
                 service.answered(&query, &result, arrived);
@@ -467,7 +475,7 @@ impl Service {
         };
         let service = self.clone();
         let done: Done = Box::new(move |solved| {
-            let result = solved.map(|solved| service.reply_of(solved, &req));
+            let result = solved.map(|solved| reply_to(solved, &req));
             service.answered(&query, &result, arrived);
             drop(permit);
         });
@@ -505,17 +513,8 @@ impl Service {
         Ok((request, units))
     }
 
-    /// A solve as the reply to `req`.
-    fn reply_of(
-        &self,
-        (correction, solve_us): (ikinqp::Correction, f64),
-        req: &CorrectionRequest,
-    ) -> CorrectionReply {
-        Metrics::record(&mut lock(&self.metrics).solve_us, solve_us);
-        reply_from_correction(correction, solve_us, &req.world, req.scene_version)
-    }
-
-    /// Reply `result` (from whichever thread has it) and count it.
+    /// Reply `result` (from whichever thread has it) and count it: one lock of the metrics
+    /// per request, its solve time read from the reply.
     fn answered(
         &self,
         query: &Query,
@@ -525,7 +524,10 @@ impl Service {
         respond(query, result);
         let mut m = lock(&self.metrics);
         Metrics::record(&mut m.handle_us, arrived.elapsed().as_secs_f64() * 1e6);
-        m.errors += u64::from(result.is_err());
+        match result {
+            Ok(reply) => Metrics::record(&mut m.solve_us, reply.solve_time_us),
+            Err(_) => m.errors += 1,
+        }
     }
 }
 
