@@ -1,27 +1,17 @@
-"""`scripts/calibrate.py`'s hit test against MuJoCo's own contacts: a block it says the
-obstacle-free path would touch is touched when the episode is run with the block there, and a
-block beside the path is not."""
+"""The calibration's hit test (`ikq_sim.studies.calibration`, `scripts/calibrate.py`) against
+MuJoCo's own contacts: a block it says the obstacle-free path would touch is touched when the
+episode is run with the block there, and a block beside the path is not."""
 
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
-from pathlib import Path
 
 import numpy as np
 
 from ikq_sim.env.gym_env import ReachGymEnv
 from ikq_sim.env.scenario import load
 from ikq_sim.policy.numpy_policy import NumpyPolicy
-
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "calibrate.py"
-
-
-def calibrate_module():
-    spec = importlib.util.spec_from_file_location("calibrate", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+from ikq_sim.studies import calibration
 
 
 def baseline_collides(scenario, seed, policy) -> bool:
@@ -35,7 +25,7 @@ def baseline_collides(scenario, seed, policy) -> bool:
 
 
 def test_the_hit_test_agrees_with_an_episode_run_with_the_block_there():
-    cal = calibrate_module()
+    cal = calibration
     policy = NumpyPolicy.load()
     scenario = load("far-away")
     (path,) = cal.record_paths(scenario, [7], policy, stride=1)

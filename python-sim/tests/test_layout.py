@@ -145,3 +145,34 @@ def test_no_function_is_over_100_lines_outside_tests():
                 long.append((n, f"{f.relative_to(REPO)}::{node.name}"))
     over = sorted((n, where) for n, where in long if n > MAX_FUNCTION_LINES)
     assert not over, over
+
+
+# The package does the work; scripts/ only calls it (issue 37).
+MAX_SCRIPT_LINES = 1200
+# What assembling an episode takes: a script that imports one builds episodes itself instead of
+# asking `ikq_sim.episode.LocalEpisodes` (or a `main` of the package) for them.
+EPISODE_PARTS = {"ReachGymEnv", "ReachPegEnv", "MeasuredEnv", "run_episode", "CorrectedExecution"}
+
+
+def script_imports(f: Path) -> set[str]:
+    names = set()
+    for node in ast.walk(ast.parse(f.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            names.update(a.name for a in node.names)
+    return names
+
+
+def test_scripts_stay_small_and_build_no_episode():
+    scripts = [f for f in sorted((REPO / "scripts").iterdir()) if f.is_file()]
+    lines = sum(len(f.read_text().splitlines()) for f in scripts)
+    assert lines <= MAX_SCRIPT_LINES, f"scripts/ holds {lines} lines (at most {MAX_SCRIPT_LINES})"
+    building = {
+        f.name: sorted(script_imports(f) & EPISODE_PARTS) for f in scripts if f.suffix == ".py"
+    }
+    assert not {k: v for k, v in building.items() if v}, building
+
+
+def test_the_script_check_sees_an_episode_built_by_hand(tmp_path):
+    f = tmp_path / "s.py"
+    f.write_text("from ikq_sim.env.gym_env import ReachGymEnv\nfrom ikq_sim.modes import Mode\n")
+    assert script_imports(f) & EPISODE_PARTS == {"ReachGymEnv"}
