@@ -143,3 +143,18 @@ def test_every_mode_of_the_schema_has_its_name_and_no_other_value_is_one():
     for bad in (jobs_pb2.MODE_UNSPECIFIED, 99, -1):
         with pytest.raises(ValueError, match="invalid mode"):
             Mode.from_proto(bad)
+
+
+def test_the_python_obstacle_forms_are_the_schemas():
+    """The obstacle's fields are scene.proto's: the module's per-kind fields together are the
+    message's, and the worker's conversion refuses a key the message lacks, naming it."""
+    import ikinqp
+    import pytest
+
+    from ikq_sim.proto import scene_pb2
+    from ikq_sim.remote import obstacle_message
+
+    fields = set(scene_pb2.Obstacle.DESCRIPTOR.fields_by_name)
+    assert set().union(*ikinqp._FIELDS.values()) == fields
+    with pytest.raises(ValueError, match="'red': colour: not a field of ikq.v1.Obstacle"):
+        obstacle_message({"id": "red", "center_m": [0, 0, 1], "colour": "red"})

@@ -64,28 +64,17 @@ def query(session, key: str, payload: bytes, reply_type, timeout_s: float, sprea
 
 
 def obstacle_message(o: dict) -> scene_pb2.Obstacle:
-    """A box or capsule obstacle dict (`ikq_sim.env.scenario`'s `wire()`, with a moving one's
-    velocity and bounds from `ReachEnv.obstacle_motion`) as its message."""
-    if o.get("kind", "box") == "capsule":
-        return scene_pb2.Obstacle(
-            id=o["id"],
-            kind="capsule",
-            a_m=list(o["a_m"]),
-            b_m=list(o["b_m"]),
-            radius_m=float(o["radius_m"]),
-            a_velocity_m_s=list(o.get("a_velocity_m_s", ())),
-            b_velocity_m_s=list(o.get("b_velocity_m_s", ())),
-            max_speed_m_s=o.get("max_speed_m_s"),
-            max_accel_m_s2=o.get("max_accel_m_s2"),
-        )
+    """An obstacle dict in the corrector's JSON form (`ikq_sim.env.scenario`'s `wire()`, with a
+    moving one's velocity and bounds from `ReachEnv.obstacle_motion`) as its message: the
+    schema's own field names, so the dict and the message cannot drift apart; a key the message
+    lacks is refused naming it (the registry checks each kind's fields, naming them)."""
+    fields = scene_pb2.Obstacle.DESCRIPTOR.fields_by_name
+    unknown = sorted(set(o) - set(fields))
+    if unknown:
+        raise ValueError(f"obstacle {o.get('id')!r}: {unknown[0]}: not a field of ikq.v1.Obstacle")
+    repeated = {k for k, f in fields.items() if f.is_repeated}
     return scene_pb2.Obstacle(
-        id=o["id"],
-        center_m=list(o["center_m"]),
-        half_extents_m=list(o["half_extents_m"]),
-        quat_wxyz=list(o.get("quat_wxyz", (1.0, 0.0, 0.0, 0.0))),
-        velocity_m_s=list(o.get("velocity_m_s", ())),
-        max_speed_m_s=o.get("max_speed_m_s"),
-        max_accel_m_s2=o.get("max_accel_m_s2"),
+        **{k: list(v) if k in repeated else v for k, v in o.items() if v is not None}
     )
 
 

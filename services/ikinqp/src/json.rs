@@ -5,14 +5,14 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::{Correction, Corrector, JointVector, Params, Point, Request, Scene};
+use crate::{Correction, Corrector, JointVector, Params, Point, Request, SceneRecord};
 
 /// The JSON request as sent by a user or a worker.
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct SolveRequest {
     #[serde(default)]
-    pub scene: Scene,
+    pub scene: SceneRecord,
     pub q0_rad: Vec<f64>,
     pub qd0_rad_s: Vec<f64>,
     pub q1_rad: Vec<f64>,
@@ -233,7 +233,7 @@ pub fn to_request<const N: usize>(
         None => base,
         Some(overrides) => Params::with_overrides(&base, overrides).map_err(|e| e.to_string())?,
     };
-    let obstacles = raw.scene.to_shapes().map_err(|e| e.to_string())?;
+    let obstacles = (raw.scene.typed().and_then(|s| s.to_shapes())).map_err(|e| e.to_string())?;
     let req = Request {
         q0: joints("q0_rad", &raw.q0_rad)?,
         qd0: joints("qd0_rad_s", &raw.qd0_rad_s)?,

@@ -41,7 +41,7 @@ pub use model::RobotModel;
 /// The linear algebra the types are made of, for callers that build them.
 pub use nalgebra;
 pub use params::Params;
-pub use scene::{Obstacle, Scene};
+pub use scene::{Obstacle, ObstacleRecord, Scene, SceneRecord, Shape};
 pub use shield::{ShieldAction, ShieldDecision, ShieldRequest};
 
 /// A joint-space vector (positions in rad, velocities in rad/s) of an arm with N joints (the

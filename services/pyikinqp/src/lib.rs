@@ -12,7 +12,8 @@ use ikinqp::json::{
 };
 use ikinqp::qp::limits::controller_reach::ModelledController;
 use ikinqp::{
-    AnyCorrector, Correction, JointVector, Obstacle, Params, Request, ShieldRequest, with_corrector,
+    AnyCorrector, Correction, JointVector, Obstacle, ObstacleRecord, Params, Request, Shape,
+    ShieldRequest, with_corrector,
 };
 use pyo3::buffer::PyBuffer;
 use pyo3::exceptions::PyValueError;
@@ -141,23 +142,34 @@ enum ObstacleArgs {
 }
 
 impl ObstacleArgs {
-    fn into_obstacle(self) -> Obstacle {
+    /// The library's obstacle; a capsule's velocities go through its record, so one end's
+    /// velocity without the other's is refused as the JSON form refuses it (errors name
+    /// `<prefix>.field`).
+    fn into_obstacle(self, prefix: &str) -> ikinqp::Result<Obstacle> {
         match self {
             Self::Box(id, center_m, half_extents_m, quat_wxyz, velocity_m_s, speed, accel) => {
-                Obstacle {
-                    velocity_m_s,
+                Ok(Obstacle {
                     max_speed_m_s: speed,
                     max_accel_m_s2: accel,
-                    ..Obstacle::cuboid(&id, center_m, half_extents_m, quat_wxyz)
-                }
+                    ..Obstacle::new(
+                        &id,
+                        Shape::Box {
+                            center_m,
+                            half_extents_m,
+                            quat_wxyz: Some(quat_wxyz),
+                            velocity_m_s,
+                        },
+                    )
+                })
             }
-            Self::Capsule(id, a_m, b_m, radius_m, va, vb, speed, accel) => Obstacle {
+            Self::Capsule(id, a_m, b_m, radius_m, va, vb, speed, accel) => ObstacleRecord {
                 a_velocity_m_s: va,
                 b_velocity_m_s: vb,
                 max_speed_m_s: speed,
                 max_accel_m_s2: accel,
-                ..Obstacle::capsule(&id, a_m, b_m, radius_m)
-            },
+                ..Obstacle::capsule(&id, a_m, b_m, radius_m).into()
+            }
+            .typed(prefix),
         }
     }
 }
@@ -394,8 +406,12 @@ fn shapes(obstacles: &Bound<'_, PyAny>) -> PyResult<Arc<[WorldShape]>> {
         )));
     }
     let mut each = Vec::with_capacity(count);
-    for item in obstacles.try_iter()? {
-        each.push(item?.extract::<ObstacleArgs>()?.into_obstacle());
+    for (i, item) in obstacles.try_iter()?.enumerate() {
+        let args = item?.extract::<ObstacleArgs>()?;
+        each.push(
+            args.into_obstacle(&format!("scene.obstacles[{i}]"))
+                .map_err(invalid)?,
+        );
     }
     ikinqp::Scene { obstacles: each }
         .to_shapes()

@@ -2,7 +2,7 @@
 //! offending field and ends in a typed `INVALID_ARGUMENT` error. The corrector, the registry
 //! and the orchestrator all convert here, so a message means the same thing to each of them.
 
-use ikinqp::scene::Obstacle;
+use ikinqp::scene::{Obstacle, ObstacleRecord};
 use ikinqp::{Correction, JointVector, Params};
 use ikq_proto::{CorrectionReply, CorrectionStatus, CorrectorParams, ErrorCode, Target};
 
@@ -33,8 +33,8 @@ pub fn joints<const N: usize>(field: &str, v: &[f64]) -> Result<JointVector<N>, 
 }
 
 /// A message obstacle as the library's, every field checked (errors name `<field>.<name>`).
-/// The message's empty fields are the library's absent ones, so a field of the other kind is
-/// refused by the library's check, naming it.
+/// The message is the library's flat record ([`ObstacleRecord`]): its empty fields are the
+/// record's absent ones, so a field of the other kind is refused by the library, naming it.
 pub fn obstacle_from_proto(
     field: &str,
     o: &ikq_proto::Obstacle,
@@ -49,7 +49,7 @@ pub fn obstacle_from_proto(
             fixed(&field, v).map(Some)
         }
     }
-    let obstacle = Obstacle {
+    let record = ObstacleRecord {
         id: o.id.clone(),
         kind: if o.kind.is_empty() { "box" } else { &o.kind }.to_owned(),
         center_m: present(format!("{field}.center_m"), &o.center_m)?,
@@ -64,26 +64,28 @@ pub fn obstacle_from_proto(
         max_speed_m_s: o.max_speed_m_s,
         max_accel_m_s2: o.max_accel_m_s2,
     };
+    let obstacle = record.typed(field).map_err(from_lib)?;
     obstacle.check(field).map_err(from_lib)?;
     Ok(obstacle)
 }
 
 pub fn obstacle_to_proto(o: &Obstacle) -> ikq_proto::Obstacle {
     let values = |v: Option<&[f64]>| v.map(<[f64]>::to_vec).unwrap_or_default();
+    let r = ObstacleRecord::from(o.clone());
     ikq_proto::Obstacle {
-        id: o.id.clone(),
-        kind: o.kind.clone(),
-        center_m: values(o.center_m.as_ref().map(|v| &v[..])),
-        half_extents_m: values(o.half_extents_m.as_ref().map(|v| &v[..])),
-        quat_wxyz: values(o.quat_wxyz.as_ref().map(|v| &v[..])),
-        a_m: values(o.a_m.as_ref().map(|v| &v[..])),
-        b_m: values(o.b_m.as_ref().map(|v| &v[..])),
-        radius_m: o.radius_m.unwrap_or_default(),
-        velocity_m_s: values(o.velocity_m_s.as_ref().map(|v| &v[..])),
-        a_velocity_m_s: values(o.a_velocity_m_s.as_ref().map(|v| &v[..])),
-        b_velocity_m_s: values(o.b_velocity_m_s.as_ref().map(|v| &v[..])),
-        max_speed_m_s: o.max_speed_m_s,
-        max_accel_m_s2: o.max_accel_m_s2,
+        id: r.id,
+        kind: r.kind,
+        center_m: values(r.center_m.as_ref().map(|v| &v[..])),
+        half_extents_m: values(r.half_extents_m.as_ref().map(|v| &v[..])),
+        quat_wxyz: values(r.quat_wxyz.as_ref().map(|v| &v[..])),
+        a_m: values(r.a_m.as_ref().map(|v| &v[..])),
+        b_m: values(r.b_m.as_ref().map(|v| &v[..])),
+        radius_m: r.radius_m.unwrap_or_default(),
+        velocity_m_s: values(r.velocity_m_s.as_ref().map(|v| &v[..])),
+        a_velocity_m_s: values(r.a_velocity_m_s.as_ref().map(|v| &v[..])),
+        b_velocity_m_s: values(r.b_velocity_m_s.as_ref().map(|v| &v[..])),
+        max_speed_m_s: r.max_speed_m_s,
+        max_accel_m_s2: r.max_accel_m_s2,
     }
 }
 
