@@ -32,6 +32,33 @@ impl v1::Error {
     }
 }
 
+impl v1::Mode {
+    /// The modes an experiment runs, in the schema's order.
+    pub const RUN: [Self; 3] = [Self::Baseline, Self::IkinqpRl, Self::Shield];
+
+    /// The mode's name in experiment files, tables and `ikq-rollout --modes` (Python's
+    /// `ikq_sim.modes.Mode` has the same).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Baseline => "baseline",
+            Self::IkinqpRl => "ikinqp-rl",
+            Self::Shield => "shield",
+            Self::Unspecified => "unspecified",
+        }
+    }
+
+    /// The mode of that name, if it is one an experiment runs.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::RUN.into_iter().find(|m| m.name() == name)
+    }
+}
+
+impl std::fmt::Display for v1::Mode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 impl std::fmt::Display for v1::Error {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let code = v1::ErrorCode::try_from(self.code)
@@ -54,4 +81,22 @@ pub fn decode<M: Message + Default>(what: &str, bytes: &[u8]) -> Result<M, v1::E
             format!("payload is not a valid {what}: {e}"),
         )
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::v1::Mode;
+
+    /// A mode's name is the schema's (`MODE_IKINQP_RL` is "ikinqp-rl", as Python's
+    /// `ikq_sim.modes.Mode` derives it) and names only the modes a run has.
+    #[test]
+    fn mode_names_are_the_schemas() {
+        for m in Mode::RUN {
+            let schema = m.as_str_name().trim_start_matches("MODE_");
+            assert_eq!(m.name(), schema.to_lowercase().replace('_', "-"));
+            assert_eq!(Mode::from_name(m.name()), Some(m));
+        }
+        assert_eq!(Mode::from_name("unspecified"), None);
+        assert_eq!(Mode::from_name("Baseline"), None);
+    }
 }

@@ -122,7 +122,9 @@ fn default_n_points() -> NPoints {
     NPoints::One(7)
 }
 fn default_modes() -> Vec<String> {
-    vec!["baseline".into(), "ikinqp-rl".into()]
+    [Mode::Baseline, Mode::IkinqpRl]
+        .map(|m| m.name().to_owned())
+        .into()
 }
 fn default_lease_s() -> f64 {
     60.0
@@ -220,28 +222,11 @@ pub fn resolve_policy(spec: &str, base: &Path) -> Result<String, String> {
     Ok(path.display().to_string())
 }
 
-/// The modes an experiment file can name, by name.
-pub const MODES: [Mode; 3] = [Mode::Baseline, Mode::IkinqpRl, Mode::Shield];
-
-/// The mode of an experiment file's name for it.
-pub fn mode_from_name(name: &str) -> Option<Mode> {
-    MODES.into_iter().find(|&m| mode_name(m) == name)
-}
-
-pub fn mode_name(mode: Mode) -> &'static str {
-    match mode {
-        Mode::Baseline => "baseline",
-        Mode::IkinqpRl => "ikinqp-rl",
-        Mode::Shield => "shield",
-        Mode::Unspecified => "unspecified",
-    }
-}
-
 /// A cell of the results: scenario × mode (× n for the corrected mode).
 #[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct CellKey {
     pub scenario: String,
-    pub mode: String,
+    pub mode: Mode,
     /// None for the baseline (the policy alone executes every action).
     pub n_points: Option<u32>,
 }
@@ -253,10 +238,10 @@ fn parse_modes(names: &[String]) -> Result<Vec<Mode>, String> {
     }
     let mut modes = Vec::new();
     for m in names {
-        let Some(mode) = mode_from_name(m) else {
-            let valid: Vec<String> = MODES
+        let Some(mode) = Mode::from_name(m) else {
+            let valid: Vec<String> = Mode::RUN
                 .iter()
-                .map(|&m| format!("{:?}", mode_name(m)))
+                .map(|&m| format!("{:?}", m.name()))
                 .collect();
             return Err(format!(
                 "modes: unknown mode {m:?}; valid: {}",
@@ -421,7 +406,7 @@ impl Experiment {
                 for n in ns {
                     cells.push(CellKey {
                         scenario: s.name.clone(),
-                        mode: mode_name(mode).to_owned(),
+                        mode,
                         n_points: n,
                     });
                 }
@@ -438,7 +423,7 @@ impl Experiment {
             let Some(scenario) = self.scenarios.iter().find(|s| s.name == cell.scenario) else {
                 continue;
             };
-            let mode = mode_from_name(&cell.mode).unwrap_or(Mode::Unspecified);
+            let mode = cell.mode;
             for episode in 0..self.episodes {
                 let job_id = match cell.n_points {
                     Some(n) => format!("{}--{}--n{n}--e{episode}", cell.scenario, cell.mode),

@@ -561,7 +561,7 @@ mod tests {
     fn table(n: u32, lease_s: u64) -> JobTable {
         let cell = CellKey {
             scenario: "s".into(),
-            mode: "baseline".into(),
+            mode: ikq_proto::Mode::Baseline,
             n_points: None,
         };
         let jobs = (0..n)

@@ -11,12 +11,19 @@ use serde::Serialize;
 use crate::experiment::{CellKey, Experiment};
 use crate::jobs::{Failure, Finished};
 use crate::provenance::{Provenance, SCHEMA_VERSION};
+use ikq_proto::Mode;
+
+/// A mode as its name (summary.json's `mode`).
+fn mode_name<S: serde::Serializer>(mode: &Mode, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_str(mode.name())
+}
 
 /// One cell: the fields of `ikq-rollout`'s summary, plus n and the corrector's latency.
 #[derive(Debug, Clone, Serialize)]
 pub struct Cell {
     pub scenario: String,
-    pub mode: String,
+    #[serde(serialize_with = "mode_name")]
+    pub mode: Mode,
     /// Corrected points executed per proposal; null for the baseline.
     pub n_points: Option<u32>,
     pub episodes: usize,
@@ -113,7 +120,7 @@ pub fn cell(key: &CellKey, results: &[&Finished]) -> Cell {
     let sum = |f: fn(&ikq_proto::EpisodeResult) -> u32| eps.iter().map(|e| u64::from(f(e))).sum();
     Cell {
         scenario: key.scenario.clone(),
-        mode: key.mode.clone(),
+        mode: key.mode,
         n_points: key.n_points,
         episodes: n,
         collisions,
@@ -261,10 +268,10 @@ pub fn table_md(experiment: &Experiment, cells: &[Cell]) -> String {
     for s in &experiment.scenarios {
         let base = cells
             .iter()
-            .find(|c| c.scenario == s.name && c.mode == "baseline");
+            .find(|c| c.scenario == s.name && c.mode == Mode::Baseline);
         let corrected: Vec<&Cell> = cells
             .iter()
-            .filter(|c| c.scenario == s.name && c.mode == "ikinqp-rl")
+            .filter(|c| c.scenario == s.name && c.mode == Mode::IkinqpRl)
             .collect();
         let rows: Vec<Option<&Cell>> = if corrected.is_empty() {
             vec![None]
@@ -316,7 +323,7 @@ pub fn table_md(experiment: &Experiment, cells: &[Cell]) -> String {
             );
         }
     }
-    if cells.iter().any(|c| c.mode == "shield") {
+    if cells.iter().any(|c| c.mode == Mode::Shield) {
         out.push('\n');
         out.push_str(&modes_md(cells));
     }
@@ -345,7 +352,7 @@ pub fn modes_md(cells: &[Cell]) -> String {
         let n = c.episodes;
         let mode = match c.n_points {
             Some(k) => format!("{} (n = {k})", c.mode),
-            None => c.mode.clone(),
+            None => c.mode.to_string(),
         };
         let _ = writeln!(
             out,
@@ -360,7 +367,7 @@ pub fn modes_md(cells: &[Cell]) -> String {
             pct_ci(c.success_any_step_rate, c.success_any_step_rate_ci95),
             num(c.median_time_to_goal_s, 2),
             num(c.min_distance_m, 4),
-            if c.mode == "baseline" {
+            if c.mode == Mode::Baseline {
                 "—".into()
             } else {
                 format!(
@@ -482,7 +489,7 @@ mod tests {
         let finished = Finished {
             cell: CellKey {
                 scenario: "a,b".into(),
-                mode: "ikinqp-rl".into(),
+                mode: Mode::IkinqpRl,
                 n_points: Some(2),
             },
             job_id: "j".into(),
@@ -541,7 +548,7 @@ mod tests {
     fn a_cell_aggregates_its_episodes() {
         let key = CellKey {
             scenario: "middle".into(),
-            mode: "ikinqp-rl".into(),
+            mode: Mode::IkinqpRl,
             n_points: Some(7),
         };
         let f = |collided, success, d, lat: Vec<f32>| Finished {
@@ -576,7 +583,7 @@ mod tests {
         b.episode.first_contact_arm_speed_rad_s = Some(ARM_AT_REST_RAD_S);
         assert_eq!(cell(&key, &[&a, &b]).collisions_arm_moving, 1);
         let shield = Cell {
-            mode: "shield".into(),
+            mode: Mode::Shield,
             n_points: None,
             ..c.clone()
         };

@@ -315,7 +315,7 @@ mod tests {
             .map(|i| {
                 let cell = CellKey {
                     scenario: "s".into(),
-                    mode: "baseline".into(),
+                    mode: ikq_proto::Mode::Baseline,
                     n_points: None,
                 };
                 let spec = JobSpec {
