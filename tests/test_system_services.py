@@ -7,17 +7,15 @@ import subprocess
 
 import pytest
 from ikq_sim import keys
-from ikq_sim.correction import Status
+from ikq_sim.correction import Request, Status
 from ikq_sim.proto import correction_pb2, error_pb2, jobs_pb2, params_pb2, scene_pb2
 from ikq_sim.remote import ServiceError, World, ZenohCorrector, query
 
 Q0 = [0.55, 0.3, 0.0, 1.8, 0.0, 1.042, -1.5707963]  # the shipped scenarios' start
 
 
-def request(q1_delta=0.05, **kw) -> dict:
-    r = {"q0_rad": Q0, "qd0_rad_s": [0.0] * 7, "q1_rad": [q + q1_delta for q in Q0]}
-    r.update(kw)
-    return r
+def request(q1_delta=0.05, **kw) -> Request:
+    return Request(Q0, [0.0] * 7, [q + q1_delta for q in Q0], **kw)
 
 
 def box(id_, center, half=(0.05, 0.05, 0.05)) -> dict:
@@ -52,13 +50,13 @@ def test_a_registry_update_between_two_corrections_is_honoured_by_the_next(syste
     world = World(s, "w-update")
     client = ZenohCorrector(s, world, timeout_s=5.0)
     far = [box("far", (0.6, 0.5, 0.85))]
-    first = client.solve(request(scene={"obstacles": far}))
+    first = client.solve(request(obstacles=far))
     assert first.status is Status.OK and "far" not in first.closest_pair
     v1 = first.scene_version
     x, y, z = eef_position(s)
     # 1.8 cm below the peg tip (the peg reaches 0.09 m + its 0.012 m radius below the eef).
     near = far + [box("probe", (x, y, z - 0.102 - 0.018 - 0.03), (0.06, 0.06, 0.03))]
-    second = client.solve(request(scene={"obstacles": near}))
+    second = client.solve(request(obstacles=near))
     v2 = second.scene_version
     assert v2 > v1
     assert "probe" in second.closest_pair, second.closest_pair
@@ -83,7 +81,7 @@ def test_a_restarted_registry_never_serves_an_empty_scene(system, tmp_path):
     world = World(s, "w-restart")
     client = ZenohCorrector(s, world, timeout_s=5.0)
     obstacles = [box("red", (-0.225, 0.0, 0.9), (0.05, 0.06, 0.1))]
-    v1 = client.solve(request(scene={"obstacles": obstacles})).scene_version
+    v1 = client.solve(request(obstacles=obstacles)).scene_version
     # In memory: a restarted registry does not know the world; it says so, typed.
     system.kill("registry")
     system.registry()
@@ -94,7 +92,7 @@ def test_a_restarted_registry_never_serves_an_empty_scene(system, tmp_path):
     # version newer than any the lost registry stamped.
     system.kill("corrector")
     system.corrector()
-    reply = client.solve(request(scene={"obstacles": obstacles}))
+    reply = client.solve(request(obstacles=obstacles))
     assert reply.status is Status.OK and reply.scene_version > v1
     assert [o.id for o in snapshot(s, "w-restart").obstacles] == ["red"]
     # With a state file, a restarted registry serves exactly what it had.
@@ -274,17 +272,16 @@ def test_one_service_corrects_arms_of_six_and_seven_joints_with_capsule_obstacle
     s = system.session
     client = ZenohCorrector(s, World(s, "w-six"), timeout_s=5.0)
     forearm = {"id": "forearm", "kind": "capsule", "a_m": [0.3, 0.4, 1.0], "b_m": [0.5, 0.4, 1.0]}
-    scene = {"obstacles": [{**forearm, "radius_m": 0.04}]}
+    scene = [{**forearm, "radius_m": 0.04}]
     q0 = Q0[:6]
     reply = client.solve(
-        {"q0_rad": q0, "qd0_rad_s": [0.0] * 6, "q1_rad": [q + 0.05 for q in q0],
-         "robot": "kinova3-six", "scene": scene}
-    )  # fmt: skip
+        Request(q0, [0.0] * 6, [q + 0.05 for q in q0], obstacles=scene, robot="kinova3-six")
+    )
     assert reply.status is Status.OK, reply
     assert all(len(p.q_rad) == 6 for p in reply.points) and len(reply.drift_m_per_rad) == 6
-    seven = client.solve(request(scene=scene))
+    seven = client.solve(request(obstacles=scene))
     assert seven.status is Status.OK and all(len(p.q_rad) == 7 for p in seven.points)
-    wrong = client.solve(request(scene=scene, robot="kinova3-six"))
+    wrong = client.solve(request(obstacles=scene, robot="kinova3-six"))
     assert wrong.status is Status.REJECTED and "q0_rad" in wrong.error, wrong
 
 
@@ -316,10 +313,10 @@ def test_a_moving_obstacle_reaches_the_corrector_with_its_velocity(system):
     }
     coming = {**still, "a_velocity_m_s": [0.0, -0.5, 0.0], "b_velocity_m_s": [0.0, -0.5, 0.0]}
     for hand, evades in ((coming, True), (still, False)):
-        req = request(scene={"obstacles": [hand]})
+        req = request(obstacles=[hand])
         reply = client.solve(req)
         assert (reply.status is Status.EVADING) is evades, reply
-        local = json.loads(ikinqp.Corrector().correct_json(json.dumps(req)))
+        local = json.loads(ikinqp.Corrector().correct_json(req.json(ikinqp.Corrector().params())))
         assert reply.status.value == local["status"]
         for ours, theirs in zip(reply.points, local["points"], strict=True):
             np.testing.assert_array_equal(ours.q_rad, theirs["q_rad"])

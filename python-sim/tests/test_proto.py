@@ -158,3 +158,33 @@ def test_the_python_obstacle_forms_are_the_schemas():
     assert set().union(*ikinqp._FIELDS.values()) == fields
     with pytest.raises(ValueError, match="'red': colour: not a field of ikq.v1.Obstacle"):
         obstacle_message({"id": "red", "center_m": [0, 0, 1], "colour": "red"})
+
+
+def test_a_request_is_the_same_question_as_json_and_as_a_message():
+    """`Request`, the loop's one typed question: its JSON form (the in-process corrector) and
+    its message (over Zenoh) carry the same joint vectors, the last safe configuration only
+    where there is one, and a value that is no number is refused naming the field."""
+    import json
+
+    import numpy as np
+    import pytest
+
+    from ikq_sim.correction import Request
+    from ikq_sim.proto import params_pb2
+
+    q = np.linspace(-0.3, 0.3, 7)
+    box = {"id": "red", "center_m": [0.0, 0.0, 0.9], "half_extents_m": [0.05, 0.06, 0.1]}
+    r = Request(q, np.zeros(7), q + 0.05, obstacles=[box], robot="panda")
+    body = json.loads(r.json({"buffer_m": 0.015}))
+    m = r.message("w", 3, params_pb2.CorrectorParams())
+    for name in ("q0_rad", "qd0_rad_s", "q1_rad"):
+        assert body[name] == list(getattr(m, name)) == [float(v) for v in getattr(r, name)]
+    assert "q_last_safe_rad" not in body and not m.q_last_safe_rad
+    assert body["scene"]["obstacles"] == [box] and body["params"] == {"buffer_m": 0.015}
+    assert (m.world, m.scene_version, m.robot) == ("w", 3, "panda")
+    safe = Request(q, q, q, q_last_safe_rad=q)
+    assert json.loads(safe.json({}))["q_last_safe_rad"] == list(
+        safe.message("w", 1, None).q_last_safe_rad
+    )
+    with pytest.raises(ValueError, match="invalid q1_rad"):
+        Request(q, q, ["x"] * 7).json({})

@@ -9,7 +9,7 @@ import pytest
 
 from ikq_sim import task_model
 from ikq_sim.corrected import LocalCorrector, hold_action, resolved_params
-from ikq_sim.correction import Correction, Point, Status
+from ikq_sim.correction import Correction, Point, Request, Status
 from ikq_sim.env.gym_env import ReachGymEnv
 from ikq_sim.env.scenario import load
 
@@ -22,19 +22,12 @@ def tracking_errors(model: str) -> np.ndarray:
     for _ in range(5):  # let the reset transient settle
         env.step(hold_action(q_hold, sim.arm_q()))
     rng = np.random.default_rng(0)
-    client = LocalCorrector(timeout_s=10.0)
+    client = LocalCorrector(timeout_s=10.0, overrides={"tracking_model": model})
     errors = []
     try:
         for _ in range(6):
             q0, qd0 = sim.arm_q(), sim.arm_qd()
-            reply = client.solve(
-                {
-                    "q0_rad": q0.tolist(),
-                    "qd0_rad_s": qd0.tolist(),
-                    "q1_rad": (q0 + rng.uniform(-0.2, 0.2, 7)).tolist(),
-                    "params": {"tracking_model": model},
-                }
-            )
+            reply = client.solve(Request(q0, qd0, q0 + rng.uniform(-0.2, 0.2, 7)))
             assert reply is not None and reply.usable, reply
             for point in reply.points[1:8]:
                 delta = point.setpoint_rad - sim.arm_q()
@@ -121,11 +114,11 @@ class CertifyingClient:
             "execution": "setpoint",
         }
 
-    def solve(self, request: dict) -> Correction:
+    def solve(self, request: Request) -> Correction:
         self.calls += 1
-        ids = {o["id"] for o in request.get("scene", {}).get("obstacles", [])}
+        ids = {o["id"] for o in request.obstacles}
         self.scenes.append((None if self.env is None else self.env.task.timestep, ids))
-        q = np.asarray(request["q0_rad"])
+        q = np.asarray(request.q0_rad)
         point = Point(0.0, q, np.zeros(7), q, self.certificate_m)
         return Correction(Status.OK, (point,) * 11, self.drift)
 
@@ -134,7 +127,7 @@ def shipped_drift() -> np.ndarray:
     client = LocalCorrector()
     try:
         q = list(task_model.KINOVA3.initial_q_rad)
-        return client.solve({"q0_rad": q, "qd0_rad_s": [0.0] * 7, "q1_rad": q}).drift_m_per_rad
+        return client.solve(Request(q, [0.0] * 7, q)).drift_m_per_rad
     finally:
         client.close()
 
@@ -278,7 +271,7 @@ def test_an_unknown_execution_is_refused_naming_the_field():
 
     client = LocalCorrector(overrides={"execution": "scaled"})
     q = [0.0] * 7
-    reply = client.solve({"q0_rad": q, "qd0_rad_s": q, "q1_rad": q})
+    reply = client.solve(Request(q, q, q))
     assert reply.status is Status.REJECTED and "params.execution" in reply.error, reply
     with pytest.raises(ValueError, match="params.execution"):
         CorrectedExecution(ReachGymEnv(load("train")), client, 7)

@@ -5,7 +5,7 @@ certificates still cover), ask again. The loop decides with
 what a real robot has: the measured joint state and the corrector's replies; the simulator's
 geometry only measures the outcome (`ikq_sim.episode.MeasuredEnv`).
 
-The corrector is reached through a client with `solve(request: dict) -> Correction | None` and
+The corrector is reached through a client with `solve(request: Request) -> Correction | None` and
 `params: dict`, the fully resolved corrector parameters it sends with every request (the
 robot's defaults with any overrides): the loop reads the buffer and the proposal clip from
 them, so the loop and the corrector never disagree. None from `solve` means no answer in time,
@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from ikq_sim import task_model
-from ikq_sim.correction import Correction, Point, Status
+from ikq_sim.correction import Correction, Point, Request, Status
 
 LAST_SAFE_MARGIN_M = 0.01  # q0 becomes q_last_safe when this far beyond the buffer
 
@@ -174,13 +174,12 @@ class LocalCorrector:
             self._cores[robot] = ikinqp.Corrector(robot, tool=self.tool)
         return self._cores[robot]
 
-    def solve(self, request: dict) -> Correction | None:
-        robot = request.get("robot", task_model.DEFAULT_ARM)
+    def solve(self, request: Request) -> Correction | None:
+        robot = request.robot or task_model.DEFAULT_ARM
         core = self.core(robot)
-        body = {k: v for k, v in request.items() if k != "robot"}  # the JSON request has none
-        body["params"] = {**self.params_for(robot), **request.get("params", {})}
+        body = request.json(self.params_for(robot))
         t0 = time.perf_counter()
-        reply = core.correct_json(json.dumps(body))
+        reply = core.correct_json(body)
         if time.perf_counter() - t0 > self.timeout_s:
             return None
         return Correction.from_json(json.loads(reply))
@@ -343,15 +342,14 @@ class CorrectedExecution:
 
     def _step(self, q0, qd0, q1, scene):
         arm, stats, trace = self.arm, self.stats, self.trace
-        request = {
-            "robot": arm.robot,
-            "scene": {"obstacles": scene},
-            "q0_rad": q0.tolist(),
-            "qd0_rad_s": qd0.tolist(),
-            "q1_rad": q1.tolist(),
-        }
-        if self.q_last_safe is not None:
-            request["q_last_safe_rad"] = self.q_last_safe.tolist()
+        request = Request(
+            q0_rad=q0,
+            qd0_rad_s=qd0,
+            q1_rad=q1,
+            obstacles=scene,
+            q_last_safe_rad=self.q_last_safe,
+            robot=arm.robot,
+        )
         t0 = time.perf_counter()
         reply = self.client.solve(request)
         self.last_reply = reply if reply is not None and reply.usable else None

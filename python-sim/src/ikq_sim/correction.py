@@ -1,10 +1,12 @@
-"""A correction as the loop reads it, whichever client fetched it: `Correction.from_json` (the
-in-process corrector, `ikinqp.Corrector.correct_json`) and `Correction.from_message` (an
-`ikq.v1.CorrectionReply` over Zenoh) give the same typed value."""
+"""A correction as the loop asks for it and reads it, whichever client carries it: a `Request`
+goes out as the corrector's JSON request (`Request.json`, the in-process corrector) or as an
+`ikq.v1.CorrectionRequest` (`Request.message`, over Zenoh); `Correction.from_json` and
+`Correction.from_message` give the same typed reply."""
 
 from __future__ import annotations
 
 import enum
+import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -12,6 +14,59 @@ from dataclasses import dataclass
 import numpy as np
 
 from ikq_sim.proto import correction_pb2
+
+
+def _floats(name: str, values) -> list[float]:
+    try:
+        return [float(v) for v in values]
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"invalid {name}: expected numbers ({e})") from None
+
+
+@dataclass(frozen=True)
+class Request:
+    """One correction asked of a client: the measured joint positions (rad) and velocities
+    (rad/s), the proposal, the obstacles in the corrector's JSON form (boxes and capsules, as
+    `ikq_sim.env.scenario`'s `wire()` writes them), the last configuration the loop knows to be
+    safe, and the robot model's name ("": the corrector's default). The parameters are the
+    client's (the robot's resolved defaults); the schema's `CorrectionRequest` carries them."""
+
+    q0_rad: Sequence[float]
+    qd0_rad_s: Sequence[float]
+    q1_rad: Sequence[float]
+    obstacles: Sequence[dict] = ()
+    q_last_safe_rad: Sequence[float] | None = None
+    robot: str = ""
+
+    def json(self, params: dict) -> str:
+        """The JSON request of `ikq-corrector solve` (and `ikinqp.Corrector.correct_json`),
+        with `params` (which has no robot field: the corrector answering is the robot's)."""
+        body = {
+            "scene": {"obstacles": list(self.obstacles)},
+            "q0_rad": _floats("q0_rad", self.q0_rad),
+            "qd0_rad_s": _floats("qd0_rad_s", self.qd0_rad_s),
+            "q1_rad": _floats("q1_rad", self.q1_rad),
+            "params": params,
+        }
+        if self.q_last_safe_rad is not None:
+            body["q_last_safe_rad"] = _floats("q_last_safe_rad", self.q_last_safe_rad)
+        return json.dumps(body)
+
+    def message(self, world: str, scene_version: int, params) -> correction_pb2.CorrectionRequest:
+        """The request over Zenoh: the obstacles are the world's at `scene_version` in the
+        registry (published before), `params` the client's `CorrectorParams`."""
+        return correction_pb2.CorrectionRequest(
+            world=world,
+            scene_version=scene_version,
+            q0_rad=_floats("q0_rad", self.q0_rad),
+            qd0_rad_s=_floats("qd0_rad_s", self.qd0_rad_s),
+            q1_rad=_floats("q1_rad", self.q1_rad),
+            q_last_safe_rad=_floats("q_last_safe_rad", self.q_last_safe_rad)
+            if self.q_last_safe_rad is not None
+            else [],
+            params=params,
+            robot=self.robot,
+        )
 
 
 class Status(enum.Enum):

@@ -1,6 +1,6 @@
 """The worker's side of the services: its world in the obstacle registry, and the corrector
-reached over Zenoh with the same `solve(request: dict) -> Correction | None` interface as the local
-in-process client (`ikq_sim.corrected.LocalCorrector`), so Algorithm 1 runs unchanged.
+reached over Zenoh with the same `solve(request: Request) -> Correction | None` interface as the
+local in-process client (`ikq_sim.corrected.LocalCorrector`), so Algorithm 1 runs unchanged.
 
 Consistency: every correction names the scene version the registry stamped on this world's
 latest obstacles; the obstacles are re-published before the request whenever they change (an
@@ -20,7 +20,7 @@ import logging
 import zenoh
 
 from ikq_sim import keys
-from ikq_sim.correction import Correction
+from ikq_sim.correction import Correction, Request
 from ikq_sim.proto import correction_pb2, error_pb2, params_pb2, scene_pb2
 
 log = logging.getLogger("ikq_sim.remote")
@@ -172,21 +172,11 @@ class ZenohCorrector:
         self.errors: list[str] = []
         self.unanswered = 0  # calls refused or not answered in time (the arm held)
 
-    def solve(self, request: dict) -> Correction | None:
-        obstacles = request.get("scene", {}).get("obstacles", [])
+    def solve(self, request: Request) -> Correction | None:
         for _attempt in range(2):
             try:
-                version = self.world.sync(obstacles)
-                msg = correction_pb2.CorrectionRequest(
-                    world=self.world.name,
-                    scene_version=version,
-                    q0_rad=request["q0_rad"],
-                    qd0_rad_s=request["qd0_rad_s"],
-                    q1_rad=request["q1_rad"],
-                    q_last_safe_rad=request.get("q_last_safe_rad") or [],
-                    params=self.params_msg,
-                    robot=request.get("robot", ""),
-                )
+                version = self.world.sync(list(request.obstacles))
+                msg = request.message(self.world.name, version, self.params_msg)
                 replica = self.replicas.next() if self.replicas is not None else None
                 rep = query(
                     self.session,

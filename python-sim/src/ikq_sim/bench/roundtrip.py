@@ -41,6 +41,7 @@ def main(argv=None, repo: Path | None = None) -> int:
     ap.add_argument("--bin-dir", type=Path, default=repo / "target" / "release")
     args = ap.parse_args(argv)
     from ikq_sim import keys
+    from ikq_sim.correction import Request
     from ikq_sim.net import open_session
     from ikq_sim.remote import World, ZenohCorrector
 
@@ -67,12 +68,7 @@ def main(argv=None, repo: Path | None = None) -> int:
                 if time.monotonic() - t0 > 30:
                     raise SystemExit(f"{service} did not come up")
         client = ZenohCorrector(session, World(session, "bench"), timeout_s=2.0)
-        request = {
-            "scene": {"obstacles": [RED]},
-            "q0_rad": START_Q,
-            "qd0_rad_s": [0.0] * 7,
-            "q1_rad": [q + 0.1 for q in START_Q],
-        }
+        request = Request(START_Q, [0.0] * 7, [q + 0.1 for q in START_Q], obstacles=[RED])
         for _ in range(50):  # warm up: first publication, connections, caches
             client.solve(request)
         rtt, solve = [], []
@@ -109,7 +105,7 @@ def main(argv=None, repo: Path | None = None) -> int:
     return 0
 
 
-def breakdown(session, client, request: dict, n: int) -> dict[str, float]:
+def breakdown(session, client, request, n: int) -> dict[str, float]:
     """Median µs of each client-side part and of the refused-query floor (see the docstring)."""
     from ikq_sim import keys
     from ikq_sim.correction import Correction
@@ -123,18 +119,11 @@ def breakdown(session, client, request: dict, n: int) -> dict[str, float]:
             times.append(time.perf_counter() - t0)
         return 1e6 * float(np.median(times))
 
-    obstacles = request["scene"]["obstacles"]
+    obstacles = list(request.obstacles)
 
     def encode() -> bytes:
         version = client.world.sync(obstacles)
-        return correction_pb2.CorrectionRequest(
-            world=client.world.name,
-            scene_version=version,
-            q0_rad=request["q0_rad"],
-            qd0_rad_s=request["qd0_rad_s"],
-            q1_rad=request["q1_rad"],
-            params=client.params_msg,
-        ).SerializeToString()
+        return request.message(client.world.name, version, client.params_msg).SerializeToString()
 
     payload = encode()
     reply = next(iter(session.get(keys.correct(), payload=payload, timeout=2.0)))
