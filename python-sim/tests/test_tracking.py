@@ -266,15 +266,24 @@ def test_each_point_becomes_the_action_params_execution_says():
 
 
 def test_an_unknown_execution_is_refused_naming_the_field():
-    """By the corrector (a rejected reply) and by the loop before its first step."""
+    """By the corrector's merge of the overrides (a client cannot be made with it), by the
+    corrector on a request, and by the loop before its first step (a client that lets it by)."""
+    import json
+
+    import ikinqp
+
     from ikq_sim.corrected import CorrectedExecution
 
-    client = LocalCorrector(overrides={"execution": "scaled"})
-    q = [0.0] * 7
-    reply = client.solve(Request(q, q, q))
-    assert reply.status is Status.REJECTED and "params.execution" in reply.error, reply
     with pytest.raises(ValueError, match="params.execution"):
-        CorrectedExecution(ReachGymEnv(load("train")), client, 7)
+        LocalCorrector(overrides={"execution": "scaled"})
+    q = [0.0] * 7
+    params = {**resolved_params(), "execution": "scaled"}
+    reply = json.loads(ikinqp.Corrector().correct_json(Request(q, q, q).json(params)))
+    assert reply["status"] == "rejected" and "params.execution" in reply["error"], reply
+    lenient = CertifyingClient(0.03, shipped_drift())
+    lenient.params["execution"] = "scaled"
+    with pytest.raises(ValueError, match="params.execution"):
+        CorrectedExecution(ReachGymEnv(load("train")), lenient, 7)
 
 
 def test_a_lagging_step_is_checked_before_it_is_commanded():

@@ -96,16 +96,11 @@ class LaggedStep:
 
 
 def resolved_params(overrides: dict | None = None, robot: str = task_model.DEFAULT_ARM) -> dict:
-    """`robot`'s default parameters (`ikq-corrector params`) with `overrides` applied; the
-    corrector validates them with every request."""
+    """`robot`'s default parameters (`ikq-corrector params`) with `overrides` applied, by the
+    corrector's own merge: a bad one is refused here, naming the field (`params.<name>`)."""
     import ikinqp
 
-    params = ikinqp.Corrector(robot).params()
-    for key, value in (overrides or {}).items():
-        if key not in params:
-            raise ValueError(f"unknown corrector parameter {key!r}; valid: {sorted(params)}")
-        params[key] = value
-    return params
+    return ikinqp.Corrector(robot).params(**(overrides or {}))
 
 
 @functools.cache

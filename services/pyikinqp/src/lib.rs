@@ -642,6 +642,13 @@ impl Corrector {
         })
     }
 
+    /// This robot's defaults with `overrides_json` (a JSON object) applied and validated, the
+    /// one merge every request's parameters go through (`Params::with_overrides`), as JSON.
+    fn resolved_json(&self, overrides_json: &str) -> PyResult<String> {
+        let params = self.params(Some(overrides_json))?;
+        serde_json::to_string(&params).map_err(|e| invalid(format!("invalid params: {e}")))
+    }
+
     /// `ikq-corrector params`'s document (this robot's defaults and every range), as JSON.
     fn params_json(&self) -> String {
         with_corrector!(&self.inner, c => params_document(c).to_string())

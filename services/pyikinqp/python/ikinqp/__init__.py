@@ -484,9 +484,13 @@ class Corrector:
         arriving at each set-point): `Controller.step` imagines one control step."""
         return Controller(self._core.controller(_overrides(params)))
 
-    def params(self) -> dict:
-        """This robot's default parameters (what a request that sets nothing gets)."""
-        return json.loads(self._core.params_json())["defaults"]
+    def params(self, **overrides) -> dict:
+        """This robot's parameters: its defaults (what a request that sets nothing gets) with
+        `overrides` applied, merged and validated as a request's are (a `ValueError` names the
+        field)."""
+        if not overrides:
+            return json.loads(self._core.params_json())["defaults"]
+        return json.loads(self._core.resolved_json(json.dumps(overrides)))
 
     def param_ranges(self) -> dict:
         """Every parameter's range and the other request limits (`ikq-corrector params`)."""
