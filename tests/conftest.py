@@ -207,7 +207,8 @@ def write_experiment(path: Path, **fields) -> Path:
 
 
 def orchestrator_run(exp: Path, out: Path, *flags: str, workers: int = 2):
-    """`ikq-orchestrator run` on an experiment file (no progress bar); returns the process."""
+    """`ikq-orchestrator run` on an experiment file (no progress bar), its runs' private state
+    in `state/` beside `out`; returns the process."""
     return subprocess.run(
         [
             str(BIN_DIR / "ikq-orchestrator"),
@@ -219,6 +220,8 @@ def orchestrator_run(exp: Path, out: Path, *flags: str, workers: int = 2):
             "--out",
             str(out),
             "--no-progress",
+            "--state-dir",
+            str(out.parent / "state"),
             *flags,
         ],
         cwd=REPO,

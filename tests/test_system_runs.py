@@ -48,6 +48,10 @@ def test_run_with_two_workers_counts_every_cell_exactly_once(tmp_path):
     out = tmp_path / "out"
     proc = orchestrator_run(exp, out, workers=2)
     assert proc.returncode == 0, proc.stderr[-3000:]
+    # the run's scene key and registry state never sit in the results, and go with the run
+    assert not any(out.rglob("scene.key")) and not any(out.rglob("registry.state"))
+    assert (tmp_path / "state" / "runs").is_dir()
+    assert not any((tmp_path / "state" / "runs").iterdir())
     summary, rows = read_summary(out)
     cells = {(c["scenario"], c["mode"]): c for c in summary["cells"]}
     assert set(cells) == {

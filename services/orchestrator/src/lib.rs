@@ -9,6 +9,7 @@ pub mod experiment;
 pub mod jobs;
 pub mod journal;
 pub mod launch;
+pub mod private;
 pub mod provenance;
 pub mod report;
 pub mod result_check;

@@ -14,6 +14,7 @@ use crate::experiment::Experiment;
 use crate::jobs::{JobTable, Limits};
 use crate::journal::{self, Journal, check_same_experiment};
 use crate::launch::{Launch, Programs, child_zenoh_flags, free_port, wait_alive, wait_tokens};
+use crate::private::{RunState, state_root};
 use crate::provenance::Provenance;
 use crate::serve::{End, serve};
 use crate::{Config, report, utc_stamp};
@@ -44,6 +45,10 @@ pub struct Common {
     /// No progress bar.
     #[arg(long)]
     no_progress: bool,
+    /// Where `run` keeps each run's scene key and registry state, outside the results (default:
+    /// $IKQ_STATE_DIR, else $XDG_STATE_HOME/ikq, else ~/.local/state/ikq).
+    #[arg(long, value_name = "DIR")]
+    state_dir: Option<PathBuf>,
     #[command(flatten)]
     zenoh: ZenohArgs,
 }
@@ -367,25 +372,26 @@ async fn supervise(launch: &mut Launch, max_restarts: u32) -> anyhow::Error {
 }
 
 /// The run's registry and corrector, which take scenes signed with a fresh key of this run
-/// (kept on --resume: the corrector takes scenes only from this run's registry, whoever else is
-/// on the network, SEC-6), and the rerun bridge where asked (started and subscribed before any
+/// (in its private directory, kept for --resume: the corrector takes scenes only from this
+/// run's registry, whoever else is on the network, SEC-6), and the rerun bridge where asked (started and subscribed before any
 /// worker, so it sees every episode from its start); each waited for until it is alive.
 async fn start_services(
     session: &zenoh::Session,
     launch: &mut Launch,
     programs: &Programs,
     p: &Prepared,
+    private: &RunState,
     flags: &[String],
     rerun: &RerunArgs,
 ) -> Result<()> {
-    let key_file = p.out.join("scene.key");
+    let key_file = private.scene_key();
     if !key_file.exists() {
         ikq_common::scene_auth::SceneKey::write_new(&key_file)?;
     }
     let key_flag = ["--scene-key".to_owned(), key_file.display().to_string()];
     let mut args = vec![
         "--state-file".to_owned(),
-        p.out.join("registry.state").display().to_string(),
+        private.registry_state().display().to_string(),
     ];
     args.extend(key_flag.iter().cloned());
     args.extend(flags.iter().cloned());
@@ -445,7 +451,18 @@ pub async fn run_local(
     let flags = child_zenoh_flags(&c.zenoh, hub.as_deref());
     let session = zenoh.open().await?;
     let mut launch = Launch::new(p.out.join("logs"))?;
-    if let Err(e) = start_services(&session, &mut launch, &programs, &p, &flags, &rerun).await {
+    let private = RunState::open(&state_root(c.state_dir.as_deref())?, &p.run, &p.out)?;
+    if let Err(e) = start_services(
+        &session,
+        &mut launch,
+        &programs,
+        &p,
+        &private,
+        &flags,
+        &rerun,
+    )
+    .await
+    {
         launch.stop(Duration::ZERO).await;
         return Err(e);
     }
@@ -488,7 +505,13 @@ pub async fn run_local(
     };
     launch.stop(Duration::from_secs(10)).await;
     match served {
-        Ok(end) => finish(&p, &p.table, end),
+        Ok(end) => {
+            let code = finish(&p, &p.table, end)?;
+            if p.table.done() == p.table.total() {
+                private.remove()?; // every job counted: nothing left to resume
+            }
+            Ok(code)
+        }
         Err(e) => {
             let _ = report::write(
                 &p.out,
