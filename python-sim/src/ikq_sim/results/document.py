@@ -124,6 +124,7 @@ RESULTS_MD: tuple[tuple, ...] = (
     (paper_loop.paper_loop_policy,),
     (paper_loop.tuning,),
     (paper_loop.paper_reading,),
+    (paper_loop.paper_literal,),
     (table1.table1_section, "table1", "our configuration: n = 2"),
     (table1.table1_section, "table1-panda", "the Franka Panda, our configuration", "panda-"),
     (panda_note,),

@@ -85,6 +85,118 @@ def paper_reading(runs: Runs) -> list[str]:
     return [*out, ""]
 
 
+def paper_literal(runs: Runs) -> list[str]:
+    """Issue 38: the literal reading with its lagging motion unchecked, as the paper ran it
+    (`scripts/paper_literal.py`), beside the checked one: what the paper saw, and what our check
+    of each lagging step does to it."""
+    if not runs.has("tuning-paper-literal") or not runs.has("tuning-paper-reading-unscaled"):
+        return []
+    s = runs.load("tuning-paper-literal")
+    checked = runs.load("tuning-paper-reading-unscaled")
+    buffer_m = checked["corrector_params"]["buffer_m"]
+    out = [
+        "### The literal reading with the lagging motion unchecked, as the paper ran it",
+        "",
+        "The same loop as `unscaled` above with its check of each lagging step taken out (and "
+        "so no off-plan stop): the certificate covers the plan only, as in the paper. A study "
+        "(`ikq_sim.studies.paper_literal`), not a mode the product has.",
+        "",
+        "| n | collision % | success % at the end | timeouts | closest (m) | below the "
+        f"{buffer_m} m buffer | checked (`unscaled` above): closest (m) | paper 20 eps: "
+        "collision % / success % |",
+        "|---:|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    for c in s["cells"]:
+        n = c["n_points"]
+        below = sum(r["min_distance_m"] < buffer_m for r in c["episode_rows"])
+        theirs = cell(checked, "middle-50s", "ikinqp-rl", n)
+        p20 = paper.N_SWEEP_20.get(n)
+        out.append(
+            f"| {n} | {rate_of(c['collisions'])} | {rate_of(c['success'])} | "
+            f"{c['timeouts']} of {c['episodes']} | {c['min_distance_m']:.5f} | {below} of "
+            f"{c['episodes']} | {theirs['min_distance_m']:.5f} | "
+            + (f"{pct(p20[0])} / {pct(p20[1])}" if p20 else "—")
+            + " |"
+        )
+    lo, hi = s["seeds"]
+    out += [
+        "",
+        f"`results/tuning-paper-literal`: `.venv/bin/python scripts/paper_literal.py`, "
+        f"`{s['scenario']}` seeds {lo}–{hi - 1} (tuning seeds), {s['cells'][0]['episodes']} "
+        f"episodes per n, the corrector settings of `{s['experiment']}`, episodes run locally "
+        "(two processes).",
+        "",
+        *reading_refuted(runs, s),
+    ]
+    return out
+
+
+def reading_refuted(runs: Runs, literal: dict) -> list[str]:
+    """Whether any reading reaches the paper's success where its n-table has it (n = 5-8 on
+    Middle), and collides where it collided (n = 9, 11): the verdict on issue 38's lead, each
+    clause from the cells."""
+    ns = [n for n, (_, succ) in paper.N_SWEEP_20.items() if succ]
+    collided_at = [n for n, (coll, _) in paper.N_SWEEP_20.items() if coll]
+    theirs = [paper.N_SWEEP_20[n][1] for n in ns]
+    runs_of = {r: runs.load(f"tuning-paper-reading-{r}") for r in ("setpoint", "unscaled")}
+    best = {
+        r: max(100 * cell(s, "middle-50s", "ikinqp-rl", n)["success_rate"] for n in ns)
+        for r, s in runs_of.items()
+    }
+    best["literal, unchecked"] = max(
+        100 * c["success"]["rate"] for c in literal["cells"] if c["n_points"] in ns
+    )
+    said = ", ".join(f"{b:.0f} % ({r})" for r, b in best.items())
+    if any(b >= min(theirs) for b in best.values()):
+        return [f"At n = {ns[0]}–{ns[-1]} the paper has {min(theirs)}–{max(theirs)} %; {said}.", ""]
+    collisions = sum(
+        c["collisions"]
+        for s in runs_of.values()
+        for c in s["cells"]
+        if c["n_points"] in collided_at
+    ) + sum(c["collisions"]["count"] for c in literal["cells"] if c["n_points"] in collided_at)
+    lagging = [runs_of["unscaled"]["cells"], literal["cells"]]
+    timed_out = all(
+        c.get("timeouts", c["episodes"] - c.get("goal_terminations", 0)) == c["episodes"]
+        for cells in lagging
+        for c in cells
+    )
+    buffer_m = runs_of["unscaled"]["corrector_params"]["buffer_m"]
+    below = [
+        c["n_points"]
+        for c in literal["cells"]
+        if any(r["min_distance_m"] < buffer_m for r in c["episode_rows"])
+    ]
+    checked_below = [
+        c["n_points"] for c in runs_of["unscaled"]["cells"] if c["min_distance_m"] < buffer_m
+    ]
+    clauses = [
+        f"**The lead is refuted on Middle.** At n = {ns[0]}–{ns[-1]} the paper's loop succeeded "
+        f"in {min(theirs)}–{max(theirs)} % of its episodes; the best of any reading here is "
+        f"{said}."
+    ]
+    if timed_out:
+        clauses.append(
+            "Under the literal reading the arm never ends at the goal within the horizon, "
+            "checked or not: the lag this reading implies does not explain the paper's successes."
+        )
+    clauses.append(
+        f"The paper collided at n = {' and '.join(map(str, collided_at))}; the readings here "
+        f"collided {collisions} times there."
+    )
+    if below and not checked_below:
+        clauses.append(
+            "The safety side shows all the same: unchecked, the lagging motion came closer than "
+            f"the buffer (n = {', '.join(map(str, below))}, the table above), which the check "
+            "of each lagging step prevents at every n."
+        )
+    clauses.append(
+        'Table I\'s paper row keeps `execution = "setpoint"` (the arm moves as each corrected '
+        "point says)."
+    )
+    return [" ".join(clauses), ""]
+
+
 def paper_reading_verdict(readings: list[tuple[str, dict]]) -> list[str]:
     """What the readings' n-tables say against the paper's shape (success rising to n = 6-8,
     collisions at n >= 9), from the cells."""
