@@ -419,6 +419,31 @@ async fn start_services(
     wait_tokens(session, launch, &token, startup).await
 }
 
+/// `workers` workers of `run`, named `<run>-w<i>`, with the run's policy and Zenoh flags.
+fn start_workers(
+    launch: &mut Launch,
+    program: &std::path::Path,
+    run: &str,
+    workers: u32,
+    policy: Option<&str>,
+    flags: &[String],
+) -> Result<()> {
+    for i in 1..=workers {
+        let mut args = vec![
+            "--run".to_owned(),
+            run.to_owned(),
+            "--worker-id".to_owned(),
+            format!("{run}-w{i}"),
+        ];
+        if let Some(policy) = policy {
+            args.extend(["--policy".to_owned(), policy.to_owned()]);
+        }
+        args.extend(flags.iter().cloned());
+        launch.start_worker(&format!("worker-{i}"), program, args)?;
+    }
+    Ok(())
+}
+
 pub async fn run_local(
     c: Common,
     workers: u32,
@@ -466,19 +491,14 @@ pub async fn run_local(
         launch.stop(Duration::ZERO).await;
         return Err(e);
     }
-    for i in 1..=workers {
-        let mut args = vec![
-            "--run".to_owned(),
-            p.run.clone(),
-            "--worker-id".to_owned(),
-            format!("{}-w{i}", p.run),
-        ];
-        if let Some(policy) = &policy {
-            args.extend(["--policy".to_owned(), policy.clone()]);
-        }
-        args.extend(flags.iter().cloned());
-        launch.start_worker(&format!("worker-{i}"), &programs.worker, args)?;
-    }
+    start_workers(
+        &mut launch,
+        &programs.worker,
+        &p.run,
+        workers,
+        policy.as_deref(),
+        &flags,
+    )?;
     eprintln!(
         "ikq-orchestrator: run {} — {} episodes on {workers} workers; logs in {}",
         p.run,
