@@ -524,22 +524,26 @@ pub async fn run_local(
         }
     };
     launch.stop(Duration::from_secs(10)).await;
+    let code = ended(&p, served)?;
+    if p.table.done() == p.table.total() {
+        private.remove()?; // every job counted: nothing left to resume
+    }
+    Ok(code)
+}
+
+/// The run's results once serving ended: the final report, or on an error what was counted
+/// (its summary says so), and the error.
+fn ended(p: &Prepared, served: Result<End>) -> Result<ExitCode> {
     match served {
-        Ok(end) => {
-            let code = finish(&p, &p.table, end)?;
-            if p.table.done() == p.table.total() {
-                private.remove()?; // every job counted: nothing left to resume
-            }
-            Ok(code)
-        }
+        Ok(end) => finish(p, &p.table, end),
         Err(e) => {
             let _ = report::write(
                 &p.out,
                 &p.experiment,
                 p.table.results(),
                 p.table.failures(),
-                &stats(&p, &p.table),
-                &provenance(&p, &p.table),
+                &stats(p, &p.table),
+                &provenance(p, &p.table),
             );
             Err(e)
         }
