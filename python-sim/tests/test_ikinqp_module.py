@@ -269,6 +269,27 @@ def test_a_six_joint_model_directory_corrects_six_joints():
     assert mine["status"] == out.status and len(mine["points"]) == len(out.t_s)
 
 
+def test_a_four_joint_model_directory_corrects_four_joints_beside_the_seven_joint_arm():
+    """An arm of four joints (services/ikinqp/tests/fixtures/kinova3-four: the Kinova with its
+    wrist locked at 0) loads, corrects and is certified; its clearance and its frames are the
+    seven-joint arm's with the wrist at 0 (the independent answer)."""
+    four = ikinqp.Corrector(REPO / "services" / "ikinqp" / "tests" / "fixtures" / "kinova3-four")
+    seven = ikinqp.Corrector()
+    assert four.dof == 4
+    q0 = [0.55, 0.3, 0.0, 1.8]
+    eef = {link["name"]: link["position_m"] for link in four.fk(q0)["links"]}["eef"]
+    eef7 = {link["name"]: link["position_m"] for link in seven.fk([*q0, 0, 0, 0])["links"]}["eef"]
+    np.testing.assert_allclose(eef, eef7, atol=1e-9)
+    # a box 2 cm beside the end effector (the wrist rides on it): the closest pair of both
+    box = {"id": "b", "center_m": (eef + [0.0, -0.12, 0.0]).tolist(), "half_extents_m": [0.05] * 3}
+    ours, theirs = four.clearance(q0, [box]), seven.clearance([*q0, 0.0, 0.0, 0.0], [box])
+    assert ours[1] == theirs[1] == "eef|b" and ours[0] == pytest.approx(theirs[0], abs=1e-9)
+    out = four.correct(q0, [0.0] * 4, [0.35, *q0[1:]], obstacles=[box])
+    assert out.q_rad.shape[1] == 4 and out.min_distance_m >= 0.015
+    for q in out.q_rad:
+        assert seven.clearance([*q, 0.0, 0.0, 0.0], [box])[0] >= 0.015
+
+
 def test_a_prepared_scene_gives_the_answer_of_its_obstacles():
     """`ikinqp.Scene` checks the obstacles once; a correction or a clearance with it is the one
     with the list. A bad obstacle is refused when the scene is made, naming it."""

@@ -193,7 +193,7 @@ fn model_flag_picks_the_robot() {
     assert!(String::from_utf8_lossy(&two.stderr).contains("only `serve`"));
 }
 
-/// A model directory of a six-joint arm (ikinqp's tests/six_joints.rs builds it): every command
+/// A model directory of a six-joint arm (ikinqp's tests/fewer_joints.rs builds it): every command
 /// takes its joint count from the model.
 #[test]
 fn a_model_directory_of_six_joints_is_served_with_six() {

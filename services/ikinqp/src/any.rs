@@ -1,7 +1,8 @@
 //! A corrector for whatever joint count a model has. The library is generic over the joint
 //! count N (fixed-size vectors and QPs, no allocation in the step loop); a model read at run
 //! time picks N here, from its URDF's chain. The joint counts served are [`JOINT_COUNTS`]
-//! (6: the UR5e's kind; 7: the Kinova Gen3, the Franka Panda, the IIWA).
+//! (3 to 5: small arms and test fixtures; 6: the UR5e's kind; 7: the Kinova Gen3, the Franka
+//! Panda, the IIWA).
 
 use std::sync::Arc;
 
@@ -10,11 +11,14 @@ use crate::model::{ModelFiles, RobotModel};
 use crate::{Corrector, Params};
 
 /// The joint counts a model may have.
-pub const JOINT_COUNTS: [usize; 2] = [6, 7];
+pub const JOINT_COUNTS: [usize; 5] = [3, 4, 5, 6, 7];
 
 /// A corrector of some joint count (shared: cloning it is cheap).
 #[derive(Debug, Clone)]
 pub enum AnyCorrector {
+    Three(Arc<Corrector<3>>),
+    Four(Arc<Corrector<4>>),
+    Five(Arc<Corrector<5>>),
     Six(Arc<Corrector<6>>),
     Seven(Arc<Corrector<7>>),
 }
@@ -24,6 +28,9 @@ pub enum AnyCorrector {
 macro_rules! with_corrector {
     ($any:expr, $c:ident => $body:expr) => {
         match $any {
+            $crate::any::AnyCorrector::Three($c) => $body,
+            $crate::any::AnyCorrector::Four($c) => $body,
+            $crate::any::AnyCorrector::Five($c) => $body,
             $crate::any::AnyCorrector::Six($c) => $body,
             $crate::any::AnyCorrector::Seven($c) => $body,
         }
@@ -44,6 +51,9 @@ impl AnyCorrector {
             Corrector::new(if tool { m } else { m.without_tool() })
         }
         match files.joint_count()? {
+            3 => Ok(Self::Three(Arc::new(model(files, tool)?))),
+            4 => Ok(Self::Four(Arc::new(model(files, tool)?))),
+            5 => Ok(Self::Five(Arc::new(model(files, tool)?))),
             6 => Ok(Self::Six(Arc::new(model(files, tool)?))),
             7 => Ok(Self::Seven(Arc::new(model(files, tool)?))),
             n => Err(Error::Model(format!(

@@ -4,7 +4,7 @@ use serde::{Serialize, Serializer};
 
 use crate::JointVector;
 
-/// The most joints a point can hold (the shipped arms have 6 or 7; see [`crate::any`]).
+/// The most joints a point can hold (the shipped arms have 6 or 7, a model 3 to 7; see [`crate::any`]).
 pub const MAX_JOINTS: usize = 8;
 
 /// One value per joint of an arm of up to [`MAX_JOINTS`] joints. It reads as the slice of its
