@@ -188,3 +188,23 @@ def test_a_request_is_the_same_question_as_json_and_as_a_message():
     )
     with pytest.raises(ValueError, match="invalid q1_rad"):
         Request(q, q, ["x"] * 7).json({})
+
+
+def test_a_worker_keeps_only_the_last_scenarios_env():
+    """Memory flat over a run of many scenarios (issue 35): the env of the job's scenario is
+    kept for the next job of the same one, and dropped when another scenario comes."""
+    from importlib import resources
+    from types import SimpleNamespace
+
+    from ikq_sim.proto import jobs_pb2
+    from ikq_sim.worker import Worker
+
+    def spec(name: str) -> jobs_pb2.JobSpec:
+        text = (resources.files("ikq_sim") / "scenarios" / f"{name}.toml").read_text()
+        return jobs_pb2.JobSpec(job_id=f"{name}--e0", scenario_toml=text)
+
+    w = SimpleNamespace(_envs={})
+    first = Worker.env_for(w, spec("middle"))
+    assert Worker.env_for(w, spec("middle")) is first
+    other = Worker.env_for(w, spec("far-away"))
+    assert other is not first and list(w._envs.values()) == [other]

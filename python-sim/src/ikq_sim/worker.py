@@ -13,6 +13,7 @@ an orchestrator.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import logging
 import math
@@ -255,7 +256,9 @@ class Worker:
         self._envs: dict[str, object] = {}
 
     def env_for(self, spec: jobs_pb2.JobSpec):
-        """A measured env for the job's scenario (kept for the next job of the same one)."""
+        """A measured env for the job's scenario, kept for the next job of the same one: only
+        the last scenario's, so a worker's memory stays flat over a run of many scenarios (one
+        env each held 70 MB; building one takes ~0.1 s, and jobs come cell by cell)."""
         from ikq_sim.env.gym_env import ReachGymEnv
         from ikq_sim.env.scenario import parse
         from ikq_sim.episode import MeasuredEnv
@@ -264,8 +267,8 @@ class Worker:
         if env is None:
             doc = tomllib.loads(spec.scenario_toml)
             scenario = parse(doc, source=f"job {spec.job_id}")
-            if len(self._envs) >= 4:
-                self._envs.clear()
+            self._envs.clear()  # the last scenario's env goes before the next is built
+            gc.collect()
             env = self._envs[spec.scenario_toml] = MeasuredEnv(ReachGymEnv(scenario))
         return env
 
