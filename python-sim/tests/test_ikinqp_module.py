@@ -473,3 +473,38 @@ def test_the_controller_is_the_one_the_corrector_plans_with():
         q1, qd1 = controller.step(q, qd, reply.setpoint_rad[k + 1] - q)
         np.testing.assert_allclose(q1, reply.q_rad[k + 1], atol=1e-9)
         np.testing.assert_allclose(qd1, reply.qd_rad_s[k + 1], atol=1e-9)
+
+
+def test_the_cell_is_its_own_file_and_another_cell_puts_the_arm_among_other_bodies(tmp_path):
+    """The fixed bodies are the model's cell file (`<model>.cell.json`, docs/corrector.md); a
+    cell given in its place is what the corrector keeps clear of: without the table the arm
+    may go where the table was, a box of the cell is the closest pair, and a cell that makes a
+    failsafe preset unsafe is refused, naming it."""
+    model = REPO / "services" / "ikinqp" / "models" / "kinova3"
+    shipped = json.loads((model / "kinova3_peg.cell.json").read_text())
+    assert [b["id"] for b in shipped["environment"]][0] == "table"
+    assert "environment" not in json.loads((model / "kinova3_peg.scene.json").read_text())
+    q = [0.55, 0.3, 0.0, 1.8, 0.0, 1.042, -1.5707963]
+    default = ikinqp.Corrector()
+    assert default.clearance(q) == ikinqp.Corrector(model).clearance(q)
+    bare = tmp_path / "bare.cell.json"
+    bare.write_text(json.dumps({"about": "no fixed bodies", "environment": []}))
+    assert ikinqp.Corrector(cell=bare).clearance(q)[0] >= default.clearance(q)[0]
+    eef = {link["name"]: link["position_m"] for link in default.fk(q)["links"]}["eef"]
+    near = {"id": "shelf", "center_m": (eef + [0.13, 0.0, 0.0]).tolist(),
+            "half_extents_m": [0.05] * 3, "quat_wxyz": [1.0, 0.0, 0.0, 0.0]}  # fmt: skip
+    shelf = tmp_path / "shelf.cell.json"
+    shelf.write_text(json.dumps({"environment": [*shipped["environment"], near]}))
+    distance, pair = ikinqp.Corrector(cell=shelf).clearance(q)
+    assert "shelf" in pair and distance < default.clearance(q)[0]
+    preset = json.loads((model / "kinova3_peg.scene.json").read_text())
+    left = preset["failsafe"]["presets_rad"]["left"]
+    at = {link["name"]: link["position_m"] for link in default.fk(left)["links"]}["eef"]
+    blocking = tmp_path / "blocking.cell.json"
+    blocking.write_text(json.dumps({"environment": [
+        {"id": "post", "center_m": at.tolist(), "half_extents_m": [0.05] * 3,
+         "quat_wxyz": [1.0, 0.0, 0.0, 0.0]}]}))  # fmt: skip
+    with pytest.raises(ValueError, match="failsafe preset left"):
+        ikinqp.Corrector(cell=blocking)
+    with pytest.raises(ValueError, match="invalid cell"):
+        ikinqp.Corrector(cell=tmp_path / "missing.json")

@@ -236,7 +236,9 @@ def test_committed_model_is_not_stale(arm, tmp_path):
     """Same text and numbers as a fresh export; numbers may differ in the last digits (numpy and
     BLAS builds round differently), not by more than 1e-12."""
     exporter.export(tmp_path, arm.name)
-    for f in (model_file(arm.name, suffix) for suffix in (".urdf", ".srdf", ".scene.json")):
+    for f in (
+        model_file(arm.name, suffix) for suffix in (".urdf", ".srdf", ".scene.json", ".cell.json")
+    ):
         fresh, committed = (tmp_path / f.name).read_text(), f.read_text()
         stale = (
             f"{f.name} is stale: regenerate with `ikq-export-model --robosuite {arm.robot} "

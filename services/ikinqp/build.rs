@@ -1,5 +1,5 @@
 //! The shipped models are the directories under `models/` (each as `ikq-export-model` writes
-//! it: `<name>/<name>_peg.{urdf,srdf,scene.json}`): this writes `shipped.rs`, their files
+//! it: `<name>/<name>_peg.{urdf,srdf,scene.json,cell.json}`): this writes `shipped.rs`, their files
 //! embedded, the default (`kinova3`) first, so exporting an arm into `models/` ships it.
 
 use std::fmt::Write as _;
@@ -35,10 +35,11 @@ fn main() {
         };
         let _ = writeln!(
             out,
-            "    Shipped {{ name: {name:?}, urdf: {}, srdf: {}, scene: {} }},",
+            "    Shipped {{ name: {name:?}, urdf: {}, srdf: {}, scene: {}, cell: {} }},",
             file("urdf"),
             file("srdf"),
-            file("scene.json")
+            file("scene.json"),
+            file("cell.json")
         );
     }
     out.push_str("]\n");

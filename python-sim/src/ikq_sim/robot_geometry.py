@@ -221,8 +221,8 @@ def load_visual_meshes(
 
 
 def fixed_environment(
-    scene_json: Path | None = None, robot: str = task_model.DEFAULT_ARM
+    cell_json: Path | None = None, robot: str = task_model.DEFAULT_ARM
 ) -> list[dict]:
-    """The fixed boxes (table, pedestal) of the corrector's scene file."""
-    scene_json = scene_json or model_file(robot, ".scene.json")
-    return json.loads(scene_json.read_text())["environment"]
+    """The fixed boxes (table, pedestal) of the robot model's cell file."""
+    cell_json = cell_json or model_file(robot, ".cell.json")
+    return json.loads(cell_json.read_text())["environment"]

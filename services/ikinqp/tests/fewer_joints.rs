@@ -98,6 +98,7 @@ fn locked_files(keep: usize, name: &str) -> ModelFiles {
         urdf,
         srdf,
         scene: serde_json::to_string_pretty(&scene).expect("scene JSON") + "\n",
+        cell: seven.cell,
     }
 }
 
@@ -120,10 +121,12 @@ fn fixture_dir(name: &str) -> PathBuf {
 fn the_committed_fixtures_are_current() {
     for (name, files) in [("six", six_joint_files()), ("four", four_joint_files())] {
         let dir = fixture_dir(name);
+        let cell = files.cell.clone().expect("the Kinova's cell");
         let wanted = [
             (format!("kinova3_{name}.urdf"), &files.urdf),
             (format!("kinova3_{name}.srdf"), &files.srdf),
             (format!("kinova3_{name}.scene.json"), &files.scene),
+            (format!("kinova3_{name}.cell.json"), &cell),
         ];
         if std::env::var_os("IKQ_BLESS").is_some() {
             std::fs::create_dir_all(&dir).expect("fixture dir");

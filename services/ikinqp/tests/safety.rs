@@ -358,6 +358,42 @@ fn presets_are_safe() {
     }
 }
 
+/// The fixed bodies are the cell file's: a model directory of before (its scene JSON listing
+/// them, no cell file) loads with the same environment, a scene that lists them beside a cell
+/// file is refused (which would hold?), and a cell of other bodies replaces the model's.
+#[test]
+fn the_fixed_bodies_come_from_the_cell_file() {
+    let files = ikinqp::model::ModelFiles::named("kinova3").expect("shipped");
+    let cell: serde_json::Value =
+        serde_json::from_str(files.cell.as_deref().expect("a shipped cell")).expect("JSON");
+    let mut scene: serde_json::Value = serde_json::from_str(&files.scene).expect("JSON");
+    scene["environment"] = cell["environment"].clone();
+    let old = RobotModel::from_strs(&files.urdf, &files.srdf, &scene.to_string(), None)
+        .expect("a model directory of before");
+    let shipped = RobotModel::named("kinova3").expect("shipped");
+    assert_eq!(old.environment.len(), shipped.environment.len());
+    assert_eq!(old.environment.len(), 4);
+    let both = RobotModel::from_strs(
+        &files.urdf,
+        &files.srdf,
+        &scene.to_string(),
+        files.cell.as_deref(),
+    )
+    .expect_err("both");
+    assert!(
+        both.to_string()
+            .contains("the cell file holds the fixed bodies"),
+        "{both}"
+    );
+    let only_the_table = serde_json::json!({"environment": [cell["environment"][0].clone()]});
+    let m = RobotModel::from_files(&files.clone().with_cell(only_the_table.to_string()))
+        .expect("the table alone");
+    assert_eq!(m.environment.len(), 1);
+    let unknown = RobotModel::from_files(&files.with_cell(r#"{"environment": [], "x": 1}"#.into()))
+        .expect_err("an unknown field");
+    assert!(unknown.to_string().contains("cell JSON"), "{unknown}");
+}
+
 /// Shipped models by name, a model directory, and a clear error for anything else.
 #[test]
 fn models_load_by_name_or_directory() {
@@ -389,6 +425,7 @@ fn models_load_by_name_or_directory() {
         &read("kinova3_peg.urdf"),
         bad_srdf,
         &read("kinova3_peg.scene.json"),
+        Some(&read("kinova3_peg.cell.json")),
     )
     .expect_err("unknown link");
     assert!(

@@ -25,11 +25,19 @@ fn invalid(message: impl std::fmt::Display) -> PyErr {
 }
 
 /// A shipped model by name (default: the first), or a model directory (one `*.urdf`, one
-/// `*.srdf` and one `*.scene.json`, as `ikq-export-model` writes them); without its held tool
-/// where `tool` is false.
-fn load_model(model: Option<&str>, tool: bool) -> Result<AnyCorrector, String> {
+/// `*.srdf`, one `*.scene.json` and its `*.cell.json`, as `ikq-export-model` writes them);
+/// among the fixed bodies of the cell file `cell` instead of its own where given; without its
+/// held tool where `tool` is false.
+fn load_model(model: Option<&str>, cell: Option<&str>, tool: bool) -> Result<AnyCorrector, String> {
     let spec = model.unwrap_or(ikinqp::model::shipped_names()[0]);
-    AnyCorrector::load_with(spec, tool).map_err(|e| format!("invalid model: {e}"))
+    let mut files =
+        ikinqp::model::ModelFiles::load(spec).map_err(|e| format!("invalid model: {e}"))?;
+    if let Some(path) = cell {
+        let text =
+            std::fs::read_to_string(path).map_err(|e| format!("invalid cell: {path}: {e}"))?;
+        files = files.with_cell(text);
+    }
+    AnyCorrector::from_files_with(&files, tool).map_err(|e| format!("invalid model: {e}"))
 }
 
 /// The numbers of a list or tuple of floats, read item by item without the generic sequence
@@ -471,9 +479,9 @@ impl Corrector {
 #[pymethods]
 impl Corrector {
     #[new]
-    #[pyo3(signature = (model = None, tool = true))]
-    fn new(model: Option<&str>, tool: bool) -> PyResult<Self> {
-        let inner = load_model(model, tool).map_err(invalid)?;
+    #[pyo3(signature = (model = None, tool = true, cell = None))]
+    fn new(model: Option<&str>, tool: bool, cell: Option<&str>) -> PyResult<Self> {
+        let inner = load_model(model, cell, tool).map_err(invalid)?;
         let defaults = inner.default_params();
         Ok(Self { inner, defaults })
     }

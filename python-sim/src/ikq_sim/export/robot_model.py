@@ -255,8 +255,16 @@ def finger_path(env, steps: int = 600, every: int = 30) -> list[np.ndarray]:
     return states
 
 
+# What the exported cell file is (its `about`, for a reader).
+CELL_ABOUT = (
+    "The reach task's cell: robosuite's table and the arm's mount, in the world frame "
+    "(written by ikq-export-model with the arm)"
+)
+
+
 def export(out: Path, arm: task_model.Arm | str = task_model.DEFAULT_ARM, log=print) -> dict:
-    """Write the URDF, SRDF, scene JSON and visual meshes of `arm` into `out`, each section
+    """Write the URDF, SRDF, scene JSON, cell JSON (the table and the mount: the fixed bodies
+    the arm is exported among) and visual meshes of `arm` into `out`, each section
     from MuJoCo's compiled model of the task (`build_env`), and return the scene document. An
     arm derived from robosuite (`ikq_sim.robosuite_arms`) first gets its start and failsafe
     poses (`arm_poses.find_poses`)."""
@@ -322,7 +330,6 @@ def export(out: Path, arm: task_model.Arm | str = task_model.DEFAULT_ARM, log=pr
         "enclose_margin_m": ENCLOSE_MARGIN_M,
         "home_rad": list(arm.initial_q_rad),
         "controller": task_model.controller_block(),
-        "environment": env_boxes,
         **(
             {"contact_excludes": [list(b) for pair in sorted(always) for b in always[pair]]}
             if always
@@ -344,6 +351,8 @@ def export(out: Path, arm: task_model.Arm | str = task_model.DEFAULT_ARM, log=pr
         },
     }
     (out / f"{arm.model_name}.scene.json").write_text(json.dumps(scene, indent=2) + "\n")
+    cell = {"about": CELL_ABOUT, "environment": env_boxes}
+    (out / f"{arm.model_name}.cell.json").write_text(json.dumps(cell, indent=2) + "\n")
     (out / f"{arm.model_name}.srdf").write_text(write_srdf(arm, never, coarse, narrowed, always))
     meshes = visual_meshes.visual_meshes(env, arm_bodies, list(arm.links), arm.initial_q_rad)
     visual_meshes.write(out / f"{arm.model_name}.visual.npz", meshes)

@@ -358,12 +358,23 @@ class Corrector:
     """The corrector for one robot model: `None` (the shipped Kinova3 task), a shipped model's
     name (`"kinova3"`, `"panda"`, `"iiwa"`, `"jaco"`, `"sawyer"`, `"ur5e"`, `"xarm7"`), or a
     model directory anywhere
-    (one `*.urdf`, one `*.srdf` and one `*.scene.json`, as `ikq-export-model` writes them).
-    `tool=False`: the arm holds no tool; the model's tool shapes (the reach task's peg, URDF
-    collisions named "tool") are left out."""
+    (one `*.urdf`, one `*.srdf`, one `*.scene.json` and its `*.cell.json`, as `ikq-export-model`
+    writes them). `cell`: a cell file (docs/corrector.md: the fixed bodies the arm works among)
+    in place of the model's own; the failsafe presets are checked against it. `tool=False`: the
+    arm holds no tool; the model's tool shapes (the reach task's peg, URDF collisions named
+    "tool") are left out."""
 
-    def __init__(self, model: str | os.PathLike | None = None, tool: bool = True):
-        self._core = _core.Corrector(None if model is None else os.fspath(model), bool(tool))
+    def __init__(
+        self,
+        model: str | os.PathLike | None = None,
+        tool: bool = True,
+        cell: str | os.PathLike | None = None,
+    ):
+        self._core = _core.Corrector(
+            None if model is None else os.fspath(model),
+            bool(tool),
+            None if cell is None else os.fspath(cell),
+        )
         self._dof = self._core.dof
 
     @property
