@@ -45,6 +45,7 @@ def n_sweep(runs: Runs) -> list[str]:
         "",
         run_line(runs, sw, "experiments/n-sweep.toml"),
         "",
+        *paper_loop.sweep_shape(sw),
         f"![success and closest distance against n](../{sw['_dir']}/n_sweep.png)",
         "",
     ]

@@ -11,6 +11,44 @@ from ikq_sim import paper
 from ikq_sim.results.runs import SCENARIOS, Runs, cell, pct, rate, rate_of, run_line
 
 
+def sweep_shape(s: dict) -> list[str]:
+    """The n-sweep's shape beside the paper's (Appendix D: success rising with n to 6-8,
+    collisions at n = 9 and 11), from the cells."""
+    cells = sorted(s["cells"], key=lambda c: c["n_points"])
+    best = max(cells, key=lambda c: (c["success_rate"], -c["n_points"]))
+    collided = [c["n_points"] for c in cells if c["collisions"]]
+    ns = [n for n, (_, succ) in paper.N_SWEEP_20.items() if succ is not None]
+    ours = ", ".join(
+        f"{100 * c['success_rate']:.0f} % at n = {c['n_points']}"
+        for c in cells
+        if c["n_points"] in ns
+    )
+    theirs = ", ".join(f"{paper.N_SWEEP_20[n][1]} %" for n in ns)
+    theirs_collided = ", ".join(
+        f"{coll} % at n = {n}" for n, (coll, _) in sorted(paper.N_SWEEP_20.items()) if coll
+    )
+    rising = all(
+        a["success_rate"] <= b["success_rate"]
+        for a, b in zip(cells, cells[1:], strict=False)
+        if b["n_points"] <= max(ns)
+    )
+    return [
+        f"Against the paper's shape: success at the end is highest at n = {best['n_points']} "
+        f"({100 * best['success_rate']:.0f} %) and "
+        + ("rises" if rising else "does not rise")
+        + f" with n up to {max(ns)} ({ours}; the paper: {theirs}); "
+        + (
+            f"collisions at n = {', '.join(map(str, collided))}"
+            if collided
+            else "no collision at any n"
+        )
+        + f" (the paper's: {theirs_collided}). Detours: "
+        + s.get("corrector_params", {}).get("detour", "off")
+        + ".",
+        "",
+    ]
+
+
 def paper_n_columns(n: int, times: bool = False) -> str:
     """The paper's Appendix D cells for n (20 and 100 episodes), with their episode times."""
     p20, p100 = paper.N_SWEEP_20.get(n), paper.N_SWEEP_100.get(n)
