@@ -250,6 +250,48 @@ fn chain(robot: &urdf_rs::Robot) -> Result<Chain> {
 }
 
 /// The capsules of every link in the chain.
+/// The capsule (its segment's ends in the collision frame, its radius) that encloses a URDF
+/// collision shape: a capsule is itself; a sphere a capsule of no length; a cylinder the
+/// capsule on its axis with its radius (its flat ends get round caps); a box the capsule on
+/// its longest side, as long as that side, whose radius reaches the corners (conservative and
+/// coarse: fit several with `ikq-export-model` where that matters). A mesh is refused.
+fn enclosing_capsule(
+    geometry: &urdf_rs::Geometry,
+) -> std::result::Result<(Point3<f64>, Point3<f64>, f64), String> {
+    let segment = |half: Vector3<f64>, radius: f64| {
+        let ok = radius.is_finite() && radius > 0.0 && half.iter().all(|v| v.is_finite());
+        ok.then(|| (Point3::from(-half), Point3::from(half), radius))
+            .ok_or_else(|| {
+                format!("a collision shape's sizes must be finite and > 0, got {geometry:?}")
+            })
+    };
+    match *geometry {
+        urdf_rs::Geometry::Capsule { radius, length }
+        | urdf_rs::Geometry::Cylinder { radius, length } => {
+            segment(Vector3::new(0.0, 0.0, length / 2.0), radius)
+        }
+        urdf_rs::Geometry::Sphere { radius } => segment(Vector3::zeros(), radius),
+        urdf_rs::Geometry::Box { ref size } => {
+            let half = Vector3::new(size[0], size[1], size[2]) / 2.0;
+            if half.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+                return Err(format!(
+                    "a box's sizes must be finite and > 0, got {size:?}"
+                ));
+            }
+            let long = half.imax();
+            let mut axis = Vector3::zeros();
+            axis[long] = half[long];
+            let mut across = half;
+            across[long] = 0.0;
+            segment(axis, across.norm())
+        }
+        urdf_rs::Geometry::Mesh { ref filename, .. } => Err(format!(
+            "mesh {filename:?}: a mesh needs its capsules fitted (ikq-export-model); URDF \
+             capsules, cylinders, spheres and boxes are taken as their enclosing capsules"
+        )),
+    }
+}
+
 fn link_shapes(robot: &urdf_rs::Robot, link_names: &[String]) -> Result<Vec<LinkShape>> {
     let mut shapes = Vec::new();
     for link in &robot.links {
@@ -264,15 +306,10 @@ fn link_shapes(robot: &urdf_rs::Robot, link_names: &[String]) -> Result<Vec<Link
             )));
         };
         for c in &link.collision {
-            let urdf_rs::Geometry::Capsule { radius, length } = c.geometry else {
-                return Err(Error::Model(format!(
-                    "link {}: only capsule collision shapes are supported",
-                    link.name
-                )));
-            };
+            let (a, b, radius) = enclosing_capsule(&c.geometry)
+                .map_err(|why| Error::Model(format!("link {}: {why}", link.name)))?;
             let frame = pose(&c.origin);
-            let a = frame * Point3::new(0.0, 0.0, -length / 2.0);
-            let b = frame * Point3::new(0.0, 0.0, length / 2.0);
+            let (a, b) = (frame * a, frame * b);
             shapes.push(LinkShape {
                 link: index,
                 capsule: Capsule { a, b, radius },

@@ -318,3 +318,109 @@ fn a_four_joint_arm_avoids_a_wall_in_its_path() {
     // wall at the peg's height
     avoids_a_wall_in_its_path(&locked::<4>(&four_joint_files()), 0.8, |z| z - 0.1);
 }
+
+/// A three-joint arm whose URDF has a box, a cylinder and a sphere (no capsules), standing on a
+/// floor: what a user's own arm with standard shapes looks like.
+fn primitive_arm_files(last_geometry: &str) -> ModelFiles {
+    let joint = |name: &str, parent: &str, child: &str, xyz: &str, axis: &str| {
+        format!(
+            r#"<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>
+            <origin xyz="{xyz}" rpy="0 0 0"/><axis xyz="{axis}"/>
+            <limit lower="-2.5" upper="2.5" effort="10" velocity="1.5"/></joint>"#
+        )
+    };
+    let link = |name: &str, geometry: &str, xyz: &str| {
+        format!(
+            r#"<link name="{name}"><collision><origin xyz="{xyz}" rpy="0 0 0"/>
+            <geometry>{geometry}</geometry></collision></link>"#
+        )
+    };
+    let urdf = format!(
+        r#"<robot name="primitives"><link name="world"/>
+        <joint name="mount" type="fixed"><parent link="world"/><child link="base"/>
+        <origin xyz="0 0 0.5" rpy="0 0 0"/></joint>
+        {base}{j1}{l1}{j2}{l2}{j3}{l3}
+        <joint name="tip" type="fixed"><parent link="l3"/><child link="eef"/>
+        <origin xyz="0 0 0.3" rpy="0 0 0"/></joint><link name="eef"/></robot>"#,
+        base = link("base", r#"<box size="0.2 0.2 0.1"/>"#, "0 0 0.05"),
+        j1 = joint("j1", "base", "l1", "0 0 0.1", "0 0 1"),
+        l1 = link("l1", r#"<box size="0.08 0.08 0.3"/>"#, "0 0 0.15"),
+        j2 = joint("j2", "l1", "l2", "0 0 0.3", "0 1 0"),
+        l2 = link(
+            "l2",
+            r#"<cylinder radius="0.04" length="0.3"/>"#,
+            "0 0 0.15"
+        ),
+        j3 = joint("j3", "l2", "l3", "0 0 0.3", "0 1 0"),
+        l3 = link("l3", last_geometry, "0 0 0.15"),
+    );
+    let srdf = r#"<robot name="primitives">
+        <disable_collisions link1="base" link2="l1" reason="Adjacent"/>
+        <disable_collisions link1="l1" link2="l2" reason="Adjacent"/>
+        <disable_collisions link1="l2" link2="l3" reason="Adjacent"/></robot>"#;
+    let q = |a: f64| format!("[{a}, 0.6, 0.9]");
+    let scene = format!(
+        r#"{{"home_rad": [0.0, 0.5, 0.8],
+        "controller": {{"control_dt_s": 0.05, "kp": 50.0, "damping_ratio": 0.25,
+          "setpoint_limit_rad": 0.05, "tracking_model": "pd", "tracking_margin_m": 0.003}},
+        "failsafe": {{"presets_rad": {{"left": {}, "center": {}, "right": {}}},
+          "table_center_y_m": 0.0, "table_width_m": 1.0}}}}"#,
+        q(-0.9),
+        q(0.0),
+        q(0.9)
+    );
+    let cell = r#"{"about": "a floor", "environment": [{"id": "floor",
+        "center_m": [0.0, 0.0, -0.05], "half_extents_m": [2.0, 2.0, 0.05],
+        "quat_wxyz": [1.0, 0.0, 0.0, 0.0]}]}"#;
+    ModelFiles {
+        urdf,
+        srdf: srdf.into(),
+        scene,
+        cell: Some(cell.into()),
+    }
+}
+
+/// URDF boxes, cylinders and spheres are taken as the capsules that enclose them (every corner
+/// of the box, every point on the cylinder's rims and the sphere's surface inside), the arm of
+/// three joints they make corrects and is certified, and a mesh is refused naming its link.
+#[test]
+fn a_urdf_of_boxes_cylinders_and_spheres_is_enclosed_by_capsules() {
+    let files = primitive_arm_files(r#"<sphere radius="0.05"/>"#);
+    let any = AnyCorrector::from_files(&files).unwrap();
+    assert!(matches!(any, AnyCorrector::Three(_)));
+    let model = RobotModel::<3>::from_files(&files).unwrap();
+    let at = |link: usize| {
+        let s = model.shapes.iter().find(|s| s.link == link).unwrap();
+        (s.capsule.a, s.capsule.b, s.capsule.radius)
+    };
+    let inside = |(a, b, r): (Point3<f64>, Point3<f64>, f64), p: Point3<f64>| {
+        let d = b - a;
+        let t = if d.norm() > 0.0 {
+            ((p - a).dot(&d) / d.norm_squared()).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (p - (a + d * t)).norm() <= r + 1e-12
+    };
+    // link 1: the box 0.08 x 0.08 x 0.3 centred 0.15 up its frame
+    for corner in 0..8 {
+        let s = |bit: usize, h: f64| if corner >> bit & 1 == 1 { h } else { -h };
+        let p = Point3::new(s(0, 0.04), s(1, 0.04), 0.15 + s(2, 0.15));
+        assert!(inside(at(1), p), "box corner {p:?} outside {:?}", at(1));
+    }
+    // link 2: the cylinder of radius 0.04, 0.3 long; link 3: the sphere of radius 0.05
+    for k in 0..16 {
+        let phi = k as f64 * std::f64::consts::TAU / 16.0;
+        for z in [0.0, 0.3] {
+            let p = Point3::new(0.04 * phi.cos(), 0.04 * phi.sin(), z);
+            assert!(inside(at(2), p), "cylinder rim {p:?} outside {:?}", at(2));
+        }
+        let p = Point3::new(0.05 * phi.cos(), 0.0, 0.15 + 0.05 * phi.sin());
+        assert!(inside(at(3), p), "sphere point {p:?} outside {:?}", at(3));
+    }
+    let c = Corrector::new(model).expect("its presets clear of the floor");
+    avoids_a_wall_in_its_path(&c, 0.8, |z| z);
+    let mesh = primitive_arm_files(r#"<mesh filename="wrist.stl"/>"#);
+    let e = AnyCorrector::from_files(&mesh).unwrap_err().to_string();
+    assert!(e.contains("link l3: mesh \"wrist.stl\""), "{e}");
+}
