@@ -25,3 +25,13 @@ def test_edges_and_percentiles():
         3.97
     )
     assert math.isnan(percentile([], 50))
+
+
+def test_a_studys_rate_is_counted_and_written_with_its_interval():
+    from ikq_sim.stats import rate_record, rate_text, wilson95
+
+    rows = [{"hit": True}, {"hit": False}, {"hit": 1}, {"hit": 0}]
+    r = rate_record(rows, "hit")
+    assert (r["count"], r["rate"]) == (2, 0.5) and r["ci95"] == list(wilson95(2, 4))
+    lo, hi = wilson95(2, 4)
+    assert rate_text(r) == f"50 [{100 * lo:.0f}–{100 * hi:.0f}]"

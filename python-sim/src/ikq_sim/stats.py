@@ -26,3 +26,15 @@ def wilson95(k: int, n: int) -> tuple[float, float]:
     centre = (p + z2 / (2 * n)) / denom
     half = Z95 / denom * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
     return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def rate_record(rows: list[dict], key: str) -> dict:
+    """How many of `rows` have `key` true, as {count, rate, ci95} (the studies' summaries)."""
+    k = sum(bool(r[key]) for r in rows)
+    return {"count": k, "rate": k / len(rows), "ci95": list(wilson95(k, len(rows)))}
+
+
+def rate_text(r: dict) -> str:
+    """A {count, rate, ci95} rate in % with its Wilson 95 % interval: "50 [31–69]"."""
+    lo, hi = r["ci95"]
+    return f"{100 * r['rate']:.0f} [{100 * lo:.0f}–{100 * hi:.0f}]"

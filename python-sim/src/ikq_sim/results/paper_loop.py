@@ -8,7 +8,8 @@ import csv
 import json
 
 from ikq_sim import paper
-from ikq_sim.results.runs import SCENARIOS, Runs, cell, pct, rate, rate_of, run_line
+from ikq_sim.results.runs import SCENARIOS, Runs, cell, pct, rate, run_line
+from ikq_sim.stats import rate_text
 
 
 def sweep_shape(s: dict) -> list[str]:
@@ -150,7 +151,7 @@ def paper_literal(runs: Runs) -> list[str]:
         theirs = cell(checked, "middle-50s", "ikinqp-rl", n)
         p20 = paper.N_SWEEP_20.get(n)
         out.append(
-            f"| {n} | {rate_of(c['collisions'])} | {rate_of(c['success'])} | "
+            f"| {n} | {rate_text(c['collisions'])} | {rate_text(c['success'])} | "
             f"{c['timeouts']} of {c['episodes']} | {c['min_distance_m']:.5f} | {below} of "
             f"{c['episodes']} | {theirs['min_distance_m']:.5f} | "
             + (f"{pct(p20[0])} / {pct(p20[1])}" if p20 else "—")
@@ -352,8 +353,8 @@ def causes(runs: Runs) -> list[str]:
     ]
     for c in s["cells"]:
         out.append(
-            f"| {c['variant']} | {rate_of(c['success'])} | {rate_of(c['success_any_step'])} "
-            f"| {rate_of(c['goal_terminated'])} | {1e3 * c['final_distance_m_p50']:.1f} |"
+            f"| {c['variant']} | {rate_text(c['success'])} | {rate_text(c['success_any_step'])} "
+            f"| {rate_text(c['goal_terminated'])} | {1e3 * c['final_distance_m_p50']:.1f} |"
         )
     lo, hi = s["seeds"]
     out += [

@@ -50,12 +50,6 @@ def rate(c: dict, key: str) -> str:
     return f"{100 * c[key]:.0f} [{100 * lo:.0f}–{100 * hi:.0f}]"
 
 
-def rate_of(r: dict) -> str:
-    """A {count, rate, ci95} rate of scripts/causes.py in %, with its interval."""
-    lo, hi = r["ci95"]
-    return f"{100 * r['rate']:.0f} [{100 * lo:.0f}–{100 * hi:.0f}]"
-
-
 def cell(summary: dict, scenario: str, mode: str, n: int | None = None) -> dict | None:
     for c in summary["cells"]:
         if c["scenario"] == scenario and c["mode"] == mode and (n is None or c["n_points"] == n):

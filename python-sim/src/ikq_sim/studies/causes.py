@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ikq_sim.stats import wilson95
+from ikq_sim.stats import rate_record, rate_text
 
 TUNING_SEED = 10000  # tuning seeds 10000-10099: never evaluation (0-99) or calibration (20000+)
 
@@ -103,9 +103,7 @@ def run_variant(args: tuple[Variant, str, int, int]) -> dict:
         )
 
     def rate(key: str) -> dict:
-        k = sum(r[key] for r in rows)
-        lo, hi = wilson95(k, len(rows))
-        return {"count": k, "rate": k / len(rows), "ci95": [lo, hi]}
+        return rate_record(rows, key)
 
     return {
         "variant": v.name,
@@ -122,10 +120,7 @@ def run_variant(args: tuple[Variant, str, int, int]) -> dict:
 
 
 def table(cells: list[dict]) -> str:
-    def pct(c: dict) -> str:
-        lo, hi = c["ci95"]
-        return f"{100 * c['rate']:.0f} [{100 * lo:.0f}–{100 * hi:.0f}]"
-
+    pct = rate_text
     lines = [
         "| variant | success at end % [95 % CI] | at any step % | ended at the goal % "
         "| final distance p50 (mm) | episodes |",

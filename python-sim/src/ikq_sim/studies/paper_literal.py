@@ -30,7 +30,7 @@ import tomllib
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from ikq_sim.stats import wilson95
+from ikq_sim.stats import rate_record, rate_text
 
 TUNING_SEED = 10000  # tuning seeds: never evaluation (0-99) or calibration (20000+)
 EXPERIMENT = "experiments/tuning-paper-reading-unscaled.toml"
@@ -85,8 +85,7 @@ def summarize(n: int, rows: list[dict], wall_s: float) -> dict:
     """A cell's counts and rates (Wilson 95 % intervals) from its episodes."""
 
     def rate(key: str) -> dict:
-        k = sum(bool(r[key]) for r in rows)
-        return {"count": k, "rate": k / len(rows), "ci95": list(wilson95(k, len(rows)))}
+        return rate_record(rows, key)
 
     times = sorted(r["time_to_goal_s"] for r in rows if r["time_to_goal_s"] is not None)
     return {
@@ -106,9 +105,7 @@ def summarize(n: int, rows: list[dict], wall_s: float) -> dict:
 def table(cells: list[dict]) -> str:
     from ikq_sim import paper
 
-    def pct(c: dict) -> str:
-        lo, hi = c["ci95"]
-        return f"{100 * c['rate']:.0f} [{100 * lo:.0f}–{100 * hi:.0f}]"
+    pct = rate_text
 
     lines = [
         "| n | collision % | success % at the end | ended at the goal % | timeouts "
