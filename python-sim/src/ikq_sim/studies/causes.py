@@ -21,7 +21,6 @@ policy, the simulator and the corrector in-process, the `ikinqp` module, in each
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -31,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from ikq_sim.stats import rate_record, rate_text
+from ikq_sim.studies import write
 
 TUNING_SEED = 10000  # tuning seeds 10000-10099: never evaluation (0-99) or calibration (20000+)
 
@@ -159,15 +159,12 @@ def main(argv=None, repo: Path | None = None) -> int:
                 f"{cell['wall_s']:.0f} s",
                 file=sys.stderr,
             )
-    args.out.mkdir(parents=True, exist_ok=True)
     summary = {
         "scenario": args.scenario,
         "seeds": [args.seed, args.seed + args.episodes],
         "cells": cells,
     }
-    (args.out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-    (args.out / "table.md").write_text(table(cells))
-    print(table(cells))
+    write(args.out, summary, table(cells))
     return 0
 
 

@@ -22,7 +22,6 @@ results/tuning-paper-literal).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -31,6 +30,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from ikq_sim.stats import rate_record, rate_text
+from ikq_sim.studies import write
 
 TUNING_SEED = 10000  # tuning seeds: never evaluation (0-99) or calibration (20000+)
 EXPERIMENT = "experiments/tuning-paper-reading-unscaled.toml"
@@ -155,7 +155,6 @@ def main(argv=None, repo: Path | None = None) -> int:
                 f"closest {c['min_distance_m']:.4f} m, {c['wall_s']:.0f} s",
                 file=sys.stderr,
             )
-    args.out.mkdir(parents=True, exist_ok=True)
     summary = {
         "checked": args.checked,
         "experiment": EXPERIMENT,
@@ -163,9 +162,7 @@ def main(argv=None, repo: Path | None = None) -> int:
         "seeds": [args.seed, args.seed + args.episodes],
         "cells": cells,
     }
-    (args.out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-    (args.out / "table.md").write_text(table(cells))
-    print(table(cells))
+    write(args.out, summary, table(cells))
     return 0
 
 
