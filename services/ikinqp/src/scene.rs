@@ -549,6 +549,8 @@ pub struct SceneRecord {
 }
 
 impl SceneRecord {
+    /// The scene of typed obstacles (at most [`MAX_OBSTACLES`] records, each checked by
+    /// [`ObstacleRecord::typed`]).
     pub fn typed(&self) -> Result<Scene> {
         check_count(self.obstacles.len())?;
         let obstacles = self
@@ -558,14 +560,6 @@ impl SceneRecord {
             .map(|(i, r)| r.typed(&format!("scene.obstacles[{i}]")))
             .collect::<Result<_>>()?;
         Ok(Scene { obstacles })
-    }
-}
-
-impl From<&Scene> for SceneRecord {
-    fn from(s: &Scene) -> Self {
-        Self {
-            obstacles: s.obstacles.iter().cloned().map(Into::into).collect(),
-        }
     }
 }
 
