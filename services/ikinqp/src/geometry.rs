@@ -418,6 +418,15 @@ pub fn capsule_box(c: &Capsule, b: &BoxShape, prediction_m: f64) -> Option<Proxi
     })
 }
 
+/// A box pose from a centre and a (w, x, y, z) quaternion.
+pub fn box_pose(center: [f64; 3], quat_wxyz: [f64; 4]) -> Isometry3<f64> {
+    let [w, x, y, z] = quat_wxyz;
+    Isometry3::from_parts(
+        nalgebra::Translation3::new(center[0], center[1], center[2]),
+        nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z)),
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -11,8 +11,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::geometry::{BoxShape, Capsule, WorldShape};
-use crate::model::box_pose;
+use crate::geometry::{BoxShape, Capsule, WorldShape, box_pose};
 use crate::motion::{MAX_ACCEL_M_S2, MotionBounds, check_measured_speed};
 
 /// Most obstacles one scene may hold.

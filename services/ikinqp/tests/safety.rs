@@ -389,9 +389,37 @@ fn the_fixed_bodies_come_from_the_cell_file() {
     let m = RobotModel::from_files(&files.clone().with_cell(only_the_table.to_string()))
         .expect("the table alone");
     assert_eq!(m.environment.len(), 1);
-    let unknown = RobotModel::from_files(&files.with_cell(r#"{"environment": [], "x": 1}"#.into()))
-        .expect_err("an unknown field");
+    let unknown = RobotModel::from_files(
+        &files
+            .clone()
+            .with_cell(r#"{"environment": [], "x": 1}"#.into()),
+    )
+    .expect_err("an unknown field");
     assert!(unknown.to_string().contains("cell JSON"), "{unknown}");
+    // a cell's boxes are checked as a request's are, naming the field
+    for (field, value, named) in [
+        (
+            "half_extents_m",
+            serde_json::json!([0.4, 0.0, 0.03]),
+            "environment[0].half_extents_m[1]",
+        ),
+        (
+            "center_m",
+            serde_json::json!([0.0, 1e9, 0.8]),
+            "environment[0].center_m[1]",
+        ),
+        (
+            "quat_wxyz",
+            serde_json::json!([1.0, 1.0, 0.0, 0.0]),
+            "environment[0].quat_wxyz",
+        ),
+    ] {
+        let mut bad = cell["environment"][0].clone();
+        bad[field] = value;
+        let text = serde_json::json!({"environment": [bad]}).to_string();
+        let e = RobotModel::from_files(&files.clone().with_cell(text)).expect_err(field);
+        assert!(e.to_string().contains(named), "{e}");
+    }
 }
 
 /// Shipped models by name, a model directory, and a clear error for anything else.
