@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import sys
 
 import pytest
 from conftest import REPO
+from ikq_sim import summary as run_summary
 
 EXAMPLES = REPO / "examples"
 
@@ -46,14 +46,14 @@ def test_own_policy_runs_a_module_policy_through_the_whole_system(tmp_path, scen
         timeout=600,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
-    summary = json.loads((out / "summary.json").read_text())
+    summary = run_summary.load(out)
     cells = {c["mode"]: c for c in summary["cells"]}
     assert set(cells) == {"baseline", "ikinqp-rl"}
     corrected = cells["ikinqp-rl"]
     assert corrected["collisions"] == 0 and corrected["uncorrected_steps"] == 0, corrected
     assert corrected["min_distance_m"] >= 0.015
     assert corrected["held"] < corrected["corrector_calls"], "the corrector must answer"
-    workers = summary["provenance"]["workers"].values()  # ikq-rollout starts 2 by default
+    workers = [w["versions"] for w in summary["provenance"]["workers"].values()]  # 2 by default
     assert workers and all(w["policy"] == "random_policy:make" for w in workers)
     assert all(len(w["policy_source_sha256"]) == 64 for w in workers)
 

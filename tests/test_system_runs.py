@@ -4,19 +4,19 @@ crashes and corrector restarts, with obstacles that appear mid-episode."""
 from __future__ import annotations
 
 import csv
-import json
 import os
 import subprocess
 import time
 
 from conftest import FIXTURES, REPO, Traces, orchestrator_run, write_experiment
+from ikq_sim import summary as run_summary
 from ikq_sim.proto import trace_pb2
 
 CORRECTED_SOURCES = {trace_pb2.ACTION_SOURCE_CORRECTED, trace_pb2.ACTION_SOURCE_HOLD}
 
 
 def read_summary(out):
-    summary = json.loads((out / "summary.json").read_text())
+    summary = run_summary.load(out)  # checked against ikq.v1.RunSummary (report.proto)
     with (out / "episodes.csv").open() as f:
         rows = list(csv.DictReader(f))
     return summary, rows
@@ -77,13 +77,14 @@ def test_run_with_two_workers_counts_every_cell_exactly_once(tmp_path):
     }
     assert "finished" in (out / "logs" / "worker-1.log").read_text()
     # Provenance: the build, the experiment as run, and what each counted worker runs.
-    assert summary["schema_version"] == 2
+    assert summary["schema_version"] == 3
     prov = summary["provenance"]
     assert len(prov["orchestrator"]["git_revision"]) == 40
     assert prov["experiment_toml"] == exp.read_text()
     assert prov["started_at"] <= prov["ended_at"]
     assert set(prov["workers"]) == {r["worker"] for r in rows}
-    assert all(w["mujoco"] and len(w["policy_sha256"]) == 64 for w in prov["workers"].values())
+    software = [w["versions"] for w in prov["workers"].values()]
+    assert all(w["mujoco"] and len(w["policy_sha256"]) == 64 for w in software)
 
 
 def compare_runs():

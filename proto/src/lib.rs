@@ -9,7 +9,8 @@ pub mod v1 {
     include!(concat!(env!("OUT_DIR"), "/ikq.v1.rs"));
 }
 
-/// The episode table's columns, generated from `EpisodeResult`'s descriptor (`build.rs`).
+/// The episode table's columns and a cell's summed counters, generated from the messages'
+/// descriptors (`build.rs`).
 pub mod columns {
     include!(concat!(env!("OUT_DIR"), "/columns.rs"));
 }
@@ -50,6 +51,14 @@ impl v1::Mode {
     /// The mode of that name, if it is one an experiment runs.
     pub fn from_name(name: &str) -> Option<Self> {
         Self::RUN.into_iter().find(|m| m.name() == name)
+    }
+}
+
+/// A `Mode` field (an `i32` in prost) as the mode's name: `summary.json`'s `mode`.
+pub fn serialize_mode_name<S: serde::Serializer>(mode: &i32, s: S) -> Result<S::Ok, S::Error> {
+    match v1::Mode::try_from(*mode) {
+        Ok(m) => s.serialize_str(m.name()),
+        Err(_) => Err(serde::ser::Error::custom(format!("no mode {mode}"))),
     }
 }
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 
+from ikq_sim import summary as run_summary
 from ikq_sim.rollout import main
 
 
@@ -20,7 +21,7 @@ def test_two_episode_rollout_is_an_experiment_run(tmp_path, corrector_bin, capfd
     printed = capfd.readouterr()
     assert printed.out.count("| middle |") == 1, printed.out  # the table once, not twice
     assert "experiment.toml" in printed.err and "rates.png" in printed.err
-    summary = json.loads((out / "summary.json").read_text())
+    summary = run_summary.load(out)  # checked against the schema
     cells = {c["mode"]: c for c in summary["cells"]}
     assert set(cells) == {"baseline", "ikinqp-rl"}
     assert cells["ikinqp-rl"]["n_points"] == 3 and cells["baseline"]["n_points"] is None

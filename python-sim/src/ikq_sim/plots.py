@@ -28,11 +28,11 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import sys
 from pathlib import Path
 
 from ikq_sim import paper
+from ikq_sim import summary as run_summary
 from ikq_sim.provenance import add_version_flag
 
 BUFFER_M = 0.015
@@ -45,7 +45,7 @@ def label(mode: str, n: str | int | None) -> str:
 
 
 def load(run: Path) -> tuple[list[dict], list[dict]]:
-    summary = json.loads((run / "summary.json").read_text())
+    summary = run_summary.load(run)
     with (run / "episodes.csv").open() as f:
         episodes = list(csv.DictReader(f))
     return summary["cells"], episodes
@@ -61,7 +61,7 @@ def is_paper_run(run: Path) -> bool:
 
     from ikq_sim import task_model
 
-    summary = json.loads((run / "summary.json").read_text())
+    summary = run_summary.load(run)
     text = summary.get("provenance", {}).get("experiment_toml")
     if not text:
         return False

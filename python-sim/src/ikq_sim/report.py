@@ -8,10 +8,10 @@ regenerated from runs, never copied by hand.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
+from ikq_sim import summary as run_summary
 from ikq_sim.paper import BASELINE_SUCCESS, TABLE1
 from ikq_sim.provenance import add_version_flag
 
@@ -24,7 +24,7 @@ def load_summaries(dirs: list[Path]) -> list[dict]:
     for d in dirs:
         files = [d] if d.is_file() else sorted(d.rglob("summary.json"))
         for f in files:
-            doc = json.loads(f.read_text())
+            doc = run_summary.load(f)
             if not isinstance(doc.get("cells"), list):
                 raise ValueError(f"{f}: no `cells` list (not an ikq-orchestrator summary)")
             for s in doc["cells"]:

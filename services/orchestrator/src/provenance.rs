@@ -8,91 +8,62 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::SystemTime;
 
-use serde::Serialize;
+use ikq_proto::{Build, Machine, Provenance, Software};
 
-/// `summary.json`'s layout version: 2 added `schema_version` and `provenance`.
-pub const SCHEMA_VERSION: u32 = 2;
+/// `summary.json`'s layout version: 2 added `schema_version` and `provenance`; 3 is
+/// `ikq.v1.RunSummary` (report.proto), which nests each worker's software under `versions`.
+pub const SCHEMA_VERSION: u32 = 3;
 
-#[derive(Debug, Clone, Serialize, PartialEq)]
-pub struct Build {
-    pub ikq_version: String,
-    /// Empty when the binary was built outside a git checkout.
-    pub git_revision: String,
-    /// Tracked files differed from the revision when the binary was built (null: unknown).
-    pub git_dirty: Option<bool>,
-    pub zenoh_version: String,
-}
-
-impl Build {
-    /// This binary's build facts (`ikq_common::build`).
-    pub fn this() -> Self {
-        Self {
-            ikq_version: env!("CARGO_PKG_VERSION").to_owned(),
-            git_revision: ikq_common::build::GIT_REVISION.to_owned(),
-            git_dirty: match ikq_common::build::GIT_DIRTY {
-                "true" => Some(true),
-                "false" => Some(false),
-                _ => None,
-            },
-            zenoh_version: ikq_common::build::ZENOH_VERSION.to_owned(),
-        }
+/// This binary's build facts (`ikq_common::build`).
+pub fn build() -> Build {
+    Build {
+        ikq_version: env!("CARGO_PKG_VERSION").to_owned(),
+        git_revision: ikq_common::build::GIT_REVISION.to_owned(),
+        git_dirty: match ikq_common::build::GIT_DIRTY {
+            "true" => Some(true),
+            "false" => Some(false),
+            _ => None,
+        },
+        zenoh_version: ikq_common::build::ZENOH_VERSION.to_owned(),
     }
 }
 
-#[derive(Debug, Clone, Serialize, PartialEq)]
-pub struct Machine {
-    pub hostname: String,
-    pub os: String,
-    pub arch: String,
-    pub cpus: usize,
-}
-
-impl Machine {
-    pub fn this() -> Self {
-        let hostname = std::fs::read_to_string("/proc/sys/kernel/hostname")
-            .map(|s| s.trim().to_owned())
-            .or_else(|_| std::env::var("HOSTNAME"))
-            .unwrap_or_default();
-        Self {
-            hostname,
-            os: std::env::consts::OS.to_owned(),
-            arch: std::env::consts::ARCH.to_owned(),
-            cpus: std::thread::available_parallelism().map_or(0, usize::from),
-        }
+/// The machine this runs on.
+pub fn machine() -> Machine {
+    let hostname = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|s| s.trim().to_owned())
+        .or_else(|_| std::env::var("HOSTNAME"))
+        .unwrap_or_default();
+    Machine {
+        hostname,
+        os: std::env::consts::OS.to_owned(),
+        arch: std::env::consts::ARCH.to_owned(),
+        cpus: std::thread::available_parallelism().map_or(0, |n| n.get() as u64),
     }
 }
 
-#[derive(Debug, Clone, Serialize, PartialEq)]
-pub struct Provenance {
-    pub orchestrator: Build,
-    pub machine: Machine,
-    pub started_at: String,
-    pub ended_at: String,
-    pub experiment_file: String,
-    /// The experiment file's text as the run copied it (`<out>/experiment.toml`).
-    pub experiment_toml: String,
-    /// Worker id -> what it reported it runs.
-    pub workers: BTreeMap<String, BTreeMap<String, String>>,
-}
-
-impl Provenance {
-    /// The provenance of the run in `out`, started at `started_at`, ending now.
-    pub fn collect(
-        out: &Path,
-        experiment_file: &Path,
-        started_at: SystemTime,
-        workers: &BTreeMap<String, BTreeMap<String, String>>,
-    ) -> Self {
-        Self {
-            orchestrator: Build::this(),
-            machine: Machine::this(),
-            started_at: crate::utc_rfc3339(started_at),
-            ended_at: crate::utc_rfc3339(SystemTime::now()),
-            experiment_file: experiment_file.display().to_string(),
-            experiment_toml: std::fs::read_to_string(out.join("experiment.toml"))
-                .unwrap_or_default(),
-            workers: workers.clone(),
-        }
+/// The provenance of the run in `out`, started at `started_at`, ending now; `workers` is what
+/// each counted worker reported it runs.
+pub fn collect(
+    out: &Path,
+    experiment_file: &Path,
+    started_at: SystemTime,
+    workers: &BTreeMap<String, BTreeMap<String, String>>,
+) -> Provenance {
+    Provenance {
+        orchestrator: Some(build()),
+        machine: Some(machine()),
+        started_at: crate::utc_rfc3339(started_at),
+        ended_at: crate::utc_rfc3339(SystemTime::now()),
+        experiment_file: experiment_file.display().to_string(),
+        experiment_toml: std::fs::read_to_string(out.join("experiment.toml")).unwrap_or_default(),
+        workers: workers
+            .iter()
+            .map(|(id, versions)| {
+                let versions = versions.clone();
+                (id.clone(), Software { versions })
+            })
+            .collect(),
     }
 }
 
@@ -103,7 +74,7 @@ mod tests {
 
     #[test]
     fn build_facts_come_from_this_checkout() {
-        let b = Build::this();
+        let b = build();
         assert_eq!(b.ikq_version, env!("CARGO_PKG_VERSION"));
         // Built in CI and here from a git checkout: a full revision, and a zenoh version that
         // is the one Cargo.lock pins.

@@ -6,78 +6,17 @@ use std::path::Path;
 
 use ikq_common::stats::{percentile, wilson95};
 
-use serde::Serialize;
+use std::collections::BTreeMap;
+
+use ikq_proto::{CorrectorParams, FailedJob, RunSummary};
 
 use crate::experiment::{CellKey, Experiment};
 use crate::jobs::{Failure, Finished};
-use crate::provenance::{Provenance, SCHEMA_VERSION};
+use crate::provenance::SCHEMA_VERSION;
 use ikq_proto::Mode;
 
-/// A mode as its name (summary.json's `mode`).
-fn mode_name<S: serde::Serializer>(mode: &Mode, s: S) -> Result<S::Ok, S::Error> {
-    s.serialize_str(mode.name())
-}
-
-/// One cell: the fields of `ikq-rollout`'s summary, plus n and the corrector's latency.
-#[derive(Debug, Clone, Serialize)]
-pub struct Cell {
-    pub scenario: String,
-    #[serde(serialize_with = "mode_name")]
-    pub mode: Mode,
-    /// Corrected points executed per proposal; null for the baseline.
-    pub n_points: Option<u32>,
-    pub episodes: usize,
-    pub collisions: usize,
-    pub collision_rate: f64,
-    /// Wilson score interval, 95 %: [low, high] (NaN without episodes).
-    pub collision_rate_ci95: [f64; 2],
-    /// Collisions whose first contact found the arm moving (its fastest joint at
-    /// `ARM_AT_REST_RAD_S` or more): the ones a shield's guarantee rules out, too.
-    pub collisions_arm_moving: usize,
-    pub collision_arm_moving_rate_ci95: [f64; 2],
-    pub successes: usize,
-    pub success_rate: f64,
-    pub success_rate_ci95: [f64; 2],
-    /// The peg in the success window at some step (`success` is read at the episode's end).
-    pub successes_any_step: usize,
-    pub success_any_step_rate: f64,
-    pub success_any_step_rate_ci95: [f64; 2],
-    /// Episodes that ended at the reward termination rather than the horizon.
-    pub goal_terminations: usize,
-    pub goal_termination_rate: f64,
-    pub goal_termination_rate_ci95: [f64; 2],
-    /// Closest distance to collision over all episodes, from MuJoCo's geometry.
-    pub min_distance_m: f64,
-    pub mean_episode_s: f64,
-    pub mean_sim_s: f64,
-    pub corrector_calls: u64,
-    /// Worker -> corrector -> worker round trip over every call of the cell.
-    pub corrector_p50_ms: f64,
-    pub corrector_p99_ms: f64,
-    pub corrector_wait_share: f64,
-    pub interventions: u64,
-    pub failsafe: u64,
-    pub truncated: u64,
-    pub held: u64,
-    /// Replies that evaded a moving obstacle (SAFE-14).
-    pub evading: u64,
-    /// Shield: brakes whose own plan could not be shown to keep clear.
-    pub unverified: u64,
-    /// Simulator steps driven by the policy's own action (must be 0 in corrected mode).
-    pub uncorrected_steps: u64,
-    /// Median over the episodes that got there of when the peg was first in the success
-    /// window (s); NaN if none did.
-    pub median_time_to_goal_s: f64,
-    /// Detours (corrected mode): stall detections, detours followed, followed to their end,
-    /// episodes with at least one, proposals that came from one, and the 99th percentile of
-    /// a detour decision's time (the imagined policy and the planner, ms; NaN without one).
-    pub stalled_steps: u64,
-    pub detours_started: u64,
-    pub detours_completed: u64,
-    pub episodes_with_detour: usize,
-    pub detour_steps: u64,
-    pub detour_decision_p99_ms: f64,
-}
+/// One cell's summary (`ikq.v1.CellSummary`, report.proto).
+pub use ikq_proto::CellSummary as Cell;
 
 /// Below this speed of its fastest joint (rad/s) the arm counts as at rest at a contact.
 pub const ARM_AT_REST_RAD_S: f64 = 0.05;
@@ -87,8 +26,13 @@ fn mean(v: impl Iterator<Item = f64>) -> f64 {
     if n == 0 { f64::NAN } else { s / n as f64 }
 }
 
-/// z for a two-sided 95 % interval.
-fn ratio(a: usize, b: usize) -> f64 {
+/// The Wilson 95 % interval of `k` in `n`, as the schema's list.
+fn ci95(k: u64, n: u64) -> Vec<f64> {
+    wilson95(k as usize, n as usize).to_vec()
+}
+
+/// `a / b`, NaN when `b` is 0.
+fn ratio(a: u64, b: u64) -> f64 {
     if b == 0 {
         f64::NAN
     } else {
@@ -98,52 +42,54 @@ fn ratio(a: usize, b: usize) -> f64 {
 
 pub fn cell(key: &CellKey, results: &[&Finished]) -> Cell {
     let eps: Vec<_> = results.iter().map(|r| &r.episode).collect();
-    let n = eps.len();
-    let collisions = eps.iter().filter(|e| e.collided).count();
-    let collisions_arm_moving = eps
-        .iter()
-        .filter(|e| {
-            e.collided
-                && e.first_contact_arm_speed_rad_s
-                    .is_none_or(|v| v >= ARM_AT_REST_RAD_S)
-        })
-        .count();
-    let successes = eps.iter().filter(|e| e.success).count();
-    let successes_any_step = eps.iter().filter(|e| e.success_any_step).count();
-    let goal_terminations = eps.iter().filter(|e| e.goal_terminated).count();
-    let mut lat: Vec<f64> = eps
-        .iter()
-        .flat_map(|e| e.corrector_latency_ms.iter().map(|&x| f64::from(x)))
-        .collect();
-    lat.sort_by(f64::total_cmp);
+    let n = eps.len() as u64;
+    let count =
+        |f: fn(&ikq_proto::EpisodeResult) -> bool| eps.iter().filter(|e| f(e)).count() as u64;
+    let collisions = count(|e| e.collided);
+    let collisions_arm_moving = count(|e| {
+        e.collided
+            && e.first_contact_arm_speed_rad_s
+                .is_none_or(|v| v >= ARM_AT_REST_RAD_S)
+    });
+    let successes = count(|e| e.success);
+    let successes_any_step = count(|e| e.success_any_step);
+    let goal_terminations = count(|e| e.goal_terminated);
+    let sorted = |v: Vec<f64>| {
+        let mut v = v;
+        v.sort_by(f64::total_cmp);
+        v
+    };
+    let lat = sorted(
+        eps.iter()
+            .flat_map(|e| e.corrector_latency_ms.iter().map(|&x| f64::from(x)))
+            .collect(),
+    );
     let wall: f64 = eps.iter().map(|e| e.wall_s).sum();
-    let sum = |f: fn(&ikq_proto::EpisodeResult) -> u32| eps.iter().map(|e| u64::from(f(e))).sum();
-    Cell {
+    let mut cell = Cell {
         scenario: key.scenario.clone(),
-        mode: key.mode,
+        mode: key.mode as i32,
         n_points: key.n_points,
         episodes: n,
         collisions,
         collision_rate: ratio(collisions, n),
-        collision_rate_ci95: wilson95(collisions, n),
+        collision_rate_ci95: ci95(collisions, n),
         collisions_arm_moving,
-        collision_arm_moving_rate_ci95: wilson95(collisions_arm_moving, n),
+        collision_arm_moving_rate_ci95: ci95(collisions_arm_moving, n),
         successes,
         success_rate: ratio(successes, n),
-        success_rate_ci95: wilson95(successes, n),
+        success_rate_ci95: ci95(successes, n),
         successes_any_step,
         success_any_step_rate: ratio(successes_any_step, n),
-        success_any_step_rate_ci95: wilson95(successes_any_step, n),
+        success_any_step_rate_ci95: ci95(successes_any_step, n),
         goal_terminations,
         goal_termination_rate: ratio(goal_terminations, n),
-        goal_termination_rate_ci95: wilson95(goal_terminations, n),
+        goal_termination_rate_ci95: ci95(goal_terminations, n),
         min_distance_m: eps
             .iter()
             .map(|e| e.min_distance_m)
             .fold(f64::NAN, f64::min),
         mean_episode_s: mean(eps.iter().map(|e| e.wall_s)),
         mean_sim_s: mean(eps.iter().map(|e| e.sim_s)),
-        corrector_calls: sum(|e| e.corrector_calls),
         corrector_p50_ms: percentile(&lat, 50.0),
         corrector_p99_ms: percentile(&lat, 99.0),
         corrector_wait_share: if wall > 0.0 {
@@ -151,32 +97,25 @@ pub fn cell(key: &CellKey, results: &[&Finished]) -> Cell {
         } else {
             f64::NAN
         },
-        interventions: sum(|e| e.interventions),
-        failsafe: sum(|e| e.failsafe),
-        truncated: sum(|e| e.truncated),
-        held: sum(|e| e.held),
-        evading: sum(|e| e.evading),
-        unverified: sum(|e| e.unverified),
-        uncorrected_steps: sum(|e| e.uncorrected_steps),
-        median_time_to_goal_s: {
-            let mut t: Vec<f64> = eps.iter().filter_map(|e| e.time_to_goal_s).collect();
-            t.sort_by(f64::total_cmp);
-            percentile(&t, 50.0)
-        },
-        stalled_steps: sum(|e| e.stalled_steps),
-        detours_started: sum(|e| e.detours_started),
-        detours_completed: sum(|e| e.detours_completed),
-        episodes_with_detour: eps.iter().filter(|e| e.detours_started > 0).count(),
-        detour_steps: sum(|e| e.detour_steps),
-        detour_decision_p99_ms: {
-            let mut t: Vec<f64> = eps
-                .iter()
-                .flat_map(|e| e.detour_decision_ms.iter().map(|&v| f64::from(v)))
-                .collect();
-            t.sort_by(f64::total_cmp);
-            percentile(&t, 99.0)
-        },
+        median_time_to_goal_s: percentile(
+            &sorted(eps.iter().filter_map(|e| e.time_to_goal_s).collect()),
+            50.0,
+        ),
+        episodes_with_detour: count(|e| e.detours_started > 0),
+        detour_decision_p99_ms: percentile(
+            &sorted(
+                eps.iter()
+                    .flat_map(|e| e.detour_decision_ms.iter().map(|&v| f64::from(v)))
+                    .collect(),
+            ),
+            99.0,
+        ),
+        ..Cell::default()
+    };
+    for e in &eps {
+        ikq_proto::columns::add_episode_counters(&mut cell, e);
     }
+    cell
 }
 
 /// Every cell of the experiment, in its order (cells without results have 0 episodes).
@@ -240,9 +179,9 @@ fn pct(x: f64) -> String {
 }
 
 /// A rate with its 95 % interval: `34 [25–44]`.
-fn pct_ci(x: f64, ci: [f64; 2]) -> String {
-    if x.is_finite() {
-        format!("{} [{}–{}]", pct(x), pct(ci[0]), pct(ci[1]))
+fn pct_ci(x: f64, ci: &[f64]) -> String {
+    if let (true, [low, high]) = (x.is_finite(), ci) {
+        format!("{} [{}–{}]", pct(x), pct(*low), pct(*high))
     } else {
         "—".into()
     }
@@ -268,10 +207,10 @@ pub fn table_md(experiment: &Experiment, cells: &[Cell]) -> String {
     for s in &experiment.scenarios {
         let base = cells
             .iter()
-            .find(|c| c.scenario == s.name && c.mode == Mode::Baseline);
+            .find(|c| c.scenario == s.name && c.mode() == Mode::Baseline);
         let corrected: Vec<&Cell> = cells
             .iter()
-            .filter(|c| c.scenario == s.name && c.mode == Mode::IkinqpRl)
+            .filter(|c| c.scenario == s.name && c.mode() == Mode::IkinqpRl)
             .collect();
         let rows: Vec<Option<&Cell>> = if corrected.is_empty() {
             vec![None]
@@ -294,23 +233,23 @@ pub fn table_md(experiment: &Experiment, cells: &[Cell]) -> String {
                     .unwrap_or("—".into()),
                 base.map_or("—".into(), |b| pct_ci(
                     b.collision_rate,
-                    b.collision_rate_ci95
+                    &b.collision_rate_ci95
                 )),
                 c.map_or("—".into(), |c| pct_ci(
                     c.collision_rate,
-                    c.collision_rate_ci95
+                    &c.collision_rate_ci95
                 )),
                 c.map_or("—".into(), |c| pct_ci(
                     c.success_rate,
-                    c.success_rate_ci95
+                    &c.success_rate_ci95
                 )),
                 c.map_or("—".into(), |c| pct_ci(
                     c.success_any_step_rate,
-                    c.success_any_step_rate_ci95
+                    &c.success_any_step_rate_ci95
                 )),
                 c.map_or("—".into(), |c| pct_ci(
                     c.goal_termination_rate,
-                    c.goal_termination_rate_ci95
+                    &c.goal_termination_rate_ci95
                 )),
                 c.or(base).map_or("—".into(), |c| num(c.min_distance_m, 4)),
                 c.map_or("—".into(), |c| format!(
@@ -323,7 +262,7 @@ pub fn table_md(experiment: &Experiment, cells: &[Cell]) -> String {
             );
         }
     }
-    if cells.iter().any(|c| c.mode == Mode::Shield) {
+    if cells.iter().any(|c| c.mode() == Mode::Shield) {
         out.push('\n');
         out.push_str(&modes_md(cells));
     }
@@ -351,23 +290,23 @@ pub fn modes_md(cells: &[Cell]) -> String {
     for c in cells {
         let n = c.episodes;
         let mode = match c.n_points {
-            Some(k) => format!("{} (n = {k})", c.mode),
-            None => c.mode.to_string(),
+            Some(k) => format!("{} (n = {k})", c.mode()),
+            None => c.mode().to_string(),
         };
         let _ = writeln!(
             out,
             "| {} | {mode} | {} | {} | {} | {} | {} | {} | {} | {n} |",
             c.scenario,
-            pct_ci(c.collision_rate, c.collision_rate_ci95),
+            pct_ci(c.collision_rate, &c.collision_rate_ci95),
             pct_ci(
                 ratio(c.collisions_arm_moving, n),
-                c.collision_arm_moving_rate_ci95
+                &c.collision_arm_moving_rate_ci95
             ),
-            pct_ci(c.success_rate, c.success_rate_ci95),
-            pct_ci(c.success_any_step_rate, c.success_any_step_rate_ci95),
+            pct_ci(c.success_rate, &c.success_rate_ci95),
+            pct_ci(c.success_any_step_rate, &c.success_any_step_rate_ci95),
             num(c.median_time_to_goal_s, 2),
             num(c.min_distance_m, 4),
-            if c.mode == Mode::Baseline {
+            if c.mode() == Mode::Baseline {
                 "—".into()
             } else {
                 format!(
@@ -381,23 +320,8 @@ pub fn modes_md(cells: &[Cell]) -> String {
     out
 }
 
-/// How the run went, besides its results.
-#[derive(Debug, Clone, Serialize)]
-pub struct RunStats {
-    pub run: String,
-    pub jobs: usize,
-    pub counted: usize,
-    /// Leases that expired (a worker died or hung) and whose job was handed out again.
-    pub expired_leases: u32,
-    /// Results ignored because their job was already counted.
-    pub duplicate_results: u32,
-    /// Workers whose results were counted (distinct worker ids).
-    pub workers: usize,
-    /// Renewals, results and errors refused because they did not come from the lease holder.
-    pub refused_messages: u32,
-    /// From loading the experiment to writing the results, seconds.
-    pub wall_s: f64,
-}
+/// How the run went, besides its results (`ikq.v1.RunStats`).
+pub use ikq_proto::RunStats;
 
 /// The jobs that failed every attempt, under the table: counted in no cell, so a cell with
 /// fewer episodes than the experiment's says why. Empty when none failed.
@@ -426,30 +350,40 @@ pub fn write(
     results: &[Finished],
     failures: &[Failure],
     stats: &RunStats,
-    provenance: &Provenance,
+    provenance: &ikq_proto::Provenance,
 ) -> anyhow::Result<String> {
     std::fs::create_dir_all(out)?;
     let cells = cells(experiment, results);
-    let failed: Vec<_> = failures
-        .iter()
-        .map(|f| serde_json::json!({"job_id": f.job_id, "errors": f.errors}))
-        .collect();
-    let summary = serde_json::json!({
-        "schema_version": SCHEMA_VERSION,
-        "experiment": experiment.name,
-        "episodes_per_cell": experiment.episodes,
-        "seed": experiment.seed,
-        // The resolved corrector parameters every job ran with (its robot's defaults with the
-        // file's `[corrector]` overrides): those of the first scenario's robot, and by robot.
-        "corrector_params": experiment.params.get(&experiment.scenarios[0].robot),
-        "corrector_params_by_robot": experiment.params,
-        "run": stats,
-        "provenance": provenance,
-        "failed_jobs": failed,
-        "cells": cells,
-    });
-    write_atomic(&out.join("episodes.csv"), &episodes_csv(results))?;
+    let by_robot = experiment
+        .params
+        .keys()
+        .map(|robot| {
+            let params = experiment.corrector_params(robot).ok_or_else(|| {
+                anyhow::anyhow!("{robot}'s corrector parameters have no ikq.v1 form")
+            })?;
+            Ok((robot.clone(), params))
+        })
+        .collect::<anyhow::Result<BTreeMap<String, CorrectorParams>>>()?;
     let mut table = table_md(experiment, &cells);
+    let summary = RunSummary {
+        schema_version: SCHEMA_VERSION,
+        experiment: experiment.name.clone(),
+        episodes_per_cell: experiment.episodes,
+        seed: experiment.seed,
+        corrector_params: by_robot.get(&experiment.scenarios[0].robot).cloned(),
+        corrector_params_by_robot: by_robot,
+        run: Some(stats.clone()),
+        provenance: Some(provenance.clone()),
+        failed_jobs: failures
+            .iter()
+            .map(|f| FailedJob {
+                job_id: f.job_id.clone(),
+                errors: f.errors.clone(),
+            })
+            .collect(),
+        cells,
+    };
+    write_atomic(&out.join("episodes.csv"), &episodes_csv(results))?;
     table.push_str(&failures_md(failures));
     write_atomic(&out.join("table.md"), &table)?;
     write_atomic(
@@ -583,7 +517,7 @@ mod tests {
         b.episode.first_contact_arm_speed_rad_s = Some(ARM_AT_REST_RAD_S);
         assert_eq!(cell(&key, &[&a, &b]).collisions_arm_moving, 1);
         let shield = Cell {
-            mode: Mode::Shield,
+            mode: Mode::Shield as i32,
             n_points: None,
             ..c.clone()
         };
@@ -602,5 +536,52 @@ mod tests {
         assert_eq!((c.stalled_steps, c.episodes_with_detour), (3, 1));
         assert!((c.detour_decision_p99_ms - 14.9).abs() < 1e-9);
         assert_eq!(detours(&c), "1 (1 / 2)");
+    }
+
+    /// A cell is written as report.proto says: the mode by its name, a NaN as null, and every
+    /// count named as an episode's counter summed (generated, so a new counter needs no Rust).
+    #[test]
+    fn a_cell_is_written_as_the_schema_says() {
+        let key = CellKey {
+            scenario: "middle".into(),
+            mode: Mode::IkinqpRl,
+            n_points: Some(2),
+        };
+        let f = |stops, held| Finished {
+            cell: key.clone(),
+            job_id: "j".into(),
+            worker: "w".into(),
+            episode: ikq_proto::EpisodeResult {
+                off_plan_stops: stops,
+                held,
+                corrector_calls: 10,
+                ..Default::default()
+            },
+        };
+        let c = cell(&key, &[&f(2, 1), &f(3, 0)]);
+        assert_eq!((c.off_plan_stops, c.held, c.corrector_calls), (5, 1, 20));
+        let json = serde_json::to_value(&c).unwrap();
+        assert_eq!(json["mode"], "ikinqp-rl");
+        assert_eq!(json["n_points"], 2);
+        assert_eq!(json["median_time_to_goal_s"], serde_json::Value::Null);
+        assert_eq!(json["success_rate_ci95"].as_array().unwrap().len(), 2);
+        let baseline = Cell {
+            mode: Mode::Baseline as i32,
+            n_points: None,
+            ..c
+        };
+        let json = serde_json::to_value(&baseline).unwrap();
+        assert_eq!(
+            (&json["mode"], &json["n_points"]),
+            (&"baseline".into(), &serde_json::Value::Null)
+        );
+        let bad = Cell {
+            mode: 99,
+            ..baseline
+        };
+        assert!(
+            serde_json::to_value(&bad).is_err(),
+            "an unknown mode is no name"
+        );
     }
 }

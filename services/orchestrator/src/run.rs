@@ -15,7 +15,6 @@ use crate::jobs::{JobTable, Limits};
 use crate::journal::{self, Journal, check_same_experiment};
 use crate::launch::{Launch, Programs, child_zenoh_flags, free_port, wait_alive, wait_tokens};
 use crate::private::{RunState, state_root};
-use crate::provenance::Provenance;
 use crate::serve::{End, serve};
 use crate::{Config, report, utc_stamp};
 use crate::{RunManifest, jobs_digest};
@@ -200,8 +199,8 @@ fn prepare(c: &Common) -> Result<Prepared> {
 fn stats(p: &Prepared, table: &JobTable) -> report::RunStats {
     report::RunStats {
         run: p.run.clone(),
-        jobs: table.total(),
-        counted: table.done(),
+        jobs: table.total() as u64,
+        counted: table.done() as u64,
         expired_leases: table.expired,
         duplicate_results: table.duplicates,
         workers: table
@@ -209,14 +208,14 @@ fn stats(p: &Prepared, table: &JobTable) -> report::RunStats {
             .iter()
             .map(|r| r.worker.as_str())
             .collect::<std::collections::HashSet<_>>()
-            .len(),
+            .len() as u64,
         refused_messages: table.refused,
         wall_s: p.started.elapsed().as_secs_f64(),
     }
 }
 
-fn provenance(p: &Prepared, table: &JobTable) -> Provenance {
-    Provenance::collect(&p.out, &p.experiment_path, p.started_at, table.software())
+fn provenance(p: &Prepared, table: &JobTable) -> ikq_proto::Provenance {
+    crate::provenance::collect(&p.out, &p.experiment_path, p.started_at, table.software())
 }
 
 /// The failed jobs for a person: one line per scenario and first error (the same broken file

@@ -9,6 +9,7 @@ try:
         error_pb2,
         jobs_pb2,
         params_pb2,
+        report_pb2,
         scene_pb2,
         trace_pb2,
     )
@@ -21,8 +22,17 @@ except ImportError:  # not generated yet (a fresh checkout without scripts/setup
         error_pb2,
         jobs_pb2,
         params_pb2,
+        report_pb2,
         scene_pb2,
         trace_pb2,
     )
 
-__all__ = ["correction_pb2", "error_pb2", "jobs_pb2", "params_pb2", "scene_pb2", "trace_pb2"]
+__all__ = [
+    "correction_pb2",
+    "error_pb2",
+    "jobs_pb2",
+    "params_pb2",
+    "report_pb2",
+    "scene_pb2",
+    "trace_pb2",
+]

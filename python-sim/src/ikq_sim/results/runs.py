@@ -3,8 +3,9 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
+
+from ikq_sim import summary as run_summary
 
 SCENARIOS = ("middle", "partial-block", "far-away")
 
@@ -21,18 +22,13 @@ class Runs:
 
     def load(self, name: str) -> dict:
         """A run's summary, with `_dir` its path from the repository's root."""
-        summary = json.loads((self.dir / name / "summary.json").read_text())
+        summary = run_summary.load(self.dir / name)
         summary["_dir"] = f"results/{name}"
         return summary
 
     def sweep(self, name: str) -> dict | None:
         """A scene sweep's summary (no `_dir`), or None where there is none."""
-        return (
-            json.loads((self.dir / name / "summary.json").read_text()) if self.has(name) else None
-        )
-
-
-SCENARIOS = ("middle", "partial-block", "far-away")
+        return run_summary.load(self.dir / name) if self.has(name) else None
 
 
 def pct(x) -> str:
