@@ -318,3 +318,32 @@ def test_paper_unscaled_is_refused_where_obstacles_move():
     client = LocalCorrector(overrides={"execution": "paper-unscaled"})
     with pytest.raises(ValueError, match="params.execution"):
         CorrectedExecution(ReachGymEnv(load("moving-box")), client, 7)
+
+
+def test_the_proposal_is_clipped_once_where_the_loop_forms_it():
+    """The loop clips the policy's step to ±action_clip_rad when it forms q1, and the corrector
+    aims at q1 as given (it clips nothing): a step of 1 rad per joint is sent as 0.1 rad with
+    that clip, and the corrector's plan ends at what was sent."""
+    from ikq_sim.corrected import CorrectedExecution
+
+    client = LocalCorrector(overrides={"action_clip_rad": 0.1, "detour": "off"})
+    sent = []
+    solve = client.solve
+
+    def spy(request):
+        sent.append(request)
+        return solve(request)
+
+    client.solve = spy
+    env = ReachGymEnv(load("train"))
+    env.reset(seed=3)
+    q0 = env.task.arm_q().copy()
+    CorrectedExecution(env, client, 1).step(np.r_[np.full(4, 1.0), np.full(3, -0.05), 0.0])
+    step = np.asarray(sent[0].q1_rad) - q0
+    assert np.allclose(step, [0.1] * 4 + [-0.05] * 3, atol=1e-12), step
+    import ikinqp
+
+    corrector = ikinqp.Corrector()
+    far = corrector.correct(q0, np.zeros(7), q0 + 0.1, obstacles=[], action_clip_rad=0.01)
+    moved = np.asarray(far.q_rad)[-1] - q0
+    assert np.all(moved > 0.09) and np.all(moved < 0.11), ("aimed at as given, not clipped", moved)

@@ -259,7 +259,8 @@ EXECUTIONS = ("setpoint", "paper-unscaled")  # `params.execution`
 
 class CorrectedExecution:
     """Algorithm 1's inner step: one proposal of the policy corrected and executed. `step(action)`
-    proposes q1 = q0 + clip(action[:dof]), asks `client` for a correction against the obstacles
+    proposes q1 = q0 + clip(step), the step the action asks for (or toward a detour's next
+    point) clipped per joint to ±`action_clip_rad`, asks `client` for a correction against the obstacles
     `obstacles(env)` reports (default: the scenario's visible ones) and executes its first
     `n_points` points, stopping early as the module's docstring says; with no usable answer the
     arm holds for one step. It returns what `env.step` returns for the last simulator step, the
@@ -326,13 +327,15 @@ class CorrectedExecution:
         arm = self.arm
         self.action = action  # the policy's, for what `arm.command` keeps of it (a gripper)
         q0, qd0 = arm.q(), arm.qd()
-        q1 = q0 + np.clip(arm.step_rad(action, q0), -self.clip_rad, self.clip_rad)
+        target = q0 + arm.step_rad(action, q0)
+        if self.detours is not None:
+            target = self.detours.proposal(q0, target)
+        # The proposal is formed here, and only here clipped: the corrector aims at it as given.
+        q1 = q0 + np.clip(target - q0, -self.clip_rad, self.clip_rad)
         scene = self.obstacles(self.env)
-        if self.detours is None:
-            return self._step(q0, qd0, q1, scene)
-        q1 = self.detours.proposal(q0, q1)
         out = self._step(q0, qd0, q1, scene)
-        self.detours.observe(q0, q1, arm.q(), arm.qd(), self.last_reply, scene)
+        if self.detours is not None:
+            self.detours.observe(q0, q1, arm.q(), arm.qd(), self.last_reply, scene)
         return out
 
     def _step(self, q0, qd0, q1, scene):

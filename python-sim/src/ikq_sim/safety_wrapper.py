@@ -6,7 +6,7 @@
     info["correction"]  # {"status": "ok", "executed_points": 2, "certificate_m": 0.031, ...}
 
 Each `step(action)` is one round of the paper's Algorithm 1 (`ikq_sim.corrected`): the action's
-joint part becomes the proposal q1 = q0 + clip(action[:dof]), the corrector returns a certified
+joint part becomes the proposal q1 = q0 + clip(step) (the step clipped to ±`action_clip_rad`), the corrector returns a certified
 trajectory, and its first `n_points` points run in the simulator (fewer when the episode ends,
 an obstacle appears or the measured arm leaves the plan's tube; one holding step when there is
 no usable answer). The reward returned is the sum over the simulator steps it ran. In training

@@ -37,7 +37,8 @@ pub const MAX_ABS_JOINT_RAD: f64 = 100.0;
 pub struct Request<const N: usize = 7> {
     pub q0: JointVector<N>,
     pub qd0: JointVector<N>,
-    /// The policy's proposed joint target (clipped to q0 ± action_clip_rad).
+    /// The policy's proposed joint target, aimed at as given (the loop that forms it clips the
+    /// step to ±`action_clip_rad`).
     pub q1: JointVector<N>,
     pub q_last_safe: Option<JointVector<N>>,
     /// Obstacles besides the model's fixed environment.
@@ -391,8 +392,7 @@ impl<const N: usize> Corrector<N> {
         let (goal, target) = if failsafe {
             self.choose_failsafe(req, &start.frames)
         } else {
-            let step = (req.q1 - req.q0).map(|v| v.clamp(-p.action_clip_rad, p.action_clip_rad));
-            (req.q0 + step, Target::Policy)
+            (req.q1, Target::Policy)
         };
         let plan = Plan {
             goal,

@@ -229,7 +229,7 @@ define_params! {
     qd1_rad_s: Vec<f64> = Vec::new(), "repeated double", "rad/s", closed(-20.0, 20.0);
     /// Follow a cubic Hermite spline from (q0, q̇0) to (q1, q̇1); otherwise aim at q1 directly.
     interpolate: bool = true, "bool", "", None;
-    /// The proposed step q1 - q0 is clipped per joint to ±this (paper: ±0.2).
+    /// The proposed step q1 - q0 is clipped per joint to ±this where the executing loop forms the proposal (paper: ±0.2; read by the loop, not by a correction: the corrector aims at q1 as given).
     action_clip_rad: f64 = 0.2, "double", "rad", open(0.0, std::f64::consts::PI);
     /// Pairs closer than this get a linearised collision constraint.
     influence_m: f64 = 0.10, "double", "m", open(0.0, 1.0);
