@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from conftest import REPO
@@ -107,3 +108,26 @@ def test_in_process_examples_run_without_a_contact(script, expected):
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert expected in proc.stdout, proc.stdout
+
+
+def test_an_arm_from_its_own_urdf_in_the_two_documented_commands(tmp_path):
+    """docs/corrector.md's two commands on robosuite's Panda URDF as it ships: export, then
+    corrected motion round a box that MuJoCo measures on the URDF's own meshes."""
+    import robosuite
+
+    urdf = (
+        Path(robosuite.__file__).parent
+        / "models/assets/bullet_data/panda_description/urdf/panda_arm.urdf"
+    )
+    chain = ["--base", "panda_link0", "--tip", "panda_link8"]
+    model = tmp_path / "my_panda"
+    export = [sys.executable, "-m", "ikq_sim.export.robot_model", "--urdf", str(urdf), *chain]
+    export += ["--home", "0,0.196,0,-2.618,0,2.94,0.785", "--out", str(model)]
+    proc = subprocess.run(export, cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "into" in proc.stdout and "self pairs checked" in proc.stdout
+    run = [sys.executable, str(EXAMPLES / "own_arm.py"), "--model", str(model), "--urdf", str(urdf)]
+    run += [*chain, "--episodes", "2", "--steps", "200"]
+    proc = subprocess.run(run, cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr[-3000:]
+    assert "2 of 2 goals reached" in proc.stdout and "0 episodes touching" in proc.stdout

@@ -260,8 +260,8 @@ EXECUTIONS = ("setpoint", "paper-unscaled")  # `params.execution`
 class CorrectedExecution:
     """Algorithm 1's inner step: one proposal of the policy corrected and executed. `step(action)`
     proposes q1 = q0 + clip(step), the step the action asks for (or toward a detour's next
-    point) clipped per joint to ±`action_clip_rad`, asks `client` for a correction against the obstacles
-    `obstacles(env)` reports (default: the scenario's visible ones) and executes its first
+    point) clipped per joint to ±`action_clip_rad`, asks `client` for a correction against the
+    obstacles `obstacles(env)` reports (default: the scenario's visible ones) and executes its first
     `n_points` points, stopping early as the module's docstring says; with no usable answer the
     arm holds for one step. It returns what `env.step` returns for the last simulator step, the
     rewards summed, and `info["correction"]`: the reply's status, the points executed, the lowest

@@ -6,12 +6,12 @@
     info["correction"]  # {"status": "ok", "executed_points": 2, "certificate_m": 0.031, ...}
 
 Each `step(action)` is one round of the paper's Algorithm 1 (`ikq_sim.corrected`): the action's
-joint part becomes the proposal q1 = q0 + clip(step) (the step clipped to ±`action_clip_rad`), the corrector returns a certified
-trajectory, and its first `n_points` points run in the simulator (fewer when the episode ends,
-an obstacle appears or the measured arm leaves the plan's tube; one holding step when there is
-no usable answer). The reward returned is the sum over the simulator steps it ran. In training
-(SB3: `SAC("MlpPolicy", SafetyWrapper(env))`) the learner then only ever sees corrected
-execution.
+joint part becomes the proposal q1 = q0 + clip(step) (the step clipped to ±`action_clip_rad`),
+the corrector returns a certified trajectory, and its first `n_points` points run in the
+simulator (fewer when the episode ends, an obstacle appears or the measured arm leaves the
+plan's tube; one holding step when there is no usable answer). The reward returned is the sum
+over the simulator steps it ran. In training (SB3: `SAC("MlpPolicy", SafetyWrapper(env))`) the
+learner then only ever sees corrected execution.
 
 The wrapper reads the arm's measured joint state and drives its controller through an adapter
 (`ikq_sim.arm_io`): `ReachArm` for the reach task's `ReachGymEnv` (either shipped arm, the
