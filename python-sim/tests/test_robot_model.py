@@ -1,7 +1,7 @@
 """SAFE-6: the corrector's robot models (each shipped arm: the Kinova Gen3 and the Panda)
 match the simulator they were exported from.
 
-- Rust forward kinematics (`ikq-corrector fk`) equals MuJoCo's body poses to 1e-6.
+- Rust forward kinematics (`ikq-corrector fk`) equals MuJoCo's body poses to 1e-9.
 - The Python twin of that model (`ikq_sim.robot_geometry`, which the rerun bridge draws with)
   equals them too, and so does its peg tip.
 - Every exported capsule encloses its link's MuJoCo collision geometry: at 1000 random
@@ -80,8 +80,10 @@ def test_fk_equals_mujoco_body_poses(arm, env, corrector_bin):
             worst_p = max(worst_p, np.abs(np.array(link["position_m"]) - d.xpos[bid]).max())
             qa, qb = np.array(link["quat_wxyz"]), d.xquat[bid]
             worst_q = max(worst_q, min(np.abs(qa - qb).max(), np.abs(qa + qb).max()))
-    assert worst_p < 1e-6, worst_p
-    assert worst_q < 1e-6, worst_q
+    # Measured: 2e-15 m for every arm (the UR5e's wrist was 3e-8 m off while pitch was written
+    # from asin, `quat_to_rpy`).
+    assert worst_p < 1e-9, worst_p
+    assert worst_q < 1e-9, worst_q
 
 
 PROBE_XML = """<mujoco><worldbody>

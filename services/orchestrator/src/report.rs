@@ -1,19 +1,17 @@
-//! Results: `summary.json` (`{"cells": [...]}`, one per scenario × mode (× n)), `episodes.csv`
-//! (one row per counted episode) and `table.md` (shaped like the paper's Table I).
+//! Results: `summary.json` (`ikq.v1.RunSummary` of report.proto: one cell per scenario × mode
+//! (× n)), `episodes.csv` (one row per counted episode) and `table.md` (shaped like the paper's
+//! Table I).
 
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
 use ikq_common::stats::{percentile, wilson95};
-
-use std::collections::BTreeMap;
-
-use ikq_proto::{CorrectorParams, FailedJob, RunSummary};
+use ikq_proto::{CorrectorParams, FailedJob, Mode, RunSummary};
 
 use crate::experiment::{CellKey, Experiment};
 use crate::jobs::{Failure, Finished};
 use crate::provenance::SCHEMA_VERSION;
-use ikq_proto::Mode;
 
 /// One cell's summary (`ikq.v1.CellSummary`, report.proto).
 pub use ikq_proto::CellSummary as Cell;

@@ -40,7 +40,6 @@ import mujoco
 import numpy as np
 
 from ikq_sim import task_model
-from ikq_sim.corrected import default_buffer_m
 from ikq_sim.export import robot_model as rm
 
 HINGE = mujoco.mjtJoint.mjJNT_HINGE
@@ -281,40 +280,19 @@ def urdf_joints(chain: Chain, velocity_rad_s: list[float]) -> tuple:
 
 def self_collisions(chain: Chain, joints, capsules, poses) -> tuple:
     """(checked, never, coarse, narrowed, always) link-name pairs, sampled on MuJoCo's geometry
-    as for robosuite's arms (`robot_model.allowed_collisions`): a pair whose capsules are inside
-    the buffer at one of `poses` is "NeverTouch" (not checked) where MuJoCo's geometry never
-    came within ACM_NEVER_TOUCH_M, else kept apart by a narrowed joint range where one holds
-    every pose (`joints` changed in place); where none does, it stays checked and the written
-    model's check refuses the pose, naming the pair."""
-    links = chain.links
+    and classified as for robosuite's arms (`robot_model.classify_pairs`) over `poses` (the
+    start and the failsafe pose), a narrowed range searched for wherever one is needed."""
     chain.d.qpos[:] = chain.m.qpos0
-    min_d, always = rm.sample_pair_distances(
-        chain.m, chain.d, chain.qpos, joints, chain.geoms_of_links(), len(links)
+    geoms = chain.geoms_of_links()
+    sampled = rm.sample_pair_distances(
+        chain.m, chain.d, chain.qpos, joints, geoms, len(chain.links)
     )
-    for pair in always:
-        del min_d[pair]
     at_poses = [world_capsules(chain, capsules, q) for q in poses]
-    coarse, narrowed = {}, {}
-    for pair in [p for p, v in min_d.items() if v < rm.ACM_NEVER_CLOSE_M]:
-        too_close = any(
-            rm.capsule_distance(at[pair[0]], at[pair[1]]) < default_buffer_m() for at in at_poses
-        )
-        if too_close and min_d[pair] >= rm.ACM_NEVER_TOUCH_M:
-            coarse[(links[pair[0]], links[pair[1]])] = float(min_d[pair])
-            del min_d[pair]
-        elif too_close:
-            geoms = chain.geoms_of_links()
-            found = rm.narrow_range(chain.m, chain.d, chain.qpos, joints, geoms, pair, poses)
-            if found is None:
-                continue  # the written model's check refuses the pose, naming the pair
-            k, lo, hi = found
-            joints[k].update(lower=lo, upper=hi, limited=True)
-            narrowed[(links[pair[0]], links[pair[1]])] = (joints[k]["name"], lo, hi)
-            del min_d[pair]
-    checked = {(links[i], links[j]) for (i, j), v in min_d.items() if v < rm.ACM_NEVER_CLOSE_M}
-    never = {(links[i], links[j]) for (i, j), v in min_d.items() if v >= rm.ACM_NEVER_CLOSE_M}
-    named_always = {(links[i], links[j]): bodies for (i, j), bodies in always.items()}
-    return checked, never, coarse, narrowed, named_always
+
+    def narrow(pair):
+        return rm.narrow_range(chain.m, chain.d, chain.qpos, joints, geoms, pair, poses)
+
+    return rm.classify_pairs(sampled, chain.links, joints, at_poses, narrow)
 
 
 def world_capsules(chain: Chain, capsules: dict, q) -> list[list]:

@@ -72,7 +72,9 @@ def quat_to_rpy(q: np.ndarray) -> np.ndarray:
     mat = np.zeros(9)
     mujoco.mju_quat2Mat(mat, q)
     r = mat.reshape(3, 3)
-    pitch = math.asin(-max(-1.0, min(1.0, r[2, 0])))
+    # atan2 of the sine and the cosine, not asin: near pitch = ±pi/2 asin loses half the digits
+    # (1.5707963057 for pi/2, 2e-8 rad, the UR5e's wrist frames 3e-8 m off MuJoCo's)
+    pitch = math.atan2(-r[2, 0], math.hypot(r[0, 0], r[1, 0]))
     if abs(r[2, 0]) < 1 - 1e-12:
         roll = math.atan2(r[2, 1], r[2, 2])
         yaw = math.atan2(r[1, 0], r[0, 0])
@@ -610,15 +612,32 @@ def sample_pair_distances(m, d, qpos, joints, geoms_of: dict, n_links: int) -> t
 
 
 def allowed_collisions(env, m, d, joints, arm: task_model.Arm, capsules: dict):
-    """The link pairs to check for self-collision, sampled on MuJoCo's own geometry: (checked,
-    never close, capsules too coarse, {pair: the joint range that keeps it apart}, {pair in
-    contact by construction: its overlapping body pairs}). A pair is
-    checked when its geometry comes within ACM_NEVER_CLOSE_M in some sampled configuration;
-    otherwise it never touches. For an arm derived from robosuite, a pair that does touch but
-    whose capsules are inside the buffer at a task pose gets a narrowed joint range instead
-    (`narrowed_range`; `joints` is changed in place)."""
-    links = arm.links
-    min_d, always = sampled_min_distances(env, m, d, joints, arm)
+    """The link pairs to check for self-collision, sampled on MuJoCo's own geometry
+    (`classify_pairs`) over the task's poses: the start and the failsafe presets (the loader
+    refuses a preset inside the buffer). Only an arm derived from robosuite gets narrowed
+    ranges (the hand-written ones carry theirs)."""
+    sampled = sampled_min_distances(env, m, d, joints, arm)
+    at_poses = [
+        world_segments(env, m, d, arm, capsules, q)
+        for q in (arm.initial_q_rad, *arm.failsafe_q_rad.values())
+    ]
+    narrow = None
+    if arm.split_axis == "auto":
+        narrow = lambda pair: narrowed_range(env, m, d, arm, joints, pair)  # noqa: E731
+    return classify_pairs(sampled, arm.links, joints, at_poses, narrow)
+
+
+def classify_pairs(sampled, links, joints, at_poses, narrow=None):
+    """(checked, never close, capsules too coarse, {pair: the joint range that keeps it apart},
+    {pair in contact by construction: its overlapping body pairs}) from `sampled`
+    (`sample_pair_distances`) and each link's capsules in the world at the poses the model must
+    hold (`at_poses`). A pair is checked when its geometry comes within ACM_NEVER_CLOSE_M in some
+    sampled configuration; otherwise it never touches. A pair that does touch but whose capsules
+    are inside the buffer at one of the poses is not checked where MuJoCo's geometry never came
+    within ACM_NEVER_TOUCH_M, else gets a narrowed joint range from `narrow(pair)` where that
+    finds one (`joints` is changed in place); where neither, it stays checked and the loader
+    refuses the model, naming the pair (`verify`)."""
+    min_d, always = sampled
     for pair in always:  # in contact by construction: not checked, MuJoCo excludes it too
         del min_d[pair]
     # A pair whose capsules are inside the buffer already at a task pose cannot be kept out
@@ -629,12 +648,6 @@ def allowed_collisions(env, m, d, joints, arm: task_model.Arm, capsules: dict):
     # disables pairs that never collide in its samples the same way.
     coarse: dict[tuple[str, str], float] = {}  # the pair -> its closest in the samples
     narrowed: dict[tuple[str, str], tuple] = {}  # the pair -> (joint, lower, upper)
-    # The task's poses: the start and the failsafe presets (the loader refuses a preset inside
-    # the buffer).
-    at_poses = [
-        world_segments(env, m, d, arm, capsules, q)
-        for q in (arm.initial_q_rad, *arm.failsafe_q_rad.values())
-    ]
     for pair in [p for p, v in min_d.items() if v < ACM_NEVER_CLOSE_M]:
         too_close = any(
             capsule_distance(at[pair[0]], at[pair[1]]) < default_buffer_m() for at in at_poses
@@ -642,10 +655,10 @@ def allowed_collisions(env, m, d, joints, arm: task_model.Arm, capsules: dict):
         if too_close and min_d[pair] >= ACM_NEVER_TOUCH_M:
             coarse[(links[pair[0]], links[pair[1]])] = float(min_d[pair])
             del min_d[pair]
-        elif too_close and arm.split_axis == "auto":
-            found = narrowed_range(env, m, d, arm, joints, pair)
+        elif too_close and narrow is not None:
+            found = narrow(pair)
             if found is None:
-                continue  # the loader refuses the model, naming the pair (`verify`)
+                continue
             k, lo, hi = found
             joints[k].update(lower=lo, upper=hi, limited=True)
             narrowed[(links[pair[0]], links[pair[1]])] = (joints[k]["name"], lo, hi)

@@ -40,17 +40,17 @@
   </link>
   <link name="wrist_3_link">
     <collision>
-      <origin xyz="0.00016312912848644772 0.07162557874065104 0.0004593971248668565" rpy="-0.03419855889560985 0.11694595855425872 -0.0020021682581712785"/>
+      <origin xyz="0.00016312912848644772 0.07162557874065104 0.0004593971248668565" rpy="-0.03419855889560985 0.11694595855425871 -0.0020021682581712785"/>
       <geometry><capsule radius="0.044014011590851644" length="0.0032391593777617387"/></geometry>
     </collision>
   </link>
   <link name="eef">
     <collision>
-      <origin xyz="8.044920021127444e-08 -1.677458285441819e-05 -0.10673492721890042" rpy="0 1.5707963267948966 0"/>
+      <origin xyz="8.044920021127444e-08 -1.677458285441819e-05 -0.10673492721890042" rpy="0 1.5707963267948963 0"/>
       <geometry><capsule radius="0.0538463330185799" length="0.12113213249529702"/></geometry>
     </collision>
     <collision>
-      <origin xyz="8.044920017657997e-08 5.56895940860271e-09 -0.024301172304919093" rpy="0 1.5707963267948966 0"/>
+      <origin xyz="8.044920017657997e-08 5.56895940860271e-09 -0.024301172304919093" rpy="0 1.5707963267948963 0"/>
       <geometry><capsule radius="0.04024563393776254" length="0.1211913823629783"/></geometry>
     </collision>
     <collision name="tool">
@@ -73,7 +73,7 @@
   <joint name="shoulder_lift_joint" type="revolute">
     <parent link="shoulder_link"/>
     <child link="upper_arm_link"/>
-    <origin xyz="0 0.138 0" rpy="0 1.5707963057214724 0"/>
+    <origin xyz="0 0.138 0" rpy="0 1.5707963267948966 0"/>
     <axis xyz="0 1.0 0"/>
     <limit lower="-3.4557545000000003" upper="0.3141594999999997" effort="30" velocity="1.0"/>
   </joint>
@@ -87,7 +87,7 @@
   <joint name="wrist_1_joint" type="revolute">
     <parent link="forearm_link"/>
     <child link="wrist_1_link"/>
-    <origin xyz="0 0 0.3919999999999998" rpy="0 1.570796290294655 0"/>
+    <origin xyz="0 0 0.3919999999999998" rpy="0 1.5707963267948961 0"/>
     <axis xyz="0 1.0 0"/>
     <limit lower="-6.28319" upper="6.28319" effort="30" velocity="1.0"/>
   </joint>
@@ -108,6 +108,6 @@
   <joint name="wrist_3_link_to_eef" type="fixed">
     <parent link="wrist_3_link"/>
     <child link="eef"/>
-    <origin xyz="0 0.2429999999999998 0" rpy="0 -1.57079627517576 -1.570796326794897"/>
+    <origin xyz="0 0.2429999999999998 0" rpy="0 -1.570796326794896 -1.570796326794897"/>
   </joint>
 </robot>
