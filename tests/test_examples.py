@@ -121,7 +121,7 @@ def test_an_arm_from_its_own_urdf_in_the_two_documented_commands(tmp_path):
     )
     chain = ["--base", "panda_link0", "--tip", "panda_link8"]
     model = tmp_path / "my_panda"
-    export = [sys.executable, "-m", "ikq_sim.export.robot_model", "--urdf", str(urdf), *chain]
+    export = [sys.executable, "-m", "ikq_sim.export.cli", "--urdf", str(urdf), *chain]
     export += ["--home", "0,0.196,0,-2.618,0,2.94,0.785", "--out", str(model)]
     proc = subprocess.run(export, cwd=REPO, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]

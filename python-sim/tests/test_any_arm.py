@@ -15,7 +15,7 @@ import pytest
 import robosuite
 
 from ikq_sim.export import any_arm, own_arm_check
-from ikq_sim.export.robot_model import main as export_main
+from ikq_sim.export.cli import main as export_main
 
 ASSETS = Path(os.path.dirname(robosuite.__file__)) / "models" / "assets"
 IIWA = dict(file=ASSETS / "robots/iiwa/robot.xml", base="base", tip="right_hand", urdf=False)
@@ -102,14 +102,15 @@ def segment_distances(points, a, b):
 
 @pytest.mark.parametrize("name", ["iiwa", "panda"])
 def test_corrected_motion_round_a_box_keeps_mujocos_geometry_clear(exported, name):
-    """Seeded random goals across the joint ranges, a box in the way (module
-    `own_arm_check`): MuJoCo's closest distance from the arm to the box, the fixed bodies and
-    its own checked pairs stays at the buffer or more, and the arm still gets to goals."""
+    """Seeded random goals across the joint ranges, a box where the end effector is half-way
+    there (module `own_arm_check`): every goal is reached, and MuJoCo's closest distance from
+    the arm to the box, the fixed bodies and its own checked pairs stays at the buffer or more
+    though the arm comes close to it (the box was in the way)."""
     out, arm = exported[name]
     buffer_m = ikinqp.Corrector(str(out)).params()["buffer_m"]
-    result = own_arm_check.run(out, episodes=2, steps=150, seed=3, **arm)
+    result = own_arm_check.run(out, episodes=4, steps=300, seed=0, **arm)
     assert result.collisions == 0 and result.closest_m >= buffer_m, result
-    assert result.goals_reached >= 1 and result.statuses.get("ok", 0) > 250, result
+    assert result.goals_reached == 4 and result.closest_m < 0.05, result
 
 
 def test_the_written_files_name_their_source_and_keep_no_tool(exported):

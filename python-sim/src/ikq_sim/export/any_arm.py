@@ -394,36 +394,14 @@ def export(
     chain = read_chain(m, base, tip)
     n = len(chain.joints)
     names = [name_of(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in chain.joints]
-    speed = None
-    if velocity_rad_s:  # one value for every joint, or one per joint
-        one = "," not in velocity_rad_s
-        speed = pose_arg(
-            ",".join([velocity_rad_s] * n) if one else velocity_rad_s, n, "--velocity-rad-s"
-        )
-    if speed is None:
-        missing = [j for j in names if j not in speeds]
-        if missing:
-            raise ValueError(
-                "--velocity-rad-s: the file gives no speed limit for "
-                f"{', '.join(missing)}; give one value or one per joint (rad/s)"
-            )
-        speed = np.array([speeds[j] for j in names])
-    if np.any(speed <= 0) or np.any(speed > 20):
-        raise ValueError(f"--velocity-rad-s: {speed.tolist()} is outside (0, 20] rad/s")
+    speed = joint_speeds(velocity_rad_s, names, speeds)
     model = name or model_name(m) or file.stem
     others = (
         [p.name for p in out.glob("*.urdf") if p.name != f"{model}.urdf"] if out.is_dir() else []
     )
     if others:
         raise ValueError(f"--out: {out} holds another model ({others[0]}); a model has its own")
-    key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")
-    default = m.key_qpos[key][chain.qpos] if key >= 0 else m.qpos0[chain.qpos]
-    q_home = pose_arg(home, n, "--home")
-    q_home = default.copy() if q_home is None else q_home
-    q_safe = pose_arg(failsafe, n, "--failsafe")
-    q_safe = q_home if q_safe is None else q_safe
-    within_limits(chain, q_home, "--home" if home else "the default pose (give --home)")
-    within_limits(chain, q_safe, "--failsafe")
+    q_home, q_safe = poses(chain, home, failsafe)
     log(f"ikq-export-model: {model}: {n} joints ({', '.join(names)}); fitting capsules")
     capsules = link_capsules(chain)
     base_p, base_q, joints, eef_p, eef_q = urdf_joints(chain, [float(v) for v in speed])
@@ -482,6 +460,40 @@ def export(
         for suffix in files:
             (Path(tmp) / f"{model}.{suffix}").replace(out / f"{model}.{suffix}")
     return scene
+
+
+def joint_speeds(flag: str | None, names: list[str], in_file: dict[str, float]) -> np.ndarray:
+    """The joints' speed limits (rad/s): `--velocity-rad-s` (one value for every joint, or one
+    per joint), else the file's; a ValueError where neither gives them or one is out of range."""
+    n = len(names)
+    if flag:
+        speed = pose_arg(",".join([flag] * n) if "," not in flag else flag, n, "--velocity-rad-s")
+    else:
+        missing = [j for j in names if j not in in_file]
+        if missing:
+            raise ValueError(
+                "--velocity-rad-s: the file gives no speed limit for "
+                f"{', '.join(missing)}; give one value or one per joint (rad/s)"
+            )
+        speed = np.array([in_file[j] for j in names])
+    if np.any(speed <= 0) or np.any(speed > 20):
+        raise ValueError(f"--velocity-rad-s: {speed.tolist()} is outside (0, 20] rad/s")
+    return speed
+
+
+def poses(chain: Chain, home: str | None, failsafe: str | None) -> tuple[np.ndarray, np.ndarray]:
+    """The start pose (`--home`, else the file's keyframe `home`, else its default pose) and the
+    failsafe pose (`--failsafe`, else the start), each inside the joint ranges."""
+    m, n = chain.m, len(chain.joints)
+    key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")
+    default = m.key_qpos[key][chain.qpos] if key >= 0 else m.qpos0[chain.qpos]
+    q_home = pose_arg(home, n, "--home")
+    q_home = default.copy() if q_home is None else q_home
+    q_safe = pose_arg(failsafe, n, "--failsafe")
+    q_safe = q_home if q_safe is None else q_safe
+    within_limits(chain, q_home, "--home" if home else "the default pose (give --home)")
+    within_limits(chain, q_safe, "--failsafe")
+    return q_home, q_safe
 
 
 def within_limits(chain: Chain, q: np.ndarray, flag: str) -> None:
