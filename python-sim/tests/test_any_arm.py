@@ -154,6 +154,15 @@ def test_joints_and_files_the_chain_cannot_take_are_refused_naming_them(tmp_path
     )
     with pytest.raises(ValueError, match="joint 'rail' of body 'b1' is not revolute \\(slide\\)"):
         any_arm.export(tmp_path / "o", slide, "b0", "b2", velocity_rad_s="1", log=print)
+    loose = tmp_path / "loose.xml"  # a ball joint hanging from the hand
+    loose.write_text(
+        '<mujoco><worldbody><body name="b0"><geom size="0.1"/>'
+        '<body name="b1"><joint name="j1"/><geom type="capsule" size="0.02 0.1"/>'
+        '<body name="ball"><joint name="loose" type="ball"/><geom size="0.03"/>'
+        "</body></body></body></worldbody></mujoco>"
+    )
+    with pytest.raises(ValueError, match="joint 'loose' of body 'ball' below the tip is a ball"):
+        any_arm.export(tmp_path / "o", loose, "b0", "b1", velocity_rad_s="1", log=print)
     missing = tmp_path / "arm.urdf"
     missing.write_text(
         '<robot name="r"><link name="a"><collision><geometry><mesh filename="gone.stl"/>'

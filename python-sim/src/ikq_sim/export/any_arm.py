@@ -156,11 +156,17 @@ def read_chain(m, base: str, tip: str) -> Chain:
         if on_path:
             continue
         for j in range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b]):
+            joint = name_of(m, mujoco.mjtObj.mjOBJ_JOINT, j)
+            body = name_of(m, mujoco.mjtObj.mjOBJ_BODY, b)
             if a != bt:
                 raise ValueError(
-                    f"joint {name_of(m, mujoco.mjtObj.mjOBJ_JOINT, j)!r} moves body "
-                    f"{name_of(m, mujoco.mjtObj.mjOBJ_BODY, b)!r}, which hangs off the chain "
-                    "above the tip; only bodies below --tip may have joints"
+                    f"joint {joint!r} moves body {body!r}, which hangs off the chain above the "
+                    "tip; only bodies below --tip may have joints"
+                )
+            if m.jnt_type[j] not in (HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
+                raise ValueError(
+                    f"joint {joint!r} of body {body!r} below the tip is a "
+                    f"{JOINT_KINDS[m.jnt_type[j]]} joint; a gripper's joints hinge or slide"
                 )
             fingers.append(j)
     return Chain(m, mujoco.MjData(m), links, joints, frame_bodies, link_of_body, fingers)
