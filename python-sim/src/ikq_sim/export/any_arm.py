@@ -23,7 +23,8 @@ compiled, as for robosuite's arms (`robot_model`):
 Joint speed limits come from the URDF's `<limit velocity>`; an MJCF has none, so
 `--velocity-rad-s` is required there. The controller block is robosuite's joint-position
 controller's (`task_model.controller_block`); `ikq_sim.arm_io.RobosuiteArm` overrides it from
-the env the arm runs in. No visual meshes are written (the viewer draws the capsules)."""
+the env the arm runs in. No visual meshes are written (`.visual.npz`, which only the viewer
+reads)."""
 
 from __future__ import annotations
 
