@@ -125,18 +125,18 @@ def run(
     import ikinqp
 
     corrector = ikinqp.Corrector(str(model_dir))
-    clip = corrector.params()["action_clip_rad"]
+    params = corrector.params()
+    clip = params["action_clip_rad"]
     scene = json.loads(next(model_dir.glob("*.scene.json")).read_text())
     q_home = np.asarray(scene["home_rad"])
-    lo, hi = model_ranges(model_dir, corrector.params()["joint_limit_margin_rad"])
+    lo, hi = model_ranges(model_dir, params["joint_limit_margin_rad"])
     rng = np.random.default_rng(seed)
     m = with_box(file, urdf, {"center_m": [0.0, 0.0, -10.0], "half_extents_m": [BOX_HALF_M] * 3})
     chain = any_arm.read_chain(m, base, tip)
     box_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "box")
     geoms = chain.geoms_of_links()
-    fixed = [
-        g for g in range(m.ngeom) if any_arm.collides(m, g) and g not in sum(geoms.values(), [])
-    ]
+    arm_geoms = {g for gs in geoms.values() for g in gs}
+    fixed = [g for g in range(m.ngeom) if any_arm.collides(m, g) and g not in arm_geoms]
     pairs = [(a, b) for gs in geoms.values() for a in gs for b in fixed]
     for i, j in checked_self_pairs(model_dir, chain.links):
         pairs += [(a, b) for a in geoms[i] for b in geoms[j]]
