@@ -19,6 +19,7 @@ fn golden_request() -> CorrectionRequest {
             ..Default::default()
         }),
         robot: "panda".into(),
+        eef_target: None,
     }
 }
 

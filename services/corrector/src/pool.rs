@@ -299,7 +299,7 @@ mod tests {
         let request = || Request {
             q0,
             qd0: ikinqp::JointVector::<7>::zeros(),
-            q1: q0.add_scalar(0.05),
+            proposal: ikinqp::Proposal::Joints(q0.add_scalar(0.05)),
             q_last_safe: None,
             obstacles: Arc::from(Vec::new()),
             params: corrector.default_params(),

@@ -503,7 +503,7 @@ impl Service {
         let request = Request {
             q0: joints("q0_rad", &req.q0_rad)?,
             qd0: joints("qd0_rad_s", &req.qd0_rad_s)?,
-            q1: joints("q1_rad", &req.q1_rad)?,
+            proposal: ikq_wire::proposal_from_proto(req)?,
             q_last_safe,
             obstacles,
             params,

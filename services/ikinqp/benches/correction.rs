@@ -6,6 +6,7 @@
 //! Run: `cargo bench -p ikinqp`.
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use ikinqp::Proposal;
 use ikinqp::geometry::{self, BoxShape, WorldShape};
 use ikinqp::kinematics::forward;
 use ikinqp::model::box_pose;
@@ -25,7 +26,7 @@ pub fn free_space(c: &Corrector) -> Request {
     Request {
         q0,
         qd0: JointVector::zeros(),
-        q1,
+        proposal: Proposal::Joints(q1),
         q_last_safe: None,
         obstacles: vec![].into(),
         params: Params::default(),
@@ -77,7 +78,7 @@ pub fn contact_rich(c: &Corrector) -> Request {
     Request {
         q0,
         qd0: JointVector::zeros(),
-        q1,
+        proposal: Proposal::Joints(q1),
         q_last_safe: None,
         obstacles: vec![WorldShape::Box(slab)].into(),
         params: Params::default(),
@@ -123,7 +124,7 @@ pub fn contact_rich_scenes(c: &Corrector) -> Vec<Request> {
             let req = Request {
                 q0,
                 qd0: JointVector::zeros(),
-                q1,
+                proposal: Proposal::Joints(q1),
                 q_last_safe: None,
                 obstacles: vec![WorldShape::Box(cube)].into(),
                 params: Params::default(),

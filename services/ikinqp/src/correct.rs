@@ -8,10 +8,11 @@ use serde::Serialize;
 use crate::clearance::{Clearance, PairOther};
 use crate::error::{Error, Result};
 use crate::geometry::{Proximity, WorldShape};
-use crate::kinematics::point_jacobian;
+use crate::kinematics::{frame_jacobian, point_jacobian};
 use crate::model::RobotModel;
 use crate::params::Params;
 use crate::params::TrackingModel;
+use crate::pose::{Pose, PoseReference, PoseResidual, Proposal};
 use crate::qp::limits::collision;
 use crate::qp::limits::controller_reach::ControllerReach;
 use crate::qp::limits::{joint_position, joint_velocity};
@@ -37,9 +38,8 @@ pub const MAX_ABS_JOINT_RAD: f64 = 100.0;
 pub struct Request<const N: usize = 7> {
     pub q0: JointVector<N>,
     pub qd0: JointVector<N>,
-    /// The policy's proposed joint target, aimed at as given (the loop that forms it clips the
-    /// step to ±`action_clip_rad`).
-    pub q1: JointVector<N>,
+    /// The policy's proposal: a joint target q1, or a pose of the end effector.
+    pub proposal: Proposal<N>,
     pub q_last_safe: Option<JointVector<N>>,
     /// Obstacles besides the model's fixed environment.
     /// Shared: a service passes the scene it holds, never a copy.
@@ -131,6 +131,10 @@ pub struct Correction {
     /// move at most D; within a self pair, seen from the nearer link, the farther one moves at
     /// most D). What a worker checks the measured state against, with no other geometry.
     pub drift_m_per_rad: Joints,
+    /// For a pose proposal: how far the last point's end effector lies from the target, and
+    /// whether that is within the tolerances (a target out of reach gets the nearest certified
+    /// motion). None for a joint target.
+    pub pose_error: Option<PoseResidual>,
 }
 
 /// One step's inputs: the configuration q with its clearance, the previous step's velocity, the
@@ -147,6 +151,9 @@ pub struct Step<'a, const N: usize> {
     pub here: &'a Clearance,
     pub q_ref: &'a JointVector<N>,
     pub qd_ref: &'a JointVector<N>,
+    /// A pose plan's reference pose at the end of the step: then the end effector tracks it
+    /// (the task term) instead of the joints tracking q_ref.
+    pub pose_ref: Option<&'a Pose>,
     pub failsafe: bool,
 }
 
@@ -250,11 +257,30 @@ impl<const N: usize> Corrector<N> {
                 format!("expected {N} values (one per joint) or none, got {qd1}"),
             ));
         }
+        let q1 = match &req.proposal {
+            Proposal::Joints(q1) => Some(q1),
+            Proposal::Pose(_) => {
+                let p = &req.params;
+                if p.w_velocity + p.w_smooth <= 0.0 {
+                    return Err(Error::invalid(
+                        "params.w_velocity",
+                        "a pose proposal leaves the arm's null space to w_velocity + w_smooth, which must be > 0",
+                    ));
+                }
+                if p.w_pose_position + p.w_pose_orientation <= 0.0 {
+                    return Err(Error::invalid(
+                        "params.w_pose_position",
+                        "a pose proposal needs w_pose_position + w_pose_orientation > 0",
+                    ));
+                }
+                None
+            }
+        };
         self.validate_state(
             &req.q0,
             &req.qd0,
             &[
-                ("q1_rad", Some(&req.q1)),
+                ("q1_rad", q1),
                 ("q_last_safe_rad", req.q_last_safe.as_ref()),
             ],
         )
@@ -319,10 +345,20 @@ impl<const N: usize> Corrector<N> {
             here,
             q_ref,
             qd_ref,
+            pose_ref,
             failsafe,
         } = *step;
         let dt = p.dt_s;
-        let objective = objective::position_tracking(p.w_position, dt, q, q_ref)
+        let track = match pose_ref {
+            None => objective::position_tracking(p.w_position, dt, q, q_ref),
+            Some(goal) => {
+                let eef = self.model.eef_link();
+                let error = goal.error_from(&Pose::of(&here.frames[eef]));
+                let jac = frame_jacobian(&self.model, &here.frames, eef);
+                objective::pose_tracking(p.w_pose_position, p.w_pose_orientation, dt, &jac, &error)
+            }
+        };
+        let objective = track
             + objective::velocity_tracking(p.w_velocity, qd_ref)
             + objective::velocity_tracking(p.w_smooth, u_prev);
         let (lower, upper) = (self.model.lower_rad(), self.model.upper_rad());
@@ -388,16 +424,55 @@ impl<const N: usize> Corrector<N> {
         self.validate(req)?;
         let p = &req.params;
         let start = self.clearance(&req.q0, &req.obstacles, p.influence_m);
-        let failsafe = start.min_distance_m < p.buffer_m;
-        let (goal, target) = if failsafe {
-            self.choose_failsafe(req, &start.frames)
-        } else {
-            (req.q1, Target::Policy)
+        let pose = match &req.proposal {
+            Proposal::Pose(target) => Some(target.resolve(&self.model, &start.frames)),
+            Proposal::Joints(_) => None,
         };
-        let plan = Plan {
-            goal,
-            target,
-            failsafe,
+        let mut out = self.correct_from(req, start, pose, keep_going)?;
+        if let (Some(goal), Some(last)) = (pose, out.points.last()) {
+            let q = JointVector::<N>::from_column_slice(&last.q_rad);
+            let frames = crate::kinematics::forward(&self.model, &q);
+            let at = Pose::of(&frames[self.model.eef_link()]);
+            out.pose_error = Some(PoseResidual::of(
+                &goal,
+                &at,
+                p.pose_tolerance_m,
+                p.pose_tolerance_rad,
+            ));
+        }
+        Ok(out)
+    }
+
+    /// [`Corrector::correct_until`] from the start's clearance, `pose` the resolved target of a
+    /// pose proposal.
+    fn correct_from(
+        &self,
+        req: &Request<N>,
+        start: Clearance,
+        pose: Option<Pose>,
+        keep_going: &dyn Fn() -> bool,
+    ) -> Result<Correction> {
+        let p = &req.params;
+        let failsafe = start.min_distance_m < p.buffer_m;
+        let plan = if failsafe {
+            let (goal, target) = self.choose_failsafe(req, &start.frames);
+            Plan {
+                goal,
+                target,
+                failsafe,
+                pose: None,
+            }
+        } else {
+            Plan {
+                // a pose plan's joints track no target: its task term moves them
+                goal: match req.proposal {
+                    Proposal::Joints(q1) => q1,
+                    Proposal::Pose(_) => req.q0,
+                },
+                target: Target::Policy,
+                failsafe,
+                pose,
+            }
         };
         // Only with a moving obstacle may more rollouts (giving way) need the start again.
         let again = req.has_moving_obstacles().then(|| start.clone());
@@ -436,6 +511,7 @@ impl<const N: usize> Corrector<N> {
             goal,
             target: Target::Retreat,
             failsafe: true,
+            pose: None,
         };
         let mut evade = self.rollout(req, start, &plan, keep_going)?.correction;
         evade.status = Status::Evading;
@@ -457,6 +533,7 @@ impl<const N: usize> Corrector<N> {
             goal: req.q0,
             target: Target::Hold,
             failsafe: false,
+            pose: None,
         };
         let mut hold = self
             .rollout(req, start.clone(), &hold, keep_going)?
@@ -472,6 +549,7 @@ impl<const N: usize> Corrector<N> {
             goal,
             target: Target::Retreat,
             failsafe: false,
+            pose: None,
         };
         let mut away = self
             .rollout(req, start.clone(), &away, keep_going)?
@@ -548,6 +626,12 @@ impl<const N: usize> Corrector<N> {
         let failsafe = plan.failsafe;
         let moving = req.has_moving_obstacles();
         let reference = reference(req, plan);
+        let pose_reference = plan.pose.map(|goal| PoseReference {
+            start: Pose::of(&start.frames[self.model.eef_link()]),
+            goal,
+            t1_s: p.t1_s,
+            interpolate: p.interpolate,
+        });
         let velocity = joint_velocity::bounds(&self.model.velocity_limit_rad_s());
         let mut out = self.started(req, &start, plan);
         let reach = controller(p)?;
@@ -577,7 +661,12 @@ impl<const N: usize> Corrector<N> {
             if moving {
                 here = self.clearance(&q, world, p.influence_m);
             }
-            let (q_ref, qd_ref) = reference.at(t_next);
+            let (q_ref, mut qd_ref) = reference.at(t_next);
+            let pose_ref = pose_reference.map(|r| r.at(t_next));
+            if pose_ref.is_some() {
+                // the velocity term damps the task's null space
+                qd_ref = JointVector::<N>::zeros();
+            }
             let step = Step {
                 q: &q,
                 qd: &qd,
@@ -586,6 +675,7 @@ impl<const N: usize> Corrector<N> {
                 here: &here,
                 q_ref: &q_ref,
                 qd_ref: &qd_ref,
+                pose_ref: pose_ref.as_ref(),
                 failsafe,
             };
             let verdict = self.solve_step(p, k, &step, world, &limits, keep_going, &mut out)?;
@@ -659,8 +749,9 @@ impl<const N: usize> Corrector<N> {
             Method::ActiveSet | Method::Clarabel => out.solver_steps += 1,
             Method::Hold => out.held_steps += 1,
         }
-        let free = -objective.c.component_div(&objective.h_diag);
-        let mut corrected = (solution.u - free).amax() > 1e-9;
+        let mut corrected = objective
+            .minimiser()
+            .is_none_or(|free| (solution.u - free).amax() > 1e-9);
         // Exact verification; halve the step until it passes, else truncate.
         let check = StepCheck {
             step: k,
@@ -700,6 +791,7 @@ impl<const N: usize> Corrector<N> {
             shrinks: 0,
             held_steps: 0,
             drift_m_per_rad: self.drift_m_per_rad,
+            pose_error: None,
         }
     }
 
@@ -741,6 +833,9 @@ struct Plan<const N: usize> {
     goal: JointVector<N>,
     target: Target,
     failsafe: bool,
+    /// A pose proposal's target (world frame): the end effector tracks it from the start
+    /// pose ([`PoseReference`]), and the joints track no goal.
+    pose: Option<Pose>,
 }
 
 impl Status {

@@ -15,7 +15,13 @@ pub struct SolveRequest {
     pub scene: SceneRecord,
     pub q0_rad: Vec<f64>,
     pub qd0_rad_s: Vec<f64>,
+    /// A joint target; or, instead, `eef_target`.
+    #[serde(default)]
     pub q1_rad: Vec<f64>,
+    /// A pose of the end effector, instead of `q1_rad` (docs/corrector.md, task-space
+    /// proposals).
+    #[serde(default)]
+    pub eef_target: Option<crate::pose::EefTarget>,
     #[serde(default)]
     pub q_last_safe_rad: Option<Vec<f64>>,
     /// Overrides of the robot's default parameters (`ikq-corrector params`); absent keys keep
@@ -49,6 +55,8 @@ pub struct SolveReply {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub drift_m_per_rad: Option<Vec<f64>>,
     #[serde(skip_serializing_if = "Option::is_none")]
+    pub pose_error: Option<crate::pose::PoseResidual>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
 }
 
@@ -67,6 +75,7 @@ impl SolveReply {
             shrinks: None,
             held_steps: None,
             drift_m_per_rad: None,
+            pose_error: None,
             error: Some(error.into()),
         }
     }
@@ -89,6 +98,7 @@ impl SolveReply {
             shrinks: Some(c.shrinks),
             held_steps: Some(c.held_steps),
             drift_m_per_rad: Some(c.drift_m_per_rad.to_vec()),
+            pose_error: c.pose_error,
             error: None,
         }
     }
@@ -237,7 +247,8 @@ pub fn to_request<const N: usize>(
     let req = Request {
         q0: joints("q0_rad", &raw.q0_rad)?,
         qd0: joints("qd0_rad_s", &raw.qd0_rad_s)?,
-        q1: joints("q1_rad", &raw.q1_rad)?,
+        proposal: crate::pose::proposal_of(&raw.q1_rad, raw.eef_target.as_ref())
+            .map_err(|e| e.to_string())?,
         q_last_safe: raw
             .q_last_safe_rad
             .as_deref()

@@ -42,6 +42,24 @@ pub fn point_jacobian<const N: usize>(
     jac
 }
 
+/// Geometric Jacobian of `link`'s frame, world coordinates: rows 0–2 the velocity of its
+/// origin, rows 3–5 its angular velocity, per unit velocity of each joint.
+pub fn frame_jacobian<const N: usize>(
+    model: &RobotModel<N>,
+    frames: &[Isometry3<f64>],
+    link: usize,
+) -> SMatrix<f64, 6, N> {
+    let origin = Point3::from(frames[link].translation.vector);
+    let linear = point_jacobian(model, frames, link, &origin);
+    let mut jac = SMatrix::<f64, 6, N>::zeros();
+    jac.fixed_rows_mut::<3>(0).copy_from(&linear);
+    for j in 0..link.min(N) {
+        let axis = frames[j + 1].rotation * model.joints[j].axis.into_inner();
+        jac.fixed_view_mut::<3, 1>(3, j).copy_from(&axis);
+    }
+    jac
+}
+
 /// Finite-difference Jacobian (central differences), for tests and diagnostics.
 pub fn point_jacobian_fd<const N: usize>(
     model: &RobotModel<N>,

@@ -27,6 +27,7 @@ pub mod kinematics;
 pub mod model;
 pub mod motion;
 pub mod params;
+pub mod pose;
 pub mod qp;
 pub mod reference;
 pub mod scene;
@@ -41,6 +42,7 @@ pub use model::RobotModel;
 /// The linear algebra the types are made of, for callers that build them.
 pub use nalgebra;
 pub use params::Params;
+pub use pose::Proposal;
 pub use scene::{Obstacle, ObstacleRecord, Scene, SceneRecord, Shape};
 pub use shield::{ShieldAction, ShieldDecision, ShieldRequest};
 

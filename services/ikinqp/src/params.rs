@@ -281,6 +281,14 @@ define_params! {
     execution: Execution = Execution::Setpoint, "string", "", None;
     /// How many control steps every obstacle must have been measured slower than yield_min_speed_m_s before a detour goes around what blocks the arm (read by the loop): one that moves is yielded to and passes, and one that has just stopped may go on (a person's arm that pauses); an obstacle never seen moving is gone around at once.
     detour_wait_steps: u32 = 20, "uint32", "steps", closed(0.0, 1000.0);
+    /// Weight of the end effector's position error in a pose proposal's task term |J_p u Δt − e_p|² (1/m²; the inverse kinematics inside the QP, docs/corrector.md, task-space proposals). 0: the position is not asked for.
+    w_pose_position: f64 = 1e4, "double", "1/m^2", closed(0.0, 1e8);
+    /// Weight of the end effector's orientation error in a pose proposal's task term |J_r u Δt − e_r|² (1/rad²). 0: the orientation is not asked for.
+    w_pose_orientation: f64 = 1e3, "double", "1/rad^2", closed(0.0, 1e8);
+    /// A pose proposal counts as reached (the reply's pose_error.reached) when the last point's end effector is within this distance of the target's position.
+    pose_tolerance_m: f64 = 0.001, "double", "m", closed(1e-6, 1.0);
+    /// A pose proposal counts as reached when, besides pose_tolerance_m, the last point's end effector is turned within this angle of the target's orientation.
+    pose_tolerance_rad: f64 = 0.01, "double", "rad", closed(1e-6, std::f64::consts::PI);
 }
 
 /// The facts of a robot's joint position controller, as its model ships them: what the
@@ -551,6 +559,6 @@ mod tests {
                 .expect_err("unknown mode");
             assert!(e.to_string().contains(&format!("params.{key}")), "{e}");
         }
-        assert_eq!(FIELDS.len(), 31);
+        assert_eq!(FIELDS.len(), 35);
     }
 }

@@ -6,6 +6,7 @@
 
 #![allow(clippy::unwrap_used)]
 
+use ikinqp::Proposal;
 use std::path::{Path, PathBuf};
 
 use ikinqp::geometry::{self, BoxShape, WorldShape};
@@ -243,7 +244,7 @@ fn avoids_a_wall_in_its_path<const N: usize>(
     let request = |obstacles: Vec<WorldShape>| Request {
         q0,
         qd0: JointVector::<N>::zeros(),
-        q1,
+        proposal: Proposal::Joints(q1),
         q_last_safe: None,
         obstacles: obstacles.into(),
         params: params.clone(),

@@ -1,6 +1,8 @@
 //! SAFE-6 (part): point Jacobians against central finite differences of the forward kinematics.
 
-use ikinqp::kinematics::{drift_bound_m_per_rad, forward, point_jacobian, point_jacobian_fd};
+use ikinqp::kinematics::{
+    drift_bound_m_per_rad, forward, frame_jacobian, point_jacobian, point_jacobian_fd,
+};
 use nalgebra::Point3;
 use proptest::prelude::*;
 
@@ -31,6 +33,35 @@ proptest! {
             for c in 0..7 {
                 prop_assert!((analytic[(r, c)] - numeric[(r, c)]).abs() < 1e-7,
                     "link {link} J[{r},{c}] analytic {} numeric {}", analytic[(r, c)], numeric[(r, c)]);
+            }
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+    /// The frame Jacobian of the task-space cost: its linear rows move the frame's origin as
+    /// finite differences do, its angular rows turn the frame as finite differences do (the
+    /// rotation vector of R(q + h e_j) R(q − h e_j)ᵀ over 2h).
+    #[test]
+    fn frame_jacobian_equals_finite_differences(
+        q in proptest::array::uniform7(-2.0f64..2.0),
+        link in 1usize..9,
+    ) {
+        let model = model();
+        let q = JointVector::from_column_slice(&q);
+        let jac = frame_jacobian(&model, &forward(&model, &q), link);
+        let h = 1e-6;
+        for j in 0..7 {
+            let (mut qp, mut qm) = (q, q);
+            qp[j] += h;
+            qm[j] -= h;
+            let (fp, fm) = (forward(&model, &qp)[link], forward(&model, &qm)[link]);
+            let linear = (fp.translation.vector - fm.translation.vector) / (2.0 * h);
+            let angular = (fp.rotation * fm.rotation.inverse()).scaled_axis() / (2.0 * h);
+            for r in 0..3 {
+                prop_assert!((jac[(r, j)] - linear[r]).abs() < 1e-7, "link {link} linear J[{r},{j}]");
+                prop_assert!((jac[(r + 3, j)] - angular[r]).abs() < 1e-7, "link {link} angular J[{r},{j}]");
             }
         }
     }

@@ -5,6 +5,7 @@
 
 mod common;
 use common::*;
+use ikinqp::Proposal;
 
 use ikinqp::geometry::{BoxShape, Capsule, WorldShape};
 use ikinqp::kinematics::forward;
@@ -177,7 +178,7 @@ fn request(q0: JointVector, q1: JointVector, obstacles: Vec<WorldShape>) -> Requ
     Request {
         q0,
         qd0: JointVector::zeros(),
-        q1,
+        proposal: Proposal::Joints(q1),
         q_last_safe: None,
         obstacles: obstacles.into(),
         params: Params::default(),

@@ -1,5 +1,6 @@
 //! Safety properties of the corrector, tied to the requirements in docs/safety.md.
 
+use ikinqp::Proposal;
 use ikinqp::clearance::Clearance;
 use ikinqp::correct::Step;
 use ikinqp::geometry::{BoxShape, Capsule, WorldShape};
@@ -41,7 +42,7 @@ fn request(
     Request {
         q0,
         qd0,
-        q1,
+        proposal: Proposal::Joints(q1),
         q_last_safe: None,
         obstacles: obstacles.into(),
         params: Params::default(),
@@ -206,7 +207,7 @@ proptest! {
         prop_assume!(here.min_distance_m >= p.buffer_m);
         let q_ref = q.add_scalar(0.1);
         let zero = JointVector::zeros();
-        let step = Step { q: &q, qd: &zero, reach: None, u_prev: &zero, here: &here, q_ref: &q_ref, qd_ref: &zero, failsafe: false };
+        let step = Step { q: &q, qd: &zero, reach: None, u_prev: &zero, here: &here, q_ref: &q_ref, qd_ref: &zero, pose_ref: None, failsafe: false };
         let problem = c.step_problem(&p, &step);
         prop_assert!(problem.is_feasible(&JointVector::zeros(), 0.0));
     }
@@ -474,8 +475,9 @@ fn models_load_by_name_or_directory() {
 fn rejects_bad_input() {
     let c = corrector();
     let q0 = home();
-    let mut bad = request(q0, JointVector::zeros(), q0, vec![]);
-    bad.q1[3] = f64::NAN;
+    let mut nan = q0;
+    nan[3] = f64::NAN;
+    let bad = request(q0, JointVector::zeros(), nan, vec![]);
     assert!(matches!(c.correct(&bad), Err(Error::Invalid { field, .. }) if field == "q1_rad[3]"));
     let mut far = request(q0, JointVector::zeros(), q0, vec![]);
     far.q0[1] = 3.0;
@@ -507,7 +509,7 @@ proptest! {
         let drift = JointVector::from_column_slice(&c.correct(&Request {
             q0: q,
             qd0: JointVector::zeros(),
-            q1: q,
+            proposal: Proposal::Joints(q),
             q_last_safe: None,
             obstacles: obstacles.to_vec().into(),
             params: c.default_params(),
@@ -564,7 +566,7 @@ fn a_start_that_cannot_stop_inside_a_limit_ends_before_it_naming_the_joint() {
     let mut soft = request(home(), JointVector::zeros(), home(), vec![]);
     soft.q0[1] = hi[1] - 0.3;
     soft.qd0[1] = 1.0;
-    soft.q1 = soft.q0;
+    soft.proposal = Proposal::Joints(soft.q0);
     soft.params = c.default_params();
     soft.params.controller_kp = 0.1;
     soft.params.dt_s = 1.0;

@@ -85,6 +85,7 @@ fn active_set_matches_clarabel_on_contact_rich_steps() {
             here: &here,
             q_ref: &q_ref,
             qd_ref: &zero,
+            pose_ref: None,
             failsafe: false,
         };
         let problem = c.step_problem(&p, &step);

@@ -10,6 +10,7 @@ use ikinqp::geometry::WorldShape;
 use ikinqp::json::{
     MAX_WORK_UNITS, SolveReply, check_work, fk_document, params_document, parse_request,
 };
+use ikinqp::pose::{EefTarget, proposal_of};
 use ikinqp::qp::limits::controller_reach::ModelledController;
 use ikinqp::{
     AnyCorrector, Correction, JointVector, Obstacle, ObstacleRecord, Params, Request, Shape,
@@ -186,8 +187,9 @@ impl ObstacleArgs {
 /// the number of points m, the numbers (f64 in the machine's byte order: t_s (m), q_rad
 /// (m × N), qd_rad_s, setpoint_rad, each point's min distance (m), drift_m_per_rad (N); one
 /// writable buffer that Python's arrays are views of), the minimum, the closest pair, what
-/// stopped the trajectory early (or ""), the corrected, solver, shrinks and held steps, and the solve time in µs. One flat tuple: a nested
-/// one cost more to make.
+/// stopped the trajectory early (or ""), the corrected, solver, shrinks and held steps (one
+/// tuple), the solve time in µs, and for a pose proposal its residual (m, rad, reached; else
+/// None). A flat tuple (nested ones cost more to make) as far as pyo3's 12 elements go.
 type Raw<'py> = (
     &'static str,
     &'static str,
@@ -196,11 +198,9 @@ type Raw<'py> = (
     f64,
     String,
     String,
-    u32,
-    u32,
-    u32,
-    u32,
+    (u32, u32, u32, u32),
     f64,
+    Option<(f64, f64, bool)>,
 );
 
 #[pyclass(frozen, module = "ikinqp._core")]
@@ -231,6 +231,7 @@ fn correct_raw<'py, const N: usize>(
     py: Python<'py>,
     c: &ikinqp::Corrector<N>,
     q: [&[f64]; 3],
+    eef_target: Option<&EefTarget>,
     q_last_safe: Option<&[f64]>,
     obstacles: Arc<[WorldShape]>,
     params: Params,
@@ -238,7 +239,7 @@ fn correct_raw<'py, const N: usize>(
     let req = Request {
         q0: joints("q0_rad", q[0])?,
         qd0: joints("qd0_rad_s", q[1])?,
-        q1: joints("q1_rad", q[2])?,
+        proposal: proposal_of(q[2], eef_target).map_err(invalid)?,
         q_last_safe: q_last_safe
             .map(|v| joints("q_last_safe_rad", v))
             .transpose()?,
@@ -273,11 +274,10 @@ fn correct_raw<'py, const N: usize>(
         c.min_distance_m,
         c.closest_pair.clone(),
         c.stopped_by.clone(),
-        c.corrected_steps,
-        c.solver_steps,
-        c.shrinks,
-        c.held_steps,
+        (c.corrected_steps, c.solver_steps, c.shrinks, c.held_steps),
         us,
+        c.pose_error
+            .map(|e| (e.position_m, e.orientation_rad, e.reached)),
     ))
 }
 
@@ -502,24 +502,33 @@ impl Corrector {
         })
     }
 
-    /// One correction from arrays; errors are `ValueError`s naming the field.
-    #[pyo3(signature = (q0, qd0, q1, obstacles, q_last_safe, params_json))]
+    /// One correction from arrays; errors are `ValueError`s naming the field. The proposal is
+    /// q1 or, with q1 None, `eef_target_json` (`ikinqp::pose::EefTarget` as JSON).
+    #[pyo3(signature = (q0, qd0, q1, obstacles, q_last_safe, params_json, eef_target_json = None))]
     #[allow(clippy::too_many_arguments)]
     fn correct<'py>(
         &self,
         py: Python<'py>,
         q0: &Bound<'py, PyAny>,
         qd0: &Bound<'py, PyAny>,
-        q1: &Bound<'py, PyAny>,
+        q1: Option<&Bound<'py, PyAny>>,
         obstacles: Obstacles<'py>,
         q_last_safe: Option<&Bound<'py, PyAny>>,
         params_json: Option<&str>,
+        eef_target_json: Option<&str>,
     ) -> PyResult<Raw<'py>> {
         let (q0, qd0, q1) = (
             floats("q0_rad", q0)?,
             floats("qd0_rad_s", qd0)?,
-            floats("q1_rad", q1)?,
+            q1.map(|v| floats("q1_rad", v))
+                .transpose()?
+                .unwrap_or_default(),
         );
+        let eef_target: Option<EefTarget> = eef_target_json
+            .map(|t| {
+                serde_json::from_str(t).map_err(|e| invalid(format!("invalid eef_target: {e}")))
+            })
+            .transpose()?;
         let q_last_safe = q_last_safe
             .map(|v| floats("q_last_safe_rad", v))
             .transpose()?;
@@ -527,7 +536,7 @@ impl Corrector {
         let params = self.params(params_json)?;
         let q = [&q0[..], &qd0[..], &q1[..]];
         with_corrector!(&self.inner, c => {
-            correct_raw(py, c, q, q_last_safe.as_deref(), obstacles, params)
+            correct_raw(py, c, q, eef_target.as_ref(), q_last_safe.as_deref(), obstacles, params)
         })
     }
 

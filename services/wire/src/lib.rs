@@ -32,6 +32,19 @@ pub fn joints<const N: usize>(field: &str, v: &[f64]) -> Result<JointVector<N>, 
     fixed::<N>(field, v).map(|a| JointVector::<N>::from_column_slice(&a))
 }
 
+/// A request's proposal: `q1_rad` or `eef_target`, exactly one (errors name the field).
+pub fn proposal_from_proto<const N: usize>(
+    req: &ikq_proto::CorrectionRequest,
+) -> Result<ikinqp::pose::Proposal<N>, ikq_proto::Error> {
+    let target = req.eef_target.as_ref().map(|t| ikinqp::pose::EefTarget {
+        frame: t.frame.clone(),
+        delta: t.delta,
+        position_m: t.position_m.clone(),
+        rotation_rad: t.rotation_rad.clone(),
+    });
+    ikinqp::pose::proposal_of(&req.q1_rad, target.as_ref()).map_err(from_lib)
+}
+
 /// A message obstacle as the library's, every field checked (errors name `<field>.<name>`).
 /// The message is the library's flat record ([`ObstacleRecord`]): its empty fields are the
 /// record's absent ones, so a field of the other kind is refused by the library, naming it.
@@ -174,6 +187,11 @@ pub fn reply_from_correction(
         shrinks: c.shrinks,
         held_steps: c.held_steps,
         drift_m_per_rad: c.drift_m_per_rad.to_vec(),
+        pose_error: c.pose_error.map(|e| ikq_proto::PoseResidual {
+            position_m: e.position_m,
+            orientation_rad: e.orientation_rad,
+            reached: e.reached,
+        }),
         world: world.to_owned(),
         scene_version,
     }

@@ -298,10 +298,7 @@ mod tests {
             prop::collection::vec((vector(), -0.5..0.5f64), 0..12),
         )
             .prop_map(|(h, c, mid, half, rows)| Problem {
-                objective: Objective {
-                    h_diag: JointVector::from(h),
-                    c: JointVector::from(c) * 3.0,
-                },
+                objective: Objective::diagonal(JointVector::from(h), JointVector::from(c) * 3.0),
                 bounds: Bounds {
                     lower: JointVector::from(mid) - JointVector::from(half),
                     upper: JointVector::from(mid) + JointVector::from(half),
@@ -403,10 +400,7 @@ mod tests {
         let mut g = RowSVector::<f64, DOF>::zeros();
         g[0] = 1.0;
         let p = Problem {
-            objective: Objective {
-                h_diag: JointVector::from_element(1.0),
-                c: JointVector::zeros(),
-            },
+            objective: Objective::diagonal(JointVector::from_element(1.0), JointVector::zeros()),
             bounds: Bounds {
                 lower: JointVector::from_element(-1.0),
                 upper: JointVector::from_element(1.0),

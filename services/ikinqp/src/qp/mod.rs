@@ -1,31 +1,67 @@
-//! The per-step QP, split like mink: cost terms return an [`Objective`] (diagonal H, c), each
-//! limit returns bounds on u or constraint rows, and [`solve`] is separate from building.
+//! The per-step QP, split like mink: cost terms return an [`Objective`] (H, c), each limit
+//! returns bounds on u or constraint rows, and [`solve`] is separate from building.
 //!
 //! Decision variable: u, the joint velocity held over one step Δt (q_{k+1} = q_k + u Δt).
 //! Problem: minimise ½ uᵀHu + cᵀu subject to lower ≤ u ≤ upper and G u ≤ h.
 
 pub mod active_set;
+pub mod dense;
 pub mod limits;
 pub mod objective;
 pub mod solve;
 
-use nalgebra::RowSVector;
+use nalgebra::{Cholesky, RowSVector, SMatrix};
 
 use crate::JointVector;
 
-/// A cost term or a sum of them: ½ uᵀ diag(h) u + cᵀ u. Every term here is separable.
+/// A cost term or a sum of them: ½ uᵀ (diag(h_diag) + h_dense) u + cᵀ u. The joint-space
+/// terms are separable (h_dense none); a task-space term (the end effector's pose) couples the
+/// joints through its Jacobian, and its problem is solved in coordinates where it is not
+/// ([`dense`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Objective<const N: usize = 7> {
     pub h_diag: JointVector<N>,
     pub c: JointVector<N>,
+    pub h_dense: Option<SMatrix<f64, N, N>>,
 }
 
 impl<const N: usize> std::ops::Add for Objective<N> {
     type Output = Self;
     fn add(self, o: Self) -> Self {
+        let h_dense = match (self.h_dense, o.h_dense) {
+            (Some(a), Some(b)) => Some(a + b),
+            (a, b) => a.or(b),
+        };
         Self {
             h_diag: self.h_diag + o.h_diag,
             c: self.c + o.c,
+            h_dense,
+        }
+    }
+}
+
+impl<const N: usize> Objective<N> {
+    /// A separable term ½ uᵀ diag(h_diag) u + cᵀ u.
+    pub fn diagonal(h_diag: JointVector<N>, c: JointVector<N>) -> Self {
+        Self {
+            h_diag,
+            c,
+            h_dense: None,
+        }
+    }
+
+    /// The whole Hessian, diag(h_diag) + h_dense.
+    pub fn hessian(&self) -> SMatrix<f64, N, N> {
+        SMatrix::from_diagonal(&self.h_diag) + self.h_dense.unwrap_or_else(SMatrix::zeros)
+    }
+
+    /// The unconstrained minimiser −H⁻¹c; None where H is not positive definite.
+    pub fn minimiser(&self) -> Option<JointVector<N>> {
+        match self.h_dense {
+            None => {
+                (self.h_diag.iter().all(|&h| h > 0.0)).then(|| -self.c.component_div(&self.h_diag))
+            }
+            Some(_) => Cholesky::new(self.hessian()).map(|l| -l.solve(&self.c)),
         }
     }
 }
@@ -134,6 +170,7 @@ impl<const N: usize> Problem<N> {
         let o = &self.objective;
         let b = &self.bounds;
         o.h_diag.iter().chain(o.c.iter()).all(|v| v.is_finite())
+            && o.h_dense.is_none_or(|h| h.iter().all(|v| v.is_finite()))
             && (0..N).all(|i| {
                 b.lower[i].is_finite() && b.upper[i].is_finite() && b.lower[i] <= b.upper[i]
             })
@@ -170,10 +207,7 @@ mod tests {
             g: RowSVector::<f64, DOF>::repeat(1.0),
             h: 0.5,
         };
-        let objective = Objective {
-            h_diag: JointVector::repeat(1.0),
-            c: JointVector::zeros(),
-        };
+        let objective = Objective::diagonal(JointVector::repeat(1.0), JointVector::zeros());
         let p = Problem::new(
             objective,
             [

@@ -1,6 +1,7 @@
 //! Solving one step's QP.
 //!
-//! The objective is diagonal, so under the box bounds alone the optimum is the unconstrained
+//! A dense objective (a task-space term) is first brought to the identity Hessian
+//! ([`super::dense`]); what follows is then the same for both. The objective is diagonal, so under the box bounds alone the optimum is the unconstrained
 //! optimum clamped to the box. When that point also satisfies every collision row it is the
 //! optimum of the whole convex QP, and no solver runs. Otherwise the dual active-set solver
 //! ([`super::active_set`]) solves it; where that can certify neither an optimum nor that there
@@ -17,6 +18,7 @@ use clarabel::solver::{
 
 use super::Problem;
 use super::active_set::{Failure, solve_active_set};
+use super::dense;
 use crate::JointVector;
 
 /// How far a solution may violate a row or bound and still count as feasible.
@@ -41,13 +43,34 @@ pub struct Solution<const N: usize = 7> {
     pub method: Method,
 }
 
-/// Solve one step; `None` when the problem is not well formed (a NaN or an empty box): the
-/// caller must not move on it. Nothing here can panic on such input.
+/// Solve one step; `None` when the problem is not well formed (a NaN, an empty box, or a
+/// dense Hessian that is not positive definite): the caller must not move on it. Nothing here
+/// can panic on such input.
 pub fn solve<const N: usize>(problem: &Problem<N>) -> Option<Solution<N>> {
     if !problem.is_well_formed() {
         return None;
     }
-    Some(solve_well_formed(problem))
+    if problem.objective.h_dense.is_none() {
+        return Some(solve_well_formed(problem));
+    }
+    let t = dense::transform(problem)?;
+    if !t.problem.is_well_formed() {
+        return None;
+    }
+    let s = solve_well_formed(&t.problem);
+    let u = match s.method {
+        // holding is the box's point nearest 0 in u, not in v
+        Method::Hold => problem.bounds.nearest_to_zero(),
+        _ => t
+            .u(&s.u)
+            .zip_zip_map(&problem.bounds.lower, &problem.bounds.upper, |u, lo, hi| {
+                u.clamp(lo, hi)
+            }),
+    };
+    Some(Solution {
+        u,
+        method: s.method,
+    })
 }
 
 fn solve_well_formed<const N: usize>(problem: &Problem<N>) -> Solution<N> {
@@ -88,13 +111,19 @@ fn solve_well_formed<const N: usize>(problem: &Problem<N>) -> Solution<N> {
 /// The reference solver: clarabel's interior point method on the whole problem.
 pub fn solve_clarabel<const N: usize>(problem: &Problem<N>) -> Option<JointVector<N>> {
     let o = &problem.objective;
-    let p = CscMatrix::new(
-        N,
-        N,
-        (0..=N).collect(),
-        (0..N).collect(),
-        o.h_diag.iter().copied().collect(),
-    );
+    // clarabel reads the upper triangle
+    let h = o.hessian();
+    let (mut pi, mut pj, mut pv) = (Vec::new(), Vec::new(), Vec::new());
+    for j in 0..N {
+        for i in 0..=j {
+            if h[(i, j)] != 0.0 {
+                pi.push(i);
+                pj.push(j);
+                pv.push(h[(i, j)]);
+            }
+        }
+    }
+    let p = CscMatrix::new_from_triplets(N, N, pi, pj, pv);
     let m = problem.rows.len() + 2 * N;
     let (mut ri, mut ci, mut vals, mut b) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::with_capacity(m));
@@ -151,10 +180,10 @@ mod tests {
 
     fn problem(rows: Vec<Row>) -> Problem {
         Problem {
-            objective: Objective {
-                h_diag: JointVector::from_element(2.0),
-                c: JointVector::from_element(-2.0),
-            },
+            objective: Objective::diagonal(
+                JointVector::from_element(2.0),
+                JointVector::from_element(-2.0),
+            ),
             bounds: Bounds {
                 lower: JointVector::from_element(-0.5),
                 upper: JointVector::from_element(0.8),
