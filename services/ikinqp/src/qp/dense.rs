@@ -94,7 +94,7 @@ mod tests {
             .objective
             .hessian()
             .cholesky()
-            .unwrap()
+            .expect("positive definite")
             .l()
             .transpose()
             * u;
