@@ -165,7 +165,7 @@ fn an_unreachable_pose_gets_the_nearest_certified_motion_and_says_so() {
     );
     let (first, last) = (
         eef_pose(&c, q0.as_slice()),
-        eef_pose(&c, &reply.points.last().unwrap().q_rad),
+        eef_pose(&c, &reply.points.last().expect("points").q_rad),
     );
     assert!(
         last.position_m.x > first.position_m.x + 0.01,
@@ -215,7 +215,7 @@ fn a_pose_proposal_without_damping_or_with_q1_is_refused() {
         ..Default::default()
     };
     for (q1, target) in [(&[0.0; 7][..], Some(&t)), (&[][..], None)] {
-        let e = ikinqp::pose::proposal_of::<7>(q1, target).unwrap_err();
+        let e = ikinqp::pose::proposal_of::<7>(q1, target).expect_err("refused");
         assert!(matches!(e, Error::Invalid { field, .. } if field == "q1_rad"));
     }
 }
