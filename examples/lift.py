@@ -8,7 +8,8 @@ gains) and is told where the table and the box are (`mujoco_obstacles`). MuJoCo'
 measures the outcome: what the robot touched, and its closest distance to the table or the box.
 With `--task-space` the policy speaks robosuite's OSC_POSE deltas instead (pushing the end
 effector down): alone under robosuite's OSC controller, corrected through
-`ikq_sim.arm_io.TaskSpaceArm` (inverse kinematics to a joint target, then the corrector).
+`ikq_sim.arm_io.TaskSpaceArm` (each target pose is the proposal; the corrector solves its
+inverse kinematics inside its QP and certifies the motion).
 
     .venv/bin/python examples/lift.py --robot Panda --seed 0
     .venv/bin/python examples/lift.py --robot UR5e --task-space

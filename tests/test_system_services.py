@@ -320,3 +320,31 @@ def test_a_moving_obstacle_reaches_the_corrector_with_its_velocity(system):
         assert reply.status.value == local["status"]
         for ours, theirs in zip(reply.points, local["points"], strict=True):
             np.testing.assert_array_equal(ours.q_rad, theirs["q_rad"])
+
+
+def test_a_pose_proposal_is_answered_by_the_service_as_in_process(system):
+    """A proposal as a pose of the end effector (`eef_target`) over Zenoh: the service solves
+    its inverse kinematics inside the QP and answers exactly what the library in process answers,
+    its residual included; a bad frame is refused naming the field."""
+    import json
+
+    import ikinqp
+    import numpy as np
+    from ikq_sim.correction import EefTarget
+
+    system.registry()
+    system.corrector()
+    s = system.session
+    client = ZenohCorrector(s, World(s, "w-pose"), timeout_s=5.0)
+    target = EefTarget([0.02, -0.03, 0.01], [0.0, 0.0, 0.1], frame="base", delta=True)
+    req = Request(Q0, [0.0] * 7, None, obstacles=[box("far", (0.6, 0.5, 0.85))], eef_target=target)
+    reply = client.solve(req)
+    assert reply.status is Status.OK, reply
+    local = json.loads(ikinqp.Corrector().correct_json(req.json(ikinqp.Corrector().params())))
+    e = local["pose_error"]
+    assert reply.pose_error == (e["position_m"], e["orientation_rad"], e["reached"])
+    for ours, theirs in zip(reply.points, local["points"], strict=True):
+        np.testing.assert_array_equal(ours.q_rad, theirs["q_rad"])
+    bad = Request(Q0, [0.0] * 7, None, eef_target=EefTarget([0.0] * 3, [0.0] * 3, frame="tool"))
+    refused = client.solve(bad)
+    assert refused.status is Status.REJECTED and "eef_target.frame" in refused.error, refused

@@ -8,6 +8,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import ikinqp
 import numpy as np
 import pytest
 
@@ -93,8 +94,9 @@ def pushing_down(seed: int):
 
 def test_a_policy_in_robosuite_s_osc_pose_space_is_corrected_too():
     """The same task-space actions: in stock Lift under OSC_POSE the gripper hits the table;
-    through `TaskSpaceArm` (inverse kinematics to a joint target, then the corrector) nothing is
-    touched, and every target was reached by the IK to 1e-4 m (each is 3 cm away)."""
+    through `TaskSpaceArm` (each target pose the proposal itself, its inverse kinematics solved
+    inside the corrector's QP) nothing is touched, and every reply says how far its certified
+    motion ends from the pose asked for."""
     bare = lift("Panda", controller="OSC_POSE", box=None)
     bare.reset(seed=0)
     actions = pushing_down(0)
@@ -111,40 +113,65 @@ def test_a_policy_in_robosuite_s_osc_pose_space_is_corrected_too():
     assert safe.action_space.shape == (7,)
     safe.reset(seed=0)
     actions = pushing_down(0)
-    closest, worst_ik = np.inf, 0.0
+    closest, residuals = np.inf, []
     for _ in range(200):
         _, _, _, _, info = safe.step(next(actions))
         assert not robot_contacts(env), robot_contacts(env)
         closest = min(closest, closest_m(env))
-        worst_ik = max(worst_ik, info["correction"]["ik_error_m"])
+        residuals.append(info["correction"]["pose_error_m"])
     assert closest >= 0.015 - 0.003, closest
-    assert worst_ik < 1e-4, worst_ik
+    assert all(np.isfinite(residuals)) and max(residuals) > 0.01  # the table stops the pushing
 
 
 def test_task_space_targets_are_reached_as_mujoco_measures_them():
-    """From random configurations, random OSC_POSE steps: the IK's joint positions put MuJoCo's
-    grip site (the OSC controller's reference) within 1 mm and 0.01 rad of the asked pose; an
-    unreachable target gets the nearest joint target and says how far it stays."""
+    """Reachable targets (the poses of random configurations up to 0.25 rad a joint from a
+    random start, both clear of the arm itself by 3 cm and inside the joint ranges) as pose
+    proposals: the corrector's inverse kinematics, chained from each correction's last point as
+    the loop chains them, puts MuJoCo's grip site (the OSC controller's reference) within 1 mm
+    and 0.01 rad of the asked pose, and the reply says it is reached; an unreachable target gets
+    certified motion toward it and says how far it stays. (A random OSC step from a random
+    start may ask for what the joint ranges or the arm's own body forbid: those are not reached,
+    and say so.)"""
     import mujoco
 
     env = lift("Panda", box=None)
     env.reset(seed=0)
     arm = TaskSpaceArm(env)
+    core = ikinqp.Corrector(arm.robot, tool=arm.tool)
     m, d = env.unwrapped.sim.model._model, env.unwrapped.sim.data._data
     site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, arm.controller.ref_name)
+    ids = [int(np.flatnonzero(m.jnt_qposadr == a)[0]) for a in arm.qpos]
+    lo, hi = m.jnt_range[ids].T + [[0.05], [-0.05]]
     rng = np.random.default_rng(1)
     q_home = arm.q()
-    for _ in range(20):
+    calls = []
+    while len(calls) < 20:
         q = q_home + rng.uniform(-0.3, 0.3, 7)
-        p_goal, r_goal = arm.target_pose(rng.uniform(-1, 1, 6), q)
-        d.qpos[arm.qpos] = arm.ik(q, p_goal, r_goal)
+        q_goal = q + rng.uniform(-0.25, 0.25, 7)
+        inside = all(np.all((lo <= v) & (v <= hi)) for v in (q, q_goal))
+        if not inside or min(core.clearance(q)[0], core.clearance(q_goal)[0]) < 0.03:
+            continue
+        p_goal, r_goal = (np.asarray(v) for v in core.eef_pose(q_goal))
+        qd, k = np.zeros(7), 0
+        while k < 7:
+            reply = core.correct_pose(q, qd, p_goal, rotation_vector(r_goal), **arm.overrides)
+            q, qd, k = reply.q_rad[-1], reply.qd_rad_s[-1], k + 1
+            if reply.pose_error.reached:
+                break
+        calls.append(k)
+        assert reply.pose_error.reached, reply.pose_error
+        d.qpos[arm.qpos] = q
         mujoco.mj_kinematics(m, d)
         r_site = d.site_xmat[site].reshape(3, 3)
         assert np.linalg.norm(d.site_xpos[site] - p_goal) < 1e-3
         assert np.linalg.norm(rotation_vector(r_goal @ r_site.T)) < 0.01
-    p, r = arm.core.eef_pose(q_home)
-    arm.ik(q_home, p + np.array([2.0, 0.0, 0.0]), r)  # 2 m out: beyond the arm's reach
-    assert arm.last_ik[0] > 0.5
+    assert max(calls) <= 6, calls
+    p, r = arm.core.eef_pose(q_home)  # 2 m out: beyond the arm's reach
+    far = core.correct_pose(
+        q_home, np.zeros(7), p + np.array([2.0, 0, 0]), rotation_vector(r), **arm.overrides
+    )
+    assert not far.pose_error.reached and far.pose_error.position_m > 0.5
+    assert len(far.q_rad) > 1 and far.min_distance_m >= 0.015
 
 
 def test_a_non_finite_action_holds_the_arm_in_either_space():

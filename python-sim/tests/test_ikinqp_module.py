@@ -65,10 +65,77 @@ def requests() -> list[str]:
     bad_box["scene"]["obstacles"][0]["half_extents_m"] = [0.05, 0.0, 0.1]
     bad_param = dict(base, params={"buffer_m": -1})
     cases = (base, rich, tuned, inside, moving, evading, bad_box, bad_param)
-    return [json.dumps(r) for r in cases] + [
-        "{not json",
-        json.dumps(dict(base, q0_rad=[0.0] * 6)),
+    return (
+        [json.dumps(r) for r in cases]
+        + [
+            "{not json",
+            json.dumps(dict(base, q0_rad=[0.0] * 6)),
+        ]
+        + [json.dumps(r) for r in pose_requests()]
+    )
+
+
+POSE = {"frame": "base", "delta": True, "position_m": [0.0, -0.2, 0.0], "rotation_rad": [0, 0, 0.2]}
+
+
+def pose_requests() -> list[dict]:
+    """Pose proposals (`eef_target`): toward the contact-rich scene's block, in each frame, and
+    refused ones (an unknown frame, a NaN position, with q1 as well, with neither)."""
+    base = json.loads(FIXTURE.read_text())
+    from scipy.spatial.transform import Rotation
+
+    links = ikinqp.Corrector().fk(base["q0_rad"])["links"]
+    link = next(link for link in links if link["name"] == "eef")
+    eef = np.asarray(link["position_m"])
+    w, x, y, z = link["quat_wxyz"]
+    here = Rotation.from_quat([x, y, z, w]).as_rotvec().tolist()
+    del base["q1_rad"]
+    base["scene"]["obstacles"][0].update(
+        center_m=(eef + [0.0, -0.15, 0.0]).tolist(), half_extents_m=[0.03, 0.03, 0.03]
+    )
+    ok = [dict(base, eef_target=dict(POSE, frame=f)) for f in ("world", "base", "eef")]
+    # where the end effector is, as a world pose: reached at once
+    absolute = dict(base, eef_target={"position_m": eef.tolist(), "rotation_rad": here})
+    refused = [
+        dict(base, eef_target=dict(POSE, frame="tool")),
+        dict(base, eef_target=dict(POSE, position_m=[0.0, None, 0.0])),
+        dict(base, eef_target=POSE, q1_rad=base["q0_rad"]),
+        base,
     ]
+    return [*ok, absolute, *refused]
+
+
+def test_correct_pose_returns_the_json_answer():
+    """`correct_pose` answers what `correct_json` does for the same `eef_target`, with its
+    residual; the refused ones raise a ValueError naming the field."""
+    c = ikinqp.Corrector()
+    reached = set()
+    for req in pose_requests()[:4]:
+        reply = json.loads(c.correct_json(json.dumps(req)))
+        t = req["eef_target"]
+        out = c.correct_pose(
+            req["q0_rad"],
+            req["qd0_rad_s"],
+            t["position_m"],
+            t["rotation_rad"],
+            obstacles=req["scene"]["obstacles"],
+            frame=t.get("frame", "world"),
+            delta=t.get("delta", False),
+        )
+        assert out.status == reply["status"]
+        np.testing.assert_array_equal(out.q_rad, [p["q_rad"] for p in reply["points"]])
+        e = reply["pose_error"]
+        assert out.pose_error == (e["position_m"], e["orientation_rad"], e["reached"])
+        reached.add(out.pose_error.reached)
+        assert out.min_distance_m >= 0.015
+    assert reached == {True, False}, "the block stops the first three; the fourth is reached"
+    q0 = pose_requests()[0]["q0_rad"]
+    with pytest.raises(ValueError, match="eef_target.frame"):
+        c.correct_pose(q0, [0.0] * 7, [0.0] * 3, [0.0] * 3, frame="tool")
+    with pytest.raises(ValueError, match="eef_target.rotation_rad"):
+        c.correct_pose(q0, [0.0] * 7, [0.0] * 3, [4.0, 0, 0])
+    with pytest.raises(ValueError, match="q1_rad"):
+        c.correct(q0, [0.0] * 7, None)
 
 
 @pytest.mark.parametrize("request_text", requests())

@@ -6,7 +6,9 @@ An adapter gives the loop what a real robot has and nothing of the simulator's g
 - `robot`: the corrector's model of the arm, a shipped name ("panda") or a model directory;
 - `q()`, `qd()`: the measured joint positions (rad) and velocities (rad/s);
 - `step_rad(action, q)`: the joint step (rad) the policy's action asks for from `q`; the
-  proposal is q + that step, clipped to ±`action_clip_rad`;
+  proposal is q + that step, clipped to ±`action_clip_rad`; or, for a policy that speaks
+  poses, `eef_target(action, q)`: the end-effector pose it asks for (an
+  `ikq_sim.correction.EefTarget`), whose inverse kinematics the corrector solves;
 - `command(arm_unit, action)`: the env's action that moves the joint position controller's
   set-point by `arm_unit · setpoint_limit_rad` (per joint, `arm_unit` in [-1, 1]), the rest of
   the policy's `action` (a gripper) kept;
@@ -19,9 +21,10 @@ An adapter gives the loop what a real robot has and nothing of the simulator's g
 Three ship: `ReachArm` (the reach task, `ReachGymEnv`), `RobosuiteArm` (any robosuite
 single-arm env, e.g. stock `Lift` through `robosuite.wrappers.GymWrapper`, under robosuite's
 delta `JOINT_POSITION` controller) and `TaskSpaceArm` (the same env, driven by a policy that
-speaks robosuite's `OSC_POSE` deltas: end-effector position and axis-angle steps, turned into
-a joint target by inverse kinematics in the corrector's own model). `mujoco_obstacles` turns
-MuJoCo geoms into corrector obstacles, for the env's own fixtures or boxes a user adds.
+speaks robosuite's `OSC_POSE` deltas: end-effector position and axis-angle steps, sent to the
+corrector as pose proposals, whose inverse kinematics it solves inside its QP).
+`mujoco_obstacles` turns MuJoCo geoms into corrector obstacles, for the env's own fixtures or
+boxes a user adds.
 """
 
 from __future__ import annotations
@@ -198,11 +201,6 @@ def mujoco_obstacles(model, data, geoms) -> list[dict]:
 # robosuite's OSC_POSE defaults (controllers/config/default/parts/osc_pose.json): one unit of
 # action moves the end effector's goal this far (m, then rad about each axis).
 OSC_POSE_OUTPUT_MAX = (0.05, 0.05, 0.05, 0.5, 0.5, 0.5)
-IK_ITERATIONS = 30
-IK_DAMPING = 1e-4  # damped least squares: lambda^2 on the diagonal
-IK_TOL_M = 1e-5
-IK_TOL_RAD = 1e-4
-IK_FD_STEP_RAD = 1e-7
 
 
 def rotation_vector(r: np.ndarray) -> np.ndarray:
@@ -217,10 +215,10 @@ class TaskSpaceArm(RobosuiteArm):
     speaks `OSC_POSE` deltas (`action[:6]` in [-1, 1], scaled by `output_max`: a position step
     of the end effector in the robot's base frame and an axis-angle turn of its orientation, as
     robosuite's OSC applies them from the pose reached; the rest of the action is the
-    gripper's). Each step the target pose becomes a joint target by damped least squares on the
-    corrector's own forward kinematics (`ik`); the corrector then certifies the motion to it as
-    it does any proposal. `last_ik` is the last target's residual (m, rad): nonzero where the
-    target is out of reach, and the nearest joint target is proposed instead."""
+    gripper's). Each step's target pose goes to the corrector as the proposal itself
+    (`eef_target`): the corrector solves the inverse kinematics inside its QP and certifies the
+    motion as it does any proposal; its reply's `pose_error` says how far from the target the
+    certified motion ends (a target out of reach, or behind an obstacle, gets the nearest)."""
 
     def __init__(self, env, model: str | None = None, output_max=OSC_POSE_OUTPUT_MAX):
         super().__init__(env, model)
@@ -229,7 +227,6 @@ class TaskSpaceArm(RobosuiteArm):
             raise ValueError(f"output_max: six positive scales, got {output_max}")
         origin = self.controller.origin_ori  # the base frame OSC_POSE's deltas are in
         self.world_from_base = np.asarray(origin, dtype=float).reshape(3, 3)
-        self.last_ik = (0.0, 0.0)
 
     def action_dim(self) -> int:
         """The policy's action: six task-space numbers, then the gripper's."""
@@ -245,35 +242,15 @@ class TaskSpaceArm(RobosuiteArm):
         turn = b @ Rotation.from_rotvec(step[3:]).as_matrix() @ b.T
         return p + b @ step[:3], turn @ r
 
-    def ik(self, q: np.ndarray, p_goal: np.ndarray, r_goal: np.ndarray) -> np.ndarray:
-        """Joint positions from `q` that put the end effector at (`p_goal`, `r_goal`), by damped
-        least squares on the corrector's FK (a forward-difference Jacobian); sets `last_ik`."""
-        q = np.asarray(q, dtype=float).copy()
-        err = np.zeros(6)
-        for _ in range(IK_ITERATIONS):
-            err = self._pose_error(q, p_goal, r_goal)
-            if np.linalg.norm(err[:3]) < IK_TOL_M and np.linalg.norm(err[3:]) < IK_TOL_RAD:
-                break
-            jac = np.empty((6, len(q)))
-            for i in range(len(q)):
-                dq = np.zeros(len(q))
-                dq[i] = IK_FD_STEP_RAD
-                jac[:, i] = (err - self._pose_error(q + dq, p_goal, r_goal)) / IK_FD_STEP_RAD
-            q += jac.T @ np.linalg.solve(jac @ jac.T + IK_DAMPING * np.eye(6), err)
-        err = self._pose_error(q, p_goal, r_goal)
-        self.last_ik = (float(np.linalg.norm(err[:3])), float(np.linalg.norm(err[3:])))
-        return q
+    def eef_target(self, action, q: np.ndarray):
+        """The proposal: the pose `action` asks for from `q`, in the corrector's world frame. A
+        non-finite action gives a non-finite pose, which the corrector refuses (the arm holds)."""
+        from ikq_sim.correction import EefTarget
 
-    def _pose_error(self, q, p_goal, r_goal) -> np.ndarray:
-        p, r = self.core.eef_pose(q)
-        return np.r_[p_goal - p, rotation_vector(r_goal @ r.T)]
-
-    def step_rad(self, action, q: np.ndarray) -> np.ndarray:
         if not np.all(np.isfinite(np.asarray(action, dtype=float)[:6])):
-            # no pose to aim at: a step the corrector refuses, as a joint-space NaN (the arm holds)
-            self.last_ik = (float("nan"), float("nan"))
-            return np.full(len(q), np.nan)
-        return self.ik(q, *self.target_pose(action, q)) - q
+            return EefTarget(position_m=[float("nan")] * 3, rotation_rad=[0.0] * 3)
+        p, r = self.target_pose(action, q)
+        return EefTarget(position_m=p.tolist(), rotation_rad=rotation_vector(r).tolist())
 
     def command(self, arm_unit: np.ndarray, action=None) -> np.ndarray:
         rest = np.zeros(0) if action is None else np.asarray(action, dtype=float)[6:]

@@ -327,18 +327,23 @@ class CorrectedExecution:
         arm = self.arm
         self.action = action  # the policy's, for what `arm.command` keeps of it (a gripper)
         q0, qd0 = arm.q(), arm.qd()
+        scene = self.obstacles(self.env)
+        eef_target = getattr(arm, "eef_target", None)
+        if eef_target is not None:  # the policy speaks poses: the corrector solves the IK
+            return self._step(q0, qd0, None, scene, eef_target(action, q0))
         target = q0 + arm.step_rad(action, q0)
         if self.detours is not None:
             target = self.detours.proposal(q0, target)
         # The proposal is formed here, and only here clipped: the corrector aims at it as given.
         q1 = q0 + np.clip(target - q0, -self.clip_rad, self.clip_rad)
-        scene = self.obstacles(self.env)
         out = self._step(q0, qd0, q1, scene)
         if self.detours is not None:
             self.detours.observe(q0, q1, arm.q(), arm.qd(), self.last_reply, scene)
         return out
 
-    def _step(self, q0, qd0, q1, scene):
+    def _step(self, q0, qd0, q1, scene, eef_target=None):
+        """One corrected step toward the joint target q1, or (q1 None) toward `eef_target`,
+        whose joint proposal is then, for the trace, where the corrector's points end."""
         arm, stats, trace = self.arm, self.stats, self.trace
         request = Request(
             q0_rad=q0,
@@ -347,6 +352,7 @@ class CorrectedExecution:
             obstacles=scene,
             q_last_safe_rad=self.q_last_safe,
             robot=arm.robot,
+            eef_target=eef_target,
         )
         t0 = time.perf_counter()
         reply = self.client.solve(request)
@@ -355,6 +361,8 @@ class CorrectedExecution:
         stats.calls += 1
         stats.wait_s += dt
         stats.latencies_ms.append(1e3 * dt)
+        if q1 is None:
+            q1 = reply.points[-1].q_rad if reply is not None and reply.usable else q0
         if reply is None or not reply.usable:
             stats.held += 1
             self.q_hold = q0 if self.q_hold is None else self.q_hold

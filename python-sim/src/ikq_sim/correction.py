@@ -24,19 +24,44 @@ def _floats(name: str, values) -> list[float]:
 
 
 @dataclass(frozen=True)
+class EefTarget:
+    """A proposal as a pose of the end effector (the schema's `PoseProposal`): `position_m` (3)
+    and `rotation_rad` (3, axis-angle) in `frame` ("world", "base" or "eef"); with `delta` a
+    change from the start pose. The corrector solves the inverse kinematics inside its QP."""
+
+    position_m: Sequence[float]
+    rotation_rad: Sequence[float]
+    frame: str = "world"
+    delta: bool = False
+
+    def json(self) -> dict:
+        return {
+            "frame": self.frame,
+            "delta": self.delta,
+            "position_m": _floats("eef_target.position_m", self.position_m),
+            "rotation_rad": _floats("eef_target.rotation_rad", self.rotation_rad),
+        }
+
+    def message(self) -> correction_pb2.PoseProposal:
+        return correction_pb2.PoseProposal(**self.json())
+
+
+@dataclass(frozen=True)
 class Request:
     """One correction asked of a client: the measured joint positions (rad) and velocities
-    (rad/s), the proposal, the obstacles in the corrector's JSON form (boxes and capsules, as
+    (rad/s), the proposal (a joint target `q1_rad`, or instead a pose of the end effector
+    `eef_target`), the obstacles in the corrector's JSON form (boxes and capsules, as
     `ikq_sim.env.scenario`'s `wire()` writes them), the last configuration the loop knows to be
     safe, and the robot model's name ("": the corrector's default). The parameters are the
     client's (the robot's resolved defaults); the schema's `CorrectionRequest` carries them."""
 
     q0_rad: Sequence[float]
     qd0_rad_s: Sequence[float]
-    q1_rad: Sequence[float]
+    q1_rad: Sequence[float] | None
     obstacles: Sequence[dict] = ()
     q_last_safe_rad: Sequence[float] | None = None
     robot: str = ""
+    eef_target: EefTarget | None = None
 
     def json(self, params: dict) -> str:
         """The JSON request of `ikq-corrector solve` (and `ikinqp.Corrector.correct_json`),
@@ -45,9 +70,12 @@ class Request:
             "scene": {"obstacles": list(self.obstacles)},
             "q0_rad": _floats("q0_rad", self.q0_rad),
             "qd0_rad_s": _floats("qd0_rad_s", self.qd0_rad_s),
-            "q1_rad": _floats("q1_rad", self.q1_rad),
             "params": params,
         }
+        if self.q1_rad is not None:
+            body["q1_rad"] = _floats("q1_rad", self.q1_rad)
+        if self.eef_target is not None:
+            body["eef_target"] = self.eef_target.json()
         if self.q_last_safe_rad is not None:
             body["q_last_safe_rad"] = _floats("q_last_safe_rad", self.q_last_safe_rad)
         return json.dumps(body)
@@ -60,7 +88,8 @@ class Request:
             scene_version=scene_version,
             q0_rad=_floats("q0_rad", self.q0_rad),
             qd0_rad_s=_floats("qd0_rad_s", self.qd0_rad_s),
-            q1_rad=_floats("q1_rad", self.q1_rad),
+            q1_rad=_floats("q1_rad", self.q1_rad) if self.q1_rad is not None else [],
+            eef_target=self.eef_target.message() if self.eef_target is not None else None,
             q_last_safe_rad=_floats("q_last_safe_rad", self.q_last_safe_rad)
             if self.q_last_safe_rad is not None
             else [],
@@ -94,6 +123,15 @@ _FROM_MESSAGE = {
     correction_pb2.CORRECTION_STATUS_FAILSAFE: Status.FAILSAFE,
     correction_pb2.CORRECTION_STATUS_EVADING: Status.EVADING,
 }
+
+
+def _residual(e) -> tuple[float, float, bool] | None:
+    """A reply's pose residual (a JSON object or the message) as a tuple."""
+    if e is None:
+        return None
+    if isinstance(e, dict):
+        return (e["position_m"], e["orientation_rad"], e["reached"])
+    return (e.position_m, e.orientation_rad, e.reached)
 
 
 def _vector(repeated) -> np.ndarray:
@@ -149,6 +187,9 @@ class Correction:
     solve_time_us: float = 0.0
     scene_version: int = 0
     error: str = ""
+    # a pose proposal's residual: (position_m, orientation_rad, reached) of the last point's
+    # end effector against the target; None for a joint target
+    pose_error: tuple[float, float, bool] | None = None
 
     @property
     def usable(self) -> bool:
@@ -186,6 +227,7 @@ class Correction:
             corrected_steps=d.get("corrected_steps", 0),
             solve_time_us=d.get("solve_time_us", 0.0),
             scene_version=d.get("scene_version", 0),
+            pose_error=_residual(d.get("pose_error")),
         )
 
     @classmethod
@@ -206,4 +248,5 @@ class Correction:
             corrected_steps=rep.corrected_steps,
             solve_time_us=rep.solve_time_us,
             scene_version=rep.scene_version,
+            pose_error=_residual(rep.pose_error) if rep.HasField("pose_error") else None,
         )

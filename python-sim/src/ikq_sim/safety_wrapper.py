@@ -99,10 +99,16 @@ class SafetyWrapper(gym.Wrapper):
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.execution.step(action)
-        if isinstance(self.arm, TaskSpaceArm):  # how far the proposal is from the asked pose
-            error_m, error_rad = self.arm.last_ik
-            info["correction"] = {**info["correction"], "ik_error_m": error_m}
-            info["correction"]["ik_error_rad"] = error_rad
+        reply = self.execution.last_reply
+        if reply is not None and reply.pose_error is not None:
+            # a pose proposal: how far from the asked pose the certified motion ends
+            error_m, error_rad, reached = reply.pose_error
+            info["correction"] = {
+                **info["correction"],
+                "pose_error_m": error_m,
+                "pose_error_rad": error_rad,
+                "pose_reached": reached,
+            }
         return obs, reward, terminated, truncated, info
 
     @property

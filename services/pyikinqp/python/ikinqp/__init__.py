@@ -20,17 +20,25 @@ import math
 import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from ikinqp import _core
 
-__all__ = ["Correction", "Corrector", "Detour", "Scene", "ShieldDecision"]
+__all__ = ["Correction", "Corrector", "Detour", "PoseResidual", "Scene", "ShieldDecision"]
 
 
 # The fields of `Corrector.fk` that are points or quaternions (arrays there, lists in JSON).
 _FK_ARRAYS = ("position_m", "quat_wxyz", "a_m", "b_m")
+
+
+class PoseResidual(NamedTuple):
+    """How far a pose proposal's motion ends from its target (`Correction.pose_error`)."""
+
+    position_m: float
+    orientation_rad: float
+    reached: bool  # both within pose_tolerance_m and pose_tolerance_rad
 
 
 class Correction:
@@ -53,6 +61,7 @@ class Correction:
         "shrinks",
         "held_steps",
         "solve_time_us",
+        "pose_error",
         "_buffer",
         "_view",
         "_m",
@@ -74,12 +83,13 @@ class Correction:
             # why the points end before the last step: a pair ("eef|red") or a joint limit
             # ("joint A1 upper limit"); "" when every step was certified
             self.stopped_by,
-            self.corrected_steps,
-            self.solver_steps,
-            self.shrinks,
-            self.held_steps,
+            (self.corrected_steps, self.solver_steps, self.shrinks, self.held_steps),
             self.solve_time_us,
+            pose_error,
         ) = raw
+        # for a pose proposal (`Corrector.correct_pose`): how far the last point's end effector
+        # is from the target, and whether within pose_tolerance_m / pose_tolerance_rad
+        self.pose_error = None if pose_error is None else PoseResidual(*pose_error)
         self._view = None
         self._dof = dof
 
@@ -403,6 +413,40 @@ class Corrector:
         overrides = _overrides(params)
         raw = _with_obstacles(
             lambda boxes: self._core.correct(q0, qd0, q1, boxes, q_last_safe, overrides),
+            obstacles,
+        )
+        return Correction(raw, self._dof)
+
+    def correct_pose(
+        self,
+        q0: Sequence[float] | np.ndarray,
+        qd0: Sequence[float] | np.ndarray,
+        position_m: Sequence[float] | np.ndarray,
+        rotation_rad: Sequence[float] | np.ndarray,
+        obstacles: Iterable[Obstacle] | Scene = (),
+        frame: str = "world",
+        delta: bool = False,
+        q_last_safe: Sequence[float] | np.ndarray | None = None,
+        **params: Any,
+    ) -> Correction:
+        """Correct a proposal given as a pose of the end effector instead of a joint target:
+        `position_m` (3) and `rotation_rad` (3, axis-angle) in `frame` ("world", "base": the
+        arm's base, "eef": the end effector's own frame at the start, always a change); with
+        `delta` a change from the start pose. The inverse kinematics is solved inside the
+        corrector's QP and every point certified as `correct`'s are; `Correction.pose_error`
+        says how far from the target the motion ends (a target out of reach gets the nearest
+        certified motion)."""
+        target = json.dumps(
+            {
+                "frame": str(frame),
+                "delta": bool(delta),
+                "position_m": _plain("eef_target.position_m", list(position_m)),
+                "rotation_rad": _plain("eef_target.rotation_rad", list(rotation_rad)),
+            }
+        )
+        overrides = _overrides(params)
+        raw = _with_obstacles(
+            lambda boxes: self._core.correct(q0, qd0, None, boxes, q_last_safe, overrides, target),
             obstacles,
         )
         return Correction(raw, self._dof)

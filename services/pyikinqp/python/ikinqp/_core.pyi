@@ -33,11 +33,23 @@ class Corrector:
         self,
         q0: Joints,
         qd0: Joints,
-        q1: Joints,
+        q1: Joints | None,
         obstacles: Scene | list[ObstacleArgs],
         q_last_safe: Joints | None,
         params_json: str | None,
-    ) -> tuple[str, str, int, bytearray, float, str, str, int, int, int, int, float]: ...
+        eef_target_json: str | None = None,
+    ) -> tuple[
+        str,
+        str,
+        int,
+        bytearray,
+        float,
+        str,
+        str,
+        tuple[int, int, int, int],
+        float,
+        tuple[float, float, bool] | None,
+    ]: ...
     def shield(
         self,
         q0: Joints,
