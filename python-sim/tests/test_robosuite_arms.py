@@ -155,3 +155,32 @@ def test_a_pair_in_contact_by_construction_is_not_checked_and_not_measured(name)
     d, pair = task.min_distance_m()
     assert d > 0.015 and not task.monitor.collided, (d, pair)
     assert len(task.scene_geoms.self_pairs) > 0  # the other self pairs are measured
+
+
+def test_a_pair_too_close_for_its_capsules_is_fitted_finer_before_it_is_left_unchecked():
+    """`classify_pairs`: a pair that touches in the samples (MuJoCo 2.8 cm at its closest) but
+    whose capsules are inside the buffer at a task pose is `NeverTouch` (not checked) with the
+    capsules it has; given `refine`, its links are fitted finer first, and where the finer
+    capsules keep the buffer it is checked as any other. The xArm 7's base and link 2 ship
+    checked this way."""
+    links = ["base", "link1", "link2"]
+    coarse = [[], [], [(np.zeros(3), np.array([0.0, 0.0, 0.1]), 0.05)]]
+    coarse[0] = [(np.array([0.06, 0.0, 0.0]), np.array([0.06, 0.0, 0.1]), 0.005)]
+    fine = [coarse[0], [], [(np.zeros(3), np.array([0.0, 0.0, 0.1]), 0.03)]]
+
+    def sampled():
+        return {(0, 2): 0.028, (0, 1): 0.5, (1, 2): 0.5}, {}
+
+    asked = []
+
+    def refine(which):
+        asked.append(set(which))
+        return [fine]
+
+    as_is = exporter.classify_pairs(sampled(), links, [{}, {}], [coarse])
+    refined = exporter.classify_pairs(sampled(), links, [{}, {}], [coarse], refine=refine)
+    assert ("base", "link2") in as_is[2] and ("base", "link2") not in as_is[0]
+    assert asked == [{0, 2}]
+    assert ("base", "link2") in refined[0] and not refined[2]
+    srdf = (task_model.MODELS_DIR / "xarm7" / "xarm7_peg.srdf").read_text()
+    assert 'reason="NeverTouch"' not in srdf and 'link1="base" link2="link2"' not in srdf

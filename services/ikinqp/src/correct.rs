@@ -626,12 +626,7 @@ impl<const N: usize> Corrector<N> {
         let failsafe = plan.failsafe;
         let moving = req.has_moving_obstacles();
         let reference = reference(req, plan);
-        let pose_reference = plan.pose.map(|goal| PoseReference {
-            start: Pose::of(&start.frames[self.model.eef_link()]),
-            goal,
-            t1_s: p.t1_s,
-            interpolate: p.interpolate,
-        });
+        let pose_reference = self.pose_reference(p, plan, &start);
         let velocity = joint_velocity::bounds(&self.model.velocity_limit_rad_s());
         let mut out = self.started(req, &start, plan);
         let reach = controller(p)?;
@@ -661,12 +656,8 @@ impl<const N: usize> Corrector<N> {
             if moving {
                 here = self.clearance(&q, world, p.influence_m);
             }
-            let (q_ref, mut qd_ref) = reference.at(t_next);
-            let pose_ref = pose_reference.map(|r| r.at(t_next));
-            if pose_ref.is_some() {
-                // the velocity term damps the task's null space
-                qd_ref = JointVector::<N>::zeros();
-            }
+            let (q_ref, qd_ref, pose_ref) =
+                references_at(&reference, pose_reference.as_ref(), t_next);
             let step = Step {
                 q: &q,
                 qd: &qd,
@@ -720,6 +711,22 @@ impl<const N: usize> Corrector<N> {
         Ok(Rollout {
             correction: out,
             cut_by,
+        })
+    }
+
+    /// A pose plan's reference: from the end effector's pose at the start (`start`: its
+    /// clearance, with the frames) to the plan's target over `t1_s`.
+    fn pose_reference(
+        &self,
+        p: &Params,
+        plan: &Plan<N>,
+        start: &Clearance,
+    ) -> Option<PoseReference> {
+        plan.pose.map(|goal| PoseReference {
+            start: Pose::of(&start.frames[self.model.eef_link()]),
+            goal,
+            t1_s: p.t1_s,
+            interpolate: p.interpolate,
         })
     }
 
@@ -883,6 +890,20 @@ fn reference<const N: usize>(req: &Request<N>, plan: &Plan<N>) -> Reference<N> {
         JointVector::<N>::from_column_slice(&p.qd1_rad_s)
     };
     Reference::new(req.q0, req.qd0, plan.goal, qd1, p.t1_s, p.interpolate)
+}
+
+/// The references a rollout tracks at `t_s`: (q_ref, q̇_ref), and for a pose plan the pose;
+/// then the joints track no position, and the velocity term, at 0, damps the task's null space.
+fn references_at<const N: usize>(
+    joints: &Reference<N>,
+    pose: Option<&PoseReference>,
+    t_s: f64,
+) -> (JointVector<N>, JointVector<N>, Option<Pose>) {
+    let (q_ref, qd_ref) = joints.at(t_s);
+    match pose {
+        None => (q_ref, qd_ref, None),
+        Some(r) => (q_ref, JointVector::<N>::zeros(), Some(r.at(t_s))),
+    }
 }
 
 fn point<const N: usize>(

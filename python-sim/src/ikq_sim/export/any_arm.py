@@ -192,9 +192,10 @@ def finger_states(chain: Chain) -> list[np.ndarray]:
     return states
 
 
-def link_capsules(chain: Chain) -> dict[str, list]:
+def link_capsules(chain: Chain, fine=frozenset()) -> dict[str, list]:
     """Per link, capsules (in the link frame) that enclose its collision geometry, the eef's
-    over every finger state (`finger_states`); a link with none gets none."""
+    over every finger state (`finger_states`); a link with none gets none; the links named in
+    `fine` are fitted finer (`robot_model.FINE`)."""
     m, d = chain.m, chain.d
     geoms = chain.geoms_of_links()
     hulls: dict[int, list[np.ndarray]] = {li: [] for li in geoms}
@@ -212,7 +213,7 @@ def link_capsules(chain: Chain) -> dict[str, list]:
             out[chain.links[li]] = []
             continue
         one = rm.fit_capsule(np.concatenate(hs), rm.ENCLOSE_MARGIN_M)
-        out[chain.links[li]] = rm.tightest(hs, one)
+        out[chain.links[li]] = rm.tightest(hs, one, **(rm.FINE if chain.links[li] in fine else {}))
     d.qpos[:] = m.qpos0
     return out
 
@@ -296,10 +297,16 @@ def self_collisions(chain: Chain, joints, capsules, poses) -> tuple:
     )
     at_poses = [world_capsules(chain, capsules, q) for q in poses]
 
+    def refine(links: set[int]):
+        """The links fitted finer (`capsules` changed in place)."""
+        fine = {chain.links[i] for i in links}
+        capsules.update({k: v for k, v in link_capsules(chain, fine).items() if k in fine})
+        return [world_capsules(chain, capsules, q) for q in poses]
+
     def narrow(pair):
         return rm.narrow_range(chain.m, chain.d, chain.qpos, joints, geoms, pair, poses)
 
-    return rm.classify_pairs(sampled, chain.links, joints, at_poses, narrow)
+    return rm.classify_pairs(sampled, chain.links, joints, at_poses, narrow, refine)
 
 
 def world_capsules(chain: Chain, capsules: dict, q) -> list[list]:

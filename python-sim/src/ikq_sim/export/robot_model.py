@@ -50,6 +50,10 @@ FAILSAFE_CLEARANCE_M = 0.10  # presets must clear the table and the mount by thi
 # fraction of one capsule's volume (the Panda's hand-chosen splits save 6-44 %).
 AUTO_SPLIT_VOLUME_RATIO = 0.85
 AUTO_MAX_CAPSULES = 4
+# The links of a pair that touches and whose capsules are inside the buffer at a task pose are
+# fitted finer before anything else is tried (`classify_pairs`'s `refine`): split while a split
+# saves any 3 % of the volume, up to 8 capsules a link.
+FINE = {"max_capsules": 8, "ratio": 0.97}
 # A pair that touches, with capsules inside the buffer at a task pose, gets a joint range that
 # keeps it apart (`narrowed_range`): the grid of that joint, and of each other joint between.
 NARROW_GRID = 121
@@ -426,9 +430,10 @@ def kinematic_chain(env, m, d, arm: task_model.Arm):
     return world_base_p, base_q, joints, eef_p, eef_q
 
 
-def link_capsules(env, m, d, arm: task_model.Arm) -> dict:
+def link_capsules(env, m, d, arm: task_model.Arm, fine=frozenset()) -> dict:
     """Per link, capsules that enclose its MuJoCo collision geometry (the gripper in every
-    finger state, plus the peg), in the link frame."""
+    finger state, plus the peg), in the link frame; an arm derived from robosuite gets the
+    links named in `fine` fitted finer (`FINE`)."""
     arm_bodies, links = arm.body_names(), arm.links
     q_home = np.asarray(arm.initial_q_rad)
     d.qpos[env.arm_qpos_idx] = q_home
@@ -449,7 +454,7 @@ def link_capsules(env, m, d, arm: task_model.Arm) -> dict:
         one = fit_capsule(local, ENCLOSE_MARGIN_M)
         assert capsule_encloses(*one, local)
         if arm.split_axis == "auto":
-            capsules[links[li]] = tightest(hulls, one)
+            capsules[links[li]] = tightest(hulls, one, **(FINE if links[li] in fine else {}))
         elif links[li] in arm.split_axis:
             axis = arm.split_axis[links[li]]
             capsules[links[li]] = fit_two_capsules(hulls, axis=axis, margin=ENCLOSE_MARGIN_M)
@@ -483,23 +488,28 @@ def link_capsules(env, m, d, arm: task_model.Arm) -> dict:
     return capsules
 
 
-def tightest(hulls: list[np.ndarray], one) -> list:
+def tightest(
+    hulls: list[np.ndarray],
+    one,
+    max_capsules: int = AUTO_MAX_CAPSULES,
+    ratio: float = AUTO_SPLIT_VOLUME_RATIO,
+) -> list:
     """Capsules that together hold every hull whole, chosen from the geometry: starting from
     the one capsule `one`, the capsule whose split across a link-frame axis saves the most
-    volume is split while the two enclose less than AUTO_SPLIT_VOLUME_RATIO of it, up to
-    AUTO_MAX_CAPSULES (a straight tube stays one; a flange disc becomes strips; a link joining
-    two housings at an angle becomes two)."""
+    volume is split while the two enclose less than `ratio` of it, up to `max_capsules` (a
+    straight tube stays one; a flange disc becomes strips; a link joining two housings at an
+    angle becomes two)."""
     pieces = [(one, [h for h in hulls if len(h)])]
-    while len(pieces) < AUTO_MAX_CAPSULES:
+    while len(pieces) < max_capsules:
         best = None
         for i, (cap, piece) in enumerate(pieces):
             split = best_split(piece)
             if split is None:
                 continue
             saving = capsule_volume(*cap) - sum(capsule_volume(*c) for c, _ in split)
-            if sum(capsule_volume(*c) for c, _ in split) < AUTO_SPLIT_VOLUME_RATIO * (
-                capsule_volume(*cap)
-            ) and (best is None or saving > best[0]):
+            if sum(capsule_volume(*c) for c, _ in split) < ratio * capsule_volume(*cap) and (
+                best is None or saving > best[0]
+            ):
                 best = (saving, i, split)
         if best is None:
             break
@@ -614,17 +624,24 @@ def allowed_collisions(env, m, d, joints, arm: task_model.Arm, capsules: dict):
     refuses a preset inside the buffer). Only an arm derived from robosuite gets narrowed
     ranges (the hand-written ones carry theirs)."""
     sampled = sampled_min_distances(env, m, d, joints, arm)
-    at_poses = [
-        world_segments(env, m, d, arm, capsules, q)
-        for q in (arm.initial_q_rad, *arm.failsafe_q_rad.values())
-    ]
-    narrow = None
-    if arm.split_axis == "auto":
-        narrow = lambda pair: narrowed_range(env, m, d, arm, joints, pair)  # noqa: E731
-    return classify_pairs(sampled, arm.links, joints, at_poses, narrow)
+    poses = (arm.initial_q_rad, *arm.failsafe_q_rad.values())
+    at_poses = [world_segments(env, m, d, arm, capsules, q) for q in poses]
+    if arm.split_axis != "auto":
+        return classify_pairs(sampled, arm.links, joints, at_poses)
+
+    def refine(links: set[int]):
+        """The links fitted finer (`capsules` changed in place; the gripper's fit stays)."""
+        fine = {arm.links[i] for i in links} - {"eef"}
+        capsules.update({k: v for k, v in link_capsules(env, m, d, arm, fine).items() if k in fine})
+        return [world_segments(env, m, d, arm, capsules, q) for q in poses]
+
+    def narrow(pair):
+        return narrowed_range(env, m, d, arm, joints, pair)
+
+    return classify_pairs(sampled, arm.links, joints, at_poses, narrow, refine)
 
 
-def classify_pairs(sampled, links, joints, at_poses, narrow=None):
+def classify_pairs(sampled, links, joints, at_poses, narrow=None, refine=None):
     """(checked, never close, capsules too coarse, {pair: the joint range that keeps it apart},
     {pair in contact by construction: its overlapping body pairs}) from `sampled`
     (`sample_pair_distances`) and each link's capsules in the world at the poses the model must
@@ -633,10 +650,22 @@ def classify_pairs(sampled, links, joints, at_poses, narrow=None):
     are inside the buffer at one of the poses is not checked where MuJoCo's geometry never came
     within ACM_NEVER_TOUCH_M, else gets a narrowed joint range from `narrow(pair)` where that
     finds one (`joints` is changed in place); where neither, it stays checked and the loader
-    refuses the model, naming the pair (`verify`)."""
+    refuses the model, naming the pair (`verify`). Before any of that, `refine(links)` (when
+    given) fits the links of every such pair finer and returns the capsules at the poses
+    again: a pair whose finer capsules keep the buffer at every pose is checked as any other."""
     min_d, always = sampled
     for pair in always:  # in contact by construction: not checked, MuJoCo excludes it too
         del min_d[pair]
+
+    def too_close(pair) -> bool:
+        return any(
+            capsule_distance(at[pair[0]], at[pair[1]]) < default_buffer_m() for at in at_poses
+        )
+
+    touching = [p for p, v in min_d.items() if v < ACM_NEVER_CLOSE_M]
+    coarse_links = {i for pair in touching if too_close(pair) for i in pair}
+    if refine is not None and coarse_links:
+        at_poses = refine(coarse_links)
     # A pair whose capsules are inside the buffer already at a task pose cannot be kept out
     # of it by the corrector (it would hold the arm for ever). When MuJoCo's geometry of that
     # pair never came within ACM_NEVER_TOUCH_M in the samples, the pair is one that cannot
@@ -645,14 +674,12 @@ def classify_pairs(sampled, links, joints, at_poses, narrow=None):
     # disables pairs that never collide in its samples the same way.
     coarse: dict[tuple[str, str], float] = {}  # the pair -> its closest in the samples
     narrowed: dict[tuple[str, str], tuple] = {}  # the pair -> (joint, lower, upper)
-    for pair in [p for p, v in min_d.items() if v < ACM_NEVER_CLOSE_M]:
-        too_close = any(
-            capsule_distance(at[pair[0]], at[pair[1]]) < default_buffer_m() for at in at_poses
-        )
-        if too_close and min_d[pair] >= ACM_NEVER_TOUCH_M:
+    for pair in touching:
+        close = too_close(pair)
+        if close and min_d[pair] >= ACM_NEVER_TOUCH_M:
             coarse[(links[pair[0]], links[pair[1]])] = float(min_d[pair])
             del min_d[pair]
-        elif too_close and narrow is not None:
+        elif close and narrow is not None:
             found = narrow(pair)
             if found is None:
                 continue
