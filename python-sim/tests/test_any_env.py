@@ -123,10 +123,11 @@ def test_a_policy_in_robosuite_s_osc_pose_space_is_corrected_too():
     assert all(np.isfinite(residuals)) and max(residuals) > 0.01  # the table stops the pushing
 
 
-def test_task_space_targets_are_reached_as_mujoco_measures_them():
-    """Reachable targets (the poses of random configurations up to 0.25 rad a joint from a
-    random start, both clear of the arm itself by 3 cm and inside the joint ranges) as pose
-    proposals: the corrector's inverse kinematics, chained from each correction's last point as
+@pytest.mark.parametrize("robot", ["Panda", "UR5e"])
+def test_task_space_targets_are_reached_as_mujoco_measures_them(robot):
+    """On the Panda and the 6-joint UR5e, reachable targets (the poses of random configurations
+    up to 0.25 rad a joint from a random start, both clear of the arm itself by 3 cm and inside
+    the joint ranges) as pose proposals: the corrector's inverse kinematics, chained from each correction's last point as
     the loop chains them, puts MuJoCo's grip site (the OSC controller's reference) within 1 mm
     and 0.01 rad of the asked pose, and the reply says it is reached; an unreachable target gets
     certified motion toward it and says how far it stays. (A random OSC step from a random
@@ -134,10 +135,11 @@ def test_task_space_targets_are_reached_as_mujoco_measures_them():
     and say so.)"""
     import mujoco
 
-    env = lift("Panda", box=None)
+    env = lift(robot, box=None)
     env.reset(seed=0)
     arm = TaskSpaceArm(env)
     core = ikinqp.Corrector(arm.robot, tool=arm.tool)
+    dof = core.dof
     m, d = env.unwrapped.sim.model._model, env.unwrapped.sim.data._data
     site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, arm.controller.ref_name)
     ids = [int(np.flatnonzero(m.jnt_qposadr == a)[0]) for a in arm.qpos]
@@ -146,13 +148,13 @@ def test_task_space_targets_are_reached_as_mujoco_measures_them():
     q_home = arm.q()
     calls = []
     while len(calls) < 20:
-        q = q_home + rng.uniform(-0.3, 0.3, 7)
-        q_goal = q + rng.uniform(-0.25, 0.25, 7)
+        q = q_home + rng.uniform(-0.3, 0.3, dof)
+        q_goal = q + rng.uniform(-0.25, 0.25, dof)
         inside = all(np.all((lo <= v) & (v <= hi)) for v in (q, q_goal))
         if not inside or min(core.clearance(q)[0], core.clearance(q_goal)[0]) < 0.03:
             continue
         p_goal, r_goal = (np.asarray(v) for v in core.eef_pose(q_goal))
-        qd, k = np.zeros(7), 0
+        qd, k = np.zeros(dof), 0
         while k < 7:
             reply = core.correct_pose(q, qd, p_goal, rotation_vector(r_goal), **arm.overrides)
             q, qd, k = reply.q_rad[-1], reply.qd_rad_s[-1], k + 1
@@ -168,7 +170,7 @@ def test_task_space_targets_are_reached_as_mujoco_measures_them():
     assert max(calls) <= 6, calls
     p, r = arm.core.eef_pose(q_home)  # 2 m out: beyond the arm's reach
     far = core.correct_pose(
-        q_home, np.zeros(7), p + np.array([2.0, 0, 0]), rotation_vector(r), **arm.overrides
+        q_home, np.zeros(dof), p + np.array([2.0, 0, 0]), rotation_vector(r), **arm.overrides
     )
     assert not far.pose_error.reached and far.pose_error.position_m > 0.5
     assert len(far.q_rad) > 1 and far.min_distance_m >= 0.015
