@@ -1,10 +1,12 @@
 """The same images and services on Docker Swarm: `deploy/stack.py` turns deploy/compose.yaml into a
 stack file, `docker stack deploy` runs it on a single-node swarm (made for the test when the
-engine is not in one), a 6-episode-per-cell experiment completes with every episode counted
+engine is not in one), an 8-episode-per-cell experiment completes with every episode counted
 exactly once while swarm's tasks of the router, the corrector, the registry and a worker are
-killed one after the other (swarm starts new ones: REL-6), and `docker stack rm` (and removing
-the stack's volume) leaves nothing: no service, container, network or volume of the stack, and
-an engine that was not a swarm before is not one after.
+killed one after the other (swarm starts new ones: REL-6), then the corrector's task is cut off
+the stack's network for 10 s and a worker's for good (`docker network disconnect`: the arm holds
+on a missing reply, the lost worker's lease expires and its job is leased again, REL-7), and
+`docker stack rm` (and removing the stack's volume) leaves nothing: no service, container,
+network or volume of the stack, and an engine that was not a swarm before is not one after.
 
 Set IKQ_SKIP_DOCKER=1 to skip on a machine without Docker (CI has it)."""
 
@@ -26,6 +28,7 @@ pytestmark = pytest.mark.skipif(
 )
 
 STACK = "ikqswarm"
+EPISODES = 8  # per cell, 4 cells: room for the six faults' episodes before and after each
 LABEL = f"label=com.docker.stack.namespace={STACK}"
 
 
@@ -69,11 +72,36 @@ def kill_tasks_one_after_another(recovered: dict) -> None:
         recovered[service] = round(time.monotonic() - t0, 1)
 
 
+def partition_the_corrector_then_a_worker(recovered: dict) -> None:
+    """The corrector's task cut off the stack's overlay network for 10 s, then a worker's for
+    good, each once an episode was counted since the last fault; the time from each to the next
+    counted episode goes into `recovered`."""
+    network = f"{STACK}_default"
+    corrector, worker = task_container("corrector"), task_container("worker")
+
+    def cut_corrector() -> None:
+        sh(["docker", "network", "disconnect", network, corrector])
+        time.sleep(10)
+        sh(["docker", "network", "connect", network, corrector])
+
+    for fault, act in (
+        ("corrector partition (10 s)", cut_corrector),
+        ("worker cut off", lambda: sh(["docker", "network", "disconnect", network, worker])),
+    ):
+        at = counted()
+        wait_until(lambda at=at: counted() > at, f"an episode before the {fault}", 600)
+        t0, at = time.monotonic(), counted()
+        act()
+        wait_until(lambda at=at: counted() > at, f"an episode after the {fault}", 300)
+        recovered[fault] = round(time.monotonic() - t0, 1)
+
+
 def test_swarm_runs_the_stack_through_its_tasks_being_killed_and_leaves_nothing(tmp_path):
     secrets, results = tmp_path / "secrets", tmp_path / "results"
     results.mkdir()
     env = images_and_secrets(secrets, results)
-    env.update(IKQ_RUN="s1", IKQ_ROUTER_PORT=str(free_port()), IKQ_WORKERS="2", IKQ_EPISODES="6")
+    env.update(IKQ_RUN="s1", IKQ_ROUTER_PORT=str(free_port()), IKQ_WORKERS="2")
+    env["IKQ_EPISODES"] = str(EPISODES)
     stack_file = tmp_path / "stack.yaml"
     stack_file.write_text(sh([sys.executable, str(REPO / "deploy" / "stack.py")], env=env).stdout)
     before = swarm_state()
@@ -88,20 +116,23 @@ def test_swarm_runs_the_stack_through_its_tasks_being_killed_and_leaves_nothing(
         )
         recovered: dict = {}
         kill_tasks_one_after_another(recovered)
+        partition_the_corrector_then_a_worker(recovered)
         summary_path = results / "s1" / "summary.json"
         wait_until(summary_path.exists, "the swarm run's summary.json", timeout_s=900)
         wall_s = time.monotonic() - t0
         summary = json.loads(summary_path.read_text())
-        assert summary["run"]["counted"] == summary["run"]["jobs"] == 24
+        jobs = 4 * EPISODES
+        assert summary["run"]["counted"] == summary["run"]["jobs"] == jobs
         assert summary["run"]["duplicate_results"] == 0
+        assert summary["run"]["expired_leases"] >= 1, summary["run"]  # the cut-off worker's
         for c in summary["cells"]:
-            assert c["episodes"] == 6, c
+            assert c["episodes"] == EPISODES, c
             if c["mode"] == "ikinqp-rl":
                 assert c["collisions"] == 0 and c["uncorrected_steps"] == 0, c
         with (results / "s1" / "episodes.csv").open() as f:
             job_ids = [r.split(",")[0] for r in f.read().splitlines()[1:]]
-        assert len(job_ids) == 24 and len(set(job_ids)) == 24
-        print("REL-6, seconds from each killed task to the next counted episode:", recovered)
+        assert len(job_ids) == jobs and len(set(job_ids)) == jobs
+        print("REL-6/7, seconds from each fault to the next counted episode:", recovered)
         # the orchestrator served its one experiment and exited, and swarm left it so
         tasks = ["docker", "service", "ps", f"{STACK}_orchestrator"]
         tasks += ["--format", "{{.CurrentState}}"]
