@@ -185,3 +185,35 @@ def test_the_command_line_says_what_is_wrong(tmp_path, capsys):
     with pytest.raises(SystemExit):
         export_main(["--robosuite", "iiwa", "--base", "base", "--out", str(tmp_path)])
     assert "--base is for --mjcf / --urdf" in capsys.readouterr().err
+
+
+# A 12 cm peg of 1.2 cm radius held 4-16 cm beyond the Panda URDF's flange (panda_link8)
+PEG = "0,0,0.04,0,0,0.16,0.012"
+
+
+def test_a_held_tool_is_its_own_capsule_sampled_and_measured_with_the_eef(tmp_path):
+    """`--tool`: the peg is the eef's last capsule, named "tool", the given capsule grown by the
+    enclosing margin (a model loaded with `tool=False` has one capsule fewer); the scene file
+    says where it is; MuJoCo samples it with the eef and measures it in the corrected motion
+    round a box, which keeps it the buffer clear. Bad values are refused naming --tool."""
+    out = tmp_path / "panda-peg"
+    flag = ["--urdf", str(PANDA["file"]), "--base", PANDA["base"], "--tip", PANDA["tip"]]
+    assert export_main([*flag, "--home", PANDA_HOME, "--tool", PEG, "--out", str(out)]) == 0
+    urdf = next(out.glob("*.urdf")).read_text()
+    assert urdf.count('name="tool"') == 1
+    scene = __import__("json").loads(next(out.glob("*.scene.json")).read_text())
+    assert scene["tool"]["a_m"] == [0, 0, 0.04] and scene["tool"]["radius_m"] == 0.012
+    held, bare = ikinqp.Corrector(str(out)), ikinqp.Corrector(str(out), tool=False)
+    q = np.array([float(v) for v in PANDA_HOME.split(",")])
+    tip_caps = [s for s in held.fk(q)["shapes"] if s["link"] == "eef"]
+    assert len(tip_caps) == len([s for s in bare.fk(q)["shapes"] if s["link"] == "eef"]) + 1
+    peg = tip_caps[-1]
+    assert abs(peg["radius_m"] - 0.012 - any_arm.rm.ENCLOSE_MARGIN_M) < 1e-12
+    assert abs(np.linalg.norm(np.subtract(peg["b_m"], peg["a_m"])) - 0.12) < 1e-9
+    buffer_m = held.params()["buffer_m"]
+    result = own_arm_check.run(out, episodes=3, steps=300, seed=1, **PANDA)
+    assert result.collisions == 0 and result.closest_m >= buffer_m, result
+    assert result.goals_reached == 3, result
+    for bad in ("0,0,0.04,0,0,0.16", "0,0,0.04,0,0,0.16,0", "0,0,9,0,0,0.16,0.01", "a,b"):
+        with pytest.raises(ValueError, match="--tool"):
+            any_arm.Tool.parse(bad)

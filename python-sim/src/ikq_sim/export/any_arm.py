@@ -19,6 +19,8 @@ compiled, as for robosuite's arms (`robot_model`):
 - the start pose (`--home`, else the file's keyframe `home`, else its default pose) and the
   failsafe pose (`--failsafe`, default the start), each checked in the written model: a pose
   inside the buffer is refused naming the pair and the distance.
+- a held tool (`--tool`, `Tool`): a capsule in the tip's frame, added to MuJoCo's model below
+  the tip (sampled with the eef) and the eef's last capsule, named "tool".
 
 Joint speed limits come from the URDF's `<limit velocity>`; an MJCF has none, so
 `--velocity-rad-s` is required there. The controller block is robosuite's joint-position
@@ -55,6 +57,72 @@ PLANE_HALF_M = 5.0
 PLANE_THICKNESS_M = 0.02
 # Finger states sampled, besides each joint's range ends and middle, for the eef's capsules.
 FINGER_SAMPLES = 24
+# The body (and geom) an attached tool (`--tool`) is added to the compiled model as, below the
+# tip: MuJoCo samples and measures it with the eef, and its capsule is the eef's last, "tool".
+TOOL_BODY = "ikq_tool"
+MAX_TOOL_M = 2.0  # a tool's end points within this of the tip, its radius at most MAX_TOOL_M / 4
+
+
+@dataclass(frozen=True)
+class Tool:
+    """A held tool: the capsule from `a_m` to `b_m` with `radius_m`, in the --tip body's frame
+    (a ball where the two ends meet)."""
+
+    a_m: tuple[float, float, float]
+    b_m: tuple[float, float, float]
+    radius_m: float
+
+    @classmethod
+    def parse(cls, text: str) -> Tool:
+        """`--tool AX,AY,AZ,BX,BY,BZ,R` (m), or a ValueError naming the flag."""
+        try:
+            v = [float(x) for x in text.split(",")]
+        except ValueError:
+            raise ValueError(
+                f"--tool: seven numbers AX,AY,AZ,BX,BY,BZ,R (m), got {text!r}"
+            ) from None
+        if len(v) != 7 or not all(math.isfinite(x) for x in v):
+            raise ValueError(f"--tool: seven finite numbers AX,AY,AZ,BX,BY,BZ,R (m), got {text!r}")
+        if max(abs(x) for x in v[:6]) > MAX_TOOL_M or not 0 < v[6] <= MAX_TOOL_M / 4:
+            raise ValueError(
+                f"--tool: ends within {MAX_TOOL_M} m of the tip, radius in (0, {MAX_TOOL_M / 4}] m"
+            )
+        return cls(tuple(v[:3]), tuple(v[3:6]), v[6])
+
+    def json(self) -> dict:
+        return {
+            "body": TOOL_BODY,
+            "a_m": list(self.a_m),
+            "b_m": list(self.b_m),
+            "radius_m": self.radius_m,
+        }
+
+
+def spec_of(path: Path, urdf: bool) -> mujoco.MjSpec:
+    """The file as a MuJoCo spec to add to (a URDF through `urdf_for_mujoco`)."""
+    if urdf:
+        text, _ = urdf_for_mujoco(path)
+        return mujoco.MjSpec.from_string(text)
+    spec = mujoco.MjSpec.from_file(str(path))
+    spec.meshdir = str(path.parent / spec.meshdir) if spec.meshdir else str(path.parent)
+    spec.texturedir = str(path.parent)
+    return spec
+
+
+def add_tool(spec: mujoco.MjSpec, tip: str, tool: Tool) -> None:
+    """`tool` as body and geom TOOL_BODY below body `tip` of `spec`."""
+    body = spec.body(tip)
+    if body is None:
+        raise ValueError(f"--tip: no body {tip!r} in the model")
+    held = body.add_body()
+    held.name = TOOL_BODY
+    g = held.add_geom()
+    g.name = TOOL_BODY
+    if np.allclose(tool.a_m, tool.b_m):
+        g.type, g.pos, g.size = mujoco.mjtGeom.mjGEOM_SPHERE, tool.a_m, [tool.radius_m, 0, 0]
+    else:
+        g.type, g.fromto = mujoco.mjtGeom.mjGEOM_CAPSULE, [*tool.a_m, *tool.b_m]
+        g.size = [tool.radius_m, 0, 0]
 
 
 @dataclass
@@ -192,12 +260,14 @@ def finger_states(chain: Chain) -> list[np.ndarray]:
     return states
 
 
-def link_capsules(chain: Chain, fine=frozenset()) -> dict[str, list]:
+def link_capsules(chain: Chain, fine=frozenset(), tool: Tool | None = None) -> dict[str, list]:
     """Per link, capsules (in the link frame) that enclose its collision geometry, the eef's
     over every finger state (`finger_states`); a link with none gets none; the links named in
-    `fine` are fitted finer (`robot_model.FINE`)."""
+    `fine` are fitted finer (`robot_model.FINE`). A `tool` (its geom TOOL_BODY) is the eef's
+    last capsule, itself grown by the enclosing margin, not fitted with the rest."""
     m, d = chain.m, chain.d
-    geoms = chain.geoms_of_links()
+    held = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, TOOL_BODY)
+    geoms = {li: [g for g in gs if g != held] for li, gs in chain.geoms_of_links().items()}
     hulls: dict[int, list[np.ndarray]] = {li: [] for li in geoms}
     for state in finger_states(chain):
         d.qpos[:] = state
@@ -214,6 +284,9 @@ def link_capsules(chain: Chain, fine=frozenset()) -> dict[str, list]:
             continue
         one = rm.fit_capsule(np.concatenate(hs), rm.ENCLOSE_MARGIN_M)
         out[chain.links[li]] = rm.tightest(hs, one, **(rm.FINE if chain.links[li] in fine else {}))
+    if tool is not None:
+        a, b = np.array(tool.a_m), np.array(tool.b_m)
+        out["eef"].append((a, b, tool.radius_m + rm.ENCLOSE_MARGIN_M))
     d.qpos[:] = m.qpos0
     return out
 
@@ -286,7 +359,7 @@ def urdf_joints(chain: Chain, velocity_rad_s: list[float]) -> tuple:
     return base_p, base_q, joints, eef_p, eef_q
 
 
-def self_collisions(chain: Chain, joints, capsules, poses) -> tuple:
+def self_collisions(chain: Chain, joints, capsules, poses, tool: Tool | None = None) -> tuple:
     """(checked, never, coarse, narrowed, always) link-name pairs, sampled on MuJoCo's geometry
     and classified as for robosuite's arms (`robot_model.classify_pairs`) over `poses` (the
     start and the failsafe pose), a narrowed range searched for wherever one is needed."""
@@ -300,7 +373,7 @@ def self_collisions(chain: Chain, joints, capsules, poses) -> tuple:
     def refine(links: set[int]):
         """The links fitted finer (`capsules` changed in place)."""
         fine = {chain.links[i] for i in links}
-        capsules.update({k: v for k, v in link_capsules(chain, fine).items() if k in fine})
+        capsules.update({k: v for k, v in link_capsules(chain, fine, tool).items() if k in fine})
         return [world_capsules(chain, capsules, q) for q in poses]
 
     def narrow(pair):
@@ -319,12 +392,19 @@ def world_capsules(chain: Chain, capsules: dict, q) -> list[list]:
     return out
 
 
-def load(path: Path, urdf: bool) -> tuple[mujoco.MjModel, dict[str, float]]:
-    """The compiled model, and the URDF's joint speed limits by joint name (none for an MJCF);
-    a ValueError names the file and what MuJoCo said."""
+def load(
+    path: Path, urdf: bool, tip: str | None = None, tool: Tool | None = None
+) -> tuple[mujoco.MjModel, dict[str, float]]:
+    """The compiled model (with `tool` below body `tip`, `add_tool`), and the URDF's joint
+    speed limits by joint name (none for an MJCF); a ValueError names the file and what MuJoCo
+    said."""
     if not path.is_file():
         raise ValueError(f"--{'urdf' if urdf else 'mjcf'}: no file {path}")
     try:
+        if tool is not None:
+            spec = spec_of(path, urdf)
+            add_tool(spec, tip, tool)
+            return spec.compile(), urdf_for_mujoco(path)[1] if urdf else {}
         if not urdf:
             return mujoco.MjModel.from_xml_path(str(path)), {}
         text, speeds = urdf_for_mujoco(path)
@@ -400,12 +480,18 @@ def export(
     home: str | None = None,
     failsafe: str | None = None,
     velocity_rad_s: str | None = None,
+    tool: str | None = None,
     log=print,
 ) -> dict:
     """Write `<name>.urdf`, `.srdf`, `.scene.json` and `.cell.json` into `out` (module docs)
-    and return the scene document; a ValueError names the flag, body, joint or pose at fault."""
+    and return the scene document; a ValueError names the flag, body, joint or pose at fault.
+    `tool`: `--tool`'s capsule (`Tool.parse`), held below the tip."""
+    held = Tool.parse(tool) if tool is not None else None
     m, speeds = load(file, urdf)
     chain = read_chain(m, base, tip)
+    if held is not None:  # the chain checked, the tool goes below its tip
+        m, speeds = load(file, urdf, tip, held)
+        chain = read_chain(m, base, tip)
     n = len(chain.joints)
     names = [name_of(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in chain.joints]
     speed = joint_speeds(velocity_rad_s, names, speeds)
@@ -417,46 +503,20 @@ def export(
         raise ValueError(f"--out: {out} holds another model ({others[0]}); a model has its own")
     q_home, q_safe = poses(chain, home, failsafe)
     log(f"ikq-export-model: {model}: {n} joints ({', '.join(names)}); fitting capsules")
-    capsules = link_capsules(chain)
+    capsules = link_capsules(chain, tool=held)
     base_p, base_q, joints, eef_p, eef_q = urdf_joints(chain, [float(v) for v in speed])
     log(f"ikq-export-model: {model}: sampling self-collisions ({rm.ACM_SAMPLES} configurations)")
     checked, never, coarse, narrowed, always = self_collisions(
-        chain, joints, capsules, [q_home, q_safe]
+        chain, joints, capsules, [q_home, q_safe], held
     )
     arm = SimpleNamespace(model_name=model, links=chain.links)
     source = f"{file.name} (MuJoCo's compiled {'URDF' if urdf else 'MJCF'})"
     files = {}
     files["urdf"] = rm.write_urdf(
-        arm, joints, base_p, base_q, eef_p, eef_q, capsules, source, tool=False
+        arm, joints, base_p, base_q, eef_p, eef_q, capsules, source, tool=held is not None
     )
     files["srdf"] = rm.write_srdf(arm, never, coarse, narrowed, always, source)
-    scene = {
-        "model": model,
-        "generated_by": "ikq-export-model (python-sim/src/ikq_sim/export/any_arm.py)",
-        "source": {
-            "file": file.name,
-            "sha256": hashlib.sha256(file.read_bytes()).hexdigest(),
-            "mujoco": mujoco.__version__,
-            "base": base,
-            "tip": tip,
-        },
-        "enclose_margin_m": rm.ENCLOSE_MARGIN_M,
-        "home_rad": q_home.tolist(),
-        "controller": task_model.controller_block(),
-        "self_collision": {
-            "srdf": f"{model}.srdf",
-            "checked_pairs": len(checked),
-            "samples": rm.ACM_SAMPLES,
-            "never_close_m": rm.ACM_NEVER_CLOSE_M,
-            "never_touch_m": rm.ACM_NEVER_TOUCH_M,
-        },
-        "failsafe": {
-            "about": "one failsafe pose under the three names (--failsafe, default the start)",
-            "presets_rad": {k: q_safe.tolist() for k in ("left", "center", "right")},
-            "table_center_y_m": 0.0,
-            "table_width_m": 0.0,
-        },
-    }
+    scene = scene_document(model, file, base, tip, q_home, q_safe, len(checked), held)
     files["scene.json"] = json.dumps(scene, indent=2) + "\n"
     cell = {"about": f"the fixed bodies of {file.name}", "environment": cell_boxes(chain)}
     files["cell.json"] = json.dumps(cell, indent=2) + "\n"
@@ -474,6 +534,39 @@ def export(
         for suffix in files:
             (Path(tmp) / f"{model}.{suffix}").replace(out / f"{model}.{suffix}")
     return scene
+
+
+def scene_document(model, file: Path, base, tip, q_home, q_safe, checked: int, tool) -> dict:
+    """`<name>.scene.json`: where the model comes from, its start, controller, self-collision
+    counts, failsafe pose and the held tool (none: no `tool` key)."""
+    return {
+        "model": model,
+        "generated_by": "ikq-export-model (python-sim/src/ikq_sim/export/any_arm.py)",
+        "source": {
+            "file": file.name,
+            "sha256": hashlib.sha256(file.read_bytes()).hexdigest(),
+            "mujoco": mujoco.__version__,
+            "base": base,
+            "tip": tip,
+        },
+        "enclose_margin_m": rm.ENCLOSE_MARGIN_M,
+        "home_rad": q_home.tolist(),
+        "controller": task_model.controller_block(),
+        "self_collision": {
+            "srdf": f"{model}.srdf",
+            "checked_pairs": checked,
+            "samples": rm.ACM_SAMPLES,
+            "never_close_m": rm.ACM_NEVER_CLOSE_M,
+            "never_touch_m": rm.ACM_NEVER_TOUCH_M,
+        },
+        "failsafe": {
+            "about": "one failsafe pose under the three names (--failsafe, default the start)",
+            "presets_rad": {k: q_safe.tolist() for k in ("left", "center", "right")},
+            "table_center_y_m": 0.0,
+            "table_width_m": 0.0,
+        },
+        **({"tool": tool.json()} if tool is not None else {}),
+    }
 
 
 def joint_speeds(flag: str | None, names: list[str], in_file: dict[str, float]) -> np.ndarray:

@@ -70,6 +70,13 @@ def parser() -> argparse.ArgumentParser:
         "--failsafe", metavar="Q", help="the failsafe pose, comma-separated rad (default: --home)"
     )
     own.add_argument(
+        "--tool",
+        metavar="AX,AY,AZ,BX,BY,BZ,R",
+        help="a held tool: the capsule from A to B with radius R (m), in the --tip body's frame; "
+        'the eef\'s last capsule, named "tool" (ikinqp.Corrector(model, tool=False) leaves it '
+        "out), sampled and measured with the eef",
+    )
+    own.add_argument(
         "--velocity-rad-s",
         metavar="V",
         help="joint speed limits, one value or one per joint (default: a URDF's <limit "
@@ -93,7 +100,7 @@ def main(argv=None) -> int:
     if own_file is None:
         used = [
             f
-            for f in ("base", "tip", "name", "home", "failsafe", "velocity_rad_s")
+            for f in ("base", "tip", "name", "home", "failsafe", "velocity_rad_s", "tool")
             if getattr(args, f) is not None
         ]
         if used:
@@ -117,6 +124,7 @@ def main(argv=None) -> int:
                 home=args.home,
                 failsafe=args.failsafe,
                 velocity_rad_s=args.velocity_rad_s,
+                tool=args.tool,
             )
         except (ValueError, RuntimeError) as e:
             print(f"ikq-export-model: {e}", file=sys.stderr)

@@ -9,7 +9,8 @@ certifies the motion; the first certified point becomes
 the arm's joints (kinematically: the point is where the arm is, as the velocity tracking model
 says). MuJoCo then measures the closest distance between the arm's collision geoms and the
 fixed bodies, the box (added to MuJoCo's model as a geom), and the arm's own pairs that the model
-checks (those its SRDF does not disable). No
+checks (those its SRDF does not disable); a held tool (`--tool`) is added to MuJoCo's model as
+the exporter added it, and measured with the eef. No
 dynamics: this checks the model's kinematics and geometry against the file, not a controller."""
 
 from __future__ import annotations
@@ -62,15 +63,12 @@ def episode_setup(corrector, chain: any_arm.Chain, q_home, lo, hi, rng) -> tuple
     raise RuntimeError(f"no goal with a box in its way clear of the arm in {TRIES} tries")
 
 
-def with_box(file: Path, urdf: bool, box: dict) -> mujoco.MjModel:
-    """The file's model with `box` as a world geom named "box" (for measuring only)."""
-    if urdf:
-        text, _ = any_arm.urdf_for_mujoco(file)
-        spec = mujoco.MjSpec.from_string(text)
-    else:
-        spec = mujoco.MjSpec.from_file(str(file))
-        spec.meshdir = str(file.parent / spec.meshdir) if spec.meshdir else str(file.parent)
-        spec.texturedir = str(file.parent)
+def with_box(file: Path, urdf: bool, box: dict, tip: str, tool=None) -> mujoco.MjModel:
+    """The file's model with `box` as a world geom named "box" (for measuring only), and the
+    exported model's held tool (`any_arm.Tool`) below `tip` where it has one."""
+    spec = any_arm.spec_of(file, urdf)
+    if tool is not None:
+        any_arm.add_tool(spec, tip, tool)
     g = spec.worldbody.add_geom()
     g.name, g.type = "box", mujoco.mjtGeom.mjGEOM_BOX
     g.size, g.pos = box["half_extents_m"], box["center_m"]
@@ -131,7 +129,10 @@ def run(
     q_home = np.asarray(scene["home_rad"])
     lo, hi = model_ranges(model_dir, params["joint_limit_margin_rad"])
     rng = np.random.default_rng(seed)
-    m = with_box(file, urdf, {"center_m": [0.0, 0.0, -10.0], "half_extents_m": [BOX_HALF_M] * 3})
+    held = scene.get("tool")
+    tool = held and any_arm.Tool(tuple(held["a_m"]), tuple(held["b_m"]), held["radius_m"])
+    far = {"center_m": [0.0, 0.0, -10.0], "half_extents_m": [BOX_HALF_M] * 3}
+    m = with_box(file, urdf, far, tip, tool)
     chain = any_arm.read_chain(m, base, tip)
     box_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "box")
     geoms = chain.geoms_of_links()
