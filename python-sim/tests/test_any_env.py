@@ -128,11 +128,11 @@ def test_task_space_targets_are_reached_as_mujoco_measures_them(robot):
     """On the Panda and the 6-joint UR5e, reachable targets (the poses of random configurations
     up to 0.25 rad a joint from a random start, both clear of the arm itself by 3 cm and inside
     the joint ranges) as pose proposals: the corrector's inverse kinematics, chained from each
-    correction's last point as the loop chains them, puts MuJoCo's grip site (the OSC controller's reference) within 1 mm
-    and 0.01 rad of the asked pose, and the reply says it is reached; an unreachable target gets
-    certified motion toward it and says how far it stays. (A random OSC step from a random
-    start may ask for what the joint ranges or the arm's own body forbid: those are not reached,
-    and say so.)"""
+    correction's last point as the loop chains them, puts MuJoCo's grip site (the OSC
+    controller's reference) within 1 mm and 0.01 rad of the asked pose, and the reply says it
+    is reached; an unreachable target gets certified motion toward it and says how far it
+    stays. (A random OSC step from a random start may ask for what the joint ranges or the
+    arm's own body forbid: those are not reached, and say so.)"""
     import mujoco
 
     env = lift(robot, box=None)
