@@ -132,6 +132,7 @@ def test_the_written_files_name_their_source_and_keep_no_tool(exported):
         ({"velocity_rad_s": "40"}, "outside (0, 20] rad/s"),
         ({"home": "0,0,0,0,0,0,9"}, "--home: joint 'joint_7' at 9.0000 rad is outside"),
         ({"home": "0,0,x,0,0,0,0"}, "--home: '0,0,x,0,0,0,0' is not 7 comma-separated"),
+        ({"failsafe": "0,0,0,0,0,0,0;0,0,0,0,0,0,0"}, "--failsafe: one pose or three"),
         # folded down into its own base: no joint range keeps that pair apart
         ({"home": "0,1.9,0,-2,0,-2,0"}, "(base|link_6)"),
     ],
@@ -217,3 +218,19 @@ def test_a_held_tool_is_its_own_capsule_sampled_and_measured_with_the_eef(tmp_pa
     for bad in ("0,0,0.04,0,0,0.16", "0,0,0.04,0,0,0.16,0", "0,0,9,0,0,0.16,0.01", "a,b"):
         with pytest.raises(ValueError, match="--tool"):
             any_arm.Tool.parse(bad)
+
+
+def test_three_failsafe_poses_are_the_three_presets(tmp_path):
+    """`--failsafe A;B;C`: the presets left, center, right, in that order, each checked by the
+    loader (the corrector heads for the nearest one clear of the buffer: with no table there
+    are no thirds; `safety.rs::with_no_table_the_failsafe_is_the_nearest_clear_preset`)."""
+    home = [float(v) for v in PANDA_HOME.split(",")]
+    turned = [[home[0] + d, *home[1:]] for d in (0.5, 0.0, -0.5)]
+    text = ";".join(",".join(map(str, q)) for q in turned)
+    out = tmp_path / "panda"
+    flag = ["--urdf", str(PANDA["file"]), "--base", PANDA["base"], "--tip", PANDA["tip"]]
+    assert export_main([*flag, "--home", PANDA_HOME, "--failsafe", text, "--out", str(out)]) == 0
+    scene = __import__("json").loads(next(out.glob("*.scene.json")).read_text())
+    presets = scene["failsafe"]["presets_rad"]
+    assert [presets[k] for k in ("left", "center", "right")] == turned
+    ikinqp.Corrector(str(out))  # the loader checks each preset

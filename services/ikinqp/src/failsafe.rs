@@ -1,7 +1,9 @@
 //! The failsafe target (the paper's Appendix, "Deriving Failsafe Joint Positions"): when the
 //! start is inside the buffer, head for the last safe configuration if it is itself safe and
 //! within limits, else the preset pose above the third of the table the gripper is over; where
-//! a moving obstacle put it there, away from that obstacle (SAFE-14).
+//! a moving obstacle put it there, away from that obstacle (SAFE-14). A model with no table (an
+//! arm exported from its own file: `table_width_m` 0) has no thirds: of its presets, the nearest
+//! in joint space among those clear of the buffer now, else the clearest.
 
 use nalgebra::Isometry3;
 
@@ -26,6 +28,9 @@ impl<const N: usize> Corrector<N> {
             return (q, Target::LastSafe);
         }
         let f = &self.model.failsafe;
+        if f.table_width_m == 0.0 {
+            return self.preset_without_a_table(req);
+        }
         let y = frames[self.model.eef_link()].translation.vector.y - f.table_center_y_m;
         let third = f.table_width_m / 6.0;
         if y > third {
@@ -35,6 +40,32 @@ impl<const N: usize> Corrector<N> {
         } else {
             (f.center, Target::PresetCenter)
         }
+    }
+
+    /// With no table to divide (module docs): the preset nearest to q0 (the largest joint
+    /// move) of those clear of the buffer against the request's obstacles, else the one with
+    /// the most clearance; the centre one first where they tie.
+    fn preset_without_a_table(&self, req: &Request<N>) -> (JointVector<N>, Target) {
+        let f = &self.model.failsafe;
+        let p = &req.params;
+        let presets = [
+            (f.center, Target::PresetCenter),
+            (f.left, Target::PresetLeft),
+            (f.right, Target::PresetRight),
+        ];
+        let scored = presets.map(|(q, target)| {
+            let clear = self
+                .clearance(&q, &req.obstacles, p.influence_m)
+                .min_distance_m;
+            (q, target, clear, (q - req.q0).amax())
+        });
+        // `min_by` keeps the first of equals: the centre one where they tie
+        let nearest_safe = scored
+            .iter()
+            .filter(|s| s.2 >= p.buffer_m)
+            .min_by(|a, b| a.3.total_cmp(&b.3));
+        let best = nearest_safe.or_else(|| scored.iter().min_by(|a, b| b.2.total_cmp(&a.2)));
+        best.map_or((f.center, Target::PresetCenter), |s| (s.0, s.1))
     }
 
     /// Inside the buffer because of a moving obstacle (the fixed world and the arm itself

@@ -313,6 +313,55 @@ fn start_inside_buffer_goes_to_failsafe() {
     assert!(last.min_distance_m > start, "moved away from the obstacle");
 }
 
+/// SAFE-4 with no table (an arm exported from its own file: `table_width_m` 0, no thirds to
+/// choose by): the preset nearest to the start in joint space among those clear of the buffer
+/// now; one with an obstacle where it would put the eef is passed over for the next nearest.
+#[test]
+fn with_no_table_the_failsafe_is_the_nearest_clear_preset() {
+    let mut model = RobotModel::shipped().expect("model");
+    model.failsafe.table_width_m = 0.0;
+    let c = Corrector::new(model).expect("corrector");
+    let (q0, touching) = home_with_box_at_the_peg(&c);
+    let f = c.model().failsafe.clone();
+    let mut by_distance = [
+        (f.center, Target::PresetCenter),
+        (f.left, Target::PresetLeft),
+        (f.right, Target::PresetRight),
+    ];
+    by_distance.sort_by(|a, b| (a.0 - q0).amax().total_cmp(&(b.0 - q0).amax()));
+    let out = c
+        .correct(&request(
+            q0,
+            JointVector::zeros(),
+            q0,
+            vec![touching.clone()],
+        ))
+        .expect("solves");
+    assert_eq!(
+        (out.status, out.target),
+        (Status::Failsafe, by_distance[0].1)
+    );
+    // a box where the nearest preset puts the end effector: it is not clear, the next is
+    let at = forward(c.model(), &by_distance[0].0)[c.model().eef_link()]
+        .translation
+        .vector;
+    let there = obstacle("there", [at.x, at.y, at.z], [0.03, 0.03, 0.03]);
+    let clear = |q: &JointVector| brute_force_min_distance(&c, q, std::slice::from_ref(&there));
+    assert!(clear(&by_distance[0].0) < 0.015 && clear(&by_distance[1].0) > 0.015);
+    let out = c
+        .correct(&request(
+            q0,
+            JointVector::zeros(),
+            q0,
+            vec![touching, there],
+        ))
+        .expect("solves");
+    assert_eq!(
+        (out.status, out.target),
+        (Status::Failsafe, by_distance[1].1)
+    );
+}
+
 /// SAFE-4: a safe q_last_safe is preferred over the presets.
 #[test]
 fn failsafe_prefers_a_safe_last_configuration() {

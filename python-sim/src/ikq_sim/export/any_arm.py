@@ -17,8 +17,8 @@ compiled, as for robosuite's arms (`robot_model`):
 - the allowed-collision matrix sampled on MuJoCo's geometry (adjacent, never close, never
   touching though the capsules are too coarse, always in contact), as for robosuite's arms;
 - the start pose (`--home`, else the file's keyframe `home`, else its default pose) and the
-  failsafe pose (`--failsafe`, default the start), each checked in the written model: a pose
-  inside the buffer is refused naming the pair and the distance.
+  failsafe presets (`--failsafe`: one pose or three, default the start), each checked in the
+  written model: a pose inside the buffer is refused naming the pair and the distance.
 - a held tool (`--tool`, `Tool`): a capsule in the tip's frame, added to MuJoCo's model below
   the tip (sampled with the eef) and the eef's last capsule, named "tool".
 
@@ -501,13 +501,13 @@ def export(
     )
     if others:
         raise ValueError(f"--out: {out} holds another model ({others[0]}); a model has its own")
-    q_home, q_safe = poses(chain, home, failsafe)
+    q_home, q_safe = poses(chain, home, failsafe)  # q_safe: left, center, right
     log(f"ikq-export-model: {model}: {n} joints ({', '.join(names)}); fitting capsules")
     capsules = link_capsules(chain, tool=held)
     base_p, base_q, joints, eef_p, eef_q = urdf_joints(chain, [float(v) for v in speed])
     log(f"ikq-export-model: {model}: sampling self-collisions ({rm.ACM_SAMPLES} configurations)")
     checked, never, coarse, narrowed, always = self_collisions(
-        chain, joints, capsules, [q_home, q_safe], held
+        chain, joints, capsules, [q_home, *q_safe], held
     )
     arm = SimpleNamespace(model_name=model, links=chain.links)
     source = f"{file.name} (MuJoCo's compiled {'URDF' if urdf else 'MJCF'})"
@@ -560,8 +560,9 @@ def scene_document(model, file: Path, base, tip, q_home, q_safe, checked: int, t
             "never_touch_m": rm.ACM_NEVER_TOUCH_M,
         },
         "failsafe": {
-            "about": "one failsafe pose under the three names (--failsafe, default the start)",
-            "presets_rad": {k: q_safe.tolist() for k in ("left", "center", "right")},
+            "about": "the --failsafe poses (one stands under the three names; default the "
+            "start); with no table the corrector heads for the nearest one clear of the buffer",
+            "presets_rad": dict(zip(("left", "center", "right"), (q.tolist() for q in q_safe))),
             "table_center_y_m": 0.0,
             "table_width_m": 0.0,
         },
@@ -588,19 +589,23 @@ def joint_speeds(flag: str | None, names: list[str], in_file: dict[str, float]) 
     return speed
 
 
-def poses(chain: Chain, home: str | None, failsafe: str | None) -> tuple[np.ndarray, np.ndarray]:
+def poses(chain: Chain, home: str | None, failsafe: str | None) -> tuple[np.ndarray, list]:
     """The start pose (`--home`, else the file's keyframe `home`, else its default pose) and the
-    failsafe pose (`--failsafe`, else the start), each inside the joint ranges."""
+    failsafe presets left, center, right (`--failsafe`: one pose, standing for all three, or
+    three separated by ';'; else the start), each inside the joint ranges."""
     m, n = chain.m, len(chain.joints)
     key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")
     default = m.key_qpos[key][chain.qpos] if key >= 0 else m.qpos0[chain.qpos]
     q_home = pose_arg(home, n, "--home")
     q_home = default.copy() if q_home is None else q_home
-    q_safe = pose_arg(failsafe, n, "--failsafe")
-    q_safe = q_home if q_safe is None else q_safe
     within_limits(chain, q_home, "--home" if home else "the default pose (give --home)")
-    within_limits(chain, q_safe, "--failsafe")
-    return q_home, q_safe
+    texts = failsafe.split(";") if failsafe is not None else []
+    if len(texts) not in (0, 1, 3):
+        raise ValueError(f"--failsafe: one pose or three separated by ';', got {len(texts)}")
+    q_safe = [pose_arg(t, n, "--failsafe") for t in texts] or [q_home]
+    for q in q_safe:
+        within_limits(chain, q, "--failsafe")
+    return q_home, q_safe * (3 // len(q_safe))
 
 
 def within_limits(chain: Chain, q: np.ndarray, flag: str) -> None:

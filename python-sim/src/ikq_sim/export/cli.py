@@ -67,7 +67,11 @@ def parser() -> argparse.ArgumentParser:
         "its default pose)",
     )
     own.add_argument(
-        "--failsafe", metavar="Q", help="the failsafe pose, comma-separated rad (default: --home)"
+        "--failsafe",
+        metavar="Q[;Q;Q]",
+        help="the failsafe pose, comma-separated rad, or three separated by ';' (the presets "
+        "left, center, right; with no table the corrector heads for the nearest one clear of "
+        "the buffer) (default: --home)",
     )
     own.add_argument(
         "--tool",
