@@ -562,7 +562,9 @@ def scene_document(model, file: Path, base, tip, q_home, q_safe, checked: int, t
         "failsafe": {
             "about": "the --failsafe poses (one stands under the three names; default the "
             "start); with no table the corrector heads for the nearest one clear of the buffer",
-            "presets_rad": dict(zip(("left", "center", "right"), (q.tolist() for q in q_safe))),
+            "presets_rad": dict(
+                zip(("left", "center", "right"), [q.tolist() for q in q_safe], strict=True)
+            ),
             "table_center_y_m": 0.0,
             "table_width_m": 0.0,
         },
