@@ -98,15 +98,16 @@ class Tool:
         }
 
 
-def spec_of(path: Path, urdf: bool) -> mujoco.MjSpec:
-    """The file as a MuJoCo spec to add to (a URDF through `urdf_for_mujoco`)."""
+def spec_of(path: Path, urdf: bool) -> tuple[mujoco.MjSpec, dict[str, float]]:
+    """The file as a MuJoCo spec to add to (a URDF through `urdf_for_mujoco`), and the URDF's
+    joint speed limits by joint name (none for an MJCF)."""
     if urdf:
-        text, _ = urdf_for_mujoco(path)
-        return mujoco.MjSpec.from_string(text)
+        text, speeds = urdf_for_mujoco(path)
+        return mujoco.MjSpec.from_string(text), speeds
     spec = mujoco.MjSpec.from_file(str(path))
     spec.meshdir = str(path.parent / spec.meshdir) if spec.meshdir else str(path.parent)
     spec.texturedir = str(path.parent)
-    return spec
+    return spec, {}
 
 
 def add_tool(spec: mujoco.MjSpec, tip: str, tool: Tool) -> None:
@@ -402,9 +403,9 @@ def load(
         raise ValueError(f"--{'urdf' if urdf else 'mjcf'}: no file {path}")
     try:
         if tool is not None:
-            spec = spec_of(path, urdf)
+            spec, speeds = spec_of(path, urdf)
             add_tool(spec, tip, tool)
-            return spec.compile(), urdf_for_mujoco(path)[1] if urdf else {}
+            return spec.compile(), speeds
         if not urdf:
             return mujoco.MjModel.from_xml_path(str(path)), {}
         text, speeds = urdf_for_mujoco(path)

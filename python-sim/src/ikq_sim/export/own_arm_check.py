@@ -66,7 +66,7 @@ def episode_setup(corrector, chain: any_arm.Chain, q_home, lo, hi, rng) -> tuple
 def with_box(file: Path, urdf: bool, box: dict, tip: str, tool=None) -> mujoco.MjModel:
     """The file's model with `box` as a world geom named "box" (for measuring only), and the
     exported model's held tool (`any_arm.Tool`) below `tip` where it has one."""
-    spec = any_arm.spec_of(file, urdf)
+    spec, _ = any_arm.spec_of(file, urdf)
     if tool is not None:
         any_arm.add_tool(spec, tip, tool)
     g = spec.worldbody.add_geom()
