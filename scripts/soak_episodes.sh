@@ -5,8 +5,9 @@
 # Every SAMPLE_S seconds (default 60) it records each process's resident memory and open files
 # (orchestrator, registry, corrector, workers) and the journal's size. At the end it checks that
 # every job was counted once, with no duplicate and no corrected episode colliding or taking an
-# uncorrected step, and writes results/soak-episodes/{samples.csv,summary.json} (OUT=...
-# elsewhere). Release binaries (built here when missing); IKQ_BIN_DIR takes them from there instead
+# uncorrected step, and that no process's resident memory grew by more than MAX_RSS_GROWTH
+# (default 0.10; "none" leaves it unchecked, for runs too short to settle) from a quarter of the
+# run to its end; it writes results/soak-episodes/{samples.csv,summary.json} (OUT=... elsewhere). Release binaries (built here when missing); IKQ_BIN_DIR takes them from there instead
 # (the test suite's short soak: tests/test_hardening.py).
 #   bash scripts/soak_episodes.sh           EPISODES=20 SAMPLE_S=5 bash scripts/soak_episodes.sh
 set -euo pipefail
@@ -15,6 +16,11 @@ episodes="${EPISODES:-1000}"
 sample_s="${SAMPLE_S:-60}"
 workers="${WORKERS:-2}"
 out="${OUT:-results/soak-episodes}"
+max_growth="${MAX_RSS_GROWTH:-0.10}"
+if [[ "$max_growth" != none ]] && ! python3 -c 'import sys; assert 0 <= float(sys.argv[1]) <= 10' "$max_growth" 2>/dev/null; then
+  echo "soak: MAX_RSS_GROWTH must be a fraction in [0, 10] or none, got '$max_growth'" >&2
+  exit 2
+fi
 if [[ -n "${IKQ_BIN_DIR:-}" ]]; then
   bin="$IKQ_BIN_DIR"
 else
@@ -51,7 +57,7 @@ while kill -0 "$orch" 2>/dev/null; do
 done
 wait "$orch"
 cp "$run/out/summary.json" "$out/run_summary.json"
-python3 - "$out" <<'EOF'
+python3 - "$out" "$max_growth" <<'EOF'
 import csv, json, sys
 from collections import defaultdict
 from pathlib import Path
@@ -97,11 +103,22 @@ summary = {
         if len(journal) > 2
         else None
     ),
+    "rss_growth_after_a_quarter_max": max(
+        (p["rss_growth_after_a_quarter"] for p in processes.values() if p["rss_growth_after_a_quarter"] is not None),
+        default=None,
+    ),
+    "rss_growth_allowed": None if sys.argv[2] == "none" else float(sys.argv[2]),
     "processes": processes,
 }
 (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
 print(json.dumps(summary, indent=2))
 ok = summary["counted"] == summary["episodes"] and summary["duplicate_results"] == 0
 ok &= summary["corrected_collisions"] == 0 and summary["uncorrected_steps"] == 0
+if summary["rss_growth_allowed"] is not None:
+    grown = {n: p["rss_growth_after_a_quarter"] for n, p in processes.items()
+             if (p["rss_growth_after_a_quarter"] or 0) > summary["rss_growth_allowed"]}
+    if grown:
+        print(f"soak: resident memory grew beyond MAX_RSS_GROWTH: {grown}", file=sys.stderr)
+        ok = False
 sys.exit(0 if ok else 1)
 EOF
