@@ -648,13 +648,15 @@ def test_rel5_a_short_soak_with_real_episodes_counts_each_once(tmp_path):
     """The real-episode soak script, short (scripts/soak_episodes.sh; the long run is
     results/soak-episodes): Table I's six cells at one episode each through `ikq-orchestrator
     run`, every episode counted once, none colliding corrected, each process sampled."""
-    s = soak("soak_episodes.sh", tmp_path / "soak", EPISODES="1", SAMPLE_S="1", MAX_RSS_GROWTH="none")
+    settings = {"EPISODES": "1", "SAMPLE_S": "1", "MAX_RSS_GROWTH": "none"}
+    s = soak("soak_episodes.sh", tmp_path / "soak", **settings)
     assert s["counted"] == s["episodes"] == 6 and s["duplicate_results"] == 0, s
     assert s["corrected_collisions"] == 0 and s["uncorrected_steps"] == 0, s
     names = {p.split()[0] for p in s["processes"]}
     assert {"ikq-orchestrator", "ikq-registry", "ikq-corrector", "worker"} <= names, names
     # six episodes do not settle: the growth is measured, not held to the long run's bound
-    assert s["rss_growth_allowed"] is None and isinstance(s["rss_growth_after_a_quarter_max"], float), s
+    assert s["rss_growth_allowed"] is None, s
+    assert isinstance(s["rss_growth_after_a_quarter_max"], float), s
 
 
 def test_rel5_the_real_episode_soak_refuses_a_bound_on_memory_growth_it_cannot_use(tmp_path):
