@@ -7,8 +7,9 @@
 # every job was counted once, with no duplicate and no corrected episode colliding or taking an
 # uncorrected step, and that no process's resident memory grew by more than MAX_RSS_GROWTH
 # (default 0.10; "none" leaves it unchecked, for runs too short to settle) from a quarter of the
-# run to its end; it writes results/soak-episodes/{samples.csv,summary.json} (OUT=... elsewhere). Release binaries (built here when missing); IKQ_BIN_DIR takes them from there instead
-# (the test suite's short soak: tests/test_hardening.py).
+# run to its end; it writes results/soak-episodes/{samples.csv,summary.json} (OUT=... elsewhere).
+# Release binaries (built here when missing); IKQ_BIN_DIR takes them from there instead (the
+# test suite's short soak: tests/test_hardening.py).
 #   bash scripts/soak_episodes.sh           EPISODES=20 SAMPLE_S=5 bash scripts/soak_episodes.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -85,6 +86,8 @@ for (name, pid), rs in sorted(per.items()):
     }
 journal = [(int(r["t_s"]), int(r["journal_bytes"])) for r in rows if r["process"] == "ikq-orchestrator"]
 corrected = [c for c in run["cells"] if c["mode"] == "ikinqp-rl"]
+growth = {n: p["rss_growth_after_a_quarter"] for n, p in processes.items() if p["rss_growth_after_a_quarter"] is not None}
+allowed = None if sys.argv[2] == "none" else float(sys.argv[2])
 summary = {
     "episodes": run["run"]["jobs"],
     "counted": run["run"]["counted"],
@@ -103,22 +106,17 @@ summary = {
         if len(journal) > 2
         else None
     ),
-    "rss_growth_after_a_quarter_max": max(
-        (p["rss_growth_after_a_quarter"] for p in processes.values() if p["rss_growth_after_a_quarter"] is not None),
-        default=None,
-    ),
-    "rss_growth_allowed": None if sys.argv[2] == "none" else float(sys.argv[2]),
+    "rss_growth_after_a_quarter_max": max(growth.values(), default=None),
+    "rss_growth_allowed": allowed,
     "processes": processes,
 }
 (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
 print(json.dumps(summary, indent=2))
 ok = summary["counted"] == summary["episodes"] and summary["duplicate_results"] == 0
 ok &= summary["corrected_collisions"] == 0 and summary["uncorrected_steps"] == 0
-if summary["rss_growth_allowed"] is not None:
-    grown = {n: p["rss_growth_after_a_quarter"] for n, p in processes.items()
-             if (p["rss_growth_after_a_quarter"] or 0) > summary["rss_growth_allowed"]}
-    if grown:
-        print(f"soak: resident memory grew beyond MAX_RSS_GROWTH: {grown}", file=sys.stderr)
-        ok = False
+grown = {n: g for n, g in growth.items() if allowed is not None and g > allowed}
+if grown:
+    print(f"soak: resident memory grew beyond MAX_RSS_GROWTH: {grown}", file=sys.stderr)
+    ok = False
 sys.exit(0 if ok else 1)
 EOF

@@ -615,19 +615,23 @@ def test_rel3_a_full_disk_acknowledges_nothing_unjournaled_and_the_run_completes
         subprocess.run(["umount", "-l", str(disk)], check=False)
 
 
-def soak(script: str, out, **settings) -> dict:
-    """Run a soak script of scripts/ short, with this suite's binaries, into `out`; its
-    summary.json."""
+def run_soak(script: str, out, timeout_s: float = 600, **settings) -> subprocess.CompletedProcess:
+    """Run a soak script of scripts/ with this suite's binaries, into `out`."""
     from conftest import REPO
 
     env = dict(os.environ, IKQ_BIN_DIR=str(BIN_DIR), OUT=str(out), **settings)
-    proc = subprocess.run(
+    return subprocess.run(
         ["bash", str(REPO / "scripts" / script)],
         env=env,
         capture_output=True,
         text=True,
-        timeout=600,
+        timeout=timeout_s,
     )
+
+
+def soak(script: str, out, **settings) -> dict:
+    """Run a soak script of scripts/ short, into `out`; its summary.json."""
+    proc = run_soak(script, out, **settings)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return json.loads((out / "summary.json").read_text())
 
@@ -661,16 +665,8 @@ def test_rel5_a_short_soak_with_real_episodes_counts_each_once(tmp_path):
 
 def test_rel5_the_real_episode_soak_refuses_a_bound_on_memory_growth_it_cannot_use(tmp_path):
     """MAX_RSS_GROWTH is checked before anything runs, and the refusal names it."""
-    from conftest import REPO
-
-    for bad in ("ten", "-0.1", "11"):
-        proc = subprocess.run(
-            ["bash", str(REPO / "scripts" / "soak_episodes.sh")],
-            env=dict(os.environ, IKQ_BIN_DIR=str(BIN_DIR), OUT=str(tmp_path), MAX_RSS_GROWTH=bad),
-            capture_output=True,
-            text=True,
-            timeout=30,
-        )
+    for bad in ("ten", "nan", "-0.1", "11"):
+        proc = run_soak("soak_episodes.sh", tmp_path, timeout_s=30, MAX_RSS_GROWTH=bad)
         assert proc.returncode == 2 and "MAX_RSS_GROWTH" in proc.stderr, (bad, proc.stderr)
         assert not (tmp_path / "samples.csv").exists()
 
